@@ -1,0 +1,362 @@
+"""Compiled (numba) kernels of the branch dynamics: the hot path.
+
+Each kernel is a plain loop over branches in topological order, so a pass
+trunk -> tips is ``for i in range(n)`` and tips -> trunk is the reverse. One
+aero sub-step is (paper §3.1, Fig. 9)::
+
+    forces      wind at each tip; bare-wood drag; Eqs. 11-15 on every plane
+    propagate   load[parent] += load[child], tips -> trunk     (Eq. 19)
+    integrate   m a = f - k u - c v per bending direction     (Newton + Euler)
+    kinematics  swing from u (Eq. 6), accumulated trunk -> tips (Fig. 5)
+
+Inputs first, outputs last (Warp's convention). ``reference.py`` holds plain
+branch-by-branch versions that the tests compare against.
+
+Conventions: a branch's state is its tip displacement ``u = (u_x, u_z)`` in the
+*pre-swing* frame (its parent's animated frame times its rest rotation),
+perpendicular to the axis, so the branch bends and does not stretch. The swing
+rotation takes local +Y to ``normalize(u_x, L, u_z)``: the swing angles are
+``atan(u / L)`` (Eq. 6).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+# All compiled code of the hot path lives in this one file: numba's on-disk
+# cache does not notice edits to jitted helpers in *other* files.
+
+# Layout of the float parameter vector passed to the kernels.
+P_RHO, P_LIFT, P_RECONF_V, P_VOGEL, P_FIXED_ROOTS = 0, 1, 2, 3, 4
+N_PARAMS = 5
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _bilinear(tex, u: float, v: float) -> float:
+    """Periodic bilinear lookup, ``u`` along axis 0 and ``v`` along axis 1, in texels."""
+    n = tex.shape[0]
+    fu = np.floor(u)
+    fv = np.floor(v)
+    wu = u - fu
+    wv = v - fv
+    i0 = int(fu) % n
+    j0 = int(fv) % n
+    i1 = (i0 + 1) % n
+    j1 = (j0 + 1) % n
+    return ((tex[i0, j0] * (1.0 - wv) + tex[i0, j1] * wv) * (1.0 - wu)
+            + (tex[i1, j0] * (1.0 - wv) + tex[i1, j1] * wv) * wu)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def sample_wind(tex, mean, shift, texel: float, t: float,
+                x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Eq. 21 at one point: (A(x, y), B(y, z), C(z, x)) + W1, textures shifted by ``shift * t``."""
+    inv = 1.0 / texel
+    yy = y * inv
+    wx = mean[0] + _bilinear(tex[0], (x - shift[0] * t) * inv, yy)
+    wy = mean[1] + _bilinear(tex[1], yy, (z - shift[1] * t) * inv)
+    wz = mean[2] + _bilinear(tex[2], (z - shift[2] * t) * inv, (x - shift[3] * t) * inv)
+    return wx, wy, wz
+
+
+@njit(cache=True, fastmath=True)
+def sample_wind_many(tex, mean, shift, texel: float, t: float,
+                     pts, out) -> None:
+    for i in range(pts.shape[0]):
+        wx, wy, wz = sample_wind(tex, mean, shift, texel, t, pts[i, 0], pts[i, 1], pts[i, 2])
+        out[i, 0] = wx
+        out[i, 1] = wy
+        out[i, 2] = wz
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def swing_matrix(ux: float, uz: float, length: float, out: np.ndarray) -> None:
+    """Rotation taking +Y to ``t = normalize(ux, L, uz)`` (minimal rotation,
+    Rodrigues without trigonometry): ``R = I + [v]x + [v]x^2 / (1 + t_y)``,
+    ``v = Y x t``."""
+    inv = 1.0 / math.sqrt(ux * ux + length * length + uz * uz)
+    tx = ux * inv
+    ty = length * inv
+    tz = uz * inv
+    k = 1.0 / (1.0 + ty)
+    out[0, 0] = 1.0 - k * tx * tx
+    out[0, 1] = tx
+    out[0, 2] = -k * tx * tz
+    out[1, 0] = -tx
+    out[1, 1] = ty
+    out[1, 2] = -tz
+    out[2, 0] = -k * tx * tz
+    out[2, 1] = tz
+    out[2, 2] = 1.0 - k * tz * tz
+
+
+@njit(cache=True, fastmath=True)
+def kinematics(parent, rel_rot, attach, length, u,
+               rot, pos, tip, ex, ez):
+    """Trunk -> tips: world rotation ``rot``, base ``pos``, ``tip`` and the
+    pre-swing bending axes ``ex``, ``ez`` of every branch from ``u``."""
+    n = parent.shape[0]
+    pre = np.empty((3, 3))
+    sw = np.empty((3, 3))
+    for i in range(n):
+        p = parent[i]
+        if p < 0:
+            for a in range(3):
+                pos[i, a] = attach[i, a]
+                for b in range(3):
+                    pre[a, b] = rel_rot[i, a, b]
+        else:
+            for a in range(3):
+                pos[i, a] = (pos[p, a] + rot[p, a, 0] * attach[i, 0]
+                             + rot[p, a, 1] * attach[i, 1] + rot[p, a, 2] * attach[i, 2])
+                for b in range(3):
+                    pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
+                                 + rot[p, a, 2] * rel_rot[i, 2, b])
+        swing_matrix(u[i, 0], u[i, 1], length[i], sw)
+        for a in range(3):
+            ex[i, a] = pre[a, 0]
+            ez[i, a] = pre[a, 2]
+            for b in range(3):
+                rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
+            tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _table(tab: np.ndarray, alpha: float) -> float:
+    """Linear lookup in a table sampled uniformly over [-pi/2, pi/2]."""
+    m = tab.shape[0] - 1
+    x = (alpha + 0.5 * math.pi) / math.pi * m
+    if x <= 0.0:
+        return tab[0]
+    if x >= m:
+        return tab[m]
+    j = int(x)
+    w = x - j
+    return tab[j] * (1.0 - w) + tab[j + 1] * w
+
+
+@njit(cache=True, fastmath=True)
+def aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef,
+                plane_branch, plane_area, plane_normal, cl_tab, cd_tab,
+                tex, mean, shift, texel, t, params, force_ext,
+                wind_at, wood, load):
+    """Per-branch external load at the tip (N): bare-wood drag (a cylinder
+    across the flow) + Eqs. 11-15 on each plane + any external force. Air
+    velocities are relative to the branch's *own* tip velocity (Eq. 17 damping
+    without feeding the ancestors' motion back, METHOD.md §3.2)."""
+    n = parent.shape[0]
+    rho = params[P_RHO]
+    lift_on = params[P_LIFT]
+    v_r = params[P_RECONF_V]
+    b_vogel = params[P_VOGEL]
+    for i in range(n):
+        wx, wy, wz = sample_wind(tex, mean, shift, texel, t, tip[i, 0], tip[i, 1], tip[i, 2])
+        wind_at[i, 0] = wx
+        wind_at[i, 1] = wy
+        wind_at[i, 2] = wz
+        # own tip velocity in the world, from du/dt in the pre-swing frame
+        rx = wx - (ex[i, 0] * v[i, 0] + ez[i, 0] * v[i, 1])
+        ry = wy - (ex[i, 1] * v[i, 0] + ez[i, 1] * v[i, 1])
+        rz = wz - (ex[i, 2] * v[i, 0] + ez[i, 2] * v[i, 1])
+        ax = rot[i, 0, 1]
+        ay = rot[i, 1, 1]
+        az = rot[i, 2, 1]
+        d = rx * ax + ry * ay + rz * az
+        px = rx - d * ax
+        py = ry - d * ay
+        pz = rz - d * az
+        c = wood_coef[i] * math.sqrt(px * px + py * py + pz * pz)
+        wood[i, 0] = c * px
+        wood[i, 1] = c * py
+        wood[i, 2] = c * pz
+        load[i, 0] = wood[i, 0] + force_ext[i, 0]
+        load[i, 1] = wood[i, 1] + force_ext[i, 1]
+        load[i, 2] = wood[i, 2] + force_ext[i, 2]
+    for j in range(plane_branch.shape[0]):
+        i = plane_branch[j]
+        # Eq. 16 frame: the plane turns with its branch
+        nx = rot[i, 0, 0] * plane_normal[j, 0] + rot[i, 0, 1] * plane_normal[j, 1] + rot[i, 0, 2] * plane_normal[j, 2]
+        ny = rot[i, 1, 0] * plane_normal[j, 0] + rot[i, 1, 1] * plane_normal[j, 1] + rot[i, 1, 2] * plane_normal[j, 2]
+        nz = rot[i, 2, 0] * plane_normal[j, 0] + rot[i, 2, 1] * plane_normal[j, 1] + rot[i, 2, 2] * plane_normal[j, 2]
+        rx = wind_at[i, 0] - (ex[i, 0] * v[i, 0] + ez[i, 0] * v[i, 1])
+        ry = wind_at[i, 1] - (ex[i, 1] * v[i, 0] + ez[i, 1] * v[i, 1])
+        rz = wind_at[i, 2] - (ex[i, 2] * v[i, 0] + ez[i, 2] * v[i, 1])
+        speed = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if speed < 1e-9:
+            continue
+        inv = 1.0 / speed
+        hx = rx * inv
+        hy = ry * inv
+        hz = rz * inv
+        s = nx * hx + ny * hy + nz * hz  # Eq. 12: sin(alpha) = N . W_hat
+        if s > 1.0:
+            s = 1.0
+        elif s < -1.0:
+            s = -1.0
+        alpha = math.asin(s)
+        q = 0.5 * rho * speed * speed * plane_area[j]  # Eq. 11
+        if speed > v_r:
+            q *= (speed / v_r) ** b_vogel  # foliage reconfiguration
+        cd = _table(cd_tab, alpha)
+        fx = q * cd * hx  # Eq. 14: drag along the wind
+        fy = q * cd * hy
+        fz = q * cd * hz
+        cos_a = math.sqrt(max(1.0 - s * s, 0.0))
+        if lift_on != 0.0 and cos_a > 1e-9:
+            cl = _table(cl_tab, alpha)
+            g = q * cl / cos_a  # Eq. 13: V_L = (N - s W_hat) / cos(alpha)
+            fx += g * (nx - s * hx)
+            fy += g * (ny - s * hy)
+            fz += g * (nz - s * hz)
+        load[i, 0] += fx  # Eq. 15
+        load[i, 1] += fy
+        load[i, 2] += fz
+
+
+@njit(cache=True, fastmath=True)
+def propagate(parent, load):
+    """Eq. 19, tips -> trunk: each branch passes to its parent's tip the load
+    it carries (the sum of the external forces on its whole subtree)."""
+    for i in range(parent.shape[0] - 1, -1, -1):
+        p = parent[i]
+        if p >= 0:
+            load[p, 0] += load[i, 0]
+            load[p, 1] += load[i, 1]
+            load[p, 2] += load[i, 2]
+
+
+@njit(cache=True, fastmath=True)
+def integrate(parent, stiffness, eff_mass, damping, ex, ez, load, wood, dt, fixed_roots, u, v):
+    """Newton + Euler per bending direction, semi-implicit:
+    ``v1 = (v0 + dt (f - k u0) / m) / (1 + dt c / m)``, ``u1 = u0 + dt v1``
+    (symplectic in the spring, implicit in the damping). A branch's own wood
+    drag acts at its midpoint, so it bends it with half its force."""
+    for i in range(parent.shape[0]):
+        if fixed_roots and parent[i] < 0:
+            continue
+        bx = load[i, 0] - 0.5 * wood[i, 0]
+        by = load[i, 1] - 0.5 * wood[i, 1]
+        bz = load[i, 2] - 0.5 * wood[i, 2]
+        fx = bx * ex[i, 0] + by * ex[i, 1] + bz * ex[i, 2]
+        fz = bx * ez[i, 0] + by * ez[i, 1] + bz * ez[i, 2]
+        k = stiffness[i]
+        inv_m = 1.0 / eff_mass[i]
+        den = 1.0 / (1.0 + dt * damping[i] * inv_m)
+        v[i, 0] = (v[i, 0] + dt * (fx - k * u[i, 0]) * inv_m) * den
+        v[i, 1] = (v[i, 1] + dt * (fz - k * u[i, 1]) * inv_m) * den
+        u[i, 0] += dt * v[i, 0]
+        u[i, 1] += dt * v[i, 1]
+
+
+@njit(cache=True, fastmath=True)
+def aero_substeps(parent, rel_rot, attach, length, stiffness, eff_mass, damping, wood_coef,
+                  plane_branch, plane_area, plane_normal, cl_tab, cd_tab,
+                  tex, mean, shift, texel, params, force_ext, t0, dt, n_sub,
+                  u, v, rot, pos, tip, ex, ez, wind_at, wood, load):
+    """``n_sub`` fused aero sub-steps of ``dt`` starting at time ``t0``; leaves
+    the kinematics (rot, pos, tip) consistent with the final ``u``."""
+    fixed = params[P_FIXED_ROOTS] != 0.0
+    for s in range(n_sub):
+        t = t0 + s * dt
+        aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef, plane_branch, plane_area,
+                    plane_normal, cl_tab, cd_tab, tex, mean, shift, texel, t, params, force_ext,
+                    wind_at, wood, load)
+        propagate(parent, load)
+        integrate(parent, stiffness, eff_mass, damping, ex, ez, load, wood, dt, fixed, u, v)
+        kinematics(parent, rel_rot, attach, length, u, rot, pos, tip, ex, ez)
+
+
+@njit(cache=True, fastmath=True)
+def spring_forces(parent, length, rot, tip, plane_branch, plane_area, plane_normal, cd_tab,
+                  wood_coef, tex, mean, shift, texel, t, params, force_ext, wind_at, wood, load):
+    """The baseline's wind load (METHOD.md §2.1): horizontal drag only, the same
+    magnitude law as the aero method's drag, on the planes and the bare wood."""
+    rho = params[P_RHO]
+    v_r = params[P_RECONF_V]
+    b_vogel = params[P_VOGEL]
+    n = parent.shape[0]
+    for i in range(n):
+        wx, wy, wz = sample_wind(tex, mean, shift, texel, t, tip[i, 0], tip[i, 1], tip[i, 2])
+        wind_at[i, 0] = wx
+        wind_at[i, 1] = wy
+        wind_at[i, 2] = wz
+        ax = rot[i, 0, 1]
+        az = rot[i, 2, 1]
+        # horizontal wind across the branch
+        d = wx * ax + wz * az
+        px = wx - d * ax
+        pz = wz - d * az
+        c = wood_coef[i] * math.sqrt(px * px + pz * pz)
+        wood[i, 0] = c * px
+        wood[i, 1] = 0.0
+        wood[i, 2] = c * pz
+        load[i, 0] = wood[i, 0] + force_ext[i, 0]
+        load[i, 1] = force_ext[i, 1]
+        load[i, 2] = wood[i, 2] + force_ext[i, 2]
+    for j in range(plane_branch.shape[0]):
+        i = plane_branch[j]
+        wx = wind_at[i, 0]
+        wy = wind_at[i, 1]
+        wz = wind_at[i, 2]
+        speed = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if speed < 1e-9:
+            continue
+        nx = rot[i, 0, 0] * plane_normal[j, 0] + rot[i, 0, 1] * plane_normal[j, 1] + rot[i, 0, 2] * plane_normal[j, 2]
+        ny = rot[i, 1, 0] * plane_normal[j, 0] + rot[i, 1, 1] * plane_normal[j, 1] + rot[i, 1, 2] * plane_normal[j, 2]
+        nz = rot[i, 2, 0] * plane_normal[j, 0] + rot[i, 2, 1] * plane_normal[j, 1] + rot[i, 2, 2] * plane_normal[j, 2]
+        s = (nx * wx + ny * wy + nz * wz) / speed
+        if s > 1.0:
+            s = 1.0
+        elif s < -1.0:
+            s = -1.0
+        q = 0.5 * rho * speed * plane_area[j] * _table(cd_tab, math.asin(s))
+        if speed > v_r:
+            q *= (speed / v_r) ** b_vogel
+        load[i, 0] += q * wx
+        load[i, 2] += q * wz
+
+
+@njit(cache=True, fastmath=True)
+def spring_pose(parent, rel_rot, attach, length, stiffness, load, wood, noise_load, fixed_roots,
+                u, rot, pos, tip, ex, ez):
+    """Eqs. 3 and 6 with the accumulation of Fig. 5, in one trunk -> tips pass:
+    ``D = P / k`` in the pre-swing bending axes, ``P`` = carried load + the
+    branch's own noise load."""
+    n = parent.shape[0]
+    pre = np.empty((3, 3))
+    sw = np.empty((3, 3))
+    for i in range(n):
+        p = parent[i]
+        if p < 0:
+            for a in range(3):
+                pos[i, a] = attach[i, a]
+                for b in range(3):
+                    pre[a, b] = rel_rot[i, a, b]
+        else:
+            for a in range(3):
+                pos[i, a] = (pos[p, a] + rot[p, a, 0] * attach[i, 0] + rot[p, a, 1] * attach[i, 1]
+                             + rot[p, a, 2] * attach[i, 2])
+                for b in range(3):
+                    pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
+                                 + rot[p, a, 2] * rel_rot[i, 2, b])
+        if fixed_roots and p < 0:
+            u[i, 0] = 0.0
+            u[i, 1] = 0.0
+        else:
+            bx = load[i, 0] - 0.5 * wood[i, 0] + noise_load[i, 0]
+            by = load[i, 1] - 0.5 * wood[i, 1] + noise_load[i, 1]
+            bz = load[i, 2] - 0.5 * wood[i, 2] + noise_load[i, 2]
+            inv_k = 1.0 / stiffness[i]
+            u[i, 0] = (bx * pre[0, 0] + by * pre[1, 0] + bz * pre[2, 0]) * inv_k
+            u[i, 1] = (bx * pre[0, 2] + by * pre[1, 2] + bz * pre[2, 2]) * inv_k
+        swing_matrix(u[i, 0], u[i, 1], length[i], sw)
+        for a in range(3):
+            ex[i, a] = pre[a, 0]
+            ez[i, a] = pre[a, 2]
+            for b in range(3):
+                rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
+            tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]

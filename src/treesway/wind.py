@@ -1,0 +1,159 @@
+"""The wind field, Eqs. 20-21: ``W(x, y, z) = W1 + W2(x, y, z)``.
+
+``W1`` is the directional wind, the same everywhere. ``W2`` is turbulence
+from three periodic 2D 1/f^beta textures on three orthogonal planes::
+
+    W2(x, y, z) = ( A(x, y),  B(y, z),  C(z, x) )
+
+Each texture is cyclically shifted parallel to the ground (a periodic FFT
+texture shifts without a seam). ``C(z, x)`` has both horizontal axes and moves
+with the mean wind (frozen turbulence, Taylor's hypothesis). ``A(x, y)`` and
+``B(y, z)`` have one horizontal axis each: projecting the mean wind on it
+would freeze ``B`` -- the vertical gusts -- whenever the wind blows along x
+(and ``A`` along z), so each moves along its axis at the full mean speed
+``|W1|`` (in the direction of the wind's component on that axis). Every
+component then varies in time as a point moving through the field at ``|W1|``
+sees it, whatever the wind direction.
+
+``beta`` is the exponent a point moving through the field sees (the spectrum of
+a 1D cut), so each texture's 2D spectrum falls as ``|k|^-(beta+1)``;
+``turbulence`` is the largest value of each component (m/s), as in the paper.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import validate
+from .kernels import sample_wind_many
+from .noise import noise_2d
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class WindParams:
+    """Wind parameters (SI units).
+
+    Attributes:
+        speed: ``|W1|``, speed of the directional wind, m/s. Default 3.8 (the
+            paper; Beaufort 3).
+        direction_deg: horizontal direction the wind blows *toward*, degrees;
+            0 is +X, 90 is +Z. Default 0.
+        turbulence: largest value of each turbulence component, m/s.
+            Default 2.2 (the paper).
+        beta: spectral exponent of the turbulence along a line. Default 3 (the
+            paper; real wind is about 5/3, see ``realistic()``).
+        texture_size: texels per side of each 2D texture. Default 256.
+        spatial_scale_m: size of one texel, m. Default 0.5, so a texture
+            repeats every 128 m (34 s at 3.8 m/s).
+        component_scale: multipliers of the (x, y, z) turbulence components.
+            Default (1, 1, 1).
+        seed: seed of the textures. Default 0.
+    """
+
+    speed: float = 3.8
+    direction_deg: float = 0.0
+    turbulence: float = 2.2
+    beta: float = 3.0
+    texture_size: int = 256
+    spatial_scale_m: float = 0.5
+    component_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    seed: int = 0
+
+    def validated(self) -> WindParams:
+        validate.non_negative("wind speed", self.speed, "m/s")
+        validate.number("wind direction", self.direction_deg, unit="degrees")
+        validate.non_negative("turbulence", self.turbulence, "m/s")
+        validate.number("beta", self.beta, min=0.0, max=6.0)
+        validate.integer("texture size", self.texture_size, min=8, max=4096)
+        validate.positive("spatial scale", self.spatial_scale_m, "m")
+        if len(self.component_scale) != 3:
+            raise validate.ParameterError(
+                f"component scale: got {self.component_scale!r}, expected three numbers (x, y, z)"
+            )
+        for c in self.component_scale:
+            validate.non_negative("component scale", c)
+        validate.integer("seed", self.seed, min=0)
+        return self
+
+    @property
+    def direction(self) -> F64:
+        """Unit horizontal vector the wind blows toward."""
+        a = np.radians(self.direction_deg)
+        return np.array([np.cos(a), 0.0, np.sin(a)])
+
+    @property
+    def crosswind(self) -> F64:
+        """Unit horizontal vector perpendicular to the wind (``up x direction``)."""
+        d = self.direction
+        return np.array([d[2], 0.0, -d[0]])
+
+    @staticmethod
+    def realistic(speed: float = 3.8, direction_deg: float = 0.0, seed: int = 0) -> WindParams:
+        """Kolmogorov-like wind: beta = 5/3, turbulence intensity about 0.25 and
+        IEC 61400-1 component ratios (sigma_v = 0.8 sigma_u, sigma_w = 0.5 sigma_u).
+        The ratios are applied to the world axes for a wind along x."""
+        return WindParams(speed=speed, direction_deg=direction_deg, turbulence=0.25 * 2.5 * speed,
+                          beta=5.0 / 3.0, component_scale=(1.0, 0.5, 0.8), seed=seed)
+
+
+class WindField:
+    """Textures built once from :class:`WindParams`; sample with :meth:`sample`.
+
+    Attributes:
+        textures: (3, n, n) float64, A, B, C scaled to m/s (component scale and
+            turbulence amplitude included).
+        mean: (3,) float64, ``W1`` in m/s.
+        shift: (4,) float64, texture shift velocities, m/s: A along x, B along
+            z, C along z, C along x.
+        texel: texel size, m.
+    """
+
+    def __init__(self, params: WindParams | None = None):
+        self.params = (params or WindParams()).validated()
+        p = self.params
+        rng = np.random.default_rng(np.random.SeedSequence([p.seed, 0x57494E44]))
+        tex = np.stack([noise_2d(p.texture_size, p.beta, rng) for _ in range(3)])
+        tex *= p.turbulence * np.asarray(p.component_scale, np.float64)[:, None, None]
+        self.textures: F64 = np.ascontiguousarray(tex)
+        self.mean: F64 = p.speed * p.direction
+        speed = float(np.linalg.norm(self.mean))
+        sx = speed if self.mean[0] >= 0 else -speed
+        sz = speed if self.mean[2] >= 0 else -speed
+        self.shift: F64 = np.array([sx, sz, self.mean[2], self.mean[0]])
+        self.texel = float(p.spatial_scale_m)
+
+    def sample(self, points: F64, t: float) -> F64:
+        """Wind velocity (m, 3) in m/s at world points (m, 3) at time ``t`` s."""
+        pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
+        out = np.empty_like(pts)
+        sample_wind_many(self.textures, self.mean, self.shift, self.texel, float(t), pts, out)
+        return out
+
+
+def sample_wind_reference(field: WindField, points: F64, t: float) -> F64:
+    """Plain numpy version of :meth:`WindField.sample` (for tests)."""
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    n = field.textures.shape[1]
+    h = field.texel
+
+    def bil(tex: F64, u: F64, v: F64) -> F64:
+        i0 = np.floor(u).astype(np.int64)
+        j0 = np.floor(v).astype(np.int64)
+        wu, wv = u - i0, v - j0
+        i0 %= n
+        j0 %= n
+        i1, j1 = (i0 + 1) % n, (j0 + 1) % n
+        return ((tex[i0, j0] * (1 - wv) + tex[i0, j1] * wv) * (1 - wu)
+                + (tex[i1, j0] * (1 - wv) + tex[i1, j1] * wv) * wu)
+
+    sh = field.shift
+    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+    out = np.stack([bil(field.textures[0], (x - sh[0] * t) / h, y / h),
+                    bil(field.textures[1], y / h, (z - sh[1] * t) / h),
+                    bil(field.textures[2], (z - sh[2] * t) / h, (x - sh[3] * t) / h)], axis=1)
+    return out + field.mean
