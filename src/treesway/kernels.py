@@ -26,7 +26,6 @@ import math
 import numpy as np
 from numba import njit
 
-
 # All compiled code of the hot path lives in this one file: numba's on-disk
 # cache does not notice edits to jitted helpers in *other* files.
 

@@ -1,0 +1,201 @@
+"""The ``treesway`` command: parse, build parameters, call the library.
+
+Core commands (``info``, ``simulate``) live here; the render, analysis and
+export packages register their own commands through a light ``command``
+module each (``add_parser(subparsers)``), so parsing never loads GL, plots or
+glTF.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from . import __version__, options, validate
+from .validate import ParameterError
+
+COMMAND_MODULES = ("treesway.render.command", "treesway.analysis.command", "treesway.export.command")
+
+
+# ---------------------------------------------------------------------------
+# info
+# ---------------------------------------------------------------------------
+
+
+def tree_info(model, fix_roots: bool = True) -> dict:
+    """Counts, size, mass and natural frequencies of a tree (see ``treesway info``)."""
+    roots = model.roots
+    limbs = np.flatnonzero(np.isin(model.branch_parent, roots)) if fix_roots else roots
+    f = model.branch_frequency_hz
+    term = model.terminal
+    return {
+        "name": model.name,
+        "n_branches": model.n_branch,
+        "n_terminal": int(term.size),
+        "n_leaves": model.n_leaf,
+        "n_planes": model.n_plane,
+        "depth": model.n_level,
+        "height_m": float(model.branch_tip[:, 1].max() - model.branch_base[:, 1].min()),
+        "mass_kg": float(model.branch_mass.sum() + model.branch_leaf_mass.sum()),
+        "leaf_area_m2": float(model.leaf_area.sum()),
+        "trunk_diameter_m": float(2 * model.branch_radius[roots].max()),
+        # first natural frequency of the main limbs: the lowest among them
+        "limb_frequency_hz": float(f[limbs].min()) if limbs.size else float("nan"),
+        # a typical terminal branch with its leaves: the median over terminals
+        "twig_frequency_hz": float(np.median(f[term])),
+        "trunk_fixed": bool(fix_roots),
+    }
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    model = options.tree_from_args(args)
+    info = tree_info(model, fix_roots=not args.sway_trunk)
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        limb_what = "main limbs (trunk fixed)" if info["trunk_fixed"] else "trunk (swaying)"
+        print(f"tree            {info['name']}")
+        print(f"branches        {info['n_branches']} ({info['n_terminal']} terminal), depth {info['depth']}")
+        print(f"leaves          {info['n_leaves']} on {info['n_planes']} cluster planes, "
+              f"{info['leaf_area_m2']:.1f} m^2")
+        print(f"height          {info['height_m']:.2f} m, trunk diameter {info['trunk_diameter_m'] * 100:.1f} cm")
+        print(f"mass            {info['mass_kg']:.1f} kg")
+        print(f"first frequency {info['limb_frequency_hz']:.2f} Hz {limb_what}, "
+              f"{info['twig_frequency_hz']:.2f} Hz typical terminal branch with leaves")
+    return 0
+
+
+# ---------------------------------------------------------------------------
+# simulate
+# ---------------------------------------------------------------------------
+
+
+def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, progress: bool = True) -> dict:
+    """Run ``scene`` for ``seconds`` at frame step ``dt``; RMS of terminal tips
+    about their mean after the warm-up, and the run's speed."""
+    from tqdm import tqdm
+
+    n_frames = max(1, int(round(seconds / dt)))
+    warm = min(5.0, 0.25 * seconds) if warmup is None else warmup
+    n_warm = min(n_frames - 1, int(round(warm / dt)))
+    term = scene.model.terminal
+    tips = np.empty((n_frames - n_warm, term.size, 3))
+    dyn_time = 0.0
+    steps0 = scene.state.n_steps
+    t_start = time.perf_counter()
+    for k in tqdm(range(n_frames), desc="simulating", unit="frame", disable=not progress, leave=False):
+        t0 = time.perf_counter()
+        scene.advance(dt)
+        dyn_time += time.perf_counter() - t0
+        scene.leaf_matrices()  # the whole frame's work, leaves included
+        if k >= n_warm:
+            tips[k - n_warm] = scene.state.tip[term]
+    wall = time.perf_counter() - t_start
+    from .measure import axis_rms
+
+    out = axis_rms(tips, scene.wind.params.direction)
+    n_sub, h = scene.sim.substeps(dt)
+    out.update({
+        "steps_per_s": (scene.state.n_steps - steps0) / max(dyn_time, 1e-12),
+        "substep_dt_s": h,
+        "realtime_factor": n_frames * dt / max(wall, 1e-12),
+        "seconds": n_frames * dt,
+        "warmup_s": n_warm * dt,
+        "dt_s": dt,
+        "method": scene.sim.method,
+        "tree": scene.model.name,
+        "finite": bool(np.isfinite(tips).all()),
+    })
+    return out
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .scene import Scene
+
+    seconds = validate.positive("--seconds", args.seconds, "s")
+    dt = validate.positive("--dt", args.dt, "s")
+    if dt > 0.5:
+        raise ParameterError(f"--dt: got {dt}, expected a frame step <= 0.5 s")
+    wind = options.wind_from_args(args)
+    dyn = options.dynamics_from_args(args)
+    seed = options.seed_from_args(args)
+    model = options.tree_from_args(args)
+    scene = Scene(model, wind, dyn, seed=seed)
+    out = run_summary(scene, seconds, dt, progress=not args.json and sys.stderr.isatty())
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(f"{out['tree']}: {out['method']} method, {out['seconds']:.1f} s simulated "
+              f"(warm-up {out['warmup_s']:.1f} s), wind {wind.speed} m/s toward {wind.direction_deg:g} deg, "
+              f"turbulence {wind.turbulence}, beta {wind.beta:g}")
+        print("terminal-branch tip RMS about the mean:")
+        print(f"  downwind   {out['rms_downwind_m'] * 100:8.3f} cm")
+        print(f"  crosswind  {out['rms_crosswind_m'] * 100:8.3f} cm")
+        print(f"  vertical   {out['rms_vertical_m'] * 100:8.3f} cm")
+        print(f"speed: {out['steps_per_s']:.0f} dynamics steps/s (sub-step {out['substep_dt_s'] * 1e3:.2f} ms), "
+              f"{out['realtime_factor']:.1f}x real time with leaves")
+    return 0
+
+
+# ---------------------------------------------------------------------------
+# parser
+# ---------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="treesway", description="Trees swaying in wind, with aerodynamic branch motion.")
+    parser.add_argument("--version", action="version", version=f"treesway {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("info", help="counts, size, mass and natural frequencies of a tree")
+    options.add_tree_options(p)
+    p.add_argument("--sway-trunk", action="store_true", help="report the trunk's frequency (trunk not fixed)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("simulate", help="run a scene headless and print tip-motion statistics")
+    options.add_tree_options(p)
+    options.add_method_options(p)
+    p.add_argument("--seconds", type=float, default=30.0, metavar="S", help="simulated time, s (default 30)")
+    p.add_argument("--dt", type=float, default=1 / 30, metavar="DT",
+                   help="frame step, s (default 1/30; sub-stepping is internal)")
+    options.add_seed_option(p)
+    options.add_wind_options(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_simulate)
+
+    for name in COMMAND_MODULES:
+        if importlib.util.find_spec(name.rsplit(".", 1)[0]) is None:
+            continue
+        if importlib.util.find_spec(name) is None:
+            continue
+        importlib.import_module(name).add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ParameterError as e:
+        print(f"treesway {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"treesway {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
