@@ -29,6 +29,7 @@ at the default 0.35), so 1/24 s and 1/240 s frames give the same motion.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -134,7 +135,7 @@ class State:
     n_steps: int = 0
 
     def copy(self) -> State:
-        return State(**{k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()})
+        return copy.deepcopy(self)
 
     def matrices(self) -> NDArray[np.float32]:
         """(n, 4, 4) float32 world-from-branch-local transforms (column vectors)."""

@@ -162,23 +162,23 @@ def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "
         b_major = b - b_minor
         d = direction[i]
         side = _rotate(_perp(d), d, roll[i])
-        for bud, ang, sgn in ((b_major, p.major_angle_deg, -1.0), (b_minor, p.minor_angle_deg, 1.0)):
+        for child_budget, ang, sgn in ((b_major, p.major_angle_deg, -1.0), (b_minor, p.minor_angle_deg, 1.0)):
             a = np.radians(ang) + jit * rng.standard_normal()
             nd = _rotate(d, np.cross(d, side) * sgn / np.linalg.norm(np.cross(d, side)), a)
-            frac = 1.0 - bud / p.n_terminal
+            frac = 1.0 - child_budget / p.n_terminal
             nd = _unit(nd + p.phototropism * UP)
             horiz = nd - np.dot(nd, UP) * UP
             if np.linalg.norm(horiz) > 1e-6:
                 nd = _unit(nd + p.droop * frac**3 * (_unit(horiz) - nd))
             parent.append(i)
-            budget.append(bud)
+            budget.append(child_budget)
             direction.append(nd)
             roll.append(roll[i] + GOLDEN_ANGLE + 0.3 * rng.standard_normal())
             stack.append(len(parent) - 1)
     par = np.array(parent, np.int64)
     bud = np.array(budget, np.float64)
     axis = np.array(direction)
-    length = bud ** p.length_exponent
+    length: np.ndarray = bud ** p.length_exponent
     length *= rng.uniform(0.85, 1.15, size=length.shape)
 
     # ---- 2. continuation segments: split the longest non-trunk limbs -------
@@ -188,7 +188,7 @@ def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "
 
     # ---- 3. positions, trunk length, scale to height ----------------------
     n = par.size
-    children = [[] for _ in range(n)]
+    children: list[list[int]] = [[] for _ in range(n)]
     for i in range(1, n):
         children[par[i]].append(i)
     # Trunk length relative to the crown: place, measure the crown, then fix
@@ -229,8 +229,8 @@ def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "
 def _topo(par: np.ndarray) -> list[int]:
     """Indices so that every parent comes before its children."""
     n = par.size
-    children = [[] for _ in range(n)]
-    roots = []
+    children: list[list[int]] = [[] for _ in range(n)]
+    roots: list[int] = []
     for i in range(n):
         if par[i] < 0:
             roots.append(i)
@@ -271,7 +271,7 @@ def _insert_continuations(par, axis, length, bud, n_extra, rng):
     return np.array(par), np.array(axis), np.array(length), np.array(bud)
 
 
-def _foliage(p: TreeParams, par, base, axis, length, radius, terminals, rng) -> dict:
+def _foliage(p: TreeParams, par, base, axis, length, radius, terminals, rng, frames=None) -> dict:
     """Leaves along the outer part of each terminal branch, and the cluster
     plane(s) fitted to them: normal = mean leaf normal, area = shelter x sum of
     leaf areas. Everything local to the branch frames that build_model derives
@@ -281,7 +281,8 @@ def _foliage(p: TreeParams, par, base, axis, length, radius, terminals, rng) -> 
     n_leaf_per = p.leaves_per_terminal
     if n_leaf_per == 0 or terminals.size == 0:
         return {}
-    frames = frames_from_axes(par, axis)
+    if frames is None:
+        frames = frames_from_axes(par, axis)
     lb, lo, lr, ll, lw = [], [], [], [], []
     pb, pa, pn = [], [], []
     k = p.planes_per_cluster

@@ -357,10 +357,12 @@ def build_model(
     if nl:
         if leaf_branch.min() < 0 or leaf_branch.max() >= n:
             raise ParameterError(f"leaf branch: indices must lie in 0..{n - 1}")
-        for nm, arr, shape in (("leaf offset", leaf_offset, (nl, 3)), ("leaf rotation", leaf_rot, (nl, 3, 3)),
-                               ("leaf length", leaf_length, (nl,)), ("leaf width", leaf_width, (nl,))):
-            if np.asarray(arr).shape != shape:
-                raise ParameterError(f"{nm}: expected shape {shape}, got {np.asarray(arr).shape}")
+        shapes: tuple[tuple[str, object, tuple[int, ...]], ...] = (
+            ("leaf offset", leaf_offset, (nl, 3)), ("leaf rotation", leaf_rot, (nl, 3, 3)),
+            ("leaf length", leaf_length, (nl,)), ("leaf width", leaf_width, (nl,)))
+        for leaf_field, leaf_arr, leaf_shape in shapes:
+            if np.asarray(leaf_arr).shape != leaf_shape:
+                raise ParameterError(f"{leaf_field}: expected shape {leaf_shape}, got {np.asarray(leaf_arr).shape}")
         _check_finite_positive("leaf length", np.asarray(leaf_length, np.float64))
         _check_finite_positive("leaf width", np.asarray(leaf_width, np.float64))
     lb = new_index[leaf_branch].astype(np.int32) if nl else np.zeros(0, np.int32)
@@ -388,7 +390,7 @@ def build_model(
     wood_mass = mat.wood_density_kg_m3 * np.pi * radius**2 * length
     leaf_area = np.pi / 4.0 * leaf_length * leaf_width
     leaf_mass = mat.leaf_mass_per_area_kg_m2 * leaf_area
-    branch_leaf_mass = np.bincount(lb, weights=leaf_mass, minlength=n) if nl else np.zeros(n)
+    branch_leaf_mass = (np.bincount(lb, weights=leaf_mass, minlength=n) if nl else np.zeros(n)).astype(np.float64)
     # Eq. 4 + 5: k = E b T^3 / (4 L^3), b = T = sqrt(pi) r  ->  E pi^2 r^4 / (4 L^3)
     stiffness = mat.elastic_modulus_pa * np.pi**2 * radius**4 / (4.0 * length**3)
 

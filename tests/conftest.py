@@ -1,0 +1,30 @@
+import numpy as np
+import pytest
+
+from treesway import build_model
+from treesway.model import Materials
+
+
+@pytest.fixture(scope="session")
+def small():
+    from treesway import preset
+
+    return preset("small")
+
+
+@pytest.fixture(scope="session")
+def paper():
+    from treesway import preset
+
+    return preset("paper")
+
+
+def one_branch(length=0.5, radius=0.005, damping_ratio=0.04, with_plane=False, normal=(0.0, 1.0, 0.0),
+               area=0.1, vertical=True):
+    """A single cantilever standing on the ground (its root may be fixed or free)."""
+    axis = np.array([[0.0, 1.0, 0.0]]) if vertical else np.array([[1.0, 0.0, 0.0]])
+    kw = {}
+    if with_plane:
+        kw = dict(plane_branch=np.array([0]), plane_area=np.array([area]), plane_normal=np.array([normal]))
+    return build_model(np.array([-1]), np.zeros((1, 3)), axis, np.array([length]), np.array([radius]),
+                       materials=Materials(damping_ratio=damping_ratio), **kw)

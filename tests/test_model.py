@@ -1,0 +1,97 @@
+import numpy as np
+import pytest
+
+from treesway import ParameterError, build_model, forest, generate_tree, preset
+from treesway.generate import TreeParams
+from treesway.model import DIAMETER_EXPONENT
+
+
+def test_paper_counts(paper):
+    assert paper.n_branch == 1160
+    assert paper.terminal.size == 546
+    assert paper.n_leaf == 546 * 30 == 16380
+    assert set(np.unique(paper.leaf_branch)) == set(paper.terminal.tolist())
+    height = paper.branch_tip[:, 1].max()
+    assert 8.0 <= height <= 12.0
+
+
+def test_leafless_preset_is_same_skeleton(paper):
+    bare = preset("paper-leafless")
+    assert bare.n_leaf == 0 and bare.n_plane == 0
+    np.testing.assert_allclose(bare.branch_base, paper.branch_base)
+    assert bare.branch_eff_mass.sum() < paper.branch_eff_mass.sum()
+
+
+@pytest.mark.parametrize("name", ["paper", "small", "sapling"])
+def test_diameter_rule_at_every_fork(name):
+    m = preset(name)
+    d = 2 * m.branch_radius
+    a = DIAMETER_EXPONENT
+    sums = np.zeros(m.n_branch)
+    np.add.at(sums, m.branch_parent[m.branch_parent >= 0], d[m.branch_parent >= 0] ** a)
+    has = m.branch_n_children > 0
+    np.testing.assert_allclose(d[has] ** a, sums[has], rtol=1e-10)
+    assert (m.branch_n_children[has] <= 2).all()  # a binary tree
+
+
+def test_topological_order_and_levels(paper):
+    p = paper.branch_parent
+    assert (p[1:] < np.arange(1, paper.n_branch)).all() and p[0] == -1
+    for d in range(paper.n_level):
+        sl = paper.level(d)
+        assert (paper.branch_depth[sl] == d).all()
+    assert paper.level_start[-1] == paper.n_branch
+
+
+def test_children_attach_at_parent_tip(paper):
+    p = paper.branch_parent
+    c = np.flatnonzero(p >= 0)
+    np.testing.assert_allclose(paper.branch_base[c], paper.branch_tip[p[c]], atol=1e-9)
+
+
+def test_stiffness_is_eq4(small):
+    E = small.materials.elastic_modulus_pa
+    b = np.sqrt(np.pi) * small.branch_radius  # Eq. 5, b = T
+    np.testing.assert_allclose(small.branch_stiffness, E * b * b**3 / (4 * small.branch_length**3))
+
+
+def test_generator_is_seeded():
+    a = generate_tree(TreeParams(n_terminal=20, n_branch=45), seed=3)
+    b = generate_tree(TreeParams(n_terminal=20, n_branch=45), seed=3)
+    c = generate_tree(TreeParams(n_terminal=20, n_branch=45), seed=4)
+    np.testing.assert_array_equal(a.branch_base, b.branch_base)
+    assert not np.allclose(a.branch_base, c.branch_base)
+
+
+def test_effective_mass_uses_lever_arm():
+    """The carried mass counts with its lever arm: a limb's effective tip mass
+    is well below the total mass it carries (lumping would make it ring fast)."""
+    m = preset("paper")
+    limb = int(np.flatnonzero(m.branch_parent == 0)[0])
+    f = m.branch_frequency_hz[limb]
+    assert 0.3 < f < 3.0
+
+
+def test_bad_generator_params():
+    with pytest.raises(ParameterError, match="n_branch"):
+        generate_tree(TreeParams(n_terminal=10, n_branch=5))
+    with pytest.raises(ParameterError, match="preset"):
+        preset("oak")
+
+
+def test_build_model_rejects_bad_arrays():
+    ok = dict(base=np.zeros((2, 3)), axis=np.array([[0, 1.0, 0], [0, 1, 0]]), length=np.ones(2), radius=np.ones(2) * .1)
+    with pytest.raises(ParameterError, match="out of range"):
+        build_model(np.array([-1, 5]), **ok)
+    with pytest.raises(ParameterError, match="cycle"):
+        build_model(np.array([1, 0]), **ok)
+    with pytest.raises(ParameterError, match="positive"):
+        build_model(np.array([-1, 0]), **{**ok, "length": np.array([1.0, -1.0])})
+    with pytest.raises(ParameterError, match="not finite"):
+        build_model(np.array([-1, 0]), **{**ok, "radius": np.array([0.1, np.nan])})
+
+
+def test_forest_is_one_model(small):
+    f = forest([small, small], np.array([[0, 0, 0], [20.0, 0, 0]]))
+    assert f.n_branch == 2 * small.n_branch and f.roots.size == 2
+    assert f.n_leaf == 2 * small.n_leaf

@@ -1,0 +1,81 @@
+import numpy as np
+import pytest
+
+from treesway import ParameterError, WindField, WindParams
+from treesway.noise import NoiseBank, fit_spectral_exponent, noise_1d, noise_2d
+from treesway.wind import sample_wind_reference
+
+
+@pytest.mark.parametrize("beta", [1.0, 5.0 / 3.0, 2.0, 3.0])
+def test_noise_1d_exponent(beta):
+    x = noise_1d(2**16, beta, np.random.default_rng(1))
+    assert abs(np.max(np.abs(x)) - 1.0) < 1e-12
+    assert fit_spectral_exponent(x) == pytest.approx(beta, abs=0.1)
+
+
+@pytest.mark.parametrize("beta", [5.0 / 3.0, 2.0, 3.0])
+def test_noise_2d_cuts_have_exponent_beta(beta):
+    t = noise_2d(512, beta, np.random.default_rng(2))
+    # rows and columns are 1D cuts; both see beta (isotropic spectrum |k|^-(beta+1))
+    rows = fit_spectral_exponent(t, nperseg=512, band=(0.01, 0.15))
+    cols = fit_spectral_exponent(t.T, nperseg=512, band=(0.01, 0.15))
+    assert rows == pytest.approx(beta, abs=0.15)
+    assert cols == pytest.approx(beta, abs=0.15)
+
+
+def test_noise_is_periodic_and_seeded():
+    a = noise_1d(1024, 2.0, np.random.default_rng(5))
+    b = noise_1d(1024, 2.0, np.random.default_rng(5))
+    np.testing.assert_array_equal(a, b)
+    # periodic: the jump across the seam is like any other step
+    steps = np.abs(np.diff(a))
+    assert abs(a[0] - a[-1]) < 5 * steps.max()
+
+
+def test_noise_bank_channels_differ():
+    bank = NoiseBank(100, 3, 2.0, 10.0, np.random.default_rng(0))
+    x = bank.sample(3.7)
+    assert x.shape == (100, 3) and np.abs(x).max() <= 1.0
+    assert np.std(x) > 0.05
+
+
+def test_bad_beta():
+    with pytest.raises(ParameterError, match="beta"):
+        noise_1d(64, float("nan"), np.random.default_rng(0))
+    with pytest.raises(ParameterError, match="beta"):
+        WindParams(beta=-1).validated()
+
+
+def test_wind_sampler_matches_reference():
+    f = WindField(WindParams(direction_deg=30.0, seed=3))
+    pts = np.random.default_rng(0).uniform(-20, 20, size=(200, 3))
+    for t in (0.0, 1.3, 47.0):
+        np.testing.assert_allclose(f.sample(pts, t), sample_wind_reference(f, pts, t), atol=1e-12)
+
+
+def test_wind_mean_and_amplitude():
+    p = WindParams(speed=3.8, turbulence=2.2, direction_deg=90.0)
+    f = WindField(p)
+    np.testing.assert_allclose(f.mean, [0.0, 0.0, 3.8], atol=1e-12)
+    assert np.abs(f.textures).max() == pytest.approx(2.2)
+    # W = W1 + W2: the mean over a large sample is close to W1
+    pts = np.random.default_rng(1).uniform(0, 128, size=(20000, 3))
+    w = f.sample(pts, 0.0)
+    np.testing.assert_allclose(w.mean(axis=0), f.mean, atol=0.25)
+
+
+def test_turbulence_moves_with_the_wind():
+    """C(z, x) is frozen turbulence: the pattern at x + U t at time t is the
+    pattern at x at time 0."""
+    f = WindField(WindParams(speed=4.0, direction_deg=0.0))
+    pts = np.random.default_rng(2).uniform(0, 10, size=(50, 3))
+    t = 2.5
+    moved = pts + np.array([4.0 * t, 0, 0])
+    np.testing.assert_allclose(f.sample(moved, t)[:, 2], f.sample(pts, 0.0)[:, 2], atol=1e-9)
+    np.testing.assert_allclose(f.sample(moved, t)[:, 0], f.sample(pts, 0.0)[:, 0], atol=1e-9)
+
+
+def test_every_component_varies_in_time():
+    f = WindField(WindParams(direction_deg=0.0))
+    series = np.array([f.sample(np.array([[1.0, 5.0, 2.0]]), t)[0] for t in np.arange(0, 20, 0.1)])
+    assert (series.std(axis=0) > 0.05).all()  # vertical gusts too, wind along x
