@@ -1,0 +1,150 @@
+"""Orbit camera (azimuth, elevation, distance about a target) and the
+``--camera`` presets.
+
+Azimuth 0 puts the camera on +Z looking toward -Z, so a wind toward +X
+(direction 0) blows left to right on screen; azimuth 90 puts it on +X.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..validate import ParameterError
+
+F32 = NDArray[np.float32]
+F64 = NDArray[np.float64]
+
+PRESETS = {
+    # name: (azimuth_deg, elevation_deg, distance in tree heights)
+    "front": (0.0, 6.0, 1.75),
+    "three-quarter": (35.0, 10.0, 1.75),
+    "side": (90.0, 6.0, 1.75),
+    "top": (0.0, 80.0, 1.9),
+    "close": (15.0, 18.0, 0.9),
+}
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A perspective orbit camera.
+
+    Attributes:
+        azimuth_deg: angle about +Y from +Z toward +X, degrees. Default 0.
+        elevation_deg: angle above the horizon, degrees (-89..89). Default 8.
+        distance_m: distance from the target, m. Default 17.
+        target: point looked at, world m. Default (0, 4.5, 0).
+        fov_deg: vertical field of view, degrees. Default 40.
+        near_m, far_m: clip planes, m. Defaults 0.1 and 500.
+    """
+
+    azimuth_deg: float = 0.0
+    elevation_deg: float = 8.0
+    distance_m: float = 17.0
+    target: tuple[float, float, float] = (0.0, 4.5, 0.0)
+    fov_deg: float = 40.0
+    near_m: float = 0.1
+    far_m: float = 500.0
+
+    @property
+    def eye(self) -> F64:
+        az, el = math.radians(self.azimuth_deg), math.radians(self.elevation_deg)
+        d = np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
+        return np.asarray(self.target, np.float64) + self.distance_m * d
+
+    def view(self) -> F64:
+        """(4, 4) world-to-camera matrix (column vectors)."""
+        eye = self.eye
+        f = np.asarray(self.target, np.float64) - eye
+        f /= np.linalg.norm(f)
+        up = np.array([0.0, 1.0, 0.0])
+        s = np.cross(f, up)
+        if np.linalg.norm(s) < 1e-6:
+            s = np.array([1.0, 0.0, 0.0])
+        s /= np.linalg.norm(s)
+        u = np.cross(s, f)
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+        m[:3, 3] = -m[:3, :3] @ eye
+        return m
+
+    def projection(self, aspect: float) -> F64:
+        """(4, 4) OpenGL perspective matrix for width/height ``aspect``."""
+        f = 1.0 / math.tan(math.radians(self.fov_deg) / 2.0)
+        n, fa = self.near_m, self.far_m
+        p = np.zeros((4, 4))
+        p[0, 0] = f / aspect
+        p[1, 1] = f
+        p[2, 2] = (fa + n) / (n - fa)
+        p[2, 3] = 2 * fa * n / (n - fa)
+        p[3, 2] = -1.0
+        return p
+
+    def view_proj(self, aspect: float) -> F64:
+        return self.projection(aspect) @ self.view()
+
+    @property
+    def right(self) -> F64:
+        """Unit screen-right vector in the world."""
+        return self.view()[0, :3]
+
+    def orbit(self, d_azimuth: float, d_elevation: float) -> Camera:
+        el = min(89.0, max(-10.0, self.elevation_deg + d_elevation))
+        return replace(self, azimuth_deg=(self.azimuth_deg + d_azimuth) % 360.0, elevation_deg=el)
+
+    def zoom(self, factor: float) -> Camera:
+        return replace(self, distance_m=min(400.0, max(0.5, self.distance_m * factor)))
+
+    def pan(self, dx: float, dy: float) -> Camera:
+        """Move the target by (dx, dy) screen fractions of the distance."""
+        v = self.view()
+        t = np.asarray(self.target) + self.distance_m * (dx * v[0, :3] + dy * v[1, :3])
+        return replace(self, target=(float(t[0]), float(t[1]), float(t[2])))
+
+
+def fit_aspect(camera: Camera, aspect: float) -> Camera:
+    """Move a camera back so a tree about as wide as tall fits a narrow view
+    (width/height ``aspect`` below 1.3)."""
+    return replace(camera, distance_m=camera.distance_m * max(1.0, 1.3 / max(aspect, 1e-3)))
+
+
+def tree_bounds(model) -> tuple[F64, F64]:
+    """Rest bounding box (lo, hi) of branches and leaves, m."""
+    pts = [model.branch_base, model.branch_tip]
+    lo = np.min([p.min(axis=0) for p in pts], axis=0)
+    hi = np.max([p.max(axis=0) for p in pts], axis=0)
+    return lo, hi
+
+
+def camera_for(model, spec: str = "front") -> Camera:
+    """The camera named by ``spec``: a preset name (front, three-quarter, side,
+    top, close) or ``azimuth,elevation,distance`` (degrees, degrees, m), framed
+    on the tree. Raises ParameterError for anything else."""
+    lo, hi = tree_bounds(model)
+    height = float(max(hi[1] - min(lo[1], 0.0), 1.0))
+    target = (float((lo[0] + hi[0]) / 2), float(0.5 * height), float((lo[2] + hi[2]) / 2))
+    text = str(spec).strip()
+    if text in PRESETS:
+        az, el, dist = PRESETS[text]
+        return Camera(az, el, dist * height, target)
+    parts = text.split(",")
+    if len(parts) == 3:
+        try:
+            az, el, d = (float(x) for x in parts)
+        except ValueError:
+            pass
+        else:
+            if not all(math.isfinite(v) for v in (az, el, d)) or d <= 0 or not -89.0 <= el <= 89.0:
+                raise ParameterError(f"--camera: got {spec!r}, expected elevation in -89..89 degrees and a "
+                                     "positive distance in m")
+            return Camera(az, el, d, target)
+    raise ParameterError(f"--camera: got {spec!r}, expected one of {', '.join(PRESETS)} or "
+                         "AZIMUTH,ELEVATION,DISTANCE (degrees, degrees, m), e.g. 30,10,18")
+
+
+def as_uniform(m: F64) -> bytes:
+    """A (4, 4) row-major matrix as GLSL column-major bytes."""
+    return np.ascontiguousarray(np.asarray(m, np.float32).T).tobytes()

@@ -1,0 +1,131 @@
+"""``treesway render`` and ``treesway view``: argument parsing only. GL,
+PyAV and the window toolkit are imported inside the functions that run a
+command, so ``treesway --help`` and ``import treesway`` stay light."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .. import options
+
+DEFAULT_OUT = "out/treesway.mp4"
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    options.add_tree_options(p)
+    options.add_method_options(p)
+    options.add_seed_option(p)
+    options.add_wind_options(p)
+    g = p.add_argument_group("picture")
+    g.add_argument("--camera", default="front", metavar="CAM",
+                   help="front, three-quarter, side, top, close, or AZIMUTH,ELEVATION,DISTANCE "
+                        "(degrees, degrees, m; azimuth 0 looks along -Z) (default front)")
+    g.add_argument("--samples", default=None, metavar="N",
+                   help="MSAA samples per pixel, 0 = off (default 0 on a software renderer, 4 on a GPU)")
+    g.add_argument("--no-leaves", action="store_true", help="simulate and draw the tree without leaves")
+    g.add_argument("--no-arrow", action="store_true", help="hide the wind arrow")
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "render", help="render the swaying tree headless to MP4, GIF or PNG frames",
+        description="Simulate and render offscreen (EGL; GPU if present, else Mesa's software renderer) "
+                    "and write MP4 (H.264), GIF, one PNG still, or a folder of PNG frames, by the "
+                    "extension of -o.")
+    _add_common(p)
+    p.add_argument("--seconds", default=10.0, metavar="S", help="video length, s of simulated time (default 10)")
+    p.add_argument("--fps", default=30.0, metavar="F", help="frames per second (default 30)")
+    p.add_argument("--size", default="1280x720", metavar="WxH", help="frame size in pixels (default 1280x720)")
+    p.add_argument("--warmup", default=3.0, metavar="S",
+                   help="simulated seconds before the first frame (default 3)")
+    p.add_argument("--compare", default=None, metavar="A,B",
+                   help="two simulations side by side, same wind and seed: aero,spring or leafy,leafless")
+    p.add_argument("-o", "--output", default=DEFAULT_OUT, metavar="OUT",
+                   help=f".mp4, .gif, .png (one still) or a folder name (PNG frames) (default {DEFAULT_OUT})")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_render)
+
+    v = subparsers.add_parser(
+        "view", help="interactive window: orbit camera, live wind, method and foliage switches",
+        description="Open a window showing the tree swaying in real time. Mouse: drag to orbit, right-drag "
+                    "to pan, wheel to zoom. Press H in the window for the keys.")
+    _add_common(v)
+    v.add_argument("--size", default="1280x720", metavar="WxH", help="window size in pixels (default 1280x720)")
+    v.add_argument("--screenshot-dir", default=".", metavar="DIR",
+                   help="where F12 saves screenshots (default: current folder)")
+    v.set_defaults(func=cmd_view)
+
+
+def _samples(args, default: int) -> int:
+    from ..validate import integer
+
+    if args.samples is None:
+        return default
+    return integer("--samples", args.samples, min=0, max=16)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from .. import validate
+    from .context import GLUnavailable, is_software
+    from .headless import RenderSettings, parse_size, render_video
+    from .video import check_writable, output_kind
+
+    seconds = validate.positive("--seconds", args.seconds, "s")
+    fps = validate.number("--fps", args.fps, min=1.0, max=240.0, unit="frames/s")
+    warmup = validate.non_negative("--warmup", args.warmup, "s")
+    size = parse_size(args.size)
+    out = Path(args.output)
+    output_kind(out)
+    wind = options.wind_from_args(args)
+    dyn = options.dynamics_from_args(args)
+    seed = options.seed_from_args(args)
+    model = options.tree_from_args(args)
+    from .camera import camera_for
+
+    camera_for(model, args.camera)  # validate before any work
+    check_writable(out)
+    try:
+        from .context import create_headless_context, renderer_string
+
+        ctx = create_headless_context()
+    except GLUnavailable as e:
+        print(f"treesway render: error: {e}", file=sys.stderr)
+        return 1
+    samples = _samples(args, 0 if is_software(ctx) else 4)
+    settings = RenderSettings(seconds=seconds, fps=fps, size=size, camera=args.camera, compare=args.compare,
+                              samples=samples, warmup=warmup, leaves=not args.no_leaves, arrow=not args.no_arrow,
+                              progress=not args.quiet)
+    try:
+        stats = render_video(out, model, wind, dyn, seed, settings, ctx=ctx)
+    finally:
+        gl = renderer_string(ctx)
+        ctx.release()
+    print(f"wrote {stats['path']}: {stats['frames']} frames, {size[0]}x{size[1]}, {stats['fps']:.1f} frames/s "
+          f"({gl})")
+    return 0
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    import os
+
+    from .headless import parse_size
+
+    size = parse_size(args.size)
+    wind = options.wind_from_args(args)
+    dyn = options.dynamics_from_args(args)
+    seed = options.seed_from_args(args)
+    model = options.tree_from_args(args)
+    from .camera import camera_for
+
+    camera_for(model, args.camera)
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
+        print("treesway view: error: no display (DISPLAY is not set); for headless video use "
+              "`treesway render -o out/treesway.mp4`", file=sys.stderr)
+        return 1
+    from .viewer import run_viewer
+
+    return run_viewer(model, wind, dyn, seed, size=size, camera=args.camera,
+                      samples=_samples(args, 0), leaves=not args.no_leaves, arrow=not args.no_arrow,
+                      screenshot_dir=Path(args.screenshot_dir))

@@ -1,0 +1,171 @@
+"""``treesway render``: simulate and render a scene offscreen, write a video.
+
+Simulation time is decoupled from rendering: frame ``k`` shows the state at
+``warmup + k / fps`` seconds whatever the render speed, so the same settings
+give the same motion (and, on the same GL, the same pixels).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from ..dynamics import DynamicsParams
+from ..model import TreeModel, without_leaves
+from ..validate import ParameterError
+from ..wind import WindParams
+
+COMPARES = {"aero,spring": "method", "spring,aero": "method", "leafy,leafless": "foliage",
+            "leafless,leafy": "foliage"}
+
+
+@dataclass
+class RenderSettings:
+    """What ``treesway render`` renders.
+
+    Attributes:
+        seconds: video length, s of simulated time. Default 10.
+        fps: frames per second of the video (and frame step of the
+            simulation, 1/fps s). Default 30.
+        size: (width, height) in pixels of the whole frame. Default 1280x720.
+        camera: ``--camera`` spec (see :func:`treesway.render.camera.camera_for`). Default ``front``.
+        compare: None, ``aero,spring`` or ``leafy,leafless``: two simulations
+            side by side, each half of the frame. Default None.
+        samples: MSAA samples, 0 = off. Default 0.
+        warmup: simulated seconds before the first frame, so the video starts
+            swaying rather than from rest, s. Default 3.
+        leaves: draw leaves (False also simulates the tree leafless). Default True.
+        arrow: draw the wind arrow. Default True.
+        progress: show a progress bar on stderr. Default True.
+    """
+
+    seconds: float = 10.0
+    fps: float = 30.0
+    size: tuple[int, int] = (1280, 720)
+    camera: str = "front"
+    compare: str | None = None
+    samples: int = 0
+    warmup: float = 3.0
+    leaves: bool = True
+    arrow: bool = True
+    progress: bool = True
+    captions: list[str] = field(default_factory=list)
+
+
+def parse_size(text: object) -> tuple[int, int]:
+    """``"WxH"`` -> (w, h), each 16..8192 pixels; ParameterError otherwise."""
+    s = str(text).strip().lower().replace("\u00d7", "x")
+    parts = s.split("x")
+    ok = len(parts) == 2 and all(p.strip().isdigit() for p in parts)
+    if ok:
+        w, h = int(parts[0]), int(parts[1])
+        if 16 <= w <= 8192 and 16 <= h <= 8192:
+            return w, h
+    raise ParameterError(f"--size: got {text!r}, expected WIDTHxHEIGHT in pixels, each 16..8192 (e.g. 1280x720)")
+
+
+def build_scenes(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int,
+                 compare: str | None, leaves: bool = True):
+    """The scene(s) of a render and their captions."""
+    from ..scene import Scene
+
+    if compare is None:
+        m = model if leaves else without_leaves(model)
+        return [Scene(m, wind, dynamics, seed=seed)], []
+    kind = COMPARES.get(compare.replace(" ", ""))
+    if kind is None:
+        raise ParameterError(f"--compare: got {compare!r}, expected aero,spring or leafy,leafless")
+    names = compare.replace(" ", "").split(",")
+    if kind == "method":
+        return [Scene(model if leaves else without_leaves(model), wind, replace(dynamics, method=n), seed=seed)
+                for n in names], [f"{n} ({'aerodynamic' if n == 'aero' else 'spring'} model)" for n in names]
+    if not model.has_leaves:
+        raise ParameterError(f"--compare: got {compare!r}, but tree {model.name!r} has no leaves")
+    if not leaves:
+        raise ParameterError("--compare leafy,leafless: cannot be combined with --no-leaves")
+    bare = without_leaves(model)
+    return [Scene(model if n == "leafy" else bare, wind, dynamics, seed=seed) for n in names], names
+
+
+def render_video(out: Path | str, model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int = 0,
+                 settings: RenderSettings | None = None, ctx=None) -> dict:
+    """Render ``settings.seconds`` of the scene to ``out`` (MP4, GIF, PNG or
+    a folder of PNGs by its extension). Returns timing statistics. Leaves no
+    file behind on an error or an interrupt."""
+    from tqdm import tqdm
+
+    from .camera import camera_for, fit_aspect
+    from .context import create_headless_context, renderer_string
+    from .renderer import Overlay, RenderTarget, TreeRenderer
+    from .video import check_writable, open_writer, output_kind
+
+    st = settings or RenderSettings()
+    if not st.seconds > 0 or not st.fps > 0:
+        raise ParameterError("--seconds and --fps must be positive")
+    output_kind(out)
+    check_writable(out)
+    scenes, captions = build_scenes(model, wind, dynamics, seed, st.compare, st.leaves)
+    w, h = st.size
+    n_views = len(scenes)
+    view_w = w // n_views
+    cameras = [fit_aspect(camera_for(sc.model, st.camera), view_w / h) for sc in scenes]
+    own_ctx = ctx is None
+    ctx = ctx or create_headless_context()
+    try:
+        renderers = []
+        for sc in scenes:
+            r = TreeRenderer(ctx, sc.model, seed=seed, show_arrow=st.arrow)
+            renderers.append(r)
+        target = RenderTarget(ctx, (w, h), st.samples)
+        overlay = Overlay(ctx, font_px=max(14, h // 26)) if captions else None
+        dt = 1.0 / st.fps
+        for _ in range(int(round(st.warmup / dt))):
+            for sc in scenes:
+                sc.advance(dt)
+        n_frames = 1 if output_kind(out) == "png" else max(1, int(round(st.seconds * st.fps)))
+        t_render = t_sim = 0.0
+        t0 = time.perf_counter()
+        bar = tqdm(total=n_frames, unit="frame", desc="rendering", disable=not st.progress, file=sys.stderr,
+                   dynamic_ncols=True, mininterval=0.5)
+        with open_writer(out, st.fps, (w, h)) as writer:
+            for k in range(n_frames):
+                a = time.perf_counter()
+                if k:
+                    for sc in scenes:
+                        sc.advance(dt)
+                b = time.perf_counter()
+                target.clear()
+                for i, (sc, r, cam) in enumerate(zip(scenes, renderers, cameras)):
+                    r.update(sc)
+                    vx = i * view_w
+                    r.render(cam, target, (vx, 0, view_w if i < n_views - 1 else w - vx, h))
+                if overlay is not None:
+                    for i, cap in enumerate(captions):
+                        overlay.draw(cap, (w, h), i * view_w + view_w // 2, max(6, h // 40), "tc")
+                frame = target.read()
+                c = time.perf_counter()
+                writer.write(frame)
+                t_sim += b - a
+                t_render += c - b
+                bar.update(1)
+            bar.close()
+            path = writer.close()
+        wall = time.perf_counter() - t0
+    finally:
+        if own_ctx:
+            ctx.release()
+    return {"path": str(path), "frames": n_frames, "size": (w, h), "wall_s": wall,
+            "fps": n_frames / max(wall, 1e-9), "sim_ms": 1e3 * t_sim / n_frames,
+            "render_ms": 1e3 * t_render / n_frames, "gl": "" if not own_ctx else "",
+            "renderer": renderer_string(ctx) if not own_ctx else None}
+
+
+def render_default(out_path: Path | str = "out/treesway.mp4") -> Path:
+    """The main job: the ``paper`` tree, leafy, aero method, the paper's wind,
+    10 s at 30 fps, 1280x720 H.264, written to ``out_path``."""
+    from ..generate import preset
+
+    stats = render_video(out_path, preset("paper"), WindParams(), DynamicsParams(method="aero"), seed=0)
+    return Path(stats["path"])

@@ -1,0 +1,64 @@
+// Leaves: one instanced quad per leaf, cut to a leaf outline in the fragment
+// shader, lit from both sides with translucency. The per-leaf world matrix
+// (the simulation's leaf transform) arrives as three instance rows.
+#ifdef VERTEX_SHADER
+uniform mat4 u_view_proj;
+in vec2 in_corner;          // (across -1..1, along 0..1)
+in vec4 in_row0;            // rows of the leaf's world-from-local matrix
+in vec4 in_row1;
+in vec4 in_row2;
+in vec2 in_size;            // (length, width), m
+in vec4 in_tint;            // rgb albedo, a = ambient occlusion 0..1
+out vec3 v_world;
+out vec3 v_normal;
+out vec2 v_uv;
+out vec4 v_tint;
+const float PETIOLE = 0.14; // share of the quad's length taken by the stalk
+void main() {
+    float len = in_size.x / (1.0 - PETIOLE);
+    vec4 p = vec4(in_corner.x * 0.5 * in_size.y, 0.0, in_corner.y * len, 1.0);
+    v_world = vec3(dot(in_row0, p), dot(in_row1, p), dot(in_row2, p));
+    v_normal = vec3(in_row0.y, in_row1.y, in_row2.y);   // leaf Y: the blade normal
+    v_uv = vec2(in_corner.x, (in_corner.y - PETIOLE) / (1.0 - PETIOLE));
+    v_tint = in_tint;
+    gl_Position = u_view_proj * vec4(v_world, 1.0);
+}
+#endif
+
+#ifdef FRAGMENT_SHADER
+in vec3 v_world;
+in vec3 v_normal;
+in vec2 v_uv;
+in vec4 v_tint;
+out vec4 f_color;
+void main() {
+    float t = v_uv.y;               // 0 at blade base, 1 at tip
+    float a = abs(v_uv.x);          // 0 on the midrib, 1 at the quad edge
+    if (t < 0.0) {                  // petiole
+        if (a > 0.07) discard;
+    } else {
+        float w = pow(sin(3.14159 * pow(clamp(t, 0.0, 1.0), 0.72)), 0.85);
+        w *= 1.0 - 0.025 * (1.0 - abs(sin(t * 46.0)));  // fine serration
+        if (a > w) discard;
+    }
+    vec3 n = normalize(v_normal);
+    if (!gl_FrontFacing) n = -n;
+    vec3 albedo = v_tint.rgb;
+    if (!gl_FrontFacing) albedo *= vec3(1.08, 1.12, 0.85);        // paler underside
+    float vein = max(1.0 - a / 0.06, 0.0) * step(0.0, t)
+               + 0.5 * smoothstep(0.9, 1.0, 1.0 - abs(fract(t * 5.0 - a * 1.4) - 0.5) * 2.0) * (1.0 - a);
+    albedo = mix(albedo, albedo * vec3(1.25, 1.3, 0.9), clamp(vein, 0.0, 1.0) * 0.45);
+    if (t < 0.0) albedo = vec3(0.35, 0.38, 0.16);
+    float ao = v_tint.a;
+    float ndl = dot(n, u_light_dir);
+    float diff = max(ndl, 0.0);
+    float trans = max(-ndl, 0.0) * 0.55;                       // light through the blade
+    vec3 view = normalize(u_eye - v_world);
+    vec3 h = normalize(view + u_light_dir);
+    float spec = pow(max(dot(n, h), 0.0), 24.0) * 0.12 * step(0.0, ndl);
+    vec3 sun = u_sun_color * (diff + trans * vec3(0.9, 1.0, 0.45)) * (0.25 + 0.75 * ao);
+    vec3 amb = hemisphere(n) * (0.3 + 0.7 * ao);
+    vec3 col = albedo * (sun + amb) + u_sun_color * spec * ao;
+    f_color = vec4(to_srgb(apply_fog(col, v_world)), 1.0);
+}
+#endif

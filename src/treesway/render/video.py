@@ -1,0 +1,271 @@
+"""Writing frames: MP4 (H.264 through PyAV), GIF (Pillow, one shared
+palette), a single PNG still, or a folder of PNG frames -- chosen by the
+output path. Every writer works on a temporary path next to the output and
+renames it into place on :meth:`FrameWriter.close`; :meth:`FrameWriter.abort`
+(or any error) removes it, so no half-written output is ever left.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import shutil
+import tempfile
+import threading
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..validate import ParameterError
+
+U8 = NDArray[np.uint8]
+KINDS = {".mp4": "mp4", ".gif": "gif", ".png": "png", "": "frames"}
+
+
+def output_kind(path: Path | str) -> str:
+    """``mp4``, ``gif``, ``png`` (one still) or ``frames`` (a folder of PNGs:
+    a path without an extension). Raises ParameterError for anything else."""
+    p = Path(path)
+    ext = p.suffix.lower()
+    if str(path).endswith(("/", os.sep)) or (p.exists() and p.is_dir()):
+        return "frames"
+    if ext not in KINDS:
+        raise ParameterError(f"-o: unknown output type {ext!r} in {str(path)!r}, expected .mp4, .gif, .png "
+                             "(one still) or a folder name without an extension (PNG frames)")
+    return KINDS[ext]
+
+
+def check_writable(path: Path | str) -> Path:
+    """Create the output's parent folder if needed and check that a file can
+    be written there; ParameterError otherwise. Returns the resolved path."""
+    p = Path(path).expanduser()
+    parent = p.parent if not str(path).endswith(("/", os.sep)) else p.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".treesway-probe-", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise ParameterError(f"-o: cannot write to {str(parent)!r}: {e.strerror or e}") from None
+    if p.exists() and p.is_dir() and output_kind(path) != "frames":
+        raise ParameterError(f"-o: {str(p)!r} is a folder, expected a file path")
+    return p
+
+
+class FrameWriter:
+    """Base writer: ``write(rgb)`` per frame, then ``close()`` (or ``abort()``).
+    Also a context manager that aborts on an exception."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]):
+        self.path = Path(path)
+        self.fps = float(fps)
+        self.size = (int(size[0]), int(size[1]))
+        self.frames = 0
+
+    def write(self, rgb: U8) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def close(self) -> Path:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def abort(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            self.abort()
+        return False
+
+
+def _temp_beside(path: Path, suffix: str) -> Path:
+    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".partial{suffix}", dir=path.parent)
+    os.close(fd)
+    return Path(name)
+
+
+class Mp4Writer(FrameWriter):
+    """H.264 (libx264, yuv420p) in MP4 through PyAV, encoded on a background
+    thread so rendering and encoding overlap. Odd sizes are padded by one
+    edge pixel to the even size yuv420p needs.
+
+    Args:
+        crf: constant rate factor, lower is better quality. Default 20.
+        preset: x264 speed preset. Default ``veryfast``.
+    """
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int], crf: int = 20, preset: str = "veryfast"):
+        import av
+
+        super().__init__(path, fps, size)
+        self.tmp = _temp_beside(self.path, ".mp4")
+        w, h = self.size
+        self.enc_size = (w + (w & 1), h + (h & 1))
+        self.container = av.open(str(self.tmp), mode="w", format="mp4")
+        rate = Fraction(self.fps).limit_denominator(1001)
+        self.stream = self.container.add_stream("libx264", rate=rate)
+        self.stream.width, self.stream.height = self.enc_size
+        self.stream.pix_fmt = "yuv420p"
+        self.stream.options = {"crf": str(crf), "preset": preset, "movflags": "+faststart"}
+        self._av = av
+        self._q: queue.Queue = queue.Queue(maxsize=6)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="treesway-encode", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            while True:
+                rgb = self._q.get()
+                if rgb is None:
+                    break
+                frame = self._av.VideoFrame.from_ndarray(rgb, format="rgb24")
+                for packet in self.stream.encode(frame):
+                    self.container.mux(packet)
+            for packet in self.stream.encode():
+                self.container.mux(packet)
+        except BaseException as e:  # reported on the caller's thread
+            self._error = e
+            while True:  # drain so the producer never blocks
+                try:
+                    if self._q.get_nowait() is None:
+                        break
+                except queue.Empty:
+                    break
+
+    def write(self, rgb: U8) -> None:
+        if self._error is not None:
+            raise RuntimeError(f"video encoder failed: {self._error}")
+        w, h = self.enc_size
+        if rgb.shape[1] != w or rgb.shape[0] != h:
+            rgb = np.pad(rgb, ((0, h - rgb.shape[0]), (0, w - rgb.shape[1]), (0, 0)), mode="edge")
+        self._q.put(np.ascontiguousarray(rgb))
+        self.frames += 1
+
+    def close(self) -> Path:
+        self._q.put(None)
+        self._thread.join()
+        self.container.close()
+        if self._error is not None:
+            self.tmp.unlink(missing_ok=True)
+            raise RuntimeError(f"video encoder failed: {self._error}")
+        os.replace(self.tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        try:
+            self._error = self._error or RuntimeError("aborted")
+            self._q.put(None, timeout=5)
+            self._thread.join(timeout=10)
+            self.container.close()
+        except Exception:
+            pass
+        self.tmp.unlink(missing_ok=True)
+
+
+class GifWriter(FrameWriter):
+    """Animated GIF through Pillow: frames kept (as palette images) until
+    :meth:`close`, all quantised to one 255-colour palette taken from the
+    first frame, so colours do not flicker. GIF timing is in 1/100 s."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]):
+        super().__init__(path, fps, size)
+        self._frames: list = []
+        self._palette = None
+
+    def write(self, rgb: U8) -> None:
+        from PIL import Image
+
+        img = Image.fromarray(np.ascontiguousarray(rgb), "RGB")
+        if self._palette is None:
+            self._palette = img.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
+        self._frames.append(img.quantize(palette=self._palette, dither=Image.Dither.FLOYDSTEINBERG))
+        self.frames += 1
+
+    def close(self) -> Path:
+        tmp = _temp_beside(self.path, ".gif")
+        try:
+            duration = max(2, int(round(100.0 / self.fps))) * 10  # ms, a multiple of 10
+            self._frames[0].save(tmp, format="GIF", save_all=True, append_images=self._frames[1:],
+                                 duration=duration, loop=0, optimize=False, disposal=1)
+            os.replace(tmp, self.path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        finally:
+            self._frames.clear()
+        return self.path
+
+    def abort(self) -> None:
+        self._frames.clear()
+
+
+class PngWriter(FrameWriter):
+    """One PNG still (the first frame written)."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]):
+        super().__init__(path, fps, size)
+        self._first: U8 | None = None
+
+    def write(self, rgb: U8) -> None:
+        if self._first is None:
+            self._first = np.ascontiguousarray(rgb)
+        self.frames += 1
+
+    def close(self) -> Path:
+        from PIL import Image
+
+        if self._first is None:
+            raise RuntimeError("no frame was rendered")
+        tmp = _temp_beside(self.path, ".png")
+        try:
+            Image.fromarray(self._first, "RGB").save(tmp, format="PNG")
+            os.replace(tmp, self.path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        return self.path
+
+    def abort(self) -> None:
+        self._first = None
+
+
+class PngFolderWriter(FrameWriter):
+    """A folder of ``frame_00000.png``...; written into a temporary folder that
+    replaces the output folder on :meth:`close`."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]):
+        super().__init__(Path(str(path).rstrip("/" + os.sep)), fps, size)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent))
+
+    def write(self, rgb: U8) -> None:
+        from PIL import Image
+
+        Image.fromarray(np.ascontiguousarray(rgb), "RGB").save(self.tmp / f"frame_{self.frames:05d}.png",
+                                                               compress_level=1)
+        self.frames += 1
+
+    def close(self) -> Path:
+        old = None
+        if self.path.exists():
+            old = self.path.with_name(f".{self.path.name}.old-{os.getpid()}")
+            os.replace(self.path, old)
+        os.replace(self.tmp, self.path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return self.path
+
+    def abort(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def open_writer(path: Path | str, fps: float, size: tuple[int, int]) -> FrameWriter:
+    """The writer for ``path``'s kind (see :func:`output_kind`)."""
+    kind = output_kind(path)
+    p = check_writable(path)
+    cls = {"mp4": Mp4Writer, "gif": GifWriter, "png": PngWriter, "frames": PngFolderWriter}[kind]
+    return cls(p, fps, size)
