@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validate import ParameterError
+from treesway.validate import ParameterError
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
@@ -145,6 +145,6 @@ def camera_for(model, spec: str = "front") -> Camera:
                          "AZIMUTH,ELEVATION,DISTANCE (degrees, degrees, m), e.g. 30,10,18")
 
 
-def as_uniform(m: F64) -> bytes:
+def as_uniform(m) -> bytes:
     """A (4, 4) row-major matrix as GLSL column-major bytes."""
     return np.ascontiguousarray(np.asarray(m, np.float32).T).tobytes()

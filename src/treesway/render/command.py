@@ -8,7 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .. import options
+from treesway import options
 
 DEFAULT_OUT = "out/treesway.mp4"
 
@@ -59,7 +59,7 @@ def add_parser(subparsers) -> None:
 
 
 def _samples(args, default: int) -> int:
-    from ..validate import integer
+    from treesway.validate import integer
 
     if args.samples is None:
         return default
@@ -67,7 +67,8 @@ def _samples(args, default: int) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from .. import validate
+    from treesway import validate
+
     from .context import GLUnavailable, is_software
     from .headless import RenderSettings, parse_size, render_video
     from .video import check_writable, output_kind

@@ -12,10 +12,10 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from ..dynamics import DynamicsParams
-from ..model import TreeModel, without_leaves
-from ..validate import ParameterError
-from ..wind import WindParams
+from treesway.dynamics import DynamicsParams
+from treesway.model import TreeModel, without_leaves
+from treesway.validate import ParameterError
+from treesway.wind import WindParams
 
 COMPARES = {"aero,spring": "method", "spring,aero": "method", "leafy,leafless": "foliage",
             "leafless,leafy": "foliage"}
@@ -69,7 +69,7 @@ def parse_size(text: object) -> tuple[int, int]:
 def build_scenes(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int,
                  compare: str | None, leaves: bool = True):
     """The scene(s) of a render and their captions."""
-    from ..scene import Scene
+    from treesway.scene import Scene
 
     if compare is None:
         m = model if leaves else without_leaves(model)
@@ -165,7 +165,7 @@ def render_video(out: Path | str, model: TreeModel, wind: WindParams, dynamics: 
 def render_default(out_path: Path | str = "out/treesway.mp4") -> Path:
     """The main job: the ``paper`` tree, leafy, aero method, the paper's wind,
     10 s at 30 fps, 1280x720 H.264, written to ``out_path``."""
-    from ..generate import preset
+    from treesway.generate import preset
 
     stats = render_video(out_path, preset("paper"), WindParams(), DynamicsParams(method="aero"), seed=0)
     return Path(stats["path"])

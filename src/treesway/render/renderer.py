@@ -337,7 +337,7 @@ class Overlay:
         boxes = [probe.textbbox((0, 0), ln or " ", font=font) for ln in lines]
         line_h = int(self.font_px * 1.25)
         pad = max(4, self.font_px // 3)
-        w = max(b[2] for b in boxes) + 2 * pad
+        w = int(max(b[2] for b in boxes)) + 2 * pad
         h = line_h * len(lines) + 2 * pad
         img = Image.new("RGBA", (w, h), (12, 18, 28, 150))
         dr = ImageDraw.Draw(img)

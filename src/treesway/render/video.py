@@ -14,11 +14,12 @@ import tempfile
 import threading
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validate import ParameterError
+from treesway.validate import ParameterError
 
 U8 = NDArray[np.uint8]
 KINDS = {".mp4": "mp4", ".gif": "gif", ".png": "png", "": "frames"}
@@ -175,7 +176,7 @@ class GifWriter(FrameWriter):
     def __init__(self, path: Path, fps: float, size: tuple[int, int]):
         super().__init__(path, fps, size)
         self._frames: list = []
-        self._palette = None
+        self._palette: Any = None
 
     def write(self, rgb: U8) -> None:
         from PIL import Image
