@@ -1,0 +1,212 @@
+"""``treesway view``: the swaying tree in a window (moderngl-window, pyglet).
+
+Mouse: left-drag orbits, right-drag pans, the wheel zooms.
+Keys:
+    Left/Right   wind direction -/+ 15 degrees
+    Up/Down      wind speed +/- 0.5 m/s
+    T / G        turbulence +/- 0.2 m/s
+    B / V        beta +/- 0.25
+    M            method aero <-> spring
+    L            foliage leafy <-> leafless
+    Space        pause / run;  S  one frame step while paused
+    R            reset (tree at rest, time 0, camera)
+    C            next camera preset
+    F12          screenshot (PNG) into --screenshot-dir
+    H            help on screen;  Q / Esc  quit
+The simulation advances by the real frame time (at most 1/20 s a frame), so
+motion runs in real time whatever the frame rate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from treesway.dynamics import DynamicsParams
+from treesway.model import TreeModel, without_leaves
+from treesway.wind import WindParams
+
+HELP = ("Left/Right wind dir   Up/Down speed   T/G turbulence   B/V beta\n"
+        "M method   L leaves   Space pause   S step   R reset   C camera   F12 shot   Q quit")
+
+
+class _Screen:
+    """The window's framebuffer, shaped like a RenderTarget."""
+
+    def __init__(self, wnd):
+        self.wnd = wnd
+
+    @property
+    def size(self):
+        return tuple(self.wnd.buffer_size)
+
+    def use(self):
+        self.wnd.fbo.use()
+
+    def clear(self):
+        self.wnd.fbo.use()
+        self.wnd.fbo.clear(0.6, 0.7, 0.85, 1.0, depth=1.0)
+
+
+def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int = 0,
+               size: tuple[int, int] = (1280, 720), camera: str = "front", samples: int = 0,
+               leaves: bool = True, arrow: bool = True, screenshot_dir: Path = Path(".")) -> int:
+    """Open the viewer window; returns an exit code when it closes."""
+    import moderngl_window as mglw
+
+    from treesway.scene import Scene
+
+    from .camera import PRESETS, camera_for, fit_aspect
+    from .renderer import Overlay, TreeRenderer
+
+    leafless_model = without_leaves(model) if model.has_leaves else model
+
+    class Viewer(mglw.WindowConfig):
+        gl_version = (3, 3)
+        title = "treesway"
+        window_size = size
+        aspect_ratio = None
+        resizable = True
+        vsync = False
+        samples = 0
+
+        def __init__(self, **kw):
+            super().__init__(**kw)
+            self.wind_params = wind
+            self.dyn = dynamics
+            self.leafy = leaves and model.has_leaves
+            self.scene = self._new_scene(None)
+            self.renderer = TreeRenderer(self.ctx, model, seed=seed, show_arrow=arrow)
+            self.overlay = Overlay(self.ctx, font_px=16)
+            self.screen = _Screen(self.wnd)
+            self.cam_names = list(PRESETS)
+            self.cam_index = self.cam_names.index(camera) if camera in PRESETS else 0
+            self.camera = camera_for(model, camera)
+            self.paused = False
+            self.step_once = False
+            self.show_help = False
+            self.fps = 0.0
+            self._frames = 0
+            self._fps_t = time.perf_counter()
+            self._readout = ""
+            self.shots = 0
+            self.message = ""
+
+        def _new_scene(self, state):
+            m = model if self.leafy else leafless_model
+            return Scene(m, self.wind_params, self.dyn, seed=seed, state=state)
+
+        def _rebuild(self):
+            self.scene = self._new_scene(self.scene.state)
+
+        def on_render(self, t: float, frametime: float):
+            if not self.paused or self.step_once:
+                self.scene.advance(min(max(frametime, 1e-3), 0.05) if not self.step_once else 1 / 30)
+                self.step_once = False
+            self.renderer.show_leaves = self.leafy
+            self.renderer.update(self.scene)
+            self.screen.clear()
+            w, h = self.screen.size
+            self.renderer.render(fit_aspect(self.camera, w / max(h, 1)), self.screen, (0, 0, w, h))
+            self._frames += 1
+            now = time.perf_counter()
+            if now - self._fps_t > 0.5:
+                self.fps = self._frames / (now - self._fps_t)
+                self._frames, self._fps_t = 0, now
+                wp = self.wind_params
+                self._readout = (f"{self.fps:5.1f} fps   t = {self.scene.time:6.1f} s{'   PAUSED' if self.paused else ''}\n"
+                                 f"{self.dyn.method}, {'leafy' if self.leafy else 'leafless'}   wind {wp.speed:.1f} m/s "
+                                 f"toward {wp.direction_deg:.0f} deg, turbulence {wp.turbulence:.1f}, "
+                                 f"beta {wp.beta:.2f}   (H: keys)")
+            if self._readout:
+                self.overlay.draw(self._readout, (w, h), 10, 10, "tl")
+            if self.show_help:
+                self.overlay.draw(HELP, (w, h), 10, h - 10, "bl")
+
+        def _wind(self, **kw):
+            self.wind_params = replace(self.wind_params, **kw).validated()
+            self._rebuild()
+
+        def on_key_event(self, key, action, modifiers):
+            k = self.wnd.keys
+            if action != k.ACTION_PRESS:
+                return
+            wp = self.wind_params
+            if key == k.LEFT:
+                self._wind(direction_deg=(wp.direction_deg - 15.0) % 360.0)
+            elif key == k.RIGHT:
+                self._wind(direction_deg=(wp.direction_deg + 15.0) % 360.0)
+            elif key == k.UP:
+                self._wind(speed=min(wp.speed + 0.5, 40.0))
+            elif key == k.DOWN:
+                self._wind(speed=max(wp.speed - 0.5, 0.0))
+            elif key == k.T:
+                self._wind(turbulence=min(wp.turbulence + 0.2, 20.0))
+            elif key == k.G:
+                self._wind(turbulence=max(wp.turbulence - 0.2, 0.0))
+            elif key == k.B:
+                self._wind(beta=min(wp.beta + 0.25, 6.0))
+            elif key == k.V:
+                self._wind(beta=max(wp.beta - 0.25, 0.0))
+            elif key == k.M:
+                self.dyn = replace(self.dyn, method="spring" if self.dyn.method == "aero" else "aero")
+                self._rebuild()
+            elif key == k.L and model.has_leaves:
+                self.leafy = not self.leafy
+                self._rebuild()
+            elif key == k.SPACE:
+                self.paused = not self.paused
+            elif key == k.S:
+                self.step_once = True
+            elif key == k.R:
+                self.scene = self._new_scene(None)
+                self.camera = camera_for(model, self.cam_names[self.cam_index])
+            elif key == k.C:
+                self.cam_index = (self.cam_index + 1) % len(self.cam_names)
+                self.camera = camera_for(model, self.cam_names[self.cam_index])
+            elif key == k.H:
+                self.show_help = not self.show_help
+            elif key == k.F12:
+                self.screenshot()
+            elif key in (k.Q, k.ESCAPE):
+                self.wnd.close()
+            self._fps_t = 0.0  # refresh the readout now
+
+        def screenshot(self) -> Path:
+            from PIL import Image
+
+            w, h = self.screen.size
+            data = self.wnd.fbo.read(components=3, alignment=1)
+            img = np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1]
+            screenshot_dir.mkdir(parents=True, exist_ok=True)
+            path = screenshot_dir / f"treesway-{self.shots:04d}.png"
+            tmp = path.with_suffix(".partial.png")
+            Image.fromarray(np.ascontiguousarray(img)).save(tmp)
+            tmp.replace(path)
+            self.shots += 1
+            return path
+
+        def on_mouse_drag_event(self, x, y, dx, dy):
+            buttons = self.wnd.mouse_states
+            if getattr(buttons, "right", False) or getattr(buttons, "middle", False):
+                self.camera = self.camera.pan(-dx / 800.0, dy / 800.0)
+            else:
+                self.camera = self.camera.orbit(-dx * 0.3, dy * 0.3)
+
+        def on_mouse_scroll_event(self, x_offset, y_offset):
+            self.camera = self.camera.zoom(0.9 ** y_offset)
+
+    Viewer.samples = samples
+    try:
+        mglw.run_window_config(Viewer, args=["--window", "pyglet"])
+    except Exception as e:  # no usable display / GL in the window system
+        import sys
+
+        msg = " ".join(str(e).split()) or type(e).__name__
+        print(f"treesway view: error: cannot open a window ({msg}); for headless video use "
+              "`treesway render -o out/treesway.mp4`", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,112 @@
+"""``treesway view`` tested as a person would: under Xvfb, start the viewer,
+press keys with xdotool, take screenshots (F12) and check the picture.
+
+Needs the Debian packages ``xvfb`` and ``xdotool``; skipped without them."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("moderngl_window")
+pytest.importorskip("pyglet")
+
+NEED = [t for t in ("Xvfb", "xdotool") if shutil.which(t) is None]
+
+
+def _green(path: Path) -> float:
+    from PIL import Image
+
+    img = np.asarray(Image.open(path)).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    top = slice(0, img.shape[0] // 2)
+    return float(((g > r + 8) & (g > b + 8))[top].mean())
+
+
+def _wait_for(pred, timeout=30.0, step=0.2):
+    end = time.time() + timeout
+    while time.time() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return False
+
+
+@pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
+def test_viewer_keys_change_the_picture(tmp_path):
+    display = f":{90 + os.getpid() % 100}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = dict(os.environ, DISPLAY=display)
+    shots = tmp_path / "shots"
+    viewer = None
+    try:
+        time.sleep(1.0)
+        viewer = subprocess.Popen(
+            [sys.executable, "-m", "treesway.cli", "view", "--preset", "paper", "--size", "400x300",
+             "--wind-speed", "6", "--screenshot-dir", str(shots)],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+        def xdo(*args):
+            return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
+
+        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", 60), \
+            "viewer window did not appear"
+        time.sleep(1.5)
+        for wid in xdo("search", "--name", "treesway").stdout.split():
+            xdo("windowfocus", wid)
+        xdo("mousemove", "200", "150")
+
+        def shot(n):
+            xdo("key", "F12")
+            assert _wait_for(lambda: (shots / f"treesway-{n:04d}.png").exists(), 20), f"screenshot {n} missing"
+            time.sleep(0.2)
+            return shots / f"treesway-{n:04d}.png"
+
+        s0 = shot(0)
+        time.sleep(1.0)
+        s1 = shot(1)  # a second later: the tree moved
+        xdo("key", "l")  # leafless
+        time.sleep(1.0)
+        s2 = shot(2)
+        xdo("key", "space")  # pause: two shots are the same picture
+        time.sleep(0.8)
+        s3 = shot(3)
+        time.sleep(0.6)
+        s4 = shot(4)
+        xdo("key", "q")
+        assert viewer.wait(timeout=20) == 0
+
+        from PIL import Image
+
+        a0, a1 = (np.asarray(Image.open(p)).astype(int) for p in (s0, s1))
+        assert a0.shape == (300, 400, 3)
+        assert (np.abs(a0 - a1).sum(axis=2) > 30).mean() > 0.002, "running viewer: the tree should move"
+        g_leafy, g_bare = _green(s1), _green(s2)
+        assert g_leafy > 0.02 and g_bare < 0.5 * g_leafy, (g_leafy, g_bare)
+        a3, a4 = (np.asarray(Image.open(p)).astype(int) for p in (s3, s4))
+        # paused: the scene is still (only the fps readout in the top-left corner may change)
+        assert np.array_equal(a3[60:], a4[60:]), "paused viewer should not move"
+    finally:
+        if viewer is not None and viewer.poll() is None:
+            viewer.kill()
+            viewer.wait()
+        xvfb.terminate()
+        xvfb.wait()
+
+
+def test_view_without_display_says_so(capsys, monkeypatch):
+    from treesway.cli import main
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["view", "--preset", "small"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no display" in err and "treesway render" in err
