@@ -117,9 +117,11 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self.fps = self._frames / (now - self._fps_t)
                 self._frames, self._fps_t = 0, now
                 wp = self.wind_params
-                self._readout = (f"{self.fps:5.1f} fps   t = {self.scene.time:6.1f} s{'   PAUSED' if self.paused else ''}\n"
-                                 f"{self.dyn.method}, {'leafy' if self.leafy else 'leafless'}   wind {wp.speed:.1f} m/s "
-                                 f"toward {wp.direction_deg:.0f} deg, turbulence {wp.turbulence:.1f}, "
+                paused = "   PAUSED" if self.paused else ""
+                foliage = "leafy" if self.leafy else "leafless"
+                self._readout = (f"{self.fps:5.1f} fps   t = {self.scene.time:6.1f} s{paused}\n"
+                                 f"{self.dyn.method}, {foliage}   wind {wp.speed:.1f} m/s toward "
+                                 f"{wp.direction_deg:.0f} deg\nturbulence {wp.turbulence:.1f} m/s, "
                                  f"beta {wp.beta:.2f}   (H: keys)")
             if self._readout:
                 self.overlay.draw(self._readout, (w, h), 10, 10, "tl")
