@@ -141,19 +141,22 @@ def _table(tab: np.ndarray, alpha: float) -> float:
 @njit(cache=True, fastmath=True)
 def aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef,
                 plane_branch, plane_area, plane_normal, cl_tab, cd_tab,
-                tex, mean, shift, texel, t, params, force_ext,
+                wind0, wind1, frac, params, force_ext,
                 wind_at, wood, load):
     """Per-branch external load at the tip (N): bare-wood drag (a cylinder
-    across the flow) + Eqs. 11-15 on each plane + any external force. Air
-    velocities are relative to the branch's *own* tip velocity (Eq. 17 damping
-    without feeding the ancestors' motion back, METHOD.md §3.2)."""
+    across the flow) + Eqs. 11-15 on each plane + any external force. The wind
+    at each tip is ``wind0 + frac (wind1 - wind0)``. Air velocities are
+    relative to the branch's *own* tip velocity (Eq. 17 damping without
+    feeding the ancestors' motion back, METHOD.md §3.2)."""
     n = parent.shape[0]
     rho = params[P_RHO]
     lift_on = params[P_LIFT]
     v_r = params[P_RECONF_V]
     b_vogel = params[P_VOGEL]
     for i in range(n):
-        wx, wy, wz = sample_wind(tex, mean, shift, texel, t, tip[i, 0], tip[i, 1], tip[i, 2])
+        wx = wind0[i, 0] + frac * (wind1[i, 0] - wind0[i, 0])
+        wy = wind0[i, 1] + frac * (wind1[i, 1] - wind0[i, 1])
+        wz = wind0[i, 2] + frac * (wind1[i, 2] - wind0[i, 2])
         wind_at[i, 0] = wx
         wind_at[i, 1] = wy
         wind_at[i, 2] = wz
@@ -256,13 +259,31 @@ def aero_substeps(parent, rel_rot, attach, length, stiffness, eff_mass, damping,
                   plane_branch, plane_area, plane_normal, cl_tab, cd_tab,
                   tex, mean, shift, texel, params, force_ext, t0, dt, n_sub,
                   u, v, rot, pos, tip, ex, ez, wind_at, wood, load):
-    """``n_sub`` fused aero sub-steps of ``dt`` starting at time ``t0``; leaves
-    the kinematics (rot, pos, tip) consistent with the final ``u``."""
+    """``n_sub`` aero sub-steps of ``dt`` starting at time ``t0``; leaves the
+    kinematics (rot, pos, tip) consistent with the final ``u``.
+
+    The wind field is sampled twice per call -- at the tips at the start and
+    the end of the frame -- and interpolated linearly in time for the
+    sub-steps: sampling is the costliest part of a sub-step, and the field
+    varies over tenths of a second, not milliseconds. (Tips move millimetres in
+    a frame, so holding the sample points is immaterial.)"""
     fixed = params[P_FIXED_ROOTS] != 0.0
+    n = parent.shape[0]
+    wind0 = np.empty((n, 3))
+    wind1 = np.empty((n, 3))
+    t1 = t0 + n_sub * dt
+    for i in range(n):
+        a, b, c = sample_wind(tex, mean, shift, texel, t0, tip[i, 0], tip[i, 1], tip[i, 2])
+        wind0[i, 0] = a
+        wind0[i, 1] = b
+        wind0[i, 2] = c
+        a, b, c = sample_wind(tex, mean, shift, texel, t1, tip[i, 0], tip[i, 1], tip[i, 2])
+        wind1[i, 0] = a
+        wind1[i, 1] = b
+        wind1[i, 2] = c
     for s in range(n_sub):
-        t = t0 + s * dt
         aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef, plane_branch, plane_area,
-                    plane_normal, cl_tab, cd_tab, tex, mean, shift, texel, t, params, force_ext,
+                    plane_normal, cl_tab, cd_tab, wind0, wind1, s / n_sub, params, force_ext,
                     wind_at, wood, load)
         propagate(parent, load)
         integrate(parent, stiffness, eff_mass, damping, ex, ez, load, wood, dt, fixed, u, v)

@@ -102,50 +102,81 @@ class LeafMotion:
         m = self.model
         if out is None:
             out = np.empty((m.n_leaf, 4, 4), np.float32)
-        ang = self.angles(t, wind_at)
-        leaf_matrices(m.leaf_branch, m.leaf_offset, m.leaf_rot, ang, rot, pos, out)
+        nb = self.noise
+        p = self.params
+        wind = np.zeros((1, 3)) if wind_at is None else wind_at
+        leaf_frame(nb.tables, nb.rate_hz, nb.index, nb.offset, self.amplitude, p.spiral, p.reference_speed,
+                   p.max_gain, float(t), wind, wind_at is not None, m.leaf_branch, m.leaf_offset, m.leaf_rot,
+                   rot, pos, out)
         return out
 
 
 @njit(cache=True, fastmath=True)
-def leaf_matrices(leaf_branch, leaf_offset, leaf_rot, angles, rot, pos, out):
-    """World transform of every leaf: branch @ rest @ R_Y(tx) R_X(ty) R_Z(tr)."""
-    loc = np.empty((3, 3))
-    wr = np.empty((3, 3))
+def leaf_frame(tables, rate, index, offset, amplitude, spiral, ref_speed, max_gain, t, wind_at, use_wind,
+               leaf_branch, leaf_offset, leaf_rot, rot, pos, out):
+    """Angles (Eqs. 7-10, as :meth:`LeafMotion.angles`) and world transforms
+    of every leaf in one pass: branch @ rest @ R_Y(tx) R_X(ty) R_Z(tr)."""
+    n_len = tables.shape[1]
+    angles = np.empty((1, 3))
     for li in range(leaf_branch.shape[0]):
         b = leaf_branch[li]
-        cx, sx = math.cos(angles[li, 0]), math.sin(angles[li, 0])
-        cy, sy = math.cos(angles[li, 1]), math.sin(angles[li, 1])
-        cr, sr = math.cos(angles[li, 2]), math.sin(angles[li, 2])
-        # F = R_Y(tx) @ R_X(ty) @ R_Z(tr), written out
-        f00 = cx * cr + sx * sy * sr
-        f01 = -cx * sr + sx * sy * cr
-        f02 = sx * cy
-        f10 = cy * sr
-        f11 = cy * cr
-        f12 = -sy
-        f20 = -sx * cr + cx * sy * sr
-        f21 = sx * sr + cx * sy * cr
-        f22 = cx * cy
-        for a in range(3):
-            r0 = leaf_rot[li, a, 0]
-            r1 = leaf_rot[li, a, 1]
-            r2 = leaf_rot[li, a, 2]
-            loc[a, 0] = r0 * f00 + r1 * f10 + r2 * f20
-            loc[a, 1] = r0 * f01 + r1 * f11 + r2 * f21
-            loc[a, 2] = r0 * f02 + r1 * f12 + r2 * f22
-        for a in range(3):
-            for c in range(3):
-                wr[a, c] = rot[b, a, 0] * loc[0, c] + rot[b, a, 1] * loc[1, c] + rot[b, a, 2] * loc[2, c]
-            out[li, a, 0] = wr[a, 0]
-            out[li, a, 1] = wr[a, 1]
-            out[li, a, 2] = wr[a, 2]
-            out[li, a, 3] = (pos[b, a] + rot[b, a, 0] * leaf_offset[li, 0] + rot[b, a, 1] * leaf_offset[li, 1]
-                             + rot[b, a, 2] * leaf_offset[li, 2])
-        out[li, 3, 0] = 0.0
-        out[li, 3, 1] = 0.0
-        out[li, 3, 2] = 0.0
-        out[li, 3, 3] = 1.0
+        gain = 1.0
+        if use_wind:
+            w = math.sqrt(wind_at[b, 0] ** 2 + wind_at[b, 1] ** 2 + wind_at[b, 2] ** 2)
+            gain = min(w / ref_speed, max_gain)
+        for c in range(3):
+            x = t * rate + offset[li, c]
+            f = math.floor(x)
+            wgt = x - f
+            j0 = int(f) % n_len
+            j1 = (j0 + 1) % n_len
+            tb = index[li, c]
+            angles[0, c] = gain * amplitude[c] * (tables[tb, j0] * (1.0 - wgt) + tables[tb, j1] * wgt)
+        angles[0, 2] += spiral * angles[0, 0]
+        _leaf_matrix(li, b, angles, leaf_offset, leaf_rot, rot, pos, out)
+
+
+@njit(cache=True, fastmath=True)
+def leaf_matrices(leaf_branch, leaf_offset, leaf_rot, angles, rot, pos, out):
+    """World transform of every leaf from given angles (n_leaf, 3)."""
+    one = np.empty((1, 3))
+    for li in range(leaf_branch.shape[0]):
+        one[0, 0] = angles[li, 0]
+        one[0, 1] = angles[li, 1]
+        one[0, 2] = angles[li, 2]
+        _leaf_matrix(li, leaf_branch[li], one, leaf_offset, leaf_rot, rot, pos, out)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _leaf_matrix(li, b, angles, leaf_offset, leaf_rot, rot, pos, out):
+    """out[li] = [rot[b] | pos[b]] @ [leaf_rot[li] | leaf_offset[li]] @ R_Y(tx) R_X(ty) R_Z(tr)."""
+    cx, sx = math.cos(angles[0, 0]), math.sin(angles[0, 0])
+    cy, sy = math.cos(angles[0, 1]), math.sin(angles[0, 1])
+    cr, sr = math.cos(angles[0, 2]), math.sin(angles[0, 2])
+    # F = R_Y(tx) @ R_X(ty) @ R_Z(tr), written out
+    f00 = cx * cr + sx * sy * sr
+    f01 = -cx * sr + sx * sy * cr
+    f02 = sx * cy
+    f10 = cy * sr
+    f11 = cy * cr
+    f12 = -sy
+    f20 = -sx * cr + cx * sy * sr
+    f21 = sx * sr + cx * sy * cr
+    f22 = cx * cy
+    for a in range(3):
+        # row a of rot[b] @ leaf_rot[li] (world from leaf rest frame)
+        g0 = rot[b, a, 0] * leaf_rot[li, 0, 0] + rot[b, a, 1] * leaf_rot[li, 1, 0] + rot[b, a, 2] * leaf_rot[li, 2, 0]
+        g1 = rot[b, a, 0] * leaf_rot[li, 0, 1] + rot[b, a, 1] * leaf_rot[li, 1, 1] + rot[b, a, 2] * leaf_rot[li, 2, 1]
+        g2 = rot[b, a, 0] * leaf_rot[li, 0, 2] + rot[b, a, 1] * leaf_rot[li, 1, 2] + rot[b, a, 2] * leaf_rot[li, 2, 2]
+        out[li, a, 0] = g0 * f00 + g1 * f10 + g2 * f20
+        out[li, a, 1] = g0 * f01 + g1 * f11 + g2 * f21
+        out[li, a, 2] = g0 * f02 + g1 * f12 + g2 * f22
+        out[li, a, 3] = (pos[b, a] + rot[b, a, 0] * leaf_offset[li, 0] + rot[b, a, 1] * leaf_offset[li, 1]
+                         + rot[b, a, 2] * leaf_offset[li, 2])
+    out[li, 3, 0] = 0.0
+    out[li, 3, 1] = 0.0
+    out[li, 3, 2] = 0.0
+    out[li, 3, 3] = 1.0
 
 
 def leaf_matrices_reference(model: TreeModel, angles: F64, rot: F64, pos: F64) -> F64:
