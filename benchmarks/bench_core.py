@@ -71,7 +71,8 @@ def numpy_level_substep(model, st, wind, h, t):
         np.add.at(load, par[sl], load[sl])
     f = np.stack([np.sum(load * st.ex, 1), np.sum(load * st.ez, 1)], 1)
     m = model.branch_eff_mass[:, None]
-    st.v[:] = (st.v + h * (f - model.branch_stiffness[:, None] * st.u) / m) / (1 + h * model.branch_damping[:, None] / m)
+    k, c = model.branch_stiffness[:, None], model.branch_damping[:, None]
+    st.v[:] = (st.v + h * (f - k * st.u) / m) / (1 + h * c / m)
     st.v[par < 0] = 0
     st.u += h * st.v
     for d in range(model.n_level):
