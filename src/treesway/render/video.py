@@ -86,6 +86,9 @@ class FrameWriter:
 def _temp_beside(path: Path, suffix: str) -> Path:
     fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".partial{suffix}", dir=path.parent)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(name, 0o666 & ~umask)  # mkstemp makes 0600; the output gets the usual mode
     return Path(name)
 
 
