@@ -1,0 +1,68 @@
+"""``treesway analyze``: simulate the paper's cases, write metrics.json, plots and report.html.
+
+Only argparse work happens at import; the simulation and matplotlib load inside
+:func:`cmd_analyze`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from treesway import options, validate
+from treesway.validate import ParameterError
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``analyze`` subcommand."""
+    p = subparsers.add_parser(
+        "analyze", help="reproduce the paper: metrics.json, PNG plots and report.html, with PASS/FAIL claims",
+        description="Simulate aero-leafy, aero-leafless, spring-leafy, spring-leafless and aero-leafy-nolift "
+                    "with the same wind and seeds, measure tip motion, spectra, noise exponents, pluck and gust "
+                    "tests and the paper's open problems; write DIR/metrics.json, DIR/*.png and DIR/report.html; "
+                    "print a PASS/FAIL line per claim and exit 1 if one fails.")
+    options.add_tree_options(p)
+    p.add_argument("--seconds", type=float, default=40.0, metavar="S",
+                   help="simulated seconds measured per case and seed, after the warm-up (default 40)")
+    p.add_argument("--warmup", type=float, default=8.0, metavar="S",
+                   help="simulated seconds discarded first (default 8)")
+    p.add_argument("--seeds", default=3, metavar="N", help="number of seeds 0..N-1 (default 3)")
+    p.add_argument("--dt", type=float, default=1 / 24, metavar="DT", help="frame step, s (default 1/24)")
+    p.add_argument("--no-calm", action="store_true",
+                   help="skip the calm-wind comparison (turbulence a fifth of the configured one)")
+    options.add_wind_options(p)
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR", help="output folder (created)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_analyze)
+    return p
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """Run the analysis; 0 if every claim passes, 1 if one fails."""
+    from .metrics import AnalysisParams, run_analysis
+    from .report import write_outputs
+
+    seeds = validate.integer("--seeds", args.seeds, min=1, max=100)
+    params = AnalysisParams(seconds=args.seconds, warmup=args.warmup, seeds=seeds, dt=args.dt,
+                            calm=not args.no_calm).validated()
+    wind = options.wind_from_args(args)
+    model = options.tree_from_args(args)
+    out_dir = Path(args.output)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ParameterError(f"--output: got {str(out_dir)!r}, which is a file; expected a folder")
+    progress = not args.no_progress and sys.stderr.isatty()
+    result = run_analysis(model, wind, params, progress=progress)
+    paths = write_outputs(result, out_dir)
+    m = result.metrics
+    print(f"{m['settings']['tree']}: {len(m['cases'])} cases x {seeds} seed(s), {params.seconds:g} s each "
+          f"(warm-up {params.warmup:g} s); wind {wind.speed:g} m/s, turbulence {wind.turbulence:g}, beta {wind.beta:g}")
+    for name, c in m["cases"].items():
+        print(f"  {name:18s} RMS down {c['rms_downwind_m'] * 100:6.2f}  cross {c['rms_crosswind_m'] * 100:6.2f}  "
+              f"vert {c['rms_vertical_m'] * 100:6.2f} cm   vertical_ratio {c['vertical_ratio']:.2f}")
+    if not m["settings"]["is_paper_setup"]:
+        print("note: the claims are stated for the paper preset, the paper's wind and 3 seeds; checked here anyway")
+    for claim in m["claims"]:
+        print(claim["line"])
+    print(f"wrote {paths['metrics']}, {paths['report']} and {len(paths['plots'])} plots")
+    return 0 if all(c["passed"] for c in m["claims"]) else 1

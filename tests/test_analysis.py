@@ -1,0 +1,111 @@
+"""`treesway analyze` on a small tree: files, keys and finite numbers; pieces of the metrics."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from treesway.analysis import CASE_NAMES
+
+RMS_KEYS = ("rms_downwind_m", "rms_crosswind_m", "rms_vertical_m", "rms_total_m", "vertical_ratio",
+            "perpendicular_ratio", "mean_deflection_m")
+
+
+def _all_finite(o) -> bool:
+    if isinstance(o, dict):
+        return all(_all_finite(v) for v in o.values())
+    if isinstance(o, list):
+        return all(_all_finite(v) for v in o)
+    if isinstance(o, float):
+        return math.isfinite(o)
+    return True
+
+
+@pytest.fixture(scope="module")
+def analyzed(tmp_path_factory):
+    from treesway.cli import main
+
+    out = tmp_path_factory.mktemp("analysis")
+    rc = main(["analyze", "--preset", "small", "--seconds", "3", "--warmup", "1", "--seeds", "1",
+               "--no-progress", "-o", str(out)])
+    return rc, out
+
+
+def test_analyze_writes_files_and_keys(analyzed):
+    rc, out = analyzed
+    assert rc in (0, 1)  # 1: a claim failed (the claims are stated for the paper tree, not this one)
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["cases"]) == set(CASE_NAMES)
+    for case in CASE_NAMES:
+        c = m["cases"][case]
+        for k in RMS_KEYS:
+            assert isinstance(c[k], float) and math.isfinite(c[k]), (case, k)
+            assert len(c["per_seed"][k]) == 1
+        assert c["rms_total_m"] > 0
+    assert {"wind", "leaves"} <= set(m["noise"])
+    assert set(m["pluck"]) == {"limb-leafy", "limb-leafless", "twig-leafy", "twig-leafless"}
+    assert set(m["open_problems"]) == set(CASE_NAMES)
+    for case in CASE_NAMES:
+        assert "opposite_share" in m["open_problems"][case]["neighbours"]
+        assert "interpenetrations_per_s" in m["open_problems"][case]["interpenetration"]
+    assert len(m["claims"]) == 3 and all(c["line"].startswith(("PASS", "FAIL")) for c in m["claims"])
+    assert "calm" in m and set(m["calm"]) == set(CASE_NAMES)
+    assert _all_finite(m)
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 6 and "<img" in html and "src='http" not in html
+    for name in ("rms_bars", "trajectories", "spectra", "propagation", "noise", "pluck", "open_problems", "calm"):
+        png = out / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_analyze_bad_option_is_one_line_error(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "treesway.cli", "analyze", "--preset", "small", "--seeds", "0",
+                        "-o", str(tmp_path / "x")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "--seeds" in r.stderr
+
+
+def test_import_treesway_does_not_load_matplotlib():
+    code = "import sys, treesway, treesway.analysis.command; print('matplotlib' in sys.modules)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "False"
+
+
+def test_neighbour_opposition_signs():
+    from treesway.analysis.metrics import neighbour_opposition
+
+    t = np.linspace(0, 10, 200)
+    s = np.sin(t)[:, None]
+    tips = np.zeros((200, 3, 3))
+    tips[:, 0, 0] = s[:, 0]
+    tips[:, 1, 0] = s[:, 0]  # moves with 0
+    tips[:, 2, 0] = -s[:, 0]  # against 0
+    r = neighbour_opposition(tips, np.array([[0, 1], [0, 2]]), dt=0.05)
+    assert r["n_pairs"] == 2 and r["opposite_share"] == 0.5
+    assert r["mean_correlation"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_segment_distance():
+    from treesway.analysis.metrics import segment_distance
+
+    p0, p1 = np.array([0.0, 0, 0]), np.array([1.0, 0, 0])
+    assert segment_distance(p0, p1, np.array([0.5, 1, 0]), np.array([0.5, 2, 0])) == pytest.approx(1.0)
+    assert segment_distance(p0, p1, np.array([2.0, 0, 1]), np.array([3.0, 0, 1])) == pytest.approx(math.sqrt(2))
+    assert segment_distance(p0, p1, np.array([0.5, -1, 0.2]), np.array([0.5, 1, 0.2])) == pytest.approx(0.2)
+    # parallel segments
+    assert segment_distance(p0, p1, np.array([0.0, 0.3, 0]), np.array([1.0, 0.3, 0])) == pytest.approx(0.3)
+
+
+def test_pluck_matches_single_branch_frequency():
+    from treesway.analysis.metrics import AnalysisParams, pluck
+    from treesway.model import build_model
+
+    m = build_model(np.array([-1, 0]), np.array([[0.0, 0, 0], [0, 1, 0]]), np.array([[0.0, 1, 0], [1, 0, 0]]),
+                    np.array([1.0, 0.5]), np.array([0.05, 0.005]))
+    r, x = pluck(m, 1, AnalysisParams())
+    assert r["ratio_to_model"] == pytest.approx(1.0, abs=0.02)
+    assert np.isfinite(x).all()
