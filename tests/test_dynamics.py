@@ -73,8 +73,9 @@ def test_tip_load_deflects_every_ancestor(small):
     others = np.setdiff1d(np.arange(small.n_branch), anc)
     assert np.abs(u[others]).max() < 1e-9, "branches off the path carry no load"
     # each ancestor deflects by (carried load perpendicular to it) / k
+    carried = sim.carried_load()
     for a in anc:
-        f = sim.state.load[a]
+        f = carried[a]
         fp = np.array([f @ sim.state.ex[a], f @ sim.state.ez[a]])
         np.testing.assert_allclose(sim.state.u[a], fp / small.branch_stiffness[a], rtol=1e-3, atol=1e-9)
     # a thicker (stiffer) ancestor deflects less than the thin tip under the same load
@@ -166,7 +167,8 @@ def test_trunk_feels_the_leaves(small):
     for _ in range(60):
         sim.step(1 / 30)
     # the trunk carries at least the downwind load of all the terminal branches
-    assert sim.state.load[0, 0] >= sim.state.load[small.terminal, 0].sum() > 0
+    carried = sim.carried_load()
+    assert carried[0, 0] >= carried[small.terminal, 0].sum() > 0
 
 
 def test_forest_steps_like_separate_trees(small):
@@ -204,3 +206,31 @@ def test_bad_dynamics_input(small):
     with pytest.raises(ParameterError, match="wind speed"):
         WindField(WindParams(speed=-3))
     assert Materials().elastic_modulus_pa > 0
+
+
+def test_fused_substeps_equal_separate_passes(small):
+    """aero_substeps fuses passes; it must do the same arithmetic as
+    forces -> propagate -> integrate -> kinematics per sub-step."""
+    wind = WindField(WindParams())
+    sim = Simulator(small, wind, DynamicsParams())
+    for _ in range(20):
+        sim.step(1 / 30)
+    st = sim.state
+    ref = st.copy()
+    n_sub, h = sim.substeps(1 / 30)
+    t0 = st.time
+    sim.step(1 / 30)
+    m = small
+    w0 = wind.sample(ref.tip, t0)
+    w1 = wind.sample(ref.tip, t0 + n_sub * h)
+    for s in range(n_sub):
+        kernels.aero_forces(m.branch_parent, m.branch_length, ref.rot, ref.tip, ref.ex, ref.ez, ref.v,
+                            sim._wood_coef, m.plane_branch, m.plane_area, m.plane_normal, sim._cl, sim._cd,
+                            w0, w1, s / n_sub, sim._kparams, ref.force_ext, ref.wind_at, ref.wood, ref.load)
+        kernels.propagate(m.branch_parent, ref.load)
+        kernels.integrate(m.branch_parent, m.branch_stiffness, m.branch_eff_mass, m.branch_damping, ref.ex, ref.ez,
+                          ref.load, ref.wood, h, True, ref.u, ref.v)
+        kernels.kinematics(m.branch_parent, m.branch_rel_rot, m.branch_attach, m.branch_length, ref.u,
+                           ref.rot, ref.pos, ref.tip, ref.ex, ref.ez)
+    np.testing.assert_allclose(st.u, ref.u, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(st.tip, ref.tip, rtol=1e-12, atol=1e-12)

@@ -113,7 +113,9 @@ class State:
         tip: (n, 3) world position of each tip, m.
         ex, ez: (n, 3) the pre-swing bending axes in the world.
         wind_at: (n, 3) wind at each tip at the last sub-step, m/s.
-        load: (n, 3) load carried at each tip at the last sub-step, N.
+        load: (n, 3) external load on each branch (wind + force_ext) at the
+            end of the last step, N; :meth:`Simulator.carried_load` adds the
+            subtrees (Eq. 19).
         wood: (n, 3) bare-wood drag on each branch at the last sub-step, N.
         force_ext: (n, 3) extra world force at each tip, N (zero unless a
             caller sets it: a pluck test, an interaction).
@@ -223,6 +225,14 @@ class Simulator:
     @property
     def method(self) -> str:
         return self.params.method
+
+    def carried_load(self) -> F64:
+        """(n, 3) load each branch carries at its tip now (its own external
+        load plus its whole subtree's, Eq. 19), N."""
+        load = self.state.load.copy()
+        if self.params.method == "aero":
+            kernels.propagate(self.model.branch_parent, load)
+        return load
 
     def substeps(self, dt: float) -> tuple[int, float]:
         """How a frame step ``dt`` is divided: (count, sub-step length)."""

@@ -149,10 +149,6 @@ def aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef,
     relative to the branch's *own* tip velocity (Eq. 17 damping without
     feeding the ancestors' motion back, METHOD.md §3.2)."""
     n = parent.shape[0]
-    rho = params[P_RHO]
-    lift_on = params[P_LIFT]
-    v_r = params[P_RECONF_V]
-    b_vogel = params[P_VOGEL]
     for i in range(n):
         wx = wind0[i, 0] + frac * (wind1[i, 0] - wind0[i, 0])
         wy = wind0[i, 1] + frac * (wind1[i, 1] - wind0[i, 1])
@@ -178,6 +174,16 @@ def aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef,
         load[i, 0] = wood[i, 0] + force_ext[i, 0]
         load[i, 1] = wood[i, 1] + force_ext[i, 1]
         load[i, 2] = wood[i, 2] + force_ext[i, 2]
+    plane_forces(plane_branch, rot, ex, ez, v, plane_area, plane_normal, cl_tab, cd_tab, params, wind_at, load)
+
+
+@njit(cache=True, fastmath=True)
+def plane_forces(plane_branch, rot, ex, ez, v, plane_area, plane_normal, cl_tab, cd_tab, params, wind_at, load):
+    """Eqs. 11-15 on every leaf-cluster plane, added to its branch's load."""
+    rho = params[P_RHO]
+    lift_on = params[P_LIFT]
+    v_r = params[P_RECONF_V]
+    b_vogel = params[P_VOGEL]
     for j in range(plane_branch.shape[0]):
         i = plane_branch[j]
         # Eq. 16 frame: the plane turns with its branch
@@ -262,11 +268,20 @@ def aero_substeps(parent, rel_rot, attach, length, stiffness, eff_mass, damping,
     """``n_sub`` aero sub-steps of ``dt`` starting at time ``t0``; leaves the
     kinematics (rot, pos, tip) consistent with the final ``u``.
 
+    The same arithmetic as calling, per sub-step, :func:`aero_forces`,
+    :func:`propagate`, :func:`integrate` and :func:`kinematics` (a test checks
+    it), with integrate, kinematics and the bare-wood forces fused into one
+    trunk -> tips pass: two passes over the branches per sub-step instead of
+    four. (Written out, not as per-branch helper functions: numba 0.68 makes
+    those 3-5x slower.)
+
     The wind field is sampled twice per call -- at the tips at the start and
     the end of the frame -- and interpolated linearly in time for the
     sub-steps: sampling is the costliest part of a sub-step, and the field
     varies over tenths of a second, not milliseconds. (Tips move millimetres in
-    a frame, so holding the sample points is immaterial.)"""
+    a frame, so holding the sample points is immaterial.)
+    On return ``load`` holds the external loads at the end of the frame (not
+    yet carried tip -> trunk) and ``wind_at`` the wind there."""
     fixed = params[P_FIXED_ROOTS] != 0.0
     n = parent.shape[0]
     wind0 = np.empty((n, 3))
@@ -281,13 +296,75 @@ def aero_substeps(parent, rel_rot, attach, length, stiffness, eff_mass, damping,
         wind1[i, 0] = a
         wind1[i, 1] = b
         wind1[i, 2] = c
+    aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef, plane_branch, plane_area,
+                plane_normal, cl_tab, cd_tab, wind0, wind1, 0.0, params, force_ext,
+                wind_at, wood, load)
+    pre = np.empty((3, 3))
+    sw = np.empty((3, 3))
     for s in range(n_sub):
-        aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef, plane_branch, plane_area,
-                    plane_normal, cl_tab, cd_tab, wind0, wind1, s / n_sub, params, force_ext,
-                    wind_at, wood, load)
+        frac = (s + 1) / n_sub
         propagate(parent, load)
-        integrate(parent, stiffness, eff_mass, damping, ex, ez, load, wood, dt, fixed, u, v)
-        kinematics(parent, rel_rot, attach, length, u, rot, pos, tip, ex, ez)
+        for i in range(n):
+            p = parent[i]
+            # -- integrate (Newton + semi-implicit Euler), as in integrate()
+            if not (fixed and p < 0):
+                bx = load[i, 0] - 0.5 * wood[i, 0]
+                by = load[i, 1] - 0.5 * wood[i, 1]
+                bz = load[i, 2] - 0.5 * wood[i, 2]
+                fx = bx * ex[i, 0] + by * ex[i, 1] + bz * ex[i, 2]
+                fz = bx * ez[i, 0] + by * ez[i, 1] + bz * ez[i, 2]
+                k = stiffness[i]
+                inv_m = 1.0 / eff_mass[i]
+                den = 1.0 / (1.0 + dt * damping[i] * inv_m)
+                v[i, 0] = (v[i, 0] + dt * (fx - k * u[i, 0]) * inv_m) * den
+                v[i, 1] = (v[i, 1] + dt * (fz - k * u[i, 1]) * inv_m) * den
+                u[i, 0] += dt * v[i, 0]
+                u[i, 1] += dt * v[i, 1]
+            # -- pose (Fig. 5), as in kinematics()
+            if p < 0:
+                for a in range(3):
+                    pos[i, a] = attach[i, a]
+                    for b in range(3):
+                        pre[a, b] = rel_rot[i, a, b]
+            else:
+                for a in range(3):
+                    pos[i, a] = (pos[p, a] + rot[p, a, 0] * attach[i, 0]
+                                 + rot[p, a, 1] * attach[i, 1] + rot[p, a, 2] * attach[i, 2])
+                    for b in range(3):
+                        pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
+                                     + rot[p, a, 2] * rel_rot[i, 2, b])
+            swing_matrix(u[i, 0], u[i, 1], length[i], sw)
+            for a in range(3):
+                ex[i, a] = pre[a, 0]
+                ez[i, a] = pre[a, 2]
+                for b in range(3):
+                    rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
+                tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
+            # -- bare-wood drag for the next sub-step, as in aero_forces()
+            wx = wind0[i, 0] + frac * (wind1[i, 0] - wind0[i, 0])
+            wy = wind0[i, 1] + frac * (wind1[i, 1] - wind0[i, 1])
+            wz = wind0[i, 2] + frac * (wind1[i, 2] - wind0[i, 2])
+            wind_at[i, 0] = wx
+            wind_at[i, 1] = wy
+            wind_at[i, 2] = wz
+            rx = wx - (ex[i, 0] * v[i, 0] + ez[i, 0] * v[i, 1])
+            ry = wy - (ex[i, 1] * v[i, 0] + ez[i, 1] * v[i, 1])
+            rz = wz - (ex[i, 2] * v[i, 0] + ez[i, 2] * v[i, 1])
+            ax = rot[i, 0, 1]
+            ay = rot[i, 1, 1]
+            az = rot[i, 2, 1]
+            d = rx * ax + ry * ay + rz * az
+            px = rx - d * ax
+            py = ry - d * ay
+            pz = rz - d * az
+            cw = wood_coef[i] * math.sqrt(px * px + py * py + pz * pz)
+            wood[i, 0] = cw * px
+            wood[i, 1] = cw * py
+            wood[i, 2] = cw * pz
+            load[i, 0] = wood[i, 0] + force_ext[i, 0]
+            load[i, 1] = wood[i, 1] + force_ext[i, 1]
+            load[i, 2] = wood[i, 2] + force_ext[i, 2]
+        plane_forces(plane_branch, rot, ex, ez, v, plane_area, plane_normal, cl_tab, cd_tab, params, wind_at, load)
 
 
 @njit(cache=True, fastmath=True)
