@@ -68,7 +68,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
         gl_version = (3, 3)
         title = "treesway"
         window_size = size
-        aspect_ratio = None
+        aspect_ratio = None  # type: ignore[assignment]  # free aspect: the camera refits
         resizable = True
         vsync = False
         samples = 0
