@@ -1,0 +1,31 @@
+"""Export of baked animation: binary glTF 2.0 (.glb) for engines and DCC tools,
+and per-frame motion tables (.npz, .csv) for analysis.
+
+Library use::
+
+    from treesway.scene import Scene
+    from treesway.export import bake, export
+
+    scene = Scene.create(preset="small")
+    motion = bake(scene, seconds=10, fps=30, loop=True)
+    export(motion, "tree.glb")          # or "motion.npz", "motion.csv"
+
+The command is ``treesway export`` (see ``docs/export.md``). pygltflib is only
+imported when a .glb is written.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_LAZY = {"BakedMotion": "motion", "bake": "motion", "FORMATS": "write", "ExportResult": "write",
+         "check_output_path": "write", "export": "write", "GltfOptions": "gltf"}
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    # lazy, so that ``treesway.export.command`` (parsing only) loads nothing heavy
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

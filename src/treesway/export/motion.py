@@ -1,0 +1,269 @@
+"""Baking a scene's motion into per-frame tables, and writing them as .npz or .csv.
+
+:func:`bake` steps a :class:`~treesway.scene.Scene` at a fixed frame rate and
+records, for every frame, each branch's animated *local* rotation (relative to
+its parent: ``rot[parent].T @ rot[i]``; the world rotation for a root) as a
+quaternion, and each leaf's flutter angles. Everything else (world rotations,
+bases, tips) is derived from the local rotations by forward kinematics, so a
+looped clip (``loop=True``, see :func:`bake`) stays a consistent tree.
+
+Table formats (``treesway export -o motion.npz`` / ``motion.csv``) are described
+in ``docs/export.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from treesway import validate
+from treesway.model import TreeModel
+from treesway.validate import ParameterError
+
+from . import quat
+
+F64 = NDArray[np.float64]
+F32 = NDArray[np.float32]
+
+NPZ_FORMAT_VERSION = 1
+
+
+@dataclass
+class BakedMotion:
+    """A clip of ``n_frames`` frames at ``fps``, frame ``k`` at ``k / fps`` s.
+
+    Attributes:
+        model: the tree.
+        fps: frames per second.
+        local_quat: (n_frames, n_branch, 4) float64, animated rotation of each
+            branch in its parent's frame (a root: in the world), ``(x, y, z, w)``,
+            sign-continuous in time.
+        leaf_angles: (n_frames, n_leaf, 3) float32 flutter angles
+            ``(theta_X, theta_Y, theta_R)`` in radians, or None when not baked.
+        start_time_s: simulation time of frame 0 (the warm-up), s.
+        loop: whether the end was cross-faded into the start (then the last
+            frame equals the first).
+        loop_fade_s: length of that cross-fade, s (0 without ``loop``).
+        settings: what produced the clip (tree, method, wind, seed), for metadata.
+    """
+
+    model: TreeModel
+    fps: float
+    local_quat: F64
+    leaf_angles: F32 | None
+    start_time_s: float
+    loop: bool = False
+    loop_fade_s: float = 0.0
+    settings: dict = field(default_factory=dict)
+    _fk: tuple[F64, F64, F64] | None = field(default=None, repr=False)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.local_quat.shape[0])
+
+    @property
+    def times(self) -> F64:
+        """(n_frames,) clip time of each frame, s (starting at 0)."""
+        return np.arange(self.n_frames) / self.fps
+
+    @property
+    def duration_s(self) -> float:
+        return (self.n_frames - 1) / self.fps
+
+    def local_rot(self) -> F64:
+        """(n_frames, n_branch, 3, 3) local rotation matrices."""
+        return quat.to_matrix(self.local_quat)
+
+    def world(self) -> tuple[F64, F64, F64]:
+        """Forward kinematics: world rotation (F, n, 3, 3), base (F, n, 3) and
+        tip (F, n, 3), m."""
+        if self._fk is None:
+            self._fk = forward_kinematics(self.model, self.local_rot())
+        return self._fk
+
+
+def forward_kinematics(model: TreeModel, local: F64) -> tuple[F64, F64, F64]:
+    """World rotations, bases and tips (per frame) from local rotations
+    (F, n, 3, 3), one depth level at a time."""
+    nf, n = local.shape[:2]
+    rot = np.empty_like(local)
+    pos = np.empty((nf, n, 3))
+    par = model.branch_parent
+    for d in range(model.n_level):
+        s = model.level(d)
+        p = par[s]
+        if d == 0:
+            rot[:, s] = local[:, s]
+            pos[:, s] = model.branch_attach[s]
+        else:
+            rot[:, s] = np.einsum("fnij,fnjk->fnik", rot[:, p], local[:, s])
+            pos[:, s] = pos[:, p] + np.einsum("fnij,nj->fni", rot[:, p], model.branch_attach[s])
+    tip = pos + model.branch_length[None, :, None] * rot[:, :, :, 1]
+    return rot, pos, tip
+
+
+def local_rotations(model: TreeModel, rot: F64) -> F64:
+    """(n, 3, 3) animated local rotations ``rot[parent].T @ rot[i]`` (roots: ``rot[i]``)
+    from world rotations (n, 3, 3)."""
+    par = model.branch_parent
+    out = rot.copy()
+    has = par >= 0
+    out[has] = np.einsum("nji,njk->nik", rot[par[has]], rot[has])
+    return out
+
+
+def frame_count(seconds: float, fps: float) -> int:
+    """Number of frame *intervals* in a clip of ``seconds`` at ``fps`` (>= 1)."""
+    return max(1, int(round(seconds * fps)))
+
+
+def bake(scene, seconds: float, fps: float, *, warmup_s: float = 5.0, loop: bool = False,
+         loop_fade_s: float = 1.0, leaves: bool = True, progress: bool = False) -> BakedMotion:
+    """Step ``scene`` and record a clip.
+
+    Args:
+        scene: a :class:`~treesway.scene.Scene`, stepped in place.
+        seconds: clip length, s (> 0); the clip has ``round(seconds * fps) + 1``
+            frames, the first at 0 and the last at the (rounded) length.
+        fps: frames per second (> 0); the simulation steps one frame at a time
+            (it sub-steps inside).
+        warmup_s: simulated time before frame 0, s (>= 0), so the clip starts in
+            steady sway rather than at rest. Default 5.
+        loop: cross-fade the last ``loop_fade_s`` of the clip into its start: for
+            ``t`` in the fade the output is the slerp from the simulation at ``t``
+            to the simulation at ``t - seconds`` (recorded during the warm-up),
+            with a weight that goes linearly from 0 to 1; the last frame then
+            equals the first and the motion has no jump. Leaf angles are blended
+            linearly with the same weight. Default False.
+        loop_fade_s: length of that cross-fade, s (> 0, at most ``seconds``).
+            Default 1. The warm-up is extended to at least this.
+        leaves: record the leaves' flutter angles. Default True.
+        progress: show a tqdm bar. Default False.
+    """
+    from tqdm import tqdm
+
+    seconds = validate.positive("--seconds", seconds, "s")
+    fps = validate.positive("--fps", fps, "frames/s")
+    warmup_s = validate.non_negative("--warmup", warmup_s, "s")
+    n = frame_count(seconds, fps)
+    dt = 1.0 / fps
+    nf_fade = 0
+    if loop:
+        loop_fade_s = validate.positive("--loop-fade", loop_fade_s, "s")
+        nf_fade = max(1, int(round(loop_fade_s * fps)))
+        if nf_fade > n:
+            raise ParameterError(f"--loop-fade: got {loop_fade_s:g} s, expected at most the clip length "
+                                 f"{n * dt:g} s")
+    pre = max(int(round(warmup_s * fps)), nf_fade)
+    model = scene.model
+    with_leaves = leaves and model.n_leaf > 0
+    n_rec = n + 1 + nf_fade  # recorded frames: clip frames -nf_fade .. n
+    q = np.empty((n_rec, model.n_branch, 4))
+    ang = np.empty((n_rec, model.n_leaf, 3), np.float32) if with_leaves else None
+    start_time = scene.time + pre * dt
+    for j in tqdm(range(pre + n + 1), desc="baking", unit="frame", disable=not progress, leave=False):
+        if j > 0:
+            scene.advance(dt)
+        k = j - pre  # clip frame index
+        if k < -nf_fade:
+            continue
+        r = k + nf_fade
+        q[r] = quat.from_matrix(local_rotations(model, scene.state.rot))
+        if ang is not None:
+            ang[r] = scene.leaf_angles()
+    q = quat.make_continuous(q)
+    clip_q = q[nf_fade:].copy()
+    clip_a = ang[nf_fade:].copy() if ang is not None else None
+    if loop:
+        # clip frame k in [n - nf, n] blends toward recorded frame k - n in [-nf, 0]
+        ks = np.arange(n - nf_fade, n + 1)
+        w = (ks - (n - nf_fade)) / nf_fade
+        src = q[ks - n + nf_fade]
+        clip_q[ks] = quat.slerp(clip_q[ks], src, w[:, None])
+        if clip_a is not None and ang is not None:
+            wa = w[:, None, None].astype(np.float32)
+            clip_a[ks] = (1 - wa) * clip_a[ks] + wa * ang[ks - n + nf_fade]
+        clip_q = quat.make_continuous(clip_q)
+        # the ends are the same rotation: store the same value (up to the sign
+        # that keeps the track continuous; engines do not interpolate across the wrap)
+        sign = np.where(np.sum(clip_q[-1] * clip_q[0], axis=-1) < 0, -1.0, 1.0)
+        clip_q[-1] = sign[:, None] * clip_q[0]
+        if clip_a is not None:
+            clip_a[-1] = clip_a[0]
+    wind = scene.wind.params
+    settings = {
+        "tree": model.name, "method": scene.sim.method, "fix_roots": bool(scene.sim.params.fix_roots),
+        "wind_speed_m_s": wind.speed, "wind_direction_deg": wind.direction_deg,
+        "turbulence_m_s": wind.turbulence, "beta": wind.beta, "seed": scene.seed,
+        "warmup_s": pre * dt,
+    }
+    return BakedMotion(model, fps, clip_q, clip_a, start_time, loop=loop,
+                       loop_fade_s=nf_fade * dt if loop else 0.0, settings=settings)
+
+
+# ---------------------------------------------------------------------------
+# tables
+# ---------------------------------------------------------------------------
+
+
+def npz_bytes(motion: BakedMotion) -> bytes:
+    """The .npz table (see ``docs/export.md``), compressed, as bytes."""
+    m = motion.model
+    rot, pos, tip = motion.world()
+    arrays = {
+        "format_version": np.array(NPZ_FORMAT_VERSION),
+        "time_s": motion.times,
+        "fps": np.array(motion.fps),
+        "start_time_s": np.array(motion.start_time_s),
+        "loop": np.array(motion.loop),
+        "loop_fade_s": np.array(motion.loop_fade_s),
+        "branch_parent": m.branch_parent,
+        "branch_length_m": m.branch_length,
+        "branch_radius_m": m.branch_radius,
+        "branch_attach_m": m.branch_attach,
+        "branch_rest_local_rot": m.branch_rel_rot,
+        "local_quat_xyzw": motion.local_quat.astype(np.float32),
+        "world_rot": rot.astype(np.float32),
+        "base_m": pos.astype(np.float32),
+        "tip_m": tip.astype(np.float32),
+        "settings_json": np.array(_json(motion.settings)),
+    }
+    if motion.leaf_angles is not None:
+        arrays["leaf_branch"] = m.leaf_branch
+        arrays["leaf_angles_rad"] = motion.leaf_angles
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
+    return buf.getvalue()
+
+
+def csv_bytes(motion: BakedMotion) -> bytes:
+    """The .csv table (one row per frame and branch, see ``docs/export.md``)."""
+    m = motion.model
+    _, _, tip = motion.world()
+    nf, n = motion.n_frames, m.n_branch
+    frame = np.repeat(np.arange(nf), n)
+    t = np.repeat(motion.times, n)
+    branch = np.tile(np.arange(n), nf)
+    parent = np.tile(m.branch_parent, nf)
+    qq = motion.local_quat.reshape(-1, 4)
+    tp = tip.reshape(-1, 3)
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(["frame", "time_s", "branch", "parent", "qx", "qy", "qz", "qw", "tip_x_m", "tip_y_m", "tip_z_m"])
+    # format in bulk: one formatted block per column
+    cols = [frame.astype(str), np.char.mod("%.6f", t), branch.astype(str), parent.astype(str)]
+    cols += [np.char.mod("%.7f", qq[:, c]) for c in range(4)]
+    cols += [np.char.mod("%.6f", tp[:, c]) for c in range(3)]
+    w.writerows(zip(*cols))
+    return out.getvalue().encode("ascii")
+
+
+def _json(d: dict) -> str:
+    import json
+
+    return json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in d.items()})

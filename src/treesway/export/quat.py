@@ -1,0 +1,95 @@
+"""Quaternions (x, y, z, w), as glTF stores them, vectorised over leading axes."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+F64 = NDArray[np.float64]
+
+
+def from_matrix(m: F64) -> F64:
+    """Unit quaternions (..., 4) ``(x, y, z, w)`` of rotation matrices (..., 3, 3)
+    (column vectors), with ``w >= 0``. Shepperd's method: each entry is taken
+    from the largest of the four candidate components, so it is accurate to
+    rounding everywhere."""
+    m = np.asarray(m, np.float64)
+    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    tr = m00 + m11 + m22
+    cand = np.stack([tr, m00, m11, m22], axis=-1)
+    which = np.argmax(cand, axis=-1)
+    q = np.empty(m.shape[:-2] + (4,))
+    # w largest
+    s = np.sqrt(np.maximum(1.0 + tr, 1e-300)) * 2.0
+    qw = np.stack([(m[..., 2, 1] - m[..., 1, 2]) / s, (m[..., 0, 2] - m[..., 2, 0]) / s,
+                   (m[..., 1, 0] - m[..., 0, 1]) / s, 0.25 * s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 1e-300)) * 2.0
+    qx = np.stack([0.25 * s, (m[..., 0, 1] + m[..., 1, 0]) / s, (m[..., 0, 2] + m[..., 2, 0]) / s,
+                   (m[..., 2, 1] - m[..., 1, 2]) / s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 1e-300)) * 2.0
+    qy = np.stack([(m[..., 0, 1] + m[..., 1, 0]) / s, 0.25 * s, (m[..., 1, 2] + m[..., 2, 1]) / s,
+                   (m[..., 0, 2] - m[..., 2, 0]) / s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 1e-300)) * 2.0
+    qz = np.stack([(m[..., 0, 2] + m[..., 2, 0]) / s, (m[..., 1, 2] + m[..., 2, 1]) / s, 0.25 * s,
+                   (m[..., 1, 0] - m[..., 0, 1]) / s], axis=-1)
+    for k, cand_q in enumerate((qw, qx, qy, qz)):
+        sel = which == k
+        q[sel] = cand_q[sel]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    q[q[..., 3] < 0] *= -1.0
+    return q
+
+
+def to_matrix(q: F64) -> F64:
+    """Rotation matrices (..., 3, 3) of quaternions (..., 4) ``(x, y, z, w)``
+    (normalised first)."""
+    q = np.asarray(q, np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - z * w)
+    m[..., 0, 2] = 2 * (x * z + y * w)
+    m[..., 1, 0] = 2 * (x * y + z * w)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - x * w)
+    m[..., 2, 0] = 2 * (x * z - y * w)
+    m[..., 2, 1] = 2 * (y * z + x * w)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def make_continuous(q: F64, axis: int = 0) -> F64:
+    """Flip signs along ``axis`` (time) so consecutive quaternions lie in the
+    same hemisphere; linear interpolation then takes the short way."""
+    q = np.moveaxis(np.array(q, np.float64), axis, 0)
+    for k in range(1, q.shape[0]):
+        flip = np.sum(q[k] * q[k - 1], axis=-1) < 0
+        q[k][flip] *= -1.0
+    return np.moveaxis(q, 0, axis)
+
+
+def slerp(a: F64, b: F64, t: F64 | float) -> F64:
+    """Spherical interpolation from ``a`` to ``b`` (..., 4) by ``t`` in [0, 1]
+    (broadcast over the leading axes), the short way."""
+    a = np.asarray(a, np.float64)
+    b = np.array(b, np.float64)
+    t = np.asarray(t, np.float64)[..., None]
+    d = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(d < 0, -b, b)
+    d = np.abs(d)
+    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    sin = np.sin(theta)
+    small = sin < 1e-9
+    safe = np.where(small, 1.0, sin)
+    wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    wb = np.where(small, t, np.sin(t * theta) / safe)
+    out = wa * a + wb * b
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def angle_between(a: F64, b: F64) -> F64:
+    """Angle of the rotation taking quaternion ``a`` to ``b`` (...,), radians."""
+    d = np.abs(np.sum(np.asarray(a) * np.asarray(b), axis=-1))
+    d /= np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+    return 2.0 * np.arccos(np.clip(d, -1.0, 1.0))
