@@ -1,0 +1,379 @@
+"""treesway export: glTF round trip, validator, loop, motion tables, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from treesway.cli import main
+from treesway.export import quat
+from treesway.export.gltf import GltfOptions, glb_bytes
+from treesway.export.motion import bake, local_rotations
+from treesway.export.write import atomic_write, export
+from treesway.scene import Scene
+from treesway.validate import ParameterError
+
+pygltflib = pytest.importorskip("pygltflib")
+
+ROOT = Path(__file__).resolve().parents[1]
+VALIDATOR = ROOT / "tools" / "validate_gltf.mjs"
+FPS = 30.0
+SECONDS = 2.0
+WARMUP = 1.0
+CHECK_FRAMES = (0, 7, 31, 60)
+
+
+def _scene() -> Scene:
+    return Scene.create(preset="small", seed=3)
+
+
+@pytest.fixture(scope="module")
+def motion():
+    return bake(_scene(), SECONDS, FPS, warmup_s=WARMUP)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The simulation itself at the check frames: local rotations and world matrices."""
+    sc = _scene()
+    dt = 1.0 / FPS
+    for _ in range(int(round(WARMUP * FPS))):
+        sc.advance(dt)
+    out = {}
+    for k in range(max(CHECK_FRAMES) + 1):
+        if k:
+            sc.advance(dt)
+        if k in CHECK_FRAMES:
+            out[k] = (local_rotations(sc.model, sc.state.rot), sc.branch_matrices().astype(np.float64),
+                      sc.state.tip.copy())
+    return out
+
+
+@pytest.fixture(scope="module")
+def glb(motion, tmp_path_factory):
+    path = tmp_path_factory.mktemp("glb") / "small.glb"
+    res = export(motion, path)
+    assert res.size_bytes == path.stat().st_size
+    return path, res
+
+
+def _read(doc, blob: bytes, index: int) -> np.ndarray:
+    acc = doc.accessors[index]
+    view = doc.bufferViews[acc.bufferView]
+    n_comp = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc.type]
+    dtype = {pygltflib.FLOAT: np.float32, pygltflib.UNSIGNED_SHORT: np.uint16,
+             pygltflib.UNSIGNED_INT: np.uint32}[acc.componentType]
+    item = n_comp * np.dtype(dtype).itemsize
+    stride = view.byteStride or item
+    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+    raw = np.frombuffer(blob, np.uint8, count=stride * (acc.count - 1) + item, offset=start)
+    rows = np.lib.stride_tricks.as_strided(raw, (acc.count, item), (stride, 1))
+    return np.ascontiguousarray(rows).view(dtype).reshape(acc.count, n_comp)
+
+
+def _load(path: Path):
+    doc = pygltflib.GLTF2().load(str(path))
+    return doc, doc.binary_blob()
+
+
+def _node_tracks(doc, blob):
+    """node index -> {path: (times, values)}."""
+    anim = doc.animations[0]
+    tracks: dict[int, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+    for ch in anim.channels:
+        s = anim.samplers[ch.sampler]
+        tracks.setdefault(ch.target.node, {})[ch.target.path] = (_read(doc, blob, s.input)[:, 0],
+                                                                 _read(doc, blob, s.output))
+    return tracks
+
+
+def _trs(t, q) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = quat.to_matrix(np.asarray(q, np.float64))
+    m[:3, 3] = t
+    return m
+
+
+# ---------------------------------------------------------------------------
+# glTF
+# ---------------------------------------------------------------------------
+
+
+def test_glb_rotation_keyframes_match_simulation(glb, motion, reference):
+    path, _ = glb
+    doc, blob = _load(path)
+    m = motion.model
+    tracks = _node_tracks(doc, blob)
+    by_name = {n.name: i for i, n in enumerate(doc.nodes)}
+    for k, (local, _, _) in reference.items():
+        t = k / FPS
+        for i in range(m.n_branch):
+            times, values = tracks[by_name[f"branch_{i}"]]["rotation"]
+            j = int(np.argmin(np.abs(times - t)))
+            assert abs(times[j] - t) < 1e-6
+            ang = quat.angle_between(values[j].astype(np.float64), quat.from_matrix(local[i]))
+            assert ang < 1e-4, (k, i, ang)
+
+
+def test_glb_hierarchy_composes_to_world_matrices(glb, motion, reference):
+    path, _ = glb
+    doc, blob = _load(path)
+    m = motion.model
+    tracks = _node_tracks(doc, blob)
+    parent_node = {c: i for i, n in enumerate(doc.nodes) for c in (n.children or [])}
+    for k, (_, world, _) in reference.items():
+        cache: dict[int, np.ndarray] = {}
+
+        def world_of(ni: int, k: int = k, cache: dict[int, np.ndarray] = cache) -> np.ndarray:
+            if ni not in cache:
+                n = doc.nodes[ni]
+                rot = tracks[ni]["rotation"][1][k] if ni in tracks else (n.rotation or [0, 0, 0, 1])
+                local = _trs(n.translation or [0, 0, 0], rot)
+                p = parent_node.get(ni)
+                cache[ni] = local if p is None else world_of(p) @ local
+            return cache[ni]
+
+        for i in range(m.n_branch):
+            w = world_of(i + 1)
+            np.testing.assert_allclose(w[:3, 3], world[i, :3, 3], atol=1e-4)
+            r = quat.angle_between(quat.from_matrix(w[:3, :3]), quat.from_matrix(world[i, :3, :3]))
+            assert r < 1e-4
+
+
+def test_glb_meshes_materials_and_leaves(glb, motion):
+    path, res = glb
+    doc, blob = _load(path)
+    m = motion.model
+    mats = {mt.name: mt for mt in doc.materials}
+    assert mats["leaf"].alphaMode == "MASK" and mats["leaf"].doubleSided
+    assert mats["leaf"].pbrMetallicRoughness.baseColorTexture is not None
+    assert not mats["bark"].doubleSided
+    assert doc.images[0].mimeType == "image/png"
+    leaf_nodes = [n for n in doc.nodes if (n.name or "").startswith("leaves_")]
+    assert len(leaf_nodes) == np.unique(m.leaf_branch).size == res.stats.n_leaf_nodes
+    n_quads = 0
+    for n in leaf_nodes:
+        prim = doc.meshes[n.mesh].primitives[0]
+        assert len(prim.targets) == GltfOptions().flutter_targets
+        n_quads += doc.accessors[prim.attributes.POSITION].count // 4
+    assert n_quads == m.n_leaf
+    # a tube per branch, Y along the axis, base ring at y = 0 and tip ring at y = L
+    for i in (0, m.n_branch - 1):
+        pos = _read(doc, blob, doc.meshes[doc.nodes[i + 1].mesh].primitives[0].attributes.POSITION)
+        assert pos[:, 1].min() == pytest.approx(0.0, abs=1e-6)
+        assert pos[:, 1].max() == pytest.approx(m.branch_length[i], rel=1e-5)
+    assert json.dumps(doc.scenes[0].extras["treesway"])  # settings recorded
+
+
+def test_leaf_flutter_morph_targets_reconstruct_the_flutter(glb, motion):
+    """Base + sum(weight * target) against the exact leaf corners at a few frames."""
+    from treesway.export import mesh as meshes
+
+    path, res = glb
+    doc, blob = _load(path)
+    m = motion.model
+    tracks = _node_tracks(doc, blob)
+    order = np.argsort(m.leaf_branch, kind="stable")
+    err2 = motion_2 = 0.0
+    for ni, n in enumerate(doc.nodes):
+        if not (n.name or "").startswith("leaves_"):
+            continue
+        b = int(n.name.split("_")[1])
+        leaves = order[m.leaf_branch[order] == b]
+        prim = doc.meshes[n.mesh].primitives[0]
+        base = _read(doc, blob, prim.attributes.POSITION)
+        # pygltflib loads morph targets as dicts
+        targets = np.stack([_read(doc, blob, t["POSITION"] if isinstance(t, dict) else t.POSITION)
+                            for t in prim.targets])
+        w = tracks[ni]["weights"][1].reshape(motion.n_frames, -1)
+        rest, *_ = meshes.leaf_quads(m, leaves)
+        corners = meshes.leaf_corners_leafframe(m.leaf_length[leaves], m.leaf_width[leaves])
+        for k in CHECK_FRAMES:
+            f = meshes.flutter_rotation(motion.leaf_angles[k, leaves].astype(np.float64))
+            exact = m.leaf_offset[leaves][:, None] + np.einsum("lij,ljk,lvk->lvi", m.leaf_rot[leaves], f, corners)
+            approx = base + np.einsum("t,tvc->vc", w[k], targets)
+            err2 += float(np.sum((approx - exact.reshape(-1, 3)) ** 2))
+            motion_2 += float(np.sum((rest - exact.reshape(-1, 3)) ** 2))
+    # the morph targets keep most of the flutter: the residual is far below the flutter itself
+    assert err2 < 0.25 * motion_2
+    assert res.stats.flutter_variance_captured > 0.75
+
+
+def test_glb_rigid_leaves_and_leafless(motion, tmp_path):
+    data, st = glb_bytes(motion, GltfOptions(flutter_targets=0))
+    assert st.flutter_targets == 0 and st.n_leaves == motion.model.n_leaf
+    p = tmp_path / "rigid.glb"
+    p.write_bytes(data)
+    doc, _ = _load(p)
+    assert all(ch.target.path == "rotation" for ch in doc.animations[0].channels)
+    data2, st2 = glb_bytes(motion, GltfOptions(leaves=False))
+    assert st2.n_leaves == 0 and len(data2) < len(data)
+
+
+def _validator_cmd() -> list[str]:
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node is not installed (the glTF validator runs on node)")
+    if not (ROOT / "tools" / "node_modules" / "gltf-validator").is_dir():
+        pytest.skip("gltf-validator is not installed: run `npm ci --prefix tools`")
+    return [node, str(VALIDATOR)]
+
+
+def test_khronos_validator_reports_no_errors(glb, motion, tmp_path):
+    cmd = _validator_cmd()
+    path, _ = glb
+    looped = tmp_path / "loop.glb"
+    export(bake(_scene(), 1.0, 24.0, warmup_s=0.5, loop=True, loop_fade_s=0.5), looped)
+    rigid = tmp_path / "rigid.glb"
+    export(motion, rigid, GltfOptions(flutter_targets=0, tube_sides=5))
+    proc = subprocess.run(cmd + [str(path), str(looped), str(rigid)], capture_output=True, text=True, timeout=120)
+    reports = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    assert len(reports) == 3, proc.stdout + proc.stderr
+    for rep in reports:
+        assert rep["errors"] == 0, rep
+        assert rep["warnings"] == 0, rep
+    assert proc.returncode == 0
+
+
+# ---------------------------------------------------------------------------
+# loop
+# ---------------------------------------------------------------------------
+
+
+def test_loop_first_and_last_frames_match_and_motion_is_continuous(tmp_path):
+    mo = bake(_scene(), 3.0, FPS, warmup_s=3.0, loop=True, loop_fade_s=1.0)
+    assert mo.loop and mo.n_frames == 91
+    ang = quat.angle_between(mo.local_quat[0], mo.local_quat[-1])
+    assert ang.max() < 1e-9
+    np.testing.assert_array_equal(mo.leaf_angles[0], mo.leaf_angles[-1])
+    # no jump: the largest frame-to-frame step in the fade is like the steps elsewhere
+    steps = quat.angle_between(mo.local_quat[1:], mo.local_quat[:-1])  # (F-1, n)
+    fade = steps[-30:].max(axis=0)
+    free = steps[:-30].max(axis=0)
+    assert np.all(fade <= 2.5 * free + 1e-4)
+    # and across the wrap (last -> second frame is the step an engine plays)
+    wrap = quat.angle_between(mo.local_quat[-1], mo.local_quat[1])
+    assert np.all(wrap <= 2.5 * free + 1e-4)
+    # the .glb stores equal first and last keyframes
+    path = tmp_path / "loop.glb"
+    export(mo, path)
+    doc, blob = _load(path)
+    for times, values in (tr["rotation"] for tr in _node_tracks(doc, blob).values() if "rotation" in tr):
+        assert times[0] == 0.0
+        np.testing.assert_array_equal(values[0], values[-1])
+
+
+# ---------------------------------------------------------------------------
+# motion tables
+# ---------------------------------------------------------------------------
+
+
+def test_npz_table(motion, reference, tmp_path):
+    path = tmp_path / "motion.npz"
+    export(motion, path)
+    with np.load(path) as z:
+        m = motion.model
+        nf = motion.n_frames
+        assert z["time_s"].shape == (nf,)
+        assert z["local_quat_xyzw"].shape == (nf, m.n_branch, 4)
+        assert z["world_rot"].shape == (nf, m.n_branch, 3, 3)
+        assert z["tip_m"].shape == (nf, m.n_branch, 3)
+        assert z["leaf_angles_rad"].shape == (nf, m.n_leaf, 3)
+        np.testing.assert_array_equal(z["branch_parent"], m.branch_parent)
+        assert json.loads(str(z["settings_json"]))["tree"] == "small"
+        for k, (_, world, tip) in reference.items():
+            np.testing.assert_allclose(z["tip_m"][k], tip, atol=1e-5)
+            np.testing.assert_allclose(z["world_rot"][k], world[:, :3, :3], atol=1e-5)
+            np.testing.assert_allclose(z["base_m"][k], world[:, :3, 3], atol=1e-5)
+
+
+def test_csv_table(motion, reference, tmp_path):
+    path = tmp_path / "motion.csv"
+    export(motion, path)
+    lines = path.read_text().splitlines()
+    assert lines[0].split(",") == ["frame", "time_s", "branch", "parent", "qx", "qy", "qz", "qw",
+                                   "tip_x_m", "tip_y_m", "tip_z_m"]
+    n = motion.model.n_branch
+    assert len(lines) == 1 + motion.n_frames * n
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    k = CHECK_FRAMES[-1]
+    rows = data[data[:, 0] == k]
+    np.testing.assert_allclose(rows[:, 8:11], reference[k][2], atol=1e-5)
+    np.testing.assert_allclose(rows[:, 1], k / FPS, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------
+# command line
+# ---------------------------------------------------------------------------
+
+
+def test_cli_export_reports_size(tmp_path, capsys):
+    out = tmp_path / "t.glb"
+    rc = main(["export", "--preset", "small", "--seconds", "0.5", "--fps", "20", "--warmup", "0", "--loop",
+               "--loop-fade", "0.2", "--quiet", "-o", str(out)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert f"{out.stat().st_size} bytes" in text
+    assert out.read_bytes()[:4] == b"glTF"
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["-o", "{d}/x.obj"], "-o: got"),
+    (["--seconds", "0", "-o", "{d}/x.glb"], "--seconds: got 0"),
+    (["--seconds", "-3", "-o", "{d}/x.npz"], "--seconds: got -3"),
+    (["--fps", "0", "-o", "{d}/x.glb"], "--fps: got 0"),
+    (["--fps", "nan", "-o", "{d}/x.csv"], "--fps: got nan"),
+    (["-o", "{d}/missing/x.glb"], "does not exist"),
+    (["-o", "{d}"], "-o: got"),
+    (["--loop", "--loop-fade", "5", "--seconds", "1", "-o", "{d}/x.glb"], "--loop-fade"),
+])
+def test_cli_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, args, fragment):
+    args = [a.replace("{d}", str(tmp_path)) for a in args]
+    rc = main(["export", "--preset", "small", "--warmup", "0", "--quiet", *args])
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway export: error: ") and "\n" not in err
+    assert fragment in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root can write anywhere")
+def test_cli_unwritable_folder(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        rc = main(["export", "--preset", "small", "--quiet", "-o", str(ro / "x.glb")])
+        assert rc == 2
+        assert "not writable" in capsys.readouterr().err
+        assert list(ro.iterdir()) == []
+    finally:
+        ro.chmod(0o700)
+
+
+def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
+    target = tmp_path / "x.glb"
+    target.write_bytes(b"old")
+
+    def boom(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(ParameterError, match="cannot write"):
+        atomic_write(target, b"new data")
+    assert target.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.glb"]
+
+
+def test_command_module_is_light():
+    code = ("import sys, treesway.export.command; "
+            "print(any(m in sys.modules for m in ('pygltflib', 'treesway.export.gltf', 'treesway.export.motion')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
