@@ -30,6 +30,7 @@ from treesway.measure import axis_rms, wind_axes
 from treesway.model import TreeModel, without_leaves
 from treesway.noise import NoiseBank, fit_spectral_exponent, welch_spectrum
 from treesway.wind import WindField, WindParams
+
 from . import CASE_NAMES
 
 F64 = NDArray[np.float64]
@@ -95,7 +96,8 @@ class AnalysisParams:
         validate.number("--dt", self.dt, min=1e-4, max=0.5, unit="s")
         if self.seconds / self.dt < 16:
             raise validate.ParameterError(
-                f"--seconds: got {self.seconds:g} s, expected at least 16 frames ({16 * self.dt:g} s at dt {self.dt:g} s)")
+                f"--seconds: got {self.seconds:g} s, expected at least 16 frames "
+                f"({16 * self.dt:g} s at dt {self.dt:g} s)")
         validate.number("calm factor", self.calm_factor, min=0.0, max=1.0)
         validate.positive("neighbour radius", self.neighbour_radius_m, "m")
         validate.positive("gust seconds", self.gust_seconds, "s")
@@ -109,10 +111,10 @@ class AnalysisParams:
 
 DEFINITIONS: dict[str, str] = {
     "cases": "aero-leafy: the paper's method (lift and drag on one plane per leaf cluster, loads passed tips to trunk, "
-             "Newton + Euler). aero-leafless: the same on the bare skeleton (cylinder drag on the wood, no planes, so no "
-             "lift). spring-leafy / spring-leafless: the earlier method (quasi-static Hooke springs under a horizontal "
-             "drag load plus a 1/f^beta noise load). aero-leafy-nolift: the aero method with C_L = 0 everywhere "
-             "(drag unchanged): the ablation that isolates lift. All cases use the same tree skeleton, the same wind "
+             "Newton + Euler). aero-leafless: the same on the bare skeleton (cylinder drag on the wood, no planes, "
+             "so no lift). spring-leafy / spring-leafless: the earlier method (quasi-static Hooke springs under a "
+             "horizontal drag load plus a 1/f^beta noise load). aero-leafy-nolift: the aero method with C_L = 0 "
+             "everywhere (drag unchanged): the ablation that isolates lift. All cases use the same tree skeleton, the same wind "
              "textures and the same seeds.",
     "rms": "Tip RMS: for every terminal branch (no children), its tip position over the measured frames minus its own "
            "time mean, projected on downwind (the horizontal mean-wind direction), crosswind (horizontal, "
@@ -163,10 +165,10 @@ DEFINITIONS: dict[str, str] = {
               "aero-leafless's rms_total_m <= 0.7 x aero-leafy's AND aero-leafless's vertical_ratio < aero-leafy's. "
               "Claim 3 (load propagates): in the gust test the trunk-side t_half > the tips' t_half AND the "
               "trunk-side final response is downwind, like the tips'. Each is checked in every seed.",
-    "diagnostics": "Plane diagnostics (aero-leafy, seed 0): normal_up_mean = mean vertical component of the leaf-cluster "
-                   "plane normals at rest (leaves face the sky: near 1); normal_down_share = share facing down; "
-                   "lift_coherence = std over time of the crown-summed vertical lift / sum over planes of each "
-                   "plane's std (1: all clusters lift together; near 0: their lifts cancel in the loads that "
+    "diagnostics": "Plane diagnostics (aero-leafy, seed 0): normal_up_mean = mean vertical component of the "
+                   "leaf-cluster plane normals at rest (leaves face the sky: near 1); normal_down_share = share "
+                   "facing down; lift_coherence = std over time of the crown-summed vertical lift / sum over planes of "
+                   "each plane's std (1: all clusters lift together; near 0: their lifts cancel in the loads that "
                    "limbs carry). lift_per_vertical_gust = mean over planes of the regression slope of the plane's "
                    "vertical lift on the vertical wind at it, N per m/s, against q S dC_L/dalpha / U for a plane "
                    "facing up.",
@@ -239,7 +241,8 @@ def neighbour_pairs(rest_tips: F64, radius: float) -> NDArray[np.int64]:
 def neighbour_opposition(tips: F64, pairs: NDArray[np.int64], dt: float) -> dict[str, float]:
     """Opposite-direction statistics of neighbouring terminal tips (see DEFINITIONS['neighbours'])."""
     if pairs.shape[0] == 0 or tips.shape[0] < 3:
-        return {"n_pairs": 0, "opposite_share": 0.0, "opposite_frame_share": 0.0, "mean_correlation": 0.0}
+        return {"n_pairs": 0, "opposite_share": 0.0, "opposite_frame_share": 0.0, "mean_correlation": 0.0,
+                "p10_correlation": 0.0, "min_correlation": 0.0}
     vel = np.diff(tips, axis=0) / dt
     vi, vj = vel[:, pairs[:, 0]], vel[:, pairs[:, 1]]
     dots = np.sum(vi * vj, axis=2)  # (frames, pairs)
@@ -249,6 +252,8 @@ def neighbour_opposition(tips: F64, pairs: NDArray[np.int64], dt: float) -> dict
         "opposite_share": float(np.mean(corr < 0)),
         "opposite_frame_share": float(np.mean(dots < 0)),
         "mean_correlation": float(np.mean(corr)),
+        "p10_correlation": float(np.percentile(corr, 10)),
+        "min_correlation": float(np.min(corr)),
     }
 
 
@@ -264,7 +269,8 @@ def segment_distance(p0: F64, p1: F64, q0: F64, q1: F64) -> F64:
     denom = a * e - b * b
     s = np.where(denom > 1e-12 * a * e, np.clip((b * f - c * e) / np.maximum(denom, 1e-300), 0.0, 1.0), 0.0)
     t = (b * s + f) / np.maximum(e, 1e-300)
-    s = np.where(t < 0, np.clip(-c / np.maximum(a, 1e-300), 0.0, 1.0), np.where(t > 1, np.clip((b - c) / np.maximum(a, 1e-300), 0.0, 1.0), s))
+    inv_a = 1.0 / np.maximum(a, 1e-300)
+    s = np.where(t < 0, np.clip(-c * inv_a, 0.0, 1.0), np.where(t > 1, np.clip((b - c) * inv_a, 0.0, 1.0), s))
     t = np.clip(t, 0.0, 1.0)
     cp = p0 + d1 * s[..., None]
     cq = q0 + d2 * t[..., None]
@@ -380,7 +386,7 @@ def run_case(model: TreeModel, wind: WindParams, case: str, seed: int, params: A
     alltips = np.empty((n_meas, model.n_branch, 3)) if every else None
     planes_n = np.empty((n_meas, model.n_plane, 3)) if (keep_series and model.n_plane and method == "aero") else None
     planes_w = np.empty_like(planes_n) if planes_n is not None else None
-    for k in range(n_warm):
+    for _ in range(n_warm):
         sim.step(dt)
         if tick:
             tick(1)
@@ -439,7 +445,8 @@ def plane_diagnostics(model: TreeModel, normals: F64, winds: F64, dyn: DynamicsP
         "normal_down_share": float(np.mean(rest_n[:, 1] < 0)),
         "lift_coherence": _ratio(float(lift_y.sum(1).std()), float(per.sum())),
         "lift_per_vertical_gust_N_per_mps": float(slope.mean()),
-        "lift_per_vertical_gust_facing_up_N_per_mps": 0.5 * dyn.air_density * speed * float(model.plane_area.mean()) * dcl,
+        "lift_per_vertical_gust_facing_up_N_per_mps":
+            0.5 * dyn.air_density * speed * float(model.plane_area.mean()) * dcl,
     }
 
 
@@ -633,7 +640,8 @@ def gust_test(model: TreeModel, wind: WindParams, seed: int, params: AnalysisPar
         "t_half_by_depth_s": [_finite(x) for x in per_depth],
         "final_downwind_tips_m": float(resp_term[tail].mean()),
         "final_downwind_trunk_side_m": float(trunk_resp[tail].mean()),
-        "direction_cosine": _ratio(float(vec_term @ vec_trunk), float(np.linalg.norm(vec_term) * np.linalg.norm(vec_trunk))),
+        "direction_cosine": _ratio(float(vec_term @ vec_trunk),
+                                   float(np.linalg.norm(vec_term) * np.linalg.norm(vec_trunk))),
     }
     strip = np.concatenate([resp, resp_term[:, None]], axis=1)
     return out, strip
@@ -801,7 +809,8 @@ def run_analysis(model: TreeModel, wind: WindParams, params: AnalysisParams | No
                  "beta": wind.beta},
         "calm_turbulence_mps": wind.turbulence * p.calm_factor if p.calm else None,
         "seconds": p.seconds, "warmup_s": p.warmup, "seeds": p.seeds, "dt_s": p.dt,
-        "neighbour_radius_m": p.neighbour_radius_m, "trajectory_tips": p.trajectory_tips, "gust_seconds": p.gust_seconds, "gust_dt_s": p.gust_dt,
+        "neighbour_radius_m": p.neighbour_radius_m, "trajectory_tips": p.trajectory_tips,
+        "gust_seconds": p.gust_seconds, "gust_dt_s": p.gust_dt,
         "is_paper_setup": bool(model.name == "paper" and paper_wind(wind) and p.seeds >= 3),
     }
     metrics["definitions"] = DEFINITIONS

@@ -24,6 +24,7 @@ import numpy as np  # noqa: E402
 
 from treesway.measure import wind_axes  # noqa: E402
 from treesway.noise import welch_spectrum  # noqa: E402
+
 from . import CASE_NAMES  # noqa: E402
 from .metrics import AnalysisResult  # noqa: E402
 
@@ -217,7 +218,8 @@ def plot_noise(result: AnalysisResult):
         fs = 2 * f[-1]
         band = (f >= 0.005 * fs) & (f <= 0.1 * fs)
         i0 = np.flatnonzero(band)[0]
-        for b, style, lab in ((b_cfg, "k--", f"configured $\\beta$ = {b_cfg:g}"), (b_fit, "r-", f"fitted $\\beta$ = {b_fit:.3f}")):
+        lines = ((b_cfg, "k--", f"configured $\\beta$ = {b_cfg:g}"), (b_fit, "r-", f"fitted $\\beta$ = {b_fit:.3f}"))
+        for b, style, lab in lines:
             ax[a].loglog(f[band], p[i0] * (f[band] / f[i0]) ** (-b), style, lw=1.0, label=lab)
         ax[a].axvspan(0.005 * fs, 0.1 * fs, color="0.9", zorder=0, label="fitted band")
         ax[a].set_title(title)
@@ -240,7 +242,7 @@ def plot_propagation(result: AnalysisResult):
     gs = fig.add_gridspec(1, 3, width_ratios=[2.2, 1, 1])
     ax0 = fig.add_subplot(gs[0])
     show = min(n, int(1.5 / dt))
-    im = ax0.imshow(norm[:show, 1:levels].T, aspect="auto", origin="lower", cmap="magma", vmin=0, vmax=1.4,
+    im = ax0.imshow(norm[:show, 1:levels].T, aspect="auto", origin="lower", cmap="magma", vmin=0, vmax=2.0,
                     extent=(0, show * dt, 0.5, levels - 0.5), interpolation="nearest")
     th = prop["gust"]["t_half_by_depth_s"][0]
     ax0.plot([t if t > 0 else np.nan for t in th[1:levels]], np.arange(1, levels), "c.-", lw=1, ms=4,
@@ -260,11 +262,20 @@ def plot_propagation(result: AnalysisResult):
     ax1.set_title("Time to half response")
     ax1.legend(fontsize=8)
     ax2 = fig.add_subplot(gs[2])
-    lags = prop["xcorr_lag_by_depth_s"]
-    ax2.plot(np.arange(len(lags))[1:], np.array(lags[1:]) * 1e3, "o-", color="#2b7a3d", ms=4)
-    ax2.set_xlabel("depth level")
-    ax2.set_ylabel("lag behind the wind (ms)")
-    ax2.set_title("Turbulent wind: cross-correlation lag")
+    t = (np.arange(show) + 1) * dt
+    groups = [("tips (terminal branches)", [m - 1]), ("depth 1-2 (trunk side)", [1, 2])]
+    mid = levels // 2
+    if levels > 5:
+        groups.insert(1, (f"depth {mid - 1}-{mid + 1}", [mid - 1, mid, mid + 1]))
+    cmap = plt.get_cmap("viridis")
+    for gi, (label, cols) in enumerate(groups):
+        cols = [c for c in cols if 0 <= c < m]
+        ax2.plot(t, norm[:show, cols].mean(1), color=cmap(gi / max(len(groups) - 1, 1) * 0.85), lw=1.4, label=label)
+    ax2.axhline(0.5, color="0.5", lw=0.8, ls=":")
+    ax2.set_xlabel("time after the gust step (s)")
+    ax2.set_ylabel("response / final value")
+    ax2.set_title("Gust response, tips vs trunk side")
+    ax2.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     return fig
 
@@ -302,7 +313,7 @@ def plot_calm(result: AnalysisResult):
     ax[2].invert_yaxis()
     ax[2].set_xlabel("RMS total / mean deflection")
     ax[2].set_title("keeps moving vs bends and holds")
-    ax[2].legend(fontsize=8)
+    ax[2].legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     return fig
 
@@ -336,6 +347,9 @@ def plot_open_problems(result: AnalysisResult):
     fshare = [op[c]["neighbours"]["opposite_frame_share"] * 100 for c in CASE_NAMES]
     ax[0].bar(x - 0.2, share, 0.4, color=col, label="pairs with negative velocity correlation")
     ax[0].bar(x + 0.2, fshare, 0.4, color=col, alpha=0.45, hatch="//", label="frames with v_i . v_j < 0")
+    for i in range(len(CASE_NAMES)):
+        ax[0].text(i - 0.2, share[i], f"{share[i]:.1f}", ha="center", va="bottom", fontsize=8)
+        ax[0].text(i + 0.2, fshare[i], f"{fshare[i]:.1f}", ha="center", va="bottom", fontsize=8)
     ax[0].set_xticks(x, CASE_NAMES, rotation=15)
     ax[0].set_ylabel("%")
     ax[0].set_title("Neighbouring terminal pairs moving in opposite directions")
@@ -420,8 +434,9 @@ def findings(metrics: dict[str, Any]) -> list[str]:
                 "the child gets a fallback roll that differs from the one build_model derives. Leaves and planes "
                 "end up rolled by a random angle about their branch axis. With the frames computed in topological "
                 "order the normals face up (mean vertical component about 0.98) and the paper tree passes claims 1 "
-                "and 2 in all three seeds (measured with that fix on the paper preset in the paper's wind: aero vertical "
-                "2.0-2.3x nolift, vertical_ratio 1.1-1.35 vs spring 0.45-0.47).")
+                "and 2 in all three seeds (measured with that fix on the paper preset in the paper's wind, 40 s per "
+                "seed: aero vertical 2.1-2.2x nolift, vertical_ratio 1.1-1.3 vs spring 0.44-0.47, leafless total "
+                "0.28-0.32x leafy).")
         out.append(text)
     c2 = claims.get("leafless trees sway less and flap less")
     if c2 is not None and not c2["passed"]:
@@ -429,13 +444,29 @@ def findings(metrics: dict[str, Any]) -> list[str]:
             f"Claim 2 fails on the vertical_ratio (leafless {np.mean(c2['leafless_vertical_ratio']):.2f} vs leafy "
             f"{np.mean(c2['leafy_vertical_ratio']):.2f}): the leafy tree's vertical motion is mostly the same "
             "geometric coupling as the leafless tree's, because the lift does not add up (claim 1).")
+    calm = metrics.get("calm")
+    if calm is not None:
+        a, sp, nl = (calm[c] for c in ("aero-leafy", "spring-leafy", "aero-leafy-nolift"))
+        shown = a["rms_vertical_m"] >= 1.2 * max(sp["rms_vertical_m"], nl["rms_vertical_m"])
+        out.append(
+            f"Calm wind (turbulence {metrics['settings']['calm_turbulence_mps']:.2g} m/s): "
+            f"vertical tip RMS aero-leafy {a['rms_vertical_m'] * 100:.2f} cm, "
+            f"nolift {nl['rms_vertical_m'] * 100:.2f} cm, "
+            f"spring-leafy {sp['rms_vertical_m'] * 100:.2f} cm; RMS / mean deflection {a['motion_to_deflection']:.3f}, "
+            f"{nl['motion_to_deflection']:.3f}, {sp['motion_to_deflection']:.3f}. "
+            + ("Lift keeps the aero branches moving up and down where the spring tree mostly bends and holds."
+               if shown else
+               "The picture the paper describes (a spring tree bends and holds, lift keeps aero branches moving) "
+               "is not shown: in a calm wind the aero tree moves about as little as the spring tree, for the same "
+               "reason as claim 1."))
     c3 = claims.get("load propagates from tips to trunk")
     if c3 is not None:
         out.append(
             "Propagation: the load at the tips is passed to the trunk within the same sub-step (Eq. 19), so the "
             "delay a viewer sees is inertia: twigs (about 8 Hz) reach half their new bend in tens of milliseconds, "
             "the first limbs (about 1 Hz) in a few hundred. Mean t_half tips "
-            f"{np.mean(c3['t_half_tips_s']) * 1e3:.0f} ms, trunk side {np.mean(c3['t_half_trunk_side_s']) * 1e3:.0f} ms.")
+            f"{np.mean(c3['t_half_tips_s']) * 1e3:.0f} ms, "
+            f"trunk side {np.mean(c3['t_half_trunk_side_s']) * 1e3:.0f} ms.")
     return out
 
 
@@ -529,8 +560,9 @@ CAPTIONS = {
     "spectra": "Power spectra of terminal tip displacement per axis and of the wind at the tips (dashed: the "
                "configured f^-beta).",
     "propagation": "Load propagation. Left: gust test time strip, each depth level's own downwind bending after a "
-                   "step gust, divided by its final value (dark: not yet responded). Middle: time to half response by "
-                   "depth per seed. Right: lag of each depth's bending behind the wind in the turbulent run.",
+                   "step gust, divided by its final value (dark: not yet responded; bright: overshoot). Middle: time "
+                   "to half response by depth, per seed. Right: the normalised response of tips, middle and "
+                   "trunk-side branches.",
     "calm": "Calm wind (turbulence a fifth): a representative tip over time, and total RMS divided by the mean "
             "deflection (high: keeps moving; low: bends and holds).",
     "noise": "Spectral exponent check of the wind turbulence and of the leaf noise against the configured beta.",
