@@ -42,12 +42,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--loop-fade", type=float, default=DEFAULT_LOOP_FADE_S, metavar="S",
                    help=f"length of that cross-fade, s (default {DEFAULT_LOOP_FADE_S:g})")
     g = p.add_argument_group("glTF")
-    g.add_argument("--no-leaves", action="store_true", help="leave the leaves out (also their angles in .npz)")
+    g.add_argument("--no-leaves", action="store_true", help="leave the leaves out of the .glb")
     g.add_argument("--flutter-targets", type=int, default=DEFAULT_FLUTTER_TARGETS, metavar="K",
                    help=f"morph targets per leaf cluster for the leaf flutter, 0 for rigid leaves "
                         f"(default {DEFAULT_FLUTTER_TARGETS})")
     g.add_argument("--tube-sides", type=int, default=DEFAULT_TUBE_SIDES, metavar="N",
                    help=f"vertices per ring of the branch tubes (default {DEFAULT_TUBE_SIDES})")
+    p.add_argument("--leaf-angles", action="store_true",
+                   help="also store every leaf's flutter angles in a .npz table (large: 12 bytes per leaf "
+                        "and frame; ignored for .glb and .csv)")
     p.add_argument("-o", "--output", required=True, metavar="FILE",
                    help="output file: .glb (glTF 2.0), .npz or .csv (motion table)")
     p.add_argument("--quiet", action="store_true", help="no progress bar; print only the result line")
@@ -86,7 +89,10 @@ def run(args: argparse.Namespace) -> int:
     scene = Scene(model, wind, dyn, seed=seed)
     progress = not args.quiet and sys.stderr.isatty()
     t0 = time.perf_counter()
-    need_leaves = gopt.leaves and (ext != ".glb" or gopt.flutter_targets > 0)
+    if ext == ".glb":
+        need_leaves = gopt.leaves and gopt.flutter_targets > 0
+    else:
+        need_leaves = ext == ".npz" and args.leaf_angles and not args.no_leaves
     motion = bake(scene, seconds, fps, warmup_s=warmup, loop=args.loop, loop_fade_s=fade,
                   leaves=need_leaves, progress=progress)
     res = export(motion, path, gopt, progress=progress)
