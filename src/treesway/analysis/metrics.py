@@ -114,8 +114,8 @@ DEFINITIONS: dict[str, str] = {
              "Newton + Euler). aero-leafless: the same on the bare skeleton (cylinder drag on the wood, no planes, "
              "so no lift). spring-leafy / spring-leafless: the earlier method (quasi-static Hooke springs under a "
              "horizontal drag load plus a 1/f^beta noise load). aero-leafy-nolift: the aero method with C_L = 0 "
-             "everywhere (drag unchanged): the ablation that isolates lift. All cases use the same tree skeleton, the same wind "
-             "textures and the same seeds.",
+             "everywhere (drag unchanged): the ablation that isolates lift. All cases use the same tree skeleton, "
+             "the same wind textures and the same seeds.",
     "rms": "Tip RMS: for every terminal branch (no children), its tip position over the measured frames minus its own "
            "time mean, projected on downwind (the horizontal mean-wind direction), crosswind (horizontal, "
            "perpendicular: up x downwind) and vertical; rms_axis_m = sqrt(mean over tips and frames of the squared "

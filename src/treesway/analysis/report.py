@@ -251,6 +251,7 @@ def plot_propagation(result: AnalysisResult):
     ax0.set_ylabel("depth level (1: first limbs, high: twigs)")
     ax0.set_title("Gust test, seed 0: own downwind bending by depth / its final value")
     ax0.legend(loc="upper right", fontsize=8)
+    ax0.grid(False)
     fig.colorbar(im, ax=ax0, fraction=0.04, pad=0.01)
     ax1 = fig.add_subplot(gs[1])
     g = prop["gust"]
@@ -423,7 +424,7 @@ def findings(metrics: dict[str, Any]) -> list[str]:
             f"{diag['lift_per_vertical_gust_facing_up_N_per_mps']:.3f} N for a plane facing up. The limbs carry the "
             "motion of the tips (the terminal twigs are stiff, about 8 Hz), so what does not add up in the limbs "
             "does not move the tips.")
-        if diag["normal_up_mean"] < 0.8:
+        if diag["normal_up_mean"] < 0.8 and metrics["settings"]["tree"] in ("paper", "small", "sapling"):
             text += (
                 f" The cause is the orientation of the cluster planes: their normals' mean vertical component is "
                 f"{diag['normal_up_mean']:.2f} and {diag['normal_down_share'] * 100:.0f} % face the ground, although "
@@ -464,7 +465,7 @@ def findings(metrics: dict[str, Any]) -> list[str]:
         out.append(
             "Propagation: the load at the tips is passed to the trunk within the same sub-step (Eq. 19), so the "
             "delay a viewer sees is inertia: twigs (about 8 Hz) reach half their new bend in tens of milliseconds, "
-            "the first limbs (about 1 Hz) in a few hundred. Mean t_half tips "
+            "the first limbs (1-1.5 Hz) take well over a hundred. Mean t_half tips "
             f"{np.mean(c3['t_half_tips_s']) * 1e3:.0f} ms, "
             f"trunk side {np.mean(c3['t_half_trunk_side_s']) * 1e3:.0f} ms.")
     return out
