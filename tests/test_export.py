@@ -377,3 +377,35 @@ def test_command_module_is_light():
             "print(any(m in sys.modules for m in ('pygltflib', 'treesway.export.gltf', 'treesway.export.motion')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+# ---------------------------------------------------------------------------
+# pieces
+# ---------------------------------------------------------------------------
+
+
+def test_quaternion_round_trip_and_slerp():
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(500, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    # include half turns and the identity, where naive formulas lose accuracy
+    q[:3] = [[1, 0, 0, 0], [0, 0.6, 0.8, 0], [0, 0, 0, 1]]
+    m = quat.to_matrix(q)
+    back = quat.from_matrix(m)
+    np.testing.assert_allclose(quat.to_matrix(back), m, atol=1e-12)
+    assert quat.angle_between(back, q).max() < 1e-7
+    mid = quat.slerp(q[:-1], q[1:], 0.5)
+    np.testing.assert_allclose(quat.angle_between(q[:-1], mid), quat.angle_between(mid, q[1:]), atol=1e-7)
+
+
+def test_paper_tree_10s_at_30fps_stays_under_50MB():
+    """Export 1 s of the paper tree and extrapolate: the only parts that grow
+    with the clip are the keyframes (16 bytes per branch and frame, 4 K per
+    leaf cluster and frame, 4 per frame for the times)."""
+    scene = Scene.create(preset="paper")
+    mo = bake(scene, 1.0, 30.0, warmup_s=0.0)
+    data, st = glb_bytes(mo, GltfOptions())
+    per_frame = 16 * mo.model.n_branch + 4 * st.flutter_targets * st.n_leaf_nodes + 4
+    size_10s = len(data) + per_frame * (301 - mo.n_frames)
+    assert st.n_leaves == 16380
+    assert size_10s < 50e6, size_10s
