@@ -218,11 +218,15 @@ def test_glb_rigid_leaves_and_leafless(motion, tmp_path):
 
 
 def _validator_cmd() -> list[str]:
+    """node and the validator script; a skip when they are missing, or a
+    failure where TREESWAY_REQUIRE_GLTF_VALIDATOR=1 (CI sets it)."""
+    missing = pytest.fail if os.environ.get("TREESWAY_REQUIRE_GLTF_VALIDATOR") == "1" else pytest.skip
     node = shutil.which("node")
     if node is None:
-        pytest.skip("node is not installed (the glTF validator runs on node)")
+        missing("node is not installed (the glTF validator runs on node)")
     if not (ROOT / "tools" / "node_modules" / "gltf-validator").is_dir():
-        pytest.skip("gltf-validator is not installed: run `npm ci --prefix tools`")
+        missing("gltf-validator is not installed: run `npm ci --prefix tools`")
+    assert node is not None
     return [node, str(VALIDATOR)]
 
 
