@@ -95,3 +95,26 @@ def test_forest_is_one_model(small):
     f = forest([small, small], np.array([[0, 0, 0], [20.0, 0, 0]]))
     assert f.n_branch == 2 * small.n_branch and f.roots.size == 2
     assert f.n_leaf == 2 * small.n_leaf
+
+
+def test_frames_do_not_depend_on_input_order():
+    """Parallel-transported frames are the same whatever order the branches
+    come in (the generator's own order puts some parents after their children)."""
+    from treesway.model import frames_from_axes
+
+    rng = np.random.default_rng(0)
+    parent = np.array([-1, 0, 0, 1, 1, 2])
+    axis = rng.normal(size=(6, 3)) + [0, 3, 0]
+    ref = frames_from_axes(parent, axis)
+    perm = np.array([3, 5, 0, 4, 1, 2])  # new position -> old index
+    inv = np.argsort(perm)
+    par_p = np.where(parent[perm] >= 0, inv[np.maximum(parent[perm], 0)], -1)
+    np.testing.assert_allclose(frames_from_axes(par_p, axis[perm]), ref[perm], atol=1e-12)
+
+
+def test_leaves_and_planes_face_the_sky(paper):
+    """The generator's leaves face mostly up (world normal y > 0)."""
+    n_world = np.einsum("nij,nj->ni", paper.branch_frame[paper.plane_branch], paper.plane_normal)
+    assert (n_world[:, 1] > 0).mean() > 0.95 and n_world[:, 1].mean() > 0.8
+    leaf_n = np.einsum("nij,nj->ni", paper.branch_frame[paper.leaf_branch], paper.leaf_rot[:, :, 1])
+    assert (leaf_n[:, 1] > 0).mean() > 0.9

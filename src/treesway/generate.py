@@ -57,8 +57,8 @@ class TreeParams:
             Default 0.2.
         droop: pull of thin branches toward the horizontal (0-1), growing as
             the budget falls. Default 0.25.
-        leaf_length_m: blade length, m. Default 0.10 (a maple-like leaf).
-        leaf_width_m: blade width, m. Default 0.07.
+        leaf_length_m: blade length, m. Default 0.12 (a maple- or sycamore-like leaf).
+        leaf_width_m: blade width, m. Default 0.085.
         leaf_size_jitter: relative spread of leaf sizes. Default 0.2.
         petiole_m: petiole length (offset of the blade from the branch), m.
             Default 0.05.
@@ -83,8 +83,8 @@ class TreeParams:
     split_max: float = 0.5
     phototropism: float = 0.2
     droop: float = 0.25
-    leaf_length_m: float = 0.10
-    leaf_width_m: float = 0.07
+    leaf_length_m: float = 0.12
+    leaf_width_m: float = 0.085
     leaf_size_jitter: float = 0.2
     petiole_m: float = 0.05
     cluster_shelter: float = 0.5

@@ -200,12 +200,13 @@ def _unit(v: F64) -> F64:
 
 def frames_from_axes(parent: I32, axis: F64) -> F64:
     """Rest frames with +Y along ``axis`` (n, 3), rolled by parallel transport
-    of the parent's X axis so a straight limb has no twist. Requires
-    topological order."""
+    of the parent's X axis so a straight limb has no twist. Any order that
+    forms a forest works: frames are built parents first."""
     n = parent.shape[0]
     frames = np.zeros((n, 3, 3))
     y = _unit(axis)
-    for i in range(n):  # build-time only, not the hot path
+    order = np.argsort(_depths(parent), kind="stable")  # every parent before its children
+    for i in order:  # build-time only, not the hot path
         p = parent[i]
         ref = frames[p, :, 0] if p >= 0 else np.array([1.0, 0.0, 0.0])
         x = ref - np.dot(ref, y[i]) * y[i]
