@@ -424,20 +424,11 @@ def findings(metrics: dict[str, Any]) -> list[str]:
             f"{diag['lift_per_vertical_gust_facing_up_N_per_mps']:.3f} N for a plane facing up. The limbs carry the "
             "motion of the tips (the terminal twigs are stiff, about 8 Hz), so what does not add up in the limbs "
             "does not move the tips.")
-        if diag["normal_up_mean"] < 0.8 and metrics["settings"]["tree"] in ("paper", "small", "sapling"):
+        if diag["normal_up_mean"] < 0.8:
             text += (
-                f" The cause is the orientation of the cluster planes: their normals' mean vertical component is "
-                f"{diag['normal_up_mean']:.2f} and {diag['normal_down_share'] * 100:.0f} % face the ground, although "
-                "the generator builds every leaf facing the sky. The generator (generate._foliage) converts the "
-                "leaf rotations and plane normals into branch frames computed by frames_from_axes in index order, "
-                "which needs parents before children; after the continuation segments are inserted a parent can "
-                "have a larger index than its child, its frame is still zero when the child's roll is derived, and "
-                "the child gets a fallback roll that differs from the one build_model derives. Leaves and planes "
-                "end up rolled by a random angle about their branch axis. With the frames computed in topological "
-                "order the normals face up (mean vertical component about 0.98) and the paper tree passes claims 1 "
-                "and 2 in all three seeds (measured with that fix on the paper preset in the paper's wind, 40 s per "
-                "seed: aero vertical 2.1-2.2x nolift, vertical_ratio 1.1-1.3 vs spring 0.44-0.47, leafless total "
-                "0.28-0.32x leafy).")
+                f" Look at the cluster planes' orientation: their normals' mean vertical component is "
+                f"{diag['normal_up_mean']:.2f} and {diag['normal_down_share'] * 100:.0f} % face the ground; clusters "
+                "tilted every which way cancel each other's lift in the limbs.")
         out.append(text)
     c2 = claims.get("leafless trees sway less and flap less")
     if c2 is not None and not c2["passed"]:
