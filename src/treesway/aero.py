@@ -39,8 +39,14 @@ from .validate import ParameterError
 
 F64 = NDArray[np.float64]
 
-TABLE_SIZE = 361
-"""Samples of the coefficient tables over alpha in [-90, 90] degrees."""
+TABLE_SIZE = 721
+"""Samples of the coefficient tables the kernels read, uniform in
+``sin(alpha)`` over [-1, 1] (see :func:`table_angles`)."""
+
+
+def table_angles() -> F64:
+    """The angles of attack (radians) at which the kernels' tables are sampled."""
+    return np.arcsin(np.linspace(-1.0, 1.0, TABLE_SIZE))
 
 
 @dataclass(frozen=True)
@@ -68,8 +74,8 @@ class PlateCoefficients:
         return self
 
     def tables(self) -> tuple[F64, F64]:
-        """(cl, cd) sampled at :data:`TABLE_SIZE` angles from -pi/2 to pi/2."""
-        a = np.linspace(-np.pi / 2, np.pi / 2, TABLE_SIZE)
+        """(cl, cd) sampled at :func:`table_angles`."""
+        a = table_angles()
         return self.cl(a), self.cd(a)
 
     def cl(self, alpha: F64 | float) -> F64:
@@ -107,7 +113,7 @@ class TableCoefficients:
         return np.interp(np.degrees(alpha), self.alpha_deg, self.cd_values)
 
     def tables(self) -> tuple[F64, F64]:
-        a = np.linspace(-np.pi / 2, np.pi / 2, TABLE_SIZE)
+        a = table_angles()
         return self.cl(a), self.cd(a)
 
 

@@ -125,10 +125,11 @@ def kinematics(parent, rel_rot, attach, length, u,
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _table(tab: np.ndarray, alpha: float) -> float:
-    """Linear lookup in a table sampled uniformly over [-pi/2, pi/2]."""
+def _table(tab: np.ndarray, s: float) -> float:
+    """Linear lookup in a coefficient table sampled uniformly in
+    ``s = sin(alpha)`` over [-1, 1] (indexing by ``s`` saves an ``asin``)."""
     m = tab.shape[0] - 1
-    x = (alpha + 0.5 * math.pi) / math.pi * m
+    x = (s + 1.0) * 0.5 * m
     if x <= 0.0:
         return tab[0]
     if x >= m:
@@ -205,17 +206,16 @@ def plane_forces(plane_branch, rot, ex, ez, v, plane_area, plane_normal, cl_tab,
             s = 1.0
         elif s < -1.0:
             s = -1.0
-        alpha = math.asin(s)
         q = 0.5 * rho * speed * speed * plane_area[j]  # Eq. 11
         if speed > v_r:
             q *= (speed / v_r) ** b_vogel  # foliage reconfiguration
-        cd = _table(cd_tab, alpha)
+        cd = _table(cd_tab, s)  # C_D(alpha), alpha = asin(s)
         fx = q * cd * hx  # Eq. 14: drag along the wind
         fy = q * cd * hy
         fz = q * cd * hz
         cos_a = math.sqrt(max(1.0 - s * s, 0.0))
         if lift_on != 0.0 and cos_a > 1e-9:
-            cl = _table(cl_tab, alpha)
+            cl = _table(cl_tab, s)
             g = q * cl / cos_a  # Eq. 13: V_L = (N - s W_hat) / cos(alpha)
             fx += g * (nx - s * hx)
             fy += g * (ny - s * hy)
@@ -410,7 +410,7 @@ def spring_forces(parent, length, rot, tip, plane_branch, plane_area, plane_norm
             s = 1.0
         elif s < -1.0:
             s = -1.0
-        q = 0.5 * rho * speed * plane_area[j] * _table(cd_tab, math.asin(s))
+        q = 0.5 * rho * speed * plane_area[j] * _table(cd_tab, s)
         if speed > v_r:
             q *= (speed / v_r) ** b_vogel
         load[i, 0] += q * wx
