@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,8 @@ from treesway.cli import main
 from treesway.export import quat
 from treesway.export.gltf import GltfOptions, glb_bytes
 from treesway.export.motion import bake, local_rotations
-from treesway.export.write import atomic_write, export
+from treesway.export.write import export
+from treesway.fileio import atomic_write_bytes
 from treesway.scene import Scene
 from treesway.validate import ParameterError
 
@@ -334,7 +336,6 @@ def test_cli_export_reports_size(tmp_path, capsys):
     (["--seconds", "-3", "-o", "{d}/x.npz"], "--seconds: got -3"),
     (["--fps", "0", "-o", "{d}/x.glb"], "--fps: got 0"),
     (["--fps", "nan", "-o", "{d}/x.csv"], "--fps: got nan"),
-    (["-o", "{d}/missing/x.glb"], "does not exist"),
     (["-o", "{d}"], "-o: got"),
     (["--loop", "--loop-fade", "5", "--seconds", "1", "-o", "{d}/x.glb"], "--loop-fade"),
 ])
@@ -348,6 +349,29 @@ def test_cli_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, args, fr
     assert list(tmp_path.iterdir()) == []
 
 
+def test_cli_creates_missing_folders(tmp_path, capsys):
+    out = tmp_path / "new" / "deeper" / "x.npz"
+    rc = main(["export", "--preset", "small", "--seconds", "0.2", "--warmup", "0", "--quiet", "-o", str(out)])
+    assert rc == 0
+    assert out.is_file()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["x.npz"]  # no probe or temporary file left
+    assert f"wrote {out}" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or not os.path.isdir("/proc/self"),
+                    reason="needs Linux /proc")
+def test_cli_unwritable_target_fails_before_baking(capsys):
+    """/proc accepts no new files even for root (who passes os.access there):
+    the error must come from a real probe, before the 10 s bake of the paper tree."""
+    t0 = time.perf_counter()
+    rc = main(["export", "--preset", "paper", "--seconds", "10", "--quiet", "-o", "/proc/x.glb"])
+    wall = time.perf_counter() - t0
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway export: error: -o: cannot create a file in '/proc' (") and "\n" not in err
+    assert wall < 5.0, wall
+
+
 @pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root can write anywhere")
 def test_cli_unwritable_folder(tmp_path, capsys):
     ro = tmp_path / "ro"
@@ -356,7 +380,8 @@ def test_cli_unwritable_folder(tmp_path, capsys):
     try:
         rc = main(["export", "--preset", "small", "--quiet", "-o", str(ro / "x.glb")])
         assert rc == 2
-        assert "not writable" in capsys.readouterr().err
+        err = capsys.readouterr().err.strip()
+        assert "cannot create a file in" in err and "\n" not in err
         assert list(ro.iterdir()) == []
     finally:
         ro.chmod(0o700)
@@ -371,9 +396,18 @@ def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
 
     monkeypatch.setattr(os, "replace", boom)
     with pytest.raises(ParameterError, match="cannot write"):
-        atomic_write(target, b"new data")
+        atomic_write_bytes(target, b"new data")
     assert target.read_bytes() == b"old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.glb"]
+
+
+def test_export_file_gets_the_usual_mode(tmp_path, motion):
+    mask = os.umask(0o022)
+    try:
+        res = export(motion, tmp_path / "m.csv")
+    finally:
+        os.umask(mask)
+    assert (res.path.stat().st_mode & 0o777) == 0o644
 
 
 def test_command_module_is_light():

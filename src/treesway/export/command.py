@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from .motion import bake, frame_count
     from .write import check_output_path, export
 
-    path, ext = check_output_path(args.output)
+    path, ext = check_output_path(args.output, create=False)  # the name only; the folder after the options
     seconds = validate.positive("--seconds", args.seconds, "s")
     fps = validate.positive("--fps", args.fps, "frames/s")
     if fps > 1000:
@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
     scene = Scene(model, wind, dyn, seed=seed)
+    check_output_path(path)  # create the folder, prove a file can be made there: before the bake
     progress = not args.quiet and sys.stderr.isatty()
     t0 = time.perf_counter()
     if ext == ".glb":
