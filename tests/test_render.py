@@ -5,6 +5,9 @@ is enough); skipped with a reason where none can be created."""
 
 from __future__ import annotations
 
+import os
+import sys
+
 import numpy as np
 import pytest
 
@@ -178,9 +181,62 @@ def test_unwritable_output(tmp_path, capsys):
             pytest.skip("running as a user who can write anywhere")
         assert main(["render", "--preset", "small", "--quiet", "-o", str(ro / "x.mp4")]) == 2
         err = capsys.readouterr().err.strip()
-        assert "cannot write" in err and len(err.splitlines()) == 1
+        assert f"cannot create a file in {str(ro)!r}" in err and len(err.splitlines()) == 1
     finally:
         ro.chmod(0o700)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or not os.path.isdir("/proc/self"),
+                    reason="needs Linux /proc")
+@pytest.mark.parametrize("out", ["/proc/x.mp4", "/proc/frames"])
+def test_unwritable_output_even_for_root(capsys, out):
+    """Root passes os.access on /proc but cannot create files there: the check
+    must use a real file, and fail before any GL or simulation work."""
+    assert main(["render", "--preset", "small", "--quiet", "-o", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway render: error: -o: cannot create a file in '/proc' (")
+    assert len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["--fps", "-1"], "--fps: got -1, expected a number >= 1 (frames/s)"),
+    (["--seconds", "0"], "--seconds: got 0, expected a number > 0 (s)"),
+    (["--warmup", "-2.5"], "--warmup: got -2.5, expected a number >= 0 (s)"),
+    (["--fps", "fast"], "--fps: got 'fast', expected a number (frames/s)"),
+])
+def test_numbers_in_errors_read_as_typed(tmp_path, capsys, argv, line):
+    assert main(["render", "--preset", "small", "--quiet", *argv, "-o", str(tmp_path / "x.mp4")]) == 2
+    assert capsys.readouterr().err.strip() == f"treesway render: error: {line}"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_folders_are_created_and_frames_folder_has_the_usual_mode(tmp_path, capsys, ctx):
+    mask = os.umask(0o022)
+    try:
+        folder = tmp_path / "a" / "b" / "frames"
+        assert main(["render", "--preset", "small", "--seconds", "0.1", "--fps", "10", "--size", "32x32",
+                     "--warmup", "0", "--quiet", "-o", str(folder)]) == 0
+    finally:
+        os.umask(mask)
+    assert (folder.stat().st_mode & 0o777) == 0o755
+    assert [p.name for p in folder.iterdir()] == ["frame_00000.png"]
+    assert sorted(p.name for p in folder.parent.iterdir()) == ["frames"]
+    assert "1 frame," in capsys.readouterr().out  # singular
+
+
+def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path, capsys, ctx):
+    out = tmp_path / "still.png"
+    assert main(["render", "--preset", "small", "--size", "32x32", "--warmup", "0", "-o", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert cap.err == ""
+    assert cap.out.startswith(f"wrote {out}: 1 frame, 32x32")
+    assert (out.stat().st_mode & 0o777) == 0o666 & ~_umask()
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def test_missing_gl_is_one_line(tmp_path, capsys, monkeypatch):

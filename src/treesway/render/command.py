@@ -66,6 +66,38 @@ def _samples(args, default: int) -> int:
     return integer("--samples", args.samples, min=0, max=16)
 
 
+class _Typed(float):
+    """A number parsed from the command line that shows as the user typed it
+    (``--fps: got -1, expected ...``, not ``got '-1'``)."""
+
+    text: str
+
+    def __new__(cls, text: str) -> _Typed:
+        obj = super().__new__(cls, text)
+        obj.text = text.strip()
+        return obj
+
+    def __repr__(self) -> str:
+        return self.text
+
+    __str__ = __repr__
+
+
+def _typed(value: object) -> object:
+    """``value`` as a :class:`_Typed` if it is text that reads as a number;
+    anything else unchanged, for the validator to refuse by name."""
+    if isinstance(value, str):
+        try:
+            return _Typed(value)
+        except ValueError:
+            return value
+    return value
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from treesway import validate
 
@@ -73,9 +105,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     from .headless import RenderSettings, parse_size, render_video
     from .video import check_writable, output_kind
 
-    seconds = validate.positive("--seconds", args.seconds, "s")
-    fps = validate.number("--fps", args.fps, min=1.0, max=240.0, unit="frames/s")
-    warmup = validate.non_negative("--warmup", args.warmup, "s")
+    seconds = validate.positive("--seconds", _typed(args.seconds), "s")
+    fps = validate.number("--fps", _typed(args.fps), min=1.0, max=240.0, unit="frames/s")
+    warmup = validate.non_negative("--warmup", _typed(args.warmup), "s")
     size = parse_size(args.size)
     out = Path(args.output)
     output_kind(out)
@@ -97,14 +129,14 @@ def cmd_render(args: argparse.Namespace) -> int:
     samples = _samples(args, 0 if is_software(ctx) else 4)
     settings = RenderSettings(seconds=seconds, fps=fps, size=size, camera=args.camera, compare=args.compare,
                               samples=samples, warmup=warmup, leaves=not args.no_leaves, arrow=not args.no_arrow,
-                              progress=not args.quiet)
+                              progress=not args.quiet and sys.stderr.isatty())
     try:
         stats = render_video(out, model, wind, dyn, seed, settings, ctx=ctx)
     finally:
         gl = renderer_string(ctx)
         ctx.release()
-    print(f"wrote {stats['path']}: {stats['frames']} frames, {size[0]}x{size[1]}, {stats['fps']:.1f} frames/s "
-          f"({gl})")
+    print(f"wrote {stats['path']}: {_plural(stats['frames'], 'frame')}, {size[0]}x{size[1]}, "
+          f"{stats['fps']:.1f} frames/s ({gl})")
     return 0
 
 

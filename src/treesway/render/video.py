@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import os
 import queue
-import shutil
-import tempfile
 import threading
 from fractions import Fraction
 from pathlib import Path
@@ -19,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from treesway.fileio import atomic_path, commit, discard, prepare_output, temp_beside
 from treesway.validate import ParameterError
 
 U8 = NDArray[np.uint8]
@@ -39,19 +38,14 @@ def output_kind(path: Path | str) -> str:
 
 
 def check_writable(path: Path | str) -> Path:
-    """Create the output's parent folder if needed and check that a file can
-    be written there; ParameterError otherwise. Returns the resolved path."""
-    p = Path(path).expanduser()
-    parent = p.parent if not str(path).endswith(("/", os.sep)) else p.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".treesway-probe-", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise ParameterError(f"-o: cannot write to {str(parent)!r}: {e.strerror or e}") from None
-    if p.exists() and p.is_dir() and output_kind(path) != "frames":
-        raise ParameterError(f"-o: {str(p)!r} is a folder, expected a file path")
+    """Create the output's parent folder if needed and prove, with a real
+    temporary file, that the output can be created there (see
+    :func:`treesway.fileio.prepare_output`); ParameterError otherwise.
+    Returns the path (``~`` expanded)."""
+    kind = output_kind(path)
+    p = prepare_output(path, folder_ok=(kind == "frames"))
+    if kind == "frames" and p.exists() and not p.is_dir():
+        raise ParameterError(f"-o: {str(path)!r} is a file, expected a folder name for PNG frames")
     return p
 
 
@@ -83,15 +77,6 @@ class FrameWriter:
         return False
 
 
-def _temp_beside(path: Path, suffix: str) -> Path:
-    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".partial{suffix}", dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(name, 0o666 & ~umask)  # mkstemp makes 0600; the output gets the usual mode
-    return Path(name)
-
-
 class Mp4Writer(FrameWriter):
     """H.264 (libx264, yuv420p) in MP4 through PyAV, encoded on a background
     thread so rendering and encoding overlap. Odd sizes are padded by one
@@ -106,10 +91,14 @@ class Mp4Writer(FrameWriter):
         import av
 
         super().__init__(path, fps, size)
-        self.tmp = _temp_beside(self.path, ".mp4")
+        self.tmp = temp_beside(self.path, ".mp4")
         w, h = self.size
         self.enc_size = (w + (w & 1), h + (h & 1))
-        self.container = av.open(str(self.tmp), mode="w", format="mp4")
+        try:
+            self.container = av.open(str(self.tmp), mode="w", format="mp4")
+        except BaseException:
+            discard(self.tmp)
+            raise
         rate = Fraction(self.fps).limit_denominator(1001)
         self.stream = self.container.add_stream("libx264", rate=rate)
         self.stream.width, self.stream.height = self.enc_size
@@ -155,9 +144,13 @@ class Mp4Writer(FrameWriter):
         self._thread.join()
         self.container.close()
         if self._error is not None:
-            self.tmp.unlink(missing_ok=True)
+            discard(self.tmp)
             raise RuntimeError(f"video encoder failed: {self._error}")
-        os.replace(self.tmp, self.path)
+        try:
+            commit(self.tmp, self.path)
+        except OSError as e:
+            discard(self.tmp)
+            raise ParameterError(f"-o: cannot write {str(self.path)!r} ({e.strerror or e})") from None
         return self.path
 
     def abort(self) -> None:
@@ -168,7 +161,7 @@ class Mp4Writer(FrameWriter):
             self.container.close()
         except Exception:
             pass
-        self.tmp.unlink(missing_ok=True)
+        discard(self.tmp)
 
 
 class GifWriter(FrameWriter):
@@ -191,15 +184,11 @@ class GifWriter(FrameWriter):
         self.frames += 1
 
     def close(self) -> Path:
-        tmp = _temp_beside(self.path, ".gif")
         try:
             duration = max(2, int(round(100.0 / self.fps))) * 10  # ms, a multiple of 10
-            self._frames[0].save(tmp, format="GIF", save_all=True, append_images=self._frames[1:],
-                                 duration=duration, loop=0, optimize=False, disposal=1)
-            os.replace(tmp, self.path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+            with atomic_path(self.path, ".gif") as tmp:
+                self._frames[0].save(tmp, format="GIF", save_all=True, append_images=self._frames[1:],
+                                     duration=duration, loop=0, optimize=False, disposal=1)
         finally:
             self._frames.clear()
         return self.path
@@ -225,13 +214,8 @@ class PngWriter(FrameWriter):
 
         if self._first is None:
             raise RuntimeError("no frame was rendered")
-        tmp = _temp_beside(self.path, ".png")
-        try:
+        with atomic_path(self.path, ".png") as tmp:
             Image.fromarray(self._first, "RGB").save(tmp, format="PNG")
-            os.replace(tmp, self.path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
         return self.path
 
     def abort(self) -> None:
@@ -239,12 +223,13 @@ class PngWriter(FrameWriter):
 
 
 class PngFolderWriter(FrameWriter):
-    """A folder of ``frame_00000.png``...; written into a temporary folder that
-    replaces the output folder on :meth:`close`."""
+    """A folder of ``frame_00000.png``...; written into a temporary folder
+    (with the usual mode, ``0777 & ~umask``) that replaces the output folder
+    on :meth:`close`."""
 
     def __init__(self, path: Path, fps: float, size: tuple[int, int]):
-        super().__init__(Path(str(path).rstrip("/" + os.sep)), fps, size)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent))
+        super().__init__(Path(str(path).rstrip("/" + os.sep) or str(path)), fps, size)
+        self.tmp = temp_beside(self.path, folder=True)
 
     def write(self, rgb: U8) -> None:
         from PIL import Image
@@ -254,17 +239,15 @@ class PngFolderWriter(FrameWriter):
         self.frames += 1
 
     def close(self) -> Path:
-        old = None
-        if self.path.exists():
-            old = self.path.with_name(f".{self.path.name}.old-{os.getpid()}")
-            os.replace(self.path, old)
-        os.replace(self.tmp, self.path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        try:
+            commit(self.tmp, self.path)
+        except OSError as e:
+            discard(self.tmp)
+            raise ParameterError(f"-o: cannot write {str(self.path)!r} ({e.strerror or e})") from None
         return self.path
 
     def abort(self) -> None:
-        shutil.rmtree(self.tmp, ignore_errors=True)
+        discard(self.tmp)
 
 
 def open_writer(path: Path | str, fps: float, size: tuple[int, int]) -> FrameWriter:
