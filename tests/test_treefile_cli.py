@@ -46,12 +46,38 @@ def _base():
     (lambda d: d["branches"].pop("radius"), "missing field 'branches.radius'"),
     (lambda d: d.__setitem__("version", 7), "version 7"),
     (lambda d: d["branches"].__setitem__("base", [[0, 0]] * 7), "expected shape"),
+    (lambda d: d["materials"].__setitem__("elastic_modulus_pa", -1), "elastic_modulus_pa: got -1"),
+    (lambda d: d["materials"].__setitem__("damping_ratio", "x"), "materials: expected numbers"),
+    (lambda d: d["materials"].__setitem__("colour", 3), "unknown materials field"),
+    (lambda d: d["foliage"].__setitem__("planes_per_cluster", 0), "foliage.planes_per_cluster: got 0"),
+    (lambda d: d["foliage"].__setitem__("seed", -1), "foliage.seed: got -1"),
+    (lambda d: d["foliage"].__setitem__("leaves_per_terminal", -3), "foliage.leaves_per_terminal: got -3"),
+    (lambda d: d["branches"].__setitem__("frame", [[[2, 0, 0], [0, 2, 0], [0, 0, 2]]] * 7), "not a rotation"),
+    (lambda d: d["branches"].__setitem__("frame", [[[0, 1, 0], [1, 0, 0], [0, 0, -1]]] * 7),
+     "column 1 is not the branch direction"),
+    (lambda d: (d.pop("foliage"), d.__setitem__("planes", {"branch": [3], "area": [0.1], "normal": [[0, 0, 0]]})),
+     "plane normal: entry 0 is a zero vector"),
 ])
 def test_malformed_files_are_rejected_with_a_reason(tmp_path, mutate, message):
     d = _base()
     mutate(d)
     with pytest.raises(ParameterError, match=message):
         load_tree(_write(tmp_path, d))
+
+
+def test_a_folder_is_not_a_tree_file(tmp_path):
+    with pytest.raises(ParameterError, match="is a folder"):
+        load_tree(tmp_path)
+
+
+def test_saved_file_has_the_usual_mode(small, tmp_path):
+    import os
+
+    path = save_tree(small, tmp_path / "t.json")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+    assert [p.name for p in tmp_path.iterdir()] == ["t.json"]
 
 
 def test_save_refuses_unknown_extension_and_leaves_nothing(small, tmp_path):

@@ -59,7 +59,7 @@ class TreeParams:
             the budget falls. Default 0.25.
         leaf_length_m: blade length, m. Default 0.12 (a maple- or sycamore-like leaf).
         leaf_width_m: blade width, m. Default 0.085.
-        leaf_size_jitter: relative spread of leaf sizes. Default 0.2.
+        leaf_size_jitter: relative spread of leaf sizes, 0-0.9. Default 0.2.
         petiole_m: petiole length (offset of the blade from the branch), m.
             Default 0.05.
         cluster_shelter: fraction of the summed leaf area that the cluster
@@ -110,6 +110,17 @@ class TreeParams:
         validate.positive("leaf_width_m", self.leaf_width_m, "m")
         validate.number("cluster_shelter", self.cluster_shelter, min=0.0, min_inclusive=False, max=1.0)
         validate.integer("planes_per_cluster", self.planes_per_cluster, min=1)
+        validate.number("length_exponent", self.length_exponent, min=0.0, max=2.0)
+        validate.number("major_angle_deg", self.major_angle_deg, min=0.0, max=180.0, unit="degrees")
+        validate.number("minor_angle_deg", self.minor_angle_deg, min=0.0, max=180.0, unit="degrees")
+        validate.number("angle_jitter_deg", self.angle_jitter_deg, min=0.0, max=90.0, unit="degrees")
+        validate.number("phototropism", self.phototropism, min=0.0, max=1.0)
+        validate.number("droop", self.droop, min=0.0, max=1.0)
+        validate.number("leaf_size_jitter", self.leaf_size_jitter, min=0.0, max=0.9)
+        validate.non_negative("petiole_m", self.petiole_m, "m")
+        if not isinstance(self.materials, Materials):
+            raise ParameterError(f"materials: got {self.materials!r}, expected a Materials")
+        self.materials.validated()
         return self
 
 

@@ -58,6 +58,15 @@ class Materials:
     leaf_mass_per_area_kg_m2: float = 0.15
     damping_ratio: float = 0.04
 
+    def validated(self) -> Materials:
+        from . import validate
+
+        validate.positive("elastic_modulus_pa", self.elastic_modulus_pa, "Pa")
+        validate.positive("wood_density_kg_m3", self.wood_density_kg_m3, "kg/m^3")
+        validate.non_negative("leaf_mass_per_area_kg_m2", self.leaf_mass_per_area_kg_m2, "kg/m^2")
+        validate.number("damping_ratio", self.damping_ratio, min=0.0, max=2.0)
+        return self
+
 
 @dataclass(frozen=True, eq=False)
 class TreeModel:
@@ -205,7 +214,7 @@ def frames_from_axes(parent: I32, axis: F64) -> F64:
     n = parent.shape[0]
     frames = np.zeros((n, 3, 3))
     y = _unit(axis)
-    order = np.argsort(_depths(parent), kind="stable")  # every parent before its children
+    order = np.argsort(_check_topology(np.asarray(parent)), kind="stable")  # every parent before its children
     for i in order:  # build-time only, not the hot path
         p = parent[i]
         ref = frames[p, :, 0] if p >= 0 else np.array([1.0, 0.0, 0.0])
@@ -219,7 +228,8 @@ def frames_from_axes(parent: I32, axis: F64) -> F64:
     return frames
 
 
-def _check_topology(parent: NDArray[np.integer]) -> None:
+def _check_topology(parent: NDArray[np.integer]) -> NDArray[np.int64]:
+    """Check that ``parent`` forms a forest; return each branch's depth."""
     n = parent.shape[0]
     if n == 0:
         raise ParameterError("tree: no branches (expected at least one)")
@@ -233,13 +243,13 @@ def _check_topology(parent: NDArray[np.integer]) -> None:
     self_loop = np.flatnonzero(parent == np.arange(n))
     if self_loop.size:
         raise ParameterError(f"branch parent: branch {int(self_loop[0])} is its own parent (a cycle)")
-    # Walk up from every node; a node that never reaches a root lies on a cycle.
+    # Walk down from the roots; a node that is never reached lies on a cycle.
     depth = np.full(n, -1, dtype=np.int64)
     depth[parent < 0] = 0
-    for _ in range(n):
+    while True:
         todo = depth < 0
         if not todo.any():
-            break
+            return depth
         ready = todo & (depth[np.maximum(parent, 0)] >= 0)
         if not ready.any():
             i = int(np.flatnonzero(todo)[0])
@@ -249,15 +259,16 @@ def _check_topology(parent: NDArray[np.integer]) -> None:
         depth[ready] = depth[parent[ready]] + 1
 
 
-def _depths(parent: NDArray[np.integer]) -> NDArray[np.int64]:
-    n = parent.shape[0]
-    depth = np.full(n, -1, dtype=np.int64)
-    depth[parent < 0] = 0
-    while (depth < 0).any():
-        todo = depth < 0
-        ready = todo & (depth[np.maximum(parent, 0)] >= 0)
-        depth[ready] = depth[parent[ready]] + 1
-    return depth
+def _check_rotations(name: str, rots: F64, n: int) -> None:
+    """Each (3, 3) entry must be a proper rotation (orthonormal, det +1)."""
+    if rots.shape != (n, 3, 3):
+        raise ParameterError(f"{name}: expected shape {(n, 3, 3)}, got {rots.shape}")
+    _check_finite_positive(name, rots.reshape(n, 9), positive=False)
+    err = np.abs(np.einsum("nji,njk->nik", rots, rots) - np.eye(3)).reshape(n, 9).max(axis=1) if n else np.zeros(0)
+    bad = np.flatnonzero((err > 1e-6) | (np.linalg.det(rots) < 0)) if n else np.zeros(0, int)
+    if bad.size:
+        raise ParameterError(f"{name}: entry {int(bad[0])} is not a rotation matrix (expected orthonormal "
+                             "columns with determinant +1)")
 
 
 def _check_finite_positive(name: str, values: F64, positive: bool = True) -> None:
@@ -301,12 +312,12 @@ def build_model(
 
     Raises :class:`ParameterError` naming the first bad entry.
     """
-    mat = materials or Materials()
+    mat = (materials or Materials()).validated()
     parent = np.asarray(parent)
     n = parent.shape[0]
     if parent.ndim != 1 or not np.issubdtype(parent.dtype, np.integer):
         raise ParameterError(f"branch parent: expected a 1-D array of integers, got shape {parent.shape}")
-    _check_topology(parent)
+    depth = _check_topology(parent)
     for nm, arr, shape in (("branch base", base, (n, 3)), ("branch direction", axis, (n, 3)),
                            ("branch length", length, (n,)), ("branch radius", radius, (n,))):
         arr = np.asarray(arr, dtype=np.float64)
@@ -322,7 +333,6 @@ def build_model(
         raise ParameterError(f"branch direction: entry {int(zero_axis[0])} is a zero vector")
 
     # ---- breadth-first order -------------------------------------------------
-    depth = _depths(parent)
     order = np.lexsort((np.arange(n), depth))  # stable by depth
     new_index = np.empty(n, dtype=np.int64)
     new_index[order] = np.arange(n)
@@ -330,7 +340,14 @@ def build_model(
     depth_sorted = depth[order].astype(np.int32)
     base, axis, length, radius = base[order], _unit(axis[order]), length[order], radius[order]
     if frames is not None:
-        frames = np.asarray(frames, np.float64)[order]
+        frames = np.asarray(frames, np.float64)
+        _check_rotations("branch frame", frames, n)
+        frames = frames[order]
+        along = np.abs(np.sum(frames[:, :, 1] * axis, axis=1) - 1.0)  # axis: already reordered, unit
+        bad = np.flatnonzero(along > 1e-6)
+        if bad.size:
+            raise ParameterError(f"branch frame: entry {int(order[bad[0]])}'s column 1 is not the branch "
+                                 "direction")
     else:
         frames = frames_from_axes(par, axis)
     n_level = int(depth_sorted.max()) + 1
@@ -366,6 +383,8 @@ def build_model(
                 raise ParameterError(f"{leaf_field}: expected shape {leaf_shape}, got {np.asarray(leaf_arr).shape}")
         _check_finite_positive("leaf length", np.asarray(leaf_length, np.float64))
         _check_finite_positive("leaf width", np.asarray(leaf_width, np.float64))
+        _check_finite_positive("leaf offset", np.asarray(leaf_offset, np.float64), positive=False)
+        _check_rotations("leaf rotation", np.asarray(leaf_rot, np.float64), nl)
     lb = new_index[leaf_branch].astype(np.int32) if nl else np.zeros(0, np.int32)
     leaf_offset = np.asarray(leaf_offset, np.float64).reshape(nl, 3)
     leaf_rot = np.asarray(leaf_rot, np.float64).reshape(nl, 3, 3)
@@ -383,6 +402,13 @@ def build_model(
         if plane_branch.min() < 0 or plane_branch.max() >= n:
             raise ParameterError(f"plane branch: indices must lie in 0..{n - 1}")
         _check_finite_positive("plane area", np.asarray(plane_area, np.float64))
+        pn = np.asarray(plane_normal, np.float64)
+        if pn.shape != (npl, 3):
+            raise ParameterError(f"plane normal: expected shape {(npl, 3)}, got {pn.shape}")
+        _check_finite_positive("plane normal", pn, positive=False)
+        zero = np.flatnonzero(np.linalg.norm(pn, axis=1) < 1e-9)
+        if zero.size:
+            raise ParameterError(f"plane normal: entry {int(zero[0])} is a zero vector, expected a direction")
     pb = new_index[plane_branch].astype(np.int32) if npl else np.zeros(0, np.int32)
     plane_area = np.asarray(plane_area, np.float64).reshape(npl)
     plane_normal = _unit(np.asarray(plane_normal, np.float64).reshape(npl, 3)) if npl else np.zeros((0, 3))

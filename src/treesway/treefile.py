@@ -31,13 +31,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .fileio import atomic_path, prepare_output
 from .model import Materials, TreeModel, build_model
 from .validate import ParameterError
 
@@ -76,28 +76,24 @@ def save_tree(model: TreeModel, path: str | os.PathLike) -> Path:
     if suffix not in (".json", ".npz"):
         raise ParameterError(f"tree file: unknown extension {path.suffix!r} in {path}, expected .json or .npz")
     d = to_dict(model)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=path.parent if str(path.parent) else ".")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            if suffix == ".json":
-                def plain(v: Any) -> Any:
-                    if isinstance(v, dict):
-                        return {k: plain(x) for k, x in v.items()}
-                    return v.tolist() if isinstance(v, np.ndarray) else v
-                f.write(json.dumps(plain(d), indent=1).encode())
-            else:
-                flat: dict[str, Any] = {"format": np.array(FORMAT), "version": np.array(VERSION),
-                                        "name": np.array(model.name),
-                                        "materials": np.array(json.dumps(d["materials"]))}
-                for sec in _SECTIONS:
-                    for k, v in d[sec].items():
-                        flat[f"{sec}.{k}"] = v
-                np.savez_compressed(f, **flat)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    prepare_output(path, name="tree file")
+    if suffix == ".json":
+        def plain(v: Any) -> Any:
+            if isinstance(v, dict):
+                return {k: plain(x) for k, x in v.items()}
+            return v.tolist() if isinstance(v, np.ndarray) else v
+
+        payload = json.dumps(plain(d), indent=1).encode()
+        with atomic_path(path, name="tree file") as tmp:
+            tmp.write_bytes(payload)
+    else:
+        flat: dict[str, Any] = {"format": np.array(FORMAT), "version": np.array(VERSION),
+                                "name": np.array(model.name), "materials": np.array(json.dumps(d["materials"]))}
+        for sec in _SECTIONS:
+            for k, v in d[sec].items():
+                flat[f"{sec}.{k}"] = v
+        with atomic_path(path, name="tree file") as tmp, open(tmp, "wb") as f:
+            np.savez_compressed(f, **flat)
     return path
 
 
@@ -105,11 +101,15 @@ def _read(path: Path) -> dict[str, Any]:
     suffix = path.suffix.lower()
     if not path.exists():
         raise ParameterError(f"tree file: {path} does not exist")
+    if path.is_dir():
+        raise ParameterError(f"tree file: {path} is a folder, expected a .json or .npz file")
     if suffix == ".json":
         try:
             return json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise ParameterError(f"tree file {path}: not valid JSON ({e})") from None
+        except OSError as e:
+            raise ParameterError(f"tree file {path}: cannot read it ({e.strerror or e})") from None
     if suffix == ".npz":
         try:
             z = np.load(path, allow_pickle=False)
@@ -191,7 +191,12 @@ def from_dict(d: dict[str, Any], path: Path | str = "<dict>") -> TreeModel:
         if unknown:
             raise ParameterError(f"tree file {path}: unknown materials field(s) {sorted(unknown)}, "
                                  f"expected some of {sorted(known)}")
-        mat = replace(mat, **{k: float(v) for k, v in d["materials"].items()})
+        try:
+            mat = replace(mat, **{k: float(v) for k, v in d["materials"].items()}).validated()
+        except (TypeError, ValueError) as e:
+            if isinstance(e, ParameterError):
+                raise ParameterError(f"tree file {path}: materials.{e}") from None
+            raise ParameterError(f"tree file {path}: materials: expected numbers ({e})") from None
     b = arrays["branches"]
     kw: dict[str, Any] = {}
     if "planes" in arrays:
@@ -220,8 +225,13 @@ def _with_foliage(b: dict[str, np.ndarray], foliage: dict[str, Any], mat: Materi
     if unknown:
         raise ParameterError(f"tree file {path}: unknown foliage field(s) {sorted(unknown)}, "
                              f"expected some of {sorted(allowed)}")
-    seed = int(foliage.get("seed", 0))
-    params = TreeParams(**{k: v for k, v in foliage.items() if k != "seed"})
+    from . import validate
+
+    try:
+        seed = validate.integer("seed", foliage.get("seed", 0), min=0)
+        params = TreeParams(**{k: v for k, v in foliage.items() if k != "seed"}).validated()
+    except ParameterError as e:
+        raise ParameterError(f"foliage.{e}") from None
     # foliage is placed in the frames build_model derives: build once leafless to get the order
     bare = build_model(b["parent"], b["base"], b["direction"], b["length"], b["radius"], frames=b.get("frame"),
                        materials=mat, name=name)
