@@ -2,8 +2,10 @@
 
 import json
 import math
+import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -59,7 +61,7 @@ def test_analyze_writes_files_and_keys(analyzed):
     for name in ("rms_bars", "trajectories", "spectra", "propagation", "noise", "pluck", "open_problems", "calm"):
         png = out / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
-    assert not list(out.glob(".*.tmp"))
+    assert not list(out.glob(".*"))  # no temporary or probe file left
 
 
 def test_analyze_bad_option_is_one_line_error(tmp_path):
@@ -67,6 +69,49 @@ def test_analyze_bad_option_is_one_line_error(tmp_path):
                         "-o", str(tmp_path / "x")], capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "--seeds" in r.stderr
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or not os.path.isdir("/proc/self"),
+                    reason="needs Linux /proc")
+def test_analyze_unwritable_output_fails_before_simulating():
+    """/proc takes no new folders, not even from root: exit 2 with one line,
+    in seconds (the paper preset would simulate for about a minute)."""
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "treesway.cli", "analyze", "--preset", "paper", "--no-progress",
+                        "-o", "/proc/an"], capture_output=True, text=True, timeout=60)
+    wall = time.perf_counter() - t0
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.strip()
+    assert err.startswith("treesway analyze: error: -o: cannot create ") and "'/proc/an'" in err
+    assert "\n" not in err and "Traceback" not in r.stderr
+    assert r.stdout == ""
+    assert wall < 10.0, wall
+
+
+def test_analyze_output_that_is_a_file_is_refused(tmp_path, capsys):
+    from treesway.cli import main
+
+    f = tmp_path / "taken"
+    f.write_text("x")
+    assert main(["analyze", "--preset", "small", "--no-progress", "-o", str(f)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"treesway analyze: error: -o: got {str(f)!r}, which is a file; expected a folder"
+
+
+def test_analyze_crash_is_not_a_failed_claim(tmp_path, capsys, monkeypatch):
+    """Exit 1 means a claim failed; an internal error exits 3 with its traceback."""
+    from treesway.analysis import metrics
+    from treesway.cli import main
+
+    def boom(*a, **k):
+        raise RuntimeError("simulated crash")
+
+    monkeypatch.setattr(metrics, "run_analysis", boom)
+    out = tmp_path / "an"
+    assert main(["analyze", "--preset", "small", "--no-progress", "-o", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "RuntimeError: simulated crash" in err and "internal error" in err
+    assert list(out.iterdir()) == []  # the folder was created up front; nothing half-written in it
 
 
 def test_import_treesway_does_not_load_matplotlib():

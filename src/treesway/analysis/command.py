@@ -13,6 +13,9 @@ from pathlib import Path
 from treesway import options, validate
 from treesway.validate import ParameterError
 
+EXIT_CLAIM_FAILED = 1
+EXIT_INTERNAL_ERROR = 3
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``analyze`` subcommand."""
@@ -21,7 +24,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Simulate aero-leafy, aero-leafless, spring-leafy, spring-leafless and aero-leafy-nolift "
                     "with the same wind and seeds, measure tip motion, spectra, noise exponents, pluck and gust "
                     "tests and the paper's open problems; write DIR/metrics.json, DIR/*.png and DIR/report.html; "
-                    "print a PASS/FAIL line per claim and exit 1 if one fails.")
+                    "print a PASS/FAIL line per claim. Exit status: 0 all claims pass, 1 a claim "
+                    "fails, 2 bad input or an output folder that cannot be written (checked before "
+                    "simulating), 3 an internal error.")
     options.add_tree_options(p)
     p.add_argument("--seconds", type=float, default=40.0, metavar="S",
                    help="simulated seconds measured per case and seed, after the warm-up (default 40)")
@@ -39,7 +44,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    """Run the analysis; 0 if every claim passes, 1 if one fails."""
+    """Run the analysis; 0 if every claim passes, 1 if one fails, 3 on an
+    internal error (a traceback is printed). Bad input, or an output folder
+    that cannot be created or written, is a ParameterError (exit 2) raised
+    before anything is simulated."""
+    from treesway.fileio import prepare_output
+
     from .metrics import AnalysisParams, run_analysis
     from .report import write_outputs
 
@@ -48,12 +58,23 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                             calm=not args.no_calm).validated()
     wind = options.wind_from_args(args)
     model = options.tree_from_args(args)
-    out_dir = Path(args.output)
+    out_dir = Path(args.output).expanduser()
     if out_dir.exists() and not out_dir.is_dir():
-        raise ParameterError(f"--output: got {str(out_dir)!r}, which is a file; expected a folder")
+        raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
+    prepare_output(out_dir / "metrics.json", name="-o")  # create the folder and prove it writable, now
     progress = not args.no_progress and sys.stderr.isatty()
-    result = run_analysis(model, wind, params, progress=progress)
-    paths = write_outputs(result, out_dir)
+    try:
+        result = run_analysis(model, wind, params, progress=progress)
+        paths = write_outputs(result, out_dir)
+    except (ParameterError, KeyboardInterrupt, BrokenPipeError):
+        raise
+    except Exception:
+        # exit 1 means "a claim failed"; a crash must not look like one
+        import traceback
+
+        traceback.print_exc()
+        print("treesway analyze: internal error (traceback above); exit status 3", file=sys.stderr)
+        return EXIT_INTERNAL_ERROR
     m = result.metrics
     print(f"{m['settings']['tree']}: {len(m['cases'])} cases x {seeds} seed(s), {params.seconds:g} s each "
           f"(warm-up {params.warmup:g} s); wind {wind.speed:g} m/s, turbulence {wind.turbulence:g}, beta {wind.beta:g}")
@@ -65,4 +86,4 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     for claim in m["claims"]:
         print(claim["line"])
     print(f"wrote {paths['metrics']}, {paths['report']} and {len(paths['plots'])} plots")
-    return 0 if all(c["passed"] for c in m["claims"]) else 1
+    return 0 if all(c["passed"] for c in m["claims"]) else EXIT_CLAIM_FAILED

@@ -1,8 +1,9 @@
 """Plots (PNG, matplotlib Agg) and the self-contained ``report.html`` of ``treesway analyze``.
 
 :func:`write_outputs` writes ``metrics.json``, every plot and ``report.html``
-into a folder; each file is written to a temporary name first and renamed, so
-a reader never sees half a file.
+into a folder; each file is written to a temporary name first and renamed
+(:mod:`treesway.fileio`), so a reader never sees half a file and a failure
+leaves none.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ import html
 import io
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from treesway.fileio import atomic_write_bytes, prepare_output  # noqa: E402
 from treesway.measure import wind_axes  # noqa: E402
 from treesway.noise import welch_spectrum  # noqa: E402
 
@@ -42,13 +43,6 @@ plt.rcParams.update({
     "figure.dpi": 100, "savefig.dpi": 110, "font.size": 10, "axes.titlesize": 11, "axes.grid": True,
     "grid.alpha": 0.3, "axes.spines.top": False, "axes.spines.right": False, "legend.frameon": False,
 })
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
 
 
 def _png(fig) -> bytes:
@@ -565,12 +559,14 @@ CAPTIONS = {
 
 
 def write_outputs(result: AnalysisResult, out_dir: Path) -> dict[str, Any]:
-    """Write metrics.json, the PNG plots and report.html into ``out_dir`` (created); return their paths."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    """Write metrics.json, the PNG plots and report.html into ``out_dir`` (created); return their paths.
+    Each file is written atomically (:func:`treesway.fileio.atomic_write_bytes`);
+    ParameterError if the folder cannot be created or written."""
+    out_dir = Path(out_dir).expanduser()
     metrics_path = out_dir / "metrics.json"
+    prepare_output(metrics_path, name="-o")
     text = json.dumps(_clean(result.metrics), indent=2, default=_json_default, allow_nan=False)
-    _atomic_write(metrics_path, text.encode("utf-8"))
+    atomic_write_bytes(metrics_path, text.encode("utf-8"))
     k = int(result.metrics.get("settings", {}).get("trajectory_tips", 8))
     makers = {
         "rms_bars": lambda: plot_rms_bars(result),
@@ -590,9 +586,9 @@ def write_outputs(result: AnalysisResult, out_dir: Path) -> dict[str, Any]:
             continue
         png = _png(fig)
         path = out_dir / f"{key}.png"
-        _atomic_write(path, png)
+        atomic_write_bytes(path, png)
         plots.append(path)
         images[key] = (png, CAPTIONS[key])
     report_path = out_dir / "report.html"
-    _atomic_write(report_path, html_report(result, images).encode("utf-8"))
+    atomic_write_bytes(report_path, html_report(result, images).encode("utf-8"))
     return {"metrics": metrics_path, "report": report_path, "plots": plots}
