@@ -46,10 +46,17 @@ def test_lift_zero_edge_on_and_face_on():
     assert abs(mid[1]) > 0.1 * abs(mid[0]) and edge[0] < mid[0] < face[0]
 
 
-def test_lift_direction_sign():
-    # wind from below a level plate (N up, W rising): lift points up along N's side
+def test_lift_sign():
+    """Wind from below a level plate (N up, W rising: alpha > 0) lifts it up;
+    wind from above (alpha < 0) pushes it down, by the same amount (C_L odd)."""
     d = lift_direction(np.array([0, 1.0, 0]), np.array([5.0, 1.0, 0]))
     assert d[1] > 0.9
+    up = plane_force(np.array([0, 1.0, 0]), np.array([5.0, 1.0, 0]), 0.1, C)
+    down = plane_force(np.array([0, 1.0, 0]), np.array([5.0, -1.0, 0]), 0.1, C)
+    lift_up = up - plane_force(np.array([0, 1.0, 0]), np.array([5.0, 1.0, 0]), 0.1, C, lift=False)
+    lift_down = down - plane_force(np.array([0, 1.0, 0]), np.array([5.0, -1.0, 0]), 0.1, C, lift=False)
+    assert lift_up[1] > 0 > lift_down[1]
+    assert lift_up[1] == pytest.approx(-lift_down[1])
 
 
 def test_kernel_force_matches_numpy():

@@ -205,7 +205,40 @@ def test_bad_dynamics_input(small):
         Simulator(small, WindField(WindParams()), DynamicsParams(method="euler"))
     with pytest.raises(ParameterError, match="wind speed"):
         WindField(WindParams(speed=-3))
-    assert Materials().elastic_modulus_pa > 0
+    with pytest.raises(ParameterError, match="wind speed"):
+        WindField(WindParams(speed=1e6))
+    with pytest.raises(ParameterError, match="elastic_modulus_pa"):
+        Materials(elastic_modulus_pa=-1.0).validated()
+    with pytest.raises(ParameterError, match="damping_ratio"):
+        Materials(damping_ratio=float("nan")).validated()
+
+
+def test_spring_pose_equals_kinematics(small):
+    """spring_pose writes out the kinematics pass; with the load that gives a
+    chosen u it must pose the tree exactly like kinematics does."""
+    rng = np.random.default_rng(3)
+    u = rng.normal(0, 0.03, size=(small.n_branch, 2))
+    u[small.branch_parent < 0] = 0.0
+    ref = rest_state(small)
+    kernels.kinematics(small.branch_parent, small.branch_rel_rot, small.branch_attach, small.branch_length, u,
+                       ref.rot, ref.pos, ref.tip, ref.ex, ref.ez)
+    st = rest_state(small)
+    # a load along the reference's pre-swing axes, k u, gives back u
+    load = (ref.ex * u[:, :1] + ref.ez * u[:, 1:]) * small.branch_stiffness[:, None]
+    zeros = np.zeros_like(load)
+    kernels.spring_pose(small.branch_parent, small.branch_rel_rot, small.branch_attach, small.branch_length,
+                        small.branch_stiffness, load, zeros, zeros, True, st.u, st.rot, st.pos, st.tip, st.ex, st.ez)
+    np.testing.assert_allclose(st.u, u, atol=1e-12)
+    np.testing.assert_allclose(st.rot, ref.rot, atol=1e-12)
+    np.testing.assert_allclose(st.tip, ref.tip, atol=1e-12)
+
+
+def test_spring_method_pushes_only_horizontally(small):
+    sim = Simulator(small, WindField(WindParams(turbulence=3.0)), DynamicsParams(method="spring"))
+    for _ in range(30):
+        sim.step(1 / 30)
+    assert np.abs(sim.state.load[:, 1]).max() == 0.0 and np.abs(sim.state.load[:, 0]).max() > 0
+    np.testing.assert_allclose(sim.carried_load()[0], sim.state.load.sum(axis=0), rtol=1e-12)
 
 
 def test_fused_substeps_equal_separate_passes(small):

@@ -63,13 +63,22 @@ def test_generator_is_seeded():
     assert not np.allclose(a.branch_base, c.branch_base)
 
 
-def test_effective_mass_uses_lever_arm():
-    """The carried mass counts with its lever arm: a limb's effective tip mass
-    is well below the total mass it carries (lumping would make it ring fast)."""
-    m = preset("paper")
+def test_effective_mass_uses_lever_arm(paper):
+    """The carried mass counts with its lever arm (METHOD.md §3.2): a main
+    limb's effective tip mass is several times the mass it carries, so it
+    rings near 1 Hz; lumping the carried mass at its tip would make it ring
+    several times faster."""
+    m = paper
     limb = int(np.flatnonzero(m.branch_parent == 0)[0])
+    sub = np.zeros(m.n_branch, bool)
+    sub[limb] = True
+    for i in range(limb + 1, m.n_branch):  # topological order: parents come first
+        sub[i] = sub[m.branch_parent[i]]
+    carried = m.branch_mass[sub].sum() + m.branch_leaf_mass[sub].sum()
+    lumped_f = np.sqrt(m.branch_stiffness[limb] / carried) / (2 * np.pi)
     f = m.branch_frequency_hz[limb]
-    assert 0.3 < f < 3.0
+    assert m.branch_eff_mass[limb] > 3 * carried
+    assert 0.3 < f < 3.0 and lumped_f > 1.7 * f
 
 
 def test_bad_generator_params():

@@ -79,3 +79,26 @@ def test_every_component_varies_in_time():
     f = WindField(WindParams(direction_deg=0.0))
     series = np.array([f.sample(np.array([[1.0, 5.0, 2.0]]), t)[0] for t in np.arange(0, 20, 0.1)])
     assert (series.std(axis=0) > 0.05).all()  # vertical gusts too, wind along x
+
+
+def test_calm_turbulence_still_evolves():
+    f = WindField(WindParams(speed=0.0, turbulence=1.0))
+    p = np.array([[1.0, 4.0, 2.0]])
+    assert np.linalg.norm(f.sample(p, 0.0) - f.sample(p, 5.0)) > 1e-3
+
+
+@pytest.mark.parametrize("direction", [0.0, 90.0])
+def test_realistic_wind_component_ratios(direction):
+    """IEC 61400-1 ratios (crosswind 0.8, vertical 0.5 of downwind) for a wind
+    along an axis (oblique winds drift toward 1: see WindParams.realistic)."""
+    p = WindParams.realistic(speed=8.0, direction_deg=direction, seed=1)
+    f = WindField(p)
+    pts = np.random.default_rng(0).uniform(0, 128, size=(40000, 3))
+    w = f.sample(pts, 0.0) - f.mean
+    a = np.radians(direction)
+    down = np.array([np.cos(a), 0, np.sin(a)])
+    cross = np.array([-np.sin(a), 0, np.cos(a)])
+    su, sv, sw = (w @ down).std(), (w @ cross).std(), w[:, 1].std()
+    # the three textures differ in their own peak-to-std ratio, so allow 25 %
+    assert sv / su == pytest.approx(0.8, rel=0.25)
+    assert sw / su == pytest.approx(0.5, rel=0.25)

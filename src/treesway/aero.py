@@ -22,7 +22,8 @@ the relative wind (and from the branch turning the plane). That is a deliberate
 default; a table with a post-stall lift drop can be passed to study galloping.
 
 Reconfiguration: real foliage streamlines in strong wind and its drag grows
-only as ``U^(2+b)`` with the Vogel exponent ``b`` about -0.5 to -1 (PARAMETERS.md).
+only as ``U^(2+b)`` with the Vogel exponent ``b`` about -0.5 to -1 (Barois & de
+Langre 2013; Gosselin et al. 2010).
 Above ``reconfig_speed`` the dynamic pressure is multiplied by
 ``(V / reconfig_speed)^vogel_exponent``.
 """

@@ -47,7 +47,7 @@ def tree_info(model, fix_roots: bool = True) -> dict:
         "leaf_area_m2": float(model.leaf_area.sum()),
         "trunk_diameter_m": float(2 * model.branch_radius[roots].max()),
         # first natural frequency of the main limbs: the lowest among them
-        "limb_frequency_hz": float(f[limbs].min()) if limbs.size else float("nan"),
+        "limb_frequency_hz": float(f[limbs].min()) if limbs.size else float("nan"),  # null in JSON
         # a typical terminal branch with its leaves: the median over terminals
         "twig_frequency_hz": float(np.median(f[term])),
         "trunk_fixed": bool(fix_roots),
@@ -58,7 +58,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     model = options.tree_from_args(args)
     info = tree_info(model, fix_roots=not args.sway_trunk)
     if args.json:
-        print(json.dumps(info, indent=2))
+        clean = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in info.items()}
+        print(json.dumps(clean, indent=2))
     else:
         limb_what = "main limbs (trunk fixed)" if info["trunk_fixed"] else "trunk (swaying)"
         print(f"tree            {info['name']}")
@@ -79,14 +80,18 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, progress: bool = True) -> dict:
     """Run ``scene`` for ``seconds`` at frame step ``dt``; RMS of terminal tips
-    about their mean after the warm-up, and the run's speed."""
+    about their mean after the warm-up (default ``min(5 s, seconds / 4)``),
+    and the run's speed. Memory does not grow with the run's length."""
     from tqdm import tqdm
+
+    from .measure import TipStats
 
     n_frames = max(1, int(round(seconds / dt)))
     warm = min(5.0, 0.25 * seconds) if warmup is None else warmup
     n_warm = min(n_frames - 1, int(round(warm / dt)))
     term = scene.model.terminal
-    tips = np.empty((n_frames - n_warm, term.size, 3))
+    stats = TipStats(scene.wind.params.direction)
+    finite = True
     dyn_time = 0.0
     steps0 = scene.state.n_steps
     t_start = time.perf_counter()
@@ -96,11 +101,11 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         dyn_time += time.perf_counter() - t0
         scene.leaf_matrices()  # the whole frame's work, leaves included
         if k >= n_warm:
-            tips[k - n_warm] = scene.state.tip[term]
+            tips = scene.state.tip[term]
+            finite = finite and bool(np.isfinite(tips).all())
+            stats.add(tips)
     wall = time.perf_counter() - t_start
-    from .measure import axis_rms
-
-    out = axis_rms(tips, scene.wind.params.direction)
+    out: dict = stats.result()
     n_sub, h = scene.sim.substeps(dt)
     out.update({
         "steps_per_s": (scene.state.n_steps - steps0) / max(dyn_time, 1e-12),
@@ -111,7 +116,7 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         "dt_s": dt,
         "method": scene.sim.method,
         "tree": scene.model.name,
-        "finite": bool(np.isfinite(tips).all()),
+        "finite": finite,
     })
     return out
 
@@ -120,15 +125,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .scene import Scene
 
     seconds = validate.positive("--seconds", args.seconds, "s")
-    dt = validate.positive("--dt", args.dt, "s")
-    if dt > 0.5:
-        raise ParameterError(f"--dt: got {dt}, expected a frame step <= 0.5 s")
+    dt = validate.number("--dt", args.dt, min=0.0, min_inclusive=False, max=0.5, unit="s")
+    if seconds / dt > 1e8:
+        raise ParameterError(f"--seconds / --dt: {seconds:g} s at {dt:g} s is over 1e8 frames; use a longer --dt")
+    warmup = None if args.warmup is None else validate.non_negative("--warmup", args.warmup, "s")
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
     scene = Scene(model, wind, dyn, seed=seed)
-    out = run_summary(scene, seconds, dt, progress=not args.json and sys.stderr.isatty())
+    out = run_summary(scene, seconds, dt, warmup=warmup, progress=not args.json and sys.stderr.isatty())
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -166,7 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     options.add_method_options(p)
     p.add_argument("--seconds", type=float, default=30.0, metavar="S", help="simulated time, s (default 30)")
     p.add_argument("--dt", type=float, default=1 / 30, metavar="DT",
-                   help="frame step, s (default 1/30; sub-stepping is internal)")
+                   help="frame step, s, at most 0.5 (default 1/30; sub-stepping is internal)")
+    p.add_argument("--warmup", type=float, default=None, metavar="S",
+                   help="simulated seconds left out of the statistics (default: 5 s or a quarter of the run)")
     options.add_seed_option(p)
     options.add_wind_options(p)
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -200,6 +208,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as e:  # a file system problem no check caught: still one line
+        print(f"treesway {args.command}: error: {e.strerror or e}"
+              f"{': ' + str(e.filename) if getattr(e, 'filename', None) else ''}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -114,8 +114,8 @@ class State:
         ex, ez: (n, 3) the pre-swing bending axes in the world.
         wind_at: (n, 3) wind at each tip at the last sub-step, m/s.
         load: (n, 3) external load on each branch (wind + force_ext) at the
-            end of the last step, N; :meth:`Simulator.carried_load` adds the
-            subtrees (Eq. 19).
+            end of the last step, N, for both methods;
+            :meth:`Simulator.carried_load` adds the subtrees (Eq. 19).
         wood: (n, 3) bare-wood drag on each branch at the last sub-step, N.
         force_ext: (n, 3) extra world force at each tip, N (zero unless a
             caller sets it: a pluck test, an interaction).
@@ -207,6 +207,7 @@ class Simulator:
         self._noise_amp = p.spring_noise * self._mean_drag_load()
         self._noise_load = np.zeros((model.n_branch, 3))
         self._noise_buf = np.zeros((model.n_branch, 2))
+        self._carried = np.zeros((model.n_branch, 3))
         self.last_substep_dt = 0.0
 
     def _mean_drag_load(self) -> F64:
@@ -230,8 +231,7 @@ class Simulator:
         """(n, 3) load each branch carries at its tip now (its own external
         load plus its whole subtree's, Eq. 19), N."""
         load = self.state.load.copy()
-        if self.params.method == "aero":
-            kernels.propagate(self.model.branch_parent, load)
+        kernels.propagate(self.model.branch_parent, load)
         return load
 
     def substeps(self, dt: float) -> tuple[int, float]:
@@ -261,13 +261,15 @@ class Simulator:
                 m.branch_parent, m.branch_length, st.rot, st.tip, m.plane_branch, m.plane_area,
                 m.plane_normal, self._cd, self._wood_coef, w.textures, w.mean, w.shift, w.texel,
                 t, self._kparams, st.force_ext, st.wind_at, st.wood, st.load)
-            kernels.propagate(m.branch_parent, st.load)
+            carried = self._carried
+            carried[:] = st.load
+            kernels.propagate(m.branch_parent, carried)  # state.load stays the external load
             nz = self._noise.sample(t, out=self._noise_buf)
             self._noise_load[:, 0] = self._noise_amp * nz[:, 0]  # P_B N_x(t), horizontal
             self._noise_load[:, 2] = self._noise_amp * nz[:, 1]  # P_B N_z(t), horizontal
             kernels.spring_pose(
                 m.branch_parent, m.branch_rel_rot, m.branch_attach, m.branch_length, m.branch_stiffness,
-                st.load, st.wood, self._noise_load, self.params.fix_roots,
+                carried, st.wood, self._noise_load, self.params.fix_roots,
                 st.u, st.rot, st.pos, st.tip, st.ex, st.ez)
             st.v[:] = (st.u - u_old) / dt
         st.time += dt

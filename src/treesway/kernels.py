@@ -26,8 +26,9 @@ import math
 import numpy as np
 from numba import njit
 
-# All compiled code of the hot path lives in this one file: numba's on-disk
-# cache does not notice edits to jitted helpers in *other* files.
+# All compiled code of the branch dynamics lives in this one file: numba's
+# on-disk cache does not notice edits to jitted helpers in *other* files. (The
+# leaf and noise-bank kernels are self-contained in leaves.py and noise.py.)
 
 # Layout of the float parameter vector passed to the kernels.
 P_RHO, P_LIFT, P_RECONF_V, P_VOGEL, P_FIXED_ROOTS = 0, 1, 2, 3, 4
@@ -187,7 +188,7 @@ def plane_forces(plane_branch, rot, ex, ez, v, plane_area, plane_normal, cl_tab,
     b_vogel = params[P_VOGEL]
     for j in range(plane_branch.shape[0]):
         i = plane_branch[j]
-        # Eq. 16 frame: the plane turns with its branch
+        # §3.1: the plane is fixed to its branch, so it turns as the branch swings
         nx = rot[i, 0, 0] * plane_normal[j, 0] + rot[i, 0, 1] * plane_normal[j, 1] + rot[i, 0, 2] * plane_normal[j, 2]
         ny = rot[i, 1, 0] * plane_normal[j, 0] + rot[i, 1, 1] * plane_normal[j, 1] + rot[i, 1, 2] * plane_normal[j, 2]
         nz = rot[i, 2, 0] * plane_normal[j, 0] + rot[i, 2, 1] * plane_normal[j, 1] + rot[i, 2, 2] * plane_normal[j, 2]
@@ -396,16 +397,15 @@ def spring_forces(parent, length, rot, tip, plane_branch, plane_area, plane_norm
         load[i, 2] = wood[i, 2] + force_ext[i, 2]
     for j in range(plane_branch.shape[0]):
         i = plane_branch[j]
+        # horizontal wind only: |W_h| W_h, angle of attack against W_h
         wx = wind_at[i, 0]
-        wy = wind_at[i, 1]
         wz = wind_at[i, 2]
-        speed = math.sqrt(wx * wx + wy * wy + wz * wz)
+        speed = math.sqrt(wx * wx + wz * wz)
         if speed < 1e-9:
             continue
         nx = rot[i, 0, 0] * plane_normal[j, 0] + rot[i, 0, 1] * plane_normal[j, 1] + rot[i, 0, 2] * plane_normal[j, 2]
-        ny = rot[i, 1, 0] * plane_normal[j, 0] + rot[i, 1, 1] * plane_normal[j, 1] + rot[i, 1, 2] * plane_normal[j, 2]
         nz = rot[i, 2, 0] * plane_normal[j, 0] + rot[i, 2, 1] * plane_normal[j, 1] + rot[i, 2, 2] * plane_normal[j, 2]
-        s = (nx * wx + ny * wy + nz * wz) / speed
+        s = (nx * wx + nz * wz) / speed
         if s > 1.0:
             s = 1.0
         elif s < -1.0:

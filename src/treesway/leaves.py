@@ -136,17 +136,6 @@ def leaf_frame(tables, rate, index, offset, amplitude, spiral, ref_speed, max_ga
         _leaf_matrix(li, b, angles, leaf_offset, leaf_rot, rot, pos, out)
 
 
-@njit(cache=True, fastmath=True)
-def leaf_matrices(leaf_branch, leaf_offset, leaf_rot, angles, rot, pos, out):
-    """World transform of every leaf from given angles (n_leaf, 3)."""
-    one = np.empty((1, 3))
-    for li in range(leaf_branch.shape[0]):
-        one[0, 0] = angles[li, 0]
-        one[0, 1] = angles[li, 1]
-        one[0, 2] = angles[li, 2]
-        _leaf_matrix(li, leaf_branch[li], one, leaf_offset, leaf_rot, rot, pos, out)
-
-
 @njit(cache=True, fastmath=True, inline="always")
 def _leaf_matrix(li, b, angles, leaf_offset, leaf_rot, rot, pos, out):
     """out[li] = [rot[b] | pos[b]] @ [leaf_rot[li] | leaf_offset[li]] @ R_Y(tx) R_X(ty) R_Z(tr)."""

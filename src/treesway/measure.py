@@ -18,21 +18,54 @@ def wind_axes(direction: F64) -> F64:
     return np.stack([d, np.cross(up, d), up])
 
 
-def axis_rms(tips: F64, direction: F64) -> dict[str, float]:
-    """RMS of tip displacement about each tip's mean, per axis, averaged over tips.
+class TipStats:
+    """Streaming RMS of tip displacement about each tip's mean, per wind axis.
 
-    ``tips``: (n_frames, n_tips, 3) world positions after the warm-up.
-    Returns ``rms_downwind_m``, ``rms_crosswind_m``, ``rms_vertical_m`` and
-    ``rms_total_m`` (root of the sum of the three squares). Per axis, the RMS
-    is ``sqrt(mean over tips and frames of (x - mean_t x)^2)``.
+    ``add(tips)`` once per frame with (n_tips, 3) world positions; memory does
+    not grow with the run's length. Positions are taken relative to the first
+    frame's, so the sums of squares stay small (no cancellation).
     """
-    dev = tips - tips.mean(axis=0, keepdims=True)
-    proj = dev @ wind_axes(direction).T  # (frames, tips, 3)
-    ms = np.mean(proj**2, axis=(0, 1))
-    r = np.sqrt(ms)
-    return {
-        "rms_downwind_m": float(r[0]),
-        "rms_crosswind_m": float(r[1]),
-        "rms_vertical_m": float(r[2]),
-        "rms_total_m": float(np.sqrt(ms.sum())),
-    }
+
+    def __init__(self, direction: F64):
+        self.axes = wind_axes(direction)
+        self.n = 0
+        self._origin: F64 | None = None
+        self._sum: F64 | None = None
+        self._sumsq: F64 | None = None
+
+    def add(self, tips: F64) -> None:
+        if self._origin is None:
+            self._origin = np.array(tips, np.float64)
+            self._sum = np.zeros_like(self._origin)
+            self._sumsq = np.zeros_like(self._origin)
+        assert self._sum is not None and self._sumsq is not None
+        x = (tips - self._origin) @ self.axes.T  # (n_tips, 3): downwind, crosswind, vertical
+        self._sum += x
+        self._sumsq += x * x
+        self.n += 1
+
+    def result(self) -> dict[str, float]:
+        """``rms_downwind_m``, ``rms_crosswind_m``, ``rms_vertical_m`` and
+        ``rms_total_m`` (root of the sum of the three squares). Per axis the RMS
+        pools all tips and frames: ``sqrt(mean over tips and frames of (x - mean_t x)^2)``."""
+        if self.n == 0 or self._sum is None or self._sumsq is None:
+            raise ValueError("TipStats: no frames added")
+        mean = self._sum / self.n
+        var = np.maximum(self._sumsq / self.n - mean * mean, 0.0)  # per tip and axis
+        ms = var.mean(axis=0)
+        r = np.sqrt(ms)
+        return {
+            "rms_downwind_m": float(r[0]),
+            "rms_crosswind_m": float(r[1]),
+            "rms_vertical_m": float(r[2]),
+            "rms_total_m": float(np.sqrt(ms.sum())),
+        }
+
+
+def axis_rms(tips: F64, direction: F64) -> dict[str, float]:
+    """:class:`TipStats` over a whole recording: ``tips`` is
+    (n_frames, n_tips, 3) world positions after the warm-up."""
+    stats = TipStats(direction)
+    for frame in np.asarray(tips, np.float64):
+        stats.add(frame)
+    return stats.result()

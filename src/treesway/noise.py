@@ -101,17 +101,6 @@ def fit_spectral_exponent(
     return float(-slope)
 
 
-def sample_periodic(table: F64, t: F64 | float) -> F64:
-    """Linear interpolation in a periodic 1D ``table`` at fractional index ``t``."""
-    n = table.shape[-1]
-    t = np.asarray(t, np.float64)
-    i0 = np.floor(t).astype(np.int64)
-    w = t - i0
-    i0 %= n
-    i1 = (i0 + 1) % n
-    return table[..., i0] * (1.0 - w) + table[..., i1] * w
-
-
 class NoiseBank:
     """Independent 1/f^beta noise for many entities (leaves, branches) at once.
 

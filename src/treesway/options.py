@@ -26,13 +26,13 @@ def add_wind_options(p: argparse.ArgumentParser) -> None:
     d = WindParams()
     g = p.add_argument_group("wind")
     g.add_argument("--wind-speed", type=float, default=d.speed, metavar="V",
-                   help=f"directional wind |W1|, m/s (default {d.speed})")
+                   help=f"directional wind |W1|, m/s, 0-100 (default {d.speed})")
     g.add_argument("--wind-dir", type=float, default=d.direction_deg, metavar="DEG",
                    help="direction the wind blows toward, degrees, 0 = +X, 90 = +Z (default 0)")
     g.add_argument("--turbulence", type=float, default=d.turbulence, metavar="T",
-                   help=f"largest turbulence value per component, m/s (default {d.turbulence})")
+                   help=f"largest turbulence value per component, m/s, 0-100 (default {d.turbulence})")
     g.add_argument("--beta", type=float, default=d.beta, metavar="B",
-                   help=f"spectral exponent of the turbulence (default {d.beta:g}; real wind ~5/3)")
+                   help=f"spectral exponent of the turbulence, 0-6 (default {d.beta:g}; real wind ~5/3)")
 
 
 def add_method_options(p: argparse.ArgumentParser) -> None:
@@ -48,9 +48,9 @@ def add_seed_option(p: argparse.ArgumentParser) -> None:
 
 def wind_from_args(args: argparse.Namespace) -> WindParams:
     return WindParams(
-        speed=validate.non_negative("--wind-speed", args.wind_speed, "m/s"),
+        speed=validate.number("--wind-speed", args.wind_speed, min=0.0, max=100.0, unit="m/s"),
         direction_deg=validate.number("--wind-dir", args.wind_dir, unit="degrees"),
-        turbulence=validate.non_negative("--turbulence", args.turbulence, "m/s"),
+        turbulence=validate.number("--turbulence", args.turbulence, min=0.0, max=100.0, unit="m/s"),
         beta=validate.number("--beta", args.beta, min=0.0, max=6.0),
     ).validated()
 
@@ -77,6 +77,3 @@ def tree_from_args(args: argparse.Namespace):
         raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
     return preset(name)
 
-
-def positive_option(name: str, value: object, unit: str = "") -> float:
-    return validate.positive(name, value, unit)

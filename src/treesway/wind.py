@@ -65,9 +65,9 @@ class WindParams:
     seed: int = 0
 
     def validated(self) -> WindParams:
-        validate.non_negative("wind speed", self.speed, "m/s")
+        validate.number("wind speed", self.speed, min=0.0, max=100.0, unit="m/s")
         validate.number("wind direction", self.direction_deg, unit="degrees")
-        validate.non_negative("turbulence", self.turbulence, "m/s")
+        validate.number("turbulence", self.turbulence, min=0.0, max=100.0, unit="m/s")
         validate.number("beta", self.beta, min=0.0, max=6.0)
         validate.integer("texture size", self.texture_size, min=8, max=4096)
         validate.positive("spatial scale", self.spatial_scale_m, "m")
@@ -86,19 +86,25 @@ class WindParams:
         a = np.radians(self.direction_deg)
         return np.array([np.cos(a), 0.0, np.sin(a)])
 
-    @property
-    def crosswind(self) -> F64:
-        """Unit horizontal vector perpendicular to the wind (``up x direction``)."""
-        d = self.direction
-        return np.array([d[2], 0.0, -d[0]])
-
     @staticmethod
     def realistic(speed: float = 3.8, direction_deg: float = 0.0, seed: int = 0) -> WindParams:
-        """Kolmogorov-like wind: beta = 5/3, turbulence intensity about 0.25 and
-        IEC 61400-1 component ratios (sigma_v = 0.8 sigma_u, sigma_w = 0.5 sigma_u).
-        The ratios are applied to the world axes for a wind along x."""
-        return WindParams(speed=speed, direction_deg=direction_deg, turbulence=0.25 * 2.5 * speed,
-                          beta=5.0 / 3.0, component_scale=(1.0, 0.5, 0.8), seed=seed)
+        """Kolmogorov-like wind: beta = 5/3, turbulence intensity 0.25 and the
+        IEC 61400-1 component ratios sigma_v = 0.8 sigma_u (crosswind),
+        sigma_w = 0.5 sigma_u (vertical).
+
+        The textures carry world x, y, z components, so the downwind and
+        crosswind variances are projected on x and z for the given direction.
+        Independent x and z components cannot hold the crosswind/downwind ratio
+        exactly for an oblique wind: it is 0.8 along an axis and drifts toward
+        1 in between (about 0.95 at 30 degrees).
+        ``turbulence`` is a *largest* value: a 256^2 texture of beta = 5/3
+        noise peaks at about 3.7 standard deviations (measured: 3.4-4.1 over
+        seeds), so ``turbulence = 3.7 sigma_u``."""
+        a = np.radians(direction_deg)
+        c2, s2 = np.cos(a) ** 2, np.sin(a) ** 2
+        scale = (float(np.sqrt(c2 + 0.64 * s2)), 0.5, float(np.sqrt(s2 + 0.64 * c2)))
+        return WindParams(speed=speed, direction_deg=direction_deg, turbulence=3.7 * 0.25 * speed,
+                          beta=5.0 / 3.0, component_scale=scale, seed=seed)
 
 
 class WindField:
@@ -121,10 +127,13 @@ class WindField:
         tex *= p.turbulence * np.asarray(p.component_scale, np.float64)[:, None, None]
         self.textures: F64 = np.ascontiguousarray(tex)
         self.mean: F64 = p.speed * p.direction
-        speed = float(np.linalg.norm(self.mean))
-        sx = speed if self.mean[0] >= 0 else -speed
-        sz = speed if self.mean[2] >= 0 else -speed
-        self.shift: F64 = np.array([sx, sz, self.mean[2], self.mean[0]])
+        # advection speed: the mean wind's, but at least 0.5 m/s, so that
+        # turbulence in a calm still evolves instead of freezing into a fixed push
+        speed = max(float(p.speed), 0.5)
+        adv = speed * p.direction
+        sx = speed if adv[0] >= 0 else -speed
+        sz = speed if adv[2] >= 0 else -speed
+        self.shift: F64 = np.array([sx, sz, adv[2], adv[0]])
         self.texel = float(p.spatial_scale_m)
 
     def sample(self, points: F64, t: float) -> F64:
