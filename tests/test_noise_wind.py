@@ -102,3 +102,32 @@ def test_realistic_wind_component_ratios(direction):
     # the three textures differ in their own peak-to-std ratio, so allow 25 %
     assert sv / su == pytest.approx(0.8, rel=0.25)
     assert sw / su == pytest.approx(0.5, rel=0.25)
+
+
+def test_gusts_change_w1_within_bounds():
+    steady = WindField(WindParams(speed=5.0))
+    np.testing.assert_array_equal(steady.mean_at(3.0), steady.mean)
+    f = WindField(WindParams(speed=5.0, gust=0.4, gust_direction_deg=20.0, seed=2))
+    m = np.array([f.mean_at(t) for t in np.arange(0.0, 600.0, 0.25)])
+    speed = np.linalg.norm(m, axis=1)
+    ang = np.degrees(np.arctan2(m[:, 2], m[:, 0]))
+    assert speed.min() >= 5.0 * 0.6 - 1e-9 and speed.max() <= 5.0 * 1.4 + 1e-9
+    assert speed.std() > 0.2 and np.abs(ang).max() <= 20.0 + 1e-9 and ang.std() > 2.0
+    assert np.abs(m[:, 1]).max() == 0.0  # W1 stays horizontal
+    # slow: gusts change over seconds, not frames
+    assert np.abs(np.diff(speed)).max() < 0.2 * speed.std() * 4
+
+
+def test_gusts_move_the_tree_more(small):
+    from treesway import DynamicsParams, Simulator
+
+    def rms(gust):
+        sim = Simulator(small, WindField(WindParams(turbulence=0.0, gust=gust)), DynamicsParams())
+        tips = []
+        for k in range(30 * 40):
+            sim.step(1 / 30)
+            if k > 150:
+                tips.append(sim.state.tip[small.terminal, 0].copy())
+        return np.array(tips).std(axis=0).mean()
+
+    assert rms(0.5) > 3 * rms(0.0)

@@ -250,8 +250,8 @@ class Simulator:
             kernels.aero_substeps(
                 m.branch_parent, m.branch_rel_rot, m.branch_attach, m.branch_length, m.branch_stiffness,
                 m.branch_eff_mass, m.branch_damping, self._wood_coef, m.plane_branch, m.plane_area,
-                m.plane_normal, self._cl, self._cd, w.textures, w.mean, w.shift, w.texel,
-                self._kparams, st.force_ext, st.time, h, n_sub,
+                m.plane_normal, self._cl, self._cd, w.textures, w.mean_at(st.time), w.mean_at(st.time + dt),
+                w.shift, w.texel, self._kparams, st.force_ext, st.time, h, n_sub,
                 st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, st.wind_at, st.wood, st.load)
         else:
             n_sub, h = 1, dt
@@ -259,7 +259,7 @@ class Simulator:
             u_old = st.u.copy()
             kernels.spring_forces(
                 m.branch_parent, m.branch_length, st.rot, st.tip, m.plane_branch, m.plane_area,
-                m.plane_normal, self._cd, self._wood_coef, w.textures, w.mean, w.shift, w.texel,
+                m.plane_normal, self._cd, self._wood_coef, w.textures, w.mean_at(t), w.shift, w.texel,
                 t, self._kparams, st.force_ext, st.wind_at, st.wood, st.load)
             carried = self._carried
             carried[:] = st.load

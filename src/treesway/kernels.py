@@ -264,7 +264,7 @@ def integrate(parent, stiffness, eff_mass, damping, ex, ez, load, wood, dt, fixe
 @njit(cache=True, fastmath=True)
 def aero_substeps(parent, rel_rot, attach, length, stiffness, eff_mass, damping, wood_coef,
                   plane_branch, plane_area, plane_normal, cl_tab, cd_tab,
-                  tex, mean, shift, texel, params, force_ext, t0, dt, n_sub,
+                  tex, mean0, mean1, shift, texel, params, force_ext, t0, dt, n_sub,
                   u, v, rot, pos, tip, ex, ez, wind_at, wood, load):
     """``n_sub`` aero sub-steps of ``dt`` starting at time ``t0``; leaves the
     kinematics (rot, pos, tip) consistent with the final ``u``.
@@ -277,7 +277,8 @@ def aero_substeps(parent, rel_rot, attach, length, stiffness, eff_mass, damping,
     those 3-5x slower.)
 
     The wind field is sampled twice per call -- at the tips at the start and
-    the end of the frame -- and interpolated linearly in time for the
+    the end of the frame, with the directional wind ``mean0`` / ``mean1`` of
+    those times -- and interpolated linearly in time for the
     sub-steps: sampling is the costliest part of a sub-step, and the field
     varies over tenths of a second, not milliseconds. (Tips move millimetres in
     a frame, so holding the sample points is immaterial.)
@@ -289,11 +290,11 @@ def aero_substeps(parent, rel_rot, attach, length, stiffness, eff_mass, damping,
     wind1 = np.empty((n, 3))
     t1 = t0 + n_sub * dt
     for i in range(n):
-        a, b, c = sample_wind(tex, mean, shift, texel, t0, tip[i, 0], tip[i, 1], tip[i, 2])
+        a, b, c = sample_wind(tex, mean0, shift, texel, t0, tip[i, 0], tip[i, 1], tip[i, 2])
         wind0[i, 0] = a
         wind0[i, 1] = b
         wind0[i, 2] = c
-        a, b, c = sample_wind(tex, mean, shift, texel, t1, tip[i, 0], tip[i, 1], tip[i, 2])
+        a, b, c = sample_wind(tex, mean1, shift, texel, t1, tip[i, 0], tip[i, 1], tip[i, 2])
         wind1[i, 0] = a
         wind1[i, 1] = b
         wind1[i, 2] = c

@@ -31,6 +31,10 @@ def add_wind_options(p: argparse.ArgumentParser) -> None:
                    help="direction the wind blows toward, degrees, 0 = +X, 90 = +Z (default 0)")
     g.add_argument("--turbulence", type=float, default=d.turbulence, metavar="T",
                    help=f"largest turbulence value per component, m/s, 0-100 (default {d.turbulence})")
+    g.add_argument("--gust", type=float, default=d.gust, metavar="G",
+                   help="largest relative change of the wind speed over time, 0-1 (default 0: steady W1)")
+    g.add_argument("--gust-dir", type=float, default=d.gust_direction_deg, metavar="DEG",
+                   help="largest swing of the wind direction over time, degrees, 0-90 (default 0)")
     g.add_argument("--beta", type=float, default=d.beta, metavar="B",
                    help=f"spectral exponent of the turbulence, 0-6 (default {d.beta:g}; real wind ~5/3)")
 
@@ -52,6 +56,9 @@ def wind_from_args(args: argparse.Namespace) -> WindParams:
         direction_deg=validate.number("--wind-dir", args.wind_dir, unit="degrees"),
         turbulence=validate.number("--turbulence", args.turbulence, min=0.0, max=100.0, unit="m/s"),
         beta=validate.number("--beta", args.beta, min=0.0, max=6.0),
+        gust=validate.number("--gust", getattr(args, "gust", 0.0), min=0.0, max=1.0),
+        gust_direction_deg=validate.number("--gust-dir", getattr(args, "gust_dir", 0.0), min=0.0, max=90.0,
+                                           unit="degrees"),
     ).validated()
 
 

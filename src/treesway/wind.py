@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from . import validate
 from .kernels import sample_wind_many
-from .noise import noise_2d
+from .noise import noise_1d, noise_2d
 
 F64 = NDArray[np.float64]
 
@@ -52,7 +52,15 @@ class WindParams:
             repeats every 128 m (34 s at 3.8 m/s).
         component_scale: multipliers of the (x, y, z) turbulence components.
             Default (1, 1, 1).
+        gust: largest relative change of the directional wind's speed over
+            time, 0-1 (the paper's future work: a fluctuating ``W1``). Default 0.
+        gust_direction_deg: largest swing of the directional wind's direction
+            over time, degrees, 0-90. Default 0.
         seed: seed of the textures. Default 0.
+
+    Gusts follow 1/f^2 noise sampled at 2 samples/s (so ``W1`` changes over
+    seconds, not milliseconds), one series for the speed and one for the
+    direction; the turbulence pattern keeps moving at the base speed.
     """
 
     speed: float = 3.8
@@ -62,6 +70,8 @@ class WindParams:
     texture_size: int = 256
     spatial_scale_m: float = 0.5
     component_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    gust: float = 0.0
+    gust_direction_deg: float = 0.0
     seed: int = 0
 
     def validated(self) -> WindParams:
@@ -77,6 +87,8 @@ class WindParams:
             )
         for c in self.component_scale:
             validate.non_negative("component scale", c)
+        validate.number("gust", self.gust, min=0.0, max=1.0)
+        validate.number("gust direction", self.gust_direction_deg, min=0.0, max=90.0, unit="degrees")
         validate.integer("seed", self.seed, min=0)
         return self
 
@@ -135,12 +147,31 @@ class WindField:
         sz = speed if adv[2] >= 0 else -speed
         self.shift: F64 = np.array([sx, sz, adv[2], adv[0]])
         self.texel = float(p.spatial_scale_m)
+        # gusts: two periodic 1/f^2 series (speed, direction), 2 samples/s
+        self._gust = noise_1d(4096, 2.0, rng, count=2) if (p.gust > 0 or p.gust_direction_deg > 0) else None
+
+    GUST_RATE_HZ = 2.0
+
+    def mean_at(self, t: float) -> F64:
+        """The directional wind ``W1`` at time ``t`` (m/s): constant unless
+        ``gust`` or ``gust_direction_deg`` is set."""
+        if self._gust is None:
+            return self.mean
+        p = self.params
+        x = float(t) * self.GUST_RATE_HZ
+        n = self._gust.shape[1]
+        i0 = int(np.floor(x))
+        w = x - i0
+        g = self._gust[:, i0 % n] * (1.0 - w) + self._gust[:, (i0 + 1) % n] * w
+        speed = max(p.speed * (1.0 + p.gust * g[0]), 0.0)
+        a = np.radians(p.direction_deg + p.gust_direction_deg * g[1])
+        return np.array([speed * np.cos(a), 0.0, speed * np.sin(a)])
 
     def sample(self, points: F64, t: float) -> F64:
         """Wind velocity (m, 3) in m/s at world points (m, 3) at time ``t`` s."""
         pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
         out = np.empty_like(pts)
-        sample_wind_many(self.textures, self.mean, self.shift, self.texel, float(t), pts, out)
+        sample_wind_many(self.textures, self.mean_at(t), self.shift, self.texel, float(t), pts, out)
         return out
 
 
@@ -165,4 +196,4 @@ def sample_wind_reference(field: WindField, points: F64, t: float) -> F64:
     out = np.stack([bil(field.textures[0], (x - sh[0] * t) / h, y / h),
                     bil(field.textures[1], y / h, (z - sh[1] * t) / h),
                     bil(field.textures[2], (z - sh[2] * t) / h, (x - sh[3] * t) / h)], axis=1)
-    return out + field.mean
+    return out + field.mean_at(t)
