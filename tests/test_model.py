@@ -127,3 +127,12 @@ def test_leaves_and_planes_face_the_sky(paper):
     assert (n_world[:, 1] > 0).mean() > 0.95 and n_world[:, 1].mean() > 0.8
     leaf_n = np.einsum("nij,nj->ni", paper.branch_frame[paper.leaf_branch], paper.leaf_rot[:, :, 1])
     assert (leaf_n[:, 1] > 0).mean() > 0.9
+
+
+def test_several_planes_per_cluster_keep_the_area(small):
+    two = preset("small", planes_per_cluster=3)
+    assert two.n_plane == 3 * small.n_plane
+    assert two.plane_area.sum() == pytest.approx(small.plane_area.sum())
+    np.testing.assert_array_equal(np.unique(two.plane_branch), np.unique(small.plane_branch))
+    with pytest.raises(ParameterError, match="planes per cluster"):
+        preset("small", planes_per_cluster=0)

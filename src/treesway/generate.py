@@ -347,12 +347,15 @@ def _foliage(p: TreeParams, par, base, axis, length, radius, terminals, rng, fra
     )
 
 
-def preset(name: str, seed: int = 0) -> TreeModel:
-    """A named tree (see module docstring). Unknown names raise ParameterError."""
+def preset(name: str, seed: int = 0, planes_per_cluster: int = 1) -> TreeModel:
+    """A named tree (see module docstring). Unknown names raise ParameterError.
+    ``planes_per_cluster`` splits each leaf cluster into that many planes by
+    leaf azimuth (the paper's future work; same leaves, same total area)."""
     name = validate.choice("preset", name, PRESETS)
+    k = validate.integer("planes per cluster", planes_per_cluster, min=1, max=30)
     leafless = name.endswith("-leafless")
     base_name = name.removesuffix("-leafless")
-    model = generate_tree(PRESET_PARAMS[base_name], seed=seed, name=base_name)
+    model = generate_tree(replace(PRESET_PARAMS[base_name], planes_per_cluster=k), seed=seed, name=base_name)
     return without_leaves(model, name=name) if leafless else model
 
 

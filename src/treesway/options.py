@@ -19,6 +19,8 @@ def add_tree_options(p: argparse.ArgumentParser, default_preset: str = "paper") 
                    help=f"named tree: {', '.join(PRESETS)} (default: {default_preset})")
     g.add_argument("--tree", type=Path, default=None, metavar="FILE",
                    help="a tree file (.json or .npz, see docs/tree-format.md)")
+    p.add_argument("--planes-per-cluster", default=1, metavar="K",
+                   help="leaf-cluster planes per terminal branch for a preset, 1-30 (default 1, as the paper)")
     p.set_defaults(_default_preset=default_preset)
 
 
@@ -82,5 +84,6 @@ def tree_from_args(args: argparse.Namespace):
     name = args.preset or args._default_preset
     if name not in PRESETS:
         raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
-    return preset(name)
+    k = validate.integer("--planes-per-cluster", getattr(args, "planes_per_cluster", 1), min=1, max=30)
+    return preset(name, planes_per_cluster=k)
 
