@@ -1,12 +1,15 @@
 """Render speed of the ``paper`` tree (1160 branches, 16,380 leaves),
 simulation included, on whatever OpenGL this machine gives (EGL).
 
-Prints, for 1280x720 and 960x540 without MSAA: frames per second of the
-whole frame (simulation step + uploads + draw + read-back), the per-frame CPU
-time of simulation + uploads, the H.264 encoder's speed alone, and the speed
-of a real MP4 export (render + encode). Run::
+Prints, for 1280x720 and 960x540 without MSAA, with leaf flutter in the
+vertex shader (the default) and with ``--cpu-leaves`` (the CPU's leaf
+transforms uploaded every frame): frames per second of the whole frame
+(simulation step + uploads + draw + read-back), the per-frame CPU time of the
+simulation step and of the renderer's update (uploads, and the CPU flutter on
+the CPU path); then the H.264 encoder's speed alone and the speed of a real
+MP4 export (render + encode). Run::
 
-    python benchmarks/bench_render.py [--frames N] [--samples S]
+    python benchmarks/bench_render.py [--frames N] [--samples S] [--only gpu|cpu]
 """
 
 from __future__ import annotations
@@ -25,9 +28,9 @@ from treesway.render.video import Mp4Writer
 from treesway.scene import Scene
 
 
-def bench_size(ctx, size, frames, samples):
+def bench_size(ctx, size, frames, samples, cpu_leaves=False):
     scene = Scene.create("paper", method="aero")
-    r = TreeRenderer(ctx, scene.model)
+    r = TreeRenderer(ctx, scene.model, cpu_leaves=cpu_leaves)
     target = RenderTarget(ctx, size, samples)
     cam = camera_for(scene.model, "front")
     dt = 1 / 30
@@ -37,19 +40,23 @@ def bench_size(ctx, size, frames, samples):
         target.clear()
         r.render(cam, target)
         target.read()
-    cpu = []
+    sim, upd = [], []
     t0 = time.perf_counter()
     for _ in range(frames):
         a = time.perf_counter()
         scene.advance(dt)
+        b = time.perf_counter()
         r.update(scene)
-        cpu.append(time.perf_counter() - a)
+        c = time.perf_counter()
+        sim.append(b - a)
+        upd.append(c - b)
         target.clear()
         r.render(cam, target)
         target.read()
     wall = time.perf_counter() - t0
     target.release()
-    return frames / wall, 1e3 * float(np.median(cpu))
+    assert r.leaf_path == ("cpu" if cpu_leaves else "gpu"), r.leaf_path
+    return frames / wall, 1e3 * float(np.median(sim)), 1e3 * float(np.median(upd))
 
 
 def bench_encode(size, frames):
@@ -81,13 +88,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=90)
     ap.add_argument("--samples", type=int, default=0)
+    ap.add_argument("--only", choices=("gpu", "cpu"), default=None,
+                    help="only the shader flutter (gpu) or only the --cpu-leaves rows (cpu)")
+    ap.add_argument("--no-export", action="store_true", help="skip the encoder and MP4 export rows")
     a = ap.parse_args()
     ctx = create_headless_context()
     print(f"GL renderer: {renderer_string(ctx)}")
+    paths = [p for p in ("gpu", "cpu") if a.only in (None, p)]
     for size in ((1280, 720), (960, 540)):
-        fps, cpu_ms = bench_size(ctx, size, a.frames, a.samples)
-        print(f"paper tree {size[0]}x{size[1]} samples={a.samples}: {fps:6.1f} frames/s "
-              f"(simulation + uploads {cpu_ms:.2f} ms/frame, median)")
+        for path in paths:
+            fps, sim_ms, upd_ms = bench_size(ctx, size, a.frames, a.samples, cpu_leaves=path == "cpu")
+            label = "shader flutter" if path == "gpu" else "--cpu-leaves  "
+            print(f"paper tree {size[0]}x{size[1]} samples={a.samples} {label}: {fps:6.1f} frames/s "
+                  f"(simulation {sim_ms:.2f} + renderer update {upd_ms:.2f} = {sim_ms + upd_ms:.2f} ms/frame CPU, "
+                  "medians)")
+    if a.no_export:
+        return
     print(f"H.264 encode alone 1280x720 (PyAV, veryfast): {bench_encode((1280, 720), 60):6.1f} frames/s")
     print(f"MP4 export 1280x720 (render + encode): {bench_export(ctx, (1280, 720), 3.0):6.1f} frames/s")
 

@@ -26,6 +26,9 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="MSAA samples per pixel, 0 = off (default 0 on a software renderer, 4 on a GPU)")
     g.add_argument("--no-leaves", action="store_true", help="simulate and draw the tree without leaves")
     g.add_argument("--no-arrow", action="store_true", help="hide the wind arrow")
+    g.add_argument("--cpu-leaves", action="store_true",
+                   help="compute leaf flutter on the CPU and upload every leaf's transform each frame "
+                        "(default: in the vertex shader)")
 
 
 def add_parser(subparsers) -> None:
@@ -129,7 +132,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     samples = _samples(args, 0 if is_software(ctx) else 4)
     settings = RenderSettings(seconds=seconds, fps=fps, size=size, camera=args.camera, compare=args.compare,
                               samples=samples, warmup=warmup, leaves=not args.no_leaves, arrow=not args.no_arrow,
-                              progress=not args.quiet and sys.stderr.isatty())
+                              cpu_leaves=args.cpu_leaves, progress=not args.quiet and sys.stderr.isatty())
     try:
         stats = render_video(out, model, wind, dyn, seed, settings, ctx=ctx)
     finally:
@@ -161,4 +164,4 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     return run_viewer(model, wind, dyn, seed, size=size, camera=args.camera,
                       samples=_samples(args, 0), leaves=not args.no_leaves, arrow=not args.no_arrow,
-                      screenshot_dir=Path(args.screenshot_dir))
+                      screenshot_dir=Path(args.screenshot_dir), cpu_leaves=args.cpu_leaves)

@@ -38,6 +38,8 @@ class RenderSettings:
             swaying rather than from rest, s. Default 3.
         leaves: draw leaves (False also simulates the tree leafless). Default True.
         arrow: draw the wind arrow. Default True.
+        cpu_leaves: leaf flutter on the CPU, uploaded every frame, instead
+            of in the vertex shader. Default False.
         progress: show a progress bar on stderr. Default True.
     """
 
@@ -50,6 +52,7 @@ class RenderSettings:
     warmup: float = 3.0
     leaves: bool = True
     arrow: bool = True
+    cpu_leaves: bool = False
     progress: bool = True
     captions: list[str] = field(default_factory=list)
 
@@ -116,7 +119,7 @@ def render_video(out: Path | str, model: TreeModel, wind: WindParams, dynamics: 
     try:
         renderers = []
         for sc in scenes:
-            r = TreeRenderer(ctx, sc.model, seed=seed, show_arrow=st.arrow)
+            r = TreeRenderer(ctx, sc.model, seed=seed, show_arrow=st.arrow, cpu_leaves=st.cpu_leaves)
             renderers.append(r)
         target = RenderTarget(ctx, (w, h), st.samples)
         overlay = Overlay(ctx, font_px=max(14, h // 26)) if captions else None

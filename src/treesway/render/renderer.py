@@ -9,11 +9,14 @@ ground, bark, leaves and a wind arrow.
     target.clear(); r.render(camera, target)
     rgb = target.read()                 # (720, 1280, 3) uint8, top row first
 
-Leaf flutter stays on the CPU: the simulation's ``scene.leaf_matrices()``
-(numba, about 1.8 ms for the 16,380 leaves of the ``paper`` tree) is uploaded
-as three instance rows per leaf (1 MB a frame), and all leaves are one
-instanced draw call. Branch transforms go to a float texture that the
-skinned bark tubes read.
+Branch transforms go to a float texture that the skinned bark tubes read.
+All leaves are one instanced draw call. By default the leaf vertex shader
+computes the flutter itself (``shaders/flutter.glsl``, see
+:mod:`treesway.render.flutter`): per frame only one wind gain per branch and
+the noise phase are uploaded besides the branch transforms. With
+``cpu_leaves=True`` (or where the GL cannot hold the noise texture) the
+simulation's ``scene.leaf_matrices()`` (numba) is uploaded instead, three
+instance rows per leaf (1 MB a frame for the 16,380 leaves of ``paper``).
 """
 
 from __future__ import annotations
@@ -26,31 +29,52 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .camera import Camera, as_uniform
+from .flutter import LeafFlutter, supported
 from .mesh import BRANCH_VERTEX, arrow_mesh, build_branch_mesh, leaf_instance_data
 
 U8 = NDArray[np.uint8]
 
 
 def shader_source(name: str) -> str:
-    """Text of ``shaders/<name>`` in the package."""
-    return resources.files("treesway.render").joinpath("shaders", name).read_text(encoding="utf-8")
+    """Text of ``shaders/<name>`` in the package, with ``#include "file"`` lines
+    replaced by that file's text (once per file)."""
+    return _with_includes(name, set())
 
 
-def program(ctx, name: str):
-    """Compile ``shaders/<name>.glsl`` (both stages, with ``common.glsl``), cached per context."""
+def _with_includes(name: str, seen: set[str]) -> str:
+    text = resources.files("treesway.render").joinpath("shaders", name).read_text(encoding="utf-8")
+    lines = []
+    for line in text.splitlines():
+        s = line.strip()
+        if s.startswith("#include"):
+            inc = s[len("#include"):].strip().strip('"')
+            if inc not in seen:
+                seen.add(inc)
+                lines.append(_with_includes(inc, seen))
+            continue
+        lines.append(line)
+    return "\n".join(lines) + "\n"
+
+
+def program(ctx, name: str, defines: tuple[str, ...] = (), varyings: tuple[str, ...] = ()):
+    """Compile ``shaders/<name>.glsl`` (both stages, with ``common.glsl``), cached
+    per context. ``defines`` are ``#define``d before the source; with
+    ``varyings`` the program is vertex-only, for transform feedback."""
     cache = getattr(ctx, "extra", None)
     if not isinstance(cache, dict):
         cache = {}
         ctx.extra = cache
-    key = f"treesway.program.{name}"
+    key = f"treesway.program.{name}.{','.join(defines)}.{','.join(varyings)}"
     if key not in cache:
         common = shader_source("common.glsl")
         body = shader_source(f"{name}.glsl")
-        head = "#version 330 core\n"
-        cache[key] = ctx.program(
-            vertex_shader=f"{head}#define VERTEX_SHADER\n{common}\n{body}",
-            fragment_shader=f"{head}#define FRAGMENT_SHADER\n{common}\n{body}",
-        )
+        head = "#version 330 core\n" + "".join(f"#define {d}\n" for d in defines)
+        vertex = f"{head}#define VERTEX_SHADER\n{common}\n{body}"
+        if varyings:
+            cache[key] = ctx.program(vertex_shader=vertex, varyings=list(varyings))
+        else:
+            cache[key] = ctx.program(vertex_shader=vertex,
+                                     fragment_shader=f"{head}#define FRAGMENT_SHADER\n{common}\n{body}")
     return cache[key]
 
 
@@ -131,10 +155,14 @@ class TreeRenderer:
         seed: seed of the leaf colour variation. Default 0.
         show_leaves: draw leaves (when the scene has them). Default True.
         show_arrow: draw the wind arrow. Default True.
+        cpu_leaves: upload the CPU's leaf transforms every frame instead of
+            computing the flutter in the vertex shader. Default False (the
+            CPU path is still used where the GPU path is unavailable; see
+            :attr:`leaf_path`).
     """
 
     def __init__(self, ctx, model, look: Look | None = None, seed: int = 0,
-                 show_leaves: bool = True, show_arrow: bool = True):
+                 show_leaves: bool = True, show_arrow: bool = True, cpu_leaves: bool = False):
         import moderngl
 
         self.ctx = ctx
@@ -168,6 +196,10 @@ class TreeRenderer:
 
         # ---- leaves: one instanced quad each
         self.p_leaf = program(ctx, "leaf")
+        self.flutter: LeafFlutter | None = None
+        self._max_texture = int(ctx.info.get("GL_MAX_TEXTURE_SIZE", 0))
+        self._gpu_now = False
+        self._flutter_due = False
         if self.leafy:
             corners = np.array([[-1, 0], [1, 0], [-1, 1], [1, 1]], np.float32)
             self._vbo_corner = ctx.buffer(corners.tobytes())
@@ -180,6 +212,8 @@ class TreeRenderer:
                 (self._vbo_leaf, "4f 4f 4f 16x/i", "in_row0", "in_row1", "in_row2"),
                 (self._vbo_leaf_static, "2f 4f/i", "in_size", "in_tint"),
             ])
+            if not cpu_leaves:
+                self._init_gpu_leaves()
 
         # ---- sky, ground, arrow
         self.p_sky = program(ctx, "sky")
@@ -193,6 +227,23 @@ class TreeRenderer:
         self.vao_arrow = ctx.vertex_array(self.p_solid, [(self._vbo_arrow, "3f 3f", "in_pos", "in_normal")])
         self.wind = np.zeros(3)
         self._leaf_buf = np.empty((model.n_leaf, 4, 4), np.float32)
+
+    def _init_gpu_leaves(self) -> None:
+        try:
+            self.flutter = LeafFlutter(self.ctx, self.model)
+            self.vao_leaf_gpu = self.ctx.vertex_array(self.p_leaf, [
+                (self._vbo_corner, "2f", "in_corner"),
+                (self.flutter.matrices, "4f 4f 4f/i", "in_row0", "in_row1", "in_row2"),
+                (self._vbo_leaf_static, "2f 4f/i", "in_size", "in_tint"),
+            ])
+        except self._mgl.Error:  # a GL that cannot compile or bind it: stay on the CPU path
+            self.flutter = None
+
+    @property
+    def leaf_path(self) -> str:
+        """``"gpu"`` when the last :meth:`update` left the flutter to the vertex
+        shader, ``"cpu"`` when it uploaded the CPU's leaf transforms."""
+        return "gpu" if self._gpu_now else "cpu"
 
     def _rest_leaf_matrices(self):
         m = self.model
@@ -212,7 +263,14 @@ class TreeRenderer:
         mats = scene.branch_matrices()
         self.bones.write(np.ascontiguousarray(mats[:, :3, :]).tobytes())
         if self.leafy and scene.model.n_leaf == self.model.n_leaf and self.show_leaves:
-            self._vbo_leaf.write(scene.leaf_matrices(out=self._leaf_buf).tobytes())
+            lm = scene.leaves
+            if self.flutter is not None and supported(self._max_texture, lm, self.model.n_branch):
+                self.flutter.update(lm, scene.time, scene.state.wind_at)
+                self._gpu_now = True
+                self._flutter_due = True
+            else:
+                self._vbo_leaf.write(scene.leaf_matrices(out=self._leaf_buf).tobytes())
+                self._gpu_now = False
         self._has_leaves_now = scene.model.n_leaf > 0
         self.wind = scene.wind.sample(self.crown_center[None, :], scene.time)[0]
 
@@ -270,7 +328,13 @@ class TreeRenderer:
         # leaves
         if self._leaves_drawn():
             self._common(self.p_leaf, camera, vpb)
-            self.vao_leaf.render(mgl.TRIANGLE_STRIP, instances=self.model.n_leaf)
+            if self._gpu_now and self.flutter is not None:
+                if self._flutter_due:  # once per update, however many views draw it
+                    self.flutter.compute(self.bones)
+                    self._flutter_due = False
+                self.vao_leaf_gpu.render(mgl.TRIANGLE_STRIP, instances=self.model.n_leaf)
+            else:
+                self.vao_leaf.render(mgl.TRIANGLE_STRIP, instances=self.model.n_leaf)
         if self.show_arrow:
             self._draw_arrow(camera, vpb, aspect)
 

@@ -53,7 +53,8 @@ class _Screen:
 
 def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int = 0,
                size: tuple[int, int] = (1280, 720), camera: str = "front", samples: int = 0,
-               leaves: bool = True, arrow: bool = True, screenshot_dir: Path = Path(".")) -> int:
+               leaves: bool = True, arrow: bool = True, screenshot_dir: Path = Path("."),
+               cpu_leaves: bool = False) -> int:
     """Open the viewer window; returns an exit code when it closes."""
     import moderngl_window as mglw
 
@@ -79,7 +80,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.dyn = dynamics
             self.leafy = leaves and model.has_leaves
             self.scene = self._new_scene(None)
-            self.renderer = TreeRenderer(self.ctx, model, seed=seed, show_arrow=arrow)
+            self.renderer = TreeRenderer(self.ctx, model, seed=seed, show_arrow=arrow, cpu_leaves=cpu_leaves)
             self.overlay = Overlay(self.ctx, font_px=16)
             self.screen = _Screen(self.wnd)
             self.cam_names = list(PRESETS)
