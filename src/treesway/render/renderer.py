@@ -10,8 +10,9 @@ ground, bark, leaves and a wind arrow.
     rgb = target.read()                 # (720, 1280, 3) uint8, top row first
 
 Branch transforms go to a float texture that the skinned bark tubes read.
-All leaves are one instanced draw call. By default the leaf vertex shader
-computes the flutter itself (``shaders/flutter.glsl``, see
+All leaves are one instanced draw call. By default a vertex shader pass
+(transform feedback, once per leaf) computes the flutter and the leaf
+transforms that the draw reads (``shaders/flutter.glsl``, see
 :mod:`treesway.render.flutter`): per frame only one wind gain per branch and
 the noise phase are uploaded besides the branch transforms. With
 ``cpu_leaves=True`` (or where the GL cannot hold the noise texture) the
