@@ -5,6 +5,20 @@ from treesway import build_model
 from treesway.model import Materials
 
 
+@pytest.fixture(scope="module")
+def ctx():
+    """A headless OpenGL context (render tests); skips where none can be made."""
+    pytest.importorskip("moderngl")
+    from treesway.render.context import GLUnavailable, create_headless_context
+
+    try:
+        c = create_headless_context()
+    except GLUnavailable as e:
+        pytest.skip(f"no headless OpenGL: {e}")
+    yield c
+    c.release()
+
+
 @pytest.fixture(scope="session")
 def small():
     from treesway import preset

@@ -20,16 +20,6 @@ from treesway.wind import WindParams  # noqa: E402
 W, H = 320, 240
 
 
-@pytest.fixture(scope="module")
-def ctx():
-    from treesway.render.context import GLUnavailable, create_headless_context
-
-    try:
-        c = create_headless_context()
-    except GLUnavailable as e:
-        pytest.skip(f"no headless OpenGL: {e}")
-    yield c
-    c.release()
 
 
 def _frames(ctx, preset="small", seed=0, times=(1.0,), size=(W, H), method="aero"):

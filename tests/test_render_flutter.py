@@ -23,16 +23,6 @@ from treesway.wind import WindParams  # noqa: E402
 TOL = 1e-4  # float32 on the GPU against float64 math on the CPU
 
 
-@pytest.fixture(scope="module")
-def ctx():
-    from treesway.render.context import GLUnavailable, create_headless_context
-
-    try:
-        c = create_headless_context()
-    except GLUnavailable as e:
-        pytest.skip(f"no headless OpenGL: {e}")
-    yield c
-    c.release()
 
 
 def _advance(scene, t, dt=1 / 30):

@@ -79,6 +79,17 @@ def commit(tmp: Path, path: Path) -> Path:
     return path
 
 
+def finish(tmp: Path, path: str | os.PathLike, name: str = "-o") -> Path:
+    """Commit a finished temporary file or folder onto ``path``; if that fails,
+    remove it and raise a one-line ParameterError."""
+    p = Path(path)
+    try:
+        return commit(tmp, p)
+    except OSError as e:
+        discard(tmp)
+        raise ParameterError(f"{name}: cannot write {str(p)!r} ({e.strerror or e})") from None
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str = "", folder: bool = False,
                 name: str = "-o") -> Iterator[Path]:
@@ -88,13 +99,13 @@ def atomic_path(path: str | os.PathLike, suffix: str = "", folder: bool = False,
     tmp = temp_beside(p, suffix or p.suffix, folder=folder)
     try:
         yield tmp
-        commit(tmp, p)
     except OSError as e:
         discard(tmp)
         raise ParameterError(f"{name}: cannot write {str(p)!r} ({e.strerror or e})") from None
     except BaseException:
         discard(tmp)
         raise
+    finish(tmp, p, name)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes, name: str = "-o") -> Path:

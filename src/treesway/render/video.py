@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway.fileio import atomic_path, commit, discard, prepare_output, temp_beside
+from treesway.fileio import atomic_path, discard, finish, prepare_output, temp_beside
 from treesway.validate import ParameterError
 
 U8 = NDArray[np.uint8]
@@ -146,12 +146,7 @@ class Mp4Writer(FrameWriter):
         if self._error is not None:
             discard(self.tmp)
             raise RuntimeError(f"video encoder failed: {self._error}")
-        try:
-            commit(self.tmp, self.path)
-        except OSError as e:
-            discard(self.tmp)
-            raise ParameterError(f"-o: cannot write {str(self.path)!r} ({e.strerror or e})") from None
-        return self.path
+        return finish(self.tmp, self.path)
 
     def abort(self) -> None:
         try:
@@ -239,12 +234,7 @@ class PngFolderWriter(FrameWriter):
         self.frames += 1
 
     def close(self) -> Path:
-        try:
-            commit(self.tmp, self.path)
-        except OSError as e:
-            discard(self.tmp)
-            raise ParameterError(f"-o: cannot write {str(self.path)!r} ({e.strerror or e})") from None
-        return self.path
+        return finish(self.tmp, self.path)
 
     def abort(self) -> None:
         discard(self.tmp)
