@@ -329,7 +329,8 @@ class BaselineAero:
         omega = np.sqrt(model.branch_stiffness / model.branch_eff_mass)
         if params.fix_roots:
             omega = omega[model.branch_parent >= 0]
-        self.dt_max = float(params.substep_omega_dt / omega.max()) if omega.size else math.inf
+        # today's rule: omega_max dt <= 0.35 (semi-implicit Euler)
+        self.dt_max = float(0.35 / omega.max()) if omega.size else math.inf
         cl, cd = params.coefficients.tables()
         self.cl, self.cd = np.ascontiguousarray(cl), np.ascontiguousarray(cd)
         kp = np.zeros(N_PARAMS)

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,10 +12,9 @@ from treesway import (
     forest,
     generate_tree,
     kernels,
-    reference,
 )
-from treesway.dynamics import rest_state
-from treesway.dynamics.pack import pack, pack_branches
+from treesway.dynamics import reference, rest_state
+from treesway.dynamics.pack import pack_branches
 from treesway.generate import TreeParams
 from treesway.model import Materials
 
@@ -214,8 +215,8 @@ def test_bad_dynamics_input(small):
 
 
 def test_spring_pose_equals_kinematics(small):
-    """spring_pose writes out the kinematics pass; with the load that gives a
-    chosen u it must pose the tree exactly like kinematics does."""
+    """The spring method's pose is D = P / k with the kinematics pass: with the
+    load that gives a chosen u it must pose the tree exactly like kinematics does."""
     rng = np.random.default_rng(3)
     u = rng.normal(0, 0.03, size=(small.n_branch, 2))
     u[small.branch_parent < 0] = 0.0
@@ -223,15 +224,18 @@ def test_spring_pose_equals_kinematics(small):
     ref.u[:] = u
     br = pack_branches(small)
     kernels.kinematics(br, ref.arrays())
-    st = rest_state(small)
-    # a load along the reference's pre-swing axes, k u, gives back u
-    load = (ref.ex * u[:, :1] + ref.ez * u[:, 1:]) * small.branch_stiffness[:, None]
-    zeros = np.zeros_like(load)
-    prm = pack(small, DynamicsParams()).params
-    kernels.spring_pose(br, prm, load, zeros, st.arrays())
-    np.testing.assert_allclose(st.u, u, atol=1e-12)
-    np.testing.assert_allclose(st.rot, ref.rot, atol=1e-12)
-    np.testing.assert_allclose(st.tip, ref.tip, atol=1e-12)
+    # the carried load along the reference's pre-swing axes is k u; the tips'
+    # own loads are what is left after the children's
+    carried = (ref.ex * u[:, :1] + ref.ez * u[:, 1:]) * small.branch_stiffness[:, None]
+    own = carried.copy()
+    child = small.branch_parent >= 0
+    np.add.at(own, small.branch_parent[child], -carried[child])
+    sim = Simulator(small, WindField(CALM), DynamicsParams(method="spring", spring_noise=0.0, wood_drag_cd=0.0))
+    sim.state.force_ext[:] = own
+    sim.step(1 / 30)
+    np.testing.assert_allclose(sim.state.u, u, atol=1e-12)
+    np.testing.assert_allclose(sim.state.rot, ref.rot, atol=1e-12)
+    np.testing.assert_allclose(sim.state.tip, ref.tip, atol=1e-12)
 
 
 def test_spring_method_pushes_only_horizontally(small):
@@ -242,26 +246,233 @@ def test_spring_method_pushes_only_horizontally(small):
     np.testing.assert_allclose(sim.carried_load()[0], sim.state.load.sum(axis=0), rtol=1e-12)
 
 
-def test_fused_substeps_equal_separate_passes(small):
-    """aero_substeps fuses passes; it must do the same arithmetic as
-    forces -> propagate -> integrate -> kinematics per sub-step."""
-    wind = WindField(WindParams())
-    sim = Simulator(small, wind, DynamicsParams())
-    for _ in range(20):
+def test_fused_frame_equals_branch_by_branch_reference(small):
+    """kernels.aero_frame fuses forces, propagation, integration and
+    kinematics per tree; it must agree with the plain reference frame
+    (matrix-exponential propagator, central-difference damping Jacobian,
+    recursion over children) on a moving tree."""
+    wind = WindField(WindParams(speed=8.0, turbulence=3.0))
+    for method_dt in (1 / 30, 1 / 24, 0.1):
+        sim = Simulator(small, wind, DynamicsParams())
+        for _ in range(20):
+            sim.step(1 / 30)
+        fresh = Simulator(small, wind, DynamicsParams(), state=sim.state.copy())
+        ref = reference.aero_frame(fresh, method_dt)
+        fresh.step(method_dt)
+        st = fresh.state
+        assert np.abs(st.u).max() > 1e-3
+        np.testing.assert_allclose(st.u, ref.u, rtol=1e-6, atol=1e-10)
+        np.testing.assert_allclose(st.v, ref.v, rtol=1e-5, atol=1e-8)
+        np.testing.assert_allclose(st.tip, ref.tip, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(st.load, ref.load, rtol=1e-9, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# the exact integrator, threads, blow-ups, the ground
+# ---------------------------------------------------------------------------
+
+
+def test_propagator_is_the_exact_oscillator_step():
+    """The closed-form propagator equals the matrix exponential of
+    m u'' + c u' + k u = f (f held), under-, critically and over-damped."""
+    from treesway.dynamics.integrator import propagator
+
+    rng = np.random.default_rng(7)
+    for zeta in (0.0, 0.04, 0.7, 1.0, 1.0 + 1e-9, 3.0, 40.0):
+        k, m = rng.uniform(1, 500), rng.uniform(0.01, 2.0)
+        c = 2 * zeta * np.sqrt(k * m)
+        for h in (1e-5, 1e-3, 0.05, 0.7):
+            a1, b, cc, d, bu, bv = propagator(np.array([k]), np.array([m]), np.array([c]), h)[0]
+            e = reference.propagator_expm(k, m, c, h)
+            np.testing.assert_allclose([a1 + 1, b, bu, cc, d, bv], [*e[0], *e[1]], rtol=1e-6, atol=1e-12)
+
+
+def test_pluck_frequency_and_amplitude_at_a_long_sub_step():
+    """One sub-step per 1/24 s frame (omega dt = 3.1, past semi-implicit
+    Euler's limit of 2): the free vibration keeps sqrt(k/m)/2pi within 2 % and
+    its amplitude (no damping: exact)."""
+    m = one_branch(length=0.4, radius=0.006, damping_ratio=0.0)
+    omega = np.sqrt(m.branch_stiffness[0] / m.branch_eff_mass[0])
+    dt = 1 / 24
+    sim = Simulator(m, WindField(CALM), DynamicsParams(fix_roots=False, wood_drag_cd=0.0,
+                                                      substep_omega_dt=omega * dt * 1.01))
+    assert sim.substeps(dt)[0] == 1 and omega * dt > 2
+    sim.state.u[0] = [0.01, 0.0]
+    x = []
+    for _ in range(24 * 8):
+        sim.step(dt)
+        x.append(sim.state.u[0, 0])
+    x = np.array(x)
+    t = np.arange(1, x.size + 1) * dt
+    idx = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    tc = t[idx] - x[idx] * dt / (x[idx + 1] - x[idx])
+    f_measured = (len(tc) - 1) / (tc[-1] - tc[0])
+    assert f_measured == pytest.approx(omega / (2 * np.pi), rel=0.02)
+    energy = 0.5 * m.branch_stiffness[0] * sim.state.u[0] ** 2 + 0.5 * m.branch_eff_mass[0] * sim.state.v[0] ** 2
+    assert energy.sum() == pytest.approx(0.5 * m.branch_stiffness[0] * 0.01**2, rel=1e-9)
+
+
+def test_aerodynamic_damping_never_adds_energy_at_any_step():
+    """A light twig with a large plane in still air is damped by its own
+    motion through the air; with the damping implicit, its energy falls every
+    frame even when the frame is far longer than the air's damping time."""
+    m = one_branch(length=0.6, radius=0.006, with_plane=True, normal=(0.0, 0.0, 1.0), area=1.0)
+    k, mass = m.branch_stiffness[0], m.branch_eff_mass[0]
+    for dt in (1 / 240, 1 / 24, 0.5):
+        sim = Simulator(m, WindField(CALM), DynamicsParams(fix_roots=False, substep_omega_dt=10.0))
+        sim.state.u[0] = [0.05, 0.02]
+        sim.state.v[0] = [3.0, -1.0]
+        energy = []
+        for _ in range(40):
+            sim.step(dt)
+            energy.append(0.5 * k * (sim.state.u[0] ** 2).sum() + 0.5 * mass * (sim.state.v[0] ** 2).sum())
+        e = np.array(energy)
+        assert np.isfinite(e).all() and (np.diff(e) <= 1e-12 * e[0]).all(), dt
+        assert e[-1] < 0.5 * e[0]
+
+
+def _y_tree_with_big_plane(tmp_path):
+    import json
+
+    from treesway.treefile import load_tree
+
+    d = json.loads((Path(__file__).resolve().parents[1] / "examples" / "y-tree.json").read_text())
+    del d["foliage"]
+    d["planes"] = {"branch": [3, 4, 5, 6], "area": [1.0] * 4, "normal": [[0.0, 0.0, 1.0]] * 4}
+    path = tmp_path / "y-big-plane.json"
+    path.write_text(json.dumps(d))
+    return load_tree(path)
+
+
+def test_light_branch_with_a_big_plane_in_a_storm_stays_finite(tmp_path):
+    """issue 11: examples/y-tree.json without foliage, a 1 m^2 plane per
+    terminal, 20 m/s: the aerodynamic damping of a light branch is stiff (it
+    blew up to 1e45 m, then a ZeroDivisionError). Now it stays finite and
+    bounded at every frame step."""
+    model = _y_tree_with_big_plane(tmp_path)
+    for dt in (1 / 24, 1 / 60):
+        sim = Simulator(model, WindField(WindParams(speed=20.0)), DynamicsParams())
+        swing = 0.0
+        for _ in range(int(10 / dt)):
+            sim.step(dt)
+            swing = max(swing, float(np.degrees(np.arctan(np.linalg.norm(sim.state.u, axis=1)
+                                                          / model.branch_length)).max()))
+        assert np.isfinite(sim.state.u).all() and np.isfinite(sim.state.tip).all()
+        assert swing < 89.0
+
+
+@pytest.mark.parametrize("method", ["aero", "spring"])
+def test_non_finite_state_stops_with_the_tree_and_the_time(small, method):
+    """A state that goes non-finite anyway (here a NaN pushed on a twig of the
+    second tree) stops the run with one line naming that tree and the time."""
+    from treesway import SimulationError
+
+    two = forest([small, small], np.array([[0, 0, 0], [30.0, 0, 0]]))
+    sim = Simulator(two, WindField(WindParams()), DynamicsParams(method=method))
+    for _ in range(3):
         sim.step(1 / 30)
-    st = sim.state
-    ref = st.copy()
-    n_sub, h = sim.substeps(1 / 30)
-    t0 = st.time
-    sim.step(1 / 30)
-    pk = sim.packed  # the kernels' packed inputs, as the Simulator uses them
-    w0 = wind.sample(ref.tip, t0)
-    w1 = wind.sample(ref.tip, t0 + n_sub * h)
-    arrays = ref.arrays()
-    for s in range(n_sub):
-        kernels.aero_forces(pk.branches, pk.planes, pk.params, w0, w1, s / n_sub, arrays)
-        kernels.propagate(pk.branches.parent, ref.load)
-        kernels.integrate(pk.branches, pk.params, h, arrays)
-        kernels.kinematics(pk.branches, arrays)
-    np.testing.assert_allclose(st.u, ref.u, rtol=1e-9, atol=1e-15)
-    np.testing.assert_allclose(st.tip, ref.tip, rtol=1e-12, atol=1e-12)
+    sim.state.force_ext[two.tree_branch_start[1] + 5] = [np.nan, 0.0, 0.0]
+    with pytest.raises(SimulationError) as err:
+        sim.step(1 / 30)
+    msg = str(err.value)
+    assert "\n" not in msg and "(tree 1 of 2)" in msg and two.tree_name[1] in msg
+    assert "t = 0.1" in msg  # the failing frame ends at 0.1333 s, started at 0.1 s
+
+
+def test_thread_count_does_not_change_a_bit(small):
+    """Trees step in parallel, one tree per thread at a time: any thread count
+    gives bit-identical results (both methods, several trees of different
+    stiffness, so that they also have different sub-steps)."""
+    from treesway.dynamics import get_threads, max_threads, set_threads
+
+    if max_threads() < 2:
+        pytest.skip("one core: nothing to compare")
+    stiff = generate_tree(TreeParams(n_terminal=9, n_branch=20, leaves_per_terminal=2), seed=4)
+    trees = forest([small, stiff, small, stiff, stiff], np.array([[12.0 * i, 0, 0] for i in range(5)]),
+                   yaw=np.array([0.0, 0.5, 1.0, 1.5, 2.0]))
+    before = get_threads()
+    try:
+        for method in ("aero", "spring"):
+            runs = []
+            for n in (1, 2, max_threads()):
+                set_threads(n)
+                sim = Simulator(trees, WindField(WindParams(speed=6.0)), DynamicsParams(method=method))
+                for _ in range(20):
+                    sim.step(1 / 24)
+                runs.append(sim.state)
+            for other in runs[1:]:
+                for name in ("u", "v", "rot", "pos", "tip", "load", "wind_at"):
+                    np.testing.assert_array_equal(getattr(other, name), getattr(runs[0], name), err_msg=name)
+    finally:
+        set_threads(before)
+    n_sub = Simulator(trees, WindField(WindParams()), DynamicsParams())._method.plan(1 / 24).n_sub
+    assert len(set(n_sub.tolist())) > 1, "the trees should have different sub-steps"
+
+
+def _tip_series(model, dt, seconds, warmup, keep=None, **dyn):
+    sim = Simulator(model, WindField(WindParams()), DynamicsParams(**dyn))
+    keep = keep or dt
+    every = int(round(keep / dt))
+    out = []
+    for k in range(int(round(seconds / dt))):
+        sim.step(dt)
+        if k >= int(round(warmup / dt)) and (k + 1) % every == 0:
+            out.append(sim.state.tip[model.terminal].copy())
+    return np.array(out)
+
+
+def _acceleration_peak(x, dt, segment=4.0):
+    """Frequency at which the acceleration spectrum f^4 S(f) of rows of ``x``
+    peaks over 0.2 Hz .. 0.4 / dt (parabolic interpolation of the log)."""
+    from treesway.noise import welch_spectrum
+
+    f, p = welch_spectrum(x.T, fs=1 / dt, nperseg=int(round(segment / dt)))
+    a = f**4 * p
+    sel = np.flatnonzero((f >= 0.2) & (f <= 0.4 / dt))
+    j = sel[np.argmax(a[sel])]
+    y0, y1, y2 = np.log(a[j - 1:j + 2])
+    return f[j] + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * (f[1] - f[0])
+
+
+def test_frame_steps_match_a_fine_reference(small):
+    """At frame steps of 1/24, 1/30 and 1/60 s with the default sub-step rule,
+    terminal-tip RMS per wind axis is within 5 % and the spectral peak (of the
+    tip acceleration spectrum, where the tree's resonances show through the
+    red wind) within 2 % of a run at 1/2400 s frames (0.42 ms steps), compared
+    at the same frame times. (The paper tree and a second species:
+    benchmarks/accuracy.py, docs/physics.md.)"""
+    from treesway.measure import wind_axes
+
+    axes = wind_axes(WindParams().direction)
+    ref = _tip_series(small, 1 / 2400, 12.0, 2.0, keep=1 / 240)
+    for dt in (1 / 24, 1 / 30, 1 / 60):
+        every = int(round(dt * 240))
+        r = ref[every - 1::every]
+        x = _tip_series(small, dt, 12.0, 2.0)
+        assert x.shape == r.shape
+        assert Simulator(small, WindField(WindParams()), DynamicsParams()).substeps(dt)[1] > 8 * (1 / 2400)
+        for a in axes:
+            xr = (r - r.mean(0)) @ a
+            xx = (x - x.mean(0)) @ a
+            assert np.sqrt((xx**2).mean()) == pytest.approx(np.sqrt((xr**2).mean()), rel=0.05)
+            assert _acceleration_peak(xx, dt) == pytest.approx(_acceleration_peak(xr, dt), rel=0.02)
+
+
+def test_free_trunk_keeps_the_crown_above_the_ground(paper):
+    """issue 11: with the trunk free in a storm the crown went 1.4-2.7 m below
+    the ground (the plane through the root's base). The root's swing stops at
+    its limit (the ground rule), so every branch stays above the ground."""
+    from treesway.dynamics.pack import ground_swing_limit
+
+    p = DynamicsParams(fix_roots=False)
+    sim = Simulator(paper, WindField(WindParams(speed=100.0, turbulence=40.0)), p)
+    root = int(paper.roots[0])
+    limit = float(ground_swing_limit(paper, p.trunk_swing_limit_deg, p.ground_margin)[0])
+    lowest, swing = np.inf, 0.0
+    for _ in range(12 * 30):
+        sim.step(1 / 30)
+        lowest = min(lowest, float(sim.state.tip[:, 1].min()), float(np.delete(sim.state.pos[:, 1], root).min()))
+        swing = max(swing, float(np.arctan(np.linalg.norm(sim.state.u[root]) / paper.branch_length[root])))
+    assert lowest > 0.0
+    assert swing == pytest.approx(limit, rel=1e-9), "the storm drives the trunk to its stop"
+    assert np.degrees(limit) <= p.trunk_swing_limit_deg

@@ -4,28 +4,42 @@ Every kernel takes a few named groups of arrays instead of long positional
 lists (numba passes module-level NamedTuples of arrays as cheaply as the
 arrays themselves):
 
-- :class:`Branches`  static per-branch arrays (topology, rest pose, masses);
+- :class:`Branches`  static per-branch arrays (topology, rest pose, drag);
 - :class:`Planes`    the leaf-cluster planes, sorted by branch;
 - :class:`Wind`      the wind textures and the directional wind of the frame;
-- :class:`Params`    scalar parameters and the C_L, C_D tables;
-- :class:`Arrays`    the mutable state arrays (the fields of ``dynamics.State``).
+- :class:`Params`    scalar parameters and the coefficient tables;
+- :class:`Plan`      how a frame is divided: each tree's sub-steps and each
+                     branch's oscillator propagator for its tree's sub-step;
+- :class:`Arrays`    the mutable state arrays (the fields of ``dynamics.State``);
+- :class:`Scratch`   per-frame work arrays.
 
 The Simulator builds the static groups once (``dynamics.pack``); tests and
 tools get them from ``Simulator.packed``.
 
-Branches are in topological order, trees one after another, so a pass trunk
--> tips is ``for i in range(n)`` and tips -> trunk is the reverse. One aero
-sub-step is (paper §3.1, Fig. 9)::
+**Trees in parallel.** A model stores its trees one after another, each
+tree's branches contiguous and in topological order (``parent[i] < i``). Trees
+do not interact (the wind is a function of position and time), so
+:func:`aero_frame` runs a whole frame of one tree -- all its sub-steps -- in
+one iteration of a ``prange`` over trees: no synchronisation inside a frame,
+each tree's working set stays in the core's cache across its sub-steps, and
+each tree is computed by one thread with the same arithmetic whatever the
+thread count, so the results are bit-identical for any number of threads.
+A single tree runs on one thread.
 
-    forces      wind at each tip; bare-wood drag; Eqs. 11-15 on every plane
-    propagate   load[parent] += load[child], tips -> trunk     (Eq. 19)
-    integrate   m a = f - k u - c v per bending direction     (Newton + Euler)
-    kinematics  swing from u (Eq. 6), accumulated trunk -> tips (Fig. 5)
+One aero sub-step of a tree (paper §3.1, Fig. 9)::
 
-Each step of a branch is one inline helper (``_integrate``, ``_pose``,
-``_own_forces``); the fused kernel and the one-pass kernels that the tests
-compare it with call the same helpers, so there is one copy of the arithmetic.
-``reference.py`` holds plain branch-by-branch versions.
+    forces      wind at each tip; bare-wood drag; Eqs. 11-15 on every plane,
+                and how they change with the branch's own velocity
+    propagate   carried[parent] += carried[child], tips -> trunk  (Eq. 19)
+    integrate   m u'' + c u' + k u = f per branch, exactly over the sub-step
+    kinematics  swing from u (Eq. 6), accumulated trunk -> tips   (Fig. 5)
+
+fused into one trunk -> tips pass (integrate, pose, forces of each branch)
+and one tips -> trunk pass per sub-step. The pieces that several kernels
+share are inline helpers; numba makes inline helpers that take many arrays
+*and branch* several times slower, so helpers are straight-line and the
+branching stays in the kernels. ``dynamics/reference.py`` holds plain
+branch-by-branch versions that the tests compare against.
 
 Conventions: a branch's state is its tip displacement ``u = (u_x, u_z)`` in the
 *pre-swing* frame (its parent's animated frame times its rest rotation),
@@ -40,7 +54,7 @@ import math
 from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 # All compiled code of the branch dynamics lives in this one file: numba's
 # on-disk cache does not notice edits to jitted helpers in *other* files. (The
@@ -51,20 +65,26 @@ from numba import njit
 # an exception from inside the kernel.
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 JIT: Any = dict(cache=True, fastmath=FASTMATH, error_model="numpy")
+PARALLEL: Any = dict(JIT, parallel=True)
 INLINE: Any = dict(JIT, inline="always")
+
+U_LIMIT = 1e6
+"""A tip displacement beyond this (m), or a non-finite state, stops the run."""
+
+N_COEF = 6
+"""Propagator coefficients per branch: ``a - 1, b, c, d, B_u, B_v`` (see :class:`Plan`)."""
 
 
 class Branches(NamedTuple):
-    """Static per-branch arrays (``n`` = n_branch, topological order)."""
+    """Static per-branch arrays (``n`` = n_branch, topological order, trees contiguous)."""
 
     parent: np.ndarray  # (n,) int32, parent index, -1 for a root; parent[i] < i
     rel_rot: np.ndarray  # (n, 3, 3) rest rotation in the parent's frame (in the world for a root)
     attach: np.ndarray  # (n, 3) base in the parent's local frame, m (in the world for a root)
     length: np.ndarray  # (n,) m
     stiffness: np.ndarray  # (n,) k, N/m
-    eff_mass: np.ndarray  # (n,) effective tip mass, kg
-    damping: np.ndarray  # (n,) structural damping c, N s/m
     wood_coef: np.ndarray  # (n,) bare-wood drag 1/2 rho C_D (2 r) L, kg/m
+    swing_limit: np.ndarray  # (n,) largest |u| of a free root, m (the ground rule); unused elsewhere
     plane_start: np.ndarray  # (n + 1,) int32, branch i's planes are plane_start[i]:plane_start[i + 1]
     tree_start: np.ndarray  # (n_tree + 1,) int32, tree t's branches are tree_start[t]:tree_start[t + 1]
 
@@ -72,7 +92,6 @@ class Branches(NamedTuple):
 class Planes(NamedTuple):
     """Leaf-cluster planes (``m`` of them), sorted by branch."""
 
-    branch: np.ndarray  # (m,) int32, the branch each plane is fixed to
     area: np.ndarray  # (m,) S, m^2
     normal: np.ndarray  # (m, 3) unit normal in the branch's local frame
 
@@ -88,15 +107,29 @@ class Wind(NamedTuple):
 
 
 class Params(NamedTuple):
-    """Scalar parameters and coefficient tables."""
+    """Scalar parameters and coefficient tables (sampled uniformly in
+    ``s = sin(alpha)`` over [-1, 1])."""
 
     rho: float  # air density, kg/m^3
     lift: bool  # apply lift
     reconfig_speed: float  # foliage reconfiguration onset, m/s
     vogel: float  # Vogel exponent b: q *= (V / reconfig_speed)^b above it
     fixed_roots: bool  # hold each root still
-    cl: np.ndarray  # (T,) C_L sampled uniformly in sin(alpha) over [-1, 1]
-    cd: np.ndarray  # (T,) C_D, same sampling
+    cd: np.ndarray  # (T,) C_D(s)
+    cl_cos: np.ndarray  # (T,) C_L(s) / cos(alpha): the lift is q S cl_cos(s) (N - s W_hat)
+
+
+class Plan(NamedTuple):
+    """How a frame is divided, tree by tree.
+
+    Each branch's tip obeys ``m u'' + c u' + k u = f`` in each bending
+    direction; over a sub-step ``h`` with ``f`` held, the exact solution is
+    ``u1 = a u0 + b v0 + B_u f``, ``v1 = c u0 + d v0 + B_v f`` (the
+    propagator, ``dynamics.integrator.propagator``)."""
+
+    n_sub: np.ndarray  # (n_tree,) int32, sub-steps of each tree in this frame
+    h: np.ndarray  # (n_tree,) sub-step of each tree, s
+    coef: np.ndarray  # (n, 6) per branch for its tree's h: a - 1, b, c, d, B_u, B_v
 
 
 class Arrays(NamedTuple):
@@ -113,6 +146,15 @@ class Arrays(NamedTuple):
     wood: np.ndarray  # (n, 3) bare-wood drag, N
     load: np.ndarray  # (n, 3) external load (own wood + planes + force_ext), N
     force_ext: np.ndarray  # (n, 3) extra world force at each tip, N
+
+
+class Scratch(NamedTuple):
+    """Work arrays of a frame (``n`` rows; each tree uses its own rows)."""
+
+    wind0: np.ndarray  # (n, 3) wind at the tips at the start of the frame, m/s
+    wind1: np.ndarray  # (n, 3) at the end of the frame (sampled at the start's tips), m/s
+    carried: np.ndarray  # (n, 3) carried load (own + subtree), N
+    jac: np.ndarray  # (n, 4) J: own bending force vs own bending velocity, row-major 2x2, N s/m (see _advance)
 
 
 # ---------------------------------------------------------------------------
@@ -169,7 +211,7 @@ def _sample_tips(wind, t, mean, tip, s, e, out):
 
 
 # ---------------------------------------------------------------------------
-# per-branch helpers (inline): the arithmetic of each pass, written once
+# pose (Fig. 5): straight-line helpers shared by every kernel
 # ---------------------------------------------------------------------------
 
 
@@ -195,29 +237,30 @@ def swing_matrix(ux: float, uz: float, length: float, out: np.ndarray) -> None:
 
 
 @njit(**INLINE)
-def _pre_swing(br, rot, pos, i, pre):
-    """Branch ``i``'s base ``pos[i]`` and pre-swing frame ``pre`` (its
-    parent's animated frame times its rest rotation; the parent is posed)."""
-    p = br.parent[i]
-    if p < 0:
-        for a in range(3):
-            pos[i, a] = br.attach[i, a]
-            for b in range(3):
-                pre[a, b] = br.rel_rot[i, a, b]
-    else:
-        for a in range(3):
-            pos[i, a] = (pos[p, a] + rot[p, a, 0] * br.attach[i, 0]
-                         + rot[p, a, 1] * br.attach[i, 1] + rot[p, a, 2] * br.attach[i, 2])
-            for b in range(3):
-                pre[a, b] = (rot[p, a, 0] * br.rel_rot[i, 0, b] + rot[p, a, 1] * br.rel_rot[i, 1, b]
-                             + rot[p, a, 2] * br.rel_rot[i, 2, b])
+def _pre_root(br, st, i, pre):
+    """A root's base and pre-swing frame: its rest placement in the world."""
+    for a in range(3):
+        st.pos[i, a] = br.attach[i, a]
+        for b in range(3):
+            pre[a, b] = br.rel_rot[i, a, b]
 
 
 @njit(**INLINE)
-def _pose(br, st, i, pre, sw):
-    """Fig. 5 for branch ``i`` (its parent posed): base, pre-swing axes,
-    world rotation (pre-swing frame times the swing of ``u[i]``) and tip."""
-    _pre_swing(br, st.rot, st.pos, i, pre)
+def _pre_child(br, st, p, i, pre):
+    """Branch ``i``'s base and pre-swing frame (its parent ``p``'s animated
+    frame times its rest rotation); the parent is posed."""
+    for a in range(3):
+        st.pos[i, a] = (st.pos[p, a] + st.rot[p, a, 0] * br.attach[i, 0]
+                        + st.rot[p, a, 1] * br.attach[i, 1] + st.rot[p, a, 2] * br.attach[i, 2])
+        for b in range(3):
+            pre[a, b] = (st.rot[p, a, 0] * br.rel_rot[i, 0, b] + st.rot[p, a, 1] * br.rel_rot[i, 1, b]
+                         + st.rot[p, a, 2] * br.rel_rot[i, 2, b])
+
+
+@njit(**INLINE)
+def _swing_pose(br, st, i, pre, sw):
+    """Pre-swing axes, world rotation (pre-swing frame times the swing of
+    ``u[i]``, Eq. 6) and tip of branch ``i``."""
     swing_matrix(st.u[i, 0], st.u[i, 1], br.length[i], sw)
     for a in range(3):
         st.ex[i, a] = pre[a, 0]
@@ -227,108 +270,25 @@ def _pose(br, st, i, pre, sw):
         st.tip[i, a] = st.pos[i, a] + br.length[i] * st.rot[i, a, 1]
 
 
-@njit(**INLINE)
-def _table(tab: np.ndarray, s: float) -> float:
-    """Linear lookup in a coefficient table sampled uniformly in
-    ``s = sin(alpha)`` over [-1, 1] (indexing by ``s`` saves an ``asin``)."""
-    m = tab.shape[0] - 1
-    x = (s + 1.0) * 0.5 * m
-    if x <= 0.0:
-        return tab[0]
-    if x >= m:
-        return tab[m]
-    j = int(x)
-    w = x - j
-    return tab[j] * (1.0 - w) + tab[j + 1] * w
+@njit(**PARALLEL)
+def kinematics(br, st):
+    """Trunk -> tips, tree by tree: world rotation ``rot``, base ``pos``,
+    ``tip`` and the pre-swing bending axes ``ex``, ``ez`` of every branch from ``u``."""
+    for t in prange(br.tree_start.shape[0] - 1):
+        _kinematics_tree(br, st, t)
 
 
-@njit(**INLINE)
-def _own_forces(br, pl, prm, st, i, wx, wy, wz):
-    """Branch ``i``'s external load at its tip (N) in the wind ``(wx, wy, wz)``:
-    bare-wood drag (a cylinder across the flow) + Eqs. 11-15 on each of its
-    planes + any external force. Air velocities are relative to the branch's
-    *own* tip velocity (Eq. 17 damping without feeding the ancestors' motion
-    back, METHOD.md §3.2). Writes ``wind_at[i]``, ``wood[i]``, ``load[i]``."""
-    st.wind_at[i, 0] = wx
-    st.wind_at[i, 1] = wy
-    st.wind_at[i, 2] = wz
-    # own tip velocity in the world, from du/dt in the pre-swing frame
-    rx = wx - (st.ex[i, 0] * st.v[i, 0] + st.ez[i, 0] * st.v[i, 1])
-    ry = wy - (st.ex[i, 1] * st.v[i, 0] + st.ez[i, 1] * st.v[i, 1])
-    rz = wz - (st.ex[i, 2] * st.v[i, 0] + st.ez[i, 2] * st.v[i, 1])
-    ax = st.rot[i, 0, 1]
-    ay = st.rot[i, 1, 1]
-    az = st.rot[i, 2, 1]
-    d = rx * ax + ry * ay + rz * az
-    px = rx - d * ax
-    py = ry - d * ay
-    pz = rz - d * az
-    c = br.wood_coef[i] * math.sqrt(px * px + py * py + pz * pz)
-    st.wood[i, 0] = c * px
-    st.wood[i, 1] = c * py
-    st.wood[i, 2] = c * pz
-    lx = st.wood[i, 0] + st.force_ext[i, 0]
-    ly = st.wood[i, 1] + st.force_ext[i, 1]
-    lz = st.wood[i, 2] + st.force_ext[i, 2]
-    speed = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if speed >= 1e-9:
-        inv = 1.0 / speed
-        hx = rx * inv
-        hy = ry * inv
-        hz = rz * inv
-        q0 = 0.5 * prm.rho * speed * speed  # Eq. 11
-        if speed > prm.reconfig_speed:
-            q0 *= (speed / prm.reconfig_speed) ** prm.vogel  # foliage reconfiguration
-        for j in range(br.plane_start[i], br.plane_start[i + 1]):
-            # §3.1: the plane is fixed to its branch, so it turns as the branch swings
-            nx = (st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1]
-                  + st.rot[i, 0, 2] * pl.normal[j, 2])
-            ny = (st.rot[i, 1, 0] * pl.normal[j, 0] + st.rot[i, 1, 1] * pl.normal[j, 1]
-                  + st.rot[i, 1, 2] * pl.normal[j, 2])
-            nz = (st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1]
-                  + st.rot[i, 2, 2] * pl.normal[j, 2])
-            s = nx * hx + ny * hy + nz * hz  # Eq. 12: sin(alpha) = N . W_hat
-            if s > 1.0:
-                s = 1.0
-            elif s < -1.0:
-                s = -1.0
-            q = q0 * pl.area[j]
-            cd = _table(prm.cd, s)  # C_D(alpha), alpha = asin(s)
-            lx += q * cd * hx  # Eq. 14: drag along the wind
-            ly += q * cd * hy
-            lz += q * cd * hz
-            cos_a = math.sqrt(max(1.0 - s * s, 0.0))
-            if prm.lift and cos_a > 1e-9:
-                g = q * _table(prm.cl, s) / cos_a  # Eq. 13: V_L = (N - s W_hat) / cos(alpha)
-                lx += g * (nx - s * hx)
-                ly += g * (ny - s * hy)
-                lz += g * (nz - s * hz)
-    st.load[i, 0] = lx  # Eq. 15
-    st.load[i, 1] = ly
-    st.load[i, 2] = lz
-
-
-@njit(**INLINE)
-def _integrate(br, prm, st, i, h):
-    """Newton + Euler for branch ``i``, semi-implicit:
-    ``v1 = (v0 + h (f - k u0) / m) / (1 + h c / m)``, ``u1 = u0 + h v1``
-    (symplectic in the spring, implicit in the damping), ``f`` the carried
-    load on the bending axes. A branch's own wood drag acts at its midpoint,
-    so it bends it with half its force."""
-    if prm.fixed_roots and br.parent[i] < 0:
-        return
-    bx = st.load[i, 0] - 0.5 * st.wood[i, 0]
-    by = st.load[i, 1] - 0.5 * st.wood[i, 1]
-    bz = st.load[i, 2] - 0.5 * st.wood[i, 2]
-    fx = bx * st.ex[i, 0] + by * st.ex[i, 1] + bz * st.ex[i, 2]
-    fz = bx * st.ez[i, 0] + by * st.ez[i, 1] + bz * st.ez[i, 2]
-    k = br.stiffness[i]
-    inv_m = 1.0 / br.eff_mass[i]
-    den = 1.0 / (1.0 + h * br.damping[i] * inv_m)
-    st.v[i, 0] = (st.v[i, 0] + h * (fx - k * st.u[i, 0]) * inv_m) * den
-    st.v[i, 1] = (st.v[i, 1] + h * (fz - k * st.u[i, 1]) * inv_m) * den
-    st.u[i, 0] += h * st.v[i, 0]
-    st.u[i, 1] += h * st.v[i, 1]
+@njit(**JIT)
+def _kinematics_tree(br, st, t):
+    pre = np.empty((3, 3))
+    sw = np.empty((3, 3))
+    for i in range(br.tree_start[t], br.tree_start[t + 1]):
+        p = br.parent[i]
+        if p < 0:
+            _pre_root(br, st, i, pre)
+        else:
+            _pre_child(br, st, p, i, pre)
+        _swing_pose(br, st, i, pre, sw)
 
 
 @njit(**INLINE)
@@ -342,21 +302,6 @@ def _propagate(parent, load, s, e):
             load[p, 2] += load[i, 2]
 
 
-# ---------------------------------------------------------------------------
-# one-pass kernels (the steps of Fig. 9 one at a time: tests and tools)
-# ---------------------------------------------------------------------------
-
-
-@njit(**JIT)
-def kinematics(br, st):
-    """Trunk -> tips: world rotation ``rot``, base ``pos``, ``tip`` and the
-    pre-swing bending axes ``ex``, ``ez`` of every branch from ``u``."""
-    pre = np.empty((3, 3))
-    sw = np.empty((3, 3))
-    for i in range(br.parent.shape[0]):
-        _pose(br, st, i, pre, sw)
-
-
 @njit(**JIT)
 def propagate(parent, load):
     """Eq. 19, tips -> trunk: each branch passes to its parent's tip the load
@@ -364,151 +309,245 @@ def propagate(parent, load):
     _propagate(parent, load, 0, parent.shape[0])
 
 
-@njit(**JIT)
-def aero_forces(br, pl, prm, wind0, wind1, frac, st):
-    """Every branch's external load (:func:`_own_forces`) in the wind
-    ``wind0 + frac (wind1 - wind0)`` at its tip."""
-    for i in range(br.parent.shape[0]):
-        _own_forces(br, pl, prm, st, i,
-                    wind0[i, 0] + frac * (wind1[i, 0] - wind0[i, 0]),
-                    wind0[i, 1] + frac * (wind1[i, 1] - wind0[i, 1]),
-                    wind0[i, 2] + frac * (wind1[i, 2] - wind0[i, 2]))
-
-
-@njit(**JIT)
-def integrate(br, prm, h, st):
-    """One sub-step ``h`` of Newton + Euler for every branch (loads carried)."""
-    for i in range(br.parent.shape[0]):
-        _integrate(br, prm, st, i, h)
-
-
 # ---------------------------------------------------------------------------
-# the fused aero frame
+# the aero method
 # ---------------------------------------------------------------------------
 
 
+@njit(**INLINE)
+def _lookup(tab, s: float) -> float:
+    """A table sampled uniformly in ``s`` over [-1, 1], linear between samples
+    (indexing by ``s = sin(alpha)`` saves an ``asin``)."""
+    m = tab.shape[0] - 1
+    x = min(max((s + 1.0) * 0.5 * m, 0.0), m - 1e-9)
+    j = int(x)
+    w = x - j
+    return tab[j] * (1.0 - w) + tab[j + 1] * w
+
+
+@njit(**INLINE)
+def _advance(ux, uz, vx, vz, fx, fz, j00, j01, j10, j11, am1, b, c, d, bu, bv, h):
+    """One sub-step of a branch's tip in its two bending directions.
+
+    ``m u'' + c u' + k u = f(u')`` with ``f`` held over the step at its value
+    at the start, except for its dependence on the branch's own velocity: the
+    branch's own aerodynamic force (planes and wood) is a linear map of the
+    air velocity relative to it, frozen at its present value (``F ~ M r``,
+    ``M r0 = F(r0)``), so ``f = f_w + J u'`` with ``J = -E^T M E`` and
+    ``f_w = f0 - J v0`` the force the same map gives the branch at rest; the
+    velocity is taken as the step's mean, ``(u1 - u0) / h`` (implicit). The
+    structural oscillator is advanced exactly (propagator ``a - 1, b, c, d,
+    B_u, B_v``). So neither the stiffness nor the aerodynamic damping bounds
+    the step: over a step the energy ``m v^2 / 2 + k u^2 / 2`` changes by the
+    work of ``f_w`` (zero in still air) plus ``dU^T J dU / h <= 0`` (``M``'s
+    symmetric part, the drag, is positive; the lift's part is antisymmetric
+    and does no work). Returns ``u1, v1``."""
+    wx = fx - (j00 * vx + j01 * vz)
+    wz = fz - (j10 * vx + j11 * vz)
+    g = bu / h
+    m00 = 1.0 - g * j00
+    m01 = -g * j01
+    m10 = -g * j10
+    m11 = 1.0 - g * j11
+    rx = am1 * ux + b * vx + bu * wx
+    rz = am1 * uz + b * vz + bu * wz
+    inv = 1.0 / (m00 * m11 - m01 * m10)  # >= 1: J's symmetric part is negative (drag >= 0)
+    dx = (m11 * rx - m01 * rz) * inv
+    dz = (m00 * rz - m10 * rx) * inv
+    gx = wx + (j00 * dx + j01 * dz) / h
+    gz = wz + (j10 * dx + j11 * dz) / h
+    return ux + dx, uz + dz, c * ux + d * vx + bv * gx, c * uz + d * vz + bv * gz
+
+
+@njit(**PARALLEL)
+def aero_frame(br, pl, prm, wind, plan, t0, sample0, st, scr, fail):
+    """One frame of the aero method, from ``t0`` to ``t0 + n_sub * h`` of each
+    tree; leaves the kinematics consistent with the final ``u``.
+
+    Per tree (``prange``): the wind at its tips at the start (if
+    ``sample0``; else ``scr.wind0`` holds it already) and the end of the frame,
+    interpolated linearly in time for the sub-steps (at each sub-step's
+    midpoint): sampling is the costliest part of a sub-step, and the field
+    varies over tenths of a second, not milliseconds. Then ``n_sub + 1``
+    trunk -> tips passes: pass ``k`` integrates sub-step ``k - 1`` and poses
+    each branch (``k > 0``), then computes its own forces for sub-step ``k``
+    (``k < n_sub``), followed by a tips -> trunk pass carrying the loads.
+
+    On return ``st.load`` holds the external loads of the last sub-step (not
+    carried), ``st.wind_at`` its wind, and ``fail[t]`` the time at which tree
+    ``t`` went non-finite or beyond :data:`U_LIMIT` (left as it was, NaN,
+    when it did not; a failed tree stops there)."""
+    for t in prange(br.tree_start.shape[0] - 1):
+        _aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t)
+
+
 @njit(**JIT)
-def aero_substeps(br, pl, prm, wind, t0, h, n_sub, st, wind0, wind1):
-    """``n_sub`` aero sub-steps of ``h`` starting at time ``t0``; leaves the
-    kinematics (rot, pos, tip) consistent with the final ``u``.
-
-    The same arithmetic as calling, per sub-step, :func:`aero_forces`,
-    :func:`propagate`, :func:`integrate` and :func:`kinematics` (a test checks
-    it), with integrate, kinematics and the forces fused into one trunk ->
-    tips pass: two passes over the branches per sub-step instead of four.
-    (Written out: numba makes inline helpers that take many arrays and branch
-    3-5x slower.)
-
-    The wind field is sampled twice per call -- at the tips at the start and
-    the end of the frame, with the directional wind of those times -- into
-    ``wind0`` / ``wind1`` (scratch, (n, 3)), and interpolated linearly in time
-    for the sub-steps: sampling is the costliest part of a sub-step, and the
-    field varies over tenths of a second, not milliseconds. (Tips move
-    millimetres in a frame, so holding the sample points is immaterial.)
-    On return ``load`` holds the external loads at the end of the frame (not
-    yet carried tip -> trunk) and ``wind_at`` the wind there."""
-    n = br.parent.shape[0]
-    t1 = t0 + n_sub * h
-    _sample_tips(wind, t0, wind.mean0, st.tip, 0, n, wind0)
-    _sample_tips(wind, t1, wind.mean1, st.tip, 0, n, wind1)
+def _aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
+    """:func:`aero_frame` for tree ``t``. (A function of its own: numba loses
+    the writes into NamedTuple members made directly in a ``prange`` body.)"""
+    s = br.tree_start[t]
+    e = br.tree_start[t + 1]
+    n_sub = plan.n_sub[t]
+    h = plan.h[t]
+    if sample0:
+        _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
+    _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
     pre = np.empty((3, 3))
     sw = np.empty((3, 3))
-    for s in range(n_sub + 1):
-        frac = s / n_sub
-        if s > 0:
-            _propagate(br.parent, st.load, 0, n)
-        for i in range(n):
+    n_pass = n_sub + 1
+    k = 0
+    while k < n_pass:
+        frac = (k + 0.5) / n_sub
+        bad = False
+        for i in range(s, e):
             p = br.parent[i]
-            if s > 0:
-                # -- integrate (Newton + semi-implicit Euler), as in _integrate()
+            if k > 0:
+                # -- integrate sub-step k - 1 (the carried load, less half the
+                #    branch's own wood drag: it acts at mid-length)
                 if not (prm.fixed_roots and p < 0):
-                    bx = st.load[i, 0] - 0.5 * st.wood[i, 0]
-                    by = st.load[i, 1] - 0.5 * st.wood[i, 1]
-                    bz = st.load[i, 2] - 0.5 * st.wood[i, 2]
-                    fx = bx * st.ex[i, 0] + by * st.ex[i, 1] + bz * st.ex[i, 2]
-                    fz = bx * st.ez[i, 0] + by * st.ez[i, 1] + bz * st.ez[i, 2]
-                    k = br.stiffness[i]
-                    inv_m = 1.0 / br.eff_mass[i]
-                    den = 1.0 / (1.0 + h * br.damping[i] * inv_m)
-                    st.v[i, 0] = (st.v[i, 0] + h * (fx - k * st.u[i, 0]) * inv_m) * den
-                    st.v[i, 1] = (st.v[i, 1] + h * (fz - k * st.u[i, 1]) * inv_m) * den
-                    st.u[i, 0] += h * st.v[i, 0]
-                    st.u[i, 1] += h * st.v[i, 1]
-                # -- pose (Fig. 5), as in _pose()
+                    bx = scr.carried[i, 0] - 0.5 * st.wood[i, 0]
+                    by = scr.carried[i, 1] - 0.5 * st.wood[i, 1]
+                    bz = scr.carried[i, 2] - 0.5 * st.wood[i, 2]
+                    ux, uz, vx, vz = _advance(
+                        st.u[i, 0], st.u[i, 1], st.v[i, 0], st.v[i, 1],
+                        bx * st.ex[i, 0] + by * st.ex[i, 1] + bz * st.ex[i, 2],
+                        bx * st.ez[i, 0] + by * st.ez[i, 1] + bz * st.ez[i, 2],
+                        scr.jac[i, 0], scr.jac[i, 1], scr.jac[i, 2], scr.jac[i, 3],
+                        plan.coef[i, 0], plan.coef[i, 1], plan.coef[i, 2], plan.coef[i, 3],
+                        plan.coef[i, 4], plan.coef[i, 5], h)
+                    if p < 0:
+                        # the ground rule: a free root swings at most to its limit,
+                        # where it stops (no bounce)
+                        r = math.sqrt(ux * ux + uz * uz)
+                        lim = br.swing_limit[i]
+                        if r > lim:
+                            ux *= lim / r
+                            uz *= lim / r
+                            vr = (vx * ux + vz * uz) / lim
+                            if vr > 0.0:
+                                vx -= vr * ux / lim
+                                vz -= vr * uz / lim
+                    if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
+                        bad = True
+                    st.u[i, 0] = ux
+                    st.u[i, 1] = uz
+                    st.v[i, 0] = vx
+                    st.v[i, 1] = vz
+                # -- pose (Fig. 5)
                 if p < 0:
-                    for a in range(3):
-                        st.pos[i, a] = br.attach[i, a]
-                        for b in range(3):
-                            pre[a, b] = br.rel_rot[i, a, b]
+                    _pre_root(br, st, i, pre)
                 else:
-                    for a in range(3):
-                        st.pos[i, a] = (st.pos[p, a] + st.rot[p, a, 0] * br.attach[i, 0]
-                                        + st.rot[p, a, 1] * br.attach[i, 1] + st.rot[p, a, 2] * br.attach[i, 2])
-                        for b in range(3):
-                            pre[a, b] = (st.rot[p, a, 0] * br.rel_rot[i, 0, b] + st.rot[p, a, 1] * br.rel_rot[i, 1, b]
-                                         + st.rot[p, a, 2] * br.rel_rot[i, 2, b])
-                swing_matrix(st.u[i, 0], st.u[i, 1], br.length[i], sw)
-                for a in range(3):
-                    st.ex[i, a] = pre[a, 0]
-                    st.ez[i, a] = pre[a, 2]
-                    for b in range(3):
-                        st.rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
-                    st.tip[i, a] = st.pos[i, a] + br.length[i] * st.rot[i, a, 1]
-            # -- own forces for the next sub-step, as in _own_forces()
-            wx = wind0[i, 0] + frac * (wind1[i, 0] - wind0[i, 0])
-            wy = wind0[i, 1] + frac * (wind1[i, 1] - wind0[i, 1])
-            wz = wind0[i, 2] + frac * (wind1[i, 2] - wind0[i, 2])
-            st.wind_at[i, 0] = wx
-            st.wind_at[i, 1] = wy
-            st.wind_at[i, 2] = wz
-            rx = wx - (st.ex[i, 0] * st.v[i, 0] + st.ez[i, 0] * st.v[i, 1])
-            ry = wy - (st.ex[i, 1] * st.v[i, 0] + st.ez[i, 1] * st.v[i, 1])
-            rz = wz - (st.ex[i, 2] * st.v[i, 0] + st.ez[i, 2] * st.v[i, 1])
-            ax = st.rot[i, 0, 1]
-            ay = st.rot[i, 1, 1]
-            az = st.rot[i, 2, 1]
-            d = rx * ax + ry * ay + rz * az
-            px = rx - d * ax
-            py = ry - d * ay
-            pz = rz - d * az
-            c = br.wood_coef[i] * math.sqrt(px * px + py * py + pz * pz)
-            st.wood[i, 0] = c * px
-            st.wood[i, 1] = c * py
-            st.wood[i, 2] = c * pz
-            lx = st.wood[i, 0] + st.force_ext[i, 0]
-            ly = st.wood[i, 1] + st.force_ext[i, 1]
-            lz = st.wood[i, 2] + st.force_ext[i, 2]
-            speed = math.sqrt(rx * rx + ry * ry + rz * rz)
-            if speed >= 1e-9:
-                inv = 1.0 / speed
-                hx = rx * inv
-                hy = ry * inv
-                hz = rz * inv
-                q0 = 0.5 * prm.rho * speed * speed
-                if speed > prm.reconfig_speed:
-                    q0 *= (speed / prm.reconfig_speed) ** prm.vogel
-                for j in range(br.plane_start[i], br.plane_start[i + 1]):
-                    nx = (st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1]
-                          + st.rot[i, 0, 2] * pl.normal[j, 2])
-                    ny = (st.rot[i, 1, 0] * pl.normal[j, 0] + st.rot[i, 1, 1] * pl.normal[j, 1]
-                          + st.rot[i, 1, 2] * pl.normal[j, 2])
-                    nz = (st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1]
-                          + st.rot[i, 2, 2] * pl.normal[j, 2])
-                    sa = min(max(nx * hx + ny * hy + nz * hz, -1.0), 1.0)
-                    q = q0 * pl.area[j]
-                    cd = _table(prm.cd, sa)
-                    lx += q * cd * hx
-                    ly += q * cd * hy
-                    lz += q * cd * hz
-                    cos_a = math.sqrt(max(1.0 - sa * sa, 0.0))
-                    if prm.lift and cos_a > 1e-9:
-                        g = q * _table(prm.cl, sa) / cos_a
-                        lx += g * (nx - sa * hx)
-                        ly += g * (ny - sa * hy)
-                        lz += g * (nz - sa * hz)
-            st.load[i, 0] = lx
-            st.load[i, 1] = ly
-            st.load[i, 2] = lz
+                    _pre_child(br, st, p, i, pre)
+                _swing_pose(br, st, i, pre, sw)
+            if k < n_sub:
+                # -- own forces for sub-step k and how they change with the own velocity
+                wx = scr.wind0[i, 0] + frac * (scr.wind1[i, 0] - scr.wind0[i, 0])
+                wy = scr.wind0[i, 1] + frac * (scr.wind1[i, 1] - scr.wind0[i, 1])
+                wz = scr.wind0[i, 2] + frac * (scr.wind1[i, 2] - scr.wind0[i, 2])
+                st.wind_at[i, 0] = wx
+                st.wind_at[i, 1] = wy
+                st.wind_at[i, 2] = wz
+                e0x = st.ex[i, 0]
+                e0y = st.ex[i, 1]
+                e0z = st.ex[i, 2]
+                e1x = st.ez[i, 0]
+                e1y = st.ez[i, 1]
+                e1z = st.ez[i, 2]
+                # air velocity relative to the branch's *own* tip (Eq. 17 damping
+                # without feeding the ancestors' motion back, METHOD.md §3.2)
+                rx = wx - (e0x * st.v[i, 0] + e1x * st.v[i, 1])
+                ry = wy - (e0y * st.v[i, 0] + e1y * st.v[i, 1])
+                rz = wz - (e0z * st.v[i, 0] + e1z * st.v[i, 1])
+                # bare wood: a cylinder across the flow, 1/2 rho C_D (2 r) L |r_p| r_p
+                ax = st.rot[i, 0, 1]
+                ay = st.rot[i, 1, 1]
+                az = st.rot[i, 2, 1]
+                da = rx * ax + ry * ay + rz * az
+                px = rx - da * ax
+                py = ry - da * ay
+                pz = rz - da * az
+                pn = math.sqrt(px * px + py * py + pz * pz)
+                cw = br.wood_coef[i]
+                st.wood[i, 0] = cw * pn * px
+                st.wood[i, 1] = cw * pn * py
+                st.wood[i, 2] = cw * pn * pz
+                lx = st.wood[i, 0] + st.force_ext[i, 0]
+                ly = st.wood[i, 1] + st.force_ext[i, 1]
+                lz = st.wood[i, 2] + st.force_ext[i, 2]
+                # the velocity dependence, as a linear map of the relative air
+                # velocity frozen at its present value, F ~ M r with M r0 = F(r0)
+                # (see _advance): wood M = cw |p| (I - a a^T), symmetric; on the
+                # bending axes (E = [ex ez], E^T E = I) J = -E^T M E, half for the wood
+                ga0 = e0x * ax + e0y * ay + e0z * az
+                ga1 = e1x * ax + e1y * ay + e1z * az
+                hw = 0.5 * cw * pn
+                j00 = -hw * (1.0 - ga0 * ga0)
+                j01 = hw * ga0 * ga1
+                j11 = -hw * (1.0 - ga1 * ga1)
+                j10 = j01
+                speed = math.sqrt(rx * rx + ry * ry + rz * rz)
+                j_lo = br.plane_start[i]
+                j_hi = br.plane_start[i + 1]
+                if speed > 1e-9 and j_hi > j_lo:
+                    inv = 1.0 / speed
+                    hx = rx * inv
+                    hy = ry * inv
+                    hz = rz * inv
+                    q0 = 0.5 * prm.rho * speed * speed  # Eq. 11
+                    if speed > prm.reconfig_speed:  # foliage reconfiguration
+                        q0 *= (speed / prm.reconfig_speed) ** prm.vogel
+                    drag = 0.0  # |drag| of the branch's planes, along W_hat
+                    fx = 0.0  # their lift, perpendicular to W_hat
+                    fy = 0.0
+                    fz = 0.0
+                    for j in range(j_lo, j_hi):
+                        # §3.1: the plane is fixed to its branch, so it turns as the branch swings
+                        nx = (st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1]
+                              + st.rot[i, 0, 2] * pl.normal[j, 2])
+                        ny = (st.rot[i, 1, 0] * pl.normal[j, 0] + st.rot[i, 1, 1] * pl.normal[j, 1]
+                              + st.rot[i, 1, 2] * pl.normal[j, 2])
+                        nz = (st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1]
+                              + st.rot[i, 2, 2] * pl.normal[j, 2])
+                        sa = min(max(nx * hx + ny * hy + nz * hz, -1.0), 1.0)  # Eq. 12: sin(alpha)
+                        q = q0 * pl.area[j]
+                        drag += q * _lookup(prm.cd, sa)  # Eq. 14: along W_hat
+                        if prm.lift:
+                            # Eq. 13: V_L = (N - s W_hat) / cos(alpha), L = q C_L
+                            g = q * _lookup(prm.cl_cos, sa)
+                            fx += g * (nx - sa * hx)
+                            fy += g * (ny - sa * hy)
+                            fz += g * (nz - sa * hz)
+                    lx += drag * hx + fx  # Eq. 15
+                    ly += drag * hy + fy
+                    lz += drag * hz + fz
+                    # planes: M = (drag / V) I + (F_L r^T - r F_L^T) / V^2, the lift's
+                    # part antisymmetric (it does no work on the relative motion)
+                    kd = drag * inv
+                    gr0 = e0x * rx + e0y * ry + e0z * rz
+                    gr1 = e1x * rx + e1y * ry + e1z * rz
+                    gf0 = e0x * fx + e0y * fy + e0z * fz
+                    gf1 = e1x * fx + e1y * fy + e1z * fz
+                    al = (gf0 * gr1 - gr0 * gf1) * inv * inv
+                    j00 -= kd
+                    j11 -= kd
+                    j01 -= al
+                    j10 += al
+                st.load[i, 0] = lx
+                st.load[i, 1] = ly
+                st.load[i, 2] = lz
+                scr.carried[i, 0] = lx
+                scr.carried[i, 1] = ly
+                scr.carried[i, 2] = lz
+                scr.jac[i, 0] = j00
+                scr.jac[i, 1] = j01
+                scr.jac[i, 2] = j10
+                scr.jac[i, 3] = j11
+        if bad:
+            fail[t] = t0 + k * h
+            n_pass = 0  # this tree stops here
+        elif k < n_sub:
+            _propagate(br.parent, scr.carried, s, e)
+        k += 1
 
 
 # ---------------------------------------------------------------------------
@@ -516,13 +555,27 @@ def aero_substeps(br, pl, prm, wind, t0, h, n_sub, st, wind0, wind1):
 # ---------------------------------------------------------------------------
 
 
+@njit(**PARALLEL)
+def spring_frame(br, pl, prm, wind, t, noise_load, carried, st):
+    """One quasi-static pose of the baseline (METHOD.md §2.1), tree by tree.
+
+    Load: horizontal drag only, the same magnitude law as the aero method's
+    drag, on the planes and the bare wood, with the directional wind
+    ``wind.mean1`` at time ``t``; ``st.load`` gets the external loads,
+    ``carried`` the loads carried tip -> trunk (Eq. 19). Pose: Eqs. 3 and 6
+    with the accumulation of Fig. 5, ``D = P / k`` in the pre-swing bending
+    axes, ``P`` = carried load - half the branch's own wood drag + its noise
+    load ``noise_load``."""
+    for t_ in prange(br.tree_start.shape[0] - 1):
+        _spring_tree(br, pl, prm, wind, t, noise_load, carried, st, t_)
+
+
 @njit(**JIT)
-def spring_forces(br, pl, prm, wind, t, st):
-    """The baseline's wind load (METHOD.md §2.1): horizontal drag only, the same
-    magnitude law as the aero method's drag, on the planes and the bare wood,
-    with the directional wind ``wind.mean1`` at time ``t``."""
-    n = br.parent.shape[0]
-    for i in range(n):
+def _spring_tree(br, pl, prm, wind, t, noise_load, carried, st, t_):
+    """:func:`spring_frame` for tree ``t_``."""
+    s = br.tree_start[t_]
+    e = br.tree_start[t_ + 1]
+    for i in range(s, e):
         wx, wy, wz = sample_wind(wind.tex, wind.mean1, wind.shift, wind.texel, t,
                                  st.tip[i, 0], st.tip[i, 1], st.tip[i, 2])
         st.wind_at[i, 0] = wx
@@ -538,42 +591,39 @@ def spring_forces(br, pl, prm, wind, t, st):
         st.wood[i, 0] = c * px
         st.wood[i, 1] = 0.0
         st.wood[i, 2] = c * pz
-        st.load[i, 0] = st.wood[i, 0] + st.force_ext[i, 0]
-        st.load[i, 1] = st.force_ext[i, 1]
-        st.load[i, 2] = st.wood[i, 2] + st.force_ext[i, 2]
-    for j in range(pl.branch.shape[0]):
-        i = pl.branch[j]
-        # horizontal wind only: |W_h| W_h, angle of attack against W_h
-        wx = st.wind_at[i, 0]
-        wz = st.wind_at[i, 2]
+        lx = st.wood[i, 0] + st.force_ext[i, 0]
+        lz = st.wood[i, 2] + st.force_ext[i, 2]
+        # planes: horizontal wind only, |W_h| W_h, angle of attack against W_h
         speed = math.sqrt(wx * wx + wz * wz)
-        if speed < 1e-9:
-            continue
-        nx = st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1] + st.rot[i, 0, 2] * pl.normal[j, 2]
-        nz = st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1] + st.rot[i, 2, 2] * pl.normal[j, 2]
-        s = (nx * wx + nz * wz) / speed
-        if s > 1.0:
-            s = 1.0
-        elif s < -1.0:
-            s = -1.0
-        q = 0.5 * prm.rho * speed * pl.area[j] * _table(prm.cd, s)
-        if speed > prm.reconfig_speed:
-            q *= (speed / prm.reconfig_speed) ** prm.vogel
-        st.load[i, 0] += q * wx
-        st.load[i, 2] += q * wz
-
-
-@njit(**JIT)
-def spring_pose(br, prm, carried, noise_load, st):
-    """Eqs. 3 and 6 with the accumulation of Fig. 5, in one trunk -> tips pass:
-    ``D = P / k`` in the pre-swing bending axes, ``P`` = carried load - half
-    the branch's own wood drag + its noise load."""
-    n = br.parent.shape[0]
+        if speed > 1e-9:
+            qs = 0.5 * prm.rho * speed
+            if speed > prm.reconfig_speed:
+                qs *= (speed / prm.reconfig_speed) ** prm.vogel
+            for j in range(br.plane_start[i], br.plane_start[i + 1]):
+                nx = (st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1]
+                      + st.rot[i, 0, 2] * pl.normal[j, 2])
+                nz = (st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1]
+                      + st.rot[i, 2, 2] * pl.normal[j, 2])
+                sa = min(max((nx * wx + nz * wz) / speed, -1.0), 1.0)
+                q = qs * pl.area[j] * _lookup(prm.cd, sa)
+                lx += q * wx
+                lz += q * wz
+        st.load[i, 0] = lx
+        st.load[i, 1] = st.force_ext[i, 1]
+        st.load[i, 2] = lz
+        carried[i, 0] = lx
+        carried[i, 1] = st.force_ext[i, 1]
+        carried[i, 2] = lz
+    _propagate(br.parent, carried, s, e)
     pre = np.empty((3, 3))
     sw = np.empty((3, 3))
-    for i in range(n):
-        _pre_swing(br, st.rot, st.pos, i, pre)
-        if prm.fixed_roots and br.parent[i] < 0:
+    for i in range(s, e):
+        p = br.parent[i]
+        if p < 0:
+            _pre_root(br, st, i, pre)
+        else:
+            _pre_child(br, st, p, i, pre)
+        if prm.fixed_roots and p < 0:
             st.u[i, 0] = 0.0
             st.u[i, 1] = 0.0
         else:
@@ -583,10 +633,4 @@ def spring_pose(br, prm, carried, noise_load, st):
             inv_k = 1.0 / br.stiffness[i]
             st.u[i, 0] = (bx * pre[0, 0] + by * pre[1, 0] + bz * pre[2, 0]) * inv_k
             st.u[i, 1] = (bx * pre[0, 2] + by * pre[1, 2] + bz * pre[2, 2]) * inv_k
-        swing_matrix(st.u[i, 0], st.u[i, 1], br.length[i], sw)
-        for a in range(3):
-            st.ex[i, a] = pre[a, 0]
-            st.ez[i, a] = pre[a, 2]
-            for b in range(3):
-                st.rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
-            st.tip[i, a] = st.pos[i, a] + br.length[i] * st.rot[i, a, 1]
+        _swing_pose(br, st, i, pre, sw)

@@ -14,6 +14,11 @@ class ParameterError(ValueError):
     """A parameter or input file had a value outside what is allowed."""
 
 
+class SimulationError(RuntimeError):
+    """A simulation state went non-finite (or beyond any physical size) and
+    cannot be stepped further; the message names the tree and the time."""
+
+
 def number(name: str, value: object, *, min: float | None = None, max: float | None = None,
            min_inclusive: bool = True, unit: str = "") -> float:
     """Return ``value`` as a finite float within bounds, or raise ParameterError."""

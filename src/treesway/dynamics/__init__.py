@@ -18,24 +18,32 @@ Usage::
 The model never changes; :class:`State` holds everything that does.
 
 The package, one module a concern: ``params`` (:class:`DynamicsParams`),
-``state`` (:class:`State`), ``pack`` (the kernels' packed inputs), ``aero``
-and ``spring`` (the two methods), ``simulator`` (:class:`Simulator`, the thin
-front) and ``reference`` (plain versions for tests). The compiled code is in
+``state`` (:class:`State`), ``pack`` (the kernels' packed inputs),
+``integrator`` (the exact oscillator step and the sub-step rule), ``aero`` and
+``spring`` (the two methods), ``simulator`` (:class:`Simulator`, the thin
+front), ``threads`` (how many threads the kernels use) and ``reference``
+(plain versions for tests). The compiled code is in
 :mod:`treesway.kernels`.
 
 Effective mass, damping and the sub-step (METHOD.md §3.2): a branch's tip
 obeys ``m_eff a = f - k u - c v`` with ``m_eff`` the rotational inertia about
 its base of all it carries over ``L^2``, ``c`` structural (``2 zeta sqrt(k
 m)``) plus the aerodynamic damping that comes from evaluating the air velocity
-relative to the branch's own tip. The sub-step is the largest that divides the
-caller's ``dt`` into equal parts no longer than ``substep_omega_dt / omega_max``
-(semi-implicit Euler is stable below 2 and keeps the frequency within 0.5 %
-at the default 0.35), so 1/24 s and 1/240 s frames give the same motion.
+relative to the branch's own tip. Each branch's oscillator is advanced exactly
+over a sub-step and the aerodynamic damping implicitly
+(:mod:`~treesway.dynamics.integrator`), so the sub-step is bounded by
+accuracy only: each tree divides the caller's ``dt`` into equal parts no
+longer than ``substep_omega_dt / omega_max`` of that tree, and 1/24 s and
+1/240 s frames give the same motion. Trees step in parallel
+(:func:`set_threads`); a state that goes non-finite raises
+:class:`~treesway.validate.SimulationError`.
 """
 
-from .aero import max_substep
+from .integrator import max_substep
 from .params import METHODS, DynamicsParams
 from .simulator import Simulator
 from .state import State, rest_state
+from .threads import get_threads, max_threads, set_threads
 
-__all__ = ["METHODS", "DynamicsParams", "Simulator", "State", "max_substep", "rest_state"]
+__all__ = ["METHODS", "DynamicsParams", "Simulator", "State", "get_threads", "max_substep", "max_threads",
+           "rest_state", "set_threads"]

@@ -1,46 +1,83 @@
-"""The aerodynamic method (the paper, §3): one frame of sub-steps."""
+"""The aerodynamic method (the paper, §3): frames of sub-steps, tree by tree."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from treesway import kernels
 from treesway.model import TreeModel
+from treesway.validate import SimulationError
 from treesway.wind import WindField
 
+from .integrator import propagator, tree_max_substep, tree_substeps
 from .pack import Packed, wind_frame
 from .params import DynamicsParams
 from .state import State
+from .threads import tree_threads
 
 
-def max_substep(model: TreeModel, params: DynamicsParams) -> float:
-    """Longest stable, accurate sub-step for this model, s."""
-    omega = np.sqrt(model.branch_stiffness / model.branch_eff_mass)
-    if params.fix_roots:
-        omega = omega[model.branch_parent >= 0]
-    if omega.size == 0:
-        return math.inf
-    return float(params.substep_omega_dt / omega.max())
+def failure(model: TreeModel, fail_time: np.ndarray) -> SimulationError:
+    """The one-line error for the first tree whose state went non-finite."""
+    t = int(np.flatnonzero(~np.isnan(fail_time))[0])
+    others = int(np.count_nonzero(~np.isnan(fail_time))) - 1
+    more = f" (and {others} other tree{'s' if others != 1 else ''})" if others > 0 else ""
+    return SimulationError(
+        f"tree {model.tree_name[t]!r} (tree {t} of {model.n_tree}){more} went non-finite at "
+        f"t = {float(fail_time[t]):.4f} s; its state cannot be stepped further (check the tree's "
+        "planes, masses and stiffness, and the wind)")
 
 
 class AeroMethod:
-    """Steps a state by frames of equal sub-steps (see :mod:`treesway.dynamics`)."""
+    """Steps a state by frames; each tree by its own equal sub-steps
+    (:mod:`treesway.dynamics.integrator`), all trees in parallel."""
 
     def __init__(self, model: TreeModel, wind: WindField, params: DynamicsParams, packed: Packed):
         self.model, self.wind, self.params, self.packed = model, wind, params, packed
-        self.dt_max = max_substep(model, params)
-        self._wind0 = np.empty((model.n_branch, 3))
-        self._wind1 = np.empty((model.n_branch, 3))
+        self.tree_h_max = tree_max_substep(model, params)
+        self.dt_max = float(self.tree_h_max.min()) if model.n_tree else np.inf
+        n = model.n_branch
+        self._wind = [np.empty((n, 3)), np.empty((n, 3))]
+        self._carried = np.zeros((n, 3))
+        self._jac = np.zeros((n, 4))
+        self._fail = np.empty(model.n_tree)
+        self._wind_key: tuple | None = None
+        self._plan_dt = -1.0
+        self._plan: kernels.Plan | None = None
+
+    def plan(self, dt: float) -> kernels.Plan:
+        """Each tree's sub-steps for a frame ``dt`` and each branch's
+        propagator for its tree's sub-step (kept while ``dt`` does not change)."""
+        if self._plan is None or dt != self._plan_dt:
+            m = self.model
+            n_sub, h = tree_substeps(self.tree_h_max, dt)
+            coef = propagator(m.branch_stiffness, m.branch_eff_mass, m.branch_damping, h[m.branch_tree])
+            self._plan = kernels.Plan(n_sub=n_sub, h=h, coef=np.ascontiguousarray(coef))
+            self._plan_dt = dt
+        return self._plan
 
     def substeps(self, dt: float) -> tuple[int, float]:
-        n = max(1, math.ceil(dt / self.dt_max - 1e-9))
-        return n, dt / n
+        plan = self.plan(dt)
+        i = int(np.argmax(plan.n_sub))
+        return int(plan.n_sub[i]), float(plan.h[i])
 
-    def step(self, st: State, dt: float) -> tuple[int, float]:
-        n_sub, h = self.substeps(dt)
+    def step(self, st: State, dt: float) -> tuple[int, float, int]:
+        """One frame; returns (most sub-steps of a tree, its sub-step, branch-steps)."""
+        plan = self.plan(dt)
         pk = self.packed
-        kernels.aero_substeps(pk.branches, pk.planes, pk.params, wind_frame(self.wind, st.time, st.time + dt),
-                              st.time, h, n_sub, st.arrays(), self._wind0, self._wind1)
-        return n_sub, h
+        # the wind at the tips at the start of the frame is the previous frame's
+        # end sample, unless the state was not stepped here last
+        sample0 = self._wind_key != (id(st), st.time, st.n_steps)
+        scr = kernels.Scratch(wind0=self._wind[0], wind1=self._wind[1], carried=self._carried, jac=self._jac)
+        self._fail[:] = np.nan
+        args = (pk.branches, pk.planes, pk.params, wind_frame(self.wind, st.time, st.time + dt), plan,
+                float(st.time), sample0, st.arrays(), scr, self._fail)
+        with tree_threads(self.model.n_tree):
+            kernels.aero_frame(*args)
+        if not np.isnan(self._fail).all():
+            self._wind_key = None
+            raise failure(self.model, self._fail)
+        self._wind.reverse()
+        n_max = int(plan.n_sub.max()) if plan.n_sub.size else 1
+        self._wind_key = (id(st), st.time + dt, st.n_steps + n_max)
+        branch_steps = int(np.dot(plan.n_sub.astype(np.int64), np.diff(self.model.tree_branch_start)))
+        return n_max, float(plan.h.min()) if plan.h.size else dt, branch_steps

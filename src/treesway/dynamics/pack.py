@@ -14,11 +14,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from treesway import kernels
+from treesway.aero import Coefficients
 from treesway.model import TreeModel
 from treesway.wind import WindField
 
 from .params import DynamicsParams
 
+F64 = NDArray[np.float64]
 I32 = NDArray[np.int32]
 
 
@@ -40,33 +42,70 @@ class Packed:
     plane_order: I32
 
 
-def wood_coefficient(model: TreeModel, wood_drag_cd: float, air_density: float) -> NDArray[np.float64]:
+def wood_coefficient(model: TreeModel, wood_drag_cd: float, air_density: float) -> F64:
     """(n,) bare-wood drag coefficient ``1/2 rho C_D (2 r) L`` (a cylinder across the flow), kg/m."""
     return 0.5 * air_density * wood_drag_cd * 2.0 * model.branch_radius * model.branch_length
 
 
-def pack_branches(model: TreeModel, wood_drag_cd: float = 0.0, air_density: float = 0.0) -> kernels.Branches:
+def ground_swing_limit(model: TreeModel, limit_deg: float, ground_margin: float) -> F64:
+    """(n_tree,) largest swing of each tree's root, radians (the ground rule,
+    docs/physics.md): ``limit_deg``, and at most ``ground_margin`` times the
+    tilt at which the rest tree, tilted rigidly about its root's base toward
+    its lowest side, would touch the ground (the horizontal plane through the
+    root's base)."""
+    t = model.branch_tree
+    root_base = model.branch_base[model.tree_branch_start[:-1]]  # each tree's first branch is its root
+    pts = np.concatenate([model.branch_base, model.branch_tip]) - np.concatenate([root_base[t], root_base[t]])
+    tree = np.concatenate([t, t])
+    reach = np.hypot(pts[:, 0], pts[:, 2])
+    ok = reach > 1e-9
+    tilt = np.full(model.n_tree, np.pi / 2)
+    np.minimum.at(tilt, tree[ok], np.arctan2(np.maximum(pts[ok, 1], 0.0), reach[ok]))
+    return np.minimum(np.radians(limit_deg), ground_margin * tilt)
+
+
+def lift_over_cos(coefficients: Coefficients, n: int | None = None) -> tuple[F64, F64]:
+    """The kernels' tables: ``C_D(s)`` and ``C_L(s) / cos(alpha)`` sampled
+    uniformly in ``s = sin(alpha)`` over [-1, 1] (the lift is
+    ``q S (C_L / cos alpha) (N - s W_hat)``, Eq. 13, with no division in the
+    kernel); face-on (``s = +-1``, ``cos = 0``) the ratio is extrapolated from
+    its neighbours."""
+    cl, cd = coefficients.tables()
+    s = np.linspace(-1.0, 1.0, cl.size)
+    cos = np.sqrt(np.maximum(1.0 - s * s, 0.0))
+    ratio = np.divide(cl, cos, out=np.zeros_like(cl), where=cos > 0)
+    ratio[0] = 2.0 * ratio[1] - ratio[2]
+    ratio[-1] = 2.0 * ratio[-2] - ratio[-3]
+    return np.ascontiguousarray(cd, np.float64), np.ascontiguousarray(ratio, np.float64)
+
+
+def pack_branches(model: TreeModel, wood_drag_cd: float = 0.0, air_density: float = 0.0,
+                  swing_limit: F64 | None = None) -> kernels.Branches:
     """The model's branch arrays as the kernels take them (``plane_start``
-    indexes the planes sorted by branch, as :func:`pack` sorts them)."""
+    indexes the planes sorted by branch, as :func:`pack` sorts them;
+    ``swing_limit`` (n_tree,) radians, default none)."""
     plane_start = np.searchsorted(np.sort(model.plane_branch), np.arange(model.n_branch + 1)).astype(np.int32)
+    limit = np.full(model.n_branch, np.inf)
+    if swing_limit is not None:
+        roots = model.tree_branch_start[:-1]
+        limit[roots] = model.branch_length[roots] * np.tan(np.minimum(swing_limit, np.radians(89.0)))
     return kernels.Branches(
         parent=model.branch_parent, rel_rot=model.branch_rel_rot, attach=model.branch_attach,
-        length=model.branch_length, stiffness=model.branch_stiffness, eff_mass=model.branch_eff_mass,
-        damping=model.branch_damping, wood_coef=wood_coefficient(model, wood_drag_cd, air_density),
+        length=model.branch_length, stiffness=model.branch_stiffness,
+        wood_coef=wood_coefficient(model, wood_drag_cd, air_density), swing_limit=limit,
         plane_start=plane_start, tree_start=model.tree_branch_start)
 
 
 def pack(model: TreeModel, params: DynamicsParams) -> Packed:
     order = np.argsort(model.plane_branch, kind="stable").astype(np.int32)
-    planes = kernels.Planes(branch=np.ascontiguousarray(model.plane_branch[order]),
-                            area=np.ascontiguousarray(model.plane_area[order]),
+    planes = kernels.Planes(area=np.ascontiguousarray(model.plane_area[order]),
                             normal=np.ascontiguousarray(model.plane_normal[order]))
-    cl, cd = params.coefficients.tables()
+    cd, cl_cos = lift_over_cos(params.coefficients)
     kp = kernels.Params(rho=float(params.air_density), lift=bool(params.lift),
                         reconfig_speed=float(params.reconfig_speed), vogel=float(params.vogel_exponent),
-                        fixed_roots=bool(params.fix_roots), cl=np.ascontiguousarray(cl, np.float64),
-                        cd=np.ascontiguousarray(cd, np.float64))
-    branches = pack_branches(model, params.wood_drag_cd, params.air_density)
+                        fixed_roots=bool(params.fix_roots), cd=cd, cl_cos=cl_cos)
+    limit = ground_swing_limit(model, params.trunk_swing_limit_deg, params.ground_margin)
+    branches = pack_branches(model, params.wood_drag_cd, params.air_density, limit)
     return Packed(branches=branches, planes=planes, params=kp, plane_order=order)
 
 

@@ -27,7 +27,18 @@ class DynamicsParams:
             Default -0.7 (measured -0.5 to -1).
         fix_roots: hold the trunk (each root branch) still, as the paper does.
             Default True; False lets the trunk sway too.
-        substep_omega_dt: largest ``omega_max * dt_sub``. Default 0.35.
+        substep_omega_dt: largest ``omega_max * dt_sub`` of a tree's sub-step,
+            ``omega_max`` its fastest branch's ``sqrt(k / m)``. The integrator is
+            exact for each branch's oscillator, so this bounds accuracy only
+            (how often the load a twig passes on is sampled), not stability.
+            Default 2.5 (docs/physics.md: the accuracy-vs-cost curve).
+        trunk_swing_limit_deg: with ``fix_roots=False``, the largest swing of
+            a root (the trunk), degrees; at the limit it stops (no bounce).
+            Default 25.
+        ground_margin: a root's swing is also held below this fraction of the
+            tilt at which its rest tree, tilted rigidly about the root's base,
+            would touch the ground (the horizontal plane through that base), so
+            that a swaying crown stays above the ground. Default 0.6.
         spring_noise: the baseline's noise load amplitude ``P_B`` (Eq. 2), as a
             fraction of the mean horizontal drag load that the branch carries
             in the directional wind ``W1`` alone, so that the noise grows with
@@ -45,7 +56,9 @@ class DynamicsParams:
     reconfig_speed: float = 5.0
     vogel_exponent: float = -0.7
     fix_roots: bool = True
-    substep_omega_dt: float = 0.35
+    substep_omega_dt: float = 2.5
+    trunk_swing_limit_deg: float = 25.0
+    ground_margin: float = 0.6
     spring_noise: float = 0.3
     spring_noise_beta: float = 2.0
     spring_noise_rate_hz: float = 8.0
@@ -57,7 +70,9 @@ class DynamicsParams:
         validate.non_negative("wood drag coefficient", self.wood_drag_cd)
         validate.positive("reconfiguration speed", self.reconfig_speed, "m/s")
         validate.number("Vogel exponent", self.vogel_exponent, min=-2.0, max=0.0)
-        validate.number("substep omega*dt", self.substep_omega_dt, min=0.01, max=1.5)
+        validate.number("substep omega*dt", self.substep_omega_dt, min=0.01, max=10.0)
+        validate.number("trunk swing limit", self.trunk_swing_limit_deg, min=0.0, max=89.0, unit="degrees")
+        validate.number("ground margin", self.ground_margin, min=0.0, max=1.0)
         validate.number("spring noise", self.spring_noise, min=0.0, max=10.0)
         validate.number("spring noise beta", self.spring_noise_beta, min=0.0, max=6.0)
         validate.positive("spring noise rate", self.spring_noise_rate_hz, "Hz")

@@ -10,6 +10,7 @@ from treesway.model import TreeModel
 from treesway.wind import WindField
 
 from .aero import AeroMethod
+from .integrator import max_substep
 from .pack import Packed, pack
 from .params import DynamicsParams
 from .spring import SpringMethod
@@ -28,7 +29,8 @@ class Simulator:
         state: the mutable :class:`State`.
         packed: the kernels' static inputs (:class:`~treesway.dynamics.pack.Packed`),
             built once; read-only, for tests and tools that call single kernels.
-        dt_max: the longest sub-step, s.
+        dt_max: the longest sub-step of the model's stiffest tree (the aero
+            method's sub-step rule), s.
     """
 
     def __init__(self, model: TreeModel, wind: WindField, params: DynamicsParams | None = None,
@@ -42,10 +44,9 @@ class Simulator:
         self._method: AeroMethod | SpringMethod
         if self.params.method == "aero":
             self._method = AeroMethod(model, wind, self.params, self.packed)
-            self.dt_max = self._method.dt_max
         else:
             self._method = SpringMethod(model, wind, self.params, self.packed, seed)
-            self.dt_max = AeroMethod(model, wind, self.params, self.packed).dt_max
+        self.dt_max = max_substep(model, self.params)
         self.last_substep_dt = 0.0
 
     @property
@@ -60,15 +61,20 @@ class Simulator:
         return load
 
     def substeps(self, dt: float) -> tuple[int, float]:
-        """How a frame step ``dt`` is divided: (count, sub-step length)."""
+        """How a frame step ``dt`` is divided for the tree with the most
+        sub-steps: (count, sub-step length). Each tree of a forest has its own."""
         return self._method.substeps(dt)
 
     def step(self, dt: float) -> State:
-        """Advance the state by ``dt`` s (any positive frame step)."""
+        """Advance the state by ``dt`` s (any positive frame step).
+
+        Raises :class:`~treesway.validate.SimulationError` (one line naming
+        the tree and the time) if a tree's state goes non-finite."""
         dt = validate.positive("dt", dt, "s")
         st = self.state
-        n_sub, h = self._method.step(st, dt)
+        n_sub, h, branch_steps = self._method.step(st, dt)
         st.time += dt
         st.n_steps += n_sub
+        st.branch_steps += branch_steps
         self.last_substep_dt = h
         return st

@@ -12,24 +12,26 @@ from treesway.model import TreeModel
 from treesway.noise import NoiseBank
 from treesway.wind import WindField
 
+from .aero import failure
 from .pack import Packed, wind_frame
 from .params import DynamicsParams
 from .state import State, rest_state
+from .threads import tree_threads
 
 F64 = NDArray[np.float64]
 
 
 class SpringMethod:
-    """One quasi-static pose per frame."""
+    """One quasi-static pose per frame, all trees in parallel."""
 
     def __init__(self, model: TreeModel, wind: WindField, params: DynamicsParams, packed: Packed, seed: int):
         self.model, self.wind, self.params, self.packed = model, wind, params, packed
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x535052]))
         self._noise = NoiseBank(model.n_branch, 2, params.spring_noise_beta, params.spring_noise_rate_hz, rng)
-        self._noise_amp = params.spring_noise * self.mean_drag_load()
         self._noise_load = np.zeros((model.n_branch, 3))
         self._noise_buf = np.zeros((model.n_branch, 2))
         self._carried = np.zeros((model.n_branch, 3))
+        self._noise_amp = params.spring_noise * self.mean_drag_load()
 
     def mean_drag_load(self) -> F64:
         """(n,) magnitude of the horizontal drag load each branch carries in
@@ -38,25 +40,28 @@ class SpringMethod:
         st = rest_state(self.model)
         calm = kernels.Wind(tex=np.zeros_like(w.textures), shift=w.shift, texel=float(w.texel),
                             mean0=w.mean, mean1=w.mean)
-        kernels.spring_forces(pk.branches, pk.planes, pk.params, calm, 0.0, st.arrays())
-        kernels.propagate(pk.branches.parent, st.load)
-        return np.linalg.norm(st.load, axis=1)
+        carried = np.zeros((self.model.n_branch, 3))
+        kernels.spring_frame(pk.branches, pk.planes, pk.params, calm, 0.0, np.zeros_like(carried), carried,
+                             st.arrays())
+        return np.linalg.norm(carried, axis=1)
 
     def substeps(self, dt: float) -> tuple[int, float]:
         return 1, dt
 
-    def step(self, st: State, dt: float) -> tuple[int, float]:
+    def step(self, st: State, dt: float) -> tuple[int, float, int]:
         pk = self.packed
         t = st.time + dt
         u_old = st.u.copy()
-        arrays = st.arrays()
-        kernels.spring_forces(pk.branches, pk.planes, pk.params, wind_frame(self.wind, t, t), t, arrays)
-        carried = self._carried
-        carried[:] = st.load
-        kernels.propagate(pk.branches.parent, carried)  # state.load stays the external load
         nz = self._noise.sample(t, out=self._noise_buf)
         self._noise_load[:, 0] = self._noise_amp * nz[:, 0]  # P_B N_x(t), horizontal
         self._noise_load[:, 2] = self._noise_amp * nz[:, 1]  # P_B N_z(t), horizontal
-        kernels.spring_pose(pk.branches, pk.params, carried, self._noise_load, arrays)
+        with tree_threads(self.model.n_tree):
+            kernels.spring_frame(pk.branches, pk.planes, pk.params, wind_frame(self.wind, t, t), t,
+                                 self._noise_load, self._carried, st.arrays())  # state.load stays the external load
+        ok = np.isfinite(st.u).all(axis=1)
+        if not ok.all():
+            fail = np.full(self.model.n_tree, np.nan)
+            fail[np.unique(self.model.branch_tree[~ok])] = t
+            raise failure(self.model, fail)
         st.v[:] = (st.u - u_old) / dt
-        return 1, dt
+        return 1, dt, self.model.n_branch

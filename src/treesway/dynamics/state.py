@@ -33,7 +33,10 @@ class State:
         wood: (n, 3) bare-wood drag on each branch at the last sub-step, N.
         force_ext: (n, 3) extra world force at each tip, N (zero unless a
             caller sets it: a pluck test, an interaction).
-        n_steps: dynamics steps taken (sub-steps counted).
+        n_steps: dynamics steps taken (sub-steps counted; in a forest, those
+            of the tree with the most sub-steps).
+        branch_steps: branch sub-steps taken (each tree's sub-steps times
+            its branches, summed).
     """
 
     time: float
@@ -49,6 +52,7 @@ class State:
     wood: F64
     force_ext: F64
     n_steps: int = 0
+    branch_steps: int = 0
 
     def copy(self) -> State:
         return copy.deepcopy(self)

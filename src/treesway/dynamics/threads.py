@@ -1,0 +1,48 @@
+"""How many threads the kernels run on (numba's thread pool).
+
+Trees are stepped in parallel, one tree per thread at a time; the results are
+bit-identical for any thread count. A single tree runs on one thread.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numba
+
+from treesway import validate
+
+
+def max_threads() -> int:
+    """The most threads available (numba's pool: the machine's cores, or ``NUMBA_NUM_THREADS``)."""
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+
+
+def set_threads(n: object = None) -> int:
+    """Run the kernels on ``n`` threads (1 to :func:`max_threads`; ``None``:
+    all of them) from now on, in this thread; returns the count set."""
+    count = max_threads() if n is None else validate.integer("threads", n, min=1, max=max_threads())
+    numba.set_num_threads(count)
+    return count
+
+
+def get_threads() -> int:
+    """The threads the kernels run on now."""
+    return int(numba.get_num_threads())
+
+
+@contextmanager
+def tree_threads(n_tree: int) -> Iterator[int]:
+    """Run a kernel over ``n_tree`` trees on at most that many threads (one
+    tree: on the calling thread alone, where waking the pool costs more than it
+    gives), handing trees to threads one at a time (trees differ in size)."""
+    before = numba.get_num_threads()
+    n = max(1, min(before, n_tree))
+    numba.set_num_threads(n)
+    chunk = numba.set_parallel_chunksize(1)
+    try:
+        yield n
+    finally:
+        numba.set_parallel_chunksize(chunk)
+        numba.set_num_threads(before)
