@@ -115,6 +115,29 @@ def test_simulate_json_keys(capsys):
     assert out["rms_downwind_m"] > 0
 
 
+def test_simulate_json_reports_threads_trees_and_leaves(capsys):
+    assert main(["simulate", "--preset", "small", "--seconds", "2", "--json", "--threads", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["threads"] == 1 and out["n_trees"] == 1 and out["leaves"] is False
+    assert main(["simulate", "--preset", "small", "--seconds", "2", "--json", "--leaves"]) == 0
+    assert json.loads(capsys.readouterr().out)["leaves"] is True
+
+
+def test_a_diverged_simulation_is_one_line_and_exit_3(monkeypatch, capsys):
+    """A SimulationError (a state gone non-finite, tested in test_dynamics)
+    reaches the user as one line and a non-zero exit, not a traceback."""
+    from treesway import SimulationError
+    from treesway.scene import Scene
+
+    def diverge(self, dt):
+        raise SimulationError("tree 'small' (tree 0 of 1) went non-finite at t = 0.5000 s")
+
+    monkeypatch.setattr(Scene, "advance", diverge)
+    assert main(["simulate", "--preset", "small", "--seconds", "1"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["treesway simulate: error: tree 'small' (tree 0 of 1) went non-finite at t = 0.5000 s"]
+
+
 @pytest.mark.parametrize("args, needle", [
     (["simulate", "--preset", "oak"], "--preset: got 'oak'"),
     (["simulate", "--preset", "small", "--method", "euler"], "--method: got 'euler'"),
@@ -124,6 +147,8 @@ def test_simulate_json_keys(capsys):
     (["simulate", "--preset", "small", "--beta", "-1"], "--beta: got -1"),
     (["simulate", "--preset", "small", "--seed", "x"], "--seed: got 'x'"),
     (["info", "--tree", "nope.json"], "does not exist"),
+    (["simulate", "--preset", "small", "--threads", "0"], "--threads: got '0'"),
+    (["simulate", "--preset", "small", "--threads", "two"], "--threads: got 'two'"),
 ])
 def test_cli_bad_input_is_one_line(args, needle):
     r = subprocess.run([sys.executable, "-m", "treesway.cli", *args], capture_output=True, text=True, timeout=120)

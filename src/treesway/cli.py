@@ -19,7 +19,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import __version__, options, validate
-from .validate import ParameterError
+from .validate import ParameterError, SimulationError
+
+EXIT_SIMULATION_FAILED = 3
 
 COMMAND_MODULES = ("treesway.render.command", "treesway.analysis.command", "treesway.export.command")
 
@@ -78,13 +80,21 @@ def cmd_info(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------
 
 
-def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, progress: bool = True) -> dict:
+def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, progress: bool = True,
+                leaves: bool = False) -> dict:
     """Run ``scene`` for ``seconds`` at frame step ``dt``; RMS of terminal tips
     about their mean after the warm-up (default ``min(5 s, seconds / 4)``),
-    and the run's speed. Memory does not grow with the run's length."""
+    and the run's speed (compilation excluded: the kernels are warmed first).
+    ``leaves``: also compute every frame's leaf transforms on the CPU
+    (``scene.leaf_matrices()``), to measure the whole frame's work; the
+    statistics need no leaves. Memory does not grow with the run's length."""
     from tqdm import tqdm
 
+    from .dynamics import get_threads
     from .measure import TipStats
+    from .scene import warm_up
+
+    warm_up()
 
     n_frames = max(1, int(round(seconds / dt)))
     warm = min(5.0, 0.25 * seconds) if warmup is None else warmup
@@ -99,7 +109,8 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         t0 = time.perf_counter()
         scene.advance(dt)
         dyn_time += time.perf_counter() - t0
-        scene.leaf_matrices()  # the whole frame's work, leaves included
+        if leaves:
+            scene.leaf_matrices()
         if k >= n_warm:
             tips = scene.state.tip[term]
             finite = finite and bool(np.isfinite(tips).all())
@@ -117,6 +128,9 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         "method": scene.sim.method,
         "tree": scene.model.name,
         "finite": finite,
+        "n_trees": scene.model.n_tree,
+        "threads": min(get_threads(), scene.model.n_tree),
+        "leaves": bool(leaves),
     })
     return out
 
@@ -134,7 +148,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
     scene = Scene(model, wind, dyn, seed=seed)
-    out = run_summary(scene, seconds, dt, warmup=warmup, progress=not args.json and sys.stderr.isatty())
+    out = run_summary(scene, seconds, dt, warmup=warmup, progress=not args.json and sys.stderr.isatty(),
+                      leaves=args.leaves)
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -145,8 +160,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"  downwind   {out['rms_downwind_m'] * 100:8.3f} cm")
         print(f"  crosswind  {out['rms_crosswind_m'] * 100:8.3f} cm")
         print(f"  vertical   {out['rms_vertical_m'] * 100:8.3f} cm")
+        what = "with CPU leaf transforms" if out["leaves"] else "without leaf transforms (--leaves to add them)"
         print(f"speed: {out['steps_per_s']:.0f} dynamics steps/s (sub-step {out['substep_dt_s'] * 1e3:.2f} ms), "
-              f"{out['realtime_factor']:.1f}x real time with leaves")
+              f"{out['realtime_factor']:.1f}x real time {what}, {out['threads']} thread(s)")
     return 0
 
 
@@ -175,6 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="frame step, s, at most 0.5 (default 1/30; sub-stepping is internal)")
     p.add_argument("--warmup", type=float, default=None, metavar="S",
                    help="simulated seconds left out of the statistics (default: 5 s or a quarter of the run)")
+    p.add_argument("--leaves", action="store_true",
+                   help="also compute the leaf transforms every frame (CPU), to time the whole frame's work")
     options.add_seed_option(p)
     options.add_wind_options(p)
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -200,6 +218,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ParameterError as e:
         print(f"treesway {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except SimulationError as e:  # the state went non-finite: one line, not a traceback
+        print(f"treesway {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_SIMULATION_FAILED
     except KeyboardInterrupt:
         print(f"treesway {args.command}: interrupted", file=sys.stderr)
         return 130

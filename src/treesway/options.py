@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 
 from . import validate
-from .dynamics import METHODS, DynamicsParams
+from .dynamics import METHODS, DynamicsParams, max_threads, set_threads
 from .generate import PRESETS
 from .validate import ParameterError
 from .wind import WindParams
@@ -46,6 +46,9 @@ def add_method_options(p: argparse.ArgumentParser) -> None:
                    help=f"branch dynamics: {' or '.join(METHODS)} (default aero)")
     p.add_argument("--sway-trunk", action="store_true",
                    help="let the trunk sway too (the paper holds it fixed)")
+    p.add_argument("--threads", default=None, metavar="N",
+                   help="threads for the branch dynamics, one tree per thread at a time; the results do not "
+                        "depend on it (default: all cores)")
 
 
 def add_seed_option(p: argparse.ArgumentParser) -> None:
@@ -65,8 +68,19 @@ def wind_from_args(args: argparse.Namespace) -> WindParams:
 
 
 def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
+    """The dynamics parameters; also sets the kernels' threads (``--threads``)."""
     method = validate.choice("--method", args.method, METHODS)
+    threads_from_args(args)
     return DynamicsParams(method=method, fix_roots=not getattr(args, "sway_trunk", False)).validated()
+
+
+def threads_from_args(args: argparse.Namespace) -> int:
+    """Set the kernels' threads from ``--threads`` (default: all cores); returns the count."""
+    n = getattr(args, "threads", None)
+    try:
+        return set_threads(n)
+    except ParameterError:
+        raise ParameterError(f"--threads: got {n!r}, expected an integer from 1 to {max_threads()}") from None
 
 
 def seed_from_args(args: argparse.Namespace) -> int:

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from treesway import options, validate
-from treesway.validate import ParameterError
+from treesway.validate import ParameterError, SimulationError
 
 EXIT_CLAIM_FAILED = 1
 EXIT_INTERNAL_ERROR = 3
@@ -66,7 +66,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     try:
         result = run_analysis(model, wind, params, progress=progress)
         paths = write_outputs(result, out_dir)
-    except (ParameterError, KeyboardInterrupt, BrokenPipeError):
+    except (ParameterError, SimulationError, KeyboardInterrupt, BrokenPipeError):
         raise
     except Exception:
         # exit 1 means "a claim failed"; a crash must not look like one

@@ -19,6 +19,7 @@ motion runs in real time whatever the frame rate.
 
 from __future__ import annotations
 
+import textwrap
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -27,6 +28,7 @@ import numpy as np
 
 from treesway.dynamics import DynamicsParams
 from treesway.model import TreeModel, without_leaves
+from treesway.validate import SimulationError
 from treesway.wind import WindParams
 
 HELP = ("Left/Right wind dir   Up/Down speed   T/G turbulence   B/V beta\n"
@@ -95,6 +97,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self._readout = ""
             self.shots = 0
             self.message = ""
+            self.failed: str | None = None  # a SimulationError: shown instead of the torn tree
 
         def _new_scene(self, state):
             m = model if self.leafy else leafless_model
@@ -104,9 +107,18 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.scene = self._new_scene(self.scene.state)
 
         def on_render(self, t: float, frametime: float):
-            if not self.paused or self.step_once:
-                self.scene.advance(min(max(frametime, 1e-3), 0.05) if not self.step_once else 1 / 30)
+            if self.failed is None and (not self.paused or self.step_once):
+                try:
+                    self.scene.advance(min(max(frametime, 1e-3), 0.05) if not self.step_once else 1 / 30)
+                except SimulationError as e:
+                    self.failed = str(e)
                 self.step_once = False
+            if self.failed is not None:  # never draw a non-finite state
+                self.screen.clear()
+                w, h = self.screen.size
+                text = "\n".join(["simulation stopped:", *textwrap.wrap(self.failed, 72), "R: reset   Q: quit"])
+                self.overlay.draw(text, (w, h), 10, 10, "tl")
+                return
             self.renderer.show_leaves = self.leafy
             self.renderer.update(self.scene)
             self.screen.clear()
@@ -165,6 +177,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             elif key == k.S:
                 self.step_once = True
             elif key == k.R:
+                self.failed = None
                 self.scene = self._new_scene(None)
                 self.camera = camera_for(model, self.cam_names[self.cam_index])
             elif key == k.C:
