@@ -38,24 +38,28 @@ def test_static_deflection_is_f_over_k():
     assert np.arctan2(axis[0], axis[1]) == pytest.approx(np.arctan(F / k / 0.5), rel=1e-9)
 
 
-def test_free_vibration_frequency():
-    m = one_branch(length=0.6, radius=0.006, damping_ratio=0.0)
-    sim = Simulator(m, WindField(CALM), DynamicsParams(fix_roots=False, wood_drag_cd=0.0))
+def _ring(sim, dt, frames):
+    """Pluck branch 0 by 1 cm and record its free vibration; returns
+    (u_x per frame, frequency from the interpolated upward zero crossings)."""
     sim.state.u[0] = [0.01, 0.0]
-    dt = 1 / 240
     xs = []
-    for _ in range(240 * 4):
+    for _ in range(frames):
         sim.step(dt)
         xs.append(sim.state.u[0, 0])
     x = np.array(xs)
     t = np.arange(1, x.size + 1) * dt
-    # upward zero crossings, interpolated
     idx = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
     tc = t[idx] - x[idx] * dt / (x[idx + 1] - x[idx])
-    f_measured = (len(tc) - 1) / (tc[-1] - tc[0])
+    return x, (len(tc) - 1) / (tc[-1] - tc[0])
+
+
+def test_free_vibration_frequency():
+    m = one_branch(length=0.6, radius=0.006, damping_ratio=0.0)
+    sim = Simulator(m, WindField(CALM), DynamicsParams(fix_roots=False, wood_drag_cd=0.0))
+    x, f_measured = _ring(sim, 1 / 240, 240 * 4)
     f_expected = np.sqrt(m.branch_stiffness[0] / m.branch_eff_mass[0]) / (2 * np.pi)
     assert f_measured == pytest.approx(f_expected, rel=0.02)
-    # no damping: amplitude kept (semi-implicit Euler does not drift)
+    # no damping: amplitude kept
     assert np.abs(x[-240:]).max() == pytest.approx(0.01, rel=0.02)
 
 
@@ -297,16 +301,7 @@ def test_pluck_frequency_and_amplitude_at_a_long_sub_step():
     sim = Simulator(m, WindField(CALM), DynamicsParams(fix_roots=False, wood_drag_cd=0.0,
                                                       substep_omega_dt=omega * dt * 1.01))
     assert sim.substeps(dt)[0] == 1 and omega * dt > 2
-    sim.state.u[0] = [0.01, 0.0]
-    x = []
-    for _ in range(24 * 8):
-        sim.step(dt)
-        x.append(sim.state.u[0, 0])
-    x = np.array(x)
-    t = np.arange(1, x.size + 1) * dt
-    idx = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
-    tc = t[idx] - x[idx] * dt / (x[idx + 1] - x[idx])
-    f_measured = (len(tc) - 1) / (tc[-1] - tc[0])
+    _, f_measured = _ring(sim, dt, 24 * 8)
     assert f_measured == pytest.approx(omega / (2 * np.pi), rel=0.02)
     energy = 0.5 * m.branch_stiffness[0] * sim.state.u[0] ** 2 + 0.5 * m.branch_eff_mass[0] * sim.state.v[0] ** 2
     assert energy.sum() == pytest.approx(0.5 * m.branch_stiffness[0] * 0.01**2, rel=1e-9)

@@ -149,12 +149,12 @@ class Arrays(NamedTuple):
 
 
 class Scratch(NamedTuple):
-    """Work arrays of a frame (``n`` rows; each tree uses its own rows)."""
+    """The wind samples of a frame (``n`` rows; each tree uses its own rows;
+    kept between frames: the end of one is the start of the next). The other
+    work arrays live per tree, on its thread (in cache, never written back)."""
 
     wind0: np.ndarray  # (n, 3) wind at the tips at the start of the frame, m/s
     wind1: np.ndarray  # (n, 3) at the end of the frame (sampled at the start's tips), m/s
-    carried: np.ndarray  # (n, 3) carried load (own + subtree), N
-    jac: np.ndarray  # (n, 4) J: own bending force vs own bending velocity, row-major 2x2, N s/m (see _advance)
 
 
 # ---------------------------------------------------------------------------
@@ -164,18 +164,26 @@ class Scratch(NamedTuple):
 
 @njit(**INLINE)
 def _bilinear(tex, u: float, v: float) -> float:
-    """Periodic bilinear lookup, ``u`` along axis 0 and ``v`` along axis 1, in texels."""
+    """Periodic bilinear lookup, ``u`` along axis 0 and ``v`` along axis 1, in
+    texels. (Wrapped in floating point: an integer modulo by the texture size
+    costs more than the whole lookup.)"""
     n = tex.shape[0]
-    fu = np.floor(u)
-    fv = np.floor(v)
+    fn = float(n)
+    inv_n = 1.0 / fn
+    u = u - fn * math.floor(u * inv_n)  # [0, n)
+    v = v - fn * math.floor(v * inv_n)
+    fu = math.floor(u)
+    fv = math.floor(v)
     wu = u - fu
     wv = v - fv
-    i0 = int(fu) % n
-    j0 = int(fv) % n
-    i1 = (i0 + 1) % n
-    j1 = (j0 + 1) % n
-    return ((tex[i0, j0] * (1.0 - wv) + tex[i0, j1] * wv) * (1.0 - wu)
-            + (tex[i1, j0] * (1.0 - wv) + tex[i1, j1] * wv) * wu)
+    i0 = min(int(fu), n - 1)
+    j0 = min(int(fv), n - 1)
+    i1 = i0 + 1 if i0 < n - 1 else 0
+    j1 = j0 + 1 if j0 < n - 1 else 0
+    a = tex[i0, j0]
+    ab = a + (tex[i0, j1] - a) * wv
+    c = tex[i1, j0]
+    return ab + ((c + (tex[i1, j1] - c) * wv) - ab) * wu
 
 
 @njit(**INLINE)
@@ -216,58 +224,71 @@ def _sample_tips(wind, t, mean, tip, s, e, out):
 
 
 @njit(**INLINE)
-def swing_matrix(ux: float, uz: float, length: float, out: np.ndarray) -> None:
-    """Rotation taking +Y to ``t = normalize(ux, L, uz)`` (minimal rotation,
-    Rodrigues without trigonometry): ``R = I + [v]x + [v]x^2 / (1 + t_y)``,
-    ``v = Y x t``."""
+def _pre_root(br, st, i):
+    """A root's base (written to ``pos[i]``) and pre-swing frame (returned,
+    9 numbers row-major): its rest placement in the world."""
+    for a in range(3):
+        st.pos[i, a] = br.attach[i, a]
+    rr = br.rel_rot
+    return (rr[i, 0, 0], rr[i, 0, 1], rr[i, 0, 2], rr[i, 1, 0], rr[i, 1, 1], rr[i, 1, 2],
+            rr[i, 2, 0], rr[i, 2, 1], rr[i, 2, 2])
+
+
+@njit(**INLINE)
+def _pre_child(br, st, p, i):
+    """Branch ``i``'s base (written to ``pos[i]``) and pre-swing frame
+    (returned, 9 numbers row-major): its parent ``p``'s animated frame times
+    its rest rotation; the parent is posed. (Scalars, not a scratch array: the
+    compiler keeps them in registers.)"""
+    r = st.rot
+    q = br.rel_rot
+    p00, p01, p02 = r[p, 0, 0], r[p, 0, 1], r[p, 0, 2]
+    p10, p11, p12 = r[p, 1, 0], r[p, 1, 1], r[p, 1, 2]
+    p20, p21, p22 = r[p, 2, 0], r[p, 2, 1], r[p, 2, 2]
+    q00, q01, q02 = q[i, 0, 0], q[i, 0, 1], q[i, 0, 2]
+    q10, q11, q12 = q[i, 1, 0], q[i, 1, 1], q[i, 1, 2]
+    q20, q21, q22 = q[i, 2, 0], q[i, 2, 1], q[i, 2, 2]
+    ax, ay, az = br.attach[i, 0], br.attach[i, 1], br.attach[i, 2]
+    bx, by, bz = st.pos[p, 0], st.pos[p, 1], st.pos[p, 2]
+    st.pos[i, 0] = bx + p00 * ax + p01 * ay + p02 * az
+    st.pos[i, 1] = by + p10 * ax + p11 * ay + p12 * az
+    st.pos[i, 2] = bz + p20 * ax + p21 * ay + p22 * az
+    return (p00 * q00 + p01 * q10 + p02 * q20, p00 * q01 + p01 * q11 + p02 * q21, p00 * q02 + p01 * q12 + p02 * q22,
+            p10 * q00 + p11 * q10 + p12 * q20, p10 * q01 + p11 * q11 + p12 * q21, p10 * q02 + p11 * q12 + p12 * q22,
+            p20 * q00 + p21 * q10 + p22 * q20, p20 * q01 + p21 * q11 + p22 * q21, p20 * q02 + p21 * q12 + p22 * q22)
+
+
+@njit(**INLINE)
+def _swing_pose(br, st, i, pre):
+    """Pre-swing axes, world rotation (the pre-swing frame ``pre``, 9 numbers
+    row-major, times the swing of ``u[i]``, Eq. 6) and tip of branch ``i``.
+
+    The swing takes +Y to ``t = normalize(u_x, L, u_z)`` (minimal rotation,
+    Rodrigues without trigonometry): ``S = I + [v]x + [v]x^2 / (1 + t_y)``,
+    ``v = Y x t``, i.e. rows ``(1 - k tx^2, tx, -k tx tz)``, ``(-tx, ty, -tz)``,
+    ``(-k tx tz, tz, 1 - k tz^2)`` with ``k = 1 / (1 + t_y)``."""
+    length = br.length[i]
+    ux = st.u[i, 0]
+    uz = st.u[i, 1]
     inv = 1.0 / math.sqrt(ux * ux + length * length + uz * uz)
     tx = ux * inv
     ty = length * inv
     tz = uz * inv
     k = 1.0 / (1.0 + ty)
-    out[0, 0] = 1.0 - k * tx * tx
-    out[0, 1] = tx
-    out[0, 2] = -k * tx * tz
-    out[1, 0] = -tx
-    out[1, 1] = ty
-    out[1, 2] = -tz
-    out[2, 0] = -k * tx * tz
-    out[2, 1] = tz
-    out[2, 2] = 1.0 - k * tz * tz
-
-
-@njit(**INLINE)
-def _pre_root(br, st, i, pre):
-    """A root's base and pre-swing frame: its rest placement in the world."""
+    s00 = 1.0 - k * tx * tx
+    s02 = -k * tx * tz
+    s22 = 1.0 - k * tz * tz
     for a in range(3):
-        st.pos[i, a] = br.attach[i, a]
-        for b in range(3):
-            pre[a, b] = br.rel_rot[i, a, b]
-
-
-@njit(**INLINE)
-def _pre_child(br, st, p, i, pre):
-    """Branch ``i``'s base and pre-swing frame (its parent ``p``'s animated
-    frame times its rest rotation); the parent is posed."""
-    for a in range(3):
-        st.pos[i, a] = (st.pos[p, a] + st.rot[p, a, 0] * br.attach[i, 0]
-                        + st.rot[p, a, 1] * br.attach[i, 1] + st.rot[p, a, 2] * br.attach[i, 2])
-        for b in range(3):
-            pre[a, b] = (st.rot[p, a, 0] * br.rel_rot[i, 0, b] + st.rot[p, a, 1] * br.rel_rot[i, 1, b]
-                         + st.rot[p, a, 2] * br.rel_rot[i, 2, b])
-
-
-@njit(**INLINE)
-def _swing_pose(br, st, i, pre, sw):
-    """Pre-swing axes, world rotation (pre-swing frame times the swing of
-    ``u[i]``, Eq. 6) and tip of branch ``i``."""
-    swing_matrix(st.u[i, 0], st.u[i, 1], br.length[i], sw)
-    for a in range(3):
-        st.ex[i, a] = pre[a, 0]
-        st.ez[i, a] = pre[a, 2]
-        for b in range(3):
-            st.rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
-        st.tip[i, a] = st.pos[i, a] + br.length[i] * st.rot[i, a, 1]
+        c0 = pre[3 * a]
+        c1 = pre[3 * a + 1]
+        c2 = pre[3 * a + 2]
+        st.ex[i, a] = c0
+        st.ez[i, a] = c2
+        st.rot[i, a, 0] = c0 * s00 - c1 * tx + c2 * s02
+        y = c0 * tx + c1 * ty + c2 * tz
+        st.rot[i, a, 1] = y
+        st.rot[i, a, 2] = c0 * s02 - c1 * tz + c2 * s22
+        st.tip[i, a] = st.pos[i, a] + length * y
 
 
 @njit(**PARALLEL)
@@ -280,15 +301,13 @@ def kinematics(br, st):
 
 @njit(**JIT)
 def _kinematics_tree(br, st, t):
-    pre = np.empty((3, 3))
-    sw = np.empty((3, 3))
     for i in range(br.tree_start[t], br.tree_start[t + 1]):
         p = br.parent[i]
         if p < 0:
-            _pre_root(br, st, i, pre)
+            pre = _pre_root(br, st, i)
         else:
-            _pre_child(br, st, p, i, pre)
-        _swing_pose(br, st, i, pre, sw)
+            pre = _pre_child(br, st, p, i)
+        _swing_pose(br, st, i, pre)
 
 
 @njit(**INLINE)
@@ -326,7 +345,7 @@ def _lookup(tab, s: float) -> float:
 
 
 @njit(**INLINE)
-def _advance(ux, uz, vx, vz, fx, fz, j00, j01, j10, j11, am1, b, c, d, bu, bv, h):
+def _advance(ux, uz, vx, vz, fx, fz, j00, j01, j10, j11, am1, b, c, d, bu, bv, inv_h):
     """One sub-step of a branch's tip in its two bending directions.
 
     ``m u'' + c u' + k u = f(u')`` with ``f`` held over the step at its value
@@ -344,7 +363,7 @@ def _advance(ux, uz, vx, vz, fx, fz, j00, j01, j10, j11, am1, b, c, d, bu, bv, h
     and does no work). Returns ``u1, v1``."""
     wx = fx - (j00 * vx + j01 * vz)
     wz = fz - (j10 * vx + j11 * vz)
-    g = bu / h
+    g = bu * inv_h
     m00 = 1.0 - g * j00
     m01 = -g * j01
     m10 = -g * j10
@@ -354,8 +373,8 @@ def _advance(ux, uz, vx, vz, fx, fz, j00, j01, j10, j11, am1, b, c, d, bu, bv, h
     inv = 1.0 / (m00 * m11 - m01 * m10)  # >= 1: J's symmetric part is negative (drag >= 0)
     dx = (m11 * rx - m01 * rz) * inv
     dz = (m00 * rz - m10 * rx) * inv
-    gx = wx + (j00 * dx + j01 * dz) / h
-    gz = wz + (j10 * dx + j11 * dz) / h
+    gx = wx + (j00 * dx + j01 * dz) * inv_h
+    gz = wz + (j10 * dx + j11 * dz) * inv_h
     return ux + dx, uz + dz, c * ux + d * vx + bv * gx, c * uz + d * vz + bv * gz
 
 
@@ -378,22 +397,27 @@ def aero_frame(br, pl, prm, wind, plan, t0, sample0, st, scr, fail):
     ``t`` went non-finite or beyond :data:`U_LIMIT` (left as it was, NaN,
     when it did not; a failed tree stops there)."""
     for t in prange(br.tree_start.shape[0] - 1):
-        _aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t)
+        aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t)
 
 
 @njit(**JIT)
-def _aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
-    """:func:`aero_frame` for tree ``t``. (A function of its own: numba loses
-    the writes into NamedTuple members made directly in a ``prange`` body.)"""
+def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
+    """:func:`aero_frame` for tree ``t`` alone, on the calling thread (what
+    each thread runs; a model of one tree calls it directly). (A function of
+    its own: numba loses writes into NamedTuple members made directly in a
+    ``prange`` body.)"""
     s = br.tree_start[t]
     e = br.tree_start[t + 1]
     n_sub = plan.n_sub[t]
     h = plan.h[t]
+    inv_h = 1.0 / h
+    # this tree's work arrays, on its thread: carried load (N); and J (row-major
+    # 2x2, N s/m, see _advance) and half the own wood drag on the bending axes
+    carried = np.empty((e - s, 3))
+    aux = np.empty((e - s, 6))
     if sample0:
         _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
     _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
-    pre = np.empty((3, 3))
-    sw = np.empty((3, 3))
     n_pass = n_sub + 1
     k = 0
     while k < n_pass:
@@ -405,16 +429,17 @@ def _aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
                 # -- integrate sub-step k - 1 (the carried load, less half the
                 #    branch's own wood drag: it acts at mid-length)
                 if not (prm.fixed_roots and p < 0):
-                    bx = scr.carried[i, 0] - 0.5 * st.wood[i, 0]
-                    by = scr.carried[i, 1] - 0.5 * st.wood[i, 1]
-                    bz = scr.carried[i, 2] - 0.5 * st.wood[i, 2]
+                    li = i - s
+                    bx = carried[li, 0]
+                    by = carried[li, 1]
+                    bz = carried[li, 2]
                     ux, uz, vx, vz = _advance(
                         st.u[i, 0], st.u[i, 1], st.v[i, 0], st.v[i, 1],
-                        bx * st.ex[i, 0] + by * st.ex[i, 1] + bz * st.ex[i, 2],
-                        bx * st.ez[i, 0] + by * st.ez[i, 1] + bz * st.ez[i, 2],
-                        scr.jac[i, 0], scr.jac[i, 1], scr.jac[i, 2], scr.jac[i, 3],
+                        bx * st.ex[i, 0] + by * st.ex[i, 1] + bz * st.ex[i, 2] - aux[li, 4],
+                        bx * st.ez[i, 0] + by * st.ez[i, 1] + bz * st.ez[i, 2] - aux[li, 5],
+                        aux[li, 0], aux[li, 1], aux[li, 2], aux[li, 3],
                         plan.coef[i, 0], plan.coef[i, 1], plan.coef[i, 2], plan.coef[i, 3],
-                        plan.coef[i, 4], plan.coef[i, 5], h)
+                        plan.coef[i, 4], plan.coef[i, 5], inv_h)
                     if p < 0:
                         # the ground rule: a free root swings at most to its limit,
                         # where it stops (no bounce)
@@ -435,18 +460,15 @@ def _aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
                     st.v[i, 1] = vz
                 # -- pose (Fig. 5)
                 if p < 0:
-                    _pre_root(br, st, i, pre)
+                    pre = _pre_root(br, st, i)
                 else:
-                    _pre_child(br, st, p, i, pre)
-                _swing_pose(br, st, i, pre, sw)
+                    pre = _pre_child(br, st, p, i)
+                _swing_pose(br, st, i, pre)
             if k < n_sub:
                 # -- own forces for sub-step k and how they change with the own velocity
                 wx = scr.wind0[i, 0] + frac * (scr.wind1[i, 0] - scr.wind0[i, 0])
                 wy = scr.wind0[i, 1] + frac * (scr.wind1[i, 1] - scr.wind0[i, 1])
                 wz = scr.wind0[i, 2] + frac * (scr.wind1[i, 2] - scr.wind0[i, 2])
-                st.wind_at[i, 0] = wx
-                st.wind_at[i, 1] = wy
-                st.wind_at[i, 2] = wz
                 e0x = st.ex[i, 0]
                 e0y = st.ex[i, 1]
                 e0z = st.ex[i, 2]
@@ -468,12 +490,12 @@ def _aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
                 pz = rz - da * az
                 pn = math.sqrt(px * px + py * py + pz * pz)
                 cw = br.wood_coef[i]
-                st.wood[i, 0] = cw * pn * px
-                st.wood[i, 1] = cw * pn * py
-                st.wood[i, 2] = cw * pn * pz
-                lx = st.wood[i, 0] + st.force_ext[i, 0]
-                ly = st.wood[i, 1] + st.force_ext[i, 1]
-                lz = st.wood[i, 2] + st.force_ext[i, 2]
+                dx = cw * pn * px
+                dy = cw * pn * py
+                dz = cw * pn * pz
+                lx = dx + st.force_ext[i, 0]
+                ly = dy + st.force_ext[i, 1]
+                lz = dz + st.force_ext[i, 2]
                 # the velocity dependence, as a linear map of the relative air
                 # velocity frozen at its present value, F ~ M r with M r0 = F(r0)
                 # (see _advance): wood M = cw |p| (I - a a^T), symmetric; on the
@@ -532,21 +554,36 @@ def _aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
                     j11 -= kd
                     j01 -= al
                     j10 += al
-                st.load[i, 0] = lx
-                st.load[i, 1] = ly
-                st.load[i, 2] = lz
-                scr.carried[i, 0] = lx
-                scr.carried[i, 1] = ly
-                scr.carried[i, 2] = lz
-                scr.jac[i, 0] = j00
-                scr.jac[i, 1] = j01
-                scr.jac[i, 2] = j10
-                scr.jac[i, 3] = j11
+                li = i - s
+                carried[li, 0] = lx
+                carried[li, 1] = ly
+                carried[li, 2] = lz
+                aux[li, 0] = j00
+                aux[li, 1] = j01
+                aux[li, 2] = j10
+                aux[li, 3] = j11
+                aux[li, 4] = 0.5 * (e0x * dx + e0y * dy + e0z * dz)
+                aux[li, 5] = 0.5 * (e1x * dx + e1y * dy + e1z * dz)
+                if k == n_sub - 1:  # the state reports the last sub-step's loads
+                    st.wind_at[i, 0] = wx
+                    st.wind_at[i, 1] = wy
+                    st.wind_at[i, 2] = wz
+                    st.wood[i, 0] = dx
+                    st.wood[i, 1] = dy
+                    st.wood[i, 2] = dz
+                    st.load[i, 0] = lx
+                    st.load[i, 1] = ly
+                    st.load[i, 2] = lz
         if bad:
             fail[t] = t0 + k * h
             n_pass = 0  # this tree stops here
         elif k < n_sub:
-            _propagate(br.parent, scr.carried, s, e)
+            for i in range(e - 1, s, -1):  # Eq. 19, tips -> trunk (the root, first, passes nothing)
+                q = br.parent[i] - s
+                li = i - s
+                carried[q, 0] += carried[li, 0]
+                carried[q, 1] += carried[li, 1]
+                carried[q, 2] += carried[li, 2]
         k += 1
 
 
@@ -615,14 +652,12 @@ def _spring_tree(br, pl, prm, wind, t, noise_load, carried, st, t_):
         carried[i, 1] = st.force_ext[i, 1]
         carried[i, 2] = lz
     _propagate(br.parent, carried, s, e)
-    pre = np.empty((3, 3))
-    sw = np.empty((3, 3))
     for i in range(s, e):
         p = br.parent[i]
         if p < 0:
-            _pre_root(br, st, i, pre)
+            pre = _pre_root(br, st, i)
         else:
-            _pre_child(br, st, p, i, pre)
+            pre = _pre_child(br, st, p, i)
         if prm.fixed_roots and p < 0:
             st.u[i, 0] = 0.0
             st.u[i, 1] = 0.0
@@ -631,6 +666,6 @@ def _spring_tree(br, pl, prm, wind, t, noise_load, carried, st, t_):
             by = carried[i, 1] - 0.5 * st.wood[i, 1] + noise_load[i, 1]
             bz = carried[i, 2] - 0.5 * st.wood[i, 2] + noise_load[i, 2]
             inv_k = 1.0 / br.stiffness[i]
-            st.u[i, 0] = (bx * pre[0, 0] + by * pre[1, 0] + bz * pre[2, 0]) * inv_k
-            st.u[i, 1] = (bx * pre[0, 2] + by * pre[1, 2] + bz * pre[2, 2]) * inv_k
-        _swing_pose(br, st, i, pre, sw)
+            st.u[i, 0] = (bx * pre[0] + by * pre[3] + bz * pre[6]) * inv_k  # on the pre-swing x axis
+            st.u[i, 1] = (bx * pre[2] + by * pre[5] + bz * pre[8]) * inv_k  # and z axis
+        _swing_pose(br, st, i, pre)

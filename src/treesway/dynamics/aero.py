@@ -37,9 +37,8 @@ class AeroMethod:
         self.dt_max = float(self.tree_h_max.min()) if model.n_tree else np.inf
         n = model.n_branch
         self._wind = [np.empty((n, 3)), np.empty((n, 3))]
-        self._carried = np.zeros((n, 3))
-        self._jac = np.zeros((n, 4))
         self._fail = np.empty(model.n_tree)
+        self._tree_size = np.diff(model.tree_branch_start).astype(np.int64)
         self._wind_key: tuple | None = None
         self._plan_dt = -1.0
         self._plan: kernels.Plan | None = None
@@ -53,6 +52,8 @@ class AeroMethod:
             coef = propagator(m.branch_stiffness, m.branch_eff_mass, m.branch_damping, h[m.branch_tree])
             self._plan = kernels.Plan(n_sub=n_sub, h=h, coef=np.ascontiguousarray(coef))
             self._plan_dt = dt
+            self._plan_steps = (int(n_sub.max()) if n_sub.size else 1, float(h.min()) if h.size else dt,
+                                int(np.dot(n_sub.astype(np.int64), self._tree_size)))
         return self._plan
 
     def substeps(self, dt: float) -> tuple[int, float]:
@@ -67,17 +68,19 @@ class AeroMethod:
         # the wind at the tips at the start of the frame is the previous frame's
         # end sample, unless the state was not stepped here last
         sample0 = self._wind_key != (id(st), st.time, st.n_steps)
-        scr = kernels.Scratch(wind0=self._wind[0], wind1=self._wind[1], carried=self._carried, jac=self._jac)
+        scr = kernels.Scratch(wind0=self._wind[0], wind1=self._wind[1])
         self._fail[:] = np.nan
         args = (pk.branches, pk.planes, pk.params, wind_frame(self.wind, st.time, st.time + dt), plan,
                 float(st.time), sample0, st.arrays(), scr, self._fail)
-        with tree_threads(self.model.n_tree):
-            kernels.aero_frame(*args)
+        if self.model.n_tree == 1:  # on this thread: no pool to wake
+            kernels.aero_tree(*args, 0)
+        else:
+            with tree_threads(self.model.n_tree):
+                kernels.aero_frame(*args)
         if not np.isnan(self._fail).all():
             self._wind_key = None
             raise failure(self.model, self._fail)
         self._wind.reverse()
-        n_max = int(plan.n_sub.max()) if plan.n_sub.size else 1
+        n_max, h_min, branch_steps = self._plan_steps
         self._wind_key = (id(st), st.time + dt, st.n_steps + n_max)
-        branch_steps = int(np.dot(plan.n_sub.astype(np.int64), np.diff(self.model.tree_branch_start)))
-        return n_max, float(plan.h.min()) if plan.h.size else dt, branch_steps
+        return n_max, h_min, branch_steps
