@@ -1,10 +1,11 @@
-"""Frozen copy of the branch-dynamics kernel as it was before the forest-scale
+"""Frozen copy of the branch-dynamics and leaf kernels as they were before the forest-scale
 rewrite (single thread, one global sub-step, semi-implicit Euler, 33
 positional arguments): the baseline that ``bench_core.py`` measures beside
 today's code in the same run. Do not edit: it is a yardstick, not library code.
 
 :class:`BaselineAero` steps a model with it exactly as the old ``Simulator``
-did (aero method only).
+did (aero method only); :func:`baseline_leaf_matrices` computes a scene's
+leaf transforms with the old single-thread leaf kernel.
 """
 
 from __future__ import annotations
@@ -358,3 +359,73 @@ class BaselineAero:
             st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, st.wind_at, st.wood, st.load)
         st.time += dt
         st.n_steps += n_sub
+
+
+# ---- leaves (from leaves.py) ------------------------------------------------
+
+
+@njit(cache=True, fastmath=True)
+def leaf_frame(tables, rate, index, offset, amplitude, spiral, ref_speed, max_gain, t, wind_at, use_wind,
+               leaf_branch, leaf_offset, leaf_rot, rot, pos, out):
+    """Angles (Eqs. 7-10, as :meth:`LeafMotion.angles`) and world transforms
+    of every leaf in one pass: branch @ rest @ R_Y(tx) R_X(ty) R_Z(tr)."""
+    n_len = tables.shape[1]
+    angles = np.empty((1, 3))
+    for li in range(leaf_branch.shape[0]):
+        b = leaf_branch[li]
+        gain = 1.0
+        if use_wind:
+            w = math.sqrt(wind_at[b, 0] ** 2 + wind_at[b, 1] ** 2 + wind_at[b, 2] ** 2)
+            gain = min(w / ref_speed, max_gain)
+        for c in range(3):
+            x = t * rate + offset[li, c]
+            f = math.floor(x)
+            wgt = x - f
+            j0 = int(f) % n_len
+            j1 = (j0 + 1) % n_len
+            tb = index[li, c]
+            angles[0, c] = gain * amplitude[c] * (tables[tb, j0] * (1.0 - wgt) + tables[tb, j1] * wgt)
+        angles[0, 2] += spiral * angles[0, 0]
+        _leaf_matrix(li, b, angles, leaf_offset, leaf_rot, rot, pos, out)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _leaf_matrix(li, b, angles, leaf_offset, leaf_rot, rot, pos, out):
+    """out[li] = [rot[b] | pos[b]] @ [leaf_rot[li] | leaf_offset[li]] @ R_Y(tx) R_X(ty) R_Z(tr)."""
+    cx, sx = math.cos(angles[0, 0]), math.sin(angles[0, 0])
+    cy, sy = math.cos(angles[0, 1]), math.sin(angles[0, 1])
+    cr, sr = math.cos(angles[0, 2]), math.sin(angles[0, 2])
+    # F = R_Y(tx) @ R_X(ty) @ R_Z(tr), written out
+    f00 = cx * cr + sx * sy * sr
+    f01 = -cx * sr + sx * sy * cr
+    f02 = sx * cy
+    f10 = cy * sr
+    f11 = cy * cr
+    f12 = -sy
+    f20 = -sx * cr + cx * sy * sr
+    f21 = sx * sr + cx * sy * cr
+    f22 = cx * cy
+    for a in range(3):
+        # row a of rot[b] @ leaf_rot[li] (world from leaf rest frame)
+        g0 = rot[b, a, 0] * leaf_rot[li, 0, 0] + rot[b, a, 1] * leaf_rot[li, 1, 0] + rot[b, a, 2] * leaf_rot[li, 2, 0]
+        g1 = rot[b, a, 0] * leaf_rot[li, 0, 1] + rot[b, a, 1] * leaf_rot[li, 1, 1] + rot[b, a, 2] * leaf_rot[li, 2, 1]
+        g2 = rot[b, a, 0] * leaf_rot[li, 0, 2] + rot[b, a, 1] * leaf_rot[li, 1, 2] + rot[b, a, 2] * leaf_rot[li, 2, 2]
+        out[li, a, 0] = g0 * f00 + g1 * f10 + g2 * f20
+        out[li, a, 1] = g0 * f01 + g1 * f11 + g2 * f21
+        out[li, a, 2] = g0 * f02 + g1 * f12 + g2 * f22
+        out[li, a, 3] = (pos[b, a] + rot[b, a, 0] * leaf_offset[li, 0] + rot[b, a, 1] * leaf_offset[li, 1]
+                         + rot[b, a, 2] * leaf_offset[li, 2])
+    out[li, 3, 0] = 0.0
+    out[li, 3, 1] = 0.0
+    out[li, 3, 2] = 0.0
+    out[li, 3, 3] = 1.0
+
+
+def baseline_leaf_matrices(scene, out):
+    """A scene's leaf transforms with the frozen leaf kernel (one thread)."""
+    lm, st, m = scene.leaves, scene.state, scene.model
+    nb, p = lm.noise, lm.params
+    leaf_frame(nb.tables, nb.rate_hz, nb.index, nb.offset, lm.amplitude, p.spiral, p.reference_speed,
+               p.max_gain, float(st.time), st.wind_at, True, m.leaf_branch, m.leaf_offset, m.leaf_rot,
+               st.rot, st.pos, out)
+    return out

@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
 from . import validate
@@ -33,6 +33,12 @@ from .noise import NoiseBank
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
+
+LEAF_NOISE_TABLES = 32
+"""Noise tables all leaves share (each leaf channel reads its own table at its
+own random offset into 4096 samples, 410 s at the default rate): 32 float32
+tables (512 kB) stay in a core's cache while a frame's leaves are computed;
+256 (4 MB) did not and cost half of each leaf's time."""
 
 
 @dataclass(frozen=True)
@@ -80,10 +86,15 @@ class LeafMotion:
         self.params = (params or LeafParams()).validated()
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x4C454146]))
         self.noise = NoiseBank(model.n_leaf, 3, self.params.beta, self.params.rate_hz, rng,
-                               n_tables=256, length=4096)
+                               n_tables=LEAF_NOISE_TABLES, length=4096)
         p = self.params
         self.amplitude = np.radians([p.horizontal_deg, p.vertical_deg, p.petiole_deg])
         self._angles = np.zeros((model.n_leaf, 3))
+        # what the CPU kernel reads per leaf, compact (float32 where the output's precision allows)
+        self._tables32 = np.ascontiguousarray(self.noise.tables, np.float32)
+        self._leaf_rot32 = np.ascontiguousarray(model.leaf_rot, np.float32)
+        self._leaf_offset32 = np.ascontiguousarray(model.leaf_offset, np.float32)
+        self._gain = np.ones(model.n_branch)
 
     def angles(self, t: float, wind_at: F64 | None = None) -> F64:
         """(n_leaf, 3) ``(theta_X, theta_Y, theta_R)`` in radians at time ``t``."""
@@ -98,74 +109,120 @@ class LeafMotion:
     def matrices(self, t: float, rot: F64, pos: F64, wind_at: F64 | None = None,
                  out: F32 | None = None) -> F32:
         """(n_leaf, 4, 4) float32 world transforms (column vectors, metres).
-        ``rot``/``pos`` are the branches' animated rotations and bases."""
+        ``rot``/``pos`` are the branches' animated rotations and bases.
+        Computed on all cores (leaves in parallel; the same result for any
+        thread count)."""
         m = self.model
         if out is None:
             out = np.empty((m.n_leaf, 4, 4), np.float32)
-        nb = self.noise
+        if m.n_leaf == 0:
+            return out
         p = self.params
-        wind = np.zeros((1, 3)) if wind_at is None else wind_at
-        leaf_frame(nb.tables, nb.rate_hz, nb.index, nb.offset, self.amplitude, p.spiral, p.reference_speed,
-                   p.max_gain, float(t), wind, wind_at is not None, m.leaf_branch, m.leaf_offset, m.leaf_rot,
-                   rot, pos, out)
+        if wind_at is None:
+            self._gain[:] = 1.0
+        else:
+            branch_gain(wind_at, 1.0 / p.reference_speed, p.max_gain, self._gain)
+        nb = self.noise
+        n_len = nb.tables.shape[1]
+        # the phase t * rate reduced in float64 once; each leaf adds its offset
+        phase = math.fmod(float(t) * nb.rate_hz, float(n_len))
+        if phase < 0.0:
+            phase += n_len
+        leaf_frame(self._tables32, phase, nb.index, nb.offset, self.amplitude, p.spiral, self._gain,
+                   m.leaf_branch, self._leaf_offset32, self._leaf_rot32, rot, pos, out)
         return out
 
 
 @njit(cache=True, fastmath=True)
-def leaf_frame(tables, rate, index, offset, amplitude, spiral, ref_speed, max_gain, t, wind_at, use_wind,
-               leaf_branch, leaf_offset, leaf_rot, rot, pos, out):
-    """Angles (Eqs. 7-10, as :meth:`LeafMotion.angles`) and world transforms
-    of every leaf in one pass: branch @ rest @ R_Y(tx) R_X(ty) R_Z(tr)."""
-    n_len = tables.shape[1]
-    angles = np.empty((1, 3))
-    for li in range(leaf_branch.shape[0]):
-        b = leaf_branch[li]
-        gain = 1.0
-        if use_wind:
-            w = math.sqrt(wind_at[b, 0] ** 2 + wind_at[b, 1] ** 2 + wind_at[b, 2] ** 2)
-            gain = min(w / ref_speed, max_gain)
-        for c in range(3):
-            x = t * rate + offset[li, c]
-            f = math.floor(x)
-            wgt = x - f
-            j0 = int(f) % n_len
-            j1 = (j0 + 1) % n_len
-            tb = index[li, c]
-            angles[0, c] = gain * amplitude[c] * (tables[tb, j0] * (1.0 - wgt) + tables[tb, j1] * wgt)
-        angles[0, 2] += spiral * angles[0, 0]
-        _leaf_matrix(li, b, angles, leaf_offset, leaf_rot, rot, pos, out)
+def branch_gain(wind_at, inv_ref_speed, max_gain, out):
+    """Each branch's flutter gain ``min(|wind| / reference_speed, max_gain)``."""
+    for b in range(wind_at.shape[0]):
+        w = math.sqrt(wind_at[b, 0] ** 2 + wind_at[b, 1] ** 2 + wind_at[b, 2] ** 2)
+        out[b] = min(w * inv_ref_speed, max_gain)
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _leaf_matrix(li, b, angles, leaf_offset, leaf_rot, rot, pos, out):
-    """out[li] = [rot[b] | pos[b]] @ [leaf_rot[li] | leaf_offset[li]] @ R_Y(tx) R_X(ty) R_Z(tr)."""
-    cx, sx = math.cos(angles[0, 0]), math.sin(angles[0, 0])
-    cy, sy = math.cos(angles[0, 1]), math.sin(angles[0, 1])
-    cr, sr = math.cos(angles[0, 2]), math.sin(angles[0, 2])
-    # F = R_Y(tx) @ R_X(ty) @ R_Z(tr), written out
-    f00 = cx * cr + sx * sy * sr
-    f01 = -cx * sr + sx * sy * cr
-    f02 = sx * cy
-    f10 = cy * sr
-    f11 = cy * cr
-    f12 = -sy
-    f20 = -sx * cr + cx * sy * sr
-    f21 = sx * sr + cx * sy * cr
-    f22 = cx * cy
-    for a in range(3):
-        # row a of rot[b] @ leaf_rot[li] (world from leaf rest frame)
-        g0 = rot[b, a, 0] * leaf_rot[li, 0, 0] + rot[b, a, 1] * leaf_rot[li, 1, 0] + rot[b, a, 2] * leaf_rot[li, 2, 0]
-        g1 = rot[b, a, 0] * leaf_rot[li, 0, 1] + rot[b, a, 1] * leaf_rot[li, 1, 1] + rot[b, a, 2] * leaf_rot[li, 2, 1]
-        g2 = rot[b, a, 0] * leaf_rot[li, 0, 2] + rot[b, a, 1] * leaf_rot[li, 1, 2] + rot[b, a, 2] * leaf_rot[li, 2, 2]
-        out[li, a, 0] = g0 * f00 + g1 * f10 + g2 * f20
-        out[li, a, 1] = g0 * f01 + g1 * f11 + g2 * f21
-        out[li, a, 2] = g0 * f02 + g1 * f12 + g2 * f22
-        out[li, a, 3] = (pos[b, a] + rot[b, a, 0] * leaf_offset[li, 0] + rot[b, a, 1] * leaf_offset[li, 1]
-                         + rot[b, a, 2] * leaf_offset[li, 2])
-    out[li, 3, 0] = 0.0
-    out[li, 3, 1] = 0.0
-    out[li, 3, 2] = 0.0
-    out[li, 3, 3] = 1.0
+def _sincos(a: float) -> tuple[float, float]:
+    """sin and cos: a polynomial (error < 6e-8, below float32's) for
+    |a| <= pi/2, the leaf angles' usual range; the library beyond."""
+    if abs(a) <= 1.5707963267948966:
+        x2 = a * a
+        s = a * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (
+            1.0 / 362880.0 - x2 / 39916800.0)))))
+        c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 + x2 * (
+            -1.0 / 3628800.0 + x2 / 479001600.0)))))
+        return s, c
+    return math.sin(a), math.cos(a)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _read(tables, tb, x, n_len):
+    """Table ``tb`` at ``x`` samples, ``0 <= x < 2 n_len``, linear, periodic
+    (no integer modulo: it costs more than the rest of the lookup)."""
+    f = math.floor(x)
+    w = x - f
+    j0 = int(f)
+    if j0 >= n_len:
+        j0 -= n_len
+    j1 = j0 + 1
+    if j1 >= n_len:
+        j1 = 0
+    return tables[tb, j0] * (1.0 - w) + tables[tb, j1] * w
+
+
+@njit(cache=True, fastmath=True, parallel=True)
+def leaf_frame(tables, phase, index, offset, amplitude, spiral, gain, leaf_branch, leaf_offset, leaf_rot,
+               rot, pos, out):
+    """Angles (Eqs. 7-10, as :meth:`LeafMotion.angles`) and world transforms
+    of every leaf in one pass, leaves in parallel:
+    ``[rot | pos][b] @ [leaf_rot | leaf_offset] @ R_Y(tx) R_X(ty) R_Z(tr)``.
+    ``tables`` (float32) are read at ``phase + offset`` samples (``phase`` the
+    time's, reduced modulo the table length); ``gain`` is per branch."""
+    n_len = tables.shape[1]
+    for li in prange(leaf_branch.shape[0]):
+        b = leaf_branch[li]
+        g = gain[b]
+        tx = g * amplitude[0] * _read(tables, index[li, 0], phase + offset[li, 0], n_len)
+        ty = g * amplitude[1] * _read(tables, index[li, 1], phase + offset[li, 1], n_len)
+        tr = g * amplitude[2] * _read(tables, index[li, 2], phase + offset[li, 2], n_len) + spiral * tx
+        sx, cx = _sincos(tx)
+        sy, cy = _sincos(ty)
+        sr, cr = _sincos(tr)
+        # F = R_Y(tx) @ R_X(ty) @ R_Z(tr), written out
+        f00 = cx * cr + sx * sy * sr
+        f01 = -cx * sr + sx * sy * cr
+        f02 = sx * cy
+        f10 = cy * sr
+        f11 = cy * cr
+        f12 = -sy
+        f20 = -sx * cr + cx * sy * sr
+        f21 = sx * sr + cx * sy * cr
+        f22 = cx * cy
+        # local = leaf_rot @ F (the leaf in its branch's frame)
+        l00 = leaf_rot[li, 0, 0] * f00 + leaf_rot[li, 0, 1] * f10 + leaf_rot[li, 0, 2] * f20
+        l01 = leaf_rot[li, 0, 0] * f01 + leaf_rot[li, 0, 1] * f11 + leaf_rot[li, 0, 2] * f21
+        l02 = leaf_rot[li, 0, 0] * f02 + leaf_rot[li, 0, 1] * f12 + leaf_rot[li, 0, 2] * f22
+        l10 = leaf_rot[li, 1, 0] * f00 + leaf_rot[li, 1, 1] * f10 + leaf_rot[li, 1, 2] * f20
+        l11 = leaf_rot[li, 1, 0] * f01 + leaf_rot[li, 1, 1] * f11 + leaf_rot[li, 1, 2] * f21
+        l12 = leaf_rot[li, 1, 0] * f02 + leaf_rot[li, 1, 1] * f12 + leaf_rot[li, 1, 2] * f22
+        l20 = leaf_rot[li, 2, 0] * f00 + leaf_rot[li, 2, 1] * f10 + leaf_rot[li, 2, 2] * f20
+        l21 = leaf_rot[li, 2, 0] * f01 + leaf_rot[li, 2, 1] * f11 + leaf_rot[li, 2, 2] * f21
+        l22 = leaf_rot[li, 2, 0] * f02 + leaf_rot[li, 2, 1] * f12 + leaf_rot[li, 2, 2] * f22
+        ox = leaf_offset[li, 0]
+        oy = leaf_offset[li, 1]
+        oz = leaf_offset[li, 2]
+        for a in range(3):
+            r0 = rot[b, a, 0]
+            r1 = rot[b, a, 1]
+            r2 = rot[b, a, 2]
+            out[li, a, 0] = r0 * l00 + r1 * l10 + r2 * l20
+            out[li, a, 1] = r0 * l01 + r1 * l11 + r2 * l21
+            out[li, a, 2] = r0 * l02 + r1 * l12 + r2 * l22
+            out[li, a, 3] = pos[b, a] + r0 * ox + r1 * oy + r2 * oz
+        out[li, 3, 0] = 0.0
+        out[li, 3, 1] = 0.0
+        out[li, 3, 2] = 0.0
+        out[li, 3, 3] = 1.0
 
 
 def leaf_matrices_reference(model: TreeModel, angles: F64, rot: F64, pos: F64) -> F64:
