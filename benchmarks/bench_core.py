@@ -1,16 +1,22 @@
 """Speed of the simulation core (a benchmark, not a test).
 
-Prints, with the machine and library versions:
+Prints, with the machine, the load and library versions, each row beside
+today's frozen kernels (``baseline_kernels.py``: semi-implicit Euler, one
+global sub-step of omega_max dt <= 0.35, one thread) measured in the same run
+(the ratios are the numbers to track: the machine is shared and noisy; each
+figure is the best of several interleaved runs):
 
-1. dynamics steps per second of the ``paper`` tree (aero and spring), one core,
-   beside today's frozen kernel (``baseline_kernels.py``) and a plain
-   level-by-level numpy version of the same sub-step, measured in the same
-   run (the ratios are the numbers to track: machines are noisy);
-2. the time to compute all 16,380 leaf transforms for one frame;
-3. branch-steps per second for forests of generated trees of 10^3 to 10^6
-   branches (several trees step as one model).
+1. one ``paper`` tree, branch dynamics only: sub-steps/s, real-time factor at
+   1/30 s frames, and the frozen kernel's sub-steps/s that this real-time factor
+   equals; the spring method; a plain level-by-level numpy sub-step;
+2. leaf transforms of the paper tree (16,380 leaves) and of 100 of them;
+3. forests of 100 and 1,000 paper trees (``model.forest``): the whole
+   ``simulate`` run (``cli.run_summary``: dynamics and tip statistics), without
+   and with CPU leaf transforms, on 1 and 2 threads;
+4. branch-steps per second for forests of 1,000-branch trees, 10^3 to 10^6
+   branches, on 1 and 2 threads.
 
-Run: ``.venv/bin/python benchmarks/bench_core.py [--quick]``
+Run: ``.venv/bin/python benchmarks/bench_core.py [--quick] [--sections 1,2,3,4]``
 """
 
 from __future__ import annotations
@@ -20,16 +26,16 @@ import os
 import platform
 import time
 
-os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+import numba
+import numpy as np
 
-import numba  # noqa: E402
-import numpy as np  # noqa: E402
-
-import treesway  # noqa: E402
-from baseline_kernels import BaselineAero  # noqa: E402
-from treesway import DynamicsParams, Simulator, WindField, WindParams, forest, generate_tree, preset  # noqa: E402
-from treesway.generate import generated_params  # noqa: E402
-from treesway.scene import Scene  # noqa: E402
+import treesway
+from baseline_kernels import BaselineAero, baseline_leaf_matrices
+from treesway import DynamicsParams, Simulator, WindField, WindParams, forest, generate_tree, preset
+from treesway.cli import run_summary
+from treesway.dynamics import max_threads, set_threads
+from treesway.generate import generated_params
+from treesway.scene import Scene, warm_up
 
 
 def machine() -> str:
@@ -43,27 +49,41 @@ def machine() -> str:
     except OSError:
         pass
     return (f"{cpu}, {os.cpu_count()} logical cores; Python {platform.python_version()}, numpy {np.__version__}, "
-            f"numba {numba.__version__}, treesway {treesway.__version__}")
+            f"numba {numba.__version__} ({numba.threading_layer() if _threads_started() else 'threads not started'}),"
+            f" treesway {treesway.__version__}")
 
 
-def time_steps(sim, frames: int, dt: float, reps: int = 5) -> float:
-    """Dynamics steps (sub-steps counted) per wall second: the best of
-    ``reps`` runs of ``frames`` frames (the least disturbed by other load)."""
-    sim.step(dt)  # compile / warm
+def _threads_started() -> bool:
+    try:
+        numba.threading_layer()
+        return True
+    except ValueError:
+        return False
+
+
+def load() -> str:
+    try:
+        return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "load average unknown"
+
+
+def best_rate(sim, frames: int, dt: float, reps: int = 5, count=lambda s: s.state.n_steps) -> float:
+    """Best over ``reps`` runs of ``frames`` frames of ``count`` per wall second."""
     best = 0.0
     for _ in range(reps):
-        n0 = sim.state.n_steps
+        n0 = count(sim)
         t0 = time.perf_counter()
         for _ in range(frames):
             sim.step(dt)
-        best = max(best, (sim.state.n_steps - n0) / (time.perf_counter() - t0))
+        best = max(best, (count(sim) - n0) / (time.perf_counter() - t0))
     return best
 
 
 def numpy_level_substep(model, st, wind, h, t):
-    """The same aero sub-step written as level-by-level numpy (the baseline
-    the compiled kernel is measured against): wind + wood drag + plane drag,
-    propagation tip -> root by levels, integration, kinematics by levels."""
+    """The old aero sub-step written as level-by-level numpy (wind + wood drag
+    + plane drag, propagation tip -> root by levels, semi-implicit Euler,
+    kinematics by levels): the yardstick for the compiled kernels."""
     par = model.branch_parent
     w = wind.sample(st.tip, t)
     axis = st.rot[:, :, 1]
@@ -106,60 +126,155 @@ def numpy_level_substep(model, st, wind, h, t):
         st.tip[sl] = st.pos[sl] + L[:, None] * st.rot[sl][:, :, 1]
 
 
+def grid(k: int, spacing: float) -> np.ndarray:
+    side = int(np.ceil(np.sqrt(k)))
+    return np.array([[spacing * (i % side), 0.0, spacing * (i // side)] for i in range(k)])
+
+
+def section_paper(frames: int, dt: float) -> None:
+    paper = preset("paper")
+    wind = WindField(WindParams())
+    set_threads(1)
+    base = BaselineAero(paper, wind, DynamicsParams())
+    base.step(dt)
+    lib = Simulator(paper, wind, DynamicsParams())
+    lib.step(dt)
+    sps_b, sps_l = 0.0, 0.0
+    for _ in range(4):  # interleaved
+        sps_b = max(sps_b, best_rate(base, frames, dt, reps=1))
+        sps_l = max(sps_l, best_rate(lib, frames, dt, reps=1))
+    n_b, h_b = base.substeps(dt)
+    n_l, h_l = lib.substeps(dt)
+    rt_b, rt_l = sps_b * h_b, sps_l * h_l
+    print(f"\n[1] one paper tree ({paper.n_branch} branches, {paper.n_plane} planes), dynamics only, 1/30 s "
+          f"frames, one thread")
+    print(f"  frozen kernel  {sps_b:9.0f} sub-steps/s ({n_b} of {h_b * 1e3:.2f} ms a frame): {rt_b:6.1f}x real time")
+    print(f"  library        {sps_l:9.0f} sub-steps/s ({n_l} of {h_l * 1e3:.2f} ms a frame): {rt_l:6.1f}x real time"
+          f" = {rt_l / h_b:,.0f} frozen sub-steps/s equivalent; {rt_l / rt_b:.2f}x the frozen kernel"
+          f"   goals >= 64x, >= 13,000")
+    spring = Simulator(paper, wind, DynamicsParams(method="spring"))
+    spring.step(dt)
+    print(f"  spring         {best_rate(spring, frames, dt):9.0f} steps/s (quasi-static: one a frame)")
+    st = treesway.rest_state(paper)
+    n_np = max(20, frames // 2)
+    numpy_level_substep(paper, st, wind, h_b, 0.0)
+    t0 = time.perf_counter()
+    for k in range(n_np):
+        numpy_level_substep(paper, st, wind, h_b, k * h_b)
+    sps_np = n_np / (time.perf_counter() - t0)
+    print(f"  numpy level-by-level sub-step {sps_np:7.0f} /s: the frozen kernel is {sps_b / sps_np:.0f}x, "
+          f"the library {rt_l / (sps_np * h_b):.0f}x in real time")
+
+
+def time_leaves(scene, out, reps: int) -> tuple[float, float]:
+    """Best ms per frame of the frozen and the library leaf transforms."""
+    baseline_leaf_matrices(scene, out)
+    scene.leaves.matrices(scene.time, scene.state.rot, scene.state.pos, scene.state.wind_at, out=out)
+    best_b = best_l = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            baseline_leaf_matrices(scene, out)
+        best_b = min(best_b, (time.perf_counter() - t0) / reps)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            scene.leaves.matrices(scene.time, scene.state.rot, scene.state.pos, scene.state.wind_at, out=out)
+        best_l = min(best_l, (time.perf_counter() - t0) / reps)
+    return best_b * 1e3, best_l * 1e3
+
+
+def section_leaves(quick: bool) -> None:
+    paper = preset("paper")
+    print("\n[2] leaf transforms (CPU), ms per frame")
+    for k in (1, 100):
+        model = paper if k == 1 else forest([paper] * k, grid(k, 15.0))
+        scene = Scene(model)
+        scene.advance(1 / 30)
+        out = np.empty((model.n_leaf, 4, 4), np.float32)
+        row = []
+        for n in (1, max_threads()):
+            set_threads(n)
+            b, lib = time_leaves(scene, out, reps=(20 if k == 1 else 2) if not quick else (5 if k == 1 else 1))
+            row.append((n, b, lib))
+        b = min(r[1] for r in row)
+        libs = ", ".join(f"{lib:7.2f} ms on {n} thread{'s' if n > 1 else ''}" for n, _, lib in row)
+        print(f"  {model.n_leaf:>9,d} leaves: frozen kernel {b:7.2f} ms; library {libs}")
+
+
+def section_forest(quick: bool) -> None:
+    paper = preset("paper")
+    wind = WindParams()
+    sizes = [(100, 4.0 if quick else 10.0), (1000, 1.0 if quick else 2.0)]
+    print("\n[3] forests of paper trees: the whole simulate run (dynamics + tip statistics; cli.run_summary), "
+          "1/30 s frames")
+    for k, seconds in sizes:
+        model = forest([paper] * k, grid(k, 15.0))
+        parts = []
+        for leaves in (False, True):
+            for n in (1, max_threads()):
+                set_threads(n)
+                scene = Scene(model, wind, DynamicsParams())
+                out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False, leaves=leaves)
+                parts.append((leaves, n, out["realtime_factor"]))
+        base = BaselineAero(model, WindField(wind), DynamicsParams())
+        base.step(1 / 30)
+        nf = 3 if k == 100 else 1
+        sps_b = best_rate(base, nf, 1 / 30, reps=2)
+        rt_b = sps_b * base.substeps(1 / 30)[1]
+        print(f"  {k:>5} trees ({model.n_branch:,} branches, {model.n_leaf:,} leaves), {seconds:g} s simulated:")
+        for leaves, n, rt in parts:
+            what = "with CPU leaf transforms" if leaves else "dynamics + statistics   "
+            print(f"     {what} {n} thread{'s' if n > 1 else ' '}: {rt:6.2f}x real time")
+        print(f"     frozen kernel, dynamics only, 1 thread: {rt_b:6.2f}x real time"
+              + ("   goals (100 trees, 2 threads) >= 2x, >= 1x with leaves" if k == 100 else ""))
+
+
+def section_branch_steps(quick: bool) -> None:
+    wind = WindField(WindParams())
+    unit = generate_tree(generated_params(1000), seed=1)
+    print("\n[4] branch-steps per second, forests of 1,000-branch generated trees (aero, no leaves), 1/30 s frames")
+    sizes = [1, 10, 100] if quick else [1, 10, 100, 1000]
+    for k in sizes:
+        model = unit if k == 1 else forest([unit] * k, grid(k, 12.0))
+        frames = max(1, int(30_000 / model.n_branch))
+        set_threads(1)
+        base = BaselineAero(model, wind, DynamicsParams())
+        base.step(1 / 30)
+        b = best_rate(base, frames, 1 / 30, reps=3) * model.n_branch
+        row = []
+        for n in (1, max_threads()):
+            set_threads(n)
+            sim = Simulator(model, wind, DynamicsParams())
+            sim.step(1 / 30)
+            row.append((n, best_rate(sim, frames, 1 / 30, reps=3, count=lambda s: s.state.branch_steps)))
+        n_sub = sim.substeps(1 / 30)[0]
+        libs = ", ".join(f"{r / 1e6:5.1f} M on {n}" for n, r in row)
+        rt = ", ".join(f"{r / model.n_branch / n_sub / 30:5.1f}x on {n}" for n, r in row)
+        rt_b = b / model.n_branch * base.substeps(1 / 30)[1]
+        print(f"  {model.n_branch:>9,d} branches: frozen {b / 1e6:5.1f} M/s ({rt_b:5.1f}x real "
+              f"time); library {libs} thread(s) ({n_sub} sub-steps a frame: {rt})"
+              + ("   goal >= 25 M on 2" if k == 1000 else ""))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer frames, stop at 10^5 branches")
+    ap.add_argument("--sections", default="1,2,3,4", help="comma-separated sections to run")
     args = ap.parse_args()
-    frames = 60 if args.quick else 240
+    sections = {int(x) for x in args.sections.split(",")}
+    warm_up()
     print(f"machine: {machine()}")
-    print(f"numba threads: {numba.config.NUMBA_NUM_THREADS} (single core)")
-
-    paper = preset("paper")
-    wind = WindField(WindParams())
-    dt = 1 / 30
-    aero = Simulator(paper, wind, DynamicsParams(method="aero"))
-    sps = time_steps(aero, frames, dt)
-    sps_base = time_steps(BaselineAero(paper, wind, DynamicsParams()), frames, dt)
-    n_sub, h = aero.substeps(dt)
-    spring = Simulator(paper, wind, DynamicsParams(method="spring"))
-    sps_spring = time_steps(spring, frames, dt)
-    st = treesway.rest_state(paper)
-    n_np = 40 if args.quick else 150
-    numpy_level_substep(paper, st, wind, h, 0.0)
-    t0 = time.perf_counter()
-    for k in range(n_np):
-        numpy_level_substep(paper, st, wind, h, k * h)
-    sps_np = n_np / (time.perf_counter() - t0)
-    print("\n[1] paper tree (1160 branches, 546 planes), branch dynamics, one core")
-    print(f"  aero    {sps:10.0f} steps/s  (sub-step {h * 1e3:.2f} ms, {n_sub} per 1/30 s frame: "
-          f"{sps * h:.1f}x real time)   target >= 9000")
-    print(f"  today's frozen kernel {sps_base:8.0f} steps/s  -> library / frozen = {sps / sps_base:.2f}")
-    print(f"  spring  {sps_spring:10.0f} steps/s  (quasi-static: one step per frame)")
-    print(f"  numpy level-by-level baseline {sps_np:8.0f} steps/s  -> compiled kernel is {sps / sps_np:.1f}x")
-
-    scene = Scene(paper)
-    scene.advance(dt)
-    scene.leaf_matrices()
-    reps = 50 if args.quick else 200
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        scene.leaf_matrices()
-    ms = (time.perf_counter() - t0) / reps * 1e3
-    print(f"\n[2] leaf transforms: {paper.n_leaf} leaves in {ms:.2f} ms per frame   target <= 2 ms")
-
-    print("\n[3] branch-steps per second, forests of generated trees (aero, no leaves)")
-    unit = generate_tree(generated_params(1000), seed=1)
-    sizes = [1, 10, 100] if args.quick else [1, 10, 100, 1000]
-    for k in sizes:
-        side = int(np.ceil(np.sqrt(k)))
-        offs = np.array([[12.0 * (i % side), 0.0, 12.0 * (i // side)] for i in range(k)])
-        model = unit if k == 1 else forest([unit] * k, offs)
-        sim = Simulator(model, wind, DynamicsParams())
-        nf = max(1, int(frames * 100 / model.n_branch)) if k > 1 else frames
-        sps_k = time_steps(sim, nf, dt, reps=3)
-        sps_b = time_steps(BaselineAero(model, wind, DynamicsParams()), nf, dt, reps=3)
-        print(f"  {model.n_branch:>9,d} branches  {sps_k * model.n_branch / 1e6:7.1f} M branch-steps/s "
-              f"({sps_k:9.1f} steps/s); frozen kernel {sps_b * model.n_branch / 1e6:6.1f} M   target >= 15 M")
+    print(f"{load()} at the start; threads available: {max_threads()}")
+    if 1 in sections:
+        section_paper(60 if args.quick else 240, 1 / 30)
+    if 2 in sections:
+        section_leaves(args.quick)
+    if 3 in sections:
+        section_forest(args.quick)
+    if 4 in sections:
+        section_branch_steps(args.quick)
+    print(f"\n{load()} at the end")
+    set_threads(None)
 
 
 if __name__ == "__main__":
