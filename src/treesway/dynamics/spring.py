@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway import kernels
+from treesway import kernels, seeds
 from treesway.model import TreeModel
 from treesway.noise import NoiseBank
 from treesway.wind import WindField
@@ -26,7 +26,7 @@ class SpringMethod:
 
     def __init__(self, model: TreeModel, wind: WindField, params: DynamicsParams, packed: Packed, seed: int):
         self.model, self.wind, self.params, self.packed = model, wind, params, packed
-        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x535052]))
+        rng = seeds.rng(seed, "spring-noise")
         self._noise = NoiseBank(model.n_branch, 2, params.spring_noise_beta, params.spring_noise_rate_hz, rng)
         self._noise_load = np.zeros((model.n_branch, 3))
         self._noise_buf = np.zeros((model.n_branch, 2))
