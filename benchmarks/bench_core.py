@@ -262,7 +262,9 @@ def main() -> None:
     ap.add_argument("--sections", default="1,2,3,4", help="comma-separated sections to run")
     args = ap.parse_args()
     sections = {int(x) for x in args.sections.split(",")}
-    warm_up()
+    for method in ("aero", "spring"):
+        for n_tree in (1, 2):
+            warm_up(method, n_tree)
     print(f"machine: {machine()}")
     print(f"{load()} at the start; threads available: {max_threads()}")
     if 1 in sections:

@@ -104,7 +104,7 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
     from .measure import TipStats
     from .scene import warm_up
 
-    warm_up()
+    warm_up(scene.sim.method, scene.model.n_tree, leaves=leaves)  # compilation is not timed
 
     n_frames = max(1, int(round(seconds / dt)))
     warm = min(5.0, 0.25 * seconds) if warmup is None else warmup

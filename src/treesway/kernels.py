@@ -291,17 +291,12 @@ def _swing_pose(br, st, i, pre):
         st.tip[i, a] = st.pos[i, a] + length * y
 
 
-@njit(**PARALLEL)
-def kinematics(br, st):
-    """Trunk -> tips, tree by tree: world rotation ``rot``, base ``pos``,
-    ``tip`` and the pre-swing bending axes ``ex``, ``ez`` of every branch from ``u``."""
-    for t in prange(br.tree_start.shape[0] - 1):
-        _kinematics_tree(br, st, t)
-
-
 @njit(**JIT)
-def _kinematics_tree(br, st, t):
-    for i in range(br.tree_start[t], br.tree_start[t + 1]):
+def kinematics(br, st):
+    """Trunk -> tips: world rotation ``rot``, base ``pos``, ``tip`` and the
+    pre-swing bending axes ``ex``, ``ez`` of every branch from ``u`` (one
+    thread: it poses a state at rest once; the frames pose as they step)."""
+    for i in range(br.parent.shape[0]):
         p = br.parent[i]
         if p < 0:
             pre = _pre_root(br, st, i)

@@ -17,8 +17,10 @@ Leaf transforms are computed only when something reads them
 (:meth:`Scene.leaf_matrices`), once per frame however often they are read.
 
 The compiled kernels are compiled (or loaded from numba's on-disk cache) at
-the first :meth:`Scene.advance` (:func:`warm_up`), all at once, so timings
-taken after a warm-up are true speeds; on a terminal, a first run says so.
+the first :meth:`Scene.advance` (and the leaf kernels at the first
+:meth:`Scene.leaf_matrices`), those a scene of its kind runs at once
+(:func:`warm_up`), so timings taken after a warm-up are true speeds; on a
+terminal, a first run says so.
 """
 
 from __future__ import annotations
@@ -48,33 +50,50 @@ if TYPE_CHECKING:
 F32 = NDArray[np.float32]
 
 
-_WARM = False
+_WARMED: set[str] = set()
 _WARMING = threading.local()
 
 
-def _kernels_cached() -> bool | None:
-    """Whether numba's on-disk cache holds this version of every kernel a
-    scene runs (None: cannot tell)."""
+def _parts(method: str, n_tree: int, leaves: bool) -> list[str]:
+    """The groups of kernels a scene of this method and size runs."""
+    out = [f"{method}-{'forest' if n_tree > 1 else 'tree'}"]
+    if leaves:
+        out.append("leaves")
+    return out
+
+
+def _dispatchers(part: str) -> tuple[Any, ...]:
     from . import kernels, leaves, noise
 
-    dispatchers: tuple[Any, ...] = (kernels.aero_frame, kernels.spring_frame, kernels.kinematics,
-                                    kernels.propagate, kernels.sample_wind_many, leaves.leaf_frame,
-                                    noise.sample_noise_bank)
+    common: tuple[Any, ...] = (kernels.kinematics, kernels.sample_wind_many)
+    return common + {
+        "aero-tree": (kernels.aero_tree,),
+        "aero-forest": (kernels.aero_frame, kernels.aero_tree),
+        "spring-tree": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank),
+        "spring-forest": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank),
+        "leaves": (leaves.leaf_frame, leaves.branch_gain),
+    }[part]
+
+
+def _kernels_cached(parts: list[str]) -> bool | None:
+    """Whether numba's on-disk cache holds this version of every kernel of
+    ``parts`` (None: cannot tell)."""
     try:
-        return all(bool(d._cache._cache_file._load_index()) for d in dispatchers)  # numba's cache index
+        return all(bool(d._cache._cache_file._load_index())  # numba's cache index
+                   for part in parts for d in _dispatchers(part))
     except Exception:  # another numba's internals
         return None
 
 
-def warm_up(force: bool = False) -> float:
-    """Compile every kernel a scene runs (or load it from numba's on-disk
-    cache) by stepping a tiny forest of two two-branch trees once with each
-    method and computing its leaves; once per process. On a terminal (stderr
-    a tty), says "compiling kernels (first run only)" when the cache lacks
-    them (when that cannot be told: when it takes more than 3 s). Returns the
-    seconds it took (0 when already warm)."""
-    global _WARM
-    if (_WARM and not force) or getattr(_WARMING, "active", False):
+def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True) -> float:
+    """Compile the kernels a scene of ``method`` with ``n_tree`` trees runs
+    (and the leaf kernels if ``leaves``), or load them from numba's on-disk
+    cache, by stepping a tiny scene of as many trees once; each group once
+    per process. On a terminal (stderr a tty), says "compiling kernels (first
+    run only)" when the cache lacks them (when that cannot be told: when it
+    takes more than 3 s). Returns the seconds it took (0 when already warm)."""
+    parts = [x for x in _parts(method, n_tree, leaves) if x not in _WARMED]
+    if not parts or getattr(_WARMING, "active", False):
         return 0.0
     from .model import build_model, forest
 
@@ -84,7 +103,7 @@ def warm_up(force: bool = False) -> float:
         def say() -> None:
             print("compiling kernels (first run only) ...", file=sys.stderr, flush=True)
 
-        cached = _kernels_cached()
+        cached = _kernels_cached(parts)
         if cached is False:
             say()
         elif cached is None:
@@ -99,16 +118,16 @@ def warm_up(force: bool = False) -> float:
                            plane_normal=np.array([[0.0, 1, 0]]), leaf_branch=np.array([1]),
                            leaf_offset=np.zeros((1, 3)), leaf_rot=np.eye(3)[None], leaf_length=np.array([0.1]),
                            leaf_width=np.array([0.05]))
-        pair = forest([twig, twig], np.array([[0.0, 0, 0], [3.0, 0, 0]]))
-        for method in ("aero", "spring"):
-            scene = Scene(pair, dynamics=DynamicsParams(method=method))
-            scene.advance(1 / 30)
+        model = twig if n_tree == 1 else forest([twig, twig], np.array([[0.0, 0, 0], [3.0, 0, 0]]))
+        scene = Scene(model, dynamics=DynamicsParams(method=method))
+        scene.advance(1 / 30)
+        if leaves:
             scene.leaf_matrices()
     finally:
         _WARMING.active = False
         if timer is not None:
             timer.cancel()
-    _WARM = True
+    _WARMED.update(parts)
     return time.perf_counter() - t0
 
 
@@ -243,8 +262,7 @@ class Scene:
         """Advance by one frame step ``dt`` s (> 0; any frame step: the
         simulator takes stable sub-steps inside). The first call in a process
         compiles the kernels first, visibly (:func:`warm_up`)."""
-        if not _WARM:
-            warm_up()
+        warm_up(self.sim.method, self.model.n_tree, leaves=False)
         self.sim.step(dt)
 
     def branch_matrices(self) -> F32:
@@ -256,6 +274,7 @@ class Scene:
         """(n_leaf, 4, 4) float32 world transforms of the leaves at the current
         time, computed on first read after each frame (into ``out`` when given,
         else into a buffer the Scene reuses: copy it to keep it)."""
+        warm_up(self.sim.method, self.model.n_tree, leaves=True)
         st = self.sim.state
         key = (st.time, st.n_steps)
         if out is not None:
