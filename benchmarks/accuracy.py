@@ -210,7 +210,7 @@ def plot(results: dict) -> None:
         ax.set_xlabel("sub-steps per simulated second (labels: substep_omega_dt)")
         ax.set_ylabel("largest error over the wind axes (and bands), %")
         ax.set_title(f"{name}: error vs 0.5 ms references (A: same frames, B: 1/2400 s frames)", fontsize=9)
-        ax.legend(fontsize=6, loc="lower left", ncol=2)
+        ax.legend(fontsize=6, loc="upper right", ncol=2)
     fig.tight_layout()
     path = os.path.join(os.path.dirname(__file__), "..", "docs", "img", "accuracy.png")
     os.makedirs(os.path.dirname(path), exist_ok=True)

@@ -45,9 +45,11 @@ def test_calm_leaves_are_still(small):
     assert np.abs(ang).max() == 0
 
 
-def test_leaf_transforms_do_not_depend_on_threads(small):
+def test_leaf_transforms_do_not_depend_on_threads(small, monkeypatch):
+    from treesway import leaves
     from treesway.dynamics import get_threads, max_threads, set_threads
 
+    monkeypatch.setattr(leaves, "LEAVES_PER_THREAD", 8)  # the small tree's 72 leaves on several threads
     if max_threads() < 2:
         import pytest
 

@@ -28,11 +28,15 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from . import seeds, validate
+from .dynamics.threads import tree_threads
 from .model import TreeModel
 from .noise import NoiseBank
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
+
+LEAVES_PER_THREAD = 50_000
+"""Leaf transforms use one thread per this many leaves, up to all threads."""
 
 LEAF_NOISE_TABLES = 32
 """Noise tables all leaves share (each leaf channel reads its own table at its
@@ -128,8 +132,11 @@ class LeafMotion:
         phase = math.fmod(float(t) * nb.rate_hz, float(n_len))
         if phase < 0.0:
             phase += n_len
-        leaf_frame(self._tables32, phase, nb.index, nb.offset, self.amplitude, p.spiral, self._gain,
-                   m.leaf_branch, self._leaf_offset32, self._leaf_rot32, rot, pos, out)
+        # one thread per LEAVES_PER_THREAD leaves at most: for one tree's leaves,
+        # waking the pool costs more than it gives
+        with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD)):
+            leaf_frame(self._tables32, phase, nb.index, nb.offset, self.amplitude, p.spiral, self._gain,
+                       m.leaf_branch, self._leaf_offset32, self._leaf_rot32, rot, pos, out)
         return out
 
 

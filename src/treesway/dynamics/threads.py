@@ -34,9 +34,10 @@ def get_threads() -> int:
 
 @contextmanager
 def tree_threads(n_tree: int) -> Iterator[int]:
-    """Run a kernel over ``n_tree`` trees on at most that many threads (one
-    tree: on the calling thread alone, where waking the pool costs more than it
-    gives), handing trees to threads one at a time (trees differ in size)."""
+    """Run a kernel over ``n_tree`` trees (or work items) on at most that many
+    threads (one: on the calling thread alone, where waking the pool costs
+    more than it gives), handing them to threads one at a time (trees differ
+    in size)."""
     before = numba.get_num_threads()
     n = max(1, min(before, n_tree))
     numba.set_num_threads(n)
