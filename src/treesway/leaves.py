@@ -134,7 +134,7 @@ class LeafMotion:
             phase += n_len
         # one thread per LEAVES_PER_THREAD leaves at most: for one tree's leaves,
         # waking the pool costs more than it gives
-        with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD)):
+        with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0):
             leaf_frame(self._tables32, phase, nb.index, nb.offset, self.amplitude, p.spiral, self._gain,
                        m.leaf_branch, self._leaf_offset32, self._leaf_rot32, rot, pos, out)
         return out

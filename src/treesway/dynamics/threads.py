@@ -33,15 +33,16 @@ def get_threads() -> int:
 
 
 @contextmanager
-def tree_threads(n_tree: int) -> Iterator[int]:
+def tree_threads(n_tree: int, chunk: int = 1) -> Iterator[int]:
     """Run a kernel over ``n_tree`` trees (or work items) on at most that many
     threads (one: on the calling thread alone, where waking the pool costs
-    more than it gives), handing them to threads one at a time (trees differ
-    in size)."""
+    more than it gives), handing them to threads ``chunk`` at a time (trees
+    one at a time: they differ in size; 0: equal shares up front, for many
+    equal items)."""
     before = numba.get_num_threads()
     n = max(1, min(before, n_tree))
     numba.set_num_threads(n)
-    chunk = numba.set_parallel_chunksize(1)
+    chunk = numba.set_parallel_chunksize(chunk)
     try:
         yield n
     finally:
