@@ -102,9 +102,12 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
 
     from .dynamics import get_threads
     from .measure import TipStats
+    from .measure import warm_up as warm_stats
     from .scene import warm_up
 
-    warm_up(scene.sim.method, scene.model.n_tree, leaves=leaves)  # compilation is not timed
+    warm_up(scene.sim.method, scene.model.n_tree, leaves=leaves)  # compilation is not timed,
+    warm_stats()
+    scene.sim.substeps(dt)  # nor the once-per-frame-step plan (each branch's propagator)
 
     n_frames = max(1, int(round(seconds / dt)))
     warm = min(5.0, 0.25 * seconds) if warmup is None else warmup

@@ -339,6 +339,37 @@ def _lookup(tab, s: float) -> float:
     return tab[j] * (1.0 - w) + tab[j + 1] * w
 
 
+@njit(**JIT)
+def propagator(k, m, c, h, out):
+    """``out[i]`` = the exact sub-step of ``m u'' + c u' + k u = f`` over
+    ``h[i]`` with ``f`` held: ``a - 1, b, c, d, B_u, B_v`` of
+    ``u1 = a u0 + b v0 + B_u f``, ``v1 = c u0 + d v0 + B_v f`` (under-,
+    critically and over-damped; ``dynamics.integrator.propagator``)."""
+    for i in range(k.shape[0]):
+        hh = h[i]
+        w2 = k[i] / m[i]
+        g = c[i] / (2.0 * m[i])  # decay rate
+        q = w2 - g * g
+        wd = math.sqrt(abs(q))
+        x = wd * hh
+        e = math.exp(-g * hh)
+        if q > 0.0:  # under-damped
+            ec = e * math.cos(x)
+            es = e * math.sin(x) / wd if x > 1e-8 else e * hh
+        else:  # over-damped, written so that nothing overflows; critical: S = h
+            ep = math.exp((wd - g) * hh)
+            em = math.exp(-(wd + g) * hh)
+            ec = 0.5 * (ep + em)
+            es = (ep - em) / (2.0 * wd) if x > 1e-8 else e * hh
+        a = ec + g * es
+        out[i, 0] = a - 1.0
+        out[i, 1] = es
+        out[i, 2] = -w2 * es
+        out[i, 3] = ec - g * es
+        out[i, 4] = (1.0 - a) / k[i]
+        out[i, 5] = es / m[i]
+
+
 @njit(**INLINE)
 def _advance(ux, uz, vx, vz, fx, fz, j00, j01, j10, j11, am1, b, c, d, bu, bv, inv_h):
     """One sub-step of a branch's tip in its two bending directions.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 F64 = NDArray[np.float64]
@@ -39,9 +40,9 @@ class TipStats:
             self._sum = np.zeros_like(self._origin)
             self._sumsq = np.zeros_like(self._origin)
         assert self._sum is not None and self._sumsq is not None
-        x = (tips - self._origin) @ self.axes.T  # (n_tips, 3): downwind, crosswind, vertical
-        self._sum += x
-        self._sumsq += x * x
+        # one pass, no temporaries (a forest's half a million tips: numpy's
+        # (n, 3) @ (3, 3) and its temporaries took longer than the dynamics)
+        _accumulate(np.ascontiguousarray(tips, np.float64), self._origin, self.axes, self._sum, self._sumsq)
         self.n += 1
 
     def result(self) -> dict[str, float]:
@@ -60,6 +61,26 @@ class TipStats:
             "rms_vertical_m": float(r[2]),
             "rms_total_m": float(np.sqrt(ms.sum())),
         }
+
+
+@njit(cache=True, fastmath=True)
+def _accumulate(tips, origin, axes, total, total_sq):
+    """``x = (tips - origin) @ axes.T`` per tip (downwind, crosswind,
+    vertical); ``total += x``, ``total_sq += x * x``."""
+    for i in range(tips.shape[0]):
+        dx = tips[i, 0] - origin[i, 0]
+        dy = tips[i, 1] - origin[i, 1]
+        dz = tips[i, 2] - origin[i, 2]
+        for a in range(3):
+            x = dx * axes[a, 0] + dy * axes[a, 1] + dz * axes[a, 2]
+            total[i, a] += x
+            total_sq[i, a] += x * x
+
+
+def warm_up() -> None:
+    """Compile (or load) the statistics kernel before anything is timed."""
+    z = np.zeros((1, 3))
+    _accumulate(z, z, np.eye(3), z.copy(), z.copy())
 
 
 def axis_rms(tips: F64, direction: F64) -> dict[str, float]:

@@ -27,6 +27,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from treesway import kernels
 from treesway.model import TreeModel
 
 from .params import DynamicsParams
@@ -38,36 +39,16 @@ I32 = NDArray[np.int32]
 def propagator(k: F64, m: F64, c: F64, h: F64 | float) -> F64:
     """(n, 6) exact propagator of ``m u'' + c u' + k u = f`` over ``h`` s with
     ``f`` held: columns ``a - 1, b, c, d, B_u, B_v`` of
-    ``u1 = a u0 + b v0 + B_u f``, ``v1 = c u0 + d v0 + B_v f``
-    (under-, critically and over-damped)."""
-    k, m, c = (np.asarray(x, np.float64) for x in (k, m, c))
-    h = np.broadcast_to(np.asarray(h, np.float64), k.shape)
-    w2 = k / m
-    g = c / (2.0 * m)  # decay rate
-    q = w2 - g * g
-    wd = np.sqrt(np.abs(q))
-    x = wd * h
-    under = q > 0
-    # E = exp(-g h); EC = E cos(wd h) (or cosh), ES = E sin(wd h) / wd (or sinh / wd, or h)
-    e = np.exp(-g * h)
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        ec_u = e * np.cos(x)
-        es_u = e * np.where(x > 1e-8, np.sin(x) / np.where(wd > 0, wd, 1.0), h)
-        # over-damped: written with exp((wd - g) h) so that nothing overflows
-        ep = np.exp((wd - g) * h)
-        em = np.exp(-(wd + g) * h)
-        ec_o = 0.5 * (ep + em)
-        es_o = np.where(x > 1e-8, (ep - em) / (2.0 * np.where(wd > 0, wd, 1.0)), e * h)
-    ec = np.where(under, ec_u, ec_o)
-    es = np.where(under, es_u, es_o)
-    a = ec + g * es
+    ``u1 = a u0 + b v0 + B_u f``, ``v1 = c u0 + d v0 + B_v f``: with
+    ``omega0^2 = k / m``, ``g = c / 2m``, ``wd = sqrt(|omega0^2 - g^2|)``,
+    ``E = exp(-g h)``, ``C = cos(wd h)``, ``S = sin(wd h) / wd`` (cosh and
+    sinh / wd over-damped, ``S = h`` critically): ``a = E (C + g S)``,
+    ``b = E S``, ``c = -omega0^2 E S``, ``d = E (C - g S)``, ``B_u = (1 - a) / k``,
+    ``B_v = E S / m`` (``kernels.propagator``)."""
+    k, m, c = (np.ascontiguousarray(x, np.float64).reshape(-1) for x in (k, m, c))
+    hh = np.ascontiguousarray(np.broadcast_to(np.asarray(h, np.float64), k.shape))
     out = np.empty(k.shape + (6,))
-    out[..., 0] = a - 1.0
-    out[..., 1] = es
-    out[..., 2] = -w2 * es
-    out[..., 3] = ec - g * es
-    out[..., 4] = (1.0 - a) / k
-    out[..., 5] = es / m
+    kernels.propagator(k, m, c, hh, out)
     return out
 
 
