@@ -110,3 +110,70 @@ def test_view_without_display_says_so(capsys, monkeypatch):
     assert main(["view", "--preset", "small"]) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "no display" in err and "treesway render" in err
+
+
+DIVERGING_VIEWER = """
+import sys, time
+from treesway.scene import Scene
+from treesway.validate import SimulationError
+real = Scene.advance
+t0 = []
+def advance(self, dt):  # the first scene goes non-finite 3 s after it starts, once
+    t0.append(time.time())
+    if len(t0) > 1 and t0[-1] - t0[0] > 3.0 and not getattr(Scene, "failed_once", False):
+        Scene.failed_once = True
+        raise SimulationError("tree 'paper' (tree 0 of 1) went non-finite at t = 2.0000 s")
+    real(self, dt)
+Scene.advance = advance
+from treesway.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
+def test_viewer_shows_a_diverged_simulation_instead_of_drawing_it(tmp_path):
+    """A SimulationError in the viewer: the window stays, shows the message
+    and no tree (never a torn one); R starts again."""
+    display = f":{90 + (os.getpid() + 7) % 100}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = dict(os.environ, DISPLAY=display)
+    shots = tmp_path / "shots"
+    viewer = None
+    try:
+        time.sleep(1.0)
+        viewer = subprocess.Popen(
+            [sys.executable, "-c", DIVERGING_VIEWER, "view", "--preset", "paper", "--size", "400x300",
+             "--screenshot-dir", str(shots)],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+        def xdo(*args):
+            return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
+
+        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", 60), \
+            "viewer window did not appear"
+        for wid in xdo("search", "--name", "treesway").stdout.split():
+            xdo("windowfocus", wid)
+
+        def shot(n):
+            xdo("key", "F12")
+            assert _wait_for(lambda: (shots / f"treesway-{n:04d}.png").exists(), 20), f"screenshot {n} missing"
+            time.sleep(0.2)
+            return shots / f"treesway-{n:04d}.png"
+
+        time.sleep(5.0)  # past the failure
+        failed = shot(0)
+        assert viewer.poll() is None, "the viewer must stay open"
+        xdo("key", "r")
+        time.sleep(1.5)
+        again = shot(1)
+        xdo("key", "q")
+        assert viewer.wait(timeout=20) == 0
+        assert _green(failed) < 0.002, "a diverged state must not be drawn"
+        assert _green(again) > 0.02, "R starts the tree again"
+    finally:
+        if viewer is not None and viewer.poll() is None:
+            viewer.kill()
+            viewer.wait()
+        xvfb.terminate()
+        xvfb.wait()
