@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -39,9 +40,11 @@ def _wait_for(pred, timeout=30.0, step=0.2):
     return False
 
 
-@pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
-def test_viewer_keys_change_the_picture(tmp_path):
-    display = f":{90 + os.getpid() % 100}"
+@contextmanager
+def _viewer(tmp_path, argv, display_offset=0):
+    """Xvfb, a viewer started by ``argv`` (the python arguments after the
+    interpreter), its window focused; yields (process, xdotool, shot(n))."""
+    display = f":{90 + (os.getpid() + display_offset) % 100}"
     xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     env = dict(os.environ, DISPLAY=display)
@@ -49,10 +52,8 @@ def test_viewer_keys_change_the_picture(tmp_path):
     viewer = None
     try:
         time.sleep(1.0)
-        viewer = subprocess.Popen(
-            [sys.executable, "-m", "treesway.cli", "view", "--preset", "paper", "--size", "400x300",
-             "--wind-speed", "6", "--screenshot-dir", str(shots)],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        viewer = subprocess.Popen([sys.executable, *argv, "--screenshot-dir", str(shots)],
+                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
         def xdo(*args):
             return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
@@ -70,6 +71,19 @@ def test_viewer_keys_change_the_picture(tmp_path):
             time.sleep(0.2)
             return shots / f"treesway-{n:04d}.png"
 
+        yield viewer, xdo, shot
+    finally:
+        if viewer is not None and viewer.poll() is None:
+            viewer.kill()
+            viewer.wait()
+        xvfb.terminate()
+        xvfb.wait()
+
+
+@pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
+def test_viewer_keys_change_the_picture(tmp_path):
+    argv = ["-m", "treesway.cli", "view", "--preset", "paper", "--size", "400x300", "--wind-speed", "6"]
+    with _viewer(tmp_path, argv) as (viewer, xdo, shot):
         s0 = shot(0)
         time.sleep(1.0)
         s1 = shot(1)  # a second later: the tree moved
@@ -84,22 +98,16 @@ def test_viewer_keys_change_the_picture(tmp_path):
         xdo("key", "q")
         assert viewer.wait(timeout=20) == 0
 
-        from PIL import Image
+    from PIL import Image
 
-        a0, a1 = (np.asarray(Image.open(p)).astype(int) for p in (s0, s1))
-        assert a0.shape == (300, 400, 3)
-        assert (np.abs(a0 - a1).sum(axis=2) > 30).mean() > 0.002, "running viewer: the tree should move"
-        g_leafy, g_bare = _green(s1), _green(s2)
-        assert g_leafy > 0.02 and g_bare < 0.5 * g_leafy, (g_leafy, g_bare)
-        a3, a4 = (np.asarray(Image.open(p)).astype(int) for p in (s3, s4))
-        # paused: the scene is still (only the fps readout in the top-left corner may change)
-        assert np.array_equal(a3[60:], a4[60:]), "paused viewer should not move"
-    finally:
-        if viewer is not None and viewer.poll() is None:
-            viewer.kill()
-            viewer.wait()
-        xvfb.terminate()
-        xvfb.wait()
+    a0, a1 = (np.asarray(Image.open(p)).astype(int) for p in (s0, s1))
+    assert a0.shape == (300, 400, 3)
+    assert (np.abs(a0 - a1).sum(axis=2) > 30).mean() > 0.002, "running viewer: the tree should move"
+    g_leafy, g_bare = _green(s1), _green(s2)
+    assert g_leafy > 0.02 and g_bare < 0.5 * g_leafy, (g_leafy, g_bare)
+    a3, a4 = (np.asarray(Image.open(p)).astype(int) for p in (s3, s4))
+    # paused: the scene is still (only the fps readout in the top-left corner may change)
+    assert np.array_equal(a3[60:], a4[60:]), "paused viewer should not move"
 
 
 def test_view_without_display_says_so(capsys, monkeypatch):
@@ -134,34 +142,9 @@ sys.exit(main(sys.argv[1:]))
 def test_viewer_shows_a_diverged_simulation_instead_of_drawing_it(tmp_path):
     """A SimulationError in the viewer: the window stays, shows the message
     and no tree (never a torn one); R starts again."""
-    display = f":{90 + (os.getpid() + 7) % 100}"
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    env = dict(os.environ, DISPLAY=display)
-    shots = tmp_path / "shots"
-    viewer = None
-    try:
-        time.sleep(1.0)
-        viewer = subprocess.Popen(
-            [sys.executable, "-c", DIVERGING_VIEWER, "view", "--preset", "paper", "--size", "400x300",
-             "--screenshot-dir", str(shots)],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-        def xdo(*args):
-            return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
-
-        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", 60), \
-            "viewer window did not appear"
-        for wid in xdo("search", "--name", "treesway").stdout.split():
-            xdo("windowfocus", wid)
-
-        def shot(n):
-            xdo("key", "F12")
-            assert _wait_for(lambda: (shots / f"treesway-{n:04d}.png").exists(), 20), f"screenshot {n} missing"
-            time.sleep(0.2)
-            return shots / f"treesway-{n:04d}.png"
-
-        time.sleep(5.0)  # past the failure
+    argv = ["-c", DIVERGING_VIEWER, "view", "--preset", "paper", "--size", "400x300"]
+    with _viewer(tmp_path, argv, display_offset=7) as (viewer, xdo, shot):
+        time.sleep(4.0)  # past the failure
         failed = shot(0)
         assert viewer.poll() is None, "the viewer must stay open"
         xdo("key", "r")
@@ -169,11 +152,5 @@ def test_viewer_shows_a_diverged_simulation_instead_of_drawing_it(tmp_path):
         again = shot(1)
         xdo("key", "q")
         assert viewer.wait(timeout=20) == 0
-        assert _green(failed) < 0.002, "a diverged state must not be drawn"
-        assert _green(again) > 0.02, "R starts the tree again"
-    finally:
-        if viewer is not None and viewer.poll() is None:
-            viewer.kill()
-            viewer.wait()
-        xvfb.terminate()
-        xvfb.wait()
+    assert _green(failed) < 0.002, "a diverged state must not be drawn"
+    assert _green(again) > 0.02, "R starts the tree again"
