@@ -211,7 +211,7 @@ def section_forest(quick: bool) -> None:
         model = forest([paper] * k, grid(k, 15.0))
         parts = []
         for leaves in (False, True):
-            for n in (1, max_threads()):
+            for n in ((1, max_threads()) if k <= 100 or not leaves else (max_threads(),)):
                 set_threads(n)
                 scene = Scene(model, wind, DynamicsParams())
                 out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False, leaves=leaves)
