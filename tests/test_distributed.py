@@ -29,12 +29,6 @@ from treesway.scenefile import build_forest, forest_spec
 
 SECONDS, FPS, WARMUP = 1.0, 30.0, 0.5
 
-KERNELS_DEPENDENCY = (
-    "needs per-tree dynamics (the kernels rewrite: each tree its own sub-step): today's kernels take one "
-    "sub-step for the whole model, set by its stiffest twig, so trees simulated apart differ from the same "
-    "trees simulated together")
-
-
 def small_forest(n: int = 4):
     return build_forest(forest_spec(n, "small", seed=0))
 
@@ -140,7 +134,6 @@ def cluster():
     cl.close()
 
 
-@pytest.mark.xfail(reason=KERNELS_DEPENDENCY, strict=False)
 def test_two_workers_bake_the_single_process_file(cluster, tmp_path, capsys):
     """treesway export --workers 2 writes the same bytes as without."""
     args = ["export", "--forest", "4", "--preset", "small", "--seconds", "1", "--warmup", "0.5", "--quiet"]
@@ -151,7 +144,6 @@ def test_two_workers_bake_the_single_process_file(cluster, tmp_path, capsys):
     assert (tmp_path / "two.glb").read_bytes() == (tmp_path / "one.glb").read_bytes()
 
 
-@pytest.mark.xfail(reason=KERNELS_DEPENDENCY, strict=False)
 def test_the_cluster_bake_is_the_single_process_bake(cluster):
     m = small_forest(4)
     ref = bake(Scene(m, seed=1), SECONDS, FPS, warmup_s=WARMUP)

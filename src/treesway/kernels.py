@@ -1,15 +1,44 @@
 """Compiled (numba) kernels of the branch dynamics: the hot path.
 
-Each kernel is a plain loop over branches in topological order, so a pass
-trunk -> tips is ``for i in range(n)`` and tips -> trunk is the reverse. One
-aero sub-step is (paper §3.1, Fig. 9)::
+Every kernel takes a few named groups of arrays instead of long positional
+lists (numba passes module-level NamedTuples of arrays as cheaply as the
+arrays themselves):
 
-    forces      wind at each tip; bare-wood drag; Eqs. 11-15 on every plane
-    propagate   load[parent] += load[child], tips -> trunk     (Eq. 19)
-    integrate   m a = f - k u - c v per bending direction     (Newton + Euler)
-    kinematics  swing from u (Eq. 6), accumulated trunk -> tips (Fig. 5)
+- :class:`Branches`  static per-branch arrays (topology, rest pose, drag);
+- :class:`Planes`    the leaf-cluster planes, sorted by branch;
+- :class:`Wind`      the wind textures and the directional wind of the frame;
+- :class:`Params`    scalar parameters and the coefficient tables;
+- :class:`Plan`      how a frame is divided: each tree's sub-steps and each
+                     branch's oscillator propagator for its tree's sub-step;
+- :class:`Arrays`    the mutable state arrays (the fields of ``dynamics.State``);
+- :class:`Scratch`   per-frame work arrays.
 
-Inputs first, outputs last (Warp's convention). ``reference.py`` holds plain
+The Simulator builds the static groups once (``dynamics.pack``); tests and
+tools get them from ``Simulator.packed``.
+
+**Trees in parallel.** A model stores its trees one after another, each
+tree's branches contiguous and in topological order (``parent[i] < i``). Trees
+do not interact (the wind is a function of position and time), so
+:func:`aero_frame` runs a whole frame of one tree -- all its sub-steps -- in
+one iteration of a ``prange`` over trees: no synchronisation inside a frame,
+each tree's working set stays in the core's cache across its sub-steps, and
+each tree is computed by one thread with the same arithmetic whatever the
+thread count, so the results are bit-identical for any number of threads.
+A single tree runs on one thread.
+
+One aero sub-step of a tree (paper §3.1, Fig. 9)::
+
+    forces      wind at each tip; bare-wood drag; Eqs. 11-15 on every plane,
+                and how they change with the branch's own velocity
+    propagate   carried[parent] += carried[child], tips -> trunk  (Eq. 19)
+    integrate   m u'' + c u' + k u = f per branch, exactly over the sub-step
+    kinematics  swing from u (Eq. 6), accumulated trunk -> tips   (Fig. 5)
+
+fused into one trunk -> tips pass (integrate, pose, forces of each branch)
+and one tips -> trunk pass per sub-step. The pieces that several kernels
+share are inline helpers; numba makes inline helpers that take many arrays
+*and branch* several times slower, so helpers are straight-line and the
+branching stays in the kernels. ``dynamics/reference.py`` holds plain
 branch-by-branch versions that the tests compare against.
 
 Conventions: a branch's state is its tip displacement ``u = (u_x, u_z)`` in the
@@ -22,36 +51,147 @@ rotation takes local +Y to ``normalize(u_x, L, u_z)``: the swing angles are
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 # All compiled code of the branch dynamics lives in this one file: numba's
 # on-disk cache does not notice edits to jitted helpers in *other* files. (The
 # leaf and noise-bank kernels are self-contained in leaves.py and noise.py.)
 
-# Layout of the float parameter vector passed to the kernels.
-P_RHO, P_LIFT, P_RECONF_V, P_VOGEL, P_FIXED_ROOTS = 0, 1, 2, 3, 4
-N_PARAMS = 5
+# Fast math without "no NaNs / no infinities": a state that goes non-finite
+# must stay detectable. error_model="numpy": a division by zero gives inf, not
+# an exception from inside the kernel. Without "reassoc": with it, LLVM may
+# reorder sums differently in a kernel compiled in this process and in one
+# loaded from numba's cache (the callees it can inline differ), and a forest
+# baked on Dask workers then differed from the same bake in one process by an
+# ulp (about 5 % slower on a 100-tree forest without it; bit-identical runs
+# are worth more).
+FASTMATH = {"nsz", "arcp", "contract", "afn"}
+JIT: Any = dict(cache=True, fastmath=FASTMATH, error_model="numpy")
+PARALLEL: Any = dict(JIT, parallel=True)
+INLINE: Any = dict(JIT, inline="always")
+
+U_LIMIT = 1e6
+"""A tip displacement beyond this (m), or a non-finite state, stops the run."""
+
+N_COEF = 6
+"""Propagator coefficients per branch: ``a - 1, b, c, d, B_u, B_v`` (see :class:`Plan`)."""
 
 
-@njit(cache=True, fastmath=True, inline="always")
+class Branches(NamedTuple):
+    """Static per-branch arrays (``n`` = n_branch, topological order, trees contiguous)."""
+
+    parent: np.ndarray  # (n,) int32, parent index, -1 for a root; parent[i] < i
+    rel_rot: np.ndarray  # (n, 3, 3) rest rotation in the parent's frame (in the world for a root)
+    attach: np.ndarray  # (n, 3) base in the parent's local frame, m (in the world for a root)
+    length: np.ndarray  # (n,) m
+    stiffness: np.ndarray  # (n,) k, N/m
+    wood_coef: np.ndarray  # (n,) bare-wood drag 1/2 rho C_D (2 r) L, kg/m
+    swing_limit: np.ndarray  # (n,) largest |u| of a free root, m (the ground rule); unused elsewhere
+    plane_start: np.ndarray  # (n + 1,) int32, branch i's planes are plane_start[i]:plane_start[i + 1]
+    tree_start: np.ndarray  # (n_tree + 1,) int32, tree t's branches are tree_start[t]:tree_start[t + 1]
+
+
+class Planes(NamedTuple):
+    """Leaf-cluster planes (``m`` of them), sorted by branch."""
+
+    area: np.ndarray  # (m,) S, m^2
+    normal: np.ndarray  # (m, 3) unit normal in the branch's local frame
+
+
+class Wind(NamedTuple):
+    """The wind field of one frame (Eq. 21)."""
+
+    tex: np.ndarray  # (3, N, N) textures A, B, C, m/s
+    shift: np.ndarray  # (4,) texture shift velocities, m/s (A along x, B along z, C along z, C along x)
+    texel: float  # texel size, m
+    mean0: np.ndarray  # (3,) directional wind W1 at the start of the frame, m/s
+    mean1: np.ndarray  # (3,) W1 at the end of the frame, m/s
+
+
+class Params(NamedTuple):
+    """Scalar parameters and coefficient tables (sampled uniformly in
+    ``s = sin(alpha)`` over [-1, 1])."""
+
+    rho: float  # air density, kg/m^3
+    lift: bool  # apply lift
+    reconfig_speed: float  # foliage reconfiguration onset, m/s
+    vogel: float  # Vogel exponent b: q *= (V / reconfig_speed)^b above it
+    fixed_roots: bool  # hold each root still
+    cd: np.ndarray  # (T,) C_D(s)
+    cl_cos: np.ndarray  # (T,) C_L(s) / cos(alpha): the lift is q S cl_cos(s) (N - s W_hat)
+
+
+class Plan(NamedTuple):
+    """How a frame is divided, tree by tree.
+
+    Each branch's tip obeys ``m u'' + c u' + k u = f`` in each bending
+    direction; over a sub-step ``h`` with ``f`` held, the exact solution is
+    ``u1 = a u0 + b v0 + B_u f``, ``v1 = c u0 + d v0 + B_v f`` (the
+    propagator, ``dynamics.integrator.propagator``)."""
+
+    n_sub: np.ndarray  # (n_tree,) int32, sub-steps of each tree in this frame
+    h: np.ndarray  # (n_tree,) sub-step of each tree, s
+    coef: np.ndarray  # (n, 6) per branch for its tree's h: a - 1, b, c, d, B_u, B_v
+
+
+class Arrays(NamedTuple):
+    """The mutable state arrays (see ``dynamics.State``; ``n`` rows each)."""
+
+    u: np.ndarray  # (n, 2) tip displacement in the pre-swing bending axes, m
+    v: np.ndarray  # (n, 2) its rate, m/s
+    rot: np.ndarray  # (n, 3, 3) world rotation
+    pos: np.ndarray  # (n, 3) world base, m
+    tip: np.ndarray  # (n, 3) world tip, m
+    ex: np.ndarray  # (n, 3) pre-swing bending axis x in the world
+    ez: np.ndarray  # (n, 3) pre-swing bending axis z in the world
+    wind_at: np.ndarray  # (n, 3) wind at each tip, m/s
+    wood: np.ndarray  # (n, 3) bare-wood drag, N
+    load: np.ndarray  # (n, 3) external load (own wood + planes + force_ext), N
+    force_ext: np.ndarray  # (n, 3) extra world force at each tip, N
+
+
+class Scratch(NamedTuple):
+    """The wind samples of a frame (``n`` rows; each tree uses its own rows;
+    kept between frames: the end of one is the start of the next). The other
+    work arrays live per tree, on its thread (in cache, never written back)."""
+
+    wind0: np.ndarray  # (n, 3) wind at the tips at the start of the frame, m/s
+    wind1: np.ndarray  # (n, 3) at the end of the frame (sampled at the start's tips), m/s
+
+
+# ---------------------------------------------------------------------------
+# wind
+# ---------------------------------------------------------------------------
+
+
+@njit(**INLINE)
 def _bilinear(tex, u: float, v: float) -> float:
-    """Periodic bilinear lookup, ``u`` along axis 0 and ``v`` along axis 1, in texels."""
+    """Periodic bilinear lookup, ``u`` along axis 0 and ``v`` along axis 1, in
+    texels. (Wrapped in floating point: an integer modulo by the texture size
+    costs more than the whole lookup.)"""
     n = tex.shape[0]
-    fu = np.floor(u)
-    fv = np.floor(v)
+    fn = float(n)
+    inv_n = 1.0 / fn
+    u = u - fn * math.floor(u * inv_n)  # [0, n)
+    v = v - fn * math.floor(v * inv_n)
+    fu = math.floor(u)
+    fv = math.floor(v)
     wu = u - fu
     wv = v - fv
-    i0 = int(fu) % n
-    j0 = int(fv) % n
-    i1 = (i0 + 1) % n
-    j1 = (j0 + 1) % n
-    return ((tex[i0, j0] * (1.0 - wv) + tex[i0, j1] * wv) * (1.0 - wu)
-            + (tex[i1, j0] * (1.0 - wv) + tex[i1, j1] * wv) * wu)
+    i0 = min(int(fu), n - 1)
+    j0 = min(int(fv), n - 1)
+    i1 = i0 + 1 if i0 < n - 1 else 0
+    j1 = j0 + 1 if j0 < n - 1 else 0
+    a = tex[i0, j0]
+    ab = a + (tex[i0, j1] - a) * wv
+    c = tex[i1, j0]
+    return ab + ((c + (tex[i1, j1] - c) * wv) - ab) * wu
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(**INLINE)
 def sample_wind(tex, mean, shift, texel: float, t: float,
                 x: float, y: float, z: float) -> tuple[float, float, float]:
     """Eq. 21 at one point: (A(x, y), B(y, z), C(z, x)) + W1, textures shifted by ``shift * t``."""
@@ -63,7 +203,7 @@ def sample_wind(tex, mean, shift, texel: float, t: float,
     return wx, wy, wz
 
 
-@njit(cache=True, fastmath=True)
+@njit(**JIT)
 def sample_wind_many(tex, mean, shift, texel: float, t: float,
                      pts, out) -> None:
     for i in range(pts.shape[0]):
@@ -73,164 +213,107 @@ def sample_wind_many(tex, mean, shift, texel: float, t: float,
         out[i, 2] = wz
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def swing_matrix(ux: float, uz: float, length: float, out: np.ndarray) -> None:
-    """Rotation taking +Y to ``t = normalize(ux, L, uz)`` (minimal rotation,
-    Rodrigues without trigonometry): ``R = I + [v]x + [v]x^2 / (1 + t_y)``,
-    ``v = Y x t``."""
+@njit(**INLINE)
+def _sample_tips(wind, t, mean, tip, s, e, out):
+    """``out[i]`` = the wind at ``tip[i]`` at time ``t`` for branches ``s:e``."""
+    for i in range(s, e):
+        a, b, c = sample_wind(wind.tex, mean, wind.shift, wind.texel, t, tip[i, 0], tip[i, 1], tip[i, 2])
+        out[i, 0] = a
+        out[i, 1] = b
+        out[i, 2] = c
+
+
+# ---------------------------------------------------------------------------
+# pose (Fig. 5): straight-line helpers shared by every kernel
+# ---------------------------------------------------------------------------
+
+
+@njit(**INLINE)
+def _pre_root(br, st, i):
+    """A root's base (written to ``pos[i]``) and pre-swing frame (returned,
+    9 numbers row-major): its rest placement in the world."""
+    for a in range(3):
+        st.pos[i, a] = br.attach[i, a]
+    rr = br.rel_rot
+    return (rr[i, 0, 0], rr[i, 0, 1], rr[i, 0, 2], rr[i, 1, 0], rr[i, 1, 1], rr[i, 1, 2],
+            rr[i, 2, 0], rr[i, 2, 1], rr[i, 2, 2])
+
+
+@njit(**INLINE)
+def _pre_child(br, st, p, i):
+    """Branch ``i``'s base (written to ``pos[i]``) and pre-swing frame
+    (returned, 9 numbers row-major): its parent ``p``'s animated frame times
+    its rest rotation; the parent is posed. (Scalars, not a scratch array: the
+    compiler keeps them in registers.)"""
+    r = st.rot
+    q = br.rel_rot
+    p00, p01, p02 = r[p, 0, 0], r[p, 0, 1], r[p, 0, 2]
+    p10, p11, p12 = r[p, 1, 0], r[p, 1, 1], r[p, 1, 2]
+    p20, p21, p22 = r[p, 2, 0], r[p, 2, 1], r[p, 2, 2]
+    q00, q01, q02 = q[i, 0, 0], q[i, 0, 1], q[i, 0, 2]
+    q10, q11, q12 = q[i, 1, 0], q[i, 1, 1], q[i, 1, 2]
+    q20, q21, q22 = q[i, 2, 0], q[i, 2, 1], q[i, 2, 2]
+    ax, ay, az = br.attach[i, 0], br.attach[i, 1], br.attach[i, 2]
+    bx, by, bz = st.pos[p, 0], st.pos[p, 1], st.pos[p, 2]
+    st.pos[i, 0] = bx + p00 * ax + p01 * ay + p02 * az
+    st.pos[i, 1] = by + p10 * ax + p11 * ay + p12 * az
+    st.pos[i, 2] = bz + p20 * ax + p21 * ay + p22 * az
+    return (p00 * q00 + p01 * q10 + p02 * q20, p00 * q01 + p01 * q11 + p02 * q21, p00 * q02 + p01 * q12 + p02 * q22,
+            p10 * q00 + p11 * q10 + p12 * q20, p10 * q01 + p11 * q11 + p12 * q21, p10 * q02 + p11 * q12 + p12 * q22,
+            p20 * q00 + p21 * q10 + p22 * q20, p20 * q01 + p21 * q11 + p22 * q21, p20 * q02 + p21 * q12 + p22 * q22)
+
+
+@njit(**INLINE)
+def _swing_pose(br, st, i, pre):
+    """Pre-swing axes, world rotation (the pre-swing frame ``pre``, 9 numbers
+    row-major, times the swing of ``u[i]``, Eq. 6) and tip of branch ``i``.
+
+    The swing takes +Y to ``t = normalize(u_x, L, u_z)`` (minimal rotation,
+    Rodrigues without trigonometry): ``S = I + [v]x + [v]x^2 / (1 + t_y)``,
+    ``v = Y x t``, i.e. rows ``(1 - k tx^2, tx, -k tx tz)``, ``(-tx, ty, -tz)``,
+    ``(-k tx tz, tz, 1 - k tz^2)`` with ``k = 1 / (1 + t_y)``."""
+    length = br.length[i]
+    ux = st.u[i, 0]
+    uz = st.u[i, 1]
     inv = 1.0 / math.sqrt(ux * ux + length * length + uz * uz)
     tx = ux * inv
     ty = length * inv
     tz = uz * inv
     k = 1.0 / (1.0 + ty)
-    out[0, 0] = 1.0 - k * tx * tx
-    out[0, 1] = tx
-    out[0, 2] = -k * tx * tz
-    out[1, 0] = -tx
-    out[1, 1] = ty
-    out[1, 2] = -tz
-    out[2, 0] = -k * tx * tz
-    out[2, 1] = tz
-    out[2, 2] = 1.0 - k * tz * tz
+    s00 = 1.0 - k * tx * tx
+    s02 = -k * tx * tz
+    s22 = 1.0 - k * tz * tz
+    for a in range(3):
+        c0 = pre[3 * a]
+        c1 = pre[3 * a + 1]
+        c2 = pre[3 * a + 2]
+        st.ex[i, a] = c0
+        st.ez[i, a] = c2
+        st.rot[i, a, 0] = c0 * s00 - c1 * tx + c2 * s02
+        y = c0 * tx + c1 * ty + c2 * tz
+        st.rot[i, a, 1] = y
+        st.rot[i, a, 2] = c0 * s02 - c1 * tz + c2 * s22
+        st.tip[i, a] = st.pos[i, a] + length * y
 
 
-@njit(cache=True, fastmath=True)
-def kinematics(parent, rel_rot, attach, length, u,
-               rot, pos, tip, ex, ez):
+@njit(**JIT)
+def kinematics(br, st):
     """Trunk -> tips: world rotation ``rot``, base ``pos``, ``tip`` and the
-    pre-swing bending axes ``ex``, ``ez`` of every branch from ``u``."""
-    n = parent.shape[0]
-    pre = np.empty((3, 3))
-    sw = np.empty((3, 3))
-    for i in range(n):
-        p = parent[i]
+    pre-swing bending axes ``ex``, ``ez`` of every branch from ``u`` (one
+    thread: it poses a state at rest once; the frames pose as they step)."""
+    for i in range(br.parent.shape[0]):
+        p = br.parent[i]
         if p < 0:
-            for a in range(3):
-                pos[i, a] = attach[i, a]
-                for b in range(3):
-                    pre[a, b] = rel_rot[i, a, b]
+            pre = _pre_root(br, st, i)
         else:
-            for a in range(3):
-                pos[i, a] = (pos[p, a] + rot[p, a, 0] * attach[i, 0]
-                             + rot[p, a, 1] * attach[i, 1] + rot[p, a, 2] * attach[i, 2])
-                for b in range(3):
-                    pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
-                                 + rot[p, a, 2] * rel_rot[i, 2, b])
-        swing_matrix(u[i, 0], u[i, 1], length[i], sw)
-        for a in range(3):
-            ex[i, a] = pre[a, 0]
-            ez[i, a] = pre[a, 2]
-            for b in range(3):
-                rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
-            tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
+            pre = _pre_child(br, st, p, i)
+        _swing_pose(br, st, i, pre)
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _table(tab: np.ndarray, s: float) -> float:
-    """Linear lookup in a coefficient table sampled uniformly in
-    ``s = sin(alpha)`` over [-1, 1] (indexing by ``s`` saves an ``asin``)."""
-    m = tab.shape[0] - 1
-    x = (s + 1.0) * 0.5 * m
-    if x <= 0.0:
-        return tab[0]
-    if x >= m:
-        return tab[m]
-    j = int(x)
-    w = x - j
-    return tab[j] * (1.0 - w) + tab[j + 1] * w
-
-
-@njit(cache=True, fastmath=True)
-def aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef,
-                plane_branch, plane_area, plane_normal, cl_tab, cd_tab,
-                wind0, wind1, frac, params, force_ext,
-                wind_at, wood, load):
-    """Per-branch external load at the tip (N): bare-wood drag (a cylinder
-    across the flow) + Eqs. 11-15 on each plane + any external force. The wind
-    at each tip is ``wind0 + frac (wind1 - wind0)``. Air velocities are
-    relative to the branch's *own* tip velocity (Eq. 17 damping without
-    feeding the ancestors' motion back, METHOD.md §3.2)."""
-    n = parent.shape[0]
-    for i in range(n):
-        wx = wind0[i, 0] + frac * (wind1[i, 0] - wind0[i, 0])
-        wy = wind0[i, 1] + frac * (wind1[i, 1] - wind0[i, 1])
-        wz = wind0[i, 2] + frac * (wind1[i, 2] - wind0[i, 2])
-        wind_at[i, 0] = wx
-        wind_at[i, 1] = wy
-        wind_at[i, 2] = wz
-        # own tip velocity in the world, from du/dt in the pre-swing frame
-        rx = wx - (ex[i, 0] * v[i, 0] + ez[i, 0] * v[i, 1])
-        ry = wy - (ex[i, 1] * v[i, 0] + ez[i, 1] * v[i, 1])
-        rz = wz - (ex[i, 2] * v[i, 0] + ez[i, 2] * v[i, 1])
-        ax = rot[i, 0, 1]
-        ay = rot[i, 1, 1]
-        az = rot[i, 2, 1]
-        d = rx * ax + ry * ay + rz * az
-        px = rx - d * ax
-        py = ry - d * ay
-        pz = rz - d * az
-        c = wood_coef[i] * math.sqrt(px * px + py * py + pz * pz)
-        wood[i, 0] = c * px
-        wood[i, 1] = c * py
-        wood[i, 2] = c * pz
-        load[i, 0] = wood[i, 0] + force_ext[i, 0]
-        load[i, 1] = wood[i, 1] + force_ext[i, 1]
-        load[i, 2] = wood[i, 2] + force_ext[i, 2]
-    plane_forces(plane_branch, rot, ex, ez, v, plane_area, plane_normal, cl_tab, cd_tab, params, wind_at, load)
-
-
-@njit(cache=True, fastmath=True)
-def plane_forces(plane_branch, rot, ex, ez, v, plane_area, plane_normal, cl_tab, cd_tab, params, wind_at, load):
-    """Eqs. 11-15 on every leaf-cluster plane, added to its branch's load."""
-    rho = params[P_RHO]
-    lift_on = params[P_LIFT]
-    v_r = params[P_RECONF_V]
-    b_vogel = params[P_VOGEL]
-    for j in range(plane_branch.shape[0]):
-        i = plane_branch[j]
-        # §3.1: the plane is fixed to its branch, so it turns as the branch swings
-        nx = rot[i, 0, 0] * plane_normal[j, 0] + rot[i, 0, 1] * plane_normal[j, 1] + rot[i, 0, 2] * plane_normal[j, 2]
-        ny = rot[i, 1, 0] * plane_normal[j, 0] + rot[i, 1, 1] * plane_normal[j, 1] + rot[i, 1, 2] * plane_normal[j, 2]
-        nz = rot[i, 2, 0] * plane_normal[j, 0] + rot[i, 2, 1] * plane_normal[j, 1] + rot[i, 2, 2] * plane_normal[j, 2]
-        rx = wind_at[i, 0] - (ex[i, 0] * v[i, 0] + ez[i, 0] * v[i, 1])
-        ry = wind_at[i, 1] - (ex[i, 1] * v[i, 0] + ez[i, 1] * v[i, 1])
-        rz = wind_at[i, 2] - (ex[i, 2] * v[i, 0] + ez[i, 2] * v[i, 1])
-        speed = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if speed < 1e-9:
-            continue
-        inv = 1.0 / speed
-        hx = rx * inv
-        hy = ry * inv
-        hz = rz * inv
-        s = nx * hx + ny * hy + nz * hz  # Eq. 12: sin(alpha) = N . W_hat
-        if s > 1.0:
-            s = 1.0
-        elif s < -1.0:
-            s = -1.0
-        q = 0.5 * rho * speed * speed * plane_area[j]  # Eq. 11
-        if speed > v_r:
-            q *= (speed / v_r) ** b_vogel  # foliage reconfiguration
-        cd = _table(cd_tab, s)  # C_D(alpha), alpha = asin(s)
-        fx = q * cd * hx  # Eq. 14: drag along the wind
-        fy = q * cd * hy
-        fz = q * cd * hz
-        cos_a = math.sqrt(max(1.0 - s * s, 0.0))
-        if lift_on != 0.0 and cos_a > 1e-9:
-            cl = _table(cl_tab, s)
-            g = q * cl / cos_a  # Eq. 13: V_L = (N - s W_hat) / cos(alpha)
-            fx += g * (nx - s * hx)
-            fy += g * (ny - s * hy)
-            fz += g * (nz - s * hz)
-        load[i, 0] += fx  # Eq. 15
-        load[i, 1] += fy
-        load[i, 2] += fz
-
-
-@njit(cache=True, fastmath=True)
-def propagate(parent, load):
-    """Eq. 19, tips -> trunk: each branch passes to its parent's tip the load
-    it carries (the sum of the external forces on its whole subtree)."""
-    for i in range(parent.shape[0] - 1, -1, -1):
+@njit(**INLINE)
+def _propagate(parent, load, s, e):
+    """Eq. 19, tips -> trunk over branches ``s:e`` (whole trees)."""
+    for i in range(e - 1, s - 1, -1):
         p = parent[i]
         if p >= 0:
             load[p, 0] += load[i, 0]
@@ -238,223 +321,382 @@ def propagate(parent, load):
             load[p, 2] += load[i, 2]
 
 
-@njit(cache=True, fastmath=True)
-def integrate(parent, stiffness, eff_mass, damping, ex, ez, load, wood, dt, fixed_roots, u, v):
-    """Newton + Euler per bending direction, semi-implicit:
-    ``v1 = (v0 + dt (f - k u0) / m) / (1 + dt c / m)``, ``u1 = u0 + dt v1``
-    (symplectic in the spring, implicit in the damping). A branch's own wood
-    drag acts at its midpoint, so it bends it with half its force."""
-    for i in range(parent.shape[0]):
-        if fixed_roots and parent[i] < 0:
-            continue
-        bx = load[i, 0] - 0.5 * wood[i, 0]
-        by = load[i, 1] - 0.5 * wood[i, 1]
-        bz = load[i, 2] - 0.5 * wood[i, 2]
-        fx = bx * ex[i, 0] + by * ex[i, 1] + bz * ex[i, 2]
-        fz = bx * ez[i, 0] + by * ez[i, 1] + bz * ez[i, 2]
-        k = stiffness[i]
-        inv_m = 1.0 / eff_mass[i]
-        den = 1.0 / (1.0 + dt * damping[i] * inv_m)
-        v[i, 0] = (v[i, 0] + dt * (fx - k * u[i, 0]) * inv_m) * den
-        v[i, 1] = (v[i, 1] + dt * (fz - k * u[i, 1]) * inv_m) * den
-        u[i, 0] += dt * v[i, 0]
-        u[i, 1] += dt * v[i, 1]
+@njit(**JIT)
+def propagate(parent, load):
+    """Eq. 19, tips -> trunk: each branch passes to its parent's tip the load
+    it carries (the sum of the external forces on its whole subtree)."""
+    _propagate(parent, load, 0, parent.shape[0])
 
 
-@njit(cache=True, fastmath=True)
-def aero_substeps(parent, rel_rot, attach, length, stiffness, eff_mass, damping, wood_coef,
-                  plane_branch, plane_area, plane_normal, cl_tab, cd_tab,
-                  tex, mean0, mean1, shift, texel, params, force_ext, t0, dt, n_sub,
-                  u, v, rot, pos, tip, ex, ez, wind_at, wood, load):
-    """``n_sub`` aero sub-steps of ``dt`` starting at time ``t0``; leaves the
-    kinematics (rot, pos, tip) consistent with the final ``u``.
-
-    The same arithmetic as calling, per sub-step, :func:`aero_forces`,
-    :func:`propagate`, :func:`integrate` and :func:`kinematics` (a test checks
-    it), with integrate, kinematics and the bare-wood forces fused into one
-    trunk -> tips pass: two passes over the branches per sub-step instead of
-    four. (Written out, not as per-branch helper functions: numba 0.68 makes
-    those 3-5x slower.)
-
-    The wind field is sampled twice per call -- at the tips at the start and
-    the end of the frame, with the directional wind ``mean0`` / ``mean1`` of
-    those times -- and interpolated linearly in time for the
-    sub-steps: sampling is the costliest part of a sub-step, and the field
-    varies over tenths of a second, not milliseconds. (Tips move millimetres in
-    a frame, so holding the sample points is immaterial.)
-    On return ``load`` holds the external loads at the end of the frame (not
-    yet carried tip -> trunk) and ``wind_at`` the wind there."""
-    fixed = params[P_FIXED_ROOTS] != 0.0
-    n = parent.shape[0]
-    wind0 = np.empty((n, 3))
-    wind1 = np.empty((n, 3))
-    t1 = t0 + n_sub * dt
-    for i in range(n):
-        a, b, c = sample_wind(tex, mean0, shift, texel, t0, tip[i, 0], tip[i, 1], tip[i, 2])
-        wind0[i, 0] = a
-        wind0[i, 1] = b
-        wind0[i, 2] = c
-        a, b, c = sample_wind(tex, mean1, shift, texel, t1, tip[i, 0], tip[i, 1], tip[i, 2])
-        wind1[i, 0] = a
-        wind1[i, 1] = b
-        wind1[i, 2] = c
-    aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef, plane_branch, plane_area,
-                plane_normal, cl_tab, cd_tab, wind0, wind1, 0.0, params, force_ext,
-                wind_at, wood, load)
-    pre = np.empty((3, 3))
-    sw = np.empty((3, 3))
-    for s in range(n_sub):
-        frac = (s + 1) / n_sub
-        propagate(parent, load)
-        for i in range(n):
-            p = parent[i]
-            # -- integrate (Newton + semi-implicit Euler), as in integrate()
-            if not (fixed and p < 0):
-                bx = load[i, 0] - 0.5 * wood[i, 0]
-                by = load[i, 1] - 0.5 * wood[i, 1]
-                bz = load[i, 2] - 0.5 * wood[i, 2]
-                fx = bx * ex[i, 0] + by * ex[i, 1] + bz * ex[i, 2]
-                fz = bx * ez[i, 0] + by * ez[i, 1] + bz * ez[i, 2]
-                k = stiffness[i]
-                inv_m = 1.0 / eff_mass[i]
-                den = 1.0 / (1.0 + dt * damping[i] * inv_m)
-                v[i, 0] = (v[i, 0] + dt * (fx - k * u[i, 0]) * inv_m) * den
-                v[i, 1] = (v[i, 1] + dt * (fz - k * u[i, 1]) * inv_m) * den
-                u[i, 0] += dt * v[i, 0]
-                u[i, 1] += dt * v[i, 1]
-            # -- pose (Fig. 5), as in kinematics()
-            if p < 0:
-                for a in range(3):
-                    pos[i, a] = attach[i, a]
-                    for b in range(3):
-                        pre[a, b] = rel_rot[i, a, b]
-            else:
-                for a in range(3):
-                    pos[i, a] = (pos[p, a] + rot[p, a, 0] * attach[i, 0]
-                                 + rot[p, a, 1] * attach[i, 1] + rot[p, a, 2] * attach[i, 2])
-                    for b in range(3):
-                        pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
-                                     + rot[p, a, 2] * rel_rot[i, 2, b])
-            swing_matrix(u[i, 0], u[i, 1], length[i], sw)
-            for a in range(3):
-                ex[i, a] = pre[a, 0]
-                ez[i, a] = pre[a, 2]
-                for b in range(3):
-                    rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
-                tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
-            # -- bare-wood drag for the next sub-step, as in aero_forces()
-            wx = wind0[i, 0] + frac * (wind1[i, 0] - wind0[i, 0])
-            wy = wind0[i, 1] + frac * (wind1[i, 1] - wind0[i, 1])
-            wz = wind0[i, 2] + frac * (wind1[i, 2] - wind0[i, 2])
-            wind_at[i, 0] = wx
-            wind_at[i, 1] = wy
-            wind_at[i, 2] = wz
-            rx = wx - (ex[i, 0] * v[i, 0] + ez[i, 0] * v[i, 1])
-            ry = wy - (ex[i, 1] * v[i, 0] + ez[i, 1] * v[i, 1])
-            rz = wz - (ex[i, 2] * v[i, 0] + ez[i, 2] * v[i, 1])
-            ax = rot[i, 0, 1]
-            ay = rot[i, 1, 1]
-            az = rot[i, 2, 1]
-            d = rx * ax + ry * ay + rz * az
-            px = rx - d * ax
-            py = ry - d * ay
-            pz = rz - d * az
-            cw = wood_coef[i] * math.sqrt(px * px + py * py + pz * pz)
-            wood[i, 0] = cw * px
-            wood[i, 1] = cw * py
-            wood[i, 2] = cw * pz
-            load[i, 0] = wood[i, 0] + force_ext[i, 0]
-            load[i, 1] = wood[i, 1] + force_ext[i, 1]
-            load[i, 2] = wood[i, 2] + force_ext[i, 2]
-        plane_forces(plane_branch, rot, ex, ez, v, plane_area, plane_normal, cl_tab, cd_tab, params, wind_at, load)
+# ---------------------------------------------------------------------------
+# the aero method
+# ---------------------------------------------------------------------------
 
 
-@njit(cache=True, fastmath=True)
-def spring_forces(parent, length, rot, tip, plane_branch, plane_area, plane_normal, cd_tab,
-                  wood_coef, tex, mean, shift, texel, t, params, force_ext, wind_at, wood, load):
-    """The baseline's wind load (METHOD.md §2.1): horizontal drag only, the same
-    magnitude law as the aero method's drag, on the planes and the bare wood."""
-    rho = params[P_RHO]
-    v_r = params[P_RECONF_V]
-    b_vogel = params[P_VOGEL]
-    n = parent.shape[0]
-    for i in range(n):
-        wx, wy, wz = sample_wind(tex, mean, shift, texel, t, tip[i, 0], tip[i, 1], tip[i, 2])
-        wind_at[i, 0] = wx
-        wind_at[i, 1] = wy
-        wind_at[i, 2] = wz
-        ax = rot[i, 0, 1]
-        az = rot[i, 2, 1]
+@njit(**INLINE)
+def _lookup(tab, s: float) -> float:
+    """A table sampled uniformly in ``s`` over [-1, 1], linear between samples
+    (indexing by ``s = sin(alpha)`` saves an ``asin``)."""
+    m = tab.shape[0] - 1
+    x = min(max((s + 1.0) * 0.5 * m, 0.0), m - 1e-9)
+    j = int(x)
+    w = x - j
+    return tab[j] * (1.0 - w) + tab[j + 1] * w
+
+
+@njit(**JIT)
+def propagator(k, m, c, h, out):
+    """``out[i]`` = the exact sub-step of ``m u'' + c u' + k u = f`` over
+    ``h[i]`` with ``f`` held: ``a - 1, b, c, d, B_u, B_v`` of
+    ``u1 = a u0 + b v0 + B_u f``, ``v1 = c u0 + d v0 + B_v f`` (under-,
+    critically and over-damped; ``dynamics.integrator.propagator``)."""
+    for i in range(k.shape[0]):
+        hh = h[i]
+        w2 = k[i] / m[i]
+        g = c[i] / (2.0 * m[i])  # decay rate
+        q = w2 - g * g
+        wd = math.sqrt(abs(q))
+        x = wd * hh
+        e = math.exp(-g * hh)
+        if q > 0.0:  # under-damped
+            ec = e * math.cos(x)
+            es = e * math.sin(x) / wd if x > 1e-8 else e * hh
+        else:  # over-damped, written so that nothing overflows; critical: S = h
+            ep = math.exp((wd - g) * hh)
+            em = math.exp(-(wd + g) * hh)
+            ec = 0.5 * (ep + em)
+            es = (ep - em) / (2.0 * wd) if x > 1e-8 else e * hh
+        a = ec + g * es
+        out[i, 0] = a - 1.0
+        out[i, 1] = es
+        out[i, 2] = -w2 * es
+        out[i, 3] = ec - g * es
+        out[i, 4] = (1.0 - a) / k[i]
+        out[i, 5] = es / m[i]
+
+
+@njit(**INLINE)
+def _advance(ux, uz, vx, vz, fx, fz, j00, j01, j10, j11, am1, b, c, d, bu, bv, inv_h):
+    """One sub-step of a branch's tip in its two bending directions.
+
+    ``m u'' + c u' + k u = f(u')`` with ``f`` held over the step at its value
+    at the start, except for its dependence on the branch's own velocity: the
+    branch's own aerodynamic force (planes and wood) is a linear map of the
+    air velocity relative to it, frozen at its present value (``F ~ M r``,
+    ``M r0 = F(r0)``), so ``f = f_w + J u'`` with ``J = -E^T M E`` and
+    ``f_w = f0 - J v0`` the force the same map gives the branch at rest; the
+    velocity is taken as the step's mean, ``(u1 - u0) / h`` (implicit). The
+    structural oscillator is advanced exactly (propagator ``a - 1, b, c, d,
+    B_u, B_v``). So neither the stiffness nor the aerodynamic damping bounds
+    the step: over a step the energy ``m v^2 / 2 + k u^2 / 2`` changes by the
+    work of ``f_w`` (zero in still air) plus ``dU^T J dU / h <= 0`` (``M``'s
+    symmetric part, the drag, is positive; the lift's part is antisymmetric
+    and does no work). Returns ``u1, v1``."""
+    wx = fx - (j00 * vx + j01 * vz)
+    wz = fz - (j10 * vx + j11 * vz)
+    g = bu * inv_h
+    m00 = 1.0 - g * j00
+    m01 = -g * j01
+    m10 = -g * j10
+    m11 = 1.0 - g * j11
+    rx = am1 * ux + b * vx + bu * wx
+    rz = am1 * uz + b * vz + bu * wz
+    inv = 1.0 / (m00 * m11 - m01 * m10)  # >= 1: J's symmetric part is negative (drag >= 0)
+    dx = (m11 * rx - m01 * rz) * inv
+    dz = (m00 * rz - m10 * rx) * inv
+    gx = wx + (j00 * dx + j01 * dz) * inv_h
+    gz = wz + (j10 * dx + j11 * dz) * inv_h
+    return ux + dx, uz + dz, c * ux + d * vx + bv * gx, c * uz + d * vz + bv * gz
+
+
+@njit(**PARALLEL)
+def aero_frame(br, pl, prm, wind, plan, t0, sample0, st, scr, fail):
+    """One frame of the aero method, from ``t0`` to ``t0 + n_sub * h`` of each
+    tree; leaves the kinematics consistent with the final ``u``.
+
+    Per tree (``prange``): the wind at its tips at the start (if
+    ``sample0``; else ``scr.wind0`` holds it already) and the end of the frame,
+    interpolated linearly in time for the sub-steps (at each sub-step's
+    midpoint): sampling is the costliest part of a sub-step, and the field
+    varies over tenths of a second, not milliseconds. Then ``n_sub + 1``
+    trunk -> tips passes: pass ``k`` integrates sub-step ``k - 1`` and poses
+    each branch (``k > 0``), then computes its own forces for sub-step ``k``
+    (``k < n_sub``), followed by a tips -> trunk pass carrying the loads.
+
+    On return ``st.load`` holds the external loads of the last sub-step (not
+    carried), ``st.wind_at`` its wind, and ``fail[t]`` the time at which tree
+    ``t`` went non-finite or beyond :data:`U_LIMIT` (left as it was, NaN,
+    when it did not; a failed tree stops there)."""
+    for t in prange(br.tree_start.shape[0] - 1):
+        aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t)
+
+
+@njit(**JIT)
+def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
+    """:func:`aero_frame` for tree ``t`` alone, on the calling thread (what
+    each thread runs; a model of one tree calls it directly). (A function of
+    its own: numba loses writes into NamedTuple members made directly in a
+    ``prange`` body.)"""
+    s = br.tree_start[t]
+    e = br.tree_start[t + 1]
+    n_sub = plan.n_sub[t]
+    h = plan.h[t]
+    inv_h = 1.0 / h
+    # this tree's work arrays, on its thread: carried load (N); and J (row-major
+    # 2x2, N s/m, see _advance) and half the own wood drag on the bending axes
+    carried = np.empty((e - s, 3))
+    aux = np.empty((e - s, 6))
+    if sample0:
+        _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
+    _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
+    n_pass = n_sub + 1
+    k = 0
+    while k < n_pass:
+        frac = (k + 0.5) / n_sub
+        bad = False
+        for i in range(s, e):
+            p = br.parent[i]
+            if k > 0:
+                # -- integrate sub-step k - 1 (the carried load, less half the
+                #    branch's own wood drag: it acts at mid-length)
+                if not (prm.fixed_roots and p < 0):
+                    li = i - s
+                    bx = carried[li, 0]
+                    by = carried[li, 1]
+                    bz = carried[li, 2]
+                    ux, uz, vx, vz = _advance(
+                        st.u[i, 0], st.u[i, 1], st.v[i, 0], st.v[i, 1],
+                        bx * st.ex[i, 0] + by * st.ex[i, 1] + bz * st.ex[i, 2] - aux[li, 4],
+                        bx * st.ez[i, 0] + by * st.ez[i, 1] + bz * st.ez[i, 2] - aux[li, 5],
+                        aux[li, 0], aux[li, 1], aux[li, 2], aux[li, 3],
+                        plan.coef[i, 0], plan.coef[i, 1], plan.coef[i, 2], plan.coef[i, 3],
+                        plan.coef[i, 4], plan.coef[i, 5], inv_h)
+                    if p < 0:
+                        # the ground rule: a free root swings at most to its limit,
+                        # where it stops (no bounce)
+                        r = math.sqrt(ux * ux + uz * uz)
+                        lim = br.swing_limit[i]
+                        if r > lim:
+                            ux *= lim / r
+                            uz *= lim / r
+                            vr = (vx * ux + vz * uz) / lim
+                            if vr > 0.0:
+                                vx -= vr * ux / lim
+                                vz -= vr * uz / lim
+                    if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
+                        bad = True
+                    st.u[i, 0] = ux
+                    st.u[i, 1] = uz
+                    st.v[i, 0] = vx
+                    st.v[i, 1] = vz
+                # -- pose (Fig. 5)
+                if p < 0:
+                    pre = _pre_root(br, st, i)
+                else:
+                    pre = _pre_child(br, st, p, i)
+                _swing_pose(br, st, i, pre)
+            if k < n_sub:
+                # -- own forces for sub-step k and how they change with the own velocity
+                wx = scr.wind0[i, 0] + frac * (scr.wind1[i, 0] - scr.wind0[i, 0])
+                wy = scr.wind0[i, 1] + frac * (scr.wind1[i, 1] - scr.wind0[i, 1])
+                wz = scr.wind0[i, 2] + frac * (scr.wind1[i, 2] - scr.wind0[i, 2])
+                e0x = st.ex[i, 0]
+                e0y = st.ex[i, 1]
+                e0z = st.ex[i, 2]
+                e1x = st.ez[i, 0]
+                e1y = st.ez[i, 1]
+                e1z = st.ez[i, 2]
+                # air velocity relative to the branch's *own* tip (Eq. 17 damping
+                # without feeding the ancestors' motion back, METHOD.md §3.2)
+                rx = wx - (e0x * st.v[i, 0] + e1x * st.v[i, 1])
+                ry = wy - (e0y * st.v[i, 0] + e1y * st.v[i, 1])
+                rz = wz - (e0z * st.v[i, 0] + e1z * st.v[i, 1])
+                # bare wood: a cylinder across the flow, 1/2 rho C_D (2 r) L |r_p| r_p
+                ax = st.rot[i, 0, 1]
+                ay = st.rot[i, 1, 1]
+                az = st.rot[i, 2, 1]
+                da = rx * ax + ry * ay + rz * az
+                px = rx - da * ax
+                py = ry - da * ay
+                pz = rz - da * az
+                pn = math.sqrt(px * px + py * py + pz * pz)
+                cw = br.wood_coef[i]
+                dx = cw * pn * px
+                dy = cw * pn * py
+                dz = cw * pn * pz
+                lx = dx + st.force_ext[i, 0]
+                ly = dy + st.force_ext[i, 1]
+                lz = dz + st.force_ext[i, 2]
+                # the velocity dependence, as a linear map of the relative air
+                # velocity frozen at its present value, F ~ M r with M r0 = F(r0)
+                # (see _advance): wood M = cw |p| (I - a a^T), symmetric; on the
+                # bending axes (E = [ex ez], E^T E = I) J = -E^T M E, half for the wood
+                ga0 = e0x * ax + e0y * ay + e0z * az
+                ga1 = e1x * ax + e1y * ay + e1z * az
+                hw = 0.5 * cw * pn
+                j00 = -hw * (1.0 - ga0 * ga0)
+                j01 = hw * ga0 * ga1
+                j11 = -hw * (1.0 - ga1 * ga1)
+                j10 = j01
+                speed = math.sqrt(rx * rx + ry * ry + rz * rz)
+                j_lo = br.plane_start[i]
+                j_hi = br.plane_start[i + 1]
+                if speed > 1e-9 and j_hi > j_lo:
+                    inv = 1.0 / speed
+                    hx = rx * inv
+                    hy = ry * inv
+                    hz = rz * inv
+                    q0 = 0.5 * prm.rho * speed * speed  # Eq. 11
+                    if speed > prm.reconfig_speed:  # foliage reconfiguration
+                        q0 *= (speed / prm.reconfig_speed) ** prm.vogel
+                    drag = 0.0  # |drag| of the branch's planes, along W_hat
+                    fx = 0.0  # their lift, perpendicular to W_hat
+                    fy = 0.0
+                    fz = 0.0
+                    for j in range(j_lo, j_hi):
+                        # §3.1: the plane is fixed to its branch, so it turns as the branch swings
+                        nx = (st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1]
+                              + st.rot[i, 0, 2] * pl.normal[j, 2])
+                        ny = (st.rot[i, 1, 0] * pl.normal[j, 0] + st.rot[i, 1, 1] * pl.normal[j, 1]
+                              + st.rot[i, 1, 2] * pl.normal[j, 2])
+                        nz = (st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1]
+                              + st.rot[i, 2, 2] * pl.normal[j, 2])
+                        sa = min(max(nx * hx + ny * hy + nz * hz, -1.0), 1.0)  # Eq. 12: sin(alpha)
+                        q = q0 * pl.area[j]
+                        drag += q * _lookup(prm.cd, sa)  # Eq. 14: along W_hat
+                        if prm.lift:
+                            # Eq. 13: V_L = (N - s W_hat) / cos(alpha), L = q C_L
+                            g = q * _lookup(prm.cl_cos, sa)
+                            fx += g * (nx - sa * hx)
+                            fy += g * (ny - sa * hy)
+                            fz += g * (nz - sa * hz)
+                    lx += drag * hx + fx  # Eq. 15
+                    ly += drag * hy + fy
+                    lz += drag * hz + fz
+                    # planes: M = (drag / V) I + (F_L r^T - r F_L^T) / V^2, the lift's
+                    # part antisymmetric (it does no work on the relative motion)
+                    kd = drag * inv
+                    gr0 = e0x * rx + e0y * ry + e0z * rz
+                    gr1 = e1x * rx + e1y * ry + e1z * rz
+                    gf0 = e0x * fx + e0y * fy + e0z * fz
+                    gf1 = e1x * fx + e1y * fy + e1z * fz
+                    al = (gf0 * gr1 - gr0 * gf1) * inv * inv
+                    j00 -= kd
+                    j11 -= kd
+                    j01 -= al
+                    j10 += al
+                li = i - s
+                carried[li, 0] = lx
+                carried[li, 1] = ly
+                carried[li, 2] = lz
+                aux[li, 0] = j00
+                aux[li, 1] = j01
+                aux[li, 2] = j10
+                aux[li, 3] = j11
+                aux[li, 4] = 0.5 * (e0x * dx + e0y * dy + e0z * dz)
+                aux[li, 5] = 0.5 * (e1x * dx + e1y * dy + e1z * dz)
+                if k == n_sub - 1:  # the state reports the last sub-step's loads
+                    st.wind_at[i, 0] = wx
+                    st.wind_at[i, 1] = wy
+                    st.wind_at[i, 2] = wz
+                    st.wood[i, 0] = dx
+                    st.wood[i, 1] = dy
+                    st.wood[i, 2] = dz
+                    st.load[i, 0] = lx
+                    st.load[i, 1] = ly
+                    st.load[i, 2] = lz
+        if bad:
+            fail[t] = t0 + k * h
+            n_pass = 0  # this tree stops here
+        elif k < n_sub:
+            for i in range(e - 1, s, -1):  # Eq. 19, tips -> trunk (the root, first, passes nothing)
+                q = br.parent[i] - s
+                li = i - s
+                carried[q, 0] += carried[li, 0]
+                carried[q, 1] += carried[li, 1]
+                carried[q, 2] += carried[li, 2]
+        k += 1
+
+
+# ---------------------------------------------------------------------------
+# the spring method (the baseline)
+# ---------------------------------------------------------------------------
+
+
+@njit(**PARALLEL)
+def spring_frame(br, pl, prm, wind, t, noise_load, carried, st):
+    """One quasi-static pose of the baseline (METHOD.md §2.1), tree by tree.
+
+    Load: horizontal drag only, the same magnitude law as the aero method's
+    drag, on the planes and the bare wood, with the directional wind
+    ``wind.mean1`` at time ``t``; ``st.load`` gets the external loads,
+    ``carried`` the loads carried tip -> trunk (Eq. 19). Pose: Eqs. 3 and 6
+    with the accumulation of Fig. 5, ``D = P / k`` in the pre-swing bending
+    axes, ``P`` = carried load - half the branch's own wood drag + its noise
+    load ``noise_load``."""
+    for t_ in prange(br.tree_start.shape[0] - 1):
+        _spring_tree(br, pl, prm, wind, t, noise_load, carried, st, t_)
+
+
+@njit(**JIT)
+def _spring_tree(br, pl, prm, wind, t, noise_load, carried, st, t_):
+    """:func:`spring_frame` for tree ``t_``."""
+    s = br.tree_start[t_]
+    e = br.tree_start[t_ + 1]
+    for i in range(s, e):
+        wx, wy, wz = sample_wind(wind.tex, wind.mean1, wind.shift, wind.texel, t,
+                                 st.tip[i, 0], st.tip[i, 1], st.tip[i, 2])
+        st.wind_at[i, 0] = wx
+        st.wind_at[i, 1] = wy
+        st.wind_at[i, 2] = wz
+        ax = st.rot[i, 0, 1]
+        az = st.rot[i, 2, 1]
         # horizontal wind across the branch
         d = wx * ax + wz * az
         px = wx - d * ax
         pz = wz - d * az
-        c = wood_coef[i] * math.sqrt(px * px + pz * pz)
-        wood[i, 0] = c * px
-        wood[i, 1] = 0.0
-        wood[i, 2] = c * pz
-        load[i, 0] = wood[i, 0] + force_ext[i, 0]
-        load[i, 1] = force_ext[i, 1]
-        load[i, 2] = wood[i, 2] + force_ext[i, 2]
-    for j in range(plane_branch.shape[0]):
-        i = plane_branch[j]
-        # horizontal wind only: |W_h| W_h, angle of attack against W_h
-        wx = wind_at[i, 0]
-        wz = wind_at[i, 2]
+        c = br.wood_coef[i] * math.sqrt(px * px + pz * pz)
+        st.wood[i, 0] = c * px
+        st.wood[i, 1] = 0.0
+        st.wood[i, 2] = c * pz
+        lx = st.wood[i, 0] + st.force_ext[i, 0]
+        lz = st.wood[i, 2] + st.force_ext[i, 2]
+        # planes: horizontal wind only, |W_h| W_h, angle of attack against W_h
         speed = math.sqrt(wx * wx + wz * wz)
-        if speed < 1e-9:
-            continue
-        nx = rot[i, 0, 0] * plane_normal[j, 0] + rot[i, 0, 1] * plane_normal[j, 1] + rot[i, 0, 2] * plane_normal[j, 2]
-        nz = rot[i, 2, 0] * plane_normal[j, 0] + rot[i, 2, 1] * plane_normal[j, 1] + rot[i, 2, 2] * plane_normal[j, 2]
-        s = (nx * wx + nz * wz) / speed
-        if s > 1.0:
-            s = 1.0
-        elif s < -1.0:
-            s = -1.0
-        q = 0.5 * rho * speed * plane_area[j] * _table(cd_tab, s)
-        if speed > v_r:
-            q *= (speed / v_r) ** b_vogel
-        load[i, 0] += q * wx
-        load[i, 2] += q * wz
-
-
-@njit(cache=True, fastmath=True)
-def spring_pose(parent, rel_rot, attach, length, stiffness, load, wood, noise_load, fixed_roots,
-                u, rot, pos, tip, ex, ez):
-    """Eqs. 3 and 6 with the accumulation of Fig. 5, in one trunk -> tips pass:
-    ``D = P / k`` in the pre-swing bending axes, ``P`` = carried load + the
-    branch's own noise load."""
-    n = parent.shape[0]
-    pre = np.empty((3, 3))
-    sw = np.empty((3, 3))
-    for i in range(n):
-        p = parent[i]
+        if speed > 1e-9:
+            qs = 0.5 * prm.rho * speed
+            if speed > prm.reconfig_speed:
+                qs *= (speed / prm.reconfig_speed) ** prm.vogel
+            for j in range(br.plane_start[i], br.plane_start[i + 1]):
+                nx = (st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1]
+                      + st.rot[i, 0, 2] * pl.normal[j, 2])
+                nz = (st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1]
+                      + st.rot[i, 2, 2] * pl.normal[j, 2])
+                sa = min(max((nx * wx + nz * wz) / speed, -1.0), 1.0)
+                q = qs * pl.area[j] * _lookup(prm.cd, sa)
+                lx += q * wx
+                lz += q * wz
+        st.load[i, 0] = lx
+        st.load[i, 1] = st.force_ext[i, 1]
+        st.load[i, 2] = lz
+        carried[i, 0] = lx
+        carried[i, 1] = st.force_ext[i, 1]
+        carried[i, 2] = lz
+    _propagate(br.parent, carried, s, e)
+    for i in range(s, e):
+        p = br.parent[i]
         if p < 0:
-            for a in range(3):
-                pos[i, a] = attach[i, a]
-                for b in range(3):
-                    pre[a, b] = rel_rot[i, a, b]
+            pre = _pre_root(br, st, i)
         else:
-            for a in range(3):
-                pos[i, a] = (pos[p, a] + rot[p, a, 0] * attach[i, 0] + rot[p, a, 1] * attach[i, 1]
-                             + rot[p, a, 2] * attach[i, 2])
-                for b in range(3):
-                    pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
-                                 + rot[p, a, 2] * rel_rot[i, 2, b])
-        if fixed_roots and p < 0:
-            u[i, 0] = 0.0
-            u[i, 1] = 0.0
+            pre = _pre_child(br, st, p, i)
+        if prm.fixed_roots and p < 0:
+            st.u[i, 0] = 0.0
+            st.u[i, 1] = 0.0
         else:
-            bx = load[i, 0] - 0.5 * wood[i, 0] + noise_load[i, 0]
-            by = load[i, 1] - 0.5 * wood[i, 1] + noise_load[i, 1]
-            bz = load[i, 2] - 0.5 * wood[i, 2] + noise_load[i, 2]
-            inv_k = 1.0 / stiffness[i]
-            u[i, 0] = (bx * pre[0, 0] + by * pre[1, 0] + bz * pre[2, 0]) * inv_k
-            u[i, 1] = (bx * pre[0, 2] + by * pre[1, 2] + bz * pre[2, 2]) * inv_k
-        swing_matrix(u[i, 0], u[i, 1], length[i], sw)
-        for a in range(3):
-            ex[i, a] = pre[a, 0]
-            ez[i, a] = pre[a, 2]
-            for b in range(3):
-                rot[i, a, b] = pre[a, 0] * sw[0, b] + pre[a, 1] * sw[1, b] + pre[a, 2] * sw[2, b]
-            tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
+            bx = carried[i, 0] - 0.5 * st.wood[i, 0] + noise_load[i, 0]
+            by = carried[i, 1] - 0.5 * st.wood[i, 1] + noise_load[i, 1]
+            bz = carried[i, 2] - 0.5 * st.wood[i, 2] + noise_load[i, 2]
+            inv_k = 1.0 / br.stiffness[i]
+            st.u[i, 0] = (bx * pre[0] + by * pre[3] + bz * pre[6]) * inv_k  # on the pre-swing x axis
+            st.u[i, 1] = (bx * pre[2] + by * pre[5] + bz * pre[8]) * inv_k  # and z axis
+        _swing_pose(br, st, i, pre)

@@ -12,11 +12,23 @@ This is what the renderer, the exporters and the analysis read::
 Readers never write into ``scene.sim.state``; changing the wind or the method
 means building a new Scene (``scene.with_settings(...)``), which keeps the
 state where the skeleton is the same.
+
+Leaf transforms are computed only when something reads them
+(:meth:`Scene.leaf_matrices`), once per frame however often they are read.
+
+The compiled kernels are compiled (or loaded from numba's on-disk cache) at
+the first :meth:`Scene.advance` (and the leaf kernels at the first
+:meth:`Scene.leaf_matrices`), those a scene of its kind runs at once
+(:func:`warm_up`), so timings taken after a warm-up are true speeds; on a
+terminal, a first run says so.
 """
 
 from __future__ import annotations
 
 import os
+import sys
+import threading
+import time
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,6 +48,87 @@ if TYPE_CHECKING:
     from .clip import Clip
 
 F32 = NDArray[np.float32]
+
+
+_WARMED: set[str] = set()
+_WARMING = threading.local()
+
+
+def _parts(method: str, n_tree: int, leaves: bool) -> list[str]:
+    """The groups of kernels a scene of this method and size runs."""
+    out = [f"{method}-{'forest' if n_tree > 1 else 'tree'}"]
+    if leaves:
+        out.append("leaves")
+    return out
+
+
+def _dispatchers(part: str) -> tuple[Any, ...]:
+    from . import kernels, leaves, noise
+
+    common: tuple[Any, ...] = (kernels.kinematics, kernels.sample_wind_many)
+    return common + {
+        "aero-tree": (kernels.aero_tree,),
+        "aero-forest": (kernels.aero_frame, kernels.aero_tree),
+        "spring-tree": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank),
+        "spring-forest": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank),
+        "leaves": (leaves.leaf_frame, leaves.branch_gain),
+    }[part]
+
+
+def _kernels_cached(parts: list[str]) -> bool | None:
+    """Whether numba's on-disk cache holds this version of every kernel of
+    ``parts`` (None: cannot tell)."""
+    try:
+        return all(bool(d._cache._cache_file._load_index())  # numba's cache index
+                   for part in parts for d in _dispatchers(part))
+    except Exception:  # another numba's internals
+        return None
+
+
+def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True) -> float:
+    """Compile the kernels a scene of ``method`` with ``n_tree`` trees runs
+    (and the leaf kernels if ``leaves``), or load them from numba's on-disk
+    cache, by stepping a tiny scene of as many trees once; each group once
+    per process. On a terminal (stderr a tty), says "compiling kernels (first
+    run only)" when the cache lacks them (when that cannot be told: when it
+    takes more than 3 s). Returns the seconds it took (0 when already warm)."""
+    parts = [x for x in _parts(method, n_tree, leaves) if x not in _WARMED]
+    if not parts or getattr(_WARMING, "active", False):
+        return 0.0
+    from .model import build_model, forest
+
+    t0 = time.perf_counter()
+    timer = None
+    if sys.stderr.isatty():
+        def say() -> None:
+            print("compiling kernels (first run only) ...", file=sys.stderr, flush=True)
+
+        cached = _kernels_cached(parts)
+        if cached is False:
+            say()
+        elif cached is None:
+            timer = threading.Timer(3.0, say)
+            timer.daemon = True
+            timer.start()
+    _WARMING.active = True
+    try:
+        twig = build_model(np.array([-1, 0]), np.array([[0.0, 0, 0], [0, 0.5, 0]]),
+                           np.array([[0.0, 1, 0], [0.3, 1, 0]]), np.array([0.5, 0.3]), np.array([0.01, 0.005]),
+                           plane_branch=np.array([1]), plane_area=np.array([0.05]),
+                           plane_normal=np.array([[0.0, 1, 0]]), leaf_branch=np.array([1]),
+                           leaf_offset=np.zeros((1, 3)), leaf_rot=np.eye(3)[None], leaf_length=np.array([0.1]),
+                           leaf_width=np.array([0.05]))
+        model = twig if n_tree == 1 else forest([twig, twig], np.array([[0.0, 0, 0], [3.0, 0, 0]]))
+        scene = Scene(model, dynamics=DynamicsParams(method=method))
+        scene.advance(1 / 30)
+        if leaves:
+            scene.leaf_matrices()
+    finally:
+        _WARMING.active = False
+        if timer is not None:
+            timer.cancel()
+    _WARMED.update(parts)
+    return time.perf_counter() - t0
 
 
 class Scene:
@@ -78,6 +171,7 @@ class Scene:
         self.leaves = LeafMotion(model, leaves, seed=self.seed)
         self.camera: str | None = None
         self._leaf_buf = np.empty((model.n_leaf, 4, 4), np.float32)
+        self._leaf_key: tuple | None = None
 
     @classmethod
     def from_preset(cls, preset: str = "paper", method: str = "aero", wind: WindParams | None = None,
@@ -168,12 +262,16 @@ class Scene:
         """Advance by one frame step ``dt`` s: > 0 and at most
         :data:`treesway.validate.MAX_STEP_S` (1 s; call it again for longer),
         taking at most :data:`~treesway.validate.MAX_SUBSTEPS_PER_STEP`
-        sub-steps; ParameterError otherwise, before any work."""
+        sub-steps; ParameterError otherwise, before any work. The simulator
+        takes stable sub-steps inside. The first call in a process compiles
+        the kernels first, visibly (:func:`warm_up`)."""
         dt = validate.number("dt", dt, min=0.0, min_inclusive=False, max=validate.MAX_STEP_S, unit="s")
-        if self.sim.substeps(dt)[0] > validate.MAX_SUBSTEPS_PER_STEP:
+        n_sub, h = self.sim.substeps(dt)
+        if n_sub > validate.MAX_SUBSTEPS_PER_STEP:
             raise validate.ParameterError(
-                f"dt: {dt:g} s takes {self.sim.substeps(dt)[0]} sub-steps of {self.sim.substeps(dt)[1]:.3g} s, "
+                f"dt: {dt:g} s takes {n_sub} sub-steps of {h:.3g} s, "
                 f"expected at most {validate.MAX_SUBSTEPS_PER_STEP}: the tree has a very stiff, light branch")
+        warm_up(self.sim.method, self.model.n_tree, leaves=False)
         self.sim.step(dt)
 
     def branch_matrices(self) -> F32:
@@ -182,10 +280,21 @@ class Scene:
         return self.sim.state.matrices()
 
     def leaf_matrices(self, out: F32 | None = None) -> F32:
-        """(n_leaf, 4, 4) float32 world transforms of the leaves at the current time."""
+        """(n_leaf, 4, 4) float32 world transforms of the leaves at the current
+        time, computed on first read after each frame (into ``out`` when given,
+        else into a buffer the Scene reuses: copy it to keep it)."""
+        warm_up(self.sim.method, self.model.n_tree, leaves=True)
         st = self.sim.state
-        return self.leaves.matrices(st.time, st.rot, st.pos, st.wind_at,
-                                    out=self._leaf_buf if out is None else out)
+        key = (st.time, st.n_steps)
+        if out is not None:
+            if self._leaf_key == key:
+                out[...] = self._leaf_buf
+                return out
+            return self.leaves.matrices(st.time, st.rot, st.pos, st.wind_at, out=out)
+        if self._leaf_key != key:
+            self.leaves.matrices(st.time, st.rot, st.pos, st.wind_at, out=self._leaf_buf)
+            self._leaf_key = key
+        return self._leaf_buf
 
     def leaf_angles(self) -> NDArray[np.float64]:
         """(n_leaf, 3) flutter angles (theta_X, theta_Y, theta_R), radians."""

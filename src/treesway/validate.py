@@ -59,6 +59,11 @@ def _show(value: object) -> str:
     return r if len(r) <= 60 else f"{r[:57]}..."
 
 
+class SimulationError(RuntimeError):
+    """A simulation state went non-finite (or beyond any physical size) and
+    cannot be stepped further; the message names the tree and the time."""
+
+
 def number(name: str, value: object, *, min: float | None = None, max: float | None = None,
            min_inclusive: bool = True, unit: str = "", text: bool = False) -> float:
     """Return ``value`` as a finite float within bounds, or raise ParameterError.
