@@ -191,26 +191,51 @@ def test_huge_leaves_per_terminal_is_refused_before_any_allocation(tmp_path, cap
     _one_line(capsys, ["info", "--tree", str(p)], "foliage.leaves_per_terminal: got 1000000000", limit_s=5)
 
 
-def test_a_run_of_days_is_refused_with_its_cost_and_the_stiff_branch(tmp_path, capsys):
-    """A short thick stub (allowed sizes) needs sub-steps of nanoseconds."""
+def test_a_run_of_days_is_refused_with_its_cost_and_the_stiff_branch(capsys):
+    """28 hours of a 40-tree forest with CPU leaf transforms: days of work,
+    refused at once with the estimate and the branch that sets the sub-step."""
+    line = _one_line(capsys, ["simulate", "--forest", "40", "--leaves", "--seconds", "1e5"],
+                     "days of computing", limit_s=20)
+    assert "sub-steps of 46400 branches" in line and "leaf transforms" in line
+    assert "set by branch" in line and "m long" in line
+
+
+def test_a_stiff_stub_costs_at_most_the_sub_step_cap(tmp_path):
+    """A short thick stub (allowed sizes) would need sub-steps of
+    nanoseconds; each tree takes at most MAX_SUBSTEPS a frame (the exact
+    integrator stays stable), so the estimate is bounded."""
+    from treesway import budget
+    from treesway.dynamics.integrator import MAX_SUBSTEPS
+    from treesway.scene import Scene
+    from treesway.treefile import load_tree
+
     def stub(d):
         d["branches"]["length"][3] = 1e-4
         d["branches"]["radius"][3] = 0.05
 
-    line = _one_line(capsys, ["simulate", "--tree", str(_tree(tmp_path, stub)), "--seconds", "1e5"],
-                     "days of computing", limit_s=10)
-    assert "sub-steps" in line and "branch 3 (0.0001 m long" in line
+    sim = Scene(load_tree(_tree(tmp_path, stub))).sim
+    assert budget.substeps(sim, 1 / 30, 10) == MAX_SUBSTEPS * 10
 
 
 def test_view_refuses_a_tree_too_slow_to_step_live(tmp_path, capsys, monkeypatch):
     """Before, each frame of this tree took seconds inside the window, and a
-    refused step closed it with 'cannot open a window'."""
+    refused step closed it with 'cannot open a window'. 3000 copies of a tree
+    with a short thick stub: 1000 sub-steps (the cap) of 21,000 branches each
+    1/20 s frame."""
+    from treesway.model import forest
+    from treesway.treefile import from_dict, save_tree
+
     def stub(d):
         d["branches"]["length"][3] = 1e-4
         d["branches"]["radius"][3] = 0.3
 
+    d = json.loads(EXAMPLE.read_text())
+    stub(d)
+    one = from_dict(d)
+    path = save_tree(forest([one] * 3000, [(3.0 * (i % 60), 0.0, 3.0 * (i // 60)) for i in range(3000)]),
+                     tmp_path / "stubs.npz")
     monkeypatch.setenv("DISPLAY", ":0")
-    _one_line(capsys, ["view", "--tree", str(_tree(tmp_path, stub))], "too slow to view live", limit_s=10)
+    _one_line(capsys, ["view", "--tree", str(path)], "too slow to view live", limit_s=10)
 
 
 def test_a_long_run_is_announced_before_it_starts(capsys, monkeypatch):
@@ -222,7 +247,7 @@ def test_a_long_run_is_announced_before_it_starts(capsys, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli, "run_summary", started)
-    assert main(["simulate", "--preset", "paper", "--warmup", "5e4", "--seconds", "6e4"]) == 130
+    assert main(["simulate", "--preset", "paper", "--leaves", "--warmup", "5e4", "--seconds", "6e4"]) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert err[0].startswith("treesway simulate: note: this run needs about ") and "h of computing" in err[0]
     assert err[1] == "treesway simulate: interrupted"
@@ -289,15 +314,21 @@ def test_scene_advance_is_bounded():
     assert sc.time == pytest.approx(1.0)
 
 
-def test_scene_advance_refuses_a_step_of_a_million_substeps():
+def test_scene_advance_of_a_stiff_stub_is_capped_and_stays_finite():
+    """Once a 1 s step of this stub was a million sub-steps (refused); each
+    branch's oscillator is now advanced exactly, so a frame takes at most
+    MAX_SUBSTEPS sub-steps and the state stays finite and small."""
+    from treesway.dynamics.integrator import MAX_SUBSTEPS
     from treesway.model import build_model
     from treesway.scene import Scene
 
     stub = build_model(np.array([-1, 0]), np.array([[0.0, 0, 0], [0, 1, 0]]), np.array([[0.0, 1, 0], [0, 1, 0]]),
                        np.array([1.0, 1e-4]), np.array([0.05, 0.05]))
     sc = Scene(stub)
-    with pytest.raises(ParameterError, match="sub-steps of .* expected at most 1000000"):
+    for _ in range(3):
         sc.advance(1.0)
+    assert sc.sim.substeps(1.0)[0] == MAX_SUBSTEPS
+    assert np.isfinite(sc.state.u).all() and np.abs(sc.state.u).max() < 1e-4
 
 
 def test_build_model_refuses_absurd_sizes():

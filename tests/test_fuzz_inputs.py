@@ -206,7 +206,7 @@ def _stand_ins(mp):
     import treesway.render.headless as headless
     import treesway.render.viewer as viewer
 
-    def run_summary(scene, seconds, dt, warmup=None, progress=True):
+    def run_summary(scene, seconds, dt, warmup=None, progress=True, leaves=False):
         _bounded(seconds, dt, warmup or 0.0)
         raise _Reached
 
@@ -246,7 +246,7 @@ COMMON = ["--seed", "--wind-speed", "--wind-dir", "--turbulence", "--gust", "--g
           "--planes-per-cluster", "--preset"]
 OPTIONS = {
     "info": ["--preset", "--planes-per-cluster"],
-    "simulate": ["--seconds", "--dt", "--warmup", "--method", *COMMON],
+    "simulate": ["--seconds", "--dt", "--warmup", "--method", "--threads", *COMMON],
     "render": ["--seconds", "--fps", "--warmup", "--size", "--camera", "--samples", "--compare", "--method", *COMMON],
     "view": ["--size", "--camera", "--samples", "--method", *COMMON],
     "export": ["--seconds", "--fps", "--warmup", "--loop-fade", "--flutter-targets", "--tube-sides", "--method",
@@ -282,6 +282,7 @@ VALID = {  # values each option accepts, so that many examples get through and r
     "--gust": _num(0, 1), "--gust-dir": _num(0, 90), "--beta": _num(0, 6),
     "--planes-per-cluster": st.integers(1, 30).map(str), "--preset": st.sampled_from(["small", "small-leafless"]),
     "--flutter-targets": st.integers(0, 32).map(str), "--tube-sides": st.integers(3, 64).map(str),
+    "--threads": st.integers(1, 2).map(str),
 }
 
 

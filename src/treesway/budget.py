@@ -53,9 +53,10 @@ def estimate_s(n_branch: int, substeps: float, n_leaf: int = 0, frames: float = 
 
 
 def substeps(sim, dt: float, frames: float) -> float:
-    """Sub-steps of ``frames`` frames of ``dt`` s on simulator ``sim``."""
-    n, _ = sim.substeps(dt)
-    return float(n) * frames
+    """Sub-steps of ``frames`` frames of ``dt`` s on simulator ``sim``, as
+    many as the model's branch sub-steps over its branches (each tree of a
+    forest takes its own sub-steps)."""
+    return sim.branch_substeps(dt) / max(sim.model.n_branch, 1) * frames
 
 
 MEMORY_LIMIT_BYTES = 4 * 2**30
@@ -77,7 +78,7 @@ def _stiffest(sim) -> str:
     if getattr(sim.params, "fix_roots", True):
         f = np.where(m.branch_parent >= 0, f, 0.0)
     i = int(np.argmax(f)) if f.size else 0
-    return (f"the shortest sub-step is {sim.substeps(1.0)[1]:.3g} s, set by branch {i} "
+    return (f"the shortest sub-step is {sim.dt_max:.3g} s, set by branch {i} "
             f"({m.branch_length[i]:.3g} m long, {m.branch_radius[i]:.3g} m radius, {f[i]:.3g} Hz)")
 
 

@@ -183,7 +183,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
     scene = Scene(model, wind, dyn, seed=seed)
-    budget.check("simulate", scene.sim, budget.substeps(scene.sim, dt, n_frames), model.n_leaf, n_frames)
+    budget.check("simulate", scene.sim, budget.substeps(scene.sim, dt, n_frames), model.n_leaf if args.leaves else 0,
+                 n_frames)
     out = run_summary(scene, seconds, dt, warmup=warmup, progress=not args.json and sys.stderr.isatty(),
                       leaves=args.leaves)
     if args.json:

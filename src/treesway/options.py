@@ -153,7 +153,7 @@ def threads_from_args(args: argparse.Namespace) -> int:
     """Set the kernels' threads from ``--threads`` (default: all cores); returns the count."""
     n = getattr(args, "threads", None)
     try:
-        return set_threads(n)
+        return set_threads(None if n is None else validate.integer("--threads", n, min=1, text=True))
     except ParameterError:
         raise ParameterError(f"--threads: got {n!r}, expected an integer from 1 to {max_threads()}") from None
 

@@ -260,17 +260,11 @@ class Scene:
 
     def advance(self, dt: float) -> None:
         """Advance by one frame step ``dt`` s: > 0 and at most
-        :data:`treesway.validate.MAX_STEP_S` (1 s; call it again for longer),
-        taking at most :data:`~treesway.validate.MAX_SUBSTEPS_PER_STEP`
-        sub-steps; ParameterError otherwise, before any work. The simulator
-        takes stable sub-steps inside. The first call in a process compiles
+        :data:`treesway.validate.MAX_STEP_S` (1 s; call it again for longer);
+        ParameterError otherwise, before any work. The simulator takes stable
+        sub-steps inside (at most 1000 a frame for each tree). The first call in a process compiles
         the kernels first, visibly (:func:`warm_up`)."""
         dt = validate.number("dt", dt, min=0.0, min_inclusive=False, max=validate.MAX_STEP_S, unit="s")
-        n_sub, h = self.sim.substeps(dt)
-        if n_sub > validate.MAX_SUBSTEPS_PER_STEP:
-            raise validate.ParameterError(
-                f"dt: {dt:g} s takes {n_sub} sub-steps of {h:.3g} s, "
-                f"expected at most {validate.MAX_SUBSTEPS_PER_STEP}: the tree has a very stiff, light branch")
         warm_up(self.sim.method, self.model.n_tree, leaves=False)
         self.sim.step(dt)
 

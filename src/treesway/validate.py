@@ -20,8 +20,6 @@ MAX_SECONDS = 1.0e5
 """Longest simulated duration of any option (``--seconds``, ``--warmup``, ``--loop-fade``), s (about 28 h)."""
 MAX_STEP_S = 1.0
 """Longest frame step of :meth:`treesway.scene.Scene.advance`, s (it sub-steps inside)."""
-MAX_SUBSTEPS_PER_STEP = 1_000_000
-"""Most dynamics sub-steps one :meth:`~treesway.scene.Scene.advance` may take."""
 MAX_COORDINATE_M = 1.0e5
 """Largest absolute world coordinate of a branch base, m (100 km)."""
 LENGTH_RANGE_M = (1.0e-4, 1.0e3)

@@ -61,6 +61,10 @@ class AeroMethod:
         i = int(np.argmax(plan.n_sub))
         return int(plan.n_sub[i]), float(plan.h[i])
 
+    def branch_substeps(self, dt: float) -> int:
+        self.plan(dt)
+        return self._plan_steps[2]
+
     def step(self, st: State, dt: float) -> tuple[int, float, int]:
         """One frame; returns (most sub-steps of a tree, its sub-step, branch-steps)."""
         plan = self.plan(dt)

@@ -65,6 +65,11 @@ class Simulator:
         sub-steps: (count, sub-step length). Each tree of a forest has its own."""
         return self._method.substeps(dt)
 
+    def branch_substeps(self, dt: float) -> int:
+        """Branch sub-steps of one frame step ``dt``: each tree's sub-steps
+        times its branches, summed over the trees."""
+        return self._method.branch_substeps(dt)
+
     def step(self, dt: float) -> State:
         """Advance the state by ``dt`` s (any positive frame step).
 

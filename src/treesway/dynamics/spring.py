@@ -48,6 +48,9 @@ class SpringMethod:
     def substeps(self, dt: float) -> tuple[int, float]:
         return 1, dt
 
+    def branch_substeps(self, dt: float) -> int:
+        return self.model.n_branch
+
     def step(self, st: State, dt: float) -> tuple[int, float, int]:
         pk = self.packed
         t = st.time + dt
