@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from . import kernels, seeds, validate
 from .aero import Coefficients, PlateCoefficients
+from .contacts import ContactParams, Contacts
 from .model import TreeModel
 from .noise import NoiseBank
 from .wind import WindField
@@ -71,6 +72,10 @@ class DynamicsParams:
         spring_noise_beta: spectral exponent of the baseline's noise. Default 2.
         spring_noise_rate_hz: samples per second of the baseline's noise
             tables (sets its time scale). Default 8.
+        collisions: branch-branch contact (:mod:`treesway.contacts`): after
+            each frame step, branches that touch are pushed apart and stop
+            approaching. Default True; False gives the motion without contact.
+        contact: the contact's parameters (:class:`~treesway.contacts.ContactParams`).
     """
 
     method: str = "aero"
@@ -85,6 +90,8 @@ class DynamicsParams:
     spring_noise: float = 0.3
     spring_noise_beta: float = 2.0
     spring_noise_rate_hz: float = 8.0
+    collisions: bool = True
+    contact: ContactParams = field(default_factory=ContactParams)
 
     def validated(self) -> DynamicsParams:
         validate.choice("method", self.method, METHODS)
@@ -97,6 +104,11 @@ class DynamicsParams:
         validate.number("spring noise", self.spring_noise, min=0.0, max=10.0)
         validate.number("spring noise beta", self.spring_noise_beta, min=0.0, max=6.0)
         validate.positive("spring noise rate", self.spring_noise_rate_hz, "Hz")
+        if not isinstance(self.collisions, bool):
+            raise validate.ParameterError(f"collisions: got {self.collisions!r}, expected true or false")
+        if not isinstance(self.contact, ContactParams):
+            raise validate.ParameterError(f"contact: got {self.contact!r}, expected a ContactParams")
+        self.contact.validated()
         return self
 
 
@@ -179,6 +191,9 @@ class Simulator:
         params: the validated :class:`DynamicsParams`.
         state: the mutable :class:`State`.
         dt_max: the longest sub-step, s.
+        contacts: the branch-branch contact pass
+            (:class:`~treesway.contacts.Contacts`), run after every frame
+            step; None when ``params.collisions`` is off.
     """
 
     def __init__(self, model: TreeModel, wind: WindField, params: DynamicsParams | None = None,
@@ -209,6 +224,7 @@ class Simulator:
         self._noise_buf = np.zeros((model.n_branch, 2))
         self._carried = np.zeros((model.n_branch, 3))
         self.last_substep_dt = 0.0
+        self.contacts = Contacts(model, p.contact, fix_roots=p.fix_roots) if p.collisions else None
 
     def _mean_drag_load(self) -> F64:
         """(n,) magnitude of the horizontal drag load each branch carries in
@@ -272,6 +288,9 @@ class Simulator:
                 carried, st.wood, self._noise_load, self.params.fix_roots,
                 st.u, st.rot, st.pos, st.tip, st.ex, st.ez)
             st.v[:] = (st.u - u_old) / dt
+        if self.contacts is not None:
+            # the contact pass: a separate layer over the state the kernels left
+            self.contacts.resolve(st, velocities=self.params.method == "aero")
         st.time += dt
         st.n_steps += n_sub
         self.last_substep_dt = h

@@ -119,6 +119,11 @@ class TreeParams:
         leaf_shape: how a leaf is drawn: ``broad`` (lobed, serrate),
             ``ovate`` (small, pointed, toothed), ``needle`` (a flat shoot of
             needles). Physics uses only its length and width. Default ``broad``.
+        branch_clearance_m: the least gap at rest between two branches that
+            share no joint (their surfaces, as capsules of their base radii),
+            m: branches that come closer are turned apart after growing
+            (:func:`separate_branches`), so that no pair overlaps at rest.
+            Default 0.005.
     """
 
     n_terminal: int = 546
@@ -154,6 +159,7 @@ class TreeParams:
     whorl_angle_top_deg: float = 55.0
     crown_width_ratio: float = 0.45
     leaf_shape: str = "broad"
+    branch_clearance_m: float = 0.005
 
     def validated(self) -> TreeParams:
         validate.integer("n_terminal", self.n_terminal, min=1)
@@ -199,6 +205,7 @@ class TreeParams:
         validate.number("whorl_angle_top_deg", self.whorl_angle_top_deg, min=0.0, max=150.0, unit="degrees")
         validate.number("crown_width_ratio", self.crown_width_ratio, min=0.01, max=3.0)
         validate.choice("leaf_shape", self.leaf_shape, LEAF_SHAPES)
+        validate.number("branch_clearance_m", self.branch_clearance_m, min=0.0, max=1.0, unit="m")
         return self
 
 
@@ -356,7 +363,10 @@ def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "
     diam[terminals] = p.tip_diameter_m * rng.uniform(0.9, 1.1, size=terminals.size)
     diam = _eq1_diameters(par, levels, diam, p.diameter_exponent)
 
-    # ---- 5. leaves and cluster planes ------------------------------------
+    # ---- 5. no two branches overlapping at rest ----------------------------
+    base, axis, _unresolved = separate_branches(par, base, axis, length, diam / 2.0, p.branch_clearance_m, n_stem)
+
+    # ---- 6. leaves and cluster planes ------------------------------------
     frames = frames_from_axes(par, axis)
     model_kwargs = _foliage(p, par, base, axis, length, diam / 2.0, terminals, rng, frames)
     return build_model(par, base, axis, length, diam / 2.0, frames=frames, materials=p.materials, name=name,
@@ -370,6 +380,101 @@ def tree_key(name: str, params: TreeParams, seed: int) -> str:
 
     digest = hashlib.sha1(repr(params).encode()).hexdigest()[:10]
     return f"{name}#{seed}#{digest}"
+
+
+SEPARATION_ROUNDS = 40
+"""Rounds of :func:`separate_branches` before it gives up on a pair."""
+SEPARATION_MAX_TURN = 0.3
+"""Largest turn of one branch in one round of :func:`separate_branches`, radians."""
+
+
+def separate_branches(par: np.ndarray, base: np.ndarray, axis: np.ndarray, length: np.ndarray, radius: np.ndarray,
+                      clearance: float, n_fixed: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Turn branches apart until no two that share no joint come closer than
+    ``r_i + r_j + clearance`` m at rest (their axes as segments).
+
+    For each such pair, one branch of the two chains (either branch, or its
+    parent or grandparent) is turned about its base, which carries its
+    subtree along, by the overlap plus a fifth: among those that a turn of
+    at most :data:`SEPARATION_MAX_TURN` separates, the one turned least often
+    so far (a twig wedged between two others then pushes them aside instead
+    of swinging from one to the other), then the one with the smallest
+    subtree. The first ``n_fixed`` branches (the trunk or stem) never turn.
+    Rounds repeat, each on the pose the last one left, until no pair is left
+    or :data:`SEPARATION_ROUNDS` have run. The roots keep their ``base``; the
+    other bases follow from the axes and lengths, one depth level at a time.
+
+    Returns:
+        the new ``base`` and ``axis`` (copies), and the (p, 2) pairs still
+        too close (none for every preset).
+    """
+    from .contacts import capsule_pairs, closest_points
+
+    axis = np.array(axis, np.float64)
+    base = np.array(base, np.float64)
+    levels = _levels(_check_topology(par))
+    size = np.ones(par.size, np.int64)  # branches in each subtree
+    for lv in levels[:0:-1]:
+        np.add.at(size, par[lv], size[lv])
+
+    def place() -> np.ndarray:
+        for lv in levels[1:]:  # a loop over depth levels
+            q = par[lv]
+            base[lv] = base[q] + length[q][:, None] * axis[q]
+        return base + length[:, None] * axis
+
+    turns = np.zeros(par.size, np.int64)  # how often each branch has turned
+    pairs = np.zeros((0, 2), np.int64)
+    for _ in range(SEPARATION_ROUNDS):  # a loop over rounds; each round a loop over the (few) pairs
+        tip = place()
+        pairs = capsule_pairs(base, tip, radius, par, clearance)
+        if pairs.shape[0] == 0:
+            break
+        dist, vec, s_i, s_j = closest_points(pairs, base, tip)
+        moved: set[int] = set()
+        for (i, j), d, v, si, sj in zip(pairs.tolist(), dist, vec, s_i, s_j):
+            if _chain_moved(par, i, moved) or _chain_moved(par, j, moved):
+                continue  # stale: a branch it hangs from turned this round
+            need = 1.2 * (radius[i] + radius[j] + clearance - d) + 1e-4
+            if d > 1e-9:
+                n = v / d
+            else:
+                n = np.cross(axis[i], axis[j])
+                n = n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-9 else _perp(axis[i][None])[0]
+            best = None
+            for b0, away, frac in ((i, n, si), (j, -n, sj)):
+                b, lever = b0, frac * length[b0]
+                for _up in range(3):  # the branch, its parent, its grandparent
+                    if b < n_fixed or b < 0:
+                        break
+                    perp = away - np.dot(away, axis[b]) * axis[b]
+                    reach = lever * np.linalg.norm(perp)
+                    if reach > 1e-9 and need / reach <= SEPARATION_MAX_TURN:
+                        key = (int(turns[b]), int(size[b]), need / reach)
+                        if best is None or key < best[0]:
+                            best = (key, b, perp / np.linalg.norm(perp))
+                    lever = length[par[b]] if par[b] >= 0 else 0.0
+                    b = int(par[b])
+            if best is None:
+                continue
+            (_, _, turn), b, perp = best
+            axis[b] = _unit((axis[b] + np.tan(turn) * perp)[None])[0]
+            moved.add(b)
+            turns[b] += 1
+    else:
+        tip = place()
+        pairs = capsule_pairs(base, tip, radius, par, clearance)
+    place()
+    return base, axis, pairs
+
+
+def _chain_moved(par: np.ndarray, i: int, moved: set[int]) -> bool:
+    """Branch ``i`` or one of its ancestors is in ``moved``."""
+    while i >= 0:
+        if i in moved:
+            return True
+        i = int(par[i])
+    return False
 
 
 def _horizontal_side(d: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import validate
-from .generate import GOLDEN_ANGLE, UP, TreeParams, tree_key
+from .generate import GOLDEN_ANGLE, UP, TreeParams, separate_branches, tree_key
 from .model import DIAMETER_EXPONENT, TreeModel, build_model, frames_from_axes
 
 F64 = NDArray[np.float64]
@@ -188,7 +188,10 @@ def generate_tree_reference(params: TreeParams | None = None, seed: int = 0, nam
         if n_child[i] > 0:
             diam[i] = np.sum(diam[children[i]] ** a) ** (1.0 / a)
 
-    # ---- 5. leaves and cluster planes ------------------------------------
+    # ---- 5. no two branches overlapping at rest (the same post-pass) -------
+    base, axis, _ = separate_branches(par, base, axis, length, diam / 2.0, p.branch_clearance_m)
+
+    # ---- 6. leaves and cluster planes ------------------------------------
     terminals = np.flatnonzero(n_child == 0)
     model_kwargs = _foliage_reference(p, par, base, axis, length, diam / 2.0, terminals, rng)
     return build_model(par, base, axis, length, diam / 2.0, materials=p.materials, name=name,

@@ -1,0 +1,816 @@
+"""Branch-branch contact: branches that stop passing through each other.
+
+Every branch is a **capsule**: its axis segment (base to tip) swept by its
+base radius. Two branches that share a joint (parent and child, or two
+children of one fork) touch by construction and never collide; neither do
+two branches that already overlap at rest (:attr:`Contacts.rest_overlaps`
+lists them; the generator leaves none). Any other pair, in one tree or
+across the trees of a forest, is in contact when the distance between their
+axes falls below ``r_i + r_j + gap``.
+
+Per frame, after the dynamics have stepped (:meth:`Contacts.resolve`)::
+
+    broad phase   a Verlet list: the pairs within r_i + r_j + gap + skin,
+                  found on a uniform grid, rebuilt when an end of a branch
+                  has moved more than skin / 2 since the last build
+    narrow phase  closest points of the two axes (segment-segment); a pair
+                  whose closest direction has flipped since the last frame
+                  passed through the other inside the frame (tunnelling),
+                  and is handled as a deep contact on the side it came from
+    projection    the positions u of the branches of both chains (each
+                  branch and its ancestors up to the fork they share) are
+                  moved, mass-weighted, until the pair is r_i + r_j + gap / 2
+                  apart (Gauss-Seidel over the contacts, linearised, then
+                  checked on the exact pose)
+    velocity      the rates v of the same chains get the impulse that stops
+                  the approach along the normal (no bounce) and Coulomb
+                  friction along the sliding direction
+
+A branch's state is its tip displacement ``u`` (two bending directions, see
+:mod:`treesway.kernels`); turning branch ``b`` by ``du`` moves a point ``x``
+of its subtree by ``J du``, ``J e = ((a_b x e) x (x - base_b)) / L_b``, and
+``J^T`` maps a contact impulse back onto ``u``, so an impulse at a twig is
+felt by every limb that carries it, mass-weighted by ``1 / m_eff``. The
+projection moves no velocity and the impulses only remove approach speed
+and sliding speed, so the pass cannot add kinetic energy; a tree at rest in
+calm air has no contact and stays exactly at rest.
+
+Usage (the Simulator does this when ``DynamicsParams.collisions`` is on)::
+
+    contacts = Contacts(model, ContactParams(), fix_roots=True)
+    ...
+    sim.step(dt)
+    contacts.resolve(sim.state)
+
+All lengths in metres. The compiled kernels of this module are
+self-contained (numba's cache does not see edits to jitted helpers in
+other files).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from . import validate
+from .model import TreeModel
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+CHAIN_MASS_RATIO = 100.0
+"""A contact moves the two branches and their ancestors below the fork they
+share, each in proportion to ``1 / m_eff``, up to the first ancestor that
+carries more than this many times the effective mass of the lighter branch in
+contact (its share would be under 1 %)."""
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """Parameters of branch-branch contact (SI units).
+
+    Attributes:
+        gap_m: contact reach beyond touching, m: a pair closer than
+            ``r_i + r_j + gap_m`` is in contact, and a pair in contact is
+            pushed apart to ``r_i + r_j + gap_m / 2``. (A pair that is closer
+            than that at rest gets its rest clearance instead, so that no
+            pair is in contact at rest.) Default 0.002.
+        skin_m: Verlet skin of the broad phase, m: the candidate list holds
+            the pairs within ``r_i + r_j + gap_m + skin_m`` and is rebuilt
+            when an end of a branch has moved more than ``skin_m / 2``.
+            Larger: fewer rebuilds, more candidates. Default 0.05.
+        friction: Coulomb friction coefficient between branches (bark on
+            bark), dimensionless; 0 lets branches slide freely. Default 0.3
+            (wood on wood 0.25-0.5).
+        iterations: Gauss-Seidel sweeps over the contacts, for the positions
+            and for the velocities. Default 8.
+    """
+
+    gap_m: float = 0.002
+    skin_m: float = 0.05
+    friction: float = 0.3
+    iterations: int = 8
+
+    def validated(self) -> ContactParams:
+        validate.number("contact gap", self.gap_m, min=0.0, max=0.1, unit="m")
+        validate.number("contact skin", self.skin_m, min=0.0, min_inclusive=False, max=10.0, unit="m")
+        validate.number("contact friction", self.friction, min=0.0, max=10.0)
+        validate.integer("contact iterations", self.iterations, min=1, max=100)
+        return self
+
+
+# ---------------------------------------------------------------------------
+# compiled kernels
+# ---------------------------------------------------------------------------
+
+
+@njit(cache=True, fastmath=True)
+def _closest(base, tip, i, j, out):  # pragma: no cover - compiled
+    """Closest points of segments i and j (Ericson, Real-Time Collision
+    Detection 5.1.9): writes ``c_i - c_j`` into ``out`` and returns
+    ``(distance, s, t)``, the closest points at fractions s of i and t of j."""
+    d1x = tip[i, 0] - base[i, 0]
+    d1y = tip[i, 1] - base[i, 1]
+    d1z = tip[i, 2] - base[i, 2]
+    d2x = tip[j, 0] - base[j, 0]
+    d2y = tip[j, 1] - base[j, 1]
+    d2z = tip[j, 2] - base[j, 2]
+    rx = base[i, 0] - base[j, 0]
+    ry = base[i, 1] - base[j, 1]
+    rz = base[i, 2] - base[j, 2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c = d1x * rx + d1y * ry + d1z * rz
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    den = a * e - b * b
+    s = 0.0
+    if den > 1e-12 * a * e:
+        s = min(max((b * f - c * e) / den, 0.0), 1.0)
+    t = (b * s + f) / max(e, 1e-300)
+    if t < 0.0:
+        t = 0.0
+        s = min(max(-c / max(a, 1e-300), 0.0), 1.0)
+    elif t > 1.0:
+        t = 1.0
+        s = min(max((b - c) / max(a, 1e-300), 0.0), 1.0)
+    out[0] = rx + d1x * s - d2x * t
+    out[1] = ry + d1y * s - d2y * t
+    out[2] = rz + d1z * s - d2z * t
+    return math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2]), s, t
+
+
+@njit(cache=True)
+def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - compiled
+    """(p, 2) pairs (i < j, sorted) of capsules that are not at a joint and
+    whose axes may be closer than ``r_i + r_j + reach``: each capsule's box,
+    grown by its radius and ``reach / 2``, goes into every cell of a uniform
+    grid that it overlaps (cells hashed into a table twice the entries' size,
+    filled by a counting sort); boxes that overlap are listed once, in the
+    cell that holds the low corner of their intersection."""
+    n = base.shape[0]
+    lo = np.empty((n, 3))
+    hi = np.empty((n, 3))
+    c0 = np.empty((n, 3), np.int64)
+    c1 = np.empty((n, 3), np.int64)
+    inv = 1.0 / cell
+    total = 0
+    for i in range(n):
+        g = radius[i] + 0.5 * reach
+        k = 1
+        for a in range(3):
+            lo[i, a] = min(base[i, a], tip[i, a]) - g
+            hi[i, a] = max(base[i, a], tip[i, a]) + g
+            c0[i, a] = int(math.floor(lo[i, a] * inv))
+            c1[i, a] = int(math.floor(hi[i, a] * inv))
+            k *= c1[i, a] - c0[i, a] + 1
+        total += k
+    size = 1
+    while size < 2 * total:
+        size *= 2
+    mask = size - 1
+    e_cell = np.empty((total, 3), np.int64)
+    e_own = np.empty(total, np.int64)
+    e_bkt = np.empty(total, np.int64)
+    count = np.zeros(size + 1, np.int64)
+    m = 0
+    for i in range(n):
+        for x in range(c0[i, 0], c1[i, 0] + 1):
+            for y in range(c0[i, 1], c1[i, 1] + 1):
+                for z in range(c0[i, 2], c1[i, 2] + 1):
+                    h = ((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask
+                    e_cell[m, 0] = x
+                    e_cell[m, 1] = y
+                    e_cell[m, 2] = z
+                    e_own[m] = i
+                    e_bkt[m] = h
+                    count[h + 1] += 1
+                    m += 1
+    for b in range(size):
+        count[b + 1] += count[b]
+    slot = np.empty(total, np.int64)
+    fill = count[:-1].copy()
+    for e in range(total):
+        slot[fill[e_bkt[e]]] = e
+        fill[e_bkt[e]] += 1
+    out = np.empty((max(16, 4 * n), 2), np.int64)
+    n_out = 0
+    for b in range(size):
+        s0 = count[b]
+        s1 = count[b + 1]
+        for p in range(s0, s1):
+            e = slot[p]
+            i = e_own[e]
+            for q in range(p + 1, s1):
+                f = slot[q]
+                if e_cell[e, 0] != e_cell[f, 0] or e_cell[e, 1] != e_cell[f, 1] or e_cell[e, 2] != e_cell[f, 2]:
+                    continue  # another cell in the same bucket
+                j = e_own[f]
+                if (lo[i, 0] > hi[j, 0] or lo[j, 0] > hi[i, 0] or lo[i, 1] > hi[j, 1] or lo[j, 1] > hi[i, 1]
+                        or lo[i, 2] > hi[j, 2] or lo[j, 2] > hi[i, 2]):
+                    continue
+                # list the pair only in the cell of the low corner of the boxes' intersection
+                if (max(c0[i, 0], c0[j, 0]) != e_cell[e, 0] or max(c0[i, 1], c0[j, 1]) != e_cell[e, 1]
+                        or max(c0[i, 2], c0[j, 2]) != e_cell[e, 2]):
+                    continue
+                if parent[i] == j or parent[j] == i or (parent[i] == parent[j] and parent[i] >= 0):
+                    continue  # a joint: touching by construction
+                if n_out == out.shape[0]:
+                    grown = np.empty((2 * out.shape[0], 2), np.int64)
+                    grown[:n_out] = out[:n_out]
+                    out = grown
+                out[n_out, 0] = min(i, j)
+                out[n_out, 1] = max(i, j)
+                n_out += 1
+    pk = np.empty(n_out, np.int64)
+    for p in range(n_out):
+        pk[p] = out[p, 0] * n + out[p, 1]
+    pk = np.sort(pk)
+    res = np.empty((n_out, 2), np.int64)
+    for p in range(n_out):
+        res[p, 0] = pk[p] // n
+        res[p, 1] = pk[p] % n
+    return res
+
+
+@njit(cache=True)
+def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma: no cover - compiled
+    """The pairs closer than ``r_i + r_j + reach`` in this pose that do not
+    overlap at rest, and each one's contact gap: ``gap``, or its clearance at
+    rest where that is smaller (so no pair is in contact at rest)."""
+    v = np.empty(3)
+    keep = np.zeros(pairs.shape[0], np.bool_)
+    gaps = np.empty(pairs.shape[0])
+    for p in range(pairs.shape[0]):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        rr = radius[i] + radius[j]
+        d, _s, _t = _closest(base, tip, i, j, v)
+        if d >= rr + reach:
+            continue
+        d0, _s, _t = _closest(base0, tip0, i, j, v)
+        if d0 < rr:
+            continue  # overlapping at rest: not a contact (Contacts.rest_overlaps)
+        keep[p] = True
+        gaps[p] = min(gap, d0 - rr)
+    n_keep = 0
+    for p in range(pairs.shape[0]):
+        if keep[p]:
+            n_keep += 1
+    out = np.empty((n_keep, 2), np.int64)
+    out_gap = np.empty(n_keep)
+    k = 0
+    for p in range(pairs.shape[0]):
+        if keep[p]:
+            out[k, 0] = pairs[p, 0]
+            out[k, 1] = pairs[p, 1]
+            out_gap[k] = gaps[p]
+            k += 1
+    return out, out_gap
+
+
+@njit(cache=True)
+def _max_moved(base, tip, ref_base, ref_tip):  # pragma: no cover - compiled
+    """Largest distance an end of a branch has moved from the reference pose, m."""
+    worst = 0.0
+    for i in range(base.shape[0]):
+        db = 0.0
+        dt = 0.0
+        for a in range(3):
+            db += (base[i, a] - ref_base[i, a]) ** 2
+            dt += (tip[i, a] - ref_tip[i, a]) ** 2
+        worst = max(worst, db, dt)
+    return math.sqrt(worst)
+
+
+@njit(cache=True, fastmath=True)
+def _narrow(cand, cand_gap, base, tip, radius, prev_base, prev_tip, near,
+            c_pair, c_n, c_err, c_s, c_t):  # pragma: no cover - compiled
+    """Contacts among the candidates: the pairs closer than r_i + r_j + gap,
+    and the pairs whose closest direction flipped since the previous pose
+    (they passed through each other within the frame; ``near`` bounds how far
+    apart such a pair can be now). Per contact: its candidate index, normal
+    (from j to i, on the side the pair came from), ``err`` = signed distance
+    along the normal minus the target ``r_i + r_j + gap / 2`` (negative: to be
+    pushed apart) and the fractions s, t of the closest points. Returns the
+    number of contacts and of crossings among them."""
+    v = np.empty(3)
+    w = np.empty(3)
+    n_c = 0
+    n_cross = 0
+    for p in range(cand.shape[0]):
+        i = cand[p, 0]
+        j = cand[p, 1]
+        rr = radius[i] + radius[j]
+        g = cand_gap[p]
+        d, s, t = _closest(base, tip, i, j, v)
+        if d >= rr + g + near:
+            continue
+        crossed = False
+        if 0.0 < s < 1.0 and 0.0 < t < 1.0:
+            _dp, _sp, _tp = _closest(prev_base, prev_tip, i, j, w)
+            if w[0] * v[0] + w[1] * v[1] + w[2] * v[2] < 0.0:
+                crossed = True
+        if not crossed and d >= rr + g:
+            continue
+        if n_c == c_pair.shape[0]:
+            break  # the caller's buffers are sized for every candidate: not reached
+        if crossed:
+            nw = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+            for a in range(3):
+                c_n[n_c, a] = w[a] / nw
+            sd = v[0] * c_n[n_c, 0] + v[1] * c_n[n_c, 1] + v[2] * c_n[n_c, 2]  # < 0: on the far side
+            n_cross += 1
+        elif d > 1e-12:
+            for a in range(3):
+                c_n[n_c, a] = v[a] / d
+            sd = d
+        else:  # the axes meet: any direction across both
+            ax = tip[i, 0] - base[i, 0]
+            ay = tip[i, 1] - base[i, 1]
+            az = tip[i, 2] - base[i, 2]
+            bx = tip[j, 0] - base[j, 0]
+            by = tip[j, 1] - base[j, 1]
+            bz = tip[j, 2] - base[j, 2]
+            cx = ay * bz - az * by
+            cy = az * bx - ax * bz
+            cz = ax * by - ay * bx
+            cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+            if cn < 1e-12:
+                cx, cy, cz = -ay, ax, 0.0
+                cn = math.sqrt(cx * cx + cy * cy) + 1e-300
+            c_n[n_c, 0] = cx / cn
+            c_n[n_c, 1] = cy / cn
+            c_n[n_c, 2] = cz / cn
+            sd = 0.0
+        c_pair[n_c] = p
+        c_err[n_c] = sd - (rr + 0.5 * g)
+        c_s[n_c] = s
+        c_t[n_c] = t
+        n_c += 1
+    return n_c, n_cross
+
+
+@njit(cache=True, fastmath=True)
+def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
+                rows_b, rows_j, k):  # pragma: no cover - compiled
+    """Append the Jacobian rows of point ``x`` (on branch ``i``) for branch i
+    and its ancestors below ``stop`` that carry at most ``m_stop`` kg of
+    effective mass: ``J e = ((a x e) x (x - base)) / L`` for each bending
+    direction e (ex, ez) of each branch, times ``sign``."""
+    b = i
+    while b >= 0 and b != stop and (b == i or eff_mass[b] <= m_stop):
+        if not (fixed_roots and parent[b] < 0):
+            rx = x[0] - pos[b, 0]
+            ry = x[1] - pos[b, 1]
+            rz = x[2] - pos[b, 2]
+            ax = rot[b, 0, 1]
+            ay = rot[b, 1, 1]
+            az = rot[b, 2, 1]
+            inv = sign / length[b]
+            for q in range(2):
+                if q == 0:
+                    ux, uy, uz = ex[b, 0], ex[b, 1], ex[b, 2]
+                else:
+                    ux, uy, uz = ez[b, 0], ez[b, 1], ez[b, 2]
+                wx = ay * uz - az * uy  # w = a x e, the rotation axis
+                wy = az * ux - ax * uz
+                wz = ax * uy - ay * ux
+                rows_j[k, q, 0] = (wy * rz - wz * ry) * inv  # (w x r) / L
+                rows_j[k, q, 1] = (wz * rx - wx * rz) * inv
+                rows_j[k, q, 2] = (wx * ry - wy * rx) * inv
+            rows_b[k] = b
+            k += 1
+        b = parent[b]
+    return k
+
+
+@njit(cache=True, fastmath=True)
+def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fixed_roots,
+           rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities, mass_ratio,
+           max_rows, changed, u, v):  # pragma: no cover - compiled
+    """Projection, then velocity correction, over the chains of every contact
+    (see the module docstring); writes the new ``u`` and ``v`` and marks the
+    branches whose ``u`` changed in ``changed``."""
+    rows_b = np.empty(n_c * max_rows, np.int64)
+    rows_j = np.empty((n_c * max_rows, 2, 3))
+    start = np.empty(n_c + 1, np.int64)
+    w_n = np.empty(n_c)
+    x = np.empty(3)
+    k = 0
+    for c in range(n_c):
+        start[c] = k
+        i = cand[c_pair[c], 0]
+        j = cand[c_pair[c], 1]
+        # the fork both chains share: turning it or its ancestors moves both points alike
+        a = i
+        b = j
+        while depth[a] > depth[b]:
+            a = parent[a]
+        while depth[b] > depth[a]:
+            b = parent[b]
+        while a != b and a >= 0 and b >= 0:
+            a = parent[a]
+            b = parent[b]
+        stop = a if a == b else -1
+        m_stop = mass_ratio * min(eff_mass[i], eff_mass[j])
+        for q in range(3):
+            x[q] = base[i, q] + c_s[c] * (tip[i, q] - base[i, q])
+        k = _chain_rows(i, x, 1.0, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
+                        rows_b, rows_j, k)
+        for q in range(3):
+            x[q] = base[j, q] + c_t[c] * (tip[j, q] - base[j, q])
+        k = _chain_rows(j, x, -1.0, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
+                        rows_b, rows_j, k)
+        wsum = 0.0
+        for r in range(start[c], k):
+            inv_m = 1.0 / eff_mass[rows_b[r]]
+            for q in range(2):
+                g = rows_j[r, q, 0] * c_n[c, 0] + rows_j[r, q, 1] * c_n[c, 1] + rows_j[r, q, 2] * c_n[c, 2]
+                wsum += g * g * inv_m
+        w_n[c] = wsum
+    start[n_c] = k
+
+    # -- projection: move u until every pair is at its target distance (linearised)
+    du = np.zeros((u.shape[0], 2))
+    for _ in range(iterations):
+        for c in range(n_c):
+            if w_n[c] <= 0.0:
+                continue
+            e = c_err[c]
+            for r in range(start[c], start[c + 1]):
+                b = rows_b[r]
+                for q in range(2):
+                    e += (rows_j[r, q, 0] * c_n[c, 0] + rows_j[r, q, 1] * c_n[c, 1]
+                          + rows_j[r, q, 2] * c_n[c, 2]) * du[b, q]
+            if e >= 0.0:
+                continue
+            lam = -e / w_n[c]
+            for r in range(start[c], start[c + 1]):
+                b = rows_b[r]
+                inv_m = 1.0 / eff_mass[b]
+                for q in range(2):
+                    du[b, q] += (rows_j[r, q, 0] * c_n[c, 0] + rows_j[r, q, 1] * c_n[c, 1]
+                                 + rows_j[r, q, 2] * c_n[c, 2]) * lam * inv_m
+    for r in range(k):
+        b = rows_b[r]
+        if du[b, 0] != 0.0 or du[b, 1] != 0.0:
+            u[b, 0] += du[b, 0]
+            u[b, 1] += du[b, 1]
+            du[b, 0] = 0.0
+            du[b, 1] = 0.0
+            changed[b] = True
+    if not velocities:
+        return
+
+    # -- velocity: sequential impulses, no approach along the normal, Coulomb friction across it
+    p_n = np.zeros(n_c)
+    p_t = np.zeros((n_c, 3))
+    vr = np.empty(3)
+    for _ in range(iterations):
+        for c in range(n_c):
+            if w_n[c] <= 0.0:
+                continue
+            for q in range(3):
+                vr[q] = 0.0
+            for r in range(start[c], start[c + 1]):
+                b = rows_b[r]
+                for q in range(3):
+                    vr[q] += rows_j[r, 0, q] * v[b, 0] + rows_j[r, 1, q] * v[b, 1]
+            vn = vr[0] * c_n[c, 0] + vr[1] * c_n[c, 1] + vr[2] * c_n[c, 2]
+            new = max(p_n[c] - vn / w_n[c], 0.0)
+            dp = new - p_n[c]
+            p_n[c] = new
+            # friction: the impulse that stops the sliding, within the cone mu p_n
+            tx = vr[0] - vn * c_n[c, 0]
+            ty = vr[1] - vn * c_n[c, 1]
+            tz = vr[2] - vn * c_n[c, 2]
+            ts = math.sqrt(tx * tx + ty * ty + tz * tz)
+            ox = p_t[c, 0]
+            oy = p_t[c, 1]
+            oz = p_t[c, 2]
+            if friction > 0.0 and ts > 1e-12:
+                tx /= ts
+                ty /= ts
+                tz /= ts
+                wt = 0.0
+                for r in range(start[c], start[c + 1]):
+                    inv_m = 1.0 / eff_mass[rows_b[r]]
+                    for q in range(2):
+                        g = rows_j[r, q, 0] * tx + rows_j[r, q, 1] * ty + rows_j[r, q, 2] * tz
+                        wt += g * g * inv_m
+                if wt > 0.0:
+                    stop_t = ts / wt
+                    nx = ox - stop_t * tx
+                    ny = oy - stop_t * ty
+                    nz = oz - stop_t * tz
+                    lim = friction * p_n[c]
+                    mag = math.sqrt(nx * nx + ny * ny + nz * nz)
+                    if mag > lim:
+                        sc = lim / mag
+                        nx *= sc
+                        ny *= sc
+                        nz *= sc
+                    p_t[c, 0] = nx
+                    p_t[c, 1] = ny
+                    p_t[c, 2] = nz
+            elif friction > 0.0:
+                lim = friction * p_n[c]
+                mag = math.sqrt(ox * ox + oy * oy + oz * oz)
+                if mag > lim:
+                    sc = lim / mag
+                    p_t[c, 0] = ox * sc
+                    p_t[c, 1] = oy * sc
+                    p_t[c, 2] = oz * sc
+            jx = dp * c_n[c, 0] + p_t[c, 0] - ox  # this sweep's impulse, world, on i (and -on j)
+            jy = dp * c_n[c, 1] + p_t[c, 1] - oy
+            jz = dp * c_n[c, 2] + p_t[c, 2] - oz
+            if jx == 0.0 and jy == 0.0 and jz == 0.0:
+                continue
+            for r in range(start[c], start[c + 1]):
+                b = rows_b[r]
+                inv_m = 1.0 / eff_mass[b]
+                for q in range(2):
+                    v[b, q] += (rows_j[r, q, 0] * jx + rows_j[r, q, 1] * jy + rows_j[r, q, 2] * jz) * inv_m
+
+
+@njit(cache=True, fastmath=True)
+def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez):  # pragma: no cover
+    """The pose (Fig. 5) of the branches whose ``u`` changed and of their
+    subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
+    restricted to those branches (kept here: numba's cache does not follow
+    jitted helpers into other files). Clears ``changed``."""
+    n = parent.shape[0]
+    first = n
+    for i in range(n):
+        if changed[i]:
+            first = i
+            break
+    pre = np.empty((3, 3))
+    for i in range(first, n):
+        p = parent[i]
+        if not changed[i]:
+            if p < 0 or not changed[p]:
+                continue
+            changed[i] = True  # a descendant of a moved branch
+        if p < 0:
+            for a in range(3):
+                pos[i, a] = attach[i, a]
+                for b in range(3):
+                    pre[a, b] = rel_rot[i, a, b]
+        else:
+            for a in range(3):
+                pos[i, a] = (pos[p, a] + rot[p, a, 0] * attach[i, 0]
+                             + rot[p, a, 1] * attach[i, 1] + rot[p, a, 2] * attach[i, 2])
+                for b in range(3):
+                    pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
+                                 + rot[p, a, 2] * rel_rot[i, 2, b])
+        # swing taking +Y to normalize(u_x, L, u_z) (kernels.swing_matrix)
+        inv = 1.0 / math.sqrt(u[i, 0] * u[i, 0] + length[i] * length[i] + u[i, 1] * u[i, 1])
+        tx = u[i, 0] * inv
+        ty = length[i] * inv
+        tz = u[i, 1] * inv
+        kk = 1.0 / (1.0 + ty)
+        for a in range(3):
+            px = pre[a, 0]
+            py = pre[a, 1]
+            pz = pre[a, 2]
+            ex[i, a] = px
+            ez[i, a] = pz
+            rot[i, a, 0] = px * (1.0 - kk * tx * tx) - py * tx - pz * kk * tx * tz
+            rot[i, a, 1] = px * tx + py * ty + pz * tz
+            rot[i, a, 2] = -px * kk * tx * tz - py * tz + pz * (1.0 - kk * tz * tz)
+            tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
+    for i in range(first, n):
+        changed[i] = False
+
+
+@njit(cache=True, fastmath=True)
+def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_skin,
+                  parent, depth, rel_rot, attach, length, radius, eff_mass, fixed_roots,
+                  iterations, friction, velocities, mass_ratio,
+                  u, v, rot, pos, tip, ex, ez, stats):  # pragma: no cover - compiled
+    """One frame's contact pass in one call. Returns -1 (and changes nothing)
+    when an end of a branch has moved more than ``half_skin`` since the
+    candidate list was built (the caller rebuilds it and calls again), else
+    the number of contacts; ``stats[0]`` = contacts, ``stats[1]`` = crossings."""
+    if _max_moved(pos, tip, ref_base, ref_tip) > half_skin:
+        return -1
+    near = 2.0 * _max_moved(pos, tip, prev_base, prev_tip)
+    n_cand = cand.shape[0]
+    c_pair = np.empty(n_cand, np.int64)
+    c_n = np.empty((n_cand, 3))
+    c_err = np.empty(n_cand)
+    c_s = np.empty(n_cand)
+    c_t = np.empty(n_cand)
+    changed = np.zeros(parent.shape[0], np.bool_)
+    max_rows = 2 * (int(depth.max()) + 1)
+    n_total = 0
+    n_cross = 0
+    for rnd in range(3):
+        n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, prev_base, prev_tip, near if rnd == 0 else 0.0,
+                           c_pair, c_n, c_err, c_s, c_t)
+        if rnd == 0:
+            n_total = n_c
+            n_cross = n_x
+        else:
+            worst = 0.0
+            for c in range(n_c):
+                worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
+            if worst >= 0.0:
+                break  # every pair is within a quarter gap of its target: none overlaps
+        if n_c == 0:
+            break
+        stats[2] += 1
+        _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
+               rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities and rnd == 0, mass_ratio,
+               max_rows, changed, u, v)
+        _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez)
+    prev_base[:] = pos
+    prev_tip[:] = tip
+    stats[0] = n_total
+    stats[1] = n_cross
+    return n_total
+
+
+# ---------------------------------------------------------------------------
+# broad phase from Python
+# ---------------------------------------------------------------------------
+
+
+def _cell_size(base: F64, tip: F64, radius: F64, reach: float) -> float:
+    """Grid cell: the 90th percentile of the capsules' largest box extent (long
+    limbs then span a few cells, twigs one or two)."""
+    ext = np.abs(tip - base).max(axis=1) + 2.0 * radius + reach
+    return float(max(np.percentile(ext, 90), 1e-3))
+
+
+def capsule_pairs(base: F64, tip: F64, radius: F64, parent: NDArray[np.integer], reach: float = 0.0) -> I64:
+    """(p, 2) pairs (i < j, sorted) of branches not at a joint (neither parent
+    and child nor children of one fork) whose axes are closer than
+    ``r_i + r_j + reach`` m in this pose (a uniform grid, then exact
+    segment distances)."""
+    base = np.ascontiguousarray(base, np.float64)
+    tip = np.ascontiguousarray(tip, np.float64)
+    radius = np.ascontiguousarray(radius, np.float64)
+    parent = np.ascontiguousarray(parent, np.int64)
+    if base.shape[0] < 2:
+        return np.zeros((0, 2), np.int64)
+    cand = _grid_pairs(base, tip, radius, parent, float(reach), _cell_size(base, tip, radius, reach))
+    d = segment_distances(cand, base, tip)
+    return cand[d < radius[cand[:, 0]] + radius[cand[:, 1]] + reach]
+
+
+def segment_distances(pairs: I64, base: F64, tip: F64) -> F64:
+    """(p,) distances between the axes of each pair of branches, m."""
+    return closest_points(pairs, base, tip)[0]
+
+
+def closest_points(pairs: I64, base: F64, tip: F64) -> tuple[F64, F64, F64, F64]:
+    """Closest points of the axes of each pair ``(i, j)``: distance (p,) m,
+    the vector ``c_i - c_j`` (p, 3) m, and the fractions s (along i) and t
+    (along j) of the closest points, (p,) each."""
+    return _closest_many(np.ascontiguousarray(pairs, np.int64).reshape(-1, 2),
+                         np.ascontiguousarray(base, np.float64), np.ascontiguousarray(tip, np.float64))
+
+
+@njit(cache=True)
+def _closest_many(pairs, base, tip):  # pragma: no cover - compiled
+    n = pairs.shape[0]
+    d = np.empty(n)
+    vec = np.empty((n, 3))
+    s = np.empty(n)
+    t = np.empty(n)
+    for p in range(n):
+        d[p], s[p], t[p] = _closest(base, tip, pairs[p, 0], pairs[p, 1], vec[p])
+    return d, vec, s, t
+
+
+def rest_overlaps(model: TreeModel, clearance: float = 0.0) -> I64:
+    """(p, 2) pairs of branches (not at a joint) whose capsules overlap at
+    rest, or come closer than ``clearance`` m: the pairs contact leaves out."""
+    return capsule_pairs(model.branch_base, model.branch_tip, model.branch_radius, model.branch_parent, clearance)
+
+
+def contact_pairs_reference(model: TreeModel, base: F64, tip: F64, reach: float) -> set[tuple[int, int]]:
+    """Plain every-pair version of the broad and narrow phase (for tests on
+    small trees): pairs not at a joint, not overlapping at rest, whose axes
+    are closer than ``r_i + r_j + reach`` in this pose."""
+    par = model.branch_parent
+    r = model.branch_radius
+    b0, t0 = model.branch_base, model.branch_tip
+    out = set()
+    n = model.n_branch
+    for i in range(n):
+        for j in range(i + 1, n):
+            if par[j] == i or par[i] == j or (par[i] == par[j] and par[i] >= 0):
+                continue
+            pair = np.array([[i, j]])
+            if segment_distances(pair, b0, t0)[0] < r[i] + r[j]:
+                continue
+            if segment_distances(pair, base, tip)[0] < r[i] + r[j] + reach:
+                out.add((i, j))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the contact pass
+# ---------------------------------------------------------------------------
+
+
+class Contacts:
+    """The contact pass of one model (see the module docstring).
+
+    Args:
+        model: the tree or forest.
+        params: the :class:`ContactParams`. Default ``ContactParams()``.
+        fix_roots: the roots (trunks) are held, so contact never moves them.
+            Default True.
+
+    Attributes:
+        rest_overlaps: (p, 2) int64 pairs of branches that overlap at rest
+            (not at a joint); they are left out of contact. The generator
+            leaves none; a tree file or a dense forest may have some.
+        n_contacts: contacts resolved at the last :meth:`resolve`.
+        n_crossings: of those, pairs that had passed through each other within the frame.
+        rebuilds: candidate lists built so far.
+        n_candidates: pairs in the current candidate list.
+        max_candidates: the longest candidate list so far.
+        total_contacts: contacts resolved over all calls (a pair in contact
+            for ten frames counts ten).
+        solve_rounds: projection rounds over all calls (one per frame with
+            contacts, more when the exact pose still had a pair too close).
+    """
+
+    def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True):
+        self.model = model
+        self.params = (params or ContactParams()).validated()
+        self.fix_roots = bool(fix_roots)
+        self._parent = np.ascontiguousarray(model.branch_parent, np.int64)
+        self._depth = np.ascontiguousarray(model.branch_depth, np.int64)
+        self._radius = np.ascontiguousarray(model.branch_radius, np.float64)
+        self._base0 = np.ascontiguousarray(model.branch_base, np.float64)
+        self._tip0 = np.ascontiguousarray(model.branch_tip, np.float64)
+        self._length = np.ascontiguousarray(model.branch_length, np.float64)
+        self._mass = np.ascontiguousarray(model.branch_eff_mass, np.float64)
+        self.rest_overlaps = rest_overlaps(model)
+        self._reach = self.params.gap_m + self.params.skin_m
+        self._cell = _cell_size(self._base0, self._tip0, self._radius, self._reach)
+        self._cand = np.zeros((0, 2), np.int64)
+        self._cand_gap = np.zeros(0)
+        n = model.n_branch
+        self._ref_base, self._ref_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose of the last build
+        self._prev_base, self._prev_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose after the last pass
+        self._started = False
+        self._stats = np.zeros(3, np.int64)
+        self.n_contacts = 0
+        self.n_crossings = 0
+        self.rebuilds = 0
+        self.max_candidates = 0
+        self.total_contacts = 0
+        self.solve_rounds = 0
+
+    @property
+    def n_candidates(self) -> int:
+        return int(self._cand.shape[0])
+
+    def _rebuild(self, base: F64, tip: F64) -> None:
+        raw = _grid_pairs(base, tip, self._radius, self._parent, self._reach, self._cell)
+        self._cand, self._cand_gap = _filter_pairs(raw, base, tip, self._radius, self._reach,
+                                                   self._base0, self._tip0, self.params.gap_m)
+        self._ref_base[:] = base
+        self._ref_tip[:] = tip
+        self.rebuilds += 1
+        self.max_candidates = max(self.max_candidates, self.n_candidates)
+
+    def resolve(self, state, velocities: bool = True) -> int:
+        """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
+        in place: its ``u`` (and with ``velocities`` its ``v``) change and the
+        pose (``rot``, ``pos``, ``tip``, ``ex``, ``ez``) of the branches that
+        moved and their subtrees is recomputed. Returns the number of contacts."""
+        st = state
+        if not self._started:
+            self._prev_base[:] = st.pos
+            self._prev_tip[:] = st.tip
+            self._rebuild(st.pos, st.tip)
+            self._started = True
+        p = self.params
+        m = self.model
+        for _ in range(2):
+            n = _contact_pass(self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base,
+                              self._prev_tip, 0.5 * p.skin_m, self._parent, self._depth, m.branch_rel_rot,
+                              m.branch_attach, self._length, self._radius, self._mass, self.fix_roots,
+                              p.iterations, p.friction, velocities, CHAIN_MASS_RATIO,
+                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats)
+            if n >= 0:
+                break
+            self._rebuild(st.pos, st.tip)
+        self.n_contacts = int(self._stats[0])
+        self.n_crossings = int(self._stats[1])
+        self.total_contacts += self.n_contacts
+        self.solve_rounds = int(self._stats[2])
+        return self.n_contacts
