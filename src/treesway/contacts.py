@@ -312,8 +312,11 @@ def _narrow(cand, cand_gap, base, tip, radius, prev_base, prev_tip, near,
             continue
         crossed = False
         if 0.0 < s < 1.0 and 0.0 < t < 1.0:
-            _dp, _sp, _tp = _closest(prev_base, prev_tip, i, j, w)
-            if w[0] * v[0] + w[1] * v[1] + w[2] * v[2] < 0.0:
+            # passed through: the closest direction flipped between two poses in
+            # which the closest points are inside both segments and the pair is near
+            dp, sp, tp = _closest(prev_base, prev_tip, i, j, w)
+            if (0.0 < sp < 1.0 and 0.0 < tp < 1.0 and dp < rr + g + near
+                    and w[0] * v[0] + w[1] * v[1] + w[2] * v[2] < 0.0):
                 crossed = True
         if not crossed and d >= rr + g:
             continue
@@ -592,15 +595,22 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
 @njit(cache=True, fastmath=True)
 def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_skin,
                   parent, depth, rel_rot, attach, length, radius, eff_mass, fixed_roots,
-                  iterations, friction, velocities, mass_ratio,
-                  u, v, rot, pos, tip, ex, ez, stats):  # pragma: no cover - compiled
-    """One frame's contact pass in one call. Returns -1 (and changes nothing)
-    when an end of a branch has moved more than ``half_skin`` since the
-    candidate list was built (the caller rebuilds it and calls again), else
-    the number of contacts; ``stats[0]`` = contacts, ``stats[1]`` = crossings."""
+                  iterations, friction, velocities, mass_ratio, first,
+                  u, v, rot, pos, tip, ex, ez, stats, found):  # pragma: no cover - compiled
+    """One frame's contact pass in one call: up to four rounds of narrow
+    phase, projection and pose. Returns -1 (and changes nothing) when an end
+    of a branch has moved more than ``half_skin`` since the candidate list was
+    built (the caller rebuilds it and calls again), else the number of
+    contacts of the first round. ``first``: the frame's first call (it looks
+    for pairs that passed through each other and corrects velocities); a
+    later call, after the projection itself moved a branch past the skin and
+    the list was rebuilt, only projects. ``stats``: [contacts, crossings,
+    projection rounds (accumulated), 1 if the projection moved a branch past
+    the skin (rebuild and call again)]; ``found``: the candidate index of
+    each contact of the first call's first round."""
     if _max_moved(pos, tip, ref_base, ref_tip) > half_skin:
         return -1
-    near = 2.0 * _max_moved(pos, tip, prev_base, prev_tip)
+    near = 2.0 * _max_moved(pos, tip, prev_base, prev_tip) if first else 0.0
     n_cand = cand.shape[0]
     c_pair = np.empty(n_cand, np.int64)
     c_n = np.empty((n_cand, 3))
@@ -611,29 +621,32 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     max_rows = 2 * (int(depth.max()) + 1)
     n_total = 0
     n_cross = 0
-    for rnd in range(3):
+    for rnd in range(4):
         n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, prev_base, prev_tip, near if rnd == 0 else 0.0,
                            c_pair, c_n, c_err, c_s, c_t)
         if rnd == 0:
             n_total = n_c
             n_cross = n_x
-        else:
-            worst = 0.0
-            for c in range(n_c):
-                worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
-            if worst >= 0.0:
-                break  # every pair is within a quarter gap of its target: none overlaps
+            if first:
+                found[:n_c] = c_pair[:n_c]
+        worst = 0.0
+        for c in range(n_c):
+            worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
+        if worst >= 0.0 and not (first and rnd == 0 and velocities):
+            break  # every pair is within a quarter gap of its target: none overlaps
         if n_c == 0:
             break
         stats[2] += 1
         _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
-               rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities and rnd == 0, mass_ratio,
-               max_rows, changed, u, v)
+               rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities and first and rnd == 0,
+               mass_ratio, max_rows, changed, u, v)
         _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez)
     prev_base[:] = pos
     prev_tip[:] = tip
-    stats[0] = n_total
-    stats[1] = n_cross
+    if first:
+        stats[0] = n_total
+        stats[1] = n_cross
+    stats[3] = 1 if _max_moved(pos, tip, ref_base, ref_tip) > half_skin else 0
     return n_total
 
 
@@ -735,7 +748,7 @@ class Contacts:
         rest_overlaps: (p, 2) int64 pairs of branches that overlap at rest
             (not at a joint); they are left out of contact. The generator
             leaves none; a tree file or a dense forest may have some.
-        n_contacts: contacts resolved at the last :meth:`resolve`.
+        n_contacts: contacts resolved at the last :meth:`resolve` (see :attr:`pairs`).
         n_crossings: of those, pairs that had passed through each other within the frame.
         rebuilds: candidate lists built so far.
         n_candidates: pairs in the current candidate list.
@@ -766,7 +779,9 @@ class Contacts:
         self._ref_base, self._ref_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose of the last build
         self._prev_base, self._prev_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose after the last pass
         self._started = False
-        self._stats = np.zeros(3, np.int64)
+        self._stats = np.zeros(4, np.int64)
+        self._found = np.empty(0, np.int64)
+        self._pairs = np.zeros((0, 2), np.int64)
         self.n_contacts = 0
         self.n_crossings = 0
         self.rebuilds = 0
@@ -778,6 +793,11 @@ class Contacts:
     def n_candidates(self) -> int:
         return int(self._cand.shape[0])
 
+    @property
+    def pairs(self) -> I64:
+        """(n_contacts, 2) the pairs of branches in contact at the last :meth:`resolve`."""
+        return self._pairs
+
     def _rebuild(self, base: F64, tip: F64) -> None:
         raw = _grid_pairs(base, tip, self._radius, self._parent, self._reach, self._cell)
         self._cand, self._cand_gap = _filter_pairs(raw, base, tip, self._radius, self._reach,
@@ -786,6 +806,8 @@ class Contacts:
         self._ref_tip[:] = tip
         self.rebuilds += 1
         self.max_candidates = max(self.max_candidates, self.n_candidates)
+        if self._found.shape[0] < self.n_candidates:
+            self._found = np.empty(2 * self.n_candidates, np.int64)
 
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
@@ -800,14 +822,19 @@ class Contacts:
             self._started = True
         p = self.params
         m = self.model
-        for _ in range(2):
+        first = True
+        for _ in range(6):
             n = _contact_pass(self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base,
                               self._prev_tip, 0.5 * p.skin_m, self._parent, self._depth, m.branch_rel_rot,
                               m.branch_attach, self._length, self._radius, self._mass, self.fix_roots,
-                              p.iterations, p.friction, velocities, CHAIN_MASS_RATIO,
-                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats)
+                              p.iterations, p.friction, velocities, CHAIN_MASS_RATIO, first,
+                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats, self._found)
             if n >= 0:
-                break
+                if first:
+                    self._pairs = self._cand[self._found[:n]]
+                first = False
+                if not self._stats[3]:
+                    break
             self._rebuild(st.pos, st.tip)
         self.n_contacts = int(self._stats[0])
         self.n_crossings = int(self._stats[1])

@@ -64,6 +64,9 @@ def add_method_options(p: argparse.ArgumentParser) -> None:
                    help=f"branch dynamics: {' or '.join(METHODS)} (default aero)")
     p.add_argument("--sway-trunk", action="store_true",
                    help="let the trunk sway too (the paper holds it fixed)")
+    p.add_argument("--collisions", default=None, metavar="on|off",
+                   help="branch-branch contact: branches that touch are pushed apart instead of passing through "
+                        "each other (default on)")
 
 
 def add_seed_option(p: argparse.ArgumentParser) -> None:
@@ -141,7 +144,10 @@ def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
     method = args.method if getattr(args, "method", None) is not None else file.get("method", "aero")
     method = validate.choice("--method", method, METHODS)
     sway = bool(getattr(args, "sway_trunk", False) or file.get("sway_trunk", False))
-    return DynamicsParams(method=method, fix_roots=not sway).validated()
+    flag = getattr(args, "collisions", None)
+    collisions = (validate.choice("--collisions", flag, ("on", "off")) == "on" if flag is not None
+                  else bool(file.get("collisions", True)))
+    return DynamicsParams(method=method, fix_roots=not sway, collisions=collisions).validated()
 
 
 def seed_from_args(args: argparse.Namespace) -> int:

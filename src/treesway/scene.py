@@ -149,7 +149,8 @@ class Scene:
         spec = load_scene(p)
         model = build_forest(spec, progress=progress)
         dyn = _dynamics(method or spec.dynamics.get("method", "aero"),
-                        {"fix_roots": not spec.dynamics.get("sway_trunk", False)})
+                        {"fix_roots": not spec.dynamics.get("sway_trunk", False),
+                         "collisions": spec.dynamics.get("collisions", True)})
         scene = cls(model, wind or spec.wind_params(), dyn, leaves=leaves, seed=spec.seed if seed is None else seed)
         scene.camera = spec.camera
         return scene

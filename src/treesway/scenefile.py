@@ -12,6 +12,7 @@ The format (``docs/scene-format.md`` has every key, unit and default)::
     [dynamics]
     method = "aero"             # or "spring"
     sway_trunk = false
+    collisions = true           # branch-branch contact
     [[tree]]                    # any number of single trees
     preset = "conifer"          # or file = "my-tree.json" (relative to the scene file)
     tree_seed = 3
@@ -66,7 +67,7 @@ DEFAULT_SCALE_RANGE = (0.85, 1.15)
 
 WIND_KEYS = ("name", "speed", "direction_deg", "turbulence", "beta", "gust", "gust_direction_deg",
              "texture_size", "spatial_scale_m")
-DYNAMICS_KEYS = ("method", "sway_trunk")
+DYNAMICS_KEYS = ("method", "sway_trunk", "collisions")
 TREE_KEYS = ("preset", "file", "tree_seed", "position", "yaw_deg", "scale", "params")
 FOREST_KEYS = ("count", "species", "area", "centre", "min_spacing", "seed", "scale_range")
 CAMERA_KEYS = ("preset",)
@@ -281,6 +282,8 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
         dyn["method"] = m
     if "sway_trunk" in d:
         dyn["sway_trunk"] = c.boolean("dynamics.sway_trunk", d["sway_trunk"])
+    if "collisions" in d:
+        dyn["collisions"] = c.boolean("dynamics.collisions", d["collisions"])
 
     trees_raw = raw.get("tree", [])
     if isinstance(trees_raw, dict):

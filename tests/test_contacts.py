@@ -1,0 +1,280 @@
+"""Branch-branch contact (treesway.contacts): capsules that touch separate and
+stop, a tree at rest stays at rest, no energy gain, contacts across the trees
+of a forest, the broad phase against every pair, no overlaps at rest for any
+preset, and --collisions off gives the motion without the contact pass."""
+
+import numpy as np
+import pytest
+
+from treesway.contacts import (
+    ContactParams,
+    Contacts,
+    capsule_pairs,
+    contact_pairs_reference,
+    rest_overlaps,
+    segment_distances,
+)
+from treesway.dynamics import DynamicsParams, Simulator
+from treesway.generate import PRESET_PARAMS, preset
+from treesway.model import Materials, build_model, forest
+from treesway.validate import ParameterError
+from treesway.wind import WindField, WindParams, named_wind
+
+CALM = WindParams(speed=0.0, turbulence=0.0)
+R = 0.01  # limb radius, m
+GAP = 0.03  # surface gap of the crossing limbs at rest, m
+
+
+def crossing_limbs(gap: float = GAP, damping_ratio: float = 0.04):
+    """Two trees: fixed trunks, each with one horizontal limb 1 m long; limb 1
+    (along +X) passes under limb 3 (along +Z) at their midpoints, ``gap`` m
+    apart surface to surface."""
+    h = 1.0
+    top = h + 2 * R + gap
+    base = np.array([[0.0, 0, 0], [0, h, 0], [0.5, 0, -0.5], [0.5, top, -0.5]])
+    axis = np.array([[0.0, 1, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    return build_model(np.array([-1, 0, -1, 2]), base, axis, np.array([h, 1.0, top, 1.0]),
+                       np.array([0.05, R, 0.05, R]), materials=Materials(damping_ratio=damping_ratio))
+
+
+def limb_distance(st) -> float:
+    return float(segment_distances(np.array([[1, 3]]), st.pos, st.tip)[0])
+
+
+def energy(model, st) -> float:
+    """Kinetic + spring energy of every bending direction that moves, J."""
+    free = model.branch_parent >= 0
+    m, k = model.branch_eff_mass[free, None], model.branch_stiffness[free, None]
+    return float(np.sum(0.5 * m * st.v[free] ** 2 + 0.5 * k * st.u[free] ** 2))
+
+
+def _sim(model, wind=CALM, **dyn):
+    return Simulator(model, WindField(wind), DynamicsParams(**dyn))
+
+
+# ---- two capsules ------------------------------------------------------------------
+
+
+def test_two_capsules_pushed_together_stay_apart_then_separate_and_stop():
+    m = crossing_limbs()
+    k = float(m.branch_stiffness[1])
+    push = np.array([0.0, 0.15 * k, 0.0])  # lifts limb 1's tip 15 cm: 7.5 cm at the crossing, 3 cm away
+    runs = {}
+    for on in (False, True):
+        sim = _sim(m, collisions=on)
+        sim.state.force_ext[1] = push
+        d_push = []
+        for _ in range(72):  # 3 s pushed
+            sim.step(1 / 24)
+            d_push.append(limb_distance(sim.state))
+        sim.state.force_ext[1] = 0.0
+        d_free = []
+        for _ in range(240):  # 10 s released
+            sim.step(1 / 24)
+            d_free.append(limb_distance(sim.state))
+        runs[on] = (np.array(d_push), np.array(d_free), sim)
+    assert runs[False][0].min() < 2 * R - 0.01  # without contact limb 1 passes through limb 3
+    d_push, d_free, sim = runs[True]
+    assert d_push.min() >= 2 * R  # with contact: never overlapping, in any frame
+    assert d_free.min() >= 2 * R
+    assert sim.contacts.total_contacts > 0
+    assert sim.state.u[3, :].any()  # limb 3 was pushed up by limb 1 (and the trunks held)
+    # released, both ring down to rest: they separate and stop
+    assert d_free[-1] == pytest.approx(2 * R + GAP, abs=2e-3)
+    assert np.abs(sim.state.v).max() < 5e-3
+    assert sim.contacts.n_contacts == 0
+
+
+def test_two_capsules_started_overlapping_are_pushed_apart_and_come_to_rest():
+    m = crossing_limbs()
+    from treesway.kernels import kinematics
+
+    sim = _sim(m)
+    st = sim.state
+    up = np.array([0.0, 1.0, 0.0])
+    # limb 1's tip lifted 9 cm: 4.5 cm at the crossing, 1.5 cm into limb 3 (less than its radius past the axis)
+    st.u[1] = (0.09 * (st.ex[1] @ up), 0.09 * (st.ez[1] @ up))
+    kinematics(m.branch_parent, m.branch_rel_rot, m.branch_attach, m.branch_length, st.u, st.rot, st.pos,
+               st.tip, st.ex, st.ez)
+    assert limb_distance(st) < 2 * R - 0.01
+    d = []
+    e = []
+    for _ in range(24 * 12):
+        sim.step(1 / 24)
+        d.append(limb_distance(sim.state))
+        e.append(energy(m, sim.state))
+    assert min(d) >= 2 * R  # apart from the first frame on
+    assert e[-1] < 1e-3 * max(e)  # and at rest
+    assert np.abs(sim.state.v).max() < 1e-3
+
+
+# ---- no jitter, no energy gain -----------------------------------------------------------
+
+
+def test_a_resting_tree_in_calm_air_stays_exactly_at_rest():
+    """Pairs that nearly touch at rest (1 mm, inside the contact gap) and a
+    pair that overlaps at rest get no push: nothing moves."""
+    near = crossing_limbs(gap=0.001)
+    over = crossing_limbs(gap=-0.005)
+    assert rest_overlaps(near).size == 0 and rest_overlaps(over).tolist() == [[1, 3]]
+    small = preset("small")
+    for m in (near, over, small):
+        sim = _sim(m)
+        assert sim.contacts is not None
+        for _ in range(120):
+            sim.step(1 / 24)
+        assert not sim.state.u.any() and not sim.state.v.any(), m.name
+        assert sim.contacts.total_contacts == 0
+    assert Contacts(over).rest_overlaps.tolist() == [[1, 3]]
+
+
+def test_contact_never_adds_energy():
+    """Undamped limbs (no structural damping, no air drag): limb 1 is thrown
+    up into limb 3. Without contact the energy stays what it was; with contact
+    it never rises above that, and the inelastic impacts take some away."""
+    m = crossing_limbs(damping_ratio=0.0)
+    e = {}
+    for on in (False, True):
+        sim = _sim(m, collisions=on, wood_drag_cd=0.0)
+        st = sim.state
+        up = np.array([0.0, 1.0, 0.0])
+        st.v[1] = (2.0 * (st.ex[1] @ up), 2.0 * (st.ez[1] @ up))  # 2 m/s up: 10 cm at the tip, 3 cm gap at mid
+        e0 = energy(m, st)
+        series = []
+        for _ in range(24 * 8):
+            sim.step(1 / 24)
+            series.append(energy(m, sim.state))
+        e[on] = (e0, np.array(series), sim)
+    e0, off, _ = e[False]
+    _, on, sim = e[True]
+    assert sim.contacts.total_contacts > 0
+    bound = max(e0, off.max())
+    assert on.max() <= bound * (1 + 1e-3)
+    assert on[-1] < 0.9 * off[-1]
+
+
+@pytest.fixture(scope="module")
+def two_small_trees():
+    """Two small trees 0.6 m apart, the second turned 2 rad: their crowns
+    interleave (no pair overlapping at rest)."""
+    s = preset("small")
+    return forest([s, s], np.array([[0.0, 0, 0], [0.6, 0, 0]]), yaw=np.array([0.0, 2.0]))
+
+
+def test_forest_contacts_across_trees(two_small_trees):
+    f = two_small_trees
+    assert rest_overlaps(f).size == 0
+    storm = WindField(named_wind("storm"))
+    overlaps_between = {}
+    contacts_between = 0
+    for on in (False, True):
+        sim = Simulator(f, storm, DynamicsParams(collisions=on))
+        overlaps_between[on] = 0
+        for _ in range(24 * 8):
+            sim.step(1 / 24)
+            st = sim.state
+            over = capsule_pairs(st.pos, st.tip, f.branch_radius, f.branch_parent)
+            overlaps_between[on] += int(np.sum(f.branch_tree[over[:, 0]] != f.branch_tree[over[:, 1]]))
+            if on:
+                pairs = sim.contacts.pairs
+                contacts_between += int(np.sum(f.branch_tree[pairs[:, 0]] != f.branch_tree[pairs[:, 1]]))
+    assert overlaps_between[False] > 5  # without contact, branches of one tree pass through the other's
+    assert overlaps_between[True] == 0
+    assert contacts_between > 5
+
+
+def test_a_storm_of_ten_minutes_stays_finite(two_small_trees):
+    """Ten simulated minutes of a storm (Beaufort 10, 26 m/s) with branches of
+    two trees knocking together: finite, no branch folded over."""
+    f = two_small_trees
+    sim = Simulator(f, WindField(named_wind("storm")), DynamicsParams())
+    worst = 0.0
+    for _ in range(24 * 600):
+        sim.step(1 / 24)
+        worst = max(worst, float((np.linalg.norm(sim.state.u, axis=1) / f.branch_length).max()))
+    assert np.isfinite(sim.state.u).all() and np.isfinite(sim.state.v).all()
+    assert worst < 1.0  # swings stay below 45 degrees
+    assert sim.contacts.total_contacts > 100
+
+
+# ---- broad phase --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("which", ["small", "forest"])
+def test_broad_phase_finds_the_pairs_every_pair_finds(which, two_small_trees):
+    m = preset("small") if which == "small" else two_small_trees
+    rng = np.random.default_rng(3)
+    found = 0
+    for scale in (0.2, 0.5, 1.0):
+        base = m.branch_base + scale * rng.normal(size=(m.n_branch, 3))
+        tip = m.branch_tip + scale * rng.normal(size=(m.n_branch, 3))
+        want = contact_pairs_reference(m, base, tip, reach=0.1)
+        got = capsule_pairs(base, tip, m.branch_radius, m.branch_parent, 0.1)
+        keep = segment_distances(got, m.branch_base, m.branch_tip) >= (
+            m.branch_radius[got[:, 0]] + m.branch_radius[got[:, 1]])
+        assert set(map(tuple, got[keep].tolist())) == want
+        found += len(want)
+    assert found > 10  # the test has pairs to find
+
+
+@pytest.mark.parametrize("name", list(PRESET_PARAMS))
+def test_no_preset_has_branches_overlapping_at_rest(name):
+    """The generator turns branches apart (the paper tree had 13 pairs)."""
+    from treesway.analysis.metrics import Interpenetration
+
+    for tree_seed in (0, 1):
+        m = preset(name, seed=tree_seed)
+        assert rest_overlaps(m).size == 0, (name, tree_seed)
+        assert Interpenetration(m).overlapping_at_rest == 0  # the analysis' own count agrees
+
+
+def test_paper_tree_keeps_its_counts_and_frequencies():
+    from treesway.cli import tree_info
+
+    info = tree_info(preset("paper"))
+    assert (info["n_branches"], info["n_terminal"], info["n_leaves"]) == (1160, 546, 16380)
+    assert info["limb_frequency_hz"] == pytest.approx(0.966, rel=0.03)
+    assert info["twig_frequency_hz"] == pytest.approx(7.595, rel=0.03)
+
+
+# ---- --collisions off ---------------------------------------------------------------
+
+
+def test_collisions_off_is_the_motion_without_the_contact_pass(two_small_trees):
+    f = two_small_trees
+    storm = WindField(named_wind("storm"))
+    on = Simulator(f, storm, DynamicsParams())
+    off = Simulator(f, storm, DynamicsParams(collisions=False))
+    bare = Simulator(f, storm, DynamicsParams())
+    bare.contacts = None  # the step without its contact layer: the kernels alone
+    assert off.contacts is None
+    for _ in range(24 * 4):
+        for s in (on, off, bare):
+            s.step(1 / 24)
+    np.testing.assert_array_equal(off.state.u, bare.state.u)
+    np.testing.assert_array_equal(off.state.tip, bare.state.tip)
+    assert on.contacts.total_contacts > 0 and not np.array_equal(on.state.u, off.state.u)
+
+
+def test_collisions_flag_on_every_simulating_command(capsys):
+    import argparse
+
+    from treesway import options
+    from treesway.cli import main
+
+    p = argparse.ArgumentParser()
+    options.add_method_options(p)
+    assert options.dynamics_from_args(p.parse_args([])).collisions is True
+    assert options.dynamics_from_args(p.parse_args(["--collisions", "off"])).collisions is False
+    assert options.dynamics_from_args(p.parse_args(["--collisions", "on"])).collisions is True
+    for cmd, out in (("simulate", []), ("render", ["-o", "x.mp4"]), ("export", ["-o", "x.glb"])):
+        assert main([cmd, "--preset", "small", "--collisions", "sometimes", *out]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"treesway {cmd}: error: --collisions: got 'sometimes'") and "\n" not in err
+
+
+def test_contact_params_are_checked():
+    with pytest.raises(ParameterError, match="contact gap"):
+        ContactParams(gap_m=-1.0).validated()
+    with pytest.raises(ParameterError, match="collisions"):
+        DynamicsParams(collisions="yes").validated()  # type: ignore[arg-type]
