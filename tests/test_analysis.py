@@ -115,13 +115,13 @@ def test_analyze_output_that_is_a_file_is_refused(tmp_path, capsys):
 
 def test_analyze_crash_is_not_a_failed_claim(tmp_path, capsys, monkeypatch):
     """Exit 1 means a claim failed; an internal error exits 3 with its traceback."""
-    from treesway.analysis import metrics
+    from treesway.analysis import run
     from treesway.cli import main
 
     def boom(*a, **k):
         raise RuntimeError("simulated crash")
 
-    monkeypatch.setattr(metrics, "run_analysis", boom)
+    monkeypatch.setattr(run, "run_analysis", boom)
     out = tmp_path / "an"
     assert main(["analyze", "--preset", "small", "--no-progress", "-o", str(out)]) == 3
     err = capsys.readouterr().err

@@ -1,7 +1,13 @@
 """``treesway analyze``: reproduce the paper's claims as numbers and pictures.
 
-- :mod:`treesway.analysis.metrics` runs the cases and computes every number
-  (no plotting);
+- the numbers, no plotting, by what they measure: :mod:`~treesway.analysis.common`
+  (the cases, parameters, definitions and result), :mod:`~treesway.analysis.cases`
+  (tip motion per case and seed), :mod:`~treesway.analysis.probes` (noise
+  exponents, pluck and gust tests), :mod:`~treesway.analysis.contacts` (the
+  open problems and the collision comparison), :mod:`~treesway.analysis.claims`
+  (the claims and goals, PASS/FAIL) and :mod:`~treesway.analysis.run`
+  (:func:`~treesway.analysis.run.run_analysis`, all of it); :mod:`treesway.analysis.metrics` keeps
+  the old names;
 - :mod:`treesway.analysis.report` draws the PNG plots and writes the
   self-contained ``report.html`` (matplotlib is imported only there);
 - :mod:`treesway.analysis.command` is the command-line entry point.

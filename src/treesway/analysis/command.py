@@ -50,8 +50,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     before anything is simulated."""
     from treesway.fileio import prepare_output
 
-    from .metrics import AnalysisParams, run_analysis
+    from .common import AnalysisParams
     from .report import write_outputs
+    from .run import run_analysis
 
     seeds = validate.integer("--seeds", args.seeds, min=1, max=100)
     params = AnalysisParams(seconds=args.seconds, warmup=args.warmup, seeds=seeds, dt=args.dt,

@@ -28,7 +28,7 @@ from treesway.noise import welch_spectrum  # noqa: E402
 from treesway.validate import ParameterError  # noqa: E402
 
 from . import CASE_NAMES  # noqa: E402
-from .metrics import AnalysisResult  # noqa: E402
+from .common import AnalysisResult  # noqa: E402
 from .tables import COLORS  # noqa: E402
 from .tables import case_table as _table  # noqa: E402
 

@@ -1,5 +1,5 @@
 """HTML tables of an analysis (no plotting library): the report and a
-notebook's view of :class:`~treesway.analysis.metrics.AnalysisResult` share them."""
+notebook's view of :class:`~treesway.analysis.common.AnalysisResult` share them."""
 
 from __future__ import annotations
 

@@ -1,0 +1,119 @@
+"""``treesway analyze`` as one call: :func:`run_analysis` runs every case,
+probe and check and returns an :class:`~treesway.analysis.common.AnalysisResult`.
+
+Typical use::
+
+    params = AnalysisParams(seconds=40, seeds=3)
+    result = run_analysis(preset("paper"), WindParams(), params)
+    result.metrics["cases"]["aero-leafy"]["rms_vertical_m"]
+    for claim in result.metrics["claims"]: print(claim["line"])
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from treesway.measure import wind_axes
+from treesway.model import TreeModel
+from treesway.wind import WindParams
+
+from .cases import run_case, summarize
+from .claims import check_claims
+from .common import CASES, DEFINITIONS, AnalysisParams, AnalysisResult, leafy_and_leafless, paper_wind
+from .contacts import Interpenetration
+from .probes import gust_test, noise_check, pick_pluck_branches, pluck, xcorr_lag_by_depth
+
+
+def n_ticks(params: AnalysisParams, n_pluck: int) -> int:
+    """Progress units of :func:`run_analysis`: one per simulated frame of the cases, two per pluck and gust."""
+    per = int(round(params.warmup / params.dt)) + max(16, int(round(params.seconds / params.dt)))
+    n_runs = len(CASES) * params.seeds * (2 if params.calm else 1)
+    return per * n_runs + 2 * n_pluck + 2 * params.seeds
+
+
+def run_analysis(model: TreeModel, wind: WindParams, params: AnalysisParams | None = None,
+                 progress: bool = True) -> AnalysisResult:
+    """Run every case, test and check; see the module docstring."""
+    from tqdm import tqdm
+
+    p = (params or AnalysisParams()).validated()
+    wind = wind.validated()
+    leafy, bare = leafy_and_leafless(model)
+    models = {True: leafy, False: bare}
+    plucks = pick_pluck_branches(leafy)
+    n_pluck = 2 * len(plucks)
+    bar = tqdm(total=n_ticks(p, n_pluck), desc="analyze", unit="frame", disable=not progress, leave=False,
+               dynamic_ncols=True)
+    tick = bar.update
+    collide = {True: Interpenetration(leafy), False: Interpenetration(bare)}
+    metrics: dict[str, Any] = {}
+    series: dict[str, Any] = {"case_runs": {}, "calm_runs": {}}
+    try:
+        variants = [("cases", wind)]
+        if p.calm:
+            variants.append(("calm", replace(wind, turbulence=wind.turbulence * p.calm_factor)))
+        for key, w in variants:
+            block: dict[str, Any] = {}
+            for case, (is_leafy, _method, _lift) in CASES.items():
+                bar.set_description(f"{key}: {case}")
+                per_seed = []
+                for seed in range(p.seeds):
+                    keep = seed == 0
+                    r, s = run_case(models[is_leafy], w, case, seed, p, tick=tick, keep_series=keep,
+                                    collisions=collide[is_leafy] if key == "cases" else None)
+                    per_seed.append(r)
+                    if s is not None:
+                        series["case_runs" if key == "cases" else "calm_runs"][case] = s
+                block[case] = summarize(per_seed)
+            metrics[key] = block
+        bar.set_description("gust test")
+        gust, strips = [], []
+        for seed in range(p.seeds):
+            g, strip = gust_test(leafy, wind, seed, p, tick=tick)
+            gust.append(g)
+            strips.append(strip)
+        series["gust_strip"] = strips[0]
+        series["gust_dt"] = p.gust_dt
+        bar.set_description("pluck test")
+        pl: dict[str, Any] = {}
+        series["pluck"] = {}
+        for which, b in plucks.items():
+            for is_leafy in (True, False):
+                name = f"{which}-{'leafy' if is_leafy else 'leafless'}"
+                r, x = pluck(models[is_leafy], b, p, tick=tick)
+                pl[name] = r
+                series["pluck"][name] = x
+        bar.set_description("noise check")
+        noise, spectra = noise_check(wind)
+        series["noise_spectra"] = spectra
+    finally:
+        bar.close()
+    run0 = series["case_runs"]["aero-leafy"]
+    down = wind_axes(wind.direction)[0]
+    lags = xcorr_lag_by_depth(run0.depth_bend, (run0.wind @ down).mean(1), run0.dt)
+    metrics["noise"] = noise
+    metrics["pluck"] = pl
+    metrics["propagation"] = {
+        "gust": {k: ([g[k] for g in gust]) for k in gust[0]},
+        "xcorr_lag_by_depth_s": lags,
+    }
+    metrics["open_problems"] = {
+        case: {"neighbours": metrics["cases"][case]["neighbours"],
+               "interpenetration": metrics["cases"][case].get("interpenetration", {})}
+        for case in CASES
+    }
+    metrics["claims"] = check_claims(metrics["cases"], gust)
+    metrics["settings"] = {
+        "tree": model.name, "n_branch": model.n_branch, "n_terminal": int(model.terminal.size),
+        "n_leaf": model.n_leaf, "n_plane": model.n_plane,
+        "wind": {"speed_mps": wind.speed, "direction_deg": wind.direction_deg, "turbulence_mps": wind.turbulence,
+                 "beta": wind.beta},
+        "calm_turbulence_mps": wind.turbulence * p.calm_factor if p.calm else None,
+        "seconds": p.seconds, "warmup_s": p.warmup, "seeds": p.seeds, "dt_s": p.dt,
+        "neighbour_radius_m": p.neighbour_radius_m, "trajectory_tips": p.trajectory_tips,
+        "gust_seconds": p.gust_seconds, "gust_dt_s": p.gust_dt,
+        "is_paper_setup": bool(model.name == "paper" and paper_wind(wind) and p.seeds >= 3),
+    }
+    metrics["definitions"] = DEFINITIONS
+    return AnalysisResult(metrics=metrics, series=series)
