@@ -23,11 +23,15 @@ from .contacts import Interpenetration, neighbour_opposition, neighbour_pairs
 
 def run_case(model: TreeModel, wind: WindParams, case: str, seed: int, params: AnalysisParams,
              tick: Callable[[int], None] | None = None, keep_series: bool = False,
-             collisions: Interpenetration | None = None) -> tuple[dict[str, Any], CaseRun | None]:
-    """Simulate one case and seed; return its metrics (and its raw series when asked)."""
+             interpenetration: Interpenetration | None = None,
+             contact: bool = True) -> tuple[dict[str, Any], CaseRun | None]:
+    """Simulate one case and seed; return its metrics (and its raw series when
+    asked). ``interpenetration``: count branches passing through each other
+    (fed frame by frame); ``contact``: with branch-branch contact
+    (``DynamicsParams.collisions``), the default."""
     leafy, method, lift = CASES[case]
     field_ = wind_field(wind, seed)
-    sim = Simulator(model, field_, DynamicsParams(method=method, lift=lift), seed=seed)
+    sim = Simulator(model, field_, DynamicsParams(method=method, lift=lift, collisions=contact), seed=seed)
     dt = params.dt
     n_warm = int(round(params.warmup / dt))
     n_meas = max(16, int(round(params.seconds / dt)))
@@ -40,8 +44,8 @@ def run_case(model: TreeModel, wind: WindParams, case: str, seed: int, params: A
     tips = np.empty((n_meas, term.size, 3))
     winds = np.empty((n_meas, term.size, 3)) if keep_series else None
     depth_bend = np.empty((n_meas, n_level))
-    if collisions is not None:
-        collisions.begin()  # fed frame by frame: nothing of all branches is stored per frame
+    if interpenetration is not None:
+        interpenetration.begin()  # fed frame by frame: nothing of all branches is stored per frame
     planes_n = np.empty((n_meas, model.n_plane, 3)) if (keep_series and model.n_plane and method == "aero") else None
     planes_w = np.empty_like(planes_n) if planes_n is not None else None
     for _ in range(n_warm):
@@ -49,14 +53,15 @@ def run_case(model: TreeModel, wind: WindParams, case: str, seed: int, params: A
         if tick:
             tick(1)
     st = sim.state
+    contacts0 = sim.contacts.total_contacts if sim.contacts is not None else 0
     for k in range(n_meas):
         sim.step(dt)
         tips[k] = st.tip[term]
         depth_bend[k] = np.bincount(depth, weights=own_bending(st) @ down, minlength=n_level) / level_count
         if winds is not None:
             winds[k] = st.wind_at[term]
-        if collisions is not None:
-            collisions.add(st.pos, st.tip)
+        if interpenetration is not None:
+            interpenetration.add(st.pos, st.tip)
         if planes_n is not None and planes_w is not None:
             planes_n[k] = np.einsum("nij,nj->ni", st.rot[model.plane_branch], model.plane_normal)
             planes_w[k] = st.wind_at[model.plane_branch]
@@ -72,8 +77,11 @@ def run_case(model: TreeModel, wind: WindParams, case: str, seed: int, params: A
     out["finite"] = bool(np.isfinite(tips).all())
     pairs = neighbour_pairs(model.branch_tip[term], params.neighbour_radius_m)
     out["neighbours"] = neighbour_opposition(tips, pairs, dt)
-    if collisions is not None:
-        out["interpenetration"] = collisions.result(dt)
+    if interpenetration is not None:
+        out["interpenetration"] = interpenetration.result(dt)
+        # contacts the contact pass resolved per measured second (a pair held for a second at 24 frames/s: 24)
+        n_contacts = sim.contacts.total_contacts - contacts0 if sim.contacts is not None else 0
+        out["interpenetration"]["contacts_per_s"] = n_contacts / (n_meas * dt)
     if planes_n is not None and planes_w is not None:
         out["plane_diagnostics"] = plane_diagnostics(model, planes_n, planes_w, sim.params)
     series = None

@@ -1,6 +1,6 @@
-"""The paper's three claims as ``treesway analyze`` checks them, per seed,
-each with a printable PASS/FAIL line; see
-:data:`~treesway.analysis.common.DEFINITIONS`."""
+"""The paper's three claims and the goals of branch-branch contact, as
+``treesway analyze`` checks them (per seed), each with a printable PASS/FAIL
+line; see :data:`~treesway.analysis.common.DEFINITIONS`."""
 
 from __future__ import annotations
 
@@ -49,4 +49,62 @@ def check_claims(cases: dict[str, Any], gust: list[dict[str, Any]]) -> list[dict
     })
     for c in out:
         c["line"] = ("PASS " if c["passed"] else "FAIL ") + str(c["line"])
+    return out
+
+
+GOAL_REDUCTION = 5.0
+"""Collisions must cut the interpenetrations per second at least this many times."""
+GOAL_COST_SHARE = 0.25
+"""The contact pass may cost at most this share of the aero step it follows."""
+
+
+def check_goals(collisions: dict[str, Any], overlapping_at_rest: int, claims: list[dict[str, Any]],
+                cost: dict[str, Any] | None, case: str = "aero-leafy") -> list[dict[str, Any]]:
+    """The goals of branch-branch contact, judged on ``case`` (the paper's
+    method) per seed: interpenetrations per second at least
+    :data:`GOAL_REDUCTION` times fewer than without collisions; no pair of
+    branches overlapping at rest; the claims still passing with collisions;
+    the contact pass at most :data:`GOAL_COST_SHARE` of the aero step;
+    neighbouring branches moving in opposite directions still 0 % of pairs.
+    Each entry: name, passed, its numbers and a printable line."""
+    c = collisions.get(case)
+    out: list[dict[str, Any]] = []
+    if c is not None:
+        on, off = c["interpenetrations_per_s"]["per_seed_on"], c["interpenetrations_per_s"]["per_seed_off"]
+        ok = [a <= b / GOAL_REDUCTION for a, b in zip(on, off)]
+        out.append({
+            "name": "collisions cut interpenetrations", "passed": bool(ok) and all(ok), "per_seed_passed": ok,
+            "per_seed_on": on, "per_seed_off": off,
+            "line": f"goal 1 (collisions: interpenetrations/s >= {GOAL_REDUCTION:g}x fewer than without, {case}): "
+                    + "; ".join(f"seed {i}: {b:.2f}/s -> {a:.2f}/s" for i, (a, b) in enumerate(zip(on, off))),
+        })
+    out.append({
+        "name": "no pairs overlapping at rest", "passed": overlapping_at_rest == 0,
+        "overlapping_at_rest": int(overlapping_at_rest),
+        "line": f"goal 2 (branch pairs overlapping at rest: 0): {int(overlapping_at_rest)}",
+    })
+    passed = [bool(x["passed"]) for x in claims]
+    out.append({
+        "name": "the claims pass with collisions", "passed": all(passed) and bool(passed),
+        "line": f"goal 3 (the three claims pass with collisions on): {sum(passed)} of {len(passed)} pass",
+    })
+    if cost is not None:
+        share = float(cost["share_of_aero_step"])
+        out.append({
+            "name": "the contact pass is cheap", "passed": share <= GOAL_COST_SHARE, "share": share,
+            "line": f"goal 4 (contact pass <= {GOAL_COST_SHARE * 100:g} % of the aero step): {share * 100:.1f} % "
+                    f"({cost['contact_pass_ms_per_frame']:.3f} ms against {cost['aero_step_ms_per_frame']:.3f} ms "
+                    f"a frame of {cost['dt_s'] * 1e3:.1f} ms, {cost['substeps_per_frame']} sub-steps)",
+        })
+    if c is not None:
+        sh_on, sh_off = c["opposite_share"]["per_seed_on"], c["opposite_share"]["per_seed_off"]
+        out.append({
+            "name": "neighbours do not move in opposite directions", "passed": all(x == 0.0 for x in sh_on),
+            "per_seed_on": sh_on, "per_seed_off": sh_off,
+            "line": f"goal 5 (neighbouring pairs moving in opposite directions: 0 %, {case}): "
+                    + "; ".join(f"seed {i}: {a * 100:.1f} % (without collisions {b * 100:.1f} %)"
+                                for i, (a, b) in enumerate(zip(sh_on, sh_off))),
+        })
+    for g in out:
+        g["line"] = ("PASS " if g["passed"] else "FAIL ") + str(g["line"])
     return out

@@ -23,10 +23,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "analyze", help="reproduce the paper: metrics.json, PNG plots and report.html, with PASS/FAIL claims",
         description="Simulate aero-leafy, aero-leafless, spring-leafy, spring-leafless and aero-leafy-nolift "
                     "with the same wind and seeds, measure tip motion, spectra, noise exponents, pluck and gust "
-                    "tests and the paper's open problems; write DIR/metrics.json, DIR/*.png and DIR/report.html; "
-                    "print a PASS/FAIL line per claim. Exit status: 0 all claims pass, 1 a claim "
-                    "fails, 2 bad input or an output folder that cannot be written (checked before "
-                    "simulating), 3 an internal error.")
+                    "tests and the paper's open problems, each case with and without branch-branch contact; write "
+                    "DIR/metrics.json, DIR/*.png and DIR/report.html; print a PASS/FAIL line per claim and per "
+                    "collision goal. Exit status: 0 all claims and goals pass, 1 a claim or goal fails, 2 bad "
+                    "input or an output folder that cannot be written (checked before simulating), 3 an internal "
+                    "error.")
     options.add_tree_options(p, forest=False)
     p.add_argument("--seconds", type=float, default=40.0, metavar="S",
                    help="simulated seconds measured per case and seed, after the warm-up (default 40)")
@@ -44,7 +45,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    """Run the analysis; 0 if every claim passes, 1 if one fails, 3 on an
+    """Run the analysis; 0 if every claim and collision goal passes, 1 if one fails, 3 on an
     internal error (a traceback is printed). Bad input, or an output folder
     that cannot be created or written, is a ParameterError (exit 2) raised
     before anything is simulated."""
@@ -90,5 +91,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         print("note: the claims are stated for the paper preset, the paper's wind and 3 seeds; checked here anyway")
     for claim in m["claims"]:
         print(claim["line"])
+    by_case = m["collisions"]["by_case"]
+    if by_case:
+        print("collisions (interpenetrations/s without -> with contact; contacts/s):")
+        for name, c in by_case.items():
+            ip = c["interpenetrations_per_s"]
+            print(f"  {name:18s} {ip['off']:7.2f} -> {ip['on']:5.2f}   contacts {c['contacts_per_s']:7.1f}/s   "
+                  f"RMS total {c['rms_total_m']['off'] * 100:5.2f} -> {c['rms_total_m']['on'] * 100:5.2f} cm")
+    for goal in m["goals"]:
+        print(goal["line"])
     print(f"wrote {paths['metrics']}, {paths['report']} and {len(paths['plots'])} plots")
-    return 0 if all(c["passed"] for c in m["claims"]) else EXIT_CLAIM_FAILED
+    passed = all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"])
+    return 0 if passed else EXIT_CLAIM_FAILED

@@ -59,6 +59,11 @@ class AnalysisParams:
         pluck_deflection: pluck force as a fraction of ``k L`` (the force that
             would deflect the branch by that fraction of its length). Default 0.02.
         trajectory_tips: number of terminal tips drawn in the trajectory plots. Default 8.
+        compare_collisions: also run every case without branch-branch contact
+            (``DynamicsParams(collisions=False)``) and time the contact pass,
+            for the collision goals. Default True.
+        cost_seconds: simulated time over which the contact pass and the aero
+            step are timed (aero-leafy, seed 0, after the warm-up), s. Default 10.
     """
 
     seconds: float = 40.0
@@ -73,6 +78,8 @@ class AnalysisParams:
     gust_speed: float | None = None
     pluck_deflection: float = 0.02
     trajectory_tips: int = 8
+    compare_collisions: bool = True
+    cost_seconds: float = 10.0
 
     def validated(self) -> AnalysisParams:
         validate.positive("--seconds", self.seconds, "s")
@@ -91,6 +98,7 @@ class AnalysisParams:
             validate.non_negative("gust speed", self.gust_speed, "m/s")
         validate.number("pluck deflection", self.pluck_deflection, min=1e-5, max=0.2)
         validate.integer("trajectory tips", self.trajectory_tips, min=1, max=64)
+        validate.positive("cost seconds", self.cost_seconds, "s")
         return self
 
 
@@ -147,7 +155,23 @@ DEFINITIONS: dict[str, str] = {
                         "(the skin shrinks until the search fits a memory budget proportional to the tree's size). "
                         "An event is a pair starting to overlap; interpenetrations_per_s = events / measured "
                         "seconds; overlapping_pairs_mean = mean number of overlapping pairs per frame; "
-                        "candidate_pairs = the largest candidate list; candidate_rebuilds = how often it was made.",
+                        "candidate_pairs = the largest candidate list; candidate_rebuilds = how often it was made; "
+                        "contacts_per_s = contacts the contact pass resolved per measured second (a pair held in "
+                        "contact for a second counts once per frame).",
+    "collisions": "Collisions: every case runs with branch-branch contact (DynamicsParams.collisions, the default: "
+                  "capsules of the branch radii pushed apart and stopped after each frame step, docs/physics.md) and, "
+                  "in the block no_collisions, without it, with the same wind and seeds. collisions.by_case puts the "
+                  "two side by side: interpenetrations_per_s (on, off, per seed), overlapping pairs per frame, "
+                  "contacts per second, rms_total_m, vertical_ratio and the opposite-direction share. "
+                  "overlapping_at_rest: branch pairs whose capsules overlap in the rest pose (counted by this "
+                  "analysis, not by the contact model). cost: aero-leafy, seed 0, after the warm-up, for "
+                  "cost_seconds: each frame's aero step (every sub-step of the kernels) and the contact pass that "
+                  "follows it are timed separately (wall clock); share_of_aero_step = total contact-pass time / total "
+                  "aero-step time.",
+    "goals": "Goals of branch-branch contact, on aero-leafy per seed: (1) interpenetrations_per_s with collisions "
+             "<= 1/5 of it without; (2) no branch pairs overlapping at rest; (3) the three claims pass with "
+             "collisions; (4) the contact pass costs <= 25 % of the aero step (collisions.cost); (5) no neighbouring "
+             "terminal pair has a negative velocity correlation (opposite_share = 0) with collisions.",
     "claims": "Claim 1 (lift makes branches rise and sink): aero-leafy's rms_vertical_m >= 1.2 x aero-leafy-nolift's "
               "AND aero-leafy's vertical_ratio > spring-leafy's. Claim 2 (leafless trees sway and flap less): "
               "aero-leafless's rms_total_m <= 0.7 x aero-leafy's AND aero-leafless's vertical_ratio < aero-leafy's. "

@@ -2,17 +2,24 @@
 neighbouring terminal branches moving in opposite directions
 (:func:`neighbour_opposition`), and branches passing through each other
 (:class:`Interpenetration`, independent of the contact model it judges: a
-k-d tree and numpy distances, not :mod:`treesway.contacts`); see
-:data:`~treesway.analysis.common.DEFINITIONS`."""
+k-d tree and numpy distances, not :mod:`treesway.contacts`); and the contact
+model against them: the cases with and without collisions side by side
+(:func:`collision_comparison`) and what the contact pass costs
+(:func:`collision_cost`). See :data:`~treesway.analysis.common.DEFINITIONS`."""
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from treesway.dynamics import DynamicsParams, Simulator
 from treesway.model import TreeModel
+from treesway.wind import WindParams
 
-from .common import F64
+from .common import F64, AnalysisParams, ratio, wind_field
 
 
 def neighbour_pairs(rest_tips: F64, radius: float) -> NDArray[np.int64]:
@@ -270,3 +277,77 @@ def interpenetration_reference(model: TreeModel, base: F64, tip: F64, dt: float)
     frames = base.shape[0]
     return {"events": events, "overlapping_pairs_mean": overlap / frames,
             "interpenetrations_per_s": events / (frames * dt)}
+
+
+# ---------------------------------------------------------------------------
+# the collision comparison
+# ---------------------------------------------------------------------------
+
+
+def collision_cost(model: TreeModel, wind: WindParams, params: AnalysisParams, seed: int = 0,
+                   tick: Callable[[int], None] | None = None) -> dict[str, float]:
+    """Wall time of the contact pass against the aero step it follows
+    (DEFINITIONS['collision_cost']): aero-leafy with collisions, each frame
+    split in its two parts and each part timed."""
+    import time
+
+    from treesway.contacts import Contacts
+
+    dyn = DynamicsParams(method="aero", collisions=False)
+    sim = Simulator(model, wind_field(wind, seed), dyn, seed=seed)
+    contacts = Contacts(model, dyn.contact, fix_roots=dyn.fix_roots)
+    dt = params.dt
+    st = sim.state
+    for _ in range(int(round(params.warmup / dt))):
+        sim.step(dt)
+        contacts.resolve(st)
+    if tick:
+        tick(1)
+    n = max(16, int(round(params.cost_seconds / dt)))
+    t_step = t_pass = 0.0
+    n0, r0 = contacts.total_contacts, contacts.rebuilds
+    for _ in range(n):
+        t0 = time.perf_counter()
+        sim.step(dt)  # the kernels: every aero sub-step of the frame
+        t1 = time.perf_counter()
+        contacts.resolve(st)  # what Simulator.step runs next when collisions are on
+        t2 = time.perf_counter()
+        t_step += t1 - t0
+        t_pass += t2 - t1
+    if tick:
+        tick(1)
+    return {
+        "frames": n, "dt_s": dt, "substeps_per_frame": sim.substeps(dt)[0],
+        "aero_step_ms_per_frame": 1e3 * t_step / n, "contact_pass_ms_per_frame": 1e3 * t_pass / n,
+        "share_of_aero_step": ratio(t_pass, t_step),
+        "contacts_per_frame": (contacts.total_contacts - n0) / n, "rebuilds_per_frame": (contacts.rebuilds - r0) / n,
+        "candidate_pairs": contacts.max_candidates,
+    }
+
+
+def collision_comparison(cases: dict[str, Any], no_contact: dict[str, Any]) -> dict[str, Any]:
+    """Per case, the interpenetrations, contacts, tip RMS and opposite-direction
+    share with collisions (``cases``) and without (``no_contact``), side by side."""
+    out: dict[str, Any] = {}
+    for case, on in cases.items():
+        off = no_contact.get(case)
+        if off is None:
+            continue
+        ip_on, ip_off = on.get("interpenetration", {}), off.get("interpenetration", {})
+        on_rate, off_rate = ip_on.get("per_seed_per_s", []), ip_off.get("per_seed_per_s", [])
+        out[case] = {
+            "interpenetrations_per_s": {"on": ip_on.get("interpenetrations_per_s", 0.0),
+                                        "off": ip_off.get("interpenetrations_per_s", 0.0),
+                                        "per_seed_on": on_rate, "per_seed_off": off_rate},
+            "reduction": [ratio(b, a) if a > 0 else (float("inf") if b > 0 else 1.0)
+                          for a, b in zip(on_rate, off_rate)],
+            "overlapping_pairs_mean": {"on": ip_on.get("overlapping_pairs_mean", 0.0),
+                                       "off": ip_off.get("overlapping_pairs_mean", 0.0)},
+            "contacts_per_s": ip_on.get("contacts_per_s", 0.0),
+            "rms_total_m": {"on": on["rms_total_m"], "off": off["rms_total_m"]},
+            "vertical_ratio": {"on": on["vertical_ratio"], "off": off["vertical_ratio"]},
+            "opposite_share": {"on": on["neighbours"]["opposite_share"], "off": off["neighbours"]["opposite_share"],
+                               "per_seed_on": on["neighbours"]["per_seed_opposite_share"],
+                               "per_seed_off": off["neighbours"]["per_seed_opposite_share"]},
+        }
+    return out

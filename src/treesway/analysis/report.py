@@ -346,12 +346,17 @@ def plot_open_problems(result: AnalysisResult):
     ax[0].set_title("Neighbouring terminal pairs moving in opposite directions")
     ax[0].legend(fontsize=8)
     ips = [op[c]["interpenetration"].get("interpenetrations_per_s", 0.0) for c in CASE_NAMES]
-    ax[1].bar(x, ips, color=col)
-    for i, v in enumerate(ips):
-        ax[1].text(i, v, f"{v:.2f}", ha="center", va="bottom", fontsize=9)
+    off = result.metrics.get("collisions", {}).get("by_case", {})
+    ips_off = [off[c]["interpenetrations_per_s"]["off"] if c in off else 0.0 for c in CASE_NAMES]
+    ax[1].bar(x - 0.2, ips_off, 0.4, color=col, alpha=0.45, hatch="//", label="without contact")
+    ax[1].bar(x + 0.2, ips, 0.4, color=col, label="with contact")
+    for i in range(len(CASE_NAMES)):
+        ax[1].text(i - 0.2, ips_off[i], f"{ips_off[i]:.2f}", ha="center", va="bottom", fontsize=8)
+        ax[1].text(i + 0.2, ips[i], f"{ips[i]:.2f}", ha="center", va="bottom", fontsize=8)
     ax[1].set_xticks(x, CASE_NAMES, rotation=15)
     ax[1].set_ylabel("events per second")
     ax[1].set_title("Branch-branch interpenetrations")
+    ax[1].legend(fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -456,6 +461,11 @@ def html_report(result: AnalysisResult, images: dict[str, tuple[bytes, str]]) ->
     for c in m["claims"]:
         cls = "pass" if c["passed"] else "fail"
         parts.append(f"<div class='claim {cls}'>{html.escape(c['line'])}</div>")
+    if m.get("goals"):
+        parts.append("<h2>Branch-branch contact: goals</h2>")
+        for g in m["goals"]:
+            cls = "pass" if g["passed"] else "fail"
+            parts.append(f"<div class='claim {cls}'>{html.escape(g['line'])}</div>")
     parts.append("<h2>Findings</h2><ul>" + "".join(f"<li>{html.escape(t)}</li>" for t in findings(m)) + "</ul>")
     diag = m["cases"]["aero-leafy"].get("plane_diagnostics")
     if diag:
@@ -463,9 +473,15 @@ def html_report(result: AnalysisResult, images: dict[str, tuple[bytes, str]]) ->
             f"<tr><td>{html.escape(k)}</td><td>{v:.3f}</td></tr>" for k, v in diag.items()) + "</table>")
     parts.append("<h2>Tip motion per case</h2>")
     parts.append(_table(m["cases"]))
+    if "no_collisions" in m:
+        parts.append("<p>The same cases without branch-branch contact:</p>")
+        parts.append(_table(m["no_collisions"]))
     if "calm" in m:
         parts.append(f"<p>Calm wind (turbulence {s['calm_turbulence_mps']:.2g} m/s):</p>")
         parts.append(_table(m["calm"]))
+    if m.get("collisions", {}).get("by_case"):
+        parts.append("<h2>Branch-branch contact, with and without</h2>")
+        parts.append(_collision_table(m))
     order = ["rms_bars", "trajectories", "spectra", "propagation", "calm", "noise", "pluck", "open_problems"]
     for key in order:
         if key in images:
@@ -503,6 +519,37 @@ def _pluck_table(m: dict[str, Any]) -> str:
             f"{rows}</table>")
 
 
+def _collision_table(m: dict[str, Any]) -> str:
+    col = m["collisions"]
+    rows = []
+    for c in CASE_NAMES:
+        v = col["by_case"].get(c)
+        if v is None:
+            continue
+        ip = v["interpenetrations_per_s"]
+        per = "; ".join(f"{b:.2f} &rarr; {a:.2f}" for a, b in zip(ip["per_seed_on"], ip["per_seed_off"]))
+        rows.append(f"<tr><td>{c}</td><td>{ip['off']:.3f}</td><td>{ip['on']:.3f}</td><td>{per}</td>"
+                    f"<td>{v['overlapping_pairs_mean']['off']:.2f}</td><td>{v['overlapping_pairs_mean']['on']:.2f}</td>"
+                    f"<td>{v['contacts_per_s']:.1f}</td><td>{v['rms_total_m']['off'] * 100:.3f}</td>"
+                    f"<td>{v['rms_total_m']['on'] * 100:.3f}</td><td>{v['opposite_share']['off'] * 100:.1f} %</td>"
+                    f"<td>{v['opposite_share']['on'] * 100:.1f} %</td></tr>")
+    out = ("<table><tr><th>case</th><th>interpenetrations / s without</th><th>with</th><th>per seed</th>"
+           "<th>overlapping pairs per frame without</th><th>with</th><th>contacts / s</th>"
+           "<th>RMS total cm without</th><th>with</th><th>opposite pairs without</th><th>with</th></tr>"
+           f"{''.join(rows)}</table>")
+    out += (f"<p>Branch pairs overlapping at rest: {col['overlapping_at_rest']} (leafy), "
+            f"{col['overlapping_at_rest_leafless']} (leafless).</p>")
+    cost = col.get("cost")
+    if cost:
+        out += (f"<p>Cost (aero-leafy, seed 0, {cost['frames']} frames of {cost['dt_s'] * 1e3:.1f} ms, wall clock on "
+                f"this machine): aero step {cost['aero_step_ms_per_frame']:.3f} ms a frame "
+                f"({cost['substeps_per_frame']} sub-steps), contact pass {cost['contact_pass_ms_per_frame']:.3f} ms "
+                f"= {cost['share_of_aero_step'] * 100:.1f} % of it; {cost['contacts_per_frame']:.1f} contacts and "
+                f"{cost['rebuilds_per_frame']:.2f} candidate-list rebuilds a frame, at most "
+                f"{cost['candidate_pairs']} candidate pairs.</p>")
+    return out
+
+
 def _open_table(m: dict[str, Any]) -> str:
     rows = []
     for c in CASE_NAMES:
@@ -534,7 +581,8 @@ CAPTIONS = {
     "noise": "Spectral exponent check of the wind turbulence and of the leaf noise against the configured beta.",
     "pluck": "Pluck tests in still air: free oscillation of a limb and a twig, leafy and leafless, after release.",
     "open_problems": "The two problems the paper leaves open: neighbouring terminal branches moving in opposite "
-                     "directions, and branches passing through each other.",
+                     "directions, and branches passing through each other (hatched: without branch-branch contact; "
+                     "solid: with it, the default).",
 }
 
 

@@ -7,29 +7,32 @@ Typical use::
     result = run_analysis(preset("paper"), WindParams(), params)
     result.metrics["cases"]["aero-leafy"]["rms_vertical_m"]
     for claim in result.metrics["claims"]: print(claim["line"])
+    for goal in result.metrics["goals"]: print(goal["line"])    # branch-branch contact
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import asdict, replace
 from typing import Any
 
+from treesway.dynamics import DynamicsParams
 from treesway.measure import wind_axes
 from treesway.model import TreeModel
 from treesway.wind import WindParams
 
 from .cases import run_case, summarize
-from .claims import check_claims
+from .claims import check_claims, check_goals
 from .common import CASES, DEFINITIONS, AnalysisParams, AnalysisResult, leafy_and_leafless, paper_wind
-from .contacts import Interpenetration
+from .contacts import Interpenetration, collision_comparison, collision_cost
 from .probes import gust_test, noise_check, pick_pluck_branches, pluck, xcorr_lag_by_depth
 
 
 def n_ticks(params: AnalysisParams, n_pluck: int) -> int:
-    """Progress units of :func:`run_analysis`: one per simulated frame of the cases, two per pluck and gust."""
+    """Progress units of :func:`run_analysis`: one per simulated frame of the
+    cases, two per pluck and gust, two for the cost timing."""
     per = int(round(params.warmup / params.dt)) + max(16, int(round(params.seconds / params.dt)))
-    n_runs = len(CASES) * params.seeds * (2 if params.calm else 1)
-    return per * n_runs + 2 * n_pluck + 2 * params.seeds
+    n_runs = len(CASES) * params.seeds * (1 + int(params.calm) + int(params.compare_collisions))
+    return per * n_runs + 2 * n_pluck + 2 * params.seeds + (2 if params.compare_collisions else 0)
 
 
 def run_analysis(model: TreeModel, wind: WindParams, params: AnalysisParams | None = None,
@@ -50,23 +53,31 @@ def run_analysis(model: TreeModel, wind: WindParams, params: AnalysisParams | No
     metrics: dict[str, Any] = {}
     series: dict[str, Any] = {"case_runs": {}, "calm_runs": {}}
     try:
-        variants = [("cases", wind)]
+        # (block, wind, with contact, counting interpenetrations, series kept under)
+        variants: list[tuple[str, WindParams, bool, bool, str | None]] = [("cases", wind, True, True, "case_runs")]
+        if p.compare_collisions:
+            variants.append(("no_collisions", wind, False, True, None))
         if p.calm:
-            variants.append(("calm", replace(wind, turbulence=wind.turbulence * p.calm_factor)))
-        for key, w in variants:
+            variants.append(("calm", replace(wind, turbulence=wind.turbulence * p.calm_factor), True, False,
+                             "calm_runs"))
+        for key, w, contact, count, keep_as in variants:
             block: dict[str, Any] = {}
             for case, (is_leafy, _method, _lift) in CASES.items():
                 bar.set_description(f"{key}: {case}")
                 per_seed = []
                 for seed in range(p.seeds):
-                    keep = seed == 0
-                    r, s = run_case(models[is_leafy], w, case, seed, p, tick=tick, keep_series=keep,
-                                    collisions=collide[is_leafy] if key == "cases" else None)
+                    r, s = run_case(models[is_leafy], w, case, seed, p, tick=tick,
+                                    keep_series=seed == 0 and keep_as is not None,
+                                    interpenetration=collide[is_leafy] if count else None, contact=contact)
                     per_seed.append(r)
-                    if s is not None:
-                        series["case_runs" if key == "cases" else "calm_runs"][case] = s
+                    if s is not None and keep_as is not None:
+                        series[keep_as][case] = s
                 block[case] = summarize(per_seed)
             metrics[key] = block
+        cost = None
+        if p.compare_collisions:
+            bar.set_description("contact cost")
+            cost = collision_cost(leafy, wind, p, tick=tick)
         bar.set_description("gust test")
         gust, strips = [], []
         for seed in range(p.seeds):
@@ -104,6 +115,16 @@ def run_analysis(model: TreeModel, wind: WindParams, params: AnalysisParams | No
         for case in CASES
     }
     metrics["claims"] = check_claims(metrics["cases"], gust)
+    comparison = collision_comparison(metrics["cases"], metrics.get("no_collisions", {}))
+    rest = int(collide[True].overlapping_at_rest)
+    metrics["collisions"] = {
+        "overlapping_at_rest": rest,
+        "overlapping_at_rest_leafless": int(collide[False].overlapping_at_rest),
+        "by_case": comparison,
+        "cost": cost,
+        "contact": asdict(DynamicsParams().contact),
+    }
+    metrics["goals"] = check_goals(comparison, rest, metrics["claims"], cost)
     metrics["settings"] = {
         "tree": model.name, "n_branch": model.n_branch, "n_terminal": int(model.terminal.size),
         "n_leaf": model.n_leaf, "n_plane": model.n_plane,
@@ -112,7 +133,7 @@ def run_analysis(model: TreeModel, wind: WindParams, params: AnalysisParams | No
         "calm_turbulence_mps": wind.turbulence * p.calm_factor if p.calm else None,
         "seconds": p.seconds, "warmup_s": p.warmup, "seeds": p.seeds, "dt_s": p.dt,
         "neighbour_radius_m": p.neighbour_radius_m, "trajectory_tips": p.trajectory_tips,
-        "gust_seconds": p.gust_seconds, "gust_dt_s": p.gust_dt,
+        "gust_seconds": p.gust_seconds, "gust_dt_s": p.gust_dt, "compare_collisions": p.compare_collisions,
         "is_paper_setup": bool(model.name == "paper" and paper_wind(wind) and p.seeds >= 3),
     }
     metrics["definitions"] = DEFINITIONS

@@ -37,7 +37,7 @@ def case_table(cases: dict[str, Any]) -> str:
 
 
 def claims_list(claims: list[dict[str, Any]]) -> str:
-    """The claims, one line each, marked PASS or FAIL."""
+    """The claims (or the collision goals), one line each, marked PASS or FAIL."""
     items = "".join(f"<li style='color:{'#1d6b2f' if c['passed'] else '#a2261b'}'>{html.escape(c['line'])}</li>"
                     for c in claims)
     return f"<ul>{items}</ul>"
@@ -56,6 +56,8 @@ def result_html(metrics: dict[str, Any]) -> str:
     parts = [head]
     if "claims" in metrics:
         parts.append(claims_list(metrics["claims"]))
+    if metrics.get("goals"):
+        parts.append(claims_list(metrics["goals"]))
     if "cases" in metrics:
         parts.append(case_table(metrics["cases"]))
     return "".join(parts)

@@ -1,0 +1,133 @@
+"""Cost and robustness of branch-branch contact (a benchmark, not a test).
+
+Prints, with the machine and library versions:
+
+1. the paper tree in the paper's wind (aero, one core): the wall time of a
+   frame's aero step (every sub-step of the kernels) and of the contact pass
+   that follows it, each timed separately over the same frames; and the whole
+   frame with collisions on against off, interleaved, best of several runs.
+   The share of the contact pass in the aero step is the number to track
+   (the goal: <= 25 %);
+2. the same split for forests of generated trees (10^4 and 10^5 branches;
+   crowns 6 m apart, so neighbouring trees touch);
+3. a storm (Beaufort 10) on the paper tree for ten simulated minutes with
+   collisions: finite, the largest swing, contacts per second, the time.
+
+The machine has few cores shared with other work: run it twice when a
+number matters. Run: ``.venv/bin/python benchmarks/bench_contacts.py [--quick]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from bench_core import machine  # noqa: E402
+from treesway import DynamicsParams, Simulator, WindField, WindParams, forest, generate_tree, preset  # noqa: E402
+from treesway.contacts import Contacts  # noqa: E402
+from treesway.generate import generated_params  # noqa: E402
+from treesway.wind import named_wind  # noqa: E402
+
+
+def split_timing(model, wind: WindField, frames: int, dt: float, warm: int) -> dict:
+    """Each frame: the kernels' aero step, then the contact pass, timed apart
+    (together they are what ``Simulator.step`` does with collisions on)."""
+    dyn = DynamicsParams(collisions=False)
+    sim = Simulator(model, wind, dyn)
+    contacts = Contacts(model, dyn.contact, fix_roots=dyn.fix_roots)
+    st = sim.state
+    for _ in range(warm):
+        sim.step(dt)
+        contacts.resolve(st)
+    t_step = t_pass = 0.0
+    c0, r0 = contacts.total_contacts, contacts.rebuilds
+    for _ in range(frames):
+        t0 = time.perf_counter()
+        sim.step(dt)
+        t1 = time.perf_counter()
+        contacts.resolve(st)
+        t2 = time.perf_counter()
+        t_step += t1 - t0
+        t_pass += t2 - t1
+    return {"step_ms": 1e3 * t_step / frames, "pass_ms": 1e3 * t_pass / frames, "share": t_pass / t_step,
+            "contacts": (contacts.total_contacts - c0) / frames, "rebuilds": (contacts.rebuilds - r0) / frames,
+            "candidates": contacts.max_candidates}
+
+
+def whole_frames(model, wind: WindField, frames: int, dt: float, warm: int, reps: int) -> tuple[float, float]:
+    """Best-of-``reps`` ms per frame of ``Simulator.step`` with collisions off
+    and on, the two runs interleaved."""
+    sims = {on: Simulator(model, wind, DynamicsParams(collisions=on)) for on in (False, True)}
+    for s in sims.values():
+        for _ in range(warm):
+            s.step(dt)
+    best = {False: np.inf, True: np.inf}
+    for _ in range(reps):
+        for on, s in sims.items():
+            t0 = time.perf_counter()
+            for _ in range(frames):
+                s.step(dt)
+            best[on] = min(best[on], (time.perf_counter() - t0) / frames * 1e3)
+    return best[False], best[True]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer frames, a one-minute storm, no 10^5 forest")
+    args = ap.parse_args()
+    frames = 120 if args.quick else 480
+    dt = 1 / 24
+    print(f"machine: {machine()}")
+    print("one core (NUMBA_NUM_THREADS=1); frame step 1/24 s")
+
+    paper = preset("paper")
+    wind = WindField(WindParams())
+    r = split_timing(paper, wind, frames, dt, warm=8 * 24)
+    off, on = whole_frames(paper, wind, frames // 4, dt, warm=48, reps=3 if args.quick else 6)
+    print("\n[1] paper tree (1160 branches), paper wind, aero")
+    print(f"  aero step     {r['step_ms']:7.3f} ms a frame")
+    print(f"  contact pass  {r['pass_ms']:7.3f} ms a frame = {r['share'] * 100:5.1f} % of the aero step   "
+          f"goal <= 25 %   ({r['contacts']:.1f} contacts, {r['rebuilds']:.2f} list rebuilds a frame, "
+          f"<= {r['candidates']} candidate pairs)")
+    print(f"  whole frame, best of interleaved runs: collisions off {off:.3f} ms, on {on:.3f} ms "
+          f"(+{(on / off - 1) * 100:.1f} %)")
+
+    print("\n[2] forests of generated trees (aero, no leaves), crowns 6 m apart")
+    unit = generate_tree(generated_params(1000), seed=1)
+    for k in ([10] if args.quick else [10, 100]):
+        side = int(np.ceil(np.sqrt(k)))
+        offs = np.array([[6.0 * (i % side), 0.0, 6.0 * (i // side)] for i in range(k)])
+        model = forest([unit] * k, offs, yaw=np.linspace(0.0, 2 * np.pi, k, endpoint=False))
+        n = max(8, frames * 1000 // model.n_branch)
+        r = split_timing(model, wind, n, dt, warm=48)
+        across = Contacts(model).rest_overlaps
+        print(f"  {model.n_branch:>7,d} branches: aero step {r['step_ms']:8.2f} ms, contact pass "
+              f"{r['pass_ms']:7.2f} ms = {r['share'] * 100:5.1f} %  ({r['contacts']:.1f} contacts a frame; "
+              f"{len(across)} pairs overlapping at rest, left out)")
+
+    minutes = 1.0 if args.quick else 10.0
+    storm = named_wind("storm")
+    sim = Simulator(paper, WindField(storm), DynamicsParams())
+    worst = 0.0
+    t0 = time.perf_counter()
+    n_frames = int(minutes * 60 / dt)
+    for _ in range(n_frames):
+        sim.step(dt)
+        worst = max(worst, float((np.linalg.norm(sim.state.u, axis=1) / paper.branch_length).max()))
+    wall = time.perf_counter() - t0
+    c = sim.contacts
+    assert c is not None
+    print(f"\n[3] storm ({storm.speed:g} m/s, turbulence {storm.turbulence:.3g} m/s), paper tree, collisions on, "
+          f"{minutes:g} simulated minutes")
+    print(f"  finite {bool(np.isfinite(sim.state.u).all() and np.isfinite(sim.state.v).all())}; largest swing "
+          f"|u|/L {worst:.2f} ({np.degrees(np.arctan(worst)):.0f} deg); {c.total_contacts / (n_frames * dt):.0f} "
+          f"contacts/s; {wall:.0f} s wall ({n_frames * dt / wall:.1f}x real time)")
+
+
+if __name__ == "__main__":
+    main()
