@@ -64,6 +64,49 @@ def test_analyze_writes_files_and_keys(analyzed):
     assert [p.name for p in out.glob(".*")] == [".treesway-analyze"]  # the set's marker; no temporary or probe file
 
 
+def test_analyze_reports_collisions_beside_the_no_collision_case(analyzed):
+    rc, out = analyzed
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["no_collisions"]) == set(CASE_NAMES)
+    by_case = m["collisions"]["by_case"]
+    assert set(by_case) == set(CASE_NAMES)
+    for case in CASE_NAMES:
+        ip = by_case[case]["interpenetrations_per_s"]
+        assert len(ip["per_seed_on"]) == len(ip["per_seed_off"]) == 1
+        assert ip["off"] == m["no_collisions"][case]["interpenetration"]["interpenetrations_per_s"]
+        assert by_case[case]["rms_total_m"]["off"] == m["no_collisions"][case]["rms_total_m"]
+    assert m["collisions"]["overlapping_at_rest"] == 0
+    cost = m["collisions"]["cost"]
+    assert cost["aero_step_ms_per_frame"] > 0 and cost["contact_pass_ms_per_frame"] > 0
+    assert cost["share_of_aero_step"] == pytest.approx(cost["contact_pass_ms_per_frame"]
+                                                       / cost["aero_step_ms_per_frame"])
+    assert [g["line"][:11] for g in m["goals"]] == [f"{g['line'][:4]} goal {i + 1}" for i, g in enumerate(m["goals"])]
+    assert len(m["goals"]) == 5 and all(g["line"].startswith(("PASS", "FAIL")) for g in m["goals"])
+    everything = all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"])
+    assert rc == (0 if everything else 1)
+    page = (out / "report.html").read_text()
+    assert "Branch-branch contact, with and without" in page and "goal 1" in page
+
+
+def test_collision_goals_pass_and_fail_on_their_numbers():
+    from treesway.analysis.claims import check_goals
+
+    def case(on, off, opposite=0.0):
+        return {"aero-leafy": {"interpenetrations_per_s": {"per_seed_on": on, "per_seed_off": off},
+                               "opposite_share": {"per_seed_on": [opposite] * len(on), "per_seed_off": [0.0] * len(on)}}}
+
+    claims = [{"passed": True}] * 3
+    cost = {"share_of_aero_step": 0.1, "contact_pass_ms_per_frame": 0.1, "aero_step_ms_per_frame": 1.0,
+            "dt_s": 1 / 24, "substeps_per_frame": 9}
+    good = check_goals(case([0.0, 0.2], [1.0, 1.0]), 0, claims, cost)
+    assert [g["passed"] for g in good] == [True] * 5
+    assert good[0]["line"].startswith("PASS goal 1") and "1.00/s -> 0.20/s" in good[0]["line"]
+    bad = check_goals(case([0.0, 0.3], [1.0, 1.0], opposite=0.01), 2, [{"passed": False}] + claims[1:],
+                      dict(cost, share_of_aero_step=0.3))
+    assert [g["passed"] for g in bad] == [False] * 5
+    assert all(g["line"].startswith("FAIL") for g in bad)
+
+
 def test_analysis_result_shows_as_a_table_in_a_notebook(analyzed):
     import html as htmllib
 

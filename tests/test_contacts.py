@@ -128,6 +128,13 @@ def test_a_resting_tree_in_calm_air_stays_exactly_at_rest():
     assert Contacts(over).rest_overlaps.tolist() == [[1, 3]]
 
 
+def test_info_says_which_pairs_overlap_at_rest():
+    from treesway.cli import tree_info
+
+    assert tree_info(crossing_limbs(gap=-0.005))["overlapping_pairs_at_rest"] == 1
+    assert tree_info(crossing_limbs())["overlapping_pairs_at_rest"] == 0
+
+
 def test_contact_never_adds_energy():
     """Undamped limbs (no structural damping, no air drag): limb 1 is thrown
     up into limb 3. Without contact the energy stays what it was; with contact

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import __version__, options, validate
+from .contacts import rest_overlaps
 from .validate import ParameterError
 
 COMMAND_MODULES = ("treesway.render.command", "treesway.analysis.command", "treesway.export.command")
@@ -51,6 +52,8 @@ def tree_info(model, fix_roots: bool = True) -> dict:
         # a typical terminal branch with its leaves: the median over terminals
         "twig_frequency_hz": float(np.median(f[term])),
         "trunk_fixed": bool(fix_roots),
+        # branch pairs whose capsules overlap at rest: branch-branch contact leaves them out
+        "overlapping_pairs_at_rest": int(rest_overlaps(model).shape[0]),
     }
 
 
@@ -80,6 +83,9 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"mass            {info['mass_kg']:.1f} kg")
         print(f"first frequency {info['limb_frequency_hz']:.2f} Hz {limb_what}, "
               f"{info['twig_frequency_hz']:.2f} Hz typical terminal branch with leaves")
+        n_over = info["overlapping_pairs_at_rest"]
+        print(f"at rest         {n_over} branch pair{'' if n_over == 1 else 's'} overlapping"
+              + (" (left out of branch-branch contact)" if n_over else ""))
     return 0
 
 

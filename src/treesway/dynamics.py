@@ -17,6 +17,11 @@ Usage::
 
 The model never changes; :class:`State` holds everything that does.
 
+After each frame step, branch-branch contact (:mod:`treesway.contacts`,
+``DynamicsParams.collisions``, on by default) pushes apart branches that
+touch and stops their approach: a separate pass over the state the kernels
+leave, so either method gets it.
+
 Effective mass, damping and the sub-step (METHOD.md §3.2): a branch's tip
 obeys ``m_eff a = f - k u - c v`` with ``m_eff`` the rotational inertia about
 its base of all it carries over ``L^2``, ``c`` structural (``2 zeta sqrt(k
