@@ -92,8 +92,9 @@ def test_collision_goals_pass_and_fail_on_their_numbers():
     from treesway.analysis.claims import check_goals
 
     def case(on, off, opposite=0.0):
+        share = {"per_seed_on": [opposite] * len(on), "per_seed_off": [0.0] * len(on)}
         return {"aero-leafy": {"interpenetrations_per_s": {"per_seed_on": on, "per_seed_off": off},
-                               "opposite_share": {"per_seed_on": [opposite] * len(on), "per_seed_off": [0.0] * len(on)}}}
+                               "opposite_share": share}}
 
     claims = [{"passed": True}] * 3
     cost = {"share_of_aero_step": 0.1, "contact_pass_ms_per_frame": 0.1, "aero_step_ms_per_frame": 1.0,

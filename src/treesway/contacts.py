@@ -64,9 +64,10 @@ I64 = NDArray[np.int64]
 
 CHAIN_MASS_RATIO = 100.0
 """A contact moves the two branches and their ancestors below the fork they
-share, each in proportion to ``1 / m_eff``, up to the first ancestor that
-carries more than this many times the effective mass of the lighter branch in
-contact (its share would be under 1 %)."""
+share, each in proportion to ``1 / m_eff``, up to the first branch of each
+chain that carries more than this many times the effective mass of the
+lighter branch in contact (its share would be under 1 %): a twig that touches
+a limb gives way, the limb does not."""
 
 
 @dataclass(frozen=True)
@@ -82,7 +83,9 @@ class ContactParams:
         skin_m: Verlet skin of the broad phase, m: the candidate list holds
             the pairs within ``r_i + r_j + gap_m + skin_m`` and is rebuilt
             when an end of a branch has moved more than ``skin_m / 2``.
-            Larger: fewer rebuilds, more candidates. Default 0.05.
+            Larger: fewer rebuilds, more candidates. Default 0.1 (the paper
+            tree in the paper's wind: a rebuild every 50 frames or so, 200
+            candidate pairs).
         friction: Coulomb friction coefficient between branches (bark on
             bark), dimensionless; 0 lets branches slide freely. Default 0.3
             (wood on wood 0.25-0.5).
@@ -91,7 +94,7 @@ class ContactParams:
     """
 
     gap_m: float = 0.002
-    skin_m: float = 0.05
+    skin_m: float = 0.1
     friction: float = 0.3
     iterations: int = 8
 
@@ -273,6 +276,26 @@ def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma:
     return out, out_gap
 
 
+@njit(cache=True, fastmath=True)
+def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip):  # pragma: no cover - compiled
+    """Largest distance an end of a branch has moved from each of two poses, m."""
+    w_ref = 0.0
+    w_prev = 0.0
+    for i in range(base.shape[0]):
+        rb = 0.0
+        rt = 0.0
+        pb = 0.0
+        pt = 0.0
+        for a in range(3):
+            rb += (base[i, a] - ref_base[i, a]) ** 2
+            rt += (tip[i, a] - ref_tip[i, a]) ** 2
+            pb += (base[i, a] - prev_base[i, a]) ** 2
+            pt += (tip[i, a] - prev_tip[i, a]) ** 2
+        w_ref = max(w_ref, rb, rt)
+        w_prev = max(w_prev, pb, pt)
+    return math.sqrt(w_ref), math.sqrt(w_prev)
+
+
 @njit(cache=True)
 def _max_moved(base, tip, ref_base, ref_tip):  # pragma: no cover - compiled
     """Largest distance an end of a branch has moved from the reference pose, m."""
@@ -362,11 +385,12 @@ def _narrow(cand, cand_gap, base, tip, radius, prev_base, prev_tip, near,
 def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
                 rows_b, rows_j, k):  # pragma: no cover - compiled
     """Append the Jacobian rows of point ``x`` (on branch ``i``) for branch i
-    and its ancestors below ``stop`` that carry at most ``m_stop`` kg of
-    effective mass: ``J e = ((a x e) x (x - base)) / L`` for each bending
-    direction e (ex, ez) of each branch, times ``sign``."""
+    and its ancestors below ``stop``, up to the first that carries more than
+    ``m_stop`` kg of effective mass (a limb that heavy is an obstacle that does
+    not give way to the branch in contact): ``J e = ((a x e) x (x - base)) / L``
+    for each bending direction e (ex, ez) of each branch, times ``sign``."""
     b = i
-    while b >= 0 and b != stop and (b == i or eff_mass[b] <= m_stop):
+    while b >= 0 and b != stop and eff_mass[b] <= m_stop:
         if not (fixed_roots and parent[b] < 0):
             rx = x[0] - pos[b, 0]
             ry = x[1] - pos[b, 1]
@@ -395,10 +419,11 @@ def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez,
 @njit(cache=True, fastmath=True)
 def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fixed_roots,
            rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities, mass_ratio,
-           max_rows, changed, u, v):  # pragma: no cover - compiled
+           max_rows, du, changed, u, v):  # pragma: no cover - compiled
     """Projection, then velocity correction, over the chains of every contact
     (see the module docstring); writes the new ``u`` and ``v`` and marks the
-    branches whose ``u`` changed in ``changed``."""
+    branches whose ``u`` changed in ``changed``. ``du``: (n, 2) zeros, left
+    zero."""
     rows_b = np.empty(n_c * max_rows, np.int64)
     rows_j = np.empty((n_c * max_rows, 2, 3))
     start = np.empty(n_c + 1, np.int64)
@@ -439,7 +464,6 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
     start[n_c] = k
 
     # -- projection: move u until every pair is at its target distance (linearised)
-    du = np.zeros((u.shape[0], 2))
     for _ in range(iterations):
         for c in range(n_c):
             if w_n[c] <= 0.0:
@@ -596,7 +620,8 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
 def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_skin,
                   parent, depth, rel_rot, attach, length, radius, eff_mass, fixed_roots,
                   iterations, friction, velocities, mass_ratio, first,
-                  u, v, rot, pos, tip, ex, ez, stats, found):  # pragma: no cover - compiled
+                  u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
+                  du, changed):  # pragma: no cover - compiled
     """One frame's contact pass in one call: up to four rounds of narrow
     phase, projection and pose. Returns -1 (and changes nothing) when an end
     of a branch has moved more than ``half_skin`` since the candidate list was
@@ -607,17 +632,13 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     the list was rebuilt, only projects. ``stats``: [contacts, crossings,
     projection rounds (accumulated), 1 if the projection moved a branch past
     the skin (rebuild and call again)]; ``found``: the candidate index of
-    each contact of the first call's first round."""
-    if _max_moved(pos, tip, ref_base, ref_tip) > half_skin:
+    each contact of the first call's first round. ``c_*``: work buffers of at
+    least one entry per candidate; ``du`` (n, 2) zeros and ``changed`` (n,)
+    False, both left so."""
+    moved, since = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip)
+    if moved > half_skin:
         return -1
-    near = 2.0 * _max_moved(pos, tip, prev_base, prev_tip) if first else 0.0
-    n_cand = cand.shape[0]
-    c_pair = np.empty(n_cand, np.int64)
-    c_n = np.empty((n_cand, 3))
-    c_err = np.empty(n_cand)
-    c_s = np.empty(n_cand)
-    c_t = np.empty(n_cand)
-    changed = np.zeros(parent.shape[0], np.bool_)
+    near = 2.0 * since if first else 0.0
     max_rows = 2 * (int(depth.max()) + 1)
     n_total = 0
     n_cross = 0
@@ -632,15 +653,16 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
         worst = 0.0
         for c in range(n_c):
             worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
-        if worst >= 0.0 and not (first and rnd == 0 and velocities):
+        correct_v = velocities and first and rnd == 0
+        if n_c == 0 or (worst >= 0.0 and not correct_v):
             break  # every pair is within a quarter gap of its target: none overlaps
-        if n_c == 0:
-            break
         stats[2] += 1
         _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
-               rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities and first and rnd == 0,
-               mass_ratio, max_rows, changed, u, v)
+               rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
+               mass_ratio, max_rows, du, changed, u, v)
         _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez)
+        if worst >= 0.0:
+            break  # no pair was too close: this round corrected velocities (and nudged pairs inside the gap)
     prev_base[:] = pos
     prev_tip[:] = tip
     if first:
@@ -781,6 +803,10 @@ class Contacts:
         self._started = False
         self._stats = np.zeros(4, np.int64)
         self._found = np.empty(0, np.int64)
+        self._c_pair = np.empty(0, np.int64)
+        self._c_n, self._c_err, self._c_s, self._c_t = np.empty((0, 3)), np.empty(0), np.empty(0), np.empty(0)
+        self._du = np.zeros((n, 2))
+        self._changed = np.zeros(n, np.bool_)
         self._pairs = np.zeros((0, 2), np.int64)
         self.n_contacts = 0
         self.n_crossings = 0
@@ -807,7 +833,9 @@ class Contacts:
         self.rebuilds += 1
         self.max_candidates = max(self.max_candidates, self.n_candidates)
         if self._found.shape[0] < self.n_candidates:
-            self._found = np.empty(2 * self.n_candidates, np.int64)
+            k = 2 * self.n_candidates
+            self._found, self._c_pair = np.empty(k, np.int64), np.empty(k, np.int64)
+            self._c_n, self._c_err, self._c_s, self._c_t = np.empty((k, 3)), np.empty(k), np.empty(k), np.empty(k)
 
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
@@ -828,7 +856,8 @@ class Contacts:
                               self._prev_tip, 0.5 * p.skin_m, self._parent, self._depth, m.branch_rel_rot,
                               m.branch_attach, self._length, self._radius, self._mass, self.fix_roots,
                               p.iterations, p.friction, velocities, CHAIN_MASS_RATIO, first,
-                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats, self._found)
+                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats, self._found,
+                              self._c_pair, self._c_n, self._c_err, self._c_s, self._c_t, self._du, self._changed)
             if n >= 0:
                 if first:
                     self._pairs = self._cand[self._found[:n]]
