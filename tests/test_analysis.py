@@ -238,6 +238,25 @@ def test_interpenetration_matches_the_every_pair_reference(small, monkeypatch, b
     assert got["candidate_rebuilds"] >= 2
 
 
+def test_interpenetration_counts_a_pass_through_between_frames():
+    """Two thin limbs of two trees: one passes through the other between two
+    frames and overlaps at neither: no overlap event, one crossing."""
+    from treesway.analysis.contacts import Interpenetration
+    from treesway.model import build_model
+
+    base = np.array([[0.0, 0, 0], [0, 1, 0], [0.5, 0, -0.5], [0.5, 1.2, -0.5]])  # limb 3 20 cm above limb 1
+    axis = np.array([[0.0, 1, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    m = build_model(np.array([-1, 0, -1, 2]), base, axis, np.array([1.0, 1.0, 1.2, 1.0]),
+                    np.array([0.05, 0.005, 0.05, 0.005]))
+    frames_b, frames_t = np.repeat(base[None], 3, 0), np.repeat(m.branch_tip[None], 3, 0)
+    for f, dy in enumerate((0.03, 0.03, -0.03)):  # limb 1 lifted to 3 cm below limb 3, then 3 cm above it
+        frames_b[f, 1, 1] = frames_t[f, 1, 1] = 1.2 - dy
+    r = Interpenetration(m).count(frames_b, frames_t, 0.1)
+    assert r["events"] == 0 and r["crossings"] == 1
+    r = Interpenetration(m).count(frames_b[:2], frames_t[:2], 0.1)
+    assert r["crossings"] == 0
+
+
 def test_interpenetration_memory_is_bounded_by_the_tree_on_a_long_floppy_chain():
     """A 600-segment chain coiling into a tight helix: every segment comes
     near every other over the run. The search must not list all pairs (the

@@ -130,6 +130,7 @@ def summarize(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
         ip = [r["interpenetration"] for r in per_seed]
         out["interpenetration"] = {k: float(np.mean([x[k] for x in ip])) for k in ip[0]}
         out["interpenetration"]["per_seed_per_s"] = [float(x["interpenetrations_per_s"]) for x in ip]
+        out["interpenetration"]["per_seed_crossings_per_s"] = [float(x["crossings_per_s"]) for x in ip]
     if "plane_diagnostics" in per_seed[0]:
         out["plane_diagnostics"] = per_seed[0]["plane_diagnostics"]
     return out

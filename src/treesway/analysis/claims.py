@@ -72,11 +72,13 @@ def check_goals(collisions: dict[str, Any], overlapping_at_rest: int, claims: li
     if c is not None:
         on, off = c["interpenetrations_per_s"]["per_seed_on"], c["interpenetrations_per_s"]["per_seed_off"]
         ok = [a <= b / GOAL_REDUCTION for a, b in zip(on, off)]
+        cross = c.get("crossings_per_s", {})
         out.append({
             "name": "collisions cut interpenetrations", "passed": bool(ok) and all(ok), "per_seed_passed": ok,
             "per_seed_on": on, "per_seed_off": off,
             "line": f"goal 1 (collisions: interpenetrations/s >= {GOAL_REDUCTION:g}x fewer than without, {case}): "
-                    + "; ".join(f"seed {i}: {b:.2f}/s -> {a:.2f}/s" for i, (a, b) in enumerate(zip(on, off))),
+                    + "; ".join(f"seed {i}: {b:.2f}/s -> {a:.2f}/s" for i, (a, b) in enumerate(zip(on, off)))
+                    + (f" (passes between frames {cross['off']:.2f}/s -> {cross['on']:.2f}/s)" if cross else ""),
         })
     out.append({
         "name": "no pairs overlapping at rest", "passed": overlapping_at_rest == 0,

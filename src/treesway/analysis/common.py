@@ -155,6 +155,9 @@ DEFINITIONS: dict[str, str] = {
                         "(the skin shrinks until the search fits a memory budget proportional to the tree's size). "
                         "An event is a pair starting to overlap; interpenetrations_per_s = events / measured "
                         "seconds; overlapping_pairs_mean = mean number of overlapping pairs per frame; "
+                        "crossings_per_s = candidate pairs apart at two consecutive frames that passed through "
+                        "each other in between (the vector between their closest points turned by more than 90 "
+                        "degrees while those points lay inside both segments at both frames) per second; "
                         "candidate_pairs = the largest candidate list; candidate_rebuilds = how often it was made; "
                         "contacts_per_s = contacts the contact pass resolved per measured second (a pair held in "
                         "contact for a second counts once per frame).",

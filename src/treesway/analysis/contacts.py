@@ -58,6 +58,13 @@ def neighbour_opposition(tips: F64, pairs: NDArray[np.int64], dt: float) -> dict
 def segment_distance(p0: F64, p1: F64, q0: F64, q1: F64) -> F64:
     """Shortest distances between segments ``p0-p1`` and ``q0-q1`` (..., 3), m
     (closest points with clamping, Ericson, Real-Time Collision Detection §5.1.9)."""
+    return np.linalg.norm(segment_closest(p0, p1, q0, q1)[0], axis=-1)
+
+
+def segment_closest(p0: F64, p1: F64, q0: F64, q1: F64) -> tuple[F64, F64, F64]:
+    """Closest points of segments ``p0-p1`` and ``q0-q1`` (..., 3): the vector
+    between them (from the second to the first, m) and their fractions s, t
+    along each (0 at ``p0`` / ``q0``, 1 at ``p1`` / ``q1``)."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
     a = np.sum(d1 * d1, -1)
     e = np.sum(d2 * d2, -1)
@@ -72,7 +79,7 @@ def segment_distance(p0: F64, p1: F64, q0: F64, q1: F64) -> F64:
     t = np.clip(t, 0.0, 1.0)
     cp = p0 + d1 * s[..., None]
     cq = q0 + d2 * t[..., None]
-    return np.linalg.norm(cp - cq, axis=-1)
+    return cp - cq, s, t
 
 
 class Interpenetration:
@@ -207,6 +214,9 @@ class Interpenetration:
         self._rebuilds = 0
         self._max_cand = 0
         self._prev = np.zeros(0, np.int64)  # keys of the pairs overlapping at the previous frame
+        self._prev_base: F64 | None = None  # the previous frame's pose
+        self._prev_tip: F64 | None = None
+        self._crossings = 0
         self._events = 0
         self._overlap_sum = 0
         self._frames = 0
@@ -225,12 +235,35 @@ class Interpenetration:
         self._frames += 1
         if self._cand.shape[0] == 0:
             self._prev = np.zeros(0, np.int64)
+            self._prev_base, self._prev_tip = base.copy(), tip.copy()
             return
-        over = self._distance(self._cand, base, tip) < self._cand_limit
+        dist = self._distance(self._cand, base, tip)
+        over = dist < self._cand_limit
         keys = self._cand_key[over]
         self._events += int(keys.size - np.isin(keys, self._prev, assume_unique=True).sum())
         self._overlap_sum += int(keys.size)
+        if self._prev_base is not None and self._prev_tip is not None:
+            self._crossings += self._crossed(dist, over, base, tip)
         self._prev = keys
+        self._prev_base, self._prev_tip = base.copy(), tip.copy()
+
+    def _crossed(self, dist: F64, over: NDArray[np.bool_], base: F64, tip: F64) -> int:
+        """Candidate pairs apart at this frame and the previous one that passed
+        through each other in between: the vector between their closest points
+        turned by more than 90 degrees while those points lay inside both
+        segments, at both frames."""
+        assert self._cand is not None and self._prev_base is not None and self._prev_tip is not None
+        step = max(float(np.max(np.linalg.norm(base - self._prev_base, axis=1))),
+                   float(np.max(np.linalg.norm(tip - self._prev_tip, axis=1))))
+        near = ~over & (dist < self._cand_limit + 2.0 * step)  # close enough now to have passed through
+        if not near.any():
+            return 0
+        i, j = self._cand[near, 0], self._cand[near, 1]
+        v1, s1, t1 = segment_closest(base[i], tip[i], base[j], tip[j])
+        v0, s0, t0 = segment_closest(self._prev_base[i], self._prev_tip[i], self._prev_base[j], self._prev_tip[j])
+        inside = (s1 > 0) & (s1 < 1) & (t1 > 0) & (t1 < 1) & (s0 > 0) & (s0 < 1) & (t0 > 0) & (t0 < 1)
+        apart_before = np.linalg.norm(v0, axis=1) >= self._cand_limit[near]
+        return int(np.sum(inside & apart_before & (np.sum(v0 * v1, axis=1) < 0)))
 
     def result(self, dt: float) -> dict[str, float]:
         """The counts of the run since :meth:`begin`, frames ``dt`` s apart."""
@@ -238,6 +271,8 @@ class Interpenetration:
         return {
             "interpenetrations_per_s": self._events / (frames * dt),
             "events": self._events,
+            "crossings_per_s": self._crossings / (frames * dt),
+            "crossings": self._crossings,
             "overlapping_pairs_mean": self._overlap_sum / frames,
             "candidate_pairs": self._max_cand,
             "candidate_rebuilds": self._rebuilds,
@@ -339,8 +374,7 @@ def collision_comparison(cases: dict[str, Any], no_contact: dict[str, Any]) -> d
             "interpenetrations_per_s": {"on": ip_on.get("interpenetrations_per_s", 0.0),
                                         "off": ip_off.get("interpenetrations_per_s", 0.0),
                                         "per_seed_on": on_rate, "per_seed_off": off_rate},
-            "reduction": [ratio(b, a) if a > 0 else (float("inf") if b > 0 else 1.0)
-                          for a, b in zip(on_rate, off_rate)],
+            "crossings_per_s": {"on": ip_on.get("crossings_per_s", 0.0), "off": ip_off.get("crossings_per_s", 0.0)},
             "overlapping_pairs_mean": {"on": ip_on.get("overlapping_pairs_mean", 0.0),
                                        "off": ip_off.get("overlapping_pairs_mean", 0.0)},
             "contacts_per_s": ip_on.get("contacts_per_s", 0.0),

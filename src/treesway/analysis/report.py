@@ -530,11 +530,13 @@ def _collision_table(m: dict[str, Any]) -> str:
         per = "; ".join(f"{b:.2f} &rarr; {a:.2f}" for a, b in zip(ip["per_seed_on"], ip["per_seed_off"]))
         rows.append(f"<tr><td>{c}</td><td>{ip['off']:.3f}</td><td>{ip['on']:.3f}</td><td>{per}</td>"
                     f"<td>{v['overlapping_pairs_mean']['off']:.2f}</td><td>{v['overlapping_pairs_mean']['on']:.2f}</td>"
+                    f"<td>{v['crossings_per_s']['off']:.3f}</td><td>{v['crossings_per_s']['on']:.3f}</td>"
                     f"<td>{v['contacts_per_s']:.1f}</td><td>{v['rms_total_m']['off'] * 100:.3f}</td>"
                     f"<td>{v['rms_total_m']['on'] * 100:.3f}</td><td>{v['opposite_share']['off'] * 100:.1f} %</td>"
                     f"<td>{v['opposite_share']['on'] * 100:.1f} %</td></tr>")
     out = ("<table><tr><th>case</th><th>interpenetrations / s without</th><th>with</th><th>per seed</th>"
-           "<th>overlapping pairs per frame without</th><th>with</th><th>contacts / s</th>"
+           "<th>overlapping pairs per frame without</th><th>with</th><th>passes between frames / s without</th>"
+           "<th>with</th><th>contacts / s</th>"
            "<th>RMS total cm without</th><th>with</th><th>opposite pairs without</th><th>with</th></tr>"
            f"{''.join(rows)}</table>")
     out += (f"<p>Branch pairs overlapping at rest: {col['overlapping_at_rest']} (leafy), "
