@@ -617,7 +617,7 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
 
 
 @njit(cache=True, fastmath=True)
-def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_skin,
+def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_skin, cover,
                   parent, depth, rel_rot, attach, length, radius, eff_mass, fixed_roots,
                   iterations, friction, velocities, mass_ratio, first,
                   u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
@@ -625,8 +625,10 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     """One frame's contact pass in one call: up to four rounds of narrow
     phase, projection and pose. Returns -1 (and changes nothing) when an end
     of a branch has moved more than ``half_skin`` since the candidate list was
-    built (the caller rebuilds it and calls again), else the number of
-    contacts of the first round. ``first``: the frame's first call (it looks
+    built, or (first call) when the list, which holds the pairs within
+    ``r_i + r_j + cover`` of each other when it was built, may miss a pair that
+    passed through another in this frame (the caller rebuilds it and calls
+    again), else the number of contacts of the first round. ``first``: the frame's first call (it looks
     for pairs that passed through each other and corrects velocities); a
     later call, after the projection itself moved a branch past the skin and
     the list was rebuilt, only projects. ``stats``: [contacts, crossings,
@@ -636,9 +638,9 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     least one entry per candidate; ``du`` (n, 2) zeros and ``changed`` (n,)
     False, both left so."""
     moved, since = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip)
-    if moved > half_skin:
-        return -1
     near = 2.0 * since if first else 0.0
+    if moved > half_skin or (first and near > cover - 2.0 * moved):
+        return -1
     max_rows = 2 * (int(depth.max()) + 1)
     n_total = 0
     n_cross = 0
@@ -801,6 +803,7 @@ class Contacts:
         self._ref_base, self._ref_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose of the last build
         self._prev_base, self._prev_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose after the last pass
         self._started = False
+        self._cover = self.params.skin_m
         self._stats = np.zeros(4, np.int64)
         self._found = np.empty(0, np.int64)
         self._c_pair = np.empty(0, np.int64)
@@ -825,9 +828,15 @@ class Contacts:
         return self._pairs
 
     def _rebuild(self, base: F64, tip: F64) -> None:
-        raw = _grid_pairs(base, tip, self._radius, self._parent, self._reach, self._cell)
-        self._cand, self._cand_gap = _filter_pairs(raw, base, tip, self._radius, self._reach,
+        # the list must hold the pairs that can touch before the next rebuild
+        # (the skin), and the pairs that may have passed through each other in
+        # this frame (twice the largest step since the last pass)
+        step = float(_max_moved(base, tip, self._prev_base, self._prev_tip))
+        reach = self._reach + 2.0 * step
+        raw = _grid_pairs(base, tip, self._radius, self._parent, reach, max(self._cell, reach))
+        self._cand, self._cand_gap = _filter_pairs(raw, base, tip, self._radius, reach,
                                                    self._base0, self._tip0, self.params.gap_m)
+        self._cover = reach - self.params.gap_m
         self._ref_base[:] = base
         self._ref_tip[:] = tip
         self.rebuilds += 1
@@ -853,7 +862,8 @@ class Contacts:
         first = True
         for _ in range(6):
             n = _contact_pass(self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base,
-                              self._prev_tip, 0.5 * p.skin_m, self._parent, self._depth, m.branch_rel_rot,
+                              self._prev_tip, 0.5 * p.skin_m, self._cover, self._parent, self._depth,
+                              m.branch_rel_rot,
                               m.branch_attach, self._length, self._radius, self._mass, self.fix_roots,
                               p.iterations, p.friction, velocities, CHAIN_MASS_RATIO, first,
                               st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats, self._found,
