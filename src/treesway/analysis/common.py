@@ -82,8 +82,8 @@ class AnalysisParams:
     cost_seconds: float = 10.0
 
     def validated(self) -> AnalysisParams:
-        validate.positive("--seconds", self.seconds, "s")
-        validate.non_negative("--warmup", self.warmup, "s")
+        validate.duration("--seconds", self.seconds)
+        validate.duration("--warmup", self.warmup, positive=False)
         validate.integer("--seeds", self.seeds, min=1, max=100)
         validate.number("--dt", self.dt, min=1e-4, max=0.5, unit="s")
         if self.seconds / self.dt < 16:
@@ -92,13 +92,13 @@ class AnalysisParams:
                 f"({16 * self.dt:g} s at dt {self.dt:g} s)")
         validate.number("calm factor", self.calm_factor, min=0.0, max=1.0)
         validate.positive("neighbour radius", self.neighbour_radius_m, "m")
-        validate.positive("gust seconds", self.gust_seconds, "s")
-        validate.positive("gust dt", self.gust_dt, "s")
+        validate.duration("gust seconds", self.gust_seconds)
+        validate.number("gust dt", self.gust_dt, min=1e-5, max=0.5, unit="s")
         if self.gust_speed is not None:
             validate.non_negative("gust speed", self.gust_speed, "m/s")
         validate.number("pluck deflection", self.pluck_deflection, min=1e-5, max=0.2)
         validate.integer("trajectory tips", self.trajectory_tips, min=1, max=64)
-        validate.positive("cost seconds", self.cost_seconds, "s")
+        validate.duration("cost seconds", self.cost_seconds)
         return self
 
 

@@ -39,13 +39,13 @@ from .contacts import (
     neighbour_pairs,
     segment_distance,
 )
-from .probes import gust_test, noise_check, pick_pluck_branches, pluck, xcorr_lag_by_depth
+from .probes import gust_test, noise_check, pick_pluck_branches, pluck, pluck_schedule, xcorr_lag_by_depth
 from .run import n_ticks, run_analysis
 
 __all__ = [
     "CASES", "DEFINITIONS", "PAPER_WIND", "AnalysisParams", "AnalysisResult", "CaseRun", "Interpenetration",
     "check_claims", "gust_test", "interpenetration_reference", "leafy_and_leafless", "n_ticks",
     "neighbour_opposition", "neighbour_pairs", "noise_check", "paper_wind", "pick_pluck_branches",
-    "plane_diagnostics", "pluck", "run_analysis", "run_case", "segment_distance", "summarize",
+    "plane_diagnostics", "pluck", "pluck_schedule", "run_analysis", "run_case", "segment_distance", "summarize",
     "xcorr_lag_by_depth",
 ]

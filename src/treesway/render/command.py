@@ -67,7 +67,7 @@ def _samples(args, default: int) -> int:
 
     if args.samples is None:
         return default
-    return integer("--samples", args.samples, min=0, max=16)
+    return integer("--samples", args.samples, min=0, max=16, text=True)
 
 
 class _Typed(float):
@@ -102,6 +102,51 @@ def _plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
+def video_frames(seconds: float, fps: float) -> int:
+    """Frames of a video ``seconds`` long at ``fps``: at least one (else
+    ParameterError); a note on stderr when rounding changes the length by over 1 %."""
+    from treesway.validate import ParameterError
+
+    n = int(round(seconds * fps))
+    if n < 1:
+        raise ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame at --fps {fps:g} "
+                             f"({1 / fps:.4g} s)")
+    if abs(n / fps - seconds) > 0.01 * seconds:
+        print(f"treesway render: note: {seconds:g} s at {fps:g} frames/s is {seconds * fps:g} frames; "
+              f"writing {_plural(n, 'frame')} ({n / fps:.4g} s)", file=sys.stderr)
+    return n
+
+
+def _check_cost(model, wind, dyn, seed: int, frames: int, fps: float, views: int, leaves: bool) -> None:
+    """Refuse or announce a long run before any GL work (see :mod:`treesway.budget`)."""
+    from treesway import budget
+    from treesway.scene import Scene
+
+    sim = Scene(model, wind, dyn, seed=seed).sim
+    budget.check("render", sim, views * budget.substeps(sim, 1.0 / fps, frames),
+                 model.n_leaf * views if leaves else 0, frames)
+
+
+VIEW_FRAME_S = 0.05
+"""The longest frame step of the viewer, s (it advances by the real frame time, at most this)."""
+
+
+def _check_realtime(model, wind, dyn, seed: int) -> None:
+    """Refuse a tree the viewer cannot step in real time: a frame of
+    :data:`VIEW_FRAME_S` estimated at over a second of computing."""
+    from treesway import budget
+    from treesway.scene import Scene
+    from treesway.validate import ParameterError
+
+    sim = Scene(model, wind, dyn, seed=seed).sim
+    n_sub = budget.substeps(sim, VIEW_FRAME_S, 1)
+    est = budget.estimate_s(model.n_branch, n_sub, model.n_leaf, 1)
+    if est > 1.0:
+        raise ParameterError(f"this tree needs {n_sub:.3g} dynamics sub-steps for each {VIEW_FRAME_S:g} s frame, "
+                             f"roughly {budget.human(est)} of computing per frame: too slow to view live; "
+                             "`treesway render` makes a video of it")
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from treesway import validate
 
@@ -109,12 +154,13 @@ def cmd_render(args: argparse.Namespace) -> int:
     from .headless import RenderSettings, parse_size, render_video
     from .video import check_writable, output_kind
 
-    seconds = validate.positive("--seconds", _typed(args.seconds), "s")
-    fps = validate.number("--fps", _typed(args.fps), min=1.0, max=240.0, unit="frames/s")
-    warmup = validate.non_negative("--warmup", _typed(args.warmup), "s")
+    seconds = validate.duration("--seconds", _typed(args.seconds), text=True)
+    fps = validate.number("--fps", _typed(args.fps), min=1.0, max=240.0, unit="frames/s", text=True)
+    warmup = validate.duration("--warmup", _typed(args.warmup), positive=False, text=True)
     size = parse_size(args.size)
     out = Path(args.output)
-    output_kind(out)
+    kind = output_kind(out)
+    n_frames = 1 if kind == "png" else video_frames(seconds, fps)
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
@@ -123,6 +169,8 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     camera = options.camera_from_args(args, model)
     camera_for(model, camera)  # validate before any work
+    _check_cost(model, wind, dyn, seed, n_frames + int(round(warmup * fps)), fps,
+                views=1 if args.compare is None else 2, leaves=not args.no_leaves)
     check_writable(out)
     try:
         from .context import create_headless_context, renderer_string
@@ -161,6 +209,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     camera = options.camera_from_args(args, model)
     camera_for(model, camera)
+    _check_realtime(model, wind, dyn, seed)
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
         print("treesway view: error: no display (DISPLAY is not set); for headless video use "
               "`treesway render -o out/treesway.mp4`", file=sys.stderr)
