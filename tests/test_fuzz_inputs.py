@@ -199,7 +199,7 @@ def _bounded(*values):
 
 
 def _stand_ins(mp):
-    import treesway.analysis.metrics as metrics
+    import treesway.analysis.run as analysis_run
     import treesway.cli as cli
     import treesway.export.motion as motion
     import treesway.render.context as context
@@ -237,13 +237,13 @@ def _stand_ins(mp):
     mp.setattr(context, "is_software", lambda ctx: True)
     mp.setattr(context, "renderer_string", lambda ctx: "stand-in")
     mp.setattr(headless, "render_video", render_video)
-    mp.setattr(metrics, "run_analysis", run_analysis)
+    mp.setattr(analysis_run, "run_analysis", run_analysis)
     mp.setattr(viewer, "run_viewer", run_viewer)
     mp.setenv("DISPLAY", ":0")
 
 
 COMMON = ["--seed", "--wind-speed", "--wind-dir", "--turbulence", "--gust", "--gust-dir", "--beta",
-          "--planes-per-cluster", "--preset"]
+          "--planes-per-cluster", "--preset", "--collisions"]
 OPTIONS = {
     "info": ["--preset", "--planes-per-cluster"],
     "simulate": ["--seconds", "--dt", "--warmup", "--method", *COMMON],
@@ -278,6 +278,7 @@ VALID = {  # values each option accepts, so that many examples get through and r
                           st.tuples(_num(-720, 720), _num(-89, 89), _num(0.5, 100)).map(",".join)),
     "--samples": st.integers(0, 16).map(str), "--compare": st.sampled_from(["aero,spring", "leafy,leafless"]),
     "--method": st.sampled_from(["aero", "spring"]), "--seed": st.integers(0, 2**40).map(str),
+    "--collisions": st.sampled_from(["on", "off"]),
     "--wind-speed": _num(0, 100), "--wind-dir": _num(-1e4, 1e4), "--turbulence": _num(0, 100),
     "--gust": _num(0, 1), "--gust-dir": _num(0, 90), "--beta": _num(0, 6),
     "--planes-per-cluster": st.integers(1, 30).map(str), "--preset": st.sampled_from(["small", "small-leafless"]),
