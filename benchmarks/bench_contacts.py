@@ -2,10 +2,11 @@
 
 Prints, with the machine and library versions:
 
-1. the paper tree in the paper's wind (aero, one core): the wall time of a
+1. the paper tree in the paper's wind (aero, one core): the CPU time of a
    frame's aero step (every sub-step of the kernels) and of the contact pass
    that follows it, each timed separately over the same frames; and the whole
-   frame with collisions on against off, interleaved, best of several runs.
+   frame with collisions on against off on the wall clock, interleaved, best
+   of several runs.
    The share of the contact pass in the aero step is the number to track
    (the goal: <= 25 %);
 2. the same split for forests of generated trees (10^4 and 10^5 branches;
@@ -36,7 +37,8 @@ from treesway.wind import named_wind  # noqa: E402
 
 def split_timing(model, wind: WindField, frames: int, dt: float, warm: int) -> dict:
     """Each frame: the kernels' aero step, then the contact pass, timed apart
-    (together they are what ``Simulator.step`` does with collisions on)."""
+    in CPU time of this process (together they are what ``Simulator.step``
+    does with collisions on)."""
     dyn = DynamicsParams(collisions=False)
     sim = Simulator(model, wind, dyn)
     contacts = Contacts(model, dyn.contact, fix_roots=dyn.fix_roots)
@@ -47,11 +49,11 @@ def split_timing(model, wind: WindField, frames: int, dt: float, warm: int) -> d
     t_step = t_pass = 0.0
     c0, r0 = contacts.total_contacts, contacts.rebuilds
     for _ in range(frames):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         sim.step(dt)
-        t1 = time.perf_counter()
+        t1 = time.process_time()
         contacts.resolve(st)
-        t2 = time.perf_counter()
+        t2 = time.process_time()
         t_step += t1 - t0
         t_pass += t2 - t1
     return {"step_ms": 1e3 * t_step / frames, "pass_ms": 1e3 * t_pass / frames, "share": t_pass / t_step,

@@ -62,11 +62,11 @@ from .model import TreeModel
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
-CHAIN_MASS_RATIO = 100.0
+CHAIN_MASS_RATIO = 20.0
 """A contact moves the two branches and their ancestors below the fork they
 share, each in proportion to ``1 / m_eff``, up to the first branch of each
 chain that carries more than this many times the effective mass of the
-lighter branch in contact (its share would be under 1 %): a twig that touches
+lighter branch in contact (its share would be under 5 %): a twig that touches
 a limb gives way, the limb does not."""
 
 
@@ -147,14 +147,18 @@ def _closest(base, tip, i, j, out):  # pragma: no cover - compiled
     return math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2]), s, t
 
 
+_CELL_OFFSET = 1 << 20  # cell coordinates are packed into one int64 key, 21 bits per axis
+
+
 @njit(cache=True)
 def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - compiled
     """(p, 2) pairs (i < j, sorted) of capsules that are not at a joint and
     whose axes may be closer than ``r_i + r_j + reach``: each capsule's box,
     grown by its radius and ``reach / 2``, goes into every cell of a uniform
     grid that it overlaps (cells hashed into a table twice the entries' size,
-    filled by a counting sort); boxes that overlap are listed once, in the
-    cell that holds the low corner of their intersection."""
+    filled by a counting sort, the entries then laid out bucket by bucket);
+    boxes that overlap are listed once, in the cell that holds the low corner
+    of their intersection."""
     n = base.shape[0]
     lo = np.empty((n, 3))
     hi = np.empty((n, 3))
@@ -168,57 +172,64 @@ def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - c
         for a in range(3):
             lo[i, a] = min(base[i, a], tip[i, a]) - g
             hi[i, a] = max(base[i, a], tip[i, a]) + g
-            c0[i, a] = int(math.floor(lo[i, a] * inv))
-            c1[i, a] = int(math.floor(hi[i, a] * inv))
+            c0[i, a] = int(math.floor(lo[i, a] * inv)) + _CELL_OFFSET
+            c1[i, a] = int(math.floor(hi[i, a] * inv)) + _CELL_OFFSET
             k *= c1[i, a] - c0[i, a] + 1
         total += k
     size = 1
     while size < 2 * total:
         size *= 2
     mask = size - 1
-    e_cell = np.empty((total, 3), np.int64)
+    e_key = np.empty(total, np.int64)
     e_own = np.empty(total, np.int64)
-    e_bkt = np.empty(total, np.int64)
     count = np.zeros(size + 1, np.int64)
     m = 0
     for i in range(n):
         for x in range(c0[i, 0], c1[i, 0] + 1):
             for y in range(c0[i, 1], c1[i, 1] + 1):
                 for z in range(c0[i, 2], c1[i, 2] + 1):
-                    h = ((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask
-                    e_cell[m, 0] = x
-                    e_cell[m, 1] = y
-                    e_cell[m, 2] = z
+                    key = (x << 42) | (y << 21) | z
+                    e_key[m] = key
                     e_own[m] = i
-                    e_bkt[m] = h
-                    count[h + 1] += 1
+                    count[((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask] += 1
                     m += 1
-    for b in range(size):
-        count[b + 1] += count[b]
-    slot = np.empty(total, np.int64)
-    fill = count[:-1].copy()
+    start = 0
+    for b in range(size):  # bucket starts
+        c = count[b]
+        count[b] = start
+        start += c
+    count[size] = start
+    s_key = np.empty(total, np.int64)  # entries bucket by bucket, so the pair loop reads them in order
+    s_own = np.empty(total, np.int64)
     for e in range(total):
-        slot[fill[e_bkt[e]]] = e
-        fill[e_bkt[e]] += 1
+        key = e_key[e]
+        x = key >> 42
+        y = (key >> 21) & ((1 << 21) - 1)
+        z = key & ((1 << 21) - 1)
+        b = ((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask
+        q = count[b]
+        s_key[q] = key
+        s_own[q] = e_own[e]
+        count[b] = q + 1
+    # count[b] is now the end of bucket b, i.e. the start of bucket b + 1
     out = np.empty((max(16, 4 * n), 2), np.int64)
     n_out = 0
+    s0 = 0
     for b in range(size):
-        s0 = count[b]
-        s1 = count[b + 1]
+        s1 = count[b]
         for p in range(s0, s1):
-            e = slot[p]
-            i = e_own[e]
+            key = s_key[p]
+            i = s_own[p]
             for q in range(p + 1, s1):
-                f = slot[q]
-                if e_cell[e, 0] != e_cell[f, 0] or e_cell[e, 1] != e_cell[f, 1] or e_cell[e, 2] != e_cell[f, 2]:
+                if s_key[q] != key:
                     continue  # another cell in the same bucket
-                j = e_own[f]
+                j = s_own[q]
                 if (lo[i, 0] > hi[j, 0] or lo[j, 0] > hi[i, 0] or lo[i, 1] > hi[j, 1] or lo[j, 1] > hi[i, 1]
                         or lo[i, 2] > hi[j, 2] or lo[j, 2] > hi[i, 2]):
                     continue
                 # list the pair only in the cell of the low corner of the boxes' intersection
-                if (max(c0[i, 0], c0[j, 0]) != e_cell[e, 0] or max(c0[i, 1], c0[j, 1]) != e_cell[e, 1]
-                        or max(c0[i, 2], c0[j, 2]) != e_cell[e, 2]):
+                if ((max(c0[i, 0], c0[j, 0]) << 42) | (max(c0[i, 1], c0[j, 1]) << 21)
+                        | max(c0[i, 2], c0[j, 2])) != key:
                     continue
                 if parent[i] == j or parent[j] == i or (parent[i] == parent[j] and parent[i] >= 0):
                     continue  # a joint: touching by construction
@@ -229,6 +240,7 @@ def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - c
                 out[n_out, 0] = min(i, j)
                 out[n_out, 1] = max(i, j)
                 n_out += 1
+        s0 = s1
     pk = np.empty(n_out, np.int64)
     for p in range(n_out):
         pk[p] = out[p, 0] * n + out[p, 1]
@@ -243,16 +255,19 @@ def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - c
 @njit(cache=True)
 def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma: no cover - compiled
     """The pairs closer than ``r_i + r_j + reach`` in this pose that do not
-    overlap at rest, and each one's contact gap: ``gap``, or its clearance at
-    rest where that is smaller (so no pair is in contact at rest)."""
+    overlap at rest, each one's contact gap (``gap``, or its clearance at rest
+    where that is smaller, so that no pair is in contact at rest) and its
+    distance in this pose."""
     v = np.empty(3)
     keep = np.zeros(pairs.shape[0], np.bool_)
     gaps = np.empty(pairs.shape[0])
+    dist = np.empty(pairs.shape[0])
     for p in range(pairs.shape[0]):
         i = pairs[p, 0]
         j = pairs[p, 1]
         rr = radius[i] + radius[j]
         d, _s, _t = _closest(base, tip, i, j, v)
+        dist[p] = d
         if d >= rr + reach:
             continue
         d0, _s, _t = _closest(base0, tip0, i, j, v)
@@ -266,19 +281,22 @@ def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma:
             n_keep += 1
     out = np.empty((n_keep, 2), np.int64)
     out_gap = np.empty(n_keep)
+    out_dist = np.empty(n_keep)
     k = 0
     for p in range(pairs.shape[0]):
         if keep[p]:
             out[k, 0] = pairs[p, 0]
             out[k, 1] = pairs[p, 1]
             out_gap[k] = gaps[p]
+            out_dist[k] = dist[p]
             k += 1
-    return out, out_gap
+    return out, out_gap, out_dist
 
 
 @njit(cache=True, fastmath=True)
-def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip):  # pragma: no cover - compiled
-    """Largest distance an end of a branch has moved from each of two poses, m."""
+def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, step):  # pragma: no cover - compiled
+    """Largest distance an end of a branch has moved from each of two poses,
+    m; ``step[i]``: how far an end of branch i has moved from the second."""
     w_ref = 0.0
     w_prev = 0.0
     for i in range(base.shape[0]):
@@ -293,6 +311,7 @@ def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip):  # pragma: n
             pt += (tip[i, a] - prev_tip[i, a]) ** 2
         w_ref = max(w_ref, rb, rt)
         w_prev = max(w_prev, pb, pt)
+        step[i] = math.sqrt(max(pb, pt))
     return math.sqrt(w_ref), math.sqrt(w_prev)
 
 
@@ -311,7 +330,7 @@ def _max_moved(base, tip, ref_base, ref_tip):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=True)
-def _narrow(cand, cand_gap, base, tip, radius, prev_base, prev_tip, near,
+def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip, near, only, restrict,
             c_pair, c_n, c_err, c_s, c_t):  # pragma: no cover - compiled
     """Contacts among the candidates: the pairs closer than r_i + r_j + gap,
     and the pairs whose closest direction flipped since the previous pose
@@ -320,7 +339,12 @@ def _narrow(cand, cand_gap, base, tip, radius, prev_base, prev_tip, near,
     (from j to i, on the side the pair came from), ``err`` = signed distance
     along the normal minus the target ``r_i + r_j + gap / 2`` (negative: to be
     pushed apart) and the fractions s, t of the closest points. Returns the
-    number of contacts and of crossings among them."""
+    number of contacts and of crossings among them. ``lower``: a lower bound
+    of each pair's distance in the pose the last call left, from which an end
+    of branch i has since moved ``step[i]`` (kept up to date: exact where
+    computed, else lowered by ``step[i] + step[j]``; a pair whose bound keeps
+    it out of reach is skipped). With ``restrict``, only the pairs with a branch
+    marked in ``only`` (the ones the projection moved), computed exactly."""
     v = np.empty(3)
     w = np.empty(3)
     n_c = 0
@@ -328,9 +352,17 @@ def _narrow(cand, cand_gap, base, tip, radius, prev_base, prev_tip, near,
     for p in range(cand.shape[0]):
         i = cand[p, 0]
         j = cand[p, 1]
+        if restrict and not (only[i] or only[j]):
+            continue
         rr = radius[i] + radius[j]
         g = cand_gap[p]
+        if not restrict:
+            bound = lower[p] - step[i] - step[j]  # segments whose ends moved <= s_i, s_j came <= s_i + s_j closer
+            if bound >= rr + g + near:
+                lower[p] = bound
+                continue
         d, s, t = _closest(base, tip, i, j, v)
+        lower[p] = d
         if d >= rr + g + near:
             continue
         crossed = False
@@ -426,6 +458,8 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
     zero."""
     rows_b = np.empty(n_c * max_rows, np.int64)
     rows_j = np.empty((n_c * max_rows, 2, 3))
+    g_n = np.empty((n_c * max_rows, 2))  # each row along its contact's normal
+    row_inv_m = np.empty(n_c * max_rows)
     start = np.empty(n_c + 1, np.int64)
     w_n = np.empty(n_c)
     x = np.empty(3)
@@ -457,40 +491,47 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
         wsum = 0.0
         for r in range(start[c], k):
             inv_m = 1.0 / eff_mass[rows_b[r]]
+            row_inv_m[r] = inv_m
             for q in range(2):
                 g = rows_j[r, q, 0] * c_n[c, 0] + rows_j[r, q, 1] * c_n[c, 1] + rows_j[r, q, 2] * c_n[c, 2]
+                g_n[r, q] = g
                 wsum += g * g * inv_m
         w_n[c] = wsum
     start[n_c] = k
 
-    # -- projection: move u until every pair is at its target distance (linearised)
+    # -- projection: move u until every pair is at its target distance (linearised);
+    # sweeps stop early once none moves a pair by more than a micrometre
     for _ in range(iterations):
+        worst = 0.0
         for c in range(n_c):
             if w_n[c] <= 0.0:
                 continue
             e = c_err[c]
             for r in range(start[c], start[c + 1]):
                 b = rows_b[r]
-                for q in range(2):
-                    e += (rows_j[r, q, 0] * c_n[c, 0] + rows_j[r, q, 1] * c_n[c, 1]
-                          + rows_j[r, q, 2] * c_n[c, 2]) * du[b, q]
+                e += g_n[r, 0] * du[b, 0] + g_n[r, 1] * du[b, 1]
             if e >= 0.0:
                 continue
+            worst = max(worst, -e)
             lam = -e / w_n[c]
             for r in range(start[c], start[c + 1]):
                 b = rows_b[r]
-                inv_m = 1.0 / eff_mass[b]
-                for q in range(2):
-                    du[b, q] += (rows_j[r, q, 0] * c_n[c, 0] + rows_j[r, q, 1] * c_n[c, 1]
-                                 + rows_j[r, q, 2] * c_n[c, 2]) * lam * inv_m
+                f = lam * row_inv_m[r]
+                du[b, 0] += g_n[r, 0] * f
+                du[b, 1] += g_n[r, 1] * f
+        if worst < 1e-6:
+            break
     for r in range(k):
         b = rows_b[r]
-        if du[b, 0] != 0.0 or du[b, 1] != 0.0:
+        # a share under 10 micrometres (a heavy limb's) is dropped: it would
+        # cost the pose of the limb's whole subtree and move nothing one can
+        # see (the pass leaves pairs within a quarter of the gap, 0.5 mm)
+        if du[b, 0] * du[b, 0] + du[b, 1] * du[b, 1] > 1e-10:
             u[b, 0] += du[b, 0]
             u[b, 1] += du[b, 1]
-            du[b, 0] = 0.0
-            du[b, 1] = 0.0
             changed[b] = True
+        du[b, 0] = 0.0
+        du[b, 1] = 0.0
     if not velocities:
         return
 
@@ -499,6 +540,7 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
     p_t = np.zeros((n_c, 3))
     vr = np.empty(3)
     for _ in range(iterations):
+        biggest = 0.0  # the largest change of a contact's speed in this sweep, m/s
         for c in range(n_c):
             if w_n[c] <= 0.0:
                 continue
@@ -526,7 +568,7 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
                 tz /= ts
                 wt = 0.0
                 for r in range(start[c], start[c + 1]):
-                    inv_m = 1.0 / eff_mass[rows_b[r]]
+                    inv_m = row_inv_m[r]
                     for q in range(2):
                         g = rows_j[r, q, 0] * tx + rows_j[r, q, 1] * ty + rows_j[r, q, 2] * tz
                         wt += g * g * inv_m
@@ -558,19 +600,25 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
             jz = dp * c_n[c, 2] + p_t[c, 2] - oz
             if jx == 0.0 and jy == 0.0 and jz == 0.0:
                 continue
+            biggest = max(biggest, (abs(jx) + abs(jy) + abs(jz)) * w_n[c])
             for r in range(start[c], start[c + 1]):
                 b = rows_b[r]
-                inv_m = 1.0 / eff_mass[b]
+                inv_m = row_inv_m[r]
                 for q in range(2):
                     v[b, q] += (rows_j[r, q, 0] * jx + rows_j[r, q, 1] * jy + rows_j[r, q, 2] * jz) * inv_m
+        if biggest < 1e-7:
+            break  # no contact's speed changed by more than 0.1 micrometre per second
 
 
 @njit(cache=True, fastmath=True)
-def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez):  # pragma: no cover
+def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
+                  ref_base, ref_tip):  # pragma: no cover - compiled
     """The pose (Fig. 5) of the branches whose ``u`` changed and of their
     subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
     restricted to those branches (kept here: numba's cache does not follow
-    jitted helpers into other files). Clears ``changed``."""
+    jitted helpers into other files). Marks the subtrees in ``changed`` too
+    (the caller clears it) and returns the largest distance an end of a
+    recomputed branch now is from ``ref_base`` / ``ref_tip``, m."""
     n = parent.shape[0]
     first = n
     for i in range(n):
@@ -578,6 +626,7 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
             first = i
             break
     pre = np.empty((3, 3))
+    far = 0.0
     for i in range(first, n):
         p = parent[i]
         if not changed[i]:
@@ -612,16 +661,21 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
             rot[i, a, 1] = px * tx + py * ty + pz * tz
             rot[i, a, 2] = -px * kk * tx * tz - py * tz + pz * (1.0 - kk * tz * tz)
             tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
-    for i in range(first, n):
-        changed[i] = False
+        db = 0.0
+        dt = 0.0
+        for a in range(3):
+            db += (pos[i, a] - ref_base[i, a]) ** 2
+            dt += (tip[i, a] - ref_tip[i, a]) ** 2
+        far = max(far, db, dt)
+    return math.sqrt(far)
 
 
 @njit(cache=True, fastmath=True)
 def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_skin, cover,
-                  parent, depth, rel_rot, attach, length, radius, eff_mass, fixed_roots,
+                  parent, depth, rel_rot, attach, length, radius, lower, eff_mass, fixed_roots,
                   iterations, friction, velocities, mass_ratio, first,
                   u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
-                  du, changed):  # pragma: no cover - compiled
+                  du, changed, step):  # pragma: no cover - compiled
     """One frame's contact pass in one call: up to four rounds of narrow
     phase, projection and pose. Returns -1 (and changes nothing) when an end
     of a branch has moved more than ``half_skin`` since the candidate list was
@@ -637,7 +691,7 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     each contact of the first call's first round. ``c_*``: work buffers of at
     least one entry per candidate; ``du`` (n, 2) zeros and ``changed`` (n,)
     False, both left so."""
-    moved, since = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip)
+    moved, since = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, step)
     near = 2.0 * since if first else 0.0
     if moved > half_skin or (first and near > cover - 2.0 * moved):
         return -1
@@ -645,8 +699,10 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     n_total = 0
     n_cross = 0
     for rnd in range(4):
-        n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, prev_base, prev_tip, near if rnd == 0 else 0.0,
-                           c_pair, c_n, c_err, c_s, c_t)
+        # after the first round, only pairs with a branch that the projection moved can have changed
+        n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
+                           near if rnd == 0 else 0.0,
+                           changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
         if rnd == 0:
             n_total = n_c
             n_cross = n_x
@@ -659,18 +715,24 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
         if n_c == 0 or (worst >= 0.0 and not correct_v):
             break  # every pair is within a quarter gap of its target: none overlaps
         stats[2] += 1
+        for i in range(changed.shape[0]):
+            changed[i] = False
         _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
                rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
                mass_ratio, max_rows, du, changed, u, v)
-        _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez)
-        if worst >= 0.0:
-            break  # no pair was too close: this round corrected velocities (and nudged pairs inside the gap)
+        far = _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez, ref_base, ref_tip)
+        moved = max(moved, far)
+        if worst >= 0.0 and far == 0.0:
+            break  # no pair was too close and nothing moved: this round corrected velocities only
+        # else the next round looks again at the pairs of the branches that moved (and their distances)
+    for i in range(changed.shape[0]):
+        changed[i] = False
     prev_base[:] = pos
     prev_tip[:] = tip
     if first:
         stats[0] = n_total
         stats[1] = n_cross
-    stats[3] = 1 if _max_moved(pos, tip, ref_base, ref_tip) > half_skin else 0
+    stats[3] = 1 if moved > half_skin else 0
     return n_total
 
 
@@ -799,6 +861,7 @@ class Contacts:
         self._cell = _cell_size(self._base0, self._tip0, self._radius, self._reach)
         self._cand = np.zeros((0, 2), np.int64)
         self._cand_gap = np.zeros(0)
+        self._lower = np.zeros(0)  # a lower bound of each candidate's distance, m
         n = model.n_branch
         self._ref_base, self._ref_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose of the last build
         self._prev_base, self._prev_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose after the last pass
@@ -810,7 +873,9 @@ class Contacts:
         self._c_n, self._c_err, self._c_s, self._c_t = np.empty((0, 3)), np.empty(0), np.empty(0), np.empty(0)
         self._du = np.zeros((n, 2))
         self._changed = np.zeros(n, np.bool_)
-        self._pairs = np.zeros((0, 2), np.int64)
+        self._step = np.zeros(n)  # how far each branch has moved since the last pass, m
+        self._pairs_of = (self._cand, 0)
+        self._arguments()
         self.n_contacts = 0
         self.n_crossings = 0
         self.rebuilds = 0
@@ -825,7 +890,8 @@ class Contacts:
     @property
     def pairs(self) -> I64:
         """(n_contacts, 2) the pairs of branches in contact at the last :meth:`resolve`."""
-        return self._pairs
+        cand, n = self._pairs_of
+        return cand[self._found[:n]]
 
     def _rebuild(self, base: F64, tip: F64) -> None:
         # the list must hold the pairs that can touch before the next rebuild
@@ -834,8 +900,8 @@ class Contacts:
         step = float(_max_moved(base, tip, self._prev_base, self._prev_tip))
         reach = self._reach + 2.0 * step
         raw = _grid_pairs(base, tip, self._radius, self._parent, reach, max(self._cell, reach))
-        self._cand, self._cand_gap = _filter_pairs(raw, base, tip, self._radius, reach,
-                                                   self._base0, self._tip0, self.params.gap_m)
+        self._cand, self._cand_gap, self._lower = _filter_pairs(raw, base, tip, self._radius, reach,
+                                                                self._base0, self._tip0, self.params.gap_m)
         self._cover = reach - self.params.gap_m
         self._ref_base[:] = base
         self._ref_tip[:] = tip
@@ -845,6 +911,18 @@ class Contacts:
             k = 2 * self.n_candidates
             self._found, self._c_pair = np.empty(k, np.int64), np.empty(k, np.int64)
             self._c_n, self._c_err, self._c_s, self._c_t = np.empty((k, 3)), np.empty(k), np.empty(k), np.empty(k)
+        self._arguments()
+
+    def _arguments(self) -> None:
+        """The pass's arguments that change only when the list is rebuilt (a
+        call with a few dozen arguments spends its time on looking them up)."""
+        p, m = self.params, self.model
+        self._head = (self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base, self._prev_tip,
+                      0.5 * p.skin_m, self._cover, self._parent, self._depth, m.branch_rel_rot, m.branch_attach,
+                      self._length, self._radius, self._lower, self._mass, self.fix_roots, p.iterations,
+                      p.friction)
+        self._bufs = (self._stats, self._found, self._c_pair, self._c_n, self._c_err, self._c_s, self._c_t,
+                      self._du, self._changed, self._step)
 
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
@@ -857,20 +935,13 @@ class Contacts:
             self._prev_tip[:] = st.tip
             self._rebuild(st.pos, st.tip)
             self._started = True
-        p = self.params
-        m = self.model
         first = True
         for _ in range(6):
-            n = _contact_pass(self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base,
-                              self._prev_tip, 0.5 * p.skin_m, self._cover, self._parent, self._depth,
-                              m.branch_rel_rot,
-                              m.branch_attach, self._length, self._radius, self._mass, self.fix_roots,
-                              p.iterations, p.friction, velocities, CHAIN_MASS_RATIO, first,
-                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats, self._found,
-                              self._c_pair, self._c_n, self._c_err, self._c_s, self._c_t, self._du, self._changed)
+            n = _contact_pass(*self._head, velocities, CHAIN_MASS_RATIO, first,
+                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, *self._bufs)
             if n >= 0:
                 if first:
-                    self._pairs = self._cand[self._found[:n]]
+                    self._pairs_of = (self._cand, n)  # the pairs are listed when asked for
                 first = False
                 if not self._stats[3]:
                     break

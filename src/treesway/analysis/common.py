@@ -169,8 +169,8 @@ DEFINITIONS: dict[str, str] = {
                   "overlapping_at_rest: branch pairs whose capsules overlap in the rest pose (counted by this "
                   "analysis, not by the contact model). cost: aero-leafy, seed 0, after the warm-up, for "
                   "cost_seconds: each frame's aero step (every sub-step of the kernels) and the contact pass that "
-                  "follows it are timed separately (wall clock); share_of_aero_step = total contact-pass time / total "
-                  "aero-step time.",
+                  "follows it are timed separately (CPU time of the process); share_of_aero_step = total contact-pass "
+                  "time / total aero-step time.",
     "goals": "Goals of branch-branch contact, on aero-leafy per seed: (1) interpenetrations_per_s with collisions "
              "<= 1/5 of it without; (2) no branch pairs overlapping at rest; (3) the three claims pass with "
              "collisions; (4) the contact pass costs <= 25 % of the aero step (collisions.cost); (5) no neighbouring "

@@ -321,9 +321,10 @@ def interpenetration_reference(model: TreeModel, base: F64, tip: F64, dt: float)
 
 def collision_cost(model: TreeModel, wind: WindParams, params: AnalysisParams, seed: int = 0,
                    tick: Callable[[int], None] | None = None) -> dict[str, float]:
-    """Wall time of the contact pass against the aero step it follows
-    (DEFINITIONS['collision_cost']): aero-leafy with collisions, each frame
-    split in its two parts and each part timed."""
+    """Computing time of the contact pass against the aero step it follows
+    (DEFINITIONS['collisions']): aero-leafy with collisions, each frame split
+    in its two parts and each part timed in CPU time of this process (less
+    disturbed than the wall clock by other work on the machine)."""
     import time
 
     from treesway.contacts import Contacts
@@ -342,11 +343,11 @@ def collision_cost(model: TreeModel, wind: WindParams, params: AnalysisParams, s
     t_step = t_pass = 0.0
     n0, r0 = contacts.total_contacts, contacts.rebuilds
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         sim.step(dt)  # the kernels: every aero sub-step of the frame
-        t1 = time.perf_counter()
+        t1 = time.process_time()
         contacts.resolve(st)  # what Simulator.step runs next when collisions are on
-        t2 = time.perf_counter()
+        t2 = time.process_time()
         t_step += t1 - t0
         t_pass += t2 - t1
     if tick:

@@ -543,7 +543,7 @@ def _collision_table(m: dict[str, Any]) -> str:
             f"{col['overlapping_at_rest_leafless']} (leafless).</p>")
     cost = col.get("cost")
     if cost:
-        out += (f"<p>Cost (aero-leafy, seed 0, {cost['frames']} frames of {cost['dt_s'] * 1e3:.1f} ms, wall clock on "
+        out += (f"<p>Cost (aero-leafy, seed 0, {cost['frames']} frames of {cost['dt_s'] * 1e3:.1f} ms, CPU time on "
                 f"this machine): aero step {cost['aero_step_ms_per_frame']:.3f} ms a frame "
                 f"({cost['substeps_per_frame']} sub-steps), contact pass {cost['contact_pass_ms_per_frame']:.3f} ms "
                 f"= {cost['share_of_aero_step'] * 100:.1f} % of it; {cost['contacts_per_frame']:.1f} contacts and "
