@@ -11,8 +11,9 @@ axes falls below ``r_i + r_j + gap``.
 Per frame, after the dynamics have stepped (:meth:`Contacts.resolve`)::
 
     broad phase   a Verlet list: the pairs within r_i + r_j + gap + skin,
-                  found on a uniform grid, rebuilt when an end of a branch
-                  has moved more than skin / 2 since the last build
+                  found on a uniform grid, rebuilt when the two branches
+                  that moved most since the last build have together moved
+                  more than the skin
     narrow phase  closest points of the two axes (segment-segment); a pair
                   whose closest direction has flipped since the last frame
                   passed through the other inside the frame (tunnelling),
@@ -30,7 +31,8 @@ A branch's state is its tip displacement ``u`` (two bending directions, see
 :mod:`treesway.kernels`); turning branch ``b`` by ``du`` moves a point ``x``
 of its subtree by ``J du``, ``J e = ((a_b x e) x (x - base_b)) / L_b``, and
 ``J^T`` maps a contact impulse back onto ``u``, so an impulse at a twig is
-felt by every limb that carries it, mass-weighted by ``1 / m_eff``. The
+shared by the limbs that carry it, mass-weighted by ``1 / m_eff`` (up to the
+first one :data:`CHAIN_MASS_RATIO` times heavier than the twig). The
 projection moves no velocity and the impulses only remove approach speed
 and sliding speed, so the pass cannot add kinetic energy; a tree at rest in
 calm air has no contact and stays exactly at rest.
@@ -82,10 +84,10 @@ class ContactParams:
             pair is in contact at rest.) Default 0.002.
         skin_m: Verlet skin of the broad phase, m: the candidate list holds
             the pairs within ``r_i + r_j + gap_m + skin_m`` and is rebuilt
-            when an end of a branch has moved more than ``skin_m / 2``.
-            Larger: fewer rebuilds, more candidates. Default 0.1 (the paper
-            tree in the paper's wind: a rebuild every 50 frames or so, 200
-            candidate pairs).
+            when the two branches that moved most since have together moved
+            more than ``skin_m``. Larger: fewer rebuilds, more candidates.
+            Default 0.2 (the paper tree in the paper's wind: a rebuild every
+            100-150 frames).
         friction: Coulomb friction coefficient between branches (bark on
             bark), dimensionless; 0 lets branches slide freely. Default 0.3
             (wood on wood 0.25-0.5).
@@ -94,7 +96,7 @@ class ContactParams:
     """
 
     gap_m: float = 0.002
-    skin_m: float = 0.1
+    skin_m: float = 0.2
     friction: float = 0.3
     iterations: int = 8
 
@@ -295,9 +297,12 @@ def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma:
 
 @njit(cache=True, fastmath=True)
 def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, step):  # pragma: no cover - compiled
-    """Largest distance an end of a branch has moved from each of two poses,
-    m; ``step[i]``: how far an end of branch i has moved from the second."""
+    """How far the ends of the branches have moved from two poses, m: the
+    largest and second largest over the branches from the first (a branch's
+    distance being its farther end's), and the largest from the second;
+    ``step[i]``: how far an end of branch i has moved from the second."""
     w_ref = 0.0
+    w_ref2 = 0.0
     w_prev = 0.0
     for i in range(base.shape[0]):
         rb = 0.0
@@ -309,10 +314,15 @@ def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, step):  # pra
             rt += (tip[i, a] - ref_tip[i, a]) ** 2
             pb += (base[i, a] - prev_base[i, a]) ** 2
             pt += (tip[i, a] - prev_tip[i, a]) ** 2
-        w_ref = max(w_ref, rb, rt)
+        r = max(rb, rt)
+        if r > w_ref:
+            w_ref2 = w_ref
+            w_ref = r
+        elif r > w_ref2:
+            w_ref2 = r
         w_prev = max(w_prev, pb, pt)
         step[i] = math.sqrt(max(pb, pt))
-    return math.sqrt(w_ref), math.sqrt(w_prev)
+    return math.sqrt(w_ref), math.sqrt(w_ref2), math.sqrt(w_prev)
 
 
 @njit(cache=True)
@@ -617,8 +627,9 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
     subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
     restricted to those branches (kept here: numba's cache does not follow
     jitted helpers into other files). Marks the subtrees in ``changed`` too
-    (the caller clears it) and returns the largest distance an end of a
-    recomputed branch now is from ``ref_base`` / ``ref_tip``, m."""
+    (the caller clears it) and returns the largest and second largest
+    distance an end of a recomputed branch now is from ``ref_base`` /
+    ``ref_tip``, m."""
     n = parent.shape[0]
     first = n
     for i in range(n):
@@ -627,6 +638,7 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
             break
     pre = np.empty((3, 3))
     far = 0.0
+    far2 = 0.0
     for i in range(first, n):
         p = parent[i]
         if not changed[i]:
@@ -666,8 +678,13 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
         for a in range(3):
             db += (pos[i, a] - ref_base[i, a]) ** 2
             dt += (tip[i, a] - ref_tip[i, a]) ** 2
-        far = max(far, db, dt)
-    return math.sqrt(far)
+        r = max(db, dt)
+        if r > far:
+            far2 = far
+            far = r
+        elif r > far2:
+            far2 = r
+    return math.sqrt(far), math.sqrt(far2)
 
 
 @njit(cache=True, fastmath=True)
@@ -677,9 +694,10 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
                   u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
                   du, changed, step):  # pragma: no cover - compiled
     """One frame's contact pass in one call: up to four rounds of narrow
-    phase, projection and pose. Returns -1 (and changes nothing) when an end
-    of a branch has moved more than ``half_skin`` since the candidate list was
-    built, or (first call) when the list, which holds the pairs within
+    phase, projection and pose. Returns -1 (and changes nothing) when two
+    branches have together moved more than the skin (``2 half_skin``) since
+    the candidate list was built, so that a pair not in it may be in reach, or
+    (first call) when the list, which holds the pairs within
     ``r_i + r_j + cover`` of each other when it was built, may miss a pair that
     passed through another in this frame (the caller rebuilds it and calls
     again), else the number of contacts of the first round. ``first``: the frame's first call (it looks
@@ -691,9 +709,10 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     each contact of the first call's first round. ``c_*``: work buffers of at
     least one entry per candidate; ``du`` (n, 2) zeros and ``changed`` (n,)
     False, both left so."""
-    moved, since = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, step)
+    top1, top2, since = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, step)
+    moved = top1 + top2  # a pair of branches came at most this much closer since the build
     near = 2.0 * since if first else 0.0
-    if moved > half_skin or (first and near > cover - 2.0 * moved):
+    if moved > 2.0 * half_skin or (first and near > cover - moved):
         return -1
     max_rows = 2 * (int(depth.max()) + 1)
     n_total = 0
@@ -720,8 +739,14 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
         _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
                rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
                mass_ratio, max_rows, du, changed, u, v)
-        far = _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez, ref_base, ref_tip)
-        moved = max(moved, far)
+        far, far2 = _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
+                                  ref_base, ref_tip)
+        # the two largest of the moved branches' and the others' distances bound the new pair
+        if far > top1:
+            top1, top2 = far, max(top1, far2)
+        else:
+            top2 = max(top2, far)
+        moved = top1 + top2
         if worst >= 0.0 and far == 0.0:
             break  # no pair was too close and nothing moved: this round corrected velocities only
         # else the next round looks again at the pairs of the branches that moved (and their distances)
@@ -732,7 +757,7 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     if first:
         stats[0] = n_total
         stats[1] = n_cross
-    stats[3] = 1 if moved > half_skin else 0
+    stats[3] = 1 if moved > 2.0 * half_skin else 0
     return n_total
 
 
