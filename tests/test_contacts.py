@@ -204,6 +204,24 @@ def test_a_storm_of_ten_minutes_stays_finite(two_small_trees):
     assert sim.contacts.total_contacts > 100
 
 
+def test_a_storm_hitting_the_paper_tree_at_rest_swings_no_branch_further():
+    """The first frames of a storm move twigs most of a metre in 1/24 s and
+    knock many together; the contact pass must not throw any branch further
+    than the wind does (a projection that outgrew its linearisation once
+    swung a twig to 80 degrees here)."""
+    m = preset("paper")
+    worst = {}
+    for on in (False, True):
+        sim = Simulator(m, WindField(named_wind("storm")), DynamicsParams(collisions=on))
+        worst[on] = 0.0
+        for _ in range(48):
+            sim.step(1 / 24)
+            worst[on] = max(worst[on], float((np.linalg.norm(sim.state.u, axis=1) / m.branch_length).max()))
+        if on:
+            assert sim.contacts.total_contacts > 100
+    assert worst[True] <= 1.1 * worst[False]
+
+
 # ---- broad phase --------------------------------------------------------------------
 
 

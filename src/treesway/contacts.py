@@ -72,6 +72,11 @@ lighter branch in contact (its share would be under 5 %): a twig that touches
 a limb gives way, the limb does not."""
 
 
+MAX_TURN = 0.1
+"""The largest change of a branch's ``u`` in one round of the projection, as a
+fraction of its length (about 6 degrees)."""
+
+
 @dataclass(frozen=True)
 class ContactParams:
     """Parameters of branch-branch contact (SI units).
@@ -340,6 +345,34 @@ def _max_moved(base, tip, ref_base, ref_tip):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=True)
+def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover - compiled
+    """|cos| of the angle between the normals of the plane of the axes of i
+    and j in two poses (0 when the axes are parallel in either)."""
+    ax = tip[i, 0] - base[i, 0]
+    ay = tip[i, 1] - base[i, 1]
+    az = tip[i, 2] - base[i, 2]
+    bx = tip[j, 0] - base[j, 0]
+    by = tip[j, 1] - base[j, 1]
+    bz = tip[j, 2] - base[j, 2]
+    nx = ay * bz - az * by
+    ny = az * bx - ax * bz
+    nz = ax * by - ay * bx
+    ax = prev_tip[i, 0] - prev_base[i, 0]
+    ay = prev_tip[i, 1] - prev_base[i, 1]
+    az = prev_tip[i, 2] - prev_base[i, 2]
+    bx = prev_tip[j, 0] - prev_base[j, 0]
+    by = prev_tip[j, 1] - prev_base[j, 1]
+    bz = prev_tip[j, 2] - prev_base[j, 2]
+    mx = ay * bz - az * by
+    my = az * bx - ax * bz
+    mz = ax * by - ay * bx
+    den = math.sqrt((nx * nx + ny * ny + nz * nz) * (mx * mx + my * my + mz * mz))
+    if den < 1e-30:
+        return 0.0
+    return abs(nx * mx + ny * my + nz * mz) / den
+
+
+@njit(cache=True, fastmath=True)
 def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip, near, only, restrict,
             c_pair, c_n, c_err, c_s, c_t):  # pragma: no cover - compiled
     """Contacts among the candidates: the pairs closer than r_i + r_j + gap,
@@ -378,10 +411,14 @@ def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip,
         crossed = False
         if 0.0 < s < 1.0 and 0.0 < t < 1.0:
             # passed through: the closest direction flipped between two poses in
-            # which the closest points are inside both segments and the pair is near
+            # which the closest points are inside both segments, the pair is
+            # near, and the plane of the two axes turned by less than 37 degrees
+            # (a pair that swings round in a gust can flip its closest
+            # direction without passing through)
             dp, sp, tp = _closest(prev_base, prev_tip, i, j, w)
             if (0.0 < sp < 1.0 and 0.0 < tp < 1.0 and dp < rr + g + near
-                    and w[0] * v[0] + w[1] * v[1] + w[2] * v[2] < 0.0):
+                    and w[0] * v[0] + w[1] * v[1] + w[2] * v[2] < 0.0
+                    and _axes_plane_cos(base, tip, prev_base, prev_tip, i, j) > 0.8):
                 crossed = True
         if not crossed and d >= rr + g:
             continue
@@ -533,12 +570,18 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
             break
     for r in range(k):
         b = rows_b[r]
+        dd = du[b, 0] * du[b, 0] + du[b, 1] * du[b, 1]
         # a share under 10 micrometres (a heavy limb's) is dropped: it would
         # cost the pose of the limb's whole subtree and move nothing one can
         # see (the pass leaves pairs within a quarter of the gap, 0.5 mm)
-        if du[b, 0] * du[b, 0] + du[b, 1] * du[b, 1] > 1e-10:
-            u[b, 0] += du[b, 0]
-            u[b, 1] += du[b, 1]
+        if dd > 1e-10:
+            # and a turn of more than MAX_TURN * L in one round is cut to that:
+            # the linearisation holds, and a pair that the wind drove deep in
+            # one frame is pushed out over the next few
+            lim = MAX_TURN * length[b]
+            f = 1.0 if dd <= lim * lim else lim / math.sqrt(dd)
+            u[b, 0] += f * du[b, 0]
+            u[b, 1] += f * du[b, 1]
             changed[b] = True
         du[b, 0] = 0.0
         du[b, 1] = 0.0
