@@ -64,6 +64,50 @@ def test_analyze_writes_files_and_keys(analyzed):
     assert [p.name for p in out.glob(".*")] == [".treesway-analyze"]  # the set's marker; no temporary or probe file
 
 
+def test_analyze_reports_collisions_beside_the_no_collision_case(analyzed):
+    rc, out = analyzed
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["no_collisions"]) == set(CASE_NAMES)
+    by_case = m["collisions"]["by_case"]
+    assert set(by_case) == set(CASE_NAMES)
+    for case in CASE_NAMES:
+        ip = by_case[case]["interpenetrations_per_s"]
+        assert len(ip["per_seed_on"]) == len(ip["per_seed_off"]) == 1
+        assert ip["off"] == m["no_collisions"][case]["interpenetration"]["interpenetrations_per_s"]
+        assert by_case[case]["rms_total_m"]["off"] == m["no_collisions"][case]["rms_total_m"]
+    assert m["collisions"]["overlapping_at_rest"] == 0
+    cost = m["collisions"]["cost"]
+    assert cost["aero_step_ms_per_frame"] > 0 and cost["contact_pass_ms_per_frame"] > 0
+    assert cost["share_of_aero_step"] == pytest.approx(cost["contact_pass_ms_per_frame"]
+                                                       / cost["aero_step_ms_per_frame"])
+    assert [g["line"][:11] for g in m["goals"]] == [f"{g['line'][:4]} goal {i + 1}" for i, g in enumerate(m["goals"])]
+    assert len(m["goals"]) == 5 and all(g["line"].startswith(("PASS", "FAIL")) for g in m["goals"])
+    everything = all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"])
+    assert rc == (0 if everything else 1)
+    page = (out / "report.html").read_text()
+    assert "Branch-branch contact, with and without" in page and "goal 1" in page
+
+
+def test_collision_goals_pass_and_fail_on_their_numbers():
+    from treesway.analysis.claims import check_goals
+
+    def case(on, off, opposite=0.0):
+        share = {"per_seed_on": [opposite] * len(on), "per_seed_off": [0.0] * len(on)}
+        return {"aero-leafy": {"interpenetrations_per_s": {"per_seed_on": on, "per_seed_off": off},
+                               "opposite_share": share}}
+
+    claims = [{"passed": True}] * 3
+    cost = {"share_of_aero_step": 0.1, "contact_pass_ms_per_frame": 0.1, "aero_step_ms_per_frame": 1.0,
+            "dt_s": 1 / 24, "substeps_per_frame": 9}
+    good = check_goals(case([0.0, 0.2], [1.0, 1.0]), 0, claims, cost)
+    assert [g["passed"] for g in good] == [True] * 5
+    assert good[0]["line"].startswith("PASS goal 1") and "1.00/s -> 0.20/s" in good[0]["line"]
+    bad = check_goals(case([0.0, 0.3], [1.0, 1.0], opposite=0.01), 2, [{"passed": False}] + claims[1:],
+                      dict(cost, share_of_aero_step=0.3))
+    assert [g["passed"] for g in bad] == [False] * 5
+    assert all(g["line"].startswith("FAIL") for g in bad)
+
+
 def test_analysis_result_shows_as_a_table_in_a_notebook(analyzed):
     import html as htmllib
 
@@ -115,13 +159,13 @@ def test_analyze_output_that_is_a_file_is_refused(tmp_path, capsys):
 
 def test_analyze_crash_is_not_a_failed_claim(tmp_path, capsys, monkeypatch):
     """Exit 1 means a claim failed; an internal error exits 3 with its traceback."""
-    from treesway.analysis import metrics
+    from treesway.analysis import run
     from treesway.cli import main
 
     def boom(*a, **k):
         raise RuntimeError("simulated crash")
 
-    monkeypatch.setattr(metrics, "run_analysis", boom)
+    monkeypatch.setattr(run, "run_analysis", boom)
     out = tmp_path / "an"
     assert main(["analyze", "--preset", "small", "--no-progress", "-o", str(out)]) == 3
     err = capsys.readouterr().err
@@ -192,6 +236,25 @@ def test_interpenetration_matches_the_every_pair_reference(small, monkeypatch, b
     assert got["events"] == want["events"]
     assert got["overlapping_pairs_mean"] == pytest.approx(want["overlapping_pairs_mean"])
     assert got["candidate_rebuilds"] >= 2
+
+
+def test_interpenetration_counts_a_pass_through_between_frames():
+    """Two thin limbs of two trees: one passes through the other between two
+    frames and overlaps at neither: no overlap event, one crossing."""
+    from treesway.analysis.contacts import Interpenetration
+    from treesway.model import build_model
+
+    base = np.array([[0.0, 0, 0], [0, 1, 0], [0.5, 0, -0.5], [0.5, 1.2, -0.5]])  # limb 3 20 cm above limb 1
+    axis = np.array([[0.0, 1, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    m = build_model(np.array([-1, 0, -1, 2]), base, axis, np.array([1.0, 1.0, 1.2, 1.0]),
+                    np.array([0.05, 0.005, 0.05, 0.005]))
+    frames_b, frames_t = np.repeat(base[None], 3, 0), np.repeat(m.branch_tip[None], 3, 0)
+    for f, dy in enumerate((0.03, 0.03, -0.03)):  # limb 1 lifted to 3 cm below limb 3, then 3 cm above it
+        frames_b[f, 1, 1] = frames_t[f, 1, 1] = 1.2 - dy
+    r = Interpenetration(m).count(frames_b, frames_t, 0.1)
+    assert r["events"] == 0 and r["crossings"] == 1
+    r = Interpenetration(m).count(frames_b[:2], frames_t[:2], 0.1)
+    assert r["crossings"] == 0
 
 
 def test_interpenetration_memory_is_bounded_by_the_tree_on_a_long_floppy_chain():

@@ -64,6 +64,9 @@ def add_method_options(p: argparse.ArgumentParser) -> None:
                    help=f"branch dynamics: {' or '.join(METHODS)} (default aero)")
     p.add_argument("--sway-trunk", action="store_true",
                    help="let the trunk sway too (the paper holds it fixed)")
+    p.add_argument("--collisions", default=None, metavar="on|off",
+                   help="branch-branch contact: branches that touch are pushed apart instead of passing through "
+                        "each other (default on)")
     p.add_argument("--threads", default=None, metavar="N",
                    help="threads for the branch dynamics, one tree per thread at a time; the results do not "
                         "depend on it (default: all cores)")
@@ -145,8 +148,11 @@ def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
     method = args.method if getattr(args, "method", None) is not None else file.get("method", "aero")
     method = validate.choice("--method", method, METHODS)
     sway = bool(getattr(args, "sway_trunk", False) or file.get("sway_trunk", False))
+    flag = getattr(args, "collisions", None)
+    collisions = (validate.choice("--collisions", flag, ("on", "off")) == "on" if flag is not None
+                  else bool(file.get("collisions", True)))
     threads_from_args(args)
-    return DynamicsParams(method=method, fix_roots=not sway).validated()
+    return DynamicsParams(method=method, fix_roots=not sway, collisions=collisions).validated()
 
 
 def threads_from_args(args: argparse.Namespace) -> int:

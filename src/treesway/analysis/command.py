@@ -23,10 +23,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "analyze", help="reproduce the paper: metrics.json, PNG plots and report.html, with PASS/FAIL claims",
         description="Simulate aero-leafy, aero-leafless, spring-leafy, spring-leafless and aero-leafy-nolift "
                     "with the same wind and seeds, measure tip motion, spectra, noise exponents, pluck and gust "
-                    "tests and the paper's open problems; write DIR/metrics.json, DIR/*.png and DIR/report.html; "
-                    "print a PASS/FAIL line per claim. Exit status: 0 all claims pass, 1 a claim "
-                    "fails, 2 bad input or an output folder that cannot be written (checked before "
-                    "simulating), 3 an internal error.")
+                    "tests and the paper's open problems, each case with and without branch-branch contact; write "
+                    "DIR/metrics.json, DIR/*.png and DIR/report.html; print a PASS/FAIL line per claim and per "
+                    "collision goal. Exit status: 0 all claims and goals pass, 1 a claim or goal fails, 2 bad "
+                    "input or an output folder that cannot be written (checked before simulating), 3 an internal "
+                    "error.")
     options.add_tree_options(p, forest=False)
     p.add_argument("--seconds", type=float, default=40.0, metavar="S",
                    help="simulated seconds measured per case and seed, after the warm-up (default 40)")
@@ -52,36 +53,41 @@ def check_cost(model, wind, params) -> None:
 
     n_meas = max(16, int(round(params.seconds / params.dt)))
     n_warm = int(round(params.warmup / params.dt))
-    runs = 5 * params.seeds * (2 if params.calm else 1)
+    runs = 5 * params.seeds * (1 + int(params.calm) + int(params.compare_collisions))  # with, without contact, calm
     kept = 5 * (2 if params.calm else 1)  # seed 0 of each case keeps tips, winds and depth series for the plots
     n_term, n_plane = int(model.terminal.size), model.n_plane
     per_frame = (kept * (2 * n_term * 24 + model.n_level * 8)
                  + 6 * n_term * 24 + 2 * n_plane * 24)  # one run at work: tips, winds, the neighbour pass, planes
     budget.check_memory("--seconds", n_meas * per_frame)
-    sim = Simulator(model, WindField(wind), DynamicsParams(method="aero"))
+    sim = Simulator(model, WindField(wind), DynamicsParams(method="aero", collisions=False))  # for its sub-steps
     n_gust = params.gust_seconds / params.gust_dt
     steps = runs * (n_warm + n_meas) + params.seeds * (n_warm + 2 * n_gust)  # the cases; the gust test
     sub = runs * budget.substeps(sim, params.dt, n_warm + n_meas) + params.seeds * (
         budget.substeps(sim, params.dt, n_warm) + 2 * budget.substeps(sim, params.gust_dt, n_gust))
-    from .metrics import pick_pluck_branches, pluck_schedule
+    from .probes import pick_pluck_branches, pluck_schedule
 
     for b in pick_pluck_branches(model).values():  # each pluck test: leafy and leafless, held then ringing
         dt, hold, ring = pluck_schedule(model, b, params)
         budget.check_memory("the pluck test", 8 * ring / dt)
         steps += 2 * (hold / 0.05 + ring / dt)
         sub += 2 * (budget.substeps(sim, 0.05, hold / 0.05) + budget.substeps(sim, dt, ring / dt))
+    if params.compare_collisions:  # the timing of the contact pass: warm-up, then cost_seconds
+        n_cost = n_warm + params.cost_seconds / params.dt
+        steps += n_cost
+        sub += budget.substeps(sim, params.dt, n_cost)
     budget.check("analyze", sim, sub, 0, steps)
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    """Run the analysis; 0 if every claim passes, 1 if one fails, 3 on an
+    """Run the analysis; 0 if every claim and collision goal passes, 1 if one fails, 3 on an
     internal error (a traceback is printed). Bad input, or an output folder
     that cannot be created or written, is a ParameterError (exit 2) raised
     before anything is simulated."""
     from treesway.fileio import prepare_output
 
-    from .metrics import AnalysisParams, run_analysis
+    from .common import AnalysisParams
     from .report import write_outputs
+    from .run import run_analysis
 
     seeds = validate.integer("--seeds", args.seeds, min=1, max=100, text=True)
     params = AnalysisParams(seconds=args.seconds, warmup=args.warmup, seeds=seeds, dt=args.dt,
@@ -120,5 +126,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         print("note: the claims are stated for the paper preset, the paper's wind and 3 seeds; checked here anyway")
     for claim in m["claims"]:
         print(claim["line"])
+    by_case = m["collisions"]["by_case"]
+    if by_case:
+        print("collisions (interpenetrations/s without -> with contact; contacts/s):")
+        for name, c in by_case.items():
+            ip = c["interpenetrations_per_s"]
+            print(f"  {name:18s} {ip['off']:7.2f} -> {ip['on']:5.2f}   contacts {c['contacts_per_s']:7.1f}/s   "
+                  f"RMS total {c['rms_total_m']['off'] * 100:5.2f} -> {c['rms_total_m']['on'] * 100:5.2f} cm")
+    for goal in m["goals"]:
+        print(goal["line"])
     print(f"wrote {paths['metrics']}, {paths['report']} and {len(paths['plots'])} plots")
-    return 0 if all(c["passed"] for c in m["claims"]) else EXIT_CLAIM_FAILED
+    passed = all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"])
+    return 0 if passed else EXIT_CLAIM_FAILED

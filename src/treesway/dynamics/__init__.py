@@ -17,6 +17,11 @@ Usage::
 
 The model never changes; :class:`State` holds everything that does.
 
+After each frame step, branch-branch contact (:mod:`treesway.contacts`,
+``DynamicsParams.collisions``, on by default) pushes apart branches that
+touch and stops their approach: a separate pass over the state the kernels
+leave, so either method gets it.
+
 The package, one module a concern: ``params`` (:class:`DynamicsParams`),
 ``state`` (:class:`State`), ``pack`` (the kernels' packed inputs),
 ``integrator`` (the exact oscillator step and the sub-step rule), ``aero`` and

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from treesway import validate
 from treesway.aero import Coefficients, PlateCoefficients
+from treesway.contacts import ContactParams
 
 METHODS = ("aero", "spring")
 
@@ -46,6 +47,10 @@ class DynamicsParams:
         spring_noise_beta: spectral exponent of the baseline's noise. Default 2.
         spring_noise_rate_hz: samples per second of the baseline's noise
             tables (sets its time scale). Default 8.
+        collisions: branch-branch contact (:mod:`treesway.contacts`): after
+            each frame step, branches that touch are pushed apart and stop
+            approaching. Default True; False gives the motion without contact.
+        contact: the contact's parameters (:class:`~treesway.contacts.ContactParams`).
     """
 
     method: str = "aero"
@@ -62,6 +67,8 @@ class DynamicsParams:
     spring_noise: float = 0.3
     spring_noise_beta: float = 2.0
     spring_noise_rate_hz: float = 8.0
+    collisions: bool = True
+    contact: ContactParams = field(default_factory=ContactParams)
 
     def validated(self) -> DynamicsParams:
         validate.choice("method", self.method, METHODS)
@@ -76,4 +83,9 @@ class DynamicsParams:
         validate.number("spring noise", self.spring_noise, min=0.0, max=10.0)
         validate.number("spring noise beta", self.spring_noise_beta, min=0.0, max=6.0)
         validate.positive("spring noise rate", self.spring_noise_rate_hz, "Hz")
+        if not isinstance(self.collisions, bool):
+            raise validate.ParameterError(f"collisions: got {self.collisions!r}, expected true or false")
+        if not isinstance(self.contact, ContactParams):
+            raise validate.ParameterError(f"contact: got {self.contact!r}, expected a ContactParams")
+        self.contact.validated()
         return self

@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from treesway import kernels, validate
+from treesway.contacts import Contacts
 from treesway.model import TreeModel
 from treesway.wind import WindField
 
@@ -31,6 +32,9 @@ class Simulator:
             built once; read-only, for tests and tools that call single kernels.
         dt_max: the longest sub-step of the model's stiffest tree (the aero
             method's sub-step rule), s.
+        contacts: the branch-branch contact pass
+            (:class:`~treesway.contacts.Contacts`), run after every frame
+            step; None when ``params.collisions`` is off.
     """
 
     def __init__(self, model: TreeModel, wind: WindField, params: DynamicsParams | None = None,
@@ -48,6 +52,8 @@ class Simulator:
             self._method = SpringMethod(model, wind, self.params, self.packed, seed)
         self.dt_max = max_substep(model, self.params)
         self.last_substep_dt = 0.0
+        self.contacts = Contacts(model, self.params.contact, fix_roots=self.params.fix_roots) \
+            if self.params.collisions else None
 
     @property
     def method(self) -> str:
@@ -78,6 +84,9 @@ class Simulator:
         dt = validate.positive("dt", dt, "s")
         st = self.state
         n_sub, h, branch_steps = self._method.step(st, dt)
+        if self.contacts is not None:
+            # the contact pass: a separate layer over the state the kernels left
+            self.contacts.resolve(st, velocities=self.params.method == "aero")
         st.time += dt
         st.n_steps += n_sub
         st.branch_steps += branch_steps

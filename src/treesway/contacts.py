@@ -1,0 +1,1021 @@
+"""Branch-branch contact: branches that stop passing through each other.
+
+Every branch is a **capsule**: its axis segment (base to tip) swept by its
+base radius. Two branches that share a joint (parent and child, or two
+children of one fork) touch by construction and never collide; neither do
+two branches that already overlap at rest (:attr:`Contacts.rest_overlaps`
+lists them; the generator leaves none). Any other pair, in one tree or
+across the trees of a forest, is in contact when the distance between their
+axes falls below ``r_i + r_j + gap``.
+
+Per frame, after the dynamics have stepped (:meth:`Contacts.resolve`)::
+
+    broad phase   a Verlet list: the pairs within r_i + r_j + gap + skin,
+                  found on a uniform grid, rebuilt when the two branches
+                  that moved most since the last build have together moved
+                  more than the skin
+    narrow phase  closest points of the two axes (segment-segment); a pair
+                  whose closest direction has flipped since the last frame
+                  passed through the other inside the frame (tunnelling),
+                  and is handled as a deep contact on the side it came from
+    projection    the positions u of the branches of both chains (each
+                  branch and its ancestors up to the fork they share) are
+                  moved, mass-weighted, until the pair is r_i + r_j + gap / 2
+                  apart (Gauss-Seidel over the contacts, linearised, then
+                  checked on the exact pose)
+    velocity      the rates v of the same chains get the impulse that stops
+                  the approach along the normal (no bounce) and Coulomb
+                  friction along the sliding direction
+
+A branch's state is its tip displacement ``u`` (two bending directions, see
+:mod:`treesway.kernels`); turning branch ``b`` by ``du`` moves a point ``x``
+of its subtree by ``J du``, ``J e = ((a_b x e) x (x - base_b)) / L_b``, and
+``J^T`` maps a contact impulse back onto ``u``, so an impulse at a twig is
+shared by the limbs that carry it, mass-weighted by ``1 / m_eff`` (up to the
+first one :data:`CHAIN_MASS_RATIO` times heavier than the twig). The
+projection moves no velocity and the impulses only remove approach speed
+and sliding speed, so the pass cannot add kinetic energy; a tree at rest in
+calm air has no contact and stays exactly at rest.
+
+Usage (the Simulator does this when ``DynamicsParams.collisions`` is on)::
+
+    contacts = Contacts(model, ContactParams(), fix_roots=True)
+    ...
+    sim.step(dt)
+    contacts.resolve(sim.state)
+
+All lengths in metres. The compiled kernels of this module are
+self-contained (numba's cache does not see edits to jitted helpers in
+other files).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from . import validate
+from .model import TreeModel
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+CHAIN_MASS_RATIO = 20.0
+"""A contact moves the two branches and their ancestors below the fork they
+share, each in proportion to ``1 / m_eff``, up to the first branch of each
+chain that carries more than this many times the effective mass of the
+lighter branch in contact (its share would be under 5 %): a twig that touches
+a limb gives way, the limb does not."""
+
+
+MAX_TURN = 0.1
+"""The largest change of a branch's ``u`` in one round of the projection, as a
+fraction of its length (about 6 degrees)."""
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """Parameters of branch-branch contact (SI units).
+
+    Attributes:
+        gap_m: contact reach beyond touching, m: a pair closer than
+            ``r_i + r_j + gap_m`` is in contact, and a pair in contact is
+            pushed apart to ``r_i + r_j + gap_m / 2``. (A pair that is closer
+            than that at rest gets its rest clearance instead, so that no
+            pair is in contact at rest.) Default 0.002.
+        skin_m: Verlet skin of the broad phase, m: the candidate list holds
+            the pairs within ``r_i + r_j + gap_m + skin_m`` and is rebuilt
+            when the two branches that moved most since have together moved
+            more than ``skin_m``. Larger: fewer rebuilds, more candidates.
+            Default 0.2 (the paper tree in the paper's wind: a rebuild every
+            100-150 frames).
+        friction: Coulomb friction coefficient between branches (bark on
+            bark), dimensionless; 0 lets branches slide freely. Default 0.3
+            (wood on wood 0.25-0.5).
+        iterations: Gauss-Seidel sweeps over the contacts, for the positions
+            and for the velocities. Default 8.
+    """
+
+    gap_m: float = 0.002
+    skin_m: float = 0.2
+    friction: float = 0.3
+    iterations: int = 8
+
+    def validated(self) -> ContactParams:
+        validate.number("contact gap", self.gap_m, min=0.0, max=0.1, unit="m")
+        validate.number("contact skin", self.skin_m, min=0.0, min_inclusive=False, max=10.0, unit="m")
+        validate.number("contact friction", self.friction, min=0.0, max=10.0)
+        validate.integer("contact iterations", self.iterations, min=1, max=100)
+        return self
+
+
+# ---------------------------------------------------------------------------
+# compiled kernels
+# ---------------------------------------------------------------------------
+
+
+@njit(cache=True, fastmath=True)
+def _closest(base, tip, i, j, out):  # pragma: no cover - compiled
+    """Closest points of segments i and j (Ericson, Real-Time Collision
+    Detection 5.1.9): writes ``c_i - c_j`` into ``out`` and returns
+    ``(distance, s, t)``, the closest points at fractions s of i and t of j."""
+    d1x = tip[i, 0] - base[i, 0]
+    d1y = tip[i, 1] - base[i, 1]
+    d1z = tip[i, 2] - base[i, 2]
+    d2x = tip[j, 0] - base[j, 0]
+    d2y = tip[j, 1] - base[j, 1]
+    d2z = tip[j, 2] - base[j, 2]
+    rx = base[i, 0] - base[j, 0]
+    ry = base[i, 1] - base[j, 1]
+    rz = base[i, 2] - base[j, 2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c = d1x * rx + d1y * ry + d1z * rz
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    den = a * e - b * b
+    s = 0.0
+    if den > 1e-12 * a * e:
+        s = min(max((b * f - c * e) / den, 0.0), 1.0)
+    t = (b * s + f) / max(e, 1e-300)
+    if t < 0.0:
+        t = 0.0
+        s = min(max(-c / max(a, 1e-300), 0.0), 1.0)
+    elif t > 1.0:
+        t = 1.0
+        s = min(max((b - c) / max(a, 1e-300), 0.0), 1.0)
+    out[0] = rx + d1x * s - d2x * t
+    out[1] = ry + d1y * s - d2y * t
+    out[2] = rz + d1z * s - d2z * t
+    return math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2]), s, t
+
+
+_CELL_OFFSET = 1 << 20  # cell coordinates are packed into one int64 key, 21 bits per axis
+
+
+@njit(cache=True)
+def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - compiled
+    """(p, 2) pairs (i < j, sorted) of capsules that are not at a joint and
+    whose axes may be closer than ``r_i + r_j + reach``: each capsule's box,
+    grown by its radius and ``reach / 2``, goes into every cell of a uniform
+    grid that it overlaps (cells hashed into a table twice the entries' size,
+    filled by a counting sort, the entries then laid out bucket by bucket);
+    boxes that overlap are listed once, in the cell that holds the low corner
+    of their intersection."""
+    n = base.shape[0]
+    lo = np.empty((n, 3))
+    hi = np.empty((n, 3))
+    c0 = np.empty((n, 3), np.int64)
+    c1 = np.empty((n, 3), np.int64)
+    inv = 1.0 / cell
+    total = 0
+    for i in range(n):
+        g = radius[i] + 0.5 * reach
+        k = 1
+        for a in range(3):
+            lo[i, a] = min(base[i, a], tip[i, a]) - g
+            hi[i, a] = max(base[i, a], tip[i, a]) + g
+            c0[i, a] = int(math.floor(lo[i, a] * inv)) + _CELL_OFFSET
+            c1[i, a] = int(math.floor(hi[i, a] * inv)) + _CELL_OFFSET
+            k *= c1[i, a] - c0[i, a] + 1
+        total += k
+    size = 1
+    while size < 2 * total:
+        size *= 2
+    mask = size - 1
+    e_key = np.empty(total, np.int64)
+    e_own = np.empty(total, np.int64)
+    count = np.zeros(size + 1, np.int64)
+    m = 0
+    for i in range(n):
+        for x in range(c0[i, 0], c1[i, 0] + 1):
+            for y in range(c0[i, 1], c1[i, 1] + 1):
+                for z in range(c0[i, 2], c1[i, 2] + 1):
+                    key = (x << 42) | (y << 21) | z
+                    e_key[m] = key
+                    e_own[m] = i
+                    count[((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask] += 1
+                    m += 1
+    start = 0
+    for b in range(size):  # bucket starts
+        c = count[b]
+        count[b] = start
+        start += c
+    count[size] = start
+    s_key = np.empty(total, np.int64)  # entries bucket by bucket, so the pair loop reads them in order
+    s_own = np.empty(total, np.int64)
+    for e in range(total):
+        key = e_key[e]
+        x = key >> 42
+        y = (key >> 21) & ((1 << 21) - 1)
+        z = key & ((1 << 21) - 1)
+        b = ((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask
+        q = count[b]
+        s_key[q] = key
+        s_own[q] = e_own[e]
+        count[b] = q + 1
+    # count[b] is now the end of bucket b, i.e. the start of bucket b + 1
+    out = np.empty((max(16, 4 * n), 2), np.int64)
+    n_out = 0
+    s0 = 0
+    for b in range(size):
+        s1 = count[b]
+        for p in range(s0, s1):
+            key = s_key[p]
+            i = s_own[p]
+            for q in range(p + 1, s1):
+                if s_key[q] != key:
+                    continue  # another cell in the same bucket
+                j = s_own[q]
+                if (lo[i, 0] > hi[j, 0] or lo[j, 0] > hi[i, 0] or lo[i, 1] > hi[j, 1] or lo[j, 1] > hi[i, 1]
+                        or lo[i, 2] > hi[j, 2] or lo[j, 2] > hi[i, 2]):
+                    continue
+                # list the pair only in the cell of the low corner of the boxes' intersection
+                if ((max(c0[i, 0], c0[j, 0]) << 42) | (max(c0[i, 1], c0[j, 1]) << 21)
+                        | max(c0[i, 2], c0[j, 2])) != key:
+                    continue
+                if parent[i] == j or parent[j] == i or (parent[i] == parent[j] and parent[i] >= 0):
+                    continue  # a joint: touching by construction
+                if n_out == out.shape[0]:
+                    grown = np.empty((2 * out.shape[0], 2), np.int64)
+                    grown[:n_out] = out[:n_out]
+                    out = grown
+                out[n_out, 0] = min(i, j)
+                out[n_out, 1] = max(i, j)
+                n_out += 1
+        s0 = s1
+    pk = np.empty(n_out, np.int64)
+    for p in range(n_out):
+        pk[p] = out[p, 0] * n + out[p, 1]
+    pk = np.sort(pk)
+    res = np.empty((n_out, 2), np.int64)
+    for p in range(n_out):
+        res[p, 0] = pk[p] // n
+        res[p, 1] = pk[p] % n
+    return res
+
+
+@njit(cache=True)
+def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma: no cover - compiled
+    """The pairs closer than ``r_i + r_j + reach`` in this pose that do not
+    overlap at rest, each one's contact gap (``gap``, or its clearance at rest
+    where that is smaller, so that no pair is in contact at rest) and its
+    distance in this pose."""
+    v = np.empty(3)
+    keep = np.zeros(pairs.shape[0], np.bool_)
+    gaps = np.empty(pairs.shape[0])
+    dist = np.empty(pairs.shape[0])
+    for p in range(pairs.shape[0]):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        rr = radius[i] + radius[j]
+        d, _s, _t = _closest(base, tip, i, j, v)
+        dist[p] = d
+        if d >= rr + reach:
+            continue
+        d0, _s, _t = _closest(base0, tip0, i, j, v)
+        if d0 < rr:
+            continue  # overlapping at rest: not a contact (Contacts.rest_overlaps)
+        keep[p] = True
+        gaps[p] = min(gap, d0 - rr)
+    n_keep = 0
+    for p in range(pairs.shape[0]):
+        if keep[p]:
+            n_keep += 1
+    out = np.empty((n_keep, 2), np.int64)
+    out_gap = np.empty(n_keep)
+    out_dist = np.empty(n_keep)
+    k = 0
+    for p in range(pairs.shape[0]):
+        if keep[p]:
+            out[k, 0] = pairs[p, 0]
+            out[k, 1] = pairs[p, 1]
+            out_gap[k] = gaps[p]
+            out_dist[k] = dist[p]
+            k += 1
+    return out, out_gap, out_dist
+
+
+@njit(cache=True, fastmath=True)
+def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, step):  # pragma: no cover - compiled
+    """How far the ends of the branches have moved from two poses, m: the
+    largest and second largest over the branches from the first (a branch's
+    distance being its farther end's), and the largest from the second;
+    ``step[i]``: how far an end of branch i has moved from the second."""
+    w_ref = 0.0
+    w_ref2 = 0.0
+    w_prev = 0.0
+    for i in range(base.shape[0]):
+        rb = 0.0
+        rt = 0.0
+        pb = 0.0
+        pt = 0.0
+        for a in range(3):
+            rb += (base[i, a] - ref_base[i, a]) ** 2
+            rt += (tip[i, a] - ref_tip[i, a]) ** 2
+            pb += (base[i, a] - prev_base[i, a]) ** 2
+            pt += (tip[i, a] - prev_tip[i, a]) ** 2
+        r = max(rb, rt)
+        if r > w_ref:
+            w_ref2 = w_ref
+            w_ref = r
+        elif r > w_ref2:
+            w_ref2 = r
+        w_prev = max(w_prev, pb, pt)
+        step[i] = math.sqrt(max(pb, pt))
+    return math.sqrt(w_ref), math.sqrt(w_ref2), math.sqrt(w_prev)
+
+
+@njit(cache=True)
+def _max_moved(base, tip, ref_base, ref_tip):  # pragma: no cover - compiled
+    """Largest distance an end of a branch has moved from the reference pose, m."""
+    worst = 0.0
+    for i in range(base.shape[0]):
+        db = 0.0
+        dt = 0.0
+        for a in range(3):
+            db += (base[i, a] - ref_base[i, a]) ** 2
+            dt += (tip[i, a] - ref_tip[i, a]) ** 2
+        worst = max(worst, db, dt)
+    return math.sqrt(worst)
+
+
+@njit(cache=True, fastmath=True)
+def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover - compiled
+    """|cos| of the angle between the normals of the plane of the axes of i
+    and j in two poses (0 when the axes are parallel in either)."""
+    ax = tip[i, 0] - base[i, 0]
+    ay = tip[i, 1] - base[i, 1]
+    az = tip[i, 2] - base[i, 2]
+    bx = tip[j, 0] - base[j, 0]
+    by = tip[j, 1] - base[j, 1]
+    bz = tip[j, 2] - base[j, 2]
+    nx = ay * bz - az * by
+    ny = az * bx - ax * bz
+    nz = ax * by - ay * bx
+    ax = prev_tip[i, 0] - prev_base[i, 0]
+    ay = prev_tip[i, 1] - prev_base[i, 1]
+    az = prev_tip[i, 2] - prev_base[i, 2]
+    bx = prev_tip[j, 0] - prev_base[j, 0]
+    by = prev_tip[j, 1] - prev_base[j, 1]
+    bz = prev_tip[j, 2] - prev_base[j, 2]
+    mx = ay * bz - az * by
+    my = az * bx - ax * bz
+    mz = ax * by - ay * bx
+    den = math.sqrt((nx * nx + ny * ny + nz * nz) * (mx * mx + my * my + mz * mz))
+    if den < 1e-30:
+        return 0.0
+    return abs(nx * mx + ny * my + nz * mz) / den
+
+
+@njit(cache=True, fastmath=True)
+def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip, near, only, restrict,
+            c_pair, c_n, c_err, c_s, c_t):  # pragma: no cover - compiled
+    """Contacts among the candidates: the pairs closer than r_i + r_j + gap,
+    and the pairs whose closest direction flipped since the previous pose
+    (they passed through each other within the frame; ``near`` bounds how far
+    apart such a pair can be now). Per contact: its candidate index, normal
+    (from j to i, on the side the pair came from), ``err`` = signed distance
+    along the normal minus the target ``r_i + r_j + gap / 2`` (negative: to be
+    pushed apart) and the fractions s, t of the closest points. Returns the
+    number of contacts and of crossings among them. ``lower``: a lower bound
+    of each pair's distance in the pose the last call left, from which an end
+    of branch i has since moved ``step[i]`` (kept up to date: exact where
+    computed, else lowered by ``step[i] + step[j]``; a pair whose bound keeps
+    it out of reach is skipped). With ``restrict``, only the pairs with a branch
+    marked in ``only`` (the ones the projection moved), computed exactly."""
+    v = np.empty(3)
+    w = np.empty(3)
+    n_c = 0
+    n_cross = 0
+    for p in range(cand.shape[0]):
+        i = cand[p, 0]
+        j = cand[p, 1]
+        if restrict and not (only[i] or only[j]):
+            continue
+        rr = radius[i] + radius[j]
+        g = cand_gap[p]
+        if not restrict:
+            bound = lower[p] - step[i] - step[j]  # segments whose ends moved <= s_i, s_j came <= s_i + s_j closer
+            if bound >= rr + g + near:
+                lower[p] = bound
+                continue
+        d, s, t = _closest(base, tip, i, j, v)
+        lower[p] = d
+        if d >= rr + g + near:
+            continue
+        crossed = False
+        if 0.0 < s < 1.0 and 0.0 < t < 1.0:
+            # passed through: the closest direction flipped between two poses in
+            # which the closest points are inside both segments, the pair is
+            # near, and the plane of the two axes turned by less than 37 degrees
+            # (a pair that swings round in a gust can flip its closest
+            # direction without passing through)
+            dp, sp, tp = _closest(prev_base, prev_tip, i, j, w)
+            if (0.0 < sp < 1.0 and 0.0 < tp < 1.0 and dp < rr + g + near
+                    and w[0] * v[0] + w[1] * v[1] + w[2] * v[2] < 0.0
+                    and _axes_plane_cos(base, tip, prev_base, prev_tip, i, j) > 0.8):
+                crossed = True
+        if not crossed and d >= rr + g:
+            continue
+        if n_c == c_pair.shape[0]:
+            break  # the caller's buffers are sized for every candidate: not reached
+        if crossed:
+            nw = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+            for a in range(3):
+                c_n[n_c, a] = w[a] / nw
+            sd = v[0] * c_n[n_c, 0] + v[1] * c_n[n_c, 1] + v[2] * c_n[n_c, 2]  # < 0: on the far side
+            n_cross += 1
+        elif d > 1e-12:
+            for a in range(3):
+                c_n[n_c, a] = v[a] / d
+            sd = d
+        else:  # the axes meet: any direction across both
+            ax = tip[i, 0] - base[i, 0]
+            ay = tip[i, 1] - base[i, 1]
+            az = tip[i, 2] - base[i, 2]
+            bx = tip[j, 0] - base[j, 0]
+            by = tip[j, 1] - base[j, 1]
+            bz = tip[j, 2] - base[j, 2]
+            cx = ay * bz - az * by
+            cy = az * bx - ax * bz
+            cz = ax * by - ay * bx
+            cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+            if cn < 1e-12:
+                cx, cy, cz = -ay, ax, 0.0
+                cn = math.sqrt(cx * cx + cy * cy) + 1e-300
+            c_n[n_c, 0] = cx / cn
+            c_n[n_c, 1] = cy / cn
+            c_n[n_c, 2] = cz / cn
+            sd = 0.0
+        c_pair[n_c] = p
+        c_err[n_c] = sd - (rr + 0.5 * g)
+        c_s[n_c] = s
+        c_t[n_c] = t
+        n_c += 1
+    return n_c, n_cross
+
+
+@njit(cache=True, fastmath=True)
+def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
+                rows_b, rows_j, k):  # pragma: no cover - compiled
+    """Append the Jacobian rows of point ``x`` (on branch ``i``) for branch i
+    and its ancestors below ``stop``, up to the first that carries more than
+    ``m_stop`` kg of effective mass (a limb that heavy is an obstacle that does
+    not give way to the branch in contact): ``J e = ((a x e) x (x - base)) / L``
+    for each bending direction e (ex, ez) of each branch, times ``sign``."""
+    b = i
+    while b >= 0 and b != stop and eff_mass[b] <= m_stop:
+        if not (fixed_roots and parent[b] < 0):
+            rx = x[0] - pos[b, 0]
+            ry = x[1] - pos[b, 1]
+            rz = x[2] - pos[b, 2]
+            ax = rot[b, 0, 1]
+            ay = rot[b, 1, 1]
+            az = rot[b, 2, 1]
+            inv = sign / length[b]
+            for q in range(2):
+                if q == 0:
+                    ux, uy, uz = ex[b, 0], ex[b, 1], ex[b, 2]
+                else:
+                    ux, uy, uz = ez[b, 0], ez[b, 1], ez[b, 2]
+                wx = ay * uz - az * uy  # w = a x e, the rotation axis
+                wy = az * ux - ax * uz
+                wz = ax * uy - ay * ux
+                rows_j[k, q, 0] = (wy * rz - wz * ry) * inv  # (w x r) / L
+                rows_j[k, q, 1] = (wz * rx - wx * rz) * inv
+                rows_j[k, q, 2] = (wx * ry - wy * rx) * inv
+            rows_b[k] = b
+            k += 1
+        b = parent[b]
+    return k
+
+
+@njit(cache=True, fastmath=True)
+def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fixed_roots,
+           rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities, mass_ratio,
+           max_rows, du, changed, u, v):  # pragma: no cover - compiled
+    """Projection, then velocity correction, over the chains of every contact
+    (see the module docstring); writes the new ``u`` and ``v`` and marks the
+    branches whose ``u`` changed in ``changed``. ``du``: (n, 2) zeros, left
+    zero."""
+    rows_b = np.empty(n_c * max_rows, np.int64)
+    rows_j = np.empty((n_c * max_rows, 2, 3))
+    g_n = np.empty((n_c * max_rows, 2))  # each row along its contact's normal
+    row_inv_m = np.empty(n_c * max_rows)
+    start = np.empty(n_c + 1, np.int64)
+    w_n = np.empty(n_c)
+    x = np.empty(3)
+    k = 0
+    for c in range(n_c):
+        start[c] = k
+        i = cand[c_pair[c], 0]
+        j = cand[c_pair[c], 1]
+        # the fork both chains share: turning it or its ancestors moves both points alike
+        a = i
+        b = j
+        while depth[a] > depth[b]:
+            a = parent[a]
+        while depth[b] > depth[a]:
+            b = parent[b]
+        while a != b and a >= 0 and b >= 0:
+            a = parent[a]
+            b = parent[b]
+        stop = a if a == b else -1
+        m_stop = mass_ratio * min(eff_mass[i], eff_mass[j])
+        for q in range(3):
+            x[q] = base[i, q] + c_s[c] * (tip[i, q] - base[i, q])
+        k = _chain_rows(i, x, 1.0, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
+                        rows_b, rows_j, k)
+        for q in range(3):
+            x[q] = base[j, q] + c_t[c] * (tip[j, q] - base[j, q])
+        k = _chain_rows(j, x, -1.0, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
+                        rows_b, rows_j, k)
+        wsum = 0.0
+        for r in range(start[c], k):
+            inv_m = 1.0 / eff_mass[rows_b[r]]
+            row_inv_m[r] = inv_m
+            for q in range(2):
+                g = rows_j[r, q, 0] * c_n[c, 0] + rows_j[r, q, 1] * c_n[c, 1] + rows_j[r, q, 2] * c_n[c, 2]
+                g_n[r, q] = g
+                wsum += g * g * inv_m
+        w_n[c] = wsum
+    start[n_c] = k
+
+    # -- projection: move u until every pair is at its target distance (linearised);
+    # sweeps stop early once none moves a pair by more than a micrometre
+    for _ in range(iterations):
+        worst = 0.0
+        for c in range(n_c):
+            if w_n[c] <= 0.0:
+                continue
+            e = c_err[c]
+            for r in range(start[c], start[c + 1]):
+                b = rows_b[r]
+                e += g_n[r, 0] * du[b, 0] + g_n[r, 1] * du[b, 1]
+            if e >= 0.0:
+                continue
+            worst = max(worst, -e)
+            lam = -e / w_n[c]
+            for r in range(start[c], start[c + 1]):
+                b = rows_b[r]
+                f = lam * row_inv_m[r]
+                du[b, 0] += g_n[r, 0] * f
+                du[b, 1] += g_n[r, 1] * f
+        if worst < 1e-6:
+            break
+    for r in range(k):
+        b = rows_b[r]
+        dd = du[b, 0] * du[b, 0] + du[b, 1] * du[b, 1]
+        # a share under 10 micrometres (a heavy limb's) is dropped: it would
+        # cost the pose of the limb's whole subtree and move nothing one can
+        # see (the pass leaves pairs within a quarter of the gap, 0.5 mm)
+        if dd > 1e-10:
+            # and a turn of more than MAX_TURN * L in one round is cut to that:
+            # the linearisation holds, and a pair that the wind drove deep in
+            # one frame is pushed out over the next few
+            lim = MAX_TURN * length[b]
+            f = 1.0 if dd <= lim * lim else lim / math.sqrt(dd)
+            u[b, 0] += f * du[b, 0]
+            u[b, 1] += f * du[b, 1]
+            changed[b] = True
+        du[b, 0] = 0.0
+        du[b, 1] = 0.0
+    if not velocities:
+        return
+
+    # -- velocity: sequential impulses, no approach along the normal, Coulomb friction across it
+    p_n = np.zeros(n_c)
+    p_t = np.zeros((n_c, 3))
+    vr = np.empty(3)
+    for _ in range(iterations):
+        biggest = 0.0  # the largest change of a contact's speed in this sweep, m/s
+        for c in range(n_c):
+            if w_n[c] <= 0.0:
+                continue
+            for q in range(3):
+                vr[q] = 0.0
+            for r in range(start[c], start[c + 1]):
+                b = rows_b[r]
+                for q in range(3):
+                    vr[q] += rows_j[r, 0, q] * v[b, 0] + rows_j[r, 1, q] * v[b, 1]
+            vn = vr[0] * c_n[c, 0] + vr[1] * c_n[c, 1] + vr[2] * c_n[c, 2]
+            new = max(p_n[c] - vn / w_n[c], 0.0)
+            dp = new - p_n[c]
+            p_n[c] = new
+            # friction: the impulse that stops the sliding, within the cone mu p_n
+            tx = vr[0] - vn * c_n[c, 0]
+            ty = vr[1] - vn * c_n[c, 1]
+            tz = vr[2] - vn * c_n[c, 2]
+            ts = math.sqrt(tx * tx + ty * ty + tz * tz)
+            ox = p_t[c, 0]
+            oy = p_t[c, 1]
+            oz = p_t[c, 2]
+            if friction > 0.0 and ts > 1e-12:
+                tx /= ts
+                ty /= ts
+                tz /= ts
+                wt = 0.0
+                for r in range(start[c], start[c + 1]):
+                    inv_m = row_inv_m[r]
+                    for q in range(2):
+                        g = rows_j[r, q, 0] * tx + rows_j[r, q, 1] * ty + rows_j[r, q, 2] * tz
+                        wt += g * g * inv_m
+                if wt > 0.0:
+                    stop_t = ts / wt
+                    nx = ox - stop_t * tx
+                    ny = oy - stop_t * ty
+                    nz = oz - stop_t * tz
+                    lim = friction * p_n[c]
+                    mag = math.sqrt(nx * nx + ny * ny + nz * nz)
+                    if mag > lim:
+                        sc = lim / mag
+                        nx *= sc
+                        ny *= sc
+                        nz *= sc
+                    p_t[c, 0] = nx
+                    p_t[c, 1] = ny
+                    p_t[c, 2] = nz
+            elif friction > 0.0:
+                lim = friction * p_n[c]
+                mag = math.sqrt(ox * ox + oy * oy + oz * oz)
+                if mag > lim:
+                    sc = lim / mag
+                    p_t[c, 0] = ox * sc
+                    p_t[c, 1] = oy * sc
+                    p_t[c, 2] = oz * sc
+            jx = dp * c_n[c, 0] + p_t[c, 0] - ox  # this sweep's impulse, world, on i (and -on j)
+            jy = dp * c_n[c, 1] + p_t[c, 1] - oy
+            jz = dp * c_n[c, 2] + p_t[c, 2] - oz
+            if jx == 0.0 and jy == 0.0 and jz == 0.0:
+                continue
+            biggest = max(biggest, (abs(jx) + abs(jy) + abs(jz)) * w_n[c])
+            for r in range(start[c], start[c + 1]):
+                b = rows_b[r]
+                inv_m = row_inv_m[r]
+                for q in range(2):
+                    v[b, q] += (rows_j[r, q, 0] * jx + rows_j[r, q, 1] * jy + rows_j[r, q, 2] * jz) * inv_m
+        if biggest < 1e-7:
+            break  # no contact's speed changed by more than 0.1 micrometre per second
+
+
+@njit(cache=True, fastmath=True)
+def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
+                  ref_base, ref_tip):  # pragma: no cover - compiled
+    """The pose (Fig. 5) of the branches whose ``u`` changed and of their
+    subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
+    restricted to those branches (kept here: numba's cache does not follow
+    jitted helpers into other files). Marks the subtrees in ``changed`` too
+    (the caller clears it) and returns the largest and second largest
+    distance an end of a recomputed branch now is from ``ref_base`` /
+    ``ref_tip``, m."""
+    n = parent.shape[0]
+    first = n
+    for i in range(n):
+        if changed[i]:
+            first = i
+            break
+    pre = np.empty((3, 3))
+    far = 0.0
+    far2 = 0.0
+    for i in range(first, n):
+        p = parent[i]
+        if not changed[i]:
+            if p < 0 or not changed[p]:
+                continue
+            changed[i] = True  # a descendant of a moved branch
+        if p < 0:
+            for a in range(3):
+                pos[i, a] = attach[i, a]
+                for b in range(3):
+                    pre[a, b] = rel_rot[i, a, b]
+        else:
+            for a in range(3):
+                pos[i, a] = (pos[p, a] + rot[p, a, 0] * attach[i, 0]
+                             + rot[p, a, 1] * attach[i, 1] + rot[p, a, 2] * attach[i, 2])
+                for b in range(3):
+                    pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
+                                 + rot[p, a, 2] * rel_rot[i, 2, b])
+        # swing taking +Y to normalize(u_x, L, u_z) (kernels.swing_matrix)
+        inv = 1.0 / math.sqrt(u[i, 0] * u[i, 0] + length[i] * length[i] + u[i, 1] * u[i, 1])
+        tx = u[i, 0] * inv
+        ty = length[i] * inv
+        tz = u[i, 1] * inv
+        kk = 1.0 / (1.0 + ty)
+        for a in range(3):
+            px = pre[a, 0]
+            py = pre[a, 1]
+            pz = pre[a, 2]
+            ex[i, a] = px
+            ez[i, a] = pz
+            rot[i, a, 0] = px * (1.0 - kk * tx * tx) - py * tx - pz * kk * tx * tz
+            rot[i, a, 1] = px * tx + py * ty + pz * tz
+            rot[i, a, 2] = -px * kk * tx * tz - py * tz + pz * (1.0 - kk * tz * tz)
+            tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
+        db = 0.0
+        dt = 0.0
+        for a in range(3):
+            db += (pos[i, a] - ref_base[i, a]) ** 2
+            dt += (tip[i, a] - ref_tip[i, a]) ** 2
+        r = max(db, dt)
+        if r > far:
+            far2 = far
+            far = r
+        elif r > far2:
+            far2 = r
+    return math.sqrt(far), math.sqrt(far2)
+
+
+@njit(cache=True, fastmath=True)
+def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_skin, cover,
+                  parent, depth, rel_rot, attach, length, radius, lower, eff_mass, fixed_roots,
+                  iterations, friction, velocities, mass_ratio, first,
+                  u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
+                  du, changed, step):  # pragma: no cover - compiled
+    """One frame's contact pass in one call: up to four rounds of narrow
+    phase, projection and pose. Returns -1 (and changes nothing) when two
+    branches have together moved more than the skin (``2 half_skin``) since
+    the candidate list was built, so that a pair not in it may be in reach, or
+    (first call) when the list, which holds the pairs within
+    ``r_i + r_j + cover`` of each other when it was built, may miss a pair that
+    passed through another in this frame (the caller rebuilds it and calls
+    again), else the number of contacts of the first round. ``first``: the frame's first call (it looks
+    for pairs that passed through each other and corrects velocities); a
+    later call, after the projection itself moved a branch past the skin and
+    the list was rebuilt, only projects. ``stats``: [contacts, crossings,
+    projection rounds (accumulated), 1 if the projection moved a branch past
+    the skin (rebuild and call again)]; ``found``: the candidate index of
+    each contact of the first call's first round. ``c_*``: work buffers of at
+    least one entry per candidate; ``du`` (n, 2) zeros and ``changed`` (n,)
+    False, both left so."""
+    top1, top2, since = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, step)
+    moved = top1 + top2  # a pair of branches came at most this much closer since the build
+    near = 2.0 * since if first else 0.0
+    if moved > 2.0 * half_skin or (first and near > cover - moved):
+        return -1
+    max_rows = 2 * (int(depth.max()) + 1)
+    n_total = 0
+    n_cross = 0
+    for rnd in range(4):
+        # after the first round, only pairs with a branch that the projection moved can have changed
+        n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
+                           near if rnd == 0 else 0.0,
+                           changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
+        if rnd == 0:
+            n_total = n_c
+            n_cross = n_x
+            if first:
+                found[:n_c] = c_pair[:n_c]
+        worst = 0.0
+        for c in range(n_c):
+            worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
+        correct_v = velocities and first and rnd == 0
+        if n_c == 0 or (worst >= 0.0 and not correct_v):
+            break  # every pair is within a quarter gap of its target: none overlaps
+        stats[2] += 1
+        for i in range(changed.shape[0]):
+            changed[i] = False
+        _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
+               rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
+               mass_ratio, max_rows, du, changed, u, v)
+        far, far2 = _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
+                                  ref_base, ref_tip)
+        # the two largest of the moved branches' and the others' distances bound the new pair
+        if far > top1:
+            top1, top2 = far, max(top1, far2)
+        else:
+            top2 = max(top2, far)
+        moved = top1 + top2
+        if worst >= 0.0 and far == 0.0:
+            break  # no pair was too close and nothing moved: this round corrected velocities only
+        # else the next round looks again at the pairs of the branches that moved (and their distances)
+    for i in range(changed.shape[0]):
+        changed[i] = False
+    prev_base[:] = pos
+    prev_tip[:] = tip
+    if first:
+        stats[0] = n_total
+        stats[1] = n_cross
+    stats[3] = 1 if moved > 2.0 * half_skin else 0
+    return n_total
+
+
+# ---------------------------------------------------------------------------
+# broad phase from Python
+# ---------------------------------------------------------------------------
+
+
+def _cell_size(base: F64, tip: F64, radius: F64, reach: float) -> float:
+    """Grid cell: the 90th percentile of the capsules' largest box extent (long
+    limbs then span a few cells, twigs one or two)."""
+    ext = np.abs(tip - base).max(axis=1) + 2.0 * radius + reach
+    return float(max(np.percentile(ext, 90), 1e-3))
+
+
+def capsule_pairs(base: F64, tip: F64, radius: F64, parent: NDArray[np.integer], reach: float = 0.0) -> I64:
+    """(p, 2) pairs (i < j, sorted) of branches not at a joint (neither parent
+    and child nor children of one fork) whose axes are closer than
+    ``r_i + r_j + reach`` m in this pose (a uniform grid, then exact
+    segment distances)."""
+    base = np.ascontiguousarray(base, np.float64)
+    tip = np.ascontiguousarray(tip, np.float64)
+    radius = np.ascontiguousarray(radius, np.float64)
+    parent = np.ascontiguousarray(parent, np.int64)
+    if base.shape[0] < 2:
+        return np.zeros((0, 2), np.int64)
+    cand = _grid_pairs(base, tip, radius, parent, float(reach), _cell_size(base, tip, radius, reach))
+    d = segment_distances(cand, base, tip)
+    return cand[d < radius[cand[:, 0]] + radius[cand[:, 1]] + reach]
+
+
+def segment_distances(pairs: I64, base: F64, tip: F64) -> F64:
+    """(p,) distances between the axes of each pair of branches, m."""
+    return closest_points(pairs, base, tip)[0]
+
+
+def closest_points(pairs: I64, base: F64, tip: F64) -> tuple[F64, F64, F64, F64]:
+    """Closest points of the axes of each pair ``(i, j)``: distance (p,) m,
+    the vector ``c_i - c_j`` (p, 3) m, and the fractions s (along i) and t
+    (along j) of the closest points, (p,) each."""
+    return _closest_many(np.ascontiguousarray(pairs, np.int64).reshape(-1, 2),
+                         np.ascontiguousarray(base, np.float64), np.ascontiguousarray(tip, np.float64))
+
+
+@njit(cache=True)
+def _closest_many(pairs, base, tip):  # pragma: no cover - compiled
+    n = pairs.shape[0]
+    d = np.empty(n)
+    vec = np.empty((n, 3))
+    s = np.empty(n)
+    t = np.empty(n)
+    for p in range(n):
+        d[p], s[p], t[p] = _closest(base, tip, pairs[p, 0], pairs[p, 1], vec[p])
+    return d, vec, s, t
+
+
+def rest_overlaps(model: TreeModel, clearance: float = 0.0) -> I64:
+    """(p, 2) pairs of branches (not at a joint) whose capsules overlap at
+    rest, or come closer than ``clearance`` m: the pairs contact leaves out."""
+    return capsule_pairs(model.branch_base, model.branch_tip, model.branch_radius, model.branch_parent, clearance)
+
+
+def contact_pairs_reference(model: TreeModel, base: F64, tip: F64, reach: float) -> set[tuple[int, int]]:
+    """Plain every-pair version of the broad and narrow phase (for tests on
+    small trees): pairs not at a joint, not overlapping at rest, whose axes
+    are closer than ``r_i + r_j + reach`` in this pose."""
+    par = model.branch_parent
+    r = model.branch_radius
+    b0, t0 = model.branch_base, model.branch_tip
+    out = set()
+    n = model.n_branch
+    for i in range(n):
+        for j in range(i + 1, n):
+            if par[j] == i or par[i] == j or (par[i] == par[j] and par[i] >= 0):
+                continue
+            pair = np.array([[i, j]])
+            if segment_distances(pair, b0, t0)[0] < r[i] + r[j]:
+                continue
+            if segment_distances(pair, base, tip)[0] < r[i] + r[j] + reach:
+                out.add((i, j))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the contact pass
+# ---------------------------------------------------------------------------
+
+
+class Contacts:
+    """The contact pass of one model (see the module docstring).
+
+    Args:
+        model: the tree or forest.
+        params: the :class:`ContactParams`. Default ``ContactParams()``.
+        fix_roots: the roots (trunks) are held, so contact never moves them.
+            Default True.
+
+    Attributes:
+        rest_overlaps: (p, 2) int64 pairs of branches that overlap at rest
+            (not at a joint); they are left out of contact. The generator
+            leaves none; a tree file or a dense forest may have some.
+        n_contacts: contacts resolved at the last :meth:`resolve` (see :attr:`pairs`).
+        n_crossings: of those, pairs that had passed through each other within the frame.
+        rebuilds: candidate lists built so far.
+        n_candidates: pairs in the current candidate list.
+        max_candidates: the longest candidate list so far.
+        total_contacts: contacts resolved over all calls (a pair in contact
+            for ten frames counts ten).
+        solve_rounds: projection rounds over all calls (one per frame with
+            contacts, more when the exact pose still had a pair too close).
+    """
+
+    def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True):
+        self.model = model
+        self.params = (params or ContactParams()).validated()
+        self.fix_roots = bool(fix_roots)
+        self._parent = np.ascontiguousarray(model.branch_parent, np.int64)
+        self._depth = np.ascontiguousarray(model.branch_depth, np.int64)
+        self._radius = np.ascontiguousarray(model.branch_radius, np.float64)
+        self._base0 = np.ascontiguousarray(model.branch_base, np.float64)
+        self._tip0 = np.ascontiguousarray(model.branch_tip, np.float64)
+        self._length = np.ascontiguousarray(model.branch_length, np.float64)
+        self._mass = np.ascontiguousarray(model.branch_eff_mass, np.float64)
+        self.rest_overlaps = rest_overlaps(model)
+        self._reach = self.params.gap_m + self.params.skin_m
+        self._cell = _cell_size(self._base0, self._tip0, self._radius, self._reach)
+        self._cand = np.zeros((0, 2), np.int64)
+        self._cand_gap = np.zeros(0)
+        self._lower = np.zeros(0)  # a lower bound of each candidate's distance, m
+        n = model.n_branch
+        self._ref_base, self._ref_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose of the last build
+        self._prev_base, self._prev_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose after the last pass
+        self._started = False
+        self._cover = self.params.skin_m
+        self._stats = np.zeros(4, np.int64)
+        self._found = np.empty(0, np.int64)
+        self._c_pair = np.empty(0, np.int64)
+        self._c_n, self._c_err, self._c_s, self._c_t = np.empty((0, 3)), np.empty(0), np.empty(0), np.empty(0)
+        self._du = np.zeros((n, 2))
+        self._changed = np.zeros(n, np.bool_)
+        self._step = np.zeros(n)  # how far each branch has moved since the last pass, m
+        self._pairs_of = (self._cand, 0)
+        self._arguments()
+        self.n_contacts = 0
+        self.n_crossings = 0
+        self.rebuilds = 0
+        self.max_candidates = 0
+        self.total_contacts = 0
+        self.solve_rounds = 0
+
+    @property
+    def n_candidates(self) -> int:
+        return int(self._cand.shape[0])
+
+    @property
+    def pairs(self) -> I64:
+        """(n_contacts, 2) the pairs of branches in contact at the last :meth:`resolve`."""
+        cand, n = self._pairs_of
+        return cand[self._found[:n]]
+
+    def _rebuild(self, base: F64, tip: F64) -> None:
+        # the list must hold the pairs that can touch before the next rebuild
+        # (the skin), and the pairs that may have passed through each other in
+        # this frame (twice the largest step since the last pass)
+        step = float(_max_moved(base, tip, self._prev_base, self._prev_tip))
+        reach = self._reach + 2.0 * step
+        raw = _grid_pairs(base, tip, self._radius, self._parent, reach, max(self._cell, reach))
+        self._cand, self._cand_gap, self._lower = _filter_pairs(raw, base, tip, self._radius, reach,
+                                                                self._base0, self._tip0, self.params.gap_m)
+        self._cover = reach - self.params.gap_m
+        self._ref_base[:] = base
+        self._ref_tip[:] = tip
+        self.rebuilds += 1
+        self.max_candidates = max(self.max_candidates, self.n_candidates)
+        if self._found.shape[0] < self.n_candidates:
+            k = 2 * self.n_candidates
+            self._found, self._c_pair = np.empty(k, np.int64), np.empty(k, np.int64)
+            self._c_n, self._c_err, self._c_s, self._c_t = np.empty((k, 3)), np.empty(k), np.empty(k), np.empty(k)
+        self._arguments()
+
+    def _arguments(self) -> None:
+        """The pass's arguments that change only when the list is rebuilt (a
+        call with a few dozen arguments spends its time on looking them up)."""
+        p, m = self.params, self.model
+        self._head = (self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base, self._prev_tip,
+                      0.5 * p.skin_m, self._cover, self._parent, self._depth, m.branch_rel_rot, m.branch_attach,
+                      self._length, self._radius, self._lower, self._mass, self.fix_roots, p.iterations,
+                      p.friction)
+        self._bufs = (self._stats, self._found, self._c_pair, self._c_n, self._c_err, self._c_s, self._c_t,
+                      self._du, self._changed, self._step)
+
+    def resolve(self, state, velocities: bool = True) -> int:
+        """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
+        in place: its ``u`` (and with ``velocities`` its ``v``) change and the
+        pose (``rot``, ``pos``, ``tip``, ``ex``, ``ez``) of the branches that
+        moved and their subtrees is recomputed. Returns the number of contacts."""
+        st = state
+        if not self._started:
+            self._prev_base[:] = st.pos
+            self._prev_tip[:] = st.tip
+            self._rebuild(st.pos, st.tip)
+            self._started = True
+        first = True
+        for _ in range(6):
+            n = _contact_pass(*self._head, velocities, CHAIN_MASS_RATIO, first,
+                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, *self._bufs)
+            if n >= 0:
+                if first:
+                    self._pairs_of = (self._cand, n)  # the pairs are listed when asked for
+                first = False
+                if not self._stats[3]:
+                    break
+            self._rebuild(st.pos, st.tip)
+        self.n_contacts = int(self._stats[0])
+        self.n_crossings = int(self._stats[1])
+        self.total_contacts += self.n_contacts
+        self.solve_rounds = int(self._stats[2])
+        return self.n_contacts
