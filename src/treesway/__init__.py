@@ -25,13 +25,14 @@ from .generate import PRESETS, TreeParams, generate_tree, preset
 from .model import Materials, TreeModel, build_model, forest, without_leaves
 from .notebook import Table, Video, compare, info, show
 from .scene import Scene
-from .validate import ParameterError
+from .validate import ParameterError, SimulationError
 from .wind import WindField, WindParams
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "PRESETS", "DynamicsParams", "Materials", "ParameterError", "PlateCoefficients", "Scene", "Simulator",
-    "State", "Table", "TableCoefficients", "TreeModel", "TreeParams", "Video", "WindField", "WindParams",
-    "build_model", "compare", "forest", "generate_tree", "info", "preset", "rest_state", "show", "without_leaves",
+    "PRESETS", "DynamicsParams", "Materials", "ParameterError", "PlateCoefficients", "Scene", "SimulationError",
+    "Simulator", "State", "Table", "TableCoefficients", "TreeModel", "TreeParams", "Video", "WindField",
+    "WindParams", "build_model", "compare", "forest", "generate_tree", "info", "preset", "rest_state", "show",
+    "without_leaves",
 ]

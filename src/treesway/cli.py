@@ -19,7 +19,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import __version__, options, validate
-from .validate import ParameterError
+from .contacts import rest_overlaps
+from .validate import ParameterError, SimulationError
+
+EXIT_SIMULATION_FAILED = 3
 
 COMMAND_MODULES = ("treesway.render.command", "treesway.analysis.command", "treesway.export.command")
 
@@ -51,6 +54,8 @@ def tree_info(model, fix_roots: bool = True) -> dict:
         # a typical terminal branch with its leaves: the median over terminals
         "twig_frequency_hz": float(np.median(f[term])),
         "trunk_fixed": bool(fix_roots),
+        # branch pairs whose capsules overlap at rest: branch-branch contact leaves them out
+        "overlapping_pairs_at_rest": int(rest_overlaps(model).shape[0]),
     }
 
 
@@ -80,6 +85,9 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"mass            {info['mass_kg']:.1f} kg")
         print(f"first frequency {info['limb_frequency_hz']:.2f} Hz {limb_what}, "
               f"{info['twig_frequency_hz']:.2f} Hz typical terminal branch with leaves")
+        n_over = info["overlapping_pairs_at_rest"]
+        print(f"at rest         {n_over} branch pair{'' if n_over == 1 else 's'} overlapping"
+              + (" (left out of branch-branch contact)" if n_over else ""))
     return 0
 
 
@@ -88,17 +96,48 @@ def cmd_info(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------
 
 
-def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, progress: bool = True) -> dict:
+MIN_MEASURED_FRAMES = 2
+"""``simulate`` measures at least this many frames after the warm-up (an RMS about the mean needs two)."""
+
+
+def frames_of_run(seconds: float, dt: float, warmup: float | None = None) -> tuple[int, int]:
+    """(frames in all, warm-up frames) of ``simulate``; ParameterError when
+    fewer than :data:`MIN_MEASURED_FRAMES` would be measured, rather than a
+    silent RMS of 0 from one frame."""
+    n_frames = int(round(seconds / dt))
+    if n_frames < MIN_MEASURED_FRAMES:
+        raise ParameterError(f"--seconds: got {seconds:g} s, expected at least {MIN_MEASURED_FRAMES} frames of "
+                             f"--dt {dt:g} s ({MIN_MEASURED_FRAMES * dt:g} s)")
+    if warmup is None:
+        return n_frames, min(n_frames - MIN_MEASURED_FRAMES, int(round(min(5.0, 0.25 * seconds) / dt)))
+    n_warm = int(round(warmup / dt))
+    if n_frames - n_warm < MIN_MEASURED_FRAMES:
+        raise ParameterError(f"--warmup: got {warmup:g} s, expected at most --seconds ({seconds:g} s) less "
+                             f"{MIN_MEASURED_FRAMES} frames of {dt:g} s: the warm-up is part of the run and "
+                             "nothing would be measured")
+    return n_frames, n_warm
+
+
+def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, progress: bool = True,
+                leaves: bool = False) -> dict:
     """Run ``scene`` for ``seconds`` at frame step ``dt``; RMS of terminal tips
     about their mean after the warm-up (default ``min(5 s, seconds / 4)``),
-    and the run's speed. Memory does not grow with the run's length."""
+    and the run's speed (compilation excluded: the kernels are warmed first).
+    ``leaves``: also compute every frame's leaf transforms on the CPU
+    (``scene.leaf_matrices()``), to measure the whole frame's work; the
+    statistics need no leaves. Memory does not grow with the run's length."""
     from tqdm import tqdm
 
+    from .dynamics import get_threads
     from .measure import TipStats
+    from .measure import warm_up as warm_stats
+    from .scene import warm_up
 
-    n_frames = max(1, int(round(seconds / dt)))
-    warm = min(5.0, 0.25 * seconds) if warmup is None else warmup
-    n_warm = min(n_frames - 1, int(round(warm / dt)))
+    warm_up(scene.sim.method, scene.model.n_tree, leaves=leaves)  # compilation is not timed,
+    warm_stats()
+    scene.sim.substeps(dt)  # nor the once-per-frame-step plan (each branch's propagator)
+
+    n_frames, n_warm = frames_of_run(seconds, dt, warmup)
     term = scene.model.terminal
     stats = TipStats(scene.wind.params.direction)
     finite = True
@@ -109,7 +148,8 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         t0 = time.perf_counter()
         scene.advance(dt)
         dyn_time += time.perf_counter() - t0
-        scene.leaf_matrices()  # the whole frame's work, leaves included
+        if leaves:
+            scene.leaf_matrices()
         if k >= n_warm:
             tips = scene.state.tip[term]
             finite = finite and bool(np.isfinite(tips).all())
@@ -128,24 +168,31 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         "tree": scene.model.name,
         "n_trees": scene.model.n_tree,
         "finite": finite,
+        "threads": min(get_threads(), scene.model.n_tree),
+        "leaves": bool(leaves),
     })
     return out
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from . import budget
     from .scene import Scene
 
-    seconds = validate.positive("--seconds", args.seconds, "s")
+    seconds = validate.duration("--seconds", args.seconds)
     dt = validate.number("--dt", args.dt, min=0.0, min_inclusive=False, max=0.5, unit="s")
     if seconds / dt > 1e8:
         raise ParameterError(f"--seconds / --dt: {seconds:g} s at {dt:g} s is over 1e8 frames; use a longer --dt")
-    warmup = None if args.warmup is None else validate.non_negative("--warmup", args.warmup, "s")
+    warmup = None if args.warmup is None else validate.duration("--warmup", args.warmup, positive=False)
+    n_frames, _ = frames_of_run(seconds, dt, warmup)
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
     scene = Scene(model, wind, dyn, seed=seed)
-    out = run_summary(scene, seconds, dt, warmup=warmup, progress=not args.json and sys.stderr.isatty())
+    budget.check("simulate", scene.sim, budget.substeps(scene.sim, dt, n_frames), model.n_leaf if args.leaves else 0,
+                 n_frames)
+    out = run_summary(scene, seconds, dt, warmup=warmup, progress=not args.json and sys.stderr.isatty(),
+                      leaves=args.leaves)
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -156,8 +203,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"  downwind   {out['rms_downwind_m'] * 100:8.3f} cm")
         print(f"  crosswind  {out['rms_crosswind_m'] * 100:8.3f} cm")
         print(f"  vertical   {out['rms_vertical_m'] * 100:8.3f} cm")
+        what = "with CPU leaf transforms" if out["leaves"] else "without leaf transforms (--leaves to add them)"
         print(f"speed: {out['steps_per_s']:.0f} dynamics steps/s (sub-step {out['substep_dt_s'] * 1e3:.2f} ms), "
-              f"{out['realtime_factor']:.1f}x real time with leaves")
+              f"{out['realtime_factor']:.1f}x real time {what}, {out['threads']} thread(s)")
     return 0
 
 
@@ -166,8 +214,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, like every other bad input:
+    ``treesway CMD: error: ...`` (the usage is one ``--help`` away), exit 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="treesway", description="Trees swaying in wind, with aerodynamic branch motion.")
     parser.add_argument("--version", action="version", version=f"treesway {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -186,6 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="frame step, s, at most 0.5 (default 1/30; sub-stepping is internal)")
     p.add_argument("--warmup", type=float, default=None, metavar="S",
                    help="simulated seconds left out of the statistics (default: 5 s or a quarter of the run)")
+    p.add_argument("--leaves", action="store_true",
+                   help="also compute the leaf transforms every frame (CPU), to time the whole frame's work")
     options.add_seed_option(p)
     options.add_wind_options(p)
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -214,6 +272,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ParameterError as e:
         print(f"treesway {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except SimulationError as e:  # the state went non-finite: one line, not a traceback
+        print(f"treesway {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_SIMULATION_FAILED
     except KeyboardInterrupt as e:
         what = "terminated" if isinstance(e, Terminated) else "interrupted"
         print(f"treesway {args.command}: {what}", file=sys.stderr)

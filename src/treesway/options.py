@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from . import scenefile, validate
-from .dynamics import METHODS, DynamicsParams
+from .dynamics import METHODS, DynamicsParams, max_threads, set_threads
 from .generate import PRESETS
 from .validate import ParameterError
 from .wind import WindParams, named_wind, wind_names
@@ -64,6 +64,12 @@ def add_method_options(p: argparse.ArgumentParser) -> None:
                    help=f"branch dynamics: {' or '.join(METHODS)} (default aero)")
     p.add_argument("--sway-trunk", action="store_true",
                    help="let the trunk sway too (the paper holds it fixed)")
+    p.add_argument("--collisions", default=None, metavar="on|off",
+                   help="branch-branch contact: branches that touch are pushed apart instead of passing through "
+                        "each other (default on)")
+    p.add_argument("--threads", default=None, metavar="N",
+                   help="threads for the branch dynamics, one tree per thread at a time; the results do not "
+                        "depend on it (default: all cores)")
 
 
 def add_seed_option(p: argparse.ArgumentParser) -> None:
@@ -87,7 +93,7 @@ def scene_from_args(args: argparse.Namespace) -> scenefile.SceneSpec | None:
             if spec.forest is None:
                 raise ParameterError(f"--forest: the scene file {str(scene_path)!r} has no [forest] table to "
                                      "set the count of")
-            n = validate.integer("--forest", count, min=1, max=scenefile.MAX_TREES)
+            n = validate.integer("--forest", count, min=1, max=scenefile.MAX_TREES, text=True)
             spec = replace(spec, forest=replace(spec.forest, count=n))
             if spec.n_trees > scenefile.MAX_TREES:
                 raise ParameterError(f"--forest: {spec.n_trees} trees in all, expected at most "
@@ -136,17 +142,31 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
 
 
 def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
+    """The dynamics parameters; also sets the kernels' threads (``--threads``)."""
     spec = scene_from_args(args)
     file = spec.dynamics if spec is not None else {}
     method = args.method if getattr(args, "method", None) is not None else file.get("method", "aero")
     method = validate.choice("--method", method, METHODS)
     sway = bool(getattr(args, "sway_trunk", False) or file.get("sway_trunk", False))
-    return DynamicsParams(method=method, fix_roots=not sway).validated()
+    flag = getattr(args, "collisions", None)
+    collisions = (validate.choice("--collisions", flag, ("on", "off")) == "on" if flag is not None
+                  else bool(file.get("collisions", True)))
+    threads_from_args(args)
+    return DynamicsParams(method=method, fix_roots=not sway, collisions=collisions).validated()
+
+
+def threads_from_args(args: argparse.Namespace) -> int:
+    """Set the kernels' threads from ``--threads`` (default: all cores); returns the count."""
+    n = getattr(args, "threads", None)
+    try:
+        return set_threads(None if n is None else validate.integer("--threads", n, min=1, text=True))
+    except ParameterError:
+        raise ParameterError(f"--threads: got {n!r}, expected an integer from 1 to {max_threads()}") from None
 
 
 def seed_from_args(args: argparse.Namespace) -> int:
     if getattr(args, "seed", None) is not None:
-        return validate.integer("--seed", args.seed, min=0)
+        return validate.integer("--seed", args.seed, min=0, text=True)
     spec = scene_from_args(args)
     return spec.seed if spec is not None else 0
 
@@ -190,8 +210,8 @@ def tree_from_args(args: argparse.Namespace):
     name = args.preset or args._default_preset
     if name not in PRESETS:
         raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
-    k = validate.integer("--planes-per-cluster", getattr(args, "planes_per_cluster", 1), min=1, max=30)
-    seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0)
+    k = validate.integer("--planes-per-cluster", getattr(args, "planes_per_cluster", 1), min=1, max=30, text=True)
+    seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0, text=True)
     overrides = load_tree_params(params_file) if params_file is not None else {}
     if k != 1 or "planes_per_cluster" not in overrides:
         overrides["planes_per_cluster"] = k

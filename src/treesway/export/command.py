@@ -17,6 +17,8 @@ DEFAULT_LOOP_FADE_S = 1.0
 DEFAULT_FLUTTER_TARGETS = 4
 DEFAULT_TUBE_SIDES = 16
 DEFAULT_MAX_JOINTS = 256
+DEFAULT_FOREST_MAX_JOINTS = 128
+DEFAULT_KEYFRAME_TOLERANCE_M = 5e-4
 RIGS = ("skin", "nodes")
 
 
@@ -57,10 +59,29 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--rig", default="skin", metavar="R",
                    help="skin: per tree one skinned mesh per material and a skeleton; nodes: a node and a mesh "
                         "per branch (default skin; .glb only)")
-    g.add_argument("--max-joints", default=DEFAULT_MAX_JOINTS, metavar="N",
+    g.add_argument("--max-joints", default=None, metavar="N",
                    help=f"joint budget per tree (skinned .glb, VAT pieces, USD joints): the joints that matter "
                         f"most for the motion are kept, the other branches move rigidly with their nearest kept "
-                        f"ancestor (default {DEFAULT_MAX_JOINTS})")
+                        f"ancestor (default {DEFAULT_MAX_JOINTS} for one tree, {DEFAULT_FOREST_MAX_JOINTS} per tree "
+                        f"in a forest)")
+    g.add_argument("--no-quantize", action="store_true",
+                   help="write the skinned .glb in float32 (no KHR_mesh_quantization, float rotations), for tools "
+                        "that do not read quantised glTF; about twice the size")
+    g.add_argument("--keyframe-tolerance", default=DEFAULT_KEYFRAME_TOLERANCE_M, metavar="M",
+                   help=f"skinned .glb: leave out a joint's keyframes where linear interpolation moves no tip it "
+                        f"carries more than M metres from the simulation (0 keeps every frame; default "
+                        f"{DEFAULT_KEYFRAME_TOLERANCE_M:g})")
+    g = p.add_argument_group("distributed bake (pip install 'treesway[distributed]'; docs/distributed.md)")
+    d = g.add_mutually_exclusive_group()
+    d.add_argument("--workers", default=None, metavar="N",
+                   help="bake on a local Dask cluster of N worker processes: each simulates its share of the "
+                        "trees for the whole clip; the result is the same as without")
+    d.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="bake on the existing Dask cluster whose scheduler is at ADDRESS (e.g. tcp://host:8786)")
+    p.add_argument("--memory-limit", default=None, metavar="GIB",
+                   help="the most memory the recorded motion may take, GiB: a longer run is refused before it "
+                        "starts (default 4, see docs/guarantees.md; a forest of a hundred trees for 10 s needs "
+                        "about 8)")
     p.add_argument("--leaf-angles", action="store_true",
                    help="also store every leaf's flutter angles in a .npz table (large: 12 bytes per leaf "
                         "and frame; ignored for .glb and .csv)")
@@ -76,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
     import time
 
-    from treesway import validate
+    from treesway import budget, validate
     from treesway.scene import Scene
 
     from .gltf import GltfOptions
@@ -84,27 +105,61 @@ def run(args: argparse.Namespace) -> int:
     from .write import check_output_path, export
 
     path, ext = check_output_path(args.output, create=False)  # the name only; the folder after the options
-    seconds = validate.positive("--seconds", args.seconds, "s")
+    seconds = validate.duration("--seconds", args.seconds)
     fps = validate.positive("--fps", args.fps, "frames/s")
     if fps > 1000:
         raise validate.ParameterError(f"--fps: got {args.fps!r}, expected at most 1000 frames/s")
-    warmup = validate.non_negative("--warmup", args.warmup, "s")
-    fade = validate.positive("--loop-fade", args.loop_fade, "s") if args.loop else args.loop_fade
+    warmup = validate.duration("--warmup", args.warmup, positive=False)
+    fade = validate.duration("--loop-fade", args.loop_fade)
+    if seconds * fps < 1:
+        raise validate.ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame interval at "
+                                      f"--fps {fps:g} ({1 / fps:.4g} s)")
     n_frames = frame_count(seconds, fps) + 1
     if n_frames > 1_000_000:
         raise validate.ParameterError(f"--seconds/--fps: {n_frames} frames, expected at most 1000000")
+    length = (n_frames - 1) / fps
+    if abs(length - seconds) > 0.01 * seconds and not args.quiet:
+        print(f"treesway export: note: {seconds:g} s at {fps:g} frames/s is {seconds * fps:g} frame intervals; "
+              f"the clip is {n_frames - 1} intervals ({length:.4g} s)", file=sys.stderr)
     gopt = GltfOptions(leaves=not args.no_leaves,
                        flutter_targets=validate.integer("--flutter-targets", args.flutter_targets, min=0, max=32),
                        tube_sides=validate.integer("--tube-sides", args.tube_sides, min=3, max=64),
                        rig=validate.choice("--rig", args.rig, RIGS),
-                       max_joints=validate.integer("--max-joints", args.max_joints, min=1, max=65535))
+                       max_joints=None if args.max_joints is None else
+                       validate.integer("--max-joints", args.max_joints, min=1, max=65535, text=True),
+                       quantize=not args.no_quantize,
+                       keyframe_tolerance_m=validate.number("--keyframe-tolerance", args.keyframe_tolerance, min=0.0,
+                                                            max=1.0, unit="m", text=True))
+    workers = None if args.workers is None else validate.integer("--workers", args.workers, min=1, max=1024,
+                                                                 text=True)
+    if workers is not None or args.scheduler is not None:
+        from .distributed import need_distributed
+
+        need_distributed("--scheduler" if args.scheduler is not None else "--workers")
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
+    gopt = gopt.for_model(model)
     if ext in (".glb", ".vat", ".usda", ".usdc", ".usdz") and not (ext == ".glb" and gopt.rig == "nodes"):
-        check_joint_budget(model, gopt.max_joints)
+        check_joint_budget(model, gopt.joints)
     scene = Scene(model, wind, dyn, seed=seed)
+    n_fade = max(1, int(round(fade * fps))) if args.loop else 0
+    n_pre = max(int(round(warmup * fps)), n_fade)
+    n_leaf = model.n_leaf if (ext == ".glb" and gopt.leaves and gopt.flutter_targets > 0) or (
+        ext == ".npz" and args.leaf_angles and not args.no_leaves) else 0
+    # recorded per frame: rotations (the record and its sign-continuous copy, 2 x n_branch x 4 doubles) and the
+    # leaf angles (n_leaf x 3 floats); the export then works tree by tree
+    series = (n_frames + n_fade) * (model.n_branch * 64 + n_leaf * 12)
+    limit = None if args.memory_limit is None else validate.number("--memory-limit", args.memory_limit, min=0.0,
+                                                                   min_inclusive=False, unit="GiB", text=True)
+    if limit is None:
+        budget.check_memory("--seconds/--fps", series)
+    elif series > limit * 2**30:
+        raise validate.ParameterError(f"--seconds/--fps: the run would keep about {series / 2**30:.3g} GiB of series "
+                                      f"in memory, over --memory-limit {limit:g} GiB; shorten the run")
+    budget.check("export", scene.sim, budget.substeps(scene.sim, 1.0 / fps, n_pre + n_frames), n_leaf,
+                 n_pre + n_frames)
     check_output_path(path)  # create the folder, prove a file can be made there: before the bake
     progress = not args.quiet and sys.stderr.isatty()
     t0 = time.perf_counter()
@@ -112,8 +167,27 @@ def run(args: argparse.Namespace) -> int:
         need_leaves = gopt.leaves and gopt.flutter_targets > 0 and ext != ".vat"
     else:
         need_leaves = ext == ".npz" and args.leaf_angles and not args.no_leaves
-    motion = bake(scene, seconds, fps, warmup_s=warmup, loop=args.loop, loop_fade_s=fade,
-                  leaves=need_leaves, progress=progress)
+    ran = None
+    if workers is None and args.scheduler is None:
+        motion = bake(scene, seconds, fps, warmup_s=warmup, loop=args.loop, loop_fade_s=fade,
+                      leaves=need_leaves, progress=progress)
+    else:
+        from .distributed import DistributedBakeError, distributed_bake, open_client
+        from .motion import plan
+
+        pl = plan(seconds, fps, warmup_s=warmup, loop=args.loop, loop_fade_s=fade, leaves=need_leaves)
+        client, cluster = open_client(workers, args.scheduler)  # an unreachable scheduler: one line, nothing baked
+        try:
+            n_workers = len(client.scheduler_info().get("workers", {}))
+            motion, ran = distributed_bake(scene, pl, client, progress=progress)
+            ran["workers"] = n_workers
+        except DistributedBakeError as e:
+            print(f"treesway export: error: {e}", file=sys.stderr)
+            return 3
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
     res = export(motion, path, gopt, progress=progress)
     wall = time.perf_counter() - t0
     size = res.size_bytes
@@ -121,11 +195,20 @@ def run(args: argparse.Namespace) -> int:
     what = f"{motion.n_frames} frames at {fps:g} fps ({motion.duration_s:g} s{', looped' if motion.loop else ''})"
     print(f"wrote {path} ({human}, {size} bytes): {model.name}, {model.n_branch} branches, {what}, "
           f"in {wall:.1f} s")
+    if ran is not None:
+        print(f"  baked on {ran['workers']} Dask worker{'s' if ran['workers'] != 1 else ''}: {model.n_tree} trees in "
+              f"{ran['groups']} groups that cannot touch (largest {ran['largest_group']}), {ran['tasks']} tasks, "
+              f"{ran['worker_s']:.1f} s of worker time")
     st = res.stats
     if st is not None and getattr(st, "n_joints", None):
         joints = ", ".join(str(j) for j in st.n_joints) if len(st.n_joints) <= 4 else f"{max(st.n_joints)} at most"
-        print(f"  joints: {joints} (budget {gopt.max_joints}) for {model.n_branch} branches; tip error against the "
+        print(f"  joints: {joints} (budget {gopt.joints}) for {model.n_branch} branches; tip error against the "
               f"full simulation over the clip: RMS {st.tip_error_rms_cm:.2f} cm, max {st.tip_error_max_cm:.2f} cm")
+        if getattr(st, "keyframes_total", 0):
+            what = "quantised, " if gopt.quantize else ""
+            print(f"  {what}{st.keyframes_kept} of {st.keyframes_total} joint keyframes kept "
+                  f"(tolerance {gopt.keyframe_tolerance_m:g} m); the joint budget alone: RMS "
+                  f"{st.joint_budget_error_rms_cm:.2f} cm, max {st.joint_budget_error_max_cm:.2f} cm")
     if st is not None and not args.quiet and hasattr(st, "n_leaf_nodes"):
         if st.n_leaves:
             where = (f"{st.n_leaf_nodes} cluster meshes" if st.rig == "nodes" else

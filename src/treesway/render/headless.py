@@ -110,11 +110,14 @@ def render_video(out: Path | str, model: TreeModel, wind: WindParams, dynamics: 
     """Render ``settings.seconds`` of the scene to ``out`` (MP4, GIF, PNG or
     a folder of PNGs by its extension). Returns timing statistics. Leaves no
     file behind on an error or an interrupt."""
+    from treesway import validate
+
     from .video import check_writable, output_kind
 
     st = settings or RenderSettings()
-    if not st.seconds > 0 or not st.fps > 0:
-        raise ParameterError("--seconds and --fps must be positive")
+    validate.duration("--seconds", st.seconds)
+    validate.number("--fps", st.fps, min=1.0, max=240.0, unit="frames/s")
+    validate.duration("--warmup", st.warmup, positive=False)
     output_kind(out)
     check_writable(out)
     scenes, captions = build_scenes(model, wind, dynamics, seed, st.compare, st.leaves)

@@ -23,6 +23,8 @@ motion runs in real time whatever the frame rate.
 
 from __future__ import annotations
 
+import sys
+import textwrap
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -31,6 +33,7 @@ import numpy as np
 
 from treesway.dynamics import DynamicsParams
 from treesway.model import TreeModel, without_leaves
+from treesway.validate import ParameterError, SimulationError
 from treesway.wind import WindParams
 
 HELP = ("Left/Right wind dir   Up/Down speed   T/G turbulence   B/V beta\n"
@@ -112,6 +115,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.pull: Pull | None = None
             self.pulled: Pull | None = None  # the last branch pulled (logged while it rings down)
             self.log: list[str] = []
+            self._message_until = 0.0
+            self.failed: str | None = None  # a SimulationError: shown instead of the torn tree
 
         def _new_scene(self, state):
             m = model if self.leafy else leafless_model
@@ -121,11 +126,20 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.scene = self._new_scene(self.scene.state)
 
         def on_render(self, t: float, frametime: float):
-            if not self.paused or self.step_once:
+            if self.failed is None and (not self.paused or self.step_once):
                 dt = min(max(frametime, 1e-3), 0.05) if not self.step_once else 1 / 30
-                advance_pulled(self.scene, self.pull, dt)
+                try:
+                    advance_pulled(self.scene, self.pull, dt)
+                except SimulationError as e:
+                    self.failed = str(e)
                 self.step_once = False
                 self._log_pull()
+            if self.failed is not None:  # never draw a non-finite state
+                self.screen.clear()
+                w, h = self.screen.size
+                text = "\n".join(["simulation stopped:", *textwrap.wrap(self.failed, 72), "R: reset   Q: quit"])
+                self.overlay.draw(text, (w, h), 10, 10, "tl")
+                return
             self.renderer.show_leaves = self.leafy
             self.renderer.update(self.scene)
             self.screen.clear()
@@ -148,6 +162,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self.overlay.draw(self._readout, (w, h), 10, 10, "tl")
             if self.show_help:
                 self.overlay.draw(HELP, (w, h), 10, h - 10, "bl")
+            if self.message and time.perf_counter() < self._message_until:
+                self.overlay.draw(self.message, (w, h), w // 2, h - 10, "bc")
 
         def _wind(self, **kw):
             self.wind_params = replace(self.wind_params, **kw).validated()
@@ -186,6 +202,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self.step_once = True
             elif key == k.R:
                 self.pull = self.pulled = None
+                self.failed = None
                 self.scene = self._new_scene(None)
                 self.camera = camera_for(model, self.cam_names[self.cam_index])
             elif key == k.P:
@@ -198,10 +215,23 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             elif key == k.H:
                 self.show_help = not self.show_help
             elif key == k.F12:
-                self.screenshot()
+                self.try_screenshot()
             elif key in (k.Q, k.ESCAPE):
                 self.wnd.close()
             self._fps_t = 0.0  # refresh the readout now
+
+        def try_screenshot(self) -> None:
+            """F12: a screenshot, or -- if it cannot be written -- say so on
+            stderr and in the window, and keep running."""
+            try:
+                path = self.screenshot()
+            except (OSError, ValueError) as e:
+                reason = getattr(e, "strerror", None) or " ".join(str(e).split())
+                self.message = f"screenshot not saved: cannot write into {str(screenshot_dir)!r} ({reason})"
+                print(f"treesway view: warning: {self.message}", file=sys.stderr, flush=True)
+            else:
+                self.message = f"saved {path}"
+            self._message_until = time.perf_counter() + 4.0
 
         def screenshot(self) -> Path:
             from PIL import Image
@@ -212,8 +242,12 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             screenshot_dir.mkdir(parents=True, exist_ok=True)
             path = screenshot_dir / f"treesway-{self.shots:04d}.png"
             tmp = path.with_suffix(".partial.png")
-            Image.fromarray(np.ascontiguousarray(img)).save(tmp)
-            tmp.replace(path)
+            try:
+                Image.fromarray(np.ascontiguousarray(img)).save(tmp, format="PNG")
+                tmp.replace(path)
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
             self.shots += 1
             return path
 
@@ -282,9 +316,10 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
     Viewer.samples = samples
     try:
         mglw.run_window_config(Viewer, args=["--window", "pyglet"])
+    except ParameterError as e:  # a value refused while running: say which, not "no window"
+        print(f"treesway view: error: {e}", file=sys.stderr)
+        return 2
     except Exception as e:  # no usable display / GL in the window system
-        import sys
-
         msg = " ".join(str(e).split()) or type(e).__name__
         print(f"treesway view: error: cannot open a window ({msg}); for headless video use "
               "`treesway render -o out/treesway.mp4`", file=sys.stderr)
