@@ -122,7 +122,7 @@ def aero_forces(parent, length, rot, tip, ex, ez, v, wood_coef,
     across the flow) + Eqs. 11-15 on each plane + any external force. The wind
     at each tip is ``wind0 + frac (wind1 - wind0)``. Air velocities are
     relative to the branch's *own* tip velocity (Eq. 17 damping without
-    feeding the ancestors' motion back, METHOD.md §3.2)."""
+    feeding the ancestors' motion back, docs/physics.md §3)."""
     n = parent.shape[0]
     for i in range(n):
         wx = wind0[i, 0] + frac * (wind1[i, 0] - wind0[i, 0])

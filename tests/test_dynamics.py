@@ -167,7 +167,7 @@ def test_kernels_match_branch_by_branch_reference():
 
 
 def test_trunk_feels_the_leaves(small):
-    """The load of the leaf clusters reaches the trunk (METHOD.md §3.2's trap)."""
+    """The load of the leaf clusters reaches the trunk (the trap in docs/physics.md §3, Propagation)."""
     sim = Simulator(small, WindField(WindParams(turbulence=0.0)), DynamicsParams())
     for _ in range(60):
         sim.step(1 / 30)

@@ -66,7 +66,7 @@ def test_generator_is_seeded():
 
 
 def test_effective_mass_uses_lever_arm(paper):
-    """The carried mass counts with its lever arm (METHOD.md §3.2): a main
+    """The carried mass counts with its lever arm (docs/physics.md §3): a main
     limb's effective tip mass is several times the mass it carries, so it
     rings near 1 Hz; lumping the carried mass at its tip would make it ring
     several times faster."""

@@ -507,7 +507,7 @@ def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
                 e1y = st.ez[i, 1]
                 e1z = st.ez[i, 2]
                 # air velocity relative to the branch's *own* tip (Eq. 17 damping
-                # without feeding the ancestors' motion back, METHOD.md §3.2)
+                # without feeding the ancestors' motion back, docs/physics.md §3)
                 rx = wx - (e0x * st.v[i, 0] + e1x * st.v[i, 1])
                 ry = wy - (e0y * st.v[i, 0] + e1y * st.v[i, 1])
                 rz = wz - (e0z * st.v[i, 0] + e1z * st.v[i, 1])
@@ -625,7 +625,7 @@ def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
 
 @njit(**PARALLEL)
 def spring_frame(br, pl, prm, wind, t, noise_load, carried, st):
-    """One quasi-static pose of the baseline (METHOD.md §2.1), tree by tree.
+    """One quasi-static pose of the baseline (docs/physics.md §4), tree by tree.
 
     Load: horizontal drag only, the same magnitude law as the aero method's
     drag, on the planes and the bare wood, with the directional wind

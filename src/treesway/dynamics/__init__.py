@@ -30,7 +30,7 @@ front), ``threads`` (how many threads the kernels use) and ``reference``
 (plain versions for tests). The compiled code is in
 :mod:`treesway.kernels`.
 
-Effective mass, damping and the sub-step (METHOD.md §3.2): a branch's tip
+Effective mass, damping and the sub-step (docs/physics.md §3): a branch's tip
 obeys ``m_eff a = f - k u - c v`` with ``m_eff`` the rotational inertia about
 its base of all it carries over ``L^2``, ``c`` structural (``2 zeta sqrt(k
 m)``) plus the aerodynamic damping that comes from evaluating the air velocity
