@@ -37,6 +37,9 @@ from treesway.dynamics import max_threads, set_threads
 from treesway.generate import generated_params
 from treesway.scene import Scene, warm_up
 
+DYNAMICS_ONLY = DynamicsParams(collisions=False)
+"""The branch dynamics without the contact pass (what the frozen kernel computes)."""
+
 
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
@@ -137,7 +140,7 @@ def section_paper(frames: int, dt: float) -> None:
     set_threads(1)
     base = BaselineAero(paper, wind, DynamicsParams())
     base.step(dt)
-    lib = Simulator(paper, wind, DynamicsParams())
+    lib = Simulator(paper, wind, DYNAMICS_ONLY)
     lib.step(dt)
     sps_b, sps_l = 0.0, 0.0
     for _ in range(4):  # interleaved
@@ -152,7 +155,12 @@ def section_paper(frames: int, dt: float) -> None:
     print(f"  library        {sps_l:9.0f} sub-steps/s ({n_l} of {h_l * 1e3:.2f} ms a frame): {rt_l:6.1f}x real time"
           f" = {rt_l / h_b:,.0f} frozen sub-steps/s equivalent; {rt_l / rt_b:.2f}x the frozen kernel"
           f"   goals >= 64x, >= 13,000")
-    spring = Simulator(paper, wind, DynamicsParams(method="spring"))
+    touch = Simulator(paper, wind, DynamicsParams())
+    touch.step(dt)
+    sps_c = best_rate(touch, frames, dt)
+    print(f"  with contact   {sps_c:9.0f} sub-steps/s: {sps_c * h_l:6.1f}x real time (the default: branches "
+          f"collide; the kernels above run without the contact pass, as the frozen kernel does)")
+    spring = Simulator(paper, wind, DynamicsParams(method="spring", collisions=False))
     spring.step(dt)
     print(f"  spring         {best_rate(spring, frames, dt):9.0f} steps/s (quasi-static: one a frame)")
     st = treesway.rest_state(paper)
@@ -213,9 +221,14 @@ def section_forest(quick: bool) -> None:
         for leaves in (False, True):
             for n in ((1, max_threads()) if k <= 100 or not leaves else (max_threads(),)):
                 set_threads(n)
-                scene = Scene(model, wind, DynamicsParams())
+                scene = Scene(model, wind, DYNAMICS_ONLY)
                 out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False, leaves=leaves)
                 parts.append((leaves, n, out["realtime_factor"]))
+        if k <= 100 or not quick:
+            set_threads(max_threads())
+            scene = Scene(model, wind, DynamicsParams())
+            out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False)
+            parts.append(("contact", max_threads(), out["realtime_factor"]))
         base = BaselineAero(model, WindField(wind), DynamicsParams())
         base.step(1 / 30)
         nf = 3 if k == 100 else 1
@@ -223,7 +236,8 @@ def section_forest(quick: bool) -> None:
         rt_b = sps_b * base.substeps(1 / 30)[1]
         print(f"  {k:>5} trees ({model.n_branch:,} branches, {model.n_leaf:,} leaves), {seconds:g} s simulated:")
         for leaves, n, rt in parts:
-            what = "with CPU leaf transforms" if leaves else "dynamics + statistics   "
+            what = {"contact": "with contact (default) ", True: "with CPU leaf transforms",
+                    False: "dynamics + statistics   "}[leaves]
             print(f"     {what} {n} thread{'s' if n > 1 else ' '}: {rt:6.2f}x real time")
         print(f"     frozen kernel, dynamics only, 1 thread: {rt_b:6.2f}x real time"
               + ("   goals (100 trees, 2 threads) >= 2x, >= 1x with leaves" if k == 100 else ""))
@@ -244,7 +258,7 @@ def section_branch_steps(quick: bool) -> None:
         row = []
         for n in (1, max_threads()):
             set_threads(n)
-            sim = Simulator(model, wind, DynamicsParams())
+            sim = Simulator(model, wind, DYNAMICS_ONLY)
             sim.step(1 / 30)
             row.append((n, best_rate(sim, frames, 1 / 30, reps=3, count=lambda s: s.state.branch_steps)))
         n_sub = sim.substeps(1 / 30)[0]
