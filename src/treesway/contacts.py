@@ -158,14 +158,15 @@ _CELL_OFFSET = 1 << 20  # cell coordinates are packed into one int64 key, 21 bit
 
 
 @njit(cache=True)
-def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - compiled
+def _grid_pairs(base, tip, radius, parent, reach, cell, grow):  # pragma: no cover - compiled
     """(p, 2) pairs (i < j, sorted) of capsules that are not at a joint and
-    whose axes may be closer than ``r_i + r_j + reach``: each capsule's box,
-    grown by its radius and ``reach / 2``, goes into every cell of a uniform
-    grid that it overlaps (cells hashed into a table twice the entries' size,
-    filled by a counting sort, the entries then laid out bucket by bucket);
-    boxes that overlap are listed once, in the cell that holds the low corner
-    of their intersection."""
+    whose axes may be closer than ``r_i + r_j + reach + grow_i + grow_j``:
+    each capsule's box, grown by its radius, ``reach / 2`` and its own
+    ``grow``, goes into every cell of a uniform grid that it overlaps (cells
+    hashed into a table twice the entries' size, filled by a counting sort,
+    the entries of one cell then laid out next to each other with their
+    boxes); boxes that overlap are listed once, in the cell that holds the
+    low corner of their intersection."""
     n = base.shape[0]
     lo = np.empty((n, 3))
     hi = np.empty((n, 3))
@@ -174,7 +175,7 @@ def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - c
     inv = 1.0 / cell
     total = 0
     for i in range(n):
-        g = radius[i] + 0.5 * reach
+        g = radius[i] + 0.5 * reach + grow[i]
         k = 1
         for a in range(3):
             lo[i, a] = min(base[i, a], tip[i, a]) - g
@@ -189,16 +190,18 @@ def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - c
     mask = size - 1
     e_key = np.empty(total, np.int64)
     e_own = np.empty(total, np.int64)
+    e_b = np.empty(total, np.int64)
     count = np.zeros(size + 1, np.int64)
     m = 0
     for i in range(n):
         for x in range(c0[i, 0], c1[i, 0] + 1):
             for y in range(c0[i, 1], c1[i, 1] + 1):
                 for z in range(c0[i, 2], c1[i, 2] + 1):
-                    key = (x << 42) | (y << 21) | z
-                    e_key[m] = key
+                    b = ((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask
+                    e_key[m] = (x << 42) | (y << 21) | z
                     e_own[m] = i
-                    count[((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask] += 1
+                    e_b[m] = b
+                    count[b] += 1
                     m += 1
     start = 0
     for b in range(size):  # bucket starts
@@ -209,59 +212,101 @@ def _grid_pairs(base, tip, radius, parent, reach, cell):  # pragma: no cover - c
     s_key = np.empty(total, np.int64)  # entries bucket by bucket, so the pair loop reads them in order
     s_own = np.empty(total, np.int64)
     for e in range(total):
-        key = e_key[e]
-        x = key >> 42
-        y = (key >> 21) & ((1 << 21) - 1)
-        z = key & ((1 << 21) - 1)
-        b = ((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask
+        b = e_b[e]
         q = count[b]
-        s_key[q] = key
+        s_key[q] = e_key[e]
         s_own[q] = e_own[e]
         count[b] = q + 1
-    # count[b] is now the end of bucket b, i.e. the start of bucket b + 1
-    out = np.empty((max(16, 4 * n), 2), np.int64)
-    n_out = 0
+    # count[b] is now the end of bucket b: order each bucket by cell (a stable
+    # insertion sort; a bucket rarely holds more than one cell), so that the
+    # entries of one cell are next to each other
     s0 = 0
     for b in range(size):
         s1 = count[b]
-        for p in range(s0, s1):
+        for p in range(s0 + 1, s1):
             key = s_key[p]
+            own = s_own[p]
+            q = p - 1
+            while q >= s0 and s_key[q] > key:
+                s_key[q + 1] = s_key[q]
+                s_own[q + 1] = s_own[q]
+                q -= 1
+            s_key[q + 1] = key
+            s_own[q + 1] = own
+        s0 = s1
+    box = np.empty((total, 6))  # each entry's box, in entry order
+    for p in range(total):
+        i = s_own[p]
+        for a in range(3):
+            box[p, a] = lo[i, a]
+            box[p, 3 + a] = hi[i, a]
+    out_i = np.empty(max(16, 4 * n), np.int64)
+    out_j = np.empty(max(16, 4 * n), np.int64)
+    n_out = 0
+    r0 = 0
+    while r0 < total:  # runs of entries of one cell
+        key = s_key[r0]
+        r1 = r0 + 1
+        while r1 < total and s_key[r1] == key:
+            r1 += 1
+        for p in range(r0, r1):
+            lx = box[p, 0]
+            ly = box[p, 1]
+            lz = box[p, 2]
+            hx = box[p, 3]
+            hy = box[p, 4]
+            hz = box[p, 5]
             i = s_own[p]
-            for q in range(p + 1, s1):
-                if s_key[q] != key:
-                    continue  # another cell in the same bucket
-                j = s_own[q]
-                if (lo[i, 0] > hi[j, 0] or lo[j, 0] > hi[i, 0] or lo[i, 1] > hi[j, 1] or lo[j, 1] > hi[i, 1]
-                        or lo[i, 2] > hi[j, 2] or lo[j, 2] > hi[i, 2]):
+            for q in range(p + 1, r1):
+                if (lx > box[q, 3] or box[q, 0] > hx or ly > box[q, 4] or box[q, 1] > hy
+                        or lz > box[q, 5] or box[q, 2] > hz):
                     continue
+                j = s_own[q]
                 # list the pair only in the cell of the low corner of the boxes' intersection
                 if ((max(c0[i, 0], c0[j, 0]) << 42) | (max(c0[i, 1], c0[j, 1]) << 21)
                         | max(c0[i, 2], c0[j, 2])) != key:
                     continue
                 if parent[i] == j or parent[j] == i or (parent[i] == parent[j] and parent[i] >= 0):
                     continue  # a joint: touching by construction
-                if n_out == out.shape[0]:
-                    grown = np.empty((2 * out.shape[0], 2), np.int64)
-                    grown[:n_out] = out[:n_out]
-                    out = grown
-                out[n_out, 0] = min(i, j)
-                out[n_out, 1] = max(i, j)
+                if n_out == out_i.shape[0]:
+                    grown = np.empty(2 * n_out, np.int64)
+                    grown[:n_out] = out_i[:n_out]
+                    out_i = grown
+                    grown = np.empty(2 * n_out, np.int64)
+                    grown[:n_out] = out_j[:n_out]
+                    out_j = grown
+                out_i[n_out] = min(i, j)
+                out_j[n_out] = max(i, j)
                 n_out += 1
-        s0 = s1
-    pk = np.empty(n_out, np.int64)
+        r0 = r1
+    # sorted by (i, j): a counting sort by i, then each i's few j in order
+    row = np.zeros(n + 1, np.int64)
     for p in range(n_out):
-        pk[p] = out[p, 0] * n + out[p, 1]
-    pk = np.sort(pk)
+        row[out_i[p] + 1] += 1
+    for i in range(n):
+        row[i + 1] += row[i]
+    fill = row[:n].copy()
     res = np.empty((n_out, 2), np.int64)
     for p in range(n_out):
-        res[p, 0] = pk[p] // n
-        res[p, 1] = pk[p] % n
+        i = out_i[p]
+        q = fill[i]
+        res[q, 0] = i
+        res[q, 1] = out_j[p]
+        fill[i] = q + 1
+    for i in range(n):
+        for p in range(row[i] + 1, row[i + 1]):
+            j = res[p, 1]
+            q = p - 1
+            while q >= row[i] and res[q, 1] > j:
+                res[q + 1, 1] = res[q, 1]
+                q -= 1
+            res[q + 1, 1] = j
     return res
 
 
 @njit(cache=True)
-def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma: no cover - compiled
-    """The pairs closer than ``r_i + r_j + reach`` in this pose that do not
+def _filter_pairs(pairs, base, tip, radius, reach, grow, base0, tip0, gap):  # pragma: no cover - compiled
+    """The pairs closer than ``r_i + r_j + reach + grow_i + grow_j`` in this pose that do not
     overlap at rest, each one's contact gap (``gap``, or its clearance at rest
     where that is smaller, so that no pair is in contact at rest) and its
     distance in this pose."""
@@ -275,7 +320,7 @@ def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma:
         rr = radius[i] + radius[j]
         d, _s, _t = _closest(base, tip, i, j, v)
         dist[p] = d
-        if d >= rr + reach:
+        if d >= rr + reach + grow[i] + grow[j]:
             continue
         d0, _s, _t = _closest(base0, tip0, i, j, v)
         if d0 < rr:
@@ -300,15 +345,20 @@ def _filter_pairs(pairs, base, tip, radius, reach, base0, tip0, gap):  # pragma:
     return out, out_gap, out_dist
 
 
+_LOW = -1e300  # below any distance (fastmath assumes no infinities)
+
+
 @njit(cache=True, fastmath=True)
-def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, step):  # pragma: no cover - compiled
-    """How far the ends of the branches have moved from two poses, m: the
-    largest and second largest over the branches from the first (a branch's
-    distance being its farther end's), and the largest from the second;
-    ``step[i]``: how far an end of branch i has moved from the second."""
-    w_ref = 0.0
-    w_ref2 = 0.0
-    w_prev = 0.0
+def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step):  # pragma: no cover - compiled
+    """How far the branches have moved, m: ``step[i]``, how far an end of
+    branch i has moved from the second pose (``prev_*``); and, with ``D_i``
+    how far an end has moved from the first (``ref_*``), the largest and
+    second largest over the branches of ``D_i - grow_i`` and of
+    ``D_i - grow_i + step_i``."""
+    m1 = _LOW
+    m2 = _LOW
+    f1 = _LOW
+    f2 = _LOW
     for i in range(base.shape[0]):
         rb = 0.0
         rt = 0.0
@@ -319,29 +369,21 @@ def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, step):  # pra
             rt += (tip[i, a] - ref_tip[i, a]) ** 2
             pb += (base[i, a] - prev_base[i, a]) ** 2
             pt += (tip[i, a] - prev_tip[i, a]) ** 2
-        r = max(rb, rt)
-        if r > w_ref:
-            w_ref2 = w_ref
-            w_ref = r
-        elif r > w_ref2:
-            w_ref2 = r
-        w_prev = max(w_prev, pb, pt)
-        step[i] = math.sqrt(max(pb, pt))
-    return math.sqrt(w_ref), math.sqrt(w_ref2), math.sqrt(w_prev)
-
-
-@njit(cache=True)
-def _max_moved(base, tip, ref_base, ref_tip):  # pragma: no cover - compiled
-    """Largest distance an end of a branch has moved from the reference pose, m."""
-    worst = 0.0
-    for i in range(base.shape[0]):
-        db = 0.0
-        dt = 0.0
-        for a in range(3):
-            db += (base[i, a] - ref_base[i, a]) ** 2
-            dt += (tip[i, a] - ref_tip[i, a]) ** 2
-        worst = max(worst, db, dt)
-    return math.sqrt(worst)
+        r = math.sqrt(max(rb, rt)) - grow[i]
+        q = math.sqrt(max(pb, pt))
+        step[i] = q
+        if r > m1:
+            m2 = m1
+            m1 = r
+        elif r > m2:
+            m2 = r
+        r += q
+        if r > f1:
+            f2 = f1
+            f1 = r
+        elif r > f2:
+            f2 = r
+    return m1, m2, f1, f2
 
 
 @njit(cache=True, fastmath=True)
@@ -373,12 +415,14 @@ def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover -
 
 
 @njit(cache=True, fastmath=True)
-def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip, near, only, restrict,
+def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip, cross, only, restrict,
             c_pair, c_n, c_err, c_s, c_t):  # pragma: no cover - compiled
     """Contacts among the candidates: the pairs closer than r_i + r_j + gap,
-    and the pairs whose closest direction flipped since the previous pose
-    (they passed through each other within the frame; ``near`` bounds how far
-    apart such a pair can be now). Per contact: its candidate index, normal
+    and (with ``cross``) the pairs whose closest direction flipped since the
+    previous pose (they passed through each other within the frame: such a
+    pair is now, and was then, at most ``step[i] + step[j]`` farther apart
+    than touching, the most two points of the two axes can have parted since
+    they met when the ends moved straight). Per contact: its candidate index, normal
     (from j to i, on the side the pair came from), ``err`` = signed distance
     along the normal minus the target ``r_i + r_j + gap / 2`` (negative: to be
     pushed apart) and the fractions s, t of the closest points. Returns the
@@ -387,7 +431,8 @@ def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip,
     of branch i has since moved ``step[i]`` (kept up to date: exact where
     computed, else lowered by ``step[i] + step[j]``; a pair whose bound keeps
     it out of reach is skipped). With ``restrict``, only the pairs with a branch
-    marked in ``only`` (the ones the projection moved), computed exactly."""
+    marked in ``only`` (the ones the projection moved; ``step`` then holds how
+    far the projection moved each of them, and the others count as still)."""
     v = np.empty(3)
     w = np.empty(3)
     n_c = 0
@@ -395,15 +440,21 @@ def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip,
     for p in range(cand.shape[0]):
         i = cand[p, 0]
         j = cand[p, 1]
-        if restrict and not (only[i] or only[j]):
-            continue
+        if restrict:
+            if not (only[i] or only[j]):
+                continue
+            si = step[i] if only[i] else 0.0
+            sj = step[j] if only[j] else 0.0
+        else:
+            si = step[i]
+            sj = step[j]
+        near = si + sj if cross else 0.0
         rr = radius[i] + radius[j]
         g = cand_gap[p]
-        if not restrict:
-            bound = lower[p] - step[i] - step[j]  # segments whose ends moved <= s_i, s_j came <= s_i + s_j closer
-            if bound >= rr + g + near:
-                lower[p] = bound
-                continue
+        bound = lower[p] - si - sj  # segments whose ends moved <= s_i, s_j came <= s_i + s_j closer
+        if bound >= rr + g + near:
+            lower[p] = bound
+            continue
         d, s, t = _closest(base, tip, i, j, v)
         lower[p] = d
         if d >= rr + g + near:
@@ -665,14 +716,15 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
 
 @njit(cache=True, fastmath=True)
 def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
-                  ref_base, ref_tip):  # pragma: no cover - compiled
+                  ref_base, ref_tip, grow, step):  # pragma: no cover - compiled
     """The pose (Fig. 5) of the branches whose ``u`` changed and of their
     subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
     restricted to those branches (kept here: numba's cache does not follow
     jitted helpers into other files). Marks the subtrees in ``changed`` too
-    (the caller clears it) and returns the largest and second largest
-    distance an end of a recomputed branch now is from ``ref_base`` /
-    ``ref_tip``, m."""
+    (the caller clears it), writes in ``step[i]`` how far an end of each
+    recomputed branch moved, and returns the number of recomputed branches and
+    the largest and second largest over them of ``D_i - grow_i``, ``D_i``
+    being how far an end of branch i now is from ``ref_base`` / ``ref_tip``, m."""
     n = parent.shape[0]
     first = n
     for i in range(n):
@@ -680,14 +732,17 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
             first = i
             break
     pre = np.empty((3, 3))
-    far = 0.0
-    far2 = 0.0
+    far = _LOW
+    far2 = _LOW
+    n_posed = 0
     for i in range(first, n):
         p = parent[i]
         if not changed[i]:
             if p < 0 or not changed[p]:
                 continue
             changed[i] = True  # a descendant of a moved branch
+        ob0, ob1, ob2 = pos[i, 0], pos[i, 1], pos[i, 2]
+        ot0, ot1, ot2 = tip[i, 0], tip[i, 1], tip[i, 2]
         if p < 0:
             for a in range(3):
                 pos[i, a] = attach[i, a]
@@ -716,34 +771,40 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
             rot[i, a, 1] = px * tx + py * ty + pz * tz
             rot[i, a, 2] = -px * kk * tx * tz - py * tz + pz * (1.0 - kk * tz * tz)
             tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
+        mb = (pos[i, 0] - ob0) ** 2 + (pos[i, 1] - ob1) ** 2 + (pos[i, 2] - ob2) ** 2
+        mt = (tip[i, 0] - ot0) ** 2 + (tip[i, 1] - ot1) ** 2 + (tip[i, 2] - ot2) ** 2
+        step[i] = math.sqrt(max(mb, mt))
+        n_posed += 1
         db = 0.0
         dt = 0.0
         for a in range(3):
             db += (pos[i, a] - ref_base[i, a]) ** 2
             dt += (tip[i, a] - ref_tip[i, a]) ** 2
-        r = max(db, dt)
+        r = math.sqrt(max(db, dt)) - grow[i]
         if r > far:
             far2 = far
             far = r
         elif r > far2:
             far2 = r
-    return math.sqrt(far), math.sqrt(far2)
+    return n_posed, far, far2
 
 
 @njit(cache=True, fastmath=True)
-def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_skin, cover,
+def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, half_skin,
                   parent, depth, rel_rot, attach, length, radius, lower, eff_mass, fixed_roots,
                   iterations, friction, velocities, mass_ratio, first,
                   u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
                   du, changed, step):  # pragma: no cover - compiled
     """One frame's contact pass in one call: up to four rounds of narrow
-    phase, projection and pose. Returns -1 (and changes nothing) when two
-    branches have together moved more than the skin (``2 half_skin``) since
-    the candidate list was built, so that a pair not in it may be in reach, or
-    (first call) when the list, which holds the pairs within
-    ``r_i + r_j + cover`` of each other when it was built, may miss a pair that
-    passed through another in this frame (the caller rebuilds it and calls
-    again), else the number of contacts of the first round. ``first``: the frame's first call (it looks
+    phase, projection and pose. The candidate list holds the pairs within
+    ``r_i + r_j + gap + skin + grow_i + grow_j`` of each other when it was
+    built (``grow``: each branch's step in that frame), so a pair not in it
+    is in reach only if ``D_i + D_j > skin + grow_i + grow_j`` (``D``: how far
+    a branch has moved since the build; skin = ``2 half_skin``), and may have
+    passed through each other in this frame only if
+    ``D_i + D_j + step_i + step_j`` exceeds that. Returns -1 (and changes
+    nothing) when this may be so for some pair (the caller rebuilds the list
+    and calls again), else the number of contacts of the first round. ``first``: the frame's first call (it looks
     for pairs that passed through each other and corrects velocities); a
     later call, after the projection itself moved a branch past the skin and
     the list was rebuilt, only projects. ``stats``: [contacts, crossings,
@@ -752,19 +813,20 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
     each contact of the first call's first round. ``c_*``: work buffers of at
     least one entry per candidate; ``du`` (n, 2) zeros and ``changed`` (n,)
     False, both left so."""
-    top1, top2, since = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, step)
-    moved = top1 + top2  # a pair of branches came at most this much closer since the build
-    near = 2.0 * since if first else 0.0
-    if moved > 2.0 * half_skin or (first and near > cover - moved):
+    top1, top2, f1, f2 = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step)
+    moved = top1 + top2  # no pair of branches came more than this closer since the build than its grow allows
+    # a pair that passed through each other in this frame is now within step_i + step_j of touching
+    if (f1 + f2 if first else moved) > 2.0 * half_skin:
         return -1
     max_rows = 2 * (int(depth.max()) + 1)
     n_total = 0
     n_cross = 0
+    stale = False  # the last projection moved branches that no narrow phase has looked at since
     for rnd in range(4):
         # after the first round, only pairs with a branch that the projection moved can have changed
         n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
-                           near if rnd == 0 else 0.0,
-                           changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
+                           first and rnd == 0, changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
+        stale = False
         if rnd == 0:
             n_total = n_c
             n_cross = n_x
@@ -782,17 +844,24 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, half_s
         _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
                rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
                mass_ratio, max_rows, du, changed, u, v)
-        far, far2 = _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
-                                  ref_base, ref_tip)
+        n_posed, far, far2 = _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
+                                           ref_base, ref_tip, grow, step)
+        stale = True
         # the two largest of the moved branches' and the others' distances bound the new pair
         if far > top1:
             top1, top2 = far, max(top1, far2)
         else:
             top2 = max(top2, far)
         moved = top1 + top2
-        if worst >= 0.0 and far == 0.0:
+        if worst >= 0.0 and n_posed == 0:
             break  # no pair was too close and nothing moved: this round corrected velocities only
         # else the next round looks again at the pairs of the branches that moved (and their distances)
+    if stale:  # the last round's moves: the lower bounds of the pairs they touch come down by them
+        for p in range(cand.shape[0]):
+            i = cand[p, 0]
+            j = cand[p, 1]
+            if changed[i] or changed[j]:
+                lower[p] -= (step[i] if changed[i] else 0.0) + (step[j] if changed[j] else 0.0)
     for i in range(changed.shape[0]):
         changed[i] = False
     prev_base[:] = pos
@@ -827,7 +896,8 @@ def capsule_pairs(base: F64, tip: F64, radius: F64, parent: NDArray[np.integer],
     parent = np.ascontiguousarray(parent, np.int64)
     if base.shape[0] < 2:
         return np.zeros((0, 2), np.int64)
-    cand = _grid_pairs(base, tip, radius, parent, float(reach), _cell_size(base, tip, radius, reach))
+    cand = _grid_pairs(base, tip, radius, parent, float(reach), _cell_size(base, tip, radius, reach),
+                       np.zeros(base.shape[0]))
     d = segment_distances(cand, base, tip)
     return cand[d < radius[cand[:, 0]] + radius[cand[:, 1]] + reach]
 
@@ -934,7 +1004,8 @@ class Contacts:
         self._ref_base, self._ref_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose of the last build
         self._prev_base, self._prev_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose after the last pass
         self._started = False
-        self._cover = self.params.skin_m
+        self._still = np.zeros(n)
+        self._grow = np.zeros(n)  # each branch's step in the frame of the last build, m
         self._stats = np.zeros(4, np.int64)
         self._found = np.empty(0, np.int64)
         self._c_pair = np.empty(0, np.int64)
@@ -961,18 +1032,17 @@ class Contacts:
         cand, n = self._pairs_of
         return cand[self._found[:n]]
 
-    def _rebuild(self, base: F64, tip: F64) -> None:
+    def _rebuild(self, base: F64, tip: F64, grow: F64) -> None:
         # the list must hold the pairs that can touch before the next rebuild
         # (the skin), and the pairs that may have passed through each other in
-        # this frame (twice the largest step since the last pass)
-        step = float(_max_moved(base, tip, self._prev_base, self._prev_tip))
-        reach = self._reach + 2.0 * step
-        raw = _grid_pairs(base, tip, self._radius, self._parent, reach, max(self._cell, reach))
-        self._cand, self._cand_gap, self._lower = _filter_pairs(raw, base, tip, self._radius, reach,
+        # this frame (each pair's two steps since the last pass, ``grow``)
+        reach = self._reach
+        raw = _grid_pairs(base, tip, self._radius, self._parent, reach, self._cell, grow)
+        self._cand, self._cand_gap, self._lower = _filter_pairs(raw, base, tip, self._radius, reach, grow,
                                                                 self._base0, self._tip0, self.params.gap_m)
-        self._cover = reach - self.params.gap_m
         self._ref_base[:] = base
         self._ref_tip[:] = tip
+        self._grow[:] = grow
         self.rebuilds += 1
         self.max_candidates = max(self.max_candidates, self.n_candidates)
         if self._found.shape[0] < self.n_candidates:
@@ -986,7 +1056,7 @@ class Contacts:
         call with a few dozen arguments spends its time on looking them up)."""
         p, m = self.params, self.model
         self._head = (self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base, self._prev_tip,
-                      0.5 * p.skin_m, self._cover, self._parent, self._depth, m.branch_rel_rot, m.branch_attach,
+                      self._grow, 0.5 * p.skin_m, self._parent, self._depth, m.branch_rel_rot, m.branch_attach,
                       self._length, self._radius, self._lower, self._mass, self.fix_roots, p.iterations,
                       p.friction)
         self._bufs = (self._stats, self._found, self._c_pair, self._c_n, self._c_err, self._c_s, self._c_t,
@@ -1001,7 +1071,7 @@ class Contacts:
         if not self._started:
             self._prev_base[:] = st.pos
             self._prev_tip[:] = st.tip
-            self._rebuild(st.pos, st.tip)
+            self._rebuild(st.pos, st.tip, self._still)
             self._started = True
         first = True
         for _ in range(6):
@@ -1013,7 +1083,9 @@ class Contacts:
                 first = False
                 if not self._stats[3]:
                     break
-            self._rebuild(st.pos, st.tip)
+            # a rebuild before the frame's first call covers this frame's steps (the
+            # kernel wrote them in _step); after it, the projection's only
+            self._rebuild(st.pos, st.tip, self._step if first else self._still)
         self.n_contacts = int(self._stats[0])
         self.n_crossings = int(self._stats[1])
         self.total_contacts += self.n_contacts
