@@ -456,10 +456,16 @@ def test_frame_steps_match_a_fine_reference(small):
 def test_free_trunk_keeps_the_crown_above_the_ground(paper):
     """issue 11: with the trunk free in a storm the crown went 1.4-2.7 m below
     the ground (the plane through the root's base). The root's swing stops at
-    its limit (the ground rule), so every branch stays above the ground."""
+    its limit (the ground rule), so every branch stays above the ground.
+    The ground rule is the kernels' (the contact pass never turns a branch
+    by more than a tenth of its length a round and is tested on its own in
+    test_contacts.py), so this runs without it: at 100 m/s with the trunk
+    free the median tip moves 0.4-0.6 m a frame (the fastest 2 m),
+    the candidate list is rebuilt every frame and the contact pass takes
+    50-170 ms a frame, over a minute for these 12 s."""
     from treesway.dynamics.pack import ground_swing_limit
 
-    p = DynamicsParams(fix_roots=False)
+    p = DynamicsParams(fix_roots=False, collisions=False)
     sim = Simulator(paper, WindField(WindParams(speed=100.0, turbulence=40.0)), p)
     root = int(paper.roots[0])
     limit = float(ground_swing_limit(paper, p.trunk_swing_limit_deg, p.ground_margin)[0])
