@@ -51,7 +51,7 @@ def _picture_options(args) -> dict:
             raise validate.ParameterError("--no-lod: cannot be combined with --lod-distance")
         return {"shadows": shadows, "lod_distance": None}
     dist = LOD_DISTANCE_M if args.lod_distance is None else validate.number(
-        "--lod-distance", _typed(args.lod_distance), min=0.0, min_inclusive=False, max=1e5, unit="m")
+        "--lod-distance", _typed(args.lod_distance), min=0.0, min_inclusive=False, max=1e5, unit="m", text=True)
     return {"shadows": shadows, "lod_distance": dist}
 
 
