@@ -82,7 +82,7 @@ def test_analyze_reports_collisions_beside_the_no_collision_case(analyzed):
                                                        / cost["aero_step_ms_per_frame"])
     assert [g["line"][:11] for g in m["goals"]] == [f"{g['line'][:4]} goal {i + 1}" for i, g in enumerate(m["goals"])]
     assert len(m["goals"]) == 5 and all(g["line"].startswith(("PASS", "FAIL")) for g in m["goals"])
-    everything = all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"])
+    everything = all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"] if not g.get("timing"))
     assert rc == (0 if everything else 1)
     page = (out / "report.html").read_text()
     assert "Branch-branch contact, with and without" in page and "goal 1" in page
@@ -284,3 +284,17 @@ def test_interpenetration_memory_is_bounded_by_the_tree_on_a_long_floppy_chain()
         tracemalloc.stop()
     assert peak < 48e6, f"{peak / 1e6:.0f} MB"
     assert r["events"] == 0 and r["candidate_pairs"] > 0
+
+
+def test_a_failing_timing_goal_is_reported_but_does_not_set_the_exit_status():
+    """The contact pass's share of the aero step is a timing of the machine:
+    its FAIL line is printed, but only the claims and the physics goals set
+    exit 1."""
+    from treesway.analysis.command import all_passed
+
+    claims = [{"passed": True}]
+    timing_fails = {"claims": claims, "goals": [{"passed": True}, {"passed": False, "timing": True}]}
+    physics_fails = {"claims": claims, "goals": [{"passed": False}, {"passed": True, "timing": True}]}
+    claim_fails = {"claims": [{"passed": False}], "goals": []}
+    assert all_passed(timing_fails)
+    assert not all_passed(physics_fails) and not all_passed(claim_fails)

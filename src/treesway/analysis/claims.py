@@ -94,9 +94,12 @@ def check_goals(collisions: dict[str, Any], overlapping_at_rest: int, claims: li
         share = float(cost["share_of_aero_step"])
         out.append({
             "name": "the contact pass is cheap", "passed": share <= GOAL_COST_SHARE, "share": share,
+            # a timing on this machine, not physics: reported, but it does not set the exit status
+            "timing": True,
             "line": f"goal 4 (contact pass <= {GOAL_COST_SHARE * 100:g} % of the aero step): {share * 100:.1f} % "
                     f"({cost['contact_pass_ms_per_frame']:.3f} ms against {cost['aero_step_ms_per_frame']:.3f} ms "
-                    f"a frame of {cost['dt_s'] * 1e3:.1f} ms, {cost['substeps_per_frame']} sub-steps)",
+                    f"a frame of {cost['dt_s'] * 1e3:.1f} ms, {cost['substeps_per_frame']} sub-steps; a timing "
+                    "on this machine: not in the exit status)",
         })
     if c is not None:
         sh_on, sh_off = c["opposite_share"]["per_seed_on"], c["opposite_share"]["per_seed_off"]

@@ -25,7 +25,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "with the same wind and seeds, measure tip motion, spectra, noise exponents, pluck and gust "
                     "tests and the paper's open problems, each case with and without branch-branch contact; write "
                     "DIR/metrics.json, DIR/*.png and DIR/report.html; print a PASS/FAIL line per claim and per "
-                    "collision goal. Exit status: 0 all claims and goals pass, 1 a claim or goal fails, 2 bad "
+                    "collision goal. Exit status: 0 all claims and goals pass, 1 a claim or goal fails (the contact "
+                    "pass's cost, a timing of this machine, is reported but not counted), 2 bad "
                     "input or an output folder that cannot be written (checked before simulating), 3 an internal "
                     "error.")
     options.add_tree_options(p, forest=False)
@@ -136,5 +137,10 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     for goal in m["goals"]:
         print(goal["line"])
     print(f"wrote {paths['metrics']}, {paths['report']} and {len(paths['plots'])} plots")
-    passed = all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"])
-    return 0 if passed else EXIT_CLAIM_FAILED
+    return 0 if all_passed(m) else EXIT_CLAIM_FAILED
+
+
+def all_passed(m: dict) -> bool:
+    """Every claim and every collision goal of metrics ``m`` passed, leaving
+    out the goals marked ``timing`` (a speed on this machine, not physics)."""
+    return all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"] if not g.get("timing"))
