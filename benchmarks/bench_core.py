@@ -224,7 +224,7 @@ def section_forest(quick: bool) -> None:
                 scene = Scene(model, wind, DYNAMICS_ONLY)
                 out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False, leaves=leaves)
                 parts.append((leaves, n, out["realtime_factor"]))
-        if k <= 100 or not quick:
+        if k <= 100:  # contact on a forest costs more than the dynamics (docs/physics.md): 100 trees only
             set_threads(max_threads())
             scene = Scene(model, wind, DynamicsParams())
             out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False)
