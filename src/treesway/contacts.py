@@ -61,6 +61,12 @@ from numpy.typing import NDArray
 from . import validate
 from .model import TreeModel
 
+# fast math without reassociation (as in kernels.py): with it, this code
+# compiled in one process and loaded from numba's cache in another could
+# round differently, and a bake on Dask workers would differ from the same
+# bake in one process
+FASTMATH = {"nsz", "arcp", "contract", "afn"}
+
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
@@ -118,7 +124,7 @@ class ContactParams:
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _closest(base, tip, i, j, out):  # pragma: no cover - compiled
     """Closest points of segments i and j (Ericson, Real-Time Collision
     Detection 5.1.9): writes ``c_i - c_j`` into ``out`` and returns
@@ -348,7 +354,7 @@ def _filter_pairs(pairs, base, tip, radius, reach, grow, base0, tip0, gap):  # p
 _LOW = -1e300  # below any distance (fastmath assumes no infinities)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step):  # pragma: no cover - compiled
     """How far the branches have moved, m: ``step[i]``, how far an end of
     branch i has moved from the second pose (``prev_*``); and, with ``D_i``
@@ -386,7 +392,7 @@ def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step): 
     return m1, m2, f1, f2
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover - compiled
     """|cos| of the angle between the normals of the plane of the axes of i
     and j in two poses (0 when the axes are parallel in either)."""
@@ -414,7 +420,7 @@ def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover -
     return abs(nx * mx + ny * my + nz * mz) / den
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip, cross, only, restrict,
             c_pair, c_n, c_err, c_s, c_t):  # pragma: no cover - compiled
     """Contacts among the candidates: the pairs closer than r_i + r_j + gap,
@@ -511,7 +517,7 @@ def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip,
     return n_c, n_cross
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
                 rows_b, rows_j, k):  # pragma: no cover - compiled
     """Append the Jacobian rows of point ``x`` (on branch ``i``) for branch i
@@ -546,7 +552,7 @@ def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez,
     return k
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fixed_roots,
            rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities, mass_ratio,
            max_rows, du, changed, u, v):  # pragma: no cover - compiled
@@ -714,7 +720,7 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
             break  # no contact's speed changed by more than 0.1 micrometre per second
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
                   ref_base, ref_tip, grow, step):  # pragma: no cover - compiled
     """The pose (Fig. 5) of the branches whose ``u`` changed and of their
@@ -789,7 +795,7 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
     return n_posed, far, far2
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, half_skin,
                   parent, depth, rel_rot, attach, length, radius, lower, eff_mass, fixed_roots,
                   iterations, friction, velocities, mass_ratio, first,
