@@ -477,3 +477,18 @@ def test_free_trunk_keeps_the_crown_above_the_ground(paper):
     assert lowest > 0.0
     assert swing == pytest.approx(limit, rel=1e-9), "the storm drives the trunk to its stop"
     assert np.degrees(limit) <= p.trunk_swing_limit_deg
+
+
+def test_a_gusty_wind_runs_the_kernels_compiled_for_a_steady_one():
+    """Without gusts the mean wind is a read-only array, with them a new
+    one: both must reach the kernels as the same type, or the first gusty
+    frame compiles them again (inside a timed simulate run)."""
+    from treesway import kernels
+    from treesway.generate import preset
+    from treesway.scene import Scene
+
+    Scene(preset("small")).advance(1 / 30)
+    n = len(kernels.aero_tree.signatures)
+    Scene(preset("small"), WindParams(gust=0.4, gust_direction_deg=15.0)).advance(1 / 30)
+    Scene(preset("small"), WindParams(step_gust_mps=2.0, step_gust_time_s=0.0)).advance(1 / 30)
+    assert len(kernels.aero_tree.signatures) == n

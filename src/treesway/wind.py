@@ -252,7 +252,7 @@ class WindField:
         """Wind velocity (m, 3) in m/s at world points (m, 3) at time ``t`` s."""
         pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
         out = np.empty_like(pts)
-        sample_wind_many(self.textures, self.mean_at(t), self.shift, self.texel, float(t), pts, out)
+        sample_wind_many(self.textures, np.array(self.mean_at(t)), self.shift, self.texel, float(t), pts, out)
         return out
 
 

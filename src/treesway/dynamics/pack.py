@@ -110,7 +110,10 @@ def pack(model: TreeModel, params: DynamicsParams) -> Packed:
 
 
 def wind_frame(field: WindField, t0: float, t1: float) -> kernels.Wind:
-    """The wind of a frame from ``t0`` to ``t1`` s as the kernels take it."""
+    """The wind of a frame from ``t0`` to ``t1`` s as the kernels take it.
+    The mean winds are always fresh writable copies: ``mean_at`` returns a
+    read-only array without gusts and a new one with them, and numba would
+    compile the kernels once more for the other type (inside a timed run)."""
     return kernels.Wind(tex=field.textures, shift=field.shift, texel=float(field.texel),
-                        mean0=np.asarray(field.mean_at(t0), np.float64),
-                        mean1=np.asarray(field.mean_at(t1), np.float64))
+                        mean0=np.array(field.mean_at(t0), np.float64),
+                        mean1=np.array(field.mean_at(t1), np.float64))
