@@ -341,3 +341,11 @@ def test_save_writes_glb_and_npz(tmp_path):
     with pytest.raises(ParameterError, match="expected a file name ending in"):
         save(scene, tmp_path / "tree.fbx")
     assert scene.time == pytest.approx(1.0)  # refused before any baking
+
+
+def test_renderer_refuses_shadows_given_as_text():
+    """Renderer(shadows="off") once turned shadows on (bool("off") is True)."""
+    from treesway.render import Renderer
+
+    with pytest.raises(ParameterError, match="shadows: got 'off', expected True or False"):
+        Renderer(Scene.from_preset("small"), shadows="off")

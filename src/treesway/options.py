@@ -149,7 +149,7 @@ def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
     method = validate.choice("--method", method, METHODS)
     sway = bool(getattr(args, "sway_trunk", False) or file.get("sway_trunk", False))
     flag = getattr(args, "collisions", None)
-    collisions = (validate.choice("--collisions", flag, ("on", "off")) == "on" if flag is not None
+    collisions = (validate.choice("--collisions", str(flag).strip().lower(), ("on", "off")) == "on" if flag is not None
                   else bool(file.get("collisions", True)))
     threads_from_args(args)
     return DynamicsParams(method=method, fix_roots=not sway, collisions=collisions).validated()
