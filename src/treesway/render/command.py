@@ -158,16 +158,17 @@ VIEW_FRAME_S = 0.05
 """The longest frame step of the viewer, s (it advances by the real frame time, at most this)."""
 
 
-def _check_realtime(model, wind, dyn, seed: int) -> None:
+def _check_realtime(model, wind, dyn, seed: int, leaves: bool = True) -> None:
     """Refuse a tree the viewer cannot step in real time: a frame of
-    :data:`VIEW_FRAME_S` estimated at over a second of computing."""
+    :data:`VIEW_FRAME_S` estimated at over a second of computing (the leaves'
+    transforms counted unless ``leaves`` is False: ``--no-leaves``)."""
     from treesway import budget
     from treesway.scene import Scene
     from treesway.validate import ParameterError
 
     sim = Scene(model, wind, dyn, seed=seed).sim
     n_sub = budget.substeps(sim, VIEW_FRAME_S, 1)
-    est = budget.estimate_s(model.n_branch, n_sub, model.n_leaf, 1)
+    est = budget.estimate_s(model.n_branch, n_sub, model.n_leaf if leaves else 0, 1)
     if est > 1.0:
         raise ParameterError(f"this tree needs {n_sub:.3g} dynamics sub-steps for each {VIEW_FRAME_S:g} s frame, "
                              f"roughly {budget.human(est)} of computing per frame: too slow to view live; "
@@ -239,7 +240,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     camera = options.camera_from_args(args, model)
     camera_for(model, camera)
-    _check_realtime(model, wind, dyn, seed)
+    _check_realtime(model, wind, dyn, seed, leaves=not args.no_leaves)
     pull_log = None
     if args.pull_log is not None:
         from treesway.fileio import prepare_output
