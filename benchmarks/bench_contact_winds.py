@@ -22,29 +22,14 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from treesway import DynamicsParams, Simulator, WindField, WindParams, preset  # noqa: E402
-from treesway.contacts import Contacts  # noqa: E402
+from treesway.analysis.contacts import time_contact_split  # noqa: E402
 from treesway.wind import named_wind  # noqa: E402
 
 
 def split(model, wind: WindField, frames: int, dt: float, warm: int) -> tuple[float, float]:
-    """CPU ms a frame of the aero step and of the contact pass after it."""
-    dyn = DynamicsParams(collisions=False)
-    sim = Simulator(model, wind, dyn)
-    contacts = Contacts(model, dyn.contact, fix_roots=dyn.fix_roots)
-    st = sim.state
-    for _ in range(warm):
-        sim.step(dt)
-        contacts.resolve(st)
-    t_step = t_pass = 0.0
-    for _ in range(frames):
-        t0 = time.process_time()
-        sim.step(dt)
-        t1 = time.process_time()
-        contacts.resolve(st)
-        t2 = time.process_time()
-        t_step += t1 - t0
-        t_pass += t2 - t1
-    return 1e3 * t_step / frames, 1e3 * t_pass / frames
+    """CPU ms a frame of the aero step and of the contact pass after it (analyze's split)."""
+    r = time_contact_split(Simulator(model, wind, DynamicsParams(collisions=False)), dt, warm, frames)
+    return r["aero_step_ms_per_frame"], r["contact_pass_ms_per_frame"]
 
 
 def off_on(model, wind: WindField, frames: int, dt: float, warm: int, reps: int) -> tuple[float, float, float]:

@@ -30,6 +30,7 @@ import numpy as np  # noqa: E402
 
 from bench_core import machine  # noqa: E402
 from treesway import DynamicsParams, Simulator, WindField, WindParams, forest, generate_tree, preset  # noqa: E402
+from treesway.analysis.contacts import time_contact_split  # noqa: E402
 from treesway.contacts import Contacts  # noqa: E402
 from treesway.generate import generated_params  # noqa: E402
 from treesway.wind import named_wind  # noqa: E402
@@ -38,27 +39,11 @@ from treesway.wind import named_wind  # noqa: E402
 def split_timing(model, wind: WindField, frames: int, dt: float, warm: int) -> dict:
     """Each frame: the kernels' aero step, then the contact pass, timed apart
     in CPU time of this process (together they are what ``Simulator.step``
-    does with collisions on)."""
-    dyn = DynamicsParams(collisions=False)
-    sim = Simulator(model, wind, dyn)
-    contacts = Contacts(model, dyn.contact, fix_roots=dyn.fix_roots)
-    st = sim.state
-    for _ in range(warm):
-        sim.step(dt)
-        contacts.resolve(st)
-    t_step = t_pass = 0.0
-    c0, r0 = contacts.total_contacts, contacts.rebuilds
-    for _ in range(frames):
-        t0 = time.process_time()
-        sim.step(dt)
-        t1 = time.process_time()
-        contacts.resolve(st)
-        t2 = time.process_time()
-        t_step += t1 - t0
-        t_pass += t2 - t1
-    return {"step_ms": 1e3 * t_step / frames, "pass_ms": 1e3 * t_pass / frames, "share": t_pass / t_step,
-            "contacts": (contacts.total_contacts - c0) / frames, "rebuilds": (contacts.rebuilds - r0) / frames,
-            "candidates": contacts.max_candidates}
+    does with collisions on; analyze's own split)."""
+    r = time_contact_split(Simulator(model, wind, DynamicsParams(collisions=False)), dt, warm, frames)
+    return {"step_ms": r["aero_step_ms_per_frame"], "pass_ms": r["contact_pass_ms_per_frame"],
+            "share": r["share_of_aero_step"], "contacts": r["contacts_per_frame"],
+            "rebuilds": r["rebuilds_per_frame"], "candidates": r["candidate_pairs"]}
 
 
 def whole_frames(model, wind: WindField, frames: int, dt: float, warm: int, reps: int) -> tuple[float, float]:

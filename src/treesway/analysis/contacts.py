@@ -319,30 +319,27 @@ def interpenetration_reference(model: TreeModel, base: F64, tip: F64, dt: float)
 # ---------------------------------------------------------------------------
 
 
-def collision_cost(model: TreeModel, wind: WindParams, params: AnalysisParams, seed: int = 0,
-                   tick: Callable[[int], None] | None = None) -> dict[str, float]:
-    """Computing time of the contact pass against the aero step it follows
-    (DEFINITIONS['collisions']): aero-leafy with collisions, each frame split
-    in its two parts and each part timed in CPU time of this process (less
-    disturbed than the wall clock by other work on the machine)."""
+def time_contact_split(sim: Simulator, dt: float, warm: int, frames: int,
+                       tick: Callable[[int], None] | None = None) -> dict[str, float]:
+    """Step ``sim`` (collisions off) with a separate contact pass after each
+    frame -- what ``Simulator.step`` runs with collisions on -- for ``warm``
+    frames, then ``frames`` frames with the two parts timed apart in CPU time
+    of this process (less disturbed than the wall clock by other work on the
+    machine). ``tick(1)`` after the warm-up and after the measurement."""
     import time
 
     from treesway.contacts import Contacts
 
-    dyn = DynamicsParams(method="aero", collisions=False)
-    sim = Simulator(model, wind_field(wind, seed), dyn, seed=seed)
-    contacts = Contacts(model, dyn.contact, fix_roots=dyn.fix_roots)
-    dt = params.dt
+    contacts = Contacts(sim.model, sim.params.contact, fix_roots=sim.params.fix_roots)
     st = sim.state
-    for _ in range(int(round(params.warmup / dt))):
+    for _ in range(warm):
         sim.step(dt)
         contacts.resolve(st)
     if tick:
         tick(1)
-    n = max(16, int(round(params.cost_seconds / dt)))
     t_step = t_pass = 0.0
     n0, r0 = contacts.total_contacts, contacts.rebuilds
-    for _ in range(n):
+    for _ in range(frames):
         t0 = time.process_time()
         sim.step(dt)  # the kernels: every aero sub-step of the frame
         t1 = time.process_time()
@@ -353,12 +350,25 @@ def collision_cost(model: TreeModel, wind: WindParams, params: AnalysisParams, s
     if tick:
         tick(1)
     return {
-        "frames": n, "dt_s": dt, "substeps_per_frame": sim.substeps(dt)[0],
-        "aero_step_ms_per_frame": 1e3 * t_step / n, "contact_pass_ms_per_frame": 1e3 * t_pass / n,
+        "frames": frames, "dt_s": dt, "substeps_per_frame": sim.substeps(dt)[0],
+        "aero_step_ms_per_frame": 1e3 * t_step / frames, "contact_pass_ms_per_frame": 1e3 * t_pass / frames,
         "share_of_aero_step": ratio(t_pass, t_step),
-        "contacts_per_frame": (contacts.total_contacts - n0) / n, "rebuilds_per_frame": (contacts.rebuilds - r0) / n,
+        "contacts_per_frame": (contacts.total_contacts - n0) / frames,
+        "rebuilds_per_frame": (contacts.rebuilds - r0) / frames,
         "candidate_pairs": contacts.max_candidates,
     }
+
+
+def collision_cost(model: TreeModel, wind: WindParams, params: AnalysisParams, seed: int = 0,
+                   tick: Callable[[int], None] | None = None) -> dict[str, float]:
+    """Computing time of the contact pass against the aero step it follows
+    (DEFINITIONS['collisions']): aero-leafy with collisions, each frame split
+    in its two parts (:func:`time_contact_split`)."""
+    dyn = DynamicsParams(method="aero", collisions=False)
+    sim = Simulator(model, wind_field(wind, seed), dyn, seed=seed)
+    dt = params.dt
+    return time_contact_split(sim, dt, int(round(params.warmup / dt)), max(16, int(round(params.cost_seconds / dt))),
+                              tick=tick)
 
 
 def collision_comparison(cases: dict[str, Any], no_contact: dict[str, Any]) -> dict[str, Any]:
