@@ -392,28 +392,24 @@ def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step): 
     return m1, m2, f1, f2
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover - compiled
-    """|cos| of the angle between the normals of the plane of the axes of i
-    and j in two poses (0 when the axes are parallel in either)."""
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _axes_normal(base, tip, i, j):  # pragma: no cover - compiled
+    """(axis of i) x (axis of j): the normal of the plane of the two axes."""
     ax = tip[i, 0] - base[i, 0]
     ay = tip[i, 1] - base[i, 1]
     az = tip[i, 2] - base[i, 2]
     bx = tip[j, 0] - base[j, 0]
     by = tip[j, 1] - base[j, 1]
     bz = tip[j, 2] - base[j, 2]
-    nx = ay * bz - az * by
-    ny = az * bx - ax * bz
-    nz = ax * by - ay * bx
-    ax = prev_tip[i, 0] - prev_base[i, 0]
-    ay = prev_tip[i, 1] - prev_base[i, 1]
-    az = prev_tip[i, 2] - prev_base[i, 2]
-    bx = prev_tip[j, 0] - prev_base[j, 0]
-    by = prev_tip[j, 1] - prev_base[j, 1]
-    bz = prev_tip[j, 2] - prev_base[j, 2]
-    mx = ay * bz - az * by
-    my = az * bx - ax * bz
-    mz = ax * by - ay * bx
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover - compiled
+    """|cos| of the angle between the normals of the plane of the axes of i
+    and j in two poses (0 when the axes are parallel in either)."""
+    nx, ny, nz = _axes_normal(base, tip, i, j)
+    mx, my, mz = _axes_normal(prev_base, prev_tip, i, j)
     den = math.sqrt((nx * nx + ny * ny + nz * nz) * (mx * mx + my * my + mz * mz))
     if den < 1e-30:
         return 0.0
