@@ -9,6 +9,7 @@ import pytest
 from treesway.contacts import (
     ContactParams,
     Contacts,
+    ForestContacts,
     capsule_pairs,
     contact_pairs_reference,
     rest_overlaps,
@@ -188,6 +189,104 @@ def test_forest_contacts_across_trees(two_small_trees):
     assert overlaps_between[False] > 5  # without contact, branches of one tree pass through the other's
     assert overlaps_between[True] == 0
     assert contacts_between > 5
+
+
+def _storm_state(f, frames: int):
+    """A state of forest ``f`` after ``frames`` frames of a storm without contact (crowns overlapping)."""
+    sim = Simulator(f, WindField(named_wind("storm")), DynamicsParams(collisions=False))
+    for _ in range(frames):
+        sim.step(1 / 24)
+    return sim.state
+
+
+def test_forest_pass_finds_the_pairs_the_single_list_finds():
+    """A forest's pass (each tree's own list, then the list between trees)
+    finds, in bent poses, the pairs in contact inside each tree that one list
+    over the whole forest finds, and its list between trees holds every pair
+    of two trees that the single list finds in contact (a wide contact gap,
+    so that there are many; the pairs between trees are looked at after the
+    trees' own projections, which move them a little)."""
+    from treesway import kernels
+    from treesway.dynamics.pack import pack_branches
+
+    pt = preset("paper")
+    f = forest([pt, pt], np.array([[0.0, 0, 0], [4.0, 0, 0.5]]), yaw=np.array([0.0, 2.0]))
+    tree = f.branch_tree
+    inside = between = 0
+    rng = np.random.default_rng(5)
+    for frames in (30, 60):
+        st = _storm_state(f, frames)
+        st.u += 0.1 * f.branch_length[:, None] * rng.normal(size=st.u.shape)  # bent every which way
+        kernels.kinematics(pack_branches(f), st.arrays())
+        wide = ContactParams(gap_m=0.08)
+        one, two = Contacts(f, wide), ForestContacts(f, wide)
+        one.resolve(st.copy())
+        two.resolve(st.copy())
+        p1, p2 = one.pairs, two.pairs
+        same1, same2 = tree[p1[:, 0]] == tree[p1[:, 1]], tree[p2[:, 0]] == tree[p2[:, 1]]
+        assert set(map(tuple, p1[same1].tolist())) == set(map(tuple, p2[same2].tolist()))
+        listed = set(map(tuple, two._b_cand.tolist()))
+        assert set(map(tuple, p1[~same1].tolist())) <= listed
+        inside += int(same1.sum())
+        between += int((~same1).sum())
+    assert inside > 100 and between > 20
+
+
+def test_list_between_trees_holds_the_pairs_every_pair_finds(two_small_trees):
+    from treesway.contacts import _between_query
+
+    m = forest([two_small_trees, preset("small")], np.array([[0.0, 0, 0], [0.5, 0, 0.4]]))
+    rng = np.random.default_rng(7)
+    found = 0
+    for scale in (0.2, 0.5):
+        base = m.branch_base + scale * rng.normal(size=(m.n_branch, 3))
+        tip = m.branch_tip + scale * rng.normal(size=(m.n_branch, 3))
+        want = {p for p in contact_pairs_reference(m, base, tip, reach=0.1)
+                if m.branch_tree[p[0]] != m.branch_tree[p[1]]}
+        got, _gap, _lower = _between_query(base, tip, m.branch_radius, m.branch_tree.astype(np.int64),
+                                           m.tree_branch_start.astype(np.int64), np.ones(m.n_tree, np.bool_),
+                                           0.1, 0.3, np.zeros(m.n_branch), m.branch_base, m.branch_tip, 0.0)
+        assert set(map(tuple, got.tolist())) == want
+        found += len(want)
+    assert found > 10
+
+
+def test_forest_pass_is_the_same_for_any_thread_count(two_small_trees):
+    from treesway.dynamics import set_threads
+
+    f = forest([two_small_trees, two_small_trees], np.array([[0.0, 0, 0], [0.9, 0, 0.3]]))
+    out = []
+    for n in (1, 2):
+        set_threads(n)
+        try:
+            sim = Simulator(f, WindField(named_wind("storm")), DynamicsParams())
+            for _ in range(24 * 3):
+                sim.step(1 / 24)
+        finally:
+            set_threads(None)
+        assert sim.contacts.total_contacts > 50
+        out.append((sim.state.u.copy(), sim.state.v.copy()))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+def test_forest_pass_lists_that_outgrow_their_room_give_the_same_motion(two_small_trees):
+    """Each tree's candidate list lives in a slot of the forest's arrays; a
+    rebuilt list that does not fit is built again in a larger slot, before or
+    after the frame's first pass. Slots cut to the lists' lengths every frame
+    (so that any longer list overflows) give the same motion, bit for bit."""
+    f = two_small_trees
+    runs = []
+    for tight in (False, True):
+        sim = Simulator(f, WindField(named_wind("storm")), DynamicsParams())
+        c = sim.contacts
+        for _ in range(24 * 3):
+            sim.step(1 / 24)
+            if tight:
+                c._slots(c._count.copy())
+        runs.append(sim.state.u.copy())
+        assert c.rebuilds > 3
+    np.testing.assert_array_equal(runs[0], runs[1])
 
 
 def test_a_storm_of_ten_minutes_stays_finite(two_small_trees):

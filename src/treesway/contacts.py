@@ -55,7 +55,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
 from . import validate
@@ -718,7 +718,7 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
 
 @njit(cache=True, fastmath=FASTMATH)
 def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
-                  ref_base, ref_tip, grow, step):  # pragma: no cover - compiled
+                  ref_base, ref_tip, grow, step, stop):  # pragma: no cover - compiled
     """The pose (Fig. 5) of the branches whose ``u`` changed and of their
     subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
     restricted to those branches (kept here: numba's cache does not follow
@@ -726,8 +726,10 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
     (the caller clears it), writes in ``step[i]`` how far an end of each
     recomputed branch moved, and returns the number of recomputed branches and
     the largest and second largest over them of ``D_i - grow_i``, ``D_i``
-    being how far an end of branch i now is from ``ref_base`` / ``ref_tip``, m."""
-    n = parent.shape[0]
+    being how far an end of branch i now is from ``ref_base`` / ``ref_tip``, m.
+    Branches from ``stop`` on are not looked at (none of them descends from a
+    changed branch)."""
+    n = stop
     first = n
     for i in range(n):
         if changed[i]:
@@ -847,7 +849,7 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, 
                rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
                mass_ratio, max_rows, du, changed, u, v)
         n_posed, far, far2 = _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
-                                           ref_base, ref_tip, grow, step)
+                                           ref_base, ref_tip, grow, step, parent.shape[0])
         stale = True
         # the two largest of the moved branches' and the others' distances bound the new pair
         if far > top1:
@@ -1093,3 +1095,629 @@ class Contacts:
         self.total_contacts += self.n_contacts
         self.solve_rounds = int(self._stats[2])
         return self.n_contacts
+
+
+# ---------------------------------------------------------------------------
+# forests: each tree's own pass, in parallel, then the pairs between trees
+# ---------------------------------------------------------------------------
+
+BETWEEN_SKIN_FACTOR = 2.0
+"""The Verlet skin of the list of pairs between trees, in units of
+``ContactParams.skin_m`` (0.5 m by default): that list is rebuilt when the two
+branches of the whole forest that moved most since its build have together
+moved more than this, and a larger skin keeps those rebuilds rare (its pairs
+are few: only branches near another tree's crown are in it)."""
+
+
+@njit(cache=True)
+def _tree_build(pos, tip, radius, parent, reach, cell, grow, base0, tip0, gap):  # pragma: no cover - compiled
+    """One tree's candidate list (local indices): grid, then filter (``Contacts._rebuild``)."""
+    raw = _grid_pairs(pos, tip, radius, parent, reach, cell, grow)
+    return _filter_pairs(raw, pos, tip, radius, reach, grow, base0, tip0, gap)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _tree_resolve(t, first, bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base, ref_tip, prev_base,
+                  prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot, attach, length, radius, eff_mass,
+                  base0, tip0, fixed_roots, iterations, friction, velocities, mass_ratio,
+                  u, v, rot, pos, tip, ex, ez, stats, found, found_pairs, n_found, c_pair, c_n, c_err, c_s, c_t,
+                  du, changed, step, still, need, rebuilds,
+                  b_ref_base, b_ref_tip, b_prev_base, b_prev_tip, b_grow, b_step, b_snap_base, b_snap_tip,
+                  b_top):  # pragma: no cover
+    """Tree ``t``'s contact pass (what :meth:`Contacts.resolve` does for one
+    model) on its slice of the forest's arrays, its candidate list in its
+    slot ``cs[t]:cs[t] + cap[t]`` of the forest's (``count[t]`` used).
+    Returns 0 when done; 1 (before the frame's first pass could run) or 2
+    (after it) when a rebuilt list did not fit its slot (``need[t]`` pairs):
+    the caller grows the slots and calls again with ``first = (phase == 1)``.
+    Then, for the list between trees: how far each branch has moved since
+    that list's last pass (``b_step``), the two largest moves since its build
+    in ``b_top[t]`` (``_max_moved2``), and this pose in ``b_snap_*``."""
+    b0 = bs[t]
+    b1 = bs[t + 1]
+    s0 = cs[t]
+    k = cap[t]
+    for _ in range(6):
+        m = count[t]
+        n = _contact_pass(cand[s0:s0 + m], cand_gap[s0:s0 + m], ref_base[b0:b1], ref_tip[b0:b1],
+                          prev_base[b0:b1], prev_tip[b0:b1], grow[b0:b1], half_skin, parent[b0:b1],
+                          depth[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1], radius[b0:b1],
+                          lower[s0:s0 + m], eff_mass[b0:b1], fixed_roots, iterations, friction, velocities,
+                          mass_ratio, first, u[b0:b1], v[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1],
+                          ez[b0:b1], stats[t], found[s0:s0 + k], c_pair[s0:s0 + k], c_n[s0:s0 + k],
+                          c_err[s0:s0 + k], c_s[s0:s0 + k], c_t[s0:s0 + k], du[b0:b1], changed[b0:b1], step[b0:b1])
+        if n >= 0:
+            if first:  # the pairs in contact, as forest indices (the list may be rebuilt below)
+                n_found[t] = n
+                for q in range(n):
+                    found_pairs[s0 + q, 0] = cand[s0 + found[s0 + q], 0] + b0
+                    found_pairs[s0 + q, 1] = cand[s0 + found[s0 + q], 1] + b0
+            first = False
+            if stats[t, 3] == 0:
+                break
+        # a rebuild before the frame's first pass covers this frame's steps; after it, the projection's only
+        g = step[b0:b1] if first else still[b0:b1]
+        c2, g2, l2 = _tree_build(pos[b0:b1], tip[b0:b1], radius[b0:b1], parent[b0:b1], reach, cell[t], g,
+                                 base0[b0:b1], tip0[b0:b1], gap)
+        m = c2.shape[0]
+        if m > k:
+            need[t] = m
+            return 1 if first else 2
+        cand[s0:s0 + m] = c2
+        cand_gap[s0:s0 + m] = g2
+        lower[s0:s0 + m] = l2
+        count[t] = m
+        ref_base[b0:b1] = pos[b0:b1]
+        ref_tip[b0:b1] = tip[b0:b1]
+        grow[b0:b1] = g
+        rebuilds[t] += 1
+    m1, m2, f1, f2 = _max_moved2(pos[b0:b1], tip[b0:b1], b_ref_base[b0:b1], b_ref_tip[b0:b1], b_prev_base[b0:b1],
+                                 b_prev_tip[b0:b1], b_grow[b0:b1], b_step[b0:b1])
+    b_top[t, 0] = m1
+    b_top[t, 1] = m2
+    b_top[t, 2] = f1
+    b_top[t, 3] = f2
+    b_snap_base[b0:b1] = pos[b0:b1]
+    b_snap_tip[b0:b1] = tip[b0:b1]
+    return 0
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=True)
+def _forest_resolve(todo, first_of, phase, bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base, ref_tip,
+                    prev_base, prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot, attach, length, radius,
+                    eff_mass, base0, tip0, fixed_roots, iterations, friction, velocities, mass_ratio,
+                    u, v, rot, pos, tip, ex, ez, stats, found, found_pairs, n_found, c_pair, c_n, c_err, c_s, c_t,
+                    du, changed, step, still, need, rebuilds,
+                    b_ref_base, b_ref_tip, b_prev_base, b_prev_tip, b_grow, b_step, b_snap_base, b_snap_tip,
+                    b_top):  # pragma: no cover
+    """The trees ``todo``, in parallel (each writes only its own slices)."""
+    for q in prange(todo.shape[0]):
+        t = todo[q]
+        phase[t] = _tree_resolve(t, first_of[t], bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base,
+                                 ref_tip, prev_base, prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot,
+                                 attach, length, radius, eff_mass, base0, tip0, fixed_roots, iterations, friction,
+                                 velocities, mass_ratio, u, v, rot, pos, tip, ex, ez, stats, found, found_pairs,
+                                 n_found, c_pair,
+                                 c_n, c_err, c_s, c_t, du, changed, step, still, need, rebuilds,
+                                 b_ref_base, b_ref_tip, b_prev_base, b_prev_tip, b_grow, b_step, b_snap_base,
+                                 b_snap_tip, b_top)
+
+
+BETWEEN_ROUNDS = 2
+"""Rounds of narrow phase, projection and pose of the pass between trees in a
+frame (the pass in a tree: up to 4). A round poses every tree with a contact
+between trees, most of a forest, so a pair that the linearised projection
+left a little short is finished in the next frame instead."""
+
+
+@njit(cache=True)
+def _between_query(pos, tip, radius, tree_of, bs, query, reach, cell, g, base0, tip0, gap):  # pragma: no cover
+    """The pairs between trees that involve a tree marked in ``query``
+    (global indices, sorted), within ``r_i + r_j + reach + g_i + g_j``:
+    each tree's box (its capsules' boxes grown by the radius, ``reach / 2``
+    and ``g``), the branches whose grown box meets the box of another tree
+    (one of the two queried), then the grid and the filter over those
+    branches alone."""
+    n_tree = bs.shape[0] - 1
+    n = pos.shape[0]
+    lo = np.empty((n, 3))
+    hi = np.empty((n, 3))
+    tlo = np.full((n_tree, 3), 1e300)
+    thi = np.full((n_tree, 3), -1e300)
+    for t in range(n_tree):
+        for i in range(bs[t], bs[t + 1]):
+            w = radius[i] + 0.5 * reach + g[i]
+            for a in range(3):
+                lo[i, a] = min(pos[i, a], tip[i, a]) - w
+                hi[i, a] = max(pos[i, a], tip[i, a]) + w
+                tlo[t, a] = min(tlo[t, a], lo[i, a])
+                thi[t, a] = max(thi[t, a], hi[i, a])
+    # pairs of trees, one of them queried, whose boxes meet: lists of neighbours
+    deg = np.zeros(n_tree + 1, np.int64)
+    nb = np.empty(0, np.int64)
+    fill = np.zeros(n_tree, np.int64)
+    for sweep in range(2):
+        if sweep == 1:
+            for t in range(n_tree):
+                deg[t + 1] += deg[t]
+            nb = np.empty(deg[n_tree], np.int64)
+            fill[:] = deg[:n_tree]
+        for t in range(n_tree):
+            for w in range(t + 1, n_tree):
+                if not (query[t] or query[w]):
+                    continue
+                if (tlo[t, 0] > thi[w, 0] or tlo[w, 0] > thi[t, 0] or tlo[t, 1] > thi[w, 1]
+                        or tlo[w, 1] > thi[t, 1] or tlo[t, 2] > thi[w, 2] or tlo[w, 2] > thi[t, 2]):
+                    continue
+                if sweep == 0:
+                    deg[t + 1] += 1
+                    deg[w + 1] += 1
+                else:
+                    nb[fill[t]] = w
+                    fill[t] += 1
+                    nb[fill[w]] = t
+                    fill[w] += 1
+    near = np.zeros(n, np.bool_)
+    m = 0
+    for t in range(n_tree):
+        for i in range(bs[t], bs[t + 1]):
+            for q in range(deg[t], deg[t + 1]):
+                w = nb[q]
+                if not (lo[i, 0] > thi[w, 0] or tlo[w, 0] > hi[i, 0] or lo[i, 1] > thi[w, 1]
+                        or tlo[w, 1] > hi[i, 1] or lo[i, 2] > thi[w, 2] or tlo[w, 2] > hi[i, 2]):
+                    near[i] = True
+                    m += 1
+                    break
+    idx = np.empty(m, np.int64)
+    k = 0
+    for i in range(n):
+        if near[i]:
+            idx[k] = i
+            k += 1
+    sub_pos = np.empty((m, 3))
+    sub_tip = np.empty((m, 3))
+    sub_r = np.empty(m)
+    sub_g = np.empty(m)
+    for q in range(m):
+        i = idx[q]
+        for a in range(3):
+            sub_pos[q, a] = pos[i, a]
+            sub_tip[q, a] = tip[i, a]
+        sub_r[q] = radius[i]
+        sub_g[q] = g[i]
+    raw = _grid_pairs(sub_pos, sub_tip, sub_r, np.full(m, -1, np.int64), reach, cell, sub_g)
+    n_keep = 0
+    for p in range(raw.shape[0]):
+        ta = tree_of[idx[raw[p, 0]]]
+        tb = tree_of[idx[raw[p, 1]]]
+        if ta != tb and (query[ta] or query[tb]):
+            n_keep += 1
+    pairs = np.empty((n_keep, 2), np.int64)
+    k = 0
+    for p in range(raw.shape[0]):
+        i = idx[raw[p, 0]]
+        j = idx[raw[p, 1]]
+        if tree_of[i] != tree_of[j] and (query[tree_of[i]] or query[tree_of[j]]):
+            pairs[k, 0] = i
+            pairs[k, 1] = j
+            k += 1
+    return _filter_pairs(pairs, pos, tip, radius, reach, g, base0, tip0, gap)
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=True)
+def _narrow_chunks(chunk, cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip, cross,
+                   c_pair, c_n, c_err, c_s, c_t, counts):  # pragma: no cover - compiled
+    """:func:`_narrow` over a long candidate list, ``chunk`` candidates at a
+    time in parallel, the contacts then moved to the front in candidate order
+    (the same result for any thread count). Returns (contacts, crossings)."""
+    n = cand.shape[0]
+    n_chunk = (n + chunk - 1) // chunk
+    only = np.zeros(1, np.bool_)
+    for q in prange(n_chunk):
+        a = q * chunk
+        b = min(n, a + chunk)
+        n_c, n_x = _narrow(cand[a:b], cand_gap[a:b], pos, tip, radius, lower[a:b], step, prev_base, prev_tip,
+                           cross, only, False, c_pair[a:b], c_n[a:b], c_err[a:b], c_s[a:b], c_t[a:b])
+        counts[q, 0] = n_c
+        counts[q, 1] = n_x
+    k = 0
+    n_x = 0
+    for q in range(n_chunk):
+        a = q * chunk
+        for r in range(a, a + counts[q, 0]):
+            c_pair[k] = c_pair[r] + a
+            for d in range(3):
+                c_n[k, d] = c_n[r, d]
+            c_err[k] = c_err[r]
+            c_s[k] = c_s[r]
+            c_t[k] = c_t[r]
+            k += 1
+        n_x += counts[q, 1]
+    return k, n_x
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=True)
+def _between_pass(cand, cand_gap, n_c0, n_x0, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip,
+                  grow, bs, tree_of, parent, local_parent, depth, rel_rot, attach, length, radius, lower, eff_mass,
+                  fixed_roots,
+                  iterations, friction, velocities, mass_ratio, first,
+                  u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
+                  du, changed, step, snap_base, snap_tip):  # pragma: no cover - compiled
+    """:func:`_contact_pass` for the list of pairs between trees, on the whole
+    forest's arrays, after its first narrow phase (``n_c0`` contacts,
+    ``n_x0`` crossings in ``c_*``, from :func:`_narrow_chunks`). ``top1``,
+    ``top2``: the two largest moves of two trees since their last query
+    (``ForestContacts.resolve`` has checked that they stay within the skin).
+    Every branch this pass poses gets its new pose in ``snap_*`` too (the
+    caller's next ``prev``)."""
+    moved = top1 + top2
+    max_rows = 2 * (int(depth.max()) + 1)
+    n_total = 0
+    n_cross = 0
+    stale = False
+    n_tree = bs.shape[0] - 1
+    touched = np.zeros(n_tree, np.bool_)
+    touched_list = np.zeros(n_tree, np.int64)  # the trees the last round posed
+    n_touched = 0
+    posed = np.zeros(n_tree, np.int64)
+    far_of = np.zeros((n_tree, 2))
+    for rnd in range(BETWEEN_ROUNDS):
+        if rnd == 0:
+            n_c = n_c0
+            n_x = n_x0
+        else:
+            n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
+                               False, changed, True, c_pair, c_n, c_err, c_s, c_t)
+        stale = False
+        if rnd == 0:
+            n_total = n_c
+            n_cross = n_x
+            if first:
+                found[:n_c] = c_pair[:n_c]
+        worst = 0.0
+        for c in range(n_c):
+            worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
+        correct_v = velocities and first and rnd == 0
+        if n_c == 0 or (worst >= 0.0 and not correct_v):
+            break
+        stats[2] += 1
+        for q in range(n_touched):  # the last round's marks
+            t = touched_list[q]
+            for i in range(bs[t], bs[t + 1]):
+                changed[i] = False
+        # a contact's chains stay in the two trees of its pair: those trees are posed again, in parallel
+        for t in range(n_tree):
+            touched[t] = False
+        for c in range(n_c):
+            touched[tree_of[cand[c_pair[c], 0]]] = True
+            touched[tree_of[cand[c_pair[c], 1]]] = True
+        n_touched = 0
+        for t in range(n_tree):
+            if touched[t]:
+                touched_list[n_touched] = t
+                n_touched += 1
+        _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
+               rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
+               mass_ratio, max_rows, du, changed, u, v)
+        for q in prange(n_touched):
+            t = touched_list[q]
+            b0 = bs[t]
+            b1 = bs[t + 1]
+            k, f, f2 = _pose_changed(local_parent[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1], u[b0:b1],
+                                     changed[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1], ez[b0:b1],
+                                     ref_base[b0:b1], ref_tip[b0:b1], grow[b0:b1], step[b0:b1], b1 - b0)
+            posed[q] = k
+            far_of[q, 0] = f
+            far_of[q, 1] = f2
+            for i in range(b0, b1):
+                if changed[i]:
+                    for a in range(3):
+                        snap_base[i, a] = pos[i, a]
+                        snap_tip[i, a] = tip[i, a]
+        n_posed = 0
+        far = _LOW
+        far2 = _LOW
+        for q in range(n_touched):
+            n_posed += posed[q]
+            for r in (far_of[q, 0], far_of[q, 1]):
+                if r > far:
+                    far2 = far
+                    far = r
+                elif r > far2:
+                    far2 = r
+        stale = True
+        if far > top1:
+            top1, top2 = far, max(top1, far2)
+        else:
+            top2 = max(top2, far)
+        moved = top1 + top2
+        if worst >= 0.0 and n_posed == 0:
+            break
+    if stale:
+        for p in range(cand.shape[0]):
+            i = cand[p, 0]
+            j = cand[p, 1]
+            if changed[i] or changed[j]:
+                lower[p] -= (step[i] if changed[i] else 0.0) + (step[j] if changed[j] else 0.0)
+    for q in range(n_touched):
+        t = touched_list[q]
+        for i in range(bs[t], bs[t + 1]):
+            changed[i] = False
+    if first:
+        stats[0] = n_total
+        stats[1] = n_cross
+    stats[3] = 1 if moved > 2.0 * half_skin else 0
+    return n_total
+
+
+NARROW_CHUNK = 2048
+"""Candidates per work item of the parallel narrow phase of the pairs between
+trees (fixed, so that the result does not depend on the thread count)."""
+
+
+class ForestContacts:
+    """The contact pass of a forest: every tree's own pairs as
+    :class:`Contacts` would handle them for that tree alone (its own
+    candidate list, rebuilt when *its* branches have moved past the skin),
+    the trees in parallel; then the pairs between trees, from a list of the
+    branches near another tree's crown (:data:`BETWEEN_SKIN_FACTOR`). The
+    result does not depend on the thread count. Same attributes and
+    :meth:`resolve` as :class:`Contacts` (the counts summed over the lists)."""
+
+    def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True):
+        self.model = model
+        self.params = (params or ContactParams()).validated()
+        self.fix_roots = bool(fix_roots)
+        n, nt = model.n_branch, model.n_tree
+        self._bs = np.ascontiguousarray(model.tree_branch_start, np.int64)
+        self._tree_of = np.ascontiguousarray(model.branch_tree, np.int64)
+        parent = np.ascontiguousarray(model.branch_parent, np.int64)
+        self._parent = parent
+        # each tree's parents as indices into its own slice (every parent is in its child's tree)
+        self._local_parent = np.where(parent >= 0, parent - self._bs[self._tree_of], -1).astype(np.int64)
+        self._depth = np.ascontiguousarray(model.branch_depth, np.int64)
+        self._radius = np.ascontiguousarray(model.branch_radius, np.float64)
+        self._base0 = np.ascontiguousarray(model.branch_base, np.float64)
+        self._tip0 = np.ascontiguousarray(model.branch_tip, np.float64)
+        self._length = np.ascontiguousarray(model.branch_length, np.float64)
+        self._mass = np.ascontiguousarray(model.branch_eff_mass, np.float64)
+        self._rel_rot = np.ascontiguousarray(model.branch_rel_rot, np.float64)
+        self._attach = np.ascontiguousarray(model.branch_attach, np.float64)
+        self.rest_overlaps = rest_overlaps(model)
+        p = self.params
+        self._reach = p.gap_m + p.skin_m
+        self._b_skin = BETWEEN_SKIN_FACTOR * p.skin_m
+        self._b_reach = p.gap_m + self._b_skin
+        b = self._bs
+        self._cell = np.array([_cell_size(self._base0[b[t]:b[t + 1]], self._tip0[b[t]:b[t + 1]],
+                                          self._radius[b[t]:b[t + 1]], self._reach) for t in range(nt)])
+        self._b_cell = _cell_size(self._base0, self._tip0, self._radius, self._b_reach)
+        z3 = lambda: np.zeros((n, 3))  # noqa: E731
+        # each tree's list in its slot of these (cs[t]:cs[t] + cap[t], count[t] used), local indices
+        self._cap = np.zeros(nt, np.int64)
+        self._cs = np.zeros(nt + 1, np.int64)
+        self._count = np.zeros(nt, np.int64)
+        self._need = np.zeros(nt, np.int64)
+        self._n_found = np.zeros(nt, np.int64)
+        self._tree_rebuilds = np.zeros(nt, np.int64)
+        self._stats = np.zeros((nt, 4), np.int64)
+        self._phase = np.zeros(nt, np.int64)
+        self._cand: I64 = np.zeros((0, 2), np.int64)
+        self._cand_gap: F64 = np.zeros(0)
+        self._lower: F64 = np.zeros(0)
+        self._found: I64 = np.zeros(0, np.int64)
+        self._found_pairs: I64 = np.zeros((0, 2), np.int64)
+        self._slots(np.zeros(nt, np.int64))
+        self._ref_base, self._ref_tip = z3(), z3()
+        self._prev_base, self._prev_tip = z3(), z3()
+        self._grow, self._step, self._still = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._du = np.zeros((n, 2))
+        self._changed = np.zeros(n, np.bool_)
+        # the list between trees (global indices)
+        self._b_cand = np.zeros((0, 2), np.int64)
+        self._b_gap, self._b_lower = np.zeros(0), np.zeros(0)
+        self._b_ref_base, self._b_ref_tip = z3(), z3()
+        self._b_prev_base, self._b_prev_tip = z3(), z3()
+        self._b_snap_base, self._b_snap_tip = z3(), z3()
+        self._b_grow, self._b_step = np.zeros(n), np.zeros(n)
+        self._b_top = np.zeros((nt, 4))
+        self._b_stats = np.zeros(4, np.int64)
+        self._b_found = np.empty(0, np.int64)
+        self._b_sized = False
+        self._b_counts = np.zeros((2, 2), np.int64)
+        self._b_buffers(0)
+        self._b_pairs_of = (self._b_cand, 0)
+        self._b_rebuilds = 0
+        self.n_contacts_between = 0
+        self._started = False
+        self.n_contacts = 0
+        self.n_crossings = 0
+        self.max_candidates = 0
+        self.total_contacts = 0
+        self.solve_rounds = 0
+
+    # -- bookkeeping ------------------------------------------------------------------
+
+    @property
+    def rebuilds(self) -> int:
+        return int(self._tree_rebuilds.sum()) + self._b_rebuilds
+
+    @property
+    def n_candidates(self) -> int:
+        return int(self._count.sum()) + int(self._b_cand.shape[0])
+
+    @property
+    def pairs(self) -> I64:
+        """(n_contacts, 2) the pairs of branches in contact at the last :meth:`resolve`, sorted."""
+        parts = []
+        for t in range(self.model.n_tree):
+            s0, k = int(self._cs[t]), int(self._n_found[t])
+            if k:
+                parts.append(self._found_pairs[s0:s0 + k])
+        cand, k = self._b_pairs_of
+        if k:
+            parts.append(cand[self._b_found[:k]])
+        if not parts:
+            return np.zeros((0, 2), np.int64)
+        out: I64 = np.concatenate(parts).astype(np.int64)
+        return out[np.lexsort((out[:, 1], out[:, 0]))]
+
+    def _slots(self, cap: I64) -> None:
+        """Give tree t a slot of ``cap[t]`` pairs (keeping each tree's list)."""
+        cs = np.zeros(cap.shape[0] + 1, np.int64)
+        np.cumsum(cap, out=cs[1:])
+        total = int(cs[-1])
+        cand, found, pairs = np.zeros((total, 2), np.int64), np.zeros(total, np.int64), np.zeros((total, 2), np.int64)
+        gap, lower = np.zeros(total), np.zeros(total)
+        if self._cap.sum():
+            for t in range(cap.shape[0]):
+                a, b = int(self._cs[t]), int(cs[t])
+                m, k = int(self._count[t]), int(self._n_found[t])
+                cand[b:b + m] = self._cand[a:a + m]
+                gap[b:b + m] = self._cand_gap[a:a + m]
+                lower[b:b + m] = self._lower[a:a + m]
+                found[b:b + k] = self._found[a:a + k]
+                pairs[b:b + k] = self._found_pairs[a:a + k]
+        self._cand, self._cand_gap, self._lower, self._found, self._found_pairs = cand, gap, lower, found, pairs
+        self._c_pair = np.zeros(total, np.int64)
+        self._c_n, self._c_err, self._c_s, self._c_t = np.zeros((total, 3)), np.zeros(total), np.zeros(total), \
+            np.zeros(total)
+        self._cap = cap.astype(np.int64)
+        self._cs = cs
+
+    def _b_buffers(self, k: int) -> None:
+        if self._b_found.shape[0] < k or not self._b_sized:
+            k = max(16, 2 * k)
+            self._b_counts = np.zeros((k // NARROW_CHUNK + 2, 2), np.int64)
+            self._b_found = np.empty(k, np.int64)
+            self._b_c_pair = np.empty(k, np.int64)
+            self._b_c_n = np.empty((k, 3))
+            self._b_c_err, self._b_c_s, self._b_c_t = np.empty(k), np.empty(k), np.empty(k)
+            self._b_sized = True
+
+    def _query(self, st, query: NDArray[np.bool_], g: F64) -> None:
+        """List again the pairs between trees that involve a tree marked in
+        ``query`` (within reach of the skin, each branch's box grown by ``g``:
+        for the other trees' branches, how far they have moved since their own
+        query, so that the pairs not listed stay the skin away less the two
+        branches' moves); those trees' moves count from now."""
+        new, new_gap, new_lower = _between_query(st.pos, st.tip, self._radius, self._tree_of, self._bs, query,
+                                                 self._b_reach, self._b_cell, g, self._base0, self._tip0,
+                                                 self.params.gap_m)
+        old = self._b_cand
+        keep = ~(query[self._tree_of[old[:, 0]]] | query[self._tree_of[old[:, 1]]])
+        cand = np.concatenate([old[keep], new])
+        order = np.lexsort((cand[:, 1], cand[:, 0]))
+        self._b_cand = np.ascontiguousarray(cand[order])
+        self._b_gap = np.ascontiguousarray(np.concatenate([self._b_gap[keep], new_gap])[order])
+        self._b_lower = np.ascontiguousarray(np.concatenate([self._b_lower[keep], new_lower])[order])
+        moved = query[self._tree_of]
+        self._b_ref_base[moved] = st.pos[moved]
+        self._b_ref_tip[moved] = st.tip[moved]
+        self._b_top[query] = 0.0
+        self._b_rebuilds += 1
+        self._b_buffers(int(self._b_cand.shape[0]))
+
+    # -- the pass ---------------------------------------------------------------------
+
+    def _trees(self, st, velocities: bool, todo: I64, first_of: NDArray[np.bool_]) -> None:
+        from treesway.dynamics.threads import tree_threads
+
+        p = self.params
+        with tree_threads(int(todo.shape[0])):
+            _forest_resolve(todo, first_of, self._phase, self._bs, self._cs, self._cap, self._count, self._cand,
+                            self._cand_gap, self._lower, self._cell, self._ref_base, self._ref_tip, self._prev_base,
+                            self._prev_tip, self._grow, 0.5 * p.skin_m, self._reach, p.gap_m, self._local_parent,
+                            self._depth, self._rel_rot, self._attach, self._length, self._radius, self._mass,
+                            self._base0, self._tip0, self.fix_roots, p.iterations, p.friction, velocities,
+                            CHAIN_MASS_RATIO, st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats,
+                            self._found, self._found_pairs, self._n_found, self._c_pair, self._c_n, self._c_err,
+                            self._c_s, self._c_t,
+                            self._du, self._changed, self._step, self._still, self._need, self._tree_rebuilds,
+                            self._b_ref_base, self._b_ref_tip, self._b_prev_base, self._b_prev_tip, self._b_grow,
+                            self._b_step, self._b_snap_base, self._b_snap_tip, self._b_top)
+
+    def resolve(self, state, velocities: bool = True) -> int:
+        """Resolve the contacts of ``state`` in place (see :meth:`Contacts.resolve`);
+        returns the number of contacts."""
+        st = state
+        nt = self.model.n_tree
+        if not self._started:
+            far = 1e6  # every list is built at the first pass: its build pose is "far away"
+            for prev, ref, now in ((self._prev_base, self._ref_base, st.pos), (self._prev_tip, self._ref_tip, st.tip),
+                                   (self._b_prev_base, self._b_ref_base, st.pos),
+                                   (self._b_prev_tip, self._b_ref_tip, st.tip)):
+                prev[:] = now
+                ref[:] = now + far
+            self._started = True
+        self._stats[:, 0:2] = 0
+        self._n_found[:] = 0
+        todo = np.arange(nt, dtype=np.int64)
+        first_of = np.ones(nt, np.bool_)
+        self._phase[:] = 0
+        self._trees(st, velocities, todo, first_of)
+        while self._phase.any():  # a rebuilt list outgrew its slot: more room, and those trees again
+            todo = np.flatnonzero(self._phase).astype(np.int64)
+            cap = self._cap.copy()
+            cap[todo] = 2 * self._need[todo] + 16
+            self._slots(cap)
+            first_of[:] = False
+            first_of[todo] = self._phase[todo] == 1
+            self._phase[:] = 0
+            self._trees(st, velocities, todo, first_of)
+        # the pairs between trees
+        p = self.params
+        first = True
+        half = 0.5 * self._b_skin
+        for _ in range(8):
+            col = self._b_top[:, 2 if first else 0]
+            two = np.sort(col)[-2:] if nt > 1 else np.zeros(2)
+            if two.sum() <= 2.0 * half:  # no two trees' moves add up to the skin: the list holds
+                n_c0, n_x0 = _narrow_chunks(NARROW_CHUNK, self._b_cand, self._b_gap, st.pos, st.tip, self._radius,
+                                            self._b_lower, self._b_step, self._b_prev_base, self._b_prev_tip, first,
+                                            self._b_c_pair, self._b_c_n, self._b_c_err, self._b_c_s, self._b_c_t,
+                                            self._b_counts)
+                m1, m2 = np.sort(self._b_top[:, 0])[-2:][::-1]
+                n = _between_pass(self._b_cand, self._b_gap, n_c0, n_x0, float(m1), float(m2), half,
+                                  self._b_ref_base, self._b_ref_tip, self._b_prev_base, self._b_prev_tip,
+                                  self._b_grow, self._bs, self._tree_of, self._parent, self._local_parent,
+                                  self._depth, self._rel_rot,
+                                  self._attach, self._length, self._radius, self._b_lower, self._mass,
+                                  self.fix_roots, p.iterations, p.friction, velocities, CHAIN_MASS_RATIO, first,
+                                  st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._b_stats, self._b_found,
+                                  self._b_c_pair, self._b_c_n, self._b_c_err, self._b_c_s, self._b_c_t, self._du,
+                                  self._changed, self._b_step, self._b_snap_base,
+                                  self._b_snap_tip)
+                if first:
+                    self._b_pairs_of = (self._b_cand, n)
+                    self.n_contacts_between = n
+                first = False
+                if not self._b_stats[3]:
+                    break
+                query = np.ones(nt, np.bool_)  # the projection moved a branch past the skin (rare): all again
+            else:  # the trees whose branches moved half the skin (at least one of the two that add up to it)
+                query = col >= half
+            # each branch's box grows by how far it may have come closer: its frame step before the
+            # frame's first pass (pairs that passed through each other), and, for the trees not queried,
+            # how far they have moved since their own query
+            g = self._b_step.copy() if first else np.zeros(self.model.n_branch)
+            g += np.where(query, 0.0, np.maximum(self._b_top[:, 0], 0.0))[self._tree_of]
+            self._query(st, query, g)
+        # the next frame's "pose after the last pass between trees"
+        self._b_prev_base, self._b_snap_base = self._b_snap_base, self._b_prev_base
+        self._b_prev_tip, self._b_snap_tip = self._b_snap_tip, self._b_prev_tip
+        self.n_contacts = int(self._stats[:, 0].sum()) + int(self._b_stats[0])
+        self.n_crossings = int(self._stats[:, 1].sum()) + int(self._b_stats[1])
+        self.total_contacts += self.n_contacts
+        self.solve_rounds = int(self._stats[:, 2].sum()) + int(self._b_stats[2])
+        self.max_candidates = max(self.max_candidates, self.n_candidates)
+        return self.n_contacts
+
+
+def make_contacts(model: TreeModel, params: ContactParams | None = None,
+                  fix_roots: bool = True) -> Contacts | ForestContacts:
+    """The contact pass for a model: :class:`Contacts` for one tree,
+    :class:`ForestContacts` for a forest."""
+    if model.n_tree > 1:
+        return ForestContacts(model, params, fix_roots)
+    return Contacts(model, params, fix_roots)

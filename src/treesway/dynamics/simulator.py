@@ -6,7 +6,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from treesway import kernels, validate
-from treesway.contacts import Contacts
+from treesway.contacts import make_contacts
 from treesway.model import TreeModel
 from treesway.wind import WindField
 
@@ -52,7 +52,7 @@ class Simulator:
             self._method = SpringMethod(model, wind, self.params, self.packed, seed)
         self.dt_max = max_substep(model, self.params)
         self.last_substep_dt = 0.0
-        self.contacts = Contacts(model, self.params.contact, fix_roots=self.params.fix_roots) \
+        self.contacts = make_contacts(model, self.params.contact, fix_roots=self.params.fix_roots) \
             if self.params.collisions else None
 
     @property
