@@ -1109,6 +1109,34 @@ moved more than this, and a larger skin keeps those rebuilds rare (its pairs
 are few: only branches near another tree's crown are in it)."""
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _tip_moves(tip, ref_tip, prev_tip, parent, step):  # pragma: no cover - compiled
+    """How far a tree's branches have moved, from their tips alone, for a tree
+    whose branches all start on their parent's axis and whose roots start at
+    a fixed point: a base then moves no more than an end of its parent, so
+    ``step[i]`` = the largest move of a tip of branch i and its ancestors
+    since ``prev_tip`` bounds how far an end of branch i has moved. Returns
+    the largest move of a tip since ``ref_tip`` (= of any end) and that plus
+    the largest ``step``."""
+    far = 0.0
+    most = 0.0
+    for i in range(tip.shape[0]):
+        d = 0.0
+        e = 0.0
+        for a in range(3):
+            d += (tip[i, a] - ref_tip[i, a]) ** 2
+            e += (tip[i, a] - prev_tip[i, a]) ** 2
+        far = max(far, d)
+        e = math.sqrt(e)
+        p = parent[i]
+        if p >= 0:
+            e = max(e, step[p])
+        step[i] = e
+        most = max(most, e)
+    far = math.sqrt(far)
+    return far, far + most
+
+
 @njit(cache=True)
 def _tree_build(pos, tip, radius, parent, reach, cell, grow, base0, tip0, gap):  # pragma: no cover - compiled
     """One tree's candidate list (local indices): grid, then filter (``Contacts._rebuild``)."""
@@ -1117,7 +1145,8 @@ def _tree_build(pos, tip, radius, parent, reach, cell, grow, base0, tip0, gap): 
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _tree_resolve(t, first, bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base, ref_tip, prev_base,
+def _tree_resolve(t, first, between, tips_only, bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base, ref_tip,
+                  prev_base,
                   prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot, attach, length, radius, eff_mass,
                   base0, tip0, fixed_roots, iterations, friction, velocities, mass_ratio,
                   u, v, rot, pos, tip, ex, ez, stats, found, found_pairs, n_found, c_pair, c_n, c_err, c_s, c_t,
@@ -1171,8 +1200,14 @@ def _tree_resolve(t, first, bs, cs, cap, count, cand, cand_gap, lower, cell, ref
         ref_tip[b0:b1] = tip[b0:b1]
         grow[b0:b1] = g
         rebuilds[t] += 1
-    m1, m2, f1, f2 = _max_moved2(pos[b0:b1], tip[b0:b1], b_ref_base[b0:b1], b_ref_tip[b0:b1], b_prev_base[b0:b1],
-                                 b_prev_tip[b0:b1], b_grow[b0:b1], b_step[b0:b1])
+    if not between:
+        return 0
+    if tips_only:
+        m1, f1 = _tip_moves(tip[b0:b1], b_ref_tip[b0:b1], b_prev_tip[b0:b1], parent[b0:b1], b_step[b0:b1])
+        m2 = f2 = 0.0
+    else:
+        m1, m2, f1, f2 = _max_moved2(pos[b0:b1], tip[b0:b1], b_ref_base[b0:b1], b_ref_tip[b0:b1],
+                                     b_prev_base[b0:b1], b_prev_tip[b0:b1], b_grow[b0:b1], b_step[b0:b1])
     b_top[t, 0] = m1
     b_top[t, 1] = m2
     b_top[t, 2] = f1
@@ -1183,7 +1218,8 @@ def _tree_resolve(t, first, bs, cs, cap, count, cand, cand_gap, lower, cell, ref
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True)
-def _forest_resolve(todo, first_of, phase, bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base, ref_tip,
+def _forest_resolve(todo, first_of, between, tips_only, phase, bs, cs, cap, count, cand, cand_gap, lower, cell,
+                    ref_base, ref_tip,
                     prev_base, prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot, attach, length, radius,
                     eff_mass, base0, tip0, fixed_roots, iterations, friction, velocities, mass_ratio,
                     u, v, rot, pos, tip, ex, ez, stats, found, found_pairs, n_found, c_pair, c_n, c_err, c_s, c_t,
@@ -1193,7 +1229,8 @@ def _forest_resolve(todo, first_of, phase, bs, cs, cap, count, cand, cand_gap, l
     """The trees ``todo``, in parallel (each writes only its own slices)."""
     for q in prange(todo.shape[0]):
         t = todo[q]
-        phase[t] = _tree_resolve(t, first_of[t], bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base,
+        phase[t] = _tree_resolve(t, first_of[t], between, tips_only, bs, cs, cap, count, cand, cand_gap, lower,
+                                 cell, ref_base,
                                  ref_tip, prev_base, prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot,
                                  attach, length, radius, eff_mass, base0, tip0, fixed_roots, iterations, friction,
                                  velocities, mass_ratio, u, v, rot, pos, tip, ex, ez, stats, found, found_pairs,
@@ -1450,6 +1487,57 @@ def _between_pass(cand, cand_gap, n_c0, n_x0, top1, top2, half_skin, ref_base, r
     return n_total
 
 
+@njit(cache=True)
+def _query_merge(old, old_gap, old_lower, new, new_gap, new_lower, query, tree_of):  # pragma: no cover
+    """The list between trees after a query: the old pairs of trees not
+    queried and the new pairs, merged in (i, j) order (both are sorted)."""
+    n_old = 0
+    for p in range(old.shape[0]):
+        if not (query[tree_of[old[p, 0]]] or query[tree_of[old[p, 1]]]):
+            n_old += 1
+    m = n_old + new.shape[0]
+    out = np.empty((m, 2), np.int64)
+    gap = np.empty(m)
+    lower = np.empty(m)
+    p = 0
+    q = 0
+    for k in range(m):
+        while p < old.shape[0] and (query[tree_of[old[p, 0]]] or query[tree_of[old[p, 1]]]):
+            p += 1
+        take_old = q >= new.shape[0] or (p < old.shape[0] and (
+            old[p, 0] < new[q, 0] or (old[p, 0] == new[q, 0] and old[p, 1] < new[q, 1])))
+        if take_old:
+            out[k, 0] = old[p, 0]
+            out[k, 1] = old[p, 1]
+            gap[k] = old_gap[p]
+            lower[k] = old_lower[p]
+            p += 1
+        else:
+            out[k, 0] = new[q, 0]
+            out[k, 1] = new[q, 1]
+            gap[k] = new_gap[q]
+            lower[k] = new_lower[q]
+            q += 1
+    return out, gap, lower
+
+
+@njit(cache=True)
+def _query_prepare(query, first, step, top, bs, pos, tip, ref_base, ref_tip, g):  # pragma: no cover
+    """Before a query: each branch's growth ``g`` (its frame step before the
+    frame's first pass; for the trees not queried, plus how far they have
+    moved since their own query, ``top[t, 0]``); the queried trees' moves
+    count from this pose (``ref_*``)."""
+    for t in range(bs.shape[0] - 1):
+        extra = 0.0 if query[t] else max(top[t, 0], 0.0)
+        for i in range(bs[t], bs[t + 1]):
+            g[i] = (step[i] if first else 0.0) + extra
+        if query[t]:
+            for i in range(bs[t], bs[t + 1]):
+                for a in range(3):
+                    ref_base[i, a] = pos[i, a]
+                    ref_tip[i, a] = tip[i, a]
+
+
 NARROW_CHUNK = 2048
 """Candidates per work item of the parallel narrow phase of the pairs between
 trees (fixed, so that the result does not depend on the thread count)."""
@@ -1519,7 +1607,7 @@ class ForestContacts:
         self._b_ref_base, self._b_ref_tip = z3(), z3()
         self._b_prev_base, self._b_prev_tip = z3(), z3()
         self._b_snap_base, self._b_snap_tip = z3(), z3()
-        self._b_grow, self._b_step = np.zeros(n), np.zeros(n)
+        self._b_grow, self._b_step, self._b_g = np.zeros(n), np.zeros(n), np.zeros(n)
         self._b_top = np.zeros((nt, 4))
         self._b_stats = np.zeros(4, np.int64)
         self._b_found = np.empty(0, np.int64)
@@ -1528,6 +1616,10 @@ class ForestContacts:
         self._b_buffers(0)
         self._b_pairs_of = (self._b_cand, 0)
         self._b_rebuilds = 0
+        self._between = nt > 1  # (a forest of one tree has no pairs between trees)
+        # every branch starts on its parent's axis: how far a tree moved can be told from its tips (_tip_moves)
+        child = parent >= 0
+        self._tips_only = bool(np.all(np.abs(self._attach[child][:, (0, 2)]) <= 1e-9 * (1.0 + self._length.max())))
         self.n_contacts_between = 0
         self._started = False
         self.n_contacts = 0
@@ -1595,25 +1687,22 @@ class ForestContacts:
             self._b_c_err, self._b_c_s, self._b_c_t = np.empty(k), np.empty(k), np.empty(k)
             self._b_sized = True
 
-    def _query(self, st, query: NDArray[np.bool_], g: F64) -> None:
+    def _query(self, st, query: NDArray[np.bool_], first: bool) -> None:
         """List again the pairs between trees that involve a tree marked in
-        ``query`` (within reach of the skin, each branch's box grown by ``g``:
-        for the other trees' branches, how far they have moved since their own
-        query, so that the pairs not listed stay the skin away less the two
-        branches' moves); those trees' moves count from now."""
+        ``query`` (those within the skin's reach, each branch's box grown by
+        its step in this frame before the frame's first pass -- pairs that
+        passed through each other -- and, for the other trees' branches, by
+        how far they have moved since their own query, so that the pairs not
+        listed stay the skin away less the two branches' moves); those trees'
+        moves count from now."""
+        g = self._b_g
+        _query_prepare(query, first, self._b_step, self._b_top, self._bs, st.pos, st.tip, self._b_ref_base,
+                       self._b_ref_tip, g)
         new, new_gap, new_lower = _between_query(st.pos, st.tip, self._radius, self._tree_of, self._bs, query,
                                                  self._b_reach, self._b_cell, g, self._base0, self._tip0,
                                                  self.params.gap_m)
-        old = self._b_cand
-        keep = ~(query[self._tree_of[old[:, 0]]] | query[self._tree_of[old[:, 1]]])
-        cand = np.concatenate([old[keep], new])
-        order = np.lexsort((cand[:, 1], cand[:, 0]))
-        self._b_cand = np.ascontiguousarray(cand[order])
-        self._b_gap = np.ascontiguousarray(np.concatenate([self._b_gap[keep], new_gap])[order])
-        self._b_lower = np.ascontiguousarray(np.concatenate([self._b_lower[keep], new_lower])[order])
-        moved = query[self._tree_of]
-        self._b_ref_base[moved] = st.pos[moved]
-        self._b_ref_tip[moved] = st.tip[moved]
+        self._b_cand, self._b_gap, self._b_lower = _query_merge(self._b_cand, self._b_gap, self._b_lower, new,
+                                                                new_gap, new_lower, query, self._tree_of)
         self._b_top[query] = 0.0
         self._b_rebuilds += 1
         self._b_buffers(int(self._b_cand.shape[0]))
@@ -1625,7 +1714,8 @@ class ForestContacts:
 
         p = self.params
         with tree_threads(int(todo.shape[0])):
-            _forest_resolve(todo, first_of, self._phase, self._bs, self._cs, self._cap, self._count, self._cand,
+            _forest_resolve(todo, first_of, self._between, self._tips_only, self._phase, self._bs, self._cs,
+                            self._cap, self._count, self._cand,
                             self._cand_gap, self._lower, self._cell, self._ref_base, self._ref_tip, self._prev_base,
                             self._prev_tip, self._grow, 0.5 * p.skin_m, self._reach, p.gap_m, self._local_parent,
                             self._depth, self._rel_rot, self._attach, self._length, self._radius, self._mass,
@@ -1697,12 +1787,7 @@ class ForestContacts:
                 query = np.ones(nt, np.bool_)  # the projection moved a branch past the skin (rare): all again
             else:  # the trees whose branches moved half the skin (at least one of the two that add up to it)
                 query = col >= half
-            # each branch's box grows by how far it may have come closer: its frame step before the
-            # frame's first pass (pairs that passed through each other), and, for the trees not queried,
-            # how far they have moved since their own query
-            g = self._b_step.copy() if first else np.zeros(self.model.n_branch)
-            g += np.where(query, 0.0, np.maximum(self._b_top[:, 0], 0.0))[self._tree_of]
-            self._query(st, query, g)
+            self._query(st, query, first)
         # the next frame's "pose after the last pass between trees"
         self._b_prev_base, self._b_snap_base = self._b_snap_base, self._b_prev_base
         self._b_prev_tip, self._b_snap_tip = self._b_snap_tip, self._b_prev_tip
