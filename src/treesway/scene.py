@@ -63,14 +63,16 @@ def _parts(method: str, n_tree: int, leaves: bool) -> list[str]:
 
 
 def _dispatchers(part: str) -> tuple[Any, ...]:
-    from . import kernels, leaves, noise
+    from . import contacts, kernels, leaves, noise
 
     common: tuple[Any, ...] = (kernels.kinematics, kernels.sample_wind_many)
+    tree = (contacts._contact_pass, contacts._grid_pairs)
+    forest = (contacts._forest_resolve, contacts._between_pass, contacts._narrow_chunks, contacts._between_query)
     return common + {
-        "aero-tree": (kernels.aero_tree,),
-        "aero-forest": (kernels.aero_frame, kernels.aero_tree),
-        "spring-tree": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank),
-        "spring-forest": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank),
+        "aero-tree": (kernels.aero_tree, *tree),
+        "aero-forest": (kernels.aero_frame, kernels.aero_tree, *forest),
+        "spring-tree": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank, *tree),
+        "spring-forest": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank, *forest),
         "leaves": (leaves.leaf_frame, leaves.branch_gain),
     }[part]
 
