@@ -1341,48 +1341,15 @@ def _between_query(pos, tip, radius, tree_of, bs, query, reach, cell, g, base0, 
     return _filter_pairs(pairs, pos, tip, radius, reach, g, base0, tip0, gap)
 
 
-@njit(cache=True, fastmath=FASTMATH, parallel=True)
-def _narrow_chunks(chunk, cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip, cross,
-                   c_pair, c_n, c_err, c_s, c_t, counts):  # pragma: no cover - compiled
-    """:func:`_narrow` over a long candidate list, ``chunk`` candidates at a
-    time in parallel, the contacts then moved to the front in candidate order
-    (the same result for any thread count). Returns (contacts, crossings)."""
-    n = cand.shape[0]
-    n_chunk = (n + chunk - 1) // chunk
-    only = np.zeros(1, np.bool_)
-    for q in prange(n_chunk):
-        a = q * chunk
-        b = min(n, a + chunk)
-        n_c, n_x = _narrow(cand[a:b], cand_gap[a:b], pos, tip, radius, lower[a:b], step, prev_base, prev_tip,
-                           cross, only, False, c_pair[a:b], c_n[a:b], c_err[a:b], c_s[a:b], c_t[a:b])
-        counts[q, 0] = n_c
-        counts[q, 1] = n_x
-    k = 0
-    n_x = 0
-    for q in range(n_chunk):
-        a = q * chunk
-        for r in range(a, a + counts[q, 0]):
-            c_pair[k] = c_pair[r] + a
-            for d in range(3):
-                c_n[k, d] = c_n[r, d]
-            c_err[k] = c_err[r]
-            c_s[k] = c_s[r]
-            c_t[k] = c_t[r]
-            k += 1
-        n_x += counts[q, 1]
-    return k, n_x
-
-
-@njit(cache=True, fastmath=FASTMATH, parallel=True)
-def _between_pass(cand, cand_gap, n_c0, n_x0, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip,
+@njit(cache=True, fastmath=FASTMATH)
+def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip,
                   grow, bs, tree_of, parent, local_parent, depth, rel_rot, attach, length, radius, lower, eff_mass,
                   fixed_roots,
                   iterations, friction, velocities, mass_ratio, first,
                   u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
                   du, changed, step, snap_base, snap_tip):  # pragma: no cover - compiled
     """:func:`_contact_pass` for the list of pairs between trees, on the whole
-    forest's arrays, after its first narrow phase (``n_c0`` contacts,
-    ``n_x0`` crossings in ``c_*``, from :func:`_narrow_chunks`). ``top1``,
+    forest's arrays. ``top1``,
     ``top2``: the two largest moves of two trees since their last query
     (``ForestContacts.resolve`` has checked that they stay within the skin).
     Every branch this pass poses gets its new pose in ``snap_*`` too (the
@@ -1399,12 +1366,8 @@ def _between_pass(cand, cand_gap, n_c0, n_x0, top1, top2, half_skin, ref_base, r
     posed = np.zeros(n_tree, np.int64)
     far_of = np.zeros((n_tree, 2))
     for rnd in range(BETWEEN_ROUNDS):
-        if rnd == 0:
-            n_c = n_c0
-            n_x = n_x0
-        else:
-            n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
-                               False, changed, True, c_pair, c_n, c_err, c_s, c_t)
+        n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
+                           first and rnd == 0, changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
         stale = False
         if rnd == 0:
             n_total = n_c
@@ -1422,7 +1385,7 @@ def _between_pass(cand, cand_gap, n_c0, n_x0, top1, top2, half_skin, ref_base, r
             t = touched_list[q]
             for i in range(bs[t], bs[t + 1]):
                 changed[i] = False
-        # a contact's chains stay in the two trees of its pair: those trees are posed again, in parallel
+        # a contact's chains stay in the two trees of its pair: those trees are posed again
         for t in range(n_tree):
             touched[t] = False
         for c in range(n_c):
@@ -1436,7 +1399,7 @@ def _between_pass(cand, cand_gap, n_c0, n_x0, top1, top2, half_skin, ref_base, r
         _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
                rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
                mass_ratio, max_rows, du, changed, u, v)
-        for q in prange(n_touched):
+        for q in range(n_touched):
             t = touched_list[q]
             b0 = bs[t]
             b1 = bs[t + 1]
@@ -1538,11 +1501,6 @@ def _query_prepare(query, first, step, top, bs, pos, tip, ref_base, ref_tip, g):
                     ref_tip[i, a] = tip[i, a]
 
 
-NARROW_CHUNK = 2048
-"""Candidates per work item of the parallel narrow phase of the pairs between
-trees (fixed, so that the result does not depend on the thread count)."""
-
-
 class ForestContacts:
     """The contact pass of a forest: every tree's own pairs as
     :class:`Contacts` would handle them for that tree alone (its own
@@ -1612,7 +1570,6 @@ class ForestContacts:
         self._b_stats = np.zeros(4, np.int64)
         self._b_found = np.empty(0, np.int64)
         self._b_sized = False
-        self._b_counts = np.zeros((2, 2), np.int64)
         self._b_buffers(0)
         self._b_pairs_of = (self._b_cand, 0)
         self._b_rebuilds = 0
@@ -1680,7 +1637,6 @@ class ForestContacts:
     def _b_buffers(self, k: int) -> None:
         if self._b_found.shape[0] < k or not self._b_sized:
             k = max(16, 2 * k)
-            self._b_counts = np.zeros((k // NARROW_CHUNK + 2, 2), np.int64)
             self._b_found = np.empty(k, np.int64)
             self._b_c_pair = np.empty(k, np.int64)
             self._b_c_n = np.empty((k, 3))
@@ -1763,12 +1719,8 @@ class ForestContacts:
             col = self._b_top[:, 2 if first else 0]
             two = np.sort(col)[-2:] if nt > 1 else np.zeros(2)
             if two.sum() <= 2.0 * half:  # no two trees' moves add up to the skin: the list holds
-                n_c0, n_x0 = _narrow_chunks(NARROW_CHUNK, self._b_cand, self._b_gap, st.pos, st.tip, self._radius,
-                                            self._b_lower, self._b_step, self._b_prev_base, self._b_prev_tip, first,
-                                            self._b_c_pair, self._b_c_n, self._b_c_err, self._b_c_s, self._b_c_t,
-                                            self._b_counts)
                 m1, m2 = np.sort(self._b_top[:, 0])[-2:][::-1]
-                n = _between_pass(self._b_cand, self._b_gap, n_c0, n_x0, float(m1), float(m2), half,
+                n = _between_pass(self._b_cand, self._b_gap, float(m1), float(m2), half,
                                   self._b_ref_base, self._b_ref_tip, self._b_prev_base, self._b_prev_tip,
                                   self._b_grow, self._bs, self._tree_of, self._parent, self._local_parent,
                                   self._depth, self._rel_rot,

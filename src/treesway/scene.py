@@ -67,7 +67,7 @@ def _dispatchers(part: str) -> tuple[Any, ...]:
 
     common: tuple[Any, ...] = (kernels.kinematics, kernels.sample_wind_many)
     tree = (contacts._contact_pass, contacts._grid_pairs)
-    forest = (contacts._forest_resolve, contacts._between_pass, contacts._narrow_chunks, contacts._between_query)
+    forest = (contacts._forest_resolve, contacts._between_pass, contacts._between_query)
     return common + {
         "aero-tree": (kernels.aero_tree, *tree),
         "aero-forest": (kernels.aero_frame, kernels.aero_tree, *forest),
