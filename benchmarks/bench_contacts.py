@@ -36,11 +36,13 @@ from treesway.generate import generated_params  # noqa: E402
 from treesway.wind import named_wind  # noqa: E402
 
 
-def split_timing(model, wind: WindField, frames: int, dt: float, warm: int) -> dict:
+def split_timing(model, wind: WindField, frames: int, dt: float, warm: int, single_list: bool = False) -> dict:
     """Each frame: the kernels' aero step, then the contact pass, timed apart
     in CPU time of this process (together they are what ``Simulator.step``
-    does with collisions on; analyze's own split)."""
-    r = time_contact_split(Simulator(model, wind, DynamicsParams(collisions=False)), dt, warm, frames)
+    does with collisions on; analyze's own split). ``single_list``: a forest
+    with one candidate list over all its trees (the previous pass)."""
+    r = time_contact_split(Simulator(model, wind, DynamicsParams(collisions=False)), dt, warm, frames,
+                           single_list=single_list)
     return {"step_ms": r["aero_step_ms_per_frame"], "pass_ms": r["contact_pass_ms_per_frame"],
             "share": r["share_of_aero_step"], "contacts": r["contacts_per_frame"],
             "rebuilds": r["rebuilds_per_frame"], "candidates": r["candidate_pairs"]}
@@ -84,18 +86,20 @@ def main() -> None:
     print(f"  whole frame, best of interleaved runs: collisions off {off:.3f} ms, on {on:.3f} ms "
           f"(+{(on / off - 1) * 100:.1f} %)")
 
-    print("\n[2] forests of generated trees (aero, no leaves), crowns 6 m apart")
+    print("\n[2] forests of generated trees (aero, no leaves), crowns 6 m apart; CPU ms a frame (both threads)")
     unit = generate_tree(generated_params(1000), seed=1)
     for k in ([10] if args.quick else [10, 100]):
         side = int(np.ceil(np.sqrt(k)))
         offs = np.array([[6.0 * (i % side), 0.0, 6.0 * (i // side)] for i in range(k)])
         model = forest([unit] * k, offs, yaw=np.linspace(0.0, 2 * np.pi, k, endpoint=False))
         n = max(8, frames * 1000 // model.n_branch)
-        r = split_timing(model, wind, n, dt, warm=48)
         across = Contacts(model).rest_overlaps
-        print(f"  {model.n_branch:>7,d} branches: aero step {r['step_ms']:8.2f} ms, contact pass "
-              f"{r['pass_ms']:7.2f} ms = {r['share'] * 100:5.1f} %  ({r['contacts']:.1f} contacts a frame; "
-              f"{len(across)} pairs overlapping at rest, left out)")
+        for single in (True, False):
+            r = split_timing(model, wind, n, dt, warm=48, single_list=single)
+            what = "one list over the forest (previous)" if single else "each tree's list + between trees"
+            print(f"  {model.n_branch:>7,d} branches, {what}: aero step {r['step_ms']:8.2f} ms, contact pass "
+                  f"{r['pass_ms']:7.2f} ms = {r['share'] * 100:5.1f} %  ({r['contacts']:.1f} contacts, "
+                  f"{r['rebuilds']:.2f} rebuilds a frame; {len(across)} pairs overlapping at rest, left out)")
 
     minutes = 1.0 if args.quick else 10.0
     storm = named_wind("storm")

@@ -12,7 +12,9 @@ figure is the best of several interleaved runs):
 2. leaf transforms of the paper tree (16,380 leaves) and of 100 of them;
 3. forests of 100 and 1,000 paper trees (``model.forest``): the whole
    ``simulate`` run (``cli.run_summary``: dynamics and tip statistics), without
-   and with CPU leaf transforms, on 1 and 2 threads;
+   and with CPU leaf transforms, on 1 and 2 threads, with contact (and with the
+   previous pass: one candidate list over the whole forest); then
+   ``treesway simulate --forest 100`` (100 individuals), the issue's measure;
 4. branch-steps per second for forests of 1,000-branch trees, 10^3 to 10^6
    branches, on 1 and 2 threads.
 
@@ -33,6 +35,7 @@ import treesway
 from baseline_kernels import BaselineAero, baseline_leaf_matrices
 from treesway import DynamicsParams, Simulator, WindField, WindParams, forest, generate_tree, preset
 from treesway.cli import run_summary
+from treesway.contacts import Contacts
 from treesway.dynamics import max_threads, set_threads
 from treesway.generate import generated_params
 from treesway.scene import Scene, warm_up
@@ -224,11 +227,14 @@ def section_forest(quick: bool) -> None:
                 scene = Scene(model, wind, DYNAMICS_ONLY)
                 out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False, leaves=leaves)
                 parts.append((leaves, n, out["realtime_factor"]))
-        if k <= 100:  # contact on a forest costs more than the dynamics (docs/physics.md): 100 trees only
+        if k <= 100:  # contact on a forest: 100 trees only
             set_threads(max_threads())
-            scene = Scene(model, wind, DynamicsParams())
-            out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False)
-            parts.append(("contact", max_threads(), out["realtime_factor"]))
+            for single in (True, False):
+                scene = Scene(model, wind, DynamicsParams())
+                if single:  # the previous pass: one candidate list over the whole forest
+                    scene.sim.contacts = Contacts(model, scene.sim.params.contact)
+                out = run_summary(scene, seconds, 1 / 30, warmup=0.0, progress=False)
+                parts.append(("single" if single else "contact", max_threads(), out["realtime_factor"]))
         base = BaselineAero(model, WindField(wind), DynamicsParams())
         base.step(1 / 30)
         nf = 3 if k == 100 else 1
@@ -236,11 +242,36 @@ def section_forest(quick: bool) -> None:
         rt_b = sps_b * base.substeps(1 / 30)[1]
         print(f"  {k:>5} trees ({model.n_branch:,} branches, {model.n_leaf:,} leaves), {seconds:g} s simulated:")
         for leaves, n, rt in parts:
-            what = {"contact": "with contact (default) ", True: "with CPU leaf transforms",
-                    False: "dynamics + statistics   "}[leaves]
+            what = {"contact": "with contact (default) ", "single": "contact, one list (prev)",
+                    True: "with CPU leaf transforms", False: "dynamics + statistics   "}[leaves]
             print(f"     {what} {n} thread{'s' if n > 1 else ' '}: {rt:6.2f}x real time")
         print(f"     frozen kernel, dynamics only, 1 thread: {rt_b:6.2f}x real time"
               + ("   goals (100 trees, 2 threads) >= 2x, >= 1x with leaves" if k == 100 else ""))
+
+
+def section_individuals(quick: bool) -> None:
+    """``treesway simulate --forest 100`` (100 individuals of ``paper``, each
+    its own tree seed, Poisson-disc placed): the issue's measure."""
+    from treesway import options
+    from treesway.cli import build_parser
+
+    seconds = 5.0 if quick else 20.0
+    print(f"\n[3b] treesway simulate --forest 100 --seconds {seconds:g} (100 individuals), {max_threads()} threads")
+    set_threads(max_threads())
+    rows = []
+    for label, extra, single, leaves in (("contact off          ", ["--collisions", "off"], False, False),
+                                         ("contact (default)    ", [], False, False),
+                                         ("contact, one list    ", [], True, False),
+                                         ("contact + CPU leaves ", [], False, True)):
+        args = build_parser().parse_args(["simulate", "--forest", "100", *extra])
+        model = options.tree_from_args(args)
+        scene = Scene(model, options.wind_from_args(args), options.dynamics_from_args(args))
+        if single:
+            scene.sim.contacts = Contacts(model, scene.sim.params.contact)
+        out = run_summary(scene, seconds, 1 / 30, progress=False, leaves=leaves)
+        rows.append((label, out["realtime_factor"]))
+    for label, rt in rows:
+        print(f"     {label} {rt:6.2f}x real time" + ("   goal >= 2x" if label.startswith("contact (") else ""))
 
 
 def section_branch_steps(quick: bool) -> None:
@@ -287,6 +318,7 @@ def main() -> None:
         section_leaves(args.quick)
     if 3 in sections:
         section_forest(args.quick)
+        section_individuals(args.quick)
     if 4 in sections:
         section_branch_steps(args.quick)
     print(f"\n{load()} at the end")

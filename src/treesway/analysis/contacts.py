@@ -320,17 +320,22 @@ def interpenetration_reference(model: TreeModel, base: F64, tip: F64, dt: float)
 
 
 def time_contact_split(sim: Simulator, dt: float, warm: int, frames: int,
-                       tick: Callable[[int], None] | None = None) -> dict[str, float]:
+                       tick: Callable[[int], None] | None = None, single_list: bool = False) -> dict[str, float]:
     """Step ``sim`` (collisions off) with a separate contact pass after each
     frame -- what ``Simulator.step`` runs with collisions on -- for ``warm``
     frames, then ``frames`` frames with the two parts timed apart in CPU time
     of this process (less disturbed than the wall clock by other work on the
-    machine). ``tick(1)`` after the warm-up and after the measurement."""
+    machine; for a forest, both threads' time). ``tick(1)`` after the warm-up
+    and after the measurement. ``single_list``: a forest's contact with one
+    candidate list over all its trees (:class:`~treesway.contacts.Contacts`,
+    the pass before :class:`~treesway.contacts.ForestContacts`), for
+    comparison."""
     import time
 
-    from treesway.contacts import Contacts
+    from treesway.contacts import Contacts, make_contacts
 
-    contacts = Contacts(sim.model, sim.params.contact, fix_roots=sim.params.fix_roots)
+    make = Contacts if single_list else make_contacts
+    contacts = make(sim.model, sim.params.contact, fix_roots=sim.params.fix_roots)
     st = sim.state
     for _ in range(warm):
         sim.step(dt)
