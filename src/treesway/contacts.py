@@ -1342,6 +1342,27 @@ def _between_query(pos, tip, radius, tree_of, bs, query, reach, cell, g, base0, 
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def _pose_tree(q, touched_list, bs, local_parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
+               ref_base, ref_tip, grow, step, snap_base, snap_tip, posed, far_of):  # pragma: no cover - compiled
+    """Pose the changed branches of tree ``touched_list[q]`` (``_pose_changed``
+    on its slice) and copy their poses into ``snap_*``."""
+    t = touched_list[q]
+    b0 = bs[t]
+    b1 = bs[t + 1]
+    k, f, f2 = _pose_changed(local_parent[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1], u[b0:b1],
+                             changed[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1], ez[b0:b1],
+                             ref_base[b0:b1], ref_tip[b0:b1], grow[b0:b1], step[b0:b1], b1 - b0)
+    posed[q] = k
+    far_of[q, 0] = f
+    far_of[q, 1] = f2
+    for i in range(b0, b1):
+        if changed[i]:
+            for a in range(3):
+                snap_base[i, a] = pos[i, a]
+                snap_tip[i, a] = tip[i, a]
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip,
                   grow, bs, tree_of, parent, local_parent, depth, rel_rot, attach, length, radius, lower, eff_mass,
                   fixed_roots,
@@ -1400,20 +1421,8 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
                rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
                mass_ratio, max_rows, du, changed, u, v)
         for q in range(n_touched):
-            t = touched_list[q]
-            b0 = bs[t]
-            b1 = bs[t + 1]
-            k, f, f2 = _pose_changed(local_parent[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1], u[b0:b1],
-                                     changed[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1], ez[b0:b1],
-                                     ref_base[b0:b1], ref_tip[b0:b1], grow[b0:b1], step[b0:b1], b1 - b0)
-            posed[q] = k
-            far_of[q, 0] = f
-            far_of[q, 1] = f2
-            for i in range(b0, b1):
-                if changed[i]:
-                    for a in range(3):
-                        snap_base[i, a] = pos[i, a]
-                        snap_tip[i, a] = tip[i, a]
+            _pose_tree(q, touched_list, bs, local_parent, rel_rot, attach, length, u, changed, rot, pos, tip,
+                       ex, ez, ref_base, ref_tip, grow, step, snap_base, snap_tip, posed, far_of)
         n_posed = 0
         far = _LOW
         far2 = _LOW
