@@ -289,6 +289,25 @@ def test_forest_pass_lists_that_outgrow_their_room_give_the_same_motion(two_smal
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def test_moves_told_from_the_tips_give_the_same_motion():
+    """A generated tree's branches start on their parent's axis, so the pass
+    tells how far they moved from their tips alone (half the arrays read);
+    the bound is looser only where a base is concerned, so the lists are
+    rebuilt at other frames but the contacts, and the motion, are the same."""
+    m = preset("paper")
+    runs = []
+    for tips in (True, False):
+        sim = Simulator(m, WindField(named_wind("storm")), DynamicsParams())
+        assert sim.contacts.tips_only  # generated: on the axis
+        sim.contacts.tips_only = tips
+        sim.contacts._arguments()
+        for _ in range(36):
+            sim.step(1 / 24)
+        assert sim.contacts.total_contacts > 100
+        runs.append(sim.state.u.copy())
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
 def test_a_storm_of_ten_minutes_stays_finite(two_small_trees):
     """Ten simulated minutes of a storm (Beaufort 10, 26 m/s) with branches of
     two trees knocking together: finite, no branch folded over."""

@@ -392,6 +392,48 @@ def _max_moved2(base, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step): 
     return m1, m2, f1, f2
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _max_moved2_tips(tip, ref_tip, prev_tip, parent, grow, step):  # pragma: no cover - compiled
+    """:func:`_max_moved2` from the tips alone, for a tree whose branches all
+    start on their parent's axis and whose roots start at a fixed point (see
+    :func:`_on_axis`): a base then moves no more than an end of its parent,
+    so the largest move of a tip of branch i and of its ancestors bounds how
+    far an end of branch i has moved. Reads half the arrays."""
+    n = tip.shape[0]
+    far = np.empty(n)
+    m1 = _LOW
+    m2 = _LOW
+    f1 = _LOW
+    f2 = _LOW
+    for i in range(n):
+        d = 0.0
+        e = 0.0
+        for a in range(3):
+            d += (tip[i, a] - ref_tip[i, a]) ** 2
+            e += (tip[i, a] - prev_tip[i, a]) ** 2
+        d = math.sqrt(d)
+        e = math.sqrt(e)
+        p = parent[i]
+        if p >= 0:
+            d = max(d, far[p])
+            e = max(e, step[p])
+        far[i] = d
+        step[i] = e
+        r = d - grow[i]
+        if r > m1:
+            m2 = m1
+            m1 = r
+        elif r > m2:
+            m2 = r
+        r += e
+        if r > f1:
+            f2 = f1
+            f1 = r
+        elif r > f2:
+            f2 = r
+    return m1, m2, f1, f2
+
+
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _axes_normal(base, tip, i, j):  # pragma: no cover - compiled
     """(axis of i) x (axis of j): the normal of the plane of the two axes."""
@@ -798,7 +840,7 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, 
                   parent, depth, rel_rot, attach, length, radius, lower, eff_mass, fixed_roots,
                   iterations, friction, velocities, mass_ratio, first,
                   u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
-                  du, changed, step):  # pragma: no cover - compiled
+                  du, changed, step, tips_only):  # pragma: no cover - compiled
     """One frame's contact pass in one call: up to four rounds of narrow
     phase, projection and pose. The candidate list holds the pairs within
     ``r_i + r_j + gap + skin + grow_i + grow_j`` of each other when it was
@@ -816,8 +858,13 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, 
     the skin (rebuild and call again)]; ``found``: the candidate index of
     each contact of the first call's first round. ``c_*``: work buffers of at
     least one entry per candidate; ``du`` (n, 2) zeros and ``changed`` (n,)
-    False, both left so."""
-    top1, top2, f1, f2 = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step)
+    False, both left so. ``tips_only``: how far the branches moved from their
+    tips alone (:func:`_max_moved2_tips`; the model's branches all start on
+    their parent's axis, :func:`_on_axis`)."""
+    if tips_only:  # every branch starts on its parent's axis (_on_axis)
+        top1, top2, f1, f2 = _max_moved2_tips(tip, ref_tip, prev_tip, parent, grow, step)
+    else:
+        top1, top2, f1, f2 = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step)
     moved = top1 + top2  # no pair of branches came more than this closer since the build than its grow allows
     # a pair that passed through each other in this frame is now within step_i + step_j of touching
     if (f1 + f2 if first else moved) > 2.0 * half_skin:
@@ -880,6 +927,16 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, 
 # ---------------------------------------------------------------------------
 # broad phase from Python
 # ---------------------------------------------------------------------------
+
+
+def _on_axis(model: TreeModel) -> bool:
+    """Whether every branch of ``model`` starts on its parent's axis (every
+    generated tree's do; a tree file's may not): then a base moves no more
+    than an end of its parent, and how far a tree moved can be told from its
+    tips alone (roots start at a fixed point)."""
+    child = model.branch_parent >= 0
+    off = np.abs(model.branch_attach[child][:, (0, 2)])
+    return bool(off.size == 0 or off.max() <= 1e-9 * (1.0 + float(model.branch_length.max())))
 
 
 def _cell_size(base: F64, tip: F64, radius: F64, reach: float) -> float:
@@ -999,6 +1056,7 @@ class Contacts:
         self._length = np.ascontiguousarray(model.branch_length, np.float64)
         self._mass = np.ascontiguousarray(model.branch_eff_mass, np.float64)
         self.rest_overlaps = rest_overlaps(model)
+        self.tips_only = _on_axis(model)  # how far the branches moved, from their tips alone
         self._reach = self.params.gap_m + self.params.skin_m
         self._cell = _cell_size(self._base0, self._tip0, self._radius, self._reach)
         self._cand = np.zeros((0, 2), np.int64)
@@ -1064,7 +1122,7 @@ class Contacts:
                       self._length, self._radius, self._lower, self._mass, self.fix_roots, p.iterations,
                       p.friction)
         self._bufs = (self._stats, self._found, self._c_pair, self._c_n, self._c_err, self._c_s, self._c_t,
-                      self._du, self._changed, self._step)
+                      self._du, self._changed, self._step, self.tips_only)
 
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
@@ -1109,34 +1167,6 @@ moved more than this, and a larger skin keeps those rebuilds rare (its pairs
 are few: only branches near another tree's crown are in it)."""
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _tip_moves(tip, ref_tip, prev_tip, parent, step):  # pragma: no cover - compiled
-    """How far a tree's branches have moved, from their tips alone, for a tree
-    whose branches all start on their parent's axis and whose roots start at
-    a fixed point: a base then moves no more than an end of its parent, so
-    ``step[i]`` = the largest move of a tip of branch i and its ancestors
-    since ``prev_tip`` bounds how far an end of branch i has moved. Returns
-    the largest move of a tip since ``ref_tip`` (= of any end) and that plus
-    the largest ``step``."""
-    far = 0.0
-    most = 0.0
-    for i in range(tip.shape[0]):
-        d = 0.0
-        e = 0.0
-        for a in range(3):
-            d += (tip[i, a] - ref_tip[i, a]) ** 2
-            e += (tip[i, a] - prev_tip[i, a]) ** 2
-        far = max(far, d)
-        e = math.sqrt(e)
-        p = parent[i]
-        if p >= 0:
-            e = max(e, step[p])
-        step[i] = e
-        most = max(most, e)
-    far = math.sqrt(far)
-    return far, far + most
-
-
 @njit(cache=True)
 def _tree_build(pos, tip, radius, parent, reach, cell, grow, base0, tip0, gap):  # pragma: no cover - compiled
     """One tree's candidate list (local indices): grid, then filter (``Contacts._rebuild``)."""
@@ -1174,7 +1204,8 @@ def _tree_resolve(t, first, between, tips_only, bs, cs, cap, count, cand, cand_g
                           lower[s0:s0 + m], eff_mass[b0:b1], fixed_roots, iterations, friction, velocities,
                           mass_ratio, first, u[b0:b1], v[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1],
                           ez[b0:b1], stats[t], found[s0:s0 + k], c_pair[s0:s0 + k], c_n[s0:s0 + k],
-                          c_err[s0:s0 + k], c_s[s0:s0 + k], c_t[s0:s0 + k], du[b0:b1], changed[b0:b1], step[b0:b1])
+                          c_err[s0:s0 + k], c_s[s0:s0 + k], c_t[s0:s0 + k], du[b0:b1], changed[b0:b1], step[b0:b1],
+                          tips_only)
         if n >= 0:
             if first:  # the pairs in contact, as forest indices (the list may be rebuilt below)
                 n_found[t] = n
@@ -1203,8 +1234,8 @@ def _tree_resolve(t, first, between, tips_only, bs, cs, cap, count, cand, cand_g
     if not between:
         return 0
     if tips_only:
-        m1, f1 = _tip_moves(tip[b0:b1], b_ref_tip[b0:b1], b_prev_tip[b0:b1], parent[b0:b1], b_step[b0:b1])
-        m2 = f2 = 0.0
+        m1, m2, f1, f2 = _max_moved2_tips(tip[b0:b1], b_ref_tip[b0:b1], b_prev_tip[b0:b1], parent[b0:b1],
+                                          b_grow[b0:b1], b_step[b0:b1])
     else:
         m1, m2, f1, f2 = _max_moved2(pos[b0:b1], tip[b0:b1], b_ref_base[b0:b1], b_ref_tip[b0:b1],
                                      b_prev_base[b0:b1], b_prev_tip[b0:b1], b_grow[b0:b1], b_step[b0:b1])
@@ -1583,9 +1614,7 @@ class ForestContacts:
         self._b_pairs_of = (self._b_cand, 0)
         self._b_rebuilds = 0
         self._between = nt > 1  # (a forest of one tree has no pairs between trees)
-        # every branch starts on its parent's axis: how far a tree moved can be told from its tips (_tip_moves)
-        child = parent >= 0
-        self._tips_only = bool(np.all(np.abs(self._attach[child][:, (0, 2)]) <= 1e-9 * (1.0 + self._length.max())))
+        self._tips_only = _on_axis(model)  # how far a tree moved, from its tips alone
         self.n_contacts_between = 0
         self._started = False
         self.n_contacts = 0
