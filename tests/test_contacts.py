@@ -225,7 +225,7 @@ def test_forest_pass_finds_the_pairs_the_single_list_finds():
         p1, p2 = one.pairs, two.pairs
         same1, same2 = tree[p1[:, 0]] == tree[p1[:, 1]], tree[p2[:, 0]] == tree[p2[:, 1]]
         assert set(map(tuple, p1[same1].tolist())) == set(map(tuple, p2[same2].tolist()))
-        listed = set(map(tuple, two._b_cand.tolist()))
+        listed = set(map(tuple, two.between_candidates.tolist()))
         assert set(map(tuple, p1[~same1].tolist())) <= listed
         inside += int(same1.sum())
         between += int((~same1).sum())

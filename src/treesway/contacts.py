@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -1541,6 +1542,62 @@ def _query_prepare(query, first, step, top, bs, pos, tip, ref_base, ref_tip, g):
                     ref_tip[i, a] = tip[i, a]
 
 
+@njit(cache=True, fastmath=FASTMATH, parallel=True)
+def _between_halves(cand0, gap0, lower0, stats0, found0, cp0, cn0, ce0, cs0, ct0, n0,
+                    cand1, gap1, lower1, stats1, found1, cp1, cn1, ce1, cs1, ct1, n1,
+                    top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip, grow, bs, tree_of, parent,
+                    local_parent, depth, rel_rot, attach, length, radius, eff_mass, fixed_roots, iterations,
+                    friction, velocities, mass_ratio, first, u, v, rot, pos, tip, ex, ez, du, changed, step,
+                    snap_base, snap_tip):  # pragma: no cover - compiled
+    """:func:`_between_pass` for the pairs inside each half of the forest,
+    the two halves in parallel (their trees are disjoint); the contacts of
+    each in ``n0[0]``, ``n1[0]``."""
+    for q in prange(2):
+        if q == 0:
+            n0[0] = _between_pass(cand0, gap0, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip, grow,
+                                  bs, tree_of, parent, local_parent, depth, rel_rot, attach, length, radius, lower0,
+                                  eff_mass, fixed_roots, iterations, friction, velocities, mass_ratio, first, u, v,
+                                  rot, pos, tip, ex, ez, stats0, found0, cp0, cn0, ce0, cs0, ct0, du, changed, step,
+                                  snap_base, snap_tip)
+        else:
+            n1[0] = _between_pass(cand1, gap1, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip, grow,
+                                  bs, tree_of, parent, local_parent, depth, rel_rot, attach, length, radius, lower1,
+                                  eff_mass, fixed_roots, iterations, friction, velocities, mass_ratio, first, u, v,
+                                  rot, pos, tip, ex, ez, stats1, found1, cp1, cn1, ce1, cs1, ct1, du, changed, step,
+                                  snap_base, snap_tip)
+
+
+class _BetweenList:
+    """One list of pairs between trees (global indices, sorted) with its
+    lower bounds, work buffers and counts (:class:`ForestContacts` keeps three:
+    the pairs inside each half of the forest and the pairs across)."""
+
+    def __init__(self) -> None:
+        self.cand: I64 = np.zeros((0, 2), np.int64)
+        self.gap: F64 = np.zeros(0)
+        self.lower: F64 = np.zeros(0)
+        self.stats = np.zeros(4, np.int64)
+        self.n = np.zeros(1, np.int64)
+        self.pairs_of: tuple[I64, int] = (self.cand, 0)
+        self.found = np.empty(0, np.int64)
+        self.sized = False
+        self.buffers()
+
+    def buffers(self) -> None:
+        k = int(self.cand.shape[0])
+        if self.found.shape[0] < k or not self.sized:
+            k = max(16, 2 * k)
+            self.found = np.empty(k, np.int64)
+            self.c_pair = np.empty(k, np.int64)
+            self.c_n = np.empty((k, 3))
+            self.c_err, self.c_s, self.c_t = np.empty(k), np.empty(k), np.empty(k)
+            self.sized = True
+
+    def own(self) -> tuple:
+        return (self.cand, self.gap, self.lower, self.stats, self.found, self.c_pair, self.c_n, self.c_err, self.c_s,
+                self.c_t, self.n)
+
+
 class ForestContacts:
     """The contact pass of a forest: every tree's own pairs as
     :class:`Contacts` would handle them for that tree alone (its own
@@ -1599,19 +1656,16 @@ class ForestContacts:
         self._grow, self._step, self._still = np.zeros(n), np.zeros(n), np.zeros(n)
         self._du = np.zeros((n, 2))
         self._changed = np.zeros(n, np.bool_)
-        # the list between trees (global indices)
-        self._b_cand = np.zeros((0, 2), np.int64)
-        self._b_gap, self._b_lower = np.zeros(0), np.zeros(0)
+        # the lists between trees (global indices): inside the forest's west half, its east half (those two
+        # in parallel: their trees are disjoint), and across
+        x = self._base0[self._bs[:-1], 0] if nt else np.zeros(0)
+        self._half = (x >= np.median(x)).astype(np.int64) if nt else np.zeros(0, np.int64)
+        self._lists = [_BetweenList(), _BetweenList(), _BetweenList()]
         self._b_ref_base, self._b_ref_tip = z3(), z3()
         self._b_prev_base, self._b_prev_tip = z3(), z3()
         self._b_snap_base, self._b_snap_tip = z3(), z3()
         self._b_grow, self._b_step, self._b_g = np.zeros(n), np.zeros(n), np.zeros(n)
         self._b_top = np.zeros((nt, 4))
-        self._b_stats = np.zeros(4, np.int64)
-        self._b_found = np.empty(0, np.int64)
-        self._b_sized = False
-        self._b_buffers(0)
-        self._b_pairs_of = (self._b_cand, 0)
         self._b_rebuilds = 0
         self._between = nt > 1  # (a forest of one tree has no pairs between trees)
         self._tips_only = _on_axis(model)  # how far a tree moved, from its tips alone
@@ -1631,7 +1685,12 @@ class ForestContacts:
 
     @property
     def n_candidates(self) -> int:
-        return int(self._count.sum()) + int(self._b_cand.shape[0])
+        return int(self._count.sum()) + sum(int(lst.cand.shape[0]) for lst in self._lists)
+
+    @property
+    def between_candidates(self) -> I64:
+        """(p, 2) the candidate pairs between trees now (forest indices)."""
+        return np.concatenate([lst.cand for lst in self._lists]).astype(np.int64)
 
     @property
     def pairs(self) -> I64:
@@ -1641,9 +1700,10 @@ class ForestContacts:
             s0, k = int(self._cs[t]), int(self._n_found[t])
             if k:
                 parts.append(self._found_pairs[s0:s0 + k])
-        cand, k = self._b_pairs_of
-        if k:
-            parts.append(cand[self._b_found[:k]])
+        for lst in self._lists:
+            cand, k = lst.pairs_of
+            if k:
+                parts.append(cand[lst.found[:k]])
         if not parts:
             return np.zeros((0, 2), np.int64)
         out: I64 = np.concatenate(parts).astype(np.int64)
@@ -1672,15 +1732,6 @@ class ForestContacts:
         self._cap = cap.astype(np.int64)
         self._cs = cs
 
-    def _b_buffers(self, k: int) -> None:
-        if self._b_found.shape[0] < k or not self._b_sized:
-            k = max(16, 2 * k)
-            self._b_found = np.empty(k, np.int64)
-            self._b_c_pair = np.empty(k, np.int64)
-            self._b_c_n = np.empty((k, 3))
-            self._b_c_err, self._b_c_s, self._b_c_t = np.empty(k), np.empty(k), np.empty(k)
-            self._b_sized = True
-
     def _query(self, st, query: NDArray[np.bool_], first: bool) -> None:
         """List again the pairs between trees that involve a tree marked in
         ``query`` (those within the skin's reach, each branch's box grown by
@@ -1695,11 +1746,16 @@ class ForestContacts:
         new, new_gap, new_lower = _between_query(st.pos, st.tip, self._radius, self._tree_of, self._bs, query,
                                                  self._b_reach, self._b_cell, g, self._base0, self._tip0,
                                                  self.params.gap_m)
-        self._b_cand, self._b_gap, self._b_lower = _query_merge(self._b_cand, self._b_gap, self._b_lower, new,
-                                                                new_gap, new_lower, query, self._tree_of)
+        kind = self._half[self._tree_of[new[:, 0]]] + self._half[self._tree_of[new[:, 1]]]
+        kind = np.where(kind == 1, 2, kind // 2)  # 0, 1: inside a half; 2: across
+        for k, lst in enumerate(self._lists):
+            mine = kind == k
+            lst.cand, lst.gap, lst.lower = _query_merge(lst.cand, lst.gap, lst.lower,
+                                                        np.ascontiguousarray(new[mine]), new_gap[mine],
+                                                        new_lower[mine], query, self._tree_of)
+            lst.buffers()
         self._b_top[query] = 0.0
         self._b_rebuilds += 1
-        self._b_buffers(int(self._b_cand.shape[0]))
 
     # -- the pass ---------------------------------------------------------------------
 
@@ -1724,6 +1780,8 @@ class ForestContacts:
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` in place (see :meth:`Contacts.resolve`);
         returns the number of contacts."""
+        from treesway.dynamics.threads import tree_threads
+
         st = state
         nt = self.model.n_tree
         if not self._started:
@@ -1758,21 +1816,26 @@ class ForestContacts:
             two = np.sort(col)[-2:] if nt > 1 else np.zeros(2)
             if two.sum() <= 2.0 * half:  # no two trees' moves add up to the skin: the list holds
                 m1, m2 = np.sort(self._b_top[:, 0])[-2:][::-1]
-                n = _between_pass(self._b_cand, self._b_gap, float(m1), float(m2), half,
-                                  self._b_ref_base, self._b_ref_tip, self._b_prev_base, self._b_prev_tip,
-                                  self._b_grow, self._bs, self._tree_of, self._parent, self._local_parent,
-                                  self._depth, self._rel_rot,
-                                  self._attach, self._length, self._radius, self._b_lower, self._mass,
-                                  self.fix_roots, p.iterations, p.friction, velocities, CHAIN_MASS_RATIO, first,
-                                  st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._b_stats, self._b_found,
-                                  self._b_c_pair, self._b_c_n, self._b_c_err, self._b_c_s, self._b_c_t, self._du,
-                                  self._changed, self._b_step, self._b_snap_base,
-                                  self._b_snap_tip)
+                shared: tuple[Any, ...] = (
+                          float(m1), float(m2), half, self._b_ref_base, self._b_ref_tip, self._b_prev_base,
+                          self._b_prev_tip, self._b_grow, self._bs, self._tree_of, self._parent, self._local_parent,
+                          self._depth, self._rel_rot, self._attach, self._length, self._radius, self._mass,
+                          self.fix_roots, p.iterations, p.friction, velocities, CHAIN_MASS_RATIO, first,
+                          st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._du, self._changed, self._b_step,
+                          self._b_snap_base, self._b_snap_tip)
+                west, east, across = self._lists
+                with tree_threads(2):
+                    _between_halves(*west.own(), *east.own(), *shared)
+                c = across
+                args: list[Any] = [c.cand, c.gap, *shared[:17], c.lower, *shared[17:31], c.stats, c.found, c.c_pair,
+                                   c.c_n, c.c_err, c.c_s, c.c_t, *shared[31:]]
+                c.n[0] = _between_pass(*args)
                 if first:
-                    self._b_pairs_of = (self._b_cand, n)
-                    self.n_contacts_between = n
+                    for lst in self._lists:
+                        lst.pairs_of = (lst.cand, int(lst.n[0]))
+                    self.n_contacts_between = sum(int(lst.n[0]) for lst in self._lists)
                 first = False
-                if not self._b_stats[3]:
+                if not any(lst.stats[3] for lst in self._lists):
                     break
                 query = np.ones(nt, np.bool_)  # the projection moved a branch past the skin (rare): all again
             else:  # the trees whose branches moved half the skin (at least one of the two that add up to it)
@@ -1781,10 +1844,10 @@ class ForestContacts:
         # the next frame's "pose after the last pass between trees"
         self._b_prev_base, self._b_snap_base = self._b_snap_base, self._b_prev_base
         self._b_prev_tip, self._b_snap_tip = self._b_snap_tip, self._b_prev_tip
-        self.n_contacts = int(self._stats[:, 0].sum()) + int(self._b_stats[0])
-        self.n_crossings = int(self._stats[:, 1].sum()) + int(self._b_stats[1])
+        self.n_contacts = int(self._stats[:, 0].sum()) + sum(int(lst.stats[0]) for lst in self._lists)
+        self.n_crossings = int(self._stats[:, 1].sum()) + sum(int(lst.stats[1]) for lst in self._lists)
         self.total_contacts += self.n_contacts
-        self.solve_rounds = int(self._stats[:, 2].sum()) + int(self._b_stats[2])
+        self.solve_rounds = int(self._stats[:, 2].sum()) + sum(int(lst.stats[2]) for lst in self._lists)
         self.max_candidates = max(self.max_candidates, self.n_candidates)
         return self.n_contacts
 
