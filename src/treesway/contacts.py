@@ -1661,6 +1661,7 @@ class ForestContacts:
         x = self._base0[self._bs[:-1], 0] if nt else np.zeros(0)
         self._half = (x >= np.median(x)).astype(np.int64) if nt else np.zeros(0, np.int64)
         self._lists = [_BetweenList(), _BetweenList(), _BetweenList()]
+        self.split_halves = True  # (False: one serial list, for comparison)
         self._b_ref_base, self._b_ref_tip = z3(), z3()
         self._b_prev_base, self._b_prev_tip = z3(), z3()
         self._b_snap_base, self._b_snap_tip = z3(), z3()
@@ -1747,7 +1748,7 @@ class ForestContacts:
                                                  self._b_reach, self._b_cell, g, self._base0, self._tip0,
                                                  self.params.gap_m)
         kind = self._half[self._tree_of[new[:, 0]]] + self._half[self._tree_of[new[:, 1]]]
-        kind = np.where(kind == 1, 2, kind // 2)  # 0, 1: inside a half; 2: across
+        kind = np.where(kind == 1, 2, kind // 2) if self.split_halves else np.full(len(new), 2)  # 0, 1: in a half
         for k, lst in enumerate(self._lists):
             mine = kind == k
             lst.cand, lst.gap, lst.lower = _query_merge(lst.cand, lst.gap, lst.lower,
