@@ -81,3 +81,87 @@ def test_leaf_transforms_are_computed_only_when_read(small, monkeypatch):
     assert len(calls) == 1  # read twice in a frame: computed once
     scene.advance(1 / 30)
     assert not np.array_equal(scene.leaf_matrices(), first) and len(calls) == 2
+
+
+def _matrices(scene, **kw):
+    st = scene.state
+    return scene.leaves.matrices(scene.time, st.rot, st.pos, st.wind_at, **kw)
+
+
+def test_leaf_transforms_bit_identical_for_any_thread_count(paper, monkeypatch):
+    """Two paper trees: 16 work items of the leaf kernel, handed to the
+    threads as they come free; the result does not depend on who did which."""
+    from treesway import forest, leaves
+    from treesway.dynamics import get_threads, max_threads, set_threads
+
+    if max_threads() < 2:
+        import pytest
+
+        pytest.skip("one core: nothing to compare")
+    monkeypatch.setattr(leaves, "LEAVES_PER_THREAD", 1000)
+    model = forest([paper, paper], np.array([[0.0, 0, 0], [15.0, 0, 0]]))
+    scene = Scene(model, seed=4)
+    for _ in range(3):
+        scene.advance(1 / 30)
+    assert model.n_leaf > 8 * leaves.LEAF_CHUNK_BLOCKS * leaves.LEAF_BLOCK
+    before = get_threads()
+    try:
+        out = []
+        for n in (1, 2, 1, 2):
+            set_threads(n)
+            out.append(_matrices(scene))
+    finally:
+        set_threads(before)
+    for o in out[1:]:
+        np.testing.assert_array_equal(o, out[0])
+
+
+def test_leaf_transforms_the_same_however_written(paper, monkeypatch):
+    """Streaming stores or cached ones, an output that is not 16-byte aligned,
+    a non-contiguous or float64 one: the same numbers."""
+    from treesway import leaves
+
+    scene = Scene(paper, seed=5)
+    for _ in range(4):
+        scene.advance(1 / 30)
+    monkeypatch.setattr(leaves, "STREAM_BYTES", 1 << 62)
+    cached = _matrices(scene)
+    monkeypatch.setattr(leaves, "STREAM_BYTES", 0)
+    streamed = _matrices(scene)
+    np.testing.assert_array_equal(streamed, cached)
+    buf = np.zeros(paper.n_leaf * 16 + 1, np.float32)
+    off = buf[1:].reshape(paper.n_leaf, 4, 4)  # 4 bytes past an aligned start
+    assert off.ctypes.data % 16 != 0
+    np.testing.assert_array_equal(_matrices(scene, out=off), cached)
+    strided = np.zeros((paper.n_leaf, 4, 8), np.float32)[:, :, ::2]
+    np.testing.assert_array_equal(_matrices(scene, out=strided), cached)
+    wide = np.zeros((paper.n_leaf, 4, 4))
+    np.testing.assert_array_equal(_matrices(scene, out=wide), cached)
+
+
+def test_leaf_transforms_match_reference_off_the_common_path(small):
+    """Leaves not grouped by branch (runs of one), a count that is not a
+    multiple of 4, angles past pi/2 (a storm on large amplitudes: the
+    reduced sin/cos) and no wind at all (gain 1)."""
+    import dataclasses
+
+    rng = np.random.default_rng(0)
+    keep = rng.permutation(small.n_leaf)[:small.n_leaf - 3]
+    model = dataclasses.replace(small, leaf_branch=small.leaf_branch[keep], leaf_offset=small.leaf_offset[keep],
+                                leaf_rot=small.leaf_rot[keep], leaf_length=small.leaf_length[keep],
+                                leaf_width=small.leaf_width[keep],
+                                tree_leaf_start=np.array([0, len(keep)], np.int32))
+    assert model.n_leaf % 4 and (np.diff(model.leaf_branch) != 0).mean() > 0.5
+    params = LeafParams(horizontal_deg=80.0, vertical_deg=90.0, petiole_deg=85.0, spiral=3.0, max_gain=4.0,
+                        reference_speed=0.5)
+    scene = Scene(model, leaves=params, seed=6)
+    for _ in range(5):
+        scene.advance(1 / 30)
+    st = scene.state
+    angles = scene.leaf_angles()
+    assert np.abs(angles).max() > 2 * np.pi  # the reduction is exercised
+    ref = leaf_matrices_reference(model, angles, st.rot, st.pos)
+    np.testing.assert_allclose(scene.leaf_matrices(), ref, atol=2e-6)
+    calm = scene.leaves.matrices(scene.time, st.rot, st.pos)  # no wind: every gain 1
+    ref = leaf_matrices_reference(model, scene.leaves.angles(scene.time), st.rot, st.pos)
+    np.testing.assert_allclose(calm, ref, atol=2e-6)

@@ -23,8 +23,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from . import seeds, validate
@@ -94,11 +98,11 @@ class LeafMotion:
         p = self.params
         self.amplitude = np.radians([p.horizontal_deg, p.vertical_deg, p.petiole_deg])
         self._angles = np.zeros((model.n_leaf, 3))
-        # what the CPU kernel reads per leaf, compact (float32 where the output's precision allows)
         self._tables32 = np.ascontiguousarray(self.noise.tables, np.float32)
-        self._leaf_rot32 = np.ascontiguousarray(model.leaf_rot, np.float32)
-        self._leaf_offset32 = np.ascontiguousarray(model.leaf_offset, np.float32)
+        self._shifted = np.empty(self._tables32.shape[0] * (self._tables32.shape[1] + 2), np.float32)
+        self._sample, self._rest, self._run_start, self._run_branch, self._block_run = _leaf_layout(model, self.noise)
         self._gain = np.ones(model.n_branch)
+        self._counter = np.zeros(1, np.int64)
 
     def angles(self, t: float, wind_at: F64 | None = None) -> F64:
         """(n_leaf, 3) ``(theta_X, theta_Y, theta_R)`` in radians at time ``t``."""
@@ -114,30 +118,79 @@ class LeafMotion:
                  out: F32 | None = None) -> F32:
         """(n_leaf, 4, 4) float32 world transforms (column vectors, metres).
         ``rot``/``pos`` are the branches' animated rotations and bases.
-        Computed on all cores (leaves in parallel; the same result for any
-        thread count)."""
+        Computed on all cores (blocks of leaves in parallel; the same result
+        for any thread count)."""
         m = self.model
         if out is None:
             out = np.empty((m.n_leaf, 4, 4), np.float32)
         if m.n_leaf == 0:
+            return out
+        if out.dtype != np.float32 or not out.flags.c_contiguous:
+            out[...] = self.matrices(t, rot, pos, wind_at)
             return out
         p = self.params
         if wind_at is None:
             self._gain[:] = 1.0
         else:
             branch_gain(wind_at, 1.0 / p.reference_speed, p.max_gain, self._gain)
-        nb = self.noise
-        n_len = nb.tables.shape[1]
-        # the phase t * rate reduced in float64 once; each leaf adds its offset
-        phase = math.fmod(float(t) * nb.rate_hz, float(n_len))
+        n_len = self._tables32.shape[1]
+        # the phase t * rate reduced in float64 once: its whole samples turn
+        # the tables (once a frame), its fraction is added to each leaf's
+        phase = math.fmod(float(t) * self.noise.rate_hz, float(n_len))
         if phase < 0.0:
             phase += n_len
+        whole = math.floor(phase)
+        shift_tables(self._tables32, whole % n_len, self._shifted)
+        flat = out.reshape(-1)
+        # streaming stores (past the caches) for outputs far larger than them;
+        # they need 16-byte aligned rows
+        stream = out.nbytes >= STREAM_BYTES and flat.ctypes.data % 16 == 0
+        n_chunk = -(-(len(self._block_run) - 1) // LEAF_CHUNK_BLOCKS)
+        self._counter[0] = 0
         # one thread per LEAVES_PER_THREAD leaves at most: for one tree's leaves,
         # waking the pool costs more than it gives
-        with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0):
-            leaf_frame(self._tables32, phase, nb.index, nb.offset, self.amplitude, p.spiral, self._gain,
-                       m.leaf_branch, self._leaf_offset32, self._leaf_rot32, rot, pos, out)
+        with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0) as n_worker:
+            leaf_frame(n_worker, self._counter, n_chunk, self._shifted, phase - whole, self._sample, self._rest,
+                       self.amplitude, p.spiral, self._gain, self._run_start, self._run_branch, self._block_run,
+                       rot, pos, flat, stream)
         return out
+
+
+def _leaf_layout(model: TreeModel, noise: NoiseBank) -> tuple[NDArray[np.uint32], F32, NDArray[np.int64],
+                                                                NDArray[np.int64], NDArray[np.int64]]:
+    """What :func:`leaf_frame` reads per leaf, row by row (one row a stream
+    through memory), in blocks of :data:`LEAF_BLOCK` leaves:
+
+    - ``sample`` (3, n) uint32: each channel's whole samples into the turned
+      tables, ``table (length + 2) + floor(offset)``;
+    - ``rest`` (15, n) float32: each channel's fraction of a sample, the
+      rest rotation row by row, the rest offset.
+
+    Both padded by 4 leaves a block's groups of 4 may read past the end.
+    Then the runs: leaves in a row on one branch, cut at block boundaries
+    (``run_start``, ``run_branch``), and each block's first run
+    (``block_run``, one more than blocks)."""
+    n = model.n_leaf
+    n_blk = -(-n // LEAF_BLOCK)
+    width = n_blk * LEAF_BLOCK + 4
+    if n == 0:
+        none = np.zeros(1, np.int64)
+        return np.zeros((3, width), np.uint32), np.zeros((15, width), np.float32), none, none[:0], none
+    n_len = noise.tables.shape[1]
+    whole = np.floor(noise.offset)
+    sample = np.zeros((3, width), np.uint32)
+    sample[:, :n] = (noise.index.astype(np.int64) * (n_len + 2) + whole.astype(np.int64)).T
+    rest = np.zeros((15, width), np.float32)
+    rest[0:3, :n] = (noise.offset - whole).T
+    rest[3:12, :n] = model.leaf_rot.reshape(n, 9).T
+    rest[12:15, :n] = model.leaf_offset.T
+    lb = model.leaf_branch
+    cuts = np.union1d(np.flatnonzero(np.diff(lb) != 0) + 1, np.arange(LEAF_BLOCK, n, LEAF_BLOCK))
+    run_start = np.concatenate([[0], cuts, [n]]).astype(np.int64)
+    run_branch = lb[run_start[:-1]].astype(np.int64)
+    block_run = np.searchsorted(run_start, np.arange(n_blk + 1) * LEAF_BLOCK).astype(np.int64)
+    block_run[-1] = len(run_start) - 1
+    return sample, rest, run_start, run_branch, block_run
 
 
 @njit(cache=True, fastmath=True)
@@ -148,53 +201,193 @@ def branch_gain(wind_at, inv_ref_speed, max_gain, out):
         out[b] = min(w * inv_ref_speed, max_gain)
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _sincos(a: float) -> tuple[float, float]:
-    """sin and cos: a polynomial (error < 6e-8, below float32's) for
-    |a| <= pi/2, the leaf angles' usual range; the library beyond."""
-    if abs(a) <= 1.5707963267948966:
-        x2 = a * a
-        s = a * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (
-            1.0 / 362880.0 - x2 / 39916800.0)))))
-        c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 + x2 * (
-            -1.0 / 3628800.0 + x2 / 479001600.0)))))
-        return s, c
-    return math.sin(a), math.cos(a)
+@njit(cache=True)
+def shift_tables(tables, whole, out):
+    """``out`` holds each table turned by ``whole`` samples, ``length + 2``
+    samples a table (the first two again at the end): a leaf reads two
+    neighbours at its own offset without wrapping around."""
+    n_tab, n_len = tables.shape
+    w = n_len + 2
+    m = n_len - whole
+    for tb in range(n_tab):
+        o = tb * w
+        out[o:o + m] = tables[tb, whole:]
+        out[o + m:o + n_len] = tables[tb, :whole]
+        out[o + n_len] = out[o]
+        out[o + n_len + 1] = out[o + 1]
+
+
+# ---- the leaf kernel -----------------------------------------------------------
+#
+# A block's leaves go through three passes over small scratch rows on the
+# stack: the three noise values (gathered from the tables, one channel a loop),
+# then, one run of leaves on the same branch at a time, angles, rotations and
+# the twelve first-row entries (vectorised: contiguous rows, unsigned indices,
+# no branches), then the 4x4 matrices written four leaves at a time. The
+# passes read each other's rows from L1; the kernel reads the per-leaf rows
+# and writes the output once each, streaming.
+
+LEAF_BLOCK = 256
+"""Leaves a block (scratch rows on the stack are this long, plus 4)."""
+
+LEAF_CHUNK_BLOCKS = 8
+"""Blocks a work item of the threads (2048 leaves)."""
+
+STREAM_BYTES = 8 << 20
+"""Outputs this large or larger are written with streaming stores."""
+
+_SCRATCH = LEAF_BLOCK + 4
+_PLAIN = 1.5707963267948966  # |angle| up to which the polynomial alone serves
+_U1 = np.uint64(1)
+
+
+@intrinsic
+def _scratch(typingctx):
+    """Pointer to ``_SCRATCH`` float64 on the stack of the calling function
+    (each call site its own; apart from every array, which lets the loops
+    that fill and read them vectorise)."""
+    def codegen(context, builder, sig, args):
+        return cgutils.alloca_once(builder, ir.DoubleType(), size=ir.Constant(ir.IntType(64), _SCRATCH))
+    return types.CPointer(types.float64)(), codegen
+
+
+@intrinsic
+def _scratch32(typingctx):
+    """As :func:`_scratch`, float32."""
+    def codegen(context, builder, sig, args):
+        return cgutils.alloca_once(builder, ir.FloatType(), size=ir.Constant(ir.IntType(64), _SCRATCH))
+    return types.CPointer(types.float32)(), codegen
+
+
+def _transpose4(builder, rows):
+    """The 4x4 transpose of four <4 x float>."""
+    i32 = ir.IntType(32)
+
+    def shuf(a, b, m):
+        return builder.shuffle_vector(a, b, ir.Constant(ir.VectorType(i32, 4), m))
+    t0, t1 = shuf(rows[0], rows[1], [0, 4, 1, 5]), shuf(rows[0], rows[1], [2, 6, 3, 7])
+    t2, t3 = shuf(rows[2], rows[3], [0, 4, 1, 5]), shuf(rows[2], rows[3], [2, 6, 3, 7])
+    return [shuf(t0, t2, [0, 1, 4, 5]), shuf(t0, t2, [2, 3, 6, 7]), shuf(t1, t3, [0, 1, 4, 5]),
+            shuf(t1, t3, [2, 3, 6, 7])]
+
+
+@intrinsic(prefer_literal=True)
+def _write4(typingctx, out, o, k, stream, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11):
+    """``out[o:o + 64]`` = four leaf matrices: rows 0-2 of leaf ``j`` are
+    ``e[4 a + c][k + j]`` (row ``a``, column ``c``), row 3 is (0, 0, 0, 1).
+    16-byte stores, streaming (non-temporal; ``out`` 16-byte aligned at ``o``)
+    if the literal ``stream``."""
+    if not isinstance(stream, types.BooleanLiteral):
+        return None
+    nontemporal = stream.literal_value
+
+    def codegen(context, builder, sig, args):
+        v4 = ir.VectorType(ir.FloatType(), 4)
+        dest = context.make_array(sig.args[0])(context, builder, args[0])
+        entries = []
+        for j in range(12):
+            row = context.make_array(sig.args[4 + j])(context, builder, args[4 + j])
+            p = builder.gep(row.data, [args[2]], inbounds=True)
+            entries.append(builder.load(builder.bitcast(p, v4.as_pointer()), align=4))
+        rows = [_transpose4(builder, entries[4 * a:4 * a + 4]) for a in range(3)]
+        last = ir.Constant(v4, [0.0, 0.0, 0.0, 1.0])
+        nt = builder.module.add_metadata([ir.Constant(ir.IntType(32), 1)])
+        for j in range(4):
+            for a in range(4):
+                idx = builder.add(args[1], ir.Constant(ir.IntType(64), 16 * j + 4 * a))
+                p = builder.bitcast(builder.gep(dest.data, [idx], inbounds=True), v4.as_pointer())
+                st = builder.store(rows[a][j] if a < 3 else last, p, align=16 if nontemporal else 4)
+                if nontemporal:
+                    st.set_metadata("nontemporal", nt)
+        return context.get_dummy_value()
+    return types.void(out, o, k, stream, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11), codegen
+
+
+@intrinsic
+def _next_item(typingctx, counter):
+    """Atomically take the next work item: ``counter[0]`` before adding 1."""
+    def codegen(context, builder, sig, args):
+        a = context.make_array(sig.args[0])(context, builder, args[0])
+        return builder.atomic_rmw("add", a.data, ir.Constant(ir.IntType(64), 1), "monotonic")
+    return types.int64(counter), codegen
+
+
+@intrinsic
+def _store_fence(typingctx):
+    """A full fence: the streaming stores before it are seen by all threads."""
+    def codegen(context, builder, sig, args):
+        builder.fence("seq_cst")
+        return context.get_dummy_value()
+    return types.void(), codegen
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _read(tables, tb, x, n_len):
-    """Table ``tb`` at ``x`` samples, ``0 <= x < 2 n_len``, linear, periodic
-    (no integer modulo: it costs more than the rest of the lookup)."""
-    f = math.floor(x)
-    w = x - f
-    j0 = int(f)
-    if j0 >= n_len:
-        j0 -= n_len
-    j1 = j0 + 1
-    if j1 >= n_len:
-        j1 = 0
-    return tables[tb, j0] * (1.0 - w) + tables[tb, j1] * w
+def _sincos(a):
+    """sin and cos of ``|a| <= pi/2``: a polynomial (error < 6e-8, below float32's)."""
+    x2 = a * a
+    s = a * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (
+        1.0 / 362880.0 - x2 / 39916800.0)))))
+    c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 + x2 * (
+        -1.0 / 3628800.0 + x2 / 479001600.0)))))
+    return s, c
 
 
-@njit(cache=True, fastmath=True, parallel=True)
-def leaf_frame(tables, phase, index, offset, amplitude, spiral, gain, leaf_branch, leaf_offset, leaf_rot,
-               rot, pos, out):
-    """Angles (Eqs. 7-10, as :meth:`LeafMotion.angles`) and world transforms
-    of every leaf in one pass, leaves in parallel:
-    ``[rot | pos][b] @ [leaf_rot | leaf_offset] @ R_Y(tx) R_X(ty) R_Z(tr)``.
-    ``tables`` (float32) are read at ``phase + offset`` samples (``phase`` the
-    time's, reduced modulo the table length); ``gain`` is per branch."""
-    n_len = tables.shape[1]
-    for li in prange(leaf_branch.shape[0]):
-        b = leaf_branch[li]
-        g = gain[b]
-        tx = g * amplitude[0] * _read(tables, index[li, 0], phase + offset[li, 0], n_len)
-        ty = g * amplitude[1] * _read(tables, index[li, 1], phase + offset[li, 1], n_len)
-        tr = g * amplitude[2] * _read(tables, index[li, 2], phase + offset[li, 2], n_len) + spiral * tx
-        sx, cx = _sincos(tx)
-        sy, cy = _sincos(ty)
-        sr, cr = _sincos(tr)
+@njit(cache=True, fastmath=True, inline="always")
+def _sincos_any(a):
+    """sin and cos of any ``a``: reduced by the nearest multiple of pi (sign
+    flipped for odd ones), then :func:`_sincos` (no branch: vectorises)."""
+    k = np.floor(a * 0.3183098861837907 + 0.5)
+    r = (a - k * 3.141592653589793) - k * 1.2246467991473532e-16
+    sign = 1.0 - 2.0 * (k - 2.0 * np.floor(0.5 * k))
+    s, c = _sincos(r)
+    return sign * s, sign * c
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _noise(shifted, sample, frac, phase):
+    """A turned table at ``sample + phase + frac`` samples (``phase``,
+    ``frac`` in [0, 1)), linear."""
+    x = phase + np.float64(frac)
+    k = np.int32(x)
+    w = x - np.float64(k)
+    j = np.uint64(sample + np.uint32(k))
+    return np.float64(shifted[j]) * (1.0 - w) + np.float64(shifted[j + _U1]) * w
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, rest, c0, k0, k1, rot, pos, b,
+         e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11):
+    """Rows 0-2 of leaves ``k0 <= k < k1`` of a block (columns ``c0 + k`` of
+    the per-leaf rows) on branch ``b``, into ``e0..e11``:
+    ``[rot | pos][b] @ [leaf_rot | leaf_offset] @ R_Y(tx) R_X(ty) R_Z(tr)``,
+    the angles ``gain amplitude noise`` (plus the spiral term)."""
+    r00 = rot[b, 0, 0]
+    r01 = rot[b, 0, 1]
+    r02 = rot[b, 0, 2]
+    r10 = rot[b, 1, 0]
+    r11 = rot[b, 1, 1]
+    r12 = rot[b, 1, 2]
+    r20 = rot[b, 2, 0]
+    r21 = rot[b, 2, 1]
+    r22 = rot[b, 2, 2]
+    p0 = pos[b, 0]
+    p1 = pos[b, 1]
+    p2 = pos[b, 2]
+    u0 = np.uint64(k0)
+    for j in range(np.uint64(k1 - k0)):
+        k = u0 + j
+        i = c0 + k
+        tx = gx * n0[k]
+        ty = gy * n1[k]
+        tr = gr * n2[k] + spiral * tx
+        if any_angle:
+            sx, cx = _sincos_any(tx)
+            sy, cy = _sincos_any(ty)
+            sr, cr = _sincos_any(tr)
+        else:
+            sx, cx = _sincos(tx)
+            sy, cy = _sincos(ty)
+            sr, cr = _sincos(tr)
         # F = R_Y(tx) @ R_X(ty) @ R_Z(tr), written out
         f00 = cx * cr + sx * sy * sr
         f01 = -cx * sr + sx * sy * cr
@@ -206,30 +399,136 @@ def leaf_frame(tables, phase, index, offset, amplitude, spiral, gain, leaf_branc
         f21 = sx * sr + cx * sy * cr
         f22 = cx * cy
         # local = leaf_rot @ F (the leaf in its branch's frame)
-        l00 = leaf_rot[li, 0, 0] * f00 + leaf_rot[li, 0, 1] * f10 + leaf_rot[li, 0, 2] * f20
-        l01 = leaf_rot[li, 0, 0] * f01 + leaf_rot[li, 0, 1] * f11 + leaf_rot[li, 0, 2] * f21
-        l02 = leaf_rot[li, 0, 0] * f02 + leaf_rot[li, 0, 1] * f12 + leaf_rot[li, 0, 2] * f22
-        l10 = leaf_rot[li, 1, 0] * f00 + leaf_rot[li, 1, 1] * f10 + leaf_rot[li, 1, 2] * f20
-        l11 = leaf_rot[li, 1, 0] * f01 + leaf_rot[li, 1, 1] * f11 + leaf_rot[li, 1, 2] * f21
-        l12 = leaf_rot[li, 1, 0] * f02 + leaf_rot[li, 1, 1] * f12 + leaf_rot[li, 1, 2] * f22
-        l20 = leaf_rot[li, 2, 0] * f00 + leaf_rot[li, 2, 1] * f10 + leaf_rot[li, 2, 2] * f20
-        l21 = leaf_rot[li, 2, 0] * f01 + leaf_rot[li, 2, 1] * f11 + leaf_rot[li, 2, 2] * f21
-        l22 = leaf_rot[li, 2, 0] * f02 + leaf_rot[li, 2, 1] * f12 + leaf_rot[li, 2, 2] * f22
-        ox = leaf_offset[li, 0]
-        oy = leaf_offset[li, 1]
-        oz = leaf_offset[li, 2]
-        for a in range(3):
-            r0 = rot[b, a, 0]
-            r1 = rot[b, a, 1]
-            r2 = rot[b, a, 2]
-            out[li, a, 0] = r0 * l00 + r1 * l10 + r2 * l20
-            out[li, a, 1] = r0 * l01 + r1 * l11 + r2 * l21
-            out[li, a, 2] = r0 * l02 + r1 * l12 + r2 * l22
-            out[li, a, 3] = pos[b, a] + r0 * ox + r1 * oy + r2 * oz
-        out[li, 3, 0] = 0.0
-        out[li, 3, 1] = 0.0
-        out[li, 3, 2] = 0.0
-        out[li, 3, 3] = 1.0
+        a0 = np.float64(rest[3, i])
+        a1 = np.float64(rest[4, i])
+        a2 = np.float64(rest[5, i])
+        l00 = a0 * f00 + a1 * f10 + a2 * f20
+        l01 = a0 * f01 + a1 * f11 + a2 * f21
+        l02 = a0 * f02 + a1 * f12 + a2 * f22
+        a0 = np.float64(rest[6, i])
+        a1 = np.float64(rest[7, i])
+        a2 = np.float64(rest[8, i])
+        l10 = a0 * f00 + a1 * f10 + a2 * f20
+        l11 = a0 * f01 + a1 * f11 + a2 * f21
+        l12 = a0 * f02 + a1 * f12 + a2 * f22
+        a0 = np.float64(rest[9, i])
+        a1 = np.float64(rest[10, i])
+        a2 = np.float64(rest[11, i])
+        l20 = a0 * f00 + a1 * f10 + a2 * f20
+        l21 = a0 * f01 + a1 * f11 + a2 * f21
+        l22 = a0 * f02 + a1 * f12 + a2 * f22
+        ox = np.float64(rest[12, i])
+        oy = np.float64(rest[13, i])
+        oz = np.float64(rest[14, i])
+        e0[k] = r00 * l00 + r01 * l10 + r02 * l20
+        e1[k] = r00 * l01 + r01 * l11 + r02 * l21
+        e2[k] = r00 * l02 + r01 * l12 + r02 * l22
+        e3[k] = p0 + r00 * ox + r01 * oy + r02 * oz
+        e4[k] = r10 * l00 + r11 * l10 + r12 * l20
+        e5[k] = r10 * l01 + r11 * l11 + r12 * l21
+        e6[k] = r10 * l02 + r11 * l12 + r12 * l22
+        e7[k] = p1 + r10 * ox + r11 * oy + r12 * oz
+        e8[k] = r20 * l00 + r21 * l10 + r22 * l20
+        e9[k] = r20 * l01 + r21 * l11 + r22 * l21
+        e10[k] = r20 * l02 + r21 * l12 + r22 * l22
+        e11[k] = p2 + r20 * ox + r21 * oy + r22 * oz
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, run_start, run_branch, block_run,
+                rot, pos, out, stream):
+    """The blocks of one work item of :func:`leaf_frame`."""
+    n0 = numba.carray(_scratch(), (_SCRATCH,))
+    n1 = numba.carray(_scratch(), (_SCRATCH,))
+    n2 = numba.carray(_scratch(), (_SCRATCH,))
+    e0 = numba.carray(_scratch32(), (_SCRATCH,))
+    e1 = numba.carray(_scratch32(), (_SCRATCH,))
+    e2 = numba.carray(_scratch32(), (_SCRATCH,))
+    e3 = numba.carray(_scratch32(), (_SCRATCH,))
+    e4 = numba.carray(_scratch32(), (_SCRATCH,))
+    e5 = numba.carray(_scratch32(), (_SCRATCH,))
+    e6 = numba.carray(_scratch32(), (_SCRATCH,))
+    e7 = numba.carray(_scratch32(), (_SCRATCH,))
+    e8 = numba.carray(_scratch32(), (_SCRATCH,))
+    e9 = numba.carray(_scratch32(), (_SCRATCH,))
+    e10 = numba.carray(_scratch32(), (_SCRATCH,))
+    e11 = numba.carray(_scratch32(), (_SCRATCH,))
+    n_leaf = out.shape[0] // 16
+    for blk in range(chunk * LEAF_CHUNK_BLOCKS, min((chunk + 1) * LEAF_CHUNK_BLOCKS, block_run.shape[0] - 1)):
+        i0 = blk * LEAF_BLOCK
+        n = min(LEAF_BLOCK, n_leaf - i0)
+        c0 = np.uint64(i0)
+        un = np.uint64(n)
+        for k in range(un):
+            n0[k] = _noise(shifted, sample[0, c0 + k], rest[0, c0 + k], phase)
+        for k in range(un):
+            n1[k] = _noise(shifted, sample[1, c0 + k], rest[1, c0 + k], phase)
+        for k in range(un):
+            n2[k] = _noise(shifted, sample[2, c0 + k], rest[2, c0 + k], phase)
+        for k in range(n, n + 4):  # what the last group of 4 reads past the leaves
+            n0[k] = 0.0
+            n1[k] = 0.0
+            n2[k] = 0.0
+        for r in range(block_run[blk], block_run[blk + 1]):
+            b = run_branch[r]
+            g = gain[b]
+            gx = g * amplitude[0]
+            gy = g * amplitude[1]
+            gr = g * amplitude[2]
+            k0 = run_start[r] - i0
+            k1 = k0 + ((run_start[r + 1] - run_start[r] + 3) & ~3)  # whole groups of 4: the next run
+            # writes over the extra ones
+            any_angle = abs(gx) > _PLAIN or abs(gy) > _PLAIN or abs(gr) + abs(spiral * gx) > _PLAIN
+            _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, rest, c0, k0, k1, rot, pos, b,
+                 e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
+        n4 = n & ~3
+        if stream:
+            for k in range(0, n4, 4):
+                _write4(out, np.uint64(16 * (i0 + k)), np.uint64(k), True,
+                        e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
+        else:
+            for k in range(0, n4, 4):
+                _write4(out, np.uint64(16 * (i0 + k)), np.uint64(k), False,
+                        e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
+        for k in range(n4, n):
+            o = np.uint64(16 * (i0 + k))
+            out[o] = e0[k]
+            out[o + np.uint64(1)] = e1[k]
+            out[o + np.uint64(2)] = e2[k]
+            out[o + np.uint64(3)] = e3[k]
+            out[o + np.uint64(4)] = e4[k]
+            out[o + np.uint64(5)] = e5[k]
+            out[o + np.uint64(6)] = e6[k]
+            out[o + np.uint64(7)] = e7[k]
+            out[o + np.uint64(8)] = e8[k]
+            out[o + np.uint64(9)] = e9[k]
+            out[o + np.uint64(10)] = e10[k]
+            out[o + np.uint64(11)] = e11[k]
+            out[o + np.uint64(12)] = 0.0
+            out[o + np.uint64(13)] = 0.0
+            out[o + np.uint64(14)] = 0.0
+            out[o + np.uint64(15)] = 1.0
+    if stream:
+        _store_fence()
+
+
+@njit(cache=True, parallel=True)
+def leaf_frame(n_worker, counter, n_chunk, shifted, phase, sample, rest, amplitude, spiral, gain, run_start,
+               run_branch, block_run, rot, pos, out, stream):
+    """Angles (Eqs. 7-10, as :meth:`LeafMotion.angles`) and world transforms
+    of every leaf, ``[rot | pos][b] @ [leaf_rot | leaf_offset] @ R_Y(tx)
+    R_X(ty) R_Z(tr)``, into ``out`` (flat, 16 float32 a leaf). ``n_worker``
+    threads take work items of :data:`LEAF_CHUNK_BLOCKS` blocks, the next one
+    each from ``counter`` (int64, 0 on entry): a thread slowed down (its core
+    shared with another program) takes fewer. ``shifted`` (float32) are the
+    tables turned by the time's whole samples, ``phase`` its fraction of one;
+    ``gain`` is per branch; the rest is :func:`_leaf_layout`'s."""
+    for _ in prange(n_worker):
+        chunk = _next_item(counter)
+        while chunk < n_chunk:
+            _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, run_start, run_branch,
+                        block_run, rot, pos, out, stream)
+            chunk = _next_item(counter)
 
 
 def leaf_matrices_reference(model: TreeModel, angles: F64, rot: F64, pos: F64) -> F64:
