@@ -281,7 +281,7 @@ def section_branch_steps(quick: bool) -> None:
     sizes = [1, 10, 100] if quick else [1, 10, 100, 1000]
     for k in sizes:
         model = unit if k == 1 else forest([unit] * k, grid(k, 12.0))
-        frames = max(1, int(30_000 / model.n_branch))
+        frames = max(3, int(30_000 / model.n_branch))
         set_threads(1)
         base = BaselineAero(model, wind, DynamicsParams())
         base.step(1 / 30)

@@ -46,11 +46,12 @@ def test_bad_beta():
         WindParams(beta=-1).validated()
 
 
-def test_wind_sampler_matches_reference():
-    f = WindField(WindParams(direction_deg=30.0, seed=3))
+@pytest.mark.parametrize("size", [256, 24])  # the kernels wrap a power of two with a mask, others in floats
+def test_wind_sampler_matches_reference(size):
+    f = WindField(WindParams(direction_deg=30.0, seed=3, texture_size=size))
     pts = np.random.default_rng(0).uniform(-20, 20, size=(200, 3))
-    for t in (0.0, 1.3, 47.0):
-        np.testing.assert_allclose(f.sample(pts, t), sample_wind_reference(f, pts, t), atol=1e-12)
+    for t in (0.0, 1.3, 47.0, 4.0e4):  # the last: textures shifted by thousands of texels
+        np.testing.assert_allclose(f.sample(pts, t), sample_wind_reference(f, pts, t), atol=1e-9)
 
 
 def test_wind_mean_and_amplitude():

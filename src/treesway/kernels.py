@@ -170,21 +170,36 @@ class Scratch(NamedTuple):
 @njit(**INLINE)
 def _bilinear(tex, u: float, v: float) -> float:
     """Periodic bilinear lookup, ``u`` along axis 0 and ``v`` along axis 1, in
-    texels. (Wrapped in floating point: an integer modulo by the texture size
-    costs more than the whole lookup.)"""
+    texels. A power-of-two size (the default, 256) wraps the texel indices
+    with a mask (any index, even from a non-finite coordinate, lands inside
+    the texture); other sizes wrap the coordinates in floating point (an
+    integer modulo by the texture size costs more than the whole lookup)."""
     n = tex.shape[0]
-    fn = float(n)
-    inv_n = 1.0 / fn
-    u = u - fn * math.floor(u * inv_n)  # [0, n)
-    v = v - fn * math.floor(v * inv_n)
-    fu = math.floor(u)
-    fv = math.floor(v)
-    wu = u - fu
-    wv = v - fv
-    i0 = min(int(fu), n - 1)
-    j0 = min(int(fv), n - 1)
-    i1 = i0 + 1 if i0 < n - 1 else 0
-    j1 = j0 + 1 if j0 < n - 1 else 0
+    if n & (n - 1) == 0:
+        fu = math.floor(u)
+        fv = math.floor(v)
+        wu = u - fu
+        wv = v - fv
+        iu = int(fu)
+        jv = int(fv)
+        mask = n - 1
+        i0 = iu & mask
+        j0 = jv & mask
+        i1 = (iu + 1) & mask
+        j1 = (jv + 1) & mask
+    else:
+        fn = float(n)
+        inv_n = 1.0 / fn
+        u = u - fn * math.floor(u * inv_n)  # [0, n)
+        v = v - fn * math.floor(v * inv_n)
+        fu = math.floor(u)
+        fv = math.floor(v)
+        wu = u - fu
+        wv = v - fv
+        i0 = min(int(fu), n - 1)
+        j0 = min(int(fv), n - 1)
+        i1 = i0 + 1 if i0 < n - 1 else 0
+        j1 = j0 + 1 if j0 < n - 1 else 0
     a = tex[i0, j0]
     ab = a + (tex[i0, j1] - a) * wv
     c = tex[i1, j0]
@@ -538,10 +553,10 @@ def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
                 j01 = hw * ga0 * ga1
                 j11 = -hw * (1.0 - ga1 * ga1)
                 j10 = j01
-                speed = math.sqrt(rx * rx + ry * ry + rz * rz)
                 j_lo = br.plane_start[i]
                 j_hi = br.plane_start[i + 1]
-                if speed > 1e-9 and j_hi > j_lo:
+                speed = math.sqrt(rx * rx + ry * ry + rz * rz) if j_hi > j_lo else 0.0
+                if speed > 1e-9:
                     inv = 1.0 / speed
                     hx = rx * inv
                     hy = ry * inv
