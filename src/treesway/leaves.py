@@ -42,11 +42,14 @@ F64 = NDArray[np.float64]
 LEAVES_PER_THREAD = 50_000
 """Leaf transforms use one thread per this many leaves, up to all threads."""
 
-LEAF_NOISE_TABLES = 32
-"""Noise tables all leaves share (each leaf channel reads its own table at its
-own random offset into 4096 samples, 410 s at the default rate): 32 float32
-tables (512 kB) stay in a core's cache while a frame's leaves are computed;
-256 (4 MB) did not and cost half of each leaf's time."""
+LEAF_NOISE_TABLES = 8
+"""Noise tables all leaves share. Each leaf channel reads its own table at its
+own random offset into 4096 samples (410 s at the default rate), so two
+leaves follow the same signal within 0.3 s of each other with probability
+about 1/8 x 7/4096 = 2e-4: as good as independent. 8 float32 tables (128 kB)
+stay in a core's L2 beside the leaf rows streaming through it; 32 (512 kB)
+made the table reads a third of each leaf's time (1.6 M leaves: 18.4 ms a
+frame on 2 threads against 15.5 ms with 8), 256 (4 MB) half."""
 
 
 @dataclass(frozen=True)
