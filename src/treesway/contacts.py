@@ -837,6 +837,45 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def _round_narrow(rnd, first, cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip, changed,
+                  c_pair, c_n, c_err, c_s, c_t, found):  # pragma: no cover - compiled
+    """Round ``rnd``'s narrow phase of a contact pass (:func:`_contact_pass`,
+    :func:`_between_pass`): after the first round only the pairs with a
+    branch that the projection moved (``changed``) can have changed; the
+    frame's first round also looks for pairs that passed through each other
+    and records its contacts in ``found``. Returns ``(contacts, crossings,
+    worst)``, ``worst`` < 0 when some pair is closer than a quarter gap to
+    its target."""
+    n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
+                       first and rnd == 0, changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
+    if first and rnd == 0:
+        found[:n_c] = c_pair[:n_c]
+    worst = 0.0
+    for c in range(n_c):
+        worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
+    return n_c, n_x, worst
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _two_largest(top1, top2, far, far2):  # pragma: no cover - compiled
+    """The two largest moves of ``top1 >= top2`` and the new ``far >= far2``."""
+    if far > top1:
+        return far, max(top1, far2)
+    return top1, max(top2, far)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _lower_by_moves(cand, changed, step, lower):  # pragma: no cover - compiled
+    """The lower bounds of the candidates that the last round's moves
+    (``changed`` branches, each by its ``step``) touch come down by them."""
+    for p in range(cand.shape[0]):
+        i = cand[p, 0]
+        j = cand[p, 1]
+        if changed[i] or changed[j]:
+            lower[p] -= (step[i] if changed[i] else 0.0) + (step[j] if changed[j] else 0.0)
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, half_skin,
                   parent, depth, rel_rot, attach, length, radius, lower, eff_mass, fixed_roots,
                   iterations, friction, velocities, mass_ratio, first,
@@ -875,18 +914,12 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, 
     n_cross = 0
     stale = False  # the last projection moved branches that no narrow phase has looked at since
     for rnd in range(4):
-        # after the first round, only pairs with a branch that the projection moved can have changed
-        n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
-                           first and rnd == 0, changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
+        n_c, n_x, worst = _round_narrow(rnd, first, cand, cand_gap, pos, tip, radius, lower, step,
+                                        prev_base, prev_tip, changed, c_pair, c_n, c_err, c_s, c_t, found)
         stale = False
         if rnd == 0:
             n_total = n_c
             n_cross = n_x
-            if first:
-                found[:n_c] = c_pair[:n_c]
-        worst = 0.0
-        for c in range(n_c):
-            worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
         correct_v = velocities and first and rnd == 0
         if n_c == 0 or (worst >= 0.0 and not correct_v):
             break  # every pair is within a quarter gap of its target: none overlaps
@@ -900,20 +933,13 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, 
                                            ref_base, ref_tip, grow, step, parent.shape[0])
         stale = True
         # the two largest of the moved branches' and the others' distances bound the new pair
-        if far > top1:
-            top1, top2 = far, max(top1, far2)
-        else:
-            top2 = max(top2, far)
+        top1, top2 = _two_largest(top1, top2, far, far2)
         moved = top1 + top2
         if worst >= 0.0 and n_posed == 0:
             break  # no pair was too close and nothing moved: this round corrected velocities only
         # else the next round looks again at the pairs of the branches that moved (and their distances)
-    if stale:  # the last round's moves: the lower bounds of the pairs they touch come down by them
-        for p in range(cand.shape[0]):
-            i = cand[p, 0]
-            j = cand[p, 1]
-            if changed[i] or changed[j]:
-                lower[p] -= (step[i] if changed[i] else 0.0) + (step[j] if changed[j] else 0.0)
+    if stale:
+        _lower_by_moves(cand, changed, step, lower)
     for i in range(changed.shape[0]):
         changed[i] = False
     prev_base[:] = pos
@@ -1419,17 +1445,12 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
     posed = np.zeros(n_tree, np.int64)
     far_of = np.zeros((n_tree, 2))
     for rnd in range(BETWEEN_ROUNDS):
-        n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
-                           first and rnd == 0, changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
+        n_c, n_x, worst = _round_narrow(rnd, first, cand, cand_gap, pos, tip, radius, lower, step,
+                                        prev_base, prev_tip, changed, c_pair, c_n, c_err, c_s, c_t, found)
         stale = False
         if rnd == 0:
             n_total = n_c
             n_cross = n_x
-            if first:
-                found[:n_c] = c_pair[:n_c]
-        worst = 0.0
-        for c in range(n_c):
-            worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
         correct_v = velocities and first and rnd == 0
         if n_c == 0 or (worst >= 0.0 and not correct_v):
             break
@@ -1467,19 +1488,12 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
                 elif r > far2:
                     far2 = r
         stale = True
-        if far > top1:
-            top1, top2 = far, max(top1, far2)
-        else:
-            top2 = max(top2, far)
+        top1, top2 = _two_largest(top1, top2, far, far2)
         moved = top1 + top2
         if worst >= 0.0 and n_posed == 0:
             break
     if stale:
-        for p in range(cand.shape[0]):
-            i = cand[p, 0]
-            j = cand[p, 1]
-            if changed[i] or changed[j]:
-                lower[p] -= (step[i] if changed[i] else 0.0) + (step[j] if changed[j] else 0.0)
+        _lower_by_moves(cand, changed, step, lower)
     for q in range(n_touched):
         t = touched_list[q]
         for i in range(bs[t], bs[t + 1]):
