@@ -2,7 +2,8 @@
 single-process bake, in the same run.
 
     .venv/bin/python benchmarks/bench_distributed.py [--trees 16] [--preset paper] [--seconds 5] [--fps 30]
-                                                     [--workers 1 2] [--repeat 2]
+                                                     [--workers 1 2] [--repeat 2] [--collisions on|off]
+                                                     [--spacing M]
 
 Builds ``--trees`` trees of one preset (each its own tree seed, as
 ``--forest N``), then bakes the clip (leaf angles included, as a .glb export
@@ -11,6 +12,12 @@ worker count (one thread per worker; the cluster is started and its workers'
 kernels loaded before the clock starts). Prints the machine, its load, and
 for each run the wall time, the worker time and the speed-up over one worker
 and over the single process. The machine is shared: rerun when it matters.
+
+With branch contact (the default) trees whose crowns can touch are baked in
+one task (docs/distributed.md): at the default 6 m spacing the paper trees'
+crowns interlock and the whole forest is one group, one task, so a second
+worker has nothing to do. ``--collisions off`` (every tree its own group) or
+a wider ``--spacing`` measure how the bake scales when it can split.
 """
 
 from __future__ import annotations
@@ -21,7 +28,8 @@ import platform
 import sys
 import time
 
-from treesway.export.distributed import distributed_bake, open_client
+from treesway.dynamics import DynamicsParams
+from treesway.export.distributed import distributed_bake, interaction_groups, open_client
 from treesway.export.motion import bake, plan
 from treesway.scene import Scene
 from treesway.scenefile import build_forest, forest_spec
@@ -36,20 +44,26 @@ def main() -> int:
     ap.add_argument("--warmup", type=float, default=2.0)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--collisions", choices=["on", "off"], default="on",
+                    help="branch-branch contact (default on: trees that can touch go in one task)")
+    ap.add_argument("--spacing", type=float, default=None, help="least distance between trunks, m (default 6)")
     args = ap.parse_args()
+    dyn = DynamicsParams(collisions=args.collisions == "on")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python "
           f"{sys.version.split()[0]}; load average {os.getloadavg()[0]:.1f} (shared machine: timings are noisy)")
     t0 = time.perf_counter()
-    model = build_forest(forest_spec(args.trees, args.preset, seed=0))
+    model = build_forest(forest_spec(args.trees, args.preset, spacing=args.spacing, seed=0))
+    groups = interaction_groups(model) if dyn.collisions else [[t] for t in range(model.n_tree)]
     print(f"{model.n_tree} {args.preset} trees, {model.n_branch} branches, {model.n_leaf} leaves "
           f"(built in {time.perf_counter() - t0:.1f} s); {args.seconds:g} s at {args.fps:g} fps after "
-          f"{args.warmup:g} s of warm-up")
+          f"{args.warmup:g} s of warm-up; contact {args.collisions}: {len(groups)} group(s) that cannot "
+          f"touch, the largest of {max(len(g) for g in groups)} trees")
     pl = plan(args.seconds, args.fps, warmup_s=args.warmup)
     bake(Scene(build_forest(forest_spec(2, "small", seed=0))), 0.2, args.fps, warmup_s=0.0)  # kernels compiled
     single = []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        bake(Scene(model), args.seconds, args.fps, warmup_s=args.warmup)
+        bake(Scene(model, dynamics=dyn), args.seconds, args.fps, warmup_s=args.warmup)
         single.append(time.perf_counter() - t0)
     base = min(single)
     print("\n| bake | wall, s (best of runs) | worker time, s | tasks | speed-up vs 1 worker | vs one process |")
@@ -66,7 +80,7 @@ def main() -> int:
             walls, info = [], {}
             for _ in range(args.repeat):
                 t0 = time.perf_counter()
-                _, info = distributed_bake(Scene(model), pl, client)
+                _, info = distributed_bake(Scene(model, dynamics=dyn), pl, client)
                 walls.append(time.perf_counter() - t0)
         finally:
             client.close()

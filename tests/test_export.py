@@ -476,3 +476,29 @@ def test_paper_tree_10s_at_30fps_stays_under_50MB():
     size_10s = len(data) + per_frame * (301 - mo.n_frames)
     assert st.n_leaves == 16380 and st.n_joints == [256] and len(doc.meshes) == 2
     assert size_10s < 10e6, size_10s
+
+
+def test_local_quaternions_kernel_matches_from_matrix():
+    """The bake's one-pass local quaternions against from_matrix of the local
+    rotations: swaying branches, and rotations near 180 degrees about each
+    axis (each of Shepperd's four cases), roots and children."""
+    sc = _scene()
+    for _ in range(12):
+        sc.advance(1 / 30)
+    rot = sc.state.rot.copy()
+    par = sc.model.branch_parent
+    got = quat.local_quaternions(par, rot)
+    ref = quat.from_matrix(local_rotations(sc.model, rot))
+    np.testing.assert_allclose(got, ref, atol=1e-12)
+    # a root and three children turned by 179.9 degrees about x, y, z, and by 0
+    a = np.radians(179.9)
+    c, s = np.cos(a), np.sin(a)
+    turns = [np.array([[1, 0, 0], [0, c, -s], [0, s, c]]), np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+             np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]), np.eye(3)]
+    root = turns[1] @ turns[0]
+    world = np.stack([root] + [root @ t for t in turns])
+    parent = np.array([-1, 0, 0, 0, 0], np.int32)
+    got = quat.local_quaternions(parent, world)
+    ref = quat.from_matrix(np.stack([root] + turns))
+    np.testing.assert_allclose(got, ref, atol=1e-12)
+    assert (got[:, 3] >= 0).all()

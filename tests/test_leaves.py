@@ -39,6 +39,43 @@ def test_flutter_angles_bounded_spiral_and_vertical_larger(small):
     assert np.corrcoef(ang[:, 0, 1], ang[:, 1, 1])[0, 1] < 0.9
 
 
+def test_angles_kernel_matches_the_noise_bank_in_numpy(small, monkeypatch):
+    """The parallel angles kernel (float32 tables, as the leaf transforms)
+    against the noise bank's float64 sampling times gain and amplitude plus
+    the spiral term, written out here; float32 output, and any thread count."""
+    from treesway import leaves
+    from treesway.dynamics import max_threads, set_threads
+
+    p = LeafParams()
+    motion = LeafMotion(small, p, seed=4)
+    wind_at = np.random.default_rng(0).normal(0.0, 4.0, size=(small.n_branch, 3))
+    for t in (0.0, 7.31, 1234.5):
+        got = motion.angles(t, wind_at).copy()
+        noise = motion.noise.sample(t, motion.amplitude)
+        gain = np.minimum(np.linalg.norm(wind_at, axis=1) / p.reference_speed, p.max_gain)[small.leaf_branch]
+        ref = noise * gain[:, None]
+        ref[:, 2] += p.spiral * ref[:, 0]
+        np.testing.assert_allclose(got, ref, atol=1e-6)
+        out32 = np.empty((small.n_leaf, 3), np.float32)
+        motion.angles(t, wind_at, out=out32)
+        np.testing.assert_allclose(out32, got, rtol=1e-6, atol=1e-7)
+    if max_threads() > 1:
+        monkeypatch.setattr(leaves, "LEAVES_PER_THREAD", 8)
+        monkeypatch.setattr(leaves, "ANGLE_CHUNK", 8)
+        set_threads(1)
+        one = motion.angles(5.0, wind_at).copy()
+        set_threads(None)
+        np.testing.assert_array_equal(motion.angles(5.0, wind_at), one)
+
+
+def test_angles_refuse_a_wrong_output(small):
+    import pytest
+
+    motion = LeafMotion(small)
+    with pytest.raises(ValueError, match="out"):
+        motion.angles(1.0, out=np.empty((small.n_leaf, 2)))
+
+
 def test_calm_leaves_are_still(small):
     motion = LeafMotion(small)
     ang = motion.angles(3.0, wind_at=np.zeros((small.n_branch, 3)))

@@ -103,19 +103,60 @@ class LeafMotion:
         self._angles = np.zeros((model.n_leaf, 3))
         self._tables32 = np.ascontiguousarray(self.noise.tables, np.float32)
         self._shifted = np.empty(self._tables32.shape[0] * (self._tables32.shape[1] + 2), np.float32)
-        self._sample, self._rest, self._run_start, self._run_branch, self._block_run = _leaf_layout(model, self.noise)
+        self.refresh_layout()
         self._gain = np.ones(model.n_branch)
+        self._leaf_branch = np.ascontiguousarray(model.leaf_branch, np.int64)
         self._counter = np.zeros(1, np.int64)
 
-    def angles(self, t: float, wind_at: F64 | None = None) -> F64:
-        """(n_leaf, 3) ``(theta_X, theta_Y, theta_R)`` in radians at time ``t``."""
-        a = self.noise.sample(t, self.amplitude, out=self._angles)
-        if wind_at is not None and self.model.n_leaf:
-            speed = np.linalg.norm(wind_at[self.model.leaf_branch], axis=1)
-            gain = np.minimum(speed / self.params.reference_speed, self.params.max_gain)
-            a *= gain[:, None]
-        a[:, 2] += self.params.spiral * a[:, 0]  # Eqs. 9-10: spiral angle
-        return a
+    def refresh_layout(self) -> None:
+        """Rebuild the kernels' per-leaf rows from ``self.noise``; call it after
+        changing the bank's ``index`` or ``offset`` (the distributed bake gives
+        a worker's leaves the full scene's rows)."""
+        self._sample, self._rest, self._run_start, self._run_branch, self._block_run = \
+            _leaf_layout(self.model, self.noise)
+
+    def angles(self, t: float, wind_at: F64 | None = None, out: NDArray | None = None) -> NDArray:
+        """(n_leaf, 3) ``(theta_X, theta_Y, theta_R)`` in radians at time ``t``:
+        ``gain amplitude N(t)``, plus the spiral term on ``theta_R``, the gain
+        ``min(|wind_at[branch]| / reference_speed, max_gain)`` (1 without
+        ``wind_at``). The same numbers :meth:`matrices` turns the leaves by
+        (the same float32 tables, the same arithmetic), on all cores. Into
+        ``out`` (float32 or float64, C-contiguous) when given, else into a
+        float64 buffer this object reuses (copy it to keep it)."""
+        m = self.model
+        if out is None:
+            out = self._angles
+        if out.shape != (m.n_leaf, 3) or out.dtype not in (np.float32, np.float64) or not out.flags.c_contiguous:
+            raise ValueError(f"out: got {out.dtype} {out.shape}, expected C-contiguous float32 or float64 "
+                             f"({m.n_leaf}, 3)")
+        if m.n_leaf == 0:
+            return out
+        phase = self._turn_tables(t, wind_at)
+        n_chunk = -(-m.n_leaf // ANGLE_CHUNK)
+        self._counter[0] = 0
+        with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0) as n_worker:
+            leaf_angles_frame(n_worker, self._counter, n_chunk, ANGLE_CHUNK, self._shifted, phase, self._sample,
+                              self._rest, self.amplitude, self.params.spiral, self._gain, self._leaf_branch, out)
+        return out
+
+    def _turn_tables(self, t: float, wind_at: F64 | None) -> float:
+        """Each branch's gain for ``wind_at`` into ``_gain``, the tables turned
+        by the whole samples of time ``t`` into ``_shifted``; returns the
+        fraction of a sample left (what every leaf adds to its own offset)."""
+        p = self.params
+        if wind_at is None:
+            self._gain[:] = 1.0
+        else:
+            branch_gain(wind_at, 1.0 / p.reference_speed, p.max_gain, self._gain)
+        n_len = self._tables32.shape[1]
+        # the phase t * rate reduced in float64 once: its whole samples turn
+        # the tables (once a frame), its fraction is added to each leaf's
+        phase = math.fmod(float(t) * self.noise.rate_hz, float(n_len))
+        if phase < 0.0:
+            phase += n_len
+        whole = math.floor(phase)
+        shift_tables(self._tables32, whole % n_len, self._shifted)
+        return phase - whole
 
     def matrices(self, t: float, rot: F64, pos: F64, wind_at: F64 | None = None,
                  out: F32 | None = None) -> F32:
@@ -132,18 +173,7 @@ class LeafMotion:
             out[...] = self.matrices(t, rot, pos, wind_at)
             return out
         p = self.params
-        if wind_at is None:
-            self._gain[:] = 1.0
-        else:
-            branch_gain(wind_at, 1.0 / p.reference_speed, p.max_gain, self._gain)
-        n_len = self._tables32.shape[1]
-        # the phase t * rate reduced in float64 once: its whole samples turn
-        # the tables (once a frame), its fraction is added to each leaf's
-        phase = math.fmod(float(t) * self.noise.rate_hz, float(n_len))
-        if phase < 0.0:
-            phase += n_len
-        whole = math.floor(phase)
-        shift_tables(self._tables32, whole % n_len, self._shifted)
+        frac = self._turn_tables(t, wind_at)
         flat = out.reshape(-1)
         # streaming stores (past the caches) for outputs far larger than them;
         # they need 16-byte aligned rows
@@ -153,7 +183,7 @@ class LeafMotion:
         # one thread per LEAVES_PER_THREAD leaves at most: for one tree's leaves,
         # waking the pool costs more than it gives
         with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0) as n_worker:
-            leaf_frame(n_worker, self._counter, n_chunk, self._shifted, phase - whole, self._sample, self._rest,
+            leaf_frame(n_worker, self._counter, n_chunk, self._shifted, frac, self._sample, self._rest,
                        self.amplitude, p.spiral, self._gain, self._run_start, self._run_branch, self._block_run,
                        rot, pos, flat, stream)
         return out
@@ -531,6 +561,38 @@ def leaf_frame(n_worker, counter, n_chunk, shifted, phase, sample, rest, amplitu
         while chunk < n_chunk:
             _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, run_start, run_branch,
                         block_run, rot, pos, out, stream)
+            chunk = _next_item(counter)
+
+
+ANGLE_CHUNK = 4096
+"""Leaves a work item of :func:`leaf_angles_frame`."""
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain, leaf_branch, out):
+    """The leaves of work item ``chunk`` (``size`` leaves) of :func:`leaf_angles_frame`."""
+    n = leaf_branch.shape[0]
+    for i in range(chunk * size, min((chunk + 1) * size, n)):
+        g = gain[leaf_branch[i]]
+        # as _leaf_chunk and _run: the gain times the amplitude, times the noise
+        tx = (g * amplitude[0]) * _noise(shifted, sample[0, i], rest[0, i], phase)
+        ty = (g * amplitude[1]) * _noise(shifted, sample[1, i], rest[1, i], phase)
+        tr = (g * amplitude[2]) * _noise(shifted, sample[2, i], rest[2, i], phase) + spiral * tx
+        out[i, 0] = tx
+        out[i, 1] = ty
+        out[i, 2] = tr
+
+
+@njit(cache=True, parallel=True)
+def leaf_angles_frame(n_worker, counter, n_chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain,
+                      leaf_branch, out):
+    """Every leaf's angles (Eqs. 7-10) into ``out`` (n_leaf, 3), as
+    :func:`leaf_frame` computes them before it turns the leaves; work items
+    of ``size`` leaves handed out from ``counter`` (see there)."""
+    for _ in prange(n_worker):
+        chunk = _next_item(counter)
+        while chunk < n_chunk:
+            _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain, leaf_branch, out)
             chunk = _next_item(counter)
 
 

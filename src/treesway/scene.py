@@ -73,7 +73,7 @@ def _dispatchers(part: str) -> tuple[Any, ...]:
         "aero-forest": (kernels.aero_frame, kernels.aero_tree, *forest),
         "spring-tree": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank, *tree),
         "spring-forest": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank, *forest),
-        "leaves": (leaves.leaf_frame, leaves.branch_gain),
+        "leaves": (leaves.leaf_frame, leaves.leaf_angles_frame, leaves.branch_gain),
     }[part]
 
 
@@ -125,6 +125,8 @@ def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True) -> float
         scene.advance(1 / 30)
         if leaves:
             scene.leaf_matrices()
+            scene.leaf_angles()  # float64, and float32 as the bake records them
+            scene.leaf_angles(out=np.empty((model.n_leaf, 3), np.float32))
     finally:
         _WARMING.active = False
         if timer is not None:
@@ -293,10 +295,15 @@ class Scene:
             self._leaf_key = key
         return self._leaf_buf
 
-    def leaf_angles(self) -> NDArray[np.float64]:
-        """(n_leaf, 3) flutter angles (theta_X, theta_Y, theta_R), radians."""
+    def leaf_angles(self, out: NDArray | None = None) -> NDArray:
+        """(n_leaf, 3) flutter angles (theta_X, theta_Y, theta_R) at the current
+        time, radians: a new float64 array, or into ``out`` (float32 or
+        float64, C-contiguous) when given."""
+        warm_up(self.sim.method, self.model.n_tree, leaves=True)
         st = self.sim.state
-        return self.leaves.angles(st.time, st.wind_at).copy()
+        if out is None:
+            return self.leaves.angles(st.time, st.wind_at).copy()
+        return self.leaves.angles(st.time, st.wind_at, out=out)
 
     def bake(self, seconds: float, fps: float = 30.0, *, warmup_s: float = 0.0, leaves: bool = False) -> Clip:
         """Step this scene in place and record every frame's transforms.

@@ -264,6 +264,7 @@ def _use_rows(scene, rows: dict[str, tuple[NDArray, NDArray]]) -> None:
             raise DistributedBakeError(f"noise bank {path!r}: {index.shape[0]} rows sent for {bank.index.shape[0]}")
         bank.index = np.ascontiguousarray(index)
         bank.offset = np.ascontiguousarray(offset)
+    scene.leaves.refresh_layout()  # the leaf kernels read their rows from the bank once
 
 
 # ---------------------------------------------------------------------------

@@ -238,9 +238,9 @@ def record(scene, pl: BakePlan, progress: bool = False, on_frame=None) -> tuple[
         if k < -pl.nf_fade:
             continue
         r = k + pl.nf_fade
-        q[r] = quat.from_matrix(local_rotations(model, scene.state.rot))
+        quat.local_quaternions(model.branch_parent, scene.state.rot, out=q[r])
         if ang is not None:
-            ang[r] = scene.leaf_angles()
+            scene.leaf_angles(out=ang[r])
     return q, ang
 
 
