@@ -123,6 +123,29 @@ def test_simulate_json_reports_threads_trees_and_leaves(capsys):
     assert json.loads(capsys.readouterr().out)["leaves"] is True
 
 
+def test_simulate_reports_its_wind_gusts_included(capsys):
+    """The wind a run used, gusts included, in --json and in the text line."""
+    args = ["simulate", "--preset", "small", "--seconds", "2", "--wind", "fresh_breeze", "--gust", "0.4",
+            "--gust-dir", "15", "--seed", "5"]
+    assert main(args + ["--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    w = out["wind"]
+    assert w["name"] == "fresh breeze" and w["gust"] == 0.4 and w["gust_direction_deg"] == 15.0
+    assert w["speed_m_s"] > 9 and out["seed"] == 5
+    assert main(args) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "wind fresh breeze: " in first and "gusts 0.4 of the speed and 15 deg" in first
+    assert main(["simulate", "--preset", "small", "--seconds", "2", "--json"]) == 0
+    w = json.loads(capsys.readouterr().out)["wind"]
+    assert w["name"] is None and w["gust"] == 0.0 and w["speed_m_s"] == 3.8
+
+
+def test_a_missing_tree_file_names_the_flag(capsys):
+    assert main(["simulate", "--tree", "no-such-tree.json"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway simulate: error: --tree: tree file: ") and "does not exist" in err
+
+
 def test_a_diverged_simulation_is_one_line_and_exit_3(monkeypatch, capsys):
     """A SimulationError (a state gone non-finite, tested in test_dynamics)
     reaches the user as one line and a non-zero exit, not a traceback."""

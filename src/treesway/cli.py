@@ -193,6 +193,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                  n_frames)
     out = run_summary(scene, seconds, dt, warmup=warmup, progress=not args.json and sys.stderr.isatty(),
                       leaves=args.leaves)
+    out["wind"] = options.wind_summary(wind, args)
+    out["seed"] = seed
     if args.json:
         print(json.dumps(out, indent=2))
     else:

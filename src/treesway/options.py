@@ -136,9 +136,25 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
     name = getattr(args, "wind", None) if args is not None else None
     if name is None and args is not None and getattr(args, "_scene_spec", None) is not None:
         name = args._scene_spec.wind.get("name")
-    what = f"{' '.join(str(name).replace('-', ' ').split())}: " if name else ""
+    what = f"{' '.join(str(name).replace('-', ' ').replace('_', ' ').split())}: " if name else ""
+    gusts = ""
+    if wind.gust > 0 or wind.gust_direction_deg > 0:
+        gusts = f", gusts {wind.gust:g} of the speed and {wind.gust_direction_deg:g} deg"
+    if wind.step_gust_mps != 0:
+        gusts += f", step gust {wind.step_gust_mps:+g} m/s from {wind.step_gust_time_s:g} s"
     return (f"{what}{wind.speed:g} m/s toward {wind.direction_deg:g} deg, turbulence {wind.turbulence:.3g}, "
-            f"beta {wind.beta:.3g}")
+            f"beta {wind.beta:.3g}{gusts}")
+
+
+def wind_summary(wind: WindParams, args: argparse.Namespace | None = None) -> dict:
+    """The wind of a run as ``--json`` reports it (``name``: the named wind, or null)."""
+    name = getattr(args, "wind", None) if args is not None else None
+    if name is None and args is not None and getattr(args, "_scene_spec", None) is not None:
+        name = args._scene_spec.wind.get("name")
+    return {"name": " ".join(str(name).replace("-", " ").replace("_", " ").split()) if name else None,
+            "speed_m_s": wind.speed, "direction_deg": wind.direction_deg, "turbulence_m_s": wind.turbulence,
+            "beta": wind.beta, "gust": wind.gust, "gust_direction_deg": wind.gust_direction_deg,
+            "step_gust_m_s": wind.step_gust_mps, "step_gust_time_s": wind.step_gust_time_s}
 
 
 def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
@@ -206,7 +222,10 @@ def tree_from_args(args: argparse.Namespace):
         for flag, value in (("--tree-seed", tree_seed), ("--tree-params", params_file)):
             if value is not None:
                 raise ParameterError(f"{flag}: applies to a --preset, not to a tree file (--tree)")
-        return load_tree(args.tree)
+        try:
+            return load_tree(args.tree)
+        except ParameterError as e:  # say which flag gave the file
+            raise ParameterError(f"--tree: {e}") from None
     name = args.preset or args._default_preset
     if name not in PRESETS:
         raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")

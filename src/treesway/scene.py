@@ -3,7 +3,7 @@
 This is what the renderer, the exporters and the analysis read::
 
     scene = Scene.from_preset("paper", method="aero", wind=WindParams(speed=5))
-    scene = Scene.from_file("forest.toml")      # a scene file (or a tree file)
+    scene = Scene.from_file("examples/forest.toml")      # a scene file (or a tree file)
     scene.advance(1 / 30)                 # a frame; sub-steps inside
     scene.branch_matrices()               # (n_branch, 4, 4) float32
     scene.leaf_matrices()                 # (n_leaf, 4, 4) float32

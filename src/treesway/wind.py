@@ -176,7 +176,9 @@ def named_wind(name: str, direction_deg: float = 0.0, seed: int = 0) -> WindPara
     ratios (:meth:`WindParams.realistic`)."""
     key = " ".join(str(name).strip().lower().replace("-", " ").replace("_", " ").split())
     if key not in NAMED_WINDS:
-        raise validate.ParameterError(f"--wind: got {name!r}, expected one of {', '.join(NAMED_WINDS)}")
+        raise validate.ParameterError(f"--wind: got {name!r}, expected one of "
+                                      f"{', '.join(n.replace(' ', '-') for n in NAMED_WINDS)} "
+                                      "(spaces or underscores for the hyphens work too)")
     speed = NAMED_WINDS[key]
     return WindParams.realistic(speed=speed, direction_deg=direction_deg, seed=seed,
                                 intensity=named_wind_intensity(speed))

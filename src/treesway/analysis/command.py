@@ -137,7 +137,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     for goal in m["goals"]:
         print(goal["line"])
     print(f"wrote {paths['metrics']}, {paths['report']} and {len(paths['plots'])} plots")
-    return 0 if all_passed(m) else EXIT_CLAIM_FAILED
+    passed = all_passed(m)
+    if not passed and params.seconds < SHORT_RUN_S:
+        print(f"note: {params.seconds:g} s a case is a short run: the claims and goals are statistics of the "
+              f"motion and need about {SHORT_RUN_S:g} s or more to settle (default 40 s, --seconds)")
+    return 0 if passed else EXIT_CLAIM_FAILED
+
+
+SHORT_RUN_S = 10.0
+"""Below this many seconds a case, a failed claim or goal gets a note that the run may be too short."""
 
 
 def all_passed(m: dict) -> bool:
