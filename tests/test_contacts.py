@@ -132,8 +132,17 @@ def test_a_resting_tree_in_calm_air_stays_exactly_at_rest():
 def test_info_says_which_pairs_overlap_at_rest():
     from treesway.cli import tree_info
 
-    assert tree_info(crossing_limbs(gap=-0.005))["overlapping_pairs_at_rest"] == 1
+    info = tree_info(crossing_limbs(gap=-0.005))  # the two crossing limbs are two trees' limbs
+    assert info["overlapping_pairs_at_rest"] == 1 and info["overlapping_pairs_between_trees_at_rest"] == 1
     assert tree_info(crossing_limbs())["overlapping_pairs_at_rest"] == 0
+    info = tree_info(preset("small"))  # one tree: nothing between trees
+    assert info["overlapping_pairs_between_trees_at_rest"] == 0
+    # two copies of a tree 0.2 m apart: their crowns interlock, and every overlap is between them
+    small = preset("small")
+    two = forest([small, small], np.array([[0.0, 0, 0], [0.2, 0, 0]]))
+    info = tree_info(two)
+    assert info["overlapping_pairs_at_rest"] > 0
+    assert info["overlapping_pairs_between_trees_at_rest"] == info["overlapping_pairs_at_rest"]
 
 
 def test_contact_never_adds_energy():

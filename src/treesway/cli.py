@@ -38,6 +38,7 @@ def tree_info(model, fix_roots: bool = True) -> dict:
     limbs = np.flatnonzero(np.isin(model.branch_parent, roots)) if fix_roots else roots
     f = model.branch_frequency_hz
     term = model.terminal
+    over = rest_overlaps(model)
     return {
         "name": model.name,
         "n_branches": model.n_branch,
@@ -55,7 +56,10 @@ def tree_info(model, fix_roots: bool = True) -> dict:
         "twig_frequency_hz": float(np.median(f[term])),
         "trunk_fixed": bool(fix_roots),
         # branch pairs whose capsules overlap at rest: branch-branch contact leaves them out
-        "overlapping_pairs_at_rest": int(rest_overlaps(model).shape[0]),
+        "overlapping_pairs_at_rest": int(over.shape[0]),
+        # of them, pairs of two trees (neighbouring crowns that interlock)
+        "overlapping_pairs_between_trees_at_rest": int(np.count_nonzero(
+            model.branch_tree[over[:, 0]] != model.branch_tree[over[:, 1]])),
     }
 
 
@@ -74,7 +78,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(json.dumps(clean, indent=2))
     else:
         limb_what = "main limbs (trunk fixed)" if info["trunk_fixed"] else "trunk (swaying)"
-        print(f"tree            {info['name']}")
+        print(f"{'forest' if info.get('n_trees', 1) > 1 else 'tree':16s}{info['name']}")
         if "n_trees" in info:
             kinds = ", ".join(f"{n} {k}" for k, n in info["species"].items())
             print(f"trees           {info['n_trees']}: {kinds}")
@@ -86,8 +90,13 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"first frequency {info['limb_frequency_hz']:.2f} Hz {limb_what}, "
               f"{info['twig_frequency_hz']:.2f} Hz typical terminal branch with leaves")
         n_over = info["overlapping_pairs_at_rest"]
+        n_between = info["overlapping_pairs_between_trees_at_rest"]
+        between = ""
+        if n_between:
+            between = (f", {'all' if n_between == n_over else n_between} between neighbouring trees whose crowns "
+                       "interlock (a wider forest.min_spacing keeps them apart)")
         print(f"at rest         {n_over} branch pair{'' if n_over == 1 else 's'} overlapping"
-              + (" (left out of branch-branch contact)" if n_over else ""))
+              + (f" (left out of branch-branch contact){between}" if n_over else ""))
     return 0
 
 
