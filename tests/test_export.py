@@ -502,3 +502,41 @@ def test_local_quaternions_kernel_matches_from_matrix():
     ref = quat.from_matrix(np.stack([root] + turns))
     np.testing.assert_allclose(got, ref, atol=1e-12)
     assert (got[:, 3] >= 0).all()
+
+
+def _slerp_numpy(a, b, t):
+    t = np.asarray(t, np.float64)[..., None]
+    d = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(d < 0, -b, b)
+    theta = np.arccos(np.clip(np.abs(d), -1.0, 1.0))
+    sin = np.sin(theta)
+    small = sin < 1e-9
+    safe = np.where(small, 1.0, sin)
+    out = (np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe) * a
+           + np.where(small, t, np.sin(t * theta) / safe) * b)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def test_compiled_quaternion_helpers_match_numpy():
+    """slerp, angle_between and to_matrix (compiled, rows broadcast as numpy
+    does) against their plain numpy formulas: random unit quaternions, equal
+    and opposite pairs (the small-angle branch, the short way), weights
+    broadcast over the leading axes."""
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(6, 5, 4))
+    a /= np.linalg.norm(a, axis=-1, keepdims=True)
+    b = rng.normal(size=(6, 5, 4))
+    b /= np.linalg.norm(b, axis=-1, keepdims=True)
+    b[0] = a[0]  # the same rotation
+    b[1] = -a[1]  # the same rotation, the other sign
+    t = rng.uniform(size=(6, 1))
+    np.testing.assert_allclose(quat.slerp(a, b, t), _slerp_numpy(a, b, t), atol=1e-12)
+    np.testing.assert_allclose(quat.slerp(a, b, 0.3), _slerp_numpy(a, b, 0.3), atol=1e-12)
+    np.testing.assert_allclose(quat.slerp(a, b, 0.0), a, atol=1e-12)  # t = 0: a itself
+    ref = 2.0 * np.arccos(np.clip(np.abs(np.sum(a * b, -1)), -1.0, 1.0))
+    np.testing.assert_allclose(quat.angle_between(a, b), ref, atol=1e-7)
+    assert quat.angle_between(a, b).shape == (6, 5) and np.abs(quat.angle_between(a[1], b[1])).max() < 1e-7
+    np.testing.assert_allclose(quat.angle_between(a, b[0]), quat.angle_between(a, np.broadcast_to(b[0], a.shape)))
+    m = quat.to_matrix(3.0 * a)  # normalised first
+    np.testing.assert_allclose(np.einsum("...ji,...jk->...ik", m, m), np.broadcast_to(np.eye(3), m.shape), atol=1e-12)
+    np.testing.assert_allclose(quat.from_matrix(m) * np.sign(a[..., 3:]), a, atol=1e-12)

@@ -10,6 +10,8 @@ from numpy.typing import NDArray
 
 F64 = NDArray[np.float64]
 
+_FAST = {"nsz", "arcp", "contract", "afn"}  # fast math, NaN and inf kept (as the dynamics' kernels)
+
 
 def from_matrix(m: F64) -> F64:
     """Unit quaternions (..., 4) ``(x, y, z, w)`` of rotation matrices (..., 3, 3)
@@ -43,7 +45,7 @@ def from_matrix(m: F64) -> F64:
     return q
 
 
-@njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn"}, error_model="numpy")
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
 def _local_quaternions(parent, rot, out):  # pragma: no cover - compiled
     """:func:`local_quaternions` in one pass (no (n, 3, 3) temporaries)."""
     for i in range(parent.shape[0]):
@@ -108,22 +110,31 @@ def local_quaternions(parent: NDArray[np.integer], rot: F64, out: F64 | None = N
     return out
 
 
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _to_matrix(q, m):  # pragma: no cover - compiled
+    for k in range(q.shape[0]):
+        inv = 1.0 / math.sqrt(q[k, 0] * q[k, 0] + q[k, 1] * q[k, 1] + q[k, 2] * q[k, 2] + q[k, 3] * q[k, 3])
+        x = q[k, 0] * inv
+        y = q[k, 1] * inv
+        z = q[k, 2] * inv
+        w = q[k, 3] * inv
+        m[k, 0, 0] = 1 - 2 * (y * y + z * z)
+        m[k, 0, 1] = 2 * (x * y - z * w)
+        m[k, 0, 2] = 2 * (x * z + y * w)
+        m[k, 1, 0] = 2 * (x * y + z * w)
+        m[k, 1, 1] = 1 - 2 * (x * x + z * z)
+        m[k, 1, 2] = 2 * (y * z - x * w)
+        m[k, 2, 0] = 2 * (x * z - y * w)
+        m[k, 2, 1] = 2 * (y * z + x * w)
+        m[k, 2, 2] = 1 - 2 * (x * x + y * y)
+
+
 def to_matrix(q: F64) -> F64:
     """Rotation matrices (..., 3, 3) of quaternions (..., 4) ``(x, y, z, w)``
     (normalised first)."""
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    q = np.ascontiguousarray(q, np.float64)
     m = np.empty(q.shape[:-1] + (3, 3))
-    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    m[..., 0, 1] = 2 * (x * y - z * w)
-    m[..., 0, 2] = 2 * (x * z + y * w)
-    m[..., 1, 0] = 2 * (x * y + z * w)
-    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    m[..., 1, 2] = 2 * (y * z - x * w)
-    m[..., 2, 0] = 2 * (x * z - y * w)
-    m[..., 2, 1] = 2 * (y * z + x * w)
-    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    _to_matrix(q.reshape(-1, 4), m.reshape(-1, 3, 3))
     return m
 
 
@@ -137,27 +148,69 @@ def make_continuous(q: F64, axis: int = 0) -> F64:
     return np.moveaxis(q, 0, axis)
 
 
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _slerp(a, b, t, out):  # pragma: no cover - compiled
+    for k in range(a.shape[0]):
+        d = a[k, 0] * b[k, 0] + a[k, 1] * b[k, 1] + a[k, 2] * b[k, 2] + a[k, 3] * b[k, 3]
+        sb = 1.0
+        if d < 0:  # the short way
+            sb = -1.0
+            d = -d
+        tk = t[k]
+        theta = math.acos(min(d, 1.0))
+        sn = math.sin(theta)
+        if sn < 1e-9:
+            wa = 1.0 - tk
+            wb = tk
+        else:
+            wa = math.sin((1.0 - tk) * theta) / sn
+            wb = math.sin(tk * theta) / sn
+        wb *= sb
+        x = wa * a[k, 0] + wb * b[k, 0]
+        y = wa * a[k, 1] + wb * b[k, 1]
+        z = wa * a[k, 2] + wb * b[k, 2]
+        w = wa * a[k, 3] + wb * b[k, 3]
+        inv = 1.0 / math.sqrt(x * x + y * y + z * z + w * w)
+        out[k, 0] = x * inv
+        out[k, 1] = y * inv
+        out[k, 2] = z * inv
+        out[k, 3] = w * inv
+
+
+def _rows(shape: tuple[int, ...], *arrays: F64) -> list[F64]:
+    """Each array broadcast to ``shape`` (..., 4), as contiguous rows (-1, 4)."""
+    return [np.ascontiguousarray(np.broadcast_to(x, shape)).reshape(-1, 4) for x in arrays]
+
+
 def slerp(a: F64, b: F64, t: F64 | float) -> F64:
     """Spherical interpolation from ``a`` to ``b`` (..., 4) by ``t`` in [0, 1]
-    (broadcast over the leading axes), the short way."""
+    (broadcast over the leading axes), the short way; normalised."""
     a = np.asarray(a, np.float64)
-    b = np.array(b, np.float64)
-    t = np.asarray(t, np.float64)[..., None]
-    d = np.sum(a * b, axis=-1, keepdims=True)
-    b = np.where(d < 0, -b, b)
-    d = np.abs(d)
-    theta = np.arccos(np.clip(d, -1.0, 1.0))
-    sin = np.sin(theta)
-    small = sin < 1e-9
-    safe = np.where(small, 1.0, sin)
-    wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
-    wb = np.where(small, t, np.sin(t * theta) / safe)
-    out = wa * a + wb * b
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    b = np.asarray(b, np.float64)
+    t = np.asarray(t, np.float64)
+    shape = np.broadcast_shapes(a.shape, b.shape, t.shape + (1,))
+    ra, rb = _rows(shape, a, b)
+    rt = np.ascontiguousarray(np.broadcast_to(t[..., None], shape)[..., 0]).reshape(-1)
+    out = np.empty(shape)
+    _slerp(ra, rb, rt, out.reshape(-1, 4))
+    return out
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _angle_between(a, b, out):  # pragma: no cover - compiled
+    for k in range(a.shape[0]):
+        d = abs(a[k, 0] * b[k, 0] + a[k, 1] * b[k, 1] + a[k, 2] * b[k, 2] + a[k, 3] * b[k, 3])
+        na = math.sqrt(a[k, 0] * a[k, 0] + a[k, 1] * a[k, 1] + a[k, 2] * a[k, 2] + a[k, 3] * a[k, 3])
+        nb = math.sqrt(b[k, 0] * b[k, 0] + b[k, 1] * b[k, 1] + b[k, 2] * b[k, 2] + b[k, 3] * b[k, 3])
+        out[k] = 2.0 * math.acos(min(max(d / (na * nb), -1.0), 1.0))
 
 
 def angle_between(a: F64, b: F64) -> F64:
     """Angle of the rotation taking quaternion ``a`` to ``b`` (...,), radians."""
-    d = np.abs(np.sum(np.asarray(a) * np.asarray(b), axis=-1))
-    d /= np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
-    return 2.0 * np.arccos(np.clip(d, -1.0, 1.0))
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    ra, rb = _rows(shape, a, b)
+    out = np.empty(shape[:-1])
+    _angle_between(ra, rb, out.reshape(-1))
+    return out
