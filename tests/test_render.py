@@ -125,12 +125,13 @@ def test_mp4_and_gif_have_frame_count_and_size(tmp_path, ctx):
     assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]
 
 
-def test_compare_side_by_side(tmp_path, ctx):
+def test_compare_side_by_side(tmp_path, ctx, capsys):
     from PIL import Image
 
     out = tmp_path / "cmp.png"
     assert main(["render", "--preset", "small", "--compare", "aero,spring", "--size", "320x160", "--quiet",
                  "-o", str(out)]) == 0
+    assert "side by side: aero | spring" in capsys.readouterr().out  # the summary names what it compared
     img = np.asarray(Image.open(out))
     assert img.shape == (160, 320, 3)
     left, right = img[:, :160].astype(int), img[:, 160:].astype(int)

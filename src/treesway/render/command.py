@@ -221,7 +221,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     print(f"wrote {stats['path']}: {_plural(stats['frames'], 'frame')}, {size[0]}x{size[1]}, "
           f"{stats['fps']:.1f} frames/s ({gl})")
     trees = _plural(model.n_tree, "tree")
-    print(f"  {model.name}, {trees}, wind {options.wind_label(wind, args)}")
+    methods = f"{dyn.method} method" if args.compare is None else \
+        "side by side: " + " | ".join(m.strip() for m in str(args.compare).split(","))
+    print(f"  {model.name}, {trees}, {methods}, wind {options.wind_label(wind, args)}")
     return 0
 
 
