@@ -435,6 +435,15 @@ def _max_moved2_tips(tip, ref_tip, prev_tip, parent, grow, step):  # pragma: no 
     return m1, m2, f1, f2
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _max_moved(tips_only, pos, tip, ref_base, ref_tip, prev_base, prev_tip, parent, grow, step):  # pragma: no cover
+    """:func:`_max_moved2_tips` where every branch starts on its parent's
+    axis (``tips_only``, :func:`_on_axis`), else :func:`_max_moved2`."""
+    if tips_only:
+        return _max_moved2_tips(tip, ref_tip, prev_tip, parent, grow, step)
+    return _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step)
+
+
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _axes_normal(base, tip, i, j):  # pragma: no cover - compiled
     """(axis of i) x (axis of j): the normal of the plane of the two axes."""
@@ -875,6 +884,14 @@ def _lower_by_moves(cand, changed, step, lower):  # pragma: no cover - compiled
             lower[p] -= (step[i] if changed[i] else 0.0) + (step[j] if changed[j] else 0.0)
 
 
+@njit(cache=True)
+def _tree_build(pos, tip, radius, parent, reach, cell, grow, base0, tip0, gap):  # pragma: no cover - compiled
+    """One tree's candidate list, its gaps and lower bounds: grid, then filter
+    (``Contacts._rebuild``, and each tree of a forest)."""
+    raw = _grid_pairs(pos, tip, radius, parent, reach, cell, grow)
+    return _filter_pairs(raw, pos, tip, radius, reach, grow, base0, tip0, gap)
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, half_skin,
                   parent, depth, rel_rot, attach, length, radius, lower, eff_mass, fixed_roots,
@@ -901,10 +918,7 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, 
     False, both left so. ``tips_only``: how far the branches moved from their
     tips alone (:func:`_max_moved2_tips`; the model's branches all start on
     their parent's axis, :func:`_on_axis`)."""
-    if tips_only:  # every branch starts on its parent's axis (_on_axis)
-        top1, top2, f1, f2 = _max_moved2_tips(tip, ref_tip, prev_tip, parent, grow, step)
-    else:
-        top1, top2, f1, f2 = _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step)
+    top1, top2, f1, f2 = _max_moved(tips_only, pos, tip, ref_base, ref_tip, prev_base, prev_tip, parent, grow, step)
     moved = top1 + top2  # no pair of branches came more than this closer since the build than its grow allows
     # a pair that passed through each other in this frame is now within step_i + step_j of touching
     if (f1 + f2 if first else moved) > 2.0 * half_skin:
@@ -1047,7 +1061,18 @@ def contact_pairs_reference(model: TreeModel, base: F64, tip: F64, reach: float)
 # ---------------------------------------------------------------------------
 
 
-class Contacts:
+class _Counts:
+    """The counts a contact pass reports (see :class:`Contacts`), zero at the start."""
+
+    def _zero_counts(self) -> None:
+        self.n_contacts = 0
+        self.n_crossings = 0
+        self.max_candidates = 0
+        self.total_contacts = 0
+        self.solve_rounds = 0
+
+
+class Contacts(_Counts):
     """The contact pass of one model (see the module docstring).
 
     Args:
@@ -1104,12 +1129,8 @@ class Contacts:
         self._step = np.zeros(n)  # how far each branch has moved since the last pass, m
         self._pairs_of = (self._cand, 0)
         self._arguments()
-        self.n_contacts = 0
-        self.n_crossings = 0
         self.rebuilds = 0
-        self.max_candidates = 0
-        self.total_contacts = 0
-        self.solve_rounds = 0
+        self._zero_counts()
 
     @property
     def n_candidates(self) -> int:
@@ -1125,10 +1146,9 @@ class Contacts:
         # the list must hold the pairs that can touch before the next rebuild
         # (the skin), and the pairs that may have passed through each other in
         # this frame (each pair's two steps since the last pass, ``grow``)
-        reach = self._reach
-        raw = _grid_pairs(base, tip, self._radius, self._parent, reach, self._cell, grow)
-        self._cand, self._cand_gap, self._lower = _filter_pairs(raw, base, tip, self._radius, reach, grow,
-                                                                self._base0, self._tip0, self.params.gap_m)
+        self._cand, self._cand_gap, self._lower = _tree_build(base, tip, self._radius, self._parent, self._reach,
+                                                              self._cell, grow, self._base0, self._tip0,
+                                                              self.params.gap_m)
         self._ref_base[:] = base
         self._ref_tip[:] = tip
         self._grow[:] = grow
@@ -1194,13 +1214,6 @@ moved more than this, and a larger skin keeps those rebuilds rare (its pairs
 are few: only branches near another tree's crown are in it)."""
 
 
-@njit(cache=True)
-def _tree_build(pos, tip, radius, parent, reach, cell, grow, base0, tip0, gap):  # pragma: no cover - compiled
-    """One tree's candidate list (local indices): grid, then filter (``Contacts._rebuild``)."""
-    raw = _grid_pairs(pos, tip, radius, parent, reach, cell, grow)
-    return _filter_pairs(raw, pos, tip, radius, reach, grow, base0, tip0, gap)
-
-
 @njit(cache=True, fastmath=FASTMATH)
 def _tree_resolve(t, first, between, tips_only, bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base, ref_tip,
                   prev_base,
@@ -1260,12 +1273,8 @@ def _tree_resolve(t, first, between, tips_only, bs, cs, cap, count, cand, cand_g
         rebuilds[t] += 1
     if not between:
         return 0
-    if tips_only:
-        m1, m2, f1, f2 = _max_moved2_tips(tip[b0:b1], b_ref_tip[b0:b1], b_prev_tip[b0:b1], parent[b0:b1],
-                                          b_grow[b0:b1], b_step[b0:b1])
-    else:
-        m1, m2, f1, f2 = _max_moved2(pos[b0:b1], tip[b0:b1], b_ref_base[b0:b1], b_ref_tip[b0:b1],
-                                     b_prev_base[b0:b1], b_prev_tip[b0:b1], b_grow[b0:b1], b_step[b0:b1])
+    m1, m2, f1, f2 = _max_moved(tips_only, pos[b0:b1], tip[b0:b1], b_ref_base[b0:b1], b_ref_tip[b0:b1],
+                                b_prev_base[b0:b1], b_prev_tip[b0:b1], parent[b0:b1], b_grow[b0:b1], b_step[b0:b1])
     b_top[t, 0] = m1
     b_top[t, 1] = m2
     b_top[t, 2] = f1
@@ -1481,12 +1490,8 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
         far2 = _LOW
         for q in range(n_touched):
             n_posed += posed[q]
-            for r in (far_of[q, 0], far_of[q, 1]):
-                if r > far:
-                    far2 = far
-                    far = r
-                elif r > far2:
-                    far2 = r
+            far, far2 = _two_largest(far, far2, far_of[q, 0], _LOW)
+            far, far2 = _two_largest(far, far2, far_of[q, 1], _LOW)
         stale = True
         top1, top2 = _two_largest(top1, top2, far, far2)
         moved = top1 + top2
@@ -1612,7 +1617,7 @@ class _BetweenList:
                 self.c_t, self.n)
 
 
-class ForestContacts:
+class ForestContacts(_Counts):
     """The contact pass of a forest: every tree's own pairs as
     :class:`Contacts` would handle them for that tree alone (its own
     candidate list, rebuilt when *its* branches have moved past the skin),
@@ -1686,11 +1691,7 @@ class ForestContacts:
         self._tips_only = _on_axis(model)  # how far a tree moved, from its tips alone
         self.n_contacts_between = 0
         self._started = False
-        self.n_contacts = 0
-        self.n_crossings = 0
-        self.max_candidates = 0
-        self.total_contacts = 0
-        self.solve_rounds = 0
+        self._zero_counts()
 
     # -- bookkeeping ------------------------------------------------------------------
 
