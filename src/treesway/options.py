@@ -131,12 +131,19 @@ def wind_from_args(args: argparse.Namespace) -> WindParams:
     return replace(base, **given).validated()
 
 
-def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
-    """How the wind reads in a command's output."""
+def _wind_name(args: argparse.Namespace | None) -> str | None:
+    """The named wind of a command (``--wind`` or the scene file's), spelt
+    with spaces (``fresh breeze``), or None."""
     name = getattr(args, "wind", None) if args is not None else None
     if name is None and args is not None and getattr(args, "_scene_spec", None) is not None:
         name = args._scene_spec.wind.get("name")
-    what = f"{' '.join(str(name).replace('-', ' ').replace('_', ' ').split())}: " if name else ""
+    return " ".join(str(name).replace("-", " ").replace("_", " ").split()) if name else None
+
+
+def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
+    """How the wind reads in a command's output."""
+    name = _wind_name(args)
+    what = f"{name}: " if name else ""
     gusts = ""
     if wind.gust > 0 or wind.gust_direction_deg > 0:
         gusts = f", gusts {wind.gust:g} of the speed and {wind.gust_direction_deg:g} deg"
@@ -148,10 +155,7 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
 
 def wind_summary(wind: WindParams, args: argparse.Namespace | None = None) -> dict:
     """The wind of a run as ``--json`` reports it (``name``: the named wind, or null)."""
-    name = getattr(args, "wind", None) if args is not None else None
-    if name is None and args is not None and getattr(args, "_scene_spec", None) is not None:
-        name = args._scene_spec.wind.get("name")
-    return {"name": " ".join(str(name).replace("-", " ").replace("_", " ").split()) if name else None,
+    return {"name": _wind_name(args),
             "speed_m_s": wind.speed, "direction_deg": wind.direction_deg, "turbulence_m_s": wind.turbulence,
             "beta": wind.beta, "gust": wind.gust, "gust_direction_deg": wind.gust_direction_deg,
             "step_gust_m_s": wind.step_gust_mps, "step_gust_time_s": wind.step_gust_time_s}
