@@ -478,18 +478,51 @@ def test_paper_tree_10s_at_30fps_stays_under_50MB():
     assert size_10s < 10e6, size_10s
 
 
+def _from_matrix_numpy(m):
+    """Shepperd's method written with numpy over leading axes (the reference
+    of the compiled pass)."""
+    m = np.asarray(m, np.float64)
+    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    tr = m00 + m11 + m22
+    cand = np.stack([tr, m00, m11, m22], axis=-1)
+    which = np.argmax(cand, axis=-1)
+    q = np.empty(m.shape[:-2] + (4,))
+    # w largest
+    s = np.sqrt(np.maximum(1.0 + tr, 1e-300)) * 2.0
+    qw = np.stack([(m[..., 2, 1] - m[..., 1, 2]) / s, (m[..., 0, 2] - m[..., 2, 0]) / s,
+                   (m[..., 1, 0] - m[..., 0, 1]) / s, 0.25 * s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 1e-300)) * 2.0
+    qx = np.stack([0.25 * s, (m[..., 0, 1] + m[..., 1, 0]) / s, (m[..., 0, 2] + m[..., 2, 0]) / s,
+                   (m[..., 2, 1] - m[..., 1, 2]) / s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 1e-300)) * 2.0
+    qy = np.stack([(m[..., 0, 1] + m[..., 1, 0]) / s, 0.25 * s, (m[..., 1, 2] + m[..., 2, 1]) / s,
+                   (m[..., 0, 2] - m[..., 2, 0]) / s], axis=-1)
+    s = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 1e-300)) * 2.0
+    qz = np.stack([(m[..., 0, 2] + m[..., 2, 0]) / s, (m[..., 1, 2] + m[..., 2, 1]) / s, 0.25 * s,
+                   (m[..., 1, 0] - m[..., 0, 1]) / s], axis=-1)
+    for k, cand_q in enumerate((qw, qx, qy, qz)):
+        sel = which == k
+        q[sel] = cand_q[sel]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    q[q[..., 3] < 0] *= -1.0
+    return q
+
+
 def test_local_quaternions_kernel_matches_from_matrix():
-    """The bake's one-pass local quaternions against from_matrix of the local
-    rotations: swaying branches, and rotations near 180 degrees about each
-    axis (each of Shepperd's four cases), roots and children."""
+    """The bake's one-pass local quaternions and from_matrix against
+    Shepperd's method in numpy on the local rotations: swaying branches, and
+    rotations near 180 degrees about each axis (each of Shepperd's four
+    cases), roots and children, leading axes kept."""
     sc = _scene()
     for _ in range(12):
         sc.advance(1 / 30)
     rot = sc.state.rot.copy()
     par = sc.model.branch_parent
     got = quat.local_quaternions(par, rot)
-    ref = quat.from_matrix(local_rotations(sc.model, rot))
+    local = local_rotations(sc.model, rot)
+    ref = _from_matrix_numpy(local)
     np.testing.assert_allclose(got, ref, atol=1e-12)
+    np.testing.assert_allclose(quat.from_matrix(local[None, :30]), ref[None, :30], atol=1e-12)  # leading axes
     # a root and three children turned by 179.9 degrees about x, y, z, and by 0
     a = np.radians(179.9)
     c, s = np.cos(a), np.sin(a)
@@ -499,8 +532,9 @@ def test_local_quaternions_kernel_matches_from_matrix():
     world = np.stack([root] + [root @ t for t in turns])
     parent = np.array([-1, 0, 0, 0, 0], np.int32)
     got = quat.local_quaternions(parent, world)
-    ref = quat.from_matrix(np.stack([root] + turns))
+    ref = _from_matrix_numpy(np.stack([root] + turns))
     np.testing.assert_allclose(got, ref, atol=1e-12)
+    np.testing.assert_allclose(quat.from_matrix(np.stack([root] + turns)), ref, atol=1e-12)
     assert (got[:, 3] >= 0).all()
 
 

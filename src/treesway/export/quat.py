@@ -13,38 +13,6 @@ F64 = NDArray[np.float64]
 _FAST = {"nsz", "arcp", "contract", "afn"}  # fast math, NaN and inf kept (as the dynamics' kernels)
 
 
-def from_matrix(m: F64) -> F64:
-    """Unit quaternions (..., 4) ``(x, y, z, w)`` of rotation matrices (..., 3, 3)
-    (column vectors), with ``w >= 0``. Shepperd's method: each entry is taken
-    from the largest of the four candidate components, so it is accurate to
-    rounding everywhere."""
-    m = np.asarray(m, np.float64)
-    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
-    tr = m00 + m11 + m22
-    cand = np.stack([tr, m00, m11, m22], axis=-1)
-    which = np.argmax(cand, axis=-1)
-    q = np.empty(m.shape[:-2] + (4,))
-    # w largest
-    s = np.sqrt(np.maximum(1.0 + tr, 1e-300)) * 2.0
-    qw = np.stack([(m[..., 2, 1] - m[..., 1, 2]) / s, (m[..., 0, 2] - m[..., 2, 0]) / s,
-                   (m[..., 1, 0] - m[..., 0, 1]) / s, 0.25 * s], axis=-1)
-    s = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 1e-300)) * 2.0
-    qx = np.stack([0.25 * s, (m[..., 0, 1] + m[..., 1, 0]) / s, (m[..., 0, 2] + m[..., 2, 0]) / s,
-                   (m[..., 2, 1] - m[..., 1, 2]) / s], axis=-1)
-    s = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 1e-300)) * 2.0
-    qy = np.stack([(m[..., 0, 1] + m[..., 1, 0]) / s, 0.25 * s, (m[..., 1, 2] + m[..., 2, 1]) / s,
-                   (m[..., 0, 2] - m[..., 2, 0]) / s], axis=-1)
-    s = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 1e-300)) * 2.0
-    qz = np.stack([(m[..., 0, 2] + m[..., 2, 0]) / s, (m[..., 1, 2] + m[..., 2, 1]) / s, 0.25 * s,
-                   (m[..., 1, 0] - m[..., 0, 1]) / s], axis=-1)
-    for k, cand_q in enumerate((qw, qx, qy, qz)):
-        sel = which == k
-        q[sel] = cand_q[sel]
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    q[q[..., 3] < 0] *= -1.0
-    return q
-
-
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
 def _local_quaternions(parent, rot, out):  # pragma: no cover - compiled
     """:func:`local_quaternions` in one pass (no (n, 3, 3) temporaries)."""
@@ -64,7 +32,7 @@ def _local_quaternions(parent, rot, out):  # pragma: no cover - compiled
             m00, m01, m02 = rot[i, 0, 0], rot[i, 0, 1], rot[i, 0, 2]
             m10, m11, m12 = rot[i, 1, 0], rot[i, 1, 1], rot[i, 1, 2]
             m20, m21, m22 = rot[i, 2, 0], rot[i, 2, 1], rot[i, 2, 2]
-        # Shepperd: from the largest of the four candidates (the first of equal ones, as from_matrix)
+        # Shepperd: from the largest of the four candidates (the first of equal ones)
         tr = m00 + m11 + m22
         k = 0
         big = tr
@@ -95,6 +63,19 @@ def _local_quaternions(parent, rot, out):  # pragma: no cover - compiled
         out[i, 1] = y * inv
         out[i, 2] = z * inv
         out[i, 3] = w * inv
+
+
+def from_matrix(m: F64) -> F64:
+    """Unit quaternions (..., 4) ``(x, y, z, w)`` of rotation matrices (..., 3, 3)
+    (column vectors), with ``w >= 0``. Shepperd's method: each entry is taken
+    from the largest of the four candidate components, so it is accurate to
+    rounding everywhere (the pass of :func:`local_quaternions`, every matrix
+    its own root)."""
+    m = np.ascontiguousarray(m, np.float64)
+    flat = m.reshape(-1, 3, 3)
+    out = np.empty((flat.shape[0], 4))
+    _local_quaternions(np.full(flat.shape[0], -1, np.int32), flat, out)
+    return out.reshape(m.shape[:-2] + (4,))
 
 
 def local_quaternions(parent: NDArray[np.integer], rot: F64, out: F64 | None = None) -> F64:
