@@ -138,7 +138,9 @@ class NoiseBank:
         return out
 
 
-@njit(cache=True, fastmath=True)
+# fast math without reassociation (as in kernels.py): with it, the kernel compiled in
+# this process and the one loaded from numba's cache could round differently
+@njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn"})
 def sample_noise_bank(tables, rate, index, offset, scale, t, out):
     """``out[e, c] = scale * table[index[e, c]](t * rate + offset[e, c])``,
     linear interpolation with wrap-around, for entities e and channels c."""
