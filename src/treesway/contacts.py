@@ -1776,7 +1776,7 @@ class ForestContacts(_Counts):
     # -- the pass ---------------------------------------------------------------------
 
     def _trees(self, st, velocities: bool, todo: I64, first_of: NDArray[np.bool_]) -> None:
-        from treesway.dynamics.threads import tree_threads
+        from treesway.threads import tree_threads
 
         p = self.params
         with tree_threads(int(todo.shape[0])):
@@ -1796,7 +1796,7 @@ class ForestContacts(_Counts):
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` in place (see :meth:`Contacts.resolve`);
         returns the number of contacts."""
-        from treesway.dynamics.threads import tree_threads
+        from treesway.threads import tree_threads
 
         st = state
         nt = self.model.n_tree

@@ -32,7 +32,7 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from . import seeds, validate
-from .dynamics.threads import tree_threads
+from .threads import tree_threads
 from .model import TreeModel
 from .noise import NoiseBank
 

@@ -48,7 +48,7 @@ from .integrator import max_substep
 from .params import METHODS, DynamicsParams
 from .simulator import Simulator
 from .state import State, rest_state
-from .threads import get_threads, max_threads, set_threads
+from treesway.threads import get_threads, max_threads, set_threads
 
 __all__ = ["METHODS", "DynamicsParams", "Simulator", "State", "get_threads", "max_substep", "max_threads",
            "rest_state", "set_threads"]

@@ -13,7 +13,7 @@ from .integrator import propagator, tree_max_substep, tree_substeps
 from .pack import Packed, wind_frame
 from .params import DynamicsParams
 from .state import State
-from .threads import tree_threads
+from treesway.threads import tree_threads
 
 
 def failure(model: TreeModel, fail_time: np.ndarray) -> SimulationError:

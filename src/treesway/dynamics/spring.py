@@ -16,7 +16,7 @@ from .aero import failure
 from .pack import Packed, wind_frame
 from .params import DynamicsParams
 from .state import State, rest_state
-from .threads import tree_threads
+from treesway.threads import tree_threads
 
 F64 = NDArray[np.float64]
 
