@@ -25,6 +25,7 @@ nav:
       - Export: export.md
       - Distributed bake: distributed.md
       - Guarantees: guarantees.md
+      - Code layout: layout.md
   - API reference:
       - api/index.md
       - Scene and clips: api/scene.md

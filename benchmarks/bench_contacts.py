@@ -32,7 +32,7 @@ from bench_core import machine  # noqa: E402
 from treesway import DynamicsParams, Simulator, WindField, WindParams, forest, generate_tree, preset  # noqa: E402
 from treesway.analysis.contacts import time_contact_split  # noqa: E402
 from treesway.contacts import Contacts  # noqa: E402
-from treesway.generate import generated_params  # noqa: E402
+from treesway.trees.generate import generated_params  # noqa: E402
 from treesway.wind import named_wind  # noqa: E402
 
 

@@ -34,11 +34,11 @@ import numpy as np
 import treesway
 from baseline_kernels import BaselineAero, baseline_leaf_matrices
 from treesway import DynamicsParams, Simulator, WindField, WindParams, forest, generate_tree, preset
-from treesway.cli import run_summary
+from treesway.cli.simulate import run_summary
 from treesway.contacts import Contacts
 from treesway.dynamics import max_threads, set_threads
-from treesway.generate import generated_params
 from treesway.scene import Scene, warm_up
+from treesway.trees.generate import generated_params
 
 DYNAMICS_ONLY = DynamicsParams(collisions=False)
 """The branch dynamics without the contact pass (what the frozen kernel computes)."""
@@ -252,8 +252,7 @@ def section_forest(quick: bool) -> None:
 def section_individuals(quick: bool) -> None:
     """``treesway simulate --forest 100`` (100 individuals of ``paper``, each
     its own tree seed, Poisson-disc placed): the issue's measure."""
-    from treesway import options
-    from treesway.cli import build_parser
+    from treesway.cli import build_parser, options
 
     seconds = 5.0 if quick else 20.0
     print(f"\n[3b] treesway simulate --forest 100 --seconds {seconds:g} (100 individuals), {max_threads()} threads")

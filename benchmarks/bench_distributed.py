@@ -32,7 +32,7 @@ from treesway.dynamics import DynamicsParams
 from treesway.export.distributed import distributed_bake, interaction_groups, open_client
 from treesway.export.motion import bake, plan
 from treesway.scene import Scene
-from treesway.scenefile import build_forest, forest_spec
+from treesway.scene.file import build_forest, forest_spec
 
 
 def main() -> int:

@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from treesway import geometry
-from treesway.export.gltf import GltfOptions, glb_bytes
+from treesway.export.glb import glb_bytes
 from treesway.export.motion import bake
+from treesway.export.options import GltfOptions
 from treesway.export.skin import select_joints, tree_ranges
 from treesway.export.write import export
 from treesway.scene import Scene
@@ -75,7 +76,7 @@ def main() -> int:
     args = ap.parse_args()
     print(f"machine: {machine()}")
     t0 = time.perf_counter()
-    motion = bake(Scene.create(preset=args.preset), args.seconds, args.fps, warmup_s=5.0)
+    motion = bake(Scene.from_preset(preset=args.preset), args.seconds, args.fps, warmup_s=5.0)
     m = motion.model
     print(f"{args.preset}: {m.n_branch} branches, {m.n_leaf} leaves, {motion.n_frames} frames; "
           f"bake {time.perf_counter() - t0:.1f} s")

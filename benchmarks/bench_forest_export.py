@@ -23,11 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from treesway.export.gltf import GltfOptions, glb_bytes
+from treesway.export.glb import glb_bytes
 from treesway.export.motion import bake
-from treesway.generate import preset
+from treesway.export.options import GltfOptions
 from treesway.model import forest
 from treesway.scene import Scene
+from treesway.trees.generate import preset
 
 
 def main() -> int:

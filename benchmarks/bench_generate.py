@@ -4,7 +4,7 @@ Prints, with the machine and library versions, on one core:
 
 1. the time to generate 100 ``paper`` trees (tree seeds 0-99: 1160 branches,
    16,380 leaves each), trees per second, and the same for the generator as
-   first written (``treesway.reference.generate_tree_reference``: a loop over
+   first written (``treesway.trees.reference.generate_tree_reference``: a loop over
    forks and one over leaves) on the first few seeds, measured in the same
    run; the ratio is the number to track. Wall-clock and CPU time of this
    process are both shown: on a shared machine the wall clock also counts
@@ -26,8 +26,8 @@ for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MK
 import time  # noqa: E402
 
 from bench_core import machine  # noqa: E402
-from treesway import generate  # noqa: E402
-from treesway.reference import generate_tree_reference  # noqa: E402
+from treesway.trees import generate  # noqa: E402
+from treesway.trees.reference import generate_tree_reference  # noqa: E402
 
 
 def time_trees(fn, params, seeds, name: str) -> tuple[float, float]:

@@ -48,7 +48,7 @@ from treesway.scene import Scene
 
 
 def bench_size(ctx, size, frames, samples, cpu_leaves=False, shadows=True):
-    scene = Scene.create("paper", method="aero")
+    scene = Scene.from_preset("paper", method="aero")
     r = TreeRenderer(ctx, scene.model, cpu_leaves=cpu_leaves, shadows=shadows)
     target = RenderTarget(ctx, size, samples)
     cam = camera_for(scene.model, "front")
@@ -95,8 +95,8 @@ def bench_encode(size, frames):
 
 def bench_export(ctx, size, seconds):
     from treesway.dynamics import DynamicsParams
-    from treesway.generate import preset
     from treesway.render.headless import RenderSettings, render_video
+    from treesway.trees.generate import preset
     from treesway.wind import WindParams
 
     with tempfile.TemporaryDirectory() as d:
@@ -110,7 +110,7 @@ def forest_scene(count: int = 100):
     import math
     from dataclasses import replace
 
-    from treesway.scenefile import build_forest, load_scene
+    from treesway.scene.file import build_forest, load_scene
 
     spec = load_scene(Path(__file__).resolve().parent.parent / "examples" / "forest.toml")
     f = spec.forest
@@ -160,7 +160,7 @@ def bench_forest(ctx, scene, size, frames, lod_distance, shadows, camera_name, s
 def run_forest(ctx, frames: int, cameras=("overview", "walk")) -> None:
     scene, side, t_build = forest_scene()
     m = scene.model
-    from treesway.scenefile import species_counts
+    from treesway.scene.file import species_counts
 
     print(f"forest: {m.n_tree} trees ({', '.join(f'{k} {v}' for k, v in species_counts(m).items())}) on "
           f"{side:.0f} x {side:.0f} m, {m.n_branch:,} branches, {m.n_leaf:,} leaves (grown in {t_build:.1f} s)")

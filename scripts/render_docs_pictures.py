@@ -30,7 +30,7 @@ from treesway.render.context import create_headless_context
 from treesway.render.gl import RenderTarget
 from treesway.render.renderer import TreeRenderer
 from treesway.scene import Scene
-from treesway.species import make_tree
+from treesway.trees.presets import make_tree
 from treesway.wind import WindParams
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -18,7 +18,7 @@ from PIL import Image
 
 from treesway import DynamicsParams, WindParams
 from treesway.render.headless import RenderSettings, render_video
-from treesway.species import SPECIES, make_tree
+from treesway.trees.species import SPECIES, make_tree
 
 
 def main() -> None:
@@ -31,7 +31,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for name in args.names or list(SPECIES):
-        model = make_tree(name, tree_seed=args.seed)
+        model = make_tree(name, seed=args.seed)
         height = float(model.branch_tip[:, 1].max())
         lo, hi = model.branch_tip.min(0), model.branch_tip.max(0)
         size = max(height, 0.85 * float(max(hi[0] - lo[0], hi[2] - lo[2])))

@@ -111,7 +111,7 @@ def test_collision_goals_pass_and_fail_on_their_numbers():
 def test_analysis_result_shows_as_a_table_in_a_notebook(analyzed):
     import html as htmllib
 
-    from treesway.analysis.metrics import AnalysisResult
+    from treesway.analysis.common import AnalysisResult
 
     _, out = analyzed
     m = json.loads((out / "metrics.json").read_text())
@@ -180,7 +180,7 @@ def test_import_treesway_does_not_load_matplotlib():
 
 
 def test_neighbour_opposition_signs():
-    from treesway.analysis.metrics import neighbour_opposition
+    from treesway.analysis.contacts import neighbour_opposition
 
     t = np.linspace(0, 10, 200)
     s = np.sin(t)[:, None]
@@ -194,7 +194,7 @@ def test_neighbour_opposition_signs():
 
 
 def test_segment_distance():
-    from treesway.analysis.metrics import segment_distance
+    from treesway.analysis.contacts import segment_distance
 
     p0, p1 = np.array([0.0, 0, 0]), np.array([1.0, 0, 0])
     assert segment_distance(p0, p1, np.array([0.5, 1, 0]), np.array([0.5, 2, 0])) == pytest.approx(1.0)
@@ -205,7 +205,8 @@ def test_segment_distance():
 
 
 def test_pluck_matches_single_branch_frequency():
-    from treesway.analysis.metrics import AnalysisParams, pluck
+    from treesway.analysis.common import AnalysisParams
+    from treesway.analysis.probes import pluck
     from treesway.model import build_model
 
     m = build_model(np.array([-1, 0]), np.array([[0.0, 0, 0], [0, 1, 0]]), np.array([[0.0, 1, 0], [1, 0, 0]]),
@@ -226,7 +227,7 @@ def _tangled_frames(model, frames=12, scale=1.5, seed=1):
 
 @pytest.mark.parametrize("budget", [64, 1])
 def test_interpenetration_matches_the_every_pair_reference(small, monkeypatch, budget):
-    from treesway.analysis.metrics import Interpenetration, interpenetration_reference
+    from treesway.analysis.contacts import Interpenetration, interpenetration_reference
 
     monkeypatch.setattr(Interpenetration, "PAIR_BUDGET_PER_POINT", budget)  # 1: the skin shrinks to nothing
     base, tip = _tangled_frames(small)
@@ -263,7 +264,7 @@ def test_interpenetration_memory_is_bounded_by_the_tree_on_a_long_floppy_chain()
     earlier one peaked at 160 MB here, and at 17 GB on 10,000 segments)."""
     import tracemalloc
 
-    from treesway.analysis.metrics import Interpenetration
+    from treesway.analysis.contacts import Interpenetration
     from treesway.model import build_model
 
     n, seg = 600, 0.05
@@ -290,7 +291,7 @@ def test_a_failing_timing_goal_is_reported_but_does_not_set_the_exit_status():
     """The contact pass's share of the aero step is a timing of the machine:
     its FAIL line is printed, but only the claims and the physics goals set
     exit 1."""
-    from treesway.analysis.command import all_passed
+    from treesway.cli.analyze import all_passed
 
     claims = [{"passed": True}]
     timing_fails = {"claims": claims, "goals": [{"passed": True}, {"passed": False, "timing": True}]}

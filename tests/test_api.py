@@ -48,7 +48,7 @@ def test_import_treesway_stays_light():
 
 def test_from_preset_is_create_and_deterministic():
     a = Scene.from_preset("small", method="aero", wind=WindParams(speed=6.0), seed=3)
-    b = Scene.create("small", method="aero", wind=WindParams(speed=6.0), seed=3)
+    b = Scene.from_preset("small", method="aero", wind=WindParams(speed=6.0), seed=3)
     c = Scene.from_preset("small", method="aero", wind=WindParams(speed=6.0), seed=4)
     for s in (a, b, c):
         for _ in range(10):
@@ -69,7 +69,7 @@ def test_from_preset_dynamics_fields_and_errors():
 
 
 def test_from_file_scene_file(tmp_path):
-    from treesway.scenefile import build_forest, load_scene
+    from treesway.scene.file import build_forest, load_scene
 
     p = tmp_path / "two.toml"
     p.write_text(SCENE_TOML)
@@ -88,7 +88,7 @@ def test_from_file_scene_file(tmp_path):
 
 
 def test_from_file_tree_file_and_errors(tmp_path):
-    from treesway.treefile import load_tree
+    from treesway.trees.treefile import load_tree
 
     scene = Scene.from_file(EXAMPLES / "y-tree.json", method="spring")
     assert scene.model.n_branch == load_tree(EXAMPLES / "y-tree.json").n_branch
@@ -138,7 +138,7 @@ def test_bake_errors():
 
 def _sine_clip(amplitude, freq, fps=50.0, seconds=40.0, axis=1):
     """A clip of one still tree whose terminal tips move as a sine along one axis."""
-    from treesway.clip import Clip
+    from treesway.scene.clip import Clip
 
     model = treesway.preset("small")
     t = np.arange(int(seconds * fps) + 1) / fps
@@ -180,7 +180,7 @@ def test_copy_is_independent():
 
 
 def test_info_table():
-    from treesway.cli import tree_info
+    from treesway.trees.info import tree_info
 
     s = Scene.from_preset("small", fix_roots=False)
     t = treesway.info(s)

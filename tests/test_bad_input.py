@@ -87,7 +87,7 @@ def test_absurd_tree_files_are_one_line(tmp_path, capsys, mutate, needle):
 
 
 def _npz(tmp_path, name, change):
-    from treesway.treefile import load_tree, save_tree
+    from treesway.trees.treefile import load_tree, save_tree
 
     good = save_tree(load_tree(EXAMPLE), tmp_path / "good.npz")
     z = dict(np.load(good))
@@ -99,7 +99,7 @@ def _npz(tmp_path, name, change):
 
 
 def _malformed(tmp_path, kind) -> Path:
-    from treesway.treefile import load_tree, save_tree
+    from treesway.trees.treefile import load_tree, save_tree
 
     def setp(d, planes):
         d.pop("foliage")
@@ -204,10 +204,10 @@ def test_a_stiff_stub_costs_at_most_the_sub_step_cap(tmp_path):
     """A short thick stub (allowed sizes) would need sub-steps of
     nanoseconds; each tree takes at most MAX_SUBSTEPS a frame (the exact
     integrator stays stable), so the estimate is bounded."""
-    from treesway import budget
+    from treesway.cli import budget
     from treesway.dynamics.integrator import MAX_SUBSTEPS
     from treesway.scene import Scene
-    from treesway.treefile import load_tree
+    from treesway.trees.treefile import load_tree
 
     def stub(d):
         d["branches"]["length"][3] = 1e-4
@@ -223,7 +223,7 @@ def test_view_refuses_a_tree_too_slow_to_step_live(tmp_path, capsys, monkeypatch
     with a short thick stub: 1000 sub-steps (the cap) of 21,000 branches each
     1/20 s frame."""
     from treesway.model import forest
-    from treesway.treefile import from_dict, save_tree
+    from treesway.trees.treefile import from_dict, save_tree
 
     def stub(d):
         d["branches"]["length"][3] = 1e-4
@@ -353,7 +353,7 @@ def test_argument_errors_are_one_line(capsys):
 def test_deep_copy_of_the_example_still_loads(tmp_path):
     """The checks above refuse bad files only: the example, with planes
     instead of foliage, and as .npz, still load."""
-    from treesway.treefile import load_tree, save_tree
+    from treesway.trees.treefile import load_tree, save_tree
 
     d = json.loads(EXAMPLE.read_text())
     d2 = copy.deepcopy(d)

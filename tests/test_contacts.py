@@ -16,8 +16,8 @@ from treesway.contacts import (
     segment_distances,
 )
 from treesway.dynamics import DynamicsParams, Simulator
-from treesway.generate import PRESET_PARAMS, preset
 from treesway.model import Materials, build_model, forest
+from treesway.trees.generate import PRESET_PARAMS, preset
 from treesway.validate import ParameterError
 from treesway.wind import WindField, WindParams, named_wind
 
@@ -88,8 +88,8 @@ def test_two_capsules_pushed_together_stay_apart_then_separate_and_stop():
 
 def test_two_capsules_started_overlapping_are_pushed_apart_and_come_to_rest():
     m = crossing_limbs()
+    from treesway.dynamics.kernels import kinematics
     from treesway.dynamics.pack import pack_branches
-    from treesway.kernels import kinematics
 
     sim = _sim(m)
     st = sim.state
@@ -130,7 +130,7 @@ def test_a_resting_tree_in_calm_air_stays_exactly_at_rest():
 
 
 def test_info_says_which_pairs_overlap_at_rest():
-    from treesway.cli import tree_info
+    from treesway.trees.info import tree_info
 
     info = tree_info(crossing_limbs(gap=-0.005))  # the two crossing limbs are two trees' limbs
     assert info["overlapping_pairs_at_rest"] == 1 and info["overlapping_pairs_between_trees_at_rest"] == 1
@@ -215,7 +215,7 @@ def test_forest_pass_finds_the_pairs_the_single_list_finds():
     of two trees that the single list finds in contact (a wide contact gap,
     so that there are many; the pairs between trees are looked at after the
     trees' own projections, which move them a little)."""
-    from treesway import kernels
+    from treesway.dynamics import kernels
     from treesway.dynamics.pack import pack_branches
 
     pt = preset("paper")
@@ -372,7 +372,7 @@ def test_broad_phase_finds_the_pairs_every_pair_finds(which, two_small_trees):
 @pytest.mark.parametrize("name", list(PRESET_PARAMS))
 def test_no_preset_has_branches_overlapping_at_rest(name):
     """The generator turns branches apart (the paper tree had 13 pairs)."""
-    from treesway.analysis.metrics import Interpenetration
+    from treesway.analysis.contacts import Interpenetration
 
     for tree_seed in (0, 1):
         m = preset(name, seed=tree_seed)
@@ -381,7 +381,7 @@ def test_no_preset_has_branches_overlapping_at_rest(name):
 
 
 def test_paper_tree_keeps_its_counts_and_frequencies():
-    from treesway.cli import tree_info
+    from treesway.trees.info import tree_info
 
     info = tree_info(preset("paper"))
     assert (info["n_branches"], info["n_terminal"], info["n_leaves"]) == (1160, 546, 16380)
@@ -411,8 +411,7 @@ def test_collisions_off_is_the_motion_without_the_contact_pass(two_small_trees):
 def test_collisions_flag_on_every_simulating_command(capsys):
     import argparse
 
-    from treesway import options
-    from treesway.cli import main
+    from treesway.cli import main, options
 
     p = argparse.ArgumentParser()
     options.add_method_options(p)

@@ -27,8 +27,9 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from treesway import ParameterError  # noqa: E402
-from treesway.cli import main, tree_info  # noqa: E402
-from treesway.treefile import load_tree, to_dict  # noqa: E402
+from treesway.cli import main  # noqa: E402
+from treesway.trees.info import tree_info  # noqa: E402
+from treesway.trees.treefile import load_tree, to_dict  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "y-tree.json"

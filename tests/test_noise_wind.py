@@ -160,7 +160,8 @@ def test_step_gust_is_a_wind_parameter(gust):
 def test_analysis_gust_test_sees_the_gust(small, gust):
     """With --gust 0.3 the propagation test used to run both twins in the same
     wind and judge claim 3 on a zero response."""
-    from treesway.analysis.metrics import AnalysisParams, gust_test
+    from treesway.analysis.common import AnalysisParams
+    from treesway.analysis.probes import gust_test
 
     params = AnalysisParams(seconds=1.0, warmup=1.0, seeds=1, gust_seconds=1.0).validated()
     out, strip = gust_test(small, WindParams(gust=gust), 0, params)

@@ -98,7 +98,8 @@ def _old_set(folder: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def result():
     from treesway import WindParams, preset
-    from treesway.analysis.metrics import AnalysisParams, run_analysis
+    from treesway.analysis.common import AnalysisParams
+    from treesway.analysis.run import run_analysis
 
     return run_analysis(preset("small"), WindParams(),
                         AnalysisParams(seconds=0.7, warmup=0.0, seeds=1, calm=False, gust_seconds=0.5))

@@ -8,7 +8,7 @@ import pytest
 
 from treesway import ParameterError
 from treesway.cli import main
-from treesway.scenefile import MAX_TREES, build_forest, load_scene, parse_scene, poisson_disc, scatter
+from treesway.scene.file import MAX_TREES, build_forest, load_scene, parse_scene, poisson_disc, scatter
 from treesway.wind import NAMED_WINDS, named_wind
 
 
@@ -148,7 +148,7 @@ def test_flags_override_the_scene_file(tmp_path, capsys):
     """--wind-speed beats the file's [wind] speed; --method beats [dynamics]."""
     from argparse import Namespace
 
-    from treesway import options
+    from treesway.cli import options
 
     p = write(tmp_path, MIXED)
     args = Namespace(scene=p, forest=None, preset=None, tree=None, wind=None, wind_speed=9.0, wind_dir=None,

@@ -1,9 +1,11 @@
 """treesway: trees swaying in wind, in real time, with physically based branch motion.
 
-The pipeline, one module a stage (each imports only what stands below it)::
+The pipeline, one package or module a stage, each importing only what stands
+below it (docs/layout.md; ``tests/test_layers.py`` keeps it so)::
 
-    model / generate / treefile  ->  wind (noise)  ->  dynamics (aero, kernels)
-    ->  leaves  ->  scene  ->  render / export / analysis (read state only)
+    trees  ->  wind  ->  dynamics  ->  contacts  ->  leaves  ->  scene
+           ->  render / export / analysis (read the state, never write it)
+    cli on the roof: argparse and the commands; nothing below imports it
 
 Common jobs::
 
@@ -19,20 +21,22 @@ writes a .glb. ``import treesway`` loads no GL, plotting or glTF library (the
 notebook helpers load them when they make a video).
 """
 
-from .aero import PlateCoefficients, TableCoefficients
-from .dynamics import DynamicsParams, Simulator, State, rest_state
-from .generate import PRESETS, TreeParams, generate_tree, preset
-from .model import Materials, TreeModel, build_model, forest, without_leaves
-from .notebook import Table, Video, compare, info, show
-from .scene import Scene
-from .validate import ParameterError, SimulationError
-from .wind import WindField, WindParams
+from treesway.dynamics import DynamicsParams, Simulator, State, rest_state
+from treesway.dynamics.coefficients import PlateCoefficients, TableCoefficients
+from treesway.model import Materials, TreeModel, build_model, forest, without_leaves
+from treesway.notebook import Table, Video, compare, info, show
+from treesway.scene import Scene
+from treesway.trees import PRESETS, TreeParams, generate_tree, make_tree
+from treesway.validate import ParameterError, SimulationError
+from treesway.version import __version__
+from treesway.wind import WindField, WindParams
 
-__version__ = "0.1.0"
+preset = make_tree
+"""The same function as :func:`treesway.trees.make_tree` (``treesway.preset("paper")``)."""
 
 __all__ = [
     "PRESETS", "DynamicsParams", "Materials", "ParameterError", "PlateCoefficients", "Scene", "SimulationError",
     "Simulator", "State", "Table", "TableCoefficients", "TreeModel", "TreeParams", "Video", "WindField",
-    "WindParams", "build_model", "compare", "forest", "generate_tree", "info", "preset", "rest_state", "show",
-    "without_leaves",
+    "WindParams", "__version__", "build_model", "compare", "forest", "generate_tree", "info", "make_tree", "preset",
+    "rest_state", "show", "without_leaves",
 ]

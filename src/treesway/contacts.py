@@ -28,7 +28,7 @@ Per frame, after the dynamics have stepped (:meth:`Contacts.resolve`)::
                   friction along the sliding direction
 
 A branch's state is its tip displacement ``u`` (two bending directions, see
-:mod:`treesway.kernels`); turning branch ``b`` by ``du`` moves a point ``x``
+:mod:`treesway.dynamics.kernels`); turning branch ``b`` by ``du`` moves a point ``x``
 of its subtree by ``J du``, ``J e = ((a_b x e) x (x - base_b)) / L_b``, and
 ``J^T`` maps a contact impulse back onto ``u``, so an impulse at a twig is
 shared by the limbs that carry it, mass-weighted by ``1 / m_eff`` (up to the

@@ -413,12 +413,12 @@ LEAF_TINT = (0.10, 0.24, 0.035)
 
 
 def leaf_base_tints(model) -> F64:
-    """(n_leaf, 3) each leaf's species albedo (linear; :func:`treesway.species.species_look`
+    """(n_leaf, 3) each leaf's species albedo (linear; :func:`treesway.trees.species.species_look`
     of its tree), the default green where a tree is no species."""
     names = getattr(model, "tree_name", None)
     if not names or model.n_leaf == 0:
         return np.tile(np.array(LEAF_TINT), (model.n_leaf, 1))
-    from treesway.species import species_look
+    from treesway.trees.species import species_look
 
     tints = np.array([species_look(n).leaf_tint for n in names], np.float64)
     return tints[model.branch_tree[model.leaf_branch]]

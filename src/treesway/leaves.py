@@ -32,9 +32,9 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from . import seeds, validate
-from .threads import tree_threads
 from .model import TreeModel
 from .noise import NoiseBank
+from .threads import tree_threads
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]

@@ -229,7 +229,8 @@ def info(tree: Any, fix_roots: bool | None = None) -> Table:
         fix_roots: whether the trunk is held (True) or sways (False). Default:
             the scene's setting; True for a model.
     """
-    from .cli import tree_info
+    from treesway.trees.info import tree_info
+
     from .model import TreeModel
 
     if isinstance(tree, TreeModel):
@@ -242,7 +243,7 @@ def info(tree: Any, fix_roots: bool | None = None) -> Table:
         raise ParameterError(f"info: got {type(tree).__name__}, expected a Scene or a TreeModel")
     d = tree_info(model, fix_roots=fixed)
     if model.n_tree > 1:
-        from .scenefile import species_counts
+        from treesway.scene.file import species_counts
 
         d["n_trees"] = model.n_tree
         d["species"] = species_counts(model)

@@ -22,16 +22,94 @@ a 1D cut), so each texture's 2D spectrum falls as ``|k|^-(beta+1)``;
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from . import seeds, validate
-from .kernels import sample_wind_many
 from .noise import noise_1d, noise_2d
 
 F64 = NDArray[np.float64]
+
+# ---------------------------------------------------------------------------
+# the compiled lookup of Eq. 21
+# ---------------------------------------------------------------------------
+
+# These three functions are a copy, line for line, of those in
+# treesway/dynamics/kernels.py, which the aerodynamic step inlines: a jitted
+# function must not call one of another file (numba's on-disk cache does not
+# see edits there), and the wind stands below the dynamics. tests/test_jit_rule.py
+# checks that the two copies are the same text and give the same bits.
+FASTMATH = {"nsz", "arcp", "contract", "afn"}  # as kernels.FASTMATH: no reassociation
+JIT: Any = dict(cache=True, fastmath=FASTMATH, error_model="numpy")
+INLINE: Any = dict(JIT, inline="always")
+
+
+@njit(**INLINE)
+def _bilinear(tex, u: float, v: float) -> float:
+    """Periodic bilinear lookup, ``u`` along axis 0 and ``v`` along axis 1, in
+    texels. A power-of-two size (the default, 256) wraps the texel indices
+    with a mask (any index, even from a non-finite coordinate, lands inside
+    the texture); other sizes wrap the coordinates in floating point (an
+    integer modulo by the texture size costs more than the whole lookup)."""
+    n = tex.shape[0]
+    if n & (n - 1) == 0:
+        fu = math.floor(u)
+        fv = math.floor(v)
+        wu = u - fu
+        wv = v - fv
+        iu = int(fu)
+        jv = int(fv)
+        mask = n - 1
+        i0 = iu & mask
+        j0 = jv & mask
+        i1 = (iu + 1) & mask
+        j1 = (jv + 1) & mask
+    else:
+        fn = float(n)
+        inv_n = 1.0 / fn
+        u = u - fn * math.floor(u * inv_n)  # [0, n)
+        v = v - fn * math.floor(v * inv_n)
+        fu = math.floor(u)
+        fv = math.floor(v)
+        wu = u - fu
+        wv = v - fv
+        i0 = min(int(fu), n - 1)
+        j0 = min(int(fv), n - 1)
+        i1 = i0 + 1 if i0 < n - 1 else 0
+        j1 = j0 + 1 if j0 < n - 1 else 0
+    a = tex[i0, j0]
+    ab = a + (tex[i0, j1] - a) * wv
+    c = tex[i1, j0]
+    return ab + ((c + (tex[i1, j1] - c) * wv) - ab) * wu
+
+
+@njit(**INLINE)
+def sample_wind(tex, mean, shift, texel: float, t: float,
+                x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Eq. 21 at one point: (A(x, y), B(y, z), C(z, x)) + W1, textures shifted by ``shift * t``."""
+    inv = 1.0 / texel
+    yy = y * inv
+    wx = mean[0] + _bilinear(tex[0], (x - shift[0] * t) * inv, yy)
+    wy = mean[1] + _bilinear(tex[1], yy, (z - shift[1] * t) * inv)
+    wz = mean[2] + _bilinear(tex[2], (z - shift[2] * t) * inv, (x - shift[3] * t) * inv)
+    return wx, wy, wz
+
+
+@njit(**JIT)
+def sample_wind_many(tex, mean, shift, texel: float, t: float,
+                     pts, out) -> None:
+    for i in range(pts.shape[0]):
+        wx, wy, wz = sample_wind(tex, mean, shift, texel, t, pts[i, 0], pts[i, 1], pts[i, 2])
+        out[i, 0] = wx
+        out[i, 1] = wy
+        out[i, 2] = wz
+
+
 
 
 @dataclass(frozen=True)

@@ -6,11 +6,10 @@
   exponents, pluck and gust tests), :mod:`~treesway.analysis.contacts` (the
   open problems and the collision comparison), :mod:`~treesway.analysis.claims`
   (the claims and goals, PASS/FAIL) and :mod:`~treesway.analysis.run`
-  (:func:`~treesway.analysis.run.run_analysis`, all of it); :mod:`treesway.analysis.metrics` keeps
-  the old names;
+  (:func:`~treesway.analysis.run.run_analysis`, all of it);
 - :mod:`treesway.analysis.report` draws the PNG plots and writes the
   self-contained ``report.html`` (matplotlib is imported only there);
-- :mod:`treesway.analysis.command` is the command-line entry point.
+- the command line, ``treesway analyze``, is :mod:`treesway.cli.analyze`.
 
 Importing this package imports nothing heavy.
 """

@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from treesway.aero import plane_force
 from treesway.dynamics import DynamicsParams, Simulator
+from treesway.dynamics.coefficients import plane_force
 from treesway.measure import axis_rms, wind_axes
 from treesway.model import TreeModel
 from treesway.wind import WindParams

@@ -28,7 +28,7 @@ The package, one module a concern: ``params`` (:class:`DynamicsParams`),
 ``spring`` (the two methods), ``simulator`` (:class:`Simulator`, the thin
 front), ``threads`` (how many threads the kernels use) and ``reference``
 (plain versions for tests). The compiled code is in
-:mod:`treesway.kernels`.
+:mod:`treesway.dynamics.kernels`.
 
 Effective mass, damping and the sub-step (docs/physics.md §3): a branch's tip
 obeys ``m_eff a = f - k u - c v`` with ``m_eff`` the rotational inertia about
@@ -44,11 +44,12 @@ longer than ``substep_omega_dt / omega_max`` of that tree, and 1/24 s and
 :class:`~treesway.validate.SimulationError`.
 """
 
+from treesway.threads import get_threads, max_threads, set_threads
+
 from .integrator import max_substep
 from .params import METHODS, DynamicsParams
 from .simulator import Simulator
 from .state import State, rest_state
-from treesway.threads import get_threads, max_threads, set_threads
 
 __all__ = ["METHODS", "DynamicsParams", "Simulator", "State", "get_threads", "max_substep", "max_threads",
            "rest_state", "set_threads"]

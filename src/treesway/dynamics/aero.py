@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from treesway import kernels
+from treesway.dynamics import kernels
 from treesway.model import TreeModel
+from treesway.threads import tree_threads
 from treesway.validate import SimulationError
 from treesway.wind import WindField
 
@@ -13,7 +14,6 @@ from .integrator import propagator, tree_max_substep, tree_substeps
 from .pack import Packed, wind_frame
 from .params import DynamicsParams
 from .state import State
-from treesway.threads import tree_threads
 
 
 def failure(model: TreeModel, fail_time: np.ndarray) -> SimulationError:

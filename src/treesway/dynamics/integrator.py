@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway import kernels
+from treesway.dynamics import kernels
 from treesway.model import TreeModel
 
 from .params import DynamicsParams

@@ -1,7 +1,7 @@
 """The kernels' inputs, packed once per model and parameter set.
 
 ``pack(model, params)`` gathers the static arrays into the named groups of
-:mod:`treesway.kernels` (``Branches``, ``Planes``, ``Params``); the Simulator
+:mod:`treesway.dynamics.kernels` (``Branches``, ``Planes``, ``Params``); the Simulator
 keeps them as ``Simulator.packed`` so that tests and tools can call single
 kernels with exactly what the Simulator uses.
 """
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway import kernels
-from treesway.aero import Coefficients
+from treesway.dynamics import kernels
+from treesway.dynamics.coefficients import Coefficients
 from treesway.model import TreeModel
 from treesway.wind import WindField
 
@@ -29,9 +29,9 @@ class Packed:
     """Static kernel inputs of one Simulator.
 
     Attributes:
-        branches: :class:`treesway.kernels.Branches`.
-        planes: :class:`treesway.kernels.Planes`, sorted by branch.
-        params: :class:`treesway.kernels.Params`.
+        branches: :class:`treesway.dynamics.kernels.Branches`.
+        planes: :class:`treesway.dynamics.kernels.Planes`, sorted by branch.
+        params: :class:`treesway.dynamics.kernels.Params`.
         plane_order: (n_plane,) int32, packed plane ``j`` is the model's plane
             ``plane_order[j]``.
     """

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from treesway import validate
-from treesway.aero import Coefficients, PlateCoefficients
 from treesway.contacts import ContactParams
+from treesway.dynamics.coefficients import Coefficients, PlateCoefficients
 
 METHODS = ("aero", "spring")
 
@@ -19,7 +19,7 @@ class DynamicsParams:
         method: ``"aero"`` (the paper) or ``"spring"`` (the baseline). Default aero.
         air_density: rho, kg/m^3. Default 1.225 (ISA, 15 C).
         coefficients: C_L(alpha), C_D(alpha) of a leaf cluster. Default
-            :class:`~treesway.aero.PlateCoefficients`.
+            :class:`~treesway.dynamics.coefficients.PlateCoefficients`.
         lift: apply lift (False is the C_L = 0 ablation). Default True.
         wood_drag_cd: drag coefficient of bare branches (cylinders across the
             flow). Default 1.1 (1.0-1.2 at Re 1e3-1e5).

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway import kernels, validate
+from treesway import validate
 from treesway.contacts import make_contacts
+from treesway.dynamics import kernels
 from treesway.model import TreeModel
 from treesway.wind import WindField
 

@@ -7,16 +7,17 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway import kernels, seeds
+from treesway import seeds
+from treesway.dynamics import kernels
 from treesway.model import TreeModel
 from treesway.noise import NoiseBank
+from treesway.threads import tree_threads
 from treesway.wind import WindField
 
 from .aero import failure
 from .pack import Packed, wind_frame
 from .params import DynamicsParams
 from .state import State, rest_state
-from treesway.threads import tree_threads
 
 F64 = NDArray[np.float64]
 

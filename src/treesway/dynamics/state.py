@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway import kernels
+from treesway.dynamics import kernels
 from treesway.model import TreeModel
 
 F64 = NDArray[np.float64]

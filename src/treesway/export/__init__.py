@@ -8,7 +8,7 @@ Library use::
     from treesway.scene import Scene
     from treesway.export import bake, export
 
-    scene = Scene.create(preset="small")
+    scene = Scene.from_preset(preset="small")
     motion = bake(scene, seconds=10, fps=30, loop=True)
     export(motion, "tree.glb")          # or "tree.vat", "tree.usdz", "motion.npz", "motion.csv"
 
@@ -31,7 +31,7 @@ __all__ = sorted(_LAZY)
 
 
 def __getattr__(name: str) -> Any:
-    # lazy, so that ``treesway.export.command`` (parsing only) loads nothing heavy
+    # lazy, so that ``treesway.cli.export`` (parsing only) loads nothing heavy
     if name in _LAZY:
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,29 +1,109 @@
-"""One call from a scene to a file: :func:`save` bakes and writes."""
+"""One call from a scene to a file: :func:`save` plans, bakes and writes.
+
+``treesway export`` calls :func:`save` too, so Python and the command line
+share one bake path: the output checked, the joint budget checked, the leaves
+rule applied, the memory of the recorded series bounded, the bake (in this
+process or on a Dask cluster), the export. The command line only adds its own
+checks (the cost estimate, flag names in messages) through ``check``.
+"""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
+from treesway.validate import ParameterError
+
+from .motion import BakePlan, plan
+from .options import GltfOptions
+from .skin import tree_ranges
 from .write import ExportResult, check_output_path, export
 
 if TYPE_CHECKING:
     from treesway.scene import Scene
 
-    from .gltf import GltfOptions
+SKINNED = (".glb", ".vat", ".usda", ".usdc", ".usdz")
+"""The formats that carry a skeleton, hence a joint budget."""
+
+MEMORY_LIMIT_GIB = 4.0
+"""The most memory the recorded series of one bake may take by default, GiB."""
+
+
+@dataclass(frozen=True)
+class ExportPlan:
+    """What :func:`save` is about to do, before anything is simulated.
+
+    Attributes:
+        path: the output. ext: its format (the lower-case extension).
+        options: the glTF options, with the joint budget set for the model.
+        bake: the frames to record (:class:`~treesway.export.motion.BakePlan`).
+        n_leaf: leaves whose flutter angles are recorded (0: none).
+        series_bytes: the memory the recorded series take, bytes (rotations,
+            their sign-continuous copy and the leaf angles).
+    """
+
+    path: Path
+    ext: str
+    options: GltfOptions
+    bake: BakePlan
+    n_leaf: int
+    series_bytes: float
+
+    @property
+    def n_steps(self) -> int:
+        """Frame steps simulated: the warm-up and the clip."""
+        return self.bake.pre + self.bake.n
+
+
+def check_joint_budget(model, max_joints: int, name: str = "max_joints") -> None:
+    """A ParameterError when ``max_joints`` is below the roots of a tree of
+    ``model`` (every root is a joint): before anything is simulated."""
+    most = max(int((model.branch_parent[br] < 0).sum()) for br in tree_ranges(model))
+    if max_joints < most:
+        raise ParameterError(f"{name}: got {max_joints}, expected at least {most}, the number of roots of a tree "
+                             f"of {model.name!r} (every root is a joint)")
+
+
+def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: float = 30.0,
+                warmup_s: float = 5.0, loop: bool = False, loop_fade_s: float = 1.0,
+                gltf_options: GltfOptions | None = None, leaf_angles: bool = False,
+                max_joints_name: str = "max_joints") -> ExportPlan:
+    """The checked plan of :func:`save` (its arguments as there); creates nothing."""
+    p, ext = check_output_path(path, create=False)
+    model = scene.model
+    gopt = (gltf_options or GltfOptions()).for_model(model)
+    if ext in SKINNED:
+        if not (ext == ".glb" and gopt.rig == "nodes"):
+            check_joint_budget(model, gopt.joints, name=max_joints_name)
+        leaves = gopt.leaves and gopt.flutter_targets > 0 and ext != ".vat"
+    else:
+        leaves = ext == ".npz" and leaf_angles and gopt.leaves
+    pl = plan(seconds, fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s, leaves=leaves)
+    n_leaf = model.n_leaf if leaves else 0
+    # recorded per frame: rotations (the record and its sign-continuous copy, 2 x n_branch x 4 doubles) and the
+    # leaf angles (n_leaf x 3 floats); the export then works tree by tree
+    series = (pl.n + 1 + pl.nf_fade) * (model.n_branch * 64 + n_leaf * 12)
+    return ExportPlan(path=p, ext=ext, options=gopt, bake=pl, n_leaf=n_leaf, series_bytes=float(series))
 
 
 def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: float = 30.0,
          warmup_s: float = 5.0, loop: bool = False, loop_fade_s: float = 1.0, gltf_options: GltfOptions | None = None,
-         leaf_angles: bool = False, progress: bool = False) -> ExportResult:
+         leaf_angles: bool = False, progress: bool = False, memory_limit_gib: float = MEMORY_LIMIT_GIB,
+         workers: int | None = None, scheduler: str | None = None,
+         check: Callable[[ExportPlan], None] | None = None, max_joints_name: str = "max_joints") -> ExportResult:
     """Bake ``seconds`` of ``scene`` and write it to ``path`` in one call.
 
-    The same as ``treesway export``: :func:`treesway.export.motion.bake`, then
+    The same as ``treesway export``: :func:`plan_export`, then
+    :func:`treesway.export.motion.bake` (or the distributed bake), then
     :func:`treesway.export.write.export`. The output's folder is created and
     proved writable before the bake; the file is written atomically.
 
     Args:
-        scene: a :class:`~treesway.scene.Scene`, stepped in place.
+        scene: a :class:`~treesway.scene.Scene`, stepped in place (not with
+            ``workers``/``scheduler``: the workers step copies).
         path: the output; its extension picks the format: ``.glb`` (binary
             glTF 2.0: per tree a skinned bark and leaf mesh and a skeleton, or
             a node per branch with ``GltfOptions(rig="nodes")``; leaf flutter
@@ -42,28 +122,61 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         leaf_angles: also store every leaf's flutter angles in a .npz table.
             Default False.
         progress: show progress bars. Default False.
+        memory_limit_gib: the most memory the recorded series may take, GiB
+            (> 0): a longer clip is refused before it starts. Default 4.
+        workers: bake on a local Dask cluster of this many worker processes
+            (needs ``treesway[distributed]``). Default None: in this process.
+        scheduler: bake on the existing Dask cluster whose scheduler is at
+            this address (``tcp://host:8786``). Default None.
+        check: called with the :class:`ExportPlan` after the checks above and
+            before anything is created or simulated (the command line's cost
+            estimate). Default None.
+        max_joints_name: how errors name the joint budget. Default ``max_joints``.
 
     Returns:
         what was written (:class:`~treesway.export.write.ExportResult`: path,
-        format, size in bytes, glTF statistics).
+        format, size in bytes, glTF statistics, and for a distributed bake
+        what ran where in ``distributed``).
 
     Raises:
         ParameterError: an unknown extension, a place where no file can be
-            made, a joint budget below a tree's roots, or a bad clip setting
-            (before anything is simulated).
+            made, a joint budget below a tree's roots, a clip over the memory
+            limit, or a bad clip setting (before anything is simulated).
+        DistributedBakeError: a tree failed on the cluster, or the cluster did
+            (:mod:`treesway.export.distributed`); nothing is written.
     """
-    from .command import check_joint_budget
-    from .gltf import GltfOptions
-    from .motion import bake
+    ep = plan_export(scene, path, seconds=seconds, fps=fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s,
+                     gltf_options=gltf_options, leaf_angles=leaf_angles, max_joints_name=max_joints_name)
+    if not memory_limit_gib > 0:
+        raise ParameterError(f"memory_limit_gib: got {memory_limit_gib!r}, expected a number of GiB above 0")
+    if ep.series_bytes > memory_limit_gib * 2**30:
+        raise ParameterError(f"seconds/fps: the run would keep about {ep.series_bytes / 2**30:.3g} GiB of series in "
+                             f"memory, over memory_limit_gib {memory_limit_gib:g} GiB; shorten the run")
+    if workers is not None or scheduler is not None:
+        from .distributed import need_distributed
 
-    p, ext = check_output_path(path)
-    gopt = (gltf_options or GltfOptions()).for_model(scene.model)
-    if ext in (".glb", ".vat", ".usda", ".usdc", ".usdz"):
-        if not (ext == ".glb" and gopt.rig == "nodes"):
-            check_joint_budget(scene.model, gopt.joints, name="max_joints")
-        need_leaves = gopt.leaves and gopt.flutter_targets > 0 and ext != ".vat"
+        need_distributed("scheduler" if scheduler is not None else "workers")
+    if check is not None:
+        check(ep)
+    check_output_path(ep.path)  # create the folder, prove a file can be made there: before the bake
+    ran = None
+    if workers is None and scheduler is None:
+        from .motion import bake
+
+        motion = bake(scene, seconds, fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s,
+                      leaves=ep.bake.leaves, progress=progress)
     else:
-        need_leaves = ext == ".npz" and leaf_angles
-    motion = bake(scene, seconds, fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s, leaves=need_leaves,
-                  progress=progress)
-    return export(motion, p, gopt, progress=progress)
+        from .distributed import distributed_bake, open_client
+
+        client, cluster = open_client(workers, scheduler)  # an unreachable scheduler: one line, nothing baked
+        try:
+            n_workers = len(client.scheduler_info().get("workers", {}))
+            motion, ran = distributed_bake(scene, ep.bake, client, progress=progress)
+            ran["workers"] = n_workers
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    res = export(motion, ep.path, ep.options, progress=progress)
+    res.distributed = ran
+    return res

@@ -8,7 +8,7 @@
 - :func:`branch_tube`: one branch's tube in its own frame, for the
   node-per-branch rig (its top ring at the child's rest pose);
 - the species look (:func:`looks`): per species present, the bark colour
-  and the leaf outline of the renderer (:class:`treesway.species.SpeciesLook`)
+  and the leaf outline of the renderer (:class:`treesway.trees.species.SpeciesLook`)
   baked into a bark texture and a leaf texture (:func:`bark_pngs`,
   :func:`leaf_png`), shared by the trees of that species; each leaf's colour
   variation as a vertex colour relative to its species' texture
@@ -115,7 +115,7 @@ class Look:
 def looks(model, albedo: F64 | None = None) -> tuple[list[Look], I64]:
     """The distinct looks of ``model``'s trees (in the order of their first
     tree) and the look of each tree (n_tree,)."""
-    from treesway.species import SPECIES, species_look
+    from treesway.trees.species import SPECIES, species_look
 
     albedo = leaf_albedo(model) if albedo is None else albedo
     names = getattr(model, "tree_name", None) or (model.name,)

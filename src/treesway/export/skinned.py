@@ -28,7 +28,7 @@ from treesway import geometry
 from . import mesh as meshes
 from . import quantize as qz
 from .flutter import FlutterTargets
-from .gltf import GltfOptions, GltfStats, Materials, _Builder, _channel, _flutter_for, _primitive, _unit
+from .gltf import Builder, GltfOptions, GltfStats, Materials, channel, flutter_for, primitive, unit
 from .motion import BakedMotion
 from .skin import Skeleton, select_shared, shared_groups, tip_bone, tree_ranges, tree_span
 from .winddata import wind_data
@@ -89,7 +89,7 @@ class SharedViews:
     (every vertex bound to one joint with weight 1), the leaves' texture
     coordinates and triangles (the same pattern for every leaf)."""
 
-    def __init__(self, b: _Builder, max_vertices: int, max_leaves: int, quantized: bool):
+    def __init__(self, b: Builder, max_vertices: int, max_leaves: int, quantized: bool):
         self.b, self.quantized = b, quantized
         self.max_vertices, self.max_leaves = max_vertices, max_leaves
         self._views: dict[str, int] = {}
@@ -128,7 +128,7 @@ class SharedViews:
         return self.b.accessor(view, np.zeros(6 * n_leaves, np.uint32 if wide else np.uint16), g.SCALAR)
 
 
-def _quantized_primitive(b: _Builder, shared: SharedViews, sm: meshes.SubMesh, dq: qz.Dequant, material: int,
+def _quantized_primitive(b: Builder, shared: SharedViews, sm: meshes.SubMesh, dq: qz.Dequant, material: int,
                          n_joints: int, leaves: bool, targets: NDArray[np.int8] | None = None) -> g.Primitive:
     """A primitive with ``KHR_mesh_quantization`` attributes: positions (and
     morph targets) as integers in ``dq``'s units, normals and tangents as
@@ -142,13 +142,13 @@ def _quantized_primitive(b: _Builder, shared: SharedViews, sm: meshes.SubMesh, d
         attrs.TEXCOORD_0 = shared.leaf_uv(sm.n_vertex)
         indices = shared.leaf_indices(sm.n_vertex // 4)
     else:
-        attrs.NORMAL = b.attribute(qz.snorm(_unit(sm.normal), 8), g.VEC3, normalized=True)
+        attrs.NORMAL = b.attribute(qz.snorm(unit(sm.normal), 8), g.VEC3, normalized=True)
         attrs.TEXCOORD_0 = b.attribute(sm.uv.astype(np.float32), g.VEC2)
         itype = np.uint16 if sm.n_vertex <= 65535 else np.uint32
         indices = b.array(sm.indices.reshape(-1).astype(itype), g.SCALAR, g.ELEMENT_ARRAY_BUFFER)
     if sm.tangent is not None:
         t = sm.tangent.copy()
-        t[:, :3] = _unit(t[:, :3])
+        t[:, :3] = unit(t[:, :3])
         attrs.TANGENT = b.attribute(qz.snorm(t, 8), g.VEC4, normalized=True)
     if sm.color is not None:
         c = np.ones((sm.n_vertex, 4))
@@ -164,9 +164,9 @@ def _quantized_primitive(b: _Builder, shared: SharedViews, sm: meshes.SubMesh, d
     return prim
 
 
-def _float_primitive(b: _Builder, shared: SharedViews, sm: meshes.SubMesh, material: int, n_joints: int,
+def _float_primitive(b: Builder, shared: SharedViews, sm: meshes.SubMesh, material: int, n_joints: int,
                      targets: F64 | None) -> g.Primitive:
-    return _primitive(b, sm, material, True, n_joints, targets, weights=shared.weights(sm.n_vertex))
+    return primitive(b, sm, material, True, n_joints, targets, weights=shared.weights(sm.n_vertex))
 
 
 def _ring_centres(sm: meshes.SubMesh, stored: F64, bark: geometry.BarkMesh, branches: I64) -> tuple[F64, I64]:
@@ -180,7 +180,7 @@ def _ring_centres(sm: meshes.SubMesh, stored: F64, bark: geometry.BarkMesh, bran
     return centre, sm.joint[rings[:, 0]]
 
 
-def _write_tree_mesh(b: _Builder, doc, shared: SharedViews, motion: BakedMotion, bark: geometry.BarkMesh,
+def _write_tree_mesh(b: Builder, doc, shared: SharedViews, motion: BakedMotion, bark: geometry.BarkMesh,
                      colors: F64 | None, sk: Skeleton, placement: F64, name: str, opt: GltfOptions,
                      bark_mat: int, leaf_mat: int) -> TreeMesh:
     """The two meshes and the inverse bind matrices of one tree (the first of its copies)."""
@@ -193,7 +193,7 @@ def _write_tree_mesh(b: _Builder, doc, shared: SharedViews, motion: BakedMotion,
     ibm = ibm @ placement  # bind space: the tree's own frame
     sm = to_tree_frame(meshes.skinned_bark(m, bark, sk.branches, sk.owner), placement)
     lv = np.flatnonzero(np.isin(m.leaf_branch, sk.branches)) if leaf_mat >= 0 else np.zeros(0, np.int64)
-    ft = _flutter_for(motion, lv, opt.flutter_targets) if lv.size else None
+    ft = flutter_for(motion, lv, opt.flutter_targets) if lv.size else None
     lm = None
     targets = None
     if lv.size:
@@ -269,7 +269,7 @@ def joint_reach(model, sk: Skeleton) -> F64:
 class Tracks:
     """Writes one tree's joint animation and returns it decoded."""
 
-    def __init__(self, b: _Builder, anim, motion: BakedMotion, t_acc: int):
+    def __init__(self, b: Builder, anim, motion: BakedMotion, t_acc: int):
         self.b, self.anim, self.nf = b, anim, motion.n_frames
         self.times = motion.times
         self._time_acc: dict[int, int] = {1: t_acc}
@@ -315,7 +315,7 @@ class Tracks:
             kind = g.VEC4 if rotation else g.VEC3
             for j, arr, off in chunks:
                 acc = self.b.accessor(view, arr, kind, offset=off, normalized=quantized and rotation)
-                _channel(self.anim, self.time_accessor(int(rates[j])), acc, nodes[j], path)
+                channel(self.anim, self.time_accessor(int(rates[j])), acc, nodes[j], path)
         return out
 
 
@@ -349,7 +349,7 @@ def skin_tips(sk: Skeleton, rot: F64, trans: F64, tree: TreeMesh) -> F64:
     return np.einsum("fnij,nj->fni", lin[:, rj], tree.ring_centre) + off[:, rj]
 
 
-def skin_rig(doc, b: _Builder, anim, motion: BakedMotion, opt: GltfOptions, stats: GltfStats, t_acc: int,
+def skin_rig(doc, b: Builder, anim, motion: BakedMotion, opt: GltfOptions, stats: GltfStats, t_acc: int,
              mats: Materials, progress: bool) -> dict[str, Any]:
     """Writes every tree (see the module docstring); returns the scene's extras."""
     from tqdm import tqdm
@@ -429,7 +429,7 @@ def skin_rig(doc, b: _Builder, anim, motion: BakedMotion, opt: GltfOptions, stat
             doc.nodes.append(g.Node(name=f"{name}_leaves", mesh=tm.leaves, skin=skin))
             doc.scenes[0].nodes.append(node)
             if tm.weights is not None:
-                _channel(anim, t_acc, tm.weights, node, "weights")
+                channel(anim, t_acc, tm.weights, node, "weights")
             stats.n_leaves += tm.n_leaves
         # the error the file costs: its skinned tips against the simulated tips
         lo, hi = tree_span(m, sk.branches)

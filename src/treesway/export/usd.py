@@ -63,7 +63,7 @@ def write_usd(motion, path: Path, options=None) -> UsdStats:
     the real suffix last)."""
     from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
 
-    from .gltf import GltfOptions, _flutter_for
+    from .gltf import GltfOptions, flutter_for
 
     opt = (options or GltfOptions()).for_model(motion.model)
     m = motion.model
@@ -125,7 +125,7 @@ def write_usd(motion, path: Path, options=None) -> UsdStats:
             _mesh(stage, f"{base}/Bark", sm, skel, False, bark_albedo=lks[look_of[k]].bark)
             lv = np.flatnonzero(np.isin(m.leaf_branch, sk.branches)) if opt.leaves else np.zeros(0, np.int64)
             if lv.size:
-                ft = _flutter_for(motion, lv, opt.flutter_targets)
+                ft = flutter_for(motion, lv, opt.flutter_targets)
                 lm = meshes.skinned_leaves(m, lv, sk.owner, ft.base if ft is not None else None, colors)
                 leaves = _mesh(stage, f"{base}/Leaves", lm, skel, True)
                 if ft is not None:

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway import __version__
+from treesway.version import __version__
 
 from . import quat
 from .images import exr_bytes
@@ -153,7 +153,8 @@ def write_vat(motion, folder: Path, options=None) -> tuple[VatStats, int]:
 
     folder = Path(folder)
     name = folder.stem
-    from .gltf import GltfOptions, vat_mesh_glb
+    from .glb import vat_mesh_glb
+    from .options import GltfOptions
 
     opt = (options or GltfOptions()).for_model(motion.model)
     m = motion.model

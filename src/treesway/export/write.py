@@ -24,12 +24,15 @@ USD_FORMATS = (".usda", ".usdc", ".usdz")
 @dataclass
 class ExportResult:
     """Attributes: ``path``, ``format`` (the extension), ``size_bytes``, ``stats``
-    (a :class:`~treesway.export.gltf.GltfStats` for .glb, else None)."""
+    (a :class:`~treesway.export.gltf.GltfStats` for .glb, else None),
+    ``distributed`` (for a bake on a Dask cluster: workers, groups, tasks,
+    worker seconds; else None)."""
 
     path: Path
     format: str
     size_bytes: int
     stats: Any = field(default=None)
+    distributed: dict | None = field(default=None)
 
 
 def check_output_path(path: str | os.PathLike, name: str = "-o", create: bool = True) -> tuple[Path, str]:
@@ -86,7 +89,7 @@ def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, prog
             stats = write_usd(motion, tmp, gltf_options)
         return ExportResult(path=p, format=ext, size_bytes=p.stat().st_size, stats=stats)
     if ext == ".glb":
-        from .gltf import glb_bytes
+        from .glb import glb_bytes
 
         data, stats = glb_bytes(motion, gltf_options, progress=progress)
     elif ext == ".npz":

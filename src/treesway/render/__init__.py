@@ -8,7 +8,7 @@ as an (H, W, 3) uint8 array::
         rgb = r.frame(camera="front")
 
 Importing this package loads nothing heavy (``Renderer`` is imported when it
-is first used, and GL when one is made): :mod:`treesway.render.command`
+is first used, and GL when one is made): :mod:`treesway.cli.render`
 registers ``treesway render`` and ``treesway view`` and imports GL only when a
 command runs. The pieces:
 
@@ -47,7 +47,7 @@ __all__ = ["Camera", "Renderer"]
 
 
 def __getattr__(name: str) -> Any:
-    # lazy, so that ``treesway.render.command`` (parsing only) imports no renderer code
+    # lazy, so that ``treesway.cli.render`` (parsing only) imports no renderer code
     if name in _LAZY:
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

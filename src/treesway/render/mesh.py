@@ -32,8 +32,8 @@ LEAF_SHAPE_CODE = {"broad": 0.0, "ovate": 1.0, "needle": 2.0}
 
 
 def tree_looks(model) -> list:
-    """The :class:`treesway.species.SpeciesLook` of each tree, by its ``tree_name``."""
-    from treesway.species import species_look
+    """The :class:`treesway.trees.species.SpeciesLook` of each tree, by its ``tree_name``."""
+    from treesway.trees.species import species_look
 
     return [species_look(name) for name in model.tree_name]
 

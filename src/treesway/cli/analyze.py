@@ -1,0 +1,154 @@
+"""``treesway analyze``: simulate the paper's cases, write metrics.json, plots and report.html.
+
+Only argparse work happens at import; the simulation and matplotlib load inside
+:func:`cmd_analyze`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from treesway import validate
+from treesway.cli import options
+from treesway.validate import ParameterError, SimulationError
+
+EXIT_CLAIM_FAILED = 1
+EXIT_INTERNAL_ERROR = 3
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``analyze`` subcommand."""
+    p = subparsers.add_parser(
+        "analyze", help="reproduce the paper: metrics.json, PNG plots and report.html, with PASS/FAIL claims",
+        description="Simulate aero-leafy, aero-leafless, spring-leafy, spring-leafless and aero-leafy-nolift "
+                    "with the same wind and seeds, measure tip motion, spectra, noise exponents, pluck and gust "
+                    "tests and the paper's open problems, each case with and without branch-branch contact; write "
+                    "DIR/metrics.json, DIR/*.png and DIR/report.html; print a PASS/FAIL line per claim and per "
+                    "collision goal. Exit status: 0 all claims and goals pass, 1 a claim or goal fails (the contact "
+                    "pass's cost, a timing of this machine, is reported but not counted), 2 bad "
+                    "input or an output folder that cannot be written (checked before simulating), 3 an internal "
+                    "error.")
+    options.add_tree_options(p, forest=False)
+    p.add_argument("--seconds", type=float, default=40.0, metavar="S",
+                   help="simulated seconds measured per case and seed, after the warm-up (default 40)")
+    p.add_argument("--warmup", type=float, default=8.0, metavar="S",
+                   help="simulated seconds discarded first (default 8)")
+    p.add_argument("--seeds", default=3, metavar="N", help="number of seeds 0..N-1 (default 3)")
+    p.add_argument("--dt", type=float, default=1 / 24, metavar="DT", help="frame step, s (default 1/24)")
+    p.add_argument("--no-calm", action="store_true",
+                   help="skip the calm-wind comparison (turbulence a fifth of the configured one)")
+    options.add_wind_options(p)
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR", help="output folder (created)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_analyze)
+    return p
+
+
+def check_cost(model, wind, params) -> None:
+    """Refuse, before simulating, an analysis whose series would not fit in
+    memory or that would run for days; announce a long one (:mod:`treesway.cli.budget`)."""
+    from treesway.cli import budget
+    from treesway.dynamics import DynamicsParams, Simulator
+    from treesway.wind import WindField
+
+    n_meas = max(16, int(round(params.seconds / params.dt)))
+    n_warm = int(round(params.warmup / params.dt))
+    runs = 5 * params.seeds * (1 + int(params.calm) + int(params.compare_collisions))  # with, without contact, calm
+    kept = 5 * (2 if params.calm else 1)  # seed 0 of each case keeps tips, winds and depth series for the plots
+    n_term, n_plane = int(model.terminal.size), model.n_plane
+    per_frame = (kept * (2 * n_term * 24 + model.n_level * 8)
+                 + 6 * n_term * 24 + 2 * n_plane * 24)  # one run at work: tips, winds, the neighbour pass, planes
+    budget.check_memory("--seconds", n_meas * per_frame)
+    sim = Simulator(model, WindField(wind), DynamicsParams(method="aero", collisions=False))  # for its sub-steps
+    n_gust = params.gust_seconds / params.gust_dt
+    steps = runs * (n_warm + n_meas) + params.seeds * (n_warm + 2 * n_gust)  # the cases; the gust test
+    sub = runs * budget.substeps(sim, params.dt, n_warm + n_meas) + params.seeds * (
+        budget.substeps(sim, params.dt, n_warm) + 2 * budget.substeps(sim, params.gust_dt, n_gust))
+    from treesway.analysis.probes import pick_pluck_branches, pluck_schedule
+
+    for b in pick_pluck_branches(model).values():  # each pluck test: leafy and leafless, held then ringing
+        dt, hold, ring = pluck_schedule(model, b, params)
+        budget.check_memory("the pluck test", 8 * ring / dt)
+        steps += 2 * (hold / 0.05 + ring / dt)
+        sub += 2 * (budget.substeps(sim, 0.05, hold / 0.05) + budget.substeps(sim, dt, ring / dt))
+    if params.compare_collisions:  # the timing of the contact pass: warm-up, then cost_seconds
+        n_cost = n_warm + params.cost_seconds / params.dt
+        steps += n_cost
+        sub += budget.substeps(sim, params.dt, n_cost)
+    budget.check("analyze", sim, sub, 0, steps)
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """Run the analysis; 0 if every claim and collision goal passes, 1 if one fails, 3 on an
+    internal error (a traceback is printed). Bad input, or an output folder
+    that cannot be created or written, is a ParameterError (exit 2) raised
+    before anything is simulated."""
+    from treesway.analysis.common import AnalysisParams
+    from treesway.analysis.report import write_outputs
+    from treesway.analysis.run import run_analysis
+    from treesway.fileio import prepare_output
+
+    seeds = validate.integer("--seeds", args.seeds, min=1, max=100, text=True)
+    params = AnalysisParams(seconds=args.seconds, warmup=args.warmup, seeds=seeds, dt=args.dt,
+                            calm=not args.no_calm).validated()
+    wind = options.wind_from_args(args)
+    spec = options.scene_from_args(args)
+    if spec is not None and spec.n_trees > 1:
+        raise ParameterError(f"--scene: analyze measures one tree, and the scene holds {spec.n_trees}; "
+                             "give a scene file with a single [[tree]]")
+    model = options.tree_from_args(args)
+    check_cost(model, wind, params)
+    out_dir = Path(args.output).expanduser()
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
+    prepare_output(out_dir / "metrics.json", name="-o")  # create the folder and prove it writable, now
+    progress = not args.no_progress and sys.stderr.isatty()
+    try:
+        result = run_analysis(model, wind, params, progress=progress)
+        paths = write_outputs(result, out_dir)
+    except (ParameterError, SimulationError, KeyboardInterrupt, BrokenPipeError):
+        raise
+    except Exception:
+        # exit 1 means "a claim failed"; a crash must not look like one
+        import traceback
+
+        traceback.print_exc()
+        print("treesway analyze: internal error (traceback above); exit status 3", file=sys.stderr)
+        return EXIT_INTERNAL_ERROR
+    m = result.metrics
+    print(f"{m['settings']['tree']}: {len(m['cases'])} cases x {seeds} seed(s), {params.seconds:g} s each "
+          f"(warm-up {params.warmup:g} s); wind {options.wind_label(wind, args)}")
+    for name, c in m["cases"].items():
+        print(f"  {name:18s} RMS down {c['rms_downwind_m'] * 100:6.2f}  cross {c['rms_crosswind_m'] * 100:6.2f}  "
+              f"vert {c['rms_vertical_m'] * 100:6.2f} cm   vertical_ratio {c['vertical_ratio']:.2f}")
+    if not m["settings"]["is_paper_setup"]:
+        print("note: the claims are stated for the paper preset, the paper's wind and 3 seeds; checked here anyway")
+    for claim in m["claims"]:
+        print(claim["line"])
+    by_case = m["collisions"]["by_case"]
+    if by_case:
+        print("collisions (interpenetrations/s without -> with contact; contacts/s):")
+        for name, c in by_case.items():
+            ip = c["interpenetrations_per_s"]
+            print(f"  {name:18s} {ip['off']:7.2f} -> {ip['on']:5.2f}   contacts {c['contacts_per_s']:7.1f}/s   "
+                  f"RMS total {c['rms_total_m']['off'] * 100:5.2f} -> {c['rms_total_m']['on'] * 100:5.2f} cm")
+    for goal in m["goals"]:
+        print(goal["line"])
+    print(f"wrote {paths['metrics']}, {paths['report']} and {len(paths['plots'])} plots")
+    passed = all_passed(m)
+    if not passed and params.seconds < SHORT_RUN_S:
+        print(f"note: {params.seconds:g} s a case is a short run: the claims and goals are statistics of the "
+              f"motion and need about {SHORT_RUN_S:g} s or more to settle (default 40 s, --seconds)")
+    return 0 if passed else EXIT_CLAIM_FAILED
+
+
+SHORT_RUN_S = 10.0
+"""Below this many seconds a case, a failed claim or goal gets a note that the run may be too short."""
+
+
+def all_passed(m: dict) -> bool:
+    """Every claim and every collision goal of metrics ``m`` passed, leaving
+    out the goals marked ``timing`` (a speed on this machine, not physics)."""
+    return all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"] if not g.get("timing"))

@@ -1,0 +1,98 @@
+"""What a run will cost, said before it starts.
+
+Every command estimates its work from the tree and the options -- dynamics
+sub-steps times branches, plus leaf transforms per frame -- and, before
+simulating anything, refuses a run estimated over :data:`REFUSE_S` and warns
+(one line on stderr) about one over :data:`WARN_S`. The rates are rough
+figures measured on one core of a 2-core x86-64 machine (``treesway simulate``
+on the ``paper`` and ``small`` presets: 0.6-1.0e7 branch sub-steps/s, about
+4e6 leaf transforms/s); a faster machine finishes sooner, the estimate is
+meant to tell minutes from days.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+from treesway.validate import ParameterError
+
+BRANCH_SUBSTEPS_PER_S = 1.0e7
+"""Dynamics sub-steps of one branch per second of computing (measured, rough)."""
+LEAF_FRAMES_PER_S = 4.0e6
+"""Leaf transforms per second of computing (measured, rough)."""
+STEP_OVERHEAD_S = 3.0e-5
+"""The fixed cost of one frame step (one ``advance`` call), s (measured, rough)."""
+WARN_S = 600.0
+"""A run estimated longer than this (s) is announced before it starts."""
+REFUSE_S = 86400.0
+"""A run estimated longer than this (s) is refused before it starts."""
+
+
+def human(seconds: float) -> str:
+    """``seconds`` as a short duration: 40 s, 12 min, 3.5 h, 20 days."""
+    if not math.isfinite(seconds):
+        return "forever"
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 172800:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.3g} days"
+
+
+def estimate_s(n_branch: int, substeps: float, n_leaf: int = 0, frames: float = 0) -> float:
+    """Rough computing time, s, of ``substeps`` dynamics sub-steps of a tree
+    of ``n_branch`` branches in ``frames`` frame steps, with ``n_leaf`` leaves
+    each frame."""
+    return (n_branch * substeps / BRANCH_SUBSTEPS_PER_S + n_leaf * frames / LEAF_FRAMES_PER_S
+            + frames * STEP_OVERHEAD_S)
+
+
+def substeps(sim, dt: float, frames: float) -> float:
+    """Sub-steps of ``frames`` frames of ``dt`` s on simulator ``sim``, as
+    many as the model's branch sub-steps over its branches (each tree of a
+    forest takes its own sub-steps)."""
+    return sim.branch_substeps(dt) / max(sim.model.n_branch, 1) * frames
+
+
+MEMORY_LIMIT_BYTES = 4 * 2**30
+"""A run whose recorded series are estimated over this (bytes) is refused before it starts."""
+
+
+def check_memory(what: str, n_bytes: float) -> None:
+    """Refuse (ParameterError) a run whose stored series would exceed :data:`MEMORY_LIMIT_BYTES`."""
+    if n_bytes > MEMORY_LIMIT_BYTES:
+        raise ParameterError(f"{what}: the run would keep about {n_bytes / 2**30:.3g} GiB of series in memory, "
+                             f"over the limit of {MEMORY_LIMIT_BYTES / 2**30:g} GiB; shorten the run")
+
+
+def _stiffest(sim) -> str:
+    if sim.params.method != "aero":
+        return "spring method: one step per frame"
+    m = sim.model
+    f = np.asarray(m.branch_frequency_hz, np.float64)
+    if getattr(sim.params, "fix_roots", True):
+        f = np.where(m.branch_parent >= 0, f, 0.0)
+    i = int(np.argmax(f)) if f.size else 0
+    return (f"the shortest sub-step is {sim.dt_max:.3g} s, set by branch {i} "
+            f"({m.branch_length[i]:.3g} m long, {m.branch_radius[i]:.3g} m radius, {f[i]:.3g} Hz)")
+
+
+def check(command: str, sim, substeps_total: float, n_leaf: int = 0, frames: float = 0,
+          stream=None) -> float:
+    """Refuse (ParameterError) a run estimated over :data:`REFUSE_S`; print a
+    one-line note for one over :data:`WARN_S`. Returns the estimate, s."""
+    est = estimate_s(sim.model.n_branch, substeps_total, n_leaf, frames)
+    what = (f"about {substeps_total:.3g} dynamics sub-steps of {sim.model.n_branch} branches"
+            f" in {frames:.3g} frame steps{f', {n_leaf * frames:.3g} leaf transforms' if n_leaf else ''}")
+    if est > REFUSE_S:
+        raise ParameterError(f"this run needs {what}, roughly {human(est)} of computing, over the limit of "
+                             f"{human(REFUSE_S)} ({_stiffest(sim)}); shorten the run or check the tree")
+    if est > WARN_S:
+        print(f"treesway {command}: note: this run needs {what}, roughly {human(est)} of computing",
+              file=stream or sys.stderr)
+    return est

@@ -1,0 +1,206 @@
+"""``treesway export``: bake the motion and write .glb, .vat/, .usda/.usdc/.usdz, .npz or .csv.
+
+The flags are checked here and named in errors; the work is
+:func:`treesway.export.save`, the same call a Python user makes. Only
+argparse and the shared option helpers load at import time; the simulation
+and pygltflib load when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from treesway.cli import options
+
+DEFAULT_SECONDS = 10.0
+DEFAULT_FPS = 30.0
+DEFAULT_WARMUP_S = 5.0
+DEFAULT_LOOP_FADE_S = 1.0
+DEFAULT_FLUTTER_TARGETS = 4
+DEFAULT_TUBE_SIDES = 16
+DEFAULT_MAX_JOINTS = 256
+DEFAULT_FOREST_MAX_JOINTS = 128
+DEFAULT_KEYFRAME_TOLERANCE_M = 5e-4
+RIGS = ("skin", "nodes")
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "export", help="bake the motion into glTF 2.0 (.glb), vertex animation textures (.vat/), USD "
+                       "(.usda, .usdc, .usdz) or a motion table (.npz, .csv)",
+        description="Simulate the tree and write the baked animation: a binary glTF 2.0 file (.glb: per tree "
+                    "one skinned bark mesh and one leaf mesh, a skin with rotation keyframes, leaf flutter as "
+                    "morph targets; --rig nodes: a node and a mesh per branch), vertex animation textures in "
+                    "the SideFX Labs VAT 3.0 rigid-body layout (a folder NAME.vat/), USD with UsdSkel (.usda, "
+                    ".usdc, .usdz) or a per-frame table of branch rotations and tips (.npz or .csv). "
+                    "See docs/export.md.")
+    options.add_tree_options(p)
+    options.add_method_options(p)
+    options.add_seed_option(p)
+    options.add_wind_options(p)
+    g = p.add_argument_group("clip")
+    g.add_argument("--seconds", type=float, default=DEFAULT_SECONDS, metavar="S",
+                   help=f"clip length, s (default {DEFAULT_SECONDS:g})")
+    g.add_argument("--fps", type=float, default=DEFAULT_FPS, metavar="F",
+                   help=f"keyframes per second (default {DEFAULT_FPS:g})")
+    g.add_argument("--warmup", type=float, default=DEFAULT_WARMUP_S, metavar="S",
+                   help=f"simulated time before the first frame, s, so the clip starts in steady sway "
+                        f"(default {DEFAULT_WARMUP_S:g})")
+    g.add_argument("--loop", action="store_true",
+                   help="cross-fade the end of the clip into its start so it loops without a jump")
+    g.add_argument("--loop-fade", type=float, default=DEFAULT_LOOP_FADE_S, metavar="S",
+                   help=f"length of that cross-fade, s (default {DEFAULT_LOOP_FADE_S:g})")
+    g = p.add_argument_group("glTF")
+    g.add_argument("--no-leaves", action="store_true", help="leave the leaves out of the .glb")
+    g.add_argument("--flutter-targets", type=int, default=DEFAULT_FLUTTER_TARGETS, metavar="K",
+                   help=f"morph targets per leaf cluster for the leaf flutter, 0 for rigid leaves "
+                        f"(default {DEFAULT_FLUTTER_TARGETS})")
+    g.add_argument("--tube-sides", type=int, default=DEFAULT_TUBE_SIDES, metavar="N",
+                   help=f"vertices per ring of a trunk's tube; two fewer per depth level, at least 5 "
+                        f"(default {DEFAULT_TUBE_SIDES}, as the renderer)")
+    g.add_argument("--rig", default="skin", metavar="R",
+                   help="skin: per tree one skinned mesh per material and a skeleton; nodes: a node and a mesh "
+                        "per branch (default skin; .glb only)")
+    g.add_argument("--max-joints", default=None, metavar="N",
+                   help=f"joint budget per tree (skinned .glb, VAT pieces, USD joints): the joints that matter "
+                        f"most for the motion are kept, the other branches move rigidly with their nearest kept "
+                        f"ancestor (default {DEFAULT_MAX_JOINTS} for one tree, {DEFAULT_FOREST_MAX_JOINTS} per tree "
+                        f"in a forest)")
+    g.add_argument("--no-quantize", action="store_true",
+                   help="write the skinned .glb in float32 (no KHR_mesh_quantization, float rotations), for tools "
+                        "that do not read quantised glTF; about twice the size")
+    g.add_argument("--keyframe-tolerance", default=DEFAULT_KEYFRAME_TOLERANCE_M, metavar="M",
+                   help=f"skinned .glb: leave out a joint's keyframes where linear interpolation moves no tip it "
+                        f"carries more than M metres from the simulation (0 keeps every frame; default "
+                        f"{DEFAULT_KEYFRAME_TOLERANCE_M:g})")
+    g = p.add_argument_group("distributed bake (pip install 'treesway[distributed]'; docs/distributed.md)")
+    d = g.add_mutually_exclusive_group()
+    d.add_argument("--workers", default=None, metavar="N",
+                   help="bake on a local Dask cluster of N worker processes: each simulates its share of the "
+                        "trees for the whole clip; the result is the same as without")
+    d.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="bake on the existing Dask cluster whose scheduler is at ADDRESS (e.g. tcp://host:8786)")
+    p.add_argument("--memory-limit", default=None, metavar="GIB",
+                   help="the most memory the recorded motion may take, GiB: a longer run is refused before it "
+                        "starts (default 4, see docs/guarantees.md; a forest of a hundred trees for 10 s needs "
+                        "about 8)")
+    p.add_argument("--leaf-angles", action="store_true",
+                   help="also store every leaf's flutter angles in a .npz table (large: 12 bytes per leaf "
+                        "and frame; ignored for .glb and .csv)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="output: .glb (glTF 2.0), NAME.vat/ (a folder of vertex animation textures), .usda, "
+                        ".usdc or .usdz (USD), .npz or .csv (motion table)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar; print only the result line")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    import time
+
+    from treesway import validate
+    from treesway.cli import budget
+    from treesway.export.api import MEMORY_LIMIT_GIB, check_joint_budget, save
+    from treesway.export.distributed import DistributedBakeError
+    from treesway.export.motion import frame_count
+    from treesway.export.options import GltfOptions
+    from treesway.export.write import check_output_path
+    from treesway.scene import Scene
+
+    path, ext = check_output_path(args.output, create=False)  # the name only; the folder after the options
+    seconds = validate.duration("--seconds", args.seconds)
+    fps = validate.positive("--fps", args.fps, "frames/s")
+    if fps > 1000:
+        raise validate.ParameterError(f"--fps: got {args.fps!r}, expected at most 1000 frames/s")
+    warmup = validate.duration("--warmup", args.warmup, positive=False)
+    fade = validate.duration("--loop-fade", args.loop_fade)
+    if seconds * fps < 1:
+        raise validate.ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame interval at "
+                                      f"--fps {fps:g} ({1 / fps:.4g} s)")
+    n_frames = frame_count(seconds, fps) + 1
+    if n_frames > 1_000_000:
+        raise validate.ParameterError(f"--seconds/--fps: {n_frames} frames, expected at most 1000000")
+    length = (n_frames - 1) / fps
+    if abs(length - seconds) > 0.01 * seconds and not args.quiet:
+        print(f"treesway export: note: {seconds:g} s at {fps:g} frames/s is {seconds * fps:g} frame intervals; "
+              f"the clip is {n_frames - 1} intervals ({length:.4g} s)", file=sys.stderr)
+    gopt = GltfOptions(leaves=not args.no_leaves,
+                       flutter_targets=validate.integer("--flutter-targets", args.flutter_targets, min=0, max=32),
+                       tube_sides=validate.integer("--tube-sides", args.tube_sides, min=3, max=64),
+                       rig=validate.choice("--rig", args.rig, RIGS),
+                       max_joints=None if args.max_joints is None else
+                       validate.integer("--max-joints", args.max_joints, min=1, max=65535, text=True),
+                       quantize=not args.no_quantize,
+                       keyframe_tolerance_m=validate.number("--keyframe-tolerance", args.keyframe_tolerance, min=0.0,
+                                                            max=1.0, unit="m", text=True))
+    workers = None if args.workers is None else validate.integer("--workers", args.workers, min=1, max=1024,
+                                                                 text=True)
+    if workers is not None or args.scheduler is not None:
+        from treesway.export.distributed import need_distributed
+
+        need_distributed("--scheduler" if args.scheduler is not None else "--workers")
+    limit = None if args.memory_limit is None else validate.number("--memory-limit", args.memory_limit, min=0.0,
+                                                                   min_inclusive=False, unit="GiB", text=True)
+    wind = options.wind_from_args(args)
+    dyn = options.dynamics_from_args(args)
+    seed = options.seed_from_args(args)
+    model = options.tree_from_args(args)
+    gopt_model = gopt.for_model(model)
+    if ext in (".glb", ".vat", ".usda", ".usdc", ".usdz") and not (ext == ".glb" and gopt_model.rig == "nodes"):
+        check_joint_budget(model, gopt_model.joints, name="--max-joints")  # before the scene is built
+    scene = Scene(model, wind, dyn, seed=seed)
+
+    def check(ep) -> None:  # the command line's own checks, named by its flags, before anything is made
+        if limit is None:
+            budget.check_memory("--seconds/--fps", ep.series_bytes)
+        elif ep.series_bytes > limit * 2**30:
+            raise validate.ParameterError(f"--seconds/--fps: the run would keep about {ep.series_bytes / 2**30:.3g} "
+                                          f"GiB of series in memory, over --memory-limit {limit:g} GiB; shorten "
+                                          "the run")
+        budget.check("export", scene.sim, budget.substeps(scene.sim, 1.0 / fps, ep.n_steps), ep.n_leaf, ep.n_steps)
+
+    t0 = time.perf_counter()
+    try:
+        res = save(scene, path, seconds=seconds, fps=fps, warmup_s=warmup, loop=args.loop, loop_fade_s=fade,
+                   gltf_options=gopt, leaf_angles=args.leaf_angles, progress=not args.quiet and sys.stderr.isatty(),
+                   memory_limit_gib=MEMORY_LIMIT_GIB if limit is None else limit,
+                   workers=workers, scheduler=args.scheduler, check=check, max_joints_name="--max-joints")
+    except DistributedBakeError as e:
+        print(f"treesway export: error: {e}", file=sys.stderr)
+        return 3
+    motion_frames, clip_s = n_frames, (n_frames - 1) / fps
+    ran = res.distributed
+    gopt = gopt_model
+    wall = time.perf_counter() - t0
+    size = res.size_bytes
+    human = f"{size / 1e6:.2f} MB" if size >= 1e5 else f"{size / 1e3:.1f} kB"
+    what = f"{motion_frames} frames at {fps:g} fps ({clip_s:g} s{', looped' if args.loop else ''})"
+    print(f"wrote {path} ({human}, {size} bytes): {model.name}, {model.n_branch} branches, {what}, "
+          f"in {wall:.1f} s")
+    if ran is not None:
+        print(f"  baked on {ran['workers']} Dask worker{'s' if ran['workers'] != 1 else ''}: {model.n_tree} trees in "
+              f"{ran['groups']} groups that cannot touch (largest {ran['largest_group']}), {ran['tasks']} tasks, "
+              f"{ran['worker_s']:.1f} s of worker time")
+    st = res.stats
+    if st is not None and getattr(st, "n_joints", None):
+        joints = ", ".join(str(j) for j in st.n_joints) if len(st.n_joints) <= 4 else f"{max(st.n_joints)} at most"
+        print(f"  joints: {joints} (budget {gopt.joints}) for {model.n_branch} branches; tip error against the "
+              f"full simulation over the clip: RMS {st.tip_error_rms_cm:.2f} cm, max {st.tip_error_max_cm:.2f} cm")
+        if getattr(st, "keyframes_total", 0):
+            what = "quantised, " if gopt.quantize else ""
+            print(f"  {what}{st.keyframes_kept} of {st.keyframes_total} joint keyframes kept "
+                  f"(tolerance {gopt.keyframe_tolerance_m:g} m); the joint budget alone: RMS "
+                  f"{st.joint_budget_error_rms_cm:.2f} cm, max {st.joint_budget_error_max_cm:.2f} cm")
+    if st is not None and not args.quiet and hasattr(st, "n_leaf_nodes"):
+        if st.n_leaves:
+            where = (f"{st.n_leaf_nodes} cluster meshes" if st.rig == "nodes" else
+                     f"{st.n_trees} leaf mesh{'es' if st.n_trees > 1 else ''}")
+            per = " per cluster" if st.rig == "nodes" else ""
+            fl = (f"flutter as {st.flutter_targets} morph targets{per} "
+                  f"({100 * st.flutter_variance_captured:.0f}% of the flutter's variance kept)"
+                  if st.flutter_targets else "rigid (no flutter)")
+            print(f"  {st.n_leaves} leaves in {where}, {fl}")
+        else:
+            print("  no leaves")
+    return 0

@@ -1,0 +1,57 @@
+"""``treesway info``: counts, size, mass and natural frequencies of a tree or forest."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from treesway.cli import options
+from treesway.trees.info import tree_info
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("info", help="counts, size, mass and natural frequencies of a tree")
+    options.add_tree_options(p)
+    p.add_argument("--sway-trunk", action="store_true", help="report the trunk's frequency (trunk not fixed)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=run)
+
+
+
+def run(args: argparse.Namespace) -> int:
+    model = options.tree_from_args(args)
+    spec = options.scene_from_args(args)
+    sway = bool(args.sway_trunk or (spec is not None and spec.dynamics.get("sway_trunk", False)))
+    info = tree_info(model, fix_roots=not sway)
+    if spec is not None or model.n_tree > 1:
+        from treesway.scene.file import species_counts
+
+        info["n_trees"] = model.n_tree
+        info["species"] = species_counts(model)
+    if args.json:
+        clean = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in info.items()}
+        print(json.dumps(clean, indent=2))
+    else:
+        limb_what = "main limbs (trunk fixed)" if info["trunk_fixed"] else "trunk (swaying)"
+        print(f"{'forest' if info.get('n_trees', 1) > 1 else 'tree':16s}{info['name']}")
+        if "n_trees" in info:
+            kinds = ", ".join(f"{n} {k}" for k, n in info["species"].items())
+            print(f"trees           {info['n_trees']}: {kinds}")
+        print(f"branches        {info['n_branches']} ({info['n_terminal']} terminal), depth {info['depth']}")
+        print(f"leaves          {info['n_leaves']} on {info['n_planes']} cluster planes, "
+              f"{info['leaf_area_m2']:.1f} m^2")
+        print(f"height          {info['height_m']:.2f} m, trunk diameter {info['trunk_diameter_m'] * 100:.1f} cm")
+        print(f"mass            {info['mass_kg']:.1f} kg")
+        print(f"first frequency {info['limb_frequency_hz']:.2f} Hz {limb_what}, "
+              f"{info['twig_frequency_hz']:.2f} Hz typical terminal branch with leaves")
+        n_over = info["overlapping_pairs_at_rest"]
+        n_between = info["overlapping_pairs_between_trees_at_rest"]
+        between = ""
+        if n_between:
+            between = (f", {'all' if n_between == n_over else n_between} between neighbouring trees whose crowns "
+                       "interlock (a wider forest.min_spacing keeps them apart)")
+        print(f"at rest         {n_over} branch pair{'' if n_over == 1 else 's'} overlapping"
+              + (f" (left out of branch-branch contact){between}" if n_over else ""))
+    return 0

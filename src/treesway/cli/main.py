@@ -1,0 +1,76 @@
+"""The ``treesway`` command: parse, build parameters, call the library.
+
+Each command is its own module of this package (``info``, ``simulate``,
+``render``, ``view``, ``analyze``, ``export``) with ``add_parser(subparsers)``
+and the function that runs it; they share :mod:`treesway.cli.options` (the
+flags every command takes) and :mod:`treesway.cli.budget` (the cost estimate).
+Parsing loads no GL, plots or glTF: a command imports them when it runs.
+argparse lives here only; nothing below the command line imports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from treesway.validate import ParameterError, SimulationError
+from treesway.version import __version__
+
+EXIT_SIMULATION_FAILED = 3
+
+COMMANDS = ("info", "simulate", "render", "view", "analyze", "export")
+"""The subcommands, in ``--help`` order: each a module ``treesway.cli.NAME``."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, like every other bad input:
+    ``treesway CMD: error: ...`` (the usage is one ``--help`` away), exit 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="treesway", description="Trees swaying in wind, with aerodynamic branch motion.")
+    parser.add_argument("--version", action="version", version=f"treesway {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    for command in COMMANDS:
+        importlib.import_module(f"treesway.cli.{command}").add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    from treesway.signals import Terminated, exit_status, handle_signals
+
+    try:
+        with handle_signals():  # SIGTERM and SIGHUP clean up like Ctrl-C
+            return int(args.func(args) or 0)
+    except ParameterError as e:
+        print(f"treesway {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except SimulationError as e:  # the state went non-finite: one line, not a traceback
+        print(f"treesway {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_SIMULATION_FAILED
+    except KeyboardInterrupt as e:
+        what = "terminated" if isinstance(e, Terminated) else "interrupted"
+        print(f"treesway {args.command}: {what}", file=sys.stderr)
+        return exit_status(e)
+    except BrokenPipeError:  # output piped into `head` and the like
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except OSError as e:  # a file system problem no check caught: still one line
+        print(f"treesway {args.command}: error: {e.strerror or e}"
+              f"{': ' + str(e.filename) if getattr(e, 'filename', None) else ''}", file=sys.stderr)
+        return 2
+

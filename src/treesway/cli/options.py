@@ -1,0 +1,321 @@
+"""Command-line options shared by every command, and their conversion to
+library parameters. Imports nothing heavy: every command module uses it."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from treesway import validate
+from treesway.dynamics import METHODS, DynamicsParams, max_threads, set_threads
+from treesway.scene import file as scenefile
+from treesway.trees.presets import PRESETS
+from treesway.validate import ParameterError
+from treesway.wind import WindParams, named_wind, wind_names
+
+
+def add_tree_options(p: argparse.ArgumentParser, default_preset: str = "paper", forest: bool = True) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--preset", default=None, metavar="P",
+                   help=f"named tree: {', '.join(PRESETS)} (default: {default_preset})")
+    g.add_argument("--tree", type=Path, default=None, metavar="FILE",
+                   help="a tree file (.json or .npz, see docs/tree-format.md)")
+    p.add_argument("--scene", type=Path, default=None, metavar="FILE.toml",
+                   help="a scene file: trees, a forest, wind, dynamics, camera (docs/scene-format.md); "
+                        "flags given on the command line override it")
+    if forest:
+        p.add_argument("--forest", default=None, metavar="N",
+                       help="N trees of the preset, each its own tree seed, scattered "
+                            f"{scenefile.DEFAULT_MIN_SPACING_M:g} m apart (with --scene: the forest's count)")
+    p.add_argument("--planes-per-cluster", default=1, metavar="K",
+                   help="leaf-cluster planes per terminal branch for a preset, 1-30 (default 1, as the paper)")
+    p.add_argument("--tree-seed", default=None, metavar="N",
+                   help="which individual of the preset: the tree generator's seed, >= 0 (default 0; "
+                        "--seed is the wind's)")
+    p.add_argument("--tree-params", type=Path, default=None, metavar="FILE.toml",
+                   help="override the preset's generator parameters: TreeParams fields, wood and leaf "
+                        "properties in a [materials] table (docs/species.md)")
+    p.set_defaults(_default_preset=default_preset)
+
+
+def add_wind_options(p: argparse.ArgumentParser) -> None:
+    d = WindParams()
+    g = p.add_argument_group("wind (explicit flags override --wind and the scene file)")
+    g.add_argument("--wind", default=None, metavar="NAME",
+                   help="a named wind of the Beaufort scale: " + ", ".join(wind_names())
+                        + " (quote names with spaces, or use hyphens: fresh-breeze); default: the paper's wind")
+    g.add_argument("--wind-speed", type=float, default=None, metavar="V",
+                   help=f"directional wind |W1|, m/s, 0-100 (default {d.speed})")
+    g.add_argument("--wind-dir", type=float, default=None, metavar="DEG",
+                   help="direction the wind blows toward, degrees, 0 = +X, 90 = +Z (default 0)")
+    g.add_argument("--turbulence", type=float, default=None, metavar="T",
+                   help=f"largest turbulence value per component, m/s, 0-100 (default {d.turbulence})")
+    g.add_argument("--gust", type=float, default=None, metavar="G",
+                   help="largest relative change of the wind speed over time, 0-1 (default 0: steady W1)")
+    g.add_argument("--gust-dir", type=float, default=None, metavar="DEG",
+                   help="largest swing of the wind direction over time, degrees, 0-90 (default 0)")
+    g.add_argument("--beta", type=float, default=None, metavar="B",
+                   help=f"spectral exponent of the turbulence, 0-6 (default {d.beta:g}; real wind ~5/3)")
+
+
+def add_method_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--method", default=None, metavar="M",
+                   help=f"branch dynamics: {' or '.join(METHODS)} (default aero)")
+    p.add_argument("--sway-trunk", action="store_true",
+                   help="let the trunk sway too (the paper holds it fixed)")
+    p.add_argument("--collisions", default=None, metavar="on|off",
+                   help="branch-branch contact: branches that touch are pushed apart instead of passing through "
+                        "each other (default on)")
+    p.add_argument("--threads", default=None, metavar="N",
+                   help="threads for the branch dynamics, one tree per thread at a time; the results do not "
+                        "depend on it (default: all cores)")
+
+
+def add_seed_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", default=None, metavar="N", help="random seed of wind and noise (default 0)")
+
+
+def scene_from_args(args: argparse.Namespace) -> scenefile.SceneSpec | None:
+    """The scene file (--scene) or the --forest scatter, checked once and kept
+    on ``args``; None for a single --preset or --tree."""
+    if hasattr(args, "_scene_spec"):
+        return args._scene_spec
+    spec = None
+    scene_path = getattr(args, "scene", None)
+    count = getattr(args, "forest", None)
+    if scene_path is not None:
+        if getattr(args, "preset", None) is not None or getattr(args, "tree", None) is not None:
+            raise ParameterError("--scene: cannot be combined with --preset or --tree (the scene file names its "
+                                 "trees)")
+        spec = scenefile.load_scene(scene_path)
+        if count is not None:
+            if spec.forest is None:
+                raise ParameterError(f"--forest: the scene file {str(scene_path)!r} has no [forest] table to "
+                                     "set the count of")
+            n = validate.integer("--forest", count, min=1, max=scenefile.MAX_TREES, text=True)
+            spec = replace(spec, forest=replace(spec.forest, count=n))
+            if spec.n_trees > scenefile.MAX_TREES:
+                raise ParameterError(f"--forest: {spec.n_trees} trees in all, expected at most "
+                                     f"{scenefile.MAX_TREES}")
+    elif count is not None:
+        if getattr(args, "tree", None) is not None:
+            raise ParameterError("--forest: scatters copies of a preset; cannot be combined with --tree")
+        name = args.preset or args._default_preset
+        if name not in PRESETS:
+            raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
+        spec = scenefile.forest_spec(count, name, seed=0)
+    args._scene_spec = spec
+    return spec
+
+
+def wind_from_args(args: argparse.Namespace) -> WindParams:
+    """The wind: the paper's, or the scene file's, or --wind NAME, with the
+    explicit flags on top (in that order of precedence, lowest first)."""
+    spec = scene_from_args(args)
+    base = spec.wind_params() if spec is not None else WindParams()
+    if getattr(args, "wind", None) is not None:
+        base = named_wind(args.wind)
+    flags = (
+        ("speed", "wind_speed", "--wind-speed", dict(min=0.0, max=100.0, unit="m/s")),
+        ("direction_deg", "wind_dir", "--wind-dir", dict(min=-36000.0, max=36000.0, unit="degrees")),
+        ("turbulence", "turbulence", "--turbulence", dict(min=0.0, max=100.0, unit="m/s")),
+        ("beta", "beta", "--beta", dict(min=0.0, max=6.0)),
+        ("gust", "gust", "--gust", dict(min=0.0, max=1.0)),
+        ("gust_direction_deg", "gust_dir", "--gust-dir", dict(min=0.0, max=90.0, unit="degrees")),
+    )
+    given: dict[str, Any] = {field: validate.number(flag, getattr(args, attr), **bounds)  # type: ignore[arg-type]
+             for field, attr, flag, bounds in flags if getattr(args, attr, None) is not None}
+    if "direction_deg" in given and getattr(args, "wind", None) is not None:
+        base = named_wind(args.wind, direction_deg=given["direction_deg"])  # keeps the IEC component ratios
+    return replace(base, **given).validated()
+
+
+def _wind_name(args: argparse.Namespace | None) -> str | None:
+    """The named wind of a command (``--wind`` or the scene file's), spelt
+    with spaces (``fresh breeze``), or None."""
+    name = getattr(args, "wind", None) if args is not None else None
+    if name is None and args is not None and getattr(args, "_scene_spec", None) is not None:
+        name = args._scene_spec.wind.get("name")
+    return " ".join(str(name).replace("-", " ").replace("_", " ").split()) if name else None
+
+
+def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
+    """How the wind reads in a command's output."""
+    name = _wind_name(args)
+    what = f"{name}: " if name else ""
+    gusts = ""
+    if wind.gust > 0 or wind.gust_direction_deg > 0:
+        gusts = f", gusts {wind.gust:g} of the speed and {wind.gust_direction_deg:g} deg"
+    if wind.step_gust_mps != 0:
+        gusts += f", step gust {wind.step_gust_mps:+g} m/s from {wind.step_gust_time_s:g} s"
+    return (f"{what}{wind.speed:g} m/s toward {wind.direction_deg:g} deg, turbulence {wind.turbulence:.3g}, "
+            f"beta {wind.beta:.3g}{gusts}")
+
+
+def wind_summary(wind: WindParams, args: argparse.Namespace | None = None) -> dict:
+    """The wind of a run as ``--json`` reports it (``name``: the named wind, or null)."""
+    return {"name": _wind_name(args),
+            "speed_m_s": wind.speed, "direction_deg": wind.direction_deg, "turbulence_m_s": wind.turbulence,
+            "beta": wind.beta, "gust": wind.gust, "gust_direction_deg": wind.gust_direction_deg,
+            "step_gust_m_s": wind.step_gust_mps, "step_gust_time_s": wind.step_gust_time_s}
+
+
+def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
+    """The dynamics parameters; also sets the kernels' threads (``--threads``)."""
+    spec = scene_from_args(args)
+    file = spec.dynamics if spec is not None else {}
+    method = args.method if getattr(args, "method", None) is not None else file.get("method", "aero")
+    method = validate.choice("--method", method, METHODS)
+    sway = bool(getattr(args, "sway_trunk", False) or file.get("sway_trunk", False))
+    flag = getattr(args, "collisions", None)
+    collisions = (validate.choice("--collisions", str(flag).strip().lower(), ("on", "off")) == "on" if flag is not None
+                  else bool(file.get("collisions", True)))
+    threads_from_args(args)
+    return DynamicsParams(method=method, fix_roots=not sway, collisions=collisions).validated()
+
+
+def threads_from_args(args: argparse.Namespace) -> int:
+    """Set the kernels' threads from ``--threads`` (default: all cores); returns the count."""
+    n = getattr(args, "threads", None)
+    try:
+        return set_threads(None if n is None else validate.integer("--threads", n, min=1, text=True))
+    except ParameterError:
+        raise ParameterError(f"--threads: got {n!r}, expected an integer from 1 to {max_threads()}") from None
+
+
+def seed_from_args(args: argparse.Namespace) -> int:
+    if getattr(args, "seed", None) is not None:
+        return validate.integer("--seed", args.seed, min=0, text=True)
+    spec = scene_from_args(args)
+    return spec.seed if spec is not None else 0
+
+
+def camera_from_args(args: argparse.Namespace, model) -> str:
+    """--camera, else the scene file's camera, else ``overview`` for several
+    trees and ``front`` for one."""
+    if getattr(args, "camera", None) is not None:
+        return str(args.camera)
+    spec = scene_from_args(args)
+    if spec is not None and spec.camera is not None:
+        return spec.camera
+    return "overview" if model.n_tree > 1 else "front"
+
+
+def tree_from_args(args: argparse.Namespace):
+    """The TreeModel named by --preset (with --tree-seed, --tree-params) or
+    --tree, or every tree of --scene / --forest as one model in the forest
+    layout."""
+    from treesway.trees.presets import load_tree_params, make_tree
+
+    tree_seed = getattr(args, "tree_seed", None)
+    params_file = getattr(args, "tree_params", None)
+    spec = scene_from_args(args)
+    if spec is not None:
+        import sys
+
+        for flag, value in (("--tree-seed", tree_seed), ("--tree-params", params_file)):
+            if value is not None:
+                what = "--scene" if getattr(args, "scene", None) is not None else "--forest"
+                raise ParameterError(f"{flag}: applies to a single --preset, not to {what} (a scene file sets "
+                                     "tree_seed and params per [[tree]])")
+        return scenefile.build_forest(spec, progress=sys.stderr.isatty())
+    if getattr(args, "tree", None) is not None:
+        from treesway.trees.treefile import load_tree
+
+        for flag, value in (("--tree-seed", tree_seed), ("--tree-params", params_file)):
+            if value is not None:
+                raise ParameterError(f"{flag}: applies to a --preset, not to a tree file (--tree)")
+        try:
+            return load_tree(args.tree)
+        except ParameterError as e:  # say which flag gave the file
+            raise ParameterError(f"--tree: {e}") from None
+    name = args.preset or args._default_preset
+    if name not in PRESETS:
+        raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
+    k = validate.integer("--planes-per-cluster", getattr(args, "planes_per_cluster", 1), min=1, max=30, text=True)
+    seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0, text=True)
+    overrides = load_tree_params(params_file) if params_file is not None else {}
+    return make_tree(name, seed=seed, overrides=overrides, planes_per_cluster=k,
+                     where=f"--tree-params {params_file}: " if params_file is not None else "")
+
+
+# ---- the picture: render and view ------------------------------------------
+
+
+def add_picture_options(p: argparse.ArgumentParser) -> None:
+    add_tree_options(p)
+    add_method_options(p)
+    add_seed_option(p)
+    add_wind_options(p)
+    g = p.add_argument_group("picture")
+    g.add_argument("--camera", default=None, metavar="CAM",
+                   help="front, three-quarter, side, top, close, overview, walk, or AZIMUTH,ELEVATION,DISTANCE "
+                        "(degrees, degrees, m; azimuth 0 looks along -Z) (default: the scene file's camera, "
+                        "else overview for several trees, front for one)")
+    g.add_argument("--samples", default=None, metavar="N",
+                   help="MSAA samples per pixel, 0 = off (default 0 on a software renderer, 4 on a GPU)")
+    g.add_argument("--no-leaves", action="store_true", help="simulate and draw the tree without leaves")
+    g.add_argument("--no-arrow", action="store_true", help="hide the wind arrow")
+    g.add_argument("--cpu-leaves", action="store_true",
+                   help="compute leaf flutter on the CPU and upload every leaf's transform each frame "
+                        "(default: in the vertex shader)")
+    g.add_argument("--shadows", default="on", metavar="on|off",
+                   help="the sun's shadows from a shadow map: leaves and bark onto the ground and each other "
+                        "(default on)")
+    g.add_argument("--lod-distance", default=None, metavar="M",
+                   help="trees farther than M metres from the camera are drawn coarse: fewer tube sides, their "
+                        "leaves as leaf-cluster cards (default 40)")
+    g.add_argument("--no-lod", action="store_true", help="draw every tree in full detail, however far")
+
+
+def picture_options(args) -> dict:
+    """``shadows`` and ``lod_distance`` from --shadows, --lod-distance and --no-lod (checked)."""
+    from treesway import validate
+    from treesway.render.lod import LOD_DISTANCE_M
+
+    shadows = validate.choice("--shadows", str(args.shadows).strip().lower(), ("on", "off")) == "on"
+    if args.no_lod:
+        if args.lod_distance is not None:
+            raise validate.ParameterError("--no-lod: cannot be combined with --lod-distance")
+        return {"shadows": shadows, "lod_distance": None}
+    dist = LOD_DISTANCE_M if args.lod_distance is None else validate.number(
+        "--lod-distance", typed(args.lod_distance), min=0.0, min_inclusive=False, max=1e5, unit="m", text=True)
+    return {"shadows": shadows, "lod_distance": dist}
+
+
+def samples_from_args(args, default: int) -> int:
+    from treesway.validate import integer
+
+    if args.samples is None:
+        return default
+    return integer("--samples", args.samples, min=0, max=16, text=True)
+
+
+class Typed(float):
+    """A number parsed from the command line that shows as the user typed it
+    (``--fps: got -1, expected ...``, not ``got '-1'``)."""
+
+    text: str
+
+    def __new__(cls, text: str) -> Typed:
+        obj = super().__new__(cls, text)
+        obj.text = text.strip()
+        return obj
+
+    def __repr__(self) -> str:
+        return self.text
+
+    __str__ = __repr__
+
+
+def typed(value: object) -> object:
+    """``value`` as a :class:`Typed` if it is text that reads as a number;
+    anything else unchanged, for the validator to refuse by name."""
+    if isinstance(value, str):
+        try:
+            return Typed(value)
+        except ValueError:
+            return value
+    return value

@@ -1,0 +1,115 @@
+"""``treesway render``: simulate and draw offscreen to MP4, GIF or PNG.
+
+Parsing only at import time; GL, PyAV and the renderer load when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from treesway.cli import options
+from treesway.cli.options import typed as _typed
+
+DEFAULT_OUT = "out/treesway.mp4"
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "render", help="render the swaying tree headless to MP4, GIF or PNG frames",
+        description="Simulate and render offscreen (EGL; GPU if present, else Mesa's software renderer) "
+                    "and write MP4 (H.264), GIF, one PNG still, or a folder of PNG frames, by the "
+                    "extension of -o.")
+    options.add_picture_options(p)
+    p.add_argument("--seconds", default=10.0, metavar="S", help="video length, s of simulated time (default 10)")
+    p.add_argument("--fps", default=30.0, metavar="F", help="frames per second (default 30)")
+    p.add_argument("--size", default="1280x720", metavar="WxH", help="frame size in pixels (default 1280x720)")
+    p.add_argument("--warmup", default=3.0, metavar="S",
+                   help="simulated seconds before the first frame (default 3)")
+    p.add_argument("--compare", default=None, metavar="A,B",
+                   help="two simulations side by side, same wind and seed: aero,spring or leafy,leafless")
+    p.add_argument("-o", "--output", default=DEFAULT_OUT, metavar="OUT",
+                   help=f".mp4, .gif, .png (one still) or a folder name (PNG frames) (default {DEFAULT_OUT})")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_render)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def video_frames(seconds: float, fps: float) -> int:
+    """Frames of a video ``seconds`` long at ``fps``: at least one (else
+    ParameterError); a note on stderr when rounding changes the length by over 1 %."""
+    from treesway.validate import ParameterError
+
+    n = int(round(seconds * fps))
+    if n < 1:
+        raise ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame at --fps {fps:g} "
+                             f"({1 / fps:.4g} s)")
+    if abs(n / fps - seconds) > 0.01 * seconds:
+        print(f"treesway render: note: {seconds:g} s at {fps:g} frames/s is {seconds * fps:g} frames; "
+              f"writing {_plural(n, 'frame')} ({n / fps:.4g} s)", file=sys.stderr)
+    return n
+
+
+def _check_cost(model, wind, dyn, seed: int, frames: int, fps: float, views: int, leaves: bool) -> None:
+    """Refuse or announce a long run before any GL work (see :mod:`treesway.cli.budget`)."""
+    from treesway.cli import budget
+    from treesway.scene import Scene
+
+    sim = Scene(model, wind, dyn, seed=seed).sim
+    budget.check("render", sim, views * budget.substeps(sim, 1.0 / fps, frames),
+                 model.n_leaf * views if leaves else 0, frames)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from treesway import validate
+    from treesway.render.context import GLUnavailable, is_software
+    from treesway.render.headless import RenderSettings, parse_size, render_video
+    from treesway.render.video import check_writable, output_kind
+
+    seconds = validate.duration("--seconds", _typed(args.seconds), text=True)
+    fps = validate.number("--fps", _typed(args.fps), min=1.0, max=240.0, unit="frames/s", text=True)
+    warmup = validate.duration("--warmup", _typed(args.warmup), positive=False, text=True)
+    size = parse_size(args.size)
+    picture = options.picture_options(args)
+    out = Path(args.output)
+    kind = output_kind(out)
+    n_frames = 1 if kind == "png" else video_frames(seconds, fps)
+    wind = options.wind_from_args(args)
+    dyn = options.dynamics_from_args(args)
+    seed = options.seed_from_args(args)
+    model = options.tree_from_args(args)
+    from treesway.render.camera import camera_for
+
+    camera = options.camera_from_args(args, model)
+    camera_for(model, camera)  # validate before any work
+    _check_cost(model, wind, dyn, seed, n_frames + int(round(warmup * fps)), fps,
+                views=1 if args.compare is None else 2, leaves=not args.no_leaves)
+    check_writable(out)
+    try:
+        from treesway.render.context import create_headless_context, renderer_string
+
+        ctx = create_headless_context()
+    except GLUnavailable as e:
+        print(f"treesway render: error: {e}", file=sys.stderr)
+        return 1
+    samples = options.samples_from_args(args, 0 if is_software(ctx) else 4)
+    settings = RenderSettings(seconds=seconds, fps=fps, size=size, camera=camera, compare=args.compare,
+                              samples=samples, warmup=warmup, leaves=not args.no_leaves, arrow=not args.no_arrow,
+                              cpu_leaves=args.cpu_leaves, progress=not args.quiet and sys.stderr.isatty(),
+                              **picture)
+    try:
+        stats = render_video(out, model, wind, dyn, seed, settings, ctx=ctx)
+    finally:
+        gl = renderer_string(ctx)
+        ctx.release()
+    print(f"wrote {stats['path']}: {_plural(stats['frames'], 'frame')}, {size[0]}x{size[1]}, "
+          f"{stats['fps']:.1f} frames/s ({gl})")
+    trees = _plural(model.n_tree, "tree")
+    methods = f"{dyn.method} method" if args.compare is None else \
+        "side by side: " + " | ".join(m.strip() for m in str(args.compare).split(","))
+    print(f"  {model.name}, {trees}, {methods}, wind {options.wind_label(wind, args)}")
+    return 0

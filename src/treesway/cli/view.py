@@ -1,0 +1,83 @@
+"""``treesway view``: the interactive window (moderngl-window).
+
+Parsing only at import time; GL and the window toolkit load when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from treesway.cli import options
+
+
+def add_parser(subparsers) -> None:
+    v = subparsers.add_parser(
+        "view", help="interactive window: orbit camera, live wind, method and foliage switches",
+        description="Open a window showing the tree swaying in real time. Mouse: drag to orbit, right-drag "
+                    "to pan, wheel to zoom; P toggles pull mode (drag a branch to pull it). Press H in the window "
+                    "for the keys.")
+    options.add_picture_options(v)
+    v.add_argument("--size", default="1280x720", metavar="WxH", help="window size in pixels (default 1280x720)")
+    v.add_argument("--screenshot-dir", default=".", metavar="DIR",
+                   help="where F12 saves screenshots (default: current folder)")
+    v.add_argument("--pull-log", default=None, metavar="FILE",
+                   help="write every frame after the first pull (P, then drag a branch) to FILE when the window "
+                        "closes: JSON lines of time, branch, picked point, cursor target and force")
+    v.set_defaults(func=cmd_view)
+
+
+
+VIEW_FRAME_S = 0.05
+"""The longest frame step of the viewer, s (it advances by the real frame time, at most this)."""
+
+
+def _check_realtime(model, wind, dyn, seed: int, leaves: bool = True) -> None:
+    """Refuse a tree the viewer cannot step in real time: a frame of
+    :data:`VIEW_FRAME_S` estimated at over a second of computing (the leaves'
+    transforms counted unless ``leaves`` is False: ``--no-leaves``)."""
+    from treesway.cli import budget
+    from treesway.scene import Scene
+    from treesway.validate import ParameterError
+
+    sim = Scene(model, wind, dyn, seed=seed).sim
+    n_sub = budget.substeps(sim, VIEW_FRAME_S, 1)
+    est = budget.estimate_s(model.n_branch, n_sub, model.n_leaf if leaves else 0, 1)
+    if est > 1.0:
+        raise ParameterError(f"this tree needs {n_sub:.3g} dynamics sub-steps for each {VIEW_FRAME_S:g} s frame, "
+                             f"roughly {budget.human(est)} of computing per frame: too slow to view live; "
+                             "`treesway render` makes a video of it")
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    import os
+
+    from treesway.render.headless import parse_size
+
+    size = parse_size(args.size)
+    picture = options.picture_options(args)
+    wind = options.wind_from_args(args)
+    dyn = options.dynamics_from_args(args)
+    seed = options.seed_from_args(args)
+    model = options.tree_from_args(args)
+    from treesway.render.camera import camera_for
+
+    camera = options.camera_from_args(args, model)
+    camera_for(model, camera)
+    _check_realtime(model, wind, dyn, seed, leaves=not args.no_leaves)
+    pull_log = None
+    if args.pull_log is not None:
+        from treesway.fileio import prepare_output
+
+        pull_log = prepare_output(args.pull_log, name="--pull-log")
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
+        print("treesway view: error: no display (DISPLAY is not set); for headless video use "
+              "`treesway render -o out/treesway.mp4`", file=sys.stderr)
+        return 1
+    from treesway.render.viewer import run_viewer
+
+    return run_viewer(model, wind, dyn, seed, size=size, camera=camera,
+                      samples=options.samples_from_args(args, 0), leaves=not args.no_leaves, arrow=not args.no_arrow,
+                      screenshot_dir=Path(args.screenshot_dir), cpu_leaves=args.cpu_leaves,
+                      pull_log=pull_log, **picture)

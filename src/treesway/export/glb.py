@@ -1,0 +1,119 @@
+"""Binary glTF 2.0 (.glb) of a baked clip, assembled with pygltflib.
+
+Two layouts (see ``docs/export.md``):
+
+- **skinned** (``rig="skin"``, the default): per tree one skin, one bark mesh
+  and one leaf mesh (one primitive each), a joint node per kept branch
+  (``--max-joints``, :mod:`treesway.export.skin`) with LINEAR rotation
+  keyframes (and translation keyframes where the parent branch was merged
+  away); leaf flutter as morph targets on the leaf mesh
+  (:mod:`treesway.export.flutter`);
+- **node per branch** (``rig="nodes"``): node ``i + 1`` is branch ``i`` with
+  its own tube mesh and rotation keyframes, each leaf cluster a child node
+  with its own mesh and morph targets.
+
+Both use the geometry policy of :mod:`treesway.geometry` (taper, tube sides,
+root flare, leaf shape), bark UVs, tangents, a procedural bark texture and
+normal map, and the renderer's leaf look baked into the leaf texture with
+the per-leaf colour as ``COLOR_0``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pygltflib as g
+from numpy.typing import NDArray
+
+from treesway import geometry
+from treesway.version import __version__
+
+from . import mesh as meshes
+from .gltf import Builder, GltfOptions, GltfStats, materials, primitive
+from .motion import BakedMotion
+from .nodes import nodes_rig
+from .skin import Skeleton
+from .skinned import skeletons as _skeletons
+from .skinned import skin_rig
+
+F64 = NDArray[np.float64]
+
+
+def glb_bytes(motion: BakedMotion, options: GltfOptions | None = None,
+              progress: bool = False) -> tuple[bytes, GltfStats]:
+    """The .glb file of ``motion`` as bytes, and what it holds."""
+    opt = (options or GltfOptions()).for_model(motion.model)
+    m = motion.model
+    stats = GltfStats(rig=opt.rig, n_frames=motion.n_frames)
+    doc = g.GLTF2(asset=g.Asset(generator=f"treesway {__version__} (pygltflib)", version="2.0"))
+    b = Builder(doc)
+    settings = dict(motion.settings, fps=motion.fps, duration_s=motion.duration_s, loop=motion.loop,
+                    loop_fade_s=motion.loop_fade_s, start_time_s=motion.start_time_s, rig=opt.rig)
+    doc.scenes = [g.Scene(name=m.name, nodes=[])]
+    doc.scene = 0
+    with_leaves = opt.leaves and m.n_leaf > 0
+    mats = materials(doc, b, m, with_leaves)
+    anim = g.Animation(name="sway")
+    t_acc = b.array(motion.times.astype(np.float32), g.SCALAR, minmax=True)
+    if opt.rig == "nodes":
+        nodes_rig(doc, b, anim, motion, opt, stats, t_acc, mats, progress)
+    else:
+        extra = skin_rig(doc, b, anim, motion, opt, stats, t_acc, mats, progress)
+        settings.update(extra)
+    doc.scenes[0].extras = {"treesway": json.loads(json.dumps(settings))}
+    doc.animations.append(anim)
+    stats.n_nodes = len(doc.nodes)
+    stats.n_meshes = len(doc.meshes)
+    blob = b.blob()
+    doc.buffers = [g.Buffer(byteLength=len(blob))]
+    doc.set_binary_blob(blob)
+    return b"".join(doc.save_to_bytes()), stats
+
+
+def skeletons(motion: BakedMotion, max_joints: int) -> list[Skeleton]:
+    """One skeleton per tree (see :func:`treesway.export.skinned.skeletons`)."""
+    return _skeletons(motion, max_joints)
+
+
+
+def vat_mesh_glb(model, opt: GltfOptions, piece_of: NDArray, address: F64, pivot: F64) -> bytes:
+    """The static rest-pose mesh of a VAT set (see :mod:`treesway.export.vat`):
+    one mesh with a bark and a leaf primitive per species (material);
+    ``piece_of`` (n_branch,) the
+    piece of each branch, ``address`` (P, 2) the Labs ``(u, v)`` of each piece's
+    texel, ``pivot`` (P, 3) its rest pivot."""
+    doc = g.GLTF2(asset=g.Asset(generator=f"treesway {__version__} (pygltflib)", version="2.0"))
+    b = Builder(doc)
+    with_leaves = opt.leaves and model.n_leaf > 0
+    mats = materials(doc, b, model, with_leaves)
+    bark = geometry.bark_mesh(model, opt.tube_sides)
+    subs = []  # a bark primitive per bark material, then a leaf primitive per leaf material
+    for mat in dict.fromkeys(mats.bark.tolist()):
+        br = np.flatnonzero(mats.bark[model.branch_tree] == mat)
+        subs.append((meshes.skinned_bark(model, bark, br, piece_of), mat))
+    if with_leaves:
+        leaf_mat = mats.leaf[model.branch_tree[model.leaf_branch]]
+        for mat in dict.fromkeys(leaf_mat.tolist()):
+            lv = np.flatnonzero(leaf_mat == mat)
+            subs.append((meshes.skinned_leaves(model, lv, piece_of, colors=mats.colors), mat))
+    prims = []
+    for sm, mat in subs:
+        prim = primitive(b, sm, mat, False)
+        piece = sm.joint
+        a = address[piece]
+        pv = pivot[piece]
+        va = g.ARRAY_BUFFER
+        # glTF stores 1 - v: an engine's importer turns these back into the Labs values
+        prim.attributes.TEXCOORD_1 = b.array(np.stack([a[:, 0], 1.0 - a[:, 1]], 1).astype(np.float32), g.VEC2, va)
+        prim.attributes.TEXCOORD_2 = b.array(np.stack([pv[:, 0], np.ones(len(pv))], 1).astype(np.float32), g.VEC2, va)
+        prim.attributes.TEXCOORD_3 = b.array(np.stack([pv[:, 1], pv[:, 2]], 1).astype(np.float32), g.VEC2, va)
+        prims.append(prim)
+    doc.meshes.append(g.Mesh(name=f"{model.name}_vat", primitives=prims))
+    doc.nodes.append(g.Node(name=f"{model.name}_vat", mesh=0))
+    doc.scenes = [g.Scene(name=model.name, nodes=[0])]
+    doc.scene = 0
+    blob = b.blob()
+    doc.buffers = [g.Buffer(byteLength=len(blob))]
+    doc.set_binary_blob(blob)
+    return b"".join(doc.save_to_bytes())

@@ -1,0 +1,84 @@
+"""What goes into a glTF / VAT / USD export and what came out: light (no pygltflib),
+so a caller can build options without loading the glTF toolkit."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from treesway import geometry
+
+from .skin import DEFAULT_MAX_JOINTS, default_max_joints
+
+RIGS = ("skin", "nodes")
+DEFAULT_KEYFRAME_TOLERANCE_M = 5e-4
+"""Default keyframe reduction tolerance of the skinned layout, m."""
+
+
+@dataclass(frozen=True)
+class GltfOptions:
+    """What goes into the .glb.
+
+    Attributes:
+        leaves: include the leaves. Default True.
+        flutter_targets: morph targets for the leaf flutter (per tree leaf
+            mesh, or per cluster with ``rig="nodes"``), 0 for rigid leaves.
+            Default 4.
+        tube_sides: vertices per ring of a trunk's tube; two fewer per depth
+            level, at least 5 (the renderer's rule). Default 16.
+        rig: ``"skin"`` (one skinned mesh per tree and material) or
+            ``"nodes"`` (a node and a mesh per branch). Default ``"skin"``.
+        max_joints: joint budget per tree (skin, VAT pieces, USD joints).
+            Default None: 256 for a model of one tree, 128 per tree in a
+            forest (:data:`~treesway.export.skin.DEFAULT_FOREST_MAX_JOINTS`).
+        quantize: the skinned layout's compact form (``KHR_mesh_quantization``
+            positions and morph targets, byte normals and tangents, 16-bit
+            rotations; see :mod:`treesway.export.quantize`). Default True.
+        keyframe_tolerance_m: keyframe reduction of the skinned layout: a
+            joint's track keeps every ``r``-th frame, the largest ``r`` that
+            moves no tip it carries by more than this from the simulation,
+            or no keyframes when the joint holds still to within it, m (>=
+            0; 0 keeps every frame). Default 5e-4 (0.5 mm).
+    """
+
+    leaves: bool = True
+    flutter_targets: int = 4
+    tube_sides: int = geometry.TRUNK_SIDES
+    rig: str = "skin"
+    max_joints: int | None = None
+    quantize: bool = True
+    keyframe_tolerance_m: float = DEFAULT_KEYFRAME_TOLERANCE_M
+
+    def for_model(self, model) -> GltfOptions:
+        """These options with the joint budget resolved for ``model`` (see ``max_joints``)."""
+        from dataclasses import replace
+
+        return self if self.max_joints is not None else replace(self, max_joints=default_max_joints(model))
+
+    @property
+    def joints(self) -> int:
+        """The joint budget (after :meth:`for_model`)."""
+        return DEFAULT_MAX_JOINTS if self.max_joints is None else int(self.max_joints)
+
+
+@dataclass
+class GltfStats:
+    """What was written: counts, the joint budget's error, the flutter's fidelity."""
+
+    rig: str = "skin"
+    n_nodes: int = 0
+    n_meshes: int = 0
+    n_trees: int = 0
+    n_joints: list[int] = field(default_factory=list)
+    n_branch_nodes: int = 0
+    n_leaf_nodes: int = 0
+    n_leaves: int = 0
+    n_frames: int = 0
+    flutter_targets: int = 0
+    flutter_variance_captured: float = float("nan")
+    flutter_rms_error_m: float = float("nan")
+    tip_error_rms_cm: float = 0.0
+    tip_error_max_cm: float = 0.0
+    joint_budget_error_rms_cm: float = 0.0
+    joint_budget_error_max_cm: float = 0.0
+    keyframes_kept: int = 0
+    keyframes_total: int = 0

@@ -1,0 +1,369 @@
+"""A tree, its wind, its branch dynamics and its leaves, advanced in time.
+
+This is what the renderer, the exporters and the analysis read::
+
+    scene = Scene.from_preset("paper", method="aero", wind=WindParams(speed=5))
+    scene = Scene.from_file("examples/forest.toml")      # a scene file (or a tree file)
+    scene.advance(1 / 30)                 # a frame; sub-steps inside
+    scene.branch_matrices()               # (n_branch, 4, 4) float32
+    scene.leaf_matrices()                 # (n_leaf, 4, 4) float32
+    clip = scene.bake(seconds=10, fps=30) # every frame's transforms as arrays
+
+Readers never write into ``scene.sim.state``; changing the wind or the method
+means building a new Scene (``scene.with_settings(...)``), which keeps the
+state where the skeleton is the same.
+
+Leaf transforms are computed only when something reads them
+(:meth:`Scene.leaf_matrices`), once per frame however often they are read.
+
+The compiled kernels are compiled (or loaded from numba's on-disk cache) at
+the first :meth:`Scene.advance` (and the leaf kernels at the first
+:meth:`Scene.leaf_matrices`), those a scene of its kind runs at once
+(:func:`warm_up`), so timings taken after a warm-up are true speeds; on a
+terminal, a first run says so.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from dataclasses import fields, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from treesway import seeds, validate
+from treesway.dynamics import DynamicsParams, Simulator, State
+from treesway.leaves import LeafMotion, LeafParams
+from treesway.model import TreeModel
+from treesway.trees.presets import make_tree
+from treesway.validate import ParameterError
+from treesway.wind import WindField, WindParams
+
+if TYPE_CHECKING:
+    from treesway.scene.clip import Clip
+
+F32 = NDArray[np.float32]
+
+
+_WARMED: set[str] = set()
+_WARMING = threading.local()
+
+
+def _parts(method: str, n_tree: int, leaves: bool) -> list[str]:
+    """The groups of kernels a scene of this method and size runs."""
+    out = [f"{method}-{'forest' if n_tree > 1 else 'tree'}"]
+    if leaves:
+        out.append("leaves")
+    return out
+
+
+def _dispatchers(part: str) -> tuple[Any, ...]:
+    from treesway import contacts, leaves, noise
+    from treesway.dynamics import kernels
+
+    common: tuple[Any, ...] = (kernels.kinematics, kernels.sample_wind_many)
+    tree = (contacts._contact_pass, contacts._grid_pairs)
+    forest = (contacts._forest_resolve, contacts._between_pass, contacts._between_query)
+    return common + {
+        "aero-tree": (kernels.aero_tree, *tree),
+        "aero-forest": (kernels.aero_frame, kernels.aero_tree, *forest),
+        "spring-tree": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank, *tree),
+        "spring-forest": (kernels.spring_frame, kernels.propagate, noise.sample_noise_bank, *forest),
+        "leaves": (leaves.leaf_frame, leaves.leaf_angles_frame, leaves.branch_gain),
+    }[part]
+
+
+def _kernels_cached(parts: list[str]) -> bool | None:
+    """Whether numba's on-disk cache holds this version of every kernel of
+    ``parts`` (None: cannot tell)."""
+    try:
+        return all(bool(d._cache._cache_file._load_index())  # numba's cache index
+                   for part in parts for d in _dispatchers(part))
+    except Exception:  # another numba's internals
+        return None
+
+
+def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True) -> float:
+    """Compile the kernels a scene of ``method`` with ``n_tree`` trees runs
+    (and the leaf kernels if ``leaves``), or load them from numba's on-disk
+    cache, by stepping a tiny scene of as many trees once; each group once
+    per process. On a terminal (stderr a tty), says "compiling kernels (first
+    run only)" when the cache lacks them (when that cannot be told: when it
+    takes more than 3 s). Returns the seconds it took (0 when already warm)."""
+    parts = [x for x in _parts(method, n_tree, leaves) if x not in _WARMED]
+    if not parts or getattr(_WARMING, "active", False):
+        return 0.0
+    from treesway.model import build_model, forest
+
+    t0 = time.perf_counter()
+    timer = None
+    if sys.stderr.isatty():
+        def say() -> None:
+            print("compiling kernels (first run only) ...", file=sys.stderr, flush=True)
+
+        cached = _kernels_cached(parts)
+        if cached is False:
+            say()
+        elif cached is None:
+            timer = threading.Timer(3.0, say)
+            timer.daemon = True
+            timer.start()
+    _WARMING.active = True
+    try:
+        twig = build_model(np.array([-1, 0]), np.array([[0.0, 0, 0], [0, 0.5, 0]]),
+                           np.array([[0.0, 1, 0], [0.3, 1, 0]]), np.array([0.5, 0.3]), np.array([0.01, 0.005]),
+                           plane_branch=np.array([1]), plane_area=np.array([0.05]),
+                           plane_normal=np.array([[0.0, 1, 0]]), leaf_branch=np.array([1]),
+                           leaf_offset=np.zeros((1, 3)), leaf_rot=np.eye(3)[None], leaf_length=np.array([0.1]),
+                           leaf_width=np.array([0.05]))
+        model = twig if n_tree == 1 else forest([twig, twig], np.array([[0.0, 0, 0], [3.0, 0, 0]]))
+        scene = Scene(model, dynamics=DynamicsParams(method=method))
+        scene.advance(1 / 30)
+        if leaves:
+            scene.leaf_matrices()
+            scene.leaf_angles()  # float64, and float32 as the bake records them
+            scene.leaf_angles(out=np.empty((model.n_leaf, 3), np.float32))
+    finally:
+        _WARMING.active = False
+        if timer is not None:
+            timer.cancel()
+    _WARMED.update(parts)
+    return time.perf_counter() - t0
+
+
+class Scene:
+    """A tree (or forest), its wind, its branch dynamics and its leaves.
+
+    Build one with :meth:`from_preset`, :meth:`from_file` or from a
+    :class:`~treesway.model.TreeModel` directly; :meth:`advance` steps it;
+    the renderer (:class:`treesway.render.Renderer`), the exporters
+    (:func:`treesway.export.save <treesway.export.api.save>`) and :meth:`bake` read it.
+
+    Args:
+        model: the tree (or forest, see :func:`treesway.model.forest`).
+        wind: the wind. Default ``WindParams()`` (the paper's: 3.8 m/s toward
+            +X, turbulence 2.2 m/s, beta 3).
+        dynamics: the branch dynamics. Default ``DynamicsParams()`` (the
+            paper's aerodynamic method, trunk held).
+        leaves: the leaf flutter. Default ``LeafParams()``.
+        seed: seed of the wind textures and every noise (>= 0). Default 0.
+        state: start from this state (it is used, not copied). Default: at rest.
+
+    Attributes:
+        model: the :class:`~treesway.model.TreeModel`.
+        wind: the :class:`~treesway.wind.WindField`.
+        sim: the :class:`~treesway.dynamics.Simulator` (its ``state`` is what
+            changes; readers never write it).
+        leaves: the :class:`~treesway.leaves.LeafMotion`.
+        seed: the seed.
+        camera: the camera a scene file names (``[camera] preset``), which the
+            renderer uses when given none; None otherwise.
+    """
+
+    def __init__(self, model: TreeModel, wind: WindParams | None = None,
+                 dynamics: DynamicsParams | None = None, leaves: LeafParams | None = None,
+                 seed: int = 0, state: State | None = None):
+        self.seed = validate.integer("seed", seed, min=0)
+        self.model = model
+        wp = wind or WindParams()
+        self.wind = WindField(replace(wp, seed=seeds.wind_seed(wp.seed, self.seed)))
+        self.sim = Simulator(model, self.wind, dynamics, seed=self.seed, state=state)
+        self.leaves = LeafMotion(model, leaves, seed=self.seed)
+        self.camera: str | None = None
+        self._leaf_buf = np.empty((model.n_leaf, 4, 4), np.float32)
+        self._leaf_key: tuple | None = None
+
+    @classmethod
+    def from_preset(cls, preset: str = "paper", method: str = "aero", wind: WindParams | None = None,
+                    seed: int = 0, tree_seed: int = 0, *, leaves: LeafParams | None = None,
+                    planes_per_cluster: int = 1, **dynamics: Any) -> Scene:
+        """A scene of one preset tree at the origin.
+
+        Args:
+            preset: a name of ``treesway.PRESETS`` (``paper``: the paper's 10 m
+                tree, 1160 branches and 16,380 leaves; ``small``: 31 branches).
+                Default ``paper``.
+            method: ``"aero"`` (the paper) or ``"spring"`` (the baseline).
+                Default ``aero``.
+            wind: the wind. Default ``WindParams()`` (the paper's).
+            seed: seed of the wind and every noise (>= 0). Default 0.
+            tree_seed: which individual of the preset (>= 0). Default 0.
+            leaves: the leaf flutter. Default ``LeafParams()``.
+            planes_per_cluster: leaf-cluster planes per terminal branch, 1-30.
+                Default 1 (the paper).
+            **dynamics: other :class:`~treesway.dynamics.DynamicsParams` fields,
+                e.g. ``fix_roots=False`` to let the trunk sway.
+
+        Raises:
+            ParameterError: an unknown preset, method or dynamics field.
+        """
+        model = make_tree(preset, seed=tree_seed, planes_per_cluster=planes_per_cluster)
+        return cls(model, wind, _dynamics(method, dynamics), leaves=leaves, seed=seed)
+
+    @classmethod
+    def create(cls, preset: str = "paper", method: str = "aero", wind: WindParams | None = None,
+               seed: int = 0, tree_seed: int = 0, **dynamics: Any) -> Scene:
+        """The same as :meth:`from_preset` (kept for existing code)."""
+        return cls.from_preset(preset, method, wind, seed, tree_seed, **dynamics)
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike, *, method: str | None = None, wind: WindParams | None = None,
+                  seed: int | None = None, leaves: LeafParams | None = None, progress: bool = False) -> Scene:
+        """A scene from a scene file (``.toml``) or a tree file (any other name).
+
+        A scene file (``docs/scene-format.md``) names its trees or forest, its
+        wind, dynamics, seed and camera; its trees are grown and placed as
+        :func:`treesway.scene.file.build_forest` does. A tree file
+        (``docs/tree-format.md``: ``.json`` or ``.npz``) is one tree, simulated
+        in the paper's wind unless ``wind`` is given.
+
+        Args:
+            path: the file.
+            method: ``"aero"`` or ``"spring"``, over the file's
+                ``[dynamics] method``. Default: the file's, else ``aero``.
+            wind: this wind instead of the file's ``[wind]``. Default: the
+                file's (a tree file: ``WindParams()``).
+            seed: this seed instead of the file's ``seed``. Default: the
+                file's, else 0.
+            leaves: the leaf flutter. Default ``LeafParams()``.
+            progress: show a progress bar while a forest grows. Default False.
+
+        Raises:
+            ParameterError: a missing or malformed file, naming the key.
+        """
+        p = Path(path).expanduser()
+        if p.suffix.lower() != ".toml":
+            from treesway.trees.treefile import load_tree
+
+            model = load_tree(p)
+            return cls(model, wind, _dynamics(method or "aero", {}), leaves=leaves,
+                       seed=0 if seed is None else seed)
+        from treesway.scene.file import build_forest, load_scene
+
+        spec = load_scene(p)
+        model = build_forest(spec, progress=progress)
+        dyn = _dynamics(method or spec.dynamics.get("method", "aero"),
+                        {"fix_roots": not spec.dynamics.get("sway_trunk", False),
+                         "collisions": spec.dynamics.get("collisions", True)})
+        scene = cls(model, wind or spec.wind_params(), dyn, leaves=leaves, seed=spec.seed if seed is None else seed)
+        scene.camera = spec.camera
+        return scene
+
+    @property
+    def state(self) -> State:
+        """The simulator's current :class:`~treesway.dynamics.State` (read it, never write it)."""
+        return self.sim.state
+
+    @property
+    def time(self) -> float:
+        """Simulated time, s."""
+        return self.sim.state.time
+
+    def advance(self, dt: float) -> None:
+        """Advance by one frame step ``dt`` s: > 0 and at most
+        :data:`treesway.validate.MAX_STEP_S` (1 s; call it again for longer);
+        ParameterError otherwise, before any work. The simulator takes stable
+        sub-steps inside (at most 1000 a frame for each tree). The first call in a process compiles
+        the kernels first, visibly (:func:`warm_up`)."""
+        dt = validate.number("dt", dt, min=0.0, min_inclusive=False, max=validate.MAX_STEP_S, unit="s")
+        warm_up(self.sim.method, self.model.n_tree, leaves=False)
+        self.sim.step(dt)
+
+    def branch_matrices(self) -> F32:
+        """(n_branch, 4, 4) float32 world-from-branch-local transforms (column
+        vectors; a branch's base at its local origin, its axis along local +Y), m."""
+        return self.sim.state.matrices()
+
+    def leaf_matrices(self, out: F32 | None = None) -> F32:
+        """(n_leaf, 4, 4) float32 world transforms of the leaves at the current
+        time, computed on first read after each frame (into ``out`` when given,
+        else into a buffer the Scene reuses: copy it to keep it)."""
+        warm_up(self.sim.method, self.model.n_tree, leaves=True)
+        st = self.sim.state
+        key = (st.time, st.n_steps)
+        if out is not None:
+            if self._leaf_key == key:
+                out[...] = self._leaf_buf
+                return out
+            return self.leaves.matrices(st.time, st.rot, st.pos, st.wind_at, out=out)
+        if self._leaf_key != key:
+            self.leaves.matrices(st.time, st.rot, st.pos, st.wind_at, out=self._leaf_buf)
+            self._leaf_key = key
+        return self._leaf_buf
+
+    def leaf_angles(self, out: NDArray | None = None) -> NDArray:
+        """(n_leaf, 3) flutter angles (theta_X, theta_Y, theta_R) at the current
+        time, radians: a new float64 array, or into ``out`` (float32 or
+        float64, C-contiguous) when given."""
+        warm_up(self.sim.method, self.model.n_tree, leaves=True)
+        st = self.sim.state
+        if out is None:
+            return self.leaves.angles(st.time, st.wind_at).copy()
+        return self.leaves.angles(st.time, st.wind_at, out=out)
+
+    def bake(self, seconds: float, fps: float = 30.0, *, warmup_s: float = 0.0, leaves: bool = False) -> Clip:
+        """Step this scene in place and record every frame's transforms.
+
+        Args:
+            seconds: clip length, s of simulated time (> 0).
+            fps: frames per second, 1/s (0-1000); the scene advances ``1 / fps``
+                s a frame (stable sub-steps inside). Default 30.
+            warmup_s: simulated time before the first frame, s (>= 0), so the
+                clip starts in steady sway rather than where the scene is now.
+                Default 0.
+            leaves: also record every leaf's transform (64 bytes per leaf and
+                frame: about 1 MB a frame for the ``paper`` tree). Default False.
+
+        Returns:
+            a :class:`~treesway.scene.clip.Clip` of ``round(seconds * fps) + 1``
+            frames: ``branch_matrices`` (F, n_branch, 4, 4) float32, ``tips``
+            (F, n_branch, 3) m, ``times`` (F,) s and, with ``leaves``,
+            ``leaf_matrices`` (F, n_leaf, 4, 4) float32.
+        """
+        from treesway.scene.clip import record
+
+        return record(self, seconds, fps, warmup_s=warmup_s, leaves=leaves)
+
+    def with_settings(self, wind: WindParams | None = None, dynamics: DynamicsParams | None = None,
+                      leaves: LeafParams | None = None) -> Scene:
+        """A new Scene with other settings, continuing from this state (the
+        state is handed over, not copied: keep stepping the new scene only)."""
+        return self._rebuilt(wind, dynamics, leaves, self.sim.state)
+
+    def copy(self, wind: WindParams | None = None, dynamics: DynamicsParams | None = None,
+             leaves: LeafParams | None = None, model: TreeModel | None = None) -> Scene:
+        """An independent Scene at a copy of this state, with other settings
+        where given (both scenes can then be stepped, e.g. to compare methods).
+
+        Args:
+            wind: another wind. Default this scene's.
+            dynamics: other dynamics. Default this scene's.
+            leaves: another leaf flutter. Default this scene's.
+            model: another model with the same branches, e.g.
+                ``without_leaves(scene.model)``. Default this scene's.
+        """
+        if model is not None and model.n_branch != self.model.n_branch:
+            raise ParameterError(f"copy: model {model.name!r} has {model.n_branch} branches, expected the "
+                                 f"{self.model.n_branch} of {self.model.name!r}")
+        return self._rebuilt(wind, dynamics, leaves, self.sim.state.copy(), model)
+
+    def _rebuilt(self, wind: WindParams | None, dynamics: DynamicsParams | None, leaves: LeafParams | None,
+                 state: State, model: TreeModel | None = None) -> Scene:
+        scene = Scene(model or self.model, wind or replace(self.wind.params, seed=self.wind.params.seed - self.seed),
+                      dynamics or self.sim.params, leaves or self.leaves.params, seed=self.seed, state=state)
+        scene.camera = self.camera
+        return scene
+
+
+def _dynamics(method: str, extra: dict[str, Any]) -> DynamicsParams:
+    """DynamicsParams from a method and other fields, with one-line errors."""
+    names = [f.name for f in fields(DynamicsParams) if f.name != "method"]
+    unknown = [k for k in extra if k not in names]
+    if unknown:
+        raise ParameterError(f"dynamics: unknown parameter {unknown[0]!r}, expected one of {', '.join(names)}")
+    return DynamicsParams(method=method, **extra).validated()

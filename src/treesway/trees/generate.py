@@ -1,0 +1,709 @@
+"""Seeded procedural trees: the algorithm (the named presets are :mod:`treesway.trees.presets`).
+
+The generator grows trees by *tip budgets*: a branch carrying ``b`` tips
+forks into two children that share them (the larger child continues the
+limb, the smaller one leaves at a wider angle), and a branch with a budget of
+one is a terminal, leaf-bearing branch. A binary subtree with ``t`` tips has
+``t - 1`` forks; further branches are single-child continuation segments
+inserted into the longest limbs, which also lets limbs curve. Diameters follow
+Eq. 1 from the tips down (``d^a = sum d_child^a`` with the exponent
+``diameter_exponent``, 2.5 in the paper). Lengths grow with the budget
+(``L ~ budget^length_exponent``).
+
+Two architectures (``TreeParams.architecture``):
+
+- ``decurrent`` (the paper's): the trunk carries all ``n_terminal`` tips and
+  forks; the whole tree is scaled to ``height_m``.
+- ``excurrent`` (conifers): one straight stem to the top, divided into
+  internodes ``whorl_spacing_m`` apart; at each node a whorl of
+  ``branches_per_whorl`` primary branches, evenly spread round the stem from
+  a random start, leaves at an insertion angle that goes from
+  ``whorl_angle_base_deg`` at the crown base to ``whorl_angle_top_deg`` at the
+  top, and reaches out as far as a cone (``crown_width_ratio``) allows. Each
+  primary is a tip-budget subtree (its share of the tips grows with its
+  reach squared), flat when ``flat_sprays`` (side branches alternate left and
+  right in the horizontal plane, as in spruce and fir).
+
+The defaults of :class:`TreeParams` are the paper's tree; the named presets
+(the paper's, ``small`` and the species) are made by
+:func:`treesway.trees.presets.make_tree`.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numba import njit
+
+from treesway import validate
+from treesway.model import (
+    DIAMETER_EXPONENT,
+    Materials,
+    TreeModel,
+    _check_topology,
+    build_model,
+    frames_from_axes,
+)
+from treesway.validate import ParameterError
+
+UP = np.array([0.0, 1.0, 0.0])
+GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
+ARCHITECTURES = ("decurrent", "excurrent")
+LEAF_SHAPES = ("broad", "ovate", "needle")
+
+
+@dataclass(frozen=True)
+class TreeParams:
+    """Parameters of the procedural generator (lengths in m, angles in degrees).
+
+    Attributes:
+        n_terminal: leaf-bearing terminal branches. Default 546 (the paper).
+        n_branch: total branches, at least ``2 * n_terminal - 1``; the extra
+            ones are continuation segments. Default 1160 (the paper).
+            Excurrent trees have at least their skeleton's count (the stem's
+            internodes plus ``2 * n_terminal - 1`` less one per primary branch).
+        leaves_per_terminal: leaves on each terminal branch, 0-1000. Default 30.
+        height_m: tree height after scaling, m. Default 10.
+        trunk_fraction: share of the height below the first fork. Default 0.3.
+        tip_diameter_m: diameter of a terminal branch, m. Default 0.012,
+            which with Eq. 1 gives a trunk of 0.15 m for 546 tips.
+        length_exponent: ``L ~ budget^length_exponent``. Default 0.2.
+        major_angle_deg: angle of the continuing (larger) child to its parent.
+            Default 22.
+        minor_angle_deg: angle of the smaller child. Default 48.
+        angle_jitter_deg: random spread of both angles. Default 8.
+        split_min, split_max: range of the smaller child's share of the tip
+            budget. Default 0.35-0.5.
+        phototropism: pull of each new direction toward vertical (0-1).
+            Default 0.2.
+        droop: pull of thin branches toward the horizontal (0-1), growing as
+            the budget falls. Default 0.25.
+        leaf_length_m: blade length, m. Default 0.12 (a maple- or sycamore-like leaf).
+        leaf_width_m: blade width, m. Default 0.085.
+        leaf_size_jitter: relative spread of leaf sizes, 0-0.9. Default 0.2.
+        petiole_m: petiole length (offset of the blade from the branch), m.
+            Default 0.05.
+        cluster_shelter: fraction of the summed leaf area that the cluster
+            plane presents to the wind (leaves overlap). Default 0.5.
+        planes_per_cluster: leaf-cluster planes per terminal branch (the
+            paper uses 1; more is the paper's future work), 1-30. Default 1.
+        materials: wood and leaf properties (:class:`Materials`).
+        architecture: ``decurrent`` (forking crown, the paper's) or
+            ``excurrent`` (one stem with whorls of branches: conifers).
+            Default ``decurrent``.
+        diameter_exponent: ``a`` of Eq. 1, ``d^a = sum d_child^a``, from 2
+            (Leonardo's rule: cross-section area kept) to 3. Default 2.5 (the paper).
+        roll_step_deg: turn of the fork plane about the limb from one fork
+            to the next, degrees; None: the golden angle (137.5). Default None.
+        flat_sprays: side branches alternate left and right in the
+            horizontal plane through the limb (spruce and fir) instead of
+            turning by ``roll_step_deg``. Default False.
+        twig_droop: pendulous twigs: pull of a branch toward straight down,
+            ``twig_droop / budget`` (terminal twigs the most), 0-1. Default 0.
+        limb_bend: upward bend given to the outer half of each split limb
+            segment (negative: arching down), -1 to 1. Default 0.12.
+        whorl_spacing_m: excurrent: distance between whorls along the stem
+            (a year's height growth), m. Default 0.5.
+        branches_per_whorl: excurrent: primary branches per whorl (one more or
+            less at random), 1-12. Default 5.
+        whorl_angle_base_deg, whorl_angle_top_deg: excurrent: insertion angle
+            of the primaries from the upward stem at the crown base and at the
+            top, degrees. Default 90 and 55.
+        crown_width_ratio: excurrent: crown diameter at its base over the
+            crown length (a cone). Default 0.45.
+        leaf_shape: how a leaf is drawn: ``broad`` (lobed, serrate),
+            ``ovate`` (small, pointed, toothed), ``needle`` (a flat shoot of
+            needles). Physics uses only its length and width. Default ``broad``.
+        branch_clearance_m: the least gap at rest between two branches that
+            share no joint (their surfaces, as capsules of their base radii),
+            m: branches that come closer are turned apart after growing
+            (:func:`separate_branches`), so that no pair overlaps at rest.
+            Default 0.005.
+    """
+
+    n_terminal: int = 546
+    n_branch: int = 1160
+    leaves_per_terminal: int = 30
+    height_m: float = 10.0
+    trunk_fraction: float = 0.3
+    tip_diameter_m: float = 0.012
+    length_exponent: float = 0.2
+    major_angle_deg: float = 22.0
+    minor_angle_deg: float = 48.0
+    angle_jitter_deg: float = 8.0
+    split_min: float = 0.35
+    split_max: float = 0.5
+    phototropism: float = 0.2
+    droop: float = 0.25
+    leaf_length_m: float = 0.12
+    leaf_width_m: float = 0.085
+    leaf_size_jitter: float = 0.2
+    petiole_m: float = 0.05
+    cluster_shelter: float = 0.5
+    planes_per_cluster: int = 1
+    materials: Materials = Materials()
+    architecture: str = "decurrent"
+    diameter_exponent: float = DIAMETER_EXPONENT
+    roll_step_deg: float | None = None
+    flat_sprays: bool = False
+    twig_droop: float = 0.0
+    limb_bend: float = 0.12
+    whorl_spacing_m: float = 0.5
+    branches_per_whorl: int = 5
+    whorl_angle_base_deg: float = 90.0
+    whorl_angle_top_deg: float = 55.0
+    crown_width_ratio: float = 0.45
+    leaf_shape: str = "broad"
+    branch_clearance_m: float = 0.005
+
+    def validated(self) -> TreeParams:
+        validate.integer("n_terminal", self.n_terminal, min=1, max=validate.MAX_BRANCHES)
+        validate.integer("n_branch", self.n_branch, min=1, max=validate.MAX_BRANCHES)
+        if self.architecture == "decurrent" and self.n_branch < 2 * self.n_terminal - 1:
+            raise ParameterError(
+                f"n_branch: got {self.n_branch}, expected at least 2 * n_terminal - 1 = "
+                f"{2 * self.n_terminal - 1} (a binary tree with {self.n_terminal} tips has "
+                f"{self.n_terminal - 1} forks)"
+            )
+        validate.integer("leaves_per_terminal", self.leaves_per_terminal, min=0, max=1000)
+        validate.positive("height_m", self.height_m, "m")
+        validate.number("trunk_fraction", self.trunk_fraction, min=0.01, max=0.9)
+        validate.positive("tip_diameter_m", self.tip_diameter_m, "m")
+        validate.number("split_min", self.split_min, min=0.0, max=0.5)
+        validate.number("split_max", self.split_max, min=self.split_min, max=0.5)
+        validate.positive("leaf_length_m", self.leaf_length_m, "m")
+        validate.positive("leaf_width_m", self.leaf_width_m, "m")
+        validate.number("cluster_shelter", self.cluster_shelter, min=0.0, min_inclusive=False, max=1.0)
+        validate.integer("planes_per_cluster", self.planes_per_cluster, min=1, max=30)
+        validate.number("length_exponent", self.length_exponent, min=0.0, max=2.0)
+        validate.number("major_angle_deg", self.major_angle_deg, min=0.0, max=180.0, unit="degrees")
+        validate.number("minor_angle_deg", self.minor_angle_deg, min=0.0, max=180.0, unit="degrees")
+        validate.number("angle_jitter_deg", self.angle_jitter_deg, min=0.0, max=90.0, unit="degrees")
+        validate.number("phototropism", self.phototropism, min=0.0, max=1.0)
+        validate.number("droop", self.droop, min=0.0, max=1.0)
+        validate.number("leaf_size_jitter", self.leaf_size_jitter, min=0.0, max=0.9)
+        validate.non_negative("petiole_m", self.petiole_m, "m")
+        if not isinstance(self.materials, Materials):
+            raise ParameterError(f"materials: got {self.materials!r}, expected a Materials")
+        self.materials.validated()
+        validate.choice("architecture", self.architecture, ARCHITECTURES)
+        validate.number("diameter_exponent", self.diameter_exponent, min=2.0, max=3.0)
+        if self.roll_step_deg is not None:
+            validate.number("roll_step_deg", self.roll_step_deg, min=0.0, max=360.0, unit="degrees")
+        if not isinstance(self.flat_sprays, bool):
+            raise ParameterError(f"flat_sprays: got {self.flat_sprays!r}, expected true or false")
+        validate.number("twig_droop", self.twig_droop, min=0.0, max=1.0)
+        validate.number("limb_bend", self.limb_bend, min=-1.0, max=1.0)
+        validate.number("whorl_spacing_m", self.whorl_spacing_m, min=0.01, max=self.height_m, unit="m")
+        validate.integer("branches_per_whorl", self.branches_per_whorl, min=1, max=12)
+        validate.number("whorl_angle_base_deg", self.whorl_angle_base_deg, min=0.0, max=150.0, unit="degrees")
+        validate.number("whorl_angle_top_deg", self.whorl_angle_top_deg, min=0.0, max=150.0, unit="degrees")
+        validate.number("crown_width_ratio", self.crown_width_ratio, min=0.01, max=3.0)
+        validate.choice("leaf_shape", self.leaf_shape, LEAF_SHAPES)
+        validate.number("branch_clearance_m", self.branch_clearance_m, min=0.0, max=1.0, unit="m")
+        return self
+
+
+# ---------------------------------------------------------------------------
+# vector helpers: rows of 3-vectors
+# ---------------------------------------------------------------------------
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product (``np.cross`` without its per-call overhead)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product, (n, 1)."""
+    return (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2])[:, None]
+
+
+def _local(frames: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``frames[i].T @ v[i]`` for each row: world vectors into branch-local coordinates."""
+    return frames[:, 0, :] * v[:, 0:1] + frames[:, 1, :] * v[:, 1:2] + frames[:, 2, :] * v[:, 2:3]
+
+
+def _rotate(v: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues rotation of the rows ``v`` about the unit rows ``axis`` by ``angle`` (one per row)."""
+    c = np.cos(angle)[:, None]
+    s = np.sin(angle)[:, None]
+    return v * c + _cross(axis, v) * s + axis * _dot(axis, v) * (1.0 - c)
+
+
+def _perp(v: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to each row of ``v``."""
+    ref = np.where(np.abs(v[:, :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]))
+    return _unit(_cross(v, ref))
+
+
+def _levels(depth: np.ndarray) -> list[np.ndarray]:
+    """Indices of each depth level, increasing within a level."""
+    order = np.argsort(depth, kind="stable")
+    starts = np.searchsorted(depth[order], np.arange(int(depth.max()) + 2))
+    return [order[starts[d]:starts[d + 1]] for d in range(int(depth.max()) + 1)]
+
+
+# ---------------------------------------------------------------------------
+# random draws
+# ---------------------------------------------------------------------------
+
+UNIFORM, NORMAL = 0, 1
+
+
+@njit(cache=True)
+def _draw_table(rng, n_rows, kinds):  # pragma: no cover - compiled
+    """(n_rows, len(kinds)) draws made row by row, in the order a loop of
+    scalar ``rng.random()`` (kind 0) and ``rng.standard_normal()`` (kind 1)
+    calls would make them: the stream of the per-branch and per-leaf loops,
+    in one call. ``low + (high - low) * u`` then equals ``rng.uniform(low, high)``."""
+    out = np.empty((n_rows, kinds.size))
+    for i in range(n_rows):
+        for k in range(kinds.size):
+            out[i, k] = rng.random() if kinds[k] == UNIFORM else rng.standard_normal()
+    return out
+
+
+def _draws(rng: np.random.Generator, n_rows: int, kinds: tuple[int, ...]) -> np.ndarray:
+    if n_rows == 0:
+        return np.zeros((0, len(kinds)))
+    return _draw_table(rng, n_rows, np.array(kinds, np.int64))
+
+
+# per fork: the smaller child's share; then angle and roll of the major child, of the minor child
+_FORK_DRAWS = (UNIFORM, NORMAL, NORMAL, NORMAL, NORMAL)
+# per leaf: azimuth jitter, petiole direction (3), blade tilt, size
+_LEAF_DRAWS = (UNIFORM, NORMAL, NORMAL, NORMAL, NORMAL, UNIFORM)
+
+
+# ---------------------------------------------------------------------------
+# the generator
+# ---------------------------------------------------------------------------
+
+
+def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "tree") -> TreeModel:
+    """Grow a tree; the same ``params`` and ``seed`` give the same tree."""
+    p = (params or TreeParams()).validated()
+    seed = validate.integer("seed", seed, min=0)
+    rng = np.random.default_rng(seed)
+
+    # ---- 1. skeleton: topology, directions, lengths ------------------------
+    if p.architecture == "excurrent":
+        par, axis, length, bud, n_stem = _excurrent_skeleton(p, rng)
+    else:
+        direction0 = UP + 0.03 * rng.standard_normal(3)
+        direction0 /= np.linalg.norm(direction0)
+        roll0 = rng.uniform(0, 2 * np.pi)
+        par, axis, bud = _budget_skeleton(p, rng, np.array([p.n_terminal]), direction0[None], np.array([roll0]))
+        length = bud ** p.length_exponent
+        length *= rng.uniform(0.85, 1.15, size=length.shape)
+        n_stem = 1
+
+    # ---- 2. continuation segments: split the longest limbs (not the stem) ---
+    n_extra = p.n_branch - par.size
+    if n_extra > 0:
+        par, axis, length, bud = _insert_continuations(par, axis, length, bud, n_extra, rng, n_stem, p.limb_bend)
+
+    # ---- 3. positions, trunk length, scale to height ----------------------
+    levels = _levels(_check_topology(par))
+    base = np.zeros((par.size, 3))
+
+    def place() -> np.ndarray:
+        for lv in levels[1:]:  # a loop over depth levels
+            q = par[lv]
+            base[lv] = base[q] + length[q][:, None] * axis[q]
+        return base + length[:, None] * axis
+
+    if p.architecture == "decurrent":
+        # Trunk length relative to the crown: place, measure the crown, then
+        # fix the trunk so that it is trunk_fraction of the total.
+        for _ in range(2):
+            tips = place()
+            crown_top = tips[:, 1].max() - tips[0, 1]
+            length[0] = p.trunk_fraction / (1.0 - p.trunk_fraction) * crown_top
+    tips = place()
+    scale = p.height_m / tips[:, 1].max()
+    base *= scale
+    length *= scale
+
+    # ---- 4. diameters by Eq. 1 from the tips down --------------------------
+    n_child = np.bincount(par[par >= 0], minlength=par.size)
+    terminals = np.flatnonzero(n_child == 0)
+    diam = np.zeros(par.size)
+    diam[terminals] = p.tip_diameter_m * rng.uniform(0.9, 1.1, size=terminals.size)
+    diam = _eq1_diameters(par, levels, diam, p.diameter_exponent)
+
+    # ---- 5. no two branches overlapping at rest ----------------------------
+    base, axis, _unresolved = separate_branches(par, base, axis, length, diam / 2.0, p.branch_clearance_m, n_stem)
+
+    # ---- 6. leaves and cluster planes ------------------------------------
+    frames = frames_from_axes(par, axis)
+    model_kwargs = _foliage(p, par, base, axis, length, diam / 2.0, terminals, rng, frames)
+    return build_model(par, base, axis, length, diam / 2.0, frames=frames, materials=p.materials, name=name,
+                       tree_key=(tree_key(name, p, seed),), tree_position=np.zeros((1, 3)), **model_kwargs)
+
+
+def tree_key(name: str, params: TreeParams, seed: int) -> str:
+    """Identity of a generated tree's geometry: the same name, parameters and
+    seed give the same tree (``TreeModel.tree_key``)."""
+    import hashlib
+
+    digest = hashlib.sha1(repr(params).encode()).hexdigest()[:10]
+    return f"{name}#{seed}#{digest}"
+
+
+SEPARATION_ROUNDS = 40
+"""Rounds of :func:`separate_branches` before it gives up on a pair."""
+SEPARATION_MAX_TURN = 0.3
+"""Largest turn of one branch in one round of :func:`separate_branches`, radians."""
+
+
+def separate_branches(par: np.ndarray, base: np.ndarray, axis: np.ndarray, length: np.ndarray, radius: np.ndarray,
+                      clearance: float, n_fixed: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Turn branches apart until no two that share no joint come closer than
+    ``r_i + r_j + clearance`` m at rest (their axes as segments).
+
+    For each such pair, one branch of the two chains (either branch, or its
+    parent or grandparent) is turned about its base, which carries its
+    subtree along, by the overlap plus a fifth: among those that a turn of
+    at most :data:`SEPARATION_MAX_TURN` separates, the one turned least often
+    so far (a twig wedged between two others then pushes them aside instead
+    of swinging from one to the other), then the one with the smallest
+    subtree. The first ``n_fixed`` branches (the trunk or stem) never turn.
+    Rounds repeat, each on the pose the last one left, until no pair is left
+    or :data:`SEPARATION_ROUNDS` have run. The roots keep their ``base``; the
+    other bases follow from the axes and lengths, one depth level at a time.
+
+    Returns:
+        the new ``base`` and ``axis`` (copies), and the (p, 2) pairs still
+        too close (none for every preset).
+    """
+    from treesway.contacts import capsule_pairs, closest_points
+
+    axis = np.array(axis, np.float64)
+    base = np.array(base, np.float64)
+    levels = _levels(_check_topology(par))
+    size = np.ones(par.size, np.int64)  # branches in each subtree
+    for lv in levels[:0:-1]:
+        np.add.at(size, par[lv], size[lv])
+
+    def place() -> np.ndarray:
+        for lv in levels[1:]:  # a loop over depth levels
+            q = par[lv]
+            base[lv] = base[q] + length[q][:, None] * axis[q]
+        return base + length[:, None] * axis
+
+    turns = np.zeros(par.size, np.int64)  # how often each branch has turned
+    pairs = np.zeros((0, 2), np.int64)
+    for _ in range(SEPARATION_ROUNDS):  # a loop over rounds; each round a loop over the (few) pairs
+        tip = place()
+        pairs = capsule_pairs(base, tip, radius, par, clearance)
+        if pairs.shape[0] == 0:
+            break
+        dist, vec, s_i, s_j = closest_points(pairs, base, tip)
+        moved: set[int] = set()
+        for (i, j), d, v, si, sj in zip(pairs.tolist(), dist, vec, s_i, s_j):
+            if _chain_moved(par, i, moved) or _chain_moved(par, j, moved):
+                continue  # stale: a branch it hangs from turned this round
+            need = 1.2 * (radius[i] + radius[j] + clearance - d) + 1e-4
+            if d > 1e-9:
+                n = v / d
+            else:
+                n = np.cross(axis[i], axis[j])
+                n = n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-9 else _perp(axis[i][None])[0]
+            best = None
+            for b0, away, frac in ((i, n, si), (j, -n, sj)):
+                b, lever = b0, frac * length[b0]
+                for _up in range(3):  # the branch, its parent, its grandparent
+                    if b < n_fixed or b < 0:
+                        break
+                    perp = away - np.dot(away, axis[b]) * axis[b]
+                    reach = lever * np.linalg.norm(perp)
+                    if reach > 1e-9 and need / reach <= SEPARATION_MAX_TURN:
+                        key = (int(turns[b]), int(size[b]), need / reach)
+                        if best is None or key < best[0]:
+                            best = (key, b, perp / np.linalg.norm(perp))
+                    lever = length[par[b]] if par[b] >= 0 else 0.0
+                    b = int(par[b])
+            if best is None:
+                continue
+            (_, _, turn), b, perp = best
+            axis[b] = _unit((axis[b] + np.tan(turn) * perp)[None])[0]
+            moved.add(b)
+            turns[b] += 1
+    else:
+        tip = place()
+        pairs = capsule_pairs(base, tip, radius, par, clearance)
+    place()
+    return base, axis, pairs
+
+
+def _chain_moved(par: np.ndarray, i: int, moved: set[int]) -> bool:
+    """Branch ``i`` or one of its ancestors is in ``moved``."""
+    while i >= 0:
+        if i in moved:
+            return True
+        i = int(par[i])
+    return False
+
+
+def _horizontal_side(d: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to each row of ``d`` and horizontal (any
+    perpendicular for a vertical row)."""
+    h = _cross(UP[None, :], d)
+    n = np.linalg.norm(h, axis=1)
+    out = _perp(d)
+    ok = n > 1e-6
+    out[ok] = h[ok] / n[ok, None]
+    return out
+
+
+def _budget_skeleton(p: TreeParams, rng: np.random.Generator, root_budget: np.ndarray, root_axis: np.ndarray,
+                     root_roll: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Binary forks by tip budgets below one or more roots (parent -1): parent
+    index, unit direction and tip budget of each branch; the roots are the
+    first rows and children come after their parent. The budgets are split in
+    a loop over forks on integers only; the directions are then computed one
+    depth level at a time."""
+    n_root = root_budget.size
+    n_fork = int(root_budget.sum()) - n_root
+    draws = _draws(rng, n_fork, _FORK_DRAWS)
+    share = (p.split_min + (p.split_max - p.split_min) * draws[:, 0]).tolist()
+
+    parent = [-1] * n_root
+    budget = [int(b) for b in root_budget]
+    depth = [0] * n_root
+    root_of = list(range(n_root))
+    # fork f splits branch fork_node[f] into branches n_root + 2f (major) and n_root + 2f + 1 (minor)
+    fork_node: list[int] = []
+    stack = list(range(n_root))[::-1]
+    while stack:
+        i = stack.pop()
+        b = budget[i]
+        if b == 1:
+            continue
+        b_minor = min(max(round(b * share[len(fork_node)]), 1), b // 2)
+        fork_node.append(i)
+        parent += [i, i]
+        budget += [b - b_minor, b_minor]
+        depth += [depth[i] + 1, depth[i] + 1]
+        root_of += [root_of[i], root_of[i]]
+        stack += [len(parent) - 2, len(parent) - 1]
+
+    par = np.array(parent, np.int64)
+    bud = np.array(budget, np.float64)
+    total = np.asarray(root_budget, np.float64)[np.array(root_of)]  # the budget of each branch's root
+    axis = np.zeros((par.size, 3))
+    roll = np.zeros(par.size)
+    axis[:n_root], roll[:n_root] = root_axis, root_roll
+    forks = np.array(fork_node, np.int64)
+    jit = np.radians(p.angle_jitter_deg)
+    if p.flat_sprays:
+        roll_step = np.pi
+    else:
+        roll_step = GOLDEN_ANGLE if p.roll_step_deg is None else np.radians(p.roll_step_deg)
+    if forks.size == 0:
+        return par, axis, bud
+    for f in _levels(np.array(depth)[forks]):  # a loop over depth levels
+        i = forks[f]
+        d = axis[i]
+        side = _rotate(_horizontal_side(d) if p.flat_sprays else _perp(d), d, roll[i])
+        cross = _cross(d, side)
+        cross_norm = np.linalg.norm(cross, axis=1, keepdims=True)
+        for k, (ang, sgn) in enumerate(((p.major_angle_deg, -1.0), (p.minor_angle_deg, 1.0))):
+            c = n_root + 2 * f + k
+            a = np.radians(ang) + jit * draws[f, 1 + 2 * k]
+            nd = _rotate(d, cross * sgn / cross_norm, a)
+            frac = 1.0 - bud[c] / total[c]
+            nd = _unit(nd + p.phototropism * UP)
+            horiz = nd - nd[:, 1:2] * UP
+            h = np.linalg.norm(horiz, axis=1, keepdims=True)
+            ok = h[:, 0] > 1e-6
+            nd[ok] = _unit(nd[ok] + p.droop * frac[ok, None] ** 3 * (horiz[ok] / h[ok] - nd[ok]))
+            if p.twig_droop > 0.0:  # pendulous: thin twigs hang
+                w = (p.twig_droop / bud[c])[:, None]
+                nd = _unit((1.0 - w) * nd - w * UP + 1e-3 * _horizontal_side(nd))
+            axis[c] = nd
+            roll[c] = roll[i] + roll_step + 0.3 * draws[f, 2 + 2 * k]
+    return par, axis, bud
+
+
+def _excurrent_skeleton(p: TreeParams, rng: np.random.Generator):
+    """One stem of internodes ``whorl_spacing_m`` long from the crown base
+    (``trunk_fraction`` of the height) to the top, a whorl of primary branches
+    at each node, each a tip-budget subtree scaled to the reach of a conical
+    crown. Returns parent, unit direction, length (m), budget and the number
+    of stem segments (the first rows: 0 the bole, the last the leader)."""
+    h = p.height_m
+    z0 = p.trunk_fraction * h
+    n_whorl = max(1, int((h - z0) / p.whorl_spacing_m))
+    gaps = p.whorl_spacing_m * rng.uniform(0.85, 1.15, size=n_whorl - 1)
+    z = z0 + np.concatenate([[0.0], np.cumsum(gaps)])
+    z = z[z < h - 0.3 * p.whorl_spacing_m]
+    n_whorl = z.size
+    n_stem = n_whorl + 1
+    stem_len = np.diff(np.concatenate([[0.0], z, [h]]))
+    stem_axis = _unit(UP + 0.01 * rng.standard_normal((n_stem, 3)))
+
+    # primaries: whorl by whorl, evenly round the stem from a random start
+    per_whorl = np.clip(p.branches_per_whorl + rng.integers(-1, 2, size=n_whorl), 1, None)
+    whorl = np.repeat(np.arange(n_whorl), per_whorl)
+    slot = np.concatenate([np.arange(k) for k in per_whorl])
+    start = rng.uniform(0.0, 2.0 * np.pi, size=n_whorl)
+    az = start[whorl] + 2.0 * np.pi * slot / per_whorl[whorl] + rng.uniform(-0.25, 0.25, size=whorl.size)
+    t = (z[whorl] - z0) / max(h - z0, 1e-9)  # 0 at the crown base, 1 at the top
+    theta = np.radians(p.whorl_angle_base_deg + (p.whorl_angle_top_deg - p.whorl_angle_base_deg) * t)
+    theta += np.radians(p.angle_jitter_deg) * rng.standard_normal(whorl.size)
+    prim_axis = np.stack([np.sin(theta) * np.cos(az), np.cos(theta), np.sin(theta) * np.sin(az)], axis=1)
+    reach = 0.5 * p.crown_width_ratio * (h - z0) * (1.0 - t) + 0.05 * p.whorl_spacing_m
+    # each primary's share of the tips grows with the area it covers (reach^2); the leader keeps one
+    weight = reach**2 / np.sum(reach**2)
+    n_tip = max(p.n_terminal - 1, whorl.size)
+    prim_budget = _apportion(n_tip, weight)
+
+    sub_par, sub_axis, sub_bud = _budget_skeleton(p, rng, prim_budget, prim_axis, np.zeros(whorl.size))
+    sub_len = sub_bud ** p.length_exponent * rng.uniform(0.85, 1.15, size=sub_bud.size)
+    # scale each primary's subtree to its reach (horizontal distance of its farthest tip)
+    levels = _levels(_check_topology(sub_par))
+    sub_root = np.arange(sub_par.size)
+    rel = np.zeros((sub_par.size, 3))
+    for lv in levels[1:]:
+        q = sub_par[lv]
+        sub_root[lv] = sub_root[q]
+        rel[lv] = rel[q] + sub_len[q][:, None] * sub_axis[q]
+    tip = rel + sub_len[:, None] * sub_axis
+    far = np.zeros(whorl.size)
+    np.maximum.at(far, sub_root, np.hypot(tip[:, 0], tip[:, 2]))
+    sub_len *= (reach / np.maximum(far, 1e-9))[sub_root]
+
+    # assemble: the stem chain first, then the subtrees (their roots hang from the stem node of their whorl)
+    # (stem segment k ends at whorl k's node)
+    par = np.concatenate([np.arange(-1, n_stem - 1), np.where(sub_par >= 0, sub_par + n_stem, whorl[sub_root])])
+    axis = np.concatenate([stem_axis, sub_axis])
+    length = np.concatenate([stem_len, sub_len])
+    bud = np.concatenate([n_tip + 1 - np.concatenate([[0], np.cumsum(np.bincount(whorl, weights=prim_budget,
+                                                                                minlength=n_whorl))]),
+                          sub_bud])
+    return par, axis, length, bud, n_stem
+
+
+def _apportion(total: int, weight: np.ndarray) -> np.ndarray:
+    """Integers >= 1 summing to ``total`` (>= len(weight)), in proportion to
+    ``weight`` (largest remainders)."""
+    n = weight.size
+    raw = (total - n) * weight
+    out = np.floor(raw).astype(np.int64)
+    out[np.argsort(out - raw)[: total - n - int(out.sum())]] += 1
+    return out + 1
+
+
+def _insert_continuations(par, axis, length, bud, n_extra, rng, n_fixed: int = 1, bend: float = 0.12):
+    """Split ``n_extra`` segments (longest first, never the first ``n_fixed``:
+    the trunk or stem; ties to the lowest index) in two, the outer half bent by
+    ``bend`` toward +Y (negative: down) so that the limb curves. The new
+    segment takes over the children of the one it continues."""
+    bends = rng.standard_normal((n_extra, 3))
+    n0 = par.size
+    par = np.concatenate([par, np.zeros(n_extra, par.dtype)])
+    axis = np.concatenate([axis, np.zeros((n_extra, 3))])
+    length = np.concatenate([length, np.zeros(n_extra)])
+    bud = np.concatenate([bud, np.zeros(n_extra)])
+    heap = [(-float(length[i]), i) for i in range(n_fixed, n0)]
+    heapq.heapify(heap)
+    for k in range(n_extra):  # a loop over new segments, not over branches
+        _, i = heapq.heappop(heap)
+        j = n0 + k
+        half = length[i] / 2.0
+        length[i] = length[j] = half
+        par[np.flatnonzero(par[:j] == i)] = j  # j continues i; i's children now hang from j
+        par[j] = i
+        axis[j] = _unit(axis[i] + bend * UP + 0.05 * bends[k])
+        bud[j] = bud[i]
+        heapq.heappush(heap, (-float(half), i))
+        heapq.heappush(heap, (-float(half), j))
+    return par, axis, length, bud
+
+
+def _eq1_diameters(par: np.ndarray, levels: list[np.ndarray], diam: np.ndarray, a: float) -> np.ndarray:
+    """Eq. 1 from the tips down: ``d**a = sum(d_child**a)`` at every branch with
+    children (a single-child continuation keeps its diameter); ``diam`` holds
+    the terminals' diameters."""
+    diam = diam.copy()
+    acc = np.zeros(par.size)
+    for lv in levels[:0:-1]:  # deepest level first; a level's diameters are final when it is reached
+        np.add.at(acc, par[lv], diam[lv] ** a)
+        q = np.unique(par[lv])
+        diam[q] = acc[q] ** (1.0 / a)
+    return diam
+
+
+def _foliage(p: TreeParams, par, base, axis, length, radius, terminals, rng, frames) -> dict:
+    """Leaves along the outer part of each terminal branch, and the cluster
+    plane(s) fitted to them: normal = mean leaf normal, area = shelter x sum of
+    leaf areas, everything local to the branch ``frames`` (parallel transport,
+    handed on to build_model). All leaves at once: one row per leaf, terminal
+    by terminal."""
+    n_per = p.leaves_per_terminal
+    if n_per == 0 or terminals.size == 0:
+        return {}
+    nt = terminals.size
+    draws = _draws(rng, nt * n_per, _LEAF_DRAWS)
+    t = np.repeat(terminals, n_per)
+    j = np.tile(np.arange(n_per), nt)
+    f = frames[t]
+    # Worked in each branch's local frame (its axis is +Y): the same vectors
+    # as in the world, turned by the frame, without turning each one back.
+    s = length[t] * (0.3 + 0.7 * (j + 0.5) / n_per)
+    az = j * GOLDEN_ANGLE + (-0.3 + 0.6 * draws[:, 0])
+    radial = np.stack([np.cos(az), np.zeros_like(az), np.sin(az)], axis=1)
+    up = f[:, 1, :]  # the world's +Y in the branch frame
+    # petiole: outward from the branch, a little forward along it (world-space jitter)
+    pet = radial + 0.3 * _local(f, draws[:, 1:4])
+    pet[:, 1] += 0.5
+    pet = _unit(pet)
+    # blade normal: mostly up (leaves face the sky), tilted with the petiole
+    nrm = up - _dot(up, pet) * pet
+    flat = np.linalg.norm(nrm, axis=1) < 1e-3
+    if flat.any():  # petiole straight up: any perpendicular, picked in the world as the loop did
+        pet_world = np.einsum("nij,nj->ni", f[flat], pet[flat])
+        nrm[flat] = _local(f[flat], _perp(pet_world))
+    nrm = _rotate(_unit(nrm), pet, 0.35 * draws[:, 4])
+    offset = (radius[t] * 0.5)[:, None] * radial + p.petiole_m * pet
+    offset[:, 1] += s
+    leaf_rot = np.stack([_cross(nrm, pet), nrm, pet], axis=2)
+    size = 1.0 + p.leaf_size_jitter * (-1.0 + 2.0 * draws[:, 5])
+    ll = p.leaf_length_m * size
+    lw = p.leaf_width_m * size
+
+    # cluster planes: leaves grouped by azimuth sector, one plane per non-empty group
+    k = p.planes_per_cluster
+    sector = np.floor(k * ((az % (2 * np.pi)) / (2 * np.pi))).astype(np.int64) % k
+    group = np.repeat(np.arange(nt), n_per) * k + sector
+    weighted = nrm * (ll * lw)[:, None]
+    nm = np.stack([np.bincount(group, weights=weighted[:, c], minlength=nt * k) for c in range(3)], axis=1)
+    area = np.bincount(group, weights=np.pi / 4.0 * ll * lw, minlength=nt * k)
+    keep = np.flatnonzero(np.bincount(group, minlength=nt * k) > 0)
+    pb = terminals[keep // k]
+    pn = _unit(nm[keep])  # already local: a branch's leaves share its frame
+    return dict(
+        leaf_branch=t, leaf_offset=offset, leaf_rot=leaf_rot, leaf_length=ll, leaf_width=lw,
+        plane_branch=pb, plane_area=p.cluster_shelter * area[keep], plane_normal=pn,
+    )
+
+
+def generated_params(n_branch: int) -> TreeParams:
+    """Generator parameters for a tree of about ``n_branch`` branches with the
+    paper's ratio of terminals to branches (used by the benchmarks)."""
+    n_term = max(1, int(round(n_branch * 546 / 1160)))
+    return replace(TreeParams(), n_terminal=n_term, n_branch=max(n_branch, 2 * n_term - 1),
+                   leaves_per_terminal=0)

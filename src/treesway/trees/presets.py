@@ -1,0 +1,161 @@
+"""The named trees: one registry and one maker.
+
+``PRESETS`` names every tree :func:`make_tree` grows: ``paper`` (the paper's
+broadleaf: 1160 branches, 546 leaf-bearing terminal branches, 30 leaves each,
+16,380 leaves, 10 m), ``small`` (31 branches, for tests), and the species of
+:mod:`treesway.trees.species` (``conifer``, ``broadleaf``, ``birch``,
+``sapling``, ``beech``), each also as ``NAME-leafless`` (the same skeleton, no
+leaves)::
+
+    from treesway.trees import make_tree
+    tree = make_tree("conifer", seed=3, scale=1.2, overrides={"whorl_spacing_m": 0.4})
+
+Generator parameters of a preset with overrides (:func:`tree_params`), a tree
+grown taller (:func:`scaled_params`) and overrides read from a TOML file
+(``--tree-params``, :func:`load_tree_params`) live here too.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import fields, replace
+from typing import Any
+
+from treesway import validate
+from treesway.model import Materials, TreeModel, without_leaves
+from treesway.trees.generate import TreeParams, generate_tree
+from treesway.trees.species import SPECIES
+from treesway.validate import ParameterError
+
+PRESET_PARAMS: dict[str, TreeParams] = {
+    "paper": TreeParams(),
+    "small": TreeParams(n_terminal=12, n_branch=31, leaves_per_terminal=6, height_m=3.0,
+                        tip_diameter_m=0.010),
+    **{name: TreeParams(**sp.generator_kwargs()) for name, sp in SPECIES.items()},
+}
+"""The generator parameters of each preset, by name (without ``-leafless``)."""
+
+PRESETS = tuple(x for name in PRESET_PARAMS for x in (name, f"{name}-leafless"))
+"""Every name :func:`make_tree` takes."""
+
+
+def make_tree(name: str, seed: int = 0, scale: float = 1.0, overrides: Mapping[str, Any] | None = None,
+              planes_per_cluster: int = 1, *, where: str = "") -> TreeModel:
+    """One individual of a species or preset.
+
+    Args:
+        name: a name of :data:`PRESETS` (``paper``, ``conifer``,
+            ``birch-leafless``, ...).
+        seed: which individual (>= 0). Default 0.
+        scale: size factor, > 0.05 and <= 20 (see :func:`scaled_params`).
+            Default 1.
+        overrides: generator parameters to change (see :func:`apply_overrides`).
+            Default none.
+        planes_per_cluster: leaf-cluster planes per terminal branch, 1-30: each
+            cluster split by leaf azimuth (the paper's future work; same
+            leaves, same total area). Default 1 (the paper; an
+            ``overrides["planes_per_cluster"]`` applies when this is 1).
+        where: prefix of error messages (e.g. the file the overrides came from).
+
+    Returns:
+        the tree, standing at the origin. Its ``tree_name`` is the preset name
+        without ``-leafless`` (a species name: the renderer picks its leaf look
+        by it), with ``-leafless`` for the leafless variant.
+
+    Raises:
+        ParameterError: an unknown name, override or out-of-range value, naming it.
+    """
+    k = validate.integer("planes per cluster", planes_per_cluster, min=1, max=30)
+    if k != 1:
+        overrides = {**(overrides or {}), "planes_per_cluster": k}
+    p = tree_params(name, overrides, scale, where=where)
+    seed = validate.integer("tree seed", seed, min=0)
+    base = name.removesuffix("-leafless")
+    model = generate_tree(p, seed=seed, name=base)
+    return without_leaves(model, name=name) if name.endswith("-leafless") else model
+
+
+def tree_params(name: str, overrides: Mapping[str, Any] | None = None, scale: float = 1.0,
+                where: str = "") -> TreeParams:
+    """The generator parameters of preset ``name`` (a species, ``paper`` or
+    ``small``; ``-leafless`` ignored) with ``overrides`` applied (any
+    :class:`TreeParams` field; ``materials`` a mapping of :class:`Materials`
+    fields) and grown ``scale`` times as tall. Errors name the key; ``where``
+    (e.g. a file name) prefixes them."""
+    base = validate.choice("preset", name, PRESETS).removesuffix("-leafless")
+    p = PRESET_PARAMS[base]
+    if overrides:
+        p = apply_overrides(p, overrides, where=where)
+    s = validate.number("scale", scale, min=0.05, max=20.0, min_inclusive=False)
+    if s != 1.0:
+        p = scaled_params(p, s)
+    try:
+        return p.validated()
+    except ParameterError as e:
+        raise ParameterError(f"{where}{e}") from None
+
+
+def scaled_params(p: TreeParams, s: float) -> TreeParams:
+    """A tree ``s`` times as tall: height and whorl spacing times ``s``, and
+    twig (hence every) diameter times ``s ** 1.5``, so that DBH grows as
+    height^1.5 (elastic similarity, McMahon 1973); leaves keep their size. The
+    generator grows it, so stiffness and mass follow the new geometry
+    (frequencies fall about as ``s ** -0.5``)."""
+    return replace(p, height_m=p.height_m * s, whorl_spacing_m=p.whorl_spacing_m * s,
+                   tip_diameter_m=p.tip_diameter_m * s**1.5)
+
+
+def apply_overrides(p: TreeParams, overrides: Mapping[str, Any], where: str = "") -> TreeParams:
+    """``p`` with the given fields replaced; unknown keys and values of the
+    wrong kind raise ParameterError naming the key."""
+    names = [f.name for f in fields(TreeParams)]
+    mat_names = [f.name for f in fields(Materials)]
+    changes: dict[str, Any] = {}
+    for key, value in overrides.items():
+        if key == "materials":
+            if not isinstance(value, Mapping):
+                raise ParameterError(f"{where}materials: got {value!r}, expected a table of "
+                                     f"{', '.join(mat_names)}")
+            for mk in value:
+                if mk not in mat_names:
+                    raise ParameterError(f"{where}materials.{mk}: unknown key, expected one of "
+                                         f"{', '.join(mat_names)}")
+            try:
+                changes["materials"] = replace(changes.get("materials", p.materials), **dict(value)).validated()
+            except ParameterError as e:
+                raise ParameterError(f"{where}materials.{e}") from None
+            continue
+        if key not in names:
+            raise ParameterError(f"{where}{key}: unknown key, expected one of {', '.join(names)}")
+        default = getattr(p, key)
+        if isinstance(default, bool) and not isinstance(value, bool):
+            raise ParameterError(f"{where}{key}: got {value!r}, expected true or false")
+        if isinstance(default, str) and not isinstance(value, str):
+            raise ParameterError(f"{where}{key}: got {value!r}, expected a string")
+        if isinstance(default, (int, float)) and not isinstance(default, bool) and (
+                isinstance(value, (bool, str)) or not isinstance(value, (int, float))):
+            raise ParameterError(f"{where}{key}: got {value!r}, expected a number")
+        changes[key] = value
+    q = replace(p, **changes)
+    try:
+        return q.validated()
+    except ParameterError as e:
+        raise ParameterError(f"{where}{e}") from None
+
+
+def load_tree_params(path) -> dict[str, Any]:
+    """The overrides in a TOML file (``--tree-params``): top-level keys are
+    TreeParams fields, a ``[materials]`` table holds Materials fields. Keys
+    are checked when applied (:func:`apply_overrides`)."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+    except OSError as e:
+        raise ParameterError(f"--tree-params: cannot read {str(path)!r}: {e.strerror or e}") from None
+    try:
+        return tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ParameterError(f"--tree-params: {str(path)!r} is not valid TOML: {e}") from None

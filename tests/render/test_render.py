@@ -1,0 +1,250 @@
+"""Offscreen rendering, video output and bad input of ``treesway render``.
+
+Needs an OpenGL 3.3 context without a display (EGL; Mesa's software renderer
+is enough); skipped with a reason where none can be created."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("moderngl")
+
+from treesway.cli import main  # noqa: E402
+from treesway.scene import Scene  # noqa: E402
+from treesway.wind import WindParams  # noqa: E402
+
+W, H = 320, 240
+
+
+
+
+def _frames(ctx, preset="small", seed=0, times=(1.0,), size=(W, H), method="aero"):
+    from treesway.render.camera import camera_for
+    from treesway.render.gl import RenderTarget
+    from treesway.render.renderer import TreeRenderer
+
+    scene = Scene.from_preset(preset, method=method, wind=WindParams(speed=6.0), seed=seed)
+    r = TreeRenderer(ctx, scene.model)
+    target = RenderTarget(ctx, size)
+    cam = camera_for(scene.model, "front")
+    out = []
+    dt = 1 / 30
+    for t in times:
+        while scene.time < t - 1e-9:
+            scene.advance(dt)
+        r.update(scene)
+        target.clear()
+        r.render(cam, target)
+        out.append(target.read())
+    target.release()
+    return out
+
+
+def _masks(img):
+    f = img.astype(np.float64)
+    r, g, b = f[..., 0], f[..., 1], f[..., 2]
+    sky = (b > r + 25) & (b > g) & (b > 140)
+    leaf = (g > r + 8) & (g > b + 8)
+    return sky, leaf
+
+
+def test_offscreen_frame_is_plausible(ctx):
+    (img,) = _frames(ctx, "paper", times=(0.5,))
+    assert img.shape == (H, W, 3) and img.dtype == np.uint8
+    sky, green = _masks(img)
+    # sky fills the top rows (apart from the crown), blue-ish
+    top = img[: H // 8].reshape(-1, 3).astype(float)
+    assert sky[: H // 8].mean() > 0.5, "top of the frame should be sky"
+    assert top[:, 2].mean() > top[:, 0].mean() + 20
+    # the tree: compare against the same view with no tree drawn (sky + ground only)
+    from treesway.render.camera import camera_for
+    from treesway.render.gl import RenderTarget
+    from treesway.render.renderer import TreeRenderer
+
+    scene = Scene.from_preset("paper", wind=WindParams(speed=6.0))
+    r = TreeRenderer(ctx, scene.model, show_arrow=False)
+    r.show_bark = False
+    r.show_leaves = False
+    t = RenderTarget(ctx, (W, H))
+    r.update(scene)
+    t.clear()
+    r.render(camera_for(scene.model, "front"), t)
+    empty = t.read()
+    silhouette = np.abs(img.astype(int) - empty.astype(int)).sum(axis=2) > 40
+    share = silhouette.mean()
+    assert 0.05 < share < 0.6, f"tree covers {share:.1%} of the frame"
+    # leaves are green-ish: most of the crown pixels above the horizon line
+    crown = silhouette[: H // 2]
+    assert green[: H // 2][crown].mean() > 0.6
+
+
+def test_tree_moves_and_same_seed_is_identical(ctx):
+    a0, a1 = _frames(ctx, "small", seed=3, times=(1.0, 2.0))
+    b0, b1 = _frames(ctx, "small", seed=3, times=(1.0, 2.0))
+    assert np.array_equal(a0, b0) and np.array_equal(a1, b1)
+    diff = np.abs(a0.astype(int) - a1.astype(int)).sum(axis=2) > 30
+    assert diff.mean() > 0.002, "two frames a second apart should differ"
+
+
+def test_msaa_target(ctx):
+    from treesway.render.gl import RenderTarget
+
+    t = RenderTarget(ctx, (64, 48), samples=4)
+    t.clear()
+    assert t.read().shape == (48, 64, 3)
+    t.release()
+
+
+def test_mp4_and_gif_have_frame_count_and_size(tmp_path, ctx):
+    import av
+    from PIL import Image
+
+    mp4 = tmp_path / "v.mp4"
+    assert main(["render", "--preset", "small", "--seconds", "0.5", "--fps", "20", "--size", "160x96",
+                 "--warmup", "0", "--quiet", "-o", str(mp4)]) == 0
+    with av.open(str(mp4)) as c:
+        s = c.streams.video[0]
+        frames = list(c.decode(s))
+        assert len(frames) == 10
+        assert (frames[0].width, frames[0].height) == (160, 96)
+        assert s.codec_context.name == "h264"
+    gif = tmp_path / "v.gif"
+    assert main(["render", "--preset", "small-leafless", "--seconds", "0.4", "--fps", "10", "--size", "100x80",
+                 "--quiet", "-o", str(gif)]) == 0
+    with Image.open(gif) as im:
+        assert im.size == (100, 80)
+        assert im.n_frames == 4
+    folder = tmp_path / "frames"
+    assert main(["render", "--preset", "small", "--seconds", "0.2", "--fps", "10", "--size", "64x48",
+                 "--quiet", "-o", str(folder)]) == 0
+    assert sorted(p.name for p in folder.iterdir()) == [".treesway-frames", "frame_00000.png", "frame_00001.png"]
+    assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]
+
+
+def test_compare_side_by_side(tmp_path, ctx, capsys):
+    from PIL import Image
+
+    out = tmp_path / "cmp.png"
+    assert main(["render", "--preset", "small", "--compare", "aero,spring", "--size", "320x160", "--quiet",
+                 "-o", str(out)]) == 0
+    assert "side by side: aero | spring" in capsys.readouterr().out  # the summary names what it compared
+    img = np.asarray(Image.open(out))
+    assert img.shape == (160, 320, 3)
+    left, right = img[:, :160].astype(int), img[:, 160:].astype(int)
+    assert np.abs(left - right).sum(axis=2).mean() > 0.5  # different motion (and captions)
+    out2 = tmp_path / "cmp2.png"
+    assert main(["render", "--preset", "small", "--compare", "leafy,leafless", "--size", "320x160", "--quiet",
+                 "-o", str(out2)]) == 0
+    img = np.asarray(Image.open(out2)).astype(int)
+    _, gl = _masks(img[:, :160])
+    _, gr = _masks(img[:, 160:])
+    assert gl[:60].sum() > gr[:60].sum() + 40  # the leafless half has no leaves (above the horizon)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--size", "0x0"], "--size"),
+    (["--size", "abc"], "--size"),
+    (["-o", "OUT/x.avi"], "unknown output type"),
+    (["--compare", "aero,leafy"], "--compare"),
+    (["--camera", "sideways"], "--camera"),
+    (["--fps", "0"], "--fps"),
+])
+def test_bad_input_is_one_line(tmp_path, capsys, argv, needle):
+    argv = [a.replace("OUT", str(tmp_path)) for a in argv]
+    if "-o" not in argv:
+        argv += ["-o", str(tmp_path / "x.mp4")]
+    assert main(["render", "--preset", "small", "--quiet", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err and err.startswith("treesway render: error:")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unwritable_output(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        import os
+
+        if os.access(ro, os.W_OK):
+            pytest.skip("running as a user who can write anywhere")
+        assert main(["render", "--preset", "small", "--quiet", "-o", str(ro / "x.mp4")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert f"cannot create a file in {str(ro)!r}" in err and len(err.splitlines()) == 1
+    finally:
+        ro.chmod(0o700)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or not os.path.isdir("/proc/self"),
+                    reason="needs Linux /proc")
+@pytest.mark.parametrize("out", ["/proc/x.mp4", "/proc/frames"])
+def test_unwritable_output_even_for_root(capsys, out):
+    """Root passes os.access on /proc but cannot create files there: the check
+    must use a real file, and fail before any GL or simulation work."""
+    assert main(["render", "--preset", "small", "--quiet", "-o", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway render: error: -o: cannot create a file in '/proc' (")
+    assert len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["--fps", "-1"], "--fps: got -1, expected a number >= 1 (frames/s)"),
+    (["--seconds", "0"], "--seconds: got 0, expected a number > 0 (s)"),
+    (["--warmup", "-2.5"], "--warmup: got -2.5, expected a number >= 0 (s)"),
+    (["--fps", "fast"], "--fps: got 'fast', expected a number (frames/s)"),
+])
+def test_numbers_in_errors_read_as_typed(tmp_path, capsys, argv, line):
+    assert main(["render", "--preset", "small", "--quiet", *argv, "-o", str(tmp_path / "x.mp4")]) == 2
+    assert capsys.readouterr().err.strip() == f"treesway render: error: {line}"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_folders_are_created_and_frames_folder_has_the_usual_mode(tmp_path, capsys, ctx):
+    mask = os.umask(0o022)
+    try:
+        folder = tmp_path / "a" / "b" / "frames"
+        assert main(["render", "--preset", "small", "--seconds", "0.1", "--fps", "10", "--size", "32x32",
+                     "--warmup", "0", "--quiet", "-o", str(folder)]) == 0
+    finally:
+        os.umask(mask)
+    assert (folder.stat().st_mode & 0o777) == 0o755
+    assert sorted(p.name for p in folder.iterdir()) == [".treesway-frames", "frame_00000.png"]  # + the marker
+    assert sorted(p.name for p in folder.parent.iterdir()) == ["frames"]
+    assert "1 frame," in capsys.readouterr().out  # singular
+
+
+def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path, capsys, ctx):
+    out = tmp_path / "still.png"
+    assert main(["render", "--preset", "small", "--size", "32x32", "--warmup", "0", "-o", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert cap.err == ""
+    assert cap.out.startswith(f"wrote {out}: 1 frame, 32x32")
+    assert (out.stat().st_mode & 0o777) == 0o666 & ~_umask()
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def test_missing_gl_is_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("TREESWAY_GL_BACKEND", "no-such-backend")
+    assert main(["render", "--preset", "small", "--quiet", "-o", str(tmp_path / "x.mp4")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "OpenGL" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_import_treesway_does_not_load_gl():
+    import subprocess
+    import sys
+
+    code = ("import sys, treesway, treesway.cli, treesway.render.command; treesway.cli.build_parser(); "
+            "print(any(m.split('.')[0] in ('moderngl', 'moderngl_window', 'av', 'PIL') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
