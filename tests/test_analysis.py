@@ -174,7 +174,7 @@ def test_analyze_crash_is_not_a_failed_claim(tmp_path, capsys, monkeypatch):
 
 
 def test_import_treesway_does_not_load_matplotlib():
-    code = "import sys, treesway, treesway.analysis.command; print('matplotlib' in sys.modules)"
+    code = "import sys, treesway, treesway.cli.analyze; print('matplotlib' in sys.modules)"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "False"
 

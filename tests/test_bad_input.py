@@ -241,7 +241,7 @@ def test_view_refuses_a_tree_too_slow_to_step_live(tmp_path, capsys, monkeypatch
 def test_a_long_run_is_announced_before_it_starts(capsys, monkeypatch):
     """A huge --warmup: the estimated cost is printed, then the run starts
     (stopped here by the stand-in for the simulation)."""
-    import treesway.cli as cli
+    import treesway.cli.simulate as cli
 
     def started(*a, **k):
         raise KeyboardInterrupt

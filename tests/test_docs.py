@@ -37,13 +37,13 @@ def test_api_pages_document_the_public_names(site):
     out, _ = site
     pages = {
         "api/scene.html": ["treesway.scene.Scene", "treesway.scene.Scene.from_file", "treesway.scene.Scene.bake",
-                           "treesway.clip.Clip"],
+                           "treesway.scene.clip.Clip"],
         "api/render.html": ["treesway.render.Renderer", "treesway.render.Renderer.frame",
                             "treesway.render.camera.Camera"],
         "api/export.html": ["treesway.export.api.save", "treesway.export.motion.bake",
                             "treesway.export.write.export"],
-        "api/scenefile.html": ["treesway.scenefile.load_scene", "treesway.scenefile.build_forest",
-                               "treesway.scenefile.SceneSpec"],
+        "api/scenefile.html": ["treesway.scene.file.load_scene", "treesway.scene.file.build_forest",
+                               "treesway.scene.file.SceneSpec"],
         "api/notebook.html": ["treesway.notebook.show", "treesway.notebook.compare", "treesway.notebook.info"],
     }
     for page, ids in pages.items():

@@ -201,7 +201,7 @@ def _bounded(*values):
 
 def _stand_ins(mp):
     import treesway.analysis.run as analysis_run
-    import treesway.cli as cli
+    import treesway.cli.simulate as cli
     import treesway.export.motion as motion
     import treesway.render.context as context
     import treesway.render.headless as headless

@@ -438,7 +438,7 @@ def test_export_file_gets_the_usual_mode(tmp_path, motion):
 
 
 def test_command_module_is_light():
-    code = ("import sys, treesway.export.command; "
+    code = ("import sys, treesway.cli.export; "
             "print(any(m in sys.modules for m in ('pygltflib', 'treesway.export.gltf', 'treesway.export.motion')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"

@@ -348,7 +348,7 @@ def test_vat_page_plays_the_pose_of_the_glb(tmp_path):
         missing = pytest.fail if __import__("os").environ.get("TREESWAY_REQUIRE_CHROMIUM") == "1" else pytest.skip
         missing("needs node, chromium and `npm ci --prefix tools` (three, playwright-core)")
     PIL = pytest.importorskip("PIL.Image")
-    sys.path.insert(0, str(root / "tools"))
+    sys.path.insert(0, str(root / "scripts"))
     from export_pictures import serve
 
     mo = bake(Scene.from_preset(preset="small", seed=2), 1.0, FPS, warmup_s=1.0)
@@ -394,7 +394,7 @@ def test_compact_glb_page_shows_the_float_glb(tmp_path):
         missing = pytest.fail if __import__("os").environ.get("TREESWAY_REQUIRE_CHROMIUM") == "1" else pytest.skip
         missing("needs node, chromium and `npm ci --prefix tools` (three, playwright-core)")
     PIL = pytest.importorskip("PIL.Image")
-    sys.path.insert(0, str(root / "tools"))
+    sys.path.insert(0, str(root / "scripts"))
     from export_pictures import serve
 
     mo = bake(Scene.from_preset(preset="small", seed=2), 1.0, FPS, warmup_s=1.0)

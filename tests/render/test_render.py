@@ -244,7 +244,7 @@ def test_import_treesway_does_not_load_gl():
     import subprocess
     import sys
 
-    code = ("import sys, treesway, treesway.cli, treesway.render.command; treesway.cli.build_parser(); "
+    code = ("import sys, treesway, treesway.cli, treesway.cli.render, treesway.cli.view; treesway.cli.build_parser(); "
             "print(any(m.split('.')[0] in ('moderngl', 'moderngl_window', 'av', 'PIL') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"

@@ -25,13 +25,13 @@ import importlib
 from typing import Any
 
 _LAZY = {"BakedMotion": "motion", "bake": "motion", "FORMATS": "write", "ExportResult": "write",
-         "check_output_path": "write", "export": "write", "GltfOptions": "gltf"}
-_LAZY["save"] = "api"  # the one-call convenience: scene -> file
+         "check_output_path": "write", "export": "write", "GltfOptions": "options"}
+_LAZY["save"] = "api"  # the one bake path, of Python and of `treesway export`: scene -> file
 __all__ = sorted(_LAZY)
 
 
 def __getattr__(name: str) -> Any:
-    # lazy, so that ``treesway.cli.export`` (parsing only) loads nothing heavy
+    # lazy, so that importing the package (the command line's parsing) loads nothing heavy
     if name in _LAZY:
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

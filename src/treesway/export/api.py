@@ -128,9 +128,9 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             (needs ``treesway[distributed]``). Default None: in this process.
         scheduler: bake on the existing Dask cluster whose scheduler is at
             this address (``tcp://host:8786``). Default None.
-        check: called with the :class:`ExportPlan` after the checks above and
-            before anything is created or simulated (the command line's cost
-            estimate). Default None.
+        check: called with the :class:`ExportPlan` once it is planned, before
+            the memory check and before anything is created or simulated (the
+            command line's cost estimate and its own memory message). Default None.
         max_joints_name: how errors name the joint budget. Default ``max_joints``.
 
     Returns:
@@ -147,6 +147,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
     """
     ep = plan_export(scene, path, seconds=seconds, fps=fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s,
                      gltf_options=gltf_options, leaf_angles=leaf_angles, max_joints_name=max_joints_name)
+    if check is not None:  # the caller's checks first: their messages name what the caller was given
+        check(ep)
     if not memory_limit_gib > 0:
         raise ParameterError(f"memory_limit_gib: got {memory_limit_gib!r}, expected a number of GiB above 0")
     if ep.series_bytes > memory_limit_gib * 2**30:
@@ -156,8 +158,6 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         from .distributed import need_distributed
 
         need_distributed("scheduler" if scheduler is not None else "workers")
-    if check is not None:
-        check(ep)
     check_output_path(ep.path)  # create the folder, prove a file can be made there: before the bake
     ran = None
     if workers is None and scheduler is None:

@@ -8,9 +8,9 @@ as an (H, W, 3) uint8 array::
         rgb = r.frame(camera="front")
 
 Importing this package loads nothing heavy (``Renderer`` is imported when it
-is first used, and GL when one is made): :mod:`treesway.cli.render`
-registers ``treesway render`` and ``treesway view`` and imports GL only when a
-command runs. The pieces:
+is first used, and GL when one is made); the commands ``treesway render`` and
+``treesway view`` are :mod:`treesway.cli.render` and :mod:`treesway.cli.view`,
+which import GL only when they run. The pieces:
 
 - :mod:`.api`: :class:`Renderer`, frames as arrays;
 - :mod:`.context`: headless (EGL) OpenGL context with a clear error;
@@ -47,7 +47,7 @@ __all__ = ["Camera", "Renderer"]
 
 
 def __getattr__(name: str) -> Any:
-    # lazy, so that ``treesway.cli.render`` (parsing only) imports no renderer code
+    # lazy, so that importing the package (the command line's parsing) loads no renderer code
     if name in _LAZY:
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
