@@ -258,7 +258,8 @@ OPTIONS = {
 TEXT = st.one_of(
     st.floats(min_value=0.0, max_value=100.0).map(lambda v: f"{v:.3g}"), st.integers(0, 40).map(str),
     st.sampled_from(["1e308", "-1e308", "nan", "inf", "-inf", "0", "-0", "1e-320", "1e-9", "abc", "", " ", "1,2,3",
-                     "1e7", "3", "0.001", "99999999999999999999", "0x10", "1_000", "\u0663", "1e5", "100000",
+                     "1e7", "3", "0.001", "99999999999999999999", "0x10", "1_000", "\u0663", "\u00b2", "--5", "\uff11",
+                     "1e5", "100000",
                      "30,5,1e308", "0,95,10", "10,10,1e4", "small", "small-leafless", "sapling", "aero", "spring",
                      "leafy,leafless", "aero,spring", "1280x720", "0x0", "16x16", "8192x8192", "2", "0.5", "-1"]),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
@@ -319,3 +320,39 @@ def test_command_line_values_pass_or_give_one_line(tmp_path_factory, argv):
         return
     assert rc == 2 and _is_one_line_error(argv[0], err), (argv, rc, err)
     assert not [p for p in tmp.rglob("*") if p.is_file()], "a refused run left a file"
+
+
+# ---------------------------------------------------------------------------
+# integers spelt with other digits than 0-9
+# ---------------------------------------------------------------------------
+
+_TREE_INTEGERS = ["--forest", "--planes-per-cluster", "--tree-seed"]
+INTEGER_FLAGS = {  # every flag of every command that takes an integer
+    "info": _TREE_INTEGERS,
+    "simulate": [*_TREE_INTEGERS, "--threads", "--seed"],
+    "render": [*_TREE_INTEGERS, "--threads", "--seed", "--samples", "--size"],
+    "view": [*_TREE_INTEGERS, "--threads", "--seed", "--samples", "--size"],
+    "export": [*_TREE_INTEGERS, "--threads", "--seed", "--flutter-targets", "--tube-sides", "--max-joints",
+               "--workers"],
+    "analyze": ["--planes-per-cluster", "--tree-seed", "--seeds"],
+}
+# int() takes '\u0663' (Arabic-Indic three) and '\uff11' (a fullwidth one); '\u00b2'.isdigit() is true
+# and int('\u00b2') raises; '--5' passed a check that stripped every '-'
+NOT_ASCII_INTEGERS = ["\u00b2", "\u00b3", "\u0663", "\uff11", "1\u0663", "--5", "+-3", "\u0663x\u0663"]
+
+
+@pytest.mark.parametrize("cmd, flag", [(c, f) for c, flags in INTEGER_FLAGS.items() for f in flags])
+@pytest.mark.parametrize("value", NOT_ASCII_INTEGERS)
+def test_integer_flags_take_only_ascii_digits(tmp_path, cmd, flag, value):
+    if flag == "--size" and "x" not in value:
+        value = f"{value}x{value}"
+    out = {"render": ["-o", str(tmp_path / "x.mp4")], "export": ["-o", str(tmp_path / "x.glb")],
+           "analyze": ["-o", str(tmp_path / "an")]}.get(cmd, [])
+    with pytest.MonkeyPatch.context() as mp:
+        _stand_ins(mp)
+        try:
+            rc, _, err = _call([cmd, "--preset=small", f"{flag}={value}", *out])
+        except _Reached:
+            raise AssertionError(f"{cmd} {flag}={value!r} was accepted") from None
+    assert rc == 2 and _is_one_line_error(cmd, err), (rc, err)
+    assert f"{flag}: got {value!r}" in err, err

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 from collections.abc import Iterable
 
 MAX_SECONDS = 1.0e5
@@ -34,6 +35,10 @@ MAX_BRANCHES = 1_000_000
 """Most branches in a tree."""
 MAX_LEAVES = 5_000_000
 """Most leaves (and most leaf-cluster planes) in a tree."""
+
+
+_INTEGER_TEXT = re.compile(r"[+-]?[0-9]{1,30}", re.ASCII)
+"""An integer as a command line may spell it."""
 
 
 class ParameterError(ValueError):
@@ -98,12 +103,13 @@ def integer(name: str, value: object, *, min: int | None = None, max: int | None
             text: bool = False) -> int:
     """Return ``value`` as an int within bounds (a float with an integer value
     is accepted), or raise ParameterError. ``text``: digits in a string are
-    accepted (command lines)."""
+    accepted (command lines): ASCII only, an optional sign and at most 30
+    digits (``int()`` would also take other scripts' digits, such as '\u0663')."""
     value = _scalar(name, value, "an integer", "", text)
     if isinstance(value, str):
         t = value.strip()
-        if not (t.lstrip("-").isdigit() and len(t) <= 30):
-            raise ParameterError(f"{name}: got {_show(value)}, expected an integer")
+        if not _INTEGER_TEXT.fullmatch(t):
+            raise ParameterError(f"{name}: got {_show(value)}, expected an integer (digits 0-9)")
         value = int(t)
     if isinstance(value, numbers.Integral):
         v = int(value)

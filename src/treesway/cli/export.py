@@ -52,10 +52,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"length of that cross-fade, s (default {DEFAULT_LOOP_FADE_S:g})")
     g = p.add_argument_group("glTF")
     g.add_argument("--no-leaves", action="store_true", help="leave the leaves out of the .glb")
-    g.add_argument("--flutter-targets", type=int, default=DEFAULT_FLUTTER_TARGETS, metavar="K",
+    g.add_argument("--flutter-targets", default=DEFAULT_FLUTTER_TARGETS, metavar="K",
                    help=f"morph targets per leaf cluster for the leaf flutter, 0 for rigid leaves "
                         f"(default {DEFAULT_FLUTTER_TARGETS})")
-    g.add_argument("--tube-sides", type=int, default=DEFAULT_TUBE_SIDES, metavar="N",
+    g.add_argument("--tube-sides", default=DEFAULT_TUBE_SIDES, metavar="N",
                    help=f"vertices per ring of a trunk's tube; two fewer per depth level, at least 5 "
                         f"(default {DEFAULT_TUBE_SIDES}, as the renderer)")
     g.add_argument("--rig", default="skin", metavar="R",
@@ -126,8 +126,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"treesway export: note: {seconds:g} s at {fps:g} frames/s is {seconds * fps:g} frame intervals; "
               f"the clip is {n_frames - 1} intervals ({length:.4g} s)", file=sys.stderr)
     gopt = GltfOptions(leaves=not args.no_leaves,
-                       flutter_targets=validate.integer("--flutter-targets", args.flutter_targets, min=0, max=32),
-                       tube_sides=validate.integer("--tube-sides", args.tube_sides, min=3, max=64),
+                       flutter_targets=validate.integer("--flutter-targets", args.flutter_targets, min=0, max=32,
+                                                        text=True),
+                       tube_sides=validate.integer("--tube-sides", args.tube_sides, min=3, max=64, text=True),
                        rig=validate.choice("--rig", args.rig, RIGS),
                        max_joints=None if args.max_joints is None else
                        validate.integer("--max-joints", args.max_joints, min=1, max=65535, text=True),

@@ -7,6 +7,7 @@ give the same motion (and, on the same GL, the same pixels).
 
 from __future__ import annotations
 
+import re
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -74,7 +75,7 @@ def parse_size(text: object) -> tuple[int, int]:
     """``"WxH"`` -> (w, h), each 16..8192 pixels; ParameterError otherwise."""
     s = str(text).strip().lower().replace("\u00d7", "x")
     parts = s.split("x")
-    ok = len(parts) == 2 and all(p.strip().isdigit() for p in parts)
+    ok = len(parts) == 2 and all(re.fullmatch("[0-9]{1,6}", p.strip()) for p in parts)  # ASCII digits only
     if ok:
         w, h = int(parts[0]), int(parts[1])
         if 16 <= w <= 8192 and 16 <= h <= 8192:
