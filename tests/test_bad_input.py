@@ -363,3 +363,51 @@ def test_deep_copy_of_the_example_still_loads(tmp_path):
     p.write_text(json.dumps(d2))
     assert load_tree(p).n_plane == 2
     assert load_tree(save_tree(load_tree(EXAMPLE), tmp_path / "t.npz")).n_leaf == 80
+
+
+# ---------------------------------------------------------------------------
+# names from files are printed with their control characters escaped
+# ---------------------------------------------------------------------------
+
+ESCAPE = "\x1b]0;pwned\x07\x1b[2J\x9b1m\x7f"  # retitle the terminal, clear it, a C1 CSI, DEL
+
+
+def _no_control(text: str) -> None:
+    bad = [c for c in text if (ord(c) < 0x20 and c != "\n") or 0x7F <= ord(c) <= 0x9F]
+    assert not bad, repr(text)
+
+
+def test_a_tree_file_name_is_printed_escaped(tmp_path, capsys):
+    p = _tree(tmp_path, lambda d: d.__setitem__("name", f"y{ESCAPE}"))
+    assert main(["info", "--tree", str(p)]) == 0
+    out = capsys.readouterr().out
+    _no_control(out)
+    assert "y\\x1b]0;pwned\\x07" in out
+    assert main(["simulate", "--tree", str(p), "--seconds", "0.5", "--dt", "0.05", "--warmup", "0"]) == 0
+    out = capsys.readouterr().out
+    _no_control(out)
+    assert out.startswith("y\\x1b]0;pwned")
+    out_file = tmp_path / f"x{ESCAPE}.glb"
+    assert main(["export", "--tree", str(p), "--seconds", "0.2", "--fps", "10", "--warmup", "0", "--quiet",
+                 "-o", str(out_file)]) == 0
+    out = capsys.readouterr().out
+    _no_control(out)
+    assert "y\\x1b]0;pwned" in out and "x\\x1b]0;pwned" in out and out_file.exists()
+
+
+def test_a_scene_file_name_is_printed_escaped(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(f'name = "{ESCAPE.encode("unicode_escape").decode().replace(chr(92) + "x", chr(92) + "u00")}"\n'
+                 '[[tree]]\npreset = "small"\n[[tree]]\npreset = "small"\nposition = [20.0, 0.0, 0.0]\n')
+    assert main(["info", "--scene", str(p)]) == 0
+    out = capsys.readouterr().out
+    _no_control(out)
+    assert "\\x1b]0;pwned\\x07" in out
+
+
+def test_an_error_quoting_a_name_is_one_escaped_line(tmp_path, capsys):
+    missing = tmp_path / f"t{ESCAPE}\nsecond line.json"
+    main(["info", "--tree", str(missing)])
+    err = capsys.readouterr().err
+    _no_control(err.rstrip("\n"))
+    assert len(err.strip().splitlines()) == 1 and err.startswith("treesway info: error: "), err

@@ -132,6 +132,17 @@ def choice(name: str, value: object, allowed: Iterable[str]) -> str:
     return str(value)
 
 
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f]")
+
+
+def printable(text: object) -> str:
+    """``text`` with every control character (C0, DEL, C1) written as its
+    escape (``\\x1b``, ``\\n``), the way ``repr`` writes it: a name from a file
+    or the command line printed with it cannot move the cursor, retitle or
+    clear the terminal, or add a line."""
+    return _CONTROL.sub(lambda m: repr(m.group())[1:-1], str(text))
+
+
 def _unit(unit: str) -> str:
     return f" ({unit})" if unit else ""
 

@@ -118,7 +118,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         print("treesway analyze: internal error (traceback above); exit status 3", file=sys.stderr)
         return EXIT_INTERNAL_ERROR
     m = result.metrics
-    print(f"{m['settings']['tree']}: {len(m['cases'])} cases x {seeds} seed(s), {params.seconds:g} s each "
+    tree = validate.printable(m["settings"]["tree"])
+    print(f"{tree}: {len(m['cases'])} cases x {seeds} seed(s), {params.seconds:g} s each "
           f"(warm-up {params.warmup:g} s); wind {options.wind_label(wind, args)}")
     for name, c in m["cases"].items():
         print(f"  {name:18s} RMS down {c['rms_downwind_m'] * 100:6.2f}  cross {c['rms_crosswind_m'] * 100:6.2f}  "
@@ -136,7 +137,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                   f"RMS total {c['rms_total_m']['off'] * 100:5.2f} -> {c['rms_total_m']['on'] * 100:5.2f} cm")
     for goal in m["goals"]:
         print(goal["line"])
-    print(f"wrote {paths['metrics']}, {paths['report']} and {len(paths['plots'])} plots")
+    print(f"wrote {validate.printable(paths['metrics'])}, {validate.printable(paths['report'])} and "
+          f"{len(paths['plots'])} plots")
     passed = all_passed(m)
     if not passed and params.seconds < SHORT_RUN_S:
         print(f"note: {params.seconds:g} s a case is a short run: the claims and goals are statistics of the "

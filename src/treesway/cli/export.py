@@ -168,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
                    memory_limit_gib=MEMORY_LIMIT_GIB if limit is None else limit,
                    workers=workers, scheduler=args.scheduler, check=check, max_joints_name="--max-joints")
     except DistributedBakeError as e:
-        print(f"treesway export: error: {e}", file=sys.stderr)
+        print(f"treesway export: error: {validate.printable(e)}", file=sys.stderr)
         return 3
     motion_frames, clip_s = n_frames, (n_frames - 1) / fps
     ran = res.distributed
@@ -177,7 +177,8 @@ def run(args: argparse.Namespace) -> int:
     size = res.size_bytes
     human = f"{size / 1e6:.2f} MB" if size >= 1e5 else f"{size / 1e3:.1f} kB"
     what = f"{motion_frames} frames at {fps:g} fps ({clip_s:g} s{', looped' if args.loop else ''})"
-    print(f"wrote {path} ({human}, {size} bytes): {model.name}, {model.n_branch} branches, {what}, "
+    print(f"wrote {validate.printable(path)} ({human}, {size} bytes): {validate.printable(model.name)}, "
+          f"{model.n_branch} branches, {what}, "
           f"in {wall:.1f} s")
     if ran is not None:
         print(f"  baked on {ran['workers']} Dask worker{'s' if ran['workers'] != 1 else ''}: {model.n_tree} trees in "

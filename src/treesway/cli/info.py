@@ -9,6 +9,7 @@ import numpy as np
 
 from treesway.cli import options
 from treesway.trees.info import tree_info
+from treesway.validate import printable
 
 
 def add_parser(sub) -> None:
@@ -35,9 +36,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(clean, indent=2))
     else:
         limb_what = "main limbs (trunk fixed)" if info["trunk_fixed"] else "trunk (swaying)"
-        print(f"{'forest' if info.get('n_trees', 1) > 1 else 'tree':16s}{info['name']}")
+        print(f"{'forest' if info.get('n_trees', 1) > 1 else 'tree':16s}{printable(info['name'])}")
         if "n_trees" in info:
-            kinds = ", ".join(f"{n} {k}" for k, n in info["species"].items())
+            kinds = ", ".join(f"{n} {printable(k)}" for k, n in info["species"].items())
             print(f"trees           {info['n_trees']}: {kinds}")
         print(f"branches        {info['n_branches']} ({info['n_terminal']} terminal), depth {info['depth']}")
         print(f"leaves          {info['n_leaves']} on {info['n_planes']} cluster planes, "

@@ -15,7 +15,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from treesway.validate import ParameterError, SimulationError
+from treesway.validate import ParameterError, SimulationError, printable
 from treesway.version import __version__
 
 EXIT_SIMULATION_FAILED = 3
@@ -54,11 +54,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with handle_signals():  # SIGTERM and SIGHUP clean up like Ctrl-C
             return int(args.func(args) or 0)
-    except ParameterError as e:
-        print(f"treesway {args.command}: error: {e}", file=sys.stderr)
+    except ParameterError as e:  # a name from a file or the command line in it: its control characters escaped
+        print(f"treesway {args.command}: error: {printable(e)}", file=sys.stderr)
         return 2
     except SimulationError as e:  # the state went non-finite: one line, not a traceback
-        print(f"treesway {args.command}: error: {e}", file=sys.stderr)
+        print(f"treesway {args.command}: error: {printable(e)}", file=sys.stderr)
         return EXIT_SIMULATION_FAILED
     except KeyboardInterrupt as e:
         what = "terminated" if isinstance(e, Terminated) else "interrupted"
@@ -70,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as e:  # a file system problem no check caught: still one line
-        print(f"treesway {args.command}: error: {e.strerror or e}"
-              f"{': ' + str(e.filename) if getattr(e, 'filename', None) else ''}", file=sys.stderr)
+        print(printable(f"treesway {args.command}: error: {e.strerror or e}"
+                        f"{': ' + str(e.filename) if getattr(e, 'filename', None) else ''}"), file=sys.stderr)
         return 2
 

@@ -141,9 +141,14 @@ def _wind_name(args: argparse.Namespace | None) -> str | None:
     return " ".join(str(name).replace("-", " ").replace("_", " ").split()) if name else None
 
 
+def _printable_name(args: argparse.Namespace | None) -> str | None:
+    name = _wind_name(args)
+    return None if name is None else validate.printable(name)
+
+
 def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
     """How the wind reads in a command's output."""
-    name = _wind_name(args)
+    name = _printable_name(args)
     what = f"{name}: " if name else ""
     gusts = ""
     if wind.gust > 0 or wind.gust_direction_deg > 0:

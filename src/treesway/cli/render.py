@@ -11,6 +11,7 @@ from pathlib import Path
 
 from treesway.cli import options
 from treesway.cli.options import typed as _typed
+from treesway.validate import printable
 
 DEFAULT_OUT = "out/treesway.mp4"
 
@@ -94,7 +95,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 
         ctx = create_headless_context()
     except GLUnavailable as e:
-        print(f"treesway render: error: {e}", file=sys.stderr)
+        print(f"treesway render: error: {printable(e)}", file=sys.stderr)
         return 1
     samples = options.samples_from_args(args, 0 if is_software(ctx) else 4)
     settings = RenderSettings(seconds=seconds, fps=fps, size=size, camera=camera, compare=args.compare,
@@ -106,10 +107,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     finally:
         gl = renderer_string(ctx)
         ctx.release()
-    print(f"wrote {stats['path']}: {_plural(stats['frames'], 'frame')}, {size[0]}x{size[1]}, "
+    print(f"wrote {printable(stats['path'])}: {_plural(stats['frames'], 'frame')}, {size[0]}x{size[1]}, "
           f"{stats['fps']:.1f} frames/s ({gl})")
     trees = _plural(model.n_tree, "tree")
     methods = f"{dyn.method} method" if args.compare is None else \
         "side by side: " + " | ".join(m.strip() for m in str(args.compare).split(","))
-    print(f"  {model.name}, {trees}, {methods}, wind {options.wind_label(wind, args)}")
+    print(f"  {printable(model.name)}, {trees}, {methods}, wind {options.wind_label(wind, args)}")
     return 0

@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(out, indent=2))
     else:
         trees = f" ({out['n_trees']} trees)" if out["n_trees"] > 1 else ""
-        print(f"{out['tree']}{trees}: {out['method']} method, {out['seconds']:.1f} s simulated "
+        print(f"{validate.printable(out['tree'])}{trees}: {out['method']} method, {out['seconds']:.1f} s simulated "
               f"(warm-up {out['warmup_s']:.1f} s), wind {options.wind_label(wind, args)}")
         print("terminal-branch tip RMS about the mean:")
         print(f"  downwind   {out['rms_downwind_m'] * 100:8.3f} cm")

@@ -33,7 +33,7 @@ import numpy as np
 
 from treesway.dynamics import DynamicsParams
 from treesway.model import TreeModel, without_leaves
-from treesway.validate import ParameterError, SimulationError
+from treesway.validate import ParameterError, SimulationError, printable
 from treesway.wind import WindParams
 
 HELP = ("Left/Right wind dir   Up/Down speed   T/G turbulence   B/V beta\n"
@@ -228,7 +228,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             except (OSError, ValueError) as e:
                 reason = getattr(e, "strerror", None) or " ".join(str(e).split())
                 self.message = f"screenshot not saved: cannot write into {str(screenshot_dir)!r} ({reason})"
-                print(f"treesway view: warning: {self.message}", file=sys.stderr, flush=True)
+                print(f"treesway view: warning: {printable(self.message)}", file=sys.stderr, flush=True)
             else:
                 self.message = f"saved {path}"
             self._message_until = time.perf_counter() + 4.0
@@ -317,11 +317,11 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
     try:
         mglw.run_window_config(Viewer, args=["--window", "pyglet"])
     except ParameterError as e:  # a value refused while running: say which, not "no window"
-        print(f"treesway view: error: {e}", file=sys.stderr)
+        print(f"treesway view: error: {printable(e)}", file=sys.stderr)
         return 2
     except Exception as e:  # no usable display / GL in the window system
         msg = " ".join(str(e).split()) or type(e).__name__
-        print(f"treesway view: error: cannot open a window ({msg}); for headless video use "
+        print(f"treesway view: error: cannot open a window ({printable(msg)}); for headless video use "
               "`treesway render -o out/treesway.mp4`", file=sys.stderr)
         return 1
     return 0
