@@ -17,7 +17,8 @@ from treesway.contacts import (
 )
 from treesway.dynamics import DynamicsParams, Simulator
 from treesway.model import Materials, build_model, forest
-from treesway.trees.generate import PRESET_PARAMS, preset
+from treesway.trees.presets import PRESET_PARAMS
+from treesway.trees.presets import make_tree as preset
 from treesway.validate import ParameterError
 from treesway.wind import WindField, WindParams, named_wind
 
