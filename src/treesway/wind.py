@@ -23,7 +23,7 @@ a 1D cut), so each texture's 2D spectrum falls as ``|k|^-(beta+1)``;
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -110,6 +110,113 @@ def sample_wind_many(tex, mean, shift, texel: float, t: float,
         out[i, 2] = wz
 
 
+@njit(**INLINE)
+def _trilinear3(box, u: float, v: float, w: float) -> tuple[float, float, float]:
+    """Periodic trilinear lookup of the three components of ``box`` (3, nu, nv,
+    nw), every size a power of two (the indices wrap with a mask), at
+    ``(u, v, w)`` in cells."""
+    fu = math.floor(u)
+    fv = math.floor(v)
+    fw = math.floor(w)
+    au = u - fu
+    av = v - fv
+    aw = w - fw
+    mu = box.shape[1] - 1
+    mv = box.shape[2] - 1
+    mw = box.shape[3] - 1
+    i0 = int(fu) & mu
+    j0 = int(fv) & mv
+    k0 = int(fw) & mw
+    i1 = (i0 + 1) & mu
+    j1 = (j0 + 1) & mv
+    k1 = (k0 + 1) & mw
+    r0 = 0.0
+    r1 = 0.0
+    r2 = 0.0
+    for c in range(3):
+        b = box[c]
+        x00 = b[i0, j0, k0] + (b[i0, j0, k1] - b[i0, j0, k0]) * aw
+        x01 = b[i0, j1, k0] + (b[i0, j1, k1] - b[i0, j1, k0]) * aw
+        x10 = b[i1, j0, k0] + (b[i1, j0, k1] - b[i1, j0, k0]) * aw
+        x11 = b[i1, j1, k0] + (b[i1, j1, k1] - b[i1, j1, k0]) * aw
+        x0 = x00 + (x01 - x00) * av
+        x1 = x10 + (x11 - x10) * av
+        r = x0 + (x1 - x0) * au
+        if c == 0:
+            r0 = r
+        elif c == 1:
+            r1 = r
+        else:
+            r2 = r
+    return r0, r1, r2
+
+
+@njit(**INLINE)
+def sample_atmos(box, offsets, gust, atm, t: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The atmospheric wind at one point (docs/physics.md, "The atmospheric
+    wind"): the travelling directional wind ``W1(t - x.d / U_c)`` times the
+    height profile, plus the turbulence of a periodic 3-D box (components
+    along the wind, across it and up) frozen into the flow at ``U_c`` and
+    cross-faded between two random offsets every ``tau`` seconds. ``atm``
+    holds the scalars (see ``wind.ATM_*``)."""
+    dx = atm[0]
+    dz = atm[1]
+    along = x * dx + z * dz
+    cross = z * dx - x * dz
+    # the directional wind where the gust envelope is now: it travels at U_c
+    tg = t - along * atm[19]
+    ng = gust.shape[1]
+    gx = tg * atm[18]
+    fg = math.floor(gx)
+    wg = gx - fg
+    i0 = int(fg) % ng
+    i1 = (i0 + 1) % ng
+    g0 = gust[0, i0] + (gust[0, i1] - gust[0, i0]) * wg
+    g1 = gust[1, i0] + (gust[1, i1] - gust[1, i0]) * wg
+    speed = max(atm[12] * (1.0 + atm[13] * g0), 0.0)
+    if tg >= atm[17]:
+        speed += atm[16]
+    ang = atm[15] + atm[14] * g1
+    # the height profile: exponential in the canopy, log law above
+    h = atm[7]
+    zz = max(y, 0.0)
+    if zz >= h:
+        prof = math.log((zz - atm[9]) / atm[10]) * atm[11]
+        turb = 1.0
+    else:
+        e = zz / h - 1.0
+        prof = atm[22] * math.exp(atm[8] * e)
+        turb = math.exp(atm[20] * e)
+    # turbulence: the box moves with U_c; cross-fade between segment k's
+    # offset and k + 1's with energy-preserving weights (smoothstep in phase)
+    s = t * atm[6]
+    fk = math.floor(s)
+    f = s - fk
+    g = f * f * (3.0 - 2.0 * f)
+    wa = math.cos(0.5 * math.pi * g)
+    wb = math.sin(0.5 * math.pi * g)
+    mo = offsets.shape[0] - 1
+    k0 = int(fk) & mo
+    k1 = (k0 + 1) & mo
+    u = (along - atm[5] * t) * atm[2]
+    v = cross * atm[3]
+    w = y * atm[4]
+    a0, a1, a2 = _trilinear3(box, u + offsets[k0, 0], v + offsets[k0, 1], w + offsets[k0, 2])
+    b0, b1, b2 = _trilinear3(box, u + offsets[k1, 0], v + offsets[k1, 1], w + offsets[k1, 2])
+    tu = (wa * a0 + wb * b0) * turb
+    tv = (wa * a1 + wb * b1) * turb
+    tw = (wa * a2 + wb * b2) * turb
+    m = prof * speed
+    return (m * math.cos(ang) + tu * dx - tv * dz, tw, m * math.sin(ang) + tu * dz + tv * dx)
+
+
+@njit(**JIT)
+def sample_atmos_many(box, offsets, gust, atm, t: float, pts, out) -> None:
+    for i in range(pts.shape[0]):
+        wx, wy, wz = sample_atmos(box, offsets, gust, atm, t, pts[i, 0], pts[i, 1], pts[i, 2])
+        out[i, 0] = wx
+        out[i, 1] = wy
+        out[i, 2] = wz
 
 
 @dataclass(frozen=True)
@@ -140,6 +247,36 @@ class WindParams:
         step_gust_time_s: when the step gust starts, s of simulated time.
             Default 0.
         seed: seed of the textures. Default 0.
+        model: ``"paper"`` (Eqs. 20-21: the fields above) or ``"atmospheric"``
+            (a 3-D Mann turbulence box, a height profile and gusts that
+            travel with the wind; docs/physics.md, "The atmospheric wind").
+            Default ``"paper"``; the named winds and scene files default to
+            ``"atmospheric"``. The fields below are the atmospheric model's
+            (the paper model ignores them; the atmospheric model ignores
+            ``turbulence``, ``beta``, ``texture_size``, ``spatial_scale_m``
+            and ``component_scale``).
+        canopy_height_m: canopy height ``h``, m, 0.5-200: the height profile's
+            knee and the turbulence length scale. Default None: the Scene fills
+            in its trees' mean height (a bare WindField takes 10 m).
+        reference_height_m: height at which the mean speed is ``speed``, m,
+            0.5-1000. Default None: the canopy top (10 m is the Beaufort
+            scale's height).
+        intensity: turbulence intensity ``sigma_u / speed``, 0-2. Default None:
+            :func:`named_wind_intensity` of ``speed`` (IEC 61400-1 NTM).
+        length_scale_m: Mann's length scale ``L``, m, 0.1-1000. Default None:
+            IEC 61400-1 ``0.8 Lambda``, ``Lambda = 0.7 min(h, 60 m)``.
+        shear_gamma: Mann's eddy-lifetime (shear) parameter, 0-10. Default
+            3.9 (IEC 61400-1).
+        box_cells: cells of the periodic box along the wind, across it and up,
+            each a power of two, 4-4096. Default (1024, 64, 32).
+        box_resolved_hz: the along-wind cell is ``U_c / (8 f)`` (8 cells per
+            wavelength at this frequency), Hz, 0.05-20. Default 2, so the box
+            repeats along the wind every ``cells / (8 f)`` = 64 s of travel.
+        box_cell_m: the crosswind and vertical cell, m, 0.05-100. Default
+            None: ``h / 8``.
+        evolve_s: the turbulence cross-fades to a new random offset in the box
+            every this many seconds, 0.5-3600. Default None: half the time the
+            flow takes to cross the box (32 s with the defaults).
 
     Gusts follow 1/f^2 noise sampled at 2 samples/s (so ``W1`` changes over
     seconds, not milliseconds), one series for the speed and one for the
@@ -158,6 +295,16 @@ class WindParams:
     step_gust_mps: float = 0.0
     step_gust_time_s: float = 0.0
     seed: int = 0
+    model: str = "paper"
+    canopy_height_m: float | None = None
+    reference_height_m: float | None = None
+    intensity: float | None = None
+    length_scale_m: float | None = None
+    shear_gamma: float = 3.9
+    box_cells: tuple[int, int, int] = (1024, 64, 32)
+    box_resolved_hz: float = 2.0
+    box_cell_m: float | None = None
+    evolve_s: float | None = None
 
     def validated(self) -> WindParams:
         validate.number("wind speed", self.speed, min=0.0, max=100.0, unit="m/s")
@@ -177,6 +324,34 @@ class WindParams:
         validate.number("step gust", self.step_gust_mps, min=-100.0, max=100.0, unit="m/s")
         validate.non_negative("step gust time", self.step_gust_time_s, "s")
         validate.integer("seed", self.seed, min=0)
+        validate.choice("wind model", self.model, WIND_MODELS)
+        if self.canopy_height_m is not None:
+            validate.number("canopy height", self.canopy_height_m, min=0.5, max=200.0, unit="m")
+        if self.reference_height_m is not None:
+            validate.number("reference height", self.reference_height_m, min=0.5, max=1000.0, unit="m")
+        if self.intensity is not None:
+            validate.number("turbulence intensity", self.intensity, min=0.0, max=2.0)
+        if self.length_scale_m is not None:
+            validate.number("turbulence length scale", self.length_scale_m, min=0.1, max=1000.0, unit="m")
+        validate.number("shear gamma", self.shear_gamma, min=0.0, max=10.0)
+        if not (isinstance(self.box_cells, (tuple, list)) and len(self.box_cells) == 3):
+            raise validate.ParameterError(f"box cells: got {self.box_cells!r}, expected three powers of two "
+                                          "(along the wind, across it, up)")
+        for c in self.box_cells:
+            n = validate.integer("box cells", c, min=4, max=4096)
+            if n & (n - 1):
+                raise validate.ParameterError(f"box cells: got {n}, expected a power of two, 4-4096")
+        validate.number("box resolved frequency", self.box_resolved_hz, min=0.05, max=20.0, unit="Hz")
+        if self.box_cell_m is not None:
+            validate.number("box cell", self.box_cell_m, min=0.05, max=100.0, unit="m")
+        if self.evolve_s is not None:
+            validate.number("evolve time", self.evolve_s, min=0.5, max=3600.0, unit="s")
+        if self.model == "atmospheric":
+            need = box_build_bytes(self.box_cells)
+            if need > MAX_BOX_BYTES:
+                raise validate.ParameterError(
+                    f"box cells: {tuple(int(c) for c in self.box_cells)} would take about {need / 2**30:.1f} GiB "
+                    f"to build (at most {MAX_BOX_BYTES / 2**30:.0f} GiB); use fewer cells")
         return self
 
     @property
@@ -207,6 +382,20 @@ class WindParams:
         validate.number("turbulence intensity", intensity, min=0.0, max=2.0)
         return WindParams(speed=speed, direction_deg=direction_deg, turbulence=3.7 * intensity * speed,
                           beta=5.0 / 3.0, component_scale=scale, seed=seed)
+
+
+WIND_MODELS = ("paper", "atmospheric")
+"""The wind models: the paper's Eqs. 20-21, and the atmospheric wind."""
+
+MAX_BOX_BYTES = 2 * 2**30
+"""The largest memory the build of an atmospheric box may take, bytes."""
+
+
+def box_build_bytes(cells: tuple[int, int, int]) -> int:
+    """About the peak memory of building a box of ``cells``, bytes: measured
+    (tracemalloc, 1024 x 64 x 32) at about 90 bytes a cell; the box kept
+    takes 12 bytes a cell (3 float32 components)."""
+    return 96 * int(np.prod(np.asarray(cells, np.int64)))
 
 
 NAMED_WINDS: dict[str, float] = {
@@ -246,20 +435,132 @@ def wind_names() -> tuple[str, ...]:
     return tuple(NAMED_WINDS)
 
 
-def named_wind(name: str, direction_deg: float = 0.0, seed: int = 0) -> WindParams:
+def named_wind(name: str, direction_deg: float = 0.0, seed: int = 0, model: str = "atmospheric") -> WindParams:
     """The wind of a Beaufort force by name (``"fresh breeze"``; ``fresh-breeze``
     and ``fresh_breeze`` work too): the force's mean speed (m/s at 10 m, about
     crown height of a 10 m tree), turbulence intensity from
     :func:`named_wind_intensity`, Kolmogorov's beta = 5/3 and the IEC component
-    ratios (:meth:`WindParams.realistic`)."""
+    ratios (:meth:`WindParams.realistic`), in the wind model ``model``
+    (default ``"atmospheric"``; ``"paper"``: Eqs. 20-21)."""
+    validate.choice("wind model", model, WIND_MODELS)
     key = " ".join(str(name).strip().lower().replace("-", " ").replace("_", " ").split())
     if key not in NAMED_WINDS:
         raise validate.ParameterError(f"--wind: got {name!r}, expected one of "
                                       f"{', '.join(n.replace(' ', '-') for n in NAMED_WINDS)} "
                                       "(spaces or underscores for the hyphens work too)")
     speed = NAMED_WINDS[key]
-    return WindParams.realistic(speed=speed, direction_deg=direction_deg, seed=seed,
-                                intensity=named_wind_intensity(speed))
+    return replace(WindParams.realistic(speed=speed, direction_deg=direction_deg, seed=seed,
+                                        intensity=named_wind_intensity(speed)), model=model)
+
+
+# ---------------------------------------------------------------------------
+# the atmospheric model: a Mann (1994) box, the canopy profile
+# ---------------------------------------------------------------------------
+
+CANOPY_ATTENUATION = 2.5
+"""``a`` of the in-canopy profile ``U(z) = U_h exp(a (z / h - 1))`` (Cionco
+1965; Finnigan 2000 gives 2-3 for most canopies)."""
+
+CANOPY_TURBULENCE_ATTENUATION = 1.0
+"""The same exponent for the turbulence inside the canopy: ``sigma`` falls
+more slowly than the mean (Finnigan 2000: ``sigma_u / u*`` from about 2 at
+the top to about 1 at 0.3 h), so the intensity grows toward the ground."""
+
+DISPLACEMENT = 0.7
+"""Zero-plane displacement of the log law above the canopy, ``d = 0.7 h``."""
+
+ROUGHNESS = 0.1
+"""Roughness length above the canopy, ``z0 = 0.1 h``."""
+
+SIGMA_RATIOS = (1.0, 0.8, 0.5)
+"""sigma_v / sigma_u and sigma_w / sigma_u: IEC 61400-1."""
+
+DEFAULT_CANOPY_M = 10.0
+"""The canopy height of a WindField built without one (the Scene gives its trees')."""
+
+N_OFFSETS = 4096
+"""Cross-fade segments before the offsets repeat (4096 x 32 s = 36 h with the defaults)."""
+
+# indices into WindField.atm (the compiled lookup's scalars)
+ATM_SIZE = 24
+
+
+def log_profile_shape(z: F64 | float, h: float) -> F64:
+    """Unnormalised profile ``S(z)``: ``ln((z - d) / z0)`` above the canopy,
+    ``ln((h - d) / z0) exp(a (z / h - 1))`` inside (continuous at ``h``)."""
+    z = np.maximum(np.asarray(z, np.float64), 0.0)
+    d, z0 = DISPLACEMENT * h, ROUGHNESS * h
+    top = np.log((h - d) / z0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        above = np.log(np.maximum(z - d, 1e-300) / z0)
+    out: F64 = np.where(z >= h, above, top * np.exp(CANOPY_ATTENUATION * (z / h - 1.0)))
+    return out
+
+
+def mann_length_scale(h: float) -> float:
+    """IEC 61400-1 (ed. 3, Annex C): ``L = 0.8 Lambda_1``, ``Lambda_1 = 0.7 min(z, 60 m)``, z = the canopy height."""
+    return 0.8 * 0.7 * min(h, 60.0)
+
+
+def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], length_m: float, gamma: float,
+             rng: np.random.Generator) -> NDArray[np.float32]:
+    """A periodic box of Mann (1994) sheared turbulence, (3, n1, n2, n3)
+    float32: components along axis 1 (the wind), 2 (across) and 3 (up), each
+    of unit standard deviation (the spectral tensor's shape, each component
+    scaled to 1).
+
+    Synthesis (Mann 1998, Eqs. 46-47): white Gaussian noise in each component
+    -> FFT -> multiplied by the square root ``C(k)`` of the sheared von
+    Karman tensor (eddy lifetime ``beta = gamma (kL)^(-2/3) /
+    sqrt(2F1(1/3, 17/6; 4/3; -(kL)^-2))``) -> inverse FFT. Coherence
+    between points is the one the 3-D spectrum implies."""
+    from scipy.special import hyp2f1
+
+    n1, n2, n3 = (int(c) for c in cells)
+    d1, d2, d3 = (float(c) for c in cell_m)
+    k1 = (2 * np.pi * np.fft.fftfreq(n1, d1))[:, None, None]
+    k2 = (2 * np.pi * np.fft.fftfreq(n2, d2))[None, :, None]
+    k3 = (2 * np.pi * np.fft.rfftfreq(n3, d3))[None, None, :]
+    noise = [np.fft.rfftn(rng.standard_normal((n1, n2, n3))) for _ in range(3)]
+    ksq = k1 * k1 + k2 * k2 + k3 * k3
+    ksq0 = ksq == 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # beta depends on kL alone: tabulated (log-spaced, 2049 points over
+        # 1e-3..1e4; linear in log kL between, relative error < 1e-5) --
+        # 2F1 at every wavenumber took most of the build
+        tab = np.linspace(-3.0, 4.0, 2049)
+        kt = 10.0 ** tab
+        bt = gamma * kt ** (-2.0 / 3.0) / np.sqrt(hyp2f1(1.0 / 3.0, 17.0 / 6.0, 4.0 / 3.0, -kt ** -2.0))
+        beta = np.interp(np.log10(np.maximum(np.sqrt(ksq) * length_m, 1e-3)), tab, bt)
+        k30 = k3 + beta * k1
+        k0sq = k1 * k1 + k2 * k2 + k30 * k30
+        kh2 = k1 * k1 + k2 * k2
+        c1 = beta * k1 * k1 * (k0sq - 2 * k30 * k30 + beta * k1 * k30) / (ksq * kh2)
+        c2 = k2 * k0sq / kh2 ** 1.5 * np.arctan2(beta * k1 * np.sqrt(kh2), k0sq - k30 * k1 * beta)
+        kr = np.where(k1 == 0, 0.0, k2 / np.where(k1 == 0, 1.0, k1))
+        zeta1 = np.where(k1 == 0, -beta, c1 - kr * c2)
+        zeta2 = np.where(k1 == 0, 0.0, kr * c1 + c2)
+        del c1, c2, kr, beta
+        kl0 = np.sqrt(k0sq) * length_m
+        energy = length_m ** (5.0 / 3.0) * kl0 ** 4 / (1.0 + kl0 * kl0) ** (17.0 / 6.0)
+        amp = np.sqrt(energy / (4 * np.pi)) / k0sq
+        amp = np.where(ksq0, 0.0, amp)
+        kk = np.where(ksq0, 0.0, k0sq / np.where(ksq0, 1.0, ksq))
+    n_a, n_b, n_c = noise
+    box = np.empty((3, n1, n2, n3), np.float32)
+    spec = (amp * (k2 * zeta1)) * n_a + (amp * (k30 - k1 * zeta1)) * n_b - (amp * k2) * n_c
+    box[0] = np.fft.irfftn(spec, (n1, n2, n3))
+    spec = (amp * (k2 * zeta2 - k30)) * n_a - (amp * (k1 * zeta2)) * n_b + (amp * k1) * n_c
+    box[1] = np.fft.irfftn(spec, (n1, n2, n3))
+    spec = (amp * kk * k2) * n_a - (amp * kk * k1) * n_b
+    box[2] = np.fft.irfftn(spec, (n1, n2, n3))
+    del spec, noise, n_a, n_b, n_c
+    for c in range(3):
+        box[c] -= box[c].mean(dtype=np.float64)
+        sd = float(box[c].std(dtype=np.float64))
+        if sd > 0:
+            box[c] /= sd
+    return box
 
 
 class WindField:
@@ -276,9 +577,28 @@ class WindField:
         shift: (4,) float64, texture shift velocities, m/s: A along x, B along
             z, C along z, C along x.
         texel: texel size, m.
+
+    Atmospheric model (``params.model == "atmospheric"``) only:
+
+    Attributes:
+        box: (3, n1, n2, n3) float32 Mann box in m/s (along the wind, across
+            it, up; sigma_u, sigma_v, sigma_w at and above the canopy top);
+            the paper model's is (3, 1, 1, 1) zeros.
+        offsets: (4096, 3) float64 random offsets into the box, cells, one per
+            cross-fade segment.
+        gust_table: (2, n) float64 the gust series (zeros when none).
+        atm: (24,) float64 the lookup's scalars.
+        canopy_height: ``h``, m; ``speed_at_canopy``: ``U_h``, m/s;
+        convection_speed: ``U_c``, the speed the gusts and the box travel at, m/s.
+        cell: the box's cells along, across and up, m; ``evolve_s`` the cross-fade time, s.
+
+    Memory: the box takes 12 bytes a cell (25 MB at the default 1024 x 64 x
+    32) and about 110 bytes a cell while it is built (about 3-5 s with two
+    cores). A sample costs two trilinear lookups (48 reads) and one log or exp.
     """
 
-    __slots__ = ("params", "textures", "mean", "shift", "texel", "_gust", "_frozen")
+    __slots__ = ("params", "textures", "mean", "shift", "texel", "_gust", "_frozen", "model", "box", "offsets",
+                 "gust_table", "atm", "canopy_height", "speed_at_canopy", "convection_speed", "cell", "evolve_s")
 
     def __setattr__(self, name: str, value) -> None:
         if getattr(self, "_frozen", False):
@@ -304,16 +624,77 @@ class WindField:
         self.texel = float(p.spatial_scale_m)
         # gusts: two periodic 1/f^2 series (speed, direction), 2 samples/s
         self._gust = noise_1d(4096, 2.0, rng, count=2) if (p.gust > 0 or p.gust_direction_deg > 0) else None
-        for a in (self.textures, self.mean, self.shift) + (() if self._gust is None else (self._gust,)):
+        self.model = 1 if p.model == "atmospheric" else 0
+        self._build_atmospheric(rng)
+        for a in (self.textures, self.mean, self.shift, self.box, self.offsets, self.gust_table, self.atm) + (
+                () if self._gust is None else (self._gust,)):
             a.setflags(write=False)
         self._frozen = True
+
+    def _build_atmospheric(self, rng: np.random.Generator) -> None:
+        p = self.params
+        h = float(p.canopy_height_m if p.canopy_height_m is not None else DEFAULT_CANOPY_M)
+        z_ref = float(p.reference_height_m if p.reference_height_m is not None else h)
+        s_ref = float(log_profile_shape(z_ref, h))
+        s_top = float(log_profile_shape(h, h))
+        self.canopy_height = h
+        self.speed_at_canopy = float(p.speed) * s_top / s_ref
+        self.convection_speed = max(self.speed_at_canopy, 0.5)
+        uc = self.convection_speed
+        cross = float(p.box_cell_m if p.box_cell_m is not None else h / 8.0)
+        self.cell = (uc / (8.0 * p.box_resolved_hz), cross, cross)
+        period = p.box_cells[0] * self.cell[0] / uc
+        self.evolve_s = float(p.evolve_s if p.evolve_s is not None else 0.5 * period)
+        atm = np.zeros(ATM_SIZE)
+        if self.model == 0:
+            self.box = np.zeros((3, 1, 1, 1), np.float32)
+            self.offsets = np.zeros((1, 3))
+            self.gust_table = np.zeros((2, 2))
+            self.atm = atm
+            return
+        intensity = p.intensity if p.intensity is not None else named_wind_intensity(p.speed)
+        sigma_u = intensity * float(p.speed)
+        length = p.length_scale_m if p.length_scale_m is not None else mann_length_scale(h)
+        # the box's own generator, after the paper fields' draws (which it does not change)
+        brng = seeds.rng(p.seed, "wind-box")
+        box = mann_box(p.box_cells, self.cell, length, p.shear_gamma, brng)
+        box *= np.asarray(SIGMA_RATIOS, np.float32)[:, None, None, None] * np.float32(sigma_u)
+        self.box = box
+        self.offsets = brng.uniform(0.0, 1.0, (N_OFFSETS, 3)) * np.asarray(p.box_cells, np.float64)
+        self.gust_table = np.ascontiguousarray(self._gust) if self._gust is not None else np.zeros((2, 2))
+        a = np.radians(p.direction_deg)
+        atm[0], atm[1] = np.cos(a), np.sin(a)
+        atm[2], atm[3], atm[4] = (1.0 / c for c in self.cell)
+        atm[5] = uc
+        atm[6] = 1.0 / self.evolve_s
+        atm[7] = h
+        atm[8] = CANOPY_ATTENUATION
+        atm[9] = DISPLACEMENT * h
+        atm[10] = ROUGHNESS * h
+        atm[11] = 1.0 / s_ref
+        atm[12] = p.speed
+        atm[13] = p.gust
+        atm[14] = np.radians(p.gust_direction_deg)
+        atm[15] = a
+        atm[16] = p.step_gust_mps
+        atm[17] = p.step_gust_time_s
+        atm[18] = self.GUST_RATE_HZ
+        atm[19] = 1.0 / uc
+        atm[20] = CANOPY_TURBULENCE_ATTENUATION
+        atm[22] = s_top / s_ref
+        self.atm = atm
+
+    def profile(self, z: F64 | float) -> F64:
+        """Mean speed at height ``z`` over ``speed`` (atmospheric model): 1 at the reference height."""
+        return log_profile_shape(z, self.canopy_height) * float(self.atm[11])
 
     GUST_RATE_HZ = 2.0
 
     def mean_at(self, t: float) -> F64:
         """The directional wind ``W1`` at time ``t`` (m/s): constant unless
         ``gust`` or ``gust_direction_deg`` is set, plus the step gust from
-        ``step_gust_time_s`` on."""
+        ``step_gust_time_s`` on. (The atmospheric model's ``W1`` at a point
+        ``x`` is this at ``t - x.d / U_c``, times the height profile.)"""
         p = self.params
         step = p.step_gust_mps * p.direction if (p.step_gust_mps and t >= p.step_gust_time_s) else None
         if self._gust is None:
@@ -332,6 +713,9 @@ class WindField:
         """Wind velocity (m, 3) in m/s at world points (m, 3) at time ``t`` s."""
         pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
         out = np.empty_like(pts)
+        if self.model == 1:
+            sample_atmos_many(self.box, self.offsets, self.gust_table, self.atm, float(t), pts, out)
+            return out
         sample_wind_many(self.textures, np.array(self.mean_at(t)), self.shift, self.texel, float(t), pts, out)
         return out
 

@@ -109,6 +109,11 @@ class Wind(NamedTuple):
     texel: float  # texel size, m
     mean0: np.ndarray  # (3,) directional wind W1 at the start of the frame, m/s
     mean1: np.ndarray  # (3,) W1 at the end of the frame, m/s
+    model: int = 0  # 0: the paper's (the fields above), 1: atmospheric (the fields below)
+    box: np.ndarray = np.zeros((3, 1, 1, 1), np.float32)  # (3, n1, n2, n3) Mann box, m/s (along, across, up)
+    offsets: np.ndarray = np.zeros((1, 3))  # (K, 3) cross-fade offsets into the box, cells
+    gust: np.ndarray = np.zeros((2, 2))  # (2, n) gust series (speed, direction)
+    atm: np.ndarray = np.zeros(24)  # the atmospheric lookup's scalars (treesway.wind.WindField.atm)
 
 
 class Params(NamedTuple):
@@ -228,11 +233,134 @@ def sample_wind_many(tex, mean, shift, texel: float, t: float,
         out[i, 2] = wz
 
 
+# The atmospheric model's lookup: treesway/wind.py keeps the same text
+# (tests/test_jit_rule.py pins the copies).
+
+
+@njit(**INLINE)
+def _trilinear3(box, u: float, v: float, w: float) -> tuple[float, float, float]:
+    """Periodic trilinear lookup of the three components of ``box`` (3, nu, nv,
+    nw), every size a power of two (the indices wrap with a mask), at
+    ``(u, v, w)`` in cells."""
+    fu = math.floor(u)
+    fv = math.floor(v)
+    fw = math.floor(w)
+    au = u - fu
+    av = v - fv
+    aw = w - fw
+    mu = box.shape[1] - 1
+    mv = box.shape[2] - 1
+    mw = box.shape[3] - 1
+    i0 = int(fu) & mu
+    j0 = int(fv) & mv
+    k0 = int(fw) & mw
+    i1 = (i0 + 1) & mu
+    j1 = (j0 + 1) & mv
+    k1 = (k0 + 1) & mw
+    r0 = 0.0
+    r1 = 0.0
+    r2 = 0.0
+    for c in range(3):
+        b = box[c]
+        x00 = b[i0, j0, k0] + (b[i0, j0, k1] - b[i0, j0, k0]) * aw
+        x01 = b[i0, j1, k0] + (b[i0, j1, k1] - b[i0, j1, k0]) * aw
+        x10 = b[i1, j0, k0] + (b[i1, j0, k1] - b[i1, j0, k0]) * aw
+        x11 = b[i1, j1, k0] + (b[i1, j1, k1] - b[i1, j1, k0]) * aw
+        x0 = x00 + (x01 - x00) * av
+        x1 = x10 + (x11 - x10) * av
+        r = x0 + (x1 - x0) * au
+        if c == 0:
+            r0 = r
+        elif c == 1:
+            r1 = r
+        else:
+            r2 = r
+    return r0, r1, r2
+
+
+@njit(**INLINE)
+def sample_atmos(box, offsets, gust, atm, t: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The atmospheric wind at one point (docs/physics.md, "The atmospheric
+    wind"): the travelling directional wind ``W1(t - x.d / U_c)`` times the
+    height profile, plus the turbulence of a periodic 3-D box (components
+    along the wind, across it and up) frozen into the flow at ``U_c`` and
+    cross-faded between two random offsets every ``tau`` seconds. ``atm``
+    holds the scalars (see ``wind.ATM_*``)."""
+    dx = atm[0]
+    dz = atm[1]
+    along = x * dx + z * dz
+    cross = z * dx - x * dz
+    # the directional wind where the gust envelope is now: it travels at U_c
+    tg = t - along * atm[19]
+    ng = gust.shape[1]
+    gx = tg * atm[18]
+    fg = math.floor(gx)
+    wg = gx - fg
+    i0 = int(fg) % ng
+    i1 = (i0 + 1) % ng
+    g0 = gust[0, i0] + (gust[0, i1] - gust[0, i0]) * wg
+    g1 = gust[1, i0] + (gust[1, i1] - gust[1, i0]) * wg
+    speed = max(atm[12] * (1.0 + atm[13] * g0), 0.0)
+    if tg >= atm[17]:
+        speed += atm[16]
+    ang = atm[15] + atm[14] * g1
+    # the height profile: exponential in the canopy, log law above
+    h = atm[7]
+    zz = max(y, 0.0)
+    if zz >= h:
+        prof = math.log((zz - atm[9]) / atm[10]) * atm[11]
+        turb = 1.0
+    else:
+        e = zz / h - 1.0
+        prof = atm[22] * math.exp(atm[8] * e)
+        turb = math.exp(atm[20] * e)
+    # turbulence: the box moves with U_c; cross-fade between segment k's
+    # offset and k + 1's with energy-preserving weights (smoothstep in phase)
+    s = t * atm[6]
+    fk = math.floor(s)
+    f = s - fk
+    g = f * f * (3.0 - 2.0 * f)
+    wa = math.cos(0.5 * math.pi * g)
+    wb = math.sin(0.5 * math.pi * g)
+    mo = offsets.shape[0] - 1
+    k0 = int(fk) & mo
+    k1 = (k0 + 1) & mo
+    u = (along - atm[5] * t) * atm[2]
+    v = cross * atm[3]
+    w = y * atm[4]
+    a0, a1, a2 = _trilinear3(box, u + offsets[k0, 0], v + offsets[k0, 1], w + offsets[k0, 2])
+    b0, b1, b2 = _trilinear3(box, u + offsets[k1, 0], v + offsets[k1, 1], w + offsets[k1, 2])
+    tu = (wa * a0 + wb * b0) * turb
+    tv = (wa * a1 + wb * b1) * turb
+    tw = (wa * a2 + wb * b2) * turb
+    m = prof * speed
+    return (m * math.cos(ang) + tu * dx - tv * dz, tw, m * math.sin(ang) + tu * dz + tv * dx)
+
+
+@njit(**JIT)
+def sample_atmos_many(box, offsets, gust, atm, t: float, pts, out) -> None:
+    for i in range(pts.shape[0]):
+        wx, wy, wz = sample_atmos(box, offsets, gust, atm, t, pts[i, 0], pts[i, 1], pts[i, 2])
+        out[i, 0] = wx
+        out[i, 1] = wy
+        out[i, 2] = wz
+
+
 @njit(**INLINE)
 def _sample_tips(wind, t, mean, tip, s, e, out):
     """``out[i]`` = the wind at ``tip[i]`` at time ``t`` for branches ``s:e``."""
     for i in range(s, e):
         a, b, c = sample_wind(wind.tex, mean, wind.shift, wind.texel, t, tip[i, 0], tip[i, 1], tip[i, 2])
+        out[i, 0] = a
+        out[i, 1] = b
+        out[i, 2] = c
+
+
+@njit(**INLINE)
+def _sample_tips_atmos(wind, t, tip, s, e, out):
+    """:func:`_sample_tips` of the atmospheric model."""
+    for i in range(s, e):
+        a, b, c = sample_atmos(wind.box, wind.offsets, wind.gust, wind.atm, t, tip[i, 0], tip[i, 1], tip[i, 2])
         out[i, 0] = a
         out[i, 1] = b
         out[i, 2] = c
@@ -461,9 +589,14 @@ def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
     # 2x2, N s/m, see _advance) and half the own wood drag on the bending axes
     carried = np.empty((e - s, 3))
     aux = np.empty((e - s, 6))
-    if sample0:
-        _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
-    _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
+    if wind.model == 1:
+        if sample0:
+            _sample_tips_atmos(wind, t0, st.tip, s, e, scr.wind0)
+        _sample_tips_atmos(wind, t0 + n_sub * h, st.tip, s, e, scr.wind1)
+    else:
+        if sample0:
+            _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
+        _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
     n_pass = n_sub + 1
     k = 0
     while k < n_pass:
@@ -659,8 +792,12 @@ def _spring_tree(br, pl, prm, wind, t, noise_load, carried, st, t_):
     s = br.tree_start[t_]
     e = br.tree_start[t_ + 1]
     for i in range(s, e):
-        wx, wy, wz = sample_wind(wind.tex, wind.mean1, wind.shift, wind.texel, t,
-                                 st.tip[i, 0], st.tip[i, 1], st.tip[i, 2])
+        if wind.model == 1:
+            wx, wy, wz = sample_atmos(wind.box, wind.offsets, wind.gust, wind.atm, t,
+                                      st.tip[i, 0], st.tip[i, 1], st.tip[i, 2])
+        else:
+            wx, wy, wz = sample_wind(wind.tex, wind.mean1, wind.shift, wind.texel, t,
+                                     st.tip[i, 0], st.tip[i, 1], st.tip[i, 2])
         st.wind_at[i, 0] = wx
         st.wind_at[i, 1] = wy
         st.wind_at[i, 2] = wz

@@ -62,6 +62,16 @@ def _parts(method: str, n_tree: int, leaves: bool) -> list[str]:
     return out
 
 
+def canopy_height(model: TreeModel) -> float:
+    """The canopy height the atmospheric wind takes for ``model``: the mean over
+    its trees of each tree's height (its highest branch tip above its base), m,
+    at least 0.5 m."""
+    tips = model.branch_tip[:, 1] - model.tree_position[model.branch_tree, 1]
+    top = np.full(model.n_tree, 0.0)
+    np.maximum.at(top, model.branch_tree, tips)
+    return float(min(max(top.mean(), 0.5), 200.0))
+
+
 def _dispatchers(part: str) -> tuple[Any, ...]:
     from treesway import contacts, leaves, noise
     from treesway.dynamics import kernels
@@ -171,6 +181,8 @@ class Scene:
         self.seed = validate.integer("seed", seed, min=0)
         self.model = model
         wp = wind or WindParams()
+        if wp.canopy_height_m is None:
+            wp = replace(wp, canopy_height_m=canopy_height(model))
         self.wind = WindField(replace(wp, seed=seeds.wind_seed(wp.seed, self.seed)))
         self.sim = Simulator(model, self.wind, dynamics, seed=self.seed, state=state)
         self.leaves = LeafMotion(model, leaves, seed=self.seed)
