@@ -133,3 +133,30 @@ def test_the_wind_lookups_give_the_same_bits(size):
         kernels.sample_wind_many(field.textures, mean, field.shift, field.texel, t, pts, b)
         assert np.array_equal(a, b)
         assert np.array_equal(field.sample(pts, t), a)
+
+
+def test_the_atmospheric_lookup_is_the_dynamics_kernels_copy():
+    """The atmospheric model's lookup: wind.py's copy is the kernels' text."""
+    from treesway import wind
+    from treesway.dynamics import kernels
+
+    for name in ("_trilinear3", "sample_atmos", "sample_atmos_many"):
+        assert inspect.getsource(getattr(wind, name).py_func) == inspect.getsource(getattr(kernels, name).py_func), name
+
+
+def test_the_atmospheric_lookups_give_the_same_bits():
+    from treesway import wind
+    from treesway.dynamics import kernels
+
+    field = wind.WindField(wind.WindParams(model="atmospheric", canopy_height_m=8.0, box_cells=(64, 16, 8),
+                                           gust=0.3, gust_direction_deg=10.0, step_gust_mps=2.0,
+                                           step_gust_time_s=1.0, seed=4))
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-300, 300, (2000, 3))
+    for t in (0.0, 1.7, 123.4, 5000.0):
+        a = np.empty_like(pts)
+        b = np.empty_like(pts)
+        wind.sample_atmos_many(field.box, field.offsets, field.gust_table, field.atm, t, pts, a)
+        kernels.sample_atmos_many(field.box, field.offsets, field.gust_table, field.atm, t, pts, b)
+        assert np.array_equal(a, b)
+        assert np.array_equal(field.sample(pts, t), a)

@@ -549,11 +549,11 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
     n_a, n_b, n_c = noise
     box = np.empty((3, n1, n2, n3), np.float32)
     spec = (amp * (k2 * zeta1)) * n_a + (amp * (k30 - k1 * zeta1)) * n_b - (amp * k2) * n_c
-    box[0] = np.fft.irfftn(spec, (n1, n2, n3))
+    box[0] = np.fft.irfftn(spec, (n1, n2, n3), axes=(0, 1, 2))
     spec = (amp * (k2 * zeta2 - k30)) * n_a - (amp * (k1 * zeta2)) * n_b + (amp * k1) * n_c
-    box[1] = np.fft.irfftn(spec, (n1, n2, n3))
+    box[1] = np.fft.irfftn(spec, (n1, n2, n3), axes=(0, 1, 2))
     spec = (amp * kk * k2) * n_a - (amp * kk * k1) * n_b
-    box[2] = np.fft.irfftn(spec, (n1, n2, n3))
+    box[2] = np.fft.irfftn(spec, (n1, n2, n3), axes=(0, 1, 2))
     del spec, noise, n_a, n_b, n_c
     for c in range(3):
         box[c] -= box[c].mean(dtype=np.float64)

@@ -13,7 +13,7 @@ from treesway.dynamics import METHODS, DynamicsParams, max_threads, set_threads
 from treesway.scene import file as scenefile
 from treesway.trees.presets import PRESETS
 from treesway.validate import ParameterError
-from treesway.wind import WindParams, named_wind, wind_names
+from treesway.wind import WIND_MODELS, WindParams, named_wind, wind_names
 
 
 def add_tree_options(p: argparse.ArgumentParser, default_preset: str = "paper", forest: bool = True) -> None:
@@ -56,6 +56,12 @@ def add_wind_options(p: argparse.ArgumentParser) -> None:
                    help="largest relative change of the wind speed over time, 0-1 (default 0: steady W1)")
     g.add_argument("--gust-dir", type=float, default=None, metavar="DEG",
                    help="largest swing of the wind direction over time, degrees, 0-90 (default 0)")
+    g.add_argument("--wind-model", default=None, metavar="M",
+                   help="the wind model: paper (Eqs. 20-21, 2-D textures) or atmospheric (a 3-D Mann box, "
+                        "a height profile, gusts that travel); default atmospheric with --wind NAME or a "
+                        "scene file, else paper")
+    g.add_argument("--canopy-height", type=float, default=None, metavar="H",
+                   help="canopy height of the atmospheric wind, m, 0.5-200 (default: the trees' mean height)")
     g.add_argument("--beta", type=float, default=None, metavar="B",
                    help=f"spectral exponent of the turbulence, 0-6 (default {d.beta:g}; real wind ~5/3)")
 
@@ -127,8 +133,14 @@ def wind_from_args(args: argparse.Namespace) -> WindParams:
     )
     given: dict[str, Any] = {field: validate.number(flag, getattr(args, attr), **bounds)  # type: ignore[arg-type]
              for field, attr, flag, bounds in flags if getattr(args, attr, None) is not None}
+    if getattr(args, "canopy_height", None) is not None:
+        given["canopy_height_m"] = validate.number("--canopy-height", args.canopy_height, min=0.5, max=200.0,
+                                                   unit="m")
+    if getattr(args, "wind_model", None) is not None:
+        given["model"] = validate.choice("--wind-model", args.wind_model, WIND_MODELS)
     if "direction_deg" in given and getattr(args, "wind", None) is not None:
-        base = named_wind(args.wind, direction_deg=given["direction_deg"])  # keeps the IEC component ratios
+        # keeps the IEC component ratios
+        base = replace(named_wind(args.wind, direction_deg=given["direction_deg"]), model=base.model)
     return replace(base, **given).validated()
 
 
@@ -155,6 +167,9 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
         gusts = f", gusts {wind.gust:g} of the speed and {wind.gust_direction_deg:g} deg"
     if wind.step_gust_mps != 0:
         gusts += f", step gust {wind.step_gust_mps:+g} m/s from {wind.step_gust_time_s:g} s"
+    if wind.model == "atmospheric":
+        h = "" if wind.canopy_height_m is None else f", canopy {wind.canopy_height_m:.3g} m"
+        return f"{what}{wind.speed:g} m/s toward {wind.direction_deg:g} deg, atmospheric{h}{gusts}"
     return (f"{what}{wind.speed:g} m/s toward {wind.direction_deg:g} deg, turbulence {wind.turbulence:.3g}, "
             f"beta {wind.beta:.3g}{gusts}")
 
@@ -164,7 +179,8 @@ def wind_summary(wind: WindParams, args: argparse.Namespace | None = None) -> di
     return {"name": _wind_name(args),
             "speed_m_s": wind.speed, "direction_deg": wind.direction_deg, "turbulence_m_s": wind.turbulence,
             "beta": wind.beta, "gust": wind.gust, "gust_direction_deg": wind.gust_direction_deg,
-            "step_gust_m_s": wind.step_gust_mps, "step_gust_time_s": wind.step_gust_time_s}
+            "step_gust_m_s": wind.step_gust_mps, "step_gust_time_s": wind.step_gust_time_s,
+            "model": wind.model, "canopy_height_m": wind.canopy_height_m}
 
 
 def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:

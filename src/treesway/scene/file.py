@@ -9,6 +9,8 @@ The format (``docs/scene-format.md`` has every key, unit and default)::
     direction_deg = 0           # degrees, 0 = +X, 90 = +Z (toward)
     turbulence = 2.0            # m/s, largest value per component
     beta = 1.667
+    model = "atmospheric"       # default; "paper": Eqs. 20-21 (the keys above it are the paper's)
+    canopy_height_m = 12        # optional: default the trees' mean height
     [dynamics]
     method = "aero"             # or "spring"
     sway_trunk = false
@@ -66,7 +68,7 @@ DEFAULT_SCALE_RANGE = (0.85, 1.15)
 """Range of the random size factor of forest trees (uniform)."""
 
 WIND_KEYS = ("name", "speed", "direction_deg", "turbulence", "beta", "gust", "gust_direction_deg",
-             "texture_size", "spatial_scale_m")
+             "texture_size", "spatial_scale_m", "model", "canopy_height_m", "reference_height_m", "intensity")
 DYNAMICS_KEYS = ("method", "sway_trunk", "collisions")
 TREE_KEYS = ("preset", "file", "tree_seed", "position", "yaw_deg", "scale", "params")
 FOREST_KEYS = ("count", "species", "area", "centre", "min_spacing", "seed", "scale_range")
@@ -144,6 +146,7 @@ class SceneSpec:
         """The scene's wind: a named wind (if ``name``) or ``base``, with the
         file's explicit keys on top."""
         w = dict(self.wind)
+        w.setdefault("model", "atmospheric")  # a scene file's wind is the atmospheric one unless it says
         name = w.pop("name", None)
         start = named_wind(name) if name is not None else (base or WindParams())
         try:
@@ -256,7 +259,9 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
     w = c.table("wind", raw.get("wind", {}), WIND_KEYS)
     for k, v in w.items():
         key = f"wind.{k}"
-        if k == "name":
+        if k == "model":
+            wind[k] = c.string(key, v)
+        elif k == "name":
             wind[k] = c.string(key, v)
             try:
                 named_wind(wind[k])
