@@ -182,7 +182,7 @@ def two_small_trees():
 def test_forest_contacts_across_trees(two_small_trees):
     f = two_small_trees
     assert rest_overlaps(f).size == 0
-    storm = WindField(named_wind("storm"))
+    storm = WindField(named_wind("storm", model="paper"))
     overlaps_between = {}
     contacts_between = 0
     for on in (False, True):
@@ -203,7 +203,7 @@ def test_forest_contacts_across_trees(two_small_trees):
 
 def _storm_state(f, frames: int):
     """A state of forest ``f`` after ``frames`` frames of a storm without contact (crowns overlapping)."""
-    sim = Simulator(f, WindField(named_wind("storm")), DynamicsParams(collisions=False))
+    sim = Simulator(f, WindField(named_wind("storm", model="paper")), DynamicsParams(collisions=False))
     for _ in range(frames):
         sim.step(1 / 24)
     return sim.state
@@ -269,7 +269,7 @@ def test_forest_pass_is_the_same_for_any_thread_count(two_small_trees):
     for n in (1, 2):
         set_threads(n)
         try:
-            sim = Simulator(f, WindField(named_wind("storm")), DynamicsParams())
+            sim = Simulator(f, WindField(named_wind("storm", model="paper")), DynamicsParams())
             for _ in range(24 * 3):
                 sim.step(1 / 24)
         finally:
@@ -288,7 +288,7 @@ def test_forest_pass_lists_that_outgrow_their_room_give_the_same_motion(two_smal
     f = two_small_trees
     runs = []
     for tight in (False, True):
-        sim = Simulator(f, WindField(named_wind("storm")), DynamicsParams())
+        sim = Simulator(f, WindField(named_wind("storm", model="paper")), DynamicsParams())
         c = sim.contacts
         for _ in range(24 * 3):
             sim.step(1 / 24)
@@ -307,7 +307,7 @@ def test_moves_told_from_the_tips_give_the_same_motion():
     m = preset("paper")
     runs = []
     for tips in (True, False):
-        sim = Simulator(m, WindField(named_wind("storm")), DynamicsParams())
+        sim = Simulator(m, WindField(named_wind("storm", model="paper")), DynamicsParams())
         assert sim.contacts.tips_only  # generated: on the axis
         sim.contacts.tips_only = tips
         sim.contacts._arguments()
@@ -322,7 +322,7 @@ def test_a_storm_of_ten_minutes_stays_finite(two_small_trees):
     """Ten simulated minutes of a storm (Beaufort 10, 26 m/s) with branches of
     two trees knocking together: finite, no branch folded over."""
     f = two_small_trees
-    sim = Simulator(f, WindField(named_wind("storm")), DynamicsParams())
+    sim = Simulator(f, WindField(named_wind("storm", model="paper")), DynamicsParams())
     worst = 0.0
     for _ in range(24 * 600):
         sim.step(1 / 24)
@@ -340,7 +340,7 @@ def test_a_storm_hitting_the_paper_tree_at_rest_swings_no_branch_further():
     m = preset("paper")
     worst = {}
     for on in (False, True):
-        sim = Simulator(m, WindField(named_wind("storm")), DynamicsParams(collisions=on))
+        sim = Simulator(m, WindField(named_wind("storm", model="paper")), DynamicsParams(collisions=on))
         worst[on] = 0.0
         for _ in range(48):
             sim.step(1 / 24)
@@ -395,7 +395,7 @@ def test_paper_tree_keeps_its_counts_and_frequencies():
 
 def test_collisions_off_is_the_motion_without_the_contact_pass(two_small_trees):
     f = two_small_trees
-    storm = WindField(named_wind("storm"))
+    storm = WindField(named_wind("storm", model="paper"))
     on = Simulator(f, storm, DynamicsParams())
     off = Simulator(f, storm, DynamicsParams(collisions=False))
     bare = Simulator(f, storm, DynamicsParams())
