@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import struct
 import sys
+import zlib
 
 import numpy as np
 import pytest
@@ -32,10 +33,28 @@ def motion():
 # VAT
 # ---------------------------------------------------------------------------
 
+def _unzip_block(data: bytes, size: int) -> bytes:
+    """A ZIP_COMPRESSION block back to its scanlines (the file format's
+    specification: inflate, undo the byte-difference predictor, interleave the
+    even- and odd-indexed halves); a block as long as its scanlines is raw."""
+    if len(data) == size:
+        return data
+    t = np.frombuffer(zlib.decompress(data), np.uint8).astype(np.int64)
+    assert t.size == size
+    t[1:] -= 128
+    t = (np.cumsum(t) & 0xFF).astype(np.uint8)
+    out = np.empty(size, np.uint8)
+    half = (size + 1) // 2
+    out[0::2] = t[:half]
+    out[1::2] = t[half:]
+    return out.tobytes()
+
+
 def read_exr(path) -> np.ndarray:
-    """(H, W, 4) RGBA of an uncompressed scanline OpenEXR with half channels,
-    read from the file format's specification (header attributes, offset
-    table, one scanline per block, channels in the header's order)."""
+    """(H, W, 4) RGBA of a scanline OpenEXR with half channels, uncompressed
+    (one scanline a block) or ZIP (16), read from the file format's
+    specification (header attributes, offset table, blocks of scanlines,
+    each scanline's channels in the header's order)."""
     data = path.read_bytes()
     magic, version = struct.unpack_from("<ii", data, 0)
     assert magic == 20000630 and version & 0xFF == 2
@@ -50,7 +69,9 @@ def read_exr(path) -> np.ndarray:
         attrs[name] = (kind, data[end2 + 5:end2 + 5 + size])
         pos = end2 + 5 + size
     pos += 1
-    assert attrs["compression"][1] == b"\0"
+    compression = attrs["compression"][1][0]
+    assert compression in (0, 3)  # NO_COMPRESSION, ZIP_COMPRESSION
+    lines = 16 if compression == 3 else 1
     xmin, ymin, xmax, ymax = struct.unpack("<iiii", attrs["dataWindow"][1])
     w, h = xmax - xmin + 1, ymax - ymin + 1
     chl = attrs["channels"][1]
@@ -61,15 +82,41 @@ def read_exr(path) -> np.ndarray:
         (ptype,) = struct.unpack_from("<i", chl, e + 1)
         assert ptype == 1  # HALF
         p = e + 1 + 16
-    offsets = struct.unpack_from(f"<{h}Q", data, pos)
+    n_blocks = -(-h // lines)
+    offsets = struct.unpack_from(f"<{n_blocks}Q", data, pos)
     out = np.zeros((h, w, 4), np.float32)
     where = {"R": 0, "G": 1, "B": 2, "A": 3}
     for off in offsets:
         y, size = struct.unpack_from("<ii", data, off)
-        line = np.frombuffer(data, "<f2", count=w * len(names), offset=off + 8).reshape(len(names), w)
+        n = min(lines, ymax + 1 - y)
+        raw = _unzip_block(data[off + 8:off + 8 + size], n * w * len(names) * 2)
+        block = np.frombuffer(raw, "<f2").reshape(n, len(names), w)
         for c, nm in enumerate(names):
-            out[y - ymin, :, where[nm]] = line[c]
+            out[y - ymin:y - ymin + n, :, where[nm]] = block[:, c]
     return out
+
+
+@pytest.mark.parametrize("compression", ["zip", "none"])
+def test_exr_files_read_back_exactly_in_the_reference_library(tmp_path, compression):
+    """Every half float comes back from OpenEXR's own reader (and from the
+    specification's, above), for a texture whose height is not a multiple of a
+    ZIP block; ZIP makes a smooth texture smaller."""
+    openexr = pytest.importorskip("OpenEXR")
+    from treesway.export.images import exr_bytes
+
+    rng = np.random.default_rng(3)
+    img = (np.cumsum(rng.standard_normal((37, 50, 4)), axis=1) * 0.01).astype(np.float32)
+    img[0, 0] = (65504.0, -0.0, 1e-7, np.inf)  # largest half, signed zero, a subnormal, infinity
+    path = tmp_path / "t.exr"
+    path.write_bytes(exr_bytes(img, compression))
+    want = img.astype(np.float16)
+    with openexr.File(str(path)) as f:
+        got = f.channels()["RGBA"].pixels
+        assert str(f.header()["compression"]).endswith("ZIP_COMPRESSION" if compression == "zip" else "NO_COMPRESSION")
+    assert got.dtype == np.float16 and np.array_equal(got.view(np.uint16), want.view(np.uint16))
+    assert np.array_equal(read_exr(path).astype(np.float16).view(np.uint16), want.view(np.uint16))
+    if compression == "zip":
+        assert path.stat().st_size < len(exr_bytes(img, "none"))
 
 
 def decode_rotation(r: np.ndarray, idx: np.ndarray) -> np.ndarray:
