@@ -47,6 +47,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"mass            {info['mass_kg']:.1f} kg")
         print(f"first frequency {info['limb_frequency_hz']:.2f} Hz {limb_what}, "
               f"{info['twig_frequency_hz']:.2f} Hz typical terminal branch with leaves")
+        for j, md in enumerate(info["modes"]):
+            lead = "whole-tree mode" if j == 0 else ""
+            print(f"{lead:16s}{j + 1}: {md['frequency_hz']:.3f} Hz, {md['moves']} "
+                  f"(strain energy: trunk {md['shares']['trunk']:.0%}, limbs {md['shares']['limb']:.0%}, "
+                  f"twigs {md['shares']['twig']:.0%}; most at depth {md['depth']})")
         n_over = info["overlapping_pairs_at_rest"]
         n_between = info["overlapping_pairs_between_trees_at_rest"]
         between = ""

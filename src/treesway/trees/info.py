@@ -14,12 +14,19 @@ from typing import Any
 import numpy as np
 
 from treesway.contacts import rest_overlaps
+from treesway.trees.modes import whole_tree_modes
 from treesway.trees.presets import make_tree
 from treesway.trees.species import SHAPE, SPECIES
 
 
-def tree_info(model, fix_roots: bool = True) -> dict:
-    """Counts, size, mass and natural frequencies of a tree (see ``treesway info``)."""
+def tree_info(model, fix_roots: bool = True, n_modes: int = 5) -> dict:
+    """Counts, size, mass and natural frequencies of a tree (see ``treesway info``).
+
+    ``limb_frequency_hz`` and ``twig_frequency_hz`` are branches on their own
+    springs, everything they carry held rigid (the ``paper`` model's
+    frequencies); ``modes`` the ``n_modes`` lowest modes of the whole
+    linearised tree, trunk swaying (:func:`treesway.trees.modes.whole_tree_modes`,
+    the ``full`` model's; of the first tree of a forest)."""
     roots = model.roots
     limbs = np.flatnonzero(np.isin(model.branch_parent, roots)) if fix_roots else roots
     f = model.branch_frequency_hz
@@ -46,6 +53,7 @@ def tree_info(model, fix_roots: bool = True) -> dict:
         # of them, pairs of two trees (neighbouring crowns that interlock)
         "overlapping_pairs_between_trees_at_rest": int(np.count_nonzero(
             model.branch_tree[over[:, 0]] != model.branch_tree[over[:, 1]])),
+        "modes": whole_tree_modes(model, n_modes) if n_modes > 0 else [],
     }
 
 
@@ -53,8 +61,8 @@ def frequencies(model) -> dict[str, float]:
     """What ``treesway info`` reports as the first frequencies: the trunk's
     (``--sway-trunk``) and the main limbs' (trunk held), Hz, with the
     tree's height and trunk diameter (m)."""
-    held = tree_info(model, fix_roots=True)
-    free = tree_info(model, fix_roots=False)
+    held = tree_info(model, fix_roots=True, n_modes=0)
+    free = tree_info(model, fix_roots=False, n_modes=0)
     return {"sway_hz": free["limb_frequency_hz"], "limb_hz": held["limb_frequency_hz"],
             "height_m": held["height_m"], "dbh_m": held["trunk_diameter_m"]}
 

@@ -1,0 +1,221 @@
+"""Whole-tree modes: the linearised tree as a chain of rigid branches on springs.
+
+Each branch ``i`` turns about its base by its two bending coordinates
+``q_i = (u_x, u_z)`` (the tip displacement along its rest bending axes
+``e_x, e_z``, the kernels' ``u``): turning it by ``du`` along ``e`` moves a
+point ``x`` of its subtree by ``w_e x (x - base_i) du`` with the joint axis
+``w_e = (a_i x e) / L_i`` (``a_i`` its axis; the contacts' J map). A body --
+the branch's wood (a rod from base to tip) and its leaves (points) -- moves
+with its own joint and every ancestor's, so the kinetic energy
+``1/2 q'^T M q'`` couples each branch with its ancestors, while the springs
+``k_i`` (Eq. 4) stay on the diagonal of ``K``:
+
+    M = sum_i Phi_i^T I_i Phi_i,   K = diag(k_i, k_i)
+
+with ``I_i`` body ``i``'s spatial inertia about its base (6 x 6, coordinates
+angular velocity, then the velocity of the base point) and ``Phi_i`` (6 x
+n_dof) the map from ``q'`` to body ``i``'s spatial velocity. The
+eigenproblem ``K phi = omega^2 M phi`` (``scipy.linalg.eigh``) gives the
+whole tree's natural frequencies: the reference for the ``full`` dynamics,
+which advance the same ``M`` and ``K`` (docs/physics.md §3).
+
+The diagonal ``M_ii`` is a branch's effective tip mass with everything it
+carries held rigid: the model's ``branch_eff_mass`` up to its isotropic
+approximation (it takes a point's whole distance from the base, ``M_ii``
+the part perpendicular to the joint axis).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from treesway.model import TreeModel
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+__all__ = ["body_inertia", "body_moments", "joint_axes", "mass_matrix", "whole_tree_modes"]
+
+
+def _skew(v: F64) -> F64:
+    """(..., 3, 3) cross-product matrices: ``_skew(a) @ b == cross(a, b)``."""
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def body_moments(model: TreeModel) -> tuple[F64, F64, F64]:
+    """Mass (n,) kg, first moment (n, 3) kg m and second moment (n, 3, 3)
+    kg m^2 (``sum m d d^T``) of each branch's own body about its base, rest
+    pose, world axes: its wood as a thin rod along the axis, its leaves as
+    points at their petiole bases."""
+    a = model.branch_frame[:, :, 1]
+    L = model.branch_length
+    mw = model.branch_mass
+    mass = mw.copy()
+    first = (mw * L / 2.0)[:, None] * a
+    second = (mw * L**2 / 3.0)[:, None, None] * (a[:, :, None] * a[:, None, :])
+    if model.n_leaf:
+        lb = model.leaf_branch
+        lm = model.materials.leaf_mass_per_area_kg_m2 * model.leaf_area
+        d = np.einsum("nij,nj->ni", model.branch_frame[lb], model.leaf_offset)
+        np.add.at(mass, lb, lm)
+        np.add.at(first, lb, lm[:, None] * d)
+        np.add.at(second, lb, lm[:, None, None] * (d[:, :, None] * d[:, None, :]))
+    return mass, first, second
+
+
+def body_inertia(model: TreeModel) -> F64:
+    """(n, 6, 6) spatial inertia of each branch's body about its base, rest
+    pose, world axes, in coordinates (angular velocity, velocity of the base):
+    a point ``m`` at ``d`` from the base moves at ``v - d x w``, so
+    ``I = [[tr(P) 1 - P, [s]x], [-[s]x, m 1]]`` with ``s = sum m d``,
+    ``P = sum m d d^T``."""
+    mass, s, P = body_moments(model)
+    n = mass.shape[0]
+    out = np.zeros((n, 6, 6))
+    out[:, :3, :3] = np.trace(P, axis1=1, axis2=2)[:, None, None] * np.eye(3) - P
+    sx = _skew(s)
+    out[:, :3, 3:] = sx
+    out[:, 3:, :3] = -sx
+    out[:, 3:, 3:] = mass[:, None, None] * np.eye(3)
+    return out
+
+
+def joint_axes(model: TreeModel) -> F64:
+    """(n, 2, 3) each branch's joint axes at rest, world, 1/m:
+    ``w_e = (a x e) / L`` for its bending axes ``e_x, e_z`` (frame columns 0
+    and 2): a turn by ``du`` along ``e`` moves its tip by ``e du``."""
+    f = model.branch_frame
+    a = f[:, :, 1]
+    inv = (1.0 / model.branch_length)[:, None]
+    return np.stack([np.cross(a, f[:, :, 0]) * inv, np.cross(a, f[:, :, 2]) * inv], axis=1)
+
+
+def _moving(model: TreeModel, fix_roots: bool) -> I64:
+    return np.flatnonzero(model.branch_parent >= 0) if fix_roots else np.arange(model.n_branch)
+
+
+def mass_matrix(model: TreeModel, fix_roots: bool = False) -> tuple[F64, F64, I64]:
+    """The linearised tree's mass and stiffness matrices (module docstring):
+    ``M`` (n_dof, n_dof) kg, ``K`` (n_dof,) N/m (the diagonal) and ``branch``
+    (n_dof // 2,) the branch of each pair of coordinates (its ``u_x, u_z`` are
+    coordinates ``2 j, 2 j + 1``). ``fix_roots`` holds each root (no
+    coordinates)."""
+    moving = _moving(model, fix_roots)
+    col = np.full(model.n_branch, -1, np.int64)
+    col[moving] = np.arange(moving.size)
+    nd = 2 * moving.size
+    inertia = body_inertia(model)
+    w = joint_axes(model)
+    base = model.branch_base
+    par = model.branch_parent
+    M = np.zeros((nd, nd))
+    for i in range(model.n_branch):
+        chain = []
+        b = i
+        while b >= 0:
+            if col[b] >= 0:
+                chain.append(b)
+            b = int(par[b])
+        if not chain:
+            continue
+        chain_a = np.array(chain)
+        wa = w[chain_a].reshape(-1, 3)  # (2 c, 3) angular velocity per unit rate
+        lin = np.cross(wa, np.repeat(base[i] - base[chain_a], 2, axis=0))  # base_i's velocity
+        phi = np.concatenate([wa, lin], axis=1)  # (2 c, 6) rows: Phi_i^T
+        idx = np.stack([2 * col[chain_a], 2 * col[chain_a] + 1], 1).reshape(-1)
+        M[np.ix_(idx, idx)] += phi @ inertia[i] @ phi.T
+    K = np.repeat(model.branch_stiffness[moving], 2)
+    return M, K, moving
+
+
+def stem(model: TreeModel) -> NDArray[np.bool_]:
+    """(n,) the stems: each root and the single-child continuations above it,
+    up to the first fork."""
+    out = model.branch_parent < 0
+    for i in range(model.n_branch):
+        p = int(model.branch_parent[i])
+        if p >= 0 and out[p] and model.branch_n_children[p] == 1:
+            out[i] = True
+    return out
+
+
+def whole_tree_modes(model: TreeModel, n: int = 5, fix_roots: bool = False) -> list[dict]:
+    """The ``n`` lowest natural modes of the linearised tree (module docstring).
+
+    Each is a dict: ``frequency_hz``; ``moves``, what bends most: ``"trunk"``
+    (the stems), ``"limb"`` or ``"twig"`` (terminal branches), by the share of
+    the mode's strain energy ``1/2 k |phi_i|^2`` in each; ``shares``, those
+    shares; ``depth``, the depth of the branches that hold the most of it.
+    (Strain, not kinetic energy: a trunk mode's kinetic energy is mostly the
+    crown it carries.) A model of several trees: the modes of its first tree."""
+    if model.n_tree > 1:
+        s = slice(int(model.tree_branch_start[0]), int(model.tree_branch_start[1]))
+        model = _first_tree(model, s)
+    M, K, moving = mass_matrix(model, fix_roots)
+    freq, phi = _lowest(M, K, int(n))
+    n = freq.size
+    cls = np.where(stem(model), 0, np.where(model.branch_n_children == 0, 2, 1))[moving]
+    depth = model.branch_depth[moving]
+    out = []
+    for j in range(n):
+        e = 0.5 * K * phi[:, j] ** 2
+        e = e[0::2] + e[1::2]
+        e = e / e.sum()
+        shares = np.bincount(cls, weights=e, minlength=3)
+        by_depth = np.bincount(depth, weights=e)
+        out.append({"frequency_hz": float(freq[j]),
+                    "moves": ("trunk", "limb", "twig")[int(np.argmax(shares))],
+                    "shares": {"trunk": float(shares[0]), "limb": float(shares[1]), "twig": float(shares[2])},
+                    "depth": int(np.argmax(by_depth))})
+    return out
+
+
+DENSE_DOF = 600
+"""Up to this many coordinates the modes come from a dense ``eigh``; above,
+from Lanczos iterations on the same matrices (``eigsh``: 0.1 s for the paper
+tree's 2,320 coordinates against 5 s; a test holds the two equal)."""
+
+
+def _lowest(M: F64, K: F64, n: int, dense: bool | None = None) -> tuple[F64, F64]:
+    """The ``n`` lowest modes of ``K phi = omega^2 M phi`` (``K`` diagonal):
+    frequencies (n,) Hz and shapes (n_dof, n), scaled to unit strain energy
+    ``phi^T K phi = 1``. Solved as the standard problem ``A y = y / omega^2``,
+    ``A = K^-1/2 M K^-1/2``, ``phi = K^-1/2 y``."""
+    nd = K.size
+    n = min(n, nd)
+    if n <= 0:
+        return np.zeros(0), np.zeros((nd, 0))
+    s = 1.0 / np.sqrt(K)
+    A = s[:, None] * M * s[None, :]
+    if dense if dense is not None else (nd <= DENSE_DOF or n >= nd - 1):
+        from scipy.linalg import eigh
+
+        mu, y = eigh(A, subset_by_index=[nd - n, nd - 1])
+    else:
+        from scipy.sparse.linalg import eigsh
+
+        mu, y = eigsh(A, k=n, which="LA", tol=1e-12, v0=np.ones(nd))
+    order = np.argsort(-mu)
+    mu, y = mu[order], y[:, order]
+    return 1.0 / (2 * np.pi * np.sqrt(mu)), s[:, None] * y
+
+
+def _first_tree(model: TreeModel, s: slice) -> TreeModel:
+    """A view of ``model``'s first tree as a model of its own (the fields the
+    modes read)."""
+    import dataclasses
+
+    lo, hi = s.start, s.stop
+    leaves = model.leaf_branch < hi
+    return dataclasses.replace(
+        model, branch_parent=model.branch_parent[lo:hi], branch_depth=model.branch_depth[lo:hi],
+        branch_n_children=model.branch_n_children[lo:hi], branch_base=model.branch_base[lo:hi],
+        branch_frame=model.branch_frame[lo:hi], branch_length=model.branch_length[lo:hi],
+        branch_mass=model.branch_mass[lo:hi], branch_stiffness=model.branch_stiffness[lo:hi],
+        leaf_branch=model.leaf_branch[leaves], leaf_offset=model.leaf_offset[leaves],
+        leaf_length=model.leaf_length[leaves], leaf_width=model.leaf_width[leaves],
+        tree_branch_start=np.array([0, hi - lo], np.int32))

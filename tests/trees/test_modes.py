@@ -1,0 +1,75 @@
+"""The whole-tree modes: the linearised tree's mass and stiffness, eigen-solved."""
+
+import numpy as np
+import pytest
+
+from tests.conftest import one_branch
+from treesway import build_model
+from treesway.trees.modes import _lowest, mass_matrix, whole_tree_modes
+
+
+def test_a_single_cantilever_rings_at_sqrt_k_over_m():
+    m = one_branch(length=0.6, radius=0.006)
+    M, K, moving = mass_matrix(m)
+    assert M.shape == (2, 2) and list(moving) == [0]
+    np.testing.assert_allclose(M, np.eye(2) * m.branch_eff_mass[0], rtol=1e-12)
+    modes = whole_tree_modes(m, 5)
+    assert len(modes) == 2 and modes[0]["moves"] == "trunk"
+    f = np.sqrt(m.branch_stiffness[0] / m.branch_eff_mass[0]) / (2 * np.pi)
+    for md in modes:
+        assert md["frequency_hz"] == pytest.approx(f, rel=1e-9)
+    assert whole_tree_modes(m, 5, fix_roots=True) == []
+
+
+def _chain(l1=1.0, l2=0.6, r1=0.02, r2=0.012):
+    return build_model(np.array([-1, 0]), np.array([[0.0, 0.0, 0.0], [0.0, l1, 0.0]]),
+                       np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]]), np.array([l1, l2]), np.array([r1, r2]))
+
+
+def test_a_two_branch_chain_matches_the_hand_computed_two_dof_problem():
+    """A vertical rod of length L1 with a second, L2, standing on its tip:
+    in one bending plane, with theta_1 = u_1 / L1 and the child's own turn
+    theta_2 = u_2 / L2, a point s along the child is at L1 th1 + s (th1 + th2),
+    so 2T = m1 L1^2/3 th1'^2 + m2 (A^2 + A B L2 + B^2 L2^2 / 3),
+    A = L1 th1', B = th1' + th2'."""
+    l1, l2 = 1.0, 0.6
+    model = _chain(l1, l2)
+    m1, m2 = model.branch_mass
+    k1, k2 = model.branch_stiffness
+    Mth = np.array([[m1 * l1**2 / 3 + m2 * (l1**2 + l1 * l2 + l2**2 / 3), m2 * (l1 * l2 / 2 + l2**2 / 3)],
+                    [m2 * (l1 * l2 / 2 + l2**2 / 3), m2 * l2**2 / 3]])
+    T = np.diag([1 / l1, 1 / l2])
+    Mu = T @ Mth @ T
+    from scipy.linalg import eigh
+
+    w2 = eigh(np.diag([k1, k2]), Mu, eigvals_only=True)
+    want = np.sqrt(w2) / (2 * np.pi)
+    M, K, _ = mass_matrix(model)
+    # the in-plane (x) coordinates of the two branches: 0 and 2
+    np.testing.assert_allclose(M[np.ix_([0, 2], [0, 2])], Mu, rtol=1e-12)
+    np.testing.assert_allclose(M[np.ix_([1, 3], [1, 3])], Mu, rtol=1e-12)
+    assert np.abs(M[np.ix_([0, 2], [1, 3])]).max() < 1e-12 * np.abs(Mu).max()
+    got = [md["frequency_hz"] for md in whole_tree_modes(model, 4)]
+    np.testing.assert_allclose(got, np.repeat(want, 2), rtol=1e-9)
+    # the coupled first mode lies below both branches on their own springs
+    assert got[0] < model.branch_frequency_hz.min()
+
+
+def test_lanczos_and_the_dense_solve_agree(small):
+    M, K, _ = mass_matrix(small)
+    f_dense, phi_dense = _lowest(M, K, 5, dense=True)
+    f_lanczos, phi_lanczos = _lowest(M, K, 5, dense=False)
+    np.testing.assert_allclose(f_lanczos, f_dense, rtol=1e-9)
+    # unit strain energy, and M-orthogonal shapes
+    np.testing.assert_allclose((K[:, None] * phi_dense**2).sum(0), 1.0, rtol=1e-9)
+    g = phi_dense.T @ M @ phi_dense
+    assert np.abs(g - np.diag(np.diag(g))).max() < 1e-9 * np.abs(g).max()
+
+
+def test_the_paper_tree_sways_below_its_limbs(paper):
+    modes = whole_tree_modes(paper, 5)
+    f = [md["frequency_hz"] for md in modes]
+    assert f == sorted(f) and 0.1 < f[0] < 1.0
+    assert modes[0]["moves"] == "trunk" and modes[-1]["moves"] == "limb"
+    for md in modes:
+        assert sum(md["shares"].values()) == pytest.approx(1.0)
