@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from treesway import validate
-from treesway.dynamics import METHODS, DynamicsParams, max_threads, set_threads
+from treesway.dynamics import METHODS, MODELS, DynamicsParams, max_threads, set_threads
 from treesway.scene import file as scenefile
 from treesway.trees.presets import PRESETS
 from treesway.validate import ParameterError
@@ -69,6 +69,10 @@ def add_wind_options(p: argparse.ArgumentParser) -> None:
 def add_method_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default=None, metavar="M",
                    help=f"branch dynamics: {' or '.join(METHODS)} (default aero)")
+    p.add_argument("--model", default=None, metavar="paper|full",
+                   help="mechanics of the aero method: paper (each branch on its own spring, trunk held unless "
+                        "--sway-trunk: the paper's model) or full (whole-tree dynamics: moving bases, inertial "
+                        "reactions, relative wind of the world velocity) (default paper)")
     p.add_argument("--sway-trunk", action="store_true",
                    help="let the trunk sway too (the paper holds it fixed)")
     p.add_argument("--collisions", default=None, metavar="on|off",
@@ -189,12 +193,16 @@ def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
     file = spec.dynamics if spec is not None else {}
     method = args.method if getattr(args, "method", None) is not None else file.get("method", "aero")
     method = validate.choice("--method", method, METHODS)
+    model = args.model if getattr(args, "model", None) is not None else file.get("model", "paper")
+    model = validate.choice("--model", str(model).strip().lower(), MODELS)
+    if model == "full" and method != "aero":
+        raise validate.ParameterError(f"--model: full is a model of the aero method, got --method {method}")
     sway = bool(getattr(args, "sway_trunk", False) or file.get("sway_trunk", False))
     flag = getattr(args, "collisions", None)
     collisions = (validate.choice("--collisions", str(flag).strip().lower(), ("on", "off")) == "on" if flag is not None
                   else bool(file.get("collisions", True)))
     threads_from_args(args)
-    return DynamicsParams(method=method, fix_roots=not sway, collisions=collisions).validated()
+    return DynamicsParams(method=method, model=model, fix_roots=not sway, collisions=collisions).validated()
 
 
 def threads_from_args(args: argparse.Namespace) -> int:

@@ -101,6 +101,7 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         "warmup_s": n_warm * dt,
         "dt_s": dt,
         "method": scene.sim.method,
+        "model": scene.sim.params.model,
         "tree": scene.model.name,
         "n_trees": scene.model.n_tree,
         "finite": finite,

@@ -47,9 +47,9 @@ longer than ``substep_omega_dt / omega_max`` of that tree, and 1/24 s and
 from treesway.threads import get_threads, max_threads, set_threads
 
 from .integrator import max_substep
-from .params import METHODS, DynamicsParams
+from .params import METHODS, MODELS, DynamicsParams
 from .simulator import Simulator
 from .state import State, rest_state
 
-__all__ = ["METHODS", "DynamicsParams", "Simulator", "State", "get_threads", "max_substep", "max_threads",
+__all__ = ["METHODS", "MODELS", "DynamicsParams", "Simulator", "State", "get_threads", "max_substep", "max_threads",
            "rest_state", "set_threads"]

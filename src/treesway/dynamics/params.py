@@ -9,6 +9,7 @@ from treesway.contacts import ContactParams
 from treesway.dynamics.coefficients import Coefficients, PlateCoefficients
 
 METHODS = ("aero", "spring")
+MODELS = ("paper", "full")
 
 
 @dataclass(frozen=True)
@@ -17,6 +18,13 @@ class DynamicsParams:
 
     Attributes:
         method: ``"aero"`` (the paper) or ``"spring"`` (the baseline). Default aero.
+        model: the aero method's mechanics: ``"paper"`` (each branch on its
+            own spring, under the load its subtree carries, forces from the air
+            velocity relative to its own motion: the paper's model, what
+            ``treesway analyze`` measures) or ``"full"`` (whole-tree dynamics:
+            each branch feels its base's acceleration and passes its subtree's
+            inertial reaction down, forces from the air velocity relative to
+            the branch's world velocity; docs/physics.md §3). Default paper.
         air_density: rho, kg/m^3. Default 1.225 (ISA, 15 C).
         coefficients: C_L(alpha), C_D(alpha) of a leaf cluster. Default
             :class:`~treesway.dynamics.coefficients.PlateCoefficients`.
@@ -54,6 +62,7 @@ class DynamicsParams:
     """
 
     method: str = "aero"
+    model: str = "paper"
     air_density: float = 1.225
     coefficients: Coefficients = field(default_factory=PlateCoefficients)
     lift: bool = True
@@ -72,6 +81,10 @@ class DynamicsParams:
 
     def validated(self) -> DynamicsParams:
         validate.choice("method", self.method, METHODS)
+        validate.choice("model", self.model, MODELS)
+        if self.model == "full" and self.method != "aero":
+            raise validate.ParameterError(f"model: got 'full' with method {self.method!r}; the full model "
+                                          "is a model of the aero method (method aero)")
         validate.positive("air density", self.air_density, "kg/m^3")
         self.coefficients.validated()
         validate.non_negative("wood drag coefficient", self.wood_drag_cd)

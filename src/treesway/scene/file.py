@@ -13,6 +13,7 @@ The format (``docs/scene-format.md`` has every key, unit and default)::
     canopy_height_m = 12        # optional: default the trees' mean height
     [dynamics]
     method = "aero"             # or "spring"
+    model = "paper"             # or "full": whole-tree dynamics (the aero method)
     sway_trunk = false
     collisions = true           # branch-branch contact
     [[tree]]                    # any number of single trees
@@ -69,7 +70,7 @@ DEFAULT_SCALE_RANGE = (0.85, 1.15)
 
 WIND_KEYS = ("name", "speed", "direction_deg", "turbulence", "beta", "gust", "gust_direction_deg",
              "texture_size", "spatial_scale_m", "model", "canopy_height_m", "reference_height_m", "intensity")
-DYNAMICS_KEYS = ("method", "sway_trunk", "collisions")
+DYNAMICS_KEYS = ("method", "model", "sway_trunk", "collisions")
 TREE_KEYS = ("preset", "file", "tree_seed", "position", "yaw_deg", "scale", "params")
 FOREST_KEYS = ("count", "species", "area", "centre", "min_spacing", "seed", "scale_range")
 CAMERA_KEYS = ("preset",)
@@ -247,7 +248,7 @@ def load_scene(path: str | os.PathLike) -> SceneSpec:
 
 def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
     """Check a scene given as a dict (the parsed TOML); see :func:`load_scene`."""
-    from treesway.dynamics import METHODS
+    from treesway.dynamics import METHODS, MODELS
     from treesway.trees.presets import PRESETS
 
     c = _Checker(path)
@@ -285,6 +286,11 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
         if m not in METHODS:
             raise c.fail("dynamics.method", f"got {m!r}, expected one of {', '.join(METHODS)}")
         dyn["method"] = m
+    if "model" in d:
+        m = c.string("dynamics.model", d["model"])
+        if m not in MODELS:
+            raise c.fail("dynamics.model", f"got {m!r}, expected one of {', '.join(MODELS)}")
+        dyn["model"] = m
     if "sway_trunk" in d:
         dyn["sway_trunk"] = c.boolean("dynamics.sway_trunk", d["sway_trunk"])
     if "collisions" in d:

@@ -261,6 +261,7 @@ class Scene:
         model = build_forest(spec, progress=progress)
         dyn = _dynamics(method or spec.dynamics.get("method", "aero"),
                         {"fix_roots": not spec.dynamics.get("sway_trunk", False),
+                         "model": spec.dynamics.get("model", "paper"),
                          "collisions": spec.dynamics.get("collisions", True)})
         scene = cls(model, wind or spec.wind_params(), dyn, leaves=leaves, seed=spec.seed if seed is None else seed)
         scene.camera = spec.camera
