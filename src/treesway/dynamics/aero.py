@@ -51,6 +51,11 @@ class AeroMethod:
             n_sub, h = tree_substeps(self.tree_h_max, dt)
             coef = propagator(m.branch_stiffness, m.branch_eff_mass, m.branch_damping, h[m.branch_tree])
             self._plan = kernels.Plan(n_sub=n_sub, h=h, coef=np.ascontiguousarray(coef))
+            if self.packed.bodies is not None:
+                n = m.n_branch
+                self._factors = kernels.Factors(U=np.zeros((n, 6, 2)), D=np.zeros((n, 3)))
+                kernels.articulated_factors(m.branch_parent, self.packed.bodies, np.ascontiguousarray(h[m.branch_tree]),
+                                            bool(self.params.fix_roots), self._factors.U, self._factors.D)
             self._plan_dt = dt
             self._plan_steps = (int(n_sub.max()) if n_sub.size else 1, float(h.min()) if h.size else dt,
                                 int(np.dot(n_sub.astype(np.int64), self._tree_size)))
@@ -74,13 +79,20 @@ class AeroMethod:
         sample0 = self._wind_key != (id(st), st.time, st.n_steps)
         scr = kernels.Scratch(wind0=self._wind[0], wind1=self._wind[1])
         self._fail[:] = np.nan
-        args = (pk.branches, pk.planes, pk.params, wind_frame(self.wind, st.time, st.time + dt), plan,
-                float(st.time), sample0, st.arrays(), scr, self._fail)
+        wf = wind_frame(self.wind, st.time, st.time + dt)
+        if pk.bodies is None:
+            args = (pk.branches, pk.planes, pk.params, wf, plan, float(st.time), sample0, st.arrays(), scr,
+                    self._fail)
+            tree, frame = kernels.aero_tree, kernels.aero_frame
+        else:
+            args = (pk.branches, pk.planes, pk.params, wf, plan, pk.bodies, self._factors, float(st.time), sample0,
+                    st.arrays(), scr, self._fail)
+            tree, frame = kernels.full_tree, kernels.full_frame
         if self.model.n_tree == 1:  # on this thread: no pool to wake
-            kernels.aero_tree(*args, 0)
+            tree(*args, 0)
         else:
             with tree_threads(self.model.n_tree):
-                kernels.aero_frame(*args)
+                frame(*args)
         if not np.isnan(self._fail).all():
             self._wind_key = None
             raise failure(self.model, self._fail)

@@ -767,6 +767,421 @@ def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
 
 
 # ---------------------------------------------------------------------------
+# the full model: whole-tree dynamics (articulated, linearised about rest)
+# ---------------------------------------------------------------------------
+
+
+class Bodies(NamedTuple):
+    """Static inputs of the ``full`` model (``n`` rows; rest pose, world axes;
+    ``trees.modes`` builds the same quantities for the eigen-solve)."""
+
+    inertia: np.ndarray  # (n, 6, 6) spatial inertia of the branch's own body about its base, (w, v) coordinates
+    axes: np.ndarray  # (n, 2, 3) joint axes w_e = (a x e) / L at rest, 1/m
+    rvec: np.ndarray  # (n, 3) rest base minus the parent's rest base, m (0 for a root)
+    stiffness: np.ndarray  # (n,) k, N/m
+    damping: np.ndarray  # (n,) structural c, N s/m
+
+
+class Factors(NamedTuple):
+    """The articulated-body factors of ``M + h/2 C + h^2/4 K`` for each
+    tree's sub-step (:func:`articulated_factors`)."""
+
+    U: np.ndarray  # (n, 6, 2) articulated inertia times the joint's motion subspace, kg m (per unit rate)
+    D: np.ndarray  # (n, 3) joint inertia S^T I^A S + h/2 c + h^2/4 k, symmetric 2x2: d00, d01, d11, kg
+
+
+@njit(**JIT)
+def articulated_factors(parent, bd, h_branch, fixed_roots, U, D):
+    """Tips -> trunk once per sub-step length: the articulated inertia ``I^A``
+    of each branch with its subtree free on its springs (Featherstone's
+    articulated-body algorithm, joint armature ``h/2 c + h^2/4 k`` from the
+    implicit midpoint rule), and the factors ``U = I^A S``, ``D = S^T I^A S +
+    armature`` that the sub-steps solve with. ``S`` (the joint's motion
+    subspace at its base) is ``(w_e, 0)``; shifting an articulated inertia to
+    the parent's base is ``X^T I X``, ``X = [[1, 0], [-[r]x, 1]]``."""
+    n = parent.shape[0]
+    IA = bd.inertia.copy()
+    for i in range(n - 1, -1, -1):
+        p = parent[i]
+        if p < 0 and fixed_roots:
+            for c in range(6):
+                U[i, c, 0] = 0.0
+                U[i, c, 1] = 0.0
+            D[i, 0] = 1.0
+            D[i, 1] = 0.0
+            D[i, 2] = 1.0
+            continue
+        h = h_branch[i]
+        arm = 0.5 * h * bd.damping[i] + 0.25 * h * h * bd.stiffness[i]
+        for c in range(6):
+            for e in range(2):
+                U[i, c, e] = IA[i, c, 0] * bd.axes[i, e, 0] + IA[i, c, 1] * bd.axes[i, e, 1] \
+                    + IA[i, c, 2] * bd.axes[i, e, 2]
+        d00 = arm
+        d01 = 0.0
+        d11 = arm
+        for c in range(3):
+            d00 += bd.axes[i, 0, c] * U[i, c, 0]
+            d01 += bd.axes[i, 0, c] * U[i, c, 1]
+            d11 += bd.axes[i, 1, c] * U[i, c, 1]
+        D[i, 0] = d00
+        D[i, 1] = d01
+        D[i, 2] = d11
+        if p < 0:
+            continue
+        det = d00 * d11 - d01 * d01
+        i00 = d11 / det
+        i01 = -d01 / det
+        i11 = d00 / det
+        Ia = np.empty((6, 6))
+        for r in range(6):
+            w0 = U[i, r, 0] * i00 + U[i, r, 1] * i01
+            w1 = U[i, r, 0] * i01 + U[i, r, 1] * i11
+            for c in range(6):
+                Ia[r, c] = IA[i, r, c] - (w0 * U[i, c, 0] + w1 * U[i, c, 1])
+        X = np.eye(6)
+        rx, ry, rz = bd.rvec[i, 0], bd.rvec[i, 1], bd.rvec[i, 2]
+        # rows 3:6, cols 0:3 = -[r]x
+        X[3, 1] = rz
+        X[3, 2] = -ry
+        X[4, 0] = -rz
+        X[4, 2] = rx
+        X[5, 0] = ry
+        X[5, 1] = -rx
+        IA[p] += X.T @ Ia @ X
+    return IA
+
+
+@njit(**PARALLEL)
+def full_frame(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail):
+    """One frame of the ``full`` model, tree by tree (``prange``; see
+    :func:`full_tree`), as :func:`aero_frame` for the paper's."""
+    for t in prange(br.tree_start.shape[0] - 1):
+        full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t)
+
+
+@njit(**JIT)
+def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
+    """:func:`full_frame` for tree ``t`` alone, on the calling thread.
+
+    Whole-tree dynamics, linearised about the rest pose: ``M u'' + C u' + K u
+    = Q`` with ``M`` the joint-space inertia of the tree of branches
+    (``trees.modes``), ``Q`` the generalised forces of the loads in the
+    present pose (each branch's load and its moment about the base carried
+    tips -> trunk: recursive Newton-Euler) and the implicit midpoint rule,
+    ``(M + h/2 C + h^2/4 K - h/2 J) w = Q - C v0 - K (u0 + h/2 v0)``,
+    ``v1 = v0 + h w``, ``u1 = u0 + h (v0 + v1) / 2``, solved in O(n) by the
+    articulated-body algorithm with the factors of :func:`articulated_factors`:
+    tips -> trunk, each branch passes its parent the bias of its subtree
+    (``p^a = p^A + U D~^-1 (b - S^T p^A)``); trunk -> tips, each branch's rate
+    of change ``w = D~^-1 (b - S^T p^A - U^T a_base)`` follows from its base's
+    acceleration (the moving-base load). ``J`` is the branch's own
+    aerodynamic damping (as :func:`_advance`'s), taken implicitly on its own
+    joint (``D~ = D - h/2 J``); the relative wind is the air velocity less
+    the plane's world velocity, ancestors' motion included."""
+    s = br.tree_start[t]
+    e = br.tree_start[t + 1]
+    n_sub = plan.n_sub[t]
+    h = plan.h[t]
+    nb = e - s
+    carried = np.empty((nb, 6))  # load (N) and its moment about the present base (N m)
+    aux = np.empty((nb, 4))  # own aerodynamic J, row-major 2x2, N s/m
+    pa = np.zeros((nb, 6))  # articulated bias of the subtree, at the rest base
+    bb = np.zeros((nb, 2))  # b - S^T p^A
+    dinv = np.zeros((nb, 4))  # D~^-1, row-major
+    acc = np.zeros((nb, 6))  # spatial acceleration of the sub-step (rest axes), at the rest base
+    vel = np.zeros((nb, 6))  # world angular velocity and base velocity, present pose
+    if sample0:
+        _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
+    _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
+    n_pass = n_sub + 1
+    k = 0
+    while k < n_pass:
+        frac = (k + 0.5) / n_sub
+        bad = False
+        for i in range(s, e):
+            p = br.parent[i]
+            li = i - s
+            lp = p - s
+            held = prm.fixed_roots and p < 0
+            if k > 0:
+                if held:
+                    for c in range(6):
+                        acc[li, c] = 0.0
+                else:
+                    # -- the base's acceleration (the parent's, moved to this base)
+                    if p >= 0:
+                        a0 = acc[lp, 0]
+                        a1 = acc[lp, 1]
+                        a2 = acc[lp, 2]
+                        rx = bd.rvec[i, 0]
+                        ry = bd.rvec[i, 1]
+                        rz = bd.rvec[i, 2]
+                        a3 = acc[lp, 3] + a1 * rz - a2 * ry
+                        a4 = acc[lp, 4] + a2 * rx - a0 * rz
+                        a5 = acc[lp, 5] + a0 * ry - a1 * rx
+                    else:
+                        a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+                    t0_ = bb[li, 0] - (fac.U[i, 0, 0] * a0 + fac.U[i, 1, 0] * a1 + fac.U[i, 2, 0] * a2
+                                       + fac.U[i, 3, 0] * a3 + fac.U[i, 4, 0] * a4 + fac.U[i, 5, 0] * a5)
+                    t1_ = bb[li, 1] - (fac.U[i, 0, 1] * a0 + fac.U[i, 1, 1] * a1 + fac.U[i, 2, 1] * a2
+                                       + fac.U[i, 3, 1] * a3 + fac.U[i, 4, 1] * a4 + fac.U[i, 5, 1] * a5)
+                    w0 = dinv[li, 0] * t0_ + dinv[li, 1] * t1_
+                    w1 = dinv[li, 2] * t0_ + dinv[li, 3] * t1_
+                    acc[li, 0] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                    acc[li, 1] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                    acc[li, 2] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
+                    acc[li, 3] = a3
+                    acc[li, 4] = a4
+                    acc[li, 5] = a5
+                    # -- implicit midpoint: v1 = v0 + h w, u1 = u0 + h (v0 + v1) / 2
+                    vx0 = st.v[i, 0]
+                    vz0 = st.v[i, 1]
+                    vx = vx0 + h * w0
+                    vz = vz0 + h * w1
+                    ux = st.u[i, 0] + 0.5 * h * (vx0 + vx)
+                    uz = st.u[i, 1] + 0.5 * h * (vz0 + vz)
+                    if p < 0:
+                        # the ground rule, as in the paper model
+                        r = math.sqrt(ux * ux + uz * uz)
+                        lim = br.swing_limit[i]
+                        if r > lim:
+                            ux *= lim / r
+                            uz *= lim / r
+                            vr = (vx * ux + vz * uz) / lim
+                            if vr > 0.0:
+                                vx -= vr * ux / lim
+                                vz -= vr * uz / lim
+                    if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
+                        bad = True
+                    st.u[i, 0] = ux
+                    st.u[i, 1] = uz
+                    st.v[i, 0] = vx
+                    st.v[i, 1] = vz
+                if p < 0:
+                    pre = _pre_root(br, st, i)
+                else:
+                    pre = _pre_child(br, st, p, i)
+                _swing_pose(br, st, i, pre)
+            if k < n_sub:
+                e0x = st.ex[i, 0]
+                e0y = st.ex[i, 1]
+                e0z = st.ex[i, 2]
+                e1x = st.ez[i, 0]
+                e1y = st.ez[i, 1]
+                e1z = st.ez[i, 2]
+                ax = st.rot[i, 0, 1]
+                ay = st.rot[i, 1, 1]
+                az = st.rot[i, 2, 1]
+                length = br.length[i]
+                # -- world velocity: the parent's angular velocity and base velocity moved here
+                if p >= 0:
+                    ox = vel[lp, 0]
+                    oy = vel[lp, 1]
+                    oz = vel[lp, 2]
+                    dx_ = st.pos[i, 0] - st.pos[p, 0]
+                    dy_ = st.pos[i, 1] - st.pos[p, 1]
+                    dz_ = st.pos[i, 2] - st.pos[p, 2]
+                    bvx = vel[lp, 3] + oy * dz_ - oz * dy_
+                    bvy = vel[lp, 4] + oz * dx_ - ox * dz_
+                    bvz = vel[lp, 5] + ox * dy_ - oy * dx_
+                else:
+                    ox = oy = oz = bvx = bvy = bvz = 0.0
+                # the ancestors' part of the tip's velocity
+                tx_ = st.tip[i, 0] - st.pos[i, 0]
+                ty_ = st.tip[i, 1] - st.pos[i, 1]
+                tz_ = st.tip[i, 2] - st.pos[i, 2]
+                avx = bvx + oy * tz_ - oz * ty_
+                avy = bvy + oz * tx_ - ox * tz_
+                avz = bvz + ox * ty_ - oy * tx_
+                vx = st.v[i, 0]
+                vz = st.v[i, 1]
+                if held:
+                    vx = 0.0
+                    vz = 0.0
+                il = 1.0 / length
+                # own joint: angular velocity (a x e) v / L
+                vel[li, 0] = ox + ((ay * e0z - az * e0y) * vx + (ay * e1z - az * e1y) * vz) * il
+                vel[li, 1] = oy + ((az * e0x - ax * e0z) * vx + (az * e1x - ax * e1z) * vz) * il
+                vel[li, 2] = oz + ((ax * e0y - ay * e0x) * vx + (ax * e1y - ay * e1x) * vz) * il
+                vel[li, 3] = bvx
+                vel[li, 4] = bvy
+                vel[li, 5] = bvz
+                # -- own forces: the paper's, in the air velocity relative to the world velocity
+                wx = scr.wind0[i, 0] + frac * (scr.wind1[i, 0] - scr.wind0[i, 0])
+                wy = scr.wind0[i, 1] + frac * (scr.wind1[i, 1] - scr.wind0[i, 1])
+                wz = scr.wind0[i, 2] + frac * (scr.wind1[i, 2] - scr.wind0[i, 2])
+                rx = wx - avx - (e0x * vx + e1x * vz)
+                ry = wy - avy - (e0y * vx + e1y * vz)
+                rz = wz - avz - (e0z * vx + e1z * vz)
+                da = rx * ax + ry * ay + rz * az
+                px = rx - da * ax
+                py = ry - da * ay
+                pz = rz - da * az
+                pn = math.sqrt(px * px + py * py + pz * pz)
+                cw = br.wood_coef[i]
+                dx = cw * pn * px
+                dy = cw * pn * py
+                dz = cw * pn * pz
+                lx = st.force_ext[i, 0]
+                ly = st.force_ext[i, 1]
+                lz = st.force_ext[i, 2]
+                ga0 = e0x * ax + e0y * ay + e0z * az
+                ga1 = e1x * ax + e1y * ay + e1z * az
+                hw = 0.5 * cw * pn
+                j00 = -hw * (1.0 - ga0 * ga0)
+                j01 = hw * ga0 * ga1
+                j11 = -hw * (1.0 - ga1 * ga1)
+                j10 = j01
+                j_lo = br.plane_start[i]
+                j_hi = br.plane_start[i + 1]
+                speed = math.sqrt(rx * rx + ry * ry + rz * rz) if j_hi > j_lo else 0.0
+                if speed > 1e-9:
+                    inv = 1.0 / speed
+                    hx = rx * inv
+                    hy = ry * inv
+                    hz = rz * inv
+                    q0 = 0.5 * prm.rho * speed * speed  # Eq. 11
+                    if speed > prm.reconfig_speed:
+                        q0 *= (speed / prm.reconfig_speed) ** prm.vogel
+                    drag = 0.0
+                    fx = 0.0
+                    fy = 0.0
+                    fz = 0.0
+                    for j in range(j_lo, j_hi):
+                        nx = (st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1]
+                              + st.rot[i, 0, 2] * pl.normal[j, 2])
+                        ny = (st.rot[i, 1, 0] * pl.normal[j, 0] + st.rot[i, 1, 1] * pl.normal[j, 1]
+                              + st.rot[i, 1, 2] * pl.normal[j, 2])
+                        nz = (st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1]
+                              + st.rot[i, 2, 2] * pl.normal[j, 2])
+                        sa = min(max(nx * hx + ny * hy + nz * hz, -1.0), 1.0)
+                        q = q0 * pl.area[j]
+                        drag += q * _lookup(prm.cd, sa)
+                        if prm.lift:
+                            g = q * _lookup(prm.cl_cos, sa)
+                            fx += g * (nx - sa * hx)
+                            fy += g * (ny - sa * hy)
+                            fz += g * (nz - sa * hz)
+                    lx += drag * hx + fx
+                    ly += drag * hy + fy
+                    lz += drag * hz + fz
+                    kd = drag * inv
+                    gr0 = e0x * rx + e0y * ry + e0z * rz
+                    gr1 = e1x * rx + e1y * ry + e1z * rz
+                    gf0 = e0x * fx + e0y * fy + e0z * fz
+                    gf1 = e1x * fx + e1y * fy + e1z * fz
+                    al = (gf0 * gr1 - gr0 * gf1) * inv * inv
+                    j00 -= kd
+                    j11 -= kd
+                    j01 -= al
+                    j10 += al
+                # tip loads at the tip, the wood at mid-length: force and moment about the base
+                carried[li, 0] = lx + dx
+                carried[li, 1] = ly + dy
+                carried[li, 2] = lz + dz
+                gx = lx + 0.5 * dx
+                gy = ly + 0.5 * dy
+                gz = lz + 0.5 * dz
+                carried[li, 3] = ty_ * gz - tz_ * gy
+                carried[li, 4] = tz_ * gx - tx_ * gz
+                carried[li, 5] = tx_ * gy - ty_ * gx
+                aux[li, 0] = j00
+                aux[li, 1] = j01
+                aux[li, 2] = j10
+                aux[li, 3] = j11
+                for c in range(6):
+                    pa[li, c] = 0.0
+                if k == n_sub - 1:
+                    st.wind_at[i, 0] = wx
+                    st.wind_at[i, 1] = wy
+                    st.wind_at[i, 2] = wz
+                    st.wood[i, 0] = dx
+                    st.wood[i, 1] = dy
+                    st.wood[i, 2] = dz
+                    st.load[i, 0] = lx + dx
+                    st.load[i, 1] = ly + dy
+                    st.load[i, 2] = lz + dz
+        if bad:
+            fail[t] = t0 + k * h
+            n_pass = 0
+        elif k < n_sub:
+            for i in range(e - 1, s - 1, -1):  # tips -> trunk: loads, moments and the articulated bias
+                p = br.parent[i]
+                li = i - s
+                fx = carried[li, 0]
+                fy = carried[li, 1]
+                fz = carried[li, 2]
+                if p >= 0:
+                    lp = p - s
+                    dx_ = st.pos[i, 0] - st.pos[p, 0]
+                    dy_ = st.pos[i, 1] - st.pos[p, 1]
+                    dz_ = st.pos[i, 2] - st.pos[p, 2]
+                    carried[lp, 0] += fx
+                    carried[lp, 1] += fy
+                    carried[lp, 2] += fz
+                    carried[lp, 3] += carried[li, 3] + dy_ * fz - dz_ * fy
+                    carried[lp, 4] += carried[li, 4] + dz_ * fx - dx_ * fz
+                    carried[lp, 5] += carried[li, 5] + dx_ * fy - dy_ * fx
+                if prm.fixed_roots and p < 0:
+                    continue
+                # generalised force of the carried moment on the joint axes (a x e) / L, present pose
+                ax = st.rot[i, 0, 1]
+                ay = st.rot[i, 1, 1]
+                az = st.rot[i, 2, 1]
+                mx = carried[li, 3]
+                my = carried[li, 4]
+                mz = carried[li, 5]
+                il = 1.0 / br.length[i]
+                # (a x e) . m = e . (m x a)
+                cx = (my * az - mz * ay) * il
+                cy = (mz * ax - mx * az) * il
+                cz = (mx * ay - my * ax) * il
+                q0 = st.ex[i, 0] * cx + st.ex[i, 1] * cy + st.ex[i, 2] * cz
+                q1 = st.ez[i, 0] * cx + st.ez[i, 1] * cy + st.ez[i, 2] * cz
+                kk = bd.stiffness[i]
+                cc = bd.damping[i]
+                vx = st.v[i, 0]
+                vz = st.v[i, 1]
+                b0 = q0 - cc * vx - kk * (st.u[i, 0] + 0.5 * h * vx)
+                b1 = q1 - cc * vz - kk * (st.u[i, 1] + 0.5 * h * vz)
+                b0 -= bd.axes[i, 0, 0] * pa[li, 0] + bd.axes[i, 0, 1] * pa[li, 1] + bd.axes[i, 0, 2] * pa[li, 2]
+                b1 -= bd.axes[i, 1, 0] * pa[li, 0] + bd.axes[i, 1, 1] * pa[li, 1] + bd.axes[i, 1, 2] * pa[li, 2]
+                bb[li, 0] = b0
+                bb[li, 1] = b1
+                hh = 0.5 * h
+                m00 = fac.D[i, 0] - hh * aux[li, 0]
+                m01 = fac.D[i, 1] - hh * aux[li, 1]
+                m10 = fac.D[i, 1] - hh * aux[li, 2]
+                m11 = fac.D[i, 2] - hh * aux[li, 3]
+                inv = 1.0 / (m00 * m11 - m01 * m10)
+                dinv[li, 0] = m11 * inv
+                dinv[li, 1] = -m01 * inv
+                dinv[li, 2] = -m10 * inv
+                dinv[li, 3] = m00 * inv
+                if p >= 0:
+                    g0 = dinv[li, 0] * b0 + dinv[li, 1] * b1
+                    g1 = dinv[li, 2] * b0 + dinv[li, 3] * b1
+                    lp = p - s
+                    f0 = pa[li, 0] + fac.U[i, 0, 0] * g0 + fac.U[i, 0, 1] * g1
+                    f1 = pa[li, 1] + fac.U[i, 1, 0] * g0 + fac.U[i, 1, 1] * g1
+                    f2 = pa[li, 2] + fac.U[i, 2, 0] * g0 + fac.U[i, 2, 1] * g1
+                    f3 = pa[li, 3] + fac.U[i, 3, 0] * g0 + fac.U[i, 3, 1] * g1
+                    f4 = pa[li, 4] + fac.U[i, 4, 0] * g0 + fac.U[i, 4, 1] * g1
+                    f5 = pa[li, 5] + fac.U[i, 5, 0] * g0 + fac.U[i, 5, 1] * g1
+                    rx = bd.rvec[i, 0]
+                    ry = bd.rvec[i, 1]
+                    rz = bd.rvec[i, 2]
+                    pa[lp, 0] += f0 + ry * f5 - rz * f4
+                    pa[lp, 1] += f1 + rz * f3 - rx * f5
+                    pa[lp, 2] += f2 + rx * f4 - ry * f3
+                    pa[lp, 3] += f3
+                    pa[lp, 4] += f4
+                    pa[lp, 5] += f5
+        k += 1
+
+
+# ---------------------------------------------------------------------------
 # the spring method (the baseline)
 # ---------------------------------------------------------------------------
 

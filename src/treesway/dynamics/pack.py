@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from treesway.dynamics import kernels
 from treesway.dynamics.coefficients import Coefficients
 from treesway.model import TreeModel
+from treesway.trees.modes import body_inertia, joint_axes
 from treesway.wind import WindField
 
 from .params import DynamicsParams
@@ -34,12 +35,15 @@ class Packed:
         params: :class:`treesway.dynamics.kernels.Params`.
         plane_order: (n_plane,) int32, packed plane ``j`` is the model's plane
             ``plane_order[j]``.
+        bodies: :class:`treesway.dynamics.kernels.Bodies` for the ``full``
+            model; None for the paper's.
     """
 
     branches: kernels.Branches
     planes: kernels.Planes
     params: kernels.Params
     plane_order: I32
+    bodies: kernels.Bodies | None = None
 
 
 def wood_coefficient(model: TreeModel, wood_drag_cd: float, air_density: float) -> F64:
@@ -106,7 +110,21 @@ def pack(model: TreeModel, params: DynamicsParams) -> Packed:
                         fixed_roots=bool(params.fix_roots), cd=cd, cl_cos=cl_cos)
     limit = ground_swing_limit(model, params.trunk_swing_limit_deg, params.ground_margin)
     branches = pack_branches(model, params.wood_drag_cd, params.air_density, limit)
-    return Packed(branches=branches, planes=planes, params=kp, plane_order=order)
+    return Packed(branches=branches, planes=planes, params=kp, plane_order=order,
+                  bodies=pack_bodies(model) if params.model == "full" else None)
+
+
+def pack_bodies(model: TreeModel) -> kernels.Bodies:
+    """The ``full`` model's static inputs: each branch's body inertia and
+    joint axes at rest (:mod:`treesway.trees.modes`, the same as the
+    eigen-solve's), its base relative to its parent's, stiffness and damping."""
+    par = model.branch_parent
+    rvec = np.zeros((model.n_branch, 3))
+    has = par >= 0
+    rvec[has] = model.branch_base[has] - model.branch_base[par[has]]
+    return kernels.Bodies(inertia=np.ascontiguousarray(body_inertia(model)),
+                          axes=np.ascontiguousarray(joint_axes(model)), rvec=rvec,
+                          stiffness=model.branch_stiffness, damping=model.branch_damping)
 
 
 def wind_frame(field: WindField, t0: float, t1: float) -> kernels.Wind:
