@@ -885,7 +885,11 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     h = plan.h[t]
     nb = e - s
     carried = np.empty((nb, 6))  # load (N) and its moment about the present base (N m)
-    aux = np.empty((nb, 4))  # own aerodynamic J, row-major 2x2, N s/m
+    aux = np.empty((nb, 5))  # own aerodynamic J, row-major 2x2, N s/m; own planes' drag / speed, N s/m
+    # the planes' drag damping of each strict subtree (isotropic kappa = drag / speed
+    # at each tip): sum kappa, sum kappa x, sum kappa x x^T (xx, xy, xz, yy, yz, zz),
+    # x from the tree's root base
+    dmp = np.zeros((nb, 10))
     pa = np.zeros((nb, 6))  # articulated bias of the subtree, at the rest base
     bb = np.zeros((nb, 2))  # b - S^T p^A
     dinv = np.zeros((nb, 4))  # D~^-1, row-major
@@ -942,7 +946,9 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     ux = st.u[i, 0] + 0.5 * h * (vx0 + vx)
                     uz = st.u[i, 1] + 0.5 * h * (vz0 + vz)
                     if p < 0:
-                        # the ground rule, as in the paper model
+                        # the ground rule, as in the paper model; the root's
+                        # acceleration is then what its stop left of it, so that
+                        # its subtree feels the base motion that took place
                         r = math.sqrt(ux * ux + uz * uz)
                         lim = br.swing_limit[i]
                         if r > lim:
@@ -952,6 +958,11 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                             if vr > 0.0:
                                 vx -= vr * ux / lim
                                 vz -= vr * uz / lim
+                            w0 = (vx - vx0) / h
+                            w1 = (vz - vz0) / h
+                            acc[li, 0] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                            acc[li, 1] = bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                            acc[li, 2] = bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
                     if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
                         bad = True
                     st.u[i, 0] = ux
@@ -1076,6 +1087,9 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     j11 -= kd
                     j01 -= al
                     j10 += al
+                    aux[li, 4] = kd
+                else:
+                    aux[li, 4] = 0.0
                 # tip loads at the tip, the wood at mid-length: force and moment about the base
                 carried[li, 0] = lx + dx
                 carried[li, 1] = ly + dy
@@ -1092,6 +1106,8 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 aux[li, 3] = j11
                 for c in range(6):
                     pa[li, c] = 0.0
+                for c in range(10):
+                    dmp[li, c] = 0.0
                 if k == n_sub - 1:
                     st.wind_at[i, 0] = wx
                     st.wind_at[i, 1] = wy
@@ -1123,6 +1139,24 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     carried[lp, 3] += carried[li, 3] + dy_ * fz - dz_ * fy
                     carried[lp, 4] += carried[li, 4] + dz_ * fx - dx_ * fz
                     carried[lp, 5] += carried[li, 5] + dx_ * fy - dy_ * fx
+                if p >= 0:
+                    # this branch's planes and its subtree's, for the parent
+                    kd = aux[li, 4]
+                    r0 = br.tree_start[t]
+                    x0 = st.tip[i, 0] - st.pos[r0, 0]
+                    x1 = st.tip[i, 1] - st.pos[r0, 1]
+                    x2 = st.tip[i, 2] - st.pos[r0, 2]
+                    lp = p - s
+                    dmp[lp, 0] += dmp[li, 0] + kd
+                    dmp[lp, 1] += dmp[li, 1] + kd * x0
+                    dmp[lp, 2] += dmp[li, 2] + kd * x1
+                    dmp[lp, 3] += dmp[li, 3] + kd * x2
+                    dmp[lp, 4] += dmp[li, 4] + kd * x0 * x0
+                    dmp[lp, 5] += dmp[li, 5] + kd * x0 * x1
+                    dmp[lp, 6] += dmp[li, 6] + kd * x0 * x2
+                    dmp[lp, 7] += dmp[li, 7] + kd * x1 * x1
+                    dmp[lp, 8] += dmp[li, 8] + kd * x1 * x2
+                    dmp[lp, 9] += dmp[li, 9] + kd * x2 * x2
                 if prm.fixed_roots and p < 0:
                     continue
                 # generalised force of the carried moment on the joint axes (a x e) / L, present pose
@@ -1150,10 +1184,48 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 bb[li, 0] = b0
                 bb[li, 1] = b1
                 hh = 0.5 * h
-                m00 = fac.D[i, 0] - hh * aux[li, 0]
-                m01 = fac.D[i, 1] - hh * aux[li, 1]
-                m10 = fac.D[i, 1] - hh * aux[li, 2]
-                m11 = fac.D[i, 2] - hh * aux[li, 3]
+                # the drag damping of the planes this branch carries beyond its own, on
+                # its own joint, implicit too: C = w^T (tr(P) 1 - P) w, P their second
+                # moment about this base (the ancestors' velocity in their relative wind)
+                c00 = 0.0
+                c01 = 0.0
+                c11 = 0.0
+                ks = dmp[li, 0]
+                if ks > 0.0:
+                    r0 = br.tree_start[t]
+                    bx = st.pos[i, 0] - st.pos[r0, 0]
+                    by = st.pos[i, 1] - st.pos[r0, 1]
+                    bz = st.pos[i, 2] - st.pos[r0, 2]
+                    sx = dmp[li, 1]
+                    sy = dmp[li, 2]
+                    sz = dmp[li, 3]
+                    pxx = dmp[li, 4] - 2.0 * sx * bx + ks * bx * bx
+                    pxy = dmp[li, 5] - sx * by - sy * bx + ks * bx * by
+                    pxz = dmp[li, 6] - sx * bz - sz * bx + ks * bx * bz
+                    pyy = dmp[li, 7] - 2.0 * sy * by + ks * by * by
+                    pyz = dmp[li, 8] - sy * bz - sz * by + ks * by * bz
+                    pzz = dmp[li, 9] - 2.0 * sz * bz + ks * bz * bz
+                    tr = pxx + pyy + pzz
+                    # present joint axes (a x e) / L
+                    w0x = (ay * st.ex[i, 2] - az * st.ex[i, 1]) * il
+                    w0y = (az * st.ex[i, 0] - ax * st.ex[i, 2]) * il
+                    w0z = (ax * st.ex[i, 1] - ay * st.ex[i, 0]) * il
+                    w1x = (ay * st.ez[i, 2] - az * st.ez[i, 1]) * il
+                    w1y = (az * st.ez[i, 0] - ax * st.ez[i, 2]) * il
+                    w1z = (ax * st.ez[i, 1] - ay * st.ez[i, 0]) * il
+                    p0x = pxx * w0x + pxy * w0y + pxz * w0z
+                    p0y = pxy * w0x + pyy * w0y + pyz * w0z
+                    p0z = pxz * w0x + pyz * w0y + pzz * w0z
+                    p1x = pxx * w1x + pxy * w1y + pxz * w1z
+                    p1y = pxy * w1x + pyy * w1y + pyz * w1z
+                    p1z = pxz * w1x + pyz * w1y + pzz * w1z
+                    c00 = tr * (w0x * w0x + w0y * w0y + w0z * w0z) - (w0x * p0x + w0y * p0y + w0z * p0z)
+                    c01 = tr * (w0x * w1x + w0y * w1y + w0z * w1z) - (w0x * p1x + w0y * p1y + w0z * p1z)
+                    c11 = tr * (w1x * w1x + w1y * w1y + w1z * w1z) - (w1x * p1x + w1y * p1y + w1z * p1z)
+                m00 = fac.D[i, 0] - hh * aux[li, 0] + hh * c00
+                m01 = fac.D[i, 1] - hh * aux[li, 1] + hh * c01
+                m10 = fac.D[i, 1] - hh * aux[li, 2] + hh * c01
+                m11 = fac.D[i, 2] - hh * aux[li, 3] + hh * c11
                 inv = 1.0 / (m00 * m11 - m01 * m10)
                 dinv[li, 0] = m11 * inv
                 dinv[li, 1] = -m01 * inv
