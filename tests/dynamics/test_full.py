@@ -1,0 +1,114 @@
+"""The full model: whole-tree dynamics against the modal reference, stability, damping, threads."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from treesway import DynamicsParams, ParameterError, Simulator, WindField, WindParams, forest
+from treesway.dynamics import kernels
+from treesway.trees.modes import _lowest, mass_matrix
+
+CALM = WindParams(speed=0.0, turbulence=0.0)
+
+
+def _full(**kw):
+    return DynamicsParams(**{**dict(model="full", fix_roots=False, collisions=False), **kw})
+
+
+def test_full_needs_the_aero_method():
+    with pytest.raises(ParameterError, match="aero"):
+        DynamicsParams(method="spring", model="full").validated()
+    with pytest.raises(ParameterError, match="model"):
+        DynamicsParams(model="whole").validated()
+
+
+def test_a_pluck_rings_at_the_whole_tree_modes(small):
+    """No damping, calm air (no drag): started in a mode's shape, the tree
+    rings at that mode's frequency (measured: within 0.1 %) and keeps its
+    energy."""
+    m = dataclasses.replace(small, branch_damping=np.zeros(small.n_branch))
+    M, K, _ = mass_matrix(m)
+    f, phi = _lowest(M, K, 3)
+    dt = 1 / 60
+    for j in range(3):
+        sim = Simulator(m, WindField(CALM), _full(wood_drag_cd=0.0, air_density=1e-9))
+        scale = 0.01 / np.abs(phi[:, j]).max()
+        sim.state.u[:] = (scale * phi[:, j]).reshape(-1, 2)
+        kernels.kinematics(sim.packed.branches, sim.state.arrays())
+        c = []
+        for _ in range(int(8 / f[0] / dt)):
+            sim.step(dt)
+            c.append(phi[:, j] @ M @ sim.state.u.reshape(-1))
+        c = np.array(c)
+        t = np.arange(1, c.size + 1) * dt
+        idx = np.flatnonzero((c[:-1] < 0) & (c[1:] >= 0))
+        tc = t[idx] - c[idx] * dt / (c[idx + 1] - c[idx])
+        assert (len(tc) - 1) / (tc[-1] - tc[0]) == pytest.approx(f[j], rel=0.03)
+        u, v = sim.state.u.reshape(-1), sim.state.v.reshape(-1)
+        assert 0.5 * K @ (u * u) + 0.5 * v @ M @ v == pytest.approx(0.5 * scale**2, rel=1e-3)
+
+
+@pytest.mark.parametrize("wind", [WindParams(), WindParams(speed=20.0, turbulence=8.0)])
+def test_stable_at_a_film_frame_over_a_minute(paper, wind):
+    """1/24 s frames (two sub-steps), 60 s, the paper's wind and a storm: no
+    non-finite state, no branch folded over (measured: largest swing 4.0 and
+    31.4 degrees, the trunk at its 22.3 degree stop in the storm)."""
+    sim = Simulator(paper, WindField(wind), _full())
+    swing = 0.0
+    for _ in range(24 * 60):
+        sim.step(1 / 24)
+        swing = max(swing, float(np.degrees(np.arctan(np.linalg.norm(sim.state.u, axis=1)
+                                                      / paper.branch_length)).max()))
+    assert np.isfinite(sim.state.u).all() and np.isfinite(sim.state.v).all()
+    assert swing < 60.0
+
+
+def _decay(model, speed, dt=1 / 30):
+    M, K, _ = mass_matrix(model)
+    f, phi = _lowest(M, K, 1)
+    sim = Simulator(model, WindField(WindParams(speed=speed, turbulence=0.0)), _full())
+    for _ in range(int(20 / dt)):
+        sim.step(dt)
+    sim.state.u[:] += (0.02 / np.abs(phi[:, 0]).max() * phi[:, 0]).reshape(-1, 2)
+    kernels.kinematics(sim.packed.branches, sim.state.arrays())
+    c = []
+    for _ in range(int(6 / f[0] / dt)):
+        sim.step(dt)
+        c.append(phi[:, 0] @ M @ sim.state.u.reshape(-1))
+    c = np.array(c)
+    c -= c[-int(1 / f[0] / dt):].mean()
+    a = np.abs(c)
+    peaks = a[1:-1][(a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:])][:6]
+    return float(np.log(peaks[:-1] / peaks[1:]).mean() / np.pi)
+
+
+def test_the_wind_damps_the_first_mode(small):
+    """Free decay of the first mode: structural damping alone in still air
+    (measured zeta 0.031 for the 0.04 of each branch), more in a wind that
+    the tree moves against (0.105 at 3.8 m/s, 0.179 at 8 m/s)."""
+    still, breeze = _decay(small, 0.0), _decay(small, 3.8)
+    assert 0.01 < still < 0.05
+    assert breeze > 2 * still
+
+
+def test_thread_count_does_not_change_a_bit(small):
+    from treesway.dynamics import get_threads, max_threads, set_threads
+
+    if max_threads() < 2:
+        pytest.skip("one core: nothing to compare")
+    trees = forest([small, small, small], np.array([[12.0 * i, 0, 0] for i in range(3)]),
+                   yaw=np.array([0.0, 0.5, 1.0]))
+    before = get_threads()
+    try:
+        runs = []
+        for n in (1, 2):
+            set_threads(n)
+            sim = Simulator(trees, WindField(WindParams(speed=6.0)), _full(collisions=True))
+            for _ in range(20):
+                sim.step(1 / 24)
+            runs.append(sim.state)
+        for name in ("u", "v", "rot", "pos", "tip", "load", "wind_at"):
+            np.testing.assert_array_equal(getattr(runs[1], name), getattr(runs[0], name), err_msg=name)
+    finally:
+        set_threads(before)
