@@ -112,3 +112,20 @@ def test_thread_count_does_not_change_a_bit(small):
             np.testing.assert_array_equal(getattr(runs[1], name), getattr(runs[0], name), err_msg=name)
     finally:
         set_threads(before)
+
+
+def test_full_sways_in_the_atmospheric_wind(small):
+    """The full kernel samples the atmospheric field too: the tree moves, stays
+    finite, and its motion differs from the same run in the paper's field."""
+    from treesway.wind import named_wind
+
+    tips = {}
+    for model in ("atmospheric", "paper"):
+        sim = Simulator(small, WindField(named_wind("fresh-breeze", model=model)), _full())
+        rest = sim.state.tip.copy()
+        for _ in range(60):
+            sim.step(1 / 30)
+        assert np.isfinite(sim.state.tip).all()
+        tips[model] = sim.state.tip.copy()
+        assert np.abs(tips[model] - rest).max() > 1e-3
+    assert not np.allclose(tips["atmospheric"], tips["paper"])

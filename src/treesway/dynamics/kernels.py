@@ -895,9 +895,14 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     dinv = np.zeros((nb, 4))  # D~^-1, row-major
     acc = np.zeros((nb, 6))  # spatial acceleration of the sub-step (rest axes), at the rest base
     vel = np.zeros((nb, 6))  # world angular velocity and base velocity, present pose
-    if sample0:
-        _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
-    _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
+    if wind.model == 1:
+        if sample0:
+            _sample_tips_atmos(wind, t0, st.tip, s, e, scr.wind0)
+        _sample_tips_atmos(wind, t0 + n_sub * h, st.tip, s, e, scr.wind1)
+    else:
+        if sample0:
+            _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
+        _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
     n_pass = n_sub + 1
     k = 0
     while k < n_pass:
