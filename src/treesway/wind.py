@@ -546,7 +546,10 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
         amp = np.sqrt(energy / (4 * np.pi)) / k0sq
         amp = np.where(ksq0, 0.0, amp)
         kk = np.where(ksq0, 0.0, k0sq / np.where(ksq0, 1.0, ksq))
-    n_a, n_b, n_c = noise
+    # the velocity is i C(k) n(k): C is real and odd in k, so C n alone is
+    # anti-Hermitian and irfftn keeps only its Hermitian part -- the whole
+    # k3 = 0 plane (most of u's energy at low k1) came out zero
+    n_a, n_b, n_c = (1j * x for x in noise)
     box = np.empty((3, n1, n2, n3), np.float32)
     spec = (amp * (k2 * zeta1)) * n_a + (amp * (k30 - k1 * zeta1)) * n_b - (amp * k2) * n_c
     box[0] = np.fft.irfftn(spec, (n1, n2, n3), axes=(0, 1, 2))
