@@ -29,17 +29,23 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "collision goal. Exit status: 0 all claims and goals pass, 1 a claim or goal fails (the contact "
                     "pass's cost, a timing of this machine, is reported but not counted), 2 bad "
                     "input or an output folder that cannot be written (checked before simulating), 3 an internal "
-                    "error.")
+                    "error. The wind report (--wind with no name, or --wind-report): measure the wind field "
+                    "itself -- spectra of u, v, w against Mann's, crosswind coherence against IEC 61400-1, the "
+                    "autocorrelation to 10 min (no loop), gusts travelling at the convection speed and the mean "
+                    "height profile -- for --wind NAME, the --scene's wind or fresh-breeze (--wind-model picks "
+                    "the model); write DIR/wind.json, DIR/wind_*.png and DIR/wind.html; PASS/FAIL per goal, exit "
+                    "status 1 on a FAIL. `analyze --wind NAME` alone still runs the paper's analysis in that wind.")
     options.add_tree_options(p, forest=False)
-    p.add_argument("--seconds", type=float, default=40.0, metavar="S",
-                   help="simulated seconds measured per case and seed, after the warm-up (default 40)")
+    p.add_argument("--seconds", type=float, default=None, metavar="S",
+                   help="simulated seconds measured per case and seed, after the warm-up (default 40); "
+                        "the wind report: seconds of wind sampled, 120-86400 (default 3600)")
     p.add_argument("--warmup", type=float, default=8.0, metavar="S",
                    help="simulated seconds discarded first (default 8)")
     p.add_argument("--seeds", default=3, metavar="N", help="number of seeds 0..N-1 (default 3)")
     p.add_argument("--dt", type=float, default=1 / 24, metavar="DT", help="frame step, s (default 1/24)")
     p.add_argument("--no-calm", action="store_true",
                    help="skip the calm-wind comparison (turbulence a fifth of the configured one)")
-    options.add_wind_options(p)
+    options.add_wind_options(p, report=True)
     p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR", help="output folder (created)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_analyze)
@@ -90,8 +96,11 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from treesway.analysis.run import run_analysis
     from treesway.fileio import prepare_output
 
+    if args.wind == options.WIND_REPORT or args.wind_report:
+        return cmd_wind_report(args)
     seeds = validate.integer("--seeds", args.seeds, min=1, max=100, text=True)
-    params = AnalysisParams(seconds=args.seconds, warmup=args.warmup, seeds=seeds, dt=args.dt,
+    seconds = 40.0 if args.seconds is None else args.seconds
+    params = AnalysisParams(seconds=seconds, warmup=args.warmup, seeds=seeds, dt=args.dt,
                             calm=not args.no_calm).validated()
     wind = options.wind_from_args(args)
     spec = options.scene_from_args(args)
@@ -154,3 +163,53 @@ def all_passed(m: dict) -> bool:
     """Every claim and every collision goal of metrics ``m`` passed, leaving
     out the goals marked ``timing`` (a speed on this machine, not physics)."""
     return all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"] if not g.get("timing"))
+
+
+def cmd_wind_report(args: argparse.Namespace) -> int:
+    """``analyze --wind`` / ``--wind-report``: sample the wind field and check it
+    against the atmosphere's (:mod:`treesway.analysis.windfield`); 0 if every
+    goal passes, 1 if one fails, 3 on an internal error."""
+    from dataclasses import replace
+
+    from treesway.analysis.wind_report import write_wind_report
+    from treesway.analysis.windfield import WindReportParams, measure_wind
+    from treesway.fileio import prepare_output
+
+    if args.wind == options.WIND_REPORT:
+        args.wind = None
+    spec = options.scene_from_args(args)
+    if args.wind is None and spec is None:
+        args.wind = options.DEFAULT_REPORT_WIND
+    wind = options.wind_from_args(args)
+    if wind.model == "atmospheric" and wind.canopy_height_m is None and (
+            spec is not None or args.preset is not None or args.tree is not None):
+        from treesway.scene.scene import canopy_height
+
+        wind = replace(wind, canopy_height_m=canopy_height(options.tree_from_args(args)))
+    params = WindReportParams(seconds=3600.0 if args.seconds is None else args.seconds).validated()
+    out_dir = Path(args.output).expanduser()
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
+    prepare_output(out_dir / "wind.json", name="-o")
+    try:
+        result = measure_wind(wind, params)
+        paths = write_wind_report(result, out_dir)
+    except (ParameterError, SimulationError, KeyboardInterrupt, BrokenPipeError):
+        raise
+    except Exception:
+        import traceback
+
+        traceback.print_exc()
+        print("treesway analyze --wind: internal error (traceback above); exit status 3", file=sys.stderr)
+        return EXIT_INTERNAL_ERROR
+    m = result.metrics
+    s = m["settings"]
+    print(f"wind {options.wind_label(wind, args)}: canopy {s['canopy_height_m']:.3g} m, U_c "
+          f"{s['convection_speed_m_s']:.3g} m/s; {s['seconds']:g} s sampled every {s['dt_s']:g} s")
+    for g in m["goals"]:
+        print(g["line"])
+    for note in m["notes"]:
+        print(f"note: {note}")
+    print(f"wrote {validate.printable(paths['json'])}, {validate.printable(paths['report'])} and "
+          f"{len(paths['plots'])} plots")
+    return 0 if all(g["passed"] for g in m["goals"]) else EXIT_CLAIM_FAILED

@@ -40,12 +40,34 @@ def add_tree_options(p: argparse.ArgumentParser, default_preset: str = "paper", 
     p.set_defaults(_default_preset=default_preset)
 
 
-def add_wind_options(p: argparse.ArgumentParser) -> None:
+WIND_REPORT = "\0wind-report"
+"""``--wind`` given without a name (``treesway analyze --wind``): the wind report."""
+
+DEFAULT_REPORT_WIND = "fresh breeze"
+"""The named wind the wind report measures when given none (nor a scene file)."""
+
+
+def add_wind_options(p: argparse.ArgumentParser, report: bool = False) -> None:
+    """The wind flags. ``report``: ``--wind`` may come without a name, which
+    asks for the wind report (``treesway analyze --wind``), and
+    ``--wind-report`` asks for it too."""
     d = WindParams()
     g = p.add_argument_group("wind (explicit flags override --wind and the scene file)")
-    g.add_argument("--wind", default=None, metavar="NAME",
-                   help="a named wind of the Beaufort scale: " + ", ".join(wind_names())
-                        + " (quote names with spaces, or use hyphens: fresh-breeze); default: the paper's wind")
+    names = ("a named wind of the Beaufort scale: " + ", ".join(wind_names())
+             + " (quote names with spaces, or use hyphens: fresh-breeze)")
+    if report:
+        g.add_argument("--wind", default=None, metavar="NAME", nargs="?", const=WIND_REPORT,
+                       help=names + "; default: the paper's wind. --wind with no name: the wind report instead "
+                            "of the paper's analysis (see --wind-report)")
+        g.add_argument("--wind-report", action="store_true",
+                       help="measure the wind field itself instead of simulating trees: spectra, coherence, "
+                            "autocorrelation, profile and travelling gusts against the atmosphere's, into "
+                            "DIR/wind.json, DIR/wind_*.png and DIR/wind.html, PASS/FAIL per goal; the wind: "
+                            f"--wind NAME, else the scene file's, else {DEFAULT_REPORT_WIND.replace(' ', '-')}. "
+                            "Same as --wind with no name")
+    else:
+        g.add_argument("--wind", default=None, metavar="NAME",
+                       help=names + "; default: the paper's wind")
     g.add_argument("--wind-speed", type=float, default=None, metavar="V",
                    help=f"directional wind |W1|, m/s, 0-100 (default {d.speed})")
     g.add_argument("--wind-dir", type=float, default=None, metavar="DEG",

@@ -1,0 +1,68 @@
+"""The wind report, ``treesway analyze --wind``: its files, its PASS/FAIL
+lines, a goal that can fail (the paper's field loops), and ``--wind NAME``
+keeping its meaning for the paper's analysis."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from treesway.cli import main, options
+from treesway.cli.main import build_parser
+
+KEYS = {"settings", "goals", "goals_text", "notes", "spectra", "coherence", "autocorrelation", "gust_travel",
+        "profile"}
+GOALS = ["spectra", "coherence", "no_loop", "gust_travel", "profile"]
+
+
+def _report(tmp_path, capsys, *extra: str) -> tuple[int, dict, str]:
+    out = tmp_path / "w"
+    rc = main(["analyze", "--wind", "-o", str(out), "--seconds", "300", *extra])
+    text = capsys.readouterr().out
+    return rc, json.loads((out / "wind.json").read_text()), text
+
+
+def test_the_wind_report_writes_its_files_and_a_line_per_goal(tmp_path, capsys):
+    rc, m, text = _report(tmp_path, capsys)
+    assert set(m) >= KEYS
+    assert [g["name"] for g in m["goals"]] == GOALS
+    assert m["settings"]["model"] == "atmospheric" and m["settings"]["speed_m_s"] == pytest.approx(9.35)
+    lines = [ln for ln in text.splitlines() if ln.startswith(("PASS wind", "FAIL wind"))]
+    assert len(lines) == len(GOALS)
+    assert rc == (0 if all(g["passed"] for g in m["goals"]) else 1)
+    for name in ("wind.html", "wind_spectra.png", "wind_coherence.png", "wind_autocorrelation.png",
+                 "wind_profile.png", "wind_gust.png"):
+        assert (tmp_path / "w" / name).stat().st_size > 1000
+    by = {g["name"]: g for g in m["goals"]}
+    # what the atmospheric model holds by construction, even in 5 minutes
+    assert by["no_loop"]["passed"] and by["gust_travel"]["passed"] and by["profile"]["passed"]
+
+
+def test_the_paper_fields_loop_fails_the_no_loop_check(tmp_path, capsys):
+    rc, m, text = _report(tmp_path, capsys, "--wind-model", "paper")
+    by = {g["name"]: g for g in m["goals"]}
+    assert rc == 1
+    assert not by["no_loop"]["passed"]
+    assert by["no_loop"]["value"] > 0.8  # 128 m / 9.35 m/s: the field comes back every 13.7 s
+    assert not by["profile"]["passed"]  # no height profile either
+    assert "FAIL wind no loop" in text
+
+
+def test_wind_report_flag_and_wind_name_keep_their_meanings():
+    p = build_parser()
+    a = p.parse_args(["analyze", "--wind", "-o", "x"])
+    assert a.wind == options.WIND_REPORT
+    a = p.parse_args(["analyze", "--wind", "gentle-breeze", "-o", "x"])
+    assert a.wind == "gentle-breeze" and not a.wind_report  # the paper's analysis, in that wind
+    a = p.parse_args(["analyze", "--wind-report", "--wind", "gale", "-o", "x"])
+    assert a.wind == "gale" and a.wind_report
+    a = p.parse_args(["analyze", "-o", "x", "--wind"])
+    assert a.wind == options.WIND_REPORT
+
+
+def test_the_report_refuses_a_short_run_in_one_line(tmp_path, capsys):
+    assert main(["analyze", "--wind", "-o", str(tmp_path / "w"), "--seconds", "10"]) == 2
+    err = capsys.readouterr().err
+    assert "--seconds" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "w").exists()
