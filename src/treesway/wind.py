@@ -393,9 +393,9 @@ MAX_BOX_BYTES = 2 * 2**30
 
 def box_build_bytes(cells: tuple[int, int, int]) -> int:
     """About the peak memory of building a box of ``cells``, bytes: measured
-    (tracemalloc, 1024 x 64 x 32) at about 90 bytes a cell; the box kept
+    (tracemalloc, 1024 x 64 x 32) at about 106 bytes a cell; the box kept
     takes 12 bytes a cell (3 float32 components)."""
-    return 96 * int(np.prod(np.asarray(cells, np.int64)))
+    return 112 * int(np.prod(np.asarray(cells, np.int64)))
 
 
 NAMED_WINDS: dict[str, float] = {
@@ -549,7 +549,9 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
     # the velocity is i C(k) n(k): C is real and odd in k, so C n alone is
     # anti-Hermitian and irfftn keeps only its Hermitian part -- the whole
     # k3 = 0 plane (most of u's energy at low k1) came out zero
-    n_a, n_b, n_c = (1j * x for x in noise)
+    for x in noise:
+        x *= 1j
+    n_a, n_b, n_c = noise
     box = np.empty((3, n1, n2, n3), np.float32)
     spec = (amp * (k2 * zeta1)) * n_a + (amp * (k30 - k1 * zeta1)) * n_b - (amp * k2) * n_c
     box[0] = np.fft.irfftn(spec, (n1, n2, n3), axes=(0, 1, 2))
@@ -596,7 +598,7 @@ class WindField:
         cell: the box's cells along, across and up, m; ``evolve_s`` the cross-fade time, s.
 
     Memory: the box takes 12 bytes a cell (25 MB at the default 1024 x 64 x
-    32) and about 110 bytes a cell while it is built (about 3-5 s with two
+    32) and about 106 bytes a cell while it is built (about 1-3 s with two
     cores). A sample costs two trilinear lookups (48 reads) and one log or exp.
     """
 
