@@ -422,7 +422,7 @@ def measure_wind(wind: WindParams, params: WindReportParams | None = None) -> Wi
                           "half_canopy_m_s": float(mean_u[j]), "half_canopy_formula_m_s": float(formula[j]),
                           "relative_error": rel_p}
     goals.append(_goal("profile", abs(rel_p) <= PROFILE_TOL, rel_p,
-                       f"profile: mean u at h/2 = {heights[j]:g} m {mean_u[j]:.2f} m/s, formula {formula[j]:.2f} m/s "
+                       f"profile: mean u at h/2 = {heights[j]:.3g} m {mean_u[j]:.2f} m/s, formula {formula[j]:.2f} m/s "
                        f"({rel_p * 100:+.0f} %, within {PROFILE_TOL * 100:.0f} %)"))
     metrics["goals"] = goals
     metrics["notes"] = _notes(wf, metrics)
@@ -446,7 +446,7 @@ def _notes(wf: WindField, m: dict[str, Any]) -> list[str]:
         return out
     period = m["coherence"]["box_crosswind_period_m"]
     if not by["coherence"]["passed"] and period is not None and period <= max(COHERENCE_SEPARATIONS_M) * 1.01:
-        out.append(f"the box repeats across the wind every {period:g} m ({wf.params.box_cells[1]} cells of "
+        out.append(f"the box repeats across the wind every {period:.3g} m ({wf.params.box_cells[1]} cells of "
                    f"{wf.cell[1]:.3g} m): points that far apart see the same turbulence (coherence 1), and at low "
                    "frequencies the few crosswind wavenumbers of the box (k2 = 0 among them) hold the whole row "
                    "together; a wider box (box_cells, box_cell_m) moves both away, at 12 bytes a cell")
@@ -461,8 +461,8 @@ def _notes(wf: WindField, m: dict[str, Any]) -> list[str]:
         if lo and max(float(np.max(np.abs(np.asarray(b["box_ensemble"]) / np.asarray(b["target"]) - 1)))
                       for b in lo) > SPECTRA_TOL:
             out.append(f"below 0.06 Hz even the box's own grid (dashed) departs from Mann's continuous spectra: "
-                       f"the box is {wf.params.box_cells[1] * wf.cell[1]:g} m across and "
-                       f"{wf.params.box_cells[2] * wf.cell[2]:g} m high, so its crosswind and vertical "
+                       f"the box is {wf.params.box_cells[1] * wf.cell[1]:.3g} m across and "
+                       f"{wf.params.box_cells[2] * wf.cell[2]:.3g} m high, so its crosswind and vertical "
                        "wavenumbers are too coarse to hold the large eddies")
     return out
 

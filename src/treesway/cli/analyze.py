@@ -204,7 +204,8 @@ def cmd_wind_report(args: argparse.Namespace) -> int:
         return EXIT_INTERNAL_ERROR
     m = result.metrics
     s = m["settings"]
-    print(f"wind {options.wind_label(wind, args)}: canopy {s['canopy_height_m']:.3g} m, U_c "
+    canopy = f"canopy {s['canopy_height_m']:.3g} m, " if wind.canopy_height_m is None else ""
+    print(f"wind {options.wind_label(wind, args)}: {canopy}U_c "
           f"{s['convection_speed_m_s']:.3g} m/s; {s['seconds']:g} s sampled every {s['dt_s']:g} s")
     for g in m["goals"]:
         print(g["line"])
