@@ -225,3 +225,86 @@ def test_sigterm_removes_the_temporaries_like_ctrl_c(tmp_path, ctx, out):
     assert proc.returncode == 128 + signal.SIGTERM
     assert err.strip().splitlines()[-1] == "treesway render: terminated"
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------
+# what an output name points at: devices, FIFOs, symbolic links
+# ---------------------------------------------------------------------------
+
+EXPORT = ["export", "--preset", "small", "--seconds", "0.2", "--warmup", "0", "--quiet"]
+
+
+def _special(tmp_path: Path, kind: str) -> Path:
+    p = tmp_path / "out.glb"
+    if kind == "fifo":
+        os.mkfifo(p)
+    elif kind == "link-to-fifo":
+        os.mkfifo(tmp_path / "pipe")
+        p.symlink_to(tmp_path / "pipe")
+    elif kind == "link-to-device":
+        p.symlink_to("/dev/null")
+    elif kind == "dangling-link":
+        p.symlink_to(tmp_path / "missing.glb")
+    elif kind == "link-loop":
+        p.symlink_to(tmp_path / "loop.glb")
+        (tmp_path / "loop.glb").symlink_to(p)
+    else:
+        raise AssertionError(kind)
+    return p
+
+
+def _nodes(folder: Path) -> dict[str, tuple[int, str]]:
+    """Each entry of ``folder``: (its lstat mode, the link it holds or '')."""
+    return {p.name: (p.lstat().st_mode, os.readlink(p) if p.is_symlink() else "") for p in folder.iterdir()}
+
+
+SPECIAL = ["fifo", "link-to-fifo", "link-to-device", "dangling-link", "link-loop"]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo") or not os.path.exists("/dev/null"), reason="POSIX nodes")
+@pytest.mark.parametrize("kind", SPECIAL)
+def test_an_output_that_is_a_device_fifo_or_odd_link_is_refused_and_kept(tmp_path, capsys, kind):
+    p = _special(tmp_path, kind)
+    before = _nodes(tmp_path)
+    assert main([*EXPORT, "-o", str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("treesway export: error: -o: "), err
+    assert _nodes(tmp_path) == before
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo") or not os.path.exists("/dev/null"), reason="POSIX nodes")
+@pytest.mark.parametrize("kind", SPECIAL)
+def test_the_atomic_writer_never_replaces_a_device_fifo_or_odd_link(tmp_path, kind):
+    """The check is in the one writer every output uses, not only in the
+    command line's early check (``view --pull-log`` writes at the end)."""
+    from treesway.fileio import atomic_write_bytes
+
+    p = _special(tmp_path, kind)
+    before = _nodes(tmp_path)
+    with pytest.raises(ParameterError, match="^--pull-log: "):
+        atomic_write_bytes(p, b"{}\n", name="--pull-log")
+    assert _nodes(tmp_path) == before
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo") or not os.path.exists("/dev/null"), reason="POSIX nodes")
+@pytest.mark.parametrize("kind", ["fifo", "link-to-device"])
+def test_view_pull_log_onto_a_device_or_fifo_is_one_line(tmp_path, capsys, kind):
+    p = _special(tmp_path, kind)
+    before = _nodes(tmp_path)
+    assert main(["view", "--preset", "small", "--pull-log", str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("treesway view: error: --pull-log: "), err
+    assert _nodes(tmp_path) == before
+
+
+def test_an_output_through_a_link_to_a_file_replaces_the_file_and_keeps_the_link(tmp_path, capsys):
+    real = tmp_path / "models" / "tree.glb"
+    real.parent.mkdir()
+    real.write_bytes(b"old")
+    link = tmp_path / "latest.glb"
+    link.symlink_to(real)
+    assert main([*EXPORT, "-o", str(link)]) == 0, capsys.readouterr().err
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert real.read_bytes()[:4] == b"glTF"
+    assert sorted(p.name for p in real.parent.iterdir()) == ["tree.glb"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["latest.glb", "models"]

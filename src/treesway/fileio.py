@@ -12,7 +12,12 @@
   touched, and an error puts the old set back;
 - nothing here ever deletes a file or folder it did not create: a folder is
   never replaced by another (:func:`commit` refuses a non-empty one);
-- files get the usual mode (``0666 & ~umask``), not ``mkstemp``'s 0600.
+- files get the usual mode (``0666 & ~umask``), not ``mkstemp``'s 0600;
+- an output name that is a device, a FIFO or a socket (or a symbolic link to
+  one), a dangling symbolic link or a loop of links is refused
+  (:func:`output_target`): renaming over it would replace the node or the
+  user's link; a symbolic link to a regular file is followed, so the file it
+  points to is replaced (atomically, beside itself) and the link stays.
 
 Before each rename into place, a signal that arrived (even one a C loop
 swallowed, see :mod:`treesway.signals`) stops the commit; the renames
@@ -22,10 +27,12 @@ themselves run with the signals held, so an output is all old or all new.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import re
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -40,6 +47,50 @@ def _umask() -> int:
     return mask
 
 
+def _node_kind(mode: int) -> str | None:
+    """What a file mode is when it is neither a regular file nor a folder."""
+    for test, kind in ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return None
+
+
+def output_target(path: str | os.PathLike, name: str = "-o") -> Path:
+    """The file that writing the output ``path`` replaces: ``path`` itself,
+    or -- where ``path`` is a symbolic link to a regular file (or a folder) --
+    the file it points to, so that the link stays. Raises ParameterError for
+    a dangling link, a loop of links, and a device, FIFO or socket (named
+    directly or through a link): an output is a new file renamed into place,
+    which would replace the node itself."""
+    p = Path(path)
+    try:
+        st = os.lstat(p)
+    except OSError:  # nothing there (or it cannot be looked at): writing says why
+        return p
+    real = p
+    if stat.S_ISLNK(st.st_mode):
+        try:
+            real = Path(os.path.realpath(p, strict=True))
+            st = os.stat(real)
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise ParameterError(f"{name}: {str(path)!r} is a symbolic link that leads back to itself "
+                                     "(a loop); not replacing it") from None
+            try:
+                dest = os.readlink(p)
+            except OSError:
+                dest = "?"
+            raise ParameterError(f"{name}: {str(path)!r} is a symbolic link to {dest!r}, which does not exist; "
+                                 "not replacing the link (remove it, or name the file itself)") from None
+    kind = _node_kind(st.st_mode)
+    if kind is not None:
+        via = f" (through a symbolic link to {str(real)!r})" if real is not p else ""
+        raise ParameterError(f"{name}: {str(path)!r} is {kind}{via}; treesway writes a new file and renames it "
+                             "into place, which would replace it: name a regular file")
+    return real
+
+
 def prepare_output(path: str | os.PathLike, name: str = "-o", folder_ok: bool = False) -> Path:
     """Create the parent folder of ``path`` if needed and check that a file
     can be created in it. ``folder_ok``: ``path`` itself may be an existing
@@ -47,7 +98,8 @@ def prepare_output(path: str | os.PathLike, name: str = "-o", folder_ok: bool = 
     p = Path(path).expanduser()
     if p.is_dir() and not folder_ok:
         raise ParameterError(f"{name}: {str(path)!r} is a folder, expected a file name")
-    parent = p.parent if str(p.parent) else Path(".")
+    real = output_target(p, name)
+    parent = real.parent if str(real.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -63,8 +115,10 @@ def prepare_output(path: str | os.PathLike, name: str = "-o", folder_ok: bool = 
     return p
 
 
-def temp_beside(path: Path, suffix: str = "", folder: bool = False) -> Path:
-    """A new temporary file (or folder) next to ``path``, with the usual mode."""
+def temp_beside(path: Path, suffix: str = "", folder: bool = False, name: str = "-o") -> Path:
+    """A new temporary file (or folder) next to the file that writing ``path``
+    replaces (:func:`output_target`), with the usual mode."""
+    path = output_target(path, name)
     parent = path.parent if str(path.parent) else Path(".")
     if folder:
         name = tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=parent)
@@ -85,16 +139,20 @@ def discard(tmp: Path) -> None:
             tmp.unlink()
 
 
-def commit(tmp: Path, path: Path) -> Path:
+def commit(tmp: Path, path: Path, name: str = "-o") -> Path:
     """Move a finished temporary file or folder onto ``path`` (a rename). A
-    file replaces a file; a folder only takes the place of nothing or of an
-    empty folder: an existing folder with anything in it is never removed
-    (OSError). Stops (KeyboardInterrupt) if a signal arrived."""
+    file replaces a file (through a symbolic link: the file it points to); a
+    folder only takes the place of nothing or of an empty folder: an existing
+    folder with anything in it is never removed (OSError). A device, FIFO,
+    socket, dangling link or loop of links there is never replaced
+    (ParameterError, checked again now: it may have appeared meanwhile).
+    Stops (KeyboardInterrupt) if a signal arrived."""
     with signals.deferred():
         signals.check()
-        if tmp.is_dir() and path.is_dir() and any(path.iterdir()):
+        real = output_target(path, name)
+        if tmp.is_dir() and real.is_dir() and any(real.iterdir()):
             raise OSError(39, "the folder exists and is not empty", str(path))
-        os.replace(tmp, path)
+        os.replace(tmp, real)
     return path
 
 
@@ -103,7 +161,7 @@ def finish(tmp: Path, path: str | os.PathLike, name: str = "-o") -> Path:
     remove it and raise a one-line ParameterError."""
     p = Path(path)
     try:
-        return commit(tmp, p)
+        return commit(tmp, p, name)
     except OSError as e:
         discard(tmp)
         raise ParameterError(f"{name}: cannot write {str(p)!r} ({e.strerror or e})") from None
@@ -118,7 +176,7 @@ def atomic_path(path: str | os.PathLike, suffix: str = "", folder: bool = False,
     """``with atomic_path(out) as tmp: write(tmp)`` -- ``tmp`` replaces ``out``
     only if the block finishes; otherwise it is removed."""
     p = Path(path)
-    tmp = temp_beside(p, suffix or p.suffix, folder=folder)
+    tmp = temp_beside(p, suffix or p.suffix, folder=folder, name=name)
     try:
         yield tmp
     except OSError as e:
@@ -174,6 +232,10 @@ def replace_files(src: Path, folder: Path, names: list[str], remove: Iterable[st
             for n in dict.fromkeys([*names, *remove]):  # each once, in order
                 if (folder / n).is_dir() and not (folder / n).is_symlink():
                     raise ParameterError(f"{name}: {str(folder / n)!r} is a folder; it would not be replaced")
+                with contextlib.suppress(OSError):
+                    kind = _node_kind(os.lstat(folder / n).st_mode)
+                    if kind is not None:
+                        raise ParameterError(f"{name}: {str(folder / n)!r} is {kind}; it would not be replaced")
             moved_old: list[str] = []
             moved_new: list[str] = []
             try:
