@@ -164,12 +164,13 @@ def test_file_set_refuses_to_replace_a_folder(tmp_path):
 
     (tmp_path / "metrics.json").mkdir()
     (tmp_path / "metrics.json" / "x").write_text("x")
+    (tmp_path / ".m").write_text('{"files": ["metrics.json"]}')  # even one its marker lists
     with FileSet(tmp_path, ".m", r"metrics\.json", "k") as fs:
         fs.write_bytes("metrics.json", b"{}")
         with pytest.raises(ParameterError, match="is a folder"):
             fs.commit()
     assert (tmp_path / "metrics.json" / "x").read_text() == "x"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["metrics.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".m", "metrics.json"]
 
 
 def test_ctrl_c_that_numpy_swallows_still_stops_the_csv_export(tmp_path, capsys, monkeypatch):
@@ -308,3 +309,37 @@ def test_an_output_through_a_link_to_a_file_replaces_the_file_and_keeps_the_link
     assert real.read_bytes()[:4] == b"glTF"
     assert sorted(p.name for p in real.parent.iterdir()) == ["tree.glb"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["latest.glb", "models"]
+
+
+@pytest.mark.parametrize("mine", [["report.html"], ["metrics.json", "notes.txt"], ["spectra.png"]])
+def test_analyze_refuses_a_folder_with_the_users_own_report_files(tmp_path, capsys, mine):
+    """Without treesway's marker, a report.html, metrics.json or plot of the
+    same name is the user's: refused before any work, never replaced."""
+    out = tmp_path / "an"
+    out.mkdir()
+    for n in mine:
+        (out / n).write_bytes(f"the user's {n}".encode())
+    before = _tree(tmp_path)
+    t0 = time.perf_counter()
+    assert main(["analyze", "--preset", "small", "--seconds", "1", "--warmup", "0", "--seeds", "1", "--no-calm",
+                 "--no-progress", "-o", str(out)]) == 2
+    assert time.perf_counter() - t0 < 10
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("treesway analyze: error: -o: "), err
+    assert ".treesway-analyze" in err and [n for n in mine if n.endswith((".html", ".json", ".png"))][0] in err
+    assert _tree(tmp_path) == before
+    assert sorted(p.name for p in out.iterdir()) == sorted(mine)
+
+
+def test_a_file_set_never_replaces_a_file_its_marker_does_not_list(tmp_path, result, quick_plots):
+    """The same rule at the moment of the move (the folder may have changed
+    while the analysis ran): a marker that lists only metrics.json does not
+    make the user's report.html treesway's."""
+    (tmp_path / ".treesway-analyze").write_text('{"format": "treesway-analyze", "files": ["metrics.json"]}')
+    (tmp_path / "metrics.json").write_text("old")
+    (tmp_path / "report.html").write_text("the user's report")
+    before = _tree(tmp_path)
+    with pytest.raises(ParameterError, match="report.html"):
+        quick_plots.write_outputs(result, tmp_path)
+    assert _tree(tmp_path) == before
+    assert not list(tmp_path.glob("*.partial"))

@@ -7,8 +7,9 @@
   file, and a failure (or Ctrl-C, SIGTERM) leaves nothing behind;
 - :class:`FileSet` writes a *set* of files (a folder of PNG frames, the
   outputs of ``analyze``) into a hidden temporary folder and installs them
-  all at once, replacing only the files of the set and those an earlier set
-  listed in its marker file; the user's other files in the folder are never
+  all at once, replacing only the files an earlier set listed in its marker
+  file (a file of the same name that no marker lists is the user's: refused,
+  :func:`check_set_folder`); the user's other files in the folder are never
   touched, and an error puts the old set back;
 - nothing here ever deletes a file or folder it did not create: a folder is
   never replaced by another (:func:`commit` refuses a non-empty one);
@@ -264,13 +265,32 @@ def replace_files(src: Path, folder: Path, names: list[str], remove: Iterable[st
     discard(src)
 
 
+def check_set_folder(folder: str | os.PathLike, marker: str, owned: str, names: Iterable[str],
+                     name: str = "-o") -> None:
+    """Refuse (ParameterError) to write the files ``names`` into ``folder``
+    where a file of one of those names is there and the marker of an earlier
+    set does not list it: that file is the user's, not treesway's."""
+    p = Path(folder)
+    if not p.is_dir():
+        return
+    listed = read_marker(p, marker, owned)
+    theirs = [n for n in dict.fromkeys(names) if os.path.lexists(p / n) and n not in (listed or [])]
+    if theirs:
+        why = f"no {marker} marker is there" if listed is None else f"its {marker} marker does not list them"
+        shown = ", ".join(theirs[:5]) + (f" and {len(theirs) - 5} more" if len(theirs) > 5 else "")
+        raise ParameterError(f"{name}: {str(folder)!r} holds {shown}, which treesway did not write ({why}); "
+                             "not replacing them: give a new folder or move them away")
+
+
 class FileSet:
     """A set of files written together into ``folder``: each file goes into a
     hidden temporary folder (:meth:`path`, :meth:`write_bytes`), and
     :meth:`commit` installs the whole set at once with a marker file
     ``marker`` that lists it. A later set replaces the files of the same
     names and removes those the marker of the earlier set lists (matching the
-    regular expression ``owned``); every other file in the folder stays.
+    regular expression ``owned``); every other file in the folder stays, and
+    a file of one of the set's names that the marker does not list is never
+    replaced (ParameterError at :meth:`commit`).
 
     If ``folder`` does not exist yet, the temporary folder is made beside it
     and renamed into place; otherwise it is made inside it (the same file
@@ -319,6 +339,11 @@ class FileSet:
             os.chmod(self.tmp / fname, 0o666 & ~_umask())
         if not self._inside and not os.path.lexists(self.folder):
             return finish(self.tmp, self.folder, self.name)
+        try:
+            check_set_folder(self.folder, self.marker, self.owned, self.names, self.name)
+        except ParameterError:
+            self.discard()
+            raise
         old = read_marker(self.folder, self.marker, self.owned) or []
         replace_files(self.tmp, self.folder, [*self.names, self.marker],
                       remove=[f for f in old if f not in self.names], name=self.name)

@@ -591,6 +591,16 @@ CAPTIONS = {
 ANALYZE_MARKER = ".treesway-analyze"
 """Marker file of an analyze folder: JSON ``{"format": "treesway-analyze", "files": [...]}``."""
 ANALYZE_FILES = r"metrics\.json|report\.html|[a-z_]+\.png"
+ANALYZE_OUTPUTS = ("metrics.json", "report.html", *(f"{key}.png" for key in CAPTIONS))
+"""Every file name an analyze run may write (the plots it makes depend on the run)."""
+
+
+def check_output_folder(out_dir: Path, name: str = "-o") -> None:
+    """ParameterError if ``out_dir`` holds a file of an analyze output's name
+    that treesway did not write (no marker lists it): it is never replaced."""
+    from treesway.fileio import check_set_folder
+
+    check_set_folder(Path(out_dir).expanduser(), ANALYZE_MARKER, ANALYZE_FILES, ANALYZE_OUTPUTS, name)
 
 
 def write_outputs(result: AnalysisResult, out_dir: Path) -> dict[str, Any]:
@@ -604,6 +614,7 @@ def write_outputs(result: AnalysisResult, out_dir: Path) -> dict[str, Any]:
     out_dir = Path(out_dir).expanduser()
     metrics_path = out_dir / "metrics.json"
     prepare_output(metrics_path, name="-o")
+    check_output_folder(out_dir)
     with FileSet(out_dir, ANALYZE_MARKER, ANALYZE_FILES, kind="treesway-analyze") as files:
         try:
             paths = _write_set(result, out_dir, files)

@@ -92,7 +92,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     that cannot be created or written, is a ParameterError (exit 2) raised
     before anything is simulated."""
     from treesway.analysis.common import AnalysisParams
-    from treesway.analysis.report import write_outputs
+    from treesway.analysis.report import check_output_folder, write_outputs
     from treesway.analysis.run import run_analysis
     from treesway.fileio import prepare_output
 
@@ -113,6 +113,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if out_dir.exists() and not out_dir.is_dir():
         raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
     prepare_output(out_dir / "metrics.json", name="-o")  # create the folder and prove it writable, now
+    check_output_folder(out_dir)  # the user's own report.html, metrics.json or plots are never replaced
     progress = not args.no_progress and sys.stderr.isatty()
     try:
         result = run_analysis(model, wind, params, progress=progress)
