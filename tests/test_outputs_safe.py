@@ -343,3 +343,23 @@ def test_a_file_set_never_replaces_a_file_its_marker_does_not_list(tmp_path, res
         quick_plots.write_outputs(result, tmp_path)
     assert _tree(tmp_path) == before
     assert not list(tmp_path.glob("*.partial"))
+
+
+def test_screenshots_take_the_next_free_number_and_never_overwrite(tmp_path):
+    """F12 in ``view``: the user's treesway-0000.png (or a link of that name,
+    or one made by another viewer meanwhile) is never replaced; the shot takes
+    the next free number, claimed with an exclusive create."""
+    from treesway.render.viewer import save_screenshot
+
+    (tmp_path / "treesway-0000.png").write_bytes(b"the user's picture")
+    (tmp_path / "treesway-0001.png").symlink_to(tmp_path / "elsewhere.png")  # dangling: not followed
+    (tmp_path / "treesway-0003.png").write_bytes(b"another viewer's shot")
+    png = b"\x89PNG\r\n\x1a\n fake"
+    path, n = save_screenshot(tmp_path, 0, png)
+    assert (path.name, n) == ("treesway-0002.png", 2) and path.read_bytes() == png
+    path, n = save_screenshot(tmp_path, n + 1, png)
+    assert (path.name, n) == ("treesway-0004.png", 4)
+    assert (tmp_path / "treesway-0000.png").read_bytes() == b"the user's picture"
+    assert (tmp_path / "treesway-0003.png").read_bytes() == b"another viewer's shot"
+    assert (tmp_path / "treesway-0001.png").is_symlink() and not (tmp_path / "elsewhere.png").exists()
+    assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]

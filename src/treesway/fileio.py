@@ -199,6 +199,42 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes, name: str = "-o") -
     return Path(path)
 
 
+def write_new_numbered(folder: str | os.PathLike, template: str, start: int, data: bytes,
+                       tries: int = 100_000) -> tuple[Path, int]:
+    """Write ``data`` to ``folder / template.format(n)`` for the first
+    ``n >= start`` whose name is free, and return (that path, ``n``). Never
+    replaces anything: the name is claimed with an exclusive create
+    (``O_CREAT | O_EXCL``, which also refuses a symbolic link, even a dangling
+    one), so a file made meanwhile by someone else is skipped too; the content
+    is then written to a temporary file and renamed onto the claimed (empty)
+    name, so it appears whole. OSError if it cannot be written."""
+    d = Path(folder)
+    d.mkdir(parents=True, exist_ok=True)
+    for n in range(start, start + tries):
+        path = d / template.format(n)
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        tmp: Path | None = None
+        try:
+            tmp = temp_beside(path, path.suffix)
+            with open(tmp, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if tmp is not None:
+                discard(tmp)
+            with contextlib.suppress(OSError):
+                path.unlink()
+            raise
+        return path, n
+    raise OSError(errno.EEXIST, f"every name from {template.format(start)} on is taken", str(d))
+
+
 # ---------------------------------------------------------------------------
 # sets of files
 # ---------------------------------------------------------------------------

@@ -23,6 +23,7 @@ motion runs in real time whatever the frame rate.
 
 from __future__ import annotations
 
+import io
 import sys
 import textwrap
 import time
@@ -57,6 +58,16 @@ class _Screen:
     def clear(self):
         self.wnd.fbo.use()
         self.wnd.fbo.clear(0.6, 0.7, 0.85, 1.0, depth=1.0)
+
+
+def save_screenshot(folder: Path, start: int, png: bytes) -> tuple[Path, int]:
+    """Save an F12 screenshot as ``folder/treesway-NNNN.png``, NNNN the first
+    free number from ``start``: an existing file (or link) of that name is
+    never replaced, even one made a moment ago by another viewer
+    (:func:`treesway.fileio.write_new_numbered`). Returns the path and NNNN."""
+    from treesway.fileio import write_new_numbered
+
+    return write_new_numbered(folder, "treesway-{:04d}.png", start, png)
 
 
 def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int = 0,
@@ -239,16 +250,10 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             w, h = self.screen.size
             data = self.wnd.fbo.read(components=3, alignment=1)
             img = np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1]
-            screenshot_dir.mkdir(parents=True, exist_ok=True)
-            path = screenshot_dir / f"treesway-{self.shots:04d}.png"
-            tmp = path.with_suffix(".partial.png")
-            try:
-                Image.fromarray(np.ascontiguousarray(img)).save(tmp, format="PNG")
-                tmp.replace(path)
-            except BaseException:
-                tmp.unlink(missing_ok=True)
-                raise
-            self.shots += 1
+            buf = io.BytesIO()
+            Image.fromarray(np.ascontiguousarray(img)).save(buf, format="PNG")
+            path, n = save_screenshot(screenshot_dir, self.shots, buf.getvalue())
+            self.shots = n + 1
             return path
 
         def _ray(self, x, y):
