@@ -435,17 +435,19 @@ def wind_names() -> tuple[str, ...]:
     return tuple(NAMED_WINDS)
 
 
-def named_wind(name: str, direction_deg: float = 0.0, seed: int = 0, model: str = "atmospheric") -> WindParams:
+def named_wind(name: str, direction_deg: float = 0.0, seed: int = 0, model: str = "atmospheric", *,
+               arg: str = "name") -> WindParams:
     """The wind of a Beaufort force by name (``"fresh breeze"``; ``fresh-breeze``
     and ``fresh_breeze`` work too): the force's mean speed (m/s at 10 m, about
     crown height of a 10 m tree), turbulence intensity from
     :func:`named_wind_intensity`, Kolmogorov's beta = 5/3 and the IEC component
     ratios (:meth:`WindParams.realistic`), in the wind model ``model``
-    (default ``"atmospheric"``; ``"paper"``: Eqs. 20-21)."""
+    (default ``"atmospheric"``; ``"paper"``: Eqs. 20-21). An unknown name is a
+    ParameterError that names the argument as ``arg``."""
     validate.choice("wind model", model, WIND_MODELS)
     key = " ".join(str(name).strip().lower().replace("-", " ").replace("_", " ").split())
     if key not in NAMED_WINDS:
-        raise validate.ParameterError(f"--wind: got {name!r}, expected one of "
+        raise validate.ParameterError(f"{arg}: got {name!r}, expected one of "
                                       f"{', '.join(n.replace(' ', '-') for n in NAMED_WINDS)} "
                                       "(spaces or underscores for the hyphens work too)")
     speed = NAMED_WINDS[key]

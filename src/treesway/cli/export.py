@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     from treesway.export.write import check_output_path
     from treesway.scene import Scene
 
-    path, ext = check_output_path(args.output, create=False)  # the name only; the folder after the options
+    path, ext = check_output_path(args.output, name="-o", create=False)  # the name only; the folder after the options
     seconds = validate.duration("--seconds", args.seconds)
     fps = validate.positive("--fps", args.fps, "frames/s")
     if fps > 1000:
@@ -166,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
         res = save(scene, path, seconds=seconds, fps=fps, warmup_s=warmup, loop=args.loop, loop_fade_s=fade,
                    gltf_options=gopt, leaf_angles=args.leaf_angles, progress=not args.quiet and sys.stderr.isatty(),
                    memory_limit_gib=MEMORY_LIMIT_GIB if limit is None else limit,
-                   workers=workers, scheduler=args.scheduler, check=check, max_joints_name="--max-joints")
+                   workers=workers, scheduler=args.scheduler, check=check, max_joints_name="--max-joints",
+                   path_name="-o")
     except DistributedBakeError as e:
         print(f"treesway export: error: {validate.printable(e)}", file=sys.stderr)
         return 3

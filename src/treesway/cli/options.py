@@ -121,7 +121,7 @@ def scene_from_args(args: argparse.Namespace) -> scenefile.SceneSpec | None:
         if getattr(args, "preset", None) is not None or getattr(args, "tree", None) is not None:
             raise ParameterError("--scene: cannot be combined with --preset or --tree (the scene file names its "
                                  "trees)")
-        spec = scenefile.load_scene(scene_path)
+        spec = scenefile.load_scene(scene_path, name="--scene")
         if count is not None:
             if spec.forest is None:
                 raise ParameterError(f"--forest: the scene file {str(scene_path)!r} has no [forest] table to "
@@ -148,7 +148,7 @@ def wind_from_args(args: argparse.Namespace) -> WindParams:
     spec = scene_from_args(args)
     base = spec.wind_params() if spec is not None else WindParams()
     if getattr(args, "wind", None) is not None:
-        base = named_wind(args.wind)
+        base = named_wind(args.wind, arg="--wind")
     flags = (
         ("speed", "wind_speed", "--wind-speed", dict(min=0.0, max=100.0, unit="m/s")),
         ("direction_deg", "wind_dir", "--wind-dir", dict(min=-36000.0, max=36000.0, unit="degrees")),
@@ -166,7 +166,7 @@ def wind_from_args(args: argparse.Namespace) -> WindParams:
         given["model"] = validate.choice("--wind-model", args.wind_model, WIND_MODELS)
     if "direction_deg" in given and getattr(args, "wind", None) is not None:
         # keeps the IEC component ratios
-        base = replace(named_wind(args.wind, direction_deg=given["direction_deg"]), model=base.model)
+        base = replace(named_wind(args.wind, direction_deg=given["direction_deg"], arg="--wind"), model=base.model)
     return replace(base, **given).validated()
 
 

@@ -96,8 +96,9 @@ class DynamicsParams:
         validate.number("spring noise", self.spring_noise, min=0.0, max=10.0)
         validate.number("spring noise beta", self.spring_noise_beta, min=0.0, max=6.0)
         validate.positive("spring noise rate", self.spring_noise_rate_hz, "Hz")
-        if not isinstance(self.collisions, bool):
-            raise validate.ParameterError(f"collisions: got {self.collisions!r}, expected true or false")
+        for switch in ("lift", "fix_roots", "collisions"):
+            if not isinstance(getattr(self, switch), bool):
+                raise validate.ParameterError(f"{switch}: got {getattr(self, switch)!r}, expected True or False")
         if not isinstance(self.contact, ContactParams):
             raise validate.ParameterError(f"contact: got {self.contact!r}, expected a ContactParams")
         self.contact.validated()

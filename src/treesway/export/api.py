@@ -70,9 +70,9 @@ def check_joint_budget(model, max_joints: int, name: str = "max_joints") -> None
 def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: float = 30.0,
                 warmup_s: float = 5.0, loop: bool = False, loop_fade_s: float = 1.0,
                 gltf_options: GltfOptions | None = None, leaf_angles: bool = False,
-                max_joints_name: str = "max_joints") -> ExportPlan:
+                max_joints_name: str = "max_joints", path_name: str = "path") -> ExportPlan:
     """The checked plan of :func:`save` (its arguments as there); creates nothing."""
-    p, ext = check_output_path(path, create=False)
+    p, ext = check_output_path(path, name=path_name, create=False)
     model = scene.model
     gopt = (gltf_options or GltfOptions()).for_model(model)
     if ext in SKINNED:
@@ -93,7 +93,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
          warmup_s: float = 5.0, loop: bool = False, loop_fade_s: float = 1.0, gltf_options: GltfOptions | None = None,
          leaf_angles: bool = False, progress: bool = False, memory_limit_gib: float = MEMORY_LIMIT_GIB,
          workers: int | None = None, scheduler: str | None = None,
-         check: Callable[[ExportPlan], None] | None = None, max_joints_name: str = "max_joints") -> ExportResult:
+         check: Callable[[ExportPlan], None] | None = None, max_joints_name: str = "max_joints",
+         path_name: str = "path") -> ExportResult:
     """Bake ``seconds`` of ``scene`` and write it to ``path`` in one call.
 
     The same as ``treesway export``: :func:`plan_export`, then
@@ -132,6 +133,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             the memory check and before anything is created or simulated (the
             command line's cost estimate and its own memory message). Default None.
         max_joints_name: how errors name the joint budget. Default ``max_joints``.
+        path_name: how errors name the output. Default ``path`` (the command
+            line passes ``-o``).
 
     Returns:
         what was written (:class:`~treesway.export.write.ExportResult`: path,
@@ -146,7 +149,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             (:mod:`treesway.export.distributed`); nothing is written.
     """
     ep = plan_export(scene, path, seconds=seconds, fps=fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s,
-                     gltf_options=gltf_options, leaf_angles=leaf_angles, max_joints_name=max_joints_name)
+                     gltf_options=gltf_options, leaf_angles=leaf_angles, max_joints_name=max_joints_name,
+                     path_name=path_name)
     if check is not None:  # the caller's checks first: their messages name what the caller was given
         check(ep)
     if not memory_limit_gib > 0:
@@ -158,7 +162,7 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         from .distributed import need_distributed
 
         need_distributed("scheduler" if scheduler is not None else "workers")
-    check_output_path(ep.path)  # create the folder, prove a file can be made there: before the bake
+    check_output_path(ep.path, name=path_name)  # create the folder, prove a file can be made there: before the bake
     ran = None
     if workers is None and scheduler is None:
         from .motion import bake
@@ -177,6 +181,6 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             client.close()
             if cluster is not None:
                 cluster.close()
-    res = export(motion, ep.path, ep.options, progress=progress)
+    res = export(motion, ep.path, ep.options, progress=progress, path_name=path_name)
     res.distributed = ran
     return res

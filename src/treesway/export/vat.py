@@ -144,11 +144,11 @@ def _flag_bounds(lo: F64, hi: F64) -> tuple[list[float], list[float]]:
     return [round(v, 2) for v in bmin], [round(v, 2) for v in bmax]
 
 
-def write_vat(motion, folder: Path, options=None) -> tuple[VatStats, int]:
+def write_vat(motion, folder: Path, options=None, path_name: str = "path") -> tuple[VatStats, int]:
     """Write the VAT set of ``motion`` into ``folder`` (``NAME.vat``; files
     ``NAME_*``) as one :class:`treesway.fileio.FileSet`: all files appear at
-    once, an earlier treesway set there is replaced, nothing else is touched.
-    Returns the stats and the total size in bytes."""
+    once, an earlier treesway set there is replaced, nothing else is touched
+    (errors name the folder as ``path_name``). Returns the stats and the total size in bytes."""
     from treesway.fileio import FileSet
 
     folder = Path(folder)
@@ -235,7 +235,7 @@ def write_vat(motion, folder: Path, options=None) -> tuple[VatStats, int]:
     wind = {"trees": [wind_data(m, sk.branches, piece_of) for sk in sks]}
     files[f"{name}_wind.json"] = (json.dumps(wind) + "\n").encode()
     size = 0
-    with FileSet(folder, VAT_MARKER, owned_names(name), kind="treesway-vat") as fs:
+    with FileSet(folder, VAT_MARKER, owned_names(name), kind="treesway-vat", name=path_name) as fs:
         for fname, blob in files.items():
             fs.write_bytes(fname, blob)
             size += len(blob)

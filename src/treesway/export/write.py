@@ -35,7 +35,7 @@ class ExportResult:
     distributed: dict | None = field(default=None)
 
 
-def check_output_path(path: str | os.PathLike, name: str = "-o", create: bool = True) -> tuple[Path, str]:
+def check_output_path(path: str | os.PathLike, name: str = "path", create: bool = True) -> tuple[Path, str]:
     """The output path and its format; a ParameterError for an unknown
     extension, a folder, or a place where no file can be created, so a
     command can fail before it simulates anything. ``create``: create the
@@ -70,22 +70,24 @@ def check_output_path(path: str | os.PathLike, name: str = "-o", create: bool = 
     return p, ext
 
 
-def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, progress: bool = False) -> ExportResult:
+def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, progress: bool = False,
+           path_name: str = "path") -> ExportResult:
     """Write ``motion`` to ``path``; the format follows the extension (.glb,
     .vat folder, .usda/.usdc/.usdz, .npz or .csv). ``gltf_options``: a
-    :class:`~treesway.export.gltf.GltfOptions` (.glb, .vat, USD). Returns what
+    :class:`~treesway.export.gltf.GltfOptions` (.glb, .vat, USD). ``path_name``:
+    how errors name the output (the command line passes ``-o``). Returns what
     was written."""
-    p, ext = check_output_path(path)
+    p, ext = check_output_path(path, name=path_name)
     stats: Any = None
     if ext == ".vat":
         from .vat import write_vat
 
-        stats, size = write_vat(motion, p, gltf_options)
+        stats, size = write_vat(motion, p, gltf_options, path_name=path_name)
         return ExportResult(path=p, format=ext, size_bytes=size, stats=stats)
     if ext in USD_FORMATS:
         from .usd import write_usd
 
-        with atomic_path(p) as tmp:
+        with atomic_path(p, name=path_name) as tmp:
             stats = write_usd(motion, tmp, gltf_options)
         return ExportResult(path=p, format=ext, size_bytes=p.stat().st_size, stats=stats)
     if ext == ".glb":
@@ -100,5 +102,5 @@ def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, prog
         from .motion import csv_bytes
 
         data = csv_bytes(motion)
-    atomic_write_bytes(p, data)
+    atomic_write_bytes(p, data, name=path_name)
     return ExportResult(path=p, format=ext, size_bytes=len(data), stats=stats)

@@ -227,15 +227,17 @@ def _kind(value: Any) -> str:
     return repr(value)
 
 
-def load_scene(path: str | os.PathLike) -> SceneSpec:
-    """Read and check a scene file; any problem is one ParameterError line."""
+def load_scene(path: str | os.PathLike, name: str = "path") -> SceneSpec:
+    """Read and check a scene file; any problem is one ParameterError line
+    (a missing or unreadable file names the argument as ``name``; the
+    command line passes ``--scene``)."""
     p = Path(path).expanduser()
     if not p.exists():
-        raise ParameterError(f"--scene: {str(path)!r} does not exist")
+        raise ParameterError(f"{name}: {str(path)!r} does not exist")
     if not p.is_file():
-        raise ParameterError(f"--scene: {str(path)!r} is not a regular file (expected a .toml scene file)")
+        raise ParameterError(f"{name}: {str(path)!r} is not a regular file (expected a .toml scene file)")
     if p.stat().st_size > 16 * 1024 * 1024:
-        raise ParameterError(f"--scene: {str(path)!r} is larger than 16 MB; a scene file is a short TOML text")
+        raise ParameterError(f"{name}: {str(path)!r} is larger than 16 MB; a scene file is a short TOML text")
     try:
         with open(p, "rb") as f:
             raw = tomllib.load(f)

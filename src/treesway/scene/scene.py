@@ -155,14 +155,21 @@ class Scene:
     (:func:`treesway.export.save <treesway.export.api.save>`) and :meth:`bake` read it.
 
     Args:
-        model: the tree (or forest, see :func:`treesway.model.forest`).
-        wind: the wind. Default ``WindParams()`` (the paper's: 3.8 m/s toward
-            +X, turbulence 2.2 m/s, beta 3).
+        model: the tree (or forest, see :func:`treesway.model.forest`), or the
+            name of a preset (``"small"``: its first individual).
+        wind: the wind, or the name of a Beaufort wind
+            (:func:`treesway.wind.named_wind`: ``"storm"``). Default
+            ``WindParams()`` (the paper's: 3.8 m/s toward +X, turbulence
+            2.2 m/s, beta 3).
         dynamics: the branch dynamics. Default ``DynamicsParams()`` (the
             paper's aerodynamic method, trunk held).
         leaves: the leaf flutter. Default ``LeafParams()``.
         seed: seed of the wind textures and every noise (>= 0). Default 0.
         state: start from this state (it is used, not copied). Default: at rest.
+
+    Raises:
+        TypeError: an argument of the wrong type (naming it and the type expected).
+        ParameterError: an unknown preset or wind name, or a value out of range.
 
     Attributes:
         model: the :class:`~treesway.model.TreeModel`.
@@ -175,12 +182,17 @@ class Scene:
             renderer uses when given none; None otherwise.
     """
 
-    def __init__(self, model: TreeModel, wind: WindParams | None = None,
+    def __init__(self, model: TreeModel | str, wind: WindParams | str | None = None,
                  dynamics: DynamicsParams | None = None, leaves: LeafParams | None = None,
                  seed: int = 0, state: State | None = None):
         self.seed = validate.integer("seed", seed, min=0)
+        model = _model_arg(model)
+        wp = _wind_arg(wind) or WindParams()
+        if dynamics is not None and not isinstance(dynamics, DynamicsParams):
+            hint = f"; for the method, DynamicsParams(method={dynamics!r})" if isinstance(dynamics, str) else ""
+            raise TypeError(f"dynamics: expected a DynamicsParams or None, got {_type_of(dynamics)}{hint}")
+        _leaves_arg(leaves)
         self.model = model
-        wp = wind or WindParams()
         if wp.canopy_height_m is None:
             wp = replace(wp, canopy_height_m=canopy_height(model))
         self.wind = WindField(replace(wp, seed=seeds.wind_seed(wp.seed, self.seed)))
@@ -238,7 +250,8 @@ class Scene:
             path: the file.
             method: ``"aero"`` or ``"spring"``, over the file's
                 ``[dynamics] method``. Default: the file's, else ``aero``.
-            wind: this wind instead of the file's ``[wind]``. Default: the
+            wind: this wind (a ``WindParams`` or the name of a Beaufort wind,
+                ``"storm"``) instead of the file's ``[wind]``. Default: the
                 file's (a tree file: ``WindParams()``).
             seed: this seed instead of the file's ``seed``. Default: the
                 file's, else 0.
@@ -247,17 +260,23 @@ class Scene:
 
         Raises:
             ParameterError: a missing or malformed file, naming the key.
+            TypeError: ``wind`` or ``leaves`` of the wrong type.
         """
+        wind = _wind_arg(wind)
+        _leaves_arg(leaves)
         p = Path(path).expanduser()
         if p.suffix.lower() != ".toml":
             from treesway.trees.treefile import load_tree
 
-            model = load_tree(p)
+            try:
+                model = load_tree(p)
+            except ParameterError as e:  # say which argument gave the file
+                raise ParameterError(f"path: {e}") from None
             return cls(model, wind, _dynamics(method or "aero", {}), leaves=leaves,
                        seed=0 if seed is None else seed)
         from treesway.scene.file import build_forest, load_scene
 
-        spec = load_scene(p)
+        spec = load_scene(p, name="path")
         model = build_forest(spec, progress=progress)
         dyn = _dynamics(method or spec.dynamics.get("method", "aero"),
                         {"fix_roots": not spec.dynamics.get("sway_trunk", False),
@@ -371,6 +390,41 @@ class Scene:
                       dynamics or self.sim.params, leaves or self.leaves.params, seed=self.seed, state=state)
         scene.camera = self.camera
         return scene
+
+
+def _type_of(value: Any) -> str:
+    if isinstance(value, (str, int, float)):
+        return f"{value!r} ({type(value).__name__})"
+    return f"a {type(value).__name__}"
+
+
+def _model_arg(model: Any) -> TreeModel:
+    """``model`` of :class:`Scene`: a TreeModel, or a preset's name."""
+    if isinstance(model, TreeModel):
+        return model
+    if isinstance(model, str):
+        from treesway.trees.presets import PRESETS
+
+        if model not in PRESETS:
+            raise ParameterError(f"model: got {model!r}, expected a TreeModel or one of {', '.join(PRESETS)}")
+        return make_tree(model)
+    raise TypeError(f"model: expected a TreeModel or a preset name, got {_type_of(model)}")
+
+
+def _wind_arg(wind: Any) -> WindParams | None:
+    """``wind`` of :class:`Scene`: None, a WindParams, or a named wind."""
+    if wind is None or isinstance(wind, WindParams):
+        return wind
+    if isinstance(wind, str):
+        from treesway.wind import named_wind
+
+        return named_wind(wind, arg="wind")
+    raise TypeError(f"wind: expected a WindParams, a wind name (such as 'storm') or None, got {_type_of(wind)}")
+
+
+def _leaves_arg(leaves: Any) -> None:
+    if leaves is not None and not isinstance(leaves, LeafParams):
+        raise TypeError(f"leaves: expected a LeafParams or None, got {_type_of(leaves)}")
 
 
 def _dynamics(method: str, extra: dict[str, Any]) -> DynamicsParams:
