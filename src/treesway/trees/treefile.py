@@ -205,6 +205,8 @@ def _array(path: Path, sec: str, key: str, raw: Any, n: int | None, trailing: tu
         arr = arr.astype(np.float64)
     except (TypeError, ValueError, OverflowError):
         raise ParameterError(f"{where}: expected numbers, could not read it as an array") from None
+    if arr.size == 0 and arr.ndim == 1 and trailing and (n is None or n == 0):
+        arr = arr.reshape((0, *trailing))  # JSON writes an empty (0, 3) array as []
     want = ((n,) if n is not None else (arr.shape[0] if arr.ndim else -1,)) + (trailing or ())
     if arr.ndim != len(want) or (n is not None and arr.shape[0] != n) or arr.shape[1:] != (trailing or ()):
         raise ParameterError(f"{where}: expected shape {tuple('n' if s == -1 else s for s in want)}, got {arr.shape}")
