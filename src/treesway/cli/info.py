@@ -45,8 +45,12 @@ def run(args: argparse.Namespace) -> int:
               f"{info['leaf_area_m2']:.1f} m^2")
         print(f"height          {info['height_m']:.2f} m, trunk diameter {info['trunk_diameter_m'] * 100:.1f} cm")
         print(f"mass            {info['mass_kg']:.1f} kg")
-        print(f"first frequency {info['limb_frequency_hz']:.2f} Hz {limb_what}, "
-              f"{info['twig_frequency_hz']:.2f} Hz typical terminal branch with leaves")
+        limb, twig = info["limb_frequency_hz"], info["twig_frequency_hz"]
+        # a tree with no main limbs (one branch, its root held) has no first frequency to print
+        limb_text = (f"{limb:.2f} Hz {limb_what}" if np.isfinite(limb) else
+                     "none of main limbs (the trunk is held and carries none; --sway-trunk gives the trunk's)")
+        twig_text = f"{twig:.2f} Hz" if np.isfinite(twig) else "none"
+        print(f"first frequency {limb_text}, {twig_text} typical terminal branch with leaves")
         for j, md in enumerate(info["modes"]):
             lead = "whole-tree mode" if j == 0 else ""
             print(f"{lead:16s}{j + 1}: {md['frequency_hz']:.3f} Hz, {md['moves']} "

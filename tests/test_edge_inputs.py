@@ -1,0 +1,39 @@
+"""Edge inputs that printed nonsense, were silently ignored or warned:
+each now gives a right figure or one line naming what is wrong."""
+
+from __future__ import annotations
+
+from tests.conftest import one_branch
+from treesway.cli import main
+
+
+def _err_line(capsys, argv, needle, rc=2):
+    got = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert got == rc, err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"treesway {argv[0]}: error: "), err
+    assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+def test_info_of_a_one_branch_tree_prints_no_nan(tmp_path, capsys):
+    from treesway.trees.treefile import save_tree
+
+    p = save_tree(one_branch(), tmp_path / "stick.json")
+    assert main(["info", "--tree", str(p)]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("first frequency"))
+    assert "nan" not in line.lower() and "none" in line, line
+    assert main(["info", "--tree", str(p), "--sway-trunk"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("first frequency"))
+    assert "nan" not in line.lower() and "Hz trunk (swaying)" in line, line
+
+
+def test_a_leafless_tree_saved_as_json_loads_again(tmp_path):
+    """JSON writes an empty (0, 3) array as []; the reader took it for a
+    wrong shape, so save_tree wrote a file load_tree refused."""
+    from treesway.trees.treefile import load_tree, save_tree
+
+    m = load_tree(save_tree(one_branch(), tmp_path / "stick.json"))
+    assert (m.n_branch, m.n_plane, m.n_leaf) == (1, 0, 0)
