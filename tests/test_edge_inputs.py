@@ -37,3 +37,25 @@ def test_a_leafless_tree_saved_as_json_loads_again(tmp_path):
 
     m = load_tree(save_tree(one_branch(), tmp_path / "stick.json"))
     assert (m.n_branch, m.n_plane, m.n_leaf) == (1, 0, 0)
+
+
+def test_a_scene_file_camera_preset_is_checked_when_read(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text("[[tree]]\npreset = 'small'\n[camera]\npreset = 'nonsense'\n")
+    line = _err_line(capsys, ["info", "--scene", str(p)], "camera.preset: got 'nonsense', expected one of front")
+    assert str(p) in line
+    p.write_text("[[tree]]\npreset = 'small'\n[camera]\npreset = '30,10,18'\n")
+    assert main(["info", "--scene", str(p)]) == 0
+
+
+def test_a_tree_file_version_must_be_the_number(tmp_path, capsys):
+    import json
+
+    from treesway.trees.treefile import save_tree
+
+    p = save_tree(one_branch(), tmp_path / "t.json")
+    for bad, shown in ((True, "true"), ("1", "'1'")):
+        d = json.loads(p.read_text())
+        d["version"] = bad
+        p.write_text(json.dumps(d))
+        _err_line(capsys, ["info", "--tree", str(p)], f"version: got {shown}, expected 1")

@@ -44,7 +44,7 @@ def _base():
     (lambda d: d["branches"]["length"].__setitem__(3, 0.0), r"branches.length\[3\] is 0"),
     (lambda d: d["branches"]["radius"].__setitem__(2, float("nan")), "not finite"),
     (lambda d: d["branches"].pop("radius"), "missing field 'branches.radius'"),
-    (lambda d: d.__setitem__("version", 7), "version 7"),
+    (lambda d: d.__setitem__("version", 7), "version: got 7"),
     (lambda d: d["branches"].__setitem__("base", [[0, 0]] * 7), "expected shape"),
     (lambda d: d["materials"].__setitem__("elastic_modulus_pa", -1), "elastic_modulus_pa: got -1"),
     (lambda d: d["materials"].__setitem__("damping_ratio", "x"), "materials: expected numbers"),

@@ -124,19 +124,13 @@ def tree_bounds(model) -> tuple[F64, F64]:
     return lo, hi
 
 
-def camera_for(model, spec: str = "front") -> Camera:
-    """The camera named by ``spec``: a preset name (front, three-quarter, side,
-    top, close) or ``azimuth,elevation,distance`` (degrees, degrees, m), framed
-    on the tree. Raises ParameterError for anything else."""
-    lo, hi = tree_bounds(model)
-    height = float(max(hi[1] - min(lo[1], 0.0), 1.0))
-    target = (float((lo[0] + hi[0]) / 2), float(0.5 * height), float((lo[2] + hi[2]) / 2))
+def check_camera(spec: str, name: str = "--camera") -> str | tuple[float, float, float]:
+    """A camera spec checked without a tree: a preset's name, or
+    ``(azimuth, elevation, distance)``. ParameterError (naming ``name``) for
+    anything else."""
     text = str(spec).strip()
-    if text in SCENE_PRESETS:
-        return scene_camera(model, text)
-    if text in PRESETS:
-        az, el, dist = PRESETS[text]
-        return Camera(az, el, dist * height, target)
+    if text in SCENE_PRESETS or text in PRESETS:
+        return text
     parts = text.split(",")
     if len(parts) == 3:
         try:
@@ -146,12 +140,28 @@ def camera_for(model, spec: str = "front") -> Camera:
         else:
             if (not all(math.isfinite(v) for v in (az, el, d)) or not 0 < d <= MAX_DISTANCE_M
                     or not -89.0 <= el <= 89.0 or abs(az) > 1e6):
-                raise ParameterError(f"--camera: got {spec!r}, expected an azimuth within +-1e6 degrees, an "
+                raise ParameterError(f"{name}: got {spec!r}, expected an azimuth within +-1e6 degrees, an "
                                      f"elevation in -89..89 degrees and a distance in m, > 0 and at most "
                                      f"{MAX_DISTANCE_M:g}")
-            return Camera(az, el, d, target)
-    raise ParameterError(f"--camera: got {spec!r}, expected one of {', '.join((*PRESETS, *SCENE_PRESETS))} or "
+            return az, el, d
+    raise ParameterError(f"{name}: got {spec!r}, expected one of {', '.join((*PRESETS, *SCENE_PRESETS))} or "
                          "AZIMUTH,ELEVATION,DISTANCE (degrees, degrees, m), e.g. 30,10,18")
+
+
+def camera_for(model, spec: str = "front") -> Camera:
+    """The camera named by ``spec``: a preset name (front, three-quarter, side,
+    top, close) or ``azimuth,elevation,distance`` (degrees, degrees, m), framed
+    on the tree. Raises ParameterError for anything else."""
+    checked = check_camera(spec)
+    lo, hi = tree_bounds(model)
+    height = float(max(hi[1] - min(lo[1], 0.0), 1.0))
+    target = (float((lo[0] + hi[0]) / 2), float(0.5 * height), float((lo[2] + hi[2]) / 2))
+    if isinstance(checked, tuple):
+        return Camera(*checked, target)
+    if checked in SCENE_PRESETS:
+        return scene_camera(model, checked)
+    az, el, dist = PRESETS[checked]
+    return Camera(az, el, dist * height, target)
 
 
 def default_camera(scene) -> str:

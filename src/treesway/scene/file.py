@@ -343,7 +343,14 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
     if "camera" in raw:
         cam = c.table("camera", raw["camera"], CAMERA_KEYS)
         if "preset" in cam:
-            spec = replace(spec, camera=c.string("camera.preset", cam["preset"]))
+            from treesway.render.camera import check_camera
+
+            preset = c.string("camera.preset", cam["preset"])
+            try:
+                check_camera(preset)
+            except ParameterError as e:
+                raise c.fail("camera.preset", str(e).split(": ", 1)[1]) from None
+            spec = replace(spec, camera=preset)
     if spec.n_trees == 0:
         raise c.fail("tree", "the scene has no trees (expected [[tree]] tables or a [forest] table)")
     if spec.n_trees > MAX_TREES:

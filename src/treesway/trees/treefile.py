@@ -227,8 +227,10 @@ def from_dict(d: dict[str, Any], path: Path | str = "<dict>") -> TreeModel:
         raise ParameterError(f"tree file {path}: expected a JSON object at the top level")
     if d.get("format") != FORMAT:
         raise ParameterError(f"tree file {path}: field 'format' is {d.get('format')!r}, expected {FORMAT!r}")
-    if d.get("version") != VERSION:
-        raise ParameterError(f"tree file {path}: version {d.get('version')!r} is not supported (expected {VERSION})")
+    version = d.get("version")
+    if isinstance(version, (bool, np.bool_)) or version != VERSION:  # true == 1 in Python: not a version
+        shown = str(version).lower() if isinstance(version, (bool, np.bool_)) else repr(version)
+        raise ParameterError(f"tree file {path}: version: got {shown}, expected {VERSION} (the supported version)")
     if "branches" not in d:
         raise ParameterError(f"tree file {path}: missing field 'branches'")
     br = _section(path, d, "branches")
