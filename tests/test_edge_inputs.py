@@ -3,6 +3,8 @@ each now gives a right figure or one line naming what is wrong."""
 
 from __future__ import annotations
 
+import pytest
+
 from tests.conftest import one_branch
 from treesway.cli import main
 
@@ -59,3 +61,15 @@ def test_a_tree_file_version_must_be_the_number(tmp_path, capsys):
         d["version"] = bad
         p.write_text(json.dumps(d))
         _err_line(capsys, ["info", "--tree", str(p)], f"version: got {shown}, expected 1")
+
+
+@pytest.mark.parametrize("where", [["--tree", "{tree}"], ["--forest", "3"], ["--scene", "{scene}"]])
+def test_planes_per_cluster_is_refused_where_it_cannot_apply(tmp_path, capsys, where):
+    from treesway.trees.treefile import save_tree
+
+    tree = save_tree(one_branch(), tmp_path / "t.json")
+    scene = tmp_path / "s.toml"
+    scene.write_text("[[tree]]\npreset = 'small'\n")
+    where = [w.replace("{tree}", str(tree)).replace("{scene}", str(scene)) for w in where]
+    _err_line(capsys, ["info", *where, "--planes-per-cluster", "4"], "--planes-per-cluster: applies to ")
+    assert main(["info", "--preset", "small", "--planes-per-cluster", "4"]) == 0

@@ -29,8 +29,9 @@ def add_tree_options(p: argparse.ArgumentParser, default_preset: str = "paper", 
         p.add_argument("--forest", default=None, metavar="N",
                        help="N trees of the preset, each its own tree seed, scattered "
                             f"{scenefile.DEFAULT_MIN_SPACING_M:g} m apart (with --scene: the forest's count)")
-    p.add_argument("--planes-per-cluster", default=1, metavar="K",
-                   help="leaf-cluster planes per terminal branch for a preset, 1-30 (default 1, as the paper)")
+    p.add_argument("--planes-per-cluster", default=None, metavar="K",
+                   help="leaf-cluster planes per terminal branch for a single --preset, 1-30 (default 1, as the "
+                        "paper); refused with --tree, --scene and --forest")
     p.add_argument("--tree-seed", default=None, metavar="N",
                    help="which individual of the preset: the tree generator's seed, >= 0 (default 0; "
                         "--seed is the wind's)")
@@ -262,11 +263,13 @@ def tree_from_args(args: argparse.Namespace):
 
     tree_seed = getattr(args, "tree_seed", None)
     params_file = getattr(args, "tree_params", None)
+    planes = getattr(args, "planes_per_cluster", None)
     spec = scene_from_args(args)
     if spec is not None:
         import sys
 
-        for flag, value in (("--tree-seed", tree_seed), ("--tree-params", params_file)):
+        for flag, value in (("--tree-seed", tree_seed), ("--tree-params", params_file),
+                            ("--planes-per-cluster", planes)):
             if value is not None:
                 what = "--scene" if getattr(args, "scene", None) is not None else "--forest"
                 raise ParameterError(f"{flag}: applies to a single --preset, not to {what} (a scene file sets "
@@ -275,9 +278,11 @@ def tree_from_args(args: argparse.Namespace):
     if getattr(args, "tree", None) is not None:
         from treesway.trees.treefile import load_tree
 
-        for flag, value in (("--tree-seed", tree_seed), ("--tree-params", params_file)):
+        for flag, value in (("--tree-seed", tree_seed), ("--tree-params", params_file),
+                            ("--planes-per-cluster", planes)):
             if value is not None:
-                raise ParameterError(f"{flag}: applies to a --preset, not to a tree file (--tree)")
+                raise ParameterError(f"{flag}: applies to a --preset, not to a tree file (--tree), whose "
+                                     "branches and cluster planes are fixed")
         try:
             return load_tree(args.tree)
         except ParameterError as e:  # say which flag gave the file
@@ -285,7 +290,7 @@ def tree_from_args(args: argparse.Namespace):
     name = args.preset or args._default_preset
     if name not in PRESETS:
         raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
-    k = validate.integer("--planes-per-cluster", getattr(args, "planes_per_cluster", 1), min=1, max=30, text=True)
+    k = 1 if planes is None else validate.integer("--planes-per-cluster", planes, min=1, max=30, text=True)
     seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0, text=True)
     overrides = load_tree_params(params_file) if params_file is not None else {}
     return make_tree(name, seed=seed, overrides=overrides, planes_per_cluster=k,
