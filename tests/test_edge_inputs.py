@@ -73,3 +73,21 @@ def test_planes_per_cluster_is_refused_where_it_cannot_apply(tmp_path, capsys, w
     where = [w.replace("{tree}", str(tree)).replace("{scene}", str(scene)) for w in where]
     _err_line(capsys, ["info", *where, "--planes-per-cluster", "4"], "--planes-per-cluster: applies to ")
     assert main(["info", "--preset", "small", "--planes-per-cluster", "4"]) == 0
+
+
+def test_analyze_in_still_air_makes_its_plots_without_a_warning(tmp_path):
+    """No wind, no turbulence: every spectrum is zero. The plots say so
+    instead of asking matplotlib to log-scale zeros (a UserWarning on stderr)."""
+    import warnings
+
+    from treesway import WindParams, preset
+    from treesway.analysis.common import AnalysisParams
+    from treesway.analysis.report import write_outputs
+    from treesway.analysis.run import run_analysis
+
+    res = run_analysis(preset("small"), WindParams(speed=0.0, turbulence=0.0),
+                       AnalysisParams(seconds=1.0, warmup=0.0, seeds=1, calm=True, gust_seconds=0.5))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        paths = write_outputs(res, tmp_path)
+    assert (tmp_path / "spectra.png").exists() and paths

@@ -41,6 +41,29 @@ plt.rcParams.update({
 })
 
 
+def _loglog(ax, x, y, *args, **kw) -> bool:
+    """``ax.loglog`` of the points with positive, finite x and y; where there
+    are none (a spectrum of still air is all zeros), the axes say so instead
+    of asking matplotlib to log-scale nothing (a UserWarning). Returns
+    whether anything was drawn."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
+    if not ok.any():
+        if not getattr(ax, "_treesway_flat", False):
+            ax.text(0.5, 0.5, "no motion: the spectrum is zero", transform=ax.transAxes, ha="center",
+                    va="center", color="0.4")
+            ax._treesway_flat = True
+        return False
+    ax.loglog(x[ok], y[ok], *args, **kw)
+    return True
+
+
+def _legend(ax, **kw) -> None:
+    """A legend where something labelled was drawn (none: no warning)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+
+
 def _png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
@@ -133,28 +156,28 @@ def plot_spectra(result: AnalysisResult):
         nper = min(512, dev.shape[0])
         for a in range(3):
             f, p = welch_spectrum(dev[:, :, a].T, fs=fs, nperseg=nper)
-            ax[a].loglog(f[1:], p[1:], color=COLORS[case], lw=1.3, label=case)
+            _loglog(ax[a], f[1:], p[1:], color=COLORS[case], lw=1.3, label=case)
     for a in range(3):
         ax[a].set_title(f"tip displacement, {AXIS_NAMES[a]}")
         ax[a].set_xlabel("frequency (Hz)")
     ax[0].set_ylabel("PSD (m$^2$/Hz)")
-    ax[0].legend(fontsize=8)
+    _legend(ax[0], fontsize=8)
     r = runs["aero-leafy"]
     w = r.wind @ axes_w.T
     nper = min(512, w.shape[0])
     beta = result.metrics["settings"]["wind"]["beta"]
     for a in range(3):
         f, p = welch_spectrum(w[:, :, a].T, fs=1.0 / r.dt, nperseg=nper)
-        ax[3].loglog(f[1:], p[1:], color=AXIS_COLORS[a], lw=1.3, label=AXIS_NAMES[a])
+        _loglog(ax[3], f[1:], p[1:], color=AXIS_COLORS[a], lw=1.3, label=AXIS_NAMES[a])
     f0 = f[2]
     ref = p[2] * (f[1:] / f0) ** (-beta) if p[2] > 0 else None
     if ref is not None:
-        ax[3].loglog(f[1:], ref, "k--", lw=0.8, label=f"f$^{{-{beta:g}}}$")
+        _loglog(ax[3], f[1:], ref, "k--", lw=0.8, label=f"f$^{{-{beta:g}}}$")
         ax[3].set_ylim(max(p[1:].min(), 1e-12) * 0.3, p[1:].max() * 5)
     ax[3].set_title("wind at the terminal tips")
     ax[3].set_xlabel("frequency (Hz)")
     ax[3].set_ylabel("PSD ((m/s)$^2$/Hz)")
-    ax[3].legend(fontsize=8)
+    _legend(ax[3], fontsize=8)
     fig.suptitle("Power spectra (Welch, Hann), averaged over terminal tips, seed 0", y=1.02)
     fig.tight_layout()
     return fig
@@ -179,7 +202,7 @@ def plot_rms_bars(result: AnalysisResult):
         ax[row, 0].set_xticks(x, CASE_NAMES)
         ax[row, 0].set_ylabel("tip RMS (cm)")
         ax[row, 0].set_title(f"Tip RMS per axis, {title}; bars: mean over seeds, whiskers: seed range")
-        ax[row, 0].legend()
+        _legend(ax[row, 0])
         vr = [cases[c]["vertical_ratio"] for c in CASE_NAMES]
         ax[row, 1].barh(x, vr, color=[COLORS[c] for c in CASE_NAMES])
         for i, v in enumerate(vr):
@@ -202,7 +225,7 @@ def plot_noise(result: AnalysisResult):
         if f.size < 3:
             ax[a].set_title(f"{title}: no turbulence")
             continue
-        ax[a].loglog(f[1:], p[1:], color="#3a6fb0", lw=1.3, label="Welch PSD")
+        _loglog(ax[a], f[1:], p[1:], color="#3a6fb0", lw=1.3, label="Welch PSD")
         b_fit = nm[key]["fitted_beta"]
         b_cfg = nm[key]["configured_beta"]
         fs = 2 * f[-1]
@@ -210,11 +233,11 @@ def plot_noise(result: AnalysisResult):
         i0 = np.flatnonzero(band)[0]
         lines = ((b_cfg, "k--", f"configured $\\beta$ = {b_cfg:g}"), (b_fit, "r-", f"fitted $\\beta$ = {b_fit:.3f}"))
         for b, style, lab in lines:
-            ax[a].loglog(f[band], p[i0] * (f[band] / f[i0]) ** (-b), style, lw=1.0, label=lab)
+            _loglog(ax[a], f[band], p[i0] * (f[band] / f[i0]) ** (-b), style, lw=1.0, label=lab)
         ax[a].axvspan(0.005 * fs, 0.1 * fs, color="0.9", zorder=0, label="fitted band")
         ax[a].set_title(title)
         ax[a].set_xlabel(f"frequency ({unit})")
-        ax[a].legend(fontsize=8)
+        _legend(ax[a], fontsize=8)
     ax[0].set_ylabel("PSD")
     fig.tight_layout()
     return fig
@@ -240,7 +263,7 @@ def plot_propagation(result: AnalysisResult):
     ax0.set_xlabel("time after the gust step (s)")
     ax0.set_ylabel("depth level (1: first limbs, high: twigs)")
     ax0.set_title("Gust test, seed 0: own downwind bending by depth / its final value")
-    ax0.legend(loc="upper right", fontsize=8)
+    _legend(ax0, loc="upper right", fontsize=8)
     ax0.grid(False)
     fig.colorbar(im, ax=ax0, fraction=0.04, pad=0.01)
     ax1 = fig.add_subplot(gs[1])
@@ -251,7 +274,7 @@ def plot_propagation(result: AnalysisResult):
     ax1.set_xlabel("depth level")
     ax1.set_ylabel("t_half (ms)")
     ax1.set_title("Time to half response")
-    ax1.legend(fontsize=8)
+    _legend(ax1, fontsize=8)
     ax2 = fig.add_subplot(gs[2])
     t = (np.arange(show) + 1) * dt
     groups = [("tips (terminal branches)", [m - 1]), ("depth 1-2 (trunk side)", [1, 2])]
@@ -266,7 +289,7 @@ def plot_propagation(result: AnalysisResult):
     ax2.set_xlabel("time after the gust step (s)")
     ax2.set_ylabel("response / final value")
     ax2.set_title("Gust response, tips vs trunk side")
-    ax2.legend(fontsize=8, loc="lower right")
+    _legend(ax2, fontsize=8, loc="lower right")
     fig.tight_layout()
     return fig
 
@@ -293,7 +316,7 @@ def plot_calm(result: AnalysisResult):
     for a in ax[:2]:
         a.set_xlabel("time (s)")
         a.set_ylabel("cm")
-    ax[0].legend(fontsize=8)
+    _legend(ax[0], fontsize=8)
     cm = result.metrics["calm"]
     md = [cm[c]["motion_to_deflection"] for c in CASE_NAMES]
     pm = [result.metrics["cases"][c]["motion_to_deflection"] for c in CASE_NAMES]
@@ -304,7 +327,7 @@ def plot_calm(result: AnalysisResult):
     ax[2].invert_yaxis()
     ax[2].set_xlabel("RMS total / mean deflection")
     ax[2].set_title("keeps moving vs bends and holds")
-    ax[2].legend(fontsize=8, loc="lower right")
+    _legend(ax[2], fontsize=8, loc="lower right")
     fig.tight_layout()
     return fig
 
@@ -344,7 +367,7 @@ def plot_open_problems(result: AnalysisResult):
     ax[0].set_xticks(x, CASE_NAMES, rotation=15)
     ax[0].set_ylabel("%")
     ax[0].set_title("Neighbouring terminal pairs moving in opposite directions")
-    ax[0].legend(fontsize=8)
+    _legend(ax[0], fontsize=8)
     ips = [op[c]["interpenetration"].get("interpenetrations_per_s", 0.0) for c in CASE_NAMES]
     off = result.metrics.get("collisions", {}).get("by_case", {})
     ips_off = [off[c]["interpenetrations_per_s"]["off"] if c in off else 0.0 for c in CASE_NAMES]
@@ -356,7 +379,7 @@ def plot_open_problems(result: AnalysisResult):
     ax[1].set_xticks(x, CASE_NAMES, rotation=15)
     ax[1].set_ylabel("events per second")
     ax[1].set_title("Branch-branch interpenetrations")
-    ax[1].legend(fontsize=8)
+    _legend(ax[1], fontsize=8)
     fig.tight_layout()
     return fig
 
