@@ -91,3 +91,37 @@ def test_analyze_in_still_air_makes_its_plots_without_a_warning(tmp_path):
         warnings.simplefilter("error")
         paths = write_outputs(res, tmp_path)
     assert (tmp_path / "spectra.png").exists() and paths
+
+
+@pytest.mark.parametrize("params, needle", [
+    ("n_terminal = 1", "n_terminal: got 1, expected at least 2"),
+    ("n_terminal = 1, n_branch = 1", "n_terminal: got 1, expected at least 2"),
+    ("height_m = 1e308", "height_m: got 1e+308"),
+    ("height_m = 1e6", "height_m: got 1000000.0"),
+    ("tip_diameter_m = 1e308", "tip_diameter_m: got 1e+308"),
+    ("leaf_length_m = 1e308", "leaf_length_m: got 1e+308"),
+    ("leaf_width_m = 1e200", "leaf_width_m: got 1e+200"),
+    ("petiole_m = 1e308", "petiole_m: got 1e+308"),
+])
+def test_generator_params_in_a_scene_file_are_one_line_naming_file_and_key(tmp_path, capsys, params, needle):
+    import warnings
+
+    p = tmp_path / "s.toml"
+    p.write_text(f"[[tree]]\npreset = 'small'\nparams = {{ {params} }}\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy RuntimeWarning on the way
+        line = _err_line(capsys, ["info", "--scene", str(p)], needle)
+    assert f"scene file {p}: tree[0].params" in line, line
+
+
+@pytest.mark.parametrize("params", ["height_m = 1000.0", "tip_diameter_m = 1.0", "leaf_length_m = 5.0, "
+                                    "leaf_width_m = 5.0", "petiole_m = 5.0", "n_terminal = 2, n_branch = 3",
+                                    "n_terminal = 1, architecture = 'excurrent'"])
+def test_generator_params_at_their_bounds_grow_a_tree_quietly(tmp_path, capsys, params):
+    import warnings
+
+    p = tmp_path / "s.toml"
+    p.write_text(f"[[tree]]\npreset = 'small'\nparams = {{ {params} }}\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert main(["info", "--scene", str(p)]) == 0, capsys.readouterr().err

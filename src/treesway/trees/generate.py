@@ -54,6 +54,9 @@ ARCHITECTURES = ("decurrent", "excurrent")
 LEAF_SHAPES = ("broad", "ovate", "needle")
 
 
+MAX_HEIGHT_M = 1000.0
+"""The tallest tree the generator grows, m (``TreeParams.height_m``)."""
+
 @dataclass(frozen=True)
 class TreeParams:
     """Parameters of the procedural generator (lengths in m, angles in degrees).
@@ -159,7 +162,11 @@ class TreeParams:
     branch_clearance_m: float = 0.005
 
     def validated(self) -> TreeParams:
+        validate.choice("architecture", self.architecture, ARCHITECTURES)
         validate.integer("n_terminal", self.n_terminal, min=1, max=validate.MAX_BRANCHES)
+        if self.architecture == "decurrent" and self.n_terminal < 2:  # the generator splits the crown in two
+            raise ParameterError(f"n_terminal: got {self.n_terminal}, expected at least 2 for a decurrent (forking) "
+                                 "crown; architecture = 'excurrent' grows a single stem")
         validate.integer("n_branch", self.n_branch, min=1, max=validate.MAX_BRANCHES)
         if self.architecture == "decurrent" and self.n_branch < 2 * self.n_terminal - 1:
             raise ParameterError(
@@ -168,13 +175,15 @@ class TreeParams:
                 f"{self.n_terminal - 1} forks)"
             )
         validate.integer("leaves_per_terminal", self.leaves_per_terminal, min=0, max=1000)
-        validate.positive("height_m", self.height_m, "m")
+        # upper bounds well beyond any tree (the tallest stand about 116 m), so no size overflows the geometry
+        validate.number("height_m", self.height_m, min=0.0, min_inclusive=False, max=MAX_HEIGHT_M, unit="m")
         validate.number("trunk_fraction", self.trunk_fraction, min=0.01, max=0.9)
-        validate.positive("tip_diameter_m", self.tip_diameter_m, "m")
+        validate.number("tip_diameter_m", self.tip_diameter_m, min=0.0, min_inclusive=False, max=1.0, unit="m")
         validate.number("split_min", self.split_min, min=0.0, max=0.5)
         validate.number("split_max", self.split_max, min=self.split_min, max=0.5)
-        validate.positive("leaf_length_m", self.leaf_length_m, "m")
-        validate.positive("leaf_width_m", self.leaf_width_m, "m")
+        for key in ("leaf_length_m", "leaf_width_m"):
+            validate.number(key, getattr(self, key), min=0.0, min_inclusive=False, max=validate.MAX_LEAF_SIZE_M,
+                            unit="m")
         validate.number("cluster_shelter", self.cluster_shelter, min=0.0, min_inclusive=False, max=1.0)
         validate.integer("planes_per_cluster", self.planes_per_cluster, min=1, max=30)
         validate.number("length_exponent", self.length_exponent, min=0.0, max=2.0)
@@ -184,7 +193,7 @@ class TreeParams:
         validate.number("phototropism", self.phototropism, min=0.0, max=1.0)
         validate.number("droop", self.droop, min=0.0, max=1.0)
         validate.number("leaf_size_jitter", self.leaf_size_jitter, min=0.0, max=0.9)
-        validate.non_negative("petiole_m", self.petiole_m, "m")
+        validate.number("petiole_m", self.petiole_m, min=0.0, max=validate.MAX_LEAF_SIZE_M, unit="m")
         if not isinstance(self.materials, Materials):
             raise ParameterError(f"materials: got {self.materials!r}, expected a Materials")
         self.materials.validated()
