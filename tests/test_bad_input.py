@@ -411,3 +411,43 @@ def test_an_error_quoting_a_name_is_one_escaped_line(tmp_path, capsys):
     err = capsys.readouterr().err
     _no_control(err.rstrip("\n"))
     assert len(err.strip().splitlines()) == 1 and err.startswith("treesway info: error: "), err
+
+
+# ---------------------------------------------------------------------------
+# the distributed bake's flags
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("address", ["garbage", "", "tcp://", "http://x", "http://x:8787", "tcp://127.0.0.1:abc",
+                                     "tcp://:8786", "tcp://host:0", "tcp://host:99999", "tcp://h o s t:8786",
+                                     "tcp://host:8786/path", "tcp://host:\u0663"])
+def test_a_scheduler_that_is_not_an_address_is_one_line_before_any_connection(tmp_path, capsys, monkeypatch,
+                                                                              address):
+    import treesway.export.distributed as dist
+
+    def no_connection(*a, **k):
+        raise AssertionError("tried to connect")
+
+    monkeypatch.setattr(dist, "open_client", no_connection)
+    line = _one_line(capsys, ["export", "--preset", "small", "--seconds", "1", "--scheduler", address,
+                              "-o", str(tmp_path / "x.glb")], "--scheduler: got ", limit_s=5)
+    assert "tcp://HOST:PORT" in line, line
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:8786", "tls://scheduler.example.org:8786", "10.0.0.5:8786",
+                                     "tcp://[::1]:8786", "tcp://my-host_1:1"])
+def test_scheduler_addresses_dask_takes_pass_the_check(address):
+    from treesway.export.distributed import check_scheduler
+
+    assert check_scheduler(address) == address
+
+
+def test_workers_beyond_the_cores_are_refused_with_the_reason(tmp_path, capsys):
+    from treesway.export.distributed import usable_cores
+
+    n = usable_cores()
+    line = _one_line(capsys, ["export", "--preset", "small", "--seconds", "1", "--workers", "1000",
+                              "-o", str(tmp_path / "x.glb")], "--workers: got 1000, expected at most", limit_s=5)
+    assert f"at most {n}" in line and "core" in line, line
+    assert not list(tmp_path.iterdir())

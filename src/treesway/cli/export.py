@@ -138,7 +138,12 @@ def run(args: argparse.Namespace) -> int:
     workers = None if args.workers is None else validate.integer("--workers", args.workers, min=1, max=1024,
                                                                  text=True)
     if workers is not None or args.scheduler is not None:
-        from treesway.export.distributed import need_distributed
+        from treesway.export.distributed import check_scheduler, check_workers, need_distributed
+
+        if args.scheduler is not None:  # its form, before anything is imported or connected
+            check_scheduler(args.scheduler, name="--scheduler")
+        if workers is not None:
+            check_workers(workers, name="--workers")
 
         need_distributed("--scheduler" if args.scheduler is not None else "--workers")
     limit = None if args.memory_limit is None else validate.number("--memory-limit", args.memory_limit, min=0.0,
@@ -167,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
                    gltf_options=gopt, leaf_angles=args.leaf_angles, progress=not args.quiet and sys.stderr.isatty(),
                    memory_limit_gib=MEMORY_LIMIT_GIB if limit is None else limit,
                    workers=workers, scheduler=args.scheduler, check=check, max_joints_name="--max-joints",
-                   path_name="-o")
+                   path_name="-o", workers_name="--workers", scheduler_name="--scheduler")
     except DistributedBakeError as e:
         print(f"treesway export: error: {validate.printable(e)}", file=sys.stderr)
         return 3

@@ -94,7 +94,7 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
          leaf_angles: bool = False, progress: bool = False, memory_limit_gib: float = MEMORY_LIMIT_GIB,
          workers: int | None = None, scheduler: str | None = None,
          check: Callable[[ExportPlan], None] | None = None, max_joints_name: str = "max_joints",
-         path_name: str = "path") -> ExportResult:
+         path_name: str = "path", workers_name: str = "workers", scheduler_name: str = "scheduler") -> ExportResult:
     """Bake ``seconds`` of ``scene`` and write it to ``path`` in one call.
 
     The same as ``treesway export``: :func:`plan_export`, then
@@ -125,16 +125,18 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         progress: show progress bars. Default False.
         memory_limit_gib: the most memory the recorded series may take, GiB
             (> 0): a longer clip is refused before it starts. Default 4.
-        workers: bake on a local Dask cluster of this many worker processes
-            (needs ``treesway[distributed]``). Default None: in this process.
+        workers: bake on a local Dask cluster of this many worker processes,
+            1 to the CPU cores this process may use (needs
+            ``treesway[distributed]``). Default None: in this process.
         scheduler: bake on the existing Dask cluster whose scheduler is at
-            this address (``tcp://host:8786``). Default None.
+            this address, ``[SCHEME://]HOST:PORT`` (``tcp://host:8786``; a
+            malformed one is refused before any connection). Default None.
         check: called with the :class:`ExportPlan` once it is planned, before
             the memory check and before anything is created or simulated (the
             command line's cost estimate and its own memory message). Default None.
         max_joints_name: how errors name the joint budget. Default ``max_joints``.
         path_name: how errors name the output. Default ``path`` (the command
-            line passes ``-o``).
+            line passes ``-o``). ``workers_name``, ``scheduler_name`` likewise.
 
     Returns:
         what was written (:class:`~treesway.export.write.ExportResult`: path,
@@ -159,9 +161,13 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         raise ParameterError(f"seconds/fps: the run would keep about {ep.series_bytes / 2**30:.3g} GiB of series in "
                              f"memory, over memory_limit_gib {memory_limit_gib:g} GiB; shorten the run")
     if workers is not None or scheduler is not None:
-        from .distributed import need_distributed
+        from .distributed import check_scheduler, check_workers, need_distributed
 
-        need_distributed("scheduler" if scheduler is not None else "workers")
+        if scheduler is not None:
+            check_scheduler(scheduler, name=scheduler_name)
+        if workers is not None:
+            check_workers(workers, name=workers_name)
+        need_distributed(scheduler_name if scheduler is not None else workers_name)
     check_output_path(ep.path, name=path_name)  # create the folder, prove a file can be made there: before the bake
     ran = None
     if workers is None and scheduler is None:
@@ -172,7 +178,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
     else:
         from .distributed import distributed_bake, open_client
 
-        client, cluster = open_client(workers, scheduler)  # an unreachable scheduler: one line, nothing baked
+        # an unreachable scheduler: one line, nothing baked
+        client, cluster = open_client(workers, scheduler, scheduler_name=scheduler_name)
         try:
             n_workers = len(client.scheduler_info().get("workers", {}))
             motion, ran = distributed_bake(scene, ep.bake, client, progress=progress)

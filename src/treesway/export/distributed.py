@@ -22,6 +22,7 @@ simulation breaks down) stops the bake with one line and no output.
 from __future__ import annotations
 
 import os
+import re
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -45,6 +46,47 @@ CONNECT_TIMEOUT_S = 5.0
 
 class DistributedBakeError(RuntimeError):
     """The distributed bake failed (a tree's simulation, or the cluster): one line."""
+
+
+SCHEDULER_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss")
+"""The address schemes of a Dask scheduler that a client can reach over a network."""
+_SCHEDULER = re.compile(rf"(?:(?:{'|'.join(SCHEDULER_SCHEMES)})://)?"
+                        r"(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9._-]*[A-Za-z0-9])?):([0-9]{1,5})", re.ASCII)
+
+
+def check_scheduler(address: Any, name: str = "scheduler") -> str:
+    """``address`` if it has the form of a Dask scheduler's address,
+    ``[SCHEME://]HOST:PORT`` (``tcp://10.0.0.5:8786``; scheme tcp, tls, ucx,
+    ws or wss, tcp when left out; a port 1-65535), else a ParameterError that
+    says what one looks like -- before any connection is tried."""
+    m = _SCHEDULER.fullmatch(address) if isinstance(address, str) else None
+    if m is None or not 1 <= int(m.group(2)) <= 65535:
+        raise ParameterError(f"{name}: got {address!r}, expected a Dask scheduler address tcp://HOST:PORT "
+                             "(e.g. tcp://10.0.0.5:8786, the address the scheduler prints; tls://, ucx://, ws:// "
+                             "and wss:// likewise)")
+    return address
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity; else ``os.cpu_count()``)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def check_workers(workers: Any, name: str = "workers") -> int:
+    """A local cluster's worker count: an integer from 1 to :func:`usable_cores`
+    (each worker process bakes on one core; more would only compete for
+    them). ParameterError otherwise."""
+    from treesway import validate
+
+    n = validate.integer(name, workers, min=1)
+    cores = usable_cores()
+    if n > cores:
+        raise ParameterError(f"{name}: got {n}, expected at most {cores}, the CPU cores this process may use "
+                             "(each worker process bakes on one core: more would only compete for them)")
+    return n
 
 
 def need_distributed(name: str = "--workers") -> None:
@@ -308,13 +350,18 @@ def _scene_wind(scene):
     return replace(wp, seed=wp.seed - (seeds.wind_seed(0, scene.seed)))
 
 
-def open_client(workers: int | None = None, scheduler: str | None = None, threads_per_worker: int = 1):
+def open_client(workers: int | None = None, scheduler: str | None = None, threads_per_worker: int = 1,
+                scheduler_name: str = "scheduler"):
     """A Dask client and the cluster it started (None with ``scheduler``):
     ``workers`` local worker processes (``distributed.LocalCluster``), or the
     existing cluster at ``scheduler``. ParameterError when it cannot be had."""
     import logging
 
-    need_distributed("--scheduler" if scheduler else "--workers")
+    if scheduler is not None:
+        check_scheduler(scheduler)
+    elif workers is not None:
+        check_workers(workers)
+    need_distributed("scheduler" if scheduler is not None else "workers")
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -322,7 +369,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None, thread
             return Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False), None
         except (OSError, TimeoutError, ValueError) as e:
             msg = " ".join(str(e).split()) or type(e).__name__
-            raise ParameterError(f"--scheduler: cannot reach a Dask scheduler at {scheduler!r} ({msg})") from None
+            raise ParameterError(f"{scheduler_name}: cannot reach a Dask scheduler at {scheduler!r} ({msg})") from None
     import warnings
 
     n = int(workers or 1)
