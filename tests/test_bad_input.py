@@ -451,3 +451,26 @@ def test_workers_beyond_the_cores_are_refused_with_the_reason(tmp_path, capsys):
                               "-o", str(tmp_path / "x.glb")], "--workers: got 1000, expected at most", limit_s=5)
     assert f"at most {n}" in line and "core" in line, line
     assert not list(tmp_path.iterdir())
+
+
+# ---------------------------------------------------------------------------
+# TOML nested thousands deep
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["x = " + "[" * 3000 + "]" * 3000, "x = " + "{a=" * 3000 + "1" + "}" * 3000,
+                                  "[[tree]]\npreset = 'small'\nparams = " + "[" * 5000 + "]" * 5000])
+@pytest.mark.parametrize("flag", ["--scene", "--tree-params"])
+def test_toml_nested_thousands_deep_is_one_line(tmp_path, capsys, text, flag):
+    p = tmp_path / "deep.toml"
+    p.write_text(text + "\n")
+    argv = ["info", "--scene", str(p)] if flag == "--scene" else ["info", "--preset", "small", flag, str(p)]
+    line = _one_line(capsys, argv, "nested too deeply", limit_s=10)
+    assert str(p) in line
+
+
+def test_a_marker_file_nested_thousands_deep_is_no_marker(tmp_path):
+    from treesway.fileio import read_marker
+
+    (tmp_path / ".m").write_text("[" * 100_000 + "]" * 100_000)
+    assert read_marker(tmp_path, ".m", r".*") is None

@@ -247,7 +247,7 @@ def read_marker(folder: Path, marker: str, owned: str) -> list[str] | None:
     try:
         data = json.loads((folder / marker).read_text("utf-8"))
         files = data["files"]
-    except (OSError, ValueError, TypeError, KeyError):
+    except (OSError, ValueError, TypeError, KeyError, RecursionError):
         return None
     if not isinstance(files, list):
         return None

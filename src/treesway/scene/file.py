@@ -243,6 +243,9 @@ def load_scene(path: str | os.PathLike, name: str = "path") -> SceneSpec:
             raw = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ParameterError(f"scene file {p}: not valid TOML ({e})") from None
+    except RecursionError:  # tomllib parses nested arrays and tables recursively
+        raise ParameterError(f"scene file {p}: nested too deeply (arrays or tables thousands of levels deep; "
+                             "a scene file is a few tables)") from None
     except (OSError, UnicodeDecodeError) as e:
         raise ParameterError(f"scene file {p}: cannot be read ({getattr(e, 'strerror', None) or e})") from None
     return parse_scene(raw, p)

@@ -159,3 +159,6 @@ def load_tree_params(path) -> dict[str, Any]:
         return tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ParameterError(f"--tree-params: {str(path)!r} is not valid TOML: {e}") from None
+    except RecursionError:  # tomllib parses nested arrays and tables recursively
+        raise ParameterError(f"--tree-params: {str(path)!r} is nested too deeply (arrays or tables thousands of "
+                             "levels deep); a parameter file is a flat list of keys") from None
