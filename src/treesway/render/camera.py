@@ -13,24 +13,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway.validate import ParameterError
+from treesway.scene.cameras import MAX_DISTANCE_M, PRESETS, SCENE_PRESETS, check_camera  # noqa: F401 (re-exported)
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
 
-MAX_DISTANCE_M = 1.0e4
-"""Farthest camera of ``--camera AZIMUTH,ELEVATION,DISTANCE``, m."""
-
-PRESETS = {
-    # name: (azimuth_deg, elevation_deg, distance in tree heights)
-    "front": (0.0, 6.0, 1.75),
-    "three-quarter": (35.0, 10.0, 1.75),
-    "side": (90.0, 6.0, 1.75),
-    "top": (0.0, 80.0, 1.9),
-    "close": (15.0, 18.0, 0.9),
-}
-SCENE_PRESETS = ("overview", "walk")
-"""Cameras that frame a whole scene (see :func:`camera_for`)."""
+# the camera names and the check of a spec live with the scene (a scene file names its camera):
+# treesway.scene.cameras; they are imported above under the same names
 
 
 @dataclass(frozen=True)
@@ -122,30 +111,6 @@ def tree_bounds(model) -> tuple[F64, F64]:
     lo = np.min([p.min(axis=0) for p in pts], axis=0)
     hi = np.max([p.max(axis=0) for p in pts], axis=0)
     return lo, hi
-
-
-def check_camera(spec: str, name: str = "--camera") -> str | tuple[float, float, float]:
-    """A camera spec checked without a tree: a preset's name, or
-    ``(azimuth, elevation, distance)``. ParameterError (naming ``name``) for
-    anything else."""
-    text = str(spec).strip()
-    if text in SCENE_PRESETS or text in PRESETS:
-        return text
-    parts = text.split(",")
-    if len(parts) == 3:
-        try:
-            az, el, d = (float(x) for x in parts)
-        except ValueError:
-            pass
-        else:
-            if (not all(math.isfinite(v) for v in (az, el, d)) or not 0 < d <= MAX_DISTANCE_M
-                    or not -89.0 <= el <= 89.0 or abs(az) > 1e6):
-                raise ParameterError(f"{name}: got {spec!r}, expected an azimuth within +-1e6 degrees, an "
-                                     f"elevation in -89..89 degrees and a distance in m, > 0 and at most "
-                                     f"{MAX_DISTANCE_M:g}")
-            return az, el, d
-    raise ParameterError(f"{name}: got {spec!r}, expected one of {', '.join((*PRESETS, *SCENE_PRESETS))} or "
-                         "AZIMUTH,ELEVATION,DISTANCE (degrees, degrees, m), e.g. 30,10,18")
 
 
 def camera_for(model, spec: str = "front") -> Camera:

@@ -346,7 +346,7 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
     if "camera" in raw:
         cam = c.table("camera", raw["camera"], CAMERA_KEYS)
         if "preset" in cam:
-            from treesway.render.camera import check_camera
+            from treesway.scene.cameras import check_camera
 
             preset = c.string("camera.preset", cam["preset"])
             try:
