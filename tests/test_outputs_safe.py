@@ -363,3 +363,33 @@ def test_screenshots_take_the_next_free_number_and_never_overwrite(tmp_path):
     assert (tmp_path / "treesway-0003.png").read_bytes() == b"another viewer's shot"
     assert (tmp_path / "treesway-0001.png").is_symlink() and not (tmp_path / "elsewhere.png").exists()
     assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]
+
+
+_SIGNAL_DURING_IMPORT = """
+import builtins, os, signal, sys
+real = builtins.__import__
+fired = []
+def imp(name, *a, **k):
+    if name.split(".")[0] in ("numpy", "numba") and not fired:  # the first heavy import: the first instant
+        fired.append(1)
+        os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+    return real(name, *a, **k)
+builtins.__import__ = imp
+from treesway.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.parametrize("sig, rc, word", [("SIGINT", 130, "interrupted"), ("SIGTERM", 143, "terminated")])
+@pytest.mark.parametrize("argv", [["info", "--preset", "small"], ["export", "--preset", "small", "-o", "x.glb"]])
+def test_a_signal_while_the_command_is_still_importing_is_one_line(tmp_path, sig, rc, word, argv):
+    """The handlers are installed before numpy and numba are imported (the
+    first second of a cold start): Ctrl-C or SIGTERM then is one line, not a
+    traceback or a silent death."""
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    proc = subprocess.run([sys.executable, "-c", _SIGNAL_DURING_IMPORT, sig, *argv], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.stderr.strip() == f"treesway {argv[0]}: {word}", proc.stderr
+    assert proc.returncode == rc
+    assert list(tmp_path.iterdir()) == []

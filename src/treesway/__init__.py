@@ -19,20 +19,60 @@ Common jobs::
 ``treesway.render.Renderer`` returns frames as arrays, ``treesway.export.save``
 writes a .glb. ``import treesway`` loads no GL, plotting or glTF library (the
 notebook helpers load them when they make a video).
+
+The names below are loaded on first use (PEP 562): ``import treesway`` itself
+imports nothing heavy, so the ``treesway`` command can install its signal
+handlers before numpy and numba load (``treesway.cli.main``).
 """
 
-from treesway.dynamics import DynamicsParams, Simulator, State, rest_state
-from treesway.dynamics.coefficients import PlateCoefficients, TableCoefficients
-from treesway.model import Materials, TreeModel, build_model, forest, without_leaves
-from treesway.notebook import Table, Video, compare, info, show
-from treesway.scene import Scene
-from treesway.trees import PRESETS, TreeParams, generate_tree, make_tree
-from treesway.validate import ParameterError, SimulationError
-from treesway.version import __version__
-from treesway.wind import WindField, WindParams
+from __future__ import annotations
 
-preset = make_tree
-"""The same function as :func:`treesway.trees.make_tree` (``treesway.preset("paper")``)."""
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from treesway.version import __version__
+
+if TYPE_CHECKING:
+    from treesway.dynamics import DynamicsParams, Simulator, State, rest_state
+    from treesway.dynamics.coefficients import PlateCoefficients, TableCoefficients
+    from treesway.model import Materials, TreeModel, build_model, forest, without_leaves
+    from treesway.notebook import Table, Video, compare, info, show
+    from treesway.scene import Scene
+    from treesway.trees import PRESETS, TreeParams, generate_tree, make_tree
+    from treesway.validate import ParameterError, SimulationError
+    from treesway.wind import WindField, WindParams
+
+    preset = make_tree
+
+_LAZY = {
+    "DynamicsParams": "treesway.dynamics", "Simulator": "treesway.dynamics", "State": "treesway.dynamics",
+    "rest_state": "treesway.dynamics",
+    "PlateCoefficients": "treesway.dynamics.coefficients", "TableCoefficients": "treesway.dynamics.coefficients",
+    "Materials": "treesway.model", "TreeModel": "treesway.model", "build_model": "treesway.model",
+    "forest": "treesway.model", "without_leaves": "treesway.model",
+    "Table": "treesway.notebook", "Video": "treesway.notebook", "compare": "treesway.notebook",
+    "info": "treesway.notebook", "show": "treesway.notebook",
+    "Scene": "treesway.scene",
+    "PRESETS": "treesway.trees", "TreeParams": "treesway.trees", "generate_tree": "treesway.trees",
+    "make_tree": "treesway.trees", "preset": "treesway.trees",
+    "ParameterError": "treesway.validate", "SimulationError": "treesway.validate",
+    "WindField": "treesway.wind", "WindParams": "treesway.wind",
+}
+"""Each public name and the module it comes from (``preset`` is ``make_tree``)."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'treesway' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), "make_tree" if name == "preset" else name)
+    globals()[name] = value  # once: later lookups are plain attribute reads
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "PRESETS", "DynamicsParams", "Materials", "ParameterError", "PlateCoefficients", "Scene", "SimulationError",

@@ -43,34 +43,50 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _command(argv: Sequence[str] | None) -> str:
+    """The command named in ``argv`` (``sys.argv[1:]`` when None), for a
+    message before the arguments are parsed: the first word that is not an
+    option, if it is a command; else ''."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    first = next((w for w in words if not str(w).startswith("-")), "")
+    return first if first in COMMANDS else ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+    """The ``treesway`` command. SIGINT, SIGTERM and SIGHUP are handled from
+    the first instant -- before the commands, numpy and numba are imported
+    (``import treesway`` loads nothing heavy) -- so a signal at any moment
+    is one line, ``treesway CMD: interrupted`` (exit 130) or ``terminated``
+    (128 + the signal)."""
     from treesway.signals import Terminated, exit_status, handle_signals
 
+    command = _command(argv)
     try:
         with handle_signals():  # SIGTERM and SIGHUP clean up like Ctrl-C
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if not getattr(args, "func", None):
+                parser.print_help()
+                return 2
+            command = args.command
             return int(args.func(args) or 0)
-    except ParameterError as e:  # a name from a file or the command line in it: its control characters escaped
-        print(f"treesway {args.command}: error: {printable(e)}", file=sys.stderr)
-        return 2
-    except SimulationError as e:  # the state went non-finite: one line, not a traceback
-        print(f"treesway {args.command}: error: {printable(e)}", file=sys.stderr)
-        return EXIT_SIMULATION_FAILED
     except KeyboardInterrupt as e:
         what = "terminated" if isinstance(e, Terminated) else "interrupted"
-        print(f"treesway {args.command}: {what}", file=sys.stderr)
+        print(f"treesway{' ' + command if command else ''}: {what}", file=sys.stderr)
         return exit_status(e)
+    except ParameterError as e:  # a name from a file or the command line in it: its control characters escaped
+        print(f"treesway {command}: error: {printable(e)}", file=sys.stderr)
+        return 2
+    except SimulationError as e:  # the state went non-finite: one line, not a traceback
+        print(f"treesway {command}: error: {printable(e)}", file=sys.stderr)
+        return EXIT_SIMULATION_FAILED
     except BrokenPipeError:  # output piped into `head` and the like
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as e:  # a file system problem no check caught: still one line
-        print(printable(f"treesway {args.command}: error: {e.strerror or e}"
+        print(printable(f"treesway {command}: error: {e.strerror or e}"
                         f"{': ' + str(e.filename) if getattr(e, 'filename', None) else ''}"), file=sys.stderr)
         return 2
 
