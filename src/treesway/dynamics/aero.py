@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from treesway.dynamics import kernels
@@ -80,6 +82,7 @@ class AeroMethod:
         scr = kernels.Scratch(wind0=self._wind[0], wind1=self._wind[1])
         self._fail[:] = np.nan
         wf = wind_frame(self.wind, st.time, st.time + dt)
+        args: tuple[Any, ...]
         if pk.bodies is None:
             args = (pk.branches, pk.planes, pk.params, wf, plan, float(st.time), sample0, st.arrays(), scr,
                     self._fail)
