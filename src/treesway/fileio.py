@@ -119,16 +119,20 @@ def prepare_output(path: str | os.PathLike, name: str = "-o", folder_ok: bool = 
 def temp_beside(path: Path, suffix: str = "", folder: bool = False, name: str = "-o") -> Path:
     """A new temporary file (or folder) next to the file that writing ``path``
     replaces (:func:`output_target`), with the usual mode."""
+    given = path
     path = output_target(path, name)
     parent = path.parent if str(path.parent) else Path(".")
-    if folder:
-        name = tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=parent)
-        os.chmod(name, 0o777 & ~_umask())
-    else:
-        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".partial{suffix}", dir=parent)
-        os.close(fd)
-        os.chmod(name, 0o666 & ~_umask())
-    return Path(name)
+    try:
+        if folder:
+            tmp = tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=parent)
+            os.chmod(tmp, 0o777 & ~_umask())
+        else:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".partial{suffix}", dir=parent)
+            os.close(fd)
+            os.chmod(tmp, 0o666 & ~_umask())
+    except OSError as e:  # the disk filled since the probe: name the output, not the temporary
+        raise ParameterError(f"{name}: cannot write {str(given)!r} ({e.strerror or e})") from None
+    return Path(tmp)
 
 
 def discard(tmp: Path) -> None:
@@ -339,12 +343,15 @@ class FileSet:
         self.marker, self.owned, self.kind, self.name = marker, owned, kind, name
         self.names: list[str] = []
         self._inside = self.folder.is_dir()
-        if self._inside:
-            d = tempfile.mkdtemp(prefix=".treesway-", suffix=".partial", dir=self.folder)
-        else:
-            parent = self.folder.parent if str(self.folder.parent) else Path(".")
-            d = tempfile.mkdtemp(prefix=f".{self.folder.name}.", suffix=".partial", dir=parent)
-        os.chmod(d, 0o777 & ~_umask())
+        try:
+            if self._inside:
+                d = tempfile.mkdtemp(prefix=".treesway-", suffix=".partial", dir=self.folder)
+            else:
+                parent = self.folder.parent if str(self.folder.parent) else Path(".")
+                d = tempfile.mkdtemp(prefix=f".{self.folder.name}.", suffix=".partial", dir=parent)
+            os.chmod(d, 0o777 & ~_umask())
+        except OSError as e:
+            raise ParameterError(f"{name}: cannot write {str(self.folder)!r} ({e.strerror or e})") from None
         self.tmp = Path(d)
 
     def path(self, fname: str) -> Path:
@@ -394,4 +401,7 @@ class FileSet:
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
             self.discard()
+            if isinstance(exc, OSError):  # a full disk while writing a member: name the set, not the temporary
+                raise ParameterError(f"{self.name}: cannot write {str(self.folder)!r} ({exc.strerror or exc}); "
+                                     "nothing was changed") from None
         return False

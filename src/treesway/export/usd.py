@@ -20,9 +20,12 @@ Stage: Y up, metres, ``timeCodesPerSecond`` = the clip's fps, time code ``k``
 
 from __future__ import annotations
 
+import errno
 import os
+import re
 import shutil
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -57,11 +60,60 @@ def _matrix(frame, base):
     return Gf.Matrix4d(*m.reshape(-1).tolist())
 
 
+_OS_REASONS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EIO)
+
+
+def _failure(texts: list[str]) -> OSError:
+    """An OSError (no file name: the caller names the output) for USD's error
+    messages ``texts``: the system's reason where one is in them (a full disk:
+    ``No space left on device``), else USD's first message."""
+    text = "\n".join(texts)
+    for code in _OS_REASONS:
+        if os.strerror(code) in text:
+            return OSError(code, os.strerror(code))
+    found = re.search(r"Error in '[^']*'[^:]*: '([^']*)'", text)
+    first = found.group(1) if found else next((t.strip() for t in texts if t.strip()), "unknown error")
+    return OSError(errno.EIO, f"USD could not write it: {first}")
+
+
 def write_usd(motion, path: Path, options=None) -> UsdStats:
     """Write ``motion`` as USD to ``path`` (.usda, .usdc or .usdz, by its
     suffix; a temporary name from :func:`treesway.fileio.atomic_path` keeps
-    the real suffix last)."""
-    from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
+    the real suffix last). A write that fails (a full disk) is an OSError
+    with the reason and no file name, and USD's own error messages are not
+    printed."""
+    from pxr import Tf
+
+    mark = Tf.Error.Mark()
+    mark.SetMark()  # USD's errors are collected here, not printed
+    try:
+        return _write_usd(motion, Path(path), options)
+    except (Tf.ErrorException, OSError) as e:
+        if isinstance(e, OSError) and e.errno is not None:
+            raise OSError(e.errno, e.strerror or str(e)) from None
+        raise _failure([str(e), *(err.commentary for err in mark.GetErrors())]) from None
+    finally:
+        mark.Clear()
+
+
+def _check_package(package: Path, layer: Path) -> None:
+    """USD can report success for a .usdz it could not write (an empty file
+    on a full disk): check that the package holds the whole layer."""
+    try:
+        with zipfile.ZipFile(package) as z:
+            info = z.getinfo(layer.name)
+            whole = info.file_size == layer.stat().st_size and z.testzip() is None
+    except (OSError, KeyError, zipfile.BadZipFile):
+        whole = False
+    if not whole:
+        free = shutil.disk_usage(package.parent).free
+        if free < layer.stat().st_size:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        raise OSError(errno.EIO, "USD wrote an incomplete .usdz package")
+
+
+def _write_usd(motion, path: Path, options=None) -> UsdStats:
+    from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
 
     from .gltf import GltfOptions, flutter_for
 
@@ -157,7 +209,8 @@ def write_usd(motion, path: Path, options=None) -> UsdStats:
             assert work is not None
             staged = work / "tree.usdz"
             if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer_path)), str(staged)):
-                raise OSError(f"cannot package {path}")
+                raise Tf.ErrorException("cannot make the .usdz package")
+            _check_package(staged, layer_path)
             os.replace(staged, path)
         return stats
     finally:

@@ -105,6 +105,8 @@ class FrameWriter:
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
             self.abort()
+            if isinstance(exc, OSError):  # a full disk and the like: one line naming the output, not the temporary
+                raise ParameterError(f"-o: cannot write {str(self.path)!r} ({exc.strerror or exc})") from None
         return False
 
 
@@ -127,6 +129,9 @@ class Mp4Writer(FrameWriter):
         self.enc_size = (w + (w & 1), h + (h & 1))
         try:
             self.container = av.open(str(self.tmp), mode="w", format="mp4")
+        except OSError as e:
+            discard(self.tmp)
+            raise ParameterError(f"-o: cannot write {str(self.path)!r} ({e.strerror or e})") from None
         except BaseException:
             discard(self.tmp)
             raise
@@ -161,9 +166,15 @@ class Mp4Writer(FrameWriter):
                 except queue.Empty:
                     break
 
+    def _raise_error(self) -> None:
+        e = self._error
+        if isinstance(e, OSError):  # the disk is full (the writer names the output, not the temporary)
+            raise OSError(e.errno, e.strerror or str(e))
+        raise RuntimeError(f"video encoder failed: {e}")
+
     def write(self, rgb: U8) -> None:
         if self._error is not None:
-            raise RuntimeError(f"video encoder failed: {self._error}")
+            self._raise_error()
         w, h = self.enc_size
         if rgb.shape[1] != w or rgb.shape[0] != h:
             rgb = np.pad(rgb, ((0, h - rgb.shape[0]), (0, w - rgb.shape[1]), (0, 0)), mode="edge")
@@ -173,10 +184,14 @@ class Mp4Writer(FrameWriter):
     def close(self) -> Path:
         self._q.put(None)
         self._thread.join()
-        self.container.close()
+        try:
+            self.container.close()  # writes the index (+faststart moves it to the front): the disk may fill here
+        except BaseException:
+            discard(self.tmp)
+            raise
         if self._error is not None:
             discard(self.tmp)
-            raise RuntimeError(f"video encoder failed: {self._error}")
+            self._raise_error()
         return finish(self.tmp, self.path)
 
     def abort(self) -> None:
