@@ -258,18 +258,56 @@ def read_marker(folder: Path, marker: str, owned: str) -> list[str] | None:
     return [f for f in files if isinstance(f, str) and os.path.basename(f) == f and re.fullmatch(owned, f)]
 
 
+PLAN = ".plan"
+"""The file in a set's temporary folder that lists, once the set is complete,
+the moves that install it (JSON ``{"names", "remove"}``)."""
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True
+    return True
+
+
+def _move_in(work: Path, folder: Path, names: list[str], remove: list[str]) -> None:
+    """The moves of a committed set, from its folder ``work``: the old files
+    of ``names`` and ``remove`` into ``work/.old``, then the new ones from
+    ``work`` into ``folder``. Idempotent: run again after a kill, it does
+    only what is left (a new file already moved in is not in ``work``)."""
+    backup = work / ".old"
+    backup.mkdir(exist_ok=True)
+    for n in dict.fromkeys([*names, *remove]):
+        if n in names and not os.path.lexists(work / n):
+            continue  # moved in already: what is in the folder is the new file
+        if os.path.lexists(folder / n) and not os.path.lexists(backup / n):
+            os.replace(folder / n, backup / n)
+    for n in names:
+        if os.path.lexists(work / n):
+            os.replace(work / n, folder / n)
+
+
 def replace_files(src: Path, folder: Path, names: list[str], remove: Iterable[str] = (), name: str = "-o") -> None:
     """Move the files ``names`` from the temporary folder ``src`` (on the same
     file system) into ``folder``, replacing files of those names, and take away
     ``remove`` (files of an earlier set): all or nothing. The old files are
     first moved into ``src``; on any error (or a signal) everything moved is
     put back and the error raised. Signals are held meanwhile. ``src`` is
-    removed at the end."""
-    backup = src / ".old"
+    removed at the end.
+
+    Against a kill that cannot be caught (SIGKILL, power loss): the plan of
+    the moves is written into ``src`` and ``src`` renamed from
+    ``*.partial`` to ``*.commit`` before the first move; from then on the set
+    is complete, and :func:`recover_sets` on the next run finishes the moves
+    that a kill left undone. Before that rename the old set is untouched and
+    the next run just removes the unfinished ``*.partial`` folder."""
+    remove = list(remove)
     with signals.deferred():
         try:
             signals.check()
-            backup.mkdir()
             for n in dict.fromkeys([*names, *remove]):  # each once, in order
                 if (folder / n).is_dir() and not (folder / n).is_symlink():
                     raise ParameterError(f"{name}: {str(folder / n)!r} is a folder; it would not be replaced")
@@ -277,6 +315,15 @@ def replace_files(src: Path, folder: Path, names: list[str], remove: Iterable[st
                     kind = _node_kind(os.lstat(folder / n).st_mode)
                     if kind is not None:
                         raise ParameterError(f"{name}: {str(folder / n)!r} is {kind}; it would not be replaced")
+            with open(src / PLAN, "w", encoding="utf-8") as f:
+                json.dump({"names": names, "remove": remove}, f)
+                f.flush()
+                os.fsync(f.fileno())
+            work = src.with_name(src.name.removesuffix(".partial") + ".commit")
+            os.rename(src, work)  # the point of no return: the new set is whole in `work`
+            src = work
+            backup = src / ".old"
+            backup.mkdir()
             moved_old: list[str] = []
             moved_new: list[str] = []
             try:
@@ -305,12 +352,68 @@ def replace_files(src: Path, folder: Path, names: list[str], remove: Iterable[st
     discard(src)
 
 
+_LEFT_INSIDE = re.compile(r"\.treesway-p(\d+)-[^/]*\.(partial|commit)")
+
+
+def _left_beside(folder: Path) -> re.Pattern:
+    return re.compile(re.escape(f".{folder.name}.p") + r"(\d+)-[^/]*\.partial")
+
+
+def recover_sets(folder: str | os.PathLike, name: str = "-o") -> str | None:
+    """Clean up after a run that was killed (SIGKILL, power loss) while it
+    wrote a set (:class:`FileSet`) into ``folder``: an unfinished temporary
+    folder (``*.partial``, inside ``folder`` or beside it) of a process that
+    no longer runs is removed -- the old set was never touched -- and a set
+    whose moves had begun (``*.commit``) is installed whole. Returns one line
+    saying what was done, or None if nothing was left."""
+    p = Path(str(folder).rstrip("/" + os.sep) or str(folder)).expanduser()
+    removed = finished = 0
+    places: list[tuple[Path, re.Pattern]] = [(p.parent if str(p.parent) else Path("."), _left_beside(p))]
+    if p.is_dir() and not p.is_symlink():
+        places.append((p, _LEFT_INSIDE))
+    for where, pattern in places:
+        try:
+            entries = sorted(os.listdir(where))
+        except OSError:
+            continue
+        for entry in entries:
+            m = pattern.fullmatch(entry)
+            left = where / entry
+            if m is None or not left.is_dir() or left.is_symlink() or _pid_alive(int(m.group(1))):
+                continue
+            if entry.endswith(".commit"):
+                try:
+                    plan = json.loads((left / PLAN).read_text("utf-8"))
+                    names = [n for n in plan["names"] if isinstance(n, str) and os.path.basename(n) == n]
+                    old = [n for n in plan["remove"] if isinstance(n, str) and os.path.basename(n) == n]
+                    _move_in(left, p, names, old)
+                except (OSError, ValueError, TypeError, KeyError) as e:
+                    raise ParameterError(f"{name}: {str(left)!r} holds a set an interrupted run began to move "
+                                         f"into {str(folder)!r}, and it cannot be finished "
+                                         f"({getattr(e, 'strerror', None) or e}); look at it and remove it") from None
+                discard(left)
+                finished += 1
+            else:
+                discard(left)
+                removed += 1
+    if not (removed or finished):
+        return None
+    said = []
+    if finished:
+        said.append("finished moving in the new files a killed run had left half moved")
+    if removed:
+        said.append(f"removed {removed} unfinished temporary folder{'s' if removed > 1 else ''} "
+                    "(the earlier files were never touched)")
+    return f"{name}: {str(folder)!r}: an earlier run was killed while writing it; " + " and ".join(said)
+
+
 def check_set_folder(folder: str | os.PathLike, marker: str, owned: str, names: Iterable[str],
                      name: str = "-o") -> None:
     """Refuse (ParameterError) to write the files ``names`` into ``folder``
     where a file of one of those names is there and the marker of an earlier
     set does not list it: that file is the user's, not treesway's."""
     p = Path(folder)
+    recover_sets(p, name)  # a set a killed run left half moved in is finished first
     if not p.is_dir():
         return
     listed = read_marker(p, marker, owned)
@@ -342,13 +445,15 @@ class FileSet:
         self.folder = Path(str(folder).rstrip("/" + os.sep) or str(folder))
         self.marker, self.owned, self.kind, self.name = marker, owned, kind, name
         self.names: list[str] = []
+        recover_sets(self.folder, name)  # what a killed run left here
         self._inside = self.folder.is_dir()
+        pid = f"p{os.getpid()}-"  # whose it is: recover_sets removes it once that process is gone
         try:
             if self._inside:
-                d = tempfile.mkdtemp(prefix=".treesway-", suffix=".partial", dir=self.folder)
+                d = tempfile.mkdtemp(prefix=f".treesway-{pid}", suffix=".partial", dir=self.folder)
             else:
                 parent = self.folder.parent if str(self.folder.parent) else Path(".")
-                d = tempfile.mkdtemp(prefix=f".{self.folder.name}.", suffix=".partial", dir=parent)
+                d = tempfile.mkdtemp(prefix=f".{self.folder.name}.{pid}", suffix=".partial", dir=parent)
             os.chmod(d, 0o777 & ~_umask())
         except OSError as e:
             raise ParameterError(f"{name}: cannot write {str(self.folder)!r} ({e.strerror or e})") from None
@@ -356,7 +461,7 @@ class FileSet:
 
     def path(self, fname: str) -> Path:
         """Where to write the file ``fname`` of the set (a plain name)."""
-        if os.path.basename(fname) != fname or fname in (self.marker, "", ".", ".."):
+        if os.path.basename(fname) != fname or fname in (self.marker, PLAN, ".old", "", ".", ".."):
             raise ValueError(f"not a plain file name: {fname!r}")
         if fname not in self.names:
             self.names.append(fname)

@@ -52,6 +52,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def _recover(out_dir) -> None:
+    """Finish or remove what a killed run left in the output folder, and say so in one line."""
+    import sys
+
+    from treesway.fileio import recover_sets
+    from treesway.validate import printable
+
+    note = recover_sets(out_dir)
+    if note:
+        print(f"treesway analyze: note: {printable(note)}", file=sys.stderr)
+
+
 def check_cost(model, wind, params) -> None:
     """Refuse, before simulating, an analysis whose series would not fit in
     memory or that would run for days; announce a long one (:mod:`treesway.cli.budget`)."""
@@ -112,6 +124,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     out_dir = Path(args.output).expanduser()
     if out_dir.exists() and not out_dir.is_dir():
         raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
+    _recover(out_dir)
     prepare_output(out_dir / "metrics.json", name="-o")  # create the folder and prove it writable, now
     check_output_folder(out_dir)  # the user's own report.html, metrics.json or plots are never replaced
     progress = not args.no_progress and sys.stderr.isatty()
@@ -191,6 +204,7 @@ def cmd_wind_report(args: argparse.Namespace) -> int:
     out_dir = Path(args.output).expanduser()
     if out_dir.exists() and not out_dir.is_dir():
         raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
+    _recover(out_dir)
     prepare_output(out_dir / "wind.json", name="-o")
     try:
         result = measure_wind(wind, params)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from treesway import fileio
 from treesway.fileio import FileSet, atomic_path, discard, finish, prepare_output, read_marker, temp_beside
 from treesway.validate import ParameterError
 
@@ -69,6 +70,7 @@ def check_frames_folder(path: Path | str) -> None:
     has the marker file); otherwise ParameterError: its files are never
     replaced or removed."""
     p = Path(path).expanduser()
+    fileio.recover_sets(p)  # what a killed run left: its new frames finished, its temporaries removed
     if not p.is_dir():
         return
     try:
