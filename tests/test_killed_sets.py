@@ -137,3 +137,18 @@ def test_render_into_a_frames_folder_a_killed_run_left_says_so_and_works(tmp_pat
     frames = _frames(folder)
     assert frames and all(b.startswith(b"\x89PNG") for b in frames.values())  # the new run's frames
     assert (folder / "mine.txt").read_text() == "the user's file" and not _leftovers(tmp_path)
+
+
+def test_export_into_a_vat_folder_a_killed_run_left_says_so(tmp_path, capsys):
+    pytest.importorskip("pygltflib")
+    folder = tmp_path / "x.vat"
+    run = ["export", "--preset", "small", "--seconds", "0.5", "--fps", "10", "--warmup", "0", "--quiet",
+           "-o", str(folder)]
+    assert main(run) == 0
+    (folder / "mine.txt").write_text("the user's file")
+    assert _kill_at(folder, -1).returncode == 9  # a writer killed while it wrote its set into the folder
+    capsys.readouterr()
+    assert main(run) == 0
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway export: note: -o:") and "removed 1 unfinished" in err
+    assert not _leftovers(tmp_path) and (folder / "mine.txt").exists()
