@@ -180,3 +180,63 @@ def tree_limits(base: object, length: object, radius: object, leaf_offset: objec
             within(nm, v, 0.0, MAX_LEAF_SIZE_M, "m")
     if plane_area is not None:
         within("plane area", plane_area, 0.0, MAX_PLANE_AREA_M2, "m^2")
+
+
+# ---------------------------------------------------------------------------
+# the machine's memory
+# ---------------------------------------------------------------------------
+
+
+def _cgroup_limit() -> int | None:
+    """The memory limit of this process's control group (a container), bytes, or None."""
+    for f in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            with open(f, encoding="ascii") as fh:
+                text = fh.read().strip()
+        except (OSError, ValueError):
+            continue
+        if text.isdigit() and int(text) < 2**60:
+            return int(text)
+    return None
+
+
+def physical_memory_bytes() -> int | None:
+    """The memory this process may use at most, bytes: the machine's
+    physical memory (``SC_PHYS_PAGES * SC_PAGE_SIZE``), or a container's
+    limit where lower; None where the system does not say."""
+    import os
+
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        total = -1
+    limits = [n for n in (total if total > 0 else None, _cgroup_limit()) if n is not None]
+    return min(limits) if limits else None
+
+
+def available_memory_bytes() -> int | None:
+    """Memory that can be had now without swapping, bytes: ``MemAvailable``
+    of ``/proc/meminfo`` (Linux), else the physical memory; None where
+    neither is known."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    phys = physical_memory_bytes()
+                    return min(avail, phys) if phys else avail
+    except (OSError, ValueError, IndexError):
+        pass
+    return physical_memory_bytes()
+
+
+def memory_limit_gib(name: str, value: object, *, text: bool = False) -> float:
+    """A memory limit in GiB: above 0 and at most the memory this process
+    may use (:func:`physical_memory_bytes`) -- a larger one would let a run
+    start that can only die of a MemoryError or the OOM killer."""
+    gib = number(name, value, min=0.0, min_inclusive=False, unit="GiB", text=text)
+    phys = physical_memory_bytes()
+    if phys is not None and gib * 2**30 > phys:
+        raise ParameterError(f"{name}: got {gib:g} GiB, more than the {phys / 2**30:.3g} GiB of memory this "
+                             "machine has for the process; give at most that")
+    return gib

@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from treesway.validate import ParameterError
+from treesway.validate import ParameterError, physical_memory_bytes
 
 BRANCH_SUBSTEPS_PER_S = 1.0e7
 """Dynamics sub-steps of one branch per second of computing (measured, rough)."""
@@ -63,11 +63,18 @@ MEMORY_LIMIT_BYTES = 4 * 2**30
 """A run whose recorded series are estimated over this (bytes) is refused before it starts."""
 
 
+def memory_limit_bytes() -> int:
+    """:data:`MEMORY_LIMIT_BYTES`, or the machine's memory where that is less."""
+    phys = physical_memory_bytes()
+    return MEMORY_LIMIT_BYTES if phys is None else min(MEMORY_LIMIT_BYTES, phys)
+
+
 def check_memory(what: str, n_bytes: float) -> None:
-    """Refuse (ParameterError) a run whose stored series would exceed :data:`MEMORY_LIMIT_BYTES`."""
-    if n_bytes > MEMORY_LIMIT_BYTES:
+    """Refuse (ParameterError) a run whose stored series would exceed :func:`memory_limit_bytes`."""
+    limit = memory_limit_bytes()
+    if n_bytes > limit:
         raise ParameterError(f"{what}: the run would keep about {n_bytes / 2**30:.3g} GiB of series in memory, "
-                             f"over the limit of {MEMORY_LIMIT_BYTES / 2**30:g} GiB; shorten the run")
+                             f"over the limit of {limit / 2**30:.3g} GiB; shorten the run")
 
 
 def _stiffest(sim) -> str:

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
 
     from treesway import validate
     from treesway.cli import budget
-    from treesway.export.api import MEMORY_LIMIT_GIB, check_joint_budget, save
+    from treesway.export.api import check_joint_budget, save
     from treesway.export.distributed import DistributedBakeError
     from treesway.export.motion import frame_count
     from treesway.export.options import GltfOptions
@@ -146,8 +146,8 @@ def run(args: argparse.Namespace) -> int:
             check_workers(workers, name="--workers")
 
         need_distributed("--scheduler" if args.scheduler is not None else "--workers")
-    limit = None if args.memory_limit is None else validate.number("--memory-limit", args.memory_limit, min=0.0,
-                                                                   min_inclusive=False, unit="GiB", text=True)
+    limit = None if args.memory_limit is None else validate.memory_limit_gib("--memory-limit", args.memory_limit,
+                                                                             text=True)
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
@@ -176,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         res = save(scene, path, seconds=seconds, fps=fps, warmup_s=warmup, loop=args.loop, loop_fade_s=fade,
                    gltf_options=gopt, leaf_angles=args.leaf_angles, progress=not args.quiet and sys.stderr.isatty(),
-                   memory_limit_gib=MEMORY_LIMIT_GIB if limit is None else limit,
+                   memory_limit_gib=limit,
                    workers=workers, scheduler=args.scheduler, check=check, max_joints_name="--max-joints",
                    path_name="-o", workers_name="--workers", scheduler_name="--scheduler")
     except DistributedBakeError as e:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from treesway import validate
 from treesway.validate import ParameterError
 
 from .motion import BakePlan, plan
@@ -91,7 +92,7 @@ def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0,
 
 def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: float = 30.0,
          warmup_s: float = 5.0, loop: bool = False, loop_fade_s: float = 1.0, gltf_options: GltfOptions | None = None,
-         leaf_angles: bool = False, progress: bool = False, memory_limit_gib: float = MEMORY_LIMIT_GIB,
+         leaf_angles: bool = False, progress: bool = False, memory_limit_gib: float | None = None,
          workers: int | None = None, scheduler: str | None = None,
          check: Callable[[ExportPlan], None] | None = None, max_joints_name: str = "max_joints",
          path_name: str = "path", workers_name: str = "workers", scheduler_name: str = "scheduler") -> ExportResult:
@@ -124,7 +125,9 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             Default False.
         progress: show progress bars. Default False.
         memory_limit_gib: the most memory the recorded series may take, GiB
-            (> 0): a longer clip is refused before it starts. Default 4.
+            (> 0, at most the machine's memory): a longer clip is refused
+            before it starts. Default None: 4, or the machine's memory where
+            that is less.
         workers: bake on a local Dask cluster of this many worker processes,
             1 to the CPU cores this process may use (needs
             ``treesway[distributed]``). Default None: in this process.
@@ -155,8 +158,11 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
                      path_name=path_name)
     if check is not None:  # the caller's checks first: their messages name what the caller was given
         check(ep)
-    if not memory_limit_gib > 0:
-        raise ParameterError(f"memory_limit_gib: got {memory_limit_gib!r}, expected a number of GiB above 0")
+    if memory_limit_gib is None:
+        phys = validate.physical_memory_bytes()
+        memory_limit_gib = MEMORY_LIMIT_GIB if phys is None else min(MEMORY_LIMIT_GIB, phys / 2**30)
+    else:
+        memory_limit_gib = validate.memory_limit_gib("memory_limit_gib", memory_limit_gib)  # > 0, within the machine
     if ep.series_bytes > memory_limit_gib * 2**30:
         raise ParameterError(f"seconds/fps: the run would keep about {ep.series_bytes / 2**30:.3g} GiB of series in "
                              f"memory, over memory_limit_gib {memory_limit_gib:g} GiB; shorten the run")

@@ -1,0 +1,52 @@
+"""Limits of the machine, said before the work: memory, generator size, input files."""
+
+from __future__ import annotations
+
+import pytest
+
+from treesway import ParameterError, validate
+from treesway.cli import main
+
+EXPORT = ["export", "--preset", "small", "--seconds", "0.5", "--fps", "10", "--warmup", "0", "--quiet"]
+
+
+def _one_line(err: str, command: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"treesway {command}: error: "), err
+    return lines[0]
+
+
+def test_the_machine_s_memory_is_known():
+    phys = validate.physical_memory_bytes()
+    assert phys is None or phys > 2**20
+    avail = validate.available_memory_bytes()
+    assert avail is None or (avail > 0 and (phys is None or avail <= phys))
+
+
+@pytest.mark.parametrize("value", ["1e6", "1e300"])
+def test_memory_limit_above_the_machine_s_memory_is_one_line(tmp_path, capsys, value):
+    if validate.physical_memory_bytes() is None:
+        pytest.skip("this system does not say how much memory it has")
+    assert main([*EXPORT, "--memory-limit", value, "-o", str(tmp_path / "x.npz")]) == 2
+    line = _one_line(capsys.readouterr().err, "export")
+    assert line.startswith("treesway export: error: --memory-limit: got") and "memory this machine has" in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_memory_limit_is_checked_against_the_machine_in_the_library(tmp_path, monkeypatch):
+    from treesway import Scene, preset
+    from treesway.export import save
+
+    monkeypatch.setattr(validate, "physical_memory_bytes", lambda: 2 * 2**30)
+    with pytest.raises(ParameterError, match=r"^memory_limit_gib: got 3 GiB, more than the 2 GiB"):
+        save(Scene(preset("small")), tmp_path / "x.npz", seconds=0.5, fps=10, memory_limit_gib=3.0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_default_memory_limit_is_at_most_the_machine_s_memory(monkeypatch):
+    from treesway.cli import budget
+
+    monkeypatch.setattr(budget, "physical_memory_bytes", lambda: 2**30)
+    assert budget.memory_limit_bytes() == 2**30
+    with pytest.raises(ParameterError, match="over the limit of 1 GiB"):
+        budget.check_memory("--seconds", 1.5 * 2**30)
