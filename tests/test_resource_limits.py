@@ -50,3 +50,37 @@ def test_the_default_memory_limit_is_at_most_the_machine_s_memory(monkeypatch):
     assert budget.memory_limit_bytes() == 2**30
     with pytest.raises(ParameterError, match="over the limit of 1 GiB"):
         budget.check_memory("--seconds", 1.5 * 2**30)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "folder"])
+def test_a_params_file_that_is_not_a_regular_file_is_one_line_not_a_hang(tmp_path, kind):
+    import os
+    import subprocess
+    import sys
+
+    if kind == "fifo":
+        path = tmp_path / "params.toml"
+        os.mkfifo(path)
+    elif kind == "device":
+        path = "/dev/zero"
+        if not os.path.exists(path):
+            pytest.skip("no /dev/zero")
+    else:
+        path = tmp_path
+    r = subprocess.run([sys.executable, "-m", "treesway.cli", "info", "--tree-params", str(path)],
+                       capture_output=True, text=True, timeout=120, env=os.environ)  # a hang fails here
+    assert r.returncode == 2
+    line = _one_line(r.stderr, "info")
+    assert line.startswith(f"treesway info: error: --tree-params: {str(path)!r} is ")
+
+
+def test_separating_the_branches_of_a_tall_conifer_with_dense_whorls_is_not_quadratic_in_the_stem():
+    import time
+    from dataclasses import replace
+
+    from treesway.trees.generate import TreeParams, generate_tree
+
+    t = time.perf_counter()
+    m = generate_tree(replace(TreeParams(), architecture="excurrent", height_m=100, whorl_spacing_m=0.1))
+    assert m.n_branch > 4000
+    assert time.perf_counter() - t < 15  # 25 s before the walk up the chain stopped at the stem

@@ -412,6 +412,7 @@ def separate_branches(par: np.ndarray, base: np.ndarray, axis: np.ndarray, lengt
             base[lv] = base[q] + length[q][:, None] * axis[q]
         return base + length[:, None] * axis
 
+    par_list = [int(x) for x in par]  # walked up branch by branch: Python ints, not numpy scalars
     turns = np.zeros(par.size, np.int64)  # how often each branch has turned
     pairs = np.zeros((0, 2), np.int64)
     for _ in range(SEPARATION_ROUNDS):  # a loop over rounds; each round a loop over the (few) pairs
@@ -422,7 +423,7 @@ def separate_branches(par: np.ndarray, base: np.ndarray, axis: np.ndarray, lengt
         dist, vec, s_i, s_j = closest_points(pairs, base, tip)
         moved: set[int] = set()
         for (i, j), d, v, si, sj in zip(pairs.tolist(), dist, vec, s_i, s_j):
-            if _chain_moved(par, i, moved) or _chain_moved(par, j, moved):
+            if _chain_moved(par_list, i, moved, n_fixed) or _chain_moved(par_list, j, moved, n_fixed):
                 continue  # stale: a branch it hangs from turned this round
             need = 1.2 * (radius[i] + radius[j] + clearance - d) + 1e-4
             if d > 1e-9:
@@ -457,12 +458,14 @@ def separate_branches(par: np.ndarray, base: np.ndarray, axis: np.ndarray, lengt
     return base, axis, pairs
 
 
-def _chain_moved(par: np.ndarray, i: int, moved: set[int]) -> bool:
-    """Branch ``i`` or one of its ancestors is in ``moved``."""
-    while i >= 0:
+def _chain_moved(par: list[int], i: int, moved: set[int], n_fixed: int = 0) -> bool:
+    """Branch ``i`` or one of its ancestors is in ``moved``. The walk stops at
+    the first ``n_fixed`` branches (the stem: they never turn), so a branch on
+    a conifer's stem of thousands of internodes costs its own subtree's depth."""
+    while i >= n_fixed:
         if i in moved:
             return True
-        i = int(par[i])
+        i = par[i]
     return False
 
 
