@@ -84,3 +84,32 @@ def test_separating_the_branches_of_a_tall_conifer_with_dense_whorls_is_not_quad
     m = generate_tree(replace(TreeParams(), architecture="excurrent", height_m=100, whorl_spacing_m=0.1))
     assert m.n_branch > 4000
     assert time.perf_counter() - t < 15  # 25 s before the walk up the chain stopped at the stem
+
+
+def test_a_huge_generated_tree_is_refused_before_it_is_generated(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    params = tmp_path / "big.toml"
+    params.write_text("n_terminal = 500000\nn_branch = 999999\n")
+    r = subprocess.run([sys.executable, "-m", "treesway.cli", "info", "--tree-params", str(params)],
+                       capture_output=True, text=True, timeout=120, env=os.environ)  # was killed for memory
+    assert r.returncode == 2
+    line = _one_line(r.stderr, "info")
+    assert "the tree would have about 15000000 leaves, expected at most 5000000" in line
+
+
+def test_a_generated_tree_that_does_not_fit_in_memory_is_refused(monkeypatch):
+    from dataclasses import replace
+
+    from treesway.trees.generate import TreeParams
+
+    monkeypatch.setattr(validate, "available_memory_bytes", lambda: 2**20)
+    with pytest.raises(ParameterError, match=r"^n_terminal and n_branch: generating a tree of about 1160 "
+                                             r"branches and 16380 leaves needs about"):
+        TreeParams().validated()
+    conifer = replace(TreeParams(), architecture="excurrent", height_m=100, whorl_spacing_m=0.01)
+    monkeypatch.setattr(validate, "available_memory_bytes", lambda: None)
+    n_branch, n_leaf = conifer.estimated_counts()
+    assert 70_000 < n_branch < 100_000  # counted before anything is generated

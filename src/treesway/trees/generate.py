@@ -212,12 +212,54 @@ class TreeParams:
         validate.number("crown_width_ratio", self.crown_width_ratio, min=0.01, max=3.0)
         validate.choice("leaf_shape", self.leaf_shape, LEAF_SHAPES)
         validate.number("branch_clearance_m", self.branch_clearance_m, min=0.0, max=1.0, unit="m")
+        self._check_size()
         return self
+
+    def estimated_counts(self) -> tuple[int, int]:
+        """The branches and leaves the generator will make, from the
+        parameters alone (before anything is generated; an excurrent tree's
+        whorls vary by one branch, so its count is rounded up)."""
+        if self.architecture == "excurrent":
+            n_whorl = max(1, int((1.0 - self.trunk_fraction) * self.height_m / self.whorl_spacing_m))
+            n_prim = n_whorl * (self.branches_per_whorl + 1)
+            n_tip = max(self.n_terminal - 1, n_prim)
+            n_branch = max(self.n_branch, n_whorl + 1 + 2 * n_tip)
+            n_terminal = n_tip + 1
+        else:
+            n_branch = max(self.n_branch, 2 * self.n_terminal - 1)
+            n_terminal = self.n_terminal
+        return int(n_branch), int(n_terminal * self.leaves_per_terminal)
+
+    def _check_size(self) -> None:
+        """Refuse a tree larger than the documented counts or than the memory
+        the machine has now, before it is generated (a generator run out of
+        memory is killed without a word)."""
+        n_branch, n_leaf = self.estimated_counts()
+        keys = ("whorl_spacing_m, branches_per_whorl, height_m and n_terminal" if self.architecture == "excurrent"
+                else "n_terminal and n_branch")
+        if n_branch > validate.MAX_BRANCHES:
+            raise ParameterError(f"{keys}: the tree would have about {n_branch} branches, expected at most "
+                                 f"{validate.MAX_BRANCHES}")
+        if n_leaf > validate.MAX_LEAVES:
+            raise ParameterError(f"leaves_per_terminal and {keys}: the tree would have about {n_leaf} leaves, "
+                                 f"expected at most {validate.MAX_LEAVES}")
+        need = GENERATE_BYTES_PER_BRANCH * n_branch + GENERATE_BYTES_PER_LEAF * n_leaf
+        avail = validate.available_memory_bytes()
+        if avail is not None and need > avail:
+            raise ParameterError(f"{keys}: generating a tree of about {n_branch} branches and {n_leaf} leaves "
+                                 f"needs about {need / 2**30:.3g} GiB of memory, and {avail / 2**30:.3g} GiB is "
+                                 "available; make it smaller")
 
 
 # ---------------------------------------------------------------------------
 # vector helpers: rows of 3-vectors
 # ---------------------------------------------------------------------------
+
+
+GENERATE_BYTES_PER_BRANCH = 4000
+"""Peak memory of the generator per branch, bytes (rough; see :meth:`TreeParams.estimated_counts`)."""
+GENERATE_BYTES_PER_LEAF = 500
+"""Peak memory of the generator per leaf, bytes (measured, rough: 0.3 GB for 40,000 branches and 600,000 leaves)."""
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
