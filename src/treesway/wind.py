@@ -22,6 +22,7 @@ a 1D cut), so each texture's 2D spectrum falls as ``|k|^-(beta+1)``;
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from typing import Any
@@ -504,36 +505,27 @@ def mann_length_scale(h: float) -> float:
     return 0.8 * 0.7 * min(h, 60.0)
 
 
-def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], length_m: float, gamma: float,
-             rng: np.random.Generator) -> NDArray[np.float32]:
-    """A periodic box of Mann (1994) sheared turbulence, (3, n1, n2, n3)
-    float32: components along axis 1 (the wind), 2 (across) and 3 (up), each
-    of unit standard deviation (the spectral tensor's shape, each component
-    scaled to 1).
-
-    Synthesis (Mann 1998, Eqs. 46-47): white Gaussian noise in each component
-    -> FFT -> multiplied by the square root ``C(k)`` of the sheared von
-    Karman tensor (eddy lifetime ``beta = gamma (kL)^(-2/3) /
-    sqrt(2F1(1/3, 17/6; 4/3; -(kL)^-2))``) -> inverse FFT. Coherence
-    between points is the one the 3-D spectrum implies."""
+def _beta_table(gamma: float) -> tuple[F64, F64]:
+    """Mann's eddy lifetime ``beta(kL)`` tabulated on log10(kL) in -3..4 (2049
+    points; linear in log kL between them, relative error < 1e-5): 2F1 at
+    every wavenumber took most of a build."""
     from scipy.special import hyp2f1
 
-    n1, n2, n3 = (int(c) for c in cells)
-    d1, d2, d3 = (float(c) for c in cell_m)
-    k1 = (2 * np.pi * np.fft.fftfreq(n1, d1))[:, None, None]
-    k2 = (2 * np.pi * np.fft.fftfreq(n2, d2))[None, :, None]
-    k3 = (2 * np.pi * np.fft.rfftfreq(n3, d3))[None, None, :]
-    noise = [np.fft.rfftn(rng.standard_normal((n1, n2, n3))) for _ in range(3)]
+    tab = np.linspace(-3.0, 4.0, 2049)
+    kt = 10.0 ** tab
+    bt = gamma * kt ** (-2.0 / 3.0) / np.sqrt(hyp2f1(1.0 / 3.0, 17.0 / 6.0, 4.0 / 3.0, -kt ** -2.0))
+    return tab, bt
+
+
+def _mann_rows(k1: F64, k2: F64, k3: F64, length_m: float, tab: tuple[F64, F64]) -> tuple[F64, ...]:
+    """The matrix ``C(k)`` of Mann (1998, Eqs. 46-47) at broadcast wavenumbers,
+    rad/m, as the eight non-zero entries ``(u_a, u_b, u_c, v_a, v_b, v_c, w_a,
+    w_b)``: component u is ``u_a n_a + u_b n_b + u_c n_c`` of the three noises,
+    up to one constant (zero at k = 0)."""
     ksq = k1 * k1 + k2 * k2 + k3 * k3
     ksq0 = ksq == 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        # beta depends on kL alone: tabulated (log-spaced, 2049 points over
-        # 1e-3..1e4; linear in log kL between, relative error < 1e-5) --
-        # 2F1 at every wavenumber took most of the build
-        tab = np.linspace(-3.0, 4.0, 2049)
-        kt = 10.0 ** tab
-        bt = gamma * kt ** (-2.0 / 3.0) / np.sqrt(hyp2f1(1.0 / 3.0, 17.0 / 6.0, 4.0 / 3.0, -kt ** -2.0))
-        beta = np.interp(np.log10(np.maximum(np.sqrt(ksq) * length_m, 1e-3)), tab, bt)
+        beta = np.interp(np.log10(np.maximum(np.sqrt(ksq) * length_m, 1e-3)), tab[0], tab[1])
         k30 = k3 + beta * k1
         k0sq = k1 * k1 + k2 * k2 + k30 * k30
         kh2 = k1 * k1 + k2 * k2
@@ -545,28 +537,144 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
         del c1, c2, kr, beta
         kl0 = np.sqrt(k0sq) * length_m
         energy = length_m ** (5.0 / 3.0) * kl0 ** 4 / (1.0 + kl0 * kl0) ** (17.0 / 6.0)
-        amp = np.sqrt(energy / (4 * np.pi)) / k0sq
-        amp = np.where(ksq0, 0.0, amp)
+        amp = np.where(ksq0, 0.0, np.sqrt(energy / (4 * np.pi)) / k0sq)
         kk = np.where(ksq0, 0.0, k0sq / np.where(ksq0, 1.0, ksq))
-    # the velocity is i C(k) n(k): C is real and odd in k, so C n alone is
-    # anti-Hermitian and irfftn keeps only its Hermitian part -- the whole
-    # k3 = 0 plane (most of u's energy at low k1) came out zero
-    for x in noise:
-        x *= 1j
-    n_a, n_b, n_c = noise
+    return (amp * (k2 * zeta1), amp * (k30 - k1 * zeta1), -amp * k2,
+            amp * (k2 * zeta2 - k30), -amp * (k1 * zeta2), amp * k1,
+            amp * kk * k2, -amp * kk * k1)
+
+
+def _power(rows: tuple[F64, ...]) -> list[F64]:
+    """Each component's power ``|C_c(k)|^2`` (unit noise) from :func:`_mann_rows`."""
+    return [rows[0] ** 2 + rows[1] ** 2 + rows[2] ** 2, rows[3] ** 2 + rows[4] ** 2 + rows[5] ** 2,
+            rows[6] ** 2 + rows[7] ** 2]
+
+
+@functools.lru_cache(maxsize=16)
+def _mann_1d_table(length_m: float, gamma: float) -> tuple[F64, F64]:
+    """Mann's continuous 1-D spectra along the wind, ``F_c(k1) = int int
+    Phi_cc dk2 dk3`` (3, 97), on log10(k1 L) in -4..4, in the units of
+    :func:`_mann_rows`'s power (the tensor integrated on a sinh-spaced grid,
+    Phi even in k2)."""
+    tab = _beta_table(gamma)
+    s = np.linspace(-16.0, 16.0, 241)
+    g = 1e-3 * np.sinh(s) / length_m
+    wg = 1e-3 * np.cosh(s) / length_m * (s[1] - s[0])
+    half = s >= 0
+    k2 = g[half][:, None]
+    w2 = np.where(s[half] == 0, 1.0, 2.0) * wg[half]
+    k3 = g[None, :]
+    w = w2[:, None] * wg[None, :]
+    x = np.linspace(-4.0, 4.0, 97)
+    out = np.empty((3, len(x)))
+    for i, kl in enumerate(x):
+        p = _power(_mann_rows(np.asarray(10.0 ** kl / length_m), k2, k3, length_m, tab))
+        for c in range(3):
+            out[c, i] = float((p[c] * w).sum())
+    return x, out
+
+
+def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], length_m: float, gamma: float,
+             rng: np.random.Generator, *, match_1d: bool = True,
+             lookup_gain: bool = True) -> NDArray[np.float32]:
+    """A periodic box of Mann (1994) sheared turbulence, (3, n1, n2, n3)
+    float32: components along axis 1 (the wind), 2 (across) and 3 (up),
+    each scaled so that what the trilinear lookup of a point moving along
+    axis 1 samples has unit variance.
+
+    Synthesis (Mann 1998, Eqs. 46-47): white Gaussian noise in each component
+    -> FFT -> multiplied by ``i C(k)``, ``C`` the square root of the sheared
+    von Karman tensor (eddy lifetime ``beta = gamma (kL)^(-2/3) /
+    sqrt(2F1(1/3, 17/6; 4/3; -(kL)^-2))``) -> inverse FFT. Two corrections
+    make the wind a point samples carry Mann's 1-D spectra rather than the
+    box grid's:
+
+    - ``match_1d``: each component's modes at along-wind wavenumber ``k1``
+      are scaled by ``sqrt(F_c(k1) / F_box_c(k1))``, Mann's continuous 1-D
+      spectrum over the tensor summed on the box's (k2, k3) grid: a box a few
+      length scales across sums the tensor coarsely at low ``k1`` (too little
+      v, too much w) and its crosswind and vertical cells cut off part of it at
+      high ``k1``.
+    - ``lookup_gain``: each mode is divided by the mean gain of the trilinear
+      lookup, ``sinc^2(k1 d1 / 2 pi)`` along the wind (a point moving through
+      the box) and ``sqrt((2 + cos k d) / 3)`` across and up (a fixed point,
+      averaged over where it falls between nodes): linear interpolation
+      averages neighbouring lines, which no longer correlate near the grid's
+      Nyquist wavenumber.
+
+    Memory: about 30 bytes a cell at the peak (complex64 noise and spectra,
+    the coefficients a slab of k1 at a time), 12 bytes a cell kept."""
+    import scipy.fft as sfft
+
+    n1, n2, n3 = (int(c) for c in cells)
+    d1, d2, d3 = (float(c) for c in cell_m)
+    tab = _beta_table(gamma)
+    k1a = 2 * np.pi * np.fft.fftfreq(n1, d1)
+    k2 = (2 * np.pi * np.fft.fftfreq(n2, d2))[None, :, None]
+    k3 = (2 * np.pi * np.fft.rfftfreq(n3, d3))[None, None, :]
+    # white noise, one component at a time (float32 -> complex64 half spectrum)
+    noise = []
+    for _ in range(3):
+        x = rng.standard_normal((n1, n2, n3), dtype=np.float32)
+        noise.append(sfft.rfftn(x, workers=-1))
+        del x
+    m3 = k3.shape[2]
+    # rfft along the last axis: the planes 0 < k3 < Nyquist stand for two modes each
+    w3 = np.full(m3, 2.0)
+    w3[0] = 1.0
+    if n3 % 2 == 0:
+        w3[-1] = 1.0
+    spec = [np.empty((n1, n2, m3), np.complex64) for _ in range(3)]
+    row_power = np.zeros((3, n1))  # the tensor's power in each k1 row, summed over (k2, k3)
+    slab = max(1, (1 << 18) // max(n2 * m3, 1))
+    for i0 in range(0, n1, slab):
+        sl = slice(i0, min(i0 + slab, n1))
+        k1 = k1a[sl][:, None, None]
+        rows = _mann_rows(k1, k2, k3, length_m, tab)
+        for c, pc in enumerate(_power(rows)):
+            row_power[c, sl] = (pc * w3).sum(axis=(1, 2))
+        na, nb, nc = (x[sl] for x in noise)
+        # the velocity is i C(k) n(k): C is real and odd in k, so C n alone is
+        # anti-Hermitian and irfftn keeps only its Hermitian part -- the whole
+        # k3 = 0 plane (most of u's energy at low k1) came out zero
+        spec[0][sl] = 1j * (rows[0] * na + rows[1] * nb + rows[2] * nc)
+        spec[1][sl] = 1j * (rows[3] * na + rows[4] * nb + rows[5] * nc)
+        spec[2][sl] = 1j * (rows[6] * na + rows[7] * nb)
+        del rows, na, nb, nc
+    del noise
+    ka = np.abs(k1a)
+    gain1 = (np.sinc(ka * d1 / (2 * np.pi)) ** 2).astype(np.float32)[:, None, None]
+    gain23 = np.sqrt((2.0 + np.cos(k2 * d2)) / 3.0 * (2.0 + np.cos(k3 * d3)) / 3.0).astype(np.float32)
     box = np.empty((3, n1, n2, n3), np.float32)
-    spec = (amp * (k2 * zeta1)) * n_a + (amp * (k30 - k1 * zeta1)) * n_b - (amp * k2) * n_c
-    box[0] = np.fft.irfftn(spec, (n1, n2, n3), axes=(0, 1, 2))
-    spec = (amp * (k2 * zeta2 - k30)) * n_a - (amp * (k1 * zeta2)) * n_b + (amp * k1) * n_c
-    box[1] = np.fft.irfftn(spec, (n1, n2, n3), axes=(0, 1, 2))
-    spec = (amp * kk * k2) * n_a - (amp * kk * k1) * n_b
-    box[2] = np.fft.irfftn(spec, (n1, n2, n3), axes=(0, 1, 2))
-    del spec, noise, n_a, n_b, n_c
     for c in range(3):
+        if match_1d:
+            # both rows +-k1 hold the along-wind wavenumber |k1| (Phi(-k) = Phi(k))
+            sym = 0.5 * (row_power[c] + row_power[c][(-np.arange(n1)) % n1]) * (
+                2 * np.pi / (n2 * d2)) * (2 * np.pi / (n3 * d3))
+            x, table = _mann_1d_table(float(length_m), float(gamma))
+            want = np.interp(np.log10(np.maximum(ka * length_m, 1e-4)), x, table[c])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = np.where(sym > 0, want / np.where(sym > 0, sym, 1.0), 1.0)
+            spec[c] *= np.sqrt(s).astype(np.float32)[:, None, None]
+        else:
+            s = np.ones(n1)
+        # the k1 = 0 plane (eddies longer than the box: below half its lowest frequency, where the
+        # cross-fade, not the box, would set the spectrum) holds none of the variance: sigma^2 is
+        # spread over the band the box resolves (u's plane held 16 % of it, and the band then 84 %)
+        s[0] = 0.0
+        spec[c][0] = 0.0
+        # the variance the lookup samples, its expectation (Parseval, E|n(k)|^2 = n1 n2 n3), before the
+        # lookup's gain is undone: the modes of an hour's band then hold Mann's spectrum whatever the
+        # few largest eddies of this seed happen to hold (an exact-variance box gave them the rest)
+        var = float((s * row_power[c]).sum()) / float(n1 * n2 * n3)
+        if lookup_gain:
+            spec[c] /= gain1
+            spec[c] /= gain23
+        box[c] = sfft.irfftn(spec[c], (n1, n2, n3), workers=-1, overwrite_x=True)
+        spec[c] = np.empty(0, np.complex64)
         box[c] -= box[c].mean(dtype=np.float64)
-        sd = float(box[c].std(dtype=np.float64))
-        if sd > 0:
-            box[c] /= sd
+        if var > 0:
+            box[c] /= np.float32(np.sqrt(var))
     return box
 
 
