@@ -102,7 +102,7 @@ def test_a_box_too_large_is_refused_before_any_work():
     import time
 
     t = time.perf_counter()
-    with pytest.raises(ParameterError, match=r"box cells: \(4096, 4096, 512\) would take about 896.0 GiB"):
+    with pytest.raises(ParameterError, match=r"box cells: \(4096, 4096, 512\) would take about 320.0 GiB"):
         WindField(WindParams(model="atmospheric", box_cells=(4096, 4096, 512)))
     assert time.perf_counter() - t < 1.0
 

@@ -269,12 +269,16 @@ class WindParams:
         shear_gamma: Mann's eddy-lifetime (shear) parameter, 0-10. Default
             3.9 (IEC 61400-1).
         box_cells: cells of the periodic box along the wind, across it and up,
-            each a power of two, 4-4096. Default (1024, 64, 32).
+            each a power of two, 4-4096. Default (1024, 128, 32): with the
+            default cells, 600 m along, 32 h across and 8 h up (320 x 80 m at
+            h = 10 m, 4.2 M cells, 50 MB).
         box_resolved_hz: the along-wind cell is ``U_c / (8 f)`` (8 cells per
             wavelength at this frequency), Hz, 0.05-20. Default 2, so the box
             repeats along the wind every ``cells / (8 f)`` = 64 s of travel.
         box_cell_m: the crosswind and vertical cell, m, 0.05-100. Default
-            None: ``h / 8``.
+            None: ``h / 4`` (the box's spectra are corrected for its grid and
+            its lookup, so a coarser cell and a wider box beat a finer cell:
+            docs/physics.md, "The atmospheric wind").
         evolve_s: the turbulence cross-fades to a new random offset in the box
             every this many seconds, 0.5-3600. Default None: half the time the
             flow takes to cross the box (32 s with the defaults).
@@ -302,7 +306,7 @@ class WindParams:
     intensity: float | None = None
     length_scale_m: float | None = None
     shear_gamma: float = 3.9
-    box_cells: tuple[int, int, int] = (1024, 64, 32)
+    box_cells: tuple[int, int, int] = (1024, 128, 32)
     box_resolved_hz: float = 2.0
     box_cell_m: float | None = None
     evolve_s: float | None = None
@@ -394,9 +398,10 @@ MAX_BOX_BYTES = 2 * 2**30
 
 def box_build_bytes(cells: tuple[int, int, int]) -> int:
     """About the peak memory of building a box of ``cells``, bytes: measured
-    (tracemalloc, 1024 x 64 x 32) at about 106 bytes a cell; the box kept
-    takes 12 bytes a cell (3 float32 components)."""
-    return 112 * int(np.prod(np.asarray(cells, np.int64)))
+    (tracemalloc, 1024 x 128 x 32: 151 MiB, 38 bytes a cell; 1024 x 256 x 64:
+    29) at 40 bytes a cell at most; the box kept takes 12 bytes a cell (3
+    float32 components)."""
+    return 40 * int(np.prod(np.asarray(cells, np.int64)))
 
 
 NAMED_WINDS: dict[str, float] = {
@@ -626,6 +631,7 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
         w3[-1] = 1.0
     spec = [np.empty((n1, n2, m3), np.complex64) for _ in range(3)]
     row_power = np.zeros((3, n1))  # the tensor's power in each k1 row, summed over (k2, k3)
+    row_real = np.zeros((3, n1))  # this noise's power in each row (its expectation: n1 n2 n3 row_power)
     slab = max(1, (1 << 18) // max(n2 * m3, 1))
     for i0 in range(0, n1, slab):
         sl = slice(i0, min(i0 + slab, n1))
@@ -640,6 +646,8 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
         spec[0][sl] = 1j * (rows[0] * na + rows[1] * nb + rows[2] * nc)
         spec[1][sl] = 1j * (rows[3] * na + rows[4] * nb + rows[5] * nc)
         spec[2][sl] = 1j * (rows[6] * na + rows[7] * nb)
+        for c in range(3):
+            row_real[c, sl] = (np.abs(spec[c][sl]) ** 2 * w3).sum(axis=(1, 2), dtype=np.float64)
         del rows, na, nb, nc
     del noise
     ka = np.abs(k1a)
@@ -655,7 +663,12 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
             want = np.interp(np.log10(np.maximum(ka * length_m, 1e-4)), x, table[c])
             with np.errstate(divide="ignore", invalid="ignore"):
                 s = np.where(sym > 0, want / np.where(sym > 0, sym, 1.0), 1.0)
-            spec[c] *= np.sqrt(s).astype(np.float32)[:, None, None]
+            # and each row's power its expectation: the few (k2, k3) modes that hold a low k1 in a box
+            # a few length scales across scattered its 1-D spectrum by +-30 % from seed to seed
+            with np.errstate(divide="ignore", invalid="ignore"):
+                exact = np.where(row_real[c] > 0, n1 * n2 * n3 * row_power[c] / np.where(
+                    row_real[c] > 0, row_real[c], 1.0), 1.0)
+            spec[c] *= np.sqrt(s * exact).astype(np.float32)[:, None, None]
         else:
             s = np.ones(n1)
         # the k1 = 0 plane (eddies longer than the box: below half its lowest frequency, where the
@@ -707,8 +720,8 @@ class WindField:
         convection_speed: ``U_c``, the speed the gusts and the box travel at, m/s.
         cell: the box's cells along, across and up, m; ``evolve_s`` the cross-fade time, s.
 
-    Memory: the box takes 12 bytes a cell (25 MB at the default 1024 x 64 x
-    32) and about 106 bytes a cell while it is built (about 1-3 s with two
+    Memory: the box takes 12 bytes a cell (50 MB at the default 1024 x 128 x
+    32) and about 38 bytes a cell while it is built (1.5-2 s with two
     cores). A sample costs two trilinear lookups (48 reads) and one log or exp.
     """
 
@@ -756,7 +769,7 @@ class WindField:
         self.speed_at_canopy = float(p.speed) * s_top / s_ref
         self.convection_speed = max(self.speed_at_canopy, 0.5)
         uc = self.convection_speed
-        cross = float(p.box_cell_m if p.box_cell_m is not None else h / 8.0)
+        cross = float(p.box_cell_m if p.box_cell_m is not None else h / 4.0)
         self.cell = (uc / (8.0 * p.box_resolved_hz), cross, cross)
         period = p.box_cells[0] * self.cell[0] / uc
         self.evolve_s = float(p.evolve_s if p.evolve_s is not None else 0.5 * period)
