@@ -45,7 +45,7 @@ def plot_spectra(r: WindReportResult):
         ax.loglog(ft, s["target"][c], color="#c0392b", lw=1.6, label="target: Mann (1994)")
         ax.fill_between(ft, s["target"][c] * (1 - SPECTRA_TOL), s["target"][c] * (1 + SPECTRA_TOL),
                         color="#c0392b", alpha=0.12, lw=0)
-        ax.loglog(ft, s["box_ensemble"][c], color="#c0392b", lw=1.0, ls="--", label="the box's own grid")
+        ax.loglog(ft, s["box_ensemble"][c], color="#c0392b", lw=1.0, ls="--", label="the box's grid, uncorrected")
         ax.loglog(ft, s["kaimal"][c], color="#3a6fb0", lw=1.0, ls=":", label="Kaimal (IEC 61400-1)")
         ax.axvspan(lo, hi, color="#999", alpha=0.06, lw=0)
         ax.set_title(COMPONENTS[c])
@@ -73,6 +73,8 @@ def plot_coherence(r: WindReportResult):
         axs[0].plot(seps, meas[:, j], "o-", ms=3, lw=0.8, color=col, label=f"{f0:g} Hz")
         axs[0].plot(fine, iec_coherence(f0, fine, st["speed_at_canopy_m_s"], st["lambda_1_m"]), color=col, lw=1.6,
                     alpha=0.5)
+        if "cross_model_mann" in c:
+            axs[0].plot(seps, np.asarray(c["cross_model_mann"])[:, j], color=col, lw=1.0, ls="--")
         axs[1].plot(c["along_separations_m"], np.asarray(c["along_measured"])[:, j], "o-", ms=3, color=col,
                     label=f"{f0:g} Hz")
     for r0 in COHERENCE_SEPARATIONS_M:
@@ -80,7 +82,7 @@ def plot_coherence(r: WindReportResult):
     if c.get("box_crosswind_period_m"):
         axs[0].axvline(c["box_crosswind_period_m"], color="#c0392b", lw=0.8, ls="--")
         axs[0].text(c["box_crosswind_period_m"], 0.95, " box period", color="#c0392b", fontsize=8, va="top")
-    axs[0].set_title("across the wind (thick: IEC 61400-1 model)")
+    axs[0].set_title("across the wind (thick: IEC 61400-1 model; dashed: Mann's tensor)")
     axs[1].set_title("along the wind (frozen turbulence would give 1)")
     for ax in axs:
         ax.set_xlabel("separation, m")
@@ -161,10 +163,12 @@ CAPTIONS = {
                "wind. Red: the target, Mann's (1994) 1-D spectra of the tensor the box is built from, holding the "
                f"variance sigma^2 over the frequencies the box resolves (band: +-{SPECTRA_TOL * 100:.0f} %); dashed: "
                "the same tensor summed over the box's own crosswind and vertical wavenumbers (what a box of this "
-               "size can hold); dotted: the Kaimal spectra of IEC 61400-1 for reference. Grey: the goal's band.",
+               "size would hold without the correction of each k1 row to the target); dotted: the Kaimal spectra "
+               "of IEC 61400-1 for reference. Grey: the goal's band.",
     "coherence": "Coherence magnitude of u against separation, at several frequencies. Left: across the wind, with "
                  f"IEC 61400-1's exponential model (goal: within {COHERENCE_TOL:g} at "
-                 f"{', '.join(f'{r:g}' for r in COHERENCE_SEPARATIONS_M)} m); the box repeats across the wind every "
+                 f"{', '.join(f'{r:g}' for r in COHERENCE_SEPARATIONS_M)} m) and, dashed, Mann's continuous "
+                 "tensor (what a box without bounds would give); the box repeats across the wind every "
                  "box period (coherence 1 there). Right: along the wind.",
     "autocorrelation": f"Autocorrelation of u: a field that loops comes back to 1 at its period. Goal: below "
                        f"{LOOP_MAX:g} at every lag from {LOOP_LAGS_S[0]:g} s to {LOOP_LAGS_S[1] / 60:g} min (grey).",

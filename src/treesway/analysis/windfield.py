@@ -151,6 +151,29 @@ def kaimal_spectra(f: F64, speed: float, sigma: tuple[float, float, float], lam:
     return out
 
 
+def mann_coherence(freqs: F64, seps: F64, speed: float, length: float, gamma: float) -> F64:
+    """Coherence magnitude of u across the wind (len(seps), len(freqs)) in
+    Mann's continuous tensor -- what a box without bounds would give: the
+    tensor at ``k1 = 2 pi f / speed`` summed over k2 with ``cos(k2 r)`` (a
+    uniform grid 16 times the largest separation long, so no image of it comes
+    back) and over k3 (a sinh-spaced grid), over the same without the cosine."""
+    seps = np.asarray(seps, np.float64)
+    s = np.linspace(-16.0, 16.0, 161)
+    g3 = 1e-3 * np.sinh(s) / length
+    w3 = 1e-3 * np.cosh(s) / length * (s[1] - s[0])
+    dk = 2 * np.pi / (16.0 * max(float(seps.max()), length))
+    n = int(math.ceil(40.0 / length / dk))
+    g2 = (np.arange(-n, n + 1) + 0.5) * dk  # off k2 = 0 (the tensor's formula divides by k1^2 + k2^2 there)
+    k2, k3 = np.meshgrid(g2, g3, indexing="ij")
+    out = np.empty((len(seps), len(np.atleast_1d(freqs))))
+    for j, f in enumerate(np.atleast_1d(freqs)):
+        phi = np.nan_to_num(_mann_diag(2 * np.pi * float(f) / speed, k2, k3, length, gamma)[0]) * w3[None, :]
+        line = phi.sum(axis=1)  # over k3
+        tot = line.sum()
+        out[:, j] = np.abs(np.cos(np.outer(seps, g2)) @ line) / tot
+    return out
+
+
 def iec_coherence(f: F64 | float, r: F64 | float, speed: float, lam: float) -> F64:
     """IEC 61400-1 coherence of u at separation ``r`` m across the wind, frequency ``f`` Hz."""
     lc = 8.1 * lam
@@ -348,7 +371,9 @@ def measure_wind(wind: WindParams, params: WindReportParams | None = None) -> Wi
     seps_a = along_row[1:]
     along_coh = np.array([coherence(seg_a, [(0, i + 1)]) for i in range(len(seps_a))])
     model_c = iec_coherence(np.asarray(COHERENCE_FREQS_HZ)[None, :], seps_c[:, None], u_h, lam)
+    mann_c = mann_coherence(np.asarray(COHERENCE_FREQS_HZ), seps_c, uc, length, wind.shear_gamma)
     coh.update({"cross_separations_m": seps_c, "cross_measured": cross_coh, "cross_model_iec": model_c,
+                "cross_model_mann": mann_c,
                 "along_separations_m": seps_a, "along_measured": along_coh,
                 "box_crosswind_period_m": wind.box_cells[1] * wf.cell[1] if wf.model == 1 else None})
     rows = []
@@ -357,7 +382,8 @@ def measure_wind(wind: WindParams, params: WindReportParams | None = None) -> Wi
         i = int(np.argmin(np.abs(seps_c - r)))
         diff = cross_coh[i] - model_c[i]
         worst_c = max(worst_c, float(np.max(np.abs(diff))))
-        rows.append({"separation_m": r, "measured": cross_coh[i], "model": model_c[i], "difference": diff})
+        rows.append({"separation_m": r, "measured": cross_coh[i], "model": model_c[i], "difference": diff,
+                     "mann": mann_c[i]})
     coh["goal_rows"] = rows
     coh["worst_difference"] = worst_c
     metrics["coherence"] = coh
@@ -450,20 +476,29 @@ def _notes(wf: WindField, m: dict[str, Any]) -> list[str]:
                    f"{wf.cell[1]:.3g} m): points that far apart see the same turbulence (coherence 1), and at low "
                    "frequencies the few crosswind wavenumbers of the box (k2 = 0 among them) hold the whole row "
                    "together; a wider box (box_cells, box_cell_m) moves both away, at 12 bytes a cell")
+    if not by["coherence"]["passed"]:
+        rows = m["coherence"]["goal_rows"]
+        off_mann = max(float(np.max(np.abs(np.asarray(r["measured"]) - np.asarray(r["mann"])))) for r in rows)
+        gap = [(float(np.max(np.abs(np.asarray(r["mann"]) - np.asarray(r["model"])))), r) for r in rows]
+        worst_gap, row = max(gap, key=lambda x: x[0])
+        if worst_gap > COHERENCE_TOL:
+            j = int(np.argmax(np.abs(np.asarray(row["mann"]) - np.asarray(row["model"]))))
+            f0 = m["coherence"]["freqs_hz"][j]
+            out.append(f"Mann's tensor itself (continuous, no box) is {worst_gap:.2f} off IEC's exponential model: "
+                       f"at {row['separation_m']:g} m and {f0:g} Hz it gives {row['mann'][j]:.2f}, IEC "
+                       f"{row['model'][j]:.2f}; the box is within {off_mann:.2f} of Mann's at the goal's "
+                       "separations, so no box of this tensor (L, Gamma of IEC 61400-1) can meet the goal: the "
+                       "two turbulence models of IEC 61400-1 (Mann's; Kaimal's with the exponential coherence) "
+                       "disagree here")
     if not by["spectra"]["passed"]:
         rows = m["spectra"]["bands"]
-        hi = [b for b in rows if b["f_hz"] > 0.5]
         lo = [b for b in rows if b["f_hz"] < 0.06]
-        if hi and min(float(np.min(b["ratio"])) for b in hi) < 1 - SPECTRA_TOL and wf.cell[1] > 1.5 * wf.cell[0]:
-            out.append(f"above 0.5 Hz the spectra fall below Mann's: the box's crosswind and vertical cells "
-                       f"({wf.cell[1]:.3g} m) are {wf.cell[1] / wf.cell[0]:.1f} times its along-wind cell, and the "
-                       "trilinear lookup averages neighbouring lines that are no longer correlated at these scales")
-        if lo and max(float(np.max(np.abs(np.asarray(b["box_ensemble"]) / np.asarray(b["target"]) - 1)))
-                      for b in lo) > SPECTRA_TOL:
-            out.append(f"below 0.06 Hz even the box's own grid (dashed) departs from Mann's continuous spectra: "
-                       f"the box is {wf.params.box_cells[1] * wf.cell[1]:.3g} m across and "
-                       f"{wf.params.box_cells[2] * wf.cell[2]:.3g} m high, so its crosswind and vertical "
-                       "wavenumbers are too coarse to hold the large eddies")
+        bad_lo = lo and max(float(np.max(np.abs(np.asarray(b["ratio"]) - 1))) for b in lo) > SPECTRA_TOL
+        if bad_lo:
+            out.append(f"below 0.06 Hz a band holds only a few of the box's eddies (it is "
+                       f"{wf.params.box_cells[0] * wf.cell[0]:.3g} m long, {wf.params.box_cells[1] * wf.cell[1]:.3g} "
+                       f"m across and {wf.params.box_cells[2] * wf.cell[2]:.3g} m high): a longer or wider box "
+                       "gives it more")
     return out
 
 
