@@ -158,6 +158,42 @@ def test_seeded_determinism():
     assert not np.allclose(a.sample(pts, 12.5), c.sample(pts, 12.5))
 
 
+def test_a_box_is_built_once_per_process(monkeypatch):
+    import treesway.wind as tw
+
+    monkeypatch.delenv(tw.BOX_CACHE_ENV, raising=False)
+    tw.cached_mann_box.cache_clear()
+    kw = dict(model="atmospheric", canopy_height_m=H, box_cells=(128, 16, 8), seed=3)
+    a = WindField(WindParams(**kw))
+    b = WindField(WindParams(**kw, intensity=0.1))
+    assert tw.cached_mann_box.cache_info().hits == 1
+    assert np.array_equal(a.offsets, b.offsets)
+    assert np.allclose(b.box[0] * a.box[0].std(), a.box[0] * b.box[0].std(), atol=1e-5)
+
+
+def test_the_disk_cache_writes_whole_files_and_reads_them_back(tmp_path, monkeypatch):
+    import treesway.wind as tw
+
+    monkeypatch.setenv(tw.BOX_CACHE_ENV, str(tmp_path))
+    kw = dict(model="atmospheric", canopy_height_m=H, box_cells=(64, 16, 8), seed=4)
+    tw.cached_mann_box.cache_clear()
+    a = WindField(WindParams(**kw)).box.copy()
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert len(files) == 1 and files[0].startswith("mann-box-") and files[0].endswith(".npy")
+    tw.cached_mann_box.cache_clear()
+    assert np.array_equal(WindField(WindParams(**kw)).box, a)  # from the file
+    (tmp_path / files[0]).write_bytes(b"not a box")  # a damaged file is built again
+    tw.cached_mann_box.cache_clear()
+    assert np.array_equal(WindField(WindParams(**kw)).box, a)
+    assert sorted(p.name for p in tmp_path.iterdir()) == files  # no temporary file left
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setenv(tw.BOX_CACHE_ENV, "1")
+    assert tw.box_cache_dir() == tmp_path / "xdg" / "treesway"
+    monkeypatch.setenv(tw.BOX_CACHE_ENV, "0")
+    assert tw.box_cache_dir() is None
+    tw.cached_mann_box.cache_clear()
+
+
 # ---- profile and gusts ------------------------------------------------------------
 
 

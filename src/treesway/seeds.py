@@ -15,7 +15,8 @@ from . import validate
 
 STREAMS: dict[str, int] = {
     "wind": 0x57494E44,          # turbulence textures, then the gust series (WindField)
-    "wind-box": 0x4D414E4E,      # the atmospheric wind's Mann box and its cross-fade offsets (WindField)
+    "wind-box": 0x4D414E4E,      # the atmospheric wind's Mann box (WindField, cached_mann_box)
+    "wind-box-offsets": 0x4F464653,  # its cross-fade offsets (drawn apart: a cached box draws nothing)
     "spring-noise": 0x535052,    # the spring baseline's 1/f^beta load noise (Simulator)
     "leaves": 0x4C454146,        # leaf flutter noise (LeafMotion)
     "forest": 0x464F5245,        # forest scatter: positions, species order, tree seeds, yaw, sizes

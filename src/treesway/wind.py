@@ -23,8 +23,12 @@ a 1D cut), so each texture's 2D spectrum falls as ``|k|^-(beta+1)``;
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
+import os
+import tempfile
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -691,6 +695,93 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
     return box
 
 
+BOX_CACHE_VERSION = 2
+"""Bumped whenever :func:`mann_box` makes other numbers from the same inputs (the on-disk cache's names hold it)."""
+
+BOX_CACHE_ENV = "TREESWAY_BOX_CACHE"
+"""Environment variable that turns the on-disk box cache on: ``1`` (the user's
+cache folder, ``$XDG_CACHE_HOME/treesway`` or ``~/.cache/treesway``) or a
+folder; unset, empty or ``0``: off (boxes are still kept in the process)."""
+
+BOX_CACHE_FILES = 8
+"""The on-disk cache keeps this many boxes at most (the least recently used go first)."""
+
+
+def box_cache_dir() -> Path | None:
+    """The folder of the on-disk box cache, or None when it is off (:data:`BOX_CACHE_ENV`)."""
+    v = os.environ.get(BOX_CACHE_ENV, "").strip()
+    if v in ("", "0"):
+        return None
+    if v != "1":
+        return Path(v).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME", "").strip()
+    return (Path(base) if base else Path.home() / ".cache") / "treesway"
+
+
+def _box_key(cells: tuple[int, int, int], cell_m: tuple[float, float, float], length_m: float, gamma: float,
+             seed: int) -> str:
+    text = repr((BOX_CACHE_VERSION, cells, tuple(float(c).hex() for c in cell_m), float(length_m).hex(),
+                 float(gamma).hex(), seed))
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def _load_cached_box(path: Path, cells: tuple[int, int, int]) -> NDArray[np.float32] | None:
+    try:
+        box = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError):
+        return None
+    if box.dtype != np.float32 or box.shape != (3,) + tuple(cells):
+        return None
+    try:
+        os.utime(path)  # recently used
+    except OSError:
+        pass
+    return np.ascontiguousarray(box)
+
+
+def _store_cached_box(folder: Path, path: Path, box: NDArray[np.float32]) -> None:
+    """Write ``box`` to ``path`` whole or not at all (a temporary file beside it,
+    renamed onto it), then drop the least recently used beyond
+    :data:`BOX_CACHE_FILES`; a cache that cannot be written is no error."""
+    tmp = None
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=".mann-box-", suffix=".tmp", dir=folder)
+        tmp = Path(name)
+        with os.fdopen(fd, "wb") as f:
+            np.save(f, box, allow_pickle=False)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        tmp = None
+        old = sorted(folder.glob("mann-box-*.npy"), key=lambda q: q.stat().st_mtime, reverse=True)
+        for q in old[BOX_CACHE_FILES:]:
+            q.unlink(missing_ok=True)
+    except OSError:
+        pass
+    finally:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+
+
+@functools.lru_cache(maxsize=2)
+def cached_mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], length_m: float, gamma: float,
+                    seed: int) -> NDArray[np.float32]:
+    """The unit :func:`mann_box` of these inputs and ``seed`` (stream
+    ``"wind-box"``), read-only: the last two are kept in the process, and in
+    the on-disk cache when it is on (:func:`box_cache_dir`), so scenes in the
+    same wind build their box once."""
+    folder = box_cache_dir()
+    path = folder / f"mann-box-{_box_key(cells, cell_m, length_m, gamma, seed)}.npy" if folder else None
+    box = _load_cached_box(path, cells) if path is not None and path.is_file() else None
+    if box is None:
+        box = mann_box(cells, cell_m, length_m, gamma, seeds.rng(seed, "wind-box"))
+        if folder is not None and path is not None:
+            _store_cached_box(folder, path, box)
+    box.setflags(write=False)
+    return box
+
+
 class WindField:
     """Textures built once from :class:`WindParams`; sample with :meth:`sample`.
 
@@ -783,12 +874,12 @@ class WindField:
         intensity = p.intensity if p.intensity is not None else named_wind_intensity(p.speed)
         sigma_u = intensity * float(p.speed)
         length = p.length_scale_m if p.length_scale_m is not None else mann_length_scale(h)
-        # the box's own generator, after the paper fields' draws (which it does not change)
-        brng = seeds.rng(p.seed, "wind-box")
-        box = mann_box(p.box_cells, self.cell, length, p.shear_gamma, brng)
-        box *= np.asarray(SIGMA_RATIOS, np.float32)[:, None, None, None] * np.float32(sigma_u)
-        self.box = box
-        self.offsets = brng.uniform(0.0, 1.0, (N_OFFSETS, 3)) * np.asarray(p.box_cells, np.float64)
+        # the box's own generators, after the paper fields' draws (which they do not change)
+        unit = cached_mann_box(tuple(int(c) for c in p.box_cells), self.cell, float(length), float(p.shear_gamma),
+                               int(p.seed))
+        self.box = unit * (np.asarray(SIGMA_RATIOS, np.float32)[:, None, None, None] * np.float32(sigma_u))
+        orng = seeds.rng(p.seed, "wind-box-offsets")
+        self.offsets = orng.uniform(0.0, 1.0, (N_OFFSETS, 3)) * np.asarray(p.box_cells, np.float64)
         self.gust_table = np.ascontiguousarray(self._gust) if self._gust is not None else np.zeros((2, 2))
         a = np.radians(p.direction_deg)
         atm[0], atm[1] = np.cos(a), np.sin(a)
