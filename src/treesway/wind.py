@@ -663,8 +663,8 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
             # both rows +-k1 hold the along-wind wavenumber |k1| (Phi(-k) = Phi(k))
             sym = 0.5 * (row_power[c] + row_power[c][(-np.arange(n1)) % n1]) * (
                 2 * np.pi / (n2 * d2)) * (2 * np.pi / (n3 * d3))
-            x, table = _mann_1d_table(float(length_m), float(gamma))
-            want = np.interp(np.log10(np.maximum(ka * length_m, 1e-4)), x, table[c])
+            xt, table = _mann_1d_table(float(length_m), float(gamma))
+            want = np.interp(np.log10(np.maximum(ka * length_m, 1e-4)), xt, table[c])
             with np.errstate(divide="ignore", invalid="ignore"):
                 s = np.where(sym > 0, want / np.where(sym > 0, sym, 1.0), 1.0)
             # and each row's power its expectation: the few (k2, k3) modes that hold a low k1 in a box
@@ -688,7 +688,7 @@ def mann_box(cells: tuple[int, int, int], cell_m: tuple[float, float, float], le
             spec[c] /= gain1
             spec[c] /= gain23
         box[c] = sfft.irfftn(spec[c], (n1, n2, n3), workers=-1, overwrite_x=True)
-        spec[c] = np.empty(0, np.complex64)
+        spec[c] = np.empty((0, 0, 0), np.complex64)  # frees this spectrum
         box[c] -= box[c].mean(dtype=np.float64)
         if var > 0:
             box[c] /= np.float32(np.sqrt(var))
