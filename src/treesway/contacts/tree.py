@@ -1,0 +1,153 @@
+"""The contact pass of one tree (or of a forest taken as one tree, with one
+candidate list over all its branches): :class:`Contacts`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from treesway.model import TreeModel
+
+from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
+from .kernels import _contact_pass, _tree_build
+from .params import CHAIN_MASS_RATIO, ContactParams
+
+
+class _Counts:
+    """The counts a contact pass reports (see :class:`Contacts`), zero at the start."""
+
+    def _zero_counts(self) -> None:
+        self.n_contacts = 0
+        self.n_crossings = 0
+        self.max_candidates = 0
+        self.total_contacts = 0
+        self.solve_rounds = 0
+
+
+class Contacts(_Counts):
+    """The contact pass of one model (see the module docstring).
+
+    Args:
+        model: the tree or forest.
+        params: the :class:`ContactParams`. Default ``ContactParams()``.
+        fix_roots: the roots (trunks) are held, so contact never moves them.
+            Default True.
+
+    Attributes:
+        rest_overlaps: (p, 2) int64 pairs of branches that overlap at rest
+            (not at a joint); they are left out of contact. The generator
+            leaves none; a tree file or a dense forest may have some.
+        n_contacts: contacts resolved at the last :meth:`resolve` (see :attr:`pairs`).
+        n_crossings: of those, pairs that had passed through each other within the frame.
+        rebuilds: candidate lists built so far.
+        n_candidates: pairs in the current candidate list.
+        max_candidates: the longest candidate list so far.
+        total_contacts: contacts resolved over all calls (a pair in contact
+            for ten frames counts ten).
+        solve_rounds: projection rounds over all calls (one per frame with
+            contacts, more when the exact pose still had a pair too close).
+    """
+
+    def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True):
+        self.model = model
+        self.params = (params or ContactParams()).validated()
+        self.fix_roots = bool(fix_roots)
+        self._parent = np.ascontiguousarray(model.branch_parent, np.int64)
+        self._depth = np.ascontiguousarray(model.branch_depth, np.int64)
+        self._radius = np.ascontiguousarray(model.branch_radius, np.float64)
+        self._base0 = np.ascontiguousarray(model.branch_base, np.float64)
+        self._tip0 = np.ascontiguousarray(model.branch_tip, np.float64)
+        self._length = np.ascontiguousarray(model.branch_length, np.float64)
+        self._mass = np.ascontiguousarray(model.branch_eff_mass, np.float64)
+        self.rest_overlaps = rest_overlaps(model)
+        self.tips_only = _on_axis(model)  # how far the branches moved, from their tips alone
+        self._reach = self.params.gap_m + self.params.skin_m
+        self._cell = _cell_size(self._base0, self._tip0, self._radius, self._reach)
+        self._cand = np.zeros((0, 2), np.int64)
+        self._cand_gap = np.zeros(0)
+        self._lower = np.zeros(0)  # a lower bound of each candidate's distance, m
+        n = model.n_branch
+        self._ref_base, self._ref_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose of the last build
+        self._prev_base, self._prev_tip = np.zeros((n, 3)), np.zeros((n, 3))  # pose after the last pass
+        self._started = False
+        self._still = np.zeros(n)
+        self._grow = np.zeros(n)  # each branch's step in the frame of the last build, m
+        self._stats = np.zeros(4, np.int64)
+        self._found = np.empty(0, np.int64)
+        self._c_pair = np.empty(0, np.int64)
+        self._c_n, self._c_err, self._c_s, self._c_t = np.empty((0, 3)), np.empty(0), np.empty(0), np.empty(0)
+        self._du = np.zeros((n, 2))
+        self._changed = np.zeros(n, np.bool_)
+        self._step = np.zeros(n)  # how far each branch has moved since the last pass, m
+        self._pairs_of = (self._cand, 0)
+        self._arguments()
+        self.rebuilds = 0
+        self._zero_counts()
+
+    @property
+    def n_candidates(self) -> int:
+        return int(self._cand.shape[0])
+
+    @property
+    def pairs(self) -> I64:
+        """(n_contacts, 2) the pairs of branches in contact at the last :meth:`resolve`."""
+        cand, n = self._pairs_of
+        return cand[self._found[:n]]
+
+    def _rebuild(self, base: F64, tip: F64, grow: F64) -> None:
+        # the list must hold the pairs that can touch before the next rebuild
+        # (the skin), and the pairs that may have passed through each other in
+        # this frame (each pair's two steps since the last pass, ``grow``)
+        self._cand, self._cand_gap, self._lower = _tree_build(base, tip, self._radius, self._parent, self._reach,
+                                                              self._cell, grow, self._base0, self._tip0,
+                                                              self.params.gap_m)
+        self._ref_base[:] = base
+        self._ref_tip[:] = tip
+        self._grow[:] = grow
+        self.rebuilds += 1
+        self.max_candidates = max(self.max_candidates, self.n_candidates)
+        if self._found.shape[0] < self.n_candidates:
+            k = 2 * self.n_candidates
+            self._found, self._c_pair = np.empty(k, np.int64), np.empty(k, np.int64)
+            self._c_n, self._c_err, self._c_s, self._c_t = np.empty((k, 3)), np.empty(k), np.empty(k), np.empty(k)
+        self._arguments()
+
+    def _arguments(self) -> None:
+        """The pass's arguments that change only when the list is rebuilt (a
+        call with a few dozen arguments spends its time on looking them up)."""
+        p, m = self.params, self.model
+        self._head = (self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base, self._prev_tip,
+                      self._grow, 0.5 * p.skin_m, self._parent, self._depth, m.branch_rel_rot, m.branch_attach,
+                      self._length, self._radius, self._lower, self._mass, self.fix_roots, p.iterations,
+                      p.friction)
+        self._bufs = (self._stats, self._found, self._c_pair, self._c_n, self._c_err, self._c_s, self._c_t,
+                      self._du, self._changed, self._step, self.tips_only)
+
+    def resolve(self, state, velocities: bool = True) -> int:
+        """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
+        in place: its ``u`` (and with ``velocities`` its ``v``) change and the
+        pose (``rot``, ``pos``, ``tip``, ``ex``, ``ez``) of the branches that
+        moved and their subtrees is recomputed. Returns the number of contacts."""
+        st = state
+        if not self._started:
+            self._prev_base[:] = st.pos
+            self._prev_tip[:] = st.tip
+            self._rebuild(st.pos, st.tip, self._still)
+            self._started = True
+        first = True
+        for _ in range(6):
+            n = _contact_pass(*self._head, velocities, CHAIN_MASS_RATIO, first,
+                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, *self._bufs)
+            if n >= 0:
+                if first:
+                    self._pairs_of = (self._cand, n)  # the pairs are listed when asked for
+                first = False
+                if not self._stats[3]:
+                    break
+            # a rebuild before the frame's first call covers this frame's steps (the
+            # kernel wrote them in _step); after it, the projection's only
+            self._rebuild(st.pos, st.tip, self._step if first else self._still)
+        self.n_contacts = int(self._stats[0])
+        self.n_crossings = int(self._stats[1])
+        self.total_contacts += self.n_contacts
+        self.solve_rounds = int(self._stats[2])
+        return self.n_contacts
