@@ -12,6 +12,7 @@ queries), :mod:`~treesway.contacts.tree` (the pass of one tree) and
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -23,6 +24,81 @@ from .params import BETWEEN_ROUNDS, MAX_TURN
 # round differently, and a bake on Dask workers would differ from the same
 # bake in one process
 FASTMATH = {"nsz", "arcp", "contract", "afn"}
+
+
+class Branches(NamedTuple):
+    """Static per-branch arrays of what a pass works on (``n`` rows: one tree,
+    a forest taken as one tree, or a forest whose passes take a tree's slice)."""
+
+    parent: np.ndarray  # (n,) int64, parent index, -1 for a root; parent[i] < i (in a forest: within its tree)
+    depth: np.ndarray  # (n,) int64, 0 for a root
+    rel_rot: np.ndarray  # (n, 3, 3) rest rotation in the parent's frame (in the world for a root)
+    attach: np.ndarray  # (n, 3) base in the parent's local frame, m (in the world for a root)
+    length: np.ndarray  # (n,) m
+    radius: np.ndarray  # (n,) capsule radius, m
+    eff_mass: np.ndarray  # (n,) effective mass, kg
+    base0: np.ndarray  # (n, 3) base at rest, m
+    tip0: np.ndarray  # (n, 3) tip at rest, m
+
+
+class Params(NamedTuple):
+    """The scalars of a pass (:class:`~treesway.contacts.ContactParams` and the model's)."""
+
+    half_skin: float  # half the Verlet skin of the list, m
+    reach: float  # a list holds the pairs within r_i + r_j + reach (+ grow), m: gap + skin
+    gap: float  # contact gap, m
+    fixed_roots: bool  # the roots are held
+    iterations: int  # Gauss-Seidel sweeps
+    friction: float  # Coulomb coefficient
+    mass_ratio: float  # CHAIN_MASS_RATIO
+    tips_only: bool  # how far the branches moved, from their tips alone (_on_axis)
+
+
+class Pose(NamedTuple):
+    """The state arrays a pass reads and writes (fields of ``dynamics.State``; ``n`` rows)."""
+
+    u: np.ndarray  # (n, 2) tip displacement in the pre-swing bending axes, m
+    v: np.ndarray  # (n, 2) its rate, m/s
+    rot: np.ndarray  # (n, 3, 3) world rotation
+    pos: np.ndarray  # (n, 3) world base, m
+    tip: np.ndarray  # (n, 3) world tip, m
+    ex: np.ndarray  # (n, 3) pre-swing bending axis x in the world
+    ez: np.ndarray  # (n, 3) pre-swing bending axis z in the world
+
+
+class Pairs(NamedTuple):
+    """A candidate list (``m`` pairs) with its counts and the work buffers of
+    its contacts (``k >= m`` entries)."""
+
+    cand: np.ndarray  # (m, 2) int64 candidate pairs, i < j, sorted
+    gap: np.ndarray  # (m,) each pair's contact gap, m
+    lower: np.ndarray  # (m,) a lower bound of each pair's distance, m
+    stats: np.ndarray  # (4,) int64: contacts, crossings, projection rounds, moved past the skin
+    found: np.ndarray  # (k,) int64, candidate index of each contact of the frame's first round
+    c_pair: np.ndarray  # (k,) int64, a round's contacts: candidate index,
+    c_n: np.ndarray  # (k, 3) normal,
+    c_err: np.ndarray  # (k,) signed distance less the target, m,
+    c_s: np.ndarray  # (k,) fraction of the closest point along i,
+    c_t: np.ndarray  # (k,) and along j
+
+
+class Moves(NamedTuple):
+    """How far the branches have moved since a list's build and its last pass (``n`` rows)."""
+
+    ref_base: np.ndarray  # (n, 3) base at the list's build, m
+    ref_tip: np.ndarray  # (n, 3) tip at the list's build, m
+    prev_base: np.ndarray  # (n, 3) base after the last pass, m
+    prev_tip: np.ndarray  # (n, 3) tip after the last pass, m
+    grow: np.ndarray  # (n,) each branch's step in the frame of the build, m
+    step: np.ndarray  # (n,) how far an end of each branch has moved since the last pass, m (the pass writes it)
+
+
+class Scratch(NamedTuple):
+    """Per-branch work arrays of a pass (``n`` rows), left as they were found."""
+
+    du: np.ndarray  # (n, 2) zeros
+    changed: np.ndarray  # (n,) False
+    still: np.ndarray  # (n,) zeros (the growth of a list rebuilt after the frame's first pass)
 
 @njit(cache=True, fastmath=FASTMATH)
 def _closest(base, tip, i, j, out):  # pragma: no cover - compiled
@@ -792,11 +868,7 @@ def _tree_build(pos, tip, radius, parent, reach, cell, grow, base0, tip0, gap): 
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, half_skin,
-                  parent, depth, rel_rot, attach, length, radius, lower, eff_mass, fixed_roots,
-                  iterations, friction, velocities, mass_ratio, first,
-                  u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
-                  du, changed, step, tips_only):  # pragma: no cover - compiled
+def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no cover - compiled
     """One frame's contact pass in one call: up to four rounds of narrow
     phase, projection and pose. The candidate list holds the pairs within
     ``r_i + r_j + gap + skin + grow_i + grow_j`` of each other when it was
@@ -817,6 +889,16 @@ def _contact_pass(cand, cand_gap, ref_base, ref_tip, prev_base, prev_tip, grow, 
     False, both left so. ``tips_only``: how far the branches moved from their
     tips alone (:func:`_max_moved2_tips`; the model's branches all start on
     their parent's axis, :func:`_on_axis`)."""
+    cand, cand_gap, lower, stats, found = lst.cand, lst.gap, lst.lower, lst.stats, lst.found
+    c_pair, c_n, c_err, c_s, c_t = lst.c_pair, lst.c_n, lst.c_err, lst.c_s, lst.c_t
+    ref_base, ref_tip, prev_base, prev_tip, grow, step = mv.ref_base, mv.ref_tip, mv.prev_base, mv.prev_tip, \
+        mv.grow, mv.step
+    parent, depth, rel_rot, attach, length, radius, eff_mass = br.parent, br.depth, br.rel_rot, br.attach, \
+        br.length, br.radius, br.eff_mass
+    half_skin, fixed_roots, iterations, friction, mass_ratio, tips_only = prm.half_skin, prm.fixed_roots, \
+        prm.iterations, prm.friction, prm.mass_ratio, prm.tips_only
+    u, v, rot, pos, tip, ex, ez = st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez
+    du, changed = sc.du, sc.changed
     top1, top2, f1, f2 = _max_moved(tips_only, pos, tip, ref_base, ref_tip, prev_base, prev_tip, parent, grow, step)
     moved = top1 + top2  # no pair of branches came more than this closer since the build than its grow allows
     # a pair that passed through each other in this frame is now within step_i + step_j of touching
@@ -899,16 +981,17 @@ def _tree_resolve(t, first, between, tips_only, bs, cs, cap, count, cand, cand_g
     b1 = bs[t + 1]
     s0 = cs[t]
     k = cap[t]
+    mv = Moves(ref_base[b0:b1], ref_tip[b0:b1], prev_base[b0:b1], prev_tip[b0:b1], grow[b0:b1], step[b0:b1])
+    br = Branches(parent[b0:b1], depth[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1], radius[b0:b1],
+                  eff_mass[b0:b1], base0[b0:b1], tip0[b0:b1])
+    prm = Params(half_skin, reach, gap, fixed_roots, iterations, friction, mass_ratio, tips_only)
+    st = Pose(u[b0:b1], v[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1], ez[b0:b1])
+    sc = Scratch(du[b0:b1], changed[b0:b1], still[b0:b1])
     for _ in range(6):
         m = count[t]
-        n = _contact_pass(cand[s0:s0 + m], cand_gap[s0:s0 + m], ref_base[b0:b1], ref_tip[b0:b1],
-                          prev_base[b0:b1], prev_tip[b0:b1], grow[b0:b1], half_skin, parent[b0:b1],
-                          depth[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1], radius[b0:b1],
-                          lower[s0:s0 + m], eff_mass[b0:b1], fixed_roots, iterations, friction, velocities,
-                          mass_ratio, first, u[b0:b1], v[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1],
-                          ez[b0:b1], stats[t], found[s0:s0 + k], c_pair[s0:s0 + k], c_n[s0:s0 + k],
-                          c_err[s0:s0 + k], c_s[s0:s0 + k], c_t[s0:s0 + k], du[b0:b1], changed[b0:b1], step[b0:b1],
-                          tips_only)
+        lst = Pairs(cand[s0:s0 + m], cand_gap[s0:s0 + m], lower[s0:s0 + m], stats[t], found[s0:s0 + k],
+                    c_pair[s0:s0 + k], c_n[s0:s0 + k], c_err[s0:s0 + k], c_s[s0:s0 + k], c_t[s0:s0 + k])
+        n = _contact_pass(lst, mv, br, prm, st, sc, velocities, first)
         if n >= 0:
             if first:  # the pairs in contact, as forest indices (the list may be rebuilt below)
                 n_found[t] = n

@@ -8,7 +8,7 @@ import numpy as np
 from treesway.model import TreeModel
 
 from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
-from .kernels import _contact_pass, _tree_build
+from .kernels import Branches, Moves, Pairs, Params, Pose, Scratch, _contact_pass, _tree_build
 from .params import CHAIN_MASS_RATIO, ContactParams
 
 
@@ -112,15 +112,17 @@ class Contacts(_Counts):
         self._arguments()
 
     def _arguments(self) -> None:
-        """The pass's arguments that change only when the list is rebuilt (a
-        call with a few dozen arguments spends its time on looking them up)."""
+        """The pass's groups of arguments (:mod:`~treesway.contacts.kernels`),
+        built again when the list is rebuilt (or ``tips_only`` is changed)."""
         p, m = self.params, self.model
-        self._head = (self._cand, self._cand_gap, self._ref_base, self._ref_tip, self._prev_base, self._prev_tip,
-                      self._grow, 0.5 * p.skin_m, self._parent, self._depth, m.branch_rel_rot, m.branch_attach,
-                      self._length, self._radius, self._lower, self._mass, self.fix_roots, p.iterations,
-                      p.friction)
-        self._bufs = (self._stats, self._found, self._c_pair, self._c_n, self._c_err, self._c_s, self._c_t,
-                      self._du, self._changed, self._step, self.tips_only)
+        self._list = Pairs(self._cand, self._cand_gap, self._lower, self._stats, self._found, self._c_pair,
+                           self._c_n, self._c_err, self._c_s, self._c_t)
+        self._moves = Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step)
+        self._branches = Branches(self._parent, self._depth, m.branch_rel_rot, m.branch_attach, self._length,
+                                  self._radius, self._mass, self._base0, self._tip0)
+        self._prm = Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
+                           CHAIN_MASS_RATIO, self.tips_only)
+        self._scratch = Scratch(self._du, self._changed, self._still)
 
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
@@ -134,9 +136,10 @@ class Contacts(_Counts):
             self._rebuild(st.pos, st.tip, self._still)
             self._started = True
         first = True
+        pose = Pose(st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez)
         for _ in range(6):
-            n = _contact_pass(*self._head, velocities, CHAIN_MASS_RATIO, first,
-                              st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, *self._bufs)
+            n = _contact_pass(self._list, self._moves, self._branches, self._prm, pose, self._scratch, velocities,
+                              first)
             if n >= 0:
                 if first:
                     self._pairs_of = (self._cand, n)  # the pairs are listed when asked for
