@@ -7,6 +7,24 @@ treesway's but the constants it hands on unchanged).
 The Python around them: :mod:`~treesway.contacts.capsules` (the capsule
 queries), :mod:`~treesway.contacts.tree` (the pass of one tree) and
 :mod:`~treesway.contacts.forest` (the pass of a forest).
+
+The kernels of the pass take a few named groups of arrays instead of long
+positional lists, as ``dynamics/kernels.py`` does (module-level NamedTuples):
+
+- :class:`Branches`  static per-branch arrays (topology, rest pose, radius, mass);
+- :class:`Params`    the scalars of a pass;
+- :class:`Pose`      the state arrays the pass reads and writes;
+- :class:`Pairs`     a candidate list, its counts and its contacts' work buffers;
+- :class:`Moves`     the poses a list measures the branches' moves from;
+- :class:`Scratch`   per-branch work arrays.
+
+**Handed over as plain tuples.** numba types a NamedTuple argument of a call
+from Python several times slower than a plain tuple of the same arrays (about
+0.5 us more each: on the paper tree in the paper's wind, 15 % of a frame's
+contact pass), so the Python side hands each group over as a plain tuple
+(``tuple(group)``, in the group's field order) and a kernel called from
+Python names its groups again on entry (``lst = Pairs(*lst)``, free in
+compiled code); kernels pass them on to each other named.
 """
 
 from __future__ import annotations
@@ -889,6 +907,7 @@ def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no co
     False, both left so. ``tips_only``: how far the branches moved from their
     tips alone (:func:`_max_moved2_tips`; the model's branches all start on
     their parent's axis, :func:`_on_axis`)."""
+    lst, mv, br, prm, st, sc = Pairs(*lst), Moves(*mv), Branches(*br), Params(*prm), Pose(*st), Scratch(*sc)
     cand, cand_gap, lower, stats, found = lst.cand, lst.gap, lst.lower, lst.stats, lst.found
     c_pair, c_n, c_err, c_s, c_t = lst.c_pair, lst.c_n, lst.c_err, lst.c_s, lst.c_t
     ref_base, ref_tip, prev_base, prev_tip, grow, step = mv.ref_base, mv.ref_tip, mv.prev_base, mv.prev_tip, \

@@ -8,8 +8,19 @@ import numpy as np
 from treesway.model import TreeModel
 
 from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
-from .kernels import Branches, Moves, Pairs, Params, Pose, Scratch, _contact_pass, _tree_build
+from .kernels import Branches, Moves, Pairs, Params, Scratch, _contact_pass, _tree_build
 from .params import CHAIN_MASS_RATIO, ContactParams
+
+
+def plain(*groups: tuple) -> tuple[tuple, ...]:
+    """The named groups of a kernel's arguments as plain tuples, the form
+    they are handed over in (see :mod:`~treesway.contacts.kernels`)."""
+    return tuple(tuple(g) for g in groups)
+
+
+def pose_of(state) -> tuple:
+    """The :class:`~treesway.contacts.kernels.Pose` of a state, as a plain tuple (in its field order)."""
+    return (state.u, state.v, state.rot, state.pos, state.tip, state.ex, state.ez)
 
 
 class _Counts:
@@ -115,14 +126,15 @@ class Contacts(_Counts):
         """The pass's groups of arguments (:mod:`~treesway.contacts.kernels`),
         built again when the list is rebuilt (or ``tips_only`` is changed)."""
         p, m = self.params, self.model
-        self._list = Pairs(self._cand, self._cand_gap, self._lower, self._stats, self._found, self._c_pair,
-                           self._c_n, self._c_err, self._c_s, self._c_t)
-        self._moves = Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step)
-        self._branches = Branches(self._parent, self._depth, m.branch_rel_rot, m.branch_attach, self._length,
-                                  self._radius, self._mass, self._base0, self._tip0)
-        self._prm = Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
-                           CHAIN_MASS_RATIO, self.tips_only)
-        self._scratch = Scratch(self._du, self._changed, self._still)
+        self._args = plain(
+            Pairs(self._cand, self._cand_gap, self._lower, self._stats, self._found, self._c_pair, self._c_n,
+                  self._c_err, self._c_s, self._c_t),
+            Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step),
+            Branches(self._parent, self._depth, m.branch_rel_rot, m.branch_attach, self._length, self._radius,
+                     self._mass, self._base0, self._tip0),
+            Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction, CHAIN_MASS_RATIO,
+                   self.tips_only))
+        self._scratch = tuple(Scratch(self._du, self._changed, self._still))
 
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` (a :class:`~treesway.dynamics.State`)
@@ -136,10 +148,9 @@ class Contacts(_Counts):
             self._rebuild(st.pos, st.tip, self._still)
             self._started = True
         first = True
-        pose = Pose(st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez)
+        pose = pose_of(st)
         for _ in range(6):
-            n = _contact_pass(self._list, self._moves, self._branches, self._prm, pose, self._scratch, velocities,
-                              first)
+            n = _contact_pass(*self._args, pose, self._scratch, velocities, first)
             if n >= 0:
                 if first:
                     self._pairs_of = (self._cand, n)  # the pairs are listed when asked for
