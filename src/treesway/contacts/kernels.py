@@ -429,12 +429,13 @@ def _max_moved2_tips(tip, ref_tip, prev_tip, parent, grow, step):  # pragma: no 
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _max_moved(tips_only, pos, tip, ref_base, ref_tip, prev_base, prev_tip, parent, grow, step):  # pragma: no cover
+def _max_moved(tips_only, st, mv, parent):  # pragma: no cover - compiled
     """:func:`_max_moved2_tips` where every branch starts on its parent's
-    axis (``tips_only``, :func:`_on_axis`), else :func:`_max_moved2`."""
+    axis (``tips_only``, :func:`_on_axis`), else :func:`_max_moved2`: of the
+    pose ``st`` against the moves ``mv`` (writes ``mv.step``)."""
     if tips_only:
-        return _max_moved2_tips(tip, ref_tip, prev_tip, parent, grow, step)
-    return _max_moved2(pos, tip, ref_base, ref_tip, prev_base, prev_tip, grow, step)
+        return _max_moved2_tips(st.tip, mv.ref_tip, mv.prev_tip, parent, mv.grow, mv.step)
+    return _max_moved2(st.pos, st.tip, mv.ref_base, mv.ref_tip, mv.prev_base, mv.prev_tip, mv.grow, mv.step)
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -462,14 +463,14 @@ def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover -
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip, cross, only, restrict,
-            c_pair, c_n, c_err, c_s, c_t):  # pragma: no cover - compiled
-    """Contacts among the candidates: the pairs closer than r_i + r_j + gap,
+def _narrow(lst, br, st, mv, cross, only, restrict):  # pragma: no cover - compiled
+    """Contacts among the candidates ``lst`` in the pose ``st``: the pairs closer than r_i + r_j + gap,
     and (with ``cross``) the pairs whose closest direction flipped since the
     previous pose (they passed through each other within the frame: such a
     pair is now, and was then, at most ``step[i] + step[j]`` farther apart
     than touching, the most two points of the two axes can have parted since
-    they met when the ends moved straight). Per contact: its candidate index, normal
+    they met when the ends moved straight; ``step``, ``prev_*``: of ``mv``). Per contact (in ``lst.c_*``): its
+    candidate index, normal
     (from j to i, on the side the pair came from), ``err`` = signed distance
     along the normal minus the target ``r_i + r_j + gap / 2`` (negative: to be
     pushed apart) and the fractions s, t of the closest points. Returns the
@@ -480,6 +481,9 @@ def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip,
     it out of reach is skipped). With ``restrict``, only the pairs with a branch
     marked in ``only`` (the ones the projection moved; ``step`` then holds how
     far the projection moved each of them, and the others count as still)."""
+    cand, cand_gap, lower = lst.cand, lst.gap, lst.lower
+    c_pair, c_n, c_err, c_s, c_t = lst.c_pair, lst.c_n, lst.c_err, lst.c_s, lst.c_t
+    base, tip, radius, step, prev_base, prev_tip = st.pos, st.tip, br.radius, mv.step, mv.prev_base, mv.prev_tip
     v = np.empty(3)
     w = np.empty(3)
     n_c = 0
@@ -559,13 +563,15 @@ def _narrow(cand, cand_gap, base, tip, radius, lower, step, prev_base, prev_tip,
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
-                rows_b, rows_j, k):  # pragma: no cover - compiled
+def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, br, st, rows_b, rows_j, k):  # pragma: no cover
     """Append the Jacobian rows of point ``x`` (on branch ``i``) for branch i
     and its ancestors below ``stop``, up to the first that carries more than
     ``m_stop`` kg of effective mass (a limb that heavy is an obstacle that does
     not give way to the branch in contact): ``J e = ((a x e) x (x - base)) / L``
-    for each bending direction e (ex, ez) of each branch, times ``sign``."""
+    for each bending direction e (ex, ez) of each branch, times ``sign``
+    (``parent``: the chain's, which may be a forest's where ``br.parent`` is
+    each tree's own)."""
+    rot, pos, ex, ez, length, eff_mass = st.rot, st.pos, st.ex, st.ez, br.length, br.eff_mass
     b = i
     while b >= 0 and b != stop and eff_mass[b] <= m_stop:
         if not (fixed_roots and parent[b] < 0):
@@ -594,13 +600,17 @@ def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez,
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fixed_roots,
-           rot, pos, ex, ez, length, eff_mass, iterations, friction, velocities, mass_ratio,
-           max_rows, du, changed, u, v):  # pragma: no cover - compiled
-    """Projection, then velocity correction, over the chains of every contact
-    (see the module docstring); writes the new ``u`` and ``v`` and marks the
-    branches whose ``u`` changed in ``changed``. ``du``: (n, 2) zeros, left
-    zero."""
+def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: no cover - compiled
+    """Projection, then velocity correction (``velocities``), over the chains
+    of the first ``n_c`` contacts of ``lst`` (see the module docstring);
+    writes the new ``u`` and ``v`` of ``st`` and marks the branches whose
+    ``u`` changed in ``sc.changed``. ``parent``: the chains' (a forest's for
+    the pairs between trees). ``sc.du``: zeros, left zero."""
+    cand, c_pair, c_n, c_err, c_s, c_t = lst.cand, lst.c_pair, lst.c_n, lst.c_err, lst.c_s, lst.c_t
+    base, tip, u, v = st.pos, st.tip, st.u, st.v
+    depth, length, eff_mass = br.depth, br.length, br.eff_mass
+    fixed_roots, iterations, friction, mass_ratio = prm.fixed_roots, prm.iterations, prm.friction, prm.mass_ratio
+    du, changed = sc.du, sc.changed
     rows_b = np.empty(n_c * max_rows, np.int64)
     rows_j = np.empty((n_c * max_rows, 2, 3))
     g_n = np.empty((n_c * max_rows, 2))  # each row along its contact's normal
@@ -627,12 +637,10 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
         m_stop = mass_ratio * min(eff_mass[i], eff_mass[j])
         for q in range(3):
             x[q] = base[i, q] + c_s[c] * (tip[i, q] - base[i, q])
-        k = _chain_rows(i, x, 1.0, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
-                        rows_b, rows_j, k)
+        k = _chain_rows(i, x, 1.0, stop, m_stop, parent, fixed_roots, br, st, rows_b, rows_j, k)
         for q in range(3):
             x[q] = base[j, q] + c_t[c] * (tip[j, q] - base[j, q])
-        k = _chain_rows(j, x, -1.0, stop, m_stop, parent, fixed_roots, rot, pos, ex, ez, length, eff_mass,
-                        rows_b, rows_j, k)
+        k = _chain_rows(j, x, -1.0, stop, m_stop, parent, fixed_roots, br, st, rows_b, rows_j, k)
         wsum = 0.0
         for r in range(start[c], k):
             inv_m = 1.0 / eff_mass[rows_b[r]]
@@ -762,18 +770,20 @@ def _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, base, tip, parent, depth, fi
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
-                  ref_base, ref_tip, grow, step, stop):  # pragma: no cover - compiled
-    """The pose (Fig. 5) of the branches whose ``u`` changed and of their
+def _pose_changed(br, st, mv, changed, stop):  # pragma: no cover - compiled
+    """The pose ``st`` (Fig. 5) of the branches whose ``u`` changed and of their
     subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
     restricted to those branches (kept here: numba's cache does not follow
     jitted helpers into other files). Marks the subtrees in ``changed`` too
-    (the caller clears it), writes in ``step[i]`` how far an end of each
+    (the caller clears it), writes in ``mv.step[i]`` how far an end of each
     recomputed branch moved, and returns the number of recomputed branches and
     the largest and second largest over them of ``D_i - grow_i``, ``D_i``
-    being how far an end of branch i now is from ``ref_base`` / ``ref_tip``, m.
-    Branches from ``stop`` on are not looked at (none of them descends from a
-    changed branch)."""
+    being how far an end of branch i now is from ``mv.ref_base`` /
+    ``mv.ref_tip``, m. Branches from ``stop`` on are not looked at (none of
+    them descends from a changed branch)."""
+    parent, rel_rot, attach, length = br.parent, br.rel_rot, br.attach, br.length
+    u, rot, pos, tip, ex, ez = st.u, st.rot, st.pos, st.tip, st.ex, st.ez
+    ref_base, ref_tip, grow, step = mv.ref_base, mv.ref_tip, mv.grow, mv.step
     n = stop
     first = n
     for i in range(n):
@@ -839,22 +849,20 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _round_narrow(rnd, first, cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip, changed,
-                  c_pair, c_n, c_err, c_s, c_t, found):  # pragma: no cover - compiled
+def _round_narrow(rnd, first, lst, br, st, mv, changed):  # pragma: no cover - compiled
     """Round ``rnd``'s narrow phase of a contact pass (:func:`_contact_pass`,
     :func:`_between_pass`): after the first round only the pairs with a
     branch that the projection moved (``changed``) can have changed; the
     frame's first round also looks for pairs that passed through each other
-    and records its contacts in ``found``. Returns ``(contacts, crossings,
+    and records its contacts in ``lst.found``. Returns ``(contacts, crossings,
     worst)``, ``worst`` < 0 when some pair is closer than a quarter gap to
     its target."""
-    n_c, n_x = _narrow(cand, cand_gap, pos, tip, radius, lower, step, prev_base, prev_tip,
-                       first and rnd == 0, changed, rnd > 0, c_pair, c_n, c_err, c_s, c_t)
+    n_c, n_x = _narrow(lst, br, st, mv, first and rnd == 0, changed, rnd > 0)
     if first and rnd == 0:
-        found[:n_c] = c_pair[:n_c]
+        lst.found[:n_c] = lst.c_pair[:n_c]
     worst = 0.0
     for c in range(n_c):
-        worst = min(worst, c_err[c] + 0.25 * cand_gap[c_pair[c]] + 1e-9)
+        worst = min(worst, lst.c_err[c] + 0.25 * lst.gap[lst.c_pair[c]] + 1e-9)
     return n_c, n_x, worst
 
 
@@ -908,28 +916,18 @@ def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no co
     tips alone (:func:`_max_moved2_tips`; the model's branches all start on
     their parent's axis, :func:`_on_axis`)."""
     lst, mv, br, prm, st, sc = Pairs(*lst), Moves(*mv), Branches(*br), Params(*prm), Pose(*st), Scratch(*sc)
-    cand, cand_gap, lower, stats, found = lst.cand, lst.gap, lst.lower, lst.stats, lst.found
-    c_pair, c_n, c_err, c_s, c_t = lst.c_pair, lst.c_n, lst.c_err, lst.c_s, lst.c_t
-    ref_base, ref_tip, prev_base, prev_tip, grow, step = mv.ref_base, mv.ref_tip, mv.prev_base, mv.prev_tip, \
-        mv.grow, mv.step
-    parent, depth, rel_rot, attach, length, radius, eff_mass = br.parent, br.depth, br.rel_rot, br.attach, \
-        br.length, br.radius, br.eff_mass
-    half_skin, fixed_roots, iterations, friction, mass_ratio, tips_only = prm.half_skin, prm.fixed_roots, \
-        prm.iterations, prm.friction, prm.mass_ratio, prm.tips_only
-    u, v, rot, pos, tip, ex, ez = st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez
-    du, changed = sc.du, sc.changed
-    top1, top2, f1, f2 = _max_moved(tips_only, pos, tip, ref_base, ref_tip, prev_base, prev_tip, parent, grow, step)
+    stats, changed = lst.stats, sc.changed
+    top1, top2, f1, f2 = _max_moved(prm.tips_only, st, mv, br.parent)
     moved = top1 + top2  # no pair of branches came more than this closer since the build than its grow allows
     # a pair that passed through each other in this frame is now within step_i + step_j of touching
-    if (f1 + f2 if first else moved) > 2.0 * half_skin:
+    if (f1 + f2 if first else moved) > 2.0 * prm.half_skin:
         return -1
-    max_rows = 2 * (int(depth.max()) + 1)
+    max_rows = 2 * (int(br.depth.max()) + 1)
     n_total = 0
     n_cross = 0
     stale = False  # the last projection moved branches that no narrow phase has looked at since
     for rnd in range(4):
-        n_c, n_x, worst = _round_narrow(rnd, first, cand, cand_gap, pos, tip, radius, lower, step,
-                                        prev_base, prev_tip, changed, c_pair, c_n, c_err, c_s, c_t, found)
+        n_c, n_x, worst = _round_narrow(rnd, first, lst, br, st, mv, changed)
         stale = False
         if rnd == 0:
             n_total = n_c
@@ -940,11 +938,8 @@ def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no co
         stats[2] += 1
         for i in range(changed.shape[0]):
             changed[i] = False
-        _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
-               rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
-               mass_ratio, max_rows, du, changed, u, v)
-        n_posed, far, far2 = _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
-                                           ref_base, ref_tip, grow, step, parent.shape[0])
+        _solve(lst, n_c, st, br, br.parent, prm, correct_v, max_rows, sc)
+        n_posed, far, far2 = _pose_changed(br, st, mv, changed, br.parent.shape[0])
         stale = True
         # the two largest of the moved branches' and the others' distances bound the new pair
         top1, top2 = _two_largest(top1, top2, far, far2)
@@ -953,15 +948,15 @@ def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no co
             break  # no pair was too close and nothing moved: this round corrected velocities only
         # else the next round looks again at the pairs of the branches that moved (and their distances)
     if stale:
-        _lower_by_moves(cand, changed, step, lower)
+        _lower_by_moves(lst.cand, changed, mv.step, lst.lower)
     for i in range(changed.shape[0]):
         changed[i] = False
-    prev_base[:] = pos
-    prev_tip[:] = tip
+    mv.prev_base[:] = st.pos
+    mv.prev_tip[:] = st.tip
     if first:
         stats[0] = n_total
         stats[1] = n_cross
-    stats[3] = 1 if moved > 2.0 * half_skin else 0
+    stats[3] = 1 if moved > 2.0 * prm.half_skin else 0
     return n_total
 
 
@@ -1038,8 +1033,9 @@ def _tree_resolve(t, first, between, tips_only, bs, cs, cap, count, cand, cand_g
         rebuilds[t] += 1
     if not between:
         return 0
-    m1, m2, f1, f2 = _max_moved(tips_only, pos[b0:b1], tip[b0:b1], b_ref_base[b0:b1], b_ref_tip[b0:b1],
-                                b_prev_base[b0:b1], b_prev_tip[b0:b1], parent[b0:b1], b_grow[b0:b1], b_step[b0:b1])
+    b_mv = Moves(b_ref_base[b0:b1], b_ref_tip[b0:b1], b_prev_base[b0:b1], b_prev_tip[b0:b1], b_grow[b0:b1],
+                 b_step[b0:b1])
+    m1, m2, f1, f2 = _max_moved(tips_only, st, b_mv, br.parent)
     b_top[t, 0] = m1
     b_top[t, 1] = m2
     b_top[t, 2] = f1
@@ -1175,9 +1171,12 @@ def _pose_tree(q, touched_list, bs, local_parent, rel_rot, attach, length, u, ch
     t = touched_list[q]
     b0 = bs[t]
     b1 = bs[t + 1]
-    k, f, f2 = _pose_changed(local_parent[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1], u[b0:b1],
-                             changed[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1], ez[b0:b1],
-                             ref_base[b0:b1], ref_tip[b0:b1], grow[b0:b1], step[b0:b1], b1 - b0)
+    # (the branch arrays _pose_changed does not read: the pose's in their place)
+    br = Branches(local_parent[b0:b1], local_parent[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1],
+                  length[b0:b1], length[b0:b1], pos[b0:b1], tip[b0:b1])
+    st = Pose(u[b0:b1], u[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1], ez[b0:b1])
+    mv = Moves(ref_base[b0:b1], ref_tip[b0:b1], ref_base[b0:b1], ref_tip[b0:b1], grow[b0:b1], step[b0:b1])
+    k, f, f2 = _pose_changed(br, st, mv, changed[b0:b1], b1 - b0)
     posed[q] = k
     far_of[q, 0] = f
     far_of[q, 1] = f2
@@ -1201,6 +1200,12 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
     (``ForestContacts.resolve`` has checked that they stay within the skin).
     Every branch this pass poses gets its new pose in ``snap_*`` too (the
     caller's next ``prev``)."""
+    lst = Pairs(cand, cand_gap, lower, stats, found, c_pair, c_n, c_err, c_s, c_t)
+    mv = Moves(ref_base, ref_tip, prev_base, prev_tip, grow, step)
+    br = Branches(local_parent, depth, rel_rot, attach, length, radius, eff_mass, pos, tip)  # (no rest pose read)
+    prm = Params(half_skin, 0.0, 0.0, fixed_roots, iterations, friction, mass_ratio, False)
+    st = Pose(u, v, rot, pos, tip, ex, ez)
+    sc = Scratch(du, changed, step)  # (still: not read)
     moved = top1 + top2
     max_rows = 2 * (int(depth.max()) + 1)
     n_total = 0
@@ -1213,8 +1218,7 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
     posed = np.zeros(n_tree, np.int64)
     far_of = np.zeros((n_tree, 2))
     for rnd in range(BETWEEN_ROUNDS):
-        n_c, n_x, worst = _round_narrow(rnd, first, cand, cand_gap, pos, tip, radius, lower, step,
-                                        prev_base, prev_tip, changed, c_pair, c_n, c_err, c_s, c_t, found)
+        n_c, n_x, worst = _round_narrow(rnd, first, lst, br, st, mv, changed)
         stale = False
         if rnd == 0:
             n_total = n_c
@@ -1238,9 +1242,7 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
             if touched[t]:
                 touched_list[n_touched] = t
                 n_touched += 1
-        _solve(cand, n_c, c_pair, c_n, c_err, c_s, c_t, pos, tip, parent, depth, fixed_roots,
-               rot, pos, ex, ez, length, eff_mass, iterations, friction, correct_v,
-               mass_ratio, max_rows, du, changed, u, v)
+        _solve(lst, n_c, st, br, parent, prm, correct_v, max_rows, sc)
         for q in range(n_touched):
             _pose_tree(q, touched_list, bs, local_parent, rel_rot, attach, length, u, changed, rot, pos, tip,
                        ex, ez, ref_base, ref_tip, grow, step, snap_base, snap_tip, posed, far_of)
