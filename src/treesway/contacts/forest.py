@@ -12,9 +12,22 @@ from numpy.typing import NDArray
 from treesway.model import TreeModel
 
 from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
-from .kernels import _between_halves, _between_pass, _between_query, _forest_resolve, _query_merge, _query_prepare
+from .kernels import (
+    Between,
+    Branches,
+    Pairs,
+    Params,
+    Scratch,
+    Trees,
+    _between_halves,
+    _between_pass,
+    _between_query,
+    _forest_resolve,
+    _query_merge,
+    _query_prepare,
+)
 from .params import BETWEEN_SKIN_FACTOR, CHAIN_MASS_RATIO, ContactParams
-from .tree import Contacts, _Counts
+from .tree import Contacts, _Counts, plain, pose_of
 
 
 class _BetweenList:
@@ -27,7 +40,6 @@ class _BetweenList:
         self.gap: F64 = np.zeros(0)
         self.lower: F64 = np.zeros(0)
         self.stats = np.zeros(4, np.int64)
-        self.n = np.zeros(1, np.int64)
         self.pairs_of: tuple[I64, int] = (self.cand, 0)
         self.found = np.empty(0, np.int64)
         self.sized = False
@@ -44,8 +56,9 @@ class _BetweenList:
             self.sized = True
 
     def own(self) -> tuple:
-        return (self.cand, self.gap, self.lower, self.stats, self.found, self.c_pair, self.c_n, self.c_err, self.c_s,
-                self.c_t, self.n)
+        """The list as the kernels take it (:class:`~treesway.contacts.kernels.Pairs`, plain)."""
+        return tuple(Pairs(self.cand, self.gap, self.lower, self.stats, self.found, self.c_pair, self.c_n, self.c_err,
+                           self.c_s, self.c_t))
 
 
 class ForestContacts(_Counts):
@@ -120,6 +133,14 @@ class ForestContacts(_Counts):
         self._b_rebuilds = 0
         self._between = nt > 1  # (a forest of one tree has no pairs between trees)
         self._tips_only = _on_axis(model)  # how far a tree moved, from its tips alone
+        # the kernels' static groups (plain tuples, see treesway.contacts.kernels)
+        self._branches, self._forest, self._prm_between, self._scratch = plain(
+            Branches(self._local_parent, self._depth, self._rel_rot, self._attach, self._length, self._radius,
+                     self._mass, self._base0, self._tip0),
+            Trees(self._bs, self._tree_of, parent),
+            Params(0.5 * self._b_skin, self._b_reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
+                   CHAIN_MASS_RATIO, self._tips_only),
+            Scratch(self._du, self._changed, self._still))
         self.n_contacts_between = 0
         self._started = False
         self._zero_counts()
@@ -255,32 +276,26 @@ class ForestContacts(_Counts):
             self._phase[:] = 0
             self._trees(st, velocities, todo, first_of)
         # the pairs between trees
-        p = self.params
         first = True
         half = 0.5 * self._b_skin
+        pose = pose_of(st)
+        between = tuple(Between(self._b_ref_base, self._b_ref_tip, self._b_prev_base, self._b_prev_tip, self._b_grow,
+                                self._b_step, self._b_snap_base, self._b_snap_tip, self._b_top))
         for _ in range(8):
             col = self._b_top[:, 2 if first else 0]
             two = np.sort(col)[-2:] if nt > 1 else np.zeros(2)
             if two.sum() <= 2.0 * half:  # no two trees' moves add up to the skin: the list holds
                 m1, m2 = np.sort(self._b_top[:, 0])[-2:][::-1]
-                shared: tuple[Any, ...] = (
-                          float(m1), float(m2), half, self._b_ref_base, self._b_ref_tip, self._b_prev_base,
-                          self._b_prev_tip, self._b_grow, self._bs, self._tree_of, self._parent, self._local_parent,
-                          self._depth, self._rel_rot, self._attach, self._length, self._radius, self._mass,
-                          self.fix_roots, p.iterations, p.friction, velocities, CHAIN_MASS_RATIO, first,
-                          st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._du, self._changed, self._b_step,
-                          self._b_snap_base, self._b_snap_tip)
+                shared: tuple[Any, ...] = (between, self._branches, self._forest, self._prm_between, pose,
+                                           self._scratch, float(m1), float(m2), velocities, first)
                 west, east, across = self._lists
                 with tree_threads(2):
-                    _between_halves(*west.own(), *east.own(), *shared)
-                c = across
-                args: list[Any] = [c.cand, c.gap, *shared[:17], c.lower, *shared[17:31], c.stats, c.found, c.c_pair,
-                                   c.c_n, c.c_err, c.c_s, c.c_t, *shared[31:]]
-                c.n[0] = _between_pass(*args)
-                if first:
+                    _between_halves(west.own(), east.own(), *shared)
+                _between_pass(across.own(), *shared)
+                if first:  # (a pass's contacts: its stats[0])
                     for lst in self._lists:
-                        lst.pairs_of = (lst.cand, int(lst.n[0]))
-                    self.n_contacts_between = sum(int(lst.n[0]) for lst in self._lists)
+                        lst.pairs_of = (lst.cand, int(lst.stats[0]))
+                    self.n_contacts_between = sum(int(lst.stats[0]) for lst in self._lists)
                 first = False
                 if not any(lst.stats[3] for lst in self._lists):
                     break

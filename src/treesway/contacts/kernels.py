@@ -118,6 +118,29 @@ class Scratch(NamedTuple):
     changed: np.ndarray  # (n,) False
     still: np.ndarray  # (n,) zeros (the growth of a list rebuilt after the frame's first pass)
 
+
+class Trees(NamedTuple):
+    """A forest's trees (each tree's branches contiguous, in topological order)."""
+
+    start: np.ndarray  # (n_tree + 1,) int64, tree t's branches are start[t]:start[t + 1]
+    tree_of: np.ndarray  # (n,) int64, each branch's tree
+    parent: np.ndarray  # (n,) int64, parent index in the forest (Branches.parent of a forest: in its tree)
+
+
+class Between(NamedTuple):
+    """The moves of the list of pairs between trees (as :class:`Moves`, over
+    the whole forest) and what the pass of each tree hands it (``n`` rows)."""
+
+    ref_base: np.ndarray  # (n, 3) base at each tree's last query, m
+    ref_tip: np.ndarray  # (n, 3) tip at each tree's last query, m
+    prev_base: np.ndarray  # (n, 3) base after the last pass between trees, m
+    prev_tip: np.ndarray  # (n, 3) tip after the last pass between trees, m
+    grow: np.ndarray  # (n,) each branch's growth at its tree's query, m
+    step: np.ndarray  # (n,) how far an end of each branch has moved since the last pass between trees, m
+    snap_base: np.ndarray  # (n, 3) base after this frame's passes (the next frame's prev_base), m
+    snap_tip: np.ndarray  # (n, 3) tip after this frame's passes, m
+    top: np.ndarray  # (n_tree, 4) each tree's two largest moves since its query, and with this frame's step, m
+
 @njit(cache=True, fastmath=FASTMATH)
 def _closest(base, tip, i, j, out):  # pragma: no cover - compiled
     """Closest points of segments i and j (Ericson, Real-Time Collision
@@ -1164,22 +1187,23 @@ def _between_query(pos, tip, radius, tree_of, bs, query, reach, cell, g, base0, 
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _pose_tree(q, touched_list, bs, local_parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
-               ref_base, ref_tip, grow, step, snap_base, snap_tip, posed, far_of):  # pragma: no cover - compiled
+def _pose_tree(q, touched_list, trees, br, st, bm, changed, posed, far_of):  # pragma: no cover - compiled
     """Pose the changed branches of tree ``touched_list[q]`` (``_pose_changed``
-    on its slice) and copy their poses into ``snap_*``."""
+    on its slice, with the moves of the list between trees ``bm``) and copy
+    their poses into ``bm.snap_*``."""
     t = touched_list[q]
-    b0 = bs[t]
-    b1 = bs[t + 1]
-    # (the branch arrays _pose_changed does not read: the pose's in their place)
-    br = Branches(local_parent[b0:b1], local_parent[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1],
-                  length[b0:b1], length[b0:b1], pos[b0:b1], tip[b0:b1])
-    st = Pose(u[b0:b1], u[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1], ez[b0:b1])
-    mv = Moves(ref_base[b0:b1], ref_tip[b0:b1], ref_base[b0:b1], ref_tip[b0:b1], grow[b0:b1], step[b0:b1])
-    k, f, f2 = _pose_changed(br, st, mv, changed[b0:b1], b1 - b0)
+    b0 = trees.start[t]
+    b1 = trees.start[t + 1]
+    br_t = Branches(br.parent[b0:b1], br.depth[b0:b1], br.rel_rot[b0:b1], br.attach[b0:b1], br.length[b0:b1],
+                    br.radius[b0:b1], br.eff_mass[b0:b1], br.base0[b0:b1], br.tip0[b0:b1])
+    st_t = Pose(st.u[b0:b1], st.v[b0:b1], st.rot[b0:b1], st.pos[b0:b1], st.tip[b0:b1], st.ex[b0:b1], st.ez[b0:b1])
+    mv_t = Moves(bm.ref_base[b0:b1], bm.ref_tip[b0:b1], bm.prev_base[b0:b1], bm.prev_tip[b0:b1], bm.grow[b0:b1],
+                 bm.step[b0:b1])
+    k, f, f2 = _pose_changed(br_t, st_t, mv_t, changed[b0:b1], b1 - b0)
     posed[q] = k
     far_of[q, 0] = f
     far_of[q, 1] = f2
+    pos, tip, snap_base, snap_tip = st.pos, st.tip, bm.snap_base, bm.snap_tip
     for i in range(b0, b1):
         if changed[i]:
             for a in range(3):
@@ -1188,26 +1212,22 @@ def _pose_tree(q, touched_list, bs, local_parent, rel_rot, attach, length, u, ch
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip,
-                  grow, bs, tree_of, parent, local_parent, depth, rel_rot, attach, length, radius, lower, eff_mass,
-                  fixed_roots,
-                  iterations, friction, velocities, mass_ratio, first,
-                  u, v, rot, pos, tip, ex, ez, stats, found, c_pair, c_n, c_err, c_s, c_t,
-                  du, changed, step, snap_base, snap_tip):  # pragma: no cover - compiled
-    """:func:`_contact_pass` for the list of pairs between trees, on the whole
-    forest's arrays. ``top1``,
-    ``top2``: the two largest moves of two trees since their last query
-    (``ForestContacts.resolve`` has checked that they stay within the skin).
-    Every branch this pass poses gets its new pose in ``snap_*`` too (the
-    caller's next ``prev``)."""
-    lst = Pairs(cand, cand_gap, lower, stats, found, c_pair, c_n, c_err, c_s, c_t)
-    mv = Moves(ref_base, ref_tip, prev_base, prev_tip, grow, step)
-    br = Branches(local_parent, depth, rel_rot, attach, length, radius, eff_mass, pos, tip)  # (no rest pose read)
-    prm = Params(half_skin, 0.0, 0.0, fixed_roots, iterations, friction, mass_ratio, False)
-    st = Pose(u, v, rot, pos, tip, ex, ez)
-    sc = Scratch(du, changed, step)  # (still: not read)
+def _between_pass(lst, bm, br, trees, prm, st, sc, top1, top2, velocities, first):  # pragma: no cover - compiled
+    """:func:`_contact_pass` for the list of pairs between trees ``lst``, on
+    the whole forest's arrays (``br.parent``: each tree's own, ``trees.parent``:
+    the forest's), with the moves ``bm``. ``top1``, ``top2``: the two largest
+    moves of two trees since their last query (``ForestContacts.resolve`` has
+    checked that they stay within the skin). Every branch this pass poses
+    gets its new pose in ``bm.snap_*`` too (the caller's next ``prev``).
+    Returns the number of contacts of the first round (also in
+    ``lst.stats[0]`` when ``first``)."""
+    lst, bm, br, trees, prm, st, sc = Pairs(*lst), Between(*bm), Branches(*br), Trees(*trees), Params(*prm), \
+        Pose(*st), Scratch(*sc)
+    mv = Moves(bm.ref_base, bm.ref_tip, bm.prev_base, bm.prev_tip, bm.grow, bm.step)
+    cand, c_pair, stats, changed, bs, tree_of = lst.cand, lst.c_pair, lst.stats, sc.changed, trees.start, \
+        trees.tree_of
     moved = top1 + top2
-    max_rows = 2 * (int(depth.max()) + 1)
+    max_rows = 2 * (int(br.depth.max()) + 1)
     n_total = 0
     n_cross = 0
     stale = False
@@ -1242,10 +1262,9 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
             if touched[t]:
                 touched_list[n_touched] = t
                 n_touched += 1
-        _solve(lst, n_c, st, br, parent, prm, correct_v, max_rows, sc)
+        _solve(lst, n_c, st, br, trees.parent, prm, correct_v, max_rows, sc)
         for q in range(n_touched):
-            _pose_tree(q, touched_list, bs, local_parent, rel_rot, attach, length, u, changed, rot, pos, tip,
-                       ex, ez, ref_base, ref_tip, grow, step, snap_base, snap_tip, posed, far_of)
+            _pose_tree(q, touched_list, trees, br, st, bm, changed, posed, far_of)
         n_posed = 0
         far = _LOW
         far2 = _LOW
@@ -1259,7 +1278,7 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
         if worst >= 0.0 and n_posed == 0:
             break
     if stale:
-        _lower_by_moves(cand, changed, step, lower)
+        _lower_by_moves(cand, changed, mv.step, lst.lower)
     for q in range(n_touched):
         t = touched_list[q]
         for i in range(bs[t], bs[t + 1]):
@@ -1267,7 +1286,7 @@ def _between_pass(cand, cand_gap, top1, top2, half_skin, ref_base, ref_tip, prev
     if first:
         stats[0] = n_total
         stats[1] = n_cross
-    stats[3] = 1 if moved > 2.0 * half_skin else 0
+    stats[3] = 1 if moved > 2.0 * prm.half_skin else 0
     return n_total
 
 
@@ -1323,26 +1342,13 @@ def _query_prepare(query, first, step, top, bs, pos, tip, ref_base, ref_tip, g):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True)
-def _between_halves(cand0, gap0, lower0, stats0, found0, cp0, cn0, ce0, cs0, ct0, n0,
-                    cand1, gap1, lower1, stats1, found1, cp1, cn1, ce1, cs1, ct1, n1,
-                    top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip, grow, bs, tree_of, parent,
-                    local_parent, depth, rel_rot, attach, length, radius, eff_mass, fixed_roots, iterations,
-                    friction, velocities, mass_ratio, first, u, v, rot, pos, tip, ex, ez, du, changed, step,
-                    snap_base, snap_tip):  # pragma: no cover - compiled
-    """:func:`_between_pass` for the pairs inside each half of the forest,
-    the two halves in parallel (their trees are disjoint); the contacts of
-    each in ``n0[0]``, ``n1[0]``."""
+def _between_halves(west, east, bm, br, trees, prm, st, sc, top1, top2, velocities, first):  # pragma: no cover
+    """:func:`_between_pass` for the pairs inside each half of the forest
+    (``west``, ``east``), the two halves in parallel (their trees are
+    disjoint); the contacts of each in its ``stats[0]`` when ``first``.
+    (It hands the groups on as they came: :func:`_between_pass` names them.)"""
     for q in prange(2):
         if q == 0:
-            n0[0] = _between_pass(cand0, gap0, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip, grow,
-                                  bs, tree_of, parent, local_parent, depth, rel_rot, attach, length, radius, lower0,
-                                  eff_mass, fixed_roots, iterations, friction, velocities, mass_ratio, first, u, v,
-                                  rot, pos, tip, ex, ez, stats0, found0, cp0, cn0, ce0, cs0, ct0, du, changed, step,
-                                  snap_base, snap_tip)
+            _between_pass(west, bm, br, trees, prm, st, sc, top1, top2, velocities, first)
         else:
-            n1[0] = _between_pass(cand1, gap1, top1, top2, half_skin, ref_base, ref_tip, prev_base, prev_tip, grow,
-                                  bs, tree_of, parent, local_parent, depth, rel_rot, attach, length, radius, lower1,
-                                  eff_mass, fixed_roots, iterations, friction, velocities, mass_ratio, first, u, v,
-                                  rot, pos, tip, ex, ez, stats1, found1, cp1, cn1, ce1, cs1, ct1, du, changed, step,
-                                  snap_base, snap_tip)
-
+            _between_pass(east, bm, br, trees, prm, st, sc, top1, top2, velocities, first)
