@@ -15,9 +15,11 @@ from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
 from .kernels import (
     Between,
     Branches,
+    Moves,
     Pairs,
     Params,
     Scratch,
+    Slots,
     Trees,
     _between_halves,
     _between_pass,
@@ -108,6 +110,7 @@ class ForestContacts(_Counts):
         self._tree_rebuilds = np.zeros(nt, np.int64)
         self._stats = np.zeros((nt, 4), np.int64)
         self._phase = np.zeros(nt, np.int64)
+        self._first_of = np.ones(nt, np.bool_)
         self._cand: I64 = np.zeros((0, 2), np.int64)
         self._cand_gap: F64 = np.zeros(0)
         self._lower: F64 = np.zeros(0)
@@ -131,13 +134,15 @@ class ForestContacts(_Counts):
         self._b_grow, self._b_step, self._b_g = np.zeros(n), np.zeros(n), np.zeros(n)
         self._b_top = np.zeros((nt, 4))
         self._b_rebuilds = 0
-        self._between = nt > 1  # (a forest of one tree has no pairs between trees)
         self._tips_only = _on_axis(model)  # how far a tree moved, from its tips alone
         # the kernels' static groups (plain tuples, see treesway.contacts.kernels)
-        self._branches, self._forest, self._prm_between, self._scratch = plain(
+        self._moves, self._branches, self._forest, self._prm, self._prm_between, self._scratch = plain(
+            Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step),
             Branches(self._local_parent, self._depth, self._rel_rot, self._attach, self._length, self._radius,
                      self._mass, self._base0, self._tip0),
             Trees(self._bs, self._tree_of, parent),
+            Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction, CHAIN_MASS_RATIO,
+                   self._tips_only),
             Params(0.5 * self._b_skin, self._b_reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
                    CHAIN_MASS_RATIO, self._tips_only),
             Scratch(self._du, self._changed, self._still))
@@ -199,6 +204,11 @@ class ForestContacts(_Counts):
             np.zeros(total)
         self._cap = cap.astype(np.int64)
         self._cs = cs
+        self._slot_args, self._pairs = plain(
+            Slots(self._cs, self._cap, self._count, self._need, self._n_found, self._found_pairs, self._tree_rebuilds,
+                  self._cell, self._first_of, self._phase),
+            Pairs(self._cand, self._cand_gap, self._lower, self._stats, self._found, self._c_pair, self._c_n,
+                  self._c_err, self._c_s, self._c_t))
 
     def _query(self, st, query: NDArray[np.bool_], first: bool) -> None:
         """List again the pairs between trees that involve a tree marked in
@@ -227,23 +237,12 @@ class ForestContacts(_Counts):
 
     # -- the pass ---------------------------------------------------------------------
 
-    def _trees(self, st, velocities: bool, todo: I64, first_of: NDArray[np.bool_]) -> None:
+    def _trees(self, pose: tuple, between: tuple, velocities: bool, todo: I64) -> None:
         from treesway.threads import tree_threads
 
-        p = self.params
         with tree_threads(int(todo.shape[0])):
-            _forest_resolve(todo, first_of, self._between, self._tips_only, self._phase, self._bs, self._cs,
-                            self._cap, self._count, self._cand,
-                            self._cand_gap, self._lower, self._cell, self._ref_base, self._ref_tip, self._prev_base,
-                            self._prev_tip, self._grow, 0.5 * p.skin_m, self._reach, p.gap_m, self._local_parent,
-                            self._depth, self._rel_rot, self._attach, self._length, self._radius, self._mass,
-                            self._base0, self._tip0, self.fix_roots, p.iterations, p.friction, velocities,
-                            CHAIN_MASS_RATIO, st.u, st.v, st.rot, st.pos, st.tip, st.ex, st.ez, self._stats,
-                            self._found, self._found_pairs, self._n_found, self._c_pair, self._c_n, self._c_err,
-                            self._c_s, self._c_t,
-                            self._du, self._changed, self._step, self._still, self._need, self._tree_rebuilds,
-                            self._b_ref_base, self._b_ref_tip, self._b_prev_base, self._b_prev_tip, self._b_grow,
-                            self._b_step, self._b_snap_base, self._b_snap_tip, self._b_top)
+            _forest_resolve(todo, self._slot_args, self._pairs, self._moves, self._branches, self._forest, self._prm,
+                            pose, self._scratch, between, velocities)
 
     def resolve(self, state, velocities: bool = True) -> int:
         """Resolve the contacts of ``state`` in place (see :meth:`Contacts.resolve`);
@@ -262,25 +261,25 @@ class ForestContacts(_Counts):
             self._started = True
         self._stats[:, 0:2] = 0
         self._n_found[:] = 0
+        pose = pose_of(st)
+        between = tuple(Between(self._b_ref_base, self._b_ref_tip, self._b_prev_base, self._b_prev_tip, self._b_grow,
+                                self._b_step, self._b_snap_base, self._b_snap_tip, self._b_top))
         todo = np.arange(nt, dtype=np.int64)
-        first_of = np.ones(nt, np.bool_)
+        self._first_of[:] = True
         self._phase[:] = 0
-        self._trees(st, velocities, todo, first_of)
+        self._trees(pose, between, velocities, todo)
         while self._phase.any():  # a rebuilt list outgrew its slot: more room, and those trees again
             todo = np.flatnonzero(self._phase).astype(np.int64)
             cap = self._cap.copy()
             cap[todo] = 2 * self._need[todo] + 16
             self._slots(cap)
-            first_of[:] = False
-            first_of[todo] = self._phase[todo] == 1
+            self._first_of[:] = False
+            self._first_of[todo] = self._phase[todo] == 1
             self._phase[:] = 0
-            self._trees(st, velocities, todo, first_of)
+            self._trees(pose, between, velocities, todo)
         # the pairs between trees
         first = True
         half = 0.5 * self._b_skin
-        pose = pose_of(st)
-        between = tuple(Between(self._b_ref_base, self._b_ref_tip, self._b_prev_base, self._b_prev_tip, self._b_grow,
-                                self._b_step, self._b_snap_base, self._b_snap_tip, self._b_top))
         for _ in range(8):
             col = self._b_top[:, 2 if first else 0]
             two = np.sort(col)[-2:] if nt > 1 else np.zeros(2)

@@ -141,6 +141,23 @@ class Between(NamedTuple):
     snap_tip: np.ndarray  # (n, 3) tip after this frame's passes, m
     top: np.ndarray  # (n_tree, 4) each tree's two largest moves since its query, and with this frame's step, m
 
+
+class Slots(NamedTuple):
+    """Each tree's candidate list in its slot of a forest's :class:`Pairs`
+    (tree t's: ``start[t]:start[t] + cap[t]``, ``count[t]`` used, local
+    indices), and the per-tree counts of a forest's pass."""
+
+    start: np.ndarray  # (n_tree + 1,) int64
+    cap: np.ndarray  # (n_tree,) int64
+    count: np.ndarray  # (n_tree,) int64
+    need: np.ndarray  # (n_tree,) int64, the length of a rebuilt list that did not fit its slot
+    n_found: np.ndarray  # (n_tree,) int64, contacts of the frame's first round
+    found_pairs: np.ndarray  # (total, 2) int64, those pairs (forest indices), in each tree's slot
+    rebuilds: np.ndarray  # (n_tree,) int64, lists built so far
+    cell: np.ndarray  # (n_tree,) grid cell of each tree, m
+    first: np.ndarray  # (n_tree,) bool, the frame's first pass of the tree is still to run
+    phase: np.ndarray  # (n_tree,) int64, 0 done, 1 or 2: a rebuilt list did not fit (before, after the first pass)
+
 @njit(cache=True, fastmath=FASTMATH)
 def _closest(base, tip, i, j, out):  # pragma: no cover - compiled
     """Closest points of segments i and j (Ericson, Real-Time Collision
@@ -997,98 +1014,84 @@ def _closest_many(pairs, base, tip):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _tree_resolve(t, first, between, tips_only, bs, cs, cap, count, cand, cand_gap, lower, cell, ref_base, ref_tip,
-                  prev_base,
-                  prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot, attach, length, radius, eff_mass,
-                  base0, tip0, fixed_roots, iterations, friction, velocities, mass_ratio,
-                  u, v, rot, pos, tip, ex, ez, stats, found, found_pairs, n_found, c_pair, c_n, c_err, c_s, c_t,
-                  du, changed, step, still, need, rebuilds,
-                  b_ref_base, b_ref_tip, b_prev_base, b_prev_tip, b_grow, b_step, b_snap_base, b_snap_tip,
-                  b_top):  # pragma: no cover
+def _tree_resolve(t, slots, lst, mv, br, trees, prm, st, sc, bm, velocities):  # pragma: no cover - compiled
     """Tree ``t``'s contact pass (what :meth:`Contacts.resolve` does for one
     model) on its slice of the forest's arrays, its candidate list in its
-    slot ``cs[t]:cs[t] + cap[t]`` of the forest's (``count[t]`` used).
-    Returns 0 when done; 1 (before the frame's first pass could run) or 2
-    (after it) when a rebuilt list did not fit its slot (``need[t]`` pairs):
-    the caller grows the slots and calls again with ``first = (phase == 1)``.
-    Then, for the list between trees: how far each branch has moved since
-    that list's last pass (``b_step``), the two largest moves since its build
-    in ``b_top[t]`` (``_max_moved2``), and this pose in ``b_snap_*``."""
-    b0 = bs[t]
-    b1 = bs[t + 1]
-    s0 = cs[t]
-    k = cap[t]
-    mv = Moves(ref_base[b0:b1], ref_tip[b0:b1], prev_base[b0:b1], prev_tip[b0:b1], grow[b0:b1], step[b0:b1])
-    br = Branches(parent[b0:b1], depth[b0:b1], rel_rot[b0:b1], attach[b0:b1], length[b0:b1], radius[b0:b1],
-                  eff_mass[b0:b1], base0[b0:b1], tip0[b0:b1])
-    prm = Params(half_skin, reach, gap, fixed_roots, iterations, friction, mass_ratio, tips_only)
-    st = Pose(u[b0:b1], v[b0:b1], rot[b0:b1], pos[b0:b1], tip[b0:b1], ex[b0:b1], ez[b0:b1])
-    sc = Scratch(du[b0:b1], changed[b0:b1], still[b0:b1])
+    slot of ``lst`` (:class:`Slots`). Sets ``slots.phase[t]`` to 0 when
+    done; to 1 (before the frame's first pass could run) or 2 (after it)
+    when a rebuilt list did not fit its slot (``slots.need[t]`` pairs): the
+    caller grows the slots and calls again with ``slots.first[t] = (phase ==
+    1)``. Then, for the list between trees (a forest of more than one tree):
+    how far each branch has moved since that list's last pass
+    (``bm.step``), the two largest moves since its build in ``bm.top[t]``
+    (``_max_moved2``), and this pose in ``bm.snap_*``."""
+    slots, lst, mv, br, trees, prm, st, sc, bm = Slots(*slots), Pairs(*lst), Moves(*mv), Branches(*br), \
+        Trees(*trees), Params(*prm), Pose(*st), Scratch(*sc), Between(*bm)
+    b0 = trees.start[t]
+    b1 = trees.start[t + 1]
+    s0 = slots.start[t]
+    k = slots.cap[t]
+    mv_t = Moves(mv.ref_base[b0:b1], mv.ref_tip[b0:b1], mv.prev_base[b0:b1], mv.prev_tip[b0:b1], mv.grow[b0:b1],
+                 mv.step[b0:b1])
+    br_t = Branches(br.parent[b0:b1], br.depth[b0:b1], br.rel_rot[b0:b1], br.attach[b0:b1], br.length[b0:b1],
+                    br.radius[b0:b1], br.eff_mass[b0:b1], br.base0[b0:b1], br.tip0[b0:b1])
+    st_t = Pose(st.u[b0:b1], st.v[b0:b1], st.rot[b0:b1], st.pos[b0:b1], st.tip[b0:b1], st.ex[b0:b1], st.ez[b0:b1])
+    sc_t = Scratch(sc.du[b0:b1], sc.changed[b0:b1], sc.still[b0:b1])
+    cand, found, found_pairs = lst.cand, lst.found, slots.found_pairs
+    first = slots.first[t]
     for _ in range(6):
-        m = count[t]
-        lst = Pairs(cand[s0:s0 + m], cand_gap[s0:s0 + m], lower[s0:s0 + m], stats[t], found[s0:s0 + k],
-                    c_pair[s0:s0 + k], c_n[s0:s0 + k], c_err[s0:s0 + k], c_s[s0:s0 + k], c_t[s0:s0 + k])
-        n = _contact_pass(lst, mv, br, prm, st, sc, velocities, first)
+        m = slots.count[t]
+        lst_t = Pairs(cand[s0:s0 + m], lst.gap[s0:s0 + m], lst.lower[s0:s0 + m], lst.stats[t], found[s0:s0 + k],
+                      lst.c_pair[s0:s0 + k], lst.c_n[s0:s0 + k], lst.c_err[s0:s0 + k], lst.c_s[s0:s0 + k],
+                      lst.c_t[s0:s0 + k])
+        n = _contact_pass(lst_t, mv_t, br_t, prm, st_t, sc_t, velocities, first)
         if n >= 0:
             if first:  # the pairs in contact, as forest indices (the list may be rebuilt below)
-                n_found[t] = n
+                slots.n_found[t] = n
                 for q in range(n):
                     found_pairs[s0 + q, 0] = cand[s0 + found[s0 + q], 0] + b0
                     found_pairs[s0 + q, 1] = cand[s0 + found[s0 + q], 1] + b0
             first = False
-            if stats[t, 3] == 0:
+            if lst.stats[t, 3] == 0:
                 break
         # a rebuild before the frame's first pass covers this frame's steps; after it, the projection's only
-        g = step[b0:b1] if first else still[b0:b1]
-        c2, g2, l2 = _tree_build(pos[b0:b1], tip[b0:b1], radius[b0:b1], parent[b0:b1], reach, cell[t], g,
-                                 base0[b0:b1], tip0[b0:b1], gap)
+        g = mv_t.step if first else sc_t.still
+        c2, g2, l2 = _tree_build(st_t.pos, st_t.tip, br_t.radius, br_t.parent, prm.reach, slots.cell[t], g,
+                                 br_t.base0, br_t.tip0, prm.gap)
         m = c2.shape[0]
         if m > k:
-            need[t] = m
-            return 1 if first else 2
+            slots.need[t] = m
+            slots.phase[t] = 1 if first else 2
+            return
         cand[s0:s0 + m] = c2
-        cand_gap[s0:s0 + m] = g2
-        lower[s0:s0 + m] = l2
-        count[t] = m
-        ref_base[b0:b1] = pos[b0:b1]
-        ref_tip[b0:b1] = tip[b0:b1]
-        grow[b0:b1] = g
-        rebuilds[t] += 1
-    if not between:
-        return 0
-    b_mv = Moves(b_ref_base[b0:b1], b_ref_tip[b0:b1], b_prev_base[b0:b1], b_prev_tip[b0:b1], b_grow[b0:b1],
-                 b_step[b0:b1])
-    m1, m2, f1, f2 = _max_moved(tips_only, st, b_mv, br.parent)
-    b_top[t, 0] = m1
-    b_top[t, 1] = m2
-    b_top[t, 2] = f1
-    b_top[t, 3] = f2
-    b_snap_base[b0:b1] = pos[b0:b1]
-    b_snap_tip[b0:b1] = tip[b0:b1]
-    return 0
+        lst.gap[s0:s0 + m] = g2
+        lst.lower[s0:s0 + m] = l2
+        slots.count[t] = m
+        mv_t.ref_base[:] = st_t.pos
+        mv_t.ref_tip[:] = st_t.tip
+        mv_t.grow[:] = g
+        slots.rebuilds[t] += 1
+    slots.phase[t] = 0
+    if trees.start.shape[0] <= 2:
+        return  # one tree: no list between trees
+    b_mv = Moves(bm.ref_base[b0:b1], bm.ref_tip[b0:b1], bm.prev_base[b0:b1], bm.prev_tip[b0:b1], bm.grow[b0:b1],
+                 bm.step[b0:b1])
+    m1, m2, f1, f2 = _max_moved(prm.tips_only, st_t, b_mv, br_t.parent)
+    bm.top[t, 0] = m1
+    bm.top[t, 1] = m2
+    bm.top[t, 2] = f1
+    bm.top[t, 3] = f2
+    bm.snap_base[b0:b1] = st_t.pos
+    bm.snap_tip[b0:b1] = st_t.tip
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True)
-def _forest_resolve(todo, first_of, between, tips_only, phase, bs, cs, cap, count, cand, cand_gap, lower, cell,
-                    ref_base, ref_tip,
-                    prev_base, prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot, attach, length, radius,
-                    eff_mass, base0, tip0, fixed_roots, iterations, friction, velocities, mass_ratio,
-                    u, v, rot, pos, tip, ex, ez, stats, found, found_pairs, n_found, c_pair, c_n, c_err, c_s, c_t,
-                    du, changed, step, still, need, rebuilds,
-                    b_ref_base, b_ref_tip, b_prev_base, b_prev_tip, b_grow, b_step, b_snap_base, b_snap_tip,
-                    b_top):  # pragma: no cover
-    """The trees ``todo``, in parallel (each writes only its own slices)."""
+def _forest_resolve(todo, slots, lst, mv, br, trees, prm, st, sc, bm, velocities):  # pragma: no cover - compiled
+    """The trees ``todo``, in parallel (each writes only its own slices).
+    (It hands the groups on as they came: :func:`_tree_resolve` names them;
+    a parallel kernel that names them itself does not compile in numba 0.68.)"""
     for q in prange(todo.shape[0]):
-        t = todo[q]
-        phase[t] = _tree_resolve(t, first_of[t], between, tips_only, bs, cs, cap, count, cand, cand_gap, lower,
-                                 cell, ref_base,
-                                 ref_tip, prev_base, prev_tip, grow, half_skin, reach, gap, parent, depth, rel_rot,
-                                 attach, length, radius, eff_mass, base0, tip0, fixed_roots, iterations, friction,
-                                 velocities, mass_ratio, u, v, rot, pos, tip, ex, ez, stats, found, found_pairs,
-                                 n_found, c_pair,
-                                 c_n, c_err, c_s, c_t, du, changed, step, still, need, rebuilds,
-                                 b_ref_base, b_ref_tip, b_prev_base, b_prev_tip, b_grow, b_step, b_snap_base,
-                                 b_snap_tip, b_top)
+        _tree_resolve(todo[q], slots, lst, mv, br, trees, prm, st, sc, bm, velocities)
 
 
 
@@ -1346,7 +1349,8 @@ def _between_halves(west, east, bm, br, trees, prm, st, sc, top1, top2, velociti
     """:func:`_between_pass` for the pairs inside each half of the forest
     (``west``, ``east``), the two halves in parallel (their trees are
     disjoint); the contacts of each in its ``stats[0]`` when ``first``.
-    (It hands the groups on as they came: :func:`_between_pass` names them.)"""
+    (It hands the groups on as they came: :func:`_between_pass` names them;
+    a parallel kernel that names them itself does not compile in numba 0.68.)"""
     for q in prange(2):
         if q == 0:
             _between_pass(west, bm, br, trees, prm, st, sc, top1, top2, velocities, first)
