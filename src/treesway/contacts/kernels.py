@@ -25,6 +25,14 @@ contact pass), so the Python side hands each group over as a plain tuple
 (``tuple(group)``, in the group's field order) and a kernel called from
 Python names its groups again on entry (``lst = Pairs(*lst)``, free in
 compiled code); kernels pass them on to each other named.
+
+**Groups cost a little inside too.** A compiled call passes every array of a
+group (numba flattens it into the call's arguments) and takes a reference to
+each array it reads from one, so the helpers that run several times a pass
+and read few of a group's arrays (:func:`_narrow`, :func:`_round_narrow`,
+:func:`_pose_changed`) take those arrays themselves: with whole groups the
+pass of the paper tree took about 10 % longer. What is left, about 1 us a
+call of a pass, is the price of the groups.
 """
 
 from __future__ import annotations
@@ -503,27 +511,28 @@ def _axes_plane_cos(base, tip, prev_base, prev_tip, i, j):  # pragma: no cover -
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _narrow(lst, br, st, mv, cross, only, restrict):  # pragma: no cover - compiled
-    """Contacts among the candidates ``lst`` in the pose ``st``: the pairs closer than r_i + r_j + gap,
-    and (with ``cross``) the pairs whose closest direction flipped since the
-    previous pose (they passed through each other within the frame: such a
-    pair is now, and was then, at most ``step[i] + step[j]`` farther apart
-    than touching, the most two points of the two axes can have parted since
-    they met when the ends moved straight; ``step``, ``prev_*``: of ``mv``). Per contact (in ``lst.c_*``): its
-    candidate index, normal
+def _narrow(lst, base, tip, radius, step, prev_base, prev_tip, cross, only, restrict):  # pragma: no cover
+    """Contacts among the candidates ``lst`` in the pose ``base``, ``tip``:
+    the pairs closer than r_i + r_j + gap, and (with ``cross``) the pairs
+    whose closest direction flipped since the previous pose ``prev_*`` (they
+    passed through each other within the frame: such a pair is now, and was
+    then, at most ``step[i] + step[j]`` farther apart than touching, the most
+    two points of the two axes can have parted since they met when the ends
+    moved straight). Per contact, in ``lst.c_*``: its candidate index, normal
     (from j to i, on the side the pair came from), ``err`` = signed distance
     along the normal minus the target ``r_i + r_j + gap / 2`` (negative: to be
     pushed apart) and the fractions s, t of the closest points. Returns the
-    number of contacts and of crossings among them. ``lower``: a lower bound
-    of each pair's distance in the pose the last call left, from which an end
-    of branch i has since moved ``step[i]`` (kept up to date: exact where
-    computed, else lowered by ``step[i] + step[j]``; a pair whose bound keeps
-    it out of reach is skipped). With ``restrict``, only the pairs with a branch
-    marked in ``only`` (the ones the projection moved; ``step`` then holds how
-    far the projection moved each of them, and the others count as still)."""
+    number of contacts and of crossings among them. ``lst.lower``: a lower
+    bound of each pair's distance in the pose the last call left, from which
+    an end of branch i has since moved ``step[i]`` (kept up to date: exact
+    where computed, else lowered by ``step[i] + step[j]``; a pair whose bound
+    keeps it out of reach is skipped). With ``restrict``, only the pairs with
+    a branch marked in ``only`` (the ones the projection moved; ``step`` then
+    holds how far the projection moved each of them, and the others count as
+    still). (The pose's arrays it reads, not the groups: see the module
+    docstring.)"""
     cand, cand_gap, lower = lst.cand, lst.gap, lst.lower
     c_pair, c_n, c_err, c_s, c_t = lst.c_pair, lst.c_n, lst.c_err, lst.c_s, lst.c_t
-    base, tip, radius, step, prev_base, prev_tip = st.pos, st.tip, br.radius, mv.step, mv.prev_base, mv.prev_tip
     v = np.empty(3)
     w = np.empty(3)
     n_c = 0
@@ -810,20 +819,20 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _pose_changed(br, st, mv, changed, stop):  # pragma: no cover - compiled
-    """The pose ``st`` (Fig. 5) of the branches whose ``u`` changed and of their
+def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
+                  ref_base, ref_tip, grow, step, stop):  # pragma: no cover - compiled
+    """The pose (Fig. 5) of the branches whose ``u`` changed and of their
     subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
     restricted to those branches (kept here: numba's cache does not follow
     jitted helpers into other files). Marks the subtrees in ``changed`` too
-    (the caller clears it), writes in ``mv.step[i]`` how far an end of each
+    (the caller clears it), writes in ``step[i]`` how far an end of each
     recomputed branch moved, and returns the number of recomputed branches and
     the largest and second largest over them of ``D_i - grow_i``, ``D_i``
-    being how far an end of branch i now is from ``mv.ref_base`` /
-    ``mv.ref_tip``, m. Branches from ``stop`` on are not looked at (none of
-    them descends from a changed branch)."""
-    parent, rel_rot, attach, length = br.parent, br.rel_rot, br.attach, br.length
-    u, rot, pos, tip, ex, ez = st.u, st.rot, st.pos, st.tip, st.ex, st.ez
-    ref_base, ref_tip, grow, step = mv.ref_base, mv.ref_tip, mv.grow, mv.step
+    being how far an end of branch i now is from ``ref_base`` / ``ref_tip``, m.
+    Branches from ``stop`` on are not looked at (none of them descends from a
+    changed branch). (The arrays it reads, not the groups: passing the
+    groups' other arrays costs a few per cent of a pass, see the module
+    docstring.)"""
     n = stop
     first = n
     for i in range(n):
@@ -889,7 +898,7 @@ def _pose_changed(br, st, mv, changed, stop):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _round_narrow(rnd, first, lst, br, st, mv, changed):  # pragma: no cover - compiled
+def _round_narrow(rnd, first, lst, pos, tip, radius, step, prev_base, prev_tip, changed):  # pragma: no cover
     """Round ``rnd``'s narrow phase of a contact pass (:func:`_contact_pass`,
     :func:`_between_pass`): after the first round only the pairs with a
     branch that the projection moved (``changed``) can have changed; the
@@ -897,7 +906,7 @@ def _round_narrow(rnd, first, lst, br, st, mv, changed):  # pragma: no cover - c
     and records its contacts in ``lst.found``. Returns ``(contacts, crossings,
     worst)``, ``worst`` < 0 when some pair is closer than a quarter gap to
     its target."""
-    n_c, n_x = _narrow(lst, br, st, mv, first and rnd == 0, changed, rnd > 0)
+    n_c, n_x = _narrow(lst, pos, tip, radius, step, prev_base, prev_tip, first and rnd == 0, changed, rnd > 0)
     if first and rnd == 0:
         lst.found[:n_c] = lst.c_pair[:n_c]
     worst = 0.0
@@ -967,7 +976,8 @@ def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no co
     n_cross = 0
     stale = False  # the last projection moved branches that no narrow phase has looked at since
     for rnd in range(4):
-        n_c, n_x, worst = _round_narrow(rnd, first, lst, br, st, mv, changed)
+        n_c, n_x, worst = _round_narrow(rnd, first, lst, st.pos, st.tip, br.radius, mv.step, mv.prev_base,
+                                        mv.prev_tip, changed)
         stale = False
         if rnd == 0:
             n_total = n_c
@@ -979,7 +989,9 @@ def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no co
         for i in range(changed.shape[0]):
             changed[i] = False
         _solve(lst, n_c, st, br, br.parent, prm, correct_v, max_rows, sc)
-        n_posed, far, far2 = _pose_changed(br, st, mv, changed, br.parent.shape[0])
+        n_posed, far, far2 = _pose_changed(br.parent, br.rel_rot, br.attach, br.length, st.u, changed, st.rot,
+                                           st.pos, st.tip, st.ex, st.ez, mv.ref_base, mv.ref_tip, mv.grow, mv.step,
+                                           br.parent.shape[0])
         stale = True
         # the two largest of the moved branches' and the others' distances bound the new pair
         top1, top2 = _two_largest(top1, top2, far, far2)
@@ -1202,7 +1214,9 @@ def _pose_tree(q, touched_list, trees, br, st, bm, changed, posed, far_of):  # p
     st_t = Pose(st.u[b0:b1], st.v[b0:b1], st.rot[b0:b1], st.pos[b0:b1], st.tip[b0:b1], st.ex[b0:b1], st.ez[b0:b1])
     mv_t = Moves(bm.ref_base[b0:b1], bm.ref_tip[b0:b1], bm.prev_base[b0:b1], bm.prev_tip[b0:b1], bm.grow[b0:b1],
                  bm.step[b0:b1])
-    k, f, f2 = _pose_changed(br_t, st_t, mv_t, changed[b0:b1], b1 - b0)
+    k, f, f2 = _pose_changed(br_t.parent, br_t.rel_rot, br_t.attach, br_t.length, st_t.u, changed[b0:b1], st_t.rot,
+                             st_t.pos, st_t.tip, st_t.ex, st_t.ez, mv_t.ref_base, mv_t.ref_tip, mv_t.grow,
+                             mv_t.step, b1 - b0)
     posed[q] = k
     far_of[q, 0] = f
     far_of[q, 1] = f2
@@ -1241,7 +1255,8 @@ def _between_pass(lst, bm, br, trees, prm, st, sc, top1, top2, velocities, first
     posed = np.zeros(n_tree, np.int64)
     far_of = np.zeros((n_tree, 2))
     for rnd in range(BETWEEN_ROUNDS):
-        n_c, n_x, worst = _round_narrow(rnd, first, lst, br, st, mv, changed)
+        n_c, n_x, worst = _round_narrow(rnd, first, lst, st.pos, st.tip, br.radius, mv.step, mv.prev_base,
+                                        mv.prev_tip, changed)
         stale = False
         if rnd == 0:
             n_total = n_c
