@@ -944,26 +944,27 @@ def _tree_build(pos, tip, radius, parent, reach, cell, grow, base0, tip0, gap): 
 
 @njit(cache=True, fastmath=FASTMATH)
 def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no cover - compiled
-    """One frame's contact pass in one call: up to four rounds of narrow
-    phase, projection and pose. The candidate list holds the pairs within
-    ``r_i + r_j + gap + skin + grow_i + grow_j`` of each other when it was
-    built (``grow``: each branch's step in that frame), so a pair not in it
-    is in reach only if ``D_i + D_j > skin + grow_i + grow_j`` (``D``: how far
-    a branch has moved since the build; skin = ``2 half_skin``), and may have
-    passed through each other in this frame only if
-    ``D_i + D_j + step_i + step_j`` exceeds that. Returns -1 (and changes
-    nothing) when this may be so for some pair (the caller rebuilds the list
-    and calls again), else the number of contacts of the first round. ``first``: the frame's first call (it looks
-    for pairs that passed through each other and corrects velocities); a
-    later call, after the projection itself moved a branch past the skin and
-    the list was rebuilt, only projects. ``stats``: [contacts, crossings,
+    """One frame's contact pass in one call, of the list ``lst`` on the pose
+    ``st``: up to four rounds of narrow phase, projection and pose. The
+    candidate list holds the pairs within ``r_i + r_j + gap + skin + grow_i +
+    grow_j`` of each other when it was built (``mv.grow``: each branch's step
+    in that frame), so a pair not in it is in reach only if ``D_i + D_j > skin
+    + grow_i + grow_j`` (``D``: how far a branch has moved since the build,
+    ``mv.ref_*``; skin = ``2 prm.half_skin``), and may have passed through
+    each other in this frame only if ``D_i + D_j + step_i + step_j`` exceeds
+    that (``mv.step``: since the last pass, ``mv.prev_*``). Returns -1 (and
+    changes nothing) when this may be so for some pair (the caller rebuilds
+    the list and calls again), else the number of contacts of the first
+    round. ``first``: the frame's first call (it looks for pairs that passed
+    through each other and corrects velocities, with ``velocities``); a later
+    call, after the projection itself moved a branch past the skin and the
+    list was rebuilt, only projects. ``lst.stats``: [contacts, crossings,
     projection rounds (accumulated), 1 if the projection moved a branch past
-    the skin (rebuild and call again)]; ``found``: the candidate index of
-    each contact of the first call's first round. ``c_*``: work buffers of at
-    least one entry per candidate; ``du`` (n, 2) zeros and ``changed`` (n,)
-    False, both left so. ``tips_only``: how far the branches moved from their
-    tips alone (:func:`_max_moved2_tips`; the model's branches all start on
-    their parent's axis, :func:`_on_axis`)."""
+    the skin (rebuild and call again)]; ``lst.found``: the candidate index of
+    each contact of the first call's first round; ``lst.c_*``: work buffers
+    of at least one entry per candidate. ``prm.tips_only``: how far the
+    branches moved from their tips alone (:func:`_max_moved2_tips`; the
+    model's branches all start on their parent's axis, :func:`_on_axis`)."""
     lst, mv, br, prm, st, sc = Pairs(*lst), Moves(*mv), Branches(*br), Params(*prm), Pose(*st), Scratch(*sc)
     stats, changed = lst.stats, sc.changed
     top1, top2, f1, f2 = _max_moved(prm.tips_only, st, mv, br.parent)
