@@ -16,7 +16,10 @@ positional lists, as ``dynamics/kernels.py`` does (module-level NamedTuples):
 - :class:`Pose`      the state arrays the pass reads and writes;
 - :class:`Pairs`     a candidate list, its counts and its contacts' work buffers;
 - :class:`Moves`     the poses a list measures the branches' moves from;
-- :class:`Scratch`   per-branch work arrays.
+- :class:`Scratch`   per-branch work arrays;
+- :class:`Trees`     a forest's trees (where each starts, each branch's tree);
+- :class:`Between`   the moves of the list between trees, and what each tree's pass hands it;
+- :class:`Slots`     each tree's list in its slot of a forest's arrays, and the per-tree counts.
 
 **Handed over as plain tuples.** numba types a NamedTuple argument of a call
 from Python several times slower than a plain tuple of the same arrays (about
