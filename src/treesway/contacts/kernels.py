@@ -155,12 +155,12 @@ class Between(NamedTuple):
 
 class Slots(NamedTuple):
     """Each tree's candidate list in its slot of a forest's :class:`Pairs`
-    (tree t's: ``start[t]:start[t] + cap[t]``, ``count[t]`` used, local
-    indices), and the per-tree counts of a forest's pass."""
+    (tree t's: ``start[t]:start[t] + cap[t]``, the first ``used[t]`` in
+    use, local indices), and the per-tree counts of a forest's pass."""
 
     start: np.ndarray  # (n_tree + 1,) int64
     cap: np.ndarray  # (n_tree,) int64
-    count: np.ndarray  # (n_tree,) int64
+    used: np.ndarray  # (n_tree,) int64, pairs in the slot
     need: np.ndarray  # (n_tree,) int64, the length of a rebuilt list that did not fit its slot
     n_found: np.ndarray  # (n_tree,) int64, contacts of the frame's first round
     found_pairs: np.ndarray  # (total, 2) int64, those pairs (forest indices), in each tree's slot
@@ -1056,7 +1056,7 @@ def _tree_resolve(t, slots, lst, mv, br, trees, prm, st, sc, bm, velocities):  #
     cand, found, found_pairs = lst.cand, lst.found, slots.found_pairs
     first = slots.first[t]
     for _ in range(6):
-        m = slots.count[t]
+        m = slots.used[t]
         lst_t = Pairs(cand[s0:s0 + m], lst.gap[s0:s0 + m], lst.lower[s0:s0 + m], lst.stats[t], found[s0:s0 + k],
                       lst.c_pair[s0:s0 + k], lst.c_n[s0:s0 + k], lst.c_err[s0:s0 + k], lst.c_s[s0:s0 + k],
                       lst.c_t[s0:s0 + k])
@@ -1082,7 +1082,7 @@ def _tree_resolve(t, slots, lst, mv, br, trees, prm, st, sc, bm, velocities):  #
         cand[s0:s0 + m] = c2
         lst.gap[s0:s0 + m] = g2
         lst.lower[s0:s0 + m] = l2
-        slots.count[t] = m
+        slots.used[t] = m
         mv_t.ref_base[:] = st_t.pos
         mv_t.ref_tip[:] = st_t.tip
         mv_t.grow[:] = g

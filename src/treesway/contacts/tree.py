@@ -126,7 +126,7 @@ class Contacts(_Counts):
         """The pass's groups of arguments (:mod:`~treesway.contacts.kernels`),
         built again when the list is rebuilt (or ``tips_only`` is changed)."""
         p, m = self.params, self.model
-        self._args = plain(
+        self._list, self._moves, self._branches, self._prm = plain(
             Pairs(self._cand, self._cand_gap, self._lower, self._stats, self._found, self._c_pair, self._c_n,
                   self._c_err, self._c_s, self._c_t),
             Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step),
@@ -150,7 +150,8 @@ class Contacts(_Counts):
         first = True
         pose = pose_of(st)
         for _ in range(6):
-            n = _contact_pass(*self._args, pose, self._scratch, velocities, first)
+            n = _contact_pass(self._list, self._moves, self._branches, self._prm, pose, self._scratch, velocities,
+                              first)
             if n >= 0:
                 if first:
                     self._pairs_of = (self._cand, n)  # the pairs are listed when asked for
