@@ -825,17 +825,18 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
 def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex, ez,
                   ref_base, ref_tip, grow, step, stop):  # pragma: no cover - compiled
     """The pose (Fig. 5) of the branches whose ``u`` changed and of their
-    subtrees, trunk -> tips: the same arithmetic as ``kernels.kinematics``,
-    restricted to those branches (kept here: numba's cache does not follow
-    jitted helpers into other files). Marks the subtrees in ``changed`` too
-    (the caller clears it), writes in ``step[i]`` how far an end of each
-    recomputed branch moved, and returns the number of recomputed branches and
-    the largest and second largest over them of ``D_i - grow_i``, ``D_i``
-    being how far an end of branch i now is from ``ref_base`` / ``ref_tip``, m.
-    Branches from ``stop`` on are not looked at (none of them descends from a
-    changed branch). (The arrays it reads, not the groups: passing the
-    groups' other arrays costs a few per cent of a pass, see the module
-    docstring.)"""
+    subtrees, trunk -> tips: the same arithmetic as
+    ``dynamics.kernels.kinematics``, restricted to those branches (kept here:
+    numba's cache does not follow jitted helpers into other files; the two
+    give the same bits, tests/test_contact_pose_copy.py). Marks the
+    subtrees in ``changed`` too (the caller clears it), writes in ``step[i]``
+    how far an end of each recomputed branch moved, and returns the number of
+    recomputed branches and the largest and second largest over them of
+    ``D_i - grow_i``, ``D_i`` being how far an end of branch i now is from
+    ``ref_base`` / ``ref_tip``, m. Branches from ``stop`` on are not looked at
+    (none of them descends from a changed branch). (The arrays it reads, not
+    the groups: passing the groups' other arrays costs a few per cent of a
+    pass, see the module docstring.)"""
     n = stop
     first = n
     for i in range(n):
@@ -866,22 +867,30 @@ def _pose_changed(parent, rel_rot, attach, length, u, changed, rot, pos, tip, ex
                 for b in range(3):
                     pre[a, b] = (rot[p, a, 0] * rel_rot[i, 0, b] + rot[p, a, 1] * rel_rot[i, 1, b]
                                  + rot[p, a, 2] * rel_rot[i, 2, b])
-        # swing taking +Y to normalize(u_x, L, u_z) (kernels.swing_matrix)
-        inv = 1.0 / math.sqrt(u[i, 0] * u[i, 0] + length[i] * length[i] + u[i, 1] * u[i, 1])
-        tx = u[i, 0] * inv
-        ty = length[i] * inv
-        tz = u[i, 1] * inv
+        # swing taking +Y to normalize(u_x, L, u_z): dynamics/kernels.py's _swing_pose, operation for
+        # operation (tests/test_contact_pose_copy.py holds the two to the same bits)
+        li = length[i]
+        ux = u[i, 0]
+        uz = u[i, 1]
+        inv = 1.0 / math.sqrt(ux * ux + li * li + uz * uz)
+        tx = ux * inv
+        ty = li * inv
+        tz = uz * inv
         kk = 1.0 / (1.0 + ty)
+        s00 = 1.0 - kk * tx * tx
+        s02 = -kk * tx * tz
+        s22 = 1.0 - kk * tz * tz
         for a in range(3):
-            px = pre[a, 0]
-            py = pre[a, 1]
-            pz = pre[a, 2]
-            ex[i, a] = px
-            ez[i, a] = pz
-            rot[i, a, 0] = px * (1.0 - kk * tx * tx) - py * tx - pz * kk * tx * tz
-            rot[i, a, 1] = px * tx + py * ty + pz * tz
-            rot[i, a, 2] = -px * kk * tx * tz - py * tz + pz * (1.0 - kk * tz * tz)
-            tip[i, a] = pos[i, a] + length[i] * rot[i, a, 1]
+            c0 = pre[a, 0]
+            c1 = pre[a, 1]
+            c2 = pre[a, 2]
+            ex[i, a] = c0
+            ez[i, a] = c2
+            rot[i, a, 0] = c0 * s00 - c1 * tx + c2 * s02
+            y = c0 * tx + c1 * ty + c2 * tz
+            rot[i, a, 1] = y
+            rot[i, a, 2] = c0 * s02 - c1 * tz + c2 * s22
+            tip[i, a] = pos[i, a] + li * y
         mb = (pos[i, 0] - ob0) ** 2 + (pos[i, 1] - ob1) ** 2 + (pos[i, 2] - ob2) ** 2
         mt = (tip[i, 0] - ot0) ** 2 + (tip[i, 1] - ot1) ** 2 + (tip[i, 2] - ot2) ** 2
         step[i] = math.sqrt(max(mb, mt))
