@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from treesway.fileio import atomic_path, atomic_write_bytes, prepare_output
+from treesway.fileio import atomic_path, atomic_write_bytes, output_target, prepare_output
 from treesway.validate import ParameterError
 
 from .motion import BakedMotion
@@ -65,6 +65,10 @@ def check_output_path(path: str | os.PathLike, name: str = "path", create: bool 
         except ImportError:
             raise ParameterError(f"{name}: writing {ext} needs usd-core, which is not installed "
                                  f"(pip install 'treesway[usd]')") from None
+        if ext != ".usdz":
+            from .usd import check_texture_folder
+
+            check_texture_folder(output_target(p, name), name)
     if create:
         prepare_output(p, name=name, folder_ok=ext in FOLDER_FORMATS)
     return p, ext
@@ -88,7 +92,7 @@ def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, prog
         from .usd import write_usd
 
         with atomic_path(p, name=path_name) as tmp:
-            stats = write_usd(motion, tmp, gltf_options)
+            stats = write_usd(motion, tmp, gltf_options, final=output_target(p, path_name), path_name=path_name)
         return ExportResult(path=p, format=ext, size_bytes=p.stat().st_size, stats=stats)
     if ext == ".glb":
         from .glb import glb_bytes
