@@ -270,6 +270,82 @@ def test_vat_refuses_a_folder_it_did_not_write(tmp_path, motion, capsys):
 # USD
 # ---------------------------------------------------------------------------
 
+# The usd-core wheels ship no shader definitions (their Sdr registry knows no
+# UsdPreviewSurface), so the ComplianceChecker's shader-type rule could not
+# check a material. These are the three nodes the export uses, with the input
+# and output types of the UsdPreviewSurface specification, registered for the
+# checker; a full USD build has its own.
+SHADER_DEFINITIONS = """#usda 1.0
+def Shader "UsdPreviewSurface"
+{
+    uniform token info:implementationSource = "sourceAsset"
+    uniform asset info:glslfx:sourceAsset = @./nodes.glslfx@
+    color3f inputs:diffuseColor = (0.18, 0.18, 0.18)
+    float inputs:roughness = 0.5
+    float inputs:metallic = 0
+    float inputs:opacity = 1
+    float inputs:opacityThreshold = 0
+    normal3f inputs:normal = (0, 0, 1)
+    token outputs:surface
+}
+def Shader "UsdUVTexture"
+{
+    uniform token info:implementationSource = "sourceAsset"
+    uniform asset info:glslfx:sourceAsset = @./nodes.glslfx@
+    asset inputs:file = @@
+    float2 inputs:st = (0, 0)
+    token inputs:wrapS = "useMetadata"
+    token inputs:wrapT = "useMetadata"
+    token inputs:sourceColorSpace = "auto"
+    float4 inputs:scale = (1, 1, 1, 1)
+    float4 inputs:bias = (0, 0, 0, 0)
+    float4 inputs:fallback = (0, 0, 0, 1)
+    float3 outputs:rgb
+    float outputs:a
+}
+def Shader "UsdPrimvarReader_float2"
+{
+    uniform token info:implementationSource = "sourceAsset"
+    uniform asset info:glslfx:sourceAsset = @./nodes.glslfx@
+    string inputs:varname = ""
+    float2 inputs:fallback = (0, 0)
+    float2 outputs:result
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def shader_definitions(tmp_path_factory):
+    """The three shader nodes in the Sdr registry (where it lacks them)."""
+    pytest.importorskip("pxr")
+    from pxr import Sdr, Tf, Usd, UsdShade
+
+    try:
+        reg = Sdr.Registry()  # the wheels' discovery plugins report their missing file once, here
+    except Tf.ErrorException:
+        reg = Sdr.Registry()
+    if reg.GetShaderNodeByIdentifier("UsdPreviewSurface") is not None:
+        return
+    d = tmp_path_factory.mktemp("sdr")
+    (d / "nodes.glslfx").write_text("")
+    (d / "nodes.usda").write_text(SHADER_DEFINITIONS)
+    defs = Usd.Stage.Open(str(d / "nodes.usda"))
+    for prim in defs.Traverse():
+        for result in UsdShade.ShaderDefUtils.GetDiscoveryResults(UsdShade.Shader(prim), str(d / "nodes.usda")):
+            reg.AddDiscoveryResult(result)
+    assert reg.GetShaderNodeByIdentifier("UsdPreviewSurface") is not None
+
+
+def _compliant(path) -> None:
+    from pxr import UsdUtils
+
+    checker = UsdUtils.ComplianceChecker(arkit=False, skipARKitRootLayerCheck=False, rootPackageOnly=False,
+                                         skipVariants=False, verbose=False)
+    checker.CheckCompliance(str(path))
+    assert checker.GetErrors() == [] and checker.GetFailedChecks() == [], (path, checker.GetErrors(),
+                                                                           checker.GetFailedChecks())
+
+
 @pytest.fixture(scope="module")
 def usd_files(motion, tmp_path_factory):
     pytest.importorskip("pxr")
@@ -281,45 +357,181 @@ def usd_files(motion, tmp_path_factory):
     return out
 
 
-def test_usd_passes_the_compliance_checker(usd_files):
-    from pxr import UsdUtils
+def test_usd_passes_the_compliance_checker(usd_files, shader_definitions):
+    for p, _ in usd_files.values():
+        _compliant(p)
 
-    for ext, (p, _) in usd_files.items():
-        checker = UsdUtils.ComplianceChecker(arkit=False, skipARKitRootLayerCheck=False, rootPackageOnly=False,
-                                             skipVariants=False, verbose=False)
-        checker.CheckCompliance(str(p))
-        assert checker.GetErrors() == [] and checker.GetFailedChecks() == [], (ext, checker.GetErrors(),
-                                                                               checker.GetFailedChecks())
+
+def _world_joints(stage, skel_path: str, frame: int) -> tuple[list[str], list[np.ndarray]]:
+    """Joint tokens and world transforms (row vectors) of a skeleton at a
+    frame: its skeleton-space joints times the skeleton's own local-to-world
+    (for a skeleton in an instance, the instance's: a SkeletonQuery is made
+    for the prototype's skeleton, whose transform is the individual's)."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    prim = stage.GetPrimAtPath(skel_path)
+    query = UsdSkel.Cache().GetSkelQuery(UsdSkel.Skeleton(prim))
+    to_world = np.array(UsdGeom.XformCache(Usd.TimeCode(frame)).GetLocalToWorldTransform(prim))
+    mats = [np.array(mm) @ to_world for mm in query.ComputeJointSkelTransforms(Usd.TimeCode(frame))]
+    return list(query.GetJointOrder()), mats
+
+
+def _pose_error(stage, motion, k: int = 0, frames=(0, 3)) -> tuple[float, float, int]:
+    """Worst angle (rad) and position error (m) of tree ``k``'s joints against the simulation."""
+    m = motion.model
+    rot, pos, _ = motion.world()
+    start = int(np.asarray(getattr(m, "tree_branch_start", [0]))[k])
+    worst = far = 0.0
+    n = 0
+    for f in (*frames, motion.n_frames - 1):
+        tokens, mats = _world_joints(stage, f"/{m.name}/Tree_{k}/Skeleton", f)
+        joints = [int(t.split("/")[-1][1:]) + start for t in tokens]
+        n = len(joints)
+        for mm, b in zip(mats, joints):  # row vectors: rotation transposed, translation in the last row
+            worst = max(worst, float(quat.angle_between(quat.from_matrix(mm[:3, :3].T), quat.from_matrix(rot[f, b]))))
+            far = max(far, float(np.abs(mm[3, :3] - pos[f, b]).max()))
+    return worst, far, n
 
 
 def test_usd_skeleton_poses_match_the_simulation(usd_files, motion):
     from pxr import Usd, UsdGeom, UsdSkel
 
     m = motion.model
-    rot, pos, _ = motion.world()
     for ext in ("usda", "usdz"):
         stage = Usd.Stage.Open(str(usd_files[ext][0]))
         assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
         assert stage.GetTimeCodesPerSecond() == FPS
-        cache = UsdSkel.Cache()
-        skel = UsdSkel.Skeleton(stage.GetPrimAtPath(f"/{m.name}/Tree_0/Skeleton"))
-        query = cache.GetSkelQuery(skel)
-        joints = [int(t.split("/")[-1][1:]) for t in query.GetJointOrder()]
-        assert len(joints) == 12 and joints[0] == 0
-        worst = 0.0
-        for f in (0, 3, motion.n_frames - 1):
-            mats = query.ComputeJointWorldTransforms(UsdGeom.XformCache(Usd.TimeCode(f)))
-            for j, b in enumerate(joints):
-                mm = np.array(mats[j])  # row vectors: rotation transposed, translation in the last row
-                ang = quat.angle_between(quat.from_matrix(mm[:3, :3].T), quat.from_matrix(rot[f, b]))
-                worst = max(worst, float(ang))
-                np.testing.assert_allclose(mm[3, :3], pos[f, b], atol=1e-5)
-        assert worst < 1e-4, worst
+        tokens, _ = _world_joints(stage, f"/{m.name}/Tree_0/Skeleton", 0)
+        assert len(tokens) == 12 and tokens[0] == "b0"
+        worst, far, _ = _pose_error(stage, motion)
+        assert worst < 1e-4 and far < 1e-5, (worst, far)
         # the meshes are bound to the skeleton
+        skel = stage.GetPrimAtPath(f"/{m.name}/Tree_0/Skeleton")
         bark = UsdSkel.BindingAPI(stage.GetPrimAtPath(f"/{m.name}/Tree_0/Bark"))
         assert bark.GetSkeletonRel().GetTargets() == [skel.GetPath()]
         leaves = stage.GetPrimAtPath(f"/{m.name}/Tree_0/Leaves")
         assert len(UsdSkel.BindingAPI(leaves).GetBlendShapesAttr().Get()) == GltfOptions().flutter_targets
+
+
+def _texture_of(shader_input):
+    """The UsdUVTexture shader feeding ``shader_input`` and the output it uses."""
+    from pxr import UsdShade
+
+    source, output, _ = shader_input.GetConnectedSource()
+    tex = UsdShade.Shader(source.GetPrim())
+    assert tex.GetIdAttr().Get() == "UsdUVTexture"
+    return tex, output
+
+
+def test_usd_materials_are_bound_and_textured(usd_files, shader_definitions):
+    """Each mesh has a UsdPreviewSurface material: bark colour (sRGB) and
+    normal map (raw, scaled to [-1, 1]), leaves a cutout at opacity 0.5 from
+    the texture's alpha, double-sided; the textures are where the layer
+    points (beside it, listed in the folder's marker, or inside the .usdz)."""
+    import zipfile
+
+    from pxr import Sdf, Usd, UsdGeom, UsdShade
+
+    from treesway.export.usd import TEXTURES_MARKER, texture_folder
+
+    for ext, (p, res) in usd_files.items():
+        stage = Usd.Stage.Open(str(p))
+        name = stage.GetDefaultPrim().GetName()
+        bark = stage.GetPrimAtPath(f"/{name}/Tree_0/Bark")
+        leaves = stage.GetPrimAtPath(f"/{name}/Tree_0/Leaves")
+        files = set()
+        for mesh, kind in ((bark, "bark"), (leaves, "leaf")):
+            mat, _ = UsdShade.MaterialBindingAPI(mesh).ComputeBoundMaterial()
+            assert mat, (ext, kind)
+            surface = mat.ComputeSurfaceSource()[0]
+            assert surface.GetIdAttr().Get() == "UsdPreviewSurface"
+            assert surface.GetInput("metallic").Get() == 0.0
+            assert surface.GetInput("roughness").Get() == pytest.approx(0.9 if kind == "bark" else 0.7)
+            colour, out = _texture_of(surface.GetInput("diffuseColor"))
+            assert out == "rgb" and colour.GetInput("sourceColorSpace").Get() == "sRGB"
+            reader = UsdShade.Shader(colour.GetInput("st").GetConnectedSource()[0].GetPrim())
+            assert reader.GetIdAttr().Get() == "UsdPrimvarReader_float2"
+            assert reader.GetInput("varname").Get() == "st"
+            st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+            assert st.GetTypeName() == Sdf.ValueTypeNames.TexCoord2fArray and len(st.Get()) == len(
+                UsdGeom.Mesh(mesh).GetPointsAttr().Get())
+            files.add(colour.GetInput("file").Get())
+            if kind == "bark":
+                normal, out = _texture_of(surface.GetInput("normal"))
+                assert out == "rgb" and normal.GetInput("sourceColorSpace").Get() == "raw"
+                assert tuple(normal.GetInput("scale").Get()) == (2, 2, 2, 1)
+                assert tuple(normal.GetInput("bias").Get()) == (-1, -1, -1, 0)
+                files.add(normal.GetInput("file").Get())
+                assert not UsdGeom.Mesh(mesh).GetDoubleSidedAttr().Get()
+            else:
+                alpha, out = _texture_of(surface.GetInput("opacity"))
+                assert out == "a" and alpha.GetPath() == colour.GetPath()
+                assert surface.GetInput("opacityThreshold").Get() == 0.5
+                assert UsdGeom.Mesh(mesh).GetDoubleSidedAttr().Get()
+        assert len(files) == 3
+        for asset in files:  # USD found each file (beside the layer, or in the package)
+            assert asset.resolvedPath, (ext, asset)
+        names = sorted(a.path.rsplit("/", 1)[-1] for a in files)
+        assert names == ["bark_color.png", "bark_normal.png", "leaf.png"]
+        if ext == "usdz":
+            with zipfile.ZipFile(p) as z:
+                inside = z.namelist()
+            assert all(f"textures/{n}" in inside for n in names), inside
+            assert not texture_folder(p).exists()
+        else:
+            folder = texture_folder(p)
+            assert folder.name == f"tree_{ext}_textures"
+            assert sorted(json.loads((folder / TEXTURES_MARKER).read_text())["files"]) == names == res.stats.textures
+            for a in files:
+                assert (p.parent / a.path).is_file() and (p.parent / a.path).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_usd_texture_folder_treesway_did_not_write_is_refused(tmp_path, capsys):
+    (tmp_path / "x_usda_textures").mkdir()
+    (tmp_path / "x_usda_textures" / "leaf.png").write_text("mine")
+    _fails(capsys, ["--preset", "small", "-o", str(tmp_path / "x.usda")], "treesway did not write")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x_usda_textures"]
+    assert (tmp_path / "x_usda_textures" / "leaf.png").read_text() == "mine"
+
+
+@pytest.fixture(scope="module")
+def clump_motion():
+    from treesway.model import forest
+    from treesway.trees.presets import make_tree as preset
+
+    small = preset("small")
+    three = forest([small, small, small], np.array([[0, 0, 0], [3, 0, 0], [0, 0, 3]], float),
+                   yaw=np.array([0.0, 1.0, 2.0]), name="clump")
+    return bake(Scene(three), 0.5, FPS, warmup_s=0.5)
+
+
+def test_usd_identical_trees_share_one_instanced_prototype(clump_motion, tmp_path, shader_definitions):
+    """Three copies of one tree: their mesh data is stored once (one
+    prototype), each tree an instance with its own placement and animation,
+    posed as the simulation."""
+    from pxr import Sdf, Usd, UsdGeom, UsdSkel
+
+    p = tmp_path / "clump.usdc"
+    res = export(clump_motion, p, GltfOptions())
+    assert res.stats.n_trees == 3 and res.stats.n_individuals == 1
+    _compliant(p)
+    layer = Sdf.Layer.FindOrOpen(str(p))
+    with_points = []
+    layer.Traverse(Sdf.Path.absoluteRootPath,
+                   lambda path: with_points.append(path) if path.IsPropertyPath() and path.name == "points" else None)
+    assert len(with_points) == 2, with_points  # one bark and one leaf mesh, for three trees
+    stage = Usd.Stage.Open(str(p))
+    assert len(stage.GetPrototypes()) == 1
+    meshes = [q for q in stage.Traverse(Usd.TraverseInstanceProxies()) if q.IsA(UsdGeom.Mesh)]
+    assert len(meshes) == 6 and all(q.IsInstanceProxy() for q in meshes)
+    anims = set()
+    for k in range(3):
+        tree = stage.GetPrimAtPath(f"/clump/Tree_{k}")
+        assert tree.IsInstance() and tree.IsA(UsdSkel.Root)
+        anims.add(str(UsdSkel.BindingAPI(tree).GetAnimationSourceRel().GetTargets()[0]))
+        worst, far, n = _pose_error(stage, clump_motion, k)
+        assert n > 0 and worst < 1e-4 and far < 1e-5, (k, worst, far)
+    assert len(anims) == 3  # each tree sways in its own wind
 
 
 # ---------------------------------------------------------------------------
