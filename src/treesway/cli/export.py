@@ -9,6 +9,7 @@ and pygltflib load when the command runs.
 from __future__ import annotations
 
 import argparse
+import os
 
 from treesway.cli import options
 
@@ -206,6 +207,14 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {what}{st.keyframes_kept} of {st.keyframes_total} joint keyframes kept "
                   f"(tolerance {gopt.keyframe_tolerance_m:g} m); the joint budget alone: RMS "
                   f"{st.joint_budget_error_rms_cm:.2f} cm, max {st.joint_budget_error_max_cm:.2f} cm")
+    if st is not None and hasattr(st, "n_individuals"):
+        from treesway.export.usd import texture_folder
+
+        inst = (f"{st.n_trees} trees as instances of {st.n_individuals} "
+                f"individual{'s' if st.n_individuals != 1 else ''}, " if st.n_trees > 1 else "")
+        where = ("inside the package" if ext == ".usdz" else
+                 f"in {validate.printable(texture_folder(path))}{os.sep}")
+        print(f"  {inst}materials: UsdPreviewSurface, textures {where}")
     if st is not None and not args.quiet and hasattr(st, "n_leaf_nodes"):
         if st.n_leaves:
             where = (f"{st.n_leaf_nodes} cluster meshes" if st.rig == "nodes" else
