@@ -129,3 +129,47 @@ def test_full_sways_in_the_atmospheric_wind(small):
         tips[model] = sim.state.tip.copy()
         assert np.abs(tips[model] - rest).max() > 1e-3
     assert not np.allclose(tips["atmospheric"], tips["paper"])
+
+
+def test_planes_weathervane_and_reconfigure():
+    """full: a plane keeps its rest orientation to the flow as its branch
+    bends (the paper's turns with the branch: edge-on at rest, bent 22 degrees,
+    its drag grows by 70 %), and its drag is ``q S R C_D`` with
+    ``R = (1 + V^2 / V_r^2)^(v / 2)``."""
+    from tests.conftest import one_branch
+
+    from treesway.dynamics.coefficients import PlateCoefficients
+
+    m = one_branch(with_plane=True, area=0.1)
+    speed = 8.0
+    drag = {}
+    for model in ("paper", "full"):
+        for bent in (0.0, 0.2):
+            sim = Simulator(m, WindField(WindParams(speed=speed, turbulence=0.0)),
+                            _full(model=model, wood_drag_cd=0.0, lift=False))
+            sim.state.u[0] = (bent, 0.0)  # bent downwind: in paper the plane turns toward the flow
+            kernels.kinematics(sim.packed.branches, sim.state.arrays())
+            sim.step(1e-4)
+            drag[model, bent] = float(np.linalg.norm(sim.state.load[0]))
+    assert drag["paper", 0.2] > 1.5 * drag["paper", 0.0]
+    assert drag["full", 0.2] == pytest.approx(drag["full", 0.0], rel=1e-3)
+    p = DynamicsParams()
+    r = (1 + (speed / p.reconfig_speed) ** 2) ** (p.vogel_exponent / 2)  # a tree of no species: the params'
+    cd0 = PlateCoefficients().cd_min
+    assert drag["full", 0.0] == pytest.approx(0.5 * p.air_density * speed**2 * 0.1 * r * cd0, rel=1e-3)
+
+
+def test_base_moment_grows_as_in_the_field():
+    """The trunk-base moment in a steady wind, ``M ~ U^n`` over 3-10 m/s: the
+    leafy broadleaf in full inside the field's 1.5-1.8 (measured 1.78; paper
+    2.19: its planes turn face-on as the branches bend), the leafless one
+    steeper (measured 2.01; field 1.85-2.05)."""
+    from treesway.analysis.reconfiguration import moment_exponent
+    from treesway.trees import make_tree
+
+    p = DynamicsParams(model="full", collisions=False)
+    leafy, _ = moment_exponent(make_tree("broadleaf"), p)
+    leafless, _ = moment_exponent(make_tree("broadleaf-leafless"), p)
+    assert 1.5 <= leafy <= 1.8
+    assert leafless > leafy + 0.1
+    assert 1.85 <= leafless <= 2.05

@@ -780,6 +780,8 @@ class Bodies(NamedTuple):
     rvec: np.ndarray  # (n, 3) rest base minus the parent's rest base, m (0 for a root)
     stiffness: np.ndarray  # (n,) k, N/m
     damping: np.ndarray  # (n,) structural c, N s/m
+    normal: np.ndarray  # (m, 3) each packed plane's unit normal in the world at rest (weathervaning)
+    reconfig: np.ndarray  # (n, 2) the crown's reconfiguration: 1 / V_r^2 (s^2/m^2) and v / 2 of its tree
 
 
 class Factors(NamedTuple):
@@ -1057,28 +1059,31 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     hx = rx * inv
                     hy = ry * inv
                     hz = rz * inv
-                    q0 = 0.5 * prm.rho * speed * speed  # Eq. 11
-                    if speed > prm.reconfig_speed:
-                        q0 *= (speed / prm.reconfig_speed) ** prm.vogel
+                    # reconfiguration (docs/physics.md, the full model): the cluster's
+                    # area and its angle to the flow both fall by R = (1 + V^2 / V_r^2)^(v / 2)
+                    rc = math.exp(bd.reconfig[i, 1] * math.log(1.0 + speed * speed * bd.reconfig[i, 0]))
+                    q0 = 0.5 * prm.rho * speed * speed * rc  # Eq. 11, on the area S R
                     drag = 0.0
                     fx = 0.0
                     fy = 0.0
                     fz = 0.0
                     for j in range(j_lo, j_hi):
-                        nx = (st.rot[i, 0, 0] * pl.normal[j, 0] + st.rot[i, 0, 1] * pl.normal[j, 1]
-                              + st.rot[i, 0, 2] * pl.normal[j, 2])
-                        ny = (st.rot[i, 1, 0] * pl.normal[j, 0] + st.rot[i, 1, 1] * pl.normal[j, 1]
-                              + st.rot[i, 1, 2] * pl.normal[j, 2])
-                        nz = (st.rot[i, 2, 0] * pl.normal[j, 0] + st.rot[i, 2, 1] * pl.normal[j, 1]
-                              + st.rot[i, 2, 2] * pl.normal[j, 2])
-                        sa = min(max(nx * hx + ny * hy + nz * hz, -1.0), 1.0)
+                        # weathervaning: the plane keeps its rest orientation in the world
+                        # (it does not turn face-on as the branch bends) ...
+                        nx = bd.normal[j, 0]
+                        ny = bd.normal[j, 1]
+                        nz = bd.normal[j, 2]
+                        sr = min(max(nx * hx + ny * hy + nz * hz, -1.0), 1.0)
+                        # ... and turns toward edge-on as it folds: sin(alpha) R
+                        sa = sr * rc
                         q = q0 * pl.area[j]
                         drag += q * _lookup(prm.cd, sa)
                         if prm.lift:
+                            # along the rest plane's lift direction N - s W_hat
                             g = q * _lookup(prm.cl_cos, sa)
-                            fx += g * (nx - sa * hx)
-                            fy += g * (ny - sa * hy)
-                            fz += g * (nz - sa * hz)
+                            fx += g * (nx - sr * hx)
+                            fy += g * (ny - sr * hy)
+                            fz += g * (nz - sr * hz)
                     lx += drag * hx + fx
                     ly += drag * hy + fy
                     lz += drag * hz + fz

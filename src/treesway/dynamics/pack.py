@@ -17,6 +17,7 @@ from treesway.dynamics import kernels
 from treesway.dynamics.coefficients import Coefficients
 from treesway.model import TreeModel
 from treesway.trees.modes import body_inertia, joint_axes
+from treesway.trees.species import SPECIES
 from treesway.wind import WindField
 
 from .params import DynamicsParams
@@ -111,20 +112,44 @@ def pack(model: TreeModel, params: DynamicsParams) -> Packed:
     limit = ground_swing_limit(model, params.trunk_swing_limit_deg, params.ground_margin)
     branches = pack_branches(model, params.wood_drag_cd, params.air_density, limit)
     return Packed(branches=branches, planes=planes, params=kp, plane_order=order,
-                  bodies=pack_bodies(model) if params.model == "full" else None)
+                  bodies=pack_bodies(model, params, order) if params.model == "full" else None)
 
 
-def pack_bodies(model: TreeModel) -> kernels.Bodies:
+def crown_reconfiguration(model: TreeModel, params: DynamicsParams) -> F64:
+    """(n_tree, 2) ``(V_r, v)`` of each tree's crown reconfiguration in the
+    ``full`` model: its species' (:attr:`treesway.trees.species.Species.reconfiguration`,
+    by ``tree_name``, ``-leafless`` or not), else ``params.reconfig_speed``
+    and ``params.vogel_exponent``."""
+    out = np.empty((model.n_tree, 2))
+    for t, name in enumerate(model.tree_name):
+        sp = SPECIES.get(str(name).removesuffix("-leafless"))
+        out[t] = sp.reconfiguration if sp is not None else (params.reconfig_speed, params.vogel_exponent)
+    return out
+
+
+def pack_bodies(model: TreeModel, params: DynamicsParams | None = None, order: I32 | None = None) -> kernels.Bodies:
     """The ``full`` model's static inputs: each branch's body inertia and
     joint axes at rest (:mod:`treesway.trees.modes`, the same as the
-    eigen-solve's), its base relative to its parent's, stiffness and damping."""
+    eigen-solve's), its base relative to its parent's, stiffness and damping;
+    each plane's normal in the world at rest (planes in ``order``, as
+    :func:`pack` sorts them) and each branch's crown reconfiguration
+    (:func:`crown_reconfiguration`)."""
+    params = params or DynamicsParams()
+    if order is None:
+        order = np.argsort(model.plane_branch, kind="stable").astype(np.int32)
     par = model.branch_parent
     rvec = np.zeros((model.n_branch, 3))
     has = par >= 0
     rvec[has] = model.branch_base[has] - model.branch_base[par[has]]
+    pb = model.plane_branch[order]
+    normal = np.einsum("mij,mj->mi", model.branch_frame[pb], model.plane_normal[order])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    rc = crown_reconfiguration(model, params)[model.branch_tree]
+    reconfig = np.stack([1.0 / rc[:, 0] ** 2, 0.5 * rc[:, 1]], axis=1)
     return kernels.Bodies(inertia=np.ascontiguousarray(body_inertia(model)),
                           axes=np.ascontiguousarray(joint_axes(model)), rvec=rvec,
-                          stiffness=model.branch_stiffness, damping=model.branch_damping)
+                          stiffness=model.branch_stiffness, damping=model.branch_damping,
+                          normal=np.ascontiguousarray(normal), reconfig=np.ascontiguousarray(reconfig))
 
 
 def wind_frame(field: WindField, t0: float, t1: float) -> kernels.Wind:

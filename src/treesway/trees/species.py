@@ -79,6 +79,11 @@ class Species:
         relation: which published relation the bands come from.
         leaf_tint, bark: leaf and bark albedo for the renderer (linear RGB;
             bark None: the renderer's default brown).
+        reconfiguration: ``(V_r, v)`` of the crown's reconfiguration in the
+            ``full`` model: a leaf cluster's area and its angle to the flow
+            fall by ``R = (1 + (V / V_r)^2)^(v / 2)``, ``(V / V_r)^v`` above
+            ``V_r`` (m/s; docs/physics.md, section 3).
+        reconfiguration_source: where ``reconfiguration`` comes from.
     """
 
     name: str
@@ -93,6 +98,8 @@ class Species:
     relation: str
     leaf_tint: tuple[float, float, float] = (0.10, 0.24, 0.035)
     bark: tuple[float, float, float] | None = None
+    reconfiguration: tuple[float, float] = (2.0, -0.55)
+    reconfiguration_source: str = ""
 
     def generator_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`TreeParams` (materials as a Materials)."""
@@ -106,6 +113,11 @@ WOOD_HB = "Wood Handbook (USDA FPL)"
 CANNELL = "living branches with bark 0.7-4.6 GPa, trunks 2.4-7.5 GPa (Cannell & Morgan 1987)"
 CALIBRATED = "calibrated: puts the frequencies in the band (see docs/species.md)"
 SHAPE = "ours: the shape (checked in the picture)"
+RECONFIG_ONSET = "crowns begin to streamline from about 2 m/s (Barois & de Langre 2013)"
+VOLLSINGER = ("hardwood crowns in a wind tunnel keep 20-37 % of their frontal area at 20 m/s, C_D falling "
+              "toward 0.15-0.22 (Vollsinger et al. 2005)")
+RUDNICKI = ("conifer crowns lose 36-54 % of their frontal area by 20 m/s and C_D falls to 0.22-0.47 "
+            "(Rudnicki et al. 2004)")
 
 _CONIFER_SIZE = (15.0, 0.225)
 _CONIFER_SWAY = conifer_band(*_CONIFER_SIZE)
@@ -161,6 +173,10 @@ SPECIES: dict[str, Species] = {
         relation=f"f = {MILNE_SLOPE:.0f} m/s x DBH/H^2 +- {CONIFER_SPREAD:.0%} (Moore & Maguire 2004 form, "
                  "Milne 1991 Sitka spruce)",
         leaf_tint=(0.016, 0.05, 0.028), bark=(0.15, 0.095, 0.07),
+        reconfiguration=(2.0, -0.7),
+        reconfiguration_source=RECONFIG_ONSET + "; " + RUDNICKI + ": area and C_D together about 0.2 of the "
+                               "still crown's drag per dynamic pressure at 20 m/s, v = -0.7 (the model's "
+                               "sprays lie edge-on already at rest, so R carries the C_D fall too)",
     ),
     "broadleaf": Species(
         name="broadleaf", common="sycamore maple", latin="Acer pseudoplatanus",
@@ -186,6 +202,9 @@ SPECIES: dict[str, Species] = {
         ),
         size=(17.0, 0.30), sway_band_hz=BROADLEAF_SWAY_HZ, limb_band_hz=limb_band(BROADLEAF_SWAY_HZ),
         relation="temperate broadleaves 12-25 m: 0.17-0.26 Hz, size-independent (Jackson et al. 2019 field data)",
+        reconfiguration=(2.0, -0.55),
+        reconfiguration_source=RECONFIG_ONSET + "; " + VOLLSINGER + " (bigleaf maple among them): 28 % at "
+                               "20 m/s, v = -0.55",
     ),
     "birch": Species(
         name="birch", common="silver birch", latin="Betula pendula",
@@ -214,6 +233,9 @@ SPECIES: dict[str, Species] = {
         relation="temperate broadleaves 12-25 m: 0.17-0.26 Hz; the four birches 0.19-0.26 Hz "
                  "(Jackson et al. 2019 field data)",
         leaf_tint=(0.12, 0.27, 0.04), bark=(0.62, 0.60, 0.55),
+        reconfiguration=(2.0, -0.65),
+        reconfiguration_source=RECONFIG_ONSET + "; " + VOLLSINGER + " (paper birch among them): small "
+                               "leaves on pendulous twigs, the lower end, 22 % at 20 m/s, v = -0.65",
     ),
     "sapling": Species(
         name="sapling", common="young broadleaf", latin="",
@@ -229,6 +251,8 @@ SPECIES: dict[str, Species] = {
         ),
         size=(4.0, 0.056), sway_band_hz=_SAPLING_SWAY, limb_band_hz=limb_band(_SAPLING_SWAY),
         relation="4-year-old saplings sway at 0.6-0.8 Hz (maritime pine, Sellier & Fourcaud 2005); widened",
+        reconfiguration=(2.0, -0.55),
+        reconfiguration_source=RECONFIG_ONSET + "; " + VOLLSINGER + ": the broadleaf's 28 % at 20 m/s",
     ),
     "beech": Species(
         name="beech", common="European beech", latin="Fagus sylvatica",
@@ -255,6 +279,9 @@ SPECIES: dict[str, Species] = {
         size=(18.0, 0.39), sway_band_hz=BROADLEAF_SWAY_HZ, limb_band_hz=limb_band(BROADLEAF_SWAY_HZ),
         relation="temperate broadleaves 12-25 m: 0.17-0.26 Hz (Jackson et al. 2019 field data)",
         leaf_tint=(0.075, 0.2, 0.03), bark=(0.3, 0.3, 0.28),
+        reconfiguration=(2.0, -0.55),
+        reconfiguration_source=RECONFIG_ONSET + "; " + VOLLSINGER + " (no beech among them): the middle, "
+                               "28 % at 20 m/s, v = -0.55",
     ),
 }
 """The species presets, by name."""
