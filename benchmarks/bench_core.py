@@ -8,7 +8,8 @@ figure is the best of several interleaved runs):
 
 1. one ``paper`` tree, branch dynamics only: sub-steps/s, real-time factor at
    1/30 s frames, and the frozen kernel's sub-steps/s that this real-time factor
-   equals; the spring method; a plain level-by-level numpy sub-step;
+   equals; the ``full`` model (whole-tree dynamics) beside it, as the ratio of a
+   sub-step's cost; the spring method; a plain level-by-level numpy sub-step;
 2. leaf transforms of the paper tree (16,380 leaves) and of 100 of them;
 3. forests of 100 and 1,000 paper trees (``model.forest``): the whole
    ``simulate`` run (``cli.run_summary``: dynamics and tip statistics), without
@@ -145,10 +146,13 @@ def section_paper(frames: int, dt: float) -> None:
     base.step(dt)
     lib = Simulator(paper, wind, DYNAMICS_ONLY)
     lib.step(dt)
-    sps_b, sps_l = 0.0, 0.0
+    full = Simulator(paper, wind, DynamicsParams(model="full", collisions=False))
+    full.step(dt)
+    sps_b, sps_l, sps_f = 0.0, 0.0, 0.0
     for _ in range(4):  # interleaved
         sps_b = max(sps_b, best_rate(base, frames, dt, reps=1))
         sps_l = max(sps_l, best_rate(lib, frames, dt, reps=1))
+        sps_f = max(sps_f, best_rate(full, frames, dt, reps=1))
     n_b, h_b = base.substeps(dt)
     n_l, h_l = lib.substeps(dt)
     rt_b, rt_l = sps_b * h_b, sps_l * h_l
@@ -158,6 +162,9 @@ def section_paper(frames: int, dt: float) -> None:
     print(f"  library        {sps_l:9.0f} sub-steps/s ({n_l} of {h_l * 1e3:.2f} ms a frame): {rt_l:6.1f}x real time"
           f" = {rt_l / h_b:,.0f} frozen sub-steps/s equivalent; {rt_l / rt_b:.2f}x the frozen kernel"
           f"   goals >= 64x, >= 13,000")
+    n_f, h_f = full.substeps(dt)
+    print(f"  full model     {sps_f:9.0f} sub-steps/s ({n_f} of {h_f * 1e3:.2f} ms a frame): {sps_f * h_f:6.1f}x real "
+          f"time; a sub-step {sps_l / sps_f:.2f}x the library's (paper model)   goal <= 1.5x")
     touch = Simulator(paper, wind, DynamicsParams())
     touch.step(dt)
     sps_c = best_rate(touch, frames, dt)

@@ -886,17 +886,22 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     n_sub = plan.n_sub[t]
     h = plan.h[t]
     nb = e - s
-    carried = np.empty((nb, 6))  # load (N) and its moment about the present base (N m)
-    aux = np.empty((nb, 5))  # own aerodynamic J, row-major 2x2, N s/m; own planes' drag / speed, N s/m
+    # the tree's work arrays, one row of 48 per branch (locality), each written before it is read
+    wk = np.empty((nb, 54))
+    # wk[:, 0:6] carried: load (N) and its moment about the present base (N m)
+    # wk[:, 6:11] aux: own aerodynamic J, row-major 2x2, N s/m; own planes' drag / speed, N s/m
     # the planes' drag damping of each strict subtree (isotropic kappa = drag / speed
     # at each tip): sum kappa, sum kappa x, sum kappa x x^T (xx, xy, xz, yy, yz, zz),
     # x from the tree's root base
-    dmp = np.zeros((nb, 10))
-    pa = np.zeros((nb, 6))  # articulated bias of the subtree, at the rest base
-    bb = np.zeros((nb, 2))  # b - S^T p^A
-    dinv = np.zeros((nb, 4))  # D~^-1, row-major
-    acc = np.zeros((nb, 6))  # spatial acceleration of the sub-step (rest axes), at the rest base
-    vel = np.zeros((nb, 6))  # world angular velocity and base velocity, present pose
+    # (each written before it is read: np.empty, no clearing of ~0.3 MB a frame)
+    # wk[:, 11:21] dmp:
+    # wk[:, 21:27] pa: articulated bias of the subtree, at the rest base
+    # wk[:, 27:29] bb: b - S^T p^A
+    # wk[:, 29:33] dinv: D~^-1, row-major
+    # wk[:, 33:39] acc: spatial acceleration of the sub-step (rest axes), at the rest base
+    # wk[:, 39:45] vel: world angular velocity and base velocity, present pose
+    # wk[:, 45:48] tv: the ancestors' part of the tip's world velocity
+    # wk[:, 48:54] the present joint axes (a x e_x) / L, (a x e_z) / L, 1/m
     if wind.model == 1:
         if sample0:
             _sample_tips_atmos(wind, t0, st.tip, s, e, scr.wind0)
@@ -906,6 +911,7 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
             _sample_tips(wind, t0, wind.mean0, st.tip, s, e, scr.wind0)
         _sample_tips(wind, t0 + n_sub * h, wind.mean1, st.tip, s, e, scr.wind1)
     n_pass = n_sub + 1
+    tm = prm.cd.shape[0] - 1  # the coefficient tables' last index (cd and cl_cos: the same size)
     k = 0
     while k < n_pass:
         frac = (k + 0.5) / n_sub
@@ -918,33 +924,33 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
             if k > 0:
                 if held:
                     for c in range(6):
-                        acc[li, c] = 0.0
+                        wk[li, 33 + c] = 0.0
                 else:
                     # -- the base's acceleration (the parent's, moved to this base)
                     if p >= 0:
-                        a0 = acc[lp, 0]
-                        a1 = acc[lp, 1]
-                        a2 = acc[lp, 2]
+                        a0 = wk[lp, 33]
+                        a1 = wk[lp, 34]
+                        a2 = wk[lp, 35]
                         rx = bd.rvec[i, 0]
                         ry = bd.rvec[i, 1]
                         rz = bd.rvec[i, 2]
-                        a3 = acc[lp, 3] + a1 * rz - a2 * ry
-                        a4 = acc[lp, 4] + a2 * rx - a0 * rz
-                        a5 = acc[lp, 5] + a0 * ry - a1 * rx
+                        a3 = wk[lp, 36] + a1 * rz - a2 * ry
+                        a4 = wk[lp, 37] + a2 * rx - a0 * rz
+                        a5 = wk[lp, 38] + a0 * ry - a1 * rx
                     else:
                         a0 = a1 = a2 = a3 = a4 = a5 = 0.0
-                    t0_ = bb[li, 0] - (fac.U[i, 0, 0] * a0 + fac.U[i, 1, 0] * a1 + fac.U[i, 2, 0] * a2
+                    t0_ = wk[li, 27] - (fac.U[i, 0, 0] * a0 + fac.U[i, 1, 0] * a1 + fac.U[i, 2, 0] * a2
                                        + fac.U[i, 3, 0] * a3 + fac.U[i, 4, 0] * a4 + fac.U[i, 5, 0] * a5)
-                    t1_ = bb[li, 1] - (fac.U[i, 0, 1] * a0 + fac.U[i, 1, 1] * a1 + fac.U[i, 2, 1] * a2
+                    t1_ = wk[li, 28] - (fac.U[i, 0, 1] * a0 + fac.U[i, 1, 1] * a1 + fac.U[i, 2, 1] * a2
                                        + fac.U[i, 3, 1] * a3 + fac.U[i, 4, 1] * a4 + fac.U[i, 5, 1] * a5)
-                    w0 = dinv[li, 0] * t0_ + dinv[li, 1] * t1_
-                    w1 = dinv[li, 2] * t0_ + dinv[li, 3] * t1_
-                    acc[li, 0] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
-                    acc[li, 1] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
-                    acc[li, 2] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
-                    acc[li, 3] = a3
-                    acc[li, 4] = a4
-                    acc[li, 5] = a5
+                    w0 = wk[li, 29] * t0_ + wk[li, 30] * t1_
+                    w1 = wk[li, 31] * t0_ + wk[li, 32] * t1_
+                    wk[li, 33] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                    wk[li, 34] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                    wk[li, 35] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
+                    wk[li, 36] = a3
+                    wk[li, 37] = a4
+                    wk[li, 38] = a5
                     # -- implicit midpoint: v1 = v0 + h w, u1 = u0 + h (v0 + v1) / 2
                     vx0 = st.v[i, 0]
                     vz0 = st.v[i, 1]
@@ -967,9 +973,9 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                                 vz -= vr * uz / lim
                             w0 = (vx - vx0) / h
                             w1 = (vz - vz0) / h
-                            acc[li, 0] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
-                            acc[li, 1] = bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
-                            acc[li, 2] = bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
+                            wk[li, 33] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                            wk[li, 34] = bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                            wk[li, 35] = bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
                     if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
                         bad = True
                     st.u[i, 0] = ux
@@ -994,15 +1000,15 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 length = br.length[i]
                 # -- world velocity: the parent's angular velocity and base velocity moved here
                 if p >= 0:
-                    ox = vel[lp, 0]
-                    oy = vel[lp, 1]
-                    oz = vel[lp, 2]
+                    ox = wk[lp, 39]
+                    oy = wk[lp, 40]
+                    oz = wk[lp, 41]
                     dx_ = st.pos[i, 0] - st.pos[p, 0]
                     dy_ = st.pos[i, 1] - st.pos[p, 1]
                     dz_ = st.pos[i, 2] - st.pos[p, 2]
-                    bvx = vel[lp, 3] + oy * dz_ - oz * dy_
-                    bvy = vel[lp, 4] + oz * dx_ - ox * dz_
-                    bvz = vel[lp, 5] + ox * dy_ - oy * dx_
+                    bvx = wk[lp, 42] + oy * dz_ - oz * dy_
+                    bvy = wk[lp, 43] + oz * dx_ - ox * dz_
+                    bvz = wk[lp, 44] + ox * dy_ - oy * dx_
                 else:
                     ox = oy = oz = bvx = bvy = bvz = 0.0
                 # the ancestors' part of the tip's velocity
@@ -1018,14 +1024,54 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     vx = 0.0
                     vz = 0.0
                 il = 1.0 / length
-                # own joint: angular velocity (a x e) v / L
-                vel[li, 0] = ox + ((ay * e0z - az * e0y) * vx + (ay * e1z - az * e1y) * vz) * il
-                vel[li, 1] = oy + ((az * e0x - ax * e0z) * vx + (az * e1x - ax * e1z) * vz) * il
-                vel[li, 2] = oz + ((ax * e0y - ay * e0x) * vx + (ax * e1y - ay * e1x) * vz) * il
-                vel[li, 3] = bvx
-                vel[li, 4] = bvy
-                vel[li, 5] = bvz
-                # -- own forces: the paper's, in the air velocity relative to the world velocity
+                # own joint: the present axes (a x e) / L, angular velocity (a x e) v / L
+                w0x = (ay * e0z - az * e0y) * il
+                w0y = (az * e0x - ax * e0z) * il
+                w0z = (ax * e0y - ay * e0x) * il
+                w1x = (ay * e1z - az * e1y) * il
+                w1y = (az * e1x - ax * e1z) * il
+                w1z = (ax * e1y - ay * e1x) * il
+                wk[li, 48] = w0x
+                wk[li, 49] = w0y
+                wk[li, 50] = w0z
+                wk[li, 51] = w1x
+                wk[li, 52] = w1y
+                wk[li, 53] = w1z
+                wk[li, 39] = ox + w0x * vx + w1x * vz
+                wk[li, 40] = oy + w0y * vx + w1y * vz
+                wk[li, 41] = oz + w0z * vx + w1z * vz
+                wk[li, 42] = bvx
+                wk[li, 43] = bvy
+                wk[li, 44] = bvz
+                wk[li, 45] = avx
+                wk[li, 46] = avy
+                wk[li, 47] = avz
+        if k < n_sub:
+            # -- own forces, a pass of its own: nothing here depends on another
+            #    branch, so the core overlaps the branches' long chains
+            for i in range(s, e):
+                li = i - s
+                e0x = st.ex[i, 0]
+                e0y = st.ex[i, 1]
+                e0z = st.ex[i, 2]
+                e1x = st.ez[i, 0]
+                e1y = st.ez[i, 1]
+                e1z = st.ez[i, 2]
+                ax = st.rot[i, 0, 1]
+                ay = st.rot[i, 1, 1]
+                az = st.rot[i, 2, 1]
+                tx_ = st.tip[i, 0] - st.pos[i, 0]
+                ty_ = st.tip[i, 1] - st.pos[i, 1]
+                tz_ = st.tip[i, 2] - st.pos[i, 2]
+                vx = st.v[i, 0]
+                vz = st.v[i, 1]
+                if prm.fixed_roots and br.parent[i] < 0:
+                    vx = 0.0
+                    vz = 0.0
+                avx = wk[li, 45]
+                avy = wk[li, 46]
+                avz = wk[li, 47]
+                # the paper's forces, in the air velocity relative to the world velocity
                 wx = scr.wind0[i, 0] + frac * (scr.wind1[i, 0] - scr.wind0[i, 0])
                 wy = scr.wind0[i, 1] + frac * (scr.wind1[i, 1] - scr.wind0[i, 1])
                 wz = scr.wind0[i, 2] + frac * (scr.wind1[i, 2] - scr.wind0[i, 2])
@@ -1053,16 +1099,18 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 j10 = j01
                 j_lo = br.plane_start[i]
                 j_hi = br.plane_start[i + 1]
-                speed = math.sqrt(rx * rx + ry * ry + rz * rz) if j_hi > j_lo else 0.0
-                if speed > 1e-9:
+                sp2 = rx * rx + ry * ry + rz * rz if j_hi > j_lo else 0.0
+                if sp2 > 1e-18:
+                    # reconfiguration (docs/physics.md, the full model): the cluster's
+                    # area and its angle to the flow both fall by R = (1 + V^2 / V_r^2)^(v / 2)
+                    # (from V^2: a chain beside the square root's)
+                    rc = math.exp(bd.reconfig[i, 1] * math.log(1.0 + sp2 * bd.reconfig[i, 0]))
+                    speed = math.sqrt(sp2)
                     inv = 1.0 / speed
                     hx = rx * inv
                     hy = ry * inv
                     hz = rz * inv
-                    # reconfiguration (docs/physics.md, the full model): the cluster's
-                    # area and its angle to the flow both fall by R = (1 + V^2 / V_r^2)^(v / 2)
-                    rc = math.exp(bd.reconfig[i, 1] * math.log(1.0 + speed * speed * bd.reconfig[i, 0]))
-                    q0 = 0.5 * prm.rho * speed * speed * rc  # Eq. 11, on the area S R
+                    q0 = 0.5 * prm.rho * sp2 * rc  # Eq. 11, on the area S R
                     drag = 0.0
                     fx = 0.0
                     fy = 0.0
@@ -1077,10 +1125,14 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                         # ... and turns toward edge-on as it folds: sin(alpha) R
                         sa = sr * rc
                         q = q0 * pl.area[j]
-                        drag += q * _lookup(prm.cd, sa)
+                        # _lookup of both tables (the same size) at one index
+                        xt = min(max((sa + 1.0) * 0.5 * tm, 0.0), tm - 1e-9)
+                        jt = int(xt)
+                        wt = xt - jt
+                        drag += q * (prm.cd[jt] * (1.0 - wt) + prm.cd[jt + 1] * wt)
                         if prm.lift:
                             # along the rest plane's lift direction N - s W_hat
-                            g = q * _lookup(prm.cl_cos, sa)
+                            g = q * (prm.cl_cos[jt] * (1.0 - wt) + prm.cl_cos[jt + 1] * wt)
                             fx += g * (nx - sr * hx)
                             fy += g * (ny - sr * hy)
                             fz += g * (nz - sr * hz)
@@ -1097,27 +1149,27 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     j11 -= kd
                     j01 -= al
                     j10 += al
-                    aux[li, 4] = kd
+                    wk[li, 10] = kd
                 else:
-                    aux[li, 4] = 0.0
+                    wk[li, 10] = 0.0
                 # tip loads at the tip, the wood at mid-length: force and moment about the base
-                carried[li, 0] = lx + dx
-                carried[li, 1] = ly + dy
-                carried[li, 2] = lz + dz
+                wk[li, 0] = lx + dx
+                wk[li, 1] = ly + dy
+                wk[li, 2] = lz + dz
                 gx = lx + 0.5 * dx
                 gy = ly + 0.5 * dy
                 gz = lz + 0.5 * dz
-                carried[li, 3] = ty_ * gz - tz_ * gy
-                carried[li, 4] = tz_ * gx - tx_ * gz
-                carried[li, 5] = tx_ * gy - ty_ * gx
-                aux[li, 0] = j00
-                aux[li, 1] = j01
-                aux[li, 2] = j10
-                aux[li, 3] = j11
+                wk[li, 3] = ty_ * gz - tz_ * gy
+                wk[li, 4] = tz_ * gx - tx_ * gz
+                wk[li, 5] = tx_ * gy - ty_ * gx
+                wk[li, 6] = j00
+                wk[li, 7] = j01
+                wk[li, 8] = j10
+                wk[li, 9] = j11
                 for c in range(6):
-                    pa[li, c] = 0.0
+                    wk[li, 21 + c] = 0.0
                 for c in range(10):
-                    dmp[li, c] = 0.0
+                    wk[li, 11 + c] = 0.0
                 if k == n_sub - 1:
                     st.wind_at[i, 0] = wx
                     st.wind_at[i, 1] = wy
@@ -1135,64 +1187,62 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
             for i in range(e - 1, s - 1, -1):  # tips -> trunk: loads, moments and the articulated bias
                 p = br.parent[i]
                 li = i - s
-                fx = carried[li, 0]
-                fy = carried[li, 1]
-                fz = carried[li, 2]
+                fx = wk[li, 0]
+                fy = wk[li, 1]
+                fz = wk[li, 2]
                 if p >= 0:
                     lp = p - s
                     dx_ = st.pos[i, 0] - st.pos[p, 0]
                     dy_ = st.pos[i, 1] - st.pos[p, 1]
                     dz_ = st.pos[i, 2] - st.pos[p, 2]
-                    carried[lp, 0] += fx
-                    carried[lp, 1] += fy
-                    carried[lp, 2] += fz
-                    carried[lp, 3] += carried[li, 3] + dy_ * fz - dz_ * fy
-                    carried[lp, 4] += carried[li, 4] + dz_ * fx - dx_ * fz
-                    carried[lp, 5] += carried[li, 5] + dx_ * fy - dy_ * fx
+                    wk[lp, 0] += fx
+                    wk[lp, 1] += fy
+                    wk[lp, 2] += fz
+                    wk[lp, 3] += wk[li, 3] + dy_ * fz - dz_ * fy
+                    wk[lp, 4] += wk[li, 4] + dz_ * fx - dx_ * fz
+                    wk[lp, 5] += wk[li, 5] + dx_ * fy - dy_ * fx
                 if p >= 0:
                     # this branch's planes and its subtree's, for the parent
-                    kd = aux[li, 4]
+                    kd = wk[li, 10]
                     r0 = br.tree_start[t]
                     x0 = st.tip[i, 0] - st.pos[r0, 0]
                     x1 = st.tip[i, 1] - st.pos[r0, 1]
                     x2 = st.tip[i, 2] - st.pos[r0, 2]
                     lp = p - s
-                    dmp[lp, 0] += dmp[li, 0] + kd
-                    dmp[lp, 1] += dmp[li, 1] + kd * x0
-                    dmp[lp, 2] += dmp[li, 2] + kd * x1
-                    dmp[lp, 3] += dmp[li, 3] + kd * x2
-                    dmp[lp, 4] += dmp[li, 4] + kd * x0 * x0
-                    dmp[lp, 5] += dmp[li, 5] + kd * x0 * x1
-                    dmp[lp, 6] += dmp[li, 6] + kd * x0 * x2
-                    dmp[lp, 7] += dmp[li, 7] + kd * x1 * x1
-                    dmp[lp, 8] += dmp[li, 8] + kd * x1 * x2
-                    dmp[lp, 9] += dmp[li, 9] + kd * x2 * x2
+                    wk[lp, 11] += wk[li, 11] + kd
+                    wk[lp, 12] += wk[li, 12] + kd * x0
+                    wk[lp, 13] += wk[li, 13] + kd * x1
+                    wk[lp, 14] += wk[li, 14] + kd * x2
+                    wk[lp, 15] += wk[li, 15] + kd * x0 * x0
+                    wk[lp, 16] += wk[li, 16] + kd * x0 * x1
+                    wk[lp, 17] += wk[li, 17] + kd * x0 * x2
+                    wk[lp, 18] += wk[li, 18] + kd * x1 * x1
+                    wk[lp, 19] += wk[li, 19] + kd * x1 * x2
+                    wk[lp, 20] += wk[li, 20] + kd * x2 * x2
                 if prm.fixed_roots and p < 0:
                     continue
                 # generalised force of the carried moment on the joint axes (a x e) / L, present pose
-                ax = st.rot[i, 0, 1]
-                ay = st.rot[i, 1, 1]
-                az = st.rot[i, 2, 1]
-                mx = carried[li, 3]
-                my = carried[li, 4]
-                mz = carried[li, 5]
-                il = 1.0 / br.length[i]
-                # (a x e) . m = e . (m x a)
-                cx = (my * az - mz * ay) * il
-                cy = (mz * ax - mx * az) * il
-                cz = (mx * ay - my * ax) * il
-                q0 = st.ex[i, 0] * cx + st.ex[i, 1] * cy + st.ex[i, 2] * cz
-                q1 = st.ez[i, 0] * cx + st.ez[i, 1] * cy + st.ez[i, 2] * cz
+                mx = wk[li, 3]
+                my = wk[li, 4]
+                mz = wk[li, 5]
+                w0x = wk[li, 48]
+                w0y = wk[li, 49]
+                w0z = wk[li, 50]
+                w1x = wk[li, 51]
+                w1y = wk[li, 52]
+                w1z = wk[li, 53]
+                q0 = w0x * mx + w0y * my + w0z * mz
+                q1 = w1x * mx + w1y * my + w1z * mz
                 kk = bd.stiffness[i]
                 cc = bd.damping[i]
                 vx = st.v[i, 0]
                 vz = st.v[i, 1]
                 b0 = q0 - cc * vx - kk * (st.u[i, 0] + 0.5 * h * vx)
                 b1 = q1 - cc * vz - kk * (st.u[i, 1] + 0.5 * h * vz)
-                b0 -= bd.axes[i, 0, 0] * pa[li, 0] + bd.axes[i, 0, 1] * pa[li, 1] + bd.axes[i, 0, 2] * pa[li, 2]
-                b1 -= bd.axes[i, 1, 0] * pa[li, 0] + bd.axes[i, 1, 1] * pa[li, 1] + bd.axes[i, 1, 2] * pa[li, 2]
-                bb[li, 0] = b0
-                bb[li, 1] = b1
+                b0 -= bd.axes[i, 0, 0] * wk[li, 21] + bd.axes[i, 0, 1] * wk[li, 22] + bd.axes[i, 0, 2] * wk[li, 23]
+                b1 -= bd.axes[i, 1, 0] * wk[li, 21] + bd.axes[i, 1, 1] * wk[li, 22] + bd.axes[i, 1, 2] * wk[li, 23]
+                wk[li, 27] = b0
+                wk[li, 28] = b1
                 hh = 0.5 * h
                 # the drag damping of the planes this branch carries beyond its own, on
                 # its own joint, implicit too: C = w^T (tr(P) 1 - P) w, P their second
@@ -1200,29 +1250,22 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 c00 = 0.0
                 c01 = 0.0
                 c11 = 0.0
-                ks = dmp[li, 0]
+                ks = wk[li, 11]
                 if ks > 0.0:
                     r0 = br.tree_start[t]
                     bx = st.pos[i, 0] - st.pos[r0, 0]
                     by = st.pos[i, 1] - st.pos[r0, 1]
                     bz = st.pos[i, 2] - st.pos[r0, 2]
-                    sx = dmp[li, 1]
-                    sy = dmp[li, 2]
-                    sz = dmp[li, 3]
-                    pxx = dmp[li, 4] - 2.0 * sx * bx + ks * bx * bx
-                    pxy = dmp[li, 5] - sx * by - sy * bx + ks * bx * by
-                    pxz = dmp[li, 6] - sx * bz - sz * bx + ks * bx * bz
-                    pyy = dmp[li, 7] - 2.0 * sy * by + ks * by * by
-                    pyz = dmp[li, 8] - sy * bz - sz * by + ks * by * bz
-                    pzz = dmp[li, 9] - 2.0 * sz * bz + ks * bz * bz
+                    sx = wk[li, 12]
+                    sy = wk[li, 13]
+                    sz = wk[li, 14]
+                    pxx = wk[li, 15] - 2.0 * sx * bx + ks * bx * bx
+                    pxy = wk[li, 16] - sx * by - sy * bx + ks * bx * by
+                    pxz = wk[li, 17] - sx * bz - sz * bx + ks * bx * bz
+                    pyy = wk[li, 18] - 2.0 * sy * by + ks * by * by
+                    pyz = wk[li, 19] - sy * bz - sz * by + ks * by * bz
+                    pzz = wk[li, 20] - 2.0 * sz * bz + ks * bz * bz
                     tr = pxx + pyy + pzz
-                    # present joint axes (a x e) / L
-                    w0x = (ay * st.ex[i, 2] - az * st.ex[i, 1]) * il
-                    w0y = (az * st.ex[i, 0] - ax * st.ex[i, 2]) * il
-                    w0z = (ax * st.ex[i, 1] - ay * st.ex[i, 0]) * il
-                    w1x = (ay * st.ez[i, 2] - az * st.ez[i, 1]) * il
-                    w1y = (az * st.ez[i, 0] - ax * st.ez[i, 2]) * il
-                    w1z = (ax * st.ez[i, 1] - ay * st.ez[i, 0]) * il
                     p0x = pxx * w0x + pxy * w0y + pxz * w0z
                     p0y = pxy * w0x + pyy * w0y + pyz * w0z
                     p0z = pxz * w0x + pyz * w0y + pzz * w0z
@@ -1232,34 +1275,34 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     c00 = tr * (w0x * w0x + w0y * w0y + w0z * w0z) - (w0x * p0x + w0y * p0y + w0z * p0z)
                     c01 = tr * (w0x * w1x + w0y * w1y + w0z * w1z) - (w0x * p1x + w0y * p1y + w0z * p1z)
                     c11 = tr * (w1x * w1x + w1y * w1y + w1z * w1z) - (w1x * p1x + w1y * p1y + w1z * p1z)
-                m00 = fac.D[i, 0] - hh * aux[li, 0] + hh * c00
-                m01 = fac.D[i, 1] - hh * aux[li, 1] + hh * c01
-                m10 = fac.D[i, 1] - hh * aux[li, 2] + hh * c01
-                m11 = fac.D[i, 2] - hh * aux[li, 3] + hh * c11
+                m00 = fac.D[i, 0] - hh * wk[li, 6] + hh * c00
+                m01 = fac.D[i, 1] - hh * wk[li, 7] + hh * c01
+                m10 = fac.D[i, 1] - hh * wk[li, 8] + hh * c01
+                m11 = fac.D[i, 2] - hh * wk[li, 9] + hh * c11
                 inv = 1.0 / (m00 * m11 - m01 * m10)
-                dinv[li, 0] = m11 * inv
-                dinv[li, 1] = -m01 * inv
-                dinv[li, 2] = -m10 * inv
-                dinv[li, 3] = m00 * inv
+                wk[li, 29] = m11 * inv
+                wk[li, 30] = -m01 * inv
+                wk[li, 31] = -m10 * inv
+                wk[li, 32] = m00 * inv
                 if p >= 0:
-                    g0 = dinv[li, 0] * b0 + dinv[li, 1] * b1
-                    g1 = dinv[li, 2] * b0 + dinv[li, 3] * b1
+                    g0 = wk[li, 29] * b0 + wk[li, 30] * b1
+                    g1 = wk[li, 31] * b0 + wk[li, 32] * b1
                     lp = p - s
-                    f0 = pa[li, 0] + fac.U[i, 0, 0] * g0 + fac.U[i, 0, 1] * g1
-                    f1 = pa[li, 1] + fac.U[i, 1, 0] * g0 + fac.U[i, 1, 1] * g1
-                    f2 = pa[li, 2] + fac.U[i, 2, 0] * g0 + fac.U[i, 2, 1] * g1
-                    f3 = pa[li, 3] + fac.U[i, 3, 0] * g0 + fac.U[i, 3, 1] * g1
-                    f4 = pa[li, 4] + fac.U[i, 4, 0] * g0 + fac.U[i, 4, 1] * g1
-                    f5 = pa[li, 5] + fac.U[i, 5, 0] * g0 + fac.U[i, 5, 1] * g1
+                    f0 = wk[li, 21] + fac.U[i, 0, 0] * g0 + fac.U[i, 0, 1] * g1
+                    f1 = wk[li, 22] + fac.U[i, 1, 0] * g0 + fac.U[i, 1, 1] * g1
+                    f2 = wk[li, 23] + fac.U[i, 2, 0] * g0 + fac.U[i, 2, 1] * g1
+                    f3 = wk[li, 24] + fac.U[i, 3, 0] * g0 + fac.U[i, 3, 1] * g1
+                    f4 = wk[li, 25] + fac.U[i, 4, 0] * g0 + fac.U[i, 4, 1] * g1
+                    f5 = wk[li, 26] + fac.U[i, 5, 0] * g0 + fac.U[i, 5, 1] * g1
                     rx = bd.rvec[i, 0]
                     ry = bd.rvec[i, 1]
                     rz = bd.rvec[i, 2]
-                    pa[lp, 0] += f0 + ry * f5 - rz * f4
-                    pa[lp, 1] += f1 + rz * f3 - rx * f5
-                    pa[lp, 2] += f2 + rx * f4 - ry * f3
-                    pa[lp, 3] += f3
-                    pa[lp, 4] += f4
-                    pa[lp, 5] += f5
+                    wk[lp, 21] += f0 + ry * f5 - rz * f4
+                    wk[lp, 22] += f1 + rz * f3 - rx * f5
+                    wk[lp, 23] += f2 + rx * f4 - ry * f3
+                    wk[lp, 24] += f3
+                    wk[lp, 25] += f4
+                    wk[lp, 26] += f5
         k += 1
 
 
