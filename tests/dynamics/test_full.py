@@ -173,3 +173,25 @@ def test_base_moment_grows_as_in_the_field():
     assert 1.5 <= leafy <= 1.8
     assert leafless > leafy + 0.1
     assert 1.85 <= leafless <= 2.05
+
+
+@pytest.mark.parametrize("fix_roots", [True, False])
+def test_light_branch_with_a_big_plane_in_a_storm_stays_finite(tmp_path, fix_roots):
+    """The case that failed in full: examples/y-tree.json with a 1 m^2 plane
+    per terminal (33 g branches), 20 m/s, went non-finite within a second at
+    1/24 and 1/30 s frames. With the crowns' reconfiguration and weathervaning
+    it stays finite at 1/24 and 1/60 s, and at 40 m/s with turbulence 8 m/s
+    (measured largest swing 50-57 degrees at 20 m/s, 71 at 40)."""
+    from tests.dynamics.test_dynamics import _y_tree_with_big_plane
+
+    model = _y_tree_with_big_plane(tmp_path)
+    for dt, wind in ((1 / 24, WindParams(speed=20.0)), (1 / 60, WindParams(speed=20.0)),
+                     (1 / 24, WindParams(speed=40.0, turbulence=8.0))):
+        sim = Simulator(model, WindField(wind), _full(fix_roots=fix_roots))
+        swing = 0.0
+        for _ in range(int(10 / dt)):
+            sim.step(dt)
+            swing = max(swing, float(np.degrees(np.arctan(np.linalg.norm(sim.state.u, axis=1)
+                                                          / model.branch_length)).max()))
+        assert np.isfinite(sim.state.u).all() and np.isfinite(sim.state.tip).all()
+        assert swing < 80.0, (dt, wind.speed, swing)
