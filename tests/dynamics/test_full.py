@@ -195,3 +195,36 @@ def test_light_branch_with_a_big_plane_in_a_storm_stays_finite(tmp_path, fix_roo
                                                           / model.branch_length)).max()))
         assert np.isfinite(sim.state.u).all() and np.isfinite(sim.state.tip).all()
         assert swing < 80.0, (dt, wind.speed, swing)
+
+
+def test_contacts_work_with_full(small):
+    """Branch-branch contact is a pass after the frame, over any model's
+    state: two small trees 0.6 m apart with interleaved crowns, 20 s of a
+    storm in full. Without contact their branches pass through each other
+    (measured: 79 overlapping pairs over the frames); with it the run stays
+    finite, no branch folds over (largest swing 25 degrees), contacts are
+    found between the trees (655) and no pair between them is left
+    overlapping after a frame."""
+    from treesway.contacts import capsule_pairs
+    from treesway.wind import named_wind
+
+    f = forest([small, small], np.array([[0.0, 0, 0], [0.6, 0, 0]]), yaw=np.array([0.0, 2.0]))
+    overlaps = {}
+    for on in (False, True):
+        sim = Simulator(f, WindField(named_wind("storm", model="paper")), _full(fix_roots=True, collisions=on))
+        between = overlaps[on] = 0
+        worst = 0.0
+        for _ in range(24 * 20):
+            sim.step(1 / 24)
+            st = sim.state
+            if on:
+                pairs = sim.contacts.pairs
+                between += int(np.sum(f.branch_tree[pairs[:, 0]] != f.branch_tree[pairs[:, 1]]))
+            over = capsule_pairs(st.pos, st.tip, f.branch_radius, f.branch_parent)
+            overlaps[on] += int(np.sum(f.branch_tree[over[:, 0]] != f.branch_tree[over[:, 1]]))
+            worst = max(worst, float((np.linalg.norm(st.u, axis=1) / f.branch_length).max()))
+        assert np.isfinite(sim.state.u).all() and np.isfinite(sim.state.v).all()
+        assert worst < 1.0  # swings below 45 degrees
+    assert overlaps[False] > 5
+    assert sim.contacts.total_contacts > 100 and between > 5
+    assert overlaps[True] == 0
