@@ -86,7 +86,8 @@ def _decay(model, speed, dt=1 / 30):
 def test_the_wind_damps_the_first_mode(small):
     """Free decay of the first mode: structural damping alone in still air
     (measured zeta 0.031 for the 0.04 of each branch), more in a wind that
-    the tree moves against (0.105 at 3.8 m/s, 0.179 at 8 m/s)."""
+    the tree moves against (0.094 at 3.8 m/s, 0.143 at 8 m/s; 0.105 and
+    0.179 before the crowns reconfigured)."""
     still, breeze = _decay(small, 0.0), _decay(small, 3.8)
     assert 0.01 < still < 0.05
     assert breeze > 2 * still

@@ -79,6 +79,12 @@ U_LIMIT = 1e6
 N_COEF = 6
 """Propagator coefficients per branch: ``a - 1, b, c, d, B_u, B_v`` (see :class:`Plan`)."""
 
+RT = 257
+RT_DV = 0.25
+"""The ``full`` model's table of the crown reconfiguration ``R(V)``: ``RT``
+samples ``RT_DV`` m/s apart (0-64 m/s, linear between: within 0.14 % of the law;
+beyond 64 m/s the law itself)."""
+
 
 class Branches(NamedTuple):
     """Static per-branch arrays (``n`` = n_branch, topological order, trees contiguous)."""
@@ -782,6 +788,7 @@ class Bodies(NamedTuple):
     damping: np.ndarray  # (n,) structural c, N s/m
     normal: np.ndarray  # (m, 3) each packed plane's unit normal in the world at rest (weathervaning)
     reconfig: np.ndarray  # (n, 2) the crown's reconfiguration: 1 / V_r^2 (s^2/m^2) and v / 2 of its tree
+    rtab: np.ndarray  # (n_tree, RT) R of each tree at V = 0, RT_DV, 2 RT_DV, ... m/s (linear between)
 
 
 class Factors(NamedTuple):
@@ -886,22 +893,18 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     n_sub = plan.n_sub[t]
     h = plan.h[t]
     nb = e - s
-    # the tree's work arrays, one row of 48 per branch (locality), each written before it is read
-    wk = np.empty((nb, 54))
+    # the tree's work arrays, one row of 46 per branch (locality), each written before it is read
+    wk = np.empty((nb, 46))
     # wk[:, 0:6] carried: load (N) and its moment about the present base (N m)
     # wk[:, 6:11] aux: own aerodynamic J, row-major 2x2, N s/m; own planes' drag / speed, N s/m
-    # the planes' drag damping of each strict subtree (isotropic kappa = drag / speed
-    # at each tip): sum kappa, sum kappa x, sum kappa x x^T (xx, xy, xz, yy, yz, zz),
-    # x from the tree's root base
-    # (each written before it is read: np.empty, no clearing of ~0.3 MB a frame)
-    # wk[:, 11:21] dmp:
-    # wk[:, 21:27] pa: articulated bias of the subtree, at the rest base
-    # wk[:, 27:29] bb: b - S^T p^A
-    # wk[:, 29:33] dinv: D~^-1, row-major
-    # wk[:, 33:39] acc: spatial acceleration of the sub-step (rest axes), at the rest base
-    # wk[:, 39:45] vel: world angular velocity and base velocity, present pose
-    # wk[:, 45:48] tv: the ancestors' part of the tip's world velocity
-    # wk[:, 48:54] the present joint axes (a x e_x) / L, (a x e_z) / L, 1/m
+    # wk[:, 11:16] the planes' drag damping of each strict subtree (isotropic kappa = drag /
+    #   speed at each tip): sum kappa, sum kappa x, sum kappa |x|^2, x from the tree's root base
+    # wk[:, 16:22] pa: articulated bias of the subtree, at the rest base
+    # wk[:, 22:24] bb: b - S^T p^A
+    # wk[:, 24:28] dinv: D~^-1, row-major
+    # wk[:, 28:34] acc: spatial acceleration of the sub-step (rest axes), at the rest base
+    # wk[:, 34:40] vel: world angular velocity and base velocity, present pose
+    # wk[:, 40:46] the present joint axes (a x e_x) / L, (a x e_z) / L, 1/m
     if wind.model == 1:
         if sample0:
             _sample_tips_atmos(wind, t0, st.tip, s, e, scr.wind0)
@@ -924,33 +927,33 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
             if k > 0:
                 if held:
                     for c in range(6):
-                        wk[li, 33 + c] = 0.0
+                        wk[li, 28 + c] = 0.0
                 else:
                     # -- the base's acceleration (the parent's, moved to this base)
                     if p >= 0:
-                        a0 = wk[lp, 33]
-                        a1 = wk[lp, 34]
-                        a2 = wk[lp, 35]
+                        a0 = wk[lp, 28]
+                        a1 = wk[lp, 29]
+                        a2 = wk[lp, 30]
                         rx = bd.rvec[i, 0]
                         ry = bd.rvec[i, 1]
                         rz = bd.rvec[i, 2]
-                        a3 = wk[lp, 36] + a1 * rz - a2 * ry
-                        a4 = wk[lp, 37] + a2 * rx - a0 * rz
-                        a5 = wk[lp, 38] + a0 * ry - a1 * rx
+                        a3 = wk[lp, 31] + a1 * rz - a2 * ry
+                        a4 = wk[lp, 32] + a2 * rx - a0 * rz
+                        a5 = wk[lp, 33] + a0 * ry - a1 * rx
                     else:
                         a0 = a1 = a2 = a3 = a4 = a5 = 0.0
-                    t0_ = wk[li, 27] - (fac.U[i, 0, 0] * a0 + fac.U[i, 1, 0] * a1 + fac.U[i, 2, 0] * a2
+                    t0_ = wk[li, 22] - (fac.U[i, 0, 0] * a0 + fac.U[i, 1, 0] * a1 + fac.U[i, 2, 0] * a2
                                        + fac.U[i, 3, 0] * a3 + fac.U[i, 4, 0] * a4 + fac.U[i, 5, 0] * a5)
-                    t1_ = wk[li, 28] - (fac.U[i, 0, 1] * a0 + fac.U[i, 1, 1] * a1 + fac.U[i, 2, 1] * a2
+                    t1_ = wk[li, 23] - (fac.U[i, 0, 1] * a0 + fac.U[i, 1, 1] * a1 + fac.U[i, 2, 1] * a2
                                        + fac.U[i, 3, 1] * a3 + fac.U[i, 4, 1] * a4 + fac.U[i, 5, 1] * a5)
-                    w0 = wk[li, 29] * t0_ + wk[li, 30] * t1_
-                    w1 = wk[li, 31] * t0_ + wk[li, 32] * t1_
-                    wk[li, 33] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
-                    wk[li, 34] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
-                    wk[li, 35] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
-                    wk[li, 36] = a3
-                    wk[li, 37] = a4
-                    wk[li, 38] = a5
+                    w0 = wk[li, 24] * t0_ + wk[li, 25] * t1_
+                    w1 = wk[li, 26] * t0_ + wk[li, 27] * t1_
+                    wk[li, 28] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                    wk[li, 29] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                    wk[li, 30] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
+                    wk[li, 31] = a3
+                    wk[li, 32] = a4
+                    wk[li, 33] = a5
                     # -- implicit midpoint: v1 = v0 + h w, u1 = u0 + h (v0 + v1) / 2
                     vx0 = st.v[i, 0]
                     vz0 = st.v[i, 1]
@@ -973,9 +976,9 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                                 vz -= vr * uz / lim
                             w0 = (vx - vx0) / h
                             w1 = (vz - vz0) / h
-                            wk[li, 33] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
-                            wk[li, 34] = bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
-                            wk[li, 35] = bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
+                            wk[li, 28] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                            wk[li, 29] = bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                            wk[li, 30] = bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
                     if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
                         bad = True
                     st.u[i, 0] = ux
@@ -1000,15 +1003,15 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 length = br.length[i]
                 # -- world velocity: the parent's angular velocity and base velocity moved here
                 if p >= 0:
-                    ox = wk[lp, 39]
-                    oy = wk[lp, 40]
-                    oz = wk[lp, 41]
+                    ox = wk[lp, 34]
+                    oy = wk[lp, 35]
+                    oz = wk[lp, 36]
                     dx_ = st.pos[i, 0] - st.pos[p, 0]
                     dy_ = st.pos[i, 1] - st.pos[p, 1]
                     dz_ = st.pos[i, 2] - st.pos[p, 2]
-                    bvx = wk[lp, 42] + oy * dz_ - oz * dy_
-                    bvy = wk[lp, 43] + oz * dx_ - ox * dz_
-                    bvz = wk[lp, 44] + ox * dy_ - oy * dx_
+                    bvx = wk[lp, 37] + oy * dz_ - oz * dy_
+                    bvy = wk[lp, 38] + oz * dx_ - ox * dz_
+                    bvz = wk[lp, 39] + ox * dy_ - oy * dx_
                 else:
                     ox = oy = oz = bvx = bvy = bvz = 0.0
                 # the ancestors' part of the tip's velocity
@@ -1031,46 +1034,18 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 w1x = (ay * e1z - az * e1y) * il
                 w1y = (az * e1x - ax * e1z) * il
                 w1z = (ax * e1y - ay * e1x) * il
-                wk[li, 48] = w0x
-                wk[li, 49] = w0y
-                wk[li, 50] = w0z
-                wk[li, 51] = w1x
-                wk[li, 52] = w1y
-                wk[li, 53] = w1z
-                wk[li, 39] = ox + w0x * vx + w1x * vz
-                wk[li, 40] = oy + w0y * vx + w1y * vz
-                wk[li, 41] = oz + w0z * vx + w1z * vz
-                wk[li, 42] = bvx
-                wk[li, 43] = bvy
-                wk[li, 44] = bvz
-                wk[li, 45] = avx
-                wk[li, 46] = avy
-                wk[li, 47] = avz
-        if k < n_sub:
-            # -- own forces, a pass of its own: nothing here depends on another
-            #    branch, so the core overlaps the branches' long chains
-            for i in range(s, e):
-                li = i - s
-                e0x = st.ex[i, 0]
-                e0y = st.ex[i, 1]
-                e0z = st.ex[i, 2]
-                e1x = st.ez[i, 0]
-                e1y = st.ez[i, 1]
-                e1z = st.ez[i, 2]
-                ax = st.rot[i, 0, 1]
-                ay = st.rot[i, 1, 1]
-                az = st.rot[i, 2, 1]
-                tx_ = st.tip[i, 0] - st.pos[i, 0]
-                ty_ = st.tip[i, 1] - st.pos[i, 1]
-                tz_ = st.tip[i, 2] - st.pos[i, 2]
-                vx = st.v[i, 0]
-                vz = st.v[i, 1]
-                if prm.fixed_roots and br.parent[i] < 0:
-                    vx = 0.0
-                    vz = 0.0
-                avx = wk[li, 45]
-                avy = wk[li, 46]
-                avz = wk[li, 47]
+                wk[li, 40] = w0x
+                wk[li, 41] = w0y
+                wk[li, 42] = w0z
+                wk[li, 43] = w1x
+                wk[li, 44] = w1y
+                wk[li, 45] = w1z
+                wk[li, 34] = ox + w0x * vx + w1x * vz
+                wk[li, 35] = oy + w0y * vx + w1y * vz
+                wk[li, 36] = oz + w0z * vx + w1z * vz
+                wk[li, 37] = bvx
+                wk[li, 38] = bvy
+                wk[li, 39] = bvz
                 # the paper's forces, in the air velocity relative to the world velocity
                 wx = scr.wind0[i, 0] + frac * (scr.wind1[i, 0] - scr.wind0[i, 0])
                 wy = scr.wind0[i, 1] + frac * (scr.wind1[i, 1] - scr.wind0[i, 1])
@@ -1104,8 +1079,14 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     # reconfiguration (docs/physics.md, the full model): the cluster's
                     # area and its angle to the flow both fall by R = (1 + V^2 / V_r^2)^(v / 2)
                     # (from V^2: a chain beside the square root's)
-                    rc = math.exp(bd.reconfig[i, 1] * math.log(1.0 + sp2 * bd.reconfig[i, 0]))
                     speed = math.sqrt(sp2)
+                    xr = speed * (1.0 / RT_DV)
+                    if xr < RT - 1:
+                        jr = int(xr)
+                        wr = xr - jr
+                        rc = bd.rtab[t, jr] * (1.0 - wr) + bd.rtab[t, jr + 1] * wr
+                    else:
+                        rc = math.exp(bd.reconfig[i, 1] * math.log(1.0 + sp2 * bd.reconfig[i, 0]))
                     inv = 1.0 / speed
                     hx = rx * inv
                     hy = ry * inv
@@ -1167,8 +1148,8 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 wk[li, 8] = j10
                 wk[li, 9] = j11
                 for c in range(6):
-                    wk[li, 21 + c] = 0.0
-                for c in range(10):
+                    wk[li, 16 + c] = 0.0
+                for c in range(5):
                     wk[li, 11 + c] = 0.0
                 if k == n_sub - 1:
                     st.wind_at[i, 0] = wx
@@ -1184,6 +1165,9 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
             fail[t] = t0 + k * h
             n_pass = 0
         elif k < n_sub:
+            o0 = st.pos[s, 0]  # the root's base: the origin of the damping's moments
+            o1 = st.pos[s, 1]
+            o2 = st.pos[s, 2]
             for i in range(e - 1, s - 1, -1):  # tips -> trunk: loads, moments and the articulated bias
                 p = br.parent[i]
                 li = i - s
@@ -1204,33 +1188,27 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 if p >= 0:
                     # this branch's planes and its subtree's, for the parent
                     kd = wk[li, 10]
-                    r0 = br.tree_start[t]
-                    x0 = st.tip[i, 0] - st.pos[r0, 0]
-                    x1 = st.tip[i, 1] - st.pos[r0, 1]
-                    x2 = st.tip[i, 2] - st.pos[r0, 2]
+                    x0 = st.tip[i, 0] - o0
+                    x1 = st.tip[i, 1] - o1
+                    x2 = st.tip[i, 2] - o2
                     lp = p - s
                     wk[lp, 11] += wk[li, 11] + kd
                     wk[lp, 12] += wk[li, 12] + kd * x0
                     wk[lp, 13] += wk[li, 13] + kd * x1
                     wk[lp, 14] += wk[li, 14] + kd * x2
-                    wk[lp, 15] += wk[li, 15] + kd * x0 * x0
-                    wk[lp, 16] += wk[li, 16] + kd * x0 * x1
-                    wk[lp, 17] += wk[li, 17] + kd * x0 * x2
-                    wk[lp, 18] += wk[li, 18] + kd * x1 * x1
-                    wk[lp, 19] += wk[li, 19] + kd * x1 * x2
-                    wk[lp, 20] += wk[li, 20] + kd * x2 * x2
+                    wk[lp, 15] += wk[li, 15] + kd * (x0 * x0 + x1 * x1 + x2 * x2)
                 if prm.fixed_roots and p < 0:
                     continue
                 # generalised force of the carried moment on the joint axes (a x e) / L, present pose
                 mx = wk[li, 3]
                 my = wk[li, 4]
                 mz = wk[li, 5]
-                w0x = wk[li, 48]
-                w0y = wk[li, 49]
-                w0z = wk[li, 50]
-                w1x = wk[li, 51]
-                w1y = wk[li, 52]
-                w1z = wk[li, 53]
+                w0x = wk[li, 40]
+                w0y = wk[li, 41]
+                w0z = wk[li, 42]
+                w1x = wk[li, 43]
+                w1y = wk[li, 44]
+                w1z = wk[li, 45]
                 q0 = w0x * mx + w0y * my + w0z * mz
                 q1 = w1x * mx + w1y * my + w1z * mz
                 kk = bd.stiffness[i]
@@ -1239,70 +1217,59 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 vz = st.v[i, 1]
                 b0 = q0 - cc * vx - kk * (st.u[i, 0] + 0.5 * h * vx)
                 b1 = q1 - cc * vz - kk * (st.u[i, 1] + 0.5 * h * vz)
-                b0 -= bd.axes[i, 0, 0] * wk[li, 21] + bd.axes[i, 0, 1] * wk[li, 22] + bd.axes[i, 0, 2] * wk[li, 23]
-                b1 -= bd.axes[i, 1, 0] * wk[li, 21] + bd.axes[i, 1, 1] * wk[li, 22] + bd.axes[i, 1, 2] * wk[li, 23]
-                wk[li, 27] = b0
-                wk[li, 28] = b1
+                b0 -= bd.axes[i, 0, 0] * wk[li, 16] + bd.axes[i, 0, 1] * wk[li, 17] + bd.axes[i, 0, 2] * wk[li, 18]
+                b1 -= bd.axes[i, 1, 0] * wk[li, 16] + bd.axes[i, 1, 1] * wk[li, 17] + bd.axes[i, 1, 2] * wk[li, 18]
+                wk[li, 22] = b0
+                wk[li, 23] = b1
                 hh = 0.5 * h
                 # the drag damping of the planes this branch carries beyond its own, on
-                # its own joint, implicit too: C = w^T (tr(P) 1 - P) w, P their second
-                # moment about this base (the ancestors' velocity in their relative wind)
+                # its own joint, implicit too: exactly w^T (tr(P) 1 - P) w, P their second
+                # moment about this base (the ancestors' velocity in their relative wind);
+                # taken as its bound tr(P) w^T w (>= it: the forces themselves use the
+                # true relative wind, the implicit part only stabilises; the difference
+                # acts as an inertia h/2 (tr(P) w^T w - C), and moved the first mode's
+                # damping by 0.4 %)
                 c00 = 0.0
                 c01 = 0.0
                 c11 = 0.0
                 ks = wk[li, 11]
                 if ks > 0.0:
-                    r0 = br.tree_start[t]
-                    bx = st.pos[i, 0] - st.pos[r0, 0]
-                    by = st.pos[i, 1] - st.pos[r0, 1]
-                    bz = st.pos[i, 2] - st.pos[r0, 2]
-                    sx = wk[li, 12]
-                    sy = wk[li, 13]
-                    sz = wk[li, 14]
-                    pxx = wk[li, 15] - 2.0 * sx * bx + ks * bx * bx
-                    pxy = wk[li, 16] - sx * by - sy * bx + ks * bx * by
-                    pxz = wk[li, 17] - sx * bz - sz * bx + ks * bx * bz
-                    pyy = wk[li, 18] - 2.0 * sy * by + ks * by * by
-                    pyz = wk[li, 19] - sy * bz - sz * by + ks * by * bz
-                    pzz = wk[li, 20] - 2.0 * sz * bz + ks * bz * bz
-                    tr = pxx + pyy + pzz
-                    p0x = pxx * w0x + pxy * w0y + pxz * w0z
-                    p0y = pxy * w0x + pyy * w0y + pyz * w0z
-                    p0z = pxz * w0x + pyz * w0y + pzz * w0z
-                    p1x = pxx * w1x + pxy * w1y + pxz * w1z
-                    p1y = pxy * w1x + pyy * w1y + pyz * w1z
-                    p1z = pxz * w1x + pyz * w1y + pzz * w1z
-                    c00 = tr * (w0x * w0x + w0y * w0y + w0z * w0z) - (w0x * p0x + w0y * p0y + w0z * p0z)
-                    c01 = tr * (w0x * w1x + w0y * w1y + w0z * w1z) - (w0x * p1x + w0y * p1y + w0z * p1z)
-                    c11 = tr * (w1x * w1x + w1y * w1y + w1z * w1z) - (w1x * p1x + w1y * p1y + w1z * p1z)
+                    bx = st.pos[i, 0] - o0
+                    by = st.pos[i, 1] - o1
+                    bz = st.pos[i, 2] - o2
+                    tr = wk[li, 15] - 2.0 * (wk[li, 12] * bx + wk[li, 13] * by + wk[li, 14] * bz) \
+                        + ks * (bx * bx + by * by + bz * bz)
+                    c00 = tr * (w0x * w0x + w0y * w0y + w0z * w0z)
+                    c01 = tr * (w0x * w1x + w0y * w1y + w0z * w1z)
+                    c11 = tr * (w1x * w1x + w1y * w1y + w1z * w1z)
                 m00 = fac.D[i, 0] - hh * wk[li, 6] + hh * c00
                 m01 = fac.D[i, 1] - hh * wk[li, 7] + hh * c01
                 m10 = fac.D[i, 1] - hh * wk[li, 8] + hh * c01
                 m11 = fac.D[i, 2] - hh * wk[li, 9] + hh * c11
                 inv = 1.0 / (m00 * m11 - m01 * m10)
-                wk[li, 29] = m11 * inv
-                wk[li, 30] = -m01 * inv
-                wk[li, 31] = -m10 * inv
-                wk[li, 32] = m00 * inv
+                wk[li, 24] = m11 * inv
+                wk[li, 25] = -m01 * inv
+                wk[li, 26] = -m10 * inv
+                wk[li, 27] = m00 * inv
                 if p >= 0:
-                    g0 = wk[li, 29] * b0 + wk[li, 30] * b1
-                    g1 = wk[li, 31] * b0 + wk[li, 32] * b1
+                    g0 = wk[li, 24] * b0 + wk[li, 25] * b1
+                    g1 = wk[li, 26] * b0 + wk[li, 27] * b1
                     lp = p - s
-                    f0 = wk[li, 21] + fac.U[i, 0, 0] * g0 + fac.U[i, 0, 1] * g1
-                    f1 = wk[li, 22] + fac.U[i, 1, 0] * g0 + fac.U[i, 1, 1] * g1
-                    f2 = wk[li, 23] + fac.U[i, 2, 0] * g0 + fac.U[i, 2, 1] * g1
-                    f3 = wk[li, 24] + fac.U[i, 3, 0] * g0 + fac.U[i, 3, 1] * g1
-                    f4 = wk[li, 25] + fac.U[i, 4, 0] * g0 + fac.U[i, 4, 1] * g1
-                    f5 = wk[li, 26] + fac.U[i, 5, 0] * g0 + fac.U[i, 5, 1] * g1
+                    f0 = wk[li, 16] + fac.U[i, 0, 0] * g0 + fac.U[i, 0, 1] * g1
+                    f1 = wk[li, 17] + fac.U[i, 1, 0] * g0 + fac.U[i, 1, 1] * g1
+                    f2 = wk[li, 18] + fac.U[i, 2, 0] * g0 + fac.U[i, 2, 1] * g1
+                    f3 = wk[li, 19] + fac.U[i, 3, 0] * g0 + fac.U[i, 3, 1] * g1
+                    f4 = wk[li, 20] + fac.U[i, 4, 0] * g0 + fac.U[i, 4, 1] * g1
+                    f5 = wk[li, 21] + fac.U[i, 5, 0] * g0 + fac.U[i, 5, 1] * g1
                     rx = bd.rvec[i, 0]
                     ry = bd.rvec[i, 1]
                     rz = bd.rvec[i, 2]
-                    wk[lp, 21] += f0 + ry * f5 - rz * f4
-                    wk[lp, 22] += f1 + rz * f3 - rx * f5
-                    wk[lp, 23] += f2 + rx * f4 - ry * f3
-                    wk[lp, 24] += f3
-                    wk[lp, 25] += f4
-                    wk[lp, 26] += f5
+                    wk[lp, 16] += f0 + ry * f5 - rz * f4
+                    wk[lp, 17] += f1 + rz * f3 - rx * f5
+                    wk[lp, 18] += f2 + rx * f4 - ry * f3
+                    wk[lp, 19] += f3
+                    wk[lp, 20] += f4
+                    wk[lp, 21] += f5
         k += 1
 
 

@@ -146,10 +146,14 @@ def pack_bodies(model: TreeModel, params: DynamicsParams | None = None, order: I
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
     rc = crown_reconfiguration(model, params)[model.branch_tree]
     reconfig = np.stack([1.0 / rc[:, 0] ** 2, 0.5 * rc[:, 1]], axis=1)
+    tree_rc = crown_reconfiguration(model, params)
+    speed = np.arange(kernels.RT) * kernels.RT_DV
+    rtab = (1.0 + (speed[None, :] / tree_rc[:, :1]) ** 2) ** (0.5 * tree_rc[:, 1:])
     return kernels.Bodies(inertia=np.ascontiguousarray(body_inertia(model)),
                           axes=np.ascontiguousarray(joint_axes(model)), rvec=rvec,
                           stiffness=model.branch_stiffness, damping=model.branch_damping,
-                          normal=np.ascontiguousarray(normal), reconfig=np.ascontiguousarray(reconfig))
+                          normal=np.ascontiguousarray(normal), reconfig=np.ascontiguousarray(reconfig),
+                          rtab=np.ascontiguousarray(rtab))
 
 
 def wind_frame(field: WindField, t0: float, t1: float) -> kernels.Wind:
