@@ -56,7 +56,8 @@ class AeroMethod:
             if self.packed.bodies is not None:
                 n = m.n_branch
                 self._factors = kernels.Factors(U=np.zeros((n, 6, 2)), D=np.zeros((n, 3)))
-                kernels.articulated_factors(m.branch_parent, self.packed.bodies, np.ascontiguousarray(h[m.branch_tree]),
+                kernels.articulated_factors(m.branch_parent, self.packed.bodies, self.packed.body_inertia,
+                                            np.ascontiguousarray(h[m.branch_tree]),
                                             bool(self.params.fix_roots), self._factors.U, self._factors.D)
             self._plan_dt = dt
             self._plan_steps = (int(n_sub.max()) if n_sub.size else 1, float(h.min()) if h.size else dt,

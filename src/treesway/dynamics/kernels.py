@@ -778,16 +778,14 @@ def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
 
 
 class Bodies(NamedTuple):
-    """Static inputs of the ``full`` model (``n`` rows; rest pose, world axes;
-    ``trees.modes`` builds the same quantities for the eigen-solve)."""
+    """Static inputs of the ``full`` model's sub-steps (``n`` rows; rest pose,
+    world axes; ``trees.modes`` builds the same quantities for the
+    eigen-solve; few arrays: each costs the call a little)."""
 
-    inertia: np.ndarray  # (n, 6, 6) spatial inertia of the branch's own body about its base, (w, v) coordinates
     axes: np.ndarray  # (n, 2, 3) joint axes w_e = (a x e) / L at rest, 1/m
     rvec: np.ndarray  # (n, 3) rest base minus the parent's rest base, m (0 for a root)
-    stiffness: np.ndarray  # (n,) k, N/m
-    damping: np.ndarray  # (n,) structural c, N s/m
+    joint: np.ndarray  # (n, 5) k (N/m), structural c (N s/m), 1 / V_r^2 (s^2/m^2) and v / 2 of its tree's crown, 1 / L (1/m)
     normal: np.ndarray  # (m, 3) each packed plane's unit normal in the world at rest (weathervaning)
-    reconfig: np.ndarray  # (n, 2) the crown's reconfiguration: 1 / V_r^2 (s^2/m^2) and v / 2 of its tree
     rtab: np.ndarray  # (n_tree, RT) R of each tree at V = 0, RT_DV, 2 RT_DV, ... m/s (linear between)
 
 
@@ -800,7 +798,7 @@ class Factors(NamedTuple):
 
 
 @njit(**JIT)
-def articulated_factors(parent, bd, h_branch, fixed_roots, U, D):
+def articulated_factors(parent, bd, inertia, h_branch, fixed_roots, U, D):
     """Tips -> trunk once per sub-step length: the articulated inertia ``I^A``
     of each branch with its subtree free on its springs (Featherstone's
     articulated-body algorithm, joint armature ``h/2 c + h^2/4 k`` from the
@@ -809,7 +807,7 @@ def articulated_factors(parent, bd, h_branch, fixed_roots, U, D):
     subspace at its base) is ``(w_e, 0)``; shifting an articulated inertia to
     the parent's base is ``X^T I X``, ``X = [[1, 0], [-[r]x, 1]]``."""
     n = parent.shape[0]
-    IA = bd.inertia.copy()
+    IA = inertia.copy()  # (n, 6, 6) each body's spatial inertia about its base, (w, v) coordinates
     for i in range(n - 1, -1, -1):
         p = parent[i]
         if p < 0 and fixed_roots:
@@ -821,7 +819,7 @@ def articulated_factors(parent, bd, h_branch, fixed_roots, U, D):
             D[i, 2] = 1.0
             continue
         h = h_branch[i]
-        arm = 0.5 * h * bd.damping[i] + 0.25 * h * h * bd.stiffness[i]
+        arm = 0.5 * h * bd.joint[i, 1] + 0.25 * h * h * bd.joint[i, 0]
         for c in range(6):
             for e in range(2):
                 U[i, c, e] = IA[i, c, 0] * bd.axes[i, e, 0] + IA[i, c, 1] * bd.axes[i, e, 1] \
@@ -1000,7 +998,6 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 ax = st.rot[i, 0, 1]
                 ay = st.rot[i, 1, 1]
                 az = st.rot[i, 2, 1]
-                length = br.length[i]
                 # -- world velocity: the parent's angular velocity and base velocity moved here
                 if p >= 0:
                     ox = wk[lp, 34]
@@ -1026,7 +1023,7 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 if held:
                     vx = 0.0
                     vz = 0.0
-                il = 1.0 / length
+                il = bd.joint[i, 4]
                 # own joint: the present axes (a x e) / L, angular velocity (a x e) v / L
                 w0x = (ay * e0z - az * e0y) * il
                 w0y = (az * e0x - ax * e0z) * il
@@ -1086,7 +1083,7 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                         wr = xr - jr
                         rc = bd.rtab[t, jr] * (1.0 - wr) + bd.rtab[t, jr + 1] * wr
                     else:
-                        rc = math.exp(bd.reconfig[i, 1] * math.log(1.0 + sp2 * bd.reconfig[i, 0]))
+                        rc = math.exp(bd.joint[i, 3] * math.log(1.0 + sp2 * bd.joint[i, 2]))
                     inv = 1.0 / speed
                     hx = rx * inv
                     hy = ry * inv
@@ -1211,8 +1208,8 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 w1z = wk[li, 45]
                 q0 = w0x * mx + w0y * my + w0z * mz
                 q1 = w1x * mx + w1y * my + w1z * mz
-                kk = bd.stiffness[i]
-                cc = bd.damping[i]
+                kk = bd.joint[i, 0]
+                cc = bd.joint[i, 1]
                 vx = st.v[i, 0]
                 vz = st.v[i, 1]
                 b0 = q0 - cc * vx - kk * (st.u[i, 0] + 0.5 * h * vx)

@@ -38,6 +38,9 @@ class Packed:
             ``plane_order[j]``.
         bodies: :class:`treesway.dynamics.kernels.Bodies` for the ``full``
             model; None for the paper's.
+        body_inertia: (n, 6, 6) each branch's body inertia about its base
+            (:func:`treesway.trees.modes.body_inertia`) for the ``full``
+            model's factors; None for the paper's.
     """
 
     branches: kernels.Branches
@@ -45,6 +48,7 @@ class Packed:
     params: kernels.Params
     plane_order: I32
     bodies: kernels.Bodies | None = None
+    body_inertia: F64 | None = None
 
 
 def wood_coefficient(model: TreeModel, wood_drag_cd: float, air_density: float) -> F64:
@@ -112,7 +116,8 @@ def pack(model: TreeModel, params: DynamicsParams) -> Packed:
     limit = ground_swing_limit(model, params.trunk_swing_limit_deg, params.ground_margin)
     branches = pack_branches(model, params.wood_drag_cd, params.air_density, limit)
     return Packed(branches=branches, planes=planes, params=kp, plane_order=order,
-                  bodies=pack_bodies(model, params, order) if params.model == "full" else None)
+                  bodies=pack_bodies(model, params, order) if params.model == "full" else None,
+                  body_inertia=np.ascontiguousarray(body_inertia(model)) if params.model == "full" else None)
 
 
 def crown_reconfiguration(model: TreeModel, params: DynamicsParams) -> F64:
@@ -128,9 +133,9 @@ def crown_reconfiguration(model: TreeModel, params: DynamicsParams) -> F64:
 
 
 def pack_bodies(model: TreeModel, params: DynamicsParams | None = None, order: I32 | None = None) -> kernels.Bodies:
-    """The ``full`` model's static inputs: each branch's body inertia and
-    joint axes at rest (:mod:`treesway.trees.modes`, the same as the
-    eigen-solve's), its base relative to its parent's, stiffness and damping;
+    """The ``full`` model's static inputs: each branch's joint axes at rest
+    (:mod:`treesway.trees.modes`, the same as the eigen-solve's), its base
+    relative to its parent's, stiffness, damping and inverse length;
     each plane's normal in the world at rest (planes in ``order``, as
     :func:`pack` sorts them) and each branch's crown reconfiguration
     (:func:`crown_reconfiguration`)."""
@@ -145,14 +150,13 @@ def pack_bodies(model: TreeModel, params: DynamicsParams | None = None, order: I
     normal = np.einsum("mij,mj->mi", model.branch_frame[pb], model.plane_normal[order])
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
     rc = crown_reconfiguration(model, params)[model.branch_tree]
-    reconfig = np.stack([1.0 / rc[:, 0] ** 2, 0.5 * rc[:, 1]], axis=1)
+    joint = np.stack([model.branch_stiffness, model.branch_damping, 1.0 / rc[:, 0] ** 2, 0.5 * rc[:, 1],
+                      1.0 / model.branch_length], axis=1)
     tree_rc = crown_reconfiguration(model, params)
     speed = np.arange(kernels.RT) * kernels.RT_DV
     rtab = (1.0 + (speed[None, :] / tree_rc[:, :1]) ** 2) ** (0.5 * tree_rc[:, 1:])
-    return kernels.Bodies(inertia=np.ascontiguousarray(body_inertia(model)),
-                          axes=np.ascontiguousarray(joint_axes(model)), rvec=rvec,
-                          stiffness=model.branch_stiffness, damping=model.branch_damping,
-                          normal=np.ascontiguousarray(normal), reconfig=np.ascontiguousarray(reconfig),
+    return kernels.Bodies(axes=np.ascontiguousarray(joint_axes(model)), rvec=rvec,
+                          joint=np.ascontiguousarray(joint), normal=np.ascontiguousarray(normal),
                           rtab=np.ascontiguousarray(rtab))
 
 
