@@ -1226,19 +1226,15 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 # true relative wind, the implicit part only stabilises; the difference
                 # acts as an inertia h/2 (tr(P) w^T w - C), and moved the first mode's
                 # damping by 0.4 %)
-                c00 = 0.0
-                c01 = 0.0
-                c11 = 0.0
-                ks = wk[li, 11]
-                if ks > 0.0:
-                    bx = st.pos[i, 0] - o0
-                    by = st.pos[i, 1] - o1
-                    bz = st.pos[i, 2] - o2
-                    tr = wk[li, 15] - 2.0 * (wk[li, 12] * bx + wk[li, 13] * by + wk[li, 14] * bz) \
-                        + ks * (bx * bx + by * by + bz * bz)
-                    c00 = tr * (w0x * w0x + w0y * w0y + w0z * w0z)
-                    c01 = tr * (w0x * w1x + w0y * w1y + w0z * w1z)
-                    c11 = tr * (w1x * w1x + w1y * w1y + w1z * w1z)
+                # (no branch: a subtree without planes has all its sums 0, so tr = 0)
+                bx = st.pos[i, 0] - o0
+                by = st.pos[i, 1] - o1
+                bz = st.pos[i, 2] - o2
+                tr = wk[li, 15] - 2.0 * (wk[li, 12] * bx + wk[li, 13] * by + wk[li, 14] * bz) \
+                    + wk[li, 11] * (bx * bx + by * by + bz * bz)
+                c00 = tr * (w0x * w0x + w0y * w0y + w0z * w0z)
+                c01 = tr * (w0x * w1x + w0y * w1y + w0z * w1z)
+                c11 = tr * (w1x * w1x + w1y * w1y + w1z * w1z)
                 m00 = fac.D[i, 0] - hh * wk[li, 6] + hh * c00
                 m01 = fac.D[i, 1] - hh * wk[li, 7] + hh * c01
                 m10 = fac.D[i, 1] - hh * wk[li, 8] + hh * c01
