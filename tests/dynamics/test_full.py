@@ -52,8 +52,9 @@ def test_a_pluck_rings_at_the_whole_tree_modes(small):
 @pytest.mark.parametrize("wind", [WindParams(), WindParams(speed=20.0, turbulence=8.0)])
 def test_stable_at_a_film_frame_over_a_minute(paper, wind):
     """1/24 s frames (two sub-steps), 60 s, the paper's wind and a storm: no
-    non-finite state, no branch folded over (measured: largest swing 4.0 and
-    31.4 degrees, the trunk at its 22.3 degree stop in the storm)."""
+    non-finite state, no branch folded over (measured: largest swing 1.8 and
+    22.3 degrees, the trunk's, at its stop in the storm; 4.0 and 31.4 before
+    the crowns reconfigured)."""
     sim = Simulator(paper, WindField(wind), _full())
     swing = 0.0
     for _ in range(24 * 60):
