@@ -33,7 +33,10 @@ class DynamicsParams:
             flow). Default 1.1 (1.0-1.2 at Re 1e3-1e5).
         reconfig_speed: speed above which foliage streamlines, m/s. Default 5.
         vogel_exponent: drag grows as ``U^(2 + b)`` above ``reconfig_speed``.
-            Default -0.7 (measured -0.5 to -1).
+            Default -0.7 (measured -0.5 to -1). The ``full`` model takes both
+            only for trees of no species (a species brings its own,
+            ``Species.reconfiguration``), in its smooth law
+            ``R = (1 + (V / V_r)^2)^(b / 2)`` (docs/physics.md, section 3).
         fix_roots: hold the trunk (each root branch) still, as the paper does.
             Default True; False lets the trunk sway too.
         substep_omega_dt: largest ``omega_max * dt_sub`` of a tree's sub-step,
