@@ -885,7 +885,10 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     acceleration (the moving-base load). ``J`` is the branch's own
     aerodynamic damping (as :func:`_advance`'s), taken implicitly on its own
     joint (``D~ = D - h/2 J``); the relative wind is the air velocity less
-    the plane's world velocity, ancestors' motion included."""
+    the plane's world velocity, ancestors' motion included. A plane's forces
+    take its rest orientation in the world (weathervaning: bending does not
+    turn it face-on) and the crown's reconfiguration ``R(V)``: area ``S R``,
+    ``sin(alpha) R`` (docs/physics.md, section 3)."""
     s = br.tree_start[t]
     e = br.tree_start[t + 1]
     n_sub = plan.n_sub[t]
