@@ -784,7 +784,7 @@ class Bodies(NamedTuple):
 
     axes: np.ndarray  # (n, 2, 3) joint axes w_e = (a x e) / L at rest, 1/m
     rvec: np.ndarray  # (n, 3) rest base minus the parent's rest base, m (0 for a root)
-    joint: np.ndarray  # (n, 5) k (N/m), structural c (N s/m), 1 / V_r^2 (s^2/m^2) and v / 2 of its tree's crown, 1 / L (1/m)
+    joint: np.ndarray  # (n, 5) k (N/m), structural c (N s/m), 1 / V_r^2 (s^2/m^2), v / 2 of its crown, 1 / L (1/m)
     normal: np.ndarray  # (m, 3) each packed plane's unit normal in the world at rest (weathervaning)
     rtab: np.ndarray  # (n_tree, RT) R of each tree at V = 0, RT_DV, 2 RT_DV, ... m/s (linear between)
 
