@@ -139,7 +139,6 @@ def test_planes_weathervane_and_reconfigure():
     its drag grows by 70 %), and its drag is ``q S R C_D`` with
     ``R = (1 + V^2 / V_r^2)^(v / 2)``."""
     from tests.conftest import one_branch
-
     from treesway.dynamics.coefficients import PlateCoefficients
 
     m = one_branch(with_plane=True, area=0.1)
