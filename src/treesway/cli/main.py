@@ -52,33 +52,22 @@ def _command(argv: Sequence[str] | None) -> str:
     return first if first in COMMANDS else ""
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """The ``treesway`` command. SIGINT, SIGTERM and SIGHUP are handled from
-    the first instant -- before the commands, numpy and numba are imported
-    (``import treesway`` loads nothing heavy) -- so a signal at any moment
-    is one line, ``treesway CMD: interrupted`` (exit 130) or ``terminated``
-    (128 + the signal)."""
-    from treesway.signals import Terminated, exit_status, handle_signals
-
-    command = _command(argv)
+def _run(argv: Sequence[str] | None, ran: list[str]) -> int:
+    """Parse and run one command; every error that is not a signal becomes
+    its one line and exit status. ``ran`` receives the command's name."""
     try:
-        with handle_signals():  # SIGTERM and SIGHUP clean up like Ctrl-C
-            parser = build_parser()
-            args = parser.parse_args(argv)
-            if not getattr(args, "func", None):
-                parser.print_help()
-                return 2
-            command = args.command
-            return int(args.func(args) or 0)
-    except KeyboardInterrupt as e:
-        what = "terminated" if isinstance(e, Terminated) else "interrupted"
-        print(f"treesway{' ' + command if command else ''}: {what}", file=sys.stderr)
-        return exit_status(e)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        ran.append(args.command)
+        return int(args.func(args) or 0)
     except ParameterError as e:  # a name from a file or the command line in it: its control characters escaped
-        print(f"treesway {command}: error: {printable(e)}", file=sys.stderr)
+        print(f"treesway {ran[-1]}: error: {printable(e)}", file=sys.stderr)
         return 2
     except SimulationError as e:  # the state went non-finite: one line, not a traceback
-        print(f"treesway {command}: error: {printable(e)}", file=sys.stderr)
+        print(f"treesway {ran[-1]}: error: {printable(e)}", file=sys.stderr)
         return EXIT_SIMULATION_FAILED
     except BrokenPipeError:  # output piped into `head` and the like
         import os
@@ -86,7 +75,37 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as e:  # a file system problem no check caught: still one line
-        print(printable(f"treesway {command}: error: {e.strerror or e}"
+        print(printable(f"treesway {ran[-1]}: error: {e.strerror or e}"
                         f"{': ' + str(e.filename) if getattr(e, 'filename', None) else ''}"), file=sys.stderr)
         return 2
 
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``treesway`` command. SIGINT, SIGTERM and SIGHUP are handled from
+    the first instant -- before the commands, numpy and numba are imported
+    (``import treesway`` loads nothing heavy) -- so a signal at any moment
+    is one line, ``treesway CMD: interrupted`` (exit 130) or ``terminated``
+    (128 + the signal).
+
+    ``main()`` with no arguments is the program (it reads ``sys.argv``, as
+    the ``treesway`` script and ``python -m treesway.cli`` call it): its
+    handlers stay until the process exits, so a signal after the command is
+    done -- while the interpreter shuts down -- is the same one line, never
+    a death by the signal (:func:`treesway.signals.settle`). ``main(argv)``
+    puts the caller's handlers back when it returns."""
+    from treesway.signals import exit_status, handle_signals, line, settle
+
+    program = argv is None
+    ran = [_command(argv)]
+    with handle_signals(keep=program):  # SIGTERM and SIGHUP clean up like Ctrl-C
+        try:
+            status = _run(argv, ran)
+            if program:  # a signal from here on ends the process with its line
+                settle(status, ran[-1], said=False)
+        except KeyboardInterrupt as e:  # while this runs, a second signal is only recorded
+            sys.stderr.write(line(ran[-1], e))
+            sys.stderr.flush()
+            status = exit_status(e)
+            if program:
+                settle(status, ran[-1], said=True)
+    return status
