@@ -186,3 +186,57 @@ def test_import_is_headless():
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_a_json_tree_file_that_needs_more_memory_than_there_is_is_one_line(small, tmp_path, monkeypatch, capsys):
+    """The parse's peak memory is estimated from the file before it is
+    parsed (a 1 GiB file needs about 4 GB): more than is available now is one
+    line naming the file and both amounts, not the OOM killer."""
+    from treesway import validate
+    from treesway.trees.treefile import json_memory_bytes
+
+    path = save_tree(small, tmp_path / "t.json")
+    need = json_memory_bytes(path)
+    assert 3 * path.stat().st_size < need < 5 * path.stat().st_size
+    monkeypatch.setattr(validate, "available_memory_bytes", lambda: need // 2)
+    with pytest.raises(ParameterError, match=r"t\.json: reading it needs about [0-9.]+ MiB of memory, and "
+                                             r"[0-9.]+ MiB is available now; .*save the tree as \.npz"):
+        load_tree(path)
+    assert main(["info", "--tree", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("treesway info: error: --tree: tree file ") and "t.json" in err
+    monkeypatch.setattr(validate, "available_memory_bytes", lambda: need)
+    assert load_tree(path).n_branch == small.n_branch
+
+
+_PEAK = """
+import sys
+from treesway.trees import treefile
+def peak():  # this process's own high-water mark (ru_maxrss keeps the forking parent's)
+    with open("/proc/self/status") as fh:
+        return next(int(x.split()[1]) * 1024 for x in fh if x.startswith("VmHWM:"))
+base = peak()
+treefile._read(treefile.Path(sys.argv[1]))
+print(peak() - base, treefile.json_memory_bytes(sys.argv[1]))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="VmHWM of Linux")
+@pytest.mark.parametrize("compact", [False, True])
+def test_the_json_memory_estimate_covers_the_measured_peak(small, tmp_path, compact):
+    """Parsing a 15-45 MB file: the peak above the interpreter's own memory
+    is below the estimate (save_tree's layout, and short numbers without
+    indent, which need more memory a byte)."""
+    d = json.loads(save_tree(small, tmp_path / "s.json").read_text())
+    d["leaves"] = {k: v * 1500 for k, v in d["leaves"].items()}  # 108,000 leaves
+    if compact:
+        def short(v):
+            return round(v, 2) if isinstance(v, float) else [short(x) for x in v] if isinstance(v, list) else v
+        d["leaves"] = {k: short(v) for k, v in d["leaves"].items()}
+    path = tmp_path / "big.json"
+    path.write_text(json.dumps(d) if compact else json.dumps(d, indent=1))
+    env = {"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin"}
+    out = subprocess.run([sys.executable, "-c", _PEAK, str(path)], capture_output=True, text=True, env=env,
+                         timeout=300, check=True).stdout.split()
+    peak, estimate = int(out[0]), int(out[1])
+    assert 0.5 * estimate < peak < estimate, (peak, estimate, path.stat().st_size)

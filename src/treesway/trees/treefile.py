@@ -47,6 +47,50 @@ from treesway.validate import ParameterError
 MAX_FILE_BYTES = 1 << 30
 """Largest tree file read, bytes (1 GiB); for .npz also the largest total of its unpacked arrays."""
 
+JSON_NUMBER_BYTES = 32
+"""Memory of one number parsed from JSON, bytes: a Python float (or int) and its list slot."""
+JSON_LIST_BYTES = 100
+"""Memory of one JSON array parsed, bytes: the list object, its header and spare slots (measured)."""
+
+
+def json_memory_bytes(path: str | os.PathLike) -> int:
+    """The memory that parsing a JSON tree file needs at its peak, bytes,
+    estimated before parsing from the file itself: its text (held whole while
+    it is parsed) plus :data:`JSON_NUMBER_BYTES` for every value (each comma)
+    and :data:`JSON_LIST_BYTES` for every array (each ``[``). Measured on
+    files :func:`save_tree` writes: the peak is 3.3 times the size above the
+    interpreter's own, the estimate 3.7 times (4.0 GB for a 1 GiB file);
+    short numbers need more memory a byte, and are counted so (numbers of
+    two decimals without indent: 10.5 times measured, 12.1 estimated)."""
+    commas = brackets = 0
+    size = 0
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 24):
+            size += len(chunk)
+            commas += chunk.count(b",")
+            brackets += chunk.count(b"[")
+    return size + JSON_NUMBER_BYTES * (commas + brackets) + JSON_LIST_BYTES * brackets
+
+
+def _check_json_memory(path: Path) -> None:
+    """Refuse a JSON file whose parse needs more memory than is available now."""
+    avail = validate.available_memory_bytes()
+    if avail is None:
+        return
+    try:
+        need = json_memory_bytes(path)
+    except OSError as e:
+        raise ParameterError(f"tree file {path}: cannot read it ({e.strerror or e})") from None
+    if need > avail:
+        raise ParameterError(f"tree file {path}: reading it needs about {_gib(need)} of memory, and "
+                             f"{_gib(avail)} is available now; free memory, or save the tree as .npz "
+                             "(8 bytes a number instead of about 32)")
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB" if n >= 2**30 else f"{n / 2**20:.3g} MiB"
+
+
 FORMAT = "treesway-tree"
 VERSION = 1
 
@@ -119,6 +163,7 @@ def _read(path: Path) -> dict[str, Any]:
     if st.st_size > MAX_FILE_BYTES:
         raise ParameterError(f"tree file {path}: {st.st_size} bytes, expected at most {MAX_FILE_BYTES} bytes")
     if suffix == ".json":
+        _check_json_memory(path)
         try:
             d = json.loads(path.read_bytes().decode("utf-8"))
         except UnicodeDecodeError as e:
@@ -132,6 +177,9 @@ def _read(path: Path) -> dict[str, Any]:
             raise ParameterError(f"tree file {path}: not valid JSON ({' '.join(str(e).split())[:200]})") from None
         except OSError as e:
             raise ParameterError(f"tree file {path}: cannot read it ({e.strerror or e})") from None
+        except MemoryError:  # more than the estimate, or the memory went meanwhile
+            raise ParameterError(f"tree file {path}: out of memory while reading it (it needs about "
+                                 f"{_gib(json_memory_bytes(path))}); free memory, or save the tree as .npz") from None
         return d
     if suffix == ".npz":
         return _read_npz(path)
