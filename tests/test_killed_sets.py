@@ -152,3 +152,75 @@ def test_export_into_a_vat_folder_a_killed_run_left_says_so(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("treesway export: note: -o:") and "removed 1 unfinished" in err
     assert not _leftovers(tmp_path) and (folder / "mine.txt").exists()
+
+
+# ---------------------------------------------------------------------------
+# single files: the temporary beside the output
+# ---------------------------------------------------------------------------
+
+# write OUT through its temporary (atomic_path) and die half way, as SIGKILL would
+FILE_WRITER = textwrap.dedent("""
+    import os, sys
+    from treesway.fileio import atomic_path
+    with atomic_path(sys.argv[1], sys.argv[2]) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(b"half a file")
+            f.flush()
+            os._exit(9)
+""")
+
+
+def _kill_file_writer(out: Path, suffix: str = "") -> list[Path]:
+    r = subprocess.run([sys.executable, "-c", FILE_WRITER, str(out), suffix], capture_output=True, text=True,
+                       env=os.environ, timeout=120)
+    assert r.returncode == 9, r.stderr
+    left = [p for p in out.parent.iterdir() if ".partial" in p.name]
+    assert len(left) == 1 and left[0].name.startswith(f".{out.name}.p"), left  # the writer's pid in the name
+    return left
+
+
+def test_a_killed_writer_s_temporary_file_is_removed_by_the_next_run_into_that_output(tmp_path):
+    from treesway.fileio import recover_file
+
+    out = tmp_path / "clip.mp4"
+    out.write_bytes(b"the earlier video")
+    left = _kill_file_writer(out, ".mp4")
+    assert left[0].name.endswith(".partial.mp4")
+    (tmp_path / ".other.mp4.p1-abcdefgh.partial.mp4").write_bytes(b"another output's")  # not clip.mp4's
+    note = recover_file(out)
+    assert note == (f"-o: {str(out)!r}: an earlier run was killed while writing it; removed its unfinished "
+                    f"temporary file {left[0].name!r} (the earlier file was never touched)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".other.mp4.p1-abcdefgh.partial.mp4", "clip.mp4"]
+    assert out.read_bytes() == b"the earlier video"
+    assert recover_file(out) is None  # nothing left the second time
+
+
+def test_a_running_writer_s_temporary_file_is_left_alone(tmp_path):
+    from treesway.fileio import atomic_path, recover_file
+
+    out = tmp_path / "x.glb"
+    with atomic_path(out) as tmp:  # this process is alive and writing
+        tmp.write_bytes(b"being written")
+        assert recover_file(out) is None and tmp.exists()
+        (tmp_path / f".x.glb.p{os.getpid()}-abcdefgh.partial.glb").write_bytes(b"mine too")
+        assert recover_file(out) is None
+    assert out.read_bytes() == b"being written"
+
+
+def test_export_to_a_file_a_killed_run_left_a_temporary_of_says_so(tmp_path, capsys):
+    out = tmp_path / "x.glb"
+    _kill_file_writer(out)
+    assert main(["export", "--preset", "small", "--seconds", "0.2", "--warmup", "0", "--quiet", "-o", str(out)]) == 0
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"treesway export: note: -o: {str(out)!r}: an earlier run was killed while writing it; "
+                          "removed its unfinished temporary file '.x.glb.p") and len(err.splitlines()) == 1, err
+    assert [p.name for p in tmp_path.iterdir()] == ["x.glb"]
+
+
+def test_any_writer_of_the_output_removes_a_killed_one_s_temporary(tmp_path):
+    from treesway.fileio import atomic_write_bytes
+
+    out = tmp_path / "tree.json"
+    _kill_file_writer(out)
+    atomic_write_bytes(out, b"{}")  # the library, with no command line to say it: removed quietly
+    assert [p.name for p in tmp_path.iterdir()] == ["tree.json"]

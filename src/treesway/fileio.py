@@ -116,18 +116,63 @@ def prepare_output(path: str | os.PathLike, name: str = "-o", folder_ok: bool = 
     return p
 
 
+def _left_file(name: str) -> re.Pattern:
+    """The temporary files :func:`temp_beside` makes for the output ``name``:
+    ``.NAME.pPID-XXXXXXXX.partial[SUFFIX]``, the writer's process id in it."""
+    return re.compile(re.escape(f".{name}.p") + r"(\d+)-[^/.]+\.partial(\.[^/]*)?")
+
+
+def recover_file(path: str | os.PathLike, name: str = "-o") -> str | None:
+    """Remove the temporary files (:func:`temp_beside`) that a killed run
+    (SIGKILL, the OOM killer, power loss) left beside the output ``path``:
+    those of a process that no longer runs; another writer's, still running,
+    stay. The output itself was never touched. Returns one line saying what
+    was removed, or None if nothing was left."""
+    try:
+        real = output_target(path, name)
+    except ParameterError:
+        return None  # refused where it is checked, in its own words
+    parent = real.parent if str(real.parent) else Path(".")
+    pattern = _left_file(real.name)
+    try:
+        entries = sorted(os.listdir(parent))
+    except OSError:
+        return None
+    removed = []
+    for entry in entries:
+        m = pattern.fullmatch(entry)
+        left = parent / entry
+        if m is None or left.is_symlink() or not left.is_file() or _pid_alive(int(m.group(1))):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            left.unlink()
+            removed.append(entry)
+    if not removed:
+        return None
+    what = f"its unfinished temporary file {removed[0]!r}" if len(removed) == 1 else \
+        f"{len(removed)} unfinished temporary files ({removed[0]!r}, ...)"
+    return f"{name}: {str(path)!r}: an earlier run was killed while writing it; removed {what} (the earlier " \
+        "file was never touched)"
+
+
 def temp_beside(path: Path, suffix: str = "", folder: bool = False, name: str = "-o") -> Path:
     """A new temporary file (or folder) next to the file that writing ``path``
-    replaces (:func:`output_target`), with the usual mode."""
+    replaces (:func:`output_target`), with the usual mode. Its name holds this
+    process's id, ``.NAME.pPID-XXXXXXXX.partial[SUFFIX]``, so that after a
+    kill the next writer of ``path`` removes it (:func:`recover_file`, run
+    here too) and leaves a running writer's alone."""
     given = path
     path = output_target(path, name)
     parent = path.parent if str(path.parent) else Path(".")
+    pid = f"p{os.getpid()}-"
+    if not folder:
+        recover_file(path, name)
     try:
         if folder:
-            tmp = tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=parent)
+            tmp = tempfile.mkdtemp(prefix=f".{path.name}.{pid}", suffix=".partial", dir=parent)
             os.chmod(tmp, 0o777 & ~_umask())
         else:
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".partial{suffix}", dir=parent)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{pid}", suffix=f".partial{suffix}", dir=parent)
             os.close(fd)
             os.chmod(tmp, 0o666 & ~_umask())
     except OSError as e:  # the disk filled since the probe: name the output, not the temporary

@@ -167,12 +167,12 @@ def run(args: argparse.Namespace) -> int:
                                           "the run")
         budget.check("export", scene.sim, budget.substeps(scene.sim, 1.0 / fps, ep.n_steps), ep.n_leaf, ep.n_steps)
 
-    if ext == ".vat":  # what a killed run left in the VAT folder: finished or removed, and said
-        from treesway.fileio import recover_sets
+    # what a killed run left: the VAT folder's set finished or removed, a file's temporary removed, and said
+    from treesway.fileio import recover_file, recover_sets
 
-        note = recover_sets(path)
-        if note:
-            print(f"treesway export: note: {validate.printable(note)}", file=sys.stderr)
+    note = recover_sets(path) if ext == ".vat" else recover_file(path)
+    if note:
+        print(f"treesway export: note: {validate.printable(note)}", file=sys.stderr)
     t0 = time.perf_counter()
     try:
         res = save(scene, path, seconds=seconds, fps=fps, warmup_s=warmup, loop=args.loop, loop_fade_s=fade,

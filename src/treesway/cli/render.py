@@ -89,12 +89,12 @@ def cmd_render(args: argparse.Namespace) -> int:
     camera_for(model, camera)  # validate before any work
     _check_cost(model, wind, dyn, seed, n_frames + int(round(warmup * fps)), fps,
                 views=1 if args.compare is None else 2, leaves=not args.no_leaves)
-    if kind == "frames":  # what a killed run left in the frames folder: finished or removed, and said
-        from treesway.fileio import recover_sets
+    # what a killed run left: a frames folder's set finished or removed, a file's temporary removed, and said
+    from treesway.fileio import recover_file, recover_sets
 
-        note = recover_sets(out)
-        if note:
-            print(f"treesway render: note: {validate.printable(note)}", file=sys.stderr)
+    note = recover_sets(out) if kind == "frames" else recover_file(out)
+    if note:
+        print(f"treesway render: note: {validate.printable(note)}", file=sys.stderr)
     check_writable(out)
     try:
         from treesway.render.context import create_headless_context, renderer_string

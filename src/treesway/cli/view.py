@@ -68,9 +68,13 @@ def cmd_view(args: argparse.Namespace) -> int:
     _check_realtime(model, wind, dyn, seed, leaves=not args.no_leaves)
     pull_log = None
     if args.pull_log is not None:
-        from treesway.fileio import prepare_output
+        from treesway.fileio import prepare_output, recover_file
+        from treesway.validate import printable
 
         pull_log = prepare_output(args.pull_log, name="--pull-log")
+        note = recover_file(pull_log, name="--pull-log")  # a killed viewer's temporary
+        if note:
+            print(f"treesway view: note: {printable(note)}", file=sys.stderr)
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
         print("treesway view: error: no display (DISPLAY is not set); for headless video use "
               "`treesway render -o out/treesway.mp4`", file=sys.stderr)
