@@ -431,8 +431,9 @@ def separate_branches(par: np.ndarray, base: np.ndarray, axis: np.ndarray, lengt
     so far (a twig wedged between two others then pushes them aside instead
     of swinging from one to the other), then the one with the smallest
     subtree. The first ``n_fixed`` branches (the trunk or stem) never turn.
-    Rounds repeat, each on the pose the last one left, until no pair is left
-    or :data:`SEPARATION_ROUNDS` have run. The roots keep their ``base``; the
+    Rounds repeat, each on the pose the last one left, until no pair is left,
+    a round turns nothing (the next would be the same) or
+    :data:`SEPARATION_ROUNDS` have run. The roots keep their ``base``; the
     other bases follow from the axes and lengths, one depth level at a time.
 
     Returns:
@@ -457,14 +458,28 @@ def separate_branches(par: np.ndarray, base: np.ndarray, axis: np.ndarray, lengt
     par_list = [int(x) for x in par]  # walked up branch by branch: Python ints, not numpy scalars
     turns = np.zeros(par.size, np.int64)  # how often each branch has turned
     pairs = np.zeros((0, 2), np.int64)
+    last: tuple[np.ndarray, ...] | None = None  # the last round's pairs and their closest points
+    changed = np.zeros(par.size, bool)  # the branches the last round moved (turned, or carried along)
     for _ in range(SEPARATION_ROUNDS):  # a loop over rounds; each round a loop over the (few) pairs
         tip = place()
-        pairs = capsule_pairs(base, tip, radius, par, clearance)
-        if pairs.shape[0] == 0:
-            break
-        dist, vec, s_i, s_j = closest_points(pairs, base, tip)
+        def may_turn(pairs, dist, vec, s_i, s_j):
+            return _may_turn(pairs, dist, vec, s_i, s_j, par, axis, length, radius, clearance, n_fixed)
+
+        if last is None or np.count_nonzero(changed) > par.size // 4:
+            pairs = capsule_pairs(base, tip, radius, par, clearance)
+            if pairs.shape[0] == 0:
+                break
+            dist, vec, s_i, s_j = closest_points(pairs, base, tip)
+            keep = may_turn(pairs, dist, vec, s_i, s_j)
+        else:  # the same pairs, found again only where a branch moved
+            pairs, dist, vec, s_i, s_j, keep = _moved_pairs(last, changed, base, tip, radius, par, clearance,
+                                                            may_turn)
+            if pairs.shape[0] == 0:
+                break
+        last = (pairs, dist, vec, s_i, s_j, keep)
+        pairs_left, dist, vec, s_i, s_j = pairs[keep], dist[keep], vec[keep], s_i[keep], s_j[keep]
         moved: set[int] = set()
-        for (i, j), d, v, si, sj in zip(pairs.tolist(), dist, vec, s_i, s_j):
+        for (i, j), d, v, si, sj in zip(pairs_left.tolist(), dist, vec, s_i, s_j):
             if _chain_moved(par_list, i, moved, n_fixed) or _chain_moved(par_list, j, moved, n_fixed):
                 continue  # stale: a branch it hangs from turned this round
             need = 1.2 * (radius[i] + radius[j] + clearance - d) + 1e-4
@@ -493,11 +508,116 @@ def separate_branches(par: np.ndarray, base: np.ndarray, axis: np.ndarray, lengt
             axis[b] = _unit((axis[b] + np.tan(turn) * perp)[None])[0]
             moved.add(b)
             turns[b] += 1
+        if not moved:  # nothing turned: every later round would find these pairs again and turn nothing
+            break
+        changed[:] = False
+        changed[list(moved)] = True
+        for lv in levels[1:]:  # a turned branch carries its subtree
+            changed[lv] |= changed[par[lv]]
     else:
         tip = place()
         pairs = capsule_pairs(base, tip, radius, par, clearance)
     place()
     return base, axis, pairs
+
+
+def _moved_pairs(last: tuple[np.ndarray, ...], changed: np.ndarray, base: np.ndarray, tip: np.ndarray,
+                 radius: np.ndarray, par: np.ndarray, clearance: float, may_turn) -> tuple[np.ndarray, ...]:
+    """The pairs of :func:`treesway.contacts.capsule_pairs` in this pose, their
+    closest points and :func:`_may_turn`, from the last round's (``last``)
+    where only the branches ``changed`` moved: a pair of two unmoved branches
+    is as it was (the same pose, and the same ancestors' axes, so the same
+    numbers bit for bit); the pairs with a moved branch are found again (a
+    box test of each moved branch against all, the same joints left out, then
+    the same exact distance test) and merged in, sorted by (i, j) as
+    ``capsule_pairs`` sorts them. Far cheaper than a new grid when a round
+    turns a few branches of thousands."""
+    from treesway.contacts import closest_points
+
+    n = par.size
+    pairs, dist, vec, s_i, s_j, turn = last
+    stay = ~(changed[pairs[:, 0]] | changed[pairs[:, 1]])
+    g = radius + 0.5 * clearance + 1e-6  # each box grown as the grid grows it, and a margin: a superset
+    lo = np.minimum(base, tip) - g[:, None]
+    hi = np.maximum(base, tip) + g[:, None]
+    cand = _boxes_touching(np.flatnonzero(changed), changed, lo, hi, np.ascontiguousarray(par, np.int64))
+    d_new, vec_new, si_new, sj_new = closest_points(cand, base, tip)
+    near = d_new < radius[cand[:, 0]] + radius[cand[:, 1]] + clearance
+    cand, d_new, vec_new, si_new, sj_new = cand[near], d_new[near], vec_new[near], si_new[near], sj_new[near]
+    order = np.argsort(cand[:, 0] * n + cand[:, 1])
+    new = [a[order] for a in (cand, d_new, vec_new, si_new, sj_new)]
+    new.append(may_turn(*new))
+    kept = [a[stay] for a in (pairs, dist, vec, s_i, s_j, turn)]
+    at = np.searchsorted(kept[0][:, 0] * n + kept[0][:, 1], new[0][:, 0] * n + new[0][:, 1])
+    return tuple(np.insert(a, at, b, axis=0) for a, b in zip(kept, new))
+
+
+@njit(cache=True)
+def _boxes_touching(moved, is_moved, lo, hi, parent):  # pragma: no cover - compiled
+    """(p, 2) pairs (i < j) of a branch of ``moved`` and any other whose
+    boxes overlap, not at a joint (parent and child, or children of one
+    fork), each pair once."""
+    n = lo.shape[0]
+    out = np.empty((max(16, 8 * moved.size), 2), np.int64)
+    m = 0
+    for c in moved:
+        for j in range(n):
+            if j == c or (is_moved[j] and j < c):
+                continue  # itself, or a pair listed from j
+            if (lo[c, 0] > hi[j, 0] or lo[j, 0] > hi[c, 0] or lo[c, 1] > hi[j, 1] or lo[j, 1] > hi[c, 1]
+                    or lo[c, 2] > hi[j, 2] or lo[j, 2] > hi[c, 2]):
+                continue
+            if parent[c] == j or parent[j] == c or (parent[c] == parent[j] and parent[c] >= 0):
+                continue
+            if m == out.shape[0]:
+                grown = np.empty((2 * m, 2), np.int64)
+                grown[:m] = out[:m]
+                out = grown
+            out[m, 0] = min(c, j)
+            out[m, 1] = max(c, j)
+            m += 1
+    return out[:m]
+
+
+def _may_turn(pairs: np.ndarray, dist: np.ndarray, vec: np.ndarray, s_i: np.ndarray, s_j: np.ndarray,
+              par: np.ndarray, axis: np.ndarray, length: np.ndarray, radius: np.ndarray, clearance: float,
+              n_fixed: int) -> np.ndarray:
+    """(p,) True for the pairs of a round of :func:`separate_branches` that a
+    turn may separate: those for which one of the six branches it tries (each
+    branch of the pair, its parent or grandparent) needs a turn of at most
+    :data:`SEPARATION_MAX_TURN`, computed for all pairs at once from the pose
+    at the start of the round. A pair it drops would find no branch to turn
+    in the loop (a pair whose branch or ancestor turned earlier in the round
+    is skipped there, so the start of the round is the pose the loop would
+    use): it changes nothing, and the loop then only walks the pairs that may
+    (a tall conifer with whorls centimetres apart has hundreds of thousands
+    of pairs that no turn separates, touching at the stem). The test keeps a
+    margin of 1e-6 over the loop's own, so rounding never drops a pair the
+    loop would turn; pairs at a distance of 1e-9 m or less are always kept."""
+    if pairs.shape[0] == 0:
+        return np.zeros(0, bool)
+    i, j = pairs[:, 0], pairs[:, 1]
+    need = 1.2 * (radius[i] + radius[j] + clearance - dist) + 1e-4
+    safe = np.where(dist > 1e-9, dist, 1.0)
+    n = vec / safe[:, None]
+    keep = dist <= 1e-9
+    slack = 1.0 + 1e-6
+    par_or_self = np.where(par >= 0, par, 0)
+    for b0, away, frac in ((i, n, s_i), (j, -n, s_j)):
+        b = b0.copy()
+        lever = frac * length[b0]
+        ok = np.ones(b.size, bool)
+        for _up in range(3):
+            ok &= (b >= n_fixed) & (b >= 0)
+            bb = np.where(ok, b, 0)
+            ax = axis[bb]
+            perp = away - np.einsum("pk,pk->p", away, ax)[:, None] * ax
+            reach = lever * np.sqrt(np.einsum("pk,pk->p", perp, perp))
+            keep |= ok & (reach * slack > 1e-9) & (need <= SEPARATION_MAX_TURN * reach * slack)
+            up = par[bb]
+            lever = np.where(up >= 0, length[par_or_self[bb]], 0.0)
+            b = up
+    return keep
 
 
 def _chain_moved(par: list[int], i: int, moved: set[int], n_fixed: int = 0) -> bool:
