@@ -113,3 +113,109 @@ def test_a_generated_tree_that_does_not_fit_in_memory_is_refused(monkeypatch):
     monkeypatch.setattr(validate, "available_memory_bytes", lambda: None)
     n_branch, n_leaf = conifer.estimated_counts()
     assert 70_000 < n_branch < 100_000  # counted before anything is generated
+
+
+def _plain_separation(par, base, axis, length, radius, clearance, n_fixed=1):
+    """The separation loop as it was before it was made fast (every pair in
+    Python, every round a new grid, all rounds): the reference the fast one
+    must equal bit for bit."""
+    import numpy as np
+
+    from treesway.contacts import capsule_pairs, closest_points
+    from treesway.trees import generate as g
+
+    axis = np.array(axis, np.float64)
+    base = np.array(base, np.float64)
+    levels = g._levels(g._check_topology(par))
+    size = np.ones(par.size, np.int64)
+    for lv in levels[:0:-1]:
+        np.add.at(size, par[lv], size[lv])
+
+    def place():
+        for lv in levels[1:]:
+            q = par[lv]
+            base[lv] = base[q] + length[q][:, None] * axis[q]
+        return base + length[:, None] * axis
+
+    par_list = [int(x) for x in par]
+    turns = np.zeros(par.size, np.int64)
+    for _ in range(g.SEPARATION_ROUNDS):
+        tip = place()
+        pairs = capsule_pairs(base, tip, radius, par, clearance)
+        if pairs.shape[0] == 0:
+            break
+        dist, vec, s_i, s_j = closest_points(pairs, base, tip)
+        moved: set[int] = set()
+        for (i, j), d, v, si, sj in zip(pairs.tolist(), dist, vec, s_i, s_j):
+            if g._chain_moved(par_list, i, moved, n_fixed) or g._chain_moved(par_list, j, moved, n_fixed):
+                continue
+            need = 1.2 * (radius[i] + radius[j] + clearance - d) + 1e-4
+            if d > 1e-9:
+                n = v / d
+            else:
+                n = np.cross(axis[i], axis[j])
+                n = n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-9 else g._perp(axis[i][None])[0]
+            best = None
+            for b0, away, frac in ((i, n, si), (j, -n, sj)):
+                b, lever = b0, frac * length[b0]
+                for _up in range(3):
+                    if b < n_fixed or b < 0:
+                        break
+                    perp = away - np.dot(away, axis[b]) * axis[b]
+                    reach = lever * np.linalg.norm(perp)
+                    if reach > 1e-9 and need / reach <= g.SEPARATION_MAX_TURN:
+                        key = (int(turns[b]), int(size[b]), need / reach)
+                        if best is None or key < best[0]:
+                            best = (key, b, perp / np.linalg.norm(perp))
+                    lever = length[par[b]] if par[b] >= 0 else 0.0
+                    b = int(par[b])
+            if best is None:
+                continue
+            (_, _, turn), b, perp = best
+            axis[b] = g._unit((axis[b] + np.tan(turn) * perp)[None])[0]
+            moved.add(b)
+            turns[b] += 1
+    else:
+        tip = place()
+        pairs = capsule_pairs(base, tip, radius, par, clearance)
+    place()
+    return base, axis, pairs
+
+
+@pytest.mark.parametrize("params", [dict(height_m=30, whorl_spacing_m=0.03),
+                                    dict(height_m=20, whorl_spacing_m=0.02, branches_per_whorl=8),
+                                    dict(architecture="decurrent", n_terminal=400)])
+def test_the_fast_separation_gives_the_trees_the_plain_loop_gives(monkeypatch, params):
+    """Dense whorls (pairs no turn separates, rounds that turn little) and a
+    broadleaf: the fast separation equals the plain loop bit for bit."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from treesway.trees import generate as g
+
+    seen = []
+    real = g.separate_branches
+    monkeypatch.setattr(g, "separate_branches", lambda *a: seen.append(a) or real(*a))
+    p = replace(g.TreeParams(), **{"architecture": "excurrent", **params})
+    g.generate_tree(p, seed=2)
+    par, base, axis, length, radius, clearance, n_fixed = seen[0]
+    fast = real(par, base.copy(), axis.copy(), length, radius, clearance, n_fixed)
+    plain = _plain_separation(par, base.copy(), axis.copy(), length, radius, clearance, n_fixed)
+    for a, b in zip(fast, plain):
+        assert a.shape == b.shape and a.tobytes() == b.tobytes()
+    assert not np.array_equal(fast[1], axis)  # it did turn branches
+
+
+def test_a_tall_conifer_with_whorls_centimetres_apart_generates_in_seconds():
+    """100 m with 0.03 m whorls: 74 s before pairs no turn separates left the
+    Python loop and later rounds looked again only where branches moved (4.5 s)."""
+    import time
+    from dataclasses import replace
+
+    from treesway.trees.generate import TreeParams, generate_tree
+
+    t = time.perf_counter()
+    m = generate_tree(replace(TreeParams(), architecture="excurrent", height_m=100, whorl_spacing_m=0.03))
+    assert m.n_branch > 13000
+    assert time.perf_counter() - t < 30
