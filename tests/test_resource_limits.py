@@ -219,3 +219,46 @@ def test_a_tall_conifer_with_whorls_centimetres_apart_generates_in_seconds():
     m = generate_tree(replace(TreeParams(), architecture="excurrent", height_m=100, whorl_spacing_m=0.03))
     assert m.n_branch > 13000
     assert time.perf_counter() - t < 30
+
+
+def test_a_generator_run_of_minutes_is_announced_before_it_starts(tmp_path, capsys, monkeypatch):
+    """100 m with whorls 0.01 m apart (53 s measured) is estimated from the
+    parameters and said in one line before the tree is generated; the
+    presets are not (a second or less)."""
+    from dataclasses import replace
+
+    from treesway.cli import budget
+    from treesway.trees import presets
+    from treesway.trees.generate import TreeParams
+
+    dense = replace(TreeParams(), architecture="excurrent", height_m=100, whorl_spacing_m=0.01)
+    assert 30 < dense.estimated_seconds() < 200
+    assert replace(dense, height_m=150).estimated_seconds() > 100  # 132 s measured
+    assert all(presets.tree_params(n).estimated_seconds() < budget.GENERATE_WARN_S for n in presets.PRESETS)
+
+    params = tmp_path / "p.toml"
+    params.write_text('architecture = "excurrent"\nheight_m = 100\nwhorl_spacing_m = 0.01\n')
+    said = []
+
+    def make_tree(*a, **k):  # the note is out before the generator starts
+        said.append(capsys.readouterr().err)
+        raise ParameterError("stop here")
+
+    monkeypatch.setattr(presets, "make_tree", make_tree)
+    assert main(["info", "--preset", "conifer", "--tree-params", str(params)]) == 2
+    assert said == ["treesway info: note: generating the tree (up to about 97501 branches and 540012 leaves, "
+                    "whorls 0.01 m apart on 100 m) takes roughly 77 s of computing\n"]
+    monkeypatch.undo()
+    assert main(["info", "--preset", "small"]) == 0
+    assert "note" not in capsys.readouterr().err
+
+
+def test_a_scene_s_trees_are_announced_too(tmp_path, capsys, monkeypatch):
+    from treesway.cli import budget
+
+    scene = tmp_path / "s.toml"
+    scene.write_text('[[tree]]\npreset = "small"\n[[tree]]\npreset = "small"\ntree_seed = 1\nposition = [5, 0, 0]\n')
+    monkeypatch.setattr(budget, "GENERATE_WARN_S", 0.0)
+    assert main(["info", "--scene", str(scene)]) == 0
+    err = capsys.readouterr().err
+    assert "treesway info: note: generating 2 trees (up to about" in err and len(err.splitlines()) == 1, err

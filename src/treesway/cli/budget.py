@@ -31,6 +31,31 @@ REFUSE_S = 86400.0
 """A run estimated longer than this (s) is refused before it starts."""
 
 
+GENERATE_WARN_S = 30.0
+"""Generating a tree estimated longer than this (s) is announced before it starts."""
+
+
+def check_generator(command: str, params, stream=None) -> float:
+    """A one-line note, before the tree is generated, when generating it
+    (:class:`~treesway.trees.generate.TreeParams`, or a list of them: every
+    tree of a scene) is estimated over :data:`GENERATE_WARN_S`: a tall conifer
+    with whorls centimetres apart takes minutes before anything else can be
+    said. Returns the estimate, s."""
+    many = isinstance(params, (list, tuple))
+    every = list(params) if many else [params]
+    est = sum(p.estimated_seconds() for p in every)
+    if est > GENERATE_WARN_S:
+        n_branch = sum(p.estimated_counts()[0] for p in every)
+        n_leaf = sum(p.estimated_counts()[1] for p in every)
+        one = every[0]
+        whorls = (f", whorls {one.whorl_spacing_m:.3g} m apart on {one.height_m:.3g} m"
+                  if not many and one.architecture == "excurrent" else "")
+        what = "the tree" if not many else f"{len(every)} tree{'s' if len(every) > 1 else ''}"
+        print(f"treesway {command}: note: generating {what} (up to about {n_branch} branches and {n_leaf} leaves"
+              f"{whorls}) takes roughly {human(est)} of computing", file=stream or sys.stderr)
+    return est
+
+
 def human(seconds: float) -> str:
     """``seconds`` as a short duration: 40 s, 12 min, 3.5 h, 20 days."""
     if not math.isfinite(seconds):

@@ -274,6 +274,9 @@ def tree_from_args(args: argparse.Namespace):
                 what = "--scene" if getattr(args, "scene", None) is not None else "--forest"
                 raise ParameterError(f"{flag}: applies to a single --preset, not to {what} (a scene file sets "
                                      "tree_seed and params per [[tree]])")
+        from treesway.cli import budget
+
+        budget.check_generator(getattr(args, "command", "") or "", scenefile.generated_params(spec))
         return scenefile.build_forest(spec, progress=sys.stderr.isatty())
     if getattr(args, "tree", None) is not None:
         from treesway.trees.treefile import load_tree
@@ -293,8 +296,12 @@ def tree_from_args(args: argparse.Namespace):
     k = 1 if planes is None else validate.integer("--planes-per-cluster", planes, min=1, max=30, text=True)
     seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0, text=True)
     overrides = load_tree_params(params_file) if params_file is not None else {}
-    return make_tree(name, seed=seed, overrides=overrides, planes_per_cluster=k,
-                     where=f"--tree-params {params_file}: " if params_file is not None else "")
+    where = f"--tree-params {params_file}: " if params_file is not None else ""
+    from treesway.cli import budget
+    from treesway.trees.presets import tree_params
+
+    budget.check_generator(getattr(args, "command", "") or "", tree_params(name, overrides, where=where))
+    return make_tree(name, seed=seed, overrides=overrides, planes_per_cluster=k, where=where)
 
 
 # ---- the picture: render and view ------------------------------------------

@@ -551,6 +551,18 @@ def _scaled(m: TreeModel, s: float) -> TreeModel:
                        tree_key=tuple(f"{k}*{s:.6g}" for k in m.tree_key))
 
 
+def generated_params(spec: SceneSpec) -> list:
+    """The generator parameters (:class:`~treesway.trees.generate.TreeParams`)
+    of each distinct tree of the scene that is generated (not read from a
+    file), as :func:`build_forest` generates them: once per preset, tree
+    seed, size and overrides."""
+    from treesway.trees.presets import tree_params
+
+    seen = {(t.preset, t.tree_seed, round(t.scale, 9), t.params): t for t in all_trees(spec)
+            if t.file is None and t.preset is not None}
+    return [tree_params(t.preset, dict(t.params), t.scale) for t in seen.values() if t.preset is not None]
+
+
 def build_forest(spec: SceneSpec, progress: bool = False) -> TreeModel:
     """Every tree of the scene as one model in the forest layout. Trees of the
     same preset, tree seed, size and overrides are generated once."""

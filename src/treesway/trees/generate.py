@@ -230,6 +230,19 @@ class TreeParams:
             n_terminal = self.n_terminal
         return int(n_branch), int(n_terminal * self.leaves_per_terminal)
 
+    def estimated_seconds(self) -> float:
+        """Rough computing time of :func:`generate_tree` for these parameters,
+        s, from :meth:`estimated_counts` (before anything is generated):
+        :data:`GENERATE_S_PER_BRANCH` and :data:`GENERATE_S_PER_LEAF`, and for a
+        stem with whorls :data:`GENERATE_S_PER_BRANCH_PAIR` times the branches
+        squared (its close pairs grow faster than its branches: 100 m with
+        whorls 0.01 m apart has 2.7 million)."""
+        n_branch, n_leaf = self.estimated_counts()
+        t = GENERATE_S_PER_BRANCH * n_branch + GENERATE_S_PER_LEAF * n_leaf
+        if self.architecture == "excurrent":
+            t += GENERATE_S_PER_BRANCH_PAIR * float(n_branch) ** 2
+        return t
+
     def _check_size(self) -> None:
         """Refuse a tree larger than the documented counts or than the memory
         the machine has now, before it is generated (a generator run out of
@@ -260,6 +273,16 @@ GENERATE_BYTES_PER_BRANCH = 4000
 """Peak memory of the generator per branch, bytes (rough; see :meth:`TreeParams.estimated_counts`)."""
 GENERATE_BYTES_PER_LEAF = 500
 """Peak memory of the generator per leaf, bytes (measured, rough: 0.3 GB for 40,000 branches and 600,000 leaves)."""
+
+
+GENERATE_S_PER_BRANCH = 1e-4
+"""Generator time per branch, s (measured, rough: a broadleaf of 60,000 branches and 900,000 leaves in 5 s)."""
+GENERATE_S_PER_LEAF = 1e-6
+"""Generator time per leaf, s (rough)."""
+GENERATE_S_PER_BRANCH_PAIR = 7e-9
+"""Generator time of a stem with whorls per (estimated) branch squared, s
+(measured on one core of a loaded 2-core machine, 100 m tall: 0.6 s with
+whorls 0.1 m apart, 12 s at 0.02 m, 53 s at 0.01 m; 150 m at 0.01 m, 132 s)."""
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
