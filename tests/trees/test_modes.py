@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import one_branch
-from treesway import build_model
+from treesway import ParameterError, build_model, make_tree
 from treesway.trees.modes import _lowest, mass_matrix, whole_tree_modes
 
 
@@ -73,3 +73,26 @@ def test_the_paper_tree_sways_below_its_limbs(paper):
     assert modes[0]["moves"] == "trunk" and modes[-1]["moves"] == "limb"
     for md in modes:
         assert sum(md["shares"].values()) == pytest.approx(1.0)
+
+
+def test_a_tree_too_large_for_the_eigen_solve_is_one_line_in_info(monkeypatch, capsys):
+    """The modes' mass matrix is dense, 8 (2 n)^2 bytes: a tree over the bound
+    gets no modes and a line saying why, not a MemoryError traceback (a 100 m
+    conifer with dense whorls needed 60 GiB)."""
+    import json
+
+    from treesway.cli import main
+    from treesway.trees import modes
+
+    small = modes.modes_bytes(make_tree("small"))
+    monkeypatch.setattr(modes, "MODES_MAX_BYTES", small - 1)
+    with pytest.raises(ParameterError, match="GiB mass matrix"):
+        modes.whole_tree_modes(make_tree("small"))
+    assert main(["info", "--preset", "small"]) == 0
+    out = capsys.readouterr().out
+    assert "whole-tree mode not computed: whole-tree modes: 31 branches need" in out
+    assert main(["info", "--preset", "small", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["modes"] == [] and "not computed" in d["modes_note"]
+    monkeypatch.setattr(modes, "MODES_MAX_BYTES", small)
+    assert len(modes.whole_tree_modes(make_tree("small"))) == 5

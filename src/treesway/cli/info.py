@@ -51,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
                      "none of main limbs (the trunk is held and carries none; --sway-trunk gives the trunk's)")
         twig_text = f"{twig:.2f} Hz" if np.isfinite(twig) else "none"
         print(f"first frequency {limb_text}, {twig_text} typical terminal branch with leaves")
+        if info.get("modes_note"):
+            print(f"whole-tree mode {info['modes_note']}")
         for j, md in enumerate(info["modes"]):
             lead = "whole-tree mode" if j == 0 else ""
             print(f"{lead:16s}{j + 1}: {md['frequency_hz']:.3f} Hz, {md['moves']} "

@@ -17,6 +17,7 @@ from treesway.contacts import rest_overlaps
 from treesway.trees.modes import whole_tree_modes
 from treesway.trees.presets import make_tree
 from treesway.trees.species import SHAPE, SPECIES
+from treesway.validate import ParameterError
 
 
 def tree_info(model, fix_roots: bool = True, n_modes: int = 5) -> dict:
@@ -26,7 +27,8 @@ def tree_info(model, fix_roots: bool = True, n_modes: int = 5) -> dict:
     springs, everything they carry held rigid (the ``paper`` model's
     frequencies); ``modes`` the ``n_modes`` lowest modes of the whole
     linearised tree, trunk swaying (:func:`treesway.trees.modes.whole_tree_modes`,
-    the ``full`` model's; of the first tree of a forest)."""
+    the ``full`` model's; of the first tree of a forest; none, and
+    ``modes_note`` saying why, for a tree too large for the dense eigen-solve)."""
     roots = model.roots
     limbs = np.flatnonzero(np.isin(model.branch_parent, roots)) if fix_roots else roots
     f = model.branch_frequency_hz
@@ -53,8 +55,19 @@ def tree_info(model, fix_roots: bool = True, n_modes: int = 5) -> dict:
         # of them, pairs of two trees (neighbouring crowns that interlock)
         "overlapping_pairs_between_trees_at_rest": int(np.count_nonzero(
             model.branch_tree[over[:, 0]] != model.branch_tree[over[:, 1]])),
-        "modes": whole_tree_modes(model, n_modes) if n_modes > 0 else [],
+        **_modes(model, n_modes),
     }
+
+
+def _modes(model, n: int) -> dict:
+    """``modes`` of :func:`tree_info`; where the tree is too large for the
+    eigen-solve, none and ``modes_note`` saying why."""
+    if n <= 0:
+        return {"modes": []}
+    try:
+        return {"modes": whole_tree_modes(model, n)}
+    except ParameterError as e:
+        return {"modes": [], "modes_note": f"not computed: {e}"}
 
 
 def frequencies(model) -> dict[str, float]:

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from treesway.model import TreeModel
+from treesway.validate import ParameterError
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -155,6 +156,11 @@ def whole_tree_modes(model: TreeModel, n: int = 5, fix_roots: bool = False) -> l
     if model.n_tree > 1:
         s = slice(int(model.tree_branch_start[0]), int(model.tree_branch_start[1]))
         model = _first_tree(model, s)
+    need = modes_bytes(model, fix_roots)
+    if need > MODES_MAX_BYTES:
+        raise ParameterError(
+            f"whole-tree modes: {model.n_branch} branches need a {need / 2**30:.1f} GiB mass matrix "
+            f"(at most {MODES_MAX_BYTES / 2**30:.0f} GiB; about {_max_branches()} branches)")
     M, K, moving = mass_matrix(model, fix_roots)
     freq, phi = _lowest(M, K, int(n))
     n = freq.size
@@ -172,6 +178,23 @@ def whole_tree_modes(model: TreeModel, n: int = 5, fix_roots: bool = False) -> l
                     "shares": {"trunk": float(shares[0]), "limb": float(shares[1]), "twig": float(shares[2])},
                     "depth": int(np.argmax(by_depth))})
     return out
+
+
+MODES_MAX_BYTES = 1 << 30
+"""The largest mass matrix :func:`whole_tree_modes` assembles, bytes (it is
+dense: 8 (2 n)^2 bytes for n moving branches, 1 GiB at about 5,800)."""
+
+
+def modes_bytes(model: TreeModel, fix_roots: bool = False) -> int:
+    """The bytes of the mass matrix :func:`whole_tree_modes` assembles for ``model``'s first tree."""
+    n = int(model.tree_branch_start[1] - model.tree_branch_start[0]) if model.n_tree > 1 else model.n_branch
+    if fix_roots:
+        n -= 1
+    return 8 * (2 * max(n, 0)) ** 2
+
+
+def _max_branches() -> str:
+    return f"{int((MODES_MAX_BYTES / 8) ** 0.5 / 2):,}"
 
 
 DENSE_DOF = 600
