@@ -248,3 +248,26 @@ def test_import_treesway_does_not_load_gl():
             "print(any(m.split('.')[0] in ('moderngl', 'moderngl_window', 'av', 'PIL') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_samples_the_driver_cannot_take_are_one_line_before_any_work(tmp_path, capsys):
+    """--samples 3 reached the GL driver as a framebuffer it refuses (a
+    traceback); a count over the context's maximum likewise. Both are one line
+    now, nothing written; view checks the count before it opens a window."""
+    from treesway.cli import main
+    from treesway.render.context import create_headless_context
+
+    ctx = create_headless_context()
+    most = int(ctx.max_samples)
+    ctx.release()
+    out = tmp_path / "t.mp4"
+    assert main(["render", "--preset", "small", "--samples", "3", "--seconds", "0.1", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--samples: got 3, expected 0 (off) or a power of two" in err
+    if most < 16:
+        assert main(["render", "--preset", "small", "--samples", "16", "--seconds", "0.1", "-o", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"expected at most {most}, the most this OpenGL context supports" in err
+    assert not out.exists() and not list(tmp_path.iterdir())
+    assert main(["view", "--preset", "small", "--samples", "3"]) == 2
+    assert "--samples: got 3" in capsys.readouterr().err

@@ -348,12 +348,25 @@ def picture_options(args) -> dict:
     return {"shadows": shadows, "lod_distance": dist}
 
 
-def samples_from_args(args, default: int) -> int:
-    from treesway.validate import integer
+SAMPLE_COUNTS = (0, 1, 2, 4, 8, 16)
+"""The multisample counts ``--samples`` takes (0 and 1: off); OpenGL drivers
+take powers of two and refuse the rest when the framebuffer is made."""
+
+
+def samples_from_args(args, default: int, max_samples: int | None = None) -> int:
+    """``--samples``, checked: one of :data:`SAMPLE_COUNTS` and, where the
+    OpenGL context is known, at most what it supports (``max_samples``)."""
+    from treesway.validate import ParameterError, integer
 
     if args.samples is None:
-        return default
-    return integer("--samples", args.samples, min=0, max=16, text=True)
+        return default if max_samples is None else min(default, max_samples)
+    n = integer("--samples", args.samples, min=0, max=16, text=True)
+    if n not in SAMPLE_COUNTS:
+        raise ParameterError(f"--samples: got {n}, expected 0 (off) or a power of two: 2, 4, 8 or 16")
+    if max_samples is not None and n > max(int(max_samples), 1):
+        raise ParameterError(f"--samples: got {n}, expected at most {int(max_samples)}, the most this OpenGL "
+                             "context supports (0 turns multisampling off)")
+    return n
 
 
 class Typed(float):

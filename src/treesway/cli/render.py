@@ -11,7 +11,7 @@ from pathlib import Path
 
 from treesway.cli import options
 from treesway.cli.options import typed as _typed
-from treesway.validate import printable
+from treesway.validate import ParameterError, printable
 
 DEFAULT_OUT = "out/treesway.mp4"
 
@@ -43,8 +43,6 @@ def _plural(n: int, word: str) -> str:
 def video_frames(seconds: float, fps: float) -> int:
     """Frames of a video ``seconds`` long at ``fps``: at least one (else
     ParameterError); a note on stderr when rounding changes the length by over 1 %."""
-    from treesway.validate import ParameterError
-
     n = int(round(seconds * fps))
     if n < 1:
         raise ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame at --fps {fps:g} "
@@ -103,7 +101,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     except GLUnavailable as e:
         print(f"treesway render: error: {printable(e)}", file=sys.stderr)
         return 1
-    samples = options.samples_from_args(args, 0 if is_software(ctx) else 4)
+    try:
+        samples = options.samples_from_args(args, 0 if is_software(ctx) else 4, max_samples=ctx.max_samples)
+    except ParameterError:
+        ctx.release()
+        raise
     settings = RenderSettings(seconds=seconds, fps=fps, size=size, camera=camera, compare=args.compare,
                               samples=samples, warmup=warmup, leaves=not args.no_leaves, arrow=not args.no_arrow,
                               cpu_leaves=args.cpu_leaves, progress=not args.quiet and sys.stderr.isatty(),

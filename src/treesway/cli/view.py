@@ -67,6 +67,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     camera_for(model, camera)
     _check_realtime(model, wind, dyn, seed, leaves=not args.no_leaves)
     pull_log = None
+    samples = options.samples_from_args(args, 0)  # a count the driver refuses: one line before any window
     if args.pull_log is not None:
         from treesway.fileio import prepare_output, recover_file
         from treesway.validate import printable
@@ -82,6 +83,6 @@ def cmd_view(args: argparse.Namespace) -> int:
     from treesway.render.viewer import run_viewer
 
     return run_viewer(model, wind, dyn, seed, size=size, camera=camera,
-                      samples=options.samples_from_args(args, 0), leaves=not args.no_leaves, arrow=not args.no_arrow,
+                      samples=samples, leaves=not args.no_leaves, arrow=not args.no_arrow,
                       screenshot_dir=Path(args.screenshot_dir), cpu_leaves=args.cpu_leaves,
                       pull_log=pull_log, **picture)
