@@ -102,7 +102,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         print(f"treesway render: error: {printable(e)}", file=sys.stderr)
         return 1
     try:
-        samples = options.samples_from_args(args, 0 if is_software(ctx) else 4, max_samples=ctx.max_samples)
+        samples = options.samples_from_args(args, 0 if is_software(ctx) else 4,
+                                            max_samples=getattr(ctx, "max_samples", None))
     except ParameterError:
         ctx.release()
         raise
