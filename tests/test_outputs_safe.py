@@ -382,7 +382,12 @@ sys.exit(main(sys.argv[2:]))
 
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 @pytest.mark.parametrize("sig, rc, word", [("SIGINT", 130, "interrupted"), ("SIGTERM", 143, "terminated")])
-@pytest.mark.parametrize("argv", [["info", "--preset", "small"], ["export", "--preset", "small", "-o", "x.glb"]])
+@pytest.mark.parametrize("argv", [
+    ["info", "--preset", "small"], ["simulate", "--preset", "small"], ["view", "--preset", "small"],
+    ["render", "--preset", "small", "-o", "x.mp4"], ["render", "--preset", "small", "-o", "frames/"],
+    ["analyze", "--preset", "small", "-o", "report"], ["analyze", "--wind", "-o", "wind"],
+    ["export", "--preset", "small", "-o", "x.glb"], ["export", "--preset", "small", "-o", "x.vat"],
+    ["export", "--preset", "small", "-o", "x.usdc"]])
 def test_a_signal_while_the_command_is_still_importing_is_one_line(tmp_path, sig, rc, word, argv):
     """The handlers are installed before numpy and numba are imported (the
     first second of a cold start): Ctrl-C or SIGTERM then is one line, not a
@@ -392,4 +397,33 @@ def test_a_signal_while_the_command_is_still_importing_is_one_line(tmp_path, sig
                           capture_output=True, text=True, timeout=120)
     assert proc.stderr.strip() == f"treesway {argv[0]}: {word}", proc.stderr
     assert proc.returncode == rc
+    assert list(tmp_path.iterdir()) == []
+
+
+_LONG_RUNS = [
+    ["simulate", "--preset", "paper", "--seconds", "30000"],
+    ["render", "--preset", "small", "--seconds", "300", "--size", "160x90", "-o", "x.mp4"],
+    ["render", "--preset", "small", "--seconds", "300", "--size", "160x90", "-o", "frames/"],
+    ["analyze", "--preset", "paper", "--seconds", "300", "-o", "report"],
+    ["export", "--preset", "small", "--seconds", "600", "-o", "x.glb"],
+    ["export", "--preset", "paper", "--seconds", "600", "-o", "x.vat"],
+    ["export", "--preset", "small", "--seconds", "600", "-o", "x.usdc"],
+]
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.parametrize("argv", _LONG_RUNS, ids=lambda a: "-".join([a[0], a[-1]]))
+def test_a_signal_in_the_middle_of_a_run_is_one_line_and_leaves_nothing(tmp_path, argv):
+    """Ctrl-C a few seconds into a long run of every command and output kind:
+    one line, exit 130, and nothing in the folder (no output, no temporary)."""
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    proc = subprocess.Popen([sys.executable, "-m", "treesway.cli", *argv], cwd=tmp_path, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    assert proc.poll() is None, "the run ended before the signal: make it longer"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == f"treesway {argv[0]}: interrupted", err
+    assert len([ln for ln in err.strip().splitlines() if not ln.startswith(f"treesway {argv[0]}: note")]) == 1, err
     assert list(tmp_path.iterdir()) == []

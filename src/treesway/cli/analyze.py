@@ -98,6 +98,23 @@ def check_cost(model, wind, params) -> None:
     budget.check("analyze", sim, sub, 0, steps)
 
 
+class _made_here:
+    """Whether this run creates the output folder; :meth:`undo` removes it
+    again where it is still empty (a run interrupted or refused before it
+    wrote anything leaves no folder behind)."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.made = not folder.exists()
+
+    def undo(self) -> None:
+        if self.made:
+            try:
+                self.folder.rmdir()
+            except OSError:  # not empty (another writer), or gone
+                pass
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Run the analysis; 0 if every claim and collision goal passes, 1 if one fails, 3 on an
     internal error (a traceback is printed). Bad input, or an output folder
@@ -125,13 +142,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if out_dir.exists() and not out_dir.is_dir():
         raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
     _recover(out_dir)
+    made = _made_here(out_dir)
     prepare_output(out_dir / "metrics.json", name="-o")  # create the folder and prove it writable, now
-    check_output_folder(out_dir)  # the user's own report.html, metrics.json or plots are never replaced
     progress = not args.no_progress and sys.stderr.isatty()
     try:
+        check_output_folder(out_dir)  # the user's own report.html, metrics.json or plots are never replaced
         result = run_analysis(model, wind, params, progress=progress)
         paths = write_outputs(result, out_dir)
     except (ParameterError, SimulationError, KeyboardInterrupt, BrokenPipeError):
+        made.undo()
         raise
     except Exception:
         # exit 1 means "a claim failed"; a crash must not look like one
@@ -205,11 +224,13 @@ def cmd_wind_report(args: argparse.Namespace) -> int:
     if out_dir.exists() and not out_dir.is_dir():
         raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
     _recover(out_dir)
+    made = _made_here(out_dir)
     prepare_output(out_dir / "wind.json", name="-o")
     try:
         result = measure_wind(wind, params)
         paths = write_wind_report(result, out_dir)
     except (ParameterError, SimulationError, KeyboardInterrupt, BrokenPipeError):
+        made.undo()
         raise
     except Exception:
         import traceback
