@@ -474,3 +474,22 @@ def test_a_marker_file_nested_thousands_deep_is_no_marker(tmp_path):
 
     (tmp_path / ".m").write_text("[" * 100_000 + "]" * 100_000)
     assert read_marker(tmp_path, ".m", r".*") is None
+
+
+def test_a_rotation_with_huge_entries_is_refused_without_an_overflow_warning():
+    """A mutated tree file's frames of 1e200 were refused only after numpy
+    warned of an overflow; the entries are checked against [-1, 1] first."""
+    import warnings
+
+    from treesway.model import _check_rotations
+
+    rots = np.repeat(np.eye(3)[None], 3, axis=0)
+    _check_rotations("rest_rotation", rots, 3)
+    rots[1, 0, 2] = 1e200
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError, match=r"rest_rotation: entry 1 is not a rotation matrix"):
+            _check_rotations("rest_rotation", rots, 3)
+    rots[1, 0, 2] = 0.5  # within [-1, 1] but not orthonormal: still refused
+    with pytest.raises(ParameterError, match="entry 1"):
+        _check_rotations("rest_rotation", rots, 3)

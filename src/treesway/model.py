@@ -348,6 +348,10 @@ def _check_rotations(name: str, rots: F64, n: int) -> None:
     _check_finite_positive(name, rots.reshape(n, 9), positive=False)
     if n == 0:
         return
+    big = np.flatnonzero(np.abs(rots.reshape(n, 9)).max(axis=1) > 1.0 + 1e-6)
+    if big.size:  # checked first: products of huge entries would overflow below
+        raise ParameterError(f"{name}: entry {int(big[0])} is not a rotation matrix (expected orthonormal "
+                             "columns with determinant +1; a rotation's entries lie in [-1, 1])")
     c = [rots[:, :, k] for k in range(3)]  # columns; row-wise dot products are much faster than einsum here
     err = np.zeros(n)
     for i in range(3):
