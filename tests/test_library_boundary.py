@@ -90,3 +90,15 @@ def test_dynamics_switches_take_a_bool_only(field, value):
         DynamicsParams(**{field: value}).validated()
     with pytest.raises(ParameterError, match=f"^{field}: got"):
         Scene.from_preset("small", **{field: value})
+
+
+def test_load_tree_params_names_its_argument(tmp_path):
+    """The library function says ``path:``; the command line's --tree-params
+    keeps its flag (tests/test_bad_input.py)."""
+    from treesway.trees.presets import load_tree_params
+
+    with pytest.raises(ParameterError, match=r"^path: cannot read"):
+        load_tree_params(tmp_path / "missing.toml")
+    (tmp_path / "bad.toml").write_text("height_m = = 3\n")
+    with pytest.raises(ParameterError, match=r"^params: .* is not valid TOML"):
+        load_tree_params(tmp_path / "bad.toml", name="params")

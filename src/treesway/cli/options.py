@@ -295,7 +295,7 @@ def tree_from_args(args: argparse.Namespace):
         raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
     k = 1 if planes is None else validate.integer("--planes-per-cluster", planes, min=1, max=30, text=True)
     seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0, text=True)
-    overrides = load_tree_params(params_file) if params_file is not None else {}
+    overrides = load_tree_params(params_file, name="--tree-params") if params_file is not None else {}
     where = f"--tree-params {params_file}: " if params_file is not None else ""
     from treesway.cli import budget
     from treesway.trees.presets import tree_params

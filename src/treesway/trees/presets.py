@@ -147,10 +147,11 @@ MAX_PARAMS_BYTES = 1 << 20
 """The largest ``--tree-params`` file read, bytes."""
 
 
-def load_tree_params(path) -> dict[str, Any]:
+def load_tree_params(path, *, name: str = "path") -> dict[str, Any]:
     """The overrides in a TOML file (``--tree-params``): top-level keys are
     TreeParams fields, a ``[materials]`` table holds Materials fields. Keys
-    are checked when applied (:func:`apply_overrides`)."""
+    are checked when applied (:func:`apply_overrides`). Errors name the
+    argument as ``name`` (the command line passes ``--tree-params``)."""
     import os
     import stat
     import tomllib
@@ -160,26 +161,26 @@ def load_tree_params(path) -> dict[str, Any]:
     try:  # opened without blocking, then looked at: a FIFO or a device would wait or never end
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as e:
-        raise ParameterError(f"--tree-params: cannot read {str(path)!r}: {e.strerror or e}") from None
+        raise ParameterError(f"{name}: cannot read {str(path)!r}: {e.strerror or e}") from None
     st = os.fstat(fd)
     if not stat.S_ISREG(st.st_mode):
         os.close(fd)
         if stat.S_ISDIR(st.st_mode):
-            raise ParameterError(f"--tree-params: {str(path)!r} is a folder, expected a .toml file")
-        raise ParameterError(f"--tree-params: {str(path)!r} is not a regular file (a pipe, device or socket), "
+            raise ParameterError(f"{name}: {str(path)!r} is a folder, expected a .toml file")
+        raise ParameterError(f"{name}: {str(path)!r} is not a regular file (a pipe, device or socket), "
                              "expected a .toml file")
     with os.fdopen(fd, "rb") as f:
         if st.st_size > MAX_PARAMS_BYTES:
-            raise ParameterError(f"--tree-params: {str(path)!r} is {st.st_size} bytes, expected at most "
+            raise ParameterError(f"{name}: {str(path)!r} is {st.st_size} bytes, expected at most "
                                  f"{MAX_PARAMS_BYTES} (a parameter file is a short list of keys)")
         try:
             text = f.read(MAX_PARAMS_BYTES + 1)
         except OSError as e:
-            raise ParameterError(f"--tree-params: cannot read {str(path)!r}: {e.strerror or e}") from None
+            raise ParameterError(f"{name}: cannot read {str(path)!r}: {e.strerror or e}") from None
     try:
         return tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ParameterError(f"--tree-params: {str(path)!r} is not valid TOML: {e}") from None
+        raise ParameterError(f"{name}: {str(path)!r} is not valid TOML: {e}") from None
     except RecursionError:  # tomllib parses nested arrays and tables recursively
-        raise ParameterError(f"--tree-params: {str(path)!r} is nested too deeply (arrays or tables thousands of "
+        raise ParameterError(f"{name}: {str(path)!r} is nested too deeply (arrays or tables thousands of "
                              "levels deep); a parameter file is a flat list of keys") from None
