@@ -102,3 +102,12 @@ def test_load_tree_params_names_its_argument(tmp_path):
     (tmp_path / "bad.toml").write_text("height_m = = 3\n")
     with pytest.raises(ParameterError, match=r"^params: .* is not valid TOML"):
         load_tree_params(tmp_path / "bad.toml", name="params")
+
+
+def test_a_notebook_video_saved_onto_a_folder_names_path(tmp_path):
+    from treesway.notebook import Video
+
+    v = Video(b"not really an mp4", (16, 16), 24.0, 1)
+    with pytest.raises(ParameterError, match=r"^path: "):
+        v.save(tmp_path)
+    assert v.save(tmp_path / "v.mp4").read_bytes() == b"not really an mp4"

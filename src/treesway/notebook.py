@@ -71,8 +71,8 @@ class Video:
         """Write the MP4 to ``path`` (atomically: never half a file). Returns the path."""
         from .fileio import atomic_write_bytes, prepare_output
 
-        p = prepare_output(path)
-        atomic_write_bytes(p, self.data)
+        p = prepare_output(path, name="path")
+        atomic_write_bytes(p, self.data, name="path")
         return p
 
 
