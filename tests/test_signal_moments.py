@@ -153,3 +153,38 @@ def test_a_second_signal_during_the_cleanup_of_the_first_does_not_cut_it_short()
         with pytest.raises(KeyboardInterrupt):  # outside a cleanup a signal raises again
             handler(signal.SIGINT, None)
     assert cleaned == [True]
+
+
+@pytest.mark.parametrize("make, rc, word", [
+    (lambda: KeyboardInterrupt(), 130, "interrupted"),
+    (lambda: __import__("treesway.signals", fromlist=["Terminated"]).Terminated(15), 143, "terminated")])
+def test_a_signal_that_comes_back_wrapped_is_still_one_line(monkeypatch, capsys, make, rc, word):
+    """A signal that lands inside a C callback returns wrapped: numba's
+    unpickler, interrupted while a fresh process loads a kernel, gave
+    'SystemError: ... returned a result with an exception set' caused by the
+    KeyboardInterrupt (seen in CI, Ctrl-C 4 s into a cold `simulate`)."""
+    import treesway.cli.simulate as simulate
+    from treesway.cli import main
+
+    def wrapped(*a, **k):
+        try:
+            raise make()
+        except KeyboardInterrupt as e:
+            raise SystemError("<function _numba_unpickle> returned a result with an exception set") from e
+
+    monkeypatch.setattr(simulate, "run_summary", wrapped)
+    assert main(["simulate", "--preset", "small", "--seconds", "1"]) == rc
+    err = capsys.readouterr().err
+    assert err == f"treesway simulate: {word}\n", err
+
+
+def test_an_error_without_a_signal_in_it_is_not_taken_for_one(monkeypatch):
+    import treesway.cli.simulate as simulate
+    from treesway.cli import main
+
+    def broken(*a, **k):
+        raise SystemError("a real internal error")
+
+    monkeypatch.setattr(simulate, "run_summary", broken)
+    with pytest.raises(SystemError, match="a real internal error"):
+        main(["simulate", "--preset", "small", "--seconds", "1"])
