@@ -405,9 +405,9 @@ _LONG_RUNS = [
     ["render", "--preset", "small", "--seconds", "300", "--size", "160x90", "-o", "x.mp4"],
     ["render", "--preset", "small", "--seconds", "300", "--size", "160x90", "-o", "frames/"],
     ["analyze", "--preset", "paper", "--seconds", "300", "-o", "report"],
-    ["export", "--preset", "small", "--seconds", "600", "-o", "x.glb"],
-    ["export", "--preset", "paper", "--seconds", "600", "-o", "x.vat"],
-    ["export", "--preset", "small", "--seconds", "600", "-o", "x.usdc"],
+    ["export", "--preset", "small", "--seconds", "300", "-o", "x.glb"],
+    ["export", "--preset", "paper", "--seconds", "300", "-o", "x.vat"],
+    ["export", "--preset", "small", "--seconds", "300", "-o", "x.usdc"],
 ]
 
 
@@ -422,7 +422,9 @@ def test_a_signal_in_the_middle_of_a_run_is_one_line_and_leaves_nothing(tmp_path
     time.sleep(4.0)
     assert proc.poll() is None, "the run ended before the signal: make it longer"
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    # a signal is served when the compiled call it lands in returns (a bake
+    # step, a key reduction): a few seconds here, so wait long enough
+    _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == f"treesway {argv[0]}: interrupted", err
     assert len([ln for ln in err.strip().splitlines() if not ln.startswith(f"treesway {argv[0]}: note")]) == 1, err

@@ -115,6 +115,21 @@ class _made_here:
                 pass
 
 
+def _output_folder(args: argparse.Namespace, first: str) -> tuple[Path, _made_here]:
+    """``-o``, checked before any work: not a file, a killed run's leftovers
+    recovered, the folder created (remembering whether this run made it) and
+    proved writable by ``first``, the first file the report writes."""
+    from treesway.fileio import prepare_output
+
+    out_dir = Path(args.output).expanduser()
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
+    _recover(out_dir)
+    made = _made_here(out_dir)
+    prepare_output(out_dir / first, name="-o")
+    return out_dir, made
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Run the analysis; 0 if every claim and collision goal passes, 1 if one fails, 3 on an
     internal error (a traceback is printed). Bad input, or an output folder
@@ -123,7 +138,6 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from treesway.analysis.common import AnalysisParams
     from treesway.analysis.report import check_output_folder, write_outputs
     from treesway.analysis.run import run_analysis
-    from treesway.fileio import prepare_output
 
     if args.wind == options.WIND_REPORT or args.wind_report:
         return cmd_wind_report(args)
@@ -138,12 +152,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                              "give a scene file with a single [[tree]]")
     model = options.tree_from_args(args)
     check_cost(model, wind, params)
-    out_dir = Path(args.output).expanduser()
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
-    _recover(out_dir)
-    made = _made_here(out_dir)
-    prepare_output(out_dir / "metrics.json", name="-o")  # create the folder and prove it writable, now
+    out_dir, made = _output_folder(args, "metrics.json")
     progress = not args.no_progress and sys.stderr.isatty()
     try:
         check_output_folder(out_dir)  # the user's own report.html, metrics.json or plots are never replaced
@@ -206,7 +215,6 @@ def cmd_wind_report(args: argparse.Namespace) -> int:
 
     from treesway.analysis.wind_report import write_wind_report
     from treesway.analysis.windfield import WindReportParams, measure_wind
-    from treesway.fileio import prepare_output
 
     if args.wind == options.WIND_REPORT:
         args.wind = None
@@ -220,12 +228,7 @@ def cmd_wind_report(args: argparse.Namespace) -> int:
 
         wind = replace(wind, canopy_height_m=canopy_height(options.tree_from_args(args)))
     params = WindReportParams(seconds=3600.0 if args.seconds is None else args.seconds).validated()
-    out_dir = Path(args.output).expanduser()
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ParameterError(f"-o: got {str(args.output)!r}, which is a file; expected a folder")
-    _recover(out_dir)
-    made = _made_here(out_dir)
-    prepare_output(out_dir / "wind.json", name="-o")
+    out_dir, made = _output_folder(args, "wind.json")
     try:
         result = measure_wind(wind, params)
         paths = write_wind_report(result, out_dir)
