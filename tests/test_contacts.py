@@ -302,6 +302,32 @@ def test_query_between_trees_is_the_filter_over_every_pair_of_the_queried_trees(
     assert found > 100
 
 
+def test_query_between_trees_that_outgrows_its_slots_lists_the_same_pairs():
+    """Each queried tree's pairs go to a slot sized from its branch count;
+    a tree blown into its neighbour's crown (3 m apart at rest, 5 cm in this
+    pose) has many more pairs than that, and the query, rerun in larger
+    slots, still lists exactly the filter's pairs over every pair of the two."""
+    from treesway.contacts import _between_query
+    from treesway.contacts.kernels import _filter_pairs
+
+    s = preset("small")
+    m = forest([s, s, s], np.array([[0.0, 0, 0], [3.0, 0, 0], [30.0, 0, 0]]))
+    tree = m.branch_tree.astype(np.int64)
+    base, tip = m.branch_base.copy(), m.branch_tip.copy()
+    base[tree == 1, 0] -= 2.95
+    tip[tree == 1, 0] -= 2.95
+    i, j = np.triu_indices(m.n_branch, 1)
+    keep = (tree[i] != tree[j]) & ((tree[i] == 0) | (tree[j] == 0))
+    every = np.ascontiguousarray(np.stack([i[keep], j[keep]], axis=1), np.int64)
+    g = np.zeros(m.n_branch)
+    want = _filter_pairs(every, base, tip, m.branch_radius, 0.3, g, m.branch_base, m.branch_tip, 0.002)
+    assert len(want[0]) > 4 * s.n_branch  # more than twice the first slot (2 pairs a branch)
+    got = _between_query(base, tip, m.branch_radius, tree, m.tree_branch_start.astype(np.int64),
+                         np.array([True, False, False]), 0.3, 0.6, g, m.branch_base, m.branch_tip, 0.002)
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_query_grown_by_each_branch_gives_the_motion_of_the_query_grown_by_its_tree(monkeypatch):
     """A query grows the other trees' boxes by each branch's own move since
     its tree's query (it was each tree's largest move): fewer pairs between

@@ -219,12 +219,15 @@ class ForestContacts(_Counts):
         how far they have moved since their own query, so that the pairs not
         listed stay the skin away less the two branches' moves); those trees'
         moves count from now."""
+        from treesway.threads import tree_threads
+
         g = self._b_g
         _query_prepare(query, first, self._b_step, self._b_moved, self._bs, st.pos, st.tip, self._b_ref_base,
                        self._b_ref_tip, g)
-        new, new_gap, new_lower = _between_query(st.pos, st.tip, self._radius, self._tree_of, self._bs, query,
-                                                 self._b_reach, self._b_cell, g, self._base0, self._tip0,
-                                                 self.params.gap_m)
+        with tree_threads(int(query.sum())):
+            new, new_gap, new_lower = _between_query(st.pos, st.tip, self._radius, self._tree_of, self._bs, query,
+                                                     self._b_reach, self._b_cell, g, self._base0, self._tip0,
+                                                     self.params.gap_m)
         kind = self._half[self._tree_of[new[:, 0]]] + self._half[self._tree_of[new[:, 1]]]
         kind = np.where(kind == 1, 2, kind // 2) if self.split_halves else np.full(len(new), 2)  # 0, 1: in a half
         for k, lst in enumerate(self._lists):

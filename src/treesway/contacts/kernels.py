@@ -1220,70 +1220,168 @@ def _grid_pairs_between(base, tip, radius, tree_of, query, reach, cell, grow):  
     return _sorted_pairs(out_i, out_j, n_out, n)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _between_query(pos, tip, radius, tree_of, bs, query, reach, cell, g, base0, tip0, gap):  # pragma: no cover
     """The pairs between trees that involve a tree marked in ``query``
-    (global indices, sorted), within ``r_i + r_j + reach + g_i + g_j``:
-    each tree's box (its capsules' boxes grown by the radius, ``reach / 2``
-    and ``g``), the branches whose grown box meets the box of another tree
-    (one of the two queried), then the grid (:func:`_grid_pairs_between`)
-    and the filter over those branches alone."""
+    (global indices, sorted), within ``r_i + r_j + reach + g_i + g_j``.
+    Each tree's box is its capsules' boxes grown by the radius, ``reach / 2``
+    and ``g``. Then, for each queried tree ``t`` in parallel (``prange``,
+    one tree at a time): its branches whose box meets the box of a
+    neighbour ``w`` (a tree whose box meets its own, not queried or after
+    ``t``: a pair of two queried trees is the earlier one's) and those
+    neighbours' branches whose box meets ``t``'s, the grid over them
+    (:func:`_grid_pairs_between`, testing only the pairs with ``t``) and the
+    filter. Each tree's pairs go to its own slot; the slots are merged and
+    sorted at the end, so the list does not depend on the thread count.
+    (Serial, this query took 0.8 ms for each tree of 1,160 branches queried
+    in the 100-tree forest, most frames a few trees.)"""
     n_tree = bs.shape[0] - 1
     n = pos.shape[0]
-    lo = np.empty((n, 3))
-    hi = np.empty((n, 3))
-    tlo = np.full((n_tree, 3), 1e300)
-    thi = np.full((n_tree, 3), -1e300)
-    for t in range(n_tree):
+    tlo = np.empty((n_tree, 3))
+    thi = np.empty((n_tree, 3))
+    for t in prange(n_tree):
+        for a in range(3):
+            tlo[t, a] = 1e300
+            thi[t, a] = -1e300
         for i in range(bs[t], bs[t + 1]):
             w = radius[i] + 0.5 * reach + g[i]
             for a in range(3):
-                lo[i, a] = min(pos[i, a], tip[i, a]) - w
-                hi[i, a] = max(pos[i, a], tip[i, a]) + w
-                tlo[t, a] = min(tlo[t, a], lo[i, a])
-                thi[t, a] = max(thi[t, a], hi[i, a])
-    # pairs of trees, one of them queried, whose boxes meet: lists of neighbours
-    deg = np.zeros(n_tree + 1, np.int64)
-    nb = np.empty(0, np.int64)
-    fill = np.zeros(n_tree, np.int64)
-    for sweep in range(2):
-        if sweep == 1:
-            for t in range(n_tree):
-                deg[t + 1] += deg[t]
-            nb = np.empty(deg[n_tree], np.int64)
-            fill[:] = deg[:n_tree]
-        for t in range(n_tree):
-            for w in range(t + 1, n_tree):
-                if not (query[t] or query[w]):
-                    continue
-                if (tlo[t, 0] > thi[w, 0] or tlo[w, 0] > thi[t, 0] or tlo[t, 1] > thi[w, 1]
-                        or tlo[w, 1] > thi[t, 1] or tlo[t, 2] > thi[w, 2] or tlo[w, 2] > thi[t, 2]):
-                    continue
-                if sweep == 0:
-                    deg[t + 1] += 1
-                    deg[w + 1] += 1
-                else:
-                    nb[fill[t]] = w
-                    fill[t] += 1
-                    nb[fill[w]] = t
-                    fill[w] += 1
-    near = np.zeros(n, np.bool_)
-    m = 0
+                tlo[t, a] = min(tlo[t, a], min(pos[i, a], tip[i, a]) - w)
+                thi[t, a] = max(thi[t, a], max(pos[i, a], tip[i, a]) + w)
+    n_q = 0
     for t in range(n_tree):
-        for i in range(bs[t], bs[t + 1]):
-            for q in range(deg[t], deg[t + 1]):
-                w = nb[q]
-                if not (lo[i, 0] > thi[w, 0] or tlo[w, 0] > hi[i, 0] or lo[i, 1] > thi[w, 1]
-                        or tlo[w, 1] > hi[i, 1] or lo[i, 2] > thi[w, 2] or tlo[w, 2] > hi[i, 2]):
-                    near[i] = True
-                    m += 1
-                    break
+        if query[t]:
+            n_q += 1
+    tasks = np.empty(n_q, np.int64)
+    k = 0
+    for t in range(n_tree):
+        if query[t]:
+            tasks[k] = t
+            k += 1
+    cap = 64
+    for q in range(n_q):
+        cap = max(cap, 2 * (bs[tasks[q] + 1] - bs[tasks[q]]))
+    todo = tasks.copy()
+    slot_of = np.arange(n_q)
+    found = np.zeros(n_q, np.int64)
+    out = np.empty((n_q, cap, 2), np.int64)
+    out_gap = np.empty((n_q, cap))
+    out_low = np.empty((n_q, cap))
+    while todo.shape[0] > 0:
+        for q in prange(todo.shape[0]):
+            slot = slot_of[q]
+            pairs, pg, pl = _between_query_tree(todo[q], pos, tip, radius, tree_of, bs, query, reach, cell, g, base0,
+                                                tip0, gap, tlo, thi)
+            m = pairs.shape[0]
+            found[slot] = m
+            if m <= out.shape[1]:
+                for p in range(m):
+                    out[slot, p, 0] = pairs[p, 0]
+                    out[slot, p, 1] = pairs[p, 1]
+                    out_gap[slot, p] = pg[p]
+                    out_low[slot, p] = pl[p]
+        # a slot too small (rare): every slot larger, and those trees again
+        need = 0
+        for q in range(n_q):
+            need = max(need, found[q])
+        if need <= out.shape[1]:
+            break
+        over = 0
+        for q in range(n_q):
+            if found[q] > out.shape[1]:
+                over += 1
+        grown = np.empty((n_q, 2 * need, 2), np.int64)
+        grown_gap = np.empty((n_q, 2 * need))
+        grown_low = np.empty((n_q, 2 * need))
+        for q in range(n_q):
+            for p in range(min(found[q], out.shape[1])):
+                grown[q, p, 0] = out[q, p, 0]
+                grown[q, p, 1] = out[q, p, 1]
+                grown_gap[q, p] = out_gap[q, p]
+                grown_low[q, p] = out_low[q, p]
+        todo = np.empty(over, np.int64)
+        slot_of = np.empty(over, np.int64)
+        k = 0
+        for q in range(n_q):
+            if found[q] > out.shape[1]:
+                todo[k] = tasks[q]
+                slot_of[k] = q
+                k += 1
+        out, out_gap, out_low = grown, grown_gap, grown_low
+    total = 0
+    for q in range(n_q):
+        total += found[q]
+    flat = np.empty((total, 2), np.int64)
+    flat_gap = np.empty(total)
+    flat_low = np.empty(total)
+    key = np.empty(total, np.int64)
+    k = 0
+    for q in range(n_q):
+        for p in range(found[q]):
+            flat[k, 0] = out[q, p, 0]
+            flat[k, 1] = out[q, p, 1]
+            flat_gap[k] = out_gap[q, p]
+            flat_low[k] = out_low[q, p]
+            key[k] = out[q, p, 0] * n + out[q, p, 1]
+            k += 1
+    order = np.argsort(key)  # the pairs are distinct: one order for any thread count
+    res = np.empty((total, 2), np.int64)
+    res_gap = np.empty(total)
+    res_low = np.empty(total)
+    for r in range(total):
+        e = order[r]
+        res[r, 0] = flat[e, 0]
+        res[r, 1] = flat[e, 1]
+        res_gap[r] = flat_gap[e]
+        res_low[r] = flat_low[e]
+    return res, res_gap, res_low
+
+
+@njit(cache=True)
+def _between_query_tree(t, pos, tip, radius, tree_of, bs, query, reach, cell, g, base0, tip0, gap, tlo,
+                        thi):  # pragma: no cover - compiled
+    """:func:`_between_query`'s work for the queried tree ``t``: its pairs
+    with the trees whose boxes meet its own (not queried, or after ``t``),
+    global indices, sorted, with their gaps and distances (:func:`_filter_pairs`)."""
+    n_tree = bs.shape[0] - 1
+    nb = np.empty(n_tree, np.int64)
+    n_nb = 0
+    for w in range(n_tree):
+        if w == t or (query[w] and w < t):
+            continue
+        if (tlo[t, 0] > thi[w, 0] or tlo[w, 0] > thi[t, 0] or tlo[t, 1] > thi[w, 1]
+                or tlo[w, 1] > thi[t, 1] or tlo[t, 2] > thi[w, 2] or tlo[w, 2] > thi[t, 2]):
+            continue
+        nb[n_nb] = w
+        n_nb += 1
+    mine = np.zeros(n_tree, np.bool_)
+    mine[t] = True
+    self_list = np.empty(1, np.int64)
+    self_list[0] = t
+    if n_nb == 0:
+        return np.empty((0, 2), np.int64), np.empty(0), np.empty(0)
+    # the branches near the other side, in index order (so each tree's are a run, as the grid needs)
+    m = 0
+    for i in range(bs[t], bs[t + 1]):
+        if _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, nb, n_nb):
+            m += 1
+    for q in range(n_nb):
+        for i in range(bs[nb[q]], bs[nb[q] + 1]):
+            if _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, self_list, 1):
+                m += 1
     idx = np.empty(m, np.int64)
     k = 0
-    for i in range(n):
-        if near[i]:
-            idx[k] = i
-            k += 1
+    for w in range(n_tree):
+        if w == t:
+            for i in range(bs[t], bs[t + 1]):
+                if _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, nb, n_nb):
+                    idx[k] = i
+                    k += 1
+        elif _in(w, nb, n_nb):
+            for i in range(bs[w], bs[w + 1]):
+                if _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, self_list, 1):
+                    idx[k] = i
+                    k += 1
     sub_pos = np.empty((m, 3))
     sub_tip = np.empty((m, 3))
     sub_r = np.empty(m)
@@ -1297,12 +1395,39 @@ def _between_query(pos, tip, radius, tree_of, bs, query, reach, cell, g, base0, 
         sub_r[q] = radius[i]
         sub_g[q] = g[i]
         sub_tree[q] = tree_of[i]
-    raw = _grid_pairs_between(sub_pos, sub_tip, sub_r, sub_tree, query, reach, cell, sub_g)
+    raw = _grid_pairs_between(sub_pos, sub_tip, sub_r, sub_tree, mine, reach, cell, sub_g)
     pairs = np.empty((raw.shape[0], 2), np.int64)
     for p in range(raw.shape[0]):
         pairs[p, 0] = idx[raw[p, 0]]
         pairs[p, 1] = idx[raw[p, 1]]
     return _filter_pairs(pairs, pos, tip, radius, reach, g, base0, tip0, gap)
+
+
+@njit(cache=True)
+def _in(w, nb, n_nb):  # pragma: no cover - compiled
+    for q in range(n_nb):
+        if nb[q] == w:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, trees, n_trees):  # pragma: no cover - compiled
+    """Whether branch ``i``'s box (grown by its radius, ``reach / 2`` and
+    ``g[i]``) meets the box of any of the first ``n_trees`` of ``trees``."""
+    w = radius[i] + 0.5 * reach + g[i]
+    lx = min(pos[i, 0], tip[i, 0]) - w
+    ly = min(pos[i, 1], tip[i, 1]) - w
+    lz = min(pos[i, 2], tip[i, 2]) - w
+    hx = max(pos[i, 0], tip[i, 0]) + w
+    hy = max(pos[i, 1], tip[i, 1]) + w
+    hz = max(pos[i, 2], tip[i, 2]) + w
+    for q in range(n_trees):
+        u = trees[q]
+        if not (lx > thi[u, 0] or tlo[u, 0] > hx or ly > thi[u, 1] or tlo[u, 1] > hy
+                or lz > thi[u, 2] or tlo[u, 2] > hz):
+            return True
+    return False
 
 
 @njit(cache=True, fastmath=FASTMATH)
