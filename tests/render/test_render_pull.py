@@ -75,7 +75,7 @@ def test_the_pull_writes_only_force_ext_and_follows_the_target_then_rings_down(d
     p = st.pos[i] + 0.8 * (st.tip[i] - st.pos[i])
     cam, (o, d) = _aim_at(m, p)
     hit = pick(m, st, o, d, np.radians(cam.fov_deg) / SIZE[1])
-    pull = Pull(m, st, hit, np.asarray(cam.target) - cam.eye, bool(scene.sim.params.fix_roots))
+    pull = Pull.in_scene(scene, hit, np.asarray(cam.target) - cam.eye)
     target = hit.point + 0.3 * cam.view()[0, :3]  # 30 cm to the right on screen
     pull.aim(cam.eye, (target - cam.eye) / np.linalg.norm(target - cam.eye))
     assert np.linalg.norm(pull.target - target) < 1e-9

@@ -13,15 +13,33 @@ picked point facing the camera. The spring force at the picked point,
 
     F = k (target - p) - c dp/dt,   |F| <= k * 2 L,
 
-with ``k`` :data:`PULL_STIFFNESS` x the picked point's own stiffness (the
-branch's tip spring seen at ``s``, the picked point's share of the branch's
-length from its base, in series with its parent's tip spring seen at
-``1 - s``) and ``c`` for a :data:`PULL_DAMPING` damping ratio, is split between
-the branch's tip (``s F``) and its parent's tip (``(1 - s) F``), so the load
-on the branch and on everything below it is that of a force at the picked
-point, and it propagates tip to trunk like the wind's. The force is updated
-at least every :data:`PULL_STEP_S`. On release both loads go back to zero
-and the branch rings down.
+is split between the branch's tip (``s F``, ``s`` the picked point's share of
+the branch's length from its base) and its parent's tip (``(1 - s) F``), so
+the load on the branch and on everything below it is that of a force at the
+picked point, and it propagates tip to trunk like the wind's. ``k`` is
+:data:`PULL_STIFFNESS` x the picked point's own stiffness and ``c`` is for a
+:data:`PULL_DAMPING` damping ratio on the point's mass, both as the
+simulation's mechanics see the point:
+
+- ``paper`` (each branch on its own spring): the branch's tip spring seen at
+  ``s`` in series with its parent's tip spring seen at ``1 - s`` (a held
+  trunk's base does not give), and the same split of the two branches'
+  effective masses;
+- ``full`` (the whole tree's articulated dynamics): the coupled tree's
+  stiffness at the point in its softest direction and the mass of the tree's
+  static deflection under a force there
+  (:func:`treesway.trees.modes.point_mechanics`).
+
+The force is explicit: it is worked out from the state once per pull step
+and held over it. It is stable only while the step is short next to the
+point's *lightest* apparent mass, its operational-space inertia ``m_min``
+(in ``full`` the branch's own body with everything it carries free on its
+joints: the small tree's longest limb is 0.095 kg there against 7.8 kg for
+its subtree held rigid). So the pull's step ``h`` is chosen for
+``sqrt(k / m_min) h <= ``:data:`PULL_OMEGA_DT`, between
+:data:`PULL_MIN_STEP_S` and :data:`PULL_STEP_S` (``k`` lowered if even the
+shortest step does not do), and ``c h / m_min <= ``:data:`PULL_DAMPING_DT`.
+On release both loads go back to zero and the branch rings down.
 """
 
 from __future__ import annotations
@@ -32,14 +50,30 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from treesway.trees.modes import point_mechanics
+
 F64 = NDArray[np.float64]
 
 PULL_STIFFNESS = 2.0
 """Spring constant of the pull over the picked point's own stiffness."""
 PULL_DAMPING = 0.7
-"""Damping ratio of the pull's spring on the picked point."""
+"""Damping ratio of the pull's spring on the picked point's mass."""
 PULL_STEP_S = 1.0 / 240.0
 """Longest time the pull's force is held before it is worked out again, s."""
+PULL_MIN_STEP_S = PULL_STEP_S / 4.0
+"""Shortest pull step, s (a stiffer spring on a lighter point gets a lower ``k``)."""
+PULL_OMEGA_DT = 0.5
+"""Largest ``sqrt(k / m_min) h`` of the pull's spring over its step ``h``,
+``m_min`` the point's lightest apparent mass. A force held over each step from
+the point's last two positions on a free mass ``m_min`` is stable for
+``omega h`` below about 0.75 at ``c`` for a damping ratio of 0.7 and for none
+above 0.85; at 0.5 with ``c h / m_min`` anywhere from ``1.4 omega h`` to
+:data:`PULL_DAMPING_DT` its spectral radius is at most 1 (0.75 to 0.81 at
+``omega h = 0.5``; a tree, heavier behind the point, is more stable than the
+free mass: tests/render/test_render_pull.py)."""
+PULL_DAMPING_DT = 1.0
+"""Largest ``c h / m_min`` of the pull's damping (a free mass is stable to
+about 1.7 at ``omega h = 0.5``, 2 at 0)."""
 PICK_PIXELS = 4.0
 """A branch is hit within its radius plus this many pixels of the mouse ray."""
 
@@ -105,11 +139,22 @@ def pick(model, state, origin, direction, pixel_angle: float) -> Pick | None:
 class Pull:
     """A held branch: built from a :class:`Pick` on ``model`` in ``state``,
     ``view_dir`` the camera's line of sight, ``fixed_roots`` whether the
-    trunks are held (``DynamicsParams.fix_roots``); :meth:`aim` sets the
-    cursor's ray, :meth:`apply` writes the spring's loads into
-    ``state.force_ext`` (the only thing it writes), :meth:`release` clears them."""
+    trunks are held (``DynamicsParams.fix_roots``) and ``mechanics`` the
+    simulation's (``DynamicsParams.model``: ``"paper"`` or ``"full"``; the
+    spring is sized as that model sees the point, module docstring;
+    :meth:`in_scene` takes both from a scene); :meth:`aim` sets the cursor's
+    ray, :meth:`apply` writes the spring's loads into ``state.force_ext``
+    (the only thing it writes), :meth:`release` clears them.
 
-    def __init__(self, model, state, hit: Pick, view_dir, fixed_roots: bool = True):
+    Attributes (besides the spring's ``stiffness`` N/m, ``damping`` N s/m and
+    ``max_force`` N): ``mass``, the point's mass the damping is sized on, kg;
+    ``min_mass``, its lightest apparent mass, kg; ``step_s``, the longest step
+    :func:`advance_pulled` holds the force over, s; ``omega_dt``,
+    ``sqrt(stiffness / min_mass) step_s`` (at most :data:`PULL_OMEGA_DT`)."""
+
+    def __init__(self, model, state, hit: Pick, view_dir, fixed_roots: bool = True, mechanics: str = "full"):
+        if mechanics not in ("paper", "full"):
+            raise ValueError(f"mechanics: got {mechanics!r}, expected 'paper' or 'full'")
         self.branch = hit.branch
         self.parent = int(model.branch_parent[hit.branch])
         self.s = min(max(hit.s, 0.0), 1.0)
@@ -125,9 +170,26 @@ class Pull:
             k_p, m_p = float(model.branch_stiffness[self.parent]), float(model.branch_eff_mass[self.parent])
             compliance += (1.0 - s) ** 2 / k_p
             mass += (1.0 - s) ** 2 * m_p
+        min_mass = mass
+        if mechanics == "full":
+            # the coupled tree's, at the point's place in the rest pose (the dynamics' linearisation)
+            rest = model.branch_base[i] + model.branch_frame[i] @ self.local
+            pm = point_mechanics(model, i, rest, fixed_roots)
+            if pm.moving:  # (on a held trunk nothing moves: the figures above do, the force does nothing)
+                compliance, mass, min_mass = 1.0 / pm.stiffness, pm.shape_mass, pm.mass
         compliance = max(compliance, 1e-3 / k_i)
-        self.stiffness = PULL_STIFFNESS / compliance
-        self.damping = 2.0 * PULL_DAMPING * math.sqrt(self.stiffness * max(mass, 1e-6))
+        mass = max(mass, 1e-6)
+        min_mass = min(max(min_mass, 1e-6), mass)
+        k = PULL_STIFFNESS / compliance
+        # the explicit spring's step: omega h <= PULL_OMEGA_DT on the lightest mass, k lowered below the shortest
+        step = min(max(PULL_OMEGA_DT * math.sqrt(min_mass / k), PULL_MIN_STEP_S), PULL_STEP_S)
+        k = min(k, min_mass * (PULL_OMEGA_DT / step) ** 2)
+        self.stiffness = k
+        self.damping = min(2.0 * PULL_DAMPING * math.sqrt(k * mass), PULL_DAMPING_DT * min_mass / step)
+        self.mass = mass
+        self.min_mass = min_mass
+        self.step_s = step
+        self.omega_dt = math.sqrt(k / min_mass) * step
         self.max_force = self.stiffness * 2.0 * float(model.branch_length[i])
         self.normal = np.asarray(view_dir, np.float64) / np.linalg.norm(view_dir)
         self.anchor = hit.point.copy()
@@ -135,6 +197,12 @@ class Pull:
         self.rest = hit.point.copy()
         self.force = np.zeros(3)
         self._last: F64 | None = None
+
+    @classmethod
+    def in_scene(cls, scene, hit: Pick, view_dir) -> Pull:
+        """A pull on ``scene``'s tree, sized for its simulation's mechanics and held trunk."""
+        params = scene.sim.params
+        return cls(scene.model, scene.state, hit, view_dir, bool(params.fix_roots), str(params.model))
 
     def point(self, state) -> F64:
         """Where the picked point is now, world m."""
@@ -181,11 +249,12 @@ class Pull:
 
 def advance_pulled(scene, pull: Pull | None, dt: float) -> None:
     """Advance ``scene`` by ``dt``; with a held ``pull``, in steps of at most
-    :data:`PULL_STEP_S`, the spring worked out again before each."""
+    its ``step_s`` (at most :data:`PULL_STEP_S`), the spring worked out again
+    before each."""
     if pull is None:
         scene.advance(dt)
         return
-    n = max(1, int(math.ceil(dt / PULL_STEP_S - 1e-9)))
+    n = max(1, int(math.ceil(dt / pull.step_s - 1e-9)))
     h = dt / n
     for _ in range(n):
         pull.apply(scene.state, h)

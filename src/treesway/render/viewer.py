@@ -272,9 +272,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                        np.radians(cam.fov_deg) / max(h, 1))
             if hit is not None:
                 self._let_go()
-                self.pull = self.pulled = Pull(self.scene.model, self.scene.state, hit,
-                                               np.asarray(cam.target) - cam.eye,
-                                               bool(self.scene.sim.params.fix_roots))
+                self.pull = self.pulled = Pull.in_scene(self.scene, hit, np.asarray(cam.target) - cam.eye)
                 self.pull.aim(origin, direction)
 
         def on_mouse_release_event(self, x, y, button):

@@ -27,6 +27,9 @@ the part perpendicular to the joint axis).
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -36,7 +39,8 @@ from treesway.validate import ParameterError
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
-__all__ = ["body_inertia", "body_moments", "joint_axes", "mass_matrix", "whole_tree_modes"]
+__all__ = ["PointMechanics", "articulated_inertia", "body_inertia", "body_moments", "joint_axes", "mass_matrix",
+           "point_mechanics", "whole_tree_modes"]
 
 
 def _skew(v: F64) -> F64:
@@ -131,6 +135,158 @@ def mass_matrix(model: TreeModel, fix_roots: bool = False) -> tuple[F64, F64, I6
         M[np.ix_(idx, idx)] += phi @ inertia[i] @ phi.T
     K = np.repeat(model.branch_stiffness[moving], 2)
     return M, K, moving
+
+
+def _shift(inertia: F64, r: F64) -> F64:
+    """(m, 6, 6) spatial inertias moved from each branch's base to its
+    parent's, ``X^T I X`` with ``X = [[1, 0], [-[r]x, 1]]``, ``r`` (m, 3) the
+    base less the parent's base (motion at the parent's base to motion here)."""
+    X = np.zeros((r.shape[0], 6, 6))
+    X[:] = np.eye(6)
+    X[:, 3:, :3] = -_skew(r)
+    return np.einsum("mji,mjk,mkl->mil", X, inertia, X)
+
+
+def articulated_inertia(model: TreeModel) -> tuple[F64, F64, F64]:
+    """Each branch's articulated inertia about its base with its subtree free
+    on its joints and no springs (Featherstone's articulated-body algorithm,
+    tips -> trunk, a depth at a time; the ``full`` kernels' factors at a zero
+    sub-step): ``IA`` (n, 6, 6), ``U = IA S`` (n, 6, 2) and ``D = S^T IA S``
+    (n, 2, 2), ``S = (w_e, 0)`` the joint's motion subspace. One tree
+    (:func:`point_mechanics` passes a tree's own view); a root's rows are
+    filled whether or not it is held (a held root's are not used)."""
+    IA = body_inertia(model)
+    S = np.zeros((model.n_branch, 6, 2))
+    S[:, :3, :] = joint_axes(model).transpose(0, 2, 1)
+    par = model.branch_parent
+    depth = model.branch_depth
+    rvec = np.zeros((model.n_branch, 3))
+    has = par >= 0
+    rvec[has] = model.branch_base[has] - model.branch_base[par[has]]
+    for d in range(int(depth.max()) if depth.size else 0, 0, -1):
+        idx = np.flatnonzero(depth == d)
+        U = IA[idx] @ S[idx]
+        D = S[idx].transpose(0, 2, 1) @ U
+        Ia = IA[idx] - U @ np.linalg.solve(D, U.transpose(0, 2, 1))
+        np.add.at(IA, par[idx], _shift(Ia, rvec[idx]))
+    U = IA @ S
+    return IA, U, S.transpose(0, 2, 1) @ U
+
+
+@dataclass(frozen=True)
+class PointMechanics:
+    """The linearised whole tree as a point of one branch sees it
+    (:func:`point_mechanics`), world axes, rest pose.
+
+    Attributes:
+        compliance: (3, 3) ``J K^-1 J^T``, m/N: the point's static give under
+            a force there (``J`` the point's velocity per joint rate).
+        inverse_mass: (3, 3) ``J M^-1 J^T``, 1/kg: the point's acceleration per
+            unit force at rest, everything else free (the operational-space
+            inverse inertia).
+        stiffness: ``1 / `` the largest eigenvalue of ``compliance``, N/m: the
+            point's stiffness in its softest direction.
+        mass: ``1 / `` the largest eigenvalue of ``inverse_mass``, kg: its
+            lightest apparent mass (what an explicit force at the point sees
+            over a short step).
+        shape_mass: the mass of the tree's static deflection under a force at
+            the point in its softest direction (``u^T M u`` for the shape that
+            moves the point by one along it), kg: the mass of the slow motion
+            a spring at the point drives.
+        moving: whether anything moves the point (False on a held trunk).
+    """
+
+    compliance: F64
+    inverse_mass: F64
+    stiffness: float
+    mass: float
+    shape_mass: float
+    moving: bool
+
+
+def point_mechanics(model: TreeModel, branch: int, point, fix_roots: bool = False) -> PointMechanics:
+    """The linearised whole tree (module docstring: the ``full`` dynamics'
+    ``M`` and ``K``) seen at ``point`` (world, m; taken as fixed to
+    ``branch``): its compliance, operational-space inertia and the mass of its
+    static deflection (:class:`PointMechanics`), in O(n) for the tree that
+    holds ``branch`` (the articulated inertias, then the branch's chain of
+    ancestors; no ``n_dof`` x ``n_dof`` matrix is formed)."""
+    t = int(model.branch_tree[branch]) if model.n_tree > 1 else 0
+    lo = int(model.tree_branch_start[t])
+    tree = _one_tree(model, t)
+    i = int(branch) - lo
+    x = np.asarray(point, np.float64)
+    par = tree.branch_parent
+    chain = []
+    b = i
+    while b >= 0:
+        if not (fix_roots and par[b] < 0):
+            chain.append(b)
+        b = int(par[b])
+    chain.reverse()  # trunk -> branch
+    if not chain:
+        z = np.zeros((3, 3))
+        return PointMechanics(z, z.copy(), math.inf, math.inf, math.inf, False)
+    base = tree.branch_base
+    w = joint_axes(tree)
+    ks = tree.branch_stiffness
+    jac = [np.cross(w[j], x - base[j]).T for j in chain]  # (3, 2) each: the point's velocity per rate
+    compliance = sum(jj @ jj.T / ks[j] for j, jj in zip(chain, jac))
+    # the operational-space inverse inertia: a unit force at the point, the
+    # articulated-body algorithm with no velocity and no springs (only the
+    # chain carries a bias or an acceleration)
+    _, U, D = articulated_inertia(tree)
+    S = np.zeros((6, 2))
+    force = np.zeros((6, 3))
+    force[:3] = _skew(x - base[i])  # the moments r x f of the three unit forces, about the branch's base
+    force[3:] = np.eye(3)
+    bias = -force  # p^A of the branch (the external force's negative), three columns
+    rates = {}
+    for j in reversed(chain):
+        S[:3] = w[j].T
+        u = -S.T @ bias
+        rates[j] = u
+        pa = bias + U[j] @ np.linalg.solve(D[j], u)
+        p = int(par[j])
+        if p >= 0:  # to the parent's base (the next of the chain, if it moves)
+            X = np.eye(6)
+            X[3:, :3] = -_skew(base[j] - base[p])
+            bias = X.T @ pa
+    acc = np.zeros((6, 3))
+    for j in chain:
+        p = int(par[j])
+        if p >= 0:
+            r = base[j] - base[p]
+            acc = np.concatenate([acc[:3], acc[3:] + np.cross(acc[:3].T, r).T])
+        S[:3] = w[j].T
+        qdd = np.linalg.solve(D[j], rates[j] - U[j].T @ acc)
+        acc = acc + S @ qdd
+    inverse_mass = acc[3:] + np.cross(acc[:3].T, x - base[i]).T
+    inverse_mass = 0.5 * (inverse_mass + inverse_mass.T)
+    ev_c, vec_c = np.linalg.eigh(compliance)
+    ev_m = np.linalg.eigvalsh(inverse_mass)
+    # the static shape along the softest direction, scaled to move the point by one along it
+    d = vec_c[:, -1]
+    scale = 1.0 / max(float(ev_c[-1]), 1e-300)
+    spin = np.zeros((tree.n_branch, 3))  # each chain joint's angular velocity in that shape
+    for j, jj in zip(chain, jac):
+        spin[j] = w[j].T @ (jj.T @ d) * (scale / ks[j])
+    omega = np.zeros((tree.n_branch, 3))  # every body's angular velocity, and its linear velocity at the origin
+    v0 = np.zeros((tree.n_branch, 3))
+    for j in range(tree.n_branch):  # trunk -> tips (parents first)
+        p = int(par[j])
+        if p >= 0:
+            omega[j] = omega[p]
+            v0[j] = v0[p]
+        if spin[j].any():
+            omega[j] = omega[j] + spin[j]
+            v0[j] = v0[j] - np.cross(spin[j], base[j])
+    vel = np.concatenate([omega, v0 + np.cross(omega, base)], axis=1)
+    inertia = body_inertia(tree)
+    shape_mass = float(np.einsum("ni,nij,nj->", vel, inertia, vel))
+    return PointMechanics(compliance=compliance, inverse_mass=inverse_mass,
+                          stiffness=1.0 / max(float(ev_c[-1]), 1e-300),
+                          mass=1.0 / max(float(ev_m[-1]), 1e-300), shape_mass=shape_mass, moving=True)
 
 
 def stem(model: TreeModel) -> NDArray[np.bool_]:
@@ -248,15 +404,26 @@ def _lowest(M: F64, K: F64, n: int, dense: bool | None = None) -> tuple[F64, F64
 def _first_tree(model: TreeModel, s: slice) -> TreeModel:
     """A view of ``model``'s first tree as a model of its own (the fields the
     modes read)."""
+    return _one_tree(model, 0)
+
+
+def _one_tree(model: TreeModel, t: int) -> TreeModel:
+    """A view of ``model``'s tree ``t`` as a model of its own (the fields the
+    modes and :func:`point_mechanics` read; branch and leaf indices rebased)."""
     import dataclasses
 
+    if model.n_tree == 1:
+        return model
+    s = model.tree_branches(t)
     lo, hi = s.start, s.stop
-    leaves = model.leaf_branch < hi
+    lv = model.tree_leaves(t)
+    par = model.branch_parent[lo:hi]
     return dataclasses.replace(
-        model, branch_parent=model.branch_parent[lo:hi], branch_depth=model.branch_depth[lo:hi],
+        model, branch_parent=np.where(par >= 0, par - lo, -1).astype(par.dtype),
+        branch_depth=model.branch_depth[lo:hi],
         branch_n_children=model.branch_n_children[lo:hi], branch_base=model.branch_base[lo:hi],
         branch_frame=model.branch_frame[lo:hi], branch_length=model.branch_length[lo:hi],
         branch_mass=model.branch_mass[lo:hi], branch_stiffness=model.branch_stiffness[lo:hi],
-        leaf_branch=model.leaf_branch[leaves], leaf_offset=model.leaf_offset[leaves],
-        leaf_length=model.leaf_length[leaves], leaf_width=model.leaf_width[leaves],
+        leaf_branch=(model.leaf_branch[lv] - lo).astype(model.leaf_branch.dtype), leaf_offset=model.leaf_offset[lv],
+        leaf_length=model.leaf_length[lv], leaf_width=model.leaf_width[lv],
         tree_branch_start=np.array([0, hi - lo], np.int32))
