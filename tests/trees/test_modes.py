@@ -96,3 +96,62 @@ def test_a_tree_too_large_for_the_eigen_solve_is_one_line_in_info(monkeypatch, c
     assert d["modes"] == [] and "not computed" in d["modes_note"]
     monkeypatch.setattr(modes, "MODES_MAX_BYTES", small)
     assert len(modes.whole_tree_modes(make_tree("small"))) == 5
+
+
+def _point_jacobian(model, branch, x, fix_roots):
+    """The dense reference: the point's velocity per coordinate of mass_matrix's ``u``."""
+    from treesway.trees.modes import joint_axes
+
+    M, K, moving = mass_matrix(model, fix_roots)
+    col = np.full(model.n_branch, -1)
+    col[moving] = np.arange(moving.size)
+    w = joint_axes(model)
+    J = np.zeros((3, M.shape[0]))
+    b = branch
+    while b >= 0:
+        if col[b] >= 0:
+            for e in range(2):
+                J[:, 2 * col[b] + e] = np.cross(w[b, e], x - model.branch_base[b])
+        b = int(model.branch_parent[b])
+    return M, K, J
+
+
+@pytest.mark.parametrize("fix_roots", [False, True])
+def test_point_mechanics_is_the_dense_operational_space_inertia_and_compliance(small, fix_roots):
+    """point_mechanics (O(n), the articulated-body algorithm) against the
+    dense ``J M^-1 J^T``, ``J K^-1 J^T`` and the static shape's ``u^T M u``."""
+    from treesway.trees.modes import point_mechanics
+
+    rng = np.random.default_rng(3)
+    for i in (1, 4, 9, 17, 30, 0):
+        s = rng.uniform(0.1, 1.0)
+        x = small.branch_base[i] + s * small.branch_length[i] * small.branch_frame[i, :, 1] + 0.01 * rng.normal(size=3)
+        pm = point_mechanics(small, i, x, fix_roots)
+        if i == 0 and fix_roots:  # a held trunk: nothing moves the point
+            assert not pm.moving and pm.mass == np.inf and pm.stiffness == np.inf
+            continue
+        M, K, J = _point_jacobian(small, i, x, fix_roots)
+        inv_mass = J @ np.linalg.solve(M, J.T)
+        compliance = J @ (J.T / K[:, None])
+        np.testing.assert_allclose(pm.inverse_mass, inv_mass, rtol=1e-9, atol=1e-12 * np.abs(inv_mass).max())
+        np.testing.assert_allclose(pm.compliance, compliance, rtol=1e-9, atol=1e-15)
+        ev, vec = np.linalg.eigh(compliance)
+        u = (J.T @ vec[:, -1]) / K / ev[-1]
+        assert pm.shape_mass == pytest.approx(u @ M @ u, rel=1e-9)
+        assert pm.mass == pytest.approx(1.0 / np.linalg.eigvalsh(inv_mass).max(), rel=1e-9)
+        assert pm.stiffness == pytest.approx(1.0 / ev[-1], rel=1e-9)
+        assert pm.mass <= pm.shape_mass  # the lightest apparent mass is no more than any shape's
+
+
+def test_point_mechanics_of_a_forest_tree_is_that_tree_alone(small):
+    from treesway.model import forest
+    from treesway.trees.modes import point_mechanics
+
+    f = forest([small, small], np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0]]))
+    i = 9
+    x = small.branch_base[i] + 0.6 * small.branch_length[i] * small.branch_frame[i, :, 1]
+    one = point_mechanics(small, i, x, False)
+    two = point_mechanics(f, small.n_branch + i, x + [5.0, 0.0, 0.0], False)
+    np.testing.assert_allclose(two.inverse_mass, one.inverse_mass, rtol=1e-9)
+    np.testing.assert_allclose(two.compliance, one.compliance, rtol=1e-9)
+    assert two.shape_mass == pytest.approx(one.shape_mass, rel=1e-9)

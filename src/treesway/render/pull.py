@@ -31,15 +31,17 @@ simulation's mechanics see the point:
   (:func:`treesway.trees.modes.point_mechanics`).
 
 The force is explicit: it is worked out from the state once per pull step
-and held over it. It is stable only while the step is short next to the
-point's *lightest* apparent mass, its operational-space inertia ``m_min``
-(in ``full`` the branch's own body with everything it carries free on its
-joints: the small tree's longest limb is 0.095 kg there against 7.8 kg for
-its subtree held rigid). So the pull's step ``h`` is chosen for
-``sqrt(k / m_min) h <= ``:data:`PULL_OMEGA_DT`, between
-:data:`PULL_MIN_STEP_S` and :data:`PULL_STEP_S` (``k`` lowered if even the
-shortest step does not do), and ``c h / m_min <= ``:data:`PULL_DAMPING_DT`.
-On release both loads go back to zero and the branch rings down.
+and held over it, so it is stable only while the step is short next to the
+point's *lightest* apparent mass ``m_min``, its operational-space inertia (in
+``full``: the branch's own body with everything it carries free on its
+joints; for the small tree's longest limb at 0.8 of its length 0.095 kg,
+against 7.8 kg with its subtree held rigid; in ``paper``: the per-branch mass
+above). The pull's step ``h`` is therefore the one that makes
+``sqrt(k / m_min) h`` equal :data:`PULL_OMEGA_DT`, kept between
+:data:`PULL_MIN_STEP_S` and :data:`PULL_STEP_S` (``k`` is lowered where even
+the shortest step is too long), and ``c h / m_min`` is held to at most
+:data:`PULL_DAMPING_DT`. On release both loads go back to zero and the
+branch rings down.
 """
 
 from __future__ import annotations
