@@ -147,15 +147,16 @@ def _shift(inertia: F64, r: F64) -> F64:
     return np.einsum("mji,mjk,mkl->mil", X, inertia, X)
 
 
-def articulated_inertia(model: TreeModel) -> tuple[F64, F64, F64]:
+def articulated_inertia(model: TreeModel, inertia: F64 | None = None) -> tuple[F64, F64, F64]:
     """Each branch's articulated inertia about its base with its subtree free
     on its joints and no springs (Featherstone's articulated-body algorithm,
     tips -> trunk, a depth at a time; the ``full`` kernels' factors at a zero
     sub-step): ``IA`` (n, 6, 6), ``U = IA S`` (n, 6, 2) and ``D = S^T IA S``
     (n, 2, 2), ``S = (w_e, 0)`` the joint's motion subspace. One tree
     (:func:`point_mechanics` passes a tree's own view); a root's rows are
-    filled whether or not it is held (a held root's are not used)."""
-    IA = body_inertia(model)
+    filled whether or not it is held (a held root's are not used).
+    ``inertia``: the bodies' own (:func:`body_inertia`) if already at hand."""
+    IA = (body_inertia(model) if inertia is None else inertia).copy()
     S = np.zeros((model.n_branch, 6, 2))
     S[:, :3, :] = joint_axes(model).transpose(0, 2, 1)
     par = model.branch_parent
@@ -231,11 +232,14 @@ def point_mechanics(model: TreeModel, branch: int, point, fix_roots: bool = Fals
     w = joint_axes(tree)
     ks = tree.branch_stiffness
     jac = [np.cross(w[j], x - base[j]).T for j in chain]  # (3, 2) each: the point's velocity per rate
-    compliance = sum(jj @ jj.T / ks[j] for j, jj in zip(chain, jac))
+    compliance = np.zeros((3, 3))
+    for j, jj in zip(chain, jac):
+        compliance += jj @ jj.T / ks[j]
     # the operational-space inverse inertia: a unit force at the point, the
     # articulated-body algorithm with no velocity and no springs (only the
     # chain carries a bias or an acceleration)
-    _, U, D = articulated_inertia(tree)
+    inertia = body_inertia(tree)
+    _, U, D = articulated_inertia(tree, inertia)
     S = np.zeros((6, 2))
     force = np.zeros((6, 3))
     force[:3] = _skew(x - base[i])  # the moments r x f of the three unit forces, about the branch's base
@@ -271,18 +275,15 @@ def point_mechanics(model: TreeModel, branch: int, point, fix_roots: bool = Fals
     spin = np.zeros((tree.n_branch, 3))  # each chain joint's angular velocity in that shape
     for j, jj in zip(chain, jac):
         spin[j] = w[j].T @ (jj.T @ d) * (scale / ks[j])
-    omega = np.zeros((tree.n_branch, 3))  # every body's angular velocity, and its linear velocity at the origin
-    v0 = np.zeros((tree.n_branch, 3))
-    for j in range(tree.n_branch):  # trunk -> tips (parents first)
-        p = int(par[j])
-        if p >= 0:
-            omega[j] = omega[p]
-            v0[j] = v0[p]
-        if spin[j].any():
-            omega[j] = omega[j] + spin[j]
-            v0[j] = v0[j] - np.cross(spin[j], base[j])
+    # every body's angular velocity and linear velocity at the origin, the sums of its ancestors'
+    # joints' (trunk -> tips, a depth at a time)
+    omega = spin.copy()
+    v0 = -np.cross(spin, base)
+    for dd in range(1, int(tree.branch_depth.max()) + 1):
+        idx = np.flatnonzero(tree.branch_depth == dd)
+        omega[idx] += omega[par[idx]]
+        v0[idx] += v0[par[idx]]
     vel = np.concatenate([omega, v0 + np.cross(omega, base)], axis=1)
-    inertia = body_inertia(tree)
     shape_mass = float(np.einsum("ni,nij,nj->", vel, inertia, vel))
     return PointMechanics(compliance=compliance, inverse_mass=inverse_mass,
                           stiffness=1.0 / max(float(ev_c[-1]), 1e-300),
