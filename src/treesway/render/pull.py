@@ -67,12 +67,12 @@ PULL_MIN_STEP_S = PULL_STEP_S / 4.0
 PULL_OMEGA_DT = 0.5
 """Largest ``sqrt(k / m_min) h`` of the pull's spring over its step ``h``,
 ``m_min`` the point's lightest apparent mass. A force held over each step from
-the point's last two positions on a free mass ``m_min`` is stable for
-``omega h`` below about 0.75 at ``c`` for a damping ratio of 0.7 and for none
-above 0.85; at 0.5 with ``c h / m_min`` anywhere from ``1.4 omega h`` to
-:data:`PULL_DAMPING_DT` its spectral radius is at most 1 (0.75 to 0.81 at
-``omega h = 0.5``; a tree, heavier behind the point, is more stable than the
-free mass: tests/render/test_render_pull.py)."""
+the point's last two positions on a free mass ``m_min`` is stable up to
+``omega h = 0.80`` at ``c`` for a damping ratio of 0.7 and at no ``c`` past
+0.83; up to 0.5, with ``c h / m_min`` anywhere from ``1.4 omega h`` to
+:data:`PULL_DAMPING_DT`, its spectral radius is below 1 (0.75 to 0.81 at 0.5;
+a tree, heavier behind the point, is more stable than the free mass:
+tests/render/test_render_pull.py)."""
 PULL_DAMPING_DT = 1.0
 """Largest ``c h / m_min`` of the pull's damping (a free mass is stable to
 about 1.7 at ``omega h = 0.5``, 2 at 0)."""
