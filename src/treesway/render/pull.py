@@ -177,13 +177,14 @@ class Pull:
             # the coupled tree's, at the point's place in the rest pose (the dynamics' linearisation)
             rest = model.branch_base[i] + model.branch_frame[i] @ self.local
             pm = point_mechanics(model, i, rest, fixed_roots)
-            if pm.moving:  # (on a held trunk nothing moves: the figures above do, the force does nothing)
+            if pm.moving:  # (a held trunk does not move: the per-branch figures stand, the force moves nothing)
                 compliance, mass, min_mass = 1.0 / pm.stiffness, pm.shape_mass, pm.mass
         compliance = max(compliance, 1e-3 / k_i)
         mass = max(mass, 1e-6)
         min_mass = min(max(min_mass, 1e-6), mass)
         k = PULL_STIFFNESS / compliance
-        # the explicit spring's step: omega h <= PULL_OMEGA_DT on the lightest mass, k lowered below the shortest
+        # the explicit spring's step: omega h <= PULL_OMEGA_DT on the lightest mass (k lowered where even
+        # the shortest step is too long)
         step = min(max(PULL_OMEGA_DT * math.sqrt(min_mass / k), PULL_MIN_STEP_S), PULL_STEP_S)
         k = min(k, min_mass * (PULL_OMEGA_DT / step) ** 2)
         self.stiffness = k
