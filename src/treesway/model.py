@@ -105,6 +105,29 @@ a twig modulus is given), m."""
 
 
 @dataclass(frozen=True, eq=False)
+class Lump:
+    """The wood of pruned twigs that each branch of a reduced skeleton
+    carries rigidly (:func:`treesway.trees.lod.reduce`): their mass and its
+    moments about the branch's base, rest pose, world axes (each twig a thin
+    rod, as :func:`treesway.trees.modes.body_moments` takes wood), and their
+    bare-wood frontal area, so that the reduced tree has the full tree's
+    mass, inertia and wood drag. (The twigs' leaves and leaf-cluster planes
+    move to the branch as leaves and planes of its own.)
+
+    Attributes:
+        mass: (n_branch,) kg.
+        first: (n_branch, 3) first moment ``sum m d``, kg m.
+        second: (n_branch, 3, 3) second moment ``sum m d d^T``, kg m^2.
+        wood_area: (n_branch,) frontal area ``sum 2 r L`` of their wood, m^2.
+    """
+
+    mass: F64
+    first: F64
+    second: F64
+    wood_area: F64
+
+
+@dataclass(frozen=True, eq=False)
 class TreeModel:
     """Static description of one tree or a forest (several roots).
 
@@ -176,6 +199,11 @@ class TreeModel:
             normal), leaf Z (along the petiole and midrib).
         leaf_length: (n_leaf,) float64, blade length along the midrib, m.
         leaf_width: (n_leaf,) float64, blade width, m.
+
+    Attributes:
+        lump: what a reduced skeleton's branches carry of the twigs pruned
+            from them (:class:`Lump`; :mod:`treesway.trees.lod`), None for a
+            tree as grown.
     """
 
     branch_parent: I32
@@ -212,6 +240,7 @@ class TreeModel:
     level_order: I32
     materials: Materials = field(default_factory=Materials)
     name: str = "tree"
+    lump: Lump | None = None
 
     # ---- sizes -------------------------------------------------------------
     @property
@@ -423,6 +452,7 @@ def build_model(
     tree_key: tuple[str, ...] | None = None,
     tree_position: F64 | None = None,
     tree_yaw: F64 | None = None,
+    lump: Lump | None = None,
 ) -> TreeModel:
     """Build a :class:`TreeModel` from plain per-branch arrays.
 
@@ -438,7 +468,9 @@ def build_model(
     ``base`` is in world metres; ``leaf_offset``, ``leaf_rot`` and
     ``plane_normal`` are in the branch's local frame (see module docstring).
     ``frames`` (n, 3, 3) optionally fixes each branch's roll; by default the
-    roll follows the parent (parallel transport).
+    roll follows the parent (parallel transport). ``lump`` (rows in input
+    order): pruned wood each branch carries (:class:`Lump`), counted in the
+    effective masses.
 
     Raises :class:`ParameterError` naming the first bad entry.
     """
@@ -596,16 +628,11 @@ def build_model(
         lm_sum = np.bincount(lb, weights=leaf_mass, minlength=n)
         lm_first = np.stack([np.bincount(lb, weights=leaf_mass * rel_leaf[:, k], minlength=n) for k in range(3)], 1)
         lm_second = np.bincount(lb, weights=leaf_mass * np.sum(rel_leaf**2, axis=1), minlength=n)
-        inertia += lm_second
-        carry = np.flatnonzero(lm_sum > 0)
-        anc = par[carry].astype(np.int64)
-        while carry.size:
-            m = anc >= 0
-            carry, anc = carry[m], anc[m]
-            e = base[carry] - base[anc]
-            np.add.at(inertia, anc, lm_second[carry] + 2.0 * np.sum(e * lm_first[carry], axis=1)
-                      + lm_sum[carry] * np.sum(e * e, axis=1))
-            anc = par[anc].astype(np.int64)
+        _carry_up(inertia, par, base, lm_sum, lm_first, lm_second)
+    if lump is not None:
+        lump = Lump(*(np.asarray(a, np.float64)[order] for a in (lump.mass, lump.first, lump.second,
+                                                                  lump.wood_area)))
+        _carry_up(inertia, par, base, lump.mass, lump.first, np.trace(lump.second, axis1=1, axis2=2))
     eff_mass = inertia / length**2
     damping = 2.0 * mat.damping_ratio * np.sqrt(stiffness * eff_mass)
 
@@ -640,8 +667,27 @@ def build_model(
         level_order=level_order,
         materials=mat,
         name=name,
+        lump=lump,
         **trees,
     )
+
+
+def _carry_up(inertia: F64, par: I32, base: F64, mass: F64, first: F64, second: F64) -> None:
+    """Add to ``inertia`` (about each branch's base) point masses carried by
+    each branch, given per branch as their mass, first moment (n, 3) and
+    second moment ``sum m |x|^2`` (n,) about its base: to the branch itself,
+    then to each ancestor ``a`` (with ``e = b_i - b_a``,
+    ``sum m |x + e|^2 = Q + 2 e . S + M |e|^2``), per branch, not per point."""
+    inertia += second
+    carry = np.flatnonzero(mass > 0)
+    anc = par[carry].astype(np.int64)
+    while carry.size:
+        m = anc >= 0
+        carry, anc = carry[m], anc[m]
+        e = base[carry] - base[anc]
+        np.add.at(inertia, anc, second[carry] + 2.0 * np.sum(e * first[carry], axis=1)
+                  + mass[carry] * np.sum(e * e, axis=1))
+        anc = par[anc].astype(np.int64)
 
 
 def _tree_metadata(n_tree: int, name: str, tree_name, tree_key, tree_position, tree_yaw,
@@ -741,6 +787,15 @@ def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: 
         b0 += m.n_branch
         t0 += m.n_tree
     arrays = {k: np.concatenate(v) for k, v in cols.items()}
+    lump = None
+    if any(m.lump is not None for m in models):  # reduced skeletons (treesway.trees.lod): their lumps, turned
+        parts = []
+        for m, a in zip(models, yaws):
+            q = yaw_matrix(a)
+            k = m.lump or Lump(np.zeros(m.n_branch), np.zeros((m.n_branch, 3)), np.zeros((m.n_branch, 3, 3)),
+                               np.zeros(m.n_branch))
+            parts.append((k.mass, k.first @ q.T, q @ k.second @ q.T, k.wood_area))
+        lump = Lump(*(np.concatenate(c) for c in zip(*parts)))
     for k in ("branch_parent", "branch_depth", "branch_n_children", "plane_branch", "leaf_branch", "branch_tree"):
         arrays[k] = arrays[k].astype(np.int32)
     depth = arrays["branch_depth"]
@@ -750,5 +805,5 @@ def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: 
         **arrays, level_start=level_start, level_order=level_order,
         tree_branch_start=np.array(starts["branch"], np.int32), tree_leaf_start=np.array(starts["leaf"], np.int32),
         tree_plane_start=np.array(starts["plane"], np.int32), tree_name=tuple(names), tree_key=tuple(keys),
-        materials=models[0].materials, name=name,
+        materials=models[0].materials, name=name, lump=lump,
     )

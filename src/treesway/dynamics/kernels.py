@@ -459,6 +459,52 @@ def kinematics(br, st):
         _swing_pose(br, st, i, pre)
 
 
+@njit(**PARALLEL)
+def expand_pose(br, st, red, index, owner):
+    """Motion LOD (:mod:`treesway.trees.lod`): the full tree's state from its
+    reduced skeleton's, tree by tree in parallel. A kept branch (``index[i]``
+    its reduced row, >= 0) copies that row's swing, pose, wind and loads; a
+    pruned one stays at rest on the branch it grows on (``u = v = 0``, posed
+    from its parent), in the wind of the kept branch it rides on
+    (``owner[i]``), with no load of its own (the kept branch carries it)."""
+    for t in prange(br.tree_start.shape[0] - 1):
+        _expand_tree(br, st, red, index, owner, t)
+
+
+@njit(**JIT)
+def _expand_tree(br, st, red, index, owner, t):
+    """:func:`expand_pose` for tree ``t``, on the calling thread. (Its loop
+    inside ``prange`` itself wrote nothing in numba 0.68: the pattern of
+    :func:`full_frame`, a kernel per tree, does.)"""
+    for i in range(br.tree_start[t], br.tree_start[t + 1]):
+        r = index[i]
+        if r >= 0:
+            for a in range(2):
+                st.u[i, a] = red.u[r, a]
+                st.v[i, a] = red.v[r, a]
+            for a in range(3):
+                st.pos[i, a] = red.pos[r, a]
+                st.tip[i, a] = red.tip[r, a]
+                st.ex[i, a] = red.ex[r, a]
+                st.ez[i, a] = red.ez[r, a]
+                st.wind_at[i, a] = red.wind_at[r, a]
+                st.load[i, a] = red.load[r, a]
+                st.wood[i, a] = red.wood[r, a]
+                for b in range(3):
+                    st.rot[i, a, b] = red.rot[r, a, b]
+        else:
+            for a in range(2):
+                st.u[i, a] = 0.0
+                st.v[i, a] = 0.0
+            pre = _pre_child(br, st, br.parent[i], i)
+            _swing_pose(br, st, i, pre)
+            o = owner[i]
+            for a in range(3):
+                st.wind_at[i, a] = red.wind_at[o, a]
+                st.load[i, a] = 0.0
+                st.wood[i, a] = 0.0
+
+
 @njit(**INLINE)
 def _propagate(parent, load, s, e):
     """Eq. 19, tips -> trunk over branches ``s:e`` (whole trees)."""

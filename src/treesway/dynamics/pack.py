@@ -52,8 +52,12 @@ class Packed:
 
 
 def wood_coefficient(model: TreeModel, wood_drag_cd: float, air_density: float) -> F64:
-    """(n,) bare-wood drag coefficient ``1/2 rho C_D (2 r) L`` (a cylinder across the flow), kg/m."""
-    return 0.5 * air_density * wood_drag_cd * 2.0 * model.branch_radius * model.branch_length
+    """(n,) bare-wood drag coefficient ``1/2 rho C_D (2 r) L`` (a cylinder across the flow), kg/m; a
+    reduced skeleton's branch adds its pruned twigs' frontal area (``model.lump``)."""
+    area = 2.0 * model.branch_radius * model.branch_length
+    if model.lump is not None:
+        area = area + model.lump.wood_area
+    return 0.5 * air_density * wood_drag_cd * area
 
 
 def ground_swing_limit(model: TreeModel, limit_deg: float, ground_margin: float) -> F64:

@@ -214,6 +214,14 @@ class Scene:
         leaves: the leaf flutter. Default ``LeafParams()``.
         seed: seed of the wind textures and every noise (>= 0). Default 0.
         state: start from this state (it is used, not copied). Default: at rest.
+        motion_lod: which trees step a reduced skeleton (motion level of
+            detail, :mod:`treesway.trees.lod`): ``True`` every tree, or one
+            bool per tree; their last ``lod_levels`` twig generations ride
+            rigidly on the branches they grow on, their leaves, planes and
+            wood lumped there. Default None (every tree in full).
+        lod_levels: twig generations a reduced tree drops, 1-8. Default 2
+            (the paper tree: 388 of its 1160 branches stay; its first five
+            modes move by 0.4 % at most).
 
     Raises:
         TypeError: an argument of the wrong type (naming it and the type expected).
@@ -224,7 +232,11 @@ class Scene:
         wind: the :class:`~treesway.wind.WindField`; assign a ``WindParams``
             or a wind's name to change it (the state kept).
         sim: the :class:`~treesway.dynamics.Simulator` (its ``state`` is what
-            changes; readers never write it).
+            changes; readers never write it). With ``motion_lod`` it steps
+            the reduced model (``sim.model``) and :attr:`state` is the full
+            model's, posed from it.
+        lod: the :class:`~treesway.trees.lod.Reduced` skeleton the simulator
+            steps, None when every tree is in full.
         leaves: the :class:`~treesway.leaves.LeafMotion`.
         seed: the seed.
         camera: the camera a scene file names (``[camera] preset``), which the
@@ -233,7 +245,7 @@ class Scene:
 
     def __init__(self, model: TreeModel | str, wind: WindParams | str | None = None,
                  dynamics: DynamicsParams | None = None, leaves: LeafParams | None = None,
-                 seed: int = 0, state: State | None = None):
+                 seed: int = 0, state: State | None = None, motion_lod: bool | Any = None, lod_levels: int = 2):
         self.seed = validate.integer("seed", seed, min=0)
         model = _model_arg(model)
         wp = _wind_arg(wind) or WindParams()
@@ -243,7 +255,15 @@ class Scene:
         _leaves_arg(leaves)
         self.model = model
         self._wind = self._field(wp)
-        self.sim = Simulator(model, self._wind, dynamics, seed=self.seed, state=state)
+        self.lod, self._expander = _motion_lod(model, motion_lod, lod_levels)
+        if self._expander is None:
+            self.sim = Simulator(model, self._wind, dynamics, seed=self.seed, state=state)
+            self._full: State | None = None
+        else:
+            red = None if state is None else self._expander.reduce_state(state)
+            self.sim = Simulator(self._expander.reduced.model, self._wind, dynamics, seed=self.seed, state=red)
+            self._full = state if state is not None else self._expander.full_state(self.sim.state)
+            self._expander.expand(self.sim.state, self._full)
         self.leaves = LeafMotion(model, leaves, seed=self.seed)
         self.camera: str | None = None
         self._leaf_buf = np.empty((model.n_leaf, 4, 4), np.float32)
@@ -363,13 +383,15 @@ class Scene:
             got = "None" if wind is None else _type_of(wind)
             raise TypeError(f"wind: expected a WindParams, a wind name (such as 'storm') or another scene's wind, "
                             f"got {got}")
-        self.sim = Simulator(self.model, field, self.sim.params, seed=self.seed, state=self.sim.state)
+        self.sim = Simulator(self.sim.model, field, self.sim.params, seed=self.seed, state=self.sim.state)
         self._wind = field
 
     @property
     def state(self) -> State:
-        """The simulator's current :class:`~treesway.dynamics.State` (read it, never write it)."""
-        return self.sim.state
+        """The current :class:`~treesway.dynamics.State` of :attr:`model` (read
+        it, never write it; ``force_ext`` excepted, which a pull sets): the
+        simulator's, or with ``motion_lod`` the full model's posed from it."""
+        return self.sim.state if self._full is None else self._full
 
     @property
     def time(self) -> float:
@@ -384,19 +406,25 @@ class Scene:
         the kernels first, visibly (:func:`warm_up`)."""
         dt = validate.number("dt", dt, min=0.0, min_inclusive=False, max=validate.MAX_STEP_S, unit="s")
         warm_up(self.sim.method, self.model.n_tree, leaves=False, model=self.sim.params.model)
+        if self._expander is None:
+            self.sim.step(dt)
+            return
+        assert self._full is not None
+        self._expander.push_forces(self._full, self.sim.state)
         self.sim.step(dt)
+        self._expander.expand(self.sim.state, self._full)
 
     def branch_matrices(self) -> F32:
         """(n_branch, 4, 4) float32 world-from-branch-local transforms (column
         vectors; a branch's base at its local origin, its axis along local +Y), m."""
-        return self.sim.state.matrices()
+        return self.state.matrices()
 
     def leaf_matrices(self, out: F32 | None = None) -> F32:
         """(n_leaf, 4, 4) float32 world transforms of the leaves at the current
         time, computed on first read after each frame (into ``out`` when given,
         else into a buffer the Scene reuses: copy it to keep it)."""
         warm_up(self.sim.method, self.model.n_tree, leaves=True, model=self.sim.params.model)
-        st = self.sim.state
+        st = self.state
         key = (st.time, st.n_steps)
         if out is not None:
             if self._leaf_key == key:
@@ -413,7 +441,7 @@ class Scene:
         time, radians: a new float64 array, or into ``out`` (float32 or
         float64, C-contiguous) when given."""
         warm_up(self.sim.method, self.model.n_tree, leaves=True, model=self.sim.params.model)
-        st = self.sim.state
+        st = self.state
         if out is None:
             return self.leaves.angles(st.time, st.wind_at).copy()
         return self.leaves.angles(st.time, st.wind_at, out=out)
@@ -450,7 +478,7 @@ class Scene:
                       leaves: LeafParams | None = None) -> Scene:
         """A new Scene with other settings, continuing from this state (the
         state is handed over, not copied: keep stepping the new scene only)."""
-        return self._rebuilt(wind, dynamics, leaves, self.sim.state)
+        return self._rebuilt(wind, dynamics, leaves, self.state)
 
     def copy(self, wind: WindParams | None = None, dynamics: DynamicsParams | None = None,
              leaves: LeafParams | None = None, model: TreeModel | None = None) -> Scene:
@@ -467,14 +495,35 @@ class Scene:
         if model is not None and model.n_branch != self.model.n_branch:
             raise ParameterError(f"copy: model {model.name!r} has {model.n_branch} branches, expected the "
                                  f"{self.model.n_branch} of {self.model.name!r}")
-        return self._rebuilt(wind, dynamics, leaves, self.sim.state.copy(), model)
+        return self._rebuilt(wind, dynamics, leaves, self.state.copy(), model)
 
     def _rebuilt(self, wind: WindParams | None, dynamics: DynamicsParams | None, leaves: LeafParams | None,
                  state: State, model: TreeModel | None = None) -> Scene:
+        lod = None if self.lod is None else self.lod.trees
         scene = Scene(model or self.model, wind or replace(self.wind.params, seed=self.wind.params.seed - self.seed),
-                      dynamics or self.sim.params, leaves or self.leaves.params, seed=self.seed, state=state)
+                      dynamics or self.sim.params, leaves or self.leaves.params, seed=self.seed, state=state,
+                      motion_lod=lod, lod_levels=self.lod.levels if self.lod is not None else 2)
         scene.camera = self.camera
         return scene
+
+
+def _motion_lod(model: TreeModel, trees: Any, levels: int):
+    """``motion_lod`` and ``lod_levels`` of :class:`Scene`: the reduced
+    skeleton and its expander, or (None, None) when no tree is reduced."""
+    from treesway.trees.lod import reduce
+
+    if trees is None or trees is False:
+        return None, None
+    mask = np.ones(model.n_tree, np.bool_) if trees is True else np.asarray(trees)
+    if mask.shape != (model.n_tree,) or mask.dtype != np.bool_:
+        raise ParameterError(f"motion_lod: expected True or {model.n_tree} bools (one per tree), got "
+                             f"{_type_of(trees)}")
+    if not mask.any():
+        return None, None
+    from treesway.dynamics.lod import Expander
+
+    reduced = reduce(model, levels, mask)
+    return reduced, Expander(reduced)
 
 
 def _type_of(value: Any) -> str:

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway.model import TreeModel
+from treesway.model import Lump, TreeModel
 from treesway.validate import ParameterError
 
 F64 = NDArray[np.float64]
@@ -69,6 +69,10 @@ def body_moments(model: TreeModel) -> tuple[F64, F64, F64]:
         np.add.at(mass, lb, lm)
         np.add.at(first, lb, lm[:, None] * d)
         np.add.at(second, lb, lm[:, None, None] * (d[:, :, None] * d[:, None, :]))
+    if model.lump is not None:  # a reduced skeleton: the pruned twigs' wood it carries
+        mass += model.lump.mass
+        first += model.lump.first
+        second += model.lump.second
     return mass, first, second
 
 
@@ -419,6 +423,9 @@ def _one_tree(model: TreeModel, t: int) -> TreeModel:
     lo, hi = s.start, s.stop
     lv = model.tree_leaves(t)
     par = model.branch_parent[lo:hi]
+    lump = model.lump
+    if lump is not None:
+        lump = Lump(lump.mass[lo:hi], lump.first[lo:hi], lump.second[lo:hi], lump.wood_area[lo:hi])
     return dataclasses.replace(
         model, branch_parent=np.where(par >= 0, par - lo, -1).astype(par.dtype),
         branch_depth=model.branch_depth[lo:hi],
@@ -427,4 +434,4 @@ def _one_tree(model: TreeModel, t: int) -> TreeModel:
         branch_mass=model.branch_mass[lo:hi], branch_stiffness=model.branch_stiffness[lo:hi],
         leaf_branch=(model.leaf_branch[lv] - lo).astype(model.leaf_branch.dtype), leaf_offset=model.leaf_offset[lv],
         leaf_length=model.leaf_length[lv], leaf_width=model.leaf_width[lv],
-        tree_branch_start=np.array([0, hi - lo], np.int32))
+        tree_branch_start=np.array([0, hi - lo], np.int32), lump=lump)

@@ -1,0 +1,155 @@
+"""Motion level of detail: a tree's reduced skeleton (:func:`reduce`).
+
+A tree far from the camera does not need its outermost twigs to move on
+their own: the reduced skeleton drops the last ``levels`` generations of
+twigs (each pass takes off the branches that carry no other) and each kept
+branch carries what was pruned from it, rigidly:
+
+- the pruned twigs' **leaves** and **leaf-cluster planes** move to the kept
+  branch they ride on, at the same place and orientation in the world (their
+  mass, area and normals unchanged; a plane's force then acts at that
+  branch's tip instead of the twig's);
+- their **wood** goes into :class:`~treesway.model.Lump`: mass, its first and
+  second moments about the kept branch's base (thin rods, as the whole-tree
+  mass matrix takes wood) and the frontal area of their bare-wood drag.
+
+So the reduced tree has the full tree's mass, inertia about every kept joint
+and wind load; what it lacks is the twigs' own bending. Each kept branch keeps
+its stiffness and its damping ratio. The full tree's pose is then the reduced
+tree's swing on the kept branches and the rest pose on the pruned ones
+(:class:`treesway.dynamics.lod.Expander`). How far that is from the full
+tree's motion is measured, not assumed (``benchmarks/bench_lod.py``,
+docs/physics.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from treesway import validate
+from treesway.model import Lump, TreeModel, build_model
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+MAX_LEVELS = 8
+"""The most twig generations :func:`reduce` takes off."""
+
+
+@dataclass(frozen=True)
+class Reduced:
+    """A reduced skeleton and how it maps onto the full model.
+
+    Attributes:
+        model: the reduced :class:`~treesway.model.TreeModel` (same trees, in
+            the same order and places).
+        full: the full model it was reduced from.
+        keep: (n_reduced,) the full index of each reduced branch (ascending:
+            reduced branch ``r`` is full branch ``keep[r]``).
+        owner: (n_full,) the reduced index of the kept branch each full
+            branch rides on (itself where kept).
+        levels: twig generations taken off (in the trees reduced).
+        trees: (n_tree,) bool, the trees reduced.
+    """
+
+    model: TreeModel
+    full: TreeModel
+    keep: I64
+    owner: I64
+    levels: int
+    trees: NDArray[np.bool_]
+
+    @property
+    def pruned(self) -> int:
+        """Branches taken off."""
+        return int(self.full.n_branch - self.keep.shape[0])
+
+
+def prune_mask(model: TreeModel, levels: int, trees: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
+    """(n_branch,) the branches :func:`reduce` takes off: ``levels`` passes,
+    each taking the branches (not roots) that carry no branch left, in the
+    trees marked in ``trees`` (default all)."""
+    par = model.branch_parent
+    pruned = np.zeros(model.n_branch, np.bool_)
+    allowed = par >= 0
+    if trees is not None:
+        allowed &= np.asarray(trees, np.bool_)[model.branch_tree]
+    for _ in range(levels):
+        carries = np.zeros(model.n_branch, np.bool_)
+        live = ~pruned & (par >= 0)
+        carries[par[live]] = True
+        pruned |= allowed & ~pruned & ~carries
+    return pruned
+
+
+def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = None) -> Reduced:
+    """The reduced skeleton of ``model``: the last ``levels`` twig generations
+    (1 to :data:`MAX_LEVELS`) taken off the trees marked in ``trees``
+    ((n_tree,) bool, default all), their leaves, planes and wood carried by
+    the branches they grew on (module docstring)."""
+    levels = validate.integer("motion LOD levels", levels, min=1, max=MAX_LEVELS)
+    if model.lump is not None:
+        raise validate.ParameterError("motion LOD: this model is already a reduced skeleton; reduce the full one")
+    if trees is not None:
+        trees = np.asarray(trees, np.bool_)
+        if trees.shape != (model.n_tree,):
+            raise validate.ParameterError(f"motion LOD trees: expected ({model.n_tree},) bools, got shape "
+                                          f"{trees.shape}")
+    n = model.n_branch
+    par = model.branch_parent
+    pruned = prune_mask(model, levels, trees)
+    keep = np.flatnonzero(~pruned).astype(np.int64)
+    index = np.full(n, -1, np.int64)
+    index[keep] = np.arange(keep.shape[0])
+    ride = np.arange(n, dtype=np.int64)  # the kept branch each branch rides on (full index)
+    for i in np.flatnonzero(pruned):  # parents come first
+        ride[i] = ride[par[i]]
+    owner = index[ride]
+
+    frame, base = model.branch_frame, model.branch_base
+    # leaves and planes: same place and orientation in the world, on the branch they ride on
+    lb = model.leaf_branch.astype(np.int64)
+    lo = ride[lb]
+    to_owner = np.einsum("nji,njk->nik", frame[lo], frame[lb])  # owner's frame from the leaf branch's
+    leaf_world = np.einsum("nij,nj->ni", frame[lb], model.leaf_offset) + base[lb]
+    leaf_offset = np.einsum("nji,nj->ni", frame[lo], leaf_world - base[lo])
+    leaf_rot = np.einsum("nij,njk->nik", to_owner, model.leaf_rot)
+    pb = model.plane_branch.astype(np.int64)
+    po = ride[pb]
+    plane_normal = np.einsum("nji,nj->ni", frame[po], np.einsum("nij,nj->ni", frame[pb], model.plane_normal))
+
+    # the pruned wood, each twig a thin rod, about its kept branch's base
+    gone = np.flatnonzero(pruned)
+    o = ride[gone]
+    m = model.branch_mass[gone]
+    a = frame[gone, :, 1]
+    L = model.branch_length[gone]
+    d = base[gone] - base[o]
+    mass = np.bincount(o, weights=m, minlength=n)
+    first = np.zeros((n, 3))
+    np.add.at(first, o, m[:, None] * (d + 0.5 * L[:, None] * a))
+    outer = lambda x, y: x[:, :, None] * y[:, None, :]  # noqa: E731
+    second = np.zeros((n, 3, 3))
+    np.add.at(second, o, m[:, None, None] * (outer(d, d) + 0.5 * L[:, None, None] * (outer(d, a) + outer(a, d))
+                                             + (L**2 / 3.0)[:, None, None] * outer(a, a)))
+    area = np.bincount(o, weights=2.0 * model.branch_radius[gone] * L, minlength=n)
+    lump = Lump(mass[keep], first[keep], second[keep], area[keep])
+    red_parent = np.where(par[keep] >= 0, index[np.maximum(par[keep], 0)], -1)
+    key = tuple(f"{k}@lod{levels}" if trees is None or trees[t] else k for t, k in enumerate(model.tree_key))
+    red = build_model(
+        red_parent, base[keep], frame[keep, :, 1], model.branch_length[keep], model.branch_radius[keep],
+        leaf_branch=owner[lb], leaf_offset=leaf_offset, leaf_rot=leaf_rot, leaf_length=model.leaf_length,
+        leaf_width=model.leaf_width, plane_branch=owner[pb], plane_area=model.plane_area, plane_normal=plane_normal,
+        frames=frame[keep], materials=model.materials, name=model.name, tree_name=model.tree_name, tree_key=key,
+        tree_position=model.tree_position, tree_yaw=model.tree_yaw, lump=lump)
+    # each kept branch keeps its stiffness and its damping ratio (a model may carry its own)
+    k_full, c_full = model.branch_stiffness[keep], model.branch_damping[keep]
+    zeta = c_full / (2.0 * np.sqrt(k_full * model.branch_eff_mass[keep]))
+    red = dataclasses.replace(red, branch_stiffness=k_full,
+                              branch_damping=2.0 * zeta * np.sqrt(k_full * red.branch_eff_mass))
+    marked = np.ones(model.n_tree, np.bool_) if trees is None else trees.copy()
+    return Reduced(model=red, full=model, keep=keep, owner=owner, levels=levels, trees=marked)

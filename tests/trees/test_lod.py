@@ -1,0 +1,155 @@
+"""Motion level of detail: the reduced skeleton (trees.lod) and the scene
+that steps it (Scene(motion_lod=...), dynamics.lod)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from treesway.model import forest
+from treesway.scene import Scene
+from treesway.trees.lod import prune_mask, reduce
+from treesway.trees.modes import body_moments, whole_tree_modes
+from treesway.trees.presets import make_tree
+from treesway.validate import ParameterError
+from treesway.wind import WindParams, named_wind
+
+
+@pytest.fixture(scope="module")
+def broadleaf():
+    return make_tree("broadleaf")
+
+
+def _moments_about(model, point):
+    """Total mass, first and second moment of the whole tree about ``point``."""
+    m, s, P = body_moments(model)
+    d = model.branch_base - point
+    first = s + m[:, None] * d
+    second = P + np.einsum("ni,nj->nij", s, d) + np.einsum("ni,nj->nij", d, s) + m[:, None, None] * np.einsum(
+        "ni,nj->nij", d, d)
+    return m.sum(), first.sum(0), second.sum(0)
+
+
+@pytest.mark.parametrize("levels", [1, 2, 3])
+def test_the_reduced_tree_keeps_the_mass_inertia_leaves_and_planes(broadleaf, levels):
+    r = reduce(broadleaf, levels)
+    red = r.model
+    assert red.n_branch < broadleaf.n_branch and r.pruned == broadleaf.n_branch - red.n_branch
+    root = broadleaf.branch_base[0]
+    for a, b in zip(_moments_about(broadleaf, root), _moments_about(red, root)):
+        np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-9)
+    assert red.n_leaf == broadleaf.n_leaf and red.n_plane == broadleaf.n_plane
+    np.testing.assert_allclose(red.plane_area.sum(), broadleaf.plane_area.sum(), rtol=1e-12)
+    # every leaf where it was in the world, the same way round
+    for m in (broadleaf, red):
+        m.__dict__.setdefault("_w", np.einsum("nij,nj->ni", m.branch_frame[m.leaf_branch], m.leaf_offset)
+                              + m.branch_base[m.leaf_branch])
+    np.testing.assert_allclose(red.__dict__["_w"], broadleaf.__dict__["_w"], atol=1e-9)
+    rot_full = np.einsum("nij,njk->nik", broadleaf.branch_frame[broadleaf.leaf_branch], broadleaf.leaf_rot)
+    rot_red = np.einsum("nij,njk->nik", red.branch_frame[red.leaf_branch], red.leaf_rot)
+    np.testing.assert_allclose(rot_red, rot_full, atol=1e-9)
+    # the kept branches as they were: geometry, stiffness, damping ratio
+    k = r.keep
+    np.testing.assert_array_equal(red.branch_base, broadleaf.branch_base[k])
+    np.testing.assert_array_equal(red.branch_stiffness, broadleaf.branch_stiffness[k])
+    zeta = lambda m: m.branch_damping / (2 * np.sqrt(m.branch_stiffness * m.branch_eff_mass))  # noqa: E731
+    np.testing.assert_allclose(zeta(red), zeta(broadleaf)[k], rtol=1e-12)
+    # wood drag: the pruned twigs' frontal area rides on the kept branches
+    area = 2 * broadleaf.branch_radius * broadleaf.branch_length
+    np.testing.assert_allclose(area[k].sum() + red.lump.wood_area.sum(), area.sum(), rtol=1e-12)
+
+
+def test_each_pass_takes_the_twigs_that_carry_no_branch_and_never_a_trunk():
+    m = make_tree("small")
+    one = prune_mask(m, 1)
+    np.testing.assert_array_equal(one, np.isin(np.arange(m.n_branch), m.terminal))
+    many = prune_mask(m, 8)
+    assert not many[0] and many[1:].all()  # a small tree pruned to its trunk
+    f = forest([m, m], np.array([[0.0, 0, 0], [5.0, 0, 0]]))
+    only = prune_mask(f, 1, np.array([False, True]))
+    assert not only[:m.n_branch].any() and only[m.n_branch:].sum() == one.sum()
+
+
+@pytest.mark.parametrize("name, levels, tol", [("broadleaf", 2, 0.01), ("paper", 2, 0.01), ("conifer", 2, 0.03)])
+def test_the_reduced_tree_has_the_full_trees_lowest_modes(name, levels, tol):
+    """Measured: the first five modes move by 0.6 % (broadleaf, paper) and
+    2.1 % (conifer) at two levels."""
+    m = make_tree(name)
+    full = np.array([d["frequency_hz"] for d in whole_tree_modes(m, 5)])
+    red = np.array([d["frequency_hz"] for d in whole_tree_modes(reduce(m, levels).model, 5)])
+    np.testing.assert_allclose(red, full, rtol=tol)
+    assert not np.allclose(red, full, rtol=1e-6)  # it is another tree
+
+
+def test_reduce_refuses_bad_input(broadleaf):
+    with pytest.raises(ParameterError, match="motion LOD levels"):
+        reduce(broadleaf, 0)
+    with pytest.raises(ParameterError, match="motion LOD trees"):
+        reduce(broadleaf, 2, np.array([True, False]))
+    with pytest.raises(ParameterError, match="already a reduced"):
+        reduce(reduce(broadleaf, 1).model, 1)
+    with pytest.raises(ParameterError, match="motion_lod"):
+        Scene(broadleaf, motion_lod=[True, True])
+
+
+def test_a_reduced_scene_poses_the_full_tree_with_the_twigs_at_rest_on_their_branches(broadleaf):
+    scene = Scene(broadleaf, wind=named_wind("fresh breeze"), motion_lod=True)
+    for _ in range(45):
+        scene.advance(1 / 30)
+    st, red, r = scene.state, scene.sim.state, scene.lod
+    assert st.u.shape == (broadleaf.n_branch, 2) and scene.sim.model.n_branch == r.keep.size
+    assert np.isfinite(st.tip).all() and np.abs(red.u).max() > 1e-3
+    np.testing.assert_array_equal(st.tip[r.keep], red.tip)
+    np.testing.assert_array_equal(st.rot[r.keep], red.rot)
+    gone = np.setdiff1d(np.arange(broadleaf.n_branch), r.keep)
+    assert (st.u[gone] == 0).all()
+    par = broadleaf.branch_parent[gone]
+    np.testing.assert_allclose(st.rot[gone], np.einsum("nij,njk->nik", st.rot[par], broadleaf.branch_rel_rot[gone]),
+                               atol=1e-12)
+    np.testing.assert_array_equal(st.wind_at[gone], red.wind_at[r.owner[gone]])
+    assert scene.leaf_matrices().shape == (broadleaf.n_leaf, 4, 4)
+    # a copy keeps the reduction and goes on from the same pose (a new
+    # simulator's first frame samples its wind afresh, in full as here: 1e-5 m)
+    twin = scene.copy()
+    assert twin.lod is not None and twin.sim.model.n_branch == scene.sim.model.n_branch
+    np.testing.assert_array_equal(twin.state.tip, scene.state.tip)
+    for s in (scene, twin):
+        s.advance(1 / 30)
+    np.testing.assert_allclose(twin.state.tip, scene.state.tip, atol=1e-3)
+
+
+def test_a_pull_on_a_pruned_twig_moves_the_branch_it_rides_on():
+    m = make_tree("small")
+    scene = Scene(m, wind=WindParams(speed=0.0, turbulence=0.0), motion_lod=True, lod_levels=1)
+    twig = int(m.terminal[0])
+    owner = scene.lod.keep[scene.lod.owner[twig]]
+    scene.state.force_ext[twig] = (20.0, 0.0, 0.0)
+    before = scene.state.tip[owner].copy()
+    for _ in range(15):
+        scene.advance(1 / 30)
+    assert scene.state.tip[owner, 0] - before[0] > 1e-3
+
+
+def test_the_reduced_motion_stays_close_to_the_full_trees(broadleaf):
+    """The broadleaf in a fresh breeze, the same wind: the limbs' sway (tips
+    of depth <= 3) as the full tree's; the terminal twigs lose their own
+    bending, so their sway is a little smaller (measured, 20 s: limbs 1.3 ->
+    1.3 cm rms, twig tips 5.3 -> 4.7 cm)."""
+    tips = {}
+    for lod in (None, True):
+        scene = Scene(broadleaf, wind=named_wind("fresh breeze"), motion_lod=lod)
+        rec = []
+        for k in range(240):
+            scene.advance(1 / 30)
+            if k >= 60:
+                rec.append(scene.state.tip.copy())
+        tips[lod] = np.array(rec)
+    d = broadleaf.branch_depth
+
+    def rms(x):
+        return float(np.sqrt(((x - x.mean(0)) ** 2).sum(2).mean()))
+
+    limbs = np.flatnonzero(d <= 3)
+    assert abs(rms(tips[True][:, limbs]) / rms(tips[None][:, limbs]) - 1) < 0.1
+    twigs = broadleaf.terminal
+    assert 0.75 < rms(tips[True][:, twigs]) / rms(tips[None][:, twigs]) < 1.0
