@@ -625,9 +625,11 @@ def build_model(
         # e = b_i - b_a and x the leaf offsets from b_i,
         # sum m |x + e|^2 = Q + 2 e . S + M |e|^2.
         rel_leaf = np.einsum("nij,nj->ni", frames[lb], leaf_offset)  # world offset from the branch base
-        lm_sum = np.bincount(lb, weights=leaf_mass, minlength=n)
-        lm_first = np.stack([np.bincount(lb, weights=leaf_mass * rel_leaf[:, k], minlength=n) for k in range(3)], 1)
-        lm_second = np.bincount(lb, weights=leaf_mass * np.sum(rel_leaf**2, axis=1), minlength=n)
+        lm_sum: F64 = np.bincount(lb, weights=leaf_mass, minlength=n).astype(np.float64)
+        lm_first: F64 = np.stack([np.bincount(lb, weights=leaf_mass * rel_leaf[:, k], minlength=n)
+                                  for k in range(3)], 1).astype(np.float64)
+        lm_second: F64 = np.bincount(lb, weights=leaf_mass * np.sum(rel_leaf**2, axis=1),
+                                     minlength=n).astype(np.float64)
         _carry_up(inertia, par, base, lm_sum, lm_first, lm_second)
     if lump is not None:
         lump = Lump(*(np.asarray(a, np.float64)[order] for a in (lump.mass, lump.first, lump.second,
@@ -792,9 +794,9 @@ def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: 
         parts = []
         for m, a in zip(models, yaws):
             q = yaw_matrix(a)
-            k = m.lump or Lump(np.zeros(m.n_branch), np.zeros((m.n_branch, 3)), np.zeros((m.n_branch, 3, 3)),
-                               np.zeros(m.n_branch))
-            parts.append((k.mass, k.first @ q.T, q @ k.second @ q.T, k.wood_area))
+            lk = m.lump or Lump(np.zeros(m.n_branch), np.zeros((m.n_branch, 3)), np.zeros((m.n_branch, 3, 3)),
+                                np.zeros(m.n_branch))
+            parts.append((lk.mass, lk.first @ q.T, q @ lk.second @ q.T, lk.wood_area))
         lump = Lump(*(np.concatenate(c) for c in zip(*parts)))
     for k in ("branch_parent", "branch_depth", "branch_n_children", "plane_branch", "leaf_branch", "branch_tree"):
         arrays[k] = arrays[k].astype(np.int32)

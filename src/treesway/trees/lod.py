@@ -129,14 +129,14 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
     a = frame[gone, :, 1]
     L = model.branch_length[gone]
     d = base[gone] - base[o]
-    mass = np.bincount(o, weights=m, minlength=n)
+    mass: F64 = np.bincount(o, weights=m, minlength=n).astype(np.float64)
     first = np.zeros((n, 3))
     np.add.at(first, o, m[:, None] * (d + 0.5 * L[:, None] * a))
     outer = lambda x, y: x[:, :, None] * y[:, None, :]  # noqa: E731
     second = np.zeros((n, 3, 3))
     np.add.at(second, o, m[:, None, None] * (outer(d, d) + 0.5 * L[:, None, None] * (outer(d, a) + outer(a, d))
                                              + (L**2 / 3.0)[:, None, None] * outer(a, a)))
-    area = np.bincount(o, weights=2.0 * model.branch_radius[gone] * L, minlength=n)
+    area: F64 = np.bincount(o, weights=2.0 * model.branch_radius[gone] * L, minlength=n).astype(np.float64)
     lump = Lump(mass[keep], first[keep], second[keep], area[keep])
     red_parent = np.where(par[keep] >= 0, index[np.maximum(par[keep], 0)], -1)
     key = tuple(f"{k}@lod{levels}" if trees is None or trees[t] else k for t, k in enumerate(model.tree_key))
