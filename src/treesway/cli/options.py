@@ -112,6 +112,33 @@ def add_method_options(p: argparse.ArgumentParser) -> None:
                         "depend on it (default: all cores)")
 
 
+def add_motion_lod_option(p: argparse.ArgumentParser, picture: bool) -> None:
+    which = ("the trees farther than --lod-distance from the camera at the start, and a scene file's lod = true "
+             "trees (default 2; 0: every tree in full; --no-lod: every tree in full)") if picture else \
+        "every tree when given (0: none), else a scene file's lod = true trees at 2"
+    p.add_argument("--motion-lod", default=None, metavar="LEVELS",
+                   help="motion level of detail: a tree steps a reduced skeleton whose last LEVELS twig "
+                        "generations (1-8) ride rigidly on the branches they grow on, their leaves, planes and "
+                        f"wood lumped there (docs/physics.md); which trees: {which}")
+
+
+def motion_lod_from_args(args: argparse.Namespace, n_tree: int, picture: bool = False) -> tuple[Any, int]:
+    """``(marks, levels)`` for :class:`~treesway.scene.Scene`'s ``motion_lod``
+    and ``lod_levels`` from --motion-lod and the scene file's ``lod`` marks:
+    marks None (no tree reduced), True (all) or one bool per tree; ``levels``
+    0 when motion LOD is off (``picture``: render and view add the far trees
+    to the marks later, by the camera)."""
+    raw = getattr(args, "motion_lod", None)
+    levels = 2 if raw is None else validate.integer("--motion-lod", typed(raw), min=0, max=8, text=True)
+    if levels == 0 or (picture and getattr(args, "no_lod", False)):
+        return None, 0
+    spec = scene_from_args(args)
+    marks = list(spec.lod_marks()) if spec is not None else [False] * n_tree
+    if raw is not None and not picture:
+        return True, levels
+    return (marks if any(marks) else None), levels
+
+
 def add_seed_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", default=None, metavar="N", help="random seed of wind and noise (default 0)")
 
@@ -331,6 +358,7 @@ def tree_from_args(args: argparse.Namespace):
 def add_picture_options(p: argparse.ArgumentParser) -> None:
     add_tree_options(p)
     add_method_options(p)
+    add_motion_lod_option(p, picture=True)
     add_seed_option(p)
     add_wind_options(p)
     g = p.add_argument_group("picture")

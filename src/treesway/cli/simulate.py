@@ -17,6 +17,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("simulate", help="run a scene headless and print tip-motion statistics")
     options.add_tree_options(p)
     options.add_method_options(p)
+    options.add_motion_lod_option(p, picture=False)
     p.add_argument("--seconds", type=float, default=30.0, metavar="S", help="simulated time, s (default 30)")
     p.add_argument("--dt", type=float, default=1 / 30, metavar="DT",
                    help="frame step, s, at most 0.5 (default 1/30; sub-stepping is internal)")
@@ -106,6 +107,9 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         "finite": finite,
         "threads": min(get_threads(), scene.model.n_tree),
         "leaves": bool(leaves),
+        "motion_lod": None if scene.lod is None else {
+            "levels": scene.lod.levels, "trees": int(scene.lod.trees.sum()),
+            "branches_stepped": scene.sim.model.n_branch, "branches": scene.model.n_branch},
     })
     return out
 
@@ -124,7 +128,8 @@ def run(args: argparse.Namespace) -> int:
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
-    scene = Scene(model, wind, dyn, seed=seed)
+    marks, levels = options.motion_lod_from_args(args, model.n_tree)
+    scene = Scene(model, wind, dyn, seed=seed, motion_lod=marks, lod_levels=max(levels, 1))
     budget.check("simulate", scene.sim, budget.substeps(scene.sim, dt, n_frames), model.n_leaf if args.leaves else 0,
                  n_frames)
     out = run_summary(scene, seconds, dt, warmup=warmup, progress=True,
@@ -144,6 +149,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"  crosswind  {out['rms_crosswind_m'] * 100:8.3f} cm")
         print(f"  vertical   {out['rms_vertical_m'] * 100:8.3f} cm")
         what = "with CPU leaf transforms" if out["leaves"] else "without leaf transforms (--leaves to add them)"
+        lod = out["motion_lod"]
+        if lod is not None:
+            print(f"motion LOD: {lod['trees']} of {out['n_trees']} tree(s) on reduced skeletons ({lod['levels']} "
+                  f"twig generations off): {lod['branches_stepped']} of {lod['branches']} branches stepped")
         print(f"speed: {out['steps_per_s']:.0f} dynamics steps/s (sub-step {out['substep_dt_s'] * 1e3:.2f} ms), "
               f"{out['realtime_factor']:.1f}x real time {what}, {out['threads']} thread(s)")
     return 0

@@ -71,8 +71,8 @@ DEFAULT_SCALE_RANGE = (0.85, 1.15)
 WIND_KEYS = ("name", "speed", "direction_deg", "turbulence", "beta", "gust", "gust_direction_deg",
              "texture_size", "spatial_scale_m", "model", "canopy_height_m", "reference_height_m", "intensity")
 DYNAMICS_KEYS = ("method", "model", "sway_trunk", "collisions")
-TREE_KEYS = ("preset", "file", "tree_seed", "position", "yaw_deg", "scale", "params")
-FOREST_KEYS = ("count", "species", "area", "centre", "min_spacing", "seed", "scale_range")
+TREE_KEYS = ("preset", "file", "tree_seed", "position", "yaw_deg", "scale", "params", "lod")
+FOREST_KEYS = ("count", "species", "area", "centre", "min_spacing", "seed", "scale_range", "lod")
 CAMERA_KEYS = ("preset",)
 TOP_KEYS = ("seed", "name", "wind", "dynamics", "tree", "forest", "camera")
 
@@ -91,6 +91,9 @@ class TreeSpec:
             physics follows the size; tree files are scaled geometrically).
             Default 1.
         params: generator overrides (``TreeParams`` names), presets only.
+        lod: step its reduced skeleton (motion level of detail,
+            :mod:`treesway.trees.lod`) in ``simulate``, ``render`` and
+            ``view``. Default False.
     """
 
     preset: str | None = "paper"
@@ -100,6 +103,7 @@ class TreeSpec:
     yaw_deg: float = 0.0
     scale: float = 1.0
     params: tuple[tuple[str, Any], ...] = ()
+    lod: bool = False
 
 
 @dataclass(frozen=True)
@@ -115,6 +119,7 @@ class ForestSpec:
         min_spacing: least distance between two trunks, m. Default 6.
         seed: seed of positions, species order, tree seeds, yaw and sizes.
         scale_range: (lo, hi) of the uniform random size factor. Default 0.85-1.15.
+        lod: its trees step their reduced skeletons (as ``TreeSpec.lod``). Default False.
     """
 
     count: int
@@ -124,6 +129,7 @@ class ForestSpec:
     min_spacing: float = DEFAULT_MIN_SPACING_M
     seed: int = 0
     scale_range: tuple[float, float] = DEFAULT_SCALE_RANGE
+    lod: bool = False
 
 
 @dataclass(frozen=True)
@@ -138,6 +144,10 @@ class SceneSpec:
     trees: tuple[TreeSpec, ...] = ()
     forest: ForestSpec | None = None
     camera: str | None = None
+
+    def lod_marks(self) -> tuple[bool, ...]:
+        """Each tree's ``lod`` mark, in the model's order (single trees, then the forest's)."""
+        return tuple(t.lod for t in all_trees(self))
 
     @property
     def n_trees(self) -> int:
@@ -345,7 +355,7 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
                               min=-MAX_EXTENT_M, max=MAX_EXTENT_M),
             yaw_deg=c.number(f"{key}.yaw_deg", t.get("yaw_deg", 0.0), min=-3600.0, max=3600.0),
             scale=c.number(f"{key}.scale", t.get("scale", 1.0), min=1.0 / MAX_SCALE, max=MAX_SCALE),
-            params=params))
+            params=params, lod=c.boolean(f"{key}.lod", t.get("lod", False))))
 
     forest_spec = None
     if "forest" in raw:
@@ -429,7 +439,7 @@ def _forest(c: _Checker, value: Any, presets: tuple[str, ...]) -> ForestSpec:
         centre=tuple(c.vector("forest.centre", f.get("centre", [0.0, 0.0]), 2,  # type: ignore[arg-type]
                               min=-MAX_EXTENT_M, max=MAX_EXTENT_M)),
         min_spacing=spacing, seed=c.integer("forest.seed", f.get("seed", 0), min=0, max=2**63 - 1),
-        scale_range=(lo_hi[0], lo_hi[1]))
+        scale_range=(lo_hi[0], lo_hi[1]), lod=c.boolean("forest.lod", f.get("lod", False)))
 
 
 def default_forest_side(count: int, spacing: float) -> float:
@@ -525,7 +535,7 @@ def scatter(f: ForestSpec) -> list[TreeSpec]:
     yaw = rng.uniform(0.0, 360.0, size=f.count)
     scale = rng.uniform(f.scale_range[0], f.scale_range[1], size=f.count)
     return [TreeSpec(preset=names[k], tree_seed=int(s), position=(float(x), 0.0, float(z)), yaw_deg=float(a),
-                     scale=float(sc)) for k, s, (x, z), a, sc in zip(kinds, tree_seeds, xz, yaw, scale)]
+                     scale=float(sc), lod=f.lod) for k, s, (x, z), a, sc in zip(kinds, tree_seeds, xz, yaw, scale)]
 
 
 def all_trees(spec: SceneSpec) -> list[TreeSpec]:

@@ -255,19 +255,43 @@ class Scene:
         _leaves_arg(leaves)
         self.model = model
         self._wind = self._field(wp)
-        self.lod, self._expander = _motion_lod(model, motion_lod, lod_levels)
-        if self._expander is None:
-            self.sim = Simulator(model, self._wind, dynamics, seed=self.seed, state=state)
-            self._full: State | None = None
-        else:
-            red = None if state is None else self._expander.reduce_state(state)
-            self.sim = Simulator(self._expander.reduced.model, self._wind, dynamics, seed=self.seed, state=red)
-            self._full = state if state is not None else self._expander.full_state(self.sim.state)
-            self._expander.expand(self.sim.state, self._full)
+        self._full: State | None = None
+        self._install(dynamics, state, motion_lod, lod_levels)
         self.leaves = LeafMotion(model, leaves, seed=self.seed)
         self.camera: str | None = None
         self._leaf_buf = np.empty((model.n_leaf, 4, 4), np.float32)
         self._leaf_key: tuple | None = None
+
+    def _install(self, dynamics: DynamicsParams | None, state: State | None, trees: Any, levels: int) -> None:
+        """The simulator, on the model or (``trees``, see ``motion_lod``) its
+        reduced skeleton, from the full state ``state`` (None: at rest)."""
+        self.lod, self._expander = _motion_lod(self.model, trees, levels)
+        if self._expander is None:
+            self.sim = Simulator(self.model, self._wind, dynamics, seed=self.seed, state=state)
+            self._full = None
+            return
+        red = None if state is None else self._expander.reduce_state(state)
+        self.sim = Simulator(self._expander.reduced.model, self._wind, dynamics, seed=self.seed, state=red)
+        self._full = state if state is not None else self._expander.full_state(self.sim.state)
+        self._expander.expand(self.sim.state, self._full)
+
+    def set_motion_lod(self, trees: Any, levels: int = 2) -> None:
+        """Step the trees marked in ``trees`` (``True``: all; one bool per
+        tree; None or False: none) on their reduced skeletons from now on, the
+        others in full (see ``motion_lod``), going on from the pose now: a
+        tree that comes back to full starts with its twigs at rest on their
+        branches, where the reduced tree had them; a tree that is reduced
+        loses its twigs' own bend. Rebuilds the simulator (about as long as
+        building the scene's); a no-op when the marks and levels are as they are."""
+        mask = None if trees is None or trees is False else (
+            np.ones(self.model.n_tree, np.bool_) if trees is True else np.asarray(trees, np.bool_))
+        now = None if self.lod is None else self.lod.trees
+        if (mask is None or not mask.any()) and now is None:
+            return
+        if now is not None and mask is not None and np.array_equal(mask, now) and self.lod is not None \
+                and self.lod.levels == levels:
+            return
+        self._install(self.sim.params, self.state, mask, levels)
 
     @classmethod
     def from_preset(cls, preset: str = "paper", method: str = "aero", wind: WindParams | None = None,
@@ -348,7 +372,9 @@ class Scene:
         spec = load_scene(p, name="path")
         model = build_forest(spec, progress=progress)
         dyn = _dynamics(method or spec.dynamics.get("method", "aero"), spec.dynamics_fields())
-        scene = cls(model, wind or spec.wind_params(), dyn, leaves=leaves, seed=spec.seed if seed is None else seed)
+        marks = spec.lod_marks()
+        scene = cls(model, wind or spec.wind_params(), dyn, leaves=leaves, seed=spec.seed if seed is None else seed,
+                    motion_lod=list(marks) if any(marks) else None)
         scene.camera = spec.camera
         return scene
 
