@@ -84,6 +84,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
+    marks, levels = options.motion_lod_from_args(args, model.n_tree, picture=True)
     from treesway.render.camera import camera_for
 
     camera = options.camera_from_args(args, model)
@@ -112,10 +113,10 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise
     settings = RenderSettings(seconds=seconds, fps=fps, size=size, camera=camera, compare=args.compare,
                               samples=samples, warmup=warmup, leaves=not args.no_leaves, arrow=not args.no_arrow,
-                              cpu_leaves=args.cpu_leaves, progress=not args.quiet,
+                              cpu_leaves=args.cpu_leaves, progress=not args.quiet, motion_lod=levels,
                               **picture)
     try:
-        stats = render_video(out, model, wind, dyn, seed, settings, ctx=ctx)
+        stats = render_video(out, model, wind, dyn, seed, settings, ctx=ctx, motion_lod=marks)
     finally:
         gl = renderer_string(ctx)
         ctx.release()
@@ -125,4 +126,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     methods = f"{dyn.method} method, {dyn.model} model" if args.compare is None else \
         "side by side: " + " | ".join(m.strip() for m in str(args.compare).split(","))
     print(f"  {printable(model.name)}, {trees}, {methods}, wind {options.wind_label(wind, args)}")
+    if stats["motion_lod_trees"]:
+        print(f"  motion LOD: {_plural(stats['motion_lod_trees'], 'tree')} of {model.n_tree} on reduced skeletons "
+              f"({stats['motion_lod_levels']} twig generations off; --motion-lod 0 steps every tree in full)")
     return 0

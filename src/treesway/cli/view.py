@@ -61,6 +61,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
+    marks, levels = options.motion_lod_from_args(args, model.n_tree, picture=True)
     from treesway.render.camera import camera_for
 
     camera = options.camera_from_args(args, model)
@@ -85,4 +86,4 @@ def cmd_view(args: argparse.Namespace) -> int:
     return run_viewer(model, wind, dyn, seed, size=size, camera=camera,
                       samples=samples, leaves=not args.no_leaves, arrow=not args.no_arrow,
                       screenshot_dir=Path(args.screenshot_dir), cpu_leaves=args.cpu_leaves,
-                      pull_log=pull_log, **picture)
+                      pull_log=pull_log, motion_lod=levels, lod_marks=marks, **picture)

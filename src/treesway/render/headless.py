@@ -11,6 +11,7 @@ import re
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 from treesway.dynamics import DynamicsParams
 from treesway.model import TreeModel, without_leaves
@@ -68,6 +69,10 @@ class RenderSettings:
         lod_distance: distance from the camera beyond which trees are drawn
             coarse (fewer tube sides, leaf-cluster cards), m; None draws every
             tree in full. Default 40.
+        motion_lod: twig generations (1-8) that the trees beyond
+            ``lod_distance`` at the start drop from their motion (they step
+            reduced skeletons, :mod:`treesway.trees.lod`; a scene's own
+            ``motion_lod`` trees stay reduced); 0 steps them in full. Default 2.
     """
 
     seconds: float = 10.0
@@ -84,6 +89,7 @@ class RenderSettings:
     captions: list[str] = field(default_factory=list)
     shadows: bool = True
     lod_distance: float | None = LOD_DISTANCE_M
+    motion_lod: int = 2
 
 
 def parse_size(text: object) -> tuple[int, int]:
@@ -99,13 +105,19 @@ def parse_size(text: object) -> tuple[int, int]:
 
 
 def build_scenes(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int,
-                 compare: str | None, leaves: bool = True):
-    """The scene(s) of a render and their captions."""
+                 compare: str | None, leaves: bool = True, motion_lod: Any = None, lod_levels: int = 2):
+    """The scene(s) of a render and their captions (``motion_lod``,
+    ``lod_levels``: the trees that step reduced skeletons, as
+    :class:`~treesway.scene.Scene` takes them)."""
+    from functools import partial
+
     from treesway.scene import Scene
+
+    make = partial(Scene, motion_lod=motion_lod, lod_levels=max(1, lod_levels))
 
     if compare is None:
         m = model if leaves else without_leaves(model)
-        return [Scene(m, wind, dynamics, seed=seed)], []
+        return [make(m, wind, dynamics, seed=seed)], []
     kind = COMPARES.get(compare.replace(" ", ""))
     if kind is None:
         raise ParameterError(f"--compare: got {compare!r}, expected {COMPARE_NAMES}")
@@ -116,20 +128,35 @@ def build_scenes(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, s
                                  "with --method spring")
         m = model if leaves else without_leaves(model)
         variants = [dynamics.variant(**{kind: n}) for n in names]
-        return [Scene(m, wind, d, seed=seed) for d in variants], compare_captions(names, kind, variants)
+        return [make(m, wind, d, seed=seed) for d in variants], compare_captions(names, kind, variants)
     if not model.has_leaves:
         raise ParameterError(f"--compare: got {compare!r}, but tree {model.name!r} has no leaves")
     if not leaves:
         raise ParameterError("--compare leafy,leafless: cannot be combined with --no-leaves")
     bare = without_leaves(model)
-    return [Scene(model if n == "leafy" else bare, wind, dynamics, seed=seed) for n in names], names
+    return [make(model if n == "leafy" else bare, wind, dynamics, seed=seed) for n in names], names
+
+
+def reduce_far_trees(scene, eye, distance: float, levels: int) -> None:
+    """Step the trees of ``scene`` farther than ``distance`` m from ``eye``
+    (and those it already reduces) on their reduced skeletons with
+    ``levels`` twig generations off (:meth:`~treesway.scene.Scene.set_motion_lod`)."""
+    from .lod import far_trees
+
+    marks = far_trees(scene.model, eye, distance)
+    if scene.lod is not None:
+        marks |= scene.lod.trees
+    if marks.any():
+        scene.set_motion_lod(marks, levels)
 
 
 def render_video(out: Path | str, model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int = 0,
-                 settings: RenderSettings | None = None, ctx=None) -> dict:
+                 settings: RenderSettings | None = None, ctx=None, motion_lod: Any = None) -> dict:
     """Render ``settings.seconds`` of the scene to ``out`` (MP4, GIF, PNG or
     a folder of PNGs by its extension). Returns timing statistics. Leaves no
-    file behind on an error or an interrupt."""
+    file behind on an error or an interrupt. ``motion_lod``: trees that step
+    reduced skeletons whatever the camera (a scene file's ``lod`` marks; see
+    :class:`~treesway.scene.Scene`), with ``settings.motion_lod`` levels."""
     from treesway import validate
 
     from .video import check_writable, output_kind
@@ -140,7 +167,8 @@ def render_video(out: Path | str, model: TreeModel, wind: WindParams, dynamics: 
     validate.duration("--warmup", st.warmup, positive=False)
     output_kind(out)
     check_writable(out)
-    scenes, captions = build_scenes(model, wind, dynamics, seed, st.compare, st.leaves)
+    marks = motion_lod if st.motion_lod > 0 else None
+    scenes, captions = build_scenes(model, wind, dynamics, seed, st.compare, st.leaves, marks, st.motion_lod)
     return render_scenes(out, scenes, replace(st, captions=list(st.captions or captions)), ctx=ctx)
 
 
@@ -152,9 +180,11 @@ def render_scenes(out: Path | str, scenes: list, settings: RenderSettings | None
     compared scenes). Leaves no file behind on an error or an interrupt.
 
     Returns ``{"path", "frames", "size", "wall_s", "fps", "sim_ms",
-    "render_ms", "renderer"}``: the file written, frames, (w, h), wall time
-    (s), frames per second of the whole loop, mean simulation and render
-    (draw + read-back) time per frame (ms), and the GL renderer string."""
+    "render_ms", "renderer", "motion_lod_trees", "motion_lod_levels"}``: the
+    file written, frames, (w, h), wall time (s), frames per second of the
+    whole loop, mean simulation and render (draw + read-back) time per frame
+    (ms), the GL renderer string, and the trees that stepped reduced
+    skeletons and with how many twig generations off (0, 0: none)."""
     from treesway.progress import bar as progress_bar
     from treesway.scene import warm_up
 
@@ -175,6 +205,9 @@ def render_scenes(out: Path | str, scenes: list, settings: RenderSettings | None
     n_views = len(scenes)
     view_w = w // n_views
     cameras = [resolve_camera(sc, st.camera, view_w / h) for sc in scenes]
+    if st.lod_distance is not None and st.motion_lod > 0:
+        for sc, cam in zip(scenes, cameras):
+            reduce_far_trees(sc, cam.eye, st.lod_distance, st.motion_lod)
     own_ctx = ctx is None
     ctx = ctx or create_headless_context()
     try:
@@ -226,5 +259,7 @@ def render_scenes(out: Path | str, scenes: list, settings: RenderSettings | None
             ctx.release()
     return {"path": str(path), "frames": n_frames, "size": (w, h), "wall_s": wall,
             "fps": n_frames / max(wall, 1e-9), "sim_ms": 1e3 * t_sim / n_frames,
-            "render_ms": 1e3 * t_render / n_frames, "renderer": gl}
+            "render_ms": 1e3 * t_render / n_frames, "renderer": gl,
+            "motion_lod_trees": 0 if scenes[0].lod is None else int(scenes[0].lod.trees.sum()),
+            "motion_lod_levels": 0 if scenes[0].lod is None else scenes[0].lod.levels}
 

@@ -123,6 +123,14 @@ def tree_bounds(model) -> TreeBounds:
     return TreeBounds(centre, radius, crown_c, crown_r, trunk, trunk_r, height, leafy, lo, hi)
 
 
+def far_trees(model, eye, distance: float) -> NDArray[np.bool_]:
+    """(n_tree,) the trees whose centre (:func:`tree_bounds`) is farther than
+    ``distance`` m from ``eye``: those a render starts coarse, and steps on
+    their reduced skeletons (motion level of detail, ``--motion-lod``)."""
+    b = tree_bounds(model)
+    return np.linalg.norm(b.centre - np.asarray(eye, np.float64), axis=1) > distance
+
+
 class LodFade:
     """Each tree's level of detail, 0 (detailed) .. 1 (coarse), for one switch
     distance. A tree's target flips to coarse beyond ``distance`` x (1 +

@@ -29,6 +29,7 @@ import textwrap
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,6 +37,10 @@ from treesway.dynamics import DynamicsParams
 from treesway.model import TreeModel, without_leaves
 from treesway.validate import ParameterError, SimulationError, printable
 from treesway.wind import WindParams
+
+MOTION_LOD_REST_S = 1.0
+"""The viewer chooses the trees that step reduced skeletons again once the
+camera has rested this long after a move, s (it rebuilds the simulator)."""
 
 HELP = ("Left/Right wind dir   Up/Down speed   T/G turbulence   B/V beta\n"
         "M method   L leaves   Space pause   S step   R reset   C camera   F12 shot   Q quit\n"
@@ -74,17 +79,22 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                size: tuple[int, int] = (1280, 720), camera: str = "front", samples: int = 0,
                leaves: bool = True, arrow: bool = True, screenshot_dir: Path = Path("."),
                cpu_leaves: bool = False, shadows: bool = True, lod_distance: float | None = 40.0,
-               pull_log: Path | None = None) -> int:
+               pull_log: Path | None = None, motion_lod: int = 2, lod_marks: Any = None) -> int:
     """Open the viewer window; returns an exit code when it closes. With
     ``pull_log``, every frame after the first pull is written there when the
     window closes, one JSON object a line: ``t`` (s), ``branch``, ``held``,
     ``point`` (the picked point, world m), ``target`` (the cursor's, or
-    null), ``rest`` (where the point was picked) and ``force_N``."""
+    null), ``rest`` (where the point was picked) and ``force_N``.
+    ``motion_lod``: twig generations the trees beyond ``lod_distance`` drop
+    from their motion (reduced skeletons, chosen again when the camera has
+    rested for :data:`MOTION_LOD_REST_S` after a move; 0: none), and the
+    trees of ``lod_marks`` (a scene file's ``lod`` marks) always."""
     import moderngl_window as mglw
 
     from treesway.scene import Scene
 
     from .camera import PRESETS, SCENE_PRESETS, camera_for, fit_aspect
+    from .lod import far_trees
     from .overlay import Overlay
     from .pull import Pull, advance_pulled, mouse_ray, pick
     from .renderer import TreeRenderer
@@ -113,6 +123,9 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.cam_names = [*PRESETS, *SCENE_PRESETS]
             self.cam_index = self.cam_names.index(camera) if camera in self.cam_names else 0
             self.camera = camera_for(model, camera)
+            self._lod_camera = self._lod_last = self.camera
+            self._lod_still = time.perf_counter()
+            self._motion_lod()
             self.paused = False
             self.step_once = False
             self.show_help = False
@@ -131,10 +144,35 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
 
         def _new_scene(self, state):
             m = model if self.leafy else leafless_model
-            return Scene(m, self.wind_params, self.dyn, seed=seed, state=state)
+            marks = lod_marks if motion_lod > 0 else None
+            return Scene(m, self.wind_params, self.dyn, seed=seed, state=state, motion_lod=marks,
+                         lod_levels=max(1, motion_lod))
+
+        def _motion_lod(self) -> None:
+            """The trees beyond ``lod_distance`` from the camera now (and the
+            marked ones) on reduced skeletons, the others in full."""
+            self._lod_camera = self.camera
+            if motion_lod <= 0 or lod_distance is None:
+                return
+            marks = far_trees(self.scene.model, self.camera.eye, lod_distance)
+            if lod_marks is not None:
+                marks |= True if lod_marks is True else np.asarray(lod_marks, np.bool_)
+            if self.scene.lod is not None or marks.any():
+                self.scene.set_motion_lod(marks, max(1, motion_lod))
+
+        def _motion_lod_when_rested(self, now: float) -> None:
+            """Choose the reduced trees again once the camera has rested
+            :data:`MOTION_LOD_REST_S` after a move (it rebuilds the simulator:
+            not while the user drags, nor while a branch is held)."""
+            if self.camera != self._lod_last:
+                self._lod_last, self._lod_still = self.camera, now
+            elif (self.camera != self._lod_camera and now - self._lod_still >= MOTION_LOD_REST_S
+                  and self.pull is None):
+                self._motion_lod()
 
         def _rebuild(self):
             self.scene = self._new_scene(self.scene.state)
+            self._motion_lod()
 
         def on_render(self, t: float, frametime: float):
             if self.failed is None and (not self.paused or self.step_once):
@@ -158,6 +196,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.renderer.render(fit_aspect(self.camera, w / max(h, 1)), self.screen, (0, 0, w, h))
             self._frames += 1
             now = time.perf_counter()
+            self._motion_lod_when_rested(now)
             if now - self._fps_t > 0.5:
                 self.fps = self._frames / (now - self._fps_t)
                 self._frames, self._fps_t = 0, now
@@ -165,6 +204,9 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 paused = "   PAUSED" if self.paused else ""
                 paused += "   PULL MODE" if self.pull_mode else ""
                 foliage = "leafy" if self.leafy else "leafless"
+                lod = self.scene.lod
+                if lod is not None:
+                    foliage += f", {int(lod.trees.sum())}/{self.scene.model.n_tree} trees reduced"
                 self._readout = (f"{self.fps:5.1f} fps   t = {self.scene.time:6.1f} s{paused}\n"
                                  f"{self.dyn.method} ({self.scene.sim.params.model}), {foliage}   wind "
                                  f"{wp.speed:.1f} m/s toward "
@@ -218,6 +260,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self.failed = None
                 self.scene = self._new_scene(None)
                 self.camera = camera_for(model, self.cam_names[self.cam_index])
+                self._motion_lod()
             elif key == k.P:
                 self.pull_mode = not self.pull_mode
                 if not self.pull_mode:
