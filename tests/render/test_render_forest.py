@@ -350,3 +350,28 @@ def test_renderer_api_takes_the_picture_options(ctx):
     with Renderer(scene, size=(96, 64), shadows=False, lod_distance=None, ctx=ctx) as r:
         assert r.frame().shape == (64, 96, 3)
         assert r._tree.shadow_map is None and r._tree.bark_far is None
+
+
+def test_render_steps_the_far_trees_on_reduced_skeletons(tmp_path, capsys):
+    """Two small trees 120 m apart seen from beside the first: the far one
+    steps its reduced skeleton (said on stdout), --motion-lod 0 none, and
+    the near one is never reduced."""
+    from treesway.render.camera import Camera
+    from treesway.render.headless import RenderSettings, reduce_far_trees
+
+    scene = Scene(build_forest(forest_spec(2, "small")))
+    m = scene.model
+    trunks = m.branch_base[m.tree_branch_start[:-1]]
+    eye = trunks[0] + np.array([0.0, 2.0, 5.0])
+    trunks_apart = float(np.linalg.norm(trunks[1] - trunks[0]))
+    reduce_far_trees(scene, eye, distance=0.5 * trunks_apart + 5.0, levels=1)
+    assert scene.lod is not None and scene.lod.trees.tolist() == [False, True]
+    # the command line: the overview of three small trees is far; the readout says so
+    out = tmp_path / "f.png"
+    assert main(["render", "--forest", "3", "--preset", "small", "--size", "96x64", "--warmup", "0.1",
+                 "--quiet", "--lod-distance", "1", "-o", str(out)]) == 0
+    assert "motion LOD: 3 trees of 3 on reduced skeletons" in capsys.readouterr().out
+    assert main(["render", "--forest", "3", "--preset", "small", "--size", "96x64", "--warmup", "0.1",
+                 "--quiet", "--lod-distance", "1", "--motion-lod", "0", "-o", str(out)]) == 0
+    assert "motion LOD" not in capsys.readouterr().out
+    assert RenderSettings().motion_lod == 2 and isinstance(Camera().eye, np.ndarray)

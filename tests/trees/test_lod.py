@@ -153,3 +153,30 @@ def test_the_reduced_motion_stays_close_to_the_full_trees(broadleaf):
     assert abs(rms(tips[True][:, limbs]) / rms(tips[None][:, limbs]) - 1) < 0.1
     twigs = broadleaf.terminal
     assert 0.75 < rms(tips[True][:, twigs]) / rms(tips[None][:, twigs]) < 1.0
+
+
+def test_simulate_and_scene_files_reduce_the_trees_asked_for(tmp_path, capsys):
+    import json
+
+    from treesway.cli import main
+
+    assert main(["simulate", "--forest", "3", "--preset", "small", "--seconds", "0.5", "--json",
+                 "--motion-lod", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["motion_lod"]["trees"] == 3 and out["motion_lod"]["levels"] == 1
+    assert out["motion_lod"]["branches_stepped"] < out["motion_lod"]["branches"] and out["finite"]
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text('[[tree]]\npreset = "small"\nlod = true\n\n[[tree]]\npreset = "small"\n'
+                          'position = [8.0, 0.0, 0.0]\n')
+    scene = Scene.from_file(scene_file)
+    assert scene.lod is not None and scene.lod.trees.tolist() == [True, False]
+    assert main(["simulate", "--scene", str(scene_file), "--seconds", "0.5", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["motion_lod"]["trees"] == 1
+    assert main(["simulate", "--scene", str(scene_file), "--seconds", "0.5", "--json", "--motion-lod", "0"]) == 0
+    assert json.loads(capsys.readouterr().out)["motion_lod"] is None
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[tree]]\npreset = "small"\nlod = "yes"\n')
+    with pytest.raises(ParameterError, match="lod"):
+        Scene.from_file(bad)
+    assert main(["simulate", "--preset", "small", "--seconds", "0.5", "--motion-lod", "9"]) == 2
+    assert "--motion-lod: got 9, expected an integer <= 8" in capsys.readouterr().err
