@@ -220,7 +220,7 @@ def _stand_ins(mp):
         def release(self):
             pass
 
-    def render_video(out, model, wind, dynamics, seed=0, settings=None, ctx=None):
+    def render_video(out, model, wind, dynamics, seed=0, settings=None, ctx=None, motion_lod=None):
         _bounded(settings.seconds, settings.warmup)
         assert 1 <= settings.fps <= 240 and 1 <= settings.seconds * settings.fps
         raise _Reached
@@ -332,9 +332,9 @@ def test_command_line_values_pass_or_give_one_line(tmp_path_factory, argv):
 _TREE_INTEGERS = ["--forest", "--planes-per-cluster", "--tree-seed"]
 INTEGER_FLAGS = {  # every flag of every command that takes an integer
     "info": _TREE_INTEGERS,
-    "simulate": [*_TREE_INTEGERS, "--threads", "--seed"],
-    "render": [*_TREE_INTEGERS, "--threads", "--seed", "--samples", "--size"],
-    "view": [*_TREE_INTEGERS, "--threads", "--seed", "--samples", "--size"],
+    "simulate": [*_TREE_INTEGERS, "--threads", "--seed", "--motion-lod"],
+    "render": [*_TREE_INTEGERS, "--threads", "--seed", "--samples", "--size", "--motion-lod"],
+    "view": [*_TREE_INTEGERS, "--threads", "--seed", "--samples", "--size", "--motion-lod"],
     "export": [*_TREE_INTEGERS, "--threads", "--seed", "--flutter-targets", "--tube-sides", "--max-joints",
                "--workers"],
     "analyze": ["--planes-per-cluster", "--tree-seed", "--seeds"],

@@ -129,7 +129,7 @@ def motion_lod_from_args(args: argparse.Namespace, n_tree: int, picture: bool = 
     0 when motion LOD is off (``picture``: render and view add the far trees
     to the marks later, by the camera)."""
     raw = getattr(args, "motion_lod", None)
-    levels = 2 if raw is None else validate.integer("--motion-lod", typed(raw), min=0, max=8, text=True)
+    levels = 2 if raw is None else validate.integer("--motion-lod", raw, min=0, max=8, text=True)
     if levels == 0 or (picture and getattr(args, "no_lod", False)):
         return None, 0
     spec = scene_from_args(args)

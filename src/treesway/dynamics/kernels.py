@@ -464,9 +464,10 @@ def expand_pose(br, st, red, index, owner):
     """Motion LOD (:mod:`treesway.trees.lod`): the full tree's state from its
     reduced skeleton's, tree by tree in parallel. A kept branch (``index[i]``
     its reduced row, >= 0) copies that row's swing, pose, wind and loads; a
-    pruned one stays at rest on the branch it grows on (``u = v = 0``, posed
-    from its parent), in the wind of the kept branch it rides on
-    (``owner[i]``), with no load of its own (the kept branch carries it)."""
+    pruned one stays at rest on the branch it grows on (posed from its
+    parent; its ``u``, ``v``, load and wood drag 0 from
+    :meth:`~treesway.dynamics.lod.Expander.rest_pruned` on: the kept branch
+    carries them), in the wind of the kept branch it rides on (``owner[i]``)."""
     for t in prange(br.tree_start.shape[0] - 1):
         _expand_tree(br, st, red, index, owner, t)
 
@@ -492,17 +493,12 @@ def _expand_tree(br, st, red, index, owner, t):
                 st.wood[i, a] = red.wood[r, a]
                 for b in range(3):
                     st.rot[i, a, b] = red.rot[r, a, b]
-        else:
-            for a in range(2):
-                st.u[i, a] = 0.0
-                st.v[i, a] = 0.0
+        else:  # (its u, v, load and wood stay 0: Expander.rest_pruned set them)
             pre = _pre_child(br, st, br.parent[i], i)
             _swing_pose(br, st, i, pre)
             o = owner[i]
             for a in range(3):
                 st.wind_at[i, a] = red.wind_at[o, a]
-                st.load[i, a] = 0.0
-                st.wood[i, a] = 0.0
 
 
 @njit(**INLINE)

@@ -46,11 +46,20 @@ class Expander:
     def full_state(self, red: State) -> State:
         """A new full state posed from ``red``."""
         st = rest_state(self.reduced.full)
+        self.rest_pruned(st)
         self.expand(red, st)
         return st
 
+    def rest_pruned(self, full: State) -> None:
+        """Zero the pruned twigs' swing, rate and loads in ``full`` (what
+        :meth:`expand` then leaves as it is)."""
+        gone = self.index < 0
+        for a in (full.u, full.v, full.load, full.wood):
+            a[gone] = 0.0
+
     def expand(self, red: State, out: State) -> None:
-        """Pose ``out`` (the full model's state) from ``red`` in place."""
+        """Pose ``out`` (the full model's state, its pruned rows at rest:
+        :meth:`rest_pruned`) from ``red`` in place."""
         with tree_threads(self.reduced.full.n_tree):
             kernels.expand_pose(self._branches, out.arrays(), red.arrays(), self.index, self.owner)
         out.time, out.n_steps, out.branch_steps = red.time, red.n_steps, red.branch_steps

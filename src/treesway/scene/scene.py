@@ -273,6 +273,7 @@ class Scene:
         red = None if state is None else self._expander.reduce_state(state)
         self.sim = Simulator(self._expander.reduced.model, self._wind, dynamics, seed=self.seed, state=red)
         self._full = state if state is not None else self._expander.full_state(self.sim.state)
+        self._expander.rest_pruned(self._full)
         self._expander.expand(self.sim.state, self._full)
 
     def set_motion_lod(self, trees: Any, levels: int = 2) -> None:
