@@ -259,7 +259,7 @@ class Scene:
         self._install(dynamics, state, motion_lod, lod_levels)
         self.leaves = LeafMotion(model, leaves, seed=self.seed)
         self.camera: str | None = None
-        self._leaf_buf = np.empty((model.n_leaf, 4, 4), np.float32)
+        self._leaf_buf: F32 | None = None  # (n_leaf, 4, 4), made at the first leaf_matrices (64 bytes a leaf)
         self._leaf_key: tuple | None = None
 
     def _install(self, dynamics: DynamicsParams | None, state: State | None, trees: Any, levels: int) -> None:
@@ -454,10 +454,12 @@ class Scene:
         st = self.state
         key = (st.time, st.n_steps)
         if out is not None:
-            if self._leaf_key == key:
+            if self._leaf_key == key and self._leaf_buf is not None:
                 out[...] = self._leaf_buf
                 return out
             return self.leaves.matrices(st.time, st.rot, st.pos, st.wind_at, out=out)
+        if self._leaf_buf is None:
+            self._leaf_buf = np.empty((self.model.n_leaf, 4, 4), np.float32)
         if self._leaf_key != key:
             self.leaves.matrices(st.time, st.rot, st.pos, st.wind_at, out=self._leaf_buf)
             self._leaf_key = key
