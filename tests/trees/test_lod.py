@@ -180,3 +180,35 @@ def test_simulate_and_scene_files_reduce_the_trees_asked_for(tmp_path, capsys):
         Scene.from_file(bad)
     assert main(["simulate", "--preset", "small", "--seconds", "0.5", "--motion-lod", "9"]) == 2
     assert "--motion-lod: got 9, expected an integer <= 8" in capsys.readouterr().err
+
+
+def test_three_planes_give_a_reduced_branch_the_forces_of_all_its_planes(broadleaf):
+    """Plate-shaped coefficients make a set of planes' drag and lift depend on
+    sum S n n^T alone: its eigen-planes, three a branch, give the same force
+    in every direction of the flow (and the reconfiguration's R)."""
+    from treesway.dynamics.coefficients import PlateCoefficients
+
+    every, merged = reduce(broadleaf, 4), reduce(broadleaf, 4, merge_planes=True)
+    assert merged.model.n_plane < 0.5 * every.model.n_plane
+    assert np.bincount(merged.model.plane_branch).max() == 3
+    np.testing.assert_allclose(merged.model.plane_area.sum(), every.model.plane_area.sum(), rtol=1e-12)
+    c = PlateCoefficients(cl_max=0.5, cd_min=0.1, cd_max=1.1)
+    rng = np.random.default_rng(3)
+
+    def force(model, r, w, R):
+        on = model.plane_branch == r
+        n, S = model.plane_normal[on], model.plane_area[on]
+        s = n @ w
+        a = np.arcsin(s * R)
+        return (S * c.cd(a)).sum() * w + ((S * c.cl(a) / np.cos(a))[:, None] * (n - s[:, None] * w)).sum(0)
+
+    many = np.flatnonzero(np.bincount(every.model.plane_branch) > 3)
+    assert many.size > 20
+    for r in many[:40]:
+        for R in (1.0, 0.4):
+            w = rng.normal(size=3)
+            w /= np.linalg.norm(w)
+            np.testing.assert_allclose(force(merged.model, r, w, R), force(every.model, r, w, R), rtol=1e-9,
+                                       atol=1e-12)
+    scene = Scene(broadleaf, motion_lod=True, lod_levels=4)
+    assert scene.sim.model.n_plane == merged.model.n_plane  # the default coefficients are plate-shaped

@@ -265,7 +265,7 @@ class Scene:
     def _install(self, dynamics: DynamicsParams | None, state: State | None, trees: Any, levels: int) -> None:
         """The simulator, on the model or (``trees``, see ``motion_lod``) its
         reduced skeleton, from the full state ``state`` (None: at rest)."""
-        self.lod, self._expander = _motion_lod(self.model, trees, levels)
+        self.lod, self._expander = _motion_lod(self.model, trees, levels, dynamics)
         if self._expander is None:
             self.sim = Simulator(self.model, self._wind, dynamics, seed=self.seed, state=state)
             self._full = None
@@ -536,9 +536,12 @@ class Scene:
         return scene
 
 
-def _motion_lod(model: TreeModel, trees: Any, levels: int):
+def _motion_lod(model: TreeModel, trees: Any, levels: int, dynamics: DynamicsParams | None):
     """``motion_lod`` and ``lod_levels`` of :class:`Scene`: the reduced
-    skeleton and its expander, or (None, None) when no tree is reduced."""
+    skeleton and its expander, or (None, None) when no tree is reduced. A
+    reduced branch's planes are merged into three where that gives the same
+    forces: with plate-shaped coefficients (:func:`treesway.trees.lod.reduce`)."""
+    from treesway.dynamics.coefficients import PlateCoefficients
     from treesway.trees.lod import reduce
 
     if trees is None or trees is False:
@@ -551,7 +554,8 @@ def _motion_lod(model: TreeModel, trees: Any, levels: int):
         return None, None
     from treesway.dynamics.lod import Expander
 
-    reduced = reduce(model, levels, mask)
+    plate = isinstance((dynamics or DynamicsParams()).coefficients, PlateCoefficients)
+    reduced = reduce(model, levels, mask, merge_planes=plate)
     return reduced, Expander(reduced)
 
 

@@ -14,7 +14,20 @@ branch carries what was pruned from it, rigidly:
   mass matrix takes wood) and the frontal area of their bare-wood drag.
 
 So the reduced tree has the full tree's mass, inertia about every kept joint
-and wind load; what it lacks is the twigs' own bending. Each kept branch keeps
+and wind load; what it lacks is the twigs' own bending.
+
+With ``merge_planes`` a kept branch that carries more than three planes
+carries three instead: the eigenvectors of ``A = sum S_j n_j n_j^T`` as
+normals and its eigenvalues as areas. For plate-shaped coefficients
+(``C_D = a + b sin^2 alpha``, ``C_L = c sin 2 alpha``: the default
+:class:`~treesway.dynamics.coefficients.PlateCoefficients`, and the
+reconfiguration's ``sin alpha R``) a set of planes' drag is
+``q (a sum S + b R^2 w^T A w)`` and its lift ``q c R (A w - (w^T A w) w)``
+for the flow direction ``w``: both depend on the planes through ``A`` and
+``sum S = trace A`` alone, so the three planes give the same forces in
+every wind (to the kernels' table interpolation), at a fraction of the
+work (at five generations off a paper tree's kept branches carry up to 32
+planes each). Each kept branch keeps
 its stiffness and its damping ratio. The full tree's pose is then the reduced
 tree's swing on the kept branches and the rest pose on the pruned ones
 (:class:`treesway.dynamics.lod.Expander`). How far that is from the full
@@ -86,11 +99,13 @@ def prune_mask(model: TreeModel, levels: int, trees: NDArray[np.bool_] | None = 
     return pruned
 
 
-def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = None) -> Reduced:
+def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = None,
+           merge_planes: bool = False) -> Reduced:
     """The reduced skeleton of ``model``: the last ``levels`` twig generations
     (1 to :data:`MAX_LEVELS`) taken off the trees marked in ``trees``
     ((n_tree,) bool, default all), their leaves, planes and wood carried by
-    the branches they grew on (module docstring)."""
+    the branches they grew on; with ``merge_planes``, at most three planes
+    a branch, exact for plate-shaped coefficients (module docstring)."""
     levels = validate.integer("motion LOD levels", levels, min=1, max=MAX_LEVELS)
     if model.lump is not None:
         raise validate.ParameterError("motion LOD: this model is already a reduced skeleton; reduce the full one")
@@ -121,6 +136,9 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
     pb = model.plane_branch.astype(np.int64)
     po = ride[pb]
     plane_normal = np.einsum("nji,nj->ni", frame[po], np.einsum("nij,nj->ni", frame[pb], model.plane_normal))
+    plane_branch, plane_area = owner[pb], model.plane_area
+    if merge_planes:
+        plane_branch, plane_area, plane_normal = _three_planes(plane_branch, plane_area, plane_normal, keep.size)
 
     # the pruned wood, each twig a thin rod, about its kept branch's base
     gone = np.flatnonzero(pruned)
@@ -143,7 +161,7 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
     red = build_model(
         red_parent, base[keep], frame[keep, :, 1], model.branch_length[keep], model.branch_radius[keep],
         leaf_branch=owner[lb], leaf_offset=leaf_offset, leaf_rot=leaf_rot, leaf_length=model.leaf_length,
-        leaf_width=model.leaf_width, plane_branch=owner[pb], plane_area=model.plane_area, plane_normal=plane_normal,
+        leaf_width=model.leaf_width, plane_branch=plane_branch, plane_area=plane_area, plane_normal=plane_normal,
         frames=frame[keep], materials=model.materials, name=model.name, tree_name=model.tree_name, tree_key=key,
         tree_position=model.tree_position, tree_yaw=model.tree_yaw, lump=lump)
     # each kept branch keeps its stiffness and its damping ratio (a model may carry its own)
@@ -153,3 +171,27 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
                               branch_damping=2.0 * zeta * np.sqrt(k_full * red.branch_eff_mass))
     marked = np.ones(model.n_tree, np.bool_) if trees is None else trees.copy()
     return Reduced(model=red, full=model, keep=keep, owner=owner, levels=levels, trees=marked)
+
+
+def _three_planes(branch: I64, area: F64, normal: F64, n: int) -> tuple[I64, F64, F64]:
+    """The planes of each branch that carries more than three as three: the
+    eigenvectors of ``sum S n n^T`` and its eigenvalues (module docstring);
+    the others as they are. Planes stay in branch order."""
+    count = np.bincount(branch, minlength=n)
+    many = count > 3
+    if not many.any():
+        return branch, area, normal
+    A = np.zeros((n, 3, 3))
+    np.add.at(A, branch, area[:, None, None] * normal[:, :, None] * normal[:, None, :])
+    rows = np.flatnonzero(many)
+    lam, vec = np.linalg.eigh(A[rows])  # ascending eigenvalues, eigenvectors in columns
+    lam = np.maximum(lam, 0.0)
+    few = ~many[branch]
+    new_branch = np.concatenate([branch[few], np.repeat(rows, 3)])
+    new_area = np.concatenate([area[few], lam.reshape(-1)])
+    new_normal = np.concatenate([normal[few], vec.transpose(0, 2, 1).reshape(-1, 3)])
+    # a plane of no area is no plane (a flat set of planes has a zero eigenvalue)
+    real = new_area > 1e-12 * max(float(area.sum()), 1e-300)
+    new_branch, new_area, new_normal = new_branch[real], new_area[real], new_normal[real]
+    order = np.argsort(new_branch, kind="stable")
+    return new_branch[order].astype(np.int64), new_area[order], new_normal[order]
