@@ -144,6 +144,8 @@ def test_a_warm_cache_says_nothing_and_the_check_sees_every_kernel_cached(capsys
     for method in ("aero", "spring"):
         for n in (1, 2):
             warm_up(method, n, leaves=True)
+            if method == "aero":  # its paper model's kernels too (aero alone warms the full model's)
+                warm_up(method, n, leaves=True, model="paper")
     for part in ("aero-tree", "aero-forest", "spring-tree", "spring-forest", "leaves"):
         # every dispatcher the check reads is one the warm-up compiled (a kernel with no cache entry of
         # its own would make every run look like a first one)

@@ -374,4 +374,4 @@ def test_render_steps_the_far_trees_on_reduced_skeletons(tmp_path, capsys):
     assert main(["render", "--forest", "3", "--preset", "small", "--size", "96x64", "--warmup", "0.1",
                  "--quiet", "--lod-distance", "1", "--motion-lod", "0", "-o", str(out)]) == 0
     assert "motion LOD" not in capsys.readouterr().out
-    assert RenderSettings().motion_lod == 2 and isinstance(Camera().eye, np.ndarray)
+    assert RenderSettings().motion_lod == 0 and isinstance(Camera().eye, np.ndarray)  # an API render: as it is

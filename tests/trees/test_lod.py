@@ -212,3 +212,51 @@ def test_three_planes_give_a_reduced_branch_the_forces_of_all_its_planes(broadle
                                        atol=1e-12)
     scene = Scene(broadleaf, motion_lod=True, lod_levels=4)
     assert scene.sim.model.n_plane == merged.model.n_plane  # the default coefficients are plate-shaped
+
+
+def test_a_mixed_forest_keeps_each_species_own_masses_reduced_or_not():
+    """A forest's materials are its first tree's: the reduced skeleton and the
+    whole-tree mass matrix take each tree's masses from the tree itself (the
+    conifer's leaves weigh 0.40 kg/m^2, the birch's 0.15)."""
+    birch, conifer = make_tree("birch"), make_tree("conifer")
+    f = forest([birch, conifer], np.array([[0.0, 0, 0], [12.0, 0, 0]]))
+    for model in (conifer, birch):  # each tree's body moments in the forest are its own
+        t = 0 if model is birch else 1
+        s = f.tree_branches(t)
+        alone = body_moments(model)
+        for a, b in zip(alone, body_moments(f)):
+            np.testing.assert_allclose(b[s], a, rtol=1e-12, atol=1e-12)
+    r = reduce(f, 2, np.array([True, False]))
+    s_full, s_red = f.tree_branches(1), r.model.tree_branches(1)
+    for name in ("branch_mass", "branch_eff_mass", "branch_damping", "branch_stiffness", "branch_leaf_mass"):
+        np.testing.assert_array_equal(getattr(r.model, name)[s_red], getattr(f, name)[s_full])
+    # the conifer, in full beside a reduced birch, has its own modes
+    g = forest([conifer, birch], np.array([[0.0, 0, 0], [12.0, 0, 0]]))
+    own = [d["frequency_hz"] for d in whole_tree_modes(conifer, 3)]
+    beside = [d["frequency_hz"] for d in whole_tree_modes(reduce(g, 2, np.array([False, True])).model, 3)]
+    np.testing.assert_allclose(beside, own, rtol=1e-9)
+
+
+def test_switching_the_reduction_keeps_the_wind_and_the_loads_and_a_pull_holds_the_branch_ridden():
+    from treesway.render.pull import Pick, Pull
+
+    m = make_tree("small")
+    f = forest([m, m], np.array([[0.0, 0, 0], [6.0, 0, 0]]))
+    scene = Scene(f, wind=named_wind("fresh breeze"))
+    for _ in range(10):
+        scene.advance(1 / 30)
+    wind, load = scene.state.wind_at.copy(), scene.state.load.copy()
+    scene.set_motion_lod(np.array([False, True]), 1)
+    full_tree = f.tree_branches(0)
+    np.testing.assert_array_equal(scene.state.wind_at[full_tree], wind[full_tree])
+    np.testing.assert_array_equal(scene.state.load[full_tree], load[full_tree])
+    assert np.abs(scene.state.wind_at).sum() > 0 and scene.copy().state.wind_at.any()
+    # the total load on the reduced tree is what it was (a pruned twig's on the branch it rides on)
+    red = f.tree_branches(1)
+    np.testing.assert_allclose(scene.sim.state.load[scene.sim.model.tree_branches(1)].sum(0), load[red].sum(0),
+                               rtol=1e-12, atol=1e-12)
+    twig = int(f.terminal[f.branch_tree[f.terminal] == 1][0])
+    hit = Pick(twig, 0.5, scene.state.pos[twig] + 0.5 * (scene.state.tip[twig] - scene.state.pos[twig]), 5.0)
+    pull = Pull.in_scene(scene, hit, np.array([0.0, 0.0, -1.0]))
+    assert pull.branch == scene.lod.keep[scene.lod.owner[twig]] and pull.s == 1.0
+    np.testing.assert_allclose(pull.point(scene.state), hit.point, atol=1e-12)

@@ -129,6 +129,8 @@ def motion_lod_from_args(args: argparse.Namespace, n_tree: int, picture: bool = 
     0 when motion LOD is off (``picture``: render and view add the far trees
     to the marks later, by the camera)."""
     raw = getattr(args, "motion_lod", None)
+    if picture and raw is not None and getattr(args, "no_lod", False):
+        raise validate.ParameterError("--no-lod: cannot be combined with --motion-lod")
     levels = 2 if raw is None else validate.integer("--motion-lod", raw, min=0, max=8, text=True)
     if levels == 0 or (picture and getattr(args, "no_lod", False)):
         return None, 0
@@ -379,7 +381,8 @@ def add_picture_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--lod-distance", default=None, metavar="M",
                    help="trees farther than M metres from the camera are drawn coarse: fewer tube sides, their "
                         "leaves as leaf-cluster cards (default 40)")
-    g.add_argument("--no-lod", action="store_true", help="draw every tree in full detail, however far")
+    g.add_argument("--no-lod", action="store_true",
+                   help="draw and step every tree in full detail, however far (not with --motion-lod)")
 
 
 def picture_options(args) -> dict:

@@ -32,13 +32,16 @@ class Expander:
 
     def reduce_state(self, full: State) -> State:
         """The reduced skeleton's state from a full state (its kept branches'
-        swing; a pruned twig's own swing is dropped), posed."""
+        swing and wind; a pruned twig's loads on the branch it rides on, its
+        own swing dropped), posed."""
         red = rest_state(self.reduced.model)
         keep = self.reduced.keep
         red.u[:] = full.u[keep]
         red.v[:] = full.v[keep]
-        red.force_ext[:] = 0.0
-        np.add.at(red.force_ext, self.owner, full.force_ext)
+        red.wind_at[:] = full.wind_at[keep]
+        for mine, theirs in ((red.load, full.load), (red.wood, full.wood), (red.force_ext, full.force_ext)):
+            mine[:] = 0.0  # a pruned twig's on the branch it rides on
+            np.add.at(mine, self.owner, theirs)
         red.time, red.n_steps, red.branch_steps = full.time, full.n_steps, full.branch_steps
         kernels.kinematics(pack_branches(self.reduced.model), red.arrays())
         return red

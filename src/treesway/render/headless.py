@@ -70,9 +70,11 @@ class RenderSettings:
             coarse (fewer tube sides, leaf-cluster cards), m; None draws every
             tree in full. Default 40.
         motion_lod: twig generations (1-8) that the trees beyond
-            ``lod_distance`` at the start drop from their motion (they step
-            reduced skeletons, :mod:`treesway.trees.lod`; a scene's own
-            ``motion_lod`` trees stay reduced); 0 steps them in full. Default 2.
+            ``lod_distance`` at the start drop from their motion: the scenes
+            then step those trees on reduced skeletons
+            (:meth:`~treesway.scene.Scene.set_motion_lod`, which stays after
+            the render; a scene's own reduced trees stay reduced). 0 leaves
+            the scenes as they are. Default 0 (``treesway render``: 2).
     """
 
     seconds: float = 10.0
@@ -89,7 +91,7 @@ class RenderSettings:
     captions: list[str] = field(default_factory=list)
     shadows: bool = True
     lod_distance: float | None = LOD_DISTANCE_M
-    motion_lod: int = 2
+    motion_lod: int = 0
 
 
 def parse_size(text: object) -> tuple[int, int]:

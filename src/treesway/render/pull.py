@@ -203,8 +203,14 @@ class Pull:
 
     @classmethod
     def in_scene(cls, scene, hit: Pick, view_dir) -> Pull:
-        """A pull on ``scene``'s tree, sized for its simulation's mechanics and held trunk."""
+        """A pull on ``scene``'s tree, sized for its simulation's mechanics and
+        held trunk. A twig that a reduced tree carries rigidly (motion LOD)
+        is held by the point on the branch it rides on: that branch's tip,
+        where the twig's force goes."""
         params = scene.sim.params
+        lod = scene.lod
+        if lod is not None and not np.isin(hit.branch, lod.keep):
+            hit = Pick(int(lod.keep[lod.owner[hit.branch]]), 1.0, hit.point, hit.depth)
         return cls(scene.model, scene.state, hit, view_dir, bool(params.fix_roots), str(params.model))
 
     def point(self, state) -> F64:

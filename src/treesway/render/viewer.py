@@ -115,17 +115,16 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.wind_params = wind
             self.dyn = dynamics
             self.leafy = leaves and model.has_leaves
-            self.scene = self._new_scene(None)
-            self.renderer = TreeRenderer(self.ctx, model, seed=seed, show_arrow=arrow, cpu_leaves=cpu_leaves,
-                                         shadows=shadows, lod_distance=lod_distance)
-            self.overlay = Overlay(self.ctx, font_px=16)
             self.screen = _Screen(self.wnd)
             self.cam_names = [*PRESETS, *SCENE_PRESETS]
             self.cam_index = self.cam_names.index(camera) if camera in self.cam_names else 0
             self.camera = camera_for(model, camera)
             self._lod_camera = self._lod_last = self.camera
             self._lod_still = time.perf_counter()
-            self._motion_lod()
+            self.scene = self._new_scene(None)
+            self.renderer = TreeRenderer(self.ctx, model, seed=seed, show_arrow=arrow, cpu_leaves=cpu_leaves,
+                                         shadows=shadows, lod_distance=lod_distance)
+            self.overlay = Overlay(self.ctx, font_px=16)
             self.paused = False
             self.step_once = False
             self.show_help = False
@@ -143,22 +142,31 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.failed: str | None = None  # a SimulationError: shown instead of the torn tree
 
         def _new_scene(self, state):
+            """A scene from ``state`` (None: at rest), its far trees reduced
+            by the camera now (one simulator built, not two)."""
             m = model if self.leafy else leafless_model
-            marks = lod_marks if motion_lod > 0 else None
+            marks = self._lod_marks()
             return Scene(m, self.wind_params, self.dyn, seed=seed, state=state, motion_lod=marks,
                          lod_levels=max(1, motion_lod))
 
-        def _motion_lod(self) -> None:
-            """The trees beyond ``lod_distance`` from the camera now (and the
-            marked ones) on reduced skeletons, the others in full."""
+        def _lod_marks(self):
+            """The trees to step reduced: a scene file's marked ones and those
+            beyond ``lod_distance`` from the camera as the renderer fits it
+            to the window (None: none)."""
             self._lod_camera = self.camera
-            if motion_lod <= 0 or lod_distance is None:
-                return
-            marks = far_trees(self.scene.model, self.camera.eye, lod_distance)
+            if motion_lod <= 0:
+                return None
+            marks = np.zeros(model.n_tree, np.bool_)
+            if lod_distance is not None:
+                w, h = self.screen.size
+                marks |= far_trees(model, fit_aspect(self.camera, w / max(h, 1)).eye, lod_distance)
             if lod_marks is not None:
                 marks |= True if lod_marks is True else np.asarray(lod_marks, np.bool_)
-            if self.scene.lod is not None or marks.any():
-                self.scene.set_motion_lod(marks, max(1, motion_lod))
+            return marks if marks.any() else None
+
+        def _motion_lod(self) -> None:
+            """Choose the reduced trees again, by the camera now."""
+            self.scene.set_motion_lod(self._lod_marks(), max(1, motion_lod))
 
         def _motion_lod_when_rested(self, now: float) -> None:
             """Choose the reduced trees again once the camera has rested
@@ -172,7 +180,6 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
 
         def _rebuild(self):
             self.scene = self._new_scene(self.scene.state)
-            self._motion_lod()
 
         def on_render(self, t: float, frametime: float):
             if self.failed is None and (not self.paused or self.step_once):
@@ -258,9 +265,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             elif key == k.R:
                 self.pull = self.pulled = None
                 self.failed = None
-                self.scene = self._new_scene(None)
                 self.camera = camera_for(model, self.cam_names[self.cam_index])
-                self._motion_lod()
+                self.scene = self._new_scene(None)
             elif key == k.P:
                 self.pull_mode = not self.pull_mode
                 if not self.pull_mode:

@@ -57,20 +57,24 @@ _WARMING = threading.local()
 _SAID: list[bool] = [False]  # the compile line, once per process
 
 COMPILE_S = {"aero-tree": 20, "aero-forest": 85, "spring-tree": 35, "spring-forest": 80, "leaves": 5,
-             "full-tree": 20, "full-forest": 85}
+             "full-tree": 20, "full-forest": 85, "lod": 10}
 """Seconds a first run takes to compile each group of kernels (numba, an
 empty cache), each group alone, measured on a 2-core VM under load (load
 average 4-6; on a quiet machine about half): the estimate the compile line
-states. The ``full`` groups were not timed apart: the aero groups' figures."""
+states. The ``full`` groups were not timed apart: the aero groups' figures;
+``lod`` (the motion LOD's pose pass) is a guess."""
 
 
-def _parts(method: str, n_tree: int, leaves: bool, model: str | None = None) -> list[str]:
-    """The groups of kernels a scene of this method, model and size runs."""
+def _parts(method: str, n_tree: int, leaves: bool, model: str | None = None, lod: bool = False) -> list[str]:
+    """The groups of kernels a scene of this method, model and size runs
+    (``lod``: with reduced skeletons, motion LOD)."""
     model = default_model(method) if model is None else model
     kind = "full" if method == "aero" and model == "full" else method
     out = [f"{kind}-{'forest' if n_tree > 1 else 'tree'}"]
     if leaves:
         out.append("leaves")
+    if lod:
+        out.append("lod")
     return out
 
 
@@ -102,6 +106,7 @@ def _dispatchers(part: str) -> tuple[Any, ...]:
         "spring-tree": (kernels.spring_frame, noise.sample_noise_bank, *tree),
         "spring-forest": (kernels.spring_frame, noise.sample_noise_bank, *forest),
         "leaves": (leaves.leaf_frame, leaves.leaf_angles_frame, leaves.branch_gain),
+        "lod": (kernels.expand_pose,),
     }[part]
 
 
@@ -115,7 +120,8 @@ def _kernels_cached(parts: list[str]) -> bool | None:
         return None
 
 
-def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True, model: str | None = None) -> float:
+def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True, model: str | None = None,
+            lod: bool = False) -> float:
     """Compile the kernels a scene of ``method`` and ``model`` (the aero
     method's mechanics, :class:`~treesway.dynamics.DynamicsParams`; default
     the method's own: ``full`` for aero) with ``n_tree`` trees runs
@@ -125,7 +131,7 @@ def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True, model: s
     not, once per process: ``compiling kernels, once, about N s ...`` (N from
     :data:`COMPILE_S`); when that cannot be told, the same line once it has
     taken 3 s. Returns the seconds it took (0 when already warm)."""
-    parts = [x for x in _parts(method, n_tree, leaves, model) if x not in _WARMED]
+    parts = [x for x in _parts(method, n_tree, leaves, model, lod) if x not in _WARMED]
     if not parts or getattr(_WARMING, "active", False):
         return 0.0
     from treesway.model import build_model, forest
@@ -149,7 +155,8 @@ def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True, model: s
                            leaf_offset=np.zeros((1, 3)), leaf_rot=np.eye(3)[None], leaf_length=np.array([0.1]),
                            leaf_width=np.array([0.05]))
         tiny = twig if n_tree == 1 else forest([twig, twig], np.array([[0.0, 0, 0], [3.0, 0, 0]]))
-        scene = Scene(tiny, dynamics=DynamicsParams(method=method, model=model))
+        scene = Scene(tiny, dynamics=DynamicsParams(method=method, model=model), motion_lod=True if lod else None,
+                      lod_levels=1)
         scene.advance(1 / 30)
         if leaves:
             scene.leaf_matrices()
@@ -265,7 +272,14 @@ class Scene:
     def _install(self, dynamics: DynamicsParams | None, state: State | None, trees: Any, levels: int) -> None:
         """The simulator, on the model or (``trees``, see ``motion_lod``) its
         reduced skeleton, from the full state ``state`` (None: at rest)."""
+        if state is not None and state.u.shape != (self.model.n_branch, 2):
+            raise ParameterError(f"state: has {state.u.shape[0]} branches, expected the {self.model.n_branch} of "
+                                 f"{self.model.name!r}")
+        self._leaf_key = None  # the leaves' pose is worked out again
         self.lod, self._expander = _motion_lod(self.model, trees, levels, dynamics)
+        if self._expander is not None:
+            d = (dynamics or DynamicsParams()).validated()
+            warm_up(d.method, self.model.n_tree, leaves=False, model=d.model, lod=True)
         if self._expander is None:
             self.sim = Simulator(self.model, self._wind, dynamics, seed=self.seed, state=state)
             self._full = None
@@ -284,8 +298,8 @@ class Scene:
         branches, where the reduced tree had them; a tree that is reduced
         loses its twigs' own bend. Rebuilds the simulator (about as long as
         building the scene's); a no-op when the marks and levels are as they are."""
-        mask = None if trees is None or trees is False else (
-            np.ones(self.model.n_tree, np.bool_) if trees is True else np.asarray(trees, np.bool_))
+        mask = _lod_mask(self.model, trees)
+        levels = validate.integer("lod_levels", levels, min=1, max=8)
         now = None if self.lod is None else self.lod.trees
         if (mask is None or not mask.any()) and now is None:
             return
@@ -432,7 +446,8 @@ class Scene:
         sub-steps inside (at most 1000 a frame for each tree). The first call in a process compiles
         the kernels first, visibly (:func:`warm_up`)."""
         dt = validate.number("dt", dt, min=0.0, min_inclusive=False, max=validate.MAX_STEP_S, unit="s")
-        warm_up(self.sim.method, self.model.n_tree, leaves=False, model=self.sim.params.model)
+        warm_up(self.sim.method, self.model.n_tree, leaves=False, model=self.sim.params.model,
+                lod=self._expander is not None)
         if self._expander is None:
             self.sim.step(dt)
             return
@@ -544,19 +559,26 @@ def _motion_lod(model: TreeModel, trees: Any, levels: int, dynamics: DynamicsPar
     from treesway.dynamics.coefficients import PlateCoefficients
     from treesway.trees.lod import reduce
 
-    if trees is None or trees is False:
-        return None, None
-    mask = np.ones(model.n_tree, np.bool_) if trees is True else np.asarray(trees)
-    if mask.shape != (model.n_tree,) or mask.dtype != np.bool_:
-        raise ParameterError(f"motion_lod: expected True or {model.n_tree} bools (one per tree), got "
-                             f"{_type_of(trees)}")
-    if not mask.any():
+    levels = validate.integer("lod_levels", levels, min=1, max=8)
+    mask = _lod_mask(model, trees)
+    if mask is None or not mask.any():
         return None, None
     from treesway.dynamics.lod import Expander
 
     plate = isinstance((dynamics or DynamicsParams()).coefficients, PlateCoefficients)
     reduced = reduce(model, levels, mask, merge_planes=plate)
     return reduced, Expander(reduced)
+
+
+def _lod_mask(model: TreeModel, trees: Any) -> NDArray[np.bool_] | None:
+    """``motion_lod`` as one bool per tree (None: none), or ParameterError."""
+    if trees is None or trees is False:
+        return None
+    mask = np.ones(model.n_tree, np.bool_) if trees is True else np.asarray(trees)
+    if mask.shape != (model.n_tree,) or mask.dtype != np.bool_:
+        raise ParameterError(f"motion_lod: expected True or {model.n_tree} bools (one per tree), got "
+                             f"{_type_of(trees)}")
+    return mask
 
 
 def _type_of(value: Any) -> str:

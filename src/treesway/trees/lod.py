@@ -164,11 +164,14 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
         leaf_width=model.leaf_width, plane_branch=plane_branch, plane_area=plane_area, plane_normal=plane_normal,
         frames=frame[keep], materials=model.materials, name=model.name, tree_name=model.tree_name, tree_key=key,
         tree_position=model.tree_position, tree_yaw=model.tree_yaw, lump=lump)
-    # each kept branch keeps its stiffness and its damping ratio (a model may carry its own)
-    k_full, c_full = model.branch_stiffness[keep], model.branch_damping[keep]
-    zeta = c_full / (2.0 * np.sqrt(k_full * model.branch_eff_mass[keep]))
-    red = dataclasses.replace(red, branch_stiffness=k_full,
-                              branch_damping=2.0 * zeta * np.sqrt(k_full * red.branch_eff_mass))
+    # each kept branch as it was: its wood, stiffness, damping and effective mass (everything it carries is
+    # where it was, so the effective mass is the full tree's; build_model would take a forest's first tree's
+    # materials for every tree), and the mass of the leaves it now bears
+    red = dataclasses.replace(
+        red, branch_mass=model.branch_mass[keep], branch_stiffness=model.branch_stiffness[keep],
+        branch_eff_mass=model.branch_eff_mass[keep], branch_damping=model.branch_damping[keep],
+        branch_leaf_mass=np.bincount(owner, weights=model.branch_leaf_mass,
+                                     minlength=keep.size).astype(np.float64))
     marked = np.ones(model.n_tree, np.bool_) if trees is None else trees.copy()
     return Reduced(model=red, full=model, keep=keep, owner=owner, levels=levels, trees=marked)
 

@@ -55,7 +55,9 @@ def body_moments(model: TreeModel) -> tuple[F64, F64, F64]:
     """Mass (n,) kg, first moment (n, 3) kg m and second moment (n, 3, 3)
     kg m^2 (``sum m d d^T``) of each branch's own body about its base, rest
     pose, world axes: its wood as a thin rod along the axis, its leaves as
-    points at their petiole bases."""
+    points at their petiole bases (each tree's leaves with the mass per area
+    its own species gave them: ``branch_leaf_mass``; a forest's
+    ``materials`` are its first tree's)."""
     a = model.branch_frame[:, :, 1]
     L = model.branch_length
     mw = model.branch_mass
@@ -64,7 +66,12 @@ def body_moments(model: TreeModel) -> tuple[F64, F64, F64]:
     second = (mw * L**2 / 3.0)[:, None, None] * (a[:, :, None] * a[:, None, :])
     if model.n_leaf:
         lb = model.leaf_branch
-        lm = model.materials.leaf_mass_per_area_kg_m2 * model.leaf_area
+        if model.n_tree == 1:
+            lm = model.materials.leaf_mass_per_area_kg_m2 * model.leaf_area
+        else:  # each branch's leaves carry the mass its tree's materials gave them
+            area = np.bincount(lb, weights=model.leaf_area, minlength=model.n_branch)
+            per_area = np.divide(model.branch_leaf_mass, area, out=np.zeros_like(area), where=area > 0)
+            lm = per_area[lb] * model.leaf_area
         d = np.einsum("nij,nj->ni", model.branch_frame[lb], model.leaf_offset)
         np.add.at(mass, lb, lm)
         np.add.at(first, lb, lm[:, None] * d)
