@@ -350,7 +350,9 @@ class Scene:
 
         A scene file (``docs/scene-format.md``) names its trees or forest, its
         wind, dynamics, seed and camera; its trees are grown and placed as
-        :func:`treesway.scene.file.build_forest` does. A tree file
+        :func:`treesway.scene.file.build_forest` does, and those marked
+        ``lod = true`` step reduced skeletons (``motion_lod``;
+        ``scene.set_motion_lod(None)`` steps them in full). A tree file
         (``docs/tree-format.md``: ``.json`` or ``.npz``) is one tree, simulated
         in the paper's wind unless ``wind`` is given.
 
