@@ -92,7 +92,8 @@ def forest_models(frames: int, warm: int, dt: float = 1 / 30) -> dict[str, dict]
     for name, params in (("paper", DynamicsParams(model="paper", fix_roots=True, collisions=False)),
                          ("full, trunk free", DynamicsParams(model="full", fix_roots=False, collisions=False))):
         sim = Simulator(model, WindField(WindParams()), params)
-        contacts = make_contacts(model, params.contact, fix_roots=params.fix_roots)
+        contacts = make_contacts(model, params.contact, fix_roots=params.fix_roots,
+                                 whole_chains=params.model == "full")
         query = contacts._query
         spent = [0.0, 0]
 

@@ -335,7 +335,8 @@ def time_contact_split(sim: Simulator, dt: float, warm: int, frames: int,
     from treesway.contacts import Contacts, make_contacts
 
     make = Contacts if single_list else make_contacts
-    contacts = make(sim.model, sim.params.contact, fix_roots=bool(sim.params.fix_roots))
+    contacts = make(sim.model, sim.params.contact, fix_roots=bool(sim.params.fix_roots),
+                    whole_chains=sim.params.model == "full")
     st = sim.state
     for _ in range(warm):
         sim.step(dt)

@@ -28,8 +28,8 @@ from .kernels import (
     _query_merge,
     _query_prepare,
 )
-from .params import BETWEEN_SKIN_FACTOR, CHAIN_MASS_RATIO, ContactParams
-from .tree import Contacts, _Counts, plain, pose_of
+from .params import BETWEEN_SKIN_FACTOR, ContactParams
+from .tree import Contacts, _Counts, chain_mass_ratio, plain, pose_of
 
 
 class _BetweenList:
@@ -72,10 +72,12 @@ class ForestContacts(_Counts):
     result does not depend on the thread count. Same attributes and
     :meth:`resolve` as :class:`Contacts` (the counts summed over the lists)."""
 
-    def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True):
+    def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True,
+                 whole_chains: bool = False):
         self.model = model
         self.params = (params or ContactParams()).validated()
         self.fix_roots = bool(fix_roots)
+        self.whole_chains = bool(whole_chains)
         n, nt = model.n_branch, model.n_tree
         self._bs = np.ascontiguousarray(model.tree_branch_start, np.int64)
         self._tree_of = np.ascontiguousarray(model.branch_tree, np.int64)
@@ -136,16 +138,17 @@ class ForestContacts(_Counts):
         self._b_moved = np.zeros(n)
         self._b_rebuilds = 0
         self._tips_only = _on_axis(model)  # how far a tree moved, from its tips alone
+        ratio = chain_mass_ratio(self.whole_chains)
         # the kernels' static groups (plain tuples, see treesway.contacts.kernels)
         self._moves, self._branches, self._forest, self._prm, self._prm_between, self._scratch = plain(
             Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step),
             Branches(self._local_parent, self._depth, self._rel_rot, self._attach, self._length, self._radius,
                      self._mass, self._base0, self._tip0),
             Trees(self._bs, self._tree_of, parent),
-            Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction, CHAIN_MASS_RATIO,
+            Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction, ratio,
                    self._tips_only),
-            Params(0.5 * self._b_skin, self._b_reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
-                   CHAIN_MASS_RATIO, self._tips_only),
+            Params(0.5 * self._b_skin, self._b_reach, p.gap_m, self.fix_roots, p.iterations, p.friction, ratio,
+                   self._tips_only),
             Scratch(self._du, self._changed, self._still))
         self.n_contacts_between = 0
         self._started = False
@@ -317,10 +320,11 @@ class ForestContacts(_Counts):
         return self.n_contacts
 
 
-def make_contacts(model: TreeModel, params: ContactParams | None = None,
-                  fix_roots: bool = True) -> Contacts | ForestContacts:
+def make_contacts(model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True,
+                  whole_chains: bool = False) -> Contacts | ForestContacts:
     """The contact pass for a model: :class:`Contacts` for one tree,
-    :class:`ForestContacts` for a forest."""
+    :class:`ForestContacts` for a forest (``whole_chains``: see
+    :class:`Contacts`; the Simulator sets it for the ``full`` model)."""
     if model.n_tree > 1:
-        return ForestContacts(model, params, fix_roots)
-    return Contacts(model, params, fix_roots)
+        return ForestContacts(model, params, fix_roots, whole_chains)
+    return Contacts(model, params, fix_roots, whole_chains)

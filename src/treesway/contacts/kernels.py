@@ -79,7 +79,7 @@ class Params(NamedTuple):
     fixed_roots: bool  # the roots are held
     iterations: int  # Gauss-Seidel sweeps
     friction: float  # Coulomb coefficient
-    mass_ratio: float  # CHAIN_MASS_RATIO
+    mass_ratio: float  # CHAIN_MASS_RATIO; 0: no chain stops below the fork (whole chains, the full model's)
     tips_only: bool  # how far the branches moved, from their tips alone (_on_axis)
 
 
@@ -417,6 +417,7 @@ def _filter_pairs(pairs, base, tip, radius, reach, grow, base0, tip0, gap):  # p
 
 
 _LOW = -1e300  # below any distance (fastmath assumes no infinities)
+_HIGH = 1e300  # above any mass
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -714,7 +715,8 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
             a = parent[a]
             b = parent[b]
         stop = a if a == b else -1
-        m_stop = mass_ratio * min(eff_mass[i], eff_mass[j])
+        # (mass_ratio 0: whole chains, no branch below the fork is too heavy to give way)
+        m_stop = mass_ratio * min(eff_mass[i], eff_mass[j]) if mass_ratio > 0.0 else _HIGH
         for q in range(3):
             x[q] = base[i, q] + c_s[c] * (tip[i, q] - base[i, q])
         k = _chain_rows(i, x, 1.0, stop, m_stop, parent, fixed_roots, br, st, rows_b, rows_j, k)

@@ -12,6 +12,12 @@ from .kernels import Branches, Moves, Pairs, Params, Scratch, _contact_pass, _tr
 from .params import CHAIN_MASS_RATIO, ContactParams
 
 
+def chain_mass_ratio(whole_chains: bool) -> float:
+    """The pass's ``Params.mass_ratio``: 0 (no chain stops below the fork)
+    with ``whole_chains``, else :data:`CHAIN_MASS_RATIO`."""
+    return 0.0 if whole_chains else CHAIN_MASS_RATIO
+
+
 def plain(*groups: tuple) -> tuple[tuple, ...]:
     """The named groups of a kernel's arguments as plain tuples, the form
     they are handed over in (see :mod:`~treesway.contacts.kernels`)."""
@@ -42,6 +48,12 @@ class Contacts(_Counts):
         params: the :class:`ContactParams`. Default ``ContactParams()``.
         fix_roots: the roots (trunks) are held, so contact never moves them.
             Default True.
+        whole_chains: each contact moves the two chains all the way to the
+            fork they share (True: what the ``full`` model needs, its
+            branches' inertia coupled with their ancestors'), instead of
+            stopping each chain at the first branch :data:`CHAIN_MASS_RATIO`
+            times heavier than the lighter branch in contact (False: the
+            ``paper`` model's pass, as recorded). Default False.
 
     Attributes:
         rest_overlaps: (p, 2) int64 pairs of branches that overlap at rest
@@ -58,10 +70,12 @@ class Contacts(_Counts):
             contacts, more when the exact pose still had a pair too close).
     """
 
-    def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True):
+    def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True,
+                 whole_chains: bool = False):
         self.model = model
         self.params = (params or ContactParams()).validated()
         self.fix_roots = bool(fix_roots)
+        self.whole_chains = bool(whole_chains)
         self._parent = np.ascontiguousarray(model.branch_parent, np.int64)
         self._depth = np.ascontiguousarray(model.branch_depth, np.int64)
         self._radius = np.ascontiguousarray(model.branch_radius, np.float64)
@@ -132,8 +146,8 @@ class Contacts(_Counts):
             Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step),
             Branches(self._parent, self._depth, m.branch_rel_rot, m.branch_attach, self._length, self._radius,
                      self._mass, self._base0, self._tip0),
-            Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction, CHAIN_MASS_RATIO,
-                   self.tips_only))
+            Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
+                   chain_mass_ratio(self.whole_chains), self.tips_only))
         self._scratch = tuple(Scratch(self._du, self._changed, self._still))
 
     def resolve(self, state, velocities: bool = True) -> int:

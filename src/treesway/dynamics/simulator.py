@@ -53,8 +53,9 @@ class Simulator:
             self._method = SpringMethod(model, wind, self.params, self.packed, seed)
         self.dt_max = max_substep(model, self.params)
         self.last_substep_dt = 0.0
-        self.contacts = make_contacts(model, self.params.contact, fix_roots=bool(self.params.fix_roots)) \
-            if self.params.collisions else None
+        # the full model's contacts move whole chains, to the fork (docs/physics.md, section 6)
+        self.contacts = make_contacts(model, self.params.contact, fix_roots=bool(self.params.fix_roots),
+                                      whole_chains=self.params.model == "full") if self.params.collisions else None
 
     @property
     def method(self) -> str:
