@@ -79,7 +79,7 @@ class Params(NamedTuple):
     fixed_roots: bool  # the roots are held
     iterations: int  # Gauss-Seidel sweeps
     friction: float  # Coulomb coefficient
-    mass_ratio: float  # CHAIN_MASS_RATIO; 0: no chain stops below the fork (whole chains, the full model's)
+    mass_ratio: float  # CHAIN_MASS_RATIO; 0: whole chains, to the fork (the full model's; _solve)
     tips_only: bool  # how far the branches moved, from their tips alone (_on_axis)
 
 
@@ -756,13 +756,17 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
                 du[b, 1] += g_n[r, 1] * f
         if worst < 1e-6:
             break
+    # a share under 10 micrometres (a heavy limb's) is dropped: it would
+    # cost the pose of the limb's whole subtree and move nothing one can
+    # see (the pass leaves pairs within a quarter of the gap, 0.5 mm); with
+    # whole chains (mass_ratio 0) every limb down to the fork takes a share,
+    # and one under 0.1 mm is dropped (at 10 micrometres the limbs' poses
+    # cost a forest in full a fifth more)
+    drop2 = 1e-10 if mass_ratio > 0.0 else 1e-8
     for r in range(k):
         b = rows_b[r]
         dd = du[b, 0] * du[b, 0] + du[b, 1] * du[b, 1]
-        # a share under 10 micrometres (a heavy limb's) is dropped: it would
-        # cost the pose of the limb's whole subtree and move nothing one can
-        # see (the pass leaves pairs within a quarter of the gap, 0.5 mm)
-        if dd > 1e-10:
+        if dd > drop2:
             # and a turn of more than MAX_TURN * L in one round is cut to that:
             # the linearisation holds, and a pair that the wind drove deep in
             # one frame is pushed out over the next few
