@@ -11,6 +11,7 @@ from treesway.contacts import (
     Contacts,
     ForestContacts,
     capsule_pairs,
+    closest_points,
     contact_pairs_reference,
     rest_overlaps,
     segment_distances,
@@ -434,8 +435,10 @@ def test_a_storm_of_ten_minutes_stays_finite(two_small_trees):
 
 
 @pytest.mark.parametrize("model", ["paper", pytest.param("full", marks=pytest.mark.xfail(
-    strict=True, reason="open: in the full model the contact pass throws the worst branch 47-55 % further than "
-                        "the wind does (0.59 against 0.40 of its length, trunk held; 0.66 against 0.42 swaying)"))])
+    strict=True, reason="open: in the full model, trunk swaying, the contact pass swings the worst branch 35 % "
+                        "further than the wind does (0.57 against 0.42 of its length; 0.66 before the chains ran "
+                        "to the fork; trunk held 0.44 against 0.40): a light branch caught between two stems "
+                        "that swing into each other at 1.5-2 m/s is pushed aside (docs/physics.md, section 6)"))])
 def test_a_storm_hitting_the_paper_tree_at_rest_swings_no_branch_further(model):
     """The first frames of a storm move twigs most of a metre in 1/24 s and
     knock many together; the contact pass must not throw any branch further
@@ -452,6 +455,83 @@ def test_a_storm_hitting_the_paper_tree_at_rest_swings_no_branch_further(model):
         if on:
             assert sim.contacts.total_contacts > 100
     assert worst[True] <= 1.1 * worst[False]
+
+
+def _storm_swings(fix_roots: bool, dt: float, collisions: bool):
+    """Each branch's largest swing |u| / L over the first 2 s of a storm
+    hitting the paper tree at rest, in the full model, and the Simulator."""
+    m = preset("paper")
+    sim = Simulator(m, WindField(named_wind("storm", model="paper")),
+                    DynamicsParams(model="full", fix_roots=fix_roots, collisions=collisions))
+    most = np.zeros(m.n_branch)
+    for _ in range(int(round(2.0 / dt))):
+        sim.step(dt)
+        most = np.maximum(most, np.linalg.norm(sim.state.u, axis=1) / m.branch_length)
+    return most, sim
+
+
+@pytest.mark.parametrize("fix_roots", [True, False], ids=["trunk-held", "trunk-swaying"])
+@pytest.mark.parametrize("dt", [1 / 24, 1 / 60], ids=["24fps", "60fps"])
+def test_full_model_contact_swings_few_branches_further_than_the_wind(fix_roots, dt):
+    """In the full model every contact moves the two chains to the fork they
+    share: a limb past the paper model's chain cut (CHAIN_MASS_RATIO, tip
+    masses) still carries, through its lever arm, a third of the contact
+    point's compliance. With the cut the storm swung 41-91 of the paper
+    tree's 1160 branches more than a tenth of their length further than the
+    wind alone does (the worst 1.07 of its length at 1/60 s against 0.41);
+    with whole chains 9-15, at either frame step, trunk held or swaying."""
+    off, _ = _storm_swings(fix_roots, dt, collisions=False)
+    on, sim = _storm_swings(fix_roots, dt, collisions=True)
+    assert sim.contacts.whole_chains and sim.contacts.total_contacts > 100
+    assert int(np.sum(on > off + 0.1)) <= 25
+    assert on.max() < 1.5 * off.max()
+
+
+def test_full_model_contact_stops_the_approach_of_the_whole_chains():
+    """After each frame's contact pass in the full model, the two points of a
+    pair in contact no longer approach each other, counting the rates of every
+    branch below their fork: in the storm on the paper tree (trunk held) at
+    most a tenth of the contacts still approach faster than 0.1 m/s
+    (measured 3 %; with the chain cut 52 %, up to 3.7 m/s: the limbs past
+    the cut kept their approach, and the twigs in front took it)."""
+    m = preset("paper")
+    parent, length = m.branch_parent, m.branch_length
+    sim = Simulator(m, WindField(named_wind("storm", model="paper")), DynamicsParams(model="full", fix_roots=True))
+    assert sim.contacts.whole_chains
+
+    def ancestors(b):
+        out = []
+        while b >= 0:
+            out.append(int(b))
+            b = parent[b]
+        return out
+
+    def velocity(st, b, x, fork):
+        """The world velocity of point x of branch b from the rates of b and its ancestors below ``fork``."""
+        v = np.zeros(3)
+        for a in ancestors(b):
+            if a == fork:
+                break
+            if parent[a] >= 0:  # (the trunk is held)
+                axis = st.rot[a][:, 1]
+                for q, e in enumerate((st.ex[a], st.ez[a])):
+                    v += np.cross(np.cross(axis, e), x - st.pos[a]) / length[a] * st.v[a, q]
+        return v
+
+    approach = []
+    for _ in range(48):
+        sim.step(1 / 24)
+        st = sim.state
+        pairs = sim.contacts.pairs
+        d, vec, s, t = closest_points(pairs, st.pos, st.tip)
+        for (i, j), d_, n, s_, t_ in zip(pairs.tolist(), d, vec, s, t):
+            xi = st.pos[i] + s_ * (st.tip[i] - st.pos[i])
+            xj = st.pos[j] + t_ * (st.tip[j] - st.pos[j])
+            fork = next(a for a in ancestors(j) if a in ancestors(i))
+            approach.append(-float((velocity(st, i, xi, fork) - velocity(st, j, xj, fork)) @ n) / d_)
+    approach = np.array(approach)
+    assert approach.size > 1000
+    assert np.mean(approach > 0.1) < 0.1
 
 
 # ---- broad phase --------------------------------------------------------------------
