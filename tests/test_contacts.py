@@ -185,8 +185,9 @@ def two_small_trees():
 def test_forest_contacts_across_trees(two_small_trees, model, most):
     """Branches of two trees stay apart in a storm. The paper's model (trunks
     held): no pair overlaps after the pass. The full model (the default,
-    trunks swaying): measured one pair in one frame of 192, 1.1 mm deep (a
-    free trunk's fast approach that the pass's iterations do not quite close)."""
+    trunks swaying): measured one pair in one frame of 192, 0.23 mm deep (a
+    free trunk's fast approach that the pass's iterations do not quite close;
+    1.1 mm before the chains ran to the fork)."""
     f = two_small_trees
     assert rest_overlaps(f).size == 0
     storm = WindField(named_wind("storm", model="paper"))

@@ -31,10 +31,13 @@ A branch's state is its tip displacement ``u`` (two bending directions, see
 :mod:`treesway.dynamics.kernels`); turning branch ``b`` by ``du`` moves a point ``x``
 of its subtree by ``J du``, ``J e = ((a_b x e) x (x - base_b)) / L_b``, and
 ``J^T`` maps a contact impulse back onto ``u``, so an impulse at a twig is
-shared by the limbs that carry it, mass-weighted by ``1 / m_eff`` (up to the
-first one :data:`CHAIN_MASS_RATIO` times heavier than the twig). The
+shared by the limbs that carry it, mass-weighted by ``1 / m_eff`` (all of
+them down to the fork in the ``full`` model; in ``paper`` up to the first one
+:data:`CHAIN_MASS_RATIO` times heavier than the twig). The
 projection moves no velocity and the impulses only remove approach speed
-and sliding speed, so the pass cannot add kinetic energy; a tree at rest in
+and sliding speed, so the pass cannot add kinetic energy (counted in the
+branches' own ``m_eff``: the ``full`` model's coupled inertia is measured in
+docs/physics.md, section 6); a tree at rest in
 calm air has no contact and stays exactly at rest.
 
 Usage (the Simulator does this when ``DynamicsParams.collisions`` is on)::

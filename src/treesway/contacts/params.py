@@ -8,11 +8,15 @@ from dataclasses import dataclass
 from treesway import validate
 
 CHAIN_MASS_RATIO = 20.0
-"""A contact moves the two branches and their ancestors below the fork they
-share, each in proportion to ``1 / m_eff``, up to the first branch of each
-chain that carries more than this many times the effective mass of the
-lighter branch in contact (its share would be under 5 %): a twig that touches
-a limb gives way, the limb does not."""
+"""In the ``paper`` model a contact moves the two branches and their
+ancestors below the fork they share, each in proportion to ``1 / m_eff``, up
+to the first branch of each chain that carries more than this many times the
+effective mass of the lighter branch in contact: a twig that touches a limb
+gives way, the limb does not. (Meant to leave out shares under 5 %; but the
+masses are at each branch's own tip, and an ancestor's lever arm to a contact
+further out is longer: in a storm the branches past the cut carried a median
+34 % of the contact point's compliance. The ``full`` model's chains run to the
+fork, ``Contacts(whole_chains=True)``; docs/physics.md, section 6.)"""
 
 
 MAX_TURN = 0.1
