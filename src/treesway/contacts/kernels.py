@@ -735,7 +735,10 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
     start[n_c] = k
 
     # -- projection: move u until every pair is at its target distance (linearised);
-    # sweeps stop early once none moves a pair by more than a micrometre
+    # sweeps stop early once none moves a pair by more than a micrometre (with whole
+    # chains, whose contacts share their limbs and converge slowly, 10 micrometres)
+    whole = mass_ratio <= 0.0
+    settled = 1e-5 if whole else 1e-6
     for _ in range(iterations):
         worst = 0.0
         for c in range(n_c):
@@ -754,7 +757,7 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
                 f = lam * row_inv_m[r]
                 du[b, 0] += g_n[r, 0] * f
                 du[b, 1] += g_n[r, 1] * f
-        if worst < 1e-6:
+        if worst < settled:
             break
     # a share under 10 micrometres (a heavy limb's) is dropped: it would
     # cost the pose of the limb's whole subtree and move nothing one can
@@ -762,7 +765,7 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
     # whole chains (mass_ratio 0) every limb down to the fork takes a share,
     # and one under 0.1 mm is dropped (at 10 micrometres the limbs' poses
     # cost a forest in full a fifth more)
-    drop2 = 1e-10 if mass_ratio > 0.0 else 1e-8
+    drop2 = 1e-8 if whole else 1e-10
     for r in range(k):
         b = rows_b[r]
         dd = du[b, 0] * du[b, 0] + du[b, 1] * du[b, 1]
@@ -781,6 +784,23 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
         return
 
     # -- velocity: sequential impulses, no approach along the normal, Coulomb friction across it
+    # (with whole chains the friction's compliance along the sliding direction comes from each
+    # contact's 3 x 3 compliance, summed once over its rows; a paper-model chain sums it each sweep)
+    comp = np.zeros((n_c if whole else 0, 6))
+    if whole:
+        for c in range(n_c):
+            for r in range(start[c], start[c + 1]):
+                inv_m = row_inv_m[r]
+                for q in range(2):
+                    wx = rows_j[r, q, 0]
+                    wy = rows_j[r, q, 1]
+                    wz = rows_j[r, q, 2]
+                    comp[c, 0] += wx * wx * inv_m
+                    comp[c, 1] += wx * wy * inv_m
+                    comp[c, 2] += wx * wz * inv_m
+                    comp[c, 3] += wy * wy * inv_m
+                    comp[c, 4] += wy * wz * inv_m
+                    comp[c, 5] += wz * wz * inv_m
     p_n = np.zeros(n_c)
     p_t = np.zeros((n_c, 3))
     vr = np.empty(3)
@@ -812,11 +832,15 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
                 ty /= ts
                 tz /= ts
                 wt = 0.0
-                for r in range(start[c], start[c + 1]):
-                    inv_m = row_inv_m[r]
-                    for q in range(2):
-                        g = rows_j[r, q, 0] * tx + rows_j[r, q, 1] * ty + rows_j[r, q, 2] * tz
-                        wt += g * g * inv_m
+                if whole:
+                    wt = (comp[c, 0] * tx * tx + comp[c, 3] * ty * ty + comp[c, 5] * tz * tz
+                          + 2.0 * (comp[c, 1] * tx * ty + comp[c, 2] * tx * tz + comp[c, 4] * ty * tz))
+                else:
+                    for r in range(start[c], start[c + 1]):
+                        inv_m = row_inv_m[r]
+                        for q in range(2):
+                            g = rows_j[r, q, 0] * tx + rows_j[r, q, 1] * ty + rows_j[r, q, 2] * tz
+                            wt += g * g * inv_m
                 if wt > 0.0:
                     stop_t = ts / wt
                     nx = ox - stop_t * tx
@@ -851,8 +875,8 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
                 inv_m = row_inv_m[r]
                 for q in range(2):
                     v[b, q] += (rows_j[r, q, 0] * jx + rows_j[r, q, 1] * jy + rows_j[r, q, 2] * jz) * inv_m
-        if biggest < 1e-7:
-            break  # no contact's speed changed by more than 0.1 micrometre per second
+        if biggest < (1e-5 if whole else 1e-7):
+            break  # no contact's speed changed by more than 0.1 micrometre per second (whole chains: 10)
 
 
 @njit(cache=True, fastmath=FASTMATH)
