@@ -260,3 +260,12 @@ def test_switching_the_reduction_keeps_the_wind_and_the_loads_and_a_pull_holds_t
     pull = Pull.in_scene(scene, hit, np.array([0.0, 0.0, -1.0]))
     assert pull.branch == scene.lod.keep[scene.lod.owner[twig]] and pull.s == 1.0
     np.testing.assert_allclose(pull.point(scene.state), hit.point, atol=1e-12)
+
+
+def test_no_lod_with_motion_lod_is_refused_in_one_line(tmp_path, capsys):
+    from treesway.cli import main
+
+    out = str(tmp_path / "x.png")
+    assert main(["render", "--preset", "small", "--no-lod", "--motion-lod", "2", "-o", out]) == 2
+    assert "--no-lod: cannot be combined with --motion-lod" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()
