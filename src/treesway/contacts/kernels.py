@@ -1390,28 +1390,29 @@ def _between_query_tree(t, pos, tip, radius, tree_of, bs, query, reach, cell, g,
     self_list[0] = t
     if n_nb == 0:
         return np.empty((0, 2), np.int64), np.empty(0), np.empty(0)
-    # the branches near the other side, in index order (so each tree's are a run, as the grid needs)
-    m = 0
-    for i in range(bs[t], bs[t + 1]):
-        if _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, nb, n_nb):
-            m += 1
+    # the branches near the other side, in index order (so each tree's are a run, as the grid needs): the
+    # neighbours (ascending) with t's own in its place among them, each branch tested once
+    room = bs[t + 1] - bs[t]
     for q in range(n_nb):
-        for i in range(bs[nb[q]], bs[nb[q] + 1]):
-            if _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, self_list, 1):
-                m += 1
-    idx = np.empty(m, np.int64)
-    k = 0
-    for w in range(n_tree):
-        if w == t:
+        room += bs[nb[q] + 1] - bs[nb[q]]
+    idx = np.empty(room, np.int64)
+    m = 0
+    q = 0
+    own_done = False
+    while q < n_nb or not own_done:
+        if not own_done and (q == n_nb or t < nb[q]):
             for i in range(bs[t], bs[t + 1]):
                 if _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, nb, n_nb):
-                    idx[k] = i
-                    k += 1
-        elif _in(w, nb, n_nb):
+                    idx[m] = i
+                    m += 1
+            own_done = True
+        else:
+            w = nb[q]
             for i in range(bs[w], bs[w + 1]):
                 if _box_meets_trees(i, pos, tip, radius, reach, g, tlo, thi, self_list, 1):
-                    idx[k] = i
-                    k += 1
+                    idx[m] = i
+                    m += 1
+            q += 1
     sub_pos = np.empty((m, 3))
     sub_tip = np.empty((m, 3))
     sub_r = np.empty(m)
@@ -1431,14 +1432,6 @@ def _between_query_tree(t, pos, tip, radius, tree_of, bs, query, reach, cell, g,
         pairs[p, 0] = idx[raw[p, 0]]
         pairs[p, 1] = idx[raw[p, 1]]
     return _filter_pairs(pairs, pos, tip, radius, reach, g, base0, tip0, gap)
-
-
-@njit(cache=True)
-def _in(w, nb, n_nb):  # pragma: no cover - compiled
-    for q in range(n_nb):
-        if nb[q] == w:
-            return True
-    return False
 
 
 @njit(cache=True)
