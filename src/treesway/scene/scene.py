@@ -300,11 +300,10 @@ class Scene:
         building the scene's); a no-op when the marks and levels are as they are."""
         mask = _lod_mask(self.model, trees)
         levels = validate.integer("lod_levels", levels, min=1, max=8)
-        now = None if self.lod is None else self.lod.trees
-        if (mask is None or not mask.any()) and now is None:
-            return
-        if now is not None and mask is not None and np.array_equal(mask, now) and self.lod is not None \
-                and self.lod.levels == levels:
+        if self.lod is None:
+            if mask is None or not mask.any():
+                return
+        elif mask is not None and np.array_equal(mask, self.lod.trees) and self.lod.levels == levels:
             return
         self._install(self.sim.params, self.state, mask, levels)
 
