@@ -202,3 +202,93 @@ def test_leaf_transforms_match_reference_off_the_common_path(small):
     calm = scene.leaves.matrices(scene.time, st.rot, st.pos)  # no wind: every gain 1
     ref = leaf_matrices_reference(model, scene.leaves.angles(scene.time), st.rot, st.pos)
     np.testing.assert_allclose(calm, ref, atol=2e-6)
+
+
+# ---- the blades' turn from the wind (LeafParams.tilt_deg) ---------------------------------------
+
+
+def _normals(model):
+    """Each leaf's rest normal (its rest rotation's column Y) in its branch's frame."""
+    return model.leaf_rot[:, :, 1]
+
+
+def test_tilt_adds_the_formula_to_theta_y_and_nothing_else(small):
+    """The angles with a tilt are those without plus ``-T s|s|/(1+s^2)`` on
+    theta_Y, ``s`` the branch's wind in its frame along the blade's normal
+    over the tilt speed (written out here in numpy)."""
+    rng = np.random.default_rng(3)
+    wind_at = rng.normal(0.0, 4.0, size=(small.n_branch, 3))
+    q, _ = np.linalg.qr(rng.normal(size=(small.n_branch, 3, 3)))  # any rotations
+    plain = LeafMotion(small, LeafParams(), seed=5)
+    turned = LeafMotion(small, LeafParams(tilt_deg=50.0, tilt_speed=2.5), seed=5)
+    a0 = plain.angles(3.2, wind_at, rot=q).copy()
+    a1 = turned.angles(3.2, wind_at, rot=q).copy()
+    b = small.leaf_branch
+    s = np.einsum("nij,ni,nj->n", q[b], wind_at[b], _normals(small)) / 2.5
+    want = -np.radians(50.0) * s * np.abs(s) / (1 + s * s)
+    np.testing.assert_array_equal(a1[:, [0, 2]], a0[:, [0, 2]])
+    np.testing.assert_allclose(a1[:, 1] - a0[:, 1], want, atol=1e-7)  # (the kernel reads float32 normals)
+    assert np.abs(want).max() > 0.3  # the check sees a real turn
+
+
+def test_tilt_turns_each_blade_downwind_and_saturates(small):
+    """A blade turned by the wind alone (no flutter) moves its far end along
+    the wind across it in a light wind, by half the largest turn where the
+    wind across it is the tilt speed, and never beyond the largest turn in a
+    storm, where most blades come close to it."""
+    from treesway.scene import Scene
+
+    still = LeafParams(horizontal_deg=0, vertical_deg=0, petiole_deg=0, tilt_deg=40.0, tilt_speed=3.0)
+    scene = Scene(small, leaves=still)
+    st = scene.state
+    n = small.n_leaf
+    rest_dir = np.einsum("nij,nj->ni", st.rot[small.leaf_branch] @ small.leaf_rot, np.tile([0, 0, 1.0], (n, 1)))
+    normal_w = np.einsum("nij,nj->ni", st.rot[small.leaf_branch], _normals(small))
+    for speed, most in ((3.0, None), (300.0, 40.0)):
+        wind = np.zeros((small.n_branch, 3))
+        wind[:, 0] = speed
+        st.wind_at[:] = wind
+        scene._leaf_key = None
+        M = scene.leaf_matrices().astype(np.float64)
+        tip = M[:, :3, 2]  # the blade's axis (its leaf frame's Z)
+        across = normal_w[:, 0] * speed  # the wind along each blade's normal
+        moved = np.einsum("ni,i->n", tip - rest_dir, [1.0, 0, 0])
+        faced = np.abs(across) > 0.3 * speed
+        assert faced.sum() > 10
+        if most is None:  # (a turn of tens of degrees also draws the far end back along its own axis)
+            assert (moved[faced] > 0).all()  # downwind
+        turn = np.degrees(np.arccos(np.clip(np.einsum("ni,ni->n", tip, rest_dir), -1, 1)))
+        if most is None:  # a blade faced square-on by the tilt speed: about half the turn
+            s = across / 3.0
+            np.testing.assert_allclose(turn, 40.0 * s ** 2 / (1 + s ** 2), atol=0.05)  # (float32 matrices)
+        else:
+            assert turn.max() <= most + 1e-3 and np.percentile(turn[faced], 50) > 0.95 * most
+
+
+def test_tilt_defaults_follow_the_wind_model(small):
+    import math
+
+    from treesway.leaves import ATMOSPHERIC_TILT_DEG
+    from treesway.scene import Scene
+    from treesway.wind import WindParams, named_wind
+
+    assert Scene(small, WindParams(speed=5.0)).leaves.tilt == 0.0  # the paper's wind: the paper's leaves
+    assert Scene(small, named_wind("fresh breeze")).leaves.tilt == math.radians(ATMOSPHERIC_TILT_DEG)
+    assert Scene(small, named_wind("fresh breeze", model="paper")).leaves.tilt == 0.0
+    assert Scene(small, named_wind("fresh breeze"), leaves=LeafParams(tilt_deg=0)).leaves.tilt == 0.0
+    assert Scene(small, WindParams(speed=5.0), leaves=LeafParams(tilt_deg=20)).leaves.tilt == math.radians(20)
+
+
+def test_tilt_needs_the_rotations_and_refuses_bad_values(small):
+    import pytest
+
+    from treesway.validate import ParameterError
+
+    motion = LeafMotion(small, LeafParams(tilt_deg=30.0))
+    with pytest.raises(ValueError, match="rot"):
+        motion.angles(1.0, np.ones((small.n_branch, 3)))
+    motion.angles(1.0)  # no wind: no turn, no rotations needed
+    for kw, word in (({"tilt_deg": 91.0}, "leaf tilt"), ({"tilt_deg": -1.0}, "leaf tilt"),
+                     ({"tilt_speed": 0.0}, "leaf tilt speed")):
+        with pytest.raises(ParameterError, match=word):
+            LeafParams(**kw).validated()

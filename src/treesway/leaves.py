@@ -16,6 +16,14 @@ its rest placement, times ``R_Y(theta_X) R_X(theta_Y) R_Z(theta_R)``.
 The amplitudes scale with the local wind: ``min(V / reference_speed,
 max_gain)`` with ``V`` the wind speed at the branch tip, so a calm leaves the
 leaves still and a storm shakes them harder.
+
+Beyond the paper, a blade also turns away from the wind it faces (its mean
+reorientation, :attr:`LeafParams.tilt_deg`): ``theta_Y`` gains
+``-T s |s| / (1 + s^2)``, ``s = (w . n) / tilt_speed`` the wind across the
+blade (``n`` its rest normal, ``w`` the wind at its branch) in units of the
+tilt speed, so the turn grows as the wind's pressure for a light wind and
+saturates at ``T`` in a strong one. Inside a gust every blade of a patch of
+crowns turns the same way at once, which is how a gust shows on foliage.
 """
 
 from __future__ import annotations
@@ -67,6 +75,13 @@ class LeafParams:
         reference_speed: wind speed at which the amplitudes are as given, m/s.
             Default 3.8 (the paper's wind).
         max_gain: cap of the wind scaling. Default 2.5.
+        tilt_deg: ``T``, the largest turn of a blade away from the wind that
+            faces it (about its flap axis, added to ``theta_Y``), degrees,
+            0-90. Default None: 0 (the paper's leaves, pure noise) in the
+            paper's wind model, :data:`ATMOSPHERIC_TILT_DEG` in the
+            atmospheric one (see :meth:`tilt_for`).
+        tilt_speed: the wind speed across the blade at which it has turned by
+            half of ``T``, m/s (> 0). Default 3.
     """
 
     horizontal_deg: float = 8.0
@@ -77,6 +92,16 @@ class LeafParams:
     rate_hz: float = 10.0
     reference_speed: float = 3.8
     max_gain: float = 2.5
+    tilt_deg: float | None = None
+    tilt_speed: float = 3.0
+
+    def tilt_for(self, wind_model: str) -> float:
+        """``T`` in degrees for a wind of model ``wind_model`` (``"paper"`` or
+        ``"atmospheric"``): ``tilt_deg``, or when it is None the model's own
+        default (0 for the paper's wind: its leaves are exactly the paper's)."""
+        if self.tilt_deg is not None:
+            return float(self.tilt_deg)
+        return ATMOSPHERIC_TILT_DEG if wind_model == "atmospheric" else 0.0
 
     def validated(self) -> LeafParams:
         for nm in ("horizontal_deg", "vertical_deg", "petiole_deg"):
@@ -86,15 +111,29 @@ class LeafParams:
         validate.positive("leaf noise rate", self.rate_hz, "Hz")
         validate.positive("reference speed", self.reference_speed, "m/s")
         validate.non_negative("max gain", self.max_gain)
+        if self.tilt_deg is not None:
+            validate.number("leaf tilt", self.tilt_deg, min=0.0, max=90.0, unit="degrees")
+        validate.positive("leaf tilt speed", self.tilt_speed, "m/s")
         return self
+
+
+ATMOSPHERIC_TILT_DEG = 60.0
+"""``LeafParams.tilt_deg`` left unset, in the atmospheric wind model: a blade
+faced by a wind of ``tilt_speed`` turns 30 degrees from its rest, one faced
+by twice that 48 (broad leaves reorient by tens of degrees in moderate winds
+before they roll up; Vogel 1989, Tadrist, Saudreau & de Langre 2014). Chosen,
+not fitted: it is a look, not a measured band."""
 
 
 class LeafMotion:
     """Per-leaf noise, built once; :meth:`matrices` gives the transforms."""
 
-    def __init__(self, model: TreeModel, params: LeafParams | None = None, seed: int = 0):
+    def __init__(self, model: TreeModel, params: LeafParams | None = None, seed: int = 0,
+                 wind_model: str = "paper"):
         self.model = model
         self.params = (params or LeafParams()).validated()
+        self.tilt = math.radians(self.params.tilt_for(wind_model))
+        """``T`` in radians (0: no turn, the paper's leaves)."""
         rng = seeds.rng(seed, "leaves")
         self.noise = NoiseBank(model.n_leaf, 3, self.params.beta, self.params.rate_hz, rng,
                                n_tables=LEAF_NOISE_TABLES, length=4096)
@@ -105,6 +144,7 @@ class LeafMotion:
         self._shifted = np.empty(self._tables32.shape[0] * (self._tables32.shape[1] + 2), np.float32)
         self.refresh_layout()
         self._gain = np.ones(model.n_branch)
+        self._across = np.zeros((model.n_branch, 3))  # each branch's wind in its frame / tilt_speed
         self._leaf_branch = np.ascontiguousarray(model.leaf_branch, np.int64)
         self._counter = np.zeros(1, np.int64)
 
@@ -115,14 +155,19 @@ class LeafMotion:
         self._sample, self._rest, self._run_start, self._run_branch, self._block_run = \
             _leaf_layout(self.model, self.noise)
 
-    def angles(self, t: float, wind_at: F64 | None = None, out: NDArray | None = None) -> NDArray:
+    def angles(self, t: float, wind_at: F64 | None = None, out: NDArray | None = None,
+               rot: F64 | None = None) -> NDArray:
         """(n_leaf, 3) ``(theta_X, theta_Y, theta_R)`` in radians at time ``t``:
-        ``gain amplitude N(t)``, plus the spiral term on ``theta_R``, the gain
+        ``gain amplitude N(t)``, plus the spiral term on ``theta_R`` and the
+        blade's turn from the wind on ``theta_Y`` (:attr:`tilt`), the gain
         ``min(|wind_at[branch]| / reference_speed, max_gain)`` (1 without
         ``wind_at``). The same numbers :meth:`matrices` turns the leaves by
         (the same float32 tables, the same arithmetic), on all cores. Into
         ``out`` (float32 or float64, C-contiguous) when given, else into a
-        float64 buffer this object reuses (copy it to keep it)."""
+        float64 buffer this object reuses (copy it to keep it). ``rot``, the
+        branches' rotations (n_branch, 3, 3), is needed with ``wind_at`` when
+        the leaves turn from the wind (``tilt > 0``): the wind across a blade
+        is in its branch's frame."""
         m = self.model
         if out is None:
             out = self._angles
@@ -131,23 +176,32 @@ class LeafMotion:
                              f"({m.n_leaf}, 3)")
         if m.n_leaf == 0:
             return out
-        phase = self._turn_tables(t, wind_at)
+        phase = self._turn_tables(t, wind_at, rot)
         n_chunk = -(-m.n_leaf // ANGLE_CHUNK)
         self._counter[0] = 0
         with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0) as n_worker:
             leaf_angles_frame(n_worker, self._counter, n_chunk, ANGLE_CHUNK, self._shifted, phase, self._sample,
-                              self._rest, self.amplitude, self.params.spiral, self._gain, self._leaf_branch, out)
+                              self._rest, self.amplitude, self.params.spiral, self._gain, self.tilt, self._across,
+                              self._leaf_branch, out)
         return out
 
-    def _turn_tables(self, t: float, wind_at: F64 | None) -> float:
-        """Each branch's gain for ``wind_at`` into ``_gain``, the tables turned
-        by the whole samples of time ``t`` into ``_shifted``; returns the
-        fraction of a sample left (what every leaf adds to its own offset)."""
+    def _turn_tables(self, t: float, wind_at: F64 | None, rot: F64 | None) -> float:
+        """Each branch's gain for ``wind_at`` into ``_gain`` (and, with a tilt,
+        its wind in its own frame over the tilt speed into ``_across``), the
+        tables turned by the whole samples of time ``t`` into ``_shifted``;
+        returns the fraction of a sample left (what every leaf adds to its
+        own offset)."""
         p = self.params
         if wind_at is None:
             self._gain[:] = 1.0
+            self._across[:] = 0.0
         else:
             branch_gain(wind_at, 1.0 / p.reference_speed, p.max_gain, self._gain)
+            if self.tilt > 0.0:
+                if rot is None:
+                    raise ValueError("rot: the branches' rotations are needed with wind_at when the leaves turn "
+                                     "from the wind (tilt > 0)")
+                branch_across(wind_at, rot, 1.0 / p.tilt_speed, self._across)
         n_len = self._tables32.shape[1]
         # the phase t * rate reduced in float64 once: its whole samples turn
         # the tables (once a frame), its fraction is added to each leaf's
@@ -173,7 +227,7 @@ class LeafMotion:
             out[...] = self.matrices(t, rot, pos, wind_at)
             return out
         p = self.params
-        frac = self._turn_tables(t, wind_at)
+        frac = self._turn_tables(t, wind_at, rot)
         flat = out.reshape(-1)
         # streaming stores (past the caches) for outputs far larger than them;
         # they need 16-byte aligned rows
@@ -184,8 +238,8 @@ class LeafMotion:
         # waking the pool costs more than it gives
         with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0) as n_worker:
             leaf_frame(n_worker, self._counter, n_chunk, self._shifted, frac, self._sample, self._rest,
-                       self.amplitude, p.spiral, self._gain, self._run_start, self._run_branch, self._block_run,
-                       rot, pos, flat, stream)
+                       self.amplitude, p.spiral, self._gain, self.tilt, self._across, self._run_start,
+                       self._run_branch, self._block_run, rot, pos, flat, stream)
         return out
 
 
@@ -232,6 +286,29 @@ def branch_gain(wind_at, inv_ref_speed, max_gain, out):
     for b in range(wind_at.shape[0]):
         w = math.sqrt(wind_at[b, 0] ** 2 + wind_at[b, 1] ** 2 + wind_at[b, 2] ** 2)
         out[b] = min(w * inv_ref_speed, max_gain)
+
+
+@njit(cache=True)
+def branch_across(wind_at, rot, inv_tilt_speed, out):
+    """Each branch's wind in its own frame, ``rot[b]^T wind_at[b]``, over the
+    tilt speed: the leaves' turn reads its component along each blade's
+    normal (:func:`_tilt`)."""
+    for b in range(wind_at.shape[0]):
+        for a in range(3):
+            out[b, a] = (rot[b, 0, a] * wind_at[b, 0] + rot[b, 1, a] * wind_at[b, 1]
+                         + rot[b, 2, a] * wind_at[b, 2]) * inv_tilt_speed
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _tilt(tilt, q0, q1, q2, n0, n1, n2):
+    """A blade's turn from the wind about its flap axis, radians, added to
+    ``theta_Y``: ``-T s |s| / (1 + s^2)``, ``s = q . n`` the wind across the
+    blade over the tilt speed (``q`` its branch's, :func:`branch_across`; ``n``
+    its rest normal in the branch's frame). ``R_X(theta)`` moves the blade
+    toward ``-Y`` for ``theta > 0``, so the sign turns it downwind. Exactly 0
+    when ``tilt`` is 0."""
+    s = q0 * n0 + q1 * n1 + q2 * n2
+    return -tilt * (s * abs(s)) / (1.0 + s * s)
 
 
 @njit(cache=True)
@@ -388,12 +465,14 @@ def _noise(shifted, sample, frac, phase):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, rest, c0, k0, k1, rot, pos, b,
+def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, tilt, across, rest, c0, k0, k1, rot, pos, b,
          e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11):
     """Rows 0-2 of leaves ``k0 <= k < k1`` of a block (columns ``c0 + k`` of
     the per-leaf rows) on branch ``b``, into ``e0..e11``:
     ``[rot | pos][b] @ [leaf_rot | leaf_offset] @ R_Y(tx) R_X(ty) R_Z(tr)``,
-    the angles ``gain amplitude noise`` (plus the spiral term)."""
+    the angles ``gain amplitude noise`` (plus the spiral term, and the
+    blade's turn from the wind, ``across[b]``, on ``ty``). (At most 30
+    arguments: CPython passes more as a tuple, which numba cannot inline.)"""
     r00 = rot[b, 0, 0]
     r01 = rot[b, 0, 1]
     r02 = rot[b, 0, 2]
@@ -406,12 +485,16 @@ def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, rest, c0, k0, k1, rot, pos, 
     p0 = pos[b, 0]
     p1 = pos[b, 1]
     p2 = pos[b, 2]
+    q0 = across[b, 0]
+    q1 = across[b, 1]
+    q2 = across[b, 2]
     u0 = np.uint64(k0)
     for j in range(np.uint64(k1 - k0)):
         k = u0 + j
         i = c0 + k
         tx = gx * n0[k]
-        ty = gy * n1[k]
+        ty = gy * n1[k] + _tilt(tilt, q0, q1, q2, np.float64(rest[4, i]), np.float64(rest[7, i]),
+                                np.float64(rest[10, i]))
         tr = gr * n2[k] + spiral * tx
         if any_angle:
             sx, cx = _sincos_any(tx)
@@ -468,8 +551,8 @@ def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, rest, c0, k0, k1, rot, pos, 
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, run_start, run_branch, block_run,
-                rot, pos, out, stream):
+def _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, tilt, across, run_start, run_branch,
+                block_run, rot, pos, out, stream):
     """The blocks of one work item of :func:`leaf_frame`."""
     n0 = numba.carray(_scratch(), (_SCRATCH,))
     n1 = numba.carray(_scratch(), (_SCRATCH,))
@@ -511,8 +594,8 @@ def _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, ru
             k0 = run_start[r] - i0
             k1 = k0 + ((run_start[r + 1] - run_start[r] + 3) & ~3)  # whole groups of 4: the next run
             # writes over the extra ones
-            any_angle = abs(gx) > _PLAIN or abs(gy) > _PLAIN or abs(gr) + abs(spiral * gx) > _PLAIN
-            _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, rest, c0, k0, k1, rot, pos, b,
+            any_angle = abs(gx) > _PLAIN or abs(gy) + tilt > _PLAIN or abs(gr) + abs(spiral * gx) > _PLAIN
+            _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, tilt, across, rest, c0, k0, k1, rot, pos, b,
                  e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
         n4 = n & ~3
         if stream:
@@ -546,8 +629,8 @@ def _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, ru
 
 
 @njit(cache=True, parallel=True)
-def leaf_frame(n_worker, counter, n_chunk, shifted, phase, sample, rest, amplitude, spiral, gain, run_start,
-               run_branch, block_run, rot, pos, out, stream):
+def leaf_frame(n_worker, counter, n_chunk, shifted, phase, sample, rest, amplitude, spiral, gain, tilt, across,
+               run_start, run_branch, block_run, rot, pos, out, stream):
     """Angles (Eqs. 7-10, as :meth:`LeafMotion.angles`) and world transforms
     of every leaf, ``[rot | pos][b] @ [leaf_rot | leaf_offset] @ R_Y(tx)
     R_X(ty) R_Z(tr)``, into ``out`` (flat, 16 float32 a leaf). ``n_worker``
@@ -555,12 +638,13 @@ def leaf_frame(n_worker, counter, n_chunk, shifted, phase, sample, rest, amplitu
     each from ``counter`` (int64, 0 on entry): a thread slowed down (its core
     shared with another program) takes fewer. ``shifted`` (float32) are the
     tables turned by the time's whole samples, ``phase`` its fraction of one;
-    ``gain`` is per branch; the rest is :func:`_leaf_layout`'s."""
+    ``gain`` is per branch, as ``across`` (:func:`branch_across`) that the
+    turn ``tilt`` (radians) reads; the rest is :func:`_leaf_layout`'s."""
     for _ in prange(n_worker):
         chunk = _next_item(counter)
         while chunk < n_chunk:
-            _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, run_start, run_branch,
-                        block_run, rot, pos, out, stream)
+            _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, tilt, across, run_start,
+                        run_branch, block_run, rot, pos, out, stream)
             chunk = _next_item(counter)
 
 
@@ -569,14 +653,18 @@ ANGLE_CHUNK = 4096
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain, leaf_branch, out):
+def _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain, tilt, across, leaf_branch,
+                 out):
     """The leaves of work item ``chunk`` (``size`` leaves) of :func:`leaf_angles_frame`."""
     n = leaf_branch.shape[0]
     for i in range(chunk * size, min((chunk + 1) * size, n)):
-        g = gain[leaf_branch[i]]
+        b = leaf_branch[i]
+        g = gain[b]
         # as _leaf_chunk and _run: the gain times the amplitude, times the noise
         tx = (g * amplitude[0]) * _noise(shifted, sample[0, i], rest[0, i], phase)
-        ty = (g * amplitude[1]) * _noise(shifted, sample[1, i], rest[1, i], phase)
+        ty = (g * amplitude[1]) * _noise(shifted, sample[1, i], rest[1, i], phase) + _tilt(
+            tilt, across[b, 0], across[b, 1], across[b, 2], np.float64(rest[4, i]), np.float64(rest[7, i]),
+            np.float64(rest[10, i]))
         tr = (g * amplitude[2]) * _noise(shifted, sample[2, i], rest[2, i], phase) + spiral * tx
         out[i, 0] = tx
         out[i, 1] = ty
@@ -585,14 +673,15 @@ def _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, g
 
 @njit(cache=True, parallel=True)
 def leaf_angles_frame(n_worker, counter, n_chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain,
-                      leaf_branch, out):
+                      tilt, across, leaf_branch, out):
     """Every leaf's angles (Eqs. 7-10) into ``out`` (n_leaf, 3), as
     :func:`leaf_frame` computes them before it turns the leaves; work items
     of ``size`` leaves handed out from ``counter`` (see there)."""
     for _ in prange(n_worker):
         chunk = _next_item(counter)
         while chunk < n_chunk:
-            _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain, leaf_branch, out)
+            _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain, tilt, across,
+                         leaf_branch, out)
             chunk = _next_item(counter)
 
 

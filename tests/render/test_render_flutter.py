@@ -63,6 +63,25 @@ def test_shader_flutter_matches_cpu_paper_subset(ctx):
         assert np.abs(gpu - _reference(scene, ids)).max() < TOL, t
 
 
+def test_shader_turns_the_blades_from_the_wind_as_the_cpu(ctx):
+    """The atmospheric wind's default tilt (the blades turned from the wind
+    across them) is drawn as the CPU computes it, and it really turns them."""
+    from treesway.leaves import LeafParams
+    from treesway.render.flutter import capture_leaf_matrices
+    from treesway.wind import named_wind
+
+    scene = Scene.from_preset("small", wind=named_wind("strong breeze"), seed=2)
+    assert scene.leaves.tilt > 0
+    flat = Scene.from_preset("small", wind=named_wind("strong breeze"), seed=2, leaves=LeafParams(tilt_deg=0))
+    for t in (0.7, 1.9):
+        _advance(scene, t)
+        _advance(flat, t)
+        gpu = capture_leaf_matrices(ctx, scene)
+        assert np.abs(gpu - scene.leaf_matrices()).max() < TOL, t
+        assert np.abs(gpu - _reference(scene)).max() < TOL, t
+        assert np.abs(scene.leaf_angles()[:, 1] - flat.leaf_angles()[:, 1]).max() > 0.1
+
+
 def test_phase_stays_precise_late_in_a_long_run(ctx):
     """At t = 12,345.6 s the table position t * rate + offset is ~1.2e5
     samples, beyond what float32 holds to a fraction of a sample; the phase is

@@ -6,6 +6,8 @@ GPU path uploads per frame only what changes:
 
 - the branch transforms (already there for the bark),
 - one wind gain per branch, ``min(|wind_at| / reference_speed, max_gain)``,
+  and the branch's wind in its own frame over the tilt speed (the blades'
+  turn from the wind, :attr:`~treesway.leaves.LeafParams.tilt_deg`),
 - the noise phase ``t * rate`` reduced modulo the table length, computed in
   float64 and passed as an integer sample and a fraction,
 
@@ -57,13 +59,23 @@ def flutter_instance_data(leaves) -> NDArray:
     return out
 
 
-def branch_gain(leaves, wind_at, n_branch: int) -> F32:
-    """(n_branch,) float32 wind gain of the leaves on each branch (1 without wind)."""
+def branch_gain(leaves, wind_at, n_branch: int, rot=None) -> F32:
+    """(n_branch, 4) float32 per branch: the wind gain of its leaves (1
+    without wind), then its wind in its own frame over the tilt speed (what
+    the blades' turn from the wind reads; 0 without wind or tilt, and then
+    ``rot``, the branches' rotations, is not needed)."""
+    out = np.zeros((n_branch, 4), np.float32)
     if wind_at is None:
-        return np.ones(n_branch, np.float32)
+        out[:, 0] = 1.0
+        return out
     p = leaves.params
     speed = np.sqrt(np.einsum("ij,ij->i", wind_at, wind_at))
-    return np.minimum(speed / p.reference_speed, p.max_gain).astype(np.float32)
+    out[:, 0] = np.minimum(speed / p.reference_speed, p.max_gain)
+    if leaves.tilt > 0.0:
+        if rot is None:
+            raise ValueError("rot: the branches' rotations are needed when the leaves turn from the wind")
+        out[:, 1:] = np.einsum("bij,bi->bj", rot, wind_at) / p.tilt_speed
+    return out
 
 
 def phase(leaves, t: float) -> tuple[int, float]:
@@ -99,12 +111,12 @@ class LeafFlutter:
         """(n_leaf, 3, 4) float32 rows of the leaf transforms, written by :meth:`compute`."""
         self.prog = program(ctx, "leaf_capture", varyings=("out_row0", "out_row1", "out_row2"))
         self.vao = ctx.vertex_array(self.prog, [(self.instances, FLUTTER_INSTANCE, *FLUTTER_ATTRIBUTES)])
-        self.gain = BranchTexture(ctx, model.n_branch, 1, 1)
-        self.gain.write(np.ones(model.n_branch, np.float32))
+        self.gain = BranchTexture(ctx, model.n_branch, 1, 4)
+        self.gain.write(branch_gain(None, None, model.n_branch))
         self.noise: Any = None
         self._source: Any = None
         self.uniforms: dict[str, object] = {"u_phase_i": 0, "u_phase_f": 0.0, "u_amplitude": (0.0, 0.0, 0.0),
-                                            "u_spiral": 0.0}
+                                            "u_spiral": 0.0, "u_tilt": 0.0}
 
     def set_leaves(self, leaves) -> None:
         """Upload the noise tables and static per-leaf data of ``leaves`` (once per LeafMotion)."""
@@ -122,12 +134,14 @@ class LeafFlutter:
         self.instances.write(flutter_instance_data(leaves).tobytes())
         self.uniforms["u_amplitude"] = tuple(float(a) for a in leaves.amplitude)
         self.uniforms["u_spiral"] = float(leaves.params.spiral)
+        self.uniforms["u_tilt"] = float(leaves.tilt)
         self._source = leaves
 
-    def update(self, leaves, t: float, wind_at) -> None:
-        """This frame's gains and noise phase (a few kB)."""
+    def update(self, leaves, t: float, wind_at, rot=None) -> None:
+        """This frame's gains and noise phase (16 bytes a branch); ``rot``,
+        the branches' rotations, when the leaves turn from the wind."""
         self.set_leaves(leaves)
-        self.gain.write(branch_gain(leaves, wind_at, self.model.n_branch))
+        self.gain.write(branch_gain(leaves, wind_at, self.model.n_branch, rot))
         self.uniforms["u_phase_i"], self.uniforms["u_phase_f"] = phase(leaves, t)
 
     def compute(self, bones, first: int = 0, count: int | None = None) -> None:
@@ -170,7 +184,7 @@ def capture_leaf_matrices(ctx, scene, leaf_ids=None) -> F32:
     Compare with ``scene.leaf_matrices()``."""
     model = scene.model
     flutter = LeafFlutter(ctx, model)
-    flutter.update(scene.leaves, scene.time, scene.state.wind_at)
+    flutter.update(scene.leaves, scene.time, scene.state.wind_at, scene.state.rot)
     bones = BranchTexture(ctx, model.n_branch, 3, 4)
     bones.write(scene.branch_matrices()[:, :3, :])
     # a complete framebuffer must be bound even with rasterising off (EGL

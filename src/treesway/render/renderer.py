@@ -259,7 +259,7 @@ class TreeRenderer:
         if self.leafy and scene.model.n_leaf == self.model.n_leaf and self.show_leaves:
             lm = scene.leaves
             if self.flutter is not None and supported(self._max_texture, lm, self.model.n_branch):
-                self.flutter.update(lm, scene.time, st.wind_at)
+                self.flutter.update(lm, scene.time, st.wind_at, st.rot)
                 self._gpu_now = True
                 self._computed[:] = False
             else:

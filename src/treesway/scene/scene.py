@@ -105,7 +105,7 @@ def _dispatchers(part: str) -> tuple[Any, ...]:
         "full-forest": (kernels.articulated_factors, kernels.full_frame, kernels.full_tree, *forest),
         "spring-tree": (kernels.spring_frame, noise.sample_noise_bank, *tree),
         "spring-forest": (kernels.spring_frame, noise.sample_noise_bank, *forest),
-        "leaves": (leaves.leaf_frame, leaves.leaf_angles_frame, leaves.branch_gain),
+        "leaves": (leaves.leaf_frame, leaves.leaf_angles_frame, leaves.branch_gain, leaves.branch_across),
         "lod": (kernels.expand_pose,),
     }[part]
 
@@ -155,8 +155,9 @@ def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True, model: s
                            leaf_offset=np.zeros((1, 3)), leaf_rot=np.eye(3)[None], leaf_length=np.array([0.1]),
                            leaf_width=np.array([0.05]))
         tiny = twig if n_tree == 1 else forest([twig, twig], np.array([[0.0, 0, 0], [3.0, 0, 0]]))
-        scene = Scene(tiny, dynamics=DynamicsParams(method=method, model=model), motion_lod=True if lod else None,
-                      lod_levels=1)
+        # leaves that turn from the wind, so that their kernel (branch_across) is compiled too
+        scene = Scene(tiny, dynamics=DynamicsParams(method=method, model=model), leaves=LeafParams(tilt_deg=30.0),
+                      motion_lod=True if lod else None, lod_levels=1)
         scene.advance(1 / 30)
         if leaves:
             scene.leaf_matrices()
@@ -264,7 +265,7 @@ class Scene:
         self._wind = self._field(wp)
         self._full: State | None = None
         self._install(dynamics, state, motion_lod, lod_levels)
-        self.leaves = LeafMotion(model, leaves, seed=self.seed)
+        self.leaves = LeafMotion(model, leaves, seed=self.seed, wind_model=wp.model)
         self.camera: str | None = None
         self._leaf_buf: F32 | None = None  # (n_leaf, 4, 4), made at the first leaf_matrices (64 bytes a leaf)
         self._leaf_key: tuple | None = None
@@ -488,8 +489,8 @@ class Scene:
         warm_up(self.sim.method, self.model.n_tree, leaves=True, model=self.sim.params.model)
         st = self.state
         if out is None:
-            return self.leaves.angles(st.time, st.wind_at).copy()
-        return self.leaves.angles(st.time, st.wind_at, out=out)
+            return self.leaves.angles(st.time, st.wind_at, rot=st.rot).copy()
+        return self.leaves.angles(st.time, st.wind_at, out=out, rot=st.rot)
 
     def bake(self, seconds: float, fps: float = 30.0, *, warmup_s: float = 0.0, leaves: bool = False) -> Clip:
         """Step this scene in place and record every frame's transforms.

@@ -3,6 +3,7 @@
 //   gain    = min(|wind at the leaf's branch| / reference speed, max gain)  (CPU, per branch)
 //   angle_c = gain * amplitude_c * lerp(table[index_c], phase + offset_c)   (wrap-around)
 //   angle_R += spiral * angle_X
+//   angle_Y += -tilt s |s| / (1 + s^2),  s = (branch's wind in its frame / tilt speed) . rest normal
 //   M = [rot_b | pos_b] * [leaf_rot | leaf_offset] * R_Y(angle_X) R_X(angle_Y) R_Z(angle_R)
 // Included by leaf_capture.glsl: a transform feedback pass, once per leaf and
 // frame, whose output buffer the leaf draw (leaf.glsl) reads as its instance
@@ -16,11 +17,13 @@
 // as (integer, fraction) too, so float32 only ever holds fractions in [0, 2).
 uniform sampler2D u_bones;     // BranchTexture: 3 RGBA32F texels per branch, rows of world-from-branch
 uniform sampler2D u_noise;     // (length, n_tables) R32F noise tables, read with texelFetch only
-uniform sampler2D u_gain;      // BranchTexture: 1 R32F texel per branch, the wind gain
+uniform sampler2D u_gain;      // BranchTexture: 1 RGBA32F texel per branch: the wind gain, then the
+                               // branch's wind in its frame over the tilt speed
 uniform int u_phase_i;         // floor(t * rate) mod length
 uniform float u_phase_f;       // fract(t * rate)
 uniform vec3 u_amplitude;      // (W_X, W_Y, W_R), radians
 uniform float u_spiral;        // a in Eq. 9
+uniform float u_tilt;          // the blades' largest turn from the wind, radians (0: none)
 in int in_leaf_branch;         // terminal branch of the leaf
 in vec3 in_leaf_rot0;          // rows of the leaf's rest rotation in its branch frame
 in vec3 in_leaf_rot1;
@@ -43,13 +46,17 @@ float flutter_noise(int table, int offset_i, float offset_f) {
 }
 
 vec3 flutter_angles() {
-    float gain = branch_texel(u_gain, in_leaf_branch, 0, 1).r;
+    vec4 g = branch_texel(u_gain, in_leaf_branch, 0, 1);
+    float gain = g.r;
     vec3 ang;
     ang.x = flutter_noise(in_noise_index.x, in_noise_offset_i.x, in_noise_offset_f.x);
     ang.y = flutter_noise(in_noise_index.y, in_noise_offset_i.y, in_noise_offset_f.y);
     ang.z = flutter_noise(in_noise_index.z, in_noise_offset_i.z, in_noise_offset_f.z);
     ang *= gain * u_amplitude;
     ang.z += u_spiral * ang.x;             // Eqs. 9-10: spiral angle
+    // the blade's turn from the wind across it (its rest normal: the rest rotation's column Y)
+    float s = dot(g.gba, vec3(in_leaf_rot0.y, in_leaf_rot1.y, in_leaf_rot2.y));
+    ang.y -= u_tilt * (s * abs(s)) / (1.0 + s * s);
     return ang;
 }
 
