@@ -265,17 +265,14 @@ def test_tilt_turns_each_blade_downwind_and_saturates(small):
             assert turn.max() <= most + 1e-3 and np.percentile(turn[faced], 50) > 0.95 * most
 
 
-def test_tilt_defaults_follow_the_wind_model(small):
+def test_tilt_is_off_by_default_and_follows_the_parameter(small):
     import math
 
-    from treesway.leaves import ATMOSPHERIC_TILT_DEG
     from treesway.scene import Scene
     from treesway.wind import WindParams, named_wind
 
-    assert Scene(small, WindParams(speed=5.0)).leaves.tilt == 0.0  # the paper's wind: the paper's leaves
-    assert Scene(small, named_wind("fresh breeze")).leaves.tilt == math.radians(ATMOSPHERIC_TILT_DEG)
-    assert Scene(small, named_wind("fresh breeze", model="paper")).leaves.tilt == 0.0
-    assert Scene(small, named_wind("fresh breeze"), leaves=LeafParams(tilt_deg=0)).leaves.tilt == 0.0
+    assert LeafParams().tilt_deg == 0.0
+    assert Scene(small, named_wind("fresh breeze")).leaves.tilt == 0.0  # the paper's leaves in every wind
     assert Scene(small, WindParams(speed=5.0), leaves=LeafParams(tilt_deg=20)).leaves.tilt == math.radians(20)
 
 

@@ -22,8 +22,9 @@ reorientation, :attr:`LeafParams.tilt_deg`): ``theta_Y`` gains
 ``-T s |s| / (1 + s^2)``, ``s = (w . n) / tilt_speed`` the wind across the
 blade (``n`` its rest normal, ``w`` the wind at its branch) in units of the
 tilt speed, so the turn grows as the wind's pressure for a light wind and
-saturates at ``T`` in a strong one. Inside a gust every blade of a patch of
-crowns turns the same way at once, which is how a gust shows on foliage.
+saturates at ``T`` in a strong one (broad leaves reorient by tens of degrees
+in moderate winds before they roll up: Vogel 1989; Tadrist, Saudreau & de
+Langre 2014). Off by default: ``T = 0`` is the paper's leaves.
 """
 
 from __future__ import annotations
@@ -77,9 +78,7 @@ class LeafParams:
         max_gain: cap of the wind scaling. Default 2.5.
         tilt_deg: ``T``, the largest turn of a blade away from the wind that
             faces it (about its flap axis, added to ``theta_Y``), degrees,
-            0-90. Default None: 0 (the paper's leaves, pure noise) in the
-            paper's wind model, :data:`ATMOSPHERIC_TILT_DEG` in the
-            atmospheric one (see :meth:`tilt_for`).
+            0-90. Default 0: the paper's leaves, pure noise.
         tilt_speed: the wind speed across the blade at which it has turned by
             half of ``T``, m/s (> 0). Default 3.
     """
@@ -92,16 +91,8 @@ class LeafParams:
     rate_hz: float = 10.0
     reference_speed: float = 3.8
     max_gain: float = 2.5
-    tilt_deg: float | None = None
+    tilt_deg: float = 0.0
     tilt_speed: float = 3.0
-
-    def tilt_for(self, wind_model: str) -> float:
-        """``T`` in degrees for a wind of model ``wind_model`` (``"paper"`` or
-        ``"atmospheric"``): ``tilt_deg``, or when it is None the model's own
-        default (0 for the paper's wind: its leaves are exactly the paper's)."""
-        if self.tilt_deg is not None:
-            return float(self.tilt_deg)
-        return ATMOSPHERIC_TILT_DEG if wind_model == "atmospheric" else 0.0
 
     def validated(self) -> LeafParams:
         for nm in ("horizontal_deg", "vertical_deg", "petiole_deg"):
@@ -111,28 +102,18 @@ class LeafParams:
         validate.positive("leaf noise rate", self.rate_hz, "Hz")
         validate.positive("reference speed", self.reference_speed, "m/s")
         validate.non_negative("max gain", self.max_gain)
-        if self.tilt_deg is not None:
-            validate.number("leaf tilt", self.tilt_deg, min=0.0, max=90.0, unit="degrees")
+        validate.number("leaf tilt", self.tilt_deg, min=0.0, max=90.0, unit="degrees")
         validate.positive("leaf tilt speed", self.tilt_speed, "m/s")
         return self
-
-
-ATMOSPHERIC_TILT_DEG = 60.0
-"""``LeafParams.tilt_deg`` left unset, in the atmospheric wind model: a blade
-faced by a wind of ``tilt_speed`` turns 30 degrees from its rest, one faced
-by twice that 48 (broad leaves reorient by tens of degrees in moderate winds
-before they roll up; Vogel 1989, Tadrist, Saudreau & de Langre 2014). Chosen,
-not fitted: it is a look, not a measured band."""
 
 
 class LeafMotion:
     """Per-leaf noise, built once; :meth:`matrices` gives the transforms."""
 
-    def __init__(self, model: TreeModel, params: LeafParams | None = None, seed: int = 0,
-                 wind_model: str = "paper"):
+    def __init__(self, model: TreeModel, params: LeafParams | None = None, seed: int = 0):
         self.model = model
         self.params = (params or LeafParams()).validated()
-        self.tilt = math.radians(self.params.tilt_for(wind_model))
+        self.tilt = math.radians(self.params.tilt_deg)
         """``T`` in radians (0: no turn, the paper's leaves)."""
         rng = seeds.rng(seed, "leaves")
         self.noise = NoiseBank(model.n_leaf, 3, self.params.beta, self.params.rate_hz, rng,
@@ -305,8 +286,8 @@ def _tilt(tilt, q0, q1, q2, n0, n1, n2):
     ``theta_Y``: ``-T s |s| / (1 + s^2)``, ``s = q . n`` the wind across the
     blade over the tilt speed (``q`` its branch's, :func:`branch_across`; ``n``
     its rest normal in the branch's frame). ``R_X(theta)`` moves the blade
-    toward ``-Y`` for ``theta > 0``, so the sign turns it downwind. Exactly 0
-    when ``tilt`` is 0."""
+    toward ``-Y`` for ``theta > 0``, so the sign turns it downwind. (The
+    kernels skip it when ``tilt`` is 0: the paper's leaves, bit for bit.)"""
     s = q0 * n0 + q1 * n1 + q2 * n2
     return -tilt * (s * abs(s)) / (1.0 + s * s)
 
@@ -488,13 +469,15 @@ def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, tilt, across, rest, c0, k0, 
     q0 = across[b, 0]
     q1 = across[b, 1]
     q2 = across[b, 2]
+    tilted = tilt > 0.0
     u0 = np.uint64(k0)
     for j in range(np.uint64(k1 - k0)):
         k = u0 + j
         i = c0 + k
         tx = gx * n0[k]
-        ty = gy * n1[k] + _tilt(tilt, q0, q1, q2, np.float64(rest[4, i]), np.float64(rest[7, i]),
-                                np.float64(rest[10, i]))
+        ty = gy * n1[k]
+        if tilted:
+            ty += _tilt(tilt, q0, q1, q2, np.float64(rest[4, i]), np.float64(rest[7, i]), np.float64(rest[10, i]))
         tr = gr * n2[k] + spiral * tx
         if any_angle:
             sx, cx = _sincos_any(tx)
@@ -662,9 +645,10 @@ def _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, g
         g = gain[b]
         # as _leaf_chunk and _run: the gain times the amplitude, times the noise
         tx = (g * amplitude[0]) * _noise(shifted, sample[0, i], rest[0, i], phase)
-        ty = (g * amplitude[1]) * _noise(shifted, sample[1, i], rest[1, i], phase) + _tilt(
-            tilt, across[b, 0], across[b, 1], across[b, 2], np.float64(rest[4, i]), np.float64(rest[7, i]),
-            np.float64(rest[10, i]))
+        ty = (g * amplitude[1]) * _noise(shifted, sample[1, i], rest[1, i], phase)
+        if tilt > 0.0:
+            ty += _tilt(tilt, across[b, 0], across[b, 1], across[b, 2], np.float64(rest[4, i]),
+                        np.float64(rest[7, i]), np.float64(rest[10, i]))
         tr = (g * amplitude[2]) * _noise(shifted, sample[2, i], rest[2, i], phase) + spiral * tx
         out[i, 0] = tx
         out[i, 1] = ty

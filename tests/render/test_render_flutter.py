@@ -64,14 +64,13 @@ def test_shader_flutter_matches_cpu_paper_subset(ctx):
 
 
 def test_shader_turns_the_blades_from_the_wind_as_the_cpu(ctx):
-    """The atmospheric wind's default tilt (the blades turned from the wind
-    across them) is drawn as the CPU computes it, and it really turns them."""
+    """A tilt (the blades turned from the wind across them) is drawn as the
+    CPU computes it, and it really turns them."""
     from treesway.leaves import LeafParams
     from treesway.render.flutter import capture_leaf_matrices
     from treesway.wind import named_wind
 
-    scene = Scene.from_preset("small", wind=named_wind("strong breeze"), seed=2)
-    assert scene.leaves.tilt > 0
+    scene = Scene.from_preset("small", wind=named_wind("strong breeze"), seed=2, leaves=LeafParams(tilt_deg=60))
     flat = Scene.from_preset("small", wind=named_wind("strong breeze"), seed=2, leaves=LeafParams(tilt_deg=0))
     for t in (0.7, 1.9):
         _advance(scene, t)

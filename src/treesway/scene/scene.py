@@ -265,7 +265,7 @@ class Scene:
         self._wind = self._field(wp)
         self._full: State | None = None
         self._install(dynamics, state, motion_lod, lod_levels)
-        self.leaves = LeafMotion(model, leaves, seed=self.seed, wind_model=wp.model)
+        self.leaves = LeafMotion(model, leaves, seed=self.seed)
         self.camera: str | None = None
         self._leaf_buf: F32 | None = None  # (n_leaf, 4, 4), made at the first leaf_matrices (64 bytes a leaf)
         self._leaf_key: tuple | None = None
