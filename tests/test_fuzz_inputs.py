@@ -248,10 +248,11 @@ COMMON = ["--seed", "--wind-speed", "--wind-dir", "--turbulence", "--gust", "--g
 OPTIONS = {
     "info": ["--preset", "--planes-per-cluster"],
     "simulate": ["--seconds", "--dt", "--warmup", "--method", "--threads", *COMMON],
-    "render": ["--seconds", "--fps", "--warmup", "--size", "--camera", "--samples", "--compare", "--method", *COMMON],
-    "view": ["--size", "--camera", "--samples", "--method", *COMMON],
+    "render": ["--seconds", "--fps", "--warmup", "--size", "--camera", "--samples", "--compare", "--method",
+               "--leaf-tilt", *COMMON],
+    "view": ["--size", "--camera", "--samples", "--method", "--leaf-tilt", *COMMON],
     "export": ["--seconds", "--fps", "--warmup", "--loop-fade", "--flutter-targets", "--tube-sides", "--method",
-               *COMMON],
+               "--leaf-tilt", *COMMON],
     "analyze": ["--seconds", "--warmup", "--seeds", "--dt", "--planes-per-cluster", "--preset", "--wind-speed",
                 "--turbulence", "--beta"],
 }
@@ -288,7 +289,7 @@ VALID = {  # values each option accepts, so that many examples get through and r
     "--gust": _num(0, 1), "--gust-dir": _num(0, 90), "--beta": _num(0, 6),
     "--planes-per-cluster": st.integers(1, 30).map(str), "--preset": st.sampled_from(["small", "small-leafless"]),
     "--flutter-targets": st.integers(0, 32).map(str), "--tube-sides": st.integers(3, 64).map(str),
-    "--threads": st.integers(1, 2).map(str),
+    "--threads": st.integers(1, 2).map(str), "--leaf-tilt": _num(0, 90),
 }
 
 

@@ -446,14 +446,15 @@ def _noise(shifted, sample, frac, phase):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, tilt, across, rest, c0, k0, k1, rot, pos, b,
+def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, t1, rest, c0, k0, k1, rot, pos, b,
          e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11):
     """Rows 0-2 of leaves ``k0 <= k < k1`` of a block (columns ``c0 + k`` of
     the per-leaf rows) on branch ``b``, into ``e0..e11``:
     ``[rot | pos][b] @ [leaf_rot | leaf_offset] @ R_Y(tx) R_X(ty) R_Z(tr)``,
     the angles ``gain amplitude noise`` (plus the spiral term, and the
-    blade's turn from the wind, ``across[b]``, on ``ty``). (At most 30
-    arguments: CPython passes more as a tuple, which numba cannot inline.)"""
+    blade's turn from the wind ``t1`` on ``ty``: 0 without a tilt). (Fewer
+    than 30 arguments: CPython passes more as a tuple, which numba cannot
+    inline.)"""
     r00 = rot[b, 0, 0]
     r01 = rot[b, 0, 1]
     r02 = rot[b, 0, 2]
@@ -466,18 +467,12 @@ def _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, tilt, across, rest, c0, k0, 
     p0 = pos[b, 0]
     p1 = pos[b, 1]
     p2 = pos[b, 2]
-    q0 = across[b, 0]
-    q1 = across[b, 1]
-    q2 = across[b, 2]
-    tilted = tilt > 0.0
     u0 = np.uint64(k0)
     for j in range(np.uint64(k1 - k0)):
         k = u0 + j
         i = c0 + k
         tx = gx * n0[k]
-        ty = gy * n1[k]
-        if tilted:
-            ty += _tilt(tilt, q0, q1, q2, np.float64(rest[4, i]), np.float64(rest[7, i]), np.float64(rest[10, i]))
+        ty = gy * n1[k] + t1[k]
         tr = gr * n2[k] + spiral * tx
         if any_angle:
             sx, cx = _sincos_any(tx)
@@ -540,6 +535,7 @@ def _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, ti
     n0 = numba.carray(_scratch(), (_SCRATCH,))
     n1 = numba.carray(_scratch(), (_SCRATCH,))
     n2 = numba.carray(_scratch(), (_SCRATCH,))
+    t1 = numba.carray(_scratch(), (_SCRATCH,))
     e0 = numba.carray(_scratch32(), (_SCRATCH,))
     e1 = numba.carray(_scratch32(), (_SCRATCH,))
     e2 = numba.carray(_scratch32(), (_SCRATCH,))
@@ -568,6 +564,18 @@ def _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, ti
             n0[k] = 0.0
             n1[k] = 0.0
             n2[k] = 0.0
+        if tilt > 0.0:  # each blade's turn from the wind across it (its run's branch)
+            for r in range(block_run[blk], block_run[blk + 1]):
+                b = run_branch[r]
+                for k in range(run_start[r] - i0, run_start[r + 1] - i0):
+                    i = c0 + np.uint64(k)
+                    t1[k] = _tilt(tilt, across[b, 0], across[b, 1], across[b, 2], np.float64(rest[4, i]),
+                                  np.float64(rest[7, i]), np.float64(rest[10, i]))
+            for k in range(n, n + 4):
+                t1[k] = 0.0
+        else:
+            for k in range(n + 4):
+                t1[k] = 0.0
         for r in range(block_run[blk], block_run[blk + 1]):
             b = run_branch[r]
             g = gain[b]
@@ -578,7 +586,7 @@ def _leaf_chunk(chunk, shifted, phase, sample, rest, amplitude, spiral, gain, ti
             k1 = k0 + ((run_start[r + 1] - run_start[r] + 3) & ~3)  # whole groups of 4: the next run
             # writes over the extra ones
             any_angle = abs(gx) > _PLAIN or abs(gy) + tilt > _PLAIN or abs(gr) + abs(spiral * gx) > _PLAIN
-            _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, tilt, across, rest, c0, k0, k1, rot, pos, b,
+            _run(any_angle, n0, n1, n2, gx, gy, gr, spiral, t1, rest, c0, k0, k1, rot, pos, b,
                  e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
         n4 = n & ~3
         if stream:

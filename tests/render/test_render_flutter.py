@@ -200,3 +200,29 @@ def test_cpu_leaves_option(tmp_path, ctx):
         outs[flag] = np.asarray(Image.open(out)).astype(int)
     a, b = outs.values()
     assert (np.abs(a - b).sum(axis=2) > 30).mean() < 1e-3
+
+
+def test_leaf_tilt_flag_reaches_the_drawn_leaves(tmp_path, ctx, monkeypatch):
+    """``render --leaf-tilt`` draws the blades turned (the scenes it builds
+    carry the LeafParams), and a picture with it differs from one without."""
+    from PIL import Image
+
+    from treesway.cli.main import main
+    from treesway.render import headless
+
+    built = []
+    real = headless.render_scenes
+
+    def spy(out, scenes, settings=None, ctx=None):
+        built.extend(s.leaves.tilt for s in scenes)
+        return real(out, scenes, settings, ctx=ctx)
+
+    monkeypatch.setattr(headless, "render_scenes", spy)
+    pics = []
+    for flags in ((), ("--leaf-tilt", "60")):
+        out = tmp_path / f"t{len(pics)}.png"
+        assert main(["render", "--preset", "small", "--wind", "strong-breeze", "--size", "160x96", "--warmup", "1",
+                     "--camera", "close", "--quiet", *flags, "-o", str(out)]) == 0
+        pics.append(np.asarray(Image.open(out).convert("RGB"), np.float64))
+    assert built == [0.0, pytest.approx(np.radians(60))]
+    assert np.abs(pics[0] - pics[1]).mean() > 0.5

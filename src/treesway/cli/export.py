@@ -63,6 +63,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         f"90 = +Z; a clip per wind and direction (default {DEFAULT_WIND_DIRS})")
     g = p.add_argument_group("glTF")
     g.add_argument("--no-leaves", action="store_true", help="leave the leaves out of the .glb")
+    options.add_leaf_tilt_option(g)
     g.add_argument("--flutter-targets", default=None, metavar="K",
                    help=f"morph targets per leaf cluster for the leaf flutter, 0 for rigid leaves "
                         f"(default {DEFAULT_FLUTTER_TARGETS}; 0 with --target godot)")
@@ -141,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
         raise validate.ParameterError(f"--fps: got {args.fps!r}, expected at most 1000 frames/s")
     warmup = validate.duration("--warmup", args.warmup, positive=False)
     fade = validate.duration("--loop-fade", args.loop_fade)
+    options.leaf_params_from_args(args)  # --leaf-tilt, checked before any work
     if seconds * fps < 1:
         raise validate.ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame interval at "
                                       f"--fps {fps:g} ({1 / fps:.4g} s)")
@@ -198,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
     gopt_model = gopt.for_model(model)
     if ext in (".glb", ".vat", ".usda", ".usdc", ".usdz", "/") and not (ext == ".glb" and gopt_model.rig == "nodes"):
         check_joint_budget(model, gopt_model.joints, name="--max-joints")  # before the scene is built
-    scene = Scene(model, wind, dyn, seed=seed)
+    scene = Scene(model, wind, dyn, seed=seed, leaves=options.leaf_params_from_args(args))
 
     def check(ep) -> None:  # the command line's own checks, named by its flags, before anything is made
         if limit is None:
@@ -369,7 +371,7 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
                      wind_overrides=overrides, seconds=seconds, fps=fps, warmup_s=warmup, loop_fade_s=fade,
                      gltf_options=gopt, progress=progress, memory_limit_gib=limit, check=check, on_clip=on_clip,
                      max_joints_name="--max-joints", path_name="-o", winds_name="--winds",
-                     directions_name="--wind-dirs")
+                     directions_name="--wind-dirs", leaf_params=options.leaf_params_from_args(args))
     wall = time.perf_counter() - t0
     size = res.size_bytes
     human = f"{size / 1e6:.2f} MB" if size >= 1e5 else f"{size / 1e3:.1f} kB"

@@ -383,10 +383,30 @@ def add_picture_options(p: argparse.ArgumentParser) -> None:
                         "leaves as leaf-cluster cards (default 40)")
     g.add_argument("--no-lod", action="store_true",
                    help="draw and step every tree in full detail, however far (not with --motion-lod)")
+    add_leaf_tilt_option(g)
+
+
+def add_leaf_tilt_option(g) -> None:
+    g.add_argument("--leaf-tilt", default=None, metavar="DEG",
+                   help="the largest turn of a leaf blade away from the wind across it, degrees 0-90 "
+                        "(LeafParams.tilt_deg: half of it where that wind is 3 m/s; near trees only, the "
+                        "leaf-cluster cards of far ones do not turn) (default 0, the paper's leaves)")
+
+
+def leaf_params_from_args(args):
+    """The LeafParams of --leaf-tilt (None: the defaults)."""
+    from treesway import validate
+    from treesway.leaves import LeafParams
+
+    if getattr(args, "leaf_tilt", None) is None:
+        return None
+    deg = validate.number("--leaf-tilt", typed(args.leaf_tilt), min=0.0, max=90.0, unit="degrees", text=True)
+    return LeafParams(tilt_deg=deg)
 
 
 def picture_options(args) -> dict:
-    """``shadows`` and ``lod_distance`` from --shadows, --lod-distance and --no-lod (checked)."""
+    """``shadows``, ``lod_distance`` and ``leaf_params`` from --shadows,
+    --lod-distance, --no-lod and --leaf-tilt (checked)."""
     from treesway import validate
     from treesway.render.lod import LOD_DISTANCE_M
 
@@ -394,10 +414,10 @@ def picture_options(args) -> dict:
     if args.no_lod:
         if args.lod_distance is not None:
             raise validate.ParameterError("--no-lod: cannot be combined with --lod-distance")
-        return {"shadows": shadows, "lod_distance": None}
+        return {"shadows": shadows, "lod_distance": None, "leaf_params": leaf_params_from_args(args)}
     dist = LOD_DISTANCE_M if args.lod_distance is None else validate.number(
         "--lod-distance", typed(args.lod_distance), min=0.0, min_inclusive=False, max=1e5, unit="m", text=True)
-    return {"shadows": shadows, "lod_distance": dist}
+    return {"shadows": shadows, "lod_distance": dist, "leaf_params": leaf_params_from_args(args)}
 
 
 SAMPLE_COUNTS = (0, 1, 2, 4, 8, 16)

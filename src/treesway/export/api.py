@@ -271,7 +271,7 @@ def save_winds(model, path: str | os.PathLike, winds, directions=(0.0,), *, dyna
                memory_limit_gib: float | None = None, check: Callable[[ExportPlan], None] | None = None,
                on_clip: Callable[[int, object], None] | None = None, max_joints_name: str = "max_joints",
                path_name: str = "path", winds_name: str = "winds",
-               directions_name: str = "directions") -> ExportResult:
+               directions_name: str = "directions", leaf_params=None) -> ExportResult:
     """A wind set in one .glb: one rig, one looping animation per wind and
     direction (:mod:`treesway.export.winds`).
 
@@ -294,6 +294,8 @@ def save_winds(model, path: str | os.PathLike, winds, directions=(0.0,), *, dyna
         dynamics: a :class:`~treesway.dynamics.DynamicsParams`. Default None:
             the default dynamics.
         seed: seed of the wind and every noise, the same for every clip.
+        leaf_params: the leaves' :class:`~treesway.leaves.LeafParams` in
+            every clip. Default None: the defaults.
         wind_overrides: WindParams fields (other than speed and direction)
             set on top of every named wind. Default None.
         seconds: clip length, s (> 0), the same for every clip. Default 10.
@@ -357,7 +359,8 @@ def save_winds(model, path: str | os.PathLike, winds, directions=(0.0,), *, dyna
     check_target(gopt.target, ext, gopt.compress)
     check_output_path(ep.path, name=path_name)  # create the folder, prove a file can be made there: before the bake
     motions = bake_winds(model, clips, seconds, fps, dynamics=dynamics, seed=seed, warmup_s=warmup_s,
-                         loop_fade_s=loop_fade_s, leaves=leaves, progress=progress, on_clip=on_clip)
+                         loop_fade_s=loop_fade_s, leaves=leaves, progress=progress, on_clip=on_clip,
+                         leaf_params=leaf_params)
     from treesway.fileio import atomic_write_bytes
 
     from .glb import wind_set_glb_bytes

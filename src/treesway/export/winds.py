@@ -156,10 +156,10 @@ def wind_set(winds: Sequence[str], directions: Sequence[float] = (0.0,), overrid
 
 def bake_winds(model, clips: Sequence[WindClip], seconds: float, fps: float, *, dynamics=None, seed: int = 0,
                warmup_s: float = 5.0, loop_fade_s: float = 1.0, leaves: bool = True, progress: bool = False,
-               on_clip: Callable[[int, WindClip], None] | None = None) -> list[BakedMotion]:
+               on_clip: Callable[[int, WindClip], None] | None = None, leaf_params=None) -> list[BakedMotion]:
     """One looping clip per wind of ``clips``: a fresh
     :class:`~treesway.scene.Scene` of ``model`` in that wind (the same
-    dynamics and seed for every clip), warmed up and baked with
+    dynamics, leaf parameters ``leaf_params`` and seed for every clip), warmed up and baked with
     ``loop=True`` (:func:`treesway.export.motion.bake`: the end cross-faded
     into the start over ``loop_fade_s``). ``on_clip(i, clip)``: called before
     clip ``i`` is baked."""
@@ -171,7 +171,7 @@ def bake_winds(model, clips: Sequence[WindClip], seconds: float, fps: float, *, 
     for i, clip in enumerate(clips):
         if on_clip is not None:
             on_clip(i, clip)
-        scene = Scene(model, clip.params, dynamics, seed=seed)
+        scene = Scene(model, clip.params, dynamics, leaves=leaf_params, seed=seed)
         out.append(bake(scene, seconds, fps, warmup_s=warmup_s, loop=True, loop_fade_s=loop_fade_s, leaves=leaves,
                         progress=progress))
     return out

@@ -75,6 +75,9 @@ class RenderSettings:
             (:meth:`~treesway.scene.Scene.set_motion_lod`, which stays after
             the render; a scene's own reduced trees stay reduced). 0 leaves
             the scenes as they are. Default 0 (``treesway render``: 2).
+        leaf_params: the leaves' flutter of the scenes :func:`render_video`
+            builds (:class:`~treesway.leaves.LeafParams`; ``render_scenes``
+            draws its scenes' own). Default None: ``LeafParams()``.
     """
 
     seconds: float = 10.0
@@ -92,6 +95,7 @@ class RenderSettings:
     shadows: bool = True
     lod_distance: float | None = LOD_DISTANCE_M
     motion_lod: int = 0
+    leaf_params: Any = None
 
 
 def parse_size(text: object) -> tuple[int, int]:
@@ -107,15 +111,17 @@ def parse_size(text: object) -> tuple[int, int]:
 
 
 def build_scenes(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, seed: int,
-                 compare: str | None, leaves: bool = True, motion_lod: Any = None, lod_levels: int = 2):
+                 compare: str | None, leaves: bool = True, motion_lod: Any = None, lod_levels: int = 2,
+                 leaf_params: Any = None):
     """The scene(s) of a render and their captions (``motion_lod``,
     ``lod_levels``: the trees that step reduced skeletons, as
-    :class:`~treesway.scene.Scene` takes them)."""
+    :class:`~treesway.scene.Scene` takes them; ``leaf_params``: its
+    ``leaves``)."""
     from functools import partial
 
     from treesway.scene import Scene
 
-    make = partial(Scene, motion_lod=motion_lod, lod_levels=max(1, lod_levels))
+    make = partial(Scene, motion_lod=motion_lod, lod_levels=max(1, lod_levels), leaves=leaf_params)
 
     if compare is None:
         m = model if leaves else without_leaves(model)
@@ -170,7 +176,8 @@ def render_video(out: Path | str, model: TreeModel, wind: WindParams, dynamics: 
     output_kind(out)
     check_writable(out)
     marks = motion_lod if st.motion_lod > 0 else None
-    scenes, captions = build_scenes(model, wind, dynamics, seed, st.compare, st.leaves, marks, st.motion_lod)
+    scenes, captions = build_scenes(model, wind, dynamics, seed, st.compare, st.leaves, marks, st.motion_lod,
+                                    st.leaf_params)
     return render_scenes(out, scenes, replace(st, captions=list(st.captions or captions)), ctx=ctx)
 
 

@@ -79,7 +79,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                size: tuple[int, int] = (1280, 720), camera: str = "front", samples: int = 0,
                leaves: bool = True, arrow: bool = True, screenshot_dir: Path = Path("."),
                cpu_leaves: bool = False, shadows: bool = True, lod_distance: float | None = 40.0,
-               pull_log: Path | None = None, motion_lod: int = 2, lod_marks: Any = None) -> int:
+               pull_log: Path | None = None, motion_lod: int = 2, lod_marks: Any = None,
+               leaf_params: Any = None) -> int:
     """Open the viewer window; returns an exit code when it closes. With
     ``pull_log``, every frame after the first pull is written there when the
     window closes, one JSON object a line: ``t`` (s), ``branch``, ``held``,
@@ -88,7 +89,9 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
     ``motion_lod``: twig generations the trees beyond ``lod_distance`` drop
     from their motion (reduced skeletons, chosen again when the camera has
     rested for :data:`MOTION_LOD_REST_S` after a move; 0: none), and the
-    trees of ``lod_marks`` (a scene file's ``lod`` marks) always."""
+    trees of ``lod_marks`` (a scene file's ``lod`` marks) always.
+    ``leaf_params``: the leaves' :class:`~treesway.leaves.LeafParams`
+    (None: the defaults)."""
     import moderngl_window as mglw
 
     from treesway.scene import Scene
@@ -146,8 +149,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             by the camera now (one simulator built, not two)."""
             m = model if self.leafy else leafless_model
             marks = self._lod_marks()
-            return Scene(m, self.wind_params, self.dyn, seed=seed, state=state, motion_lod=marks,
-                         lod_levels=max(1, motion_lod))
+            return Scene(m, self.wind_params, self.dyn, leaves=leaf_params, seed=seed, state=state,
+                         motion_lod=marks, lod_levels=max(1, motion_lod))
 
         def _lod_marks(self):
             """The trees to step reduced: a scene file's marked ones and those
