@@ -238,3 +238,108 @@ class _no_raise:
 
     def __exit__(self, *exc):
         return False
+
+
+# ---------------------------------------------------------------------------
+# spatial tiles (--tiles): a forest whose crowns interlock, over several tasks
+# ---------------------------------------------------------------------------
+
+
+def _touching(a, n: int, step: float, x0: float = 0.0):
+    """``n`` copies of ``a`` in a row along X, ``step`` m apart, from ``x0``."""
+    return np.array([[x0 + k * step, 0.0, 0.0] for k in range(n)])
+
+
+def test_tile_split_gives_each_tree_one_tile_and_its_neighbours_as_halo():
+    from treesway.export.distributed import tile_split, touching_pairs
+
+    a = preset("small", seed=0)
+    grid = np.array([[1.0 * (k % 6), 0.0, 1.0 * (k // 6)] for k in range(24)])  # 6 x 4, crowns interlock
+    m = forest([a] * 24, grid)
+    pairs = touching_pairs(m)
+    assert len(pairs) > 24
+    nb = {k: set() for k in range(m.n_tree)}
+    for i, j in pairs.tolist():
+        nb[i].add(j)
+        nb[j].add(i)
+    for n_tiles in (1, 2, 3, 4, 7):
+        for halo in (0, 1, 2):
+            cut = tile_split(m, n_tiles, halo)
+            own = sorted(k for t in cut for k in t.own)
+            assert own == list(range(24)) and len(cut) == min(n_tiles, 12)
+            assert all(len(t.own) >= 2 for t in cut)
+            for t in cut:
+                ring, seen = set(t.own), set(t.own)
+                for _ in range(halo):
+                    ring = {w for v in ring for w in nb[v]} - seen
+                    seen |= ring
+                assert t.halo == sorted(seen - set(t.own))
+            sizes = [len(t.own) for t in cut]  # equal trees: equal shares within one tree a cut
+            assert max(sizes) - min(sizes) <= max(2, len(cut) // 2)
+    assert tile_split(m, 4, 1, collisions=False)[0].halo == []  # no contact: trees never act on each other
+    assert tile_split(m, 3, 1) == tile_split(m, 3, 1)  # the same cut every time
+
+
+def test_tiles_that_no_crown_crosses_bake_exactly():
+    """Two stands 60 m apart, each of crowns that touch: two tiles are the two
+    stands, and the bake is the single-process bake bit for bit."""
+    a = preset("small", seed=0)
+    m = forest([a] * 6, np.concatenate([_touching(a, 3, 1.0), _touching(a, 3, 1.0, x0=60.0)]))
+    assert interaction_groups(m) == [[0, 1, 2], [3, 4, 5]]
+    ref = bake(Scene(m, seed=2), SECONDS, FPS, warmup_s=WARMUP)
+    got, info = distributed_bake(Scene(m, seed=2), plan(SECONDS, FPS, warmup_s=WARMUP), None, tiles=2)
+    assert info["tiles"] == 2 and info["halo_trees"] == 0
+    np.testing.assert_array_equal(got.local_quat, ref.local_quat)
+    np.testing.assert_array_equal(got.leaf_angles, ref.leaf_angles)
+
+
+def test_tiles_across_touching_crowns_differ_at_the_edge_and_a_whole_halo_is_exact():
+    """A row of touching crowns cut in two: without a halo the trees at the
+    cut move differently from the whole forest (their neighbours across it
+    are missing), every tree is still recorded once, and a halo deep enough
+    to hold the whole row gives the bake bit for bit."""
+    from treesway.export.distributed import crown_discs
+    from treesway.wind import named_wind
+
+    a = preset("small", seed=0)
+    # crowns 0.6 disc radii apart, turned, so that twigs meet
+    m = forest([a] * 6, _touching(a, 6, 0.6 * crown_discs(a)[1][0]), yaw=np.arange(6.0))
+    assert interaction_groups(m) == [list(range(6))]
+    wind = named_wind("strong gale")
+    pl = plan(2.0, FPS, warmup_s=WARMUP)
+    scene = Scene(m, wind, seed=5)
+    ref = bake(scene, 2.0, FPS, warmup_s=WARMUP)
+    assert scene.sim.contacts.n_contacts_between is not None and scene.sim.contacts.total_contacts > 0
+    whole, info = distributed_bake(Scene(m, wind, seed=5), pl, None, tiles=2, halo=8)
+    assert info["halo_trees"] == 6
+    np.testing.assert_array_equal(whole.local_quat, ref.local_quat)
+    near, info = distributed_bake(Scene(m, wind, seed=5), pl, None, tiles=2, halo=0)
+    assert info["tiles"] == 2 and info["halo_trees"] == 0
+    d = np.linalg.norm(near.world()[2] - ref.world()[2], axis=2).max(0)  # each branch's largest tip error, m
+    tree = np.asarray(m.branch_tree)
+    assert np.isfinite(d).all() and d.max() < 0.3  # centimetres, not a tree torn apart
+    assert d[np.isin(tree, [2, 3])].max() > 1e-4  # the cut is felt at the edge
+
+
+def test_tiles_flag_checks(tmp_path, capsys):
+    for args, frag in ((["--tiles", "2"], "--tiles: splits a distributed bake"),
+                       (["--workers", "1", "--tiles", "0"], "--tiles: got 0, expected an integer >= 1"),
+                       (["--workers", "1", "--tiles", "2", "--tile-halo", "9"],
+                        "--tile-halo: got 9, expected an integer <= 8"),
+                       (["--tile-halo", "2"], "--tile-halo: applies with --tiles")):
+        assert main(["export", "--preset", "small", *args, "-o", str(tmp_path / "x.glb")]) == 2
+        assert frag in capsys.readouterr().err
+    pytest.importorskip("distributed")
+    assert main(["export", "--forest", "4", "--preset", "small", "--workers", "1", "--tiles", "2",
+                 "-o", str(tmp_path / "f") + "/"]) == 2
+    assert "--tiles: applies to a bake into one file" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_tiles_on_the_cluster_write_the_file(cluster, tmp_path, capsys):
+    """export --workers 2 --tiles 2 bakes on the cluster and says how it was cut."""
+    args = ["export", "--forest", "4", "--preset", "small", "--seconds", "1", "--warmup", "0.5", "--quiet"]
+    assert main(args + ["--workers", "2", "--tiles", "2", "-o", str(tmp_path / "t.glb")]) == 0
+    assert "in 2 tiles (0 halo trees simulated twice)" in capsys.readouterr().out
+    assert main(args + ["-o", str(tmp_path / "one.glb")]) == 0
+    assert (tmp_path / "t.glb").read_bytes() == (tmp_path / "one.glb").read_bytes()  # these crowns do not touch

@@ -106,6 +106,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "trees for the whole clip; the result is the same as without")
     d.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="bake on the existing Dask cluster whose scheduler is at ADDRESS (e.g. tcp://host:8786)")
+    g.add_argument("--tiles", default=None, metavar="N",
+                   help="with --workers or --scheduler: cut the forest into N spatial tiles of about equal work, "
+                        "one task each, each also simulating the trees whose crowns can touch its own (a halo, "
+                        "--tile-halo rings): a dense forest with contact spreads over the workers, and contact "
+                        "across a tile's edge is approximate (default: the groups of trees that cannot touch, "
+                        "exact)")
+    g.add_argument("--tile-halo", default="1", metavar="RINGS",
+                   help="rings of neighbouring trees each tile simulates beside its own, 0-8 (default 1)")
     p.add_argument("--memory-limit", default=None, metavar="GIB",
                    help="the most memory the recorded motion may take, GiB: a longer run is refused before it "
                         "starts (default 4, see docs/guarantees.md; a forest of a hundred trees for 10 s needs "
@@ -189,6 +197,16 @@ def run(args: argparse.Namespace) -> int:
             check_workers(workers, name="--workers")
 
         need_distributed("--scheduler" if args.scheduler is not None else "--workers")
+    tiles = None
+    if args.tiles is not None:
+        from treesway.export.api import check_tiles, is_sharded
+
+        distributed = workers is not None or args.scheduler is not None
+        tiles, halo = check_tiles(validate.integer("--tiles", args.tiles, min=1, max=4096, text=True),
+                                  validate.integer("--tile-halo", args.tile_halo, min=0, max=8, text=True),
+                                  distributed, is_sharded(ext, distributed), "--tiles", "--tile-halo")
+    elif args.tile_halo != "1":
+        raise validate.ParameterError("--tile-halo: applies with --tiles")
     limit = None if args.memory_limit is None else validate.memory_limit_gib("--memory-limit", args.memory_limit,
                                                                              text=True)
     if args.winds is not None or args.wind_dirs is not None:
@@ -224,7 +242,8 @@ def run(args: argparse.Namespace) -> int:
                    gltf_options=gopt, leaf_angles=args.leaf_angles, progress=not args.quiet,
                    memory_limit_gib=limit,
                    workers=workers, scheduler=args.scheduler, check=check, max_joints_name="--max-joints",
-                   path_name="-o", workers_name="--workers", scheduler_name="--scheduler")
+                   path_name="-o", workers_name="--workers", scheduler_name="--scheduler",
+                   tiles=tiles, tile_halo=halo if tiles is not None else 1, tiles_name="--tiles")
     except DistributedBakeError as e:
         print(f"treesway export: error: {validate.printable(e)}", file=sys.stderr)
         return 3
@@ -246,9 +265,14 @@ def run(args: argparse.Namespace) -> int:
         idle = (" (fewer tasks than workers: branch contact keeps trees that can touch in one task; "
                 "--collisions off bakes each tree on its own)" if n_workers and ran["tasks"] < n_workers else "")
         where = f"on {n_workers} Dask worker{s(n_workers)}" if n_workers else "in this process"
-        print(f"  baked {where}: {model.n_tree} trees in "
-              f"{ran['groups']} group{s(ran['groups'])} that cannot touch (largest {ran['largest_group']}), "
-              f"{ran['tasks']} task{s(ran['tasks'])}, {ran['worker_s']:.1f} s of worker time{idle}")
+        if "tiles" in ran:
+            print(f"  baked {where}: {model.n_tree} trees in {ran['tiles']} tile{s(ran['tiles'])} "
+                  f"({ran['halo_trees']} halo tree{s(ran['halo_trees'])} simulated twice), "
+                  f"{ran['worker_s']:.1f} s of worker time")
+        else:
+            print(f"  baked {where}: {model.n_tree} trees in "
+                  f"{ran['groups']} group{s(ran['groups'])} that cannot touch (largest {ran['largest_group']}), "
+                  f"{ran['tasks']} task{s(ran['tasks'])}, {ran['worker_s']:.1f} s of worker time{idle}")
     if res.index is not None and ran is not None:
         idx = res.index
         if res.format == "/":

@@ -119,6 +119,21 @@ def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0,
     return ExportPlan(path=p, ext=ext, options=gopt, bake=pl, n_leaf=n_leaf, series_bytes=float(series))
 
 
+def check_tiles(tiles, halo, distributed: bool, sharded: bool, name: str = "tiles",
+                halo_name: str = "tile_halo") -> tuple[int, int]:
+    """``tiles`` (1-4096) and ``halo`` (0-8) checked, and that they apply:
+    to a distributed bake into one file. ParameterError otherwise."""
+    n = validate.integer(name, tiles, min=1, max=4096)
+    h = validate.integer(halo_name, halo, min=0, max=8)
+    if not distributed:
+        raise ParameterError(f"{name}: splits a distributed bake (with workers or a scheduler); a bake in this "
+                             "process simulates the whole forest at once, exactly")
+    if sharded:
+        raise ParameterError(f"{name}: applies to a bake into one file (.glb, .usdz, .vat/, ...), not to a folder "
+                             "of .glb files or a cluster's .usda/.usdc tree layers")
+    return n, h
+
+
 def is_sharded(ext: str, distributed: bool) -> bool:
     """Whether the bake's tasks write the output themselves: ``NAME/``, and
     ``.usda``/``.usdc`` baked on a cluster (:mod:`treesway.export.shards`)."""
@@ -130,7 +145,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
          leaf_angles: bool = False, progress: bool = False, memory_limit_gib: float | None = None,
          workers: int | None = None, scheduler: str | None = None,
          check: Callable[[ExportPlan], None] | None = None, max_joints_name: str = "max_joints",
-         path_name: str = "path", workers_name: str = "workers", scheduler_name: str = "scheduler") -> ExportResult:
+         path_name: str = "path", workers_name: str = "workers", scheduler_name: str = "scheduler",
+         tiles: int | None = None, tile_halo: int = 1, tiles_name: str = "tiles") -> ExportResult:
     """Bake ``seconds`` of ``scene`` and write it to ``path`` in one call.
 
     The same as ``treesway export``: :func:`plan_export`, then
@@ -169,6 +185,15 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         scheduler: bake on the existing Dask cluster whose scheduler is at
             this address, ``[SCHEME://]HOST:PORT`` (``tcp://host:8786``; a
             malformed one is refused before any connection). Default None.
+        tiles: with ``workers`` or ``scheduler``, cut the forest into this
+            many spatial tiles, one task each, each simulating its own trees
+            and ``tile_halo`` rings of the trees whose crowns can touch them
+            (:func:`treesway.export.distributed.tile_split`): a dense forest
+            with contact spreads over the workers, and contact across a
+            tile's edge is approximate (docs/distributed.md). Not for
+            ``NAME/`` and a cluster's ``.usda``/``.usdc`` layers. Default
+            None: the groups of trees that cannot touch, exact.
+        tile_halo: rings of neighbours a tile simulates, 0-8. Default 1.
         check: called with the :class:`ExportPlan` once it is planned, before
             the memory check and before anything is created or simulated (the
             command line's cost estimate and its own memory message). Default None.
@@ -209,6 +234,10 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         if workers is not None:
             check_workers(workers, name=workers_name)
         need_distributed(scheduler_name if scheduler is not None else workers_name)
+    if tiles is not None:
+        check_tiles(tiles, tile_halo, workers is not None or scheduler is not None,
+                    is_sharded(ep.ext, workers is not None or scheduler is not None), tiles_name,
+                    "--tile-halo" if tiles_name == "--tiles" else "tile_halo")
     # create the folder, prove a file can be made there: before the bake
     check_output_path(str(ep.path) + "/" if ep.ext == GLB_FOLDER else ep.path, name=path_name)
     ran = None
@@ -226,7 +255,7 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         client, cluster = open_client(workers, scheduler, scheduler_name=scheduler_name)
         try:
             n_workers = len(client.scheduler_info().get("workers", {}))
-            motion, ran = distributed_bake(scene, ep.bake, client, progress=progress)
+            motion, ran = distributed_bake(scene, ep.bake, client, progress=progress, tiles=tiles, halo=tile_halo)
             ran["workers"] = n_workers
         finally:
             client.close()

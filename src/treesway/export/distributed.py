@@ -15,6 +15,17 @@ leaves' flutter, the spring method's load) is the full scene's: a sub-scene
 takes its rows of the full scene's noise banks, so a tree's motion is the
 same whichever trees share its worker.
 
+A forest whose crowns interlock is one group, so one task. **Spatial tiles**
+(:func:`tile_split`, ``tiles=N``, ``treesway export --tiles N``) split it
+anyway: the forest is cut into ``N`` tiles of about equal work, and each
+tile's task simulates its own trees together with a halo of the trees whose
+crowns can touch them (``halo`` rings of neighbours), and records only its
+own. A tree whose neighbours all lie in its task moves as in the whole
+forest for as long as those neighbours do; at a tile's edge the halo's own
+outer neighbours are missing, so contact across the edge is approximate (the
+error is measured in ``docs/distributed.md``). Tiles that no crown crosses
+bake exactly as without tiles.
+
 Dask redoes the tasks of a worker that dies; a task that fails (a tree whose
 simulation breaks down) stops the bake with one line and no output.
 """
@@ -130,22 +141,32 @@ def crown_discs(model: TreeModel, margin: float = SWAY_MARGIN) -> tuple[F64, F64
     return centre, radius + margin * (high - low)
 
 
+def touching_pairs(model: TreeModel, margin: float = SWAY_MARGIN) -> I64:
+    """(k, 2) pairs of trees ``i < j`` whose :func:`crown_discs` overlap: the
+    trees that may touch."""
+    from scipy.spatial import cKDTree
+
+    if model.n_tree < 2:
+        return np.zeros((0, 2), np.int64)
+    centre, radius = crown_discs(model, margin)
+    pairs = cKDTree(centre).query_pairs(2.0 * float(radius.max()), output_type="ndarray")
+    if len(pairs):
+        dist = np.linalg.norm(centre[pairs[:, 0]] - centre[pairs[:, 1]], axis=1)
+        pairs = pairs[dist < radius[pairs[:, 0]] + radius[pairs[:, 1]]]
+    return np.asarray(pairs, np.int64).reshape(-1, 2)
+
+
 def interaction_groups(model: TreeModel, margin: float = SWAY_MARGIN) -> list[list[int]]:
     """Trees that may touch, as groups (lists of tree indices, each sorted;
     groups ordered by their first tree): the connected components of the
     graph whose edges join trees with overlapping :func:`crown_discs`."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
 
     n = model.n_tree
     if n == 1:
         return [[0]]
-    centre, radius = crown_discs(model, margin)
-    pairs = cKDTree(centre).query_pairs(2.0 * float(radius.max()), output_type="ndarray")
-    if len(pairs):
-        dist = np.linalg.norm(centre[pairs[:, 0]] - centre[pairs[:, 1]], axis=1)
-        pairs = pairs[dist < radius[pairs[:, 0]] + radius[pairs[:, 1]]]
+    pairs = touching_pairs(model, margin)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else \
         coo_matrix((n, n))
     _, label = connected_components(graph, directed=False)
@@ -180,6 +201,66 @@ def pack(groups: list[list[int]], sizes: NDArray, n_tasks: int) -> list[list[int
     return [sorted(b) for b in bins]
 
 
+TILE_HALO = 1
+"""Rings of neighbours a tile's task simulates beside its own trees (``halo``)."""
+
+
+@dataclass(frozen=True)
+class Tile:
+    """A tile of a forest: the trees it records (``own``) and the trees it
+    also simulates (``halo``: those within ``halo`` rings of touching crowns
+    of its own), sorted tree indices of the whole scene."""
+
+    own: list[int]
+    halo: list[int]
+
+
+def tile_split(model: TreeModel, n_tiles: int, halo: int = TILE_HALO, collisions: bool = True,
+               margin: float = SWAY_MARGIN) -> list[Tile]:
+    """The forest cut into at most ``n_tiles`` spatial tiles of about equal
+    work (branches), by halving the trees' crown centres along the longer
+    horizontal side of their box, again and again (a k-d split; at least two
+    trees a tile, so no tile is a model of one tree); each tile with the
+    trees within ``halo`` rings of touching crowns (:func:`touching_pairs`)
+    of its own, when ``collisions`` (without contact trees never act on each
+    other: no halo)."""
+    from treesway import validate
+
+    n_tiles = validate.integer("tiles", n_tiles, min=1)
+    halo = validate.integer("tile halo", halo, min=0, max=8)
+    n = model.n_tree
+    centre, _ = crown_discs(model, margin)
+    sizes = np.diff(np.asarray(model.tree_branch_start, np.int64)).astype(np.float64)
+
+    def cut(trees: I64, k: int) -> list[I64]:
+        if k <= 1 or trees.size < 4:
+            return [trees]
+        span = centre[trees].max(0) - centre[trees].min(0)
+        axis = int(np.argmax(span))
+        order = trees[np.lexsort((trees, centre[trees, axis]))]  # along the axis, ties by index
+        k_left = k // 2
+        share = np.cumsum(sizes[order]) / sizes[order].sum()
+        at = int(np.searchsorted(share, k_left / k)) + 1
+        at = min(max(at, 2), order.size - 2)
+        return cut(np.sort(order[:at]), k_left) + cut(np.sort(order[at:]), k - k_left)
+
+    own = cut(np.arange(n, dtype=np.int64), min(n_tiles, max(1, n // 2)))
+    neighbours: list[set[int]] = [set() for _ in range(n)]
+    if collisions:
+        for i, j in touching_pairs(model, margin).tolist():
+            neighbours[i].add(j)
+            neighbours[j].add(i)
+    out = []
+    for t in own:
+        mine = set(t.tolist())
+        ring, seen = set(mine), set(mine)
+        for _ in range(halo):
+            ring = {w for v in ring for w in neighbours[v]} - seen
+            seen |= ring
+        out.append(Tile(own=sorted(mine), halo=sorted(seen - mine)))
+    return out
+
+
 def scene_groups(scene, margin: float = SWAY_MARGIN) -> list[list[int]]:
     """The groups a scene's bake may be split into: with branch-branch
     contact in the dynamics (``DynamicsParams.collisions``), trees whose
@@ -205,6 +286,13 @@ def _ranges(starts: NDArray, trees: I64) -> I64:
     s = np.asarray(starts, np.int64)
     parts = [np.arange(s[k], s[k + 1], dtype=np.int64) for k in trees.tolist()]
     return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+
+
+def part_of(model: TreeModel, trees: list[int] | NDArray) -> Part:
+    """Where the trees ``trees`` (sorted) sit in ``model``: their rows."""
+    t = np.asarray(sorted(int(k) for k in trees), np.int64)
+    return Part(trees=t, branches=_ranges(model.tree_branch_start, t), leaves=_ranges(model.tree_leaf_start, t),
+                planes=_ranges(model.tree_plane_start, t))
 
 
 def take_trees(model: TreeModel, trees: list[int] | NDArray) -> tuple[TreeModel, Part]:
@@ -326,6 +414,17 @@ class GroupTask:
     rows: dict
     plan: BakePlan
     n_threads: int | None = None
+    keep: Any = None
+    """The sub-model's trees whose motion the task returns (a tile's own,
+    not its halo): None, all of them."""
+
+
+def _kept(model: TreeModel, keep) -> tuple[I64, I64]:
+    """The branch and leaf rows of the trees ``keep`` of ``model`` (all with None)."""
+    if keep is None:
+        return np.arange(model.n_branch, dtype=np.int64), np.arange(model.n_leaf, dtype=np.int64)
+    t = np.asarray(keep, np.int64)
+    return _ranges(model.tree_branch_start, t), _ranges(model.tree_leaf_start, t)
 
 
 def bake_group(task: GroupTask) -> tuple[NDArray, NDArray | None, float, float]:
@@ -339,6 +438,10 @@ def bake_group(task: GroupTask) -> tuple[NDArray, NDArray | None, float, float]:
     _use_rows(scene, task.rows)
     start = scene.time + task.plan.pre * task.plan.dt
     q, ang = record(scene, task.plan)
+    if task.keep is not None:  # a tile: its own trees' rows, not its halo's
+        b, lv = _kept(task.model, task.keep)
+        q = np.ascontiguousarray(q[:, b])
+        ang = None if ang is None else np.ascontiguousarray(ang[:, lv])
     return q, ang, start, time.perf_counter() - t0
 
 
@@ -384,7 +487,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None, thread
 
 def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] | None = None,
                      n_tasks: int | None = None, progress: bool = False,
-                     on_submitted=None) -> tuple[BakedMotion, dict]:
+                     on_submitted=None, tiles: int | None = None, halo: int = TILE_HALO) -> tuple[BakedMotion, dict]:
     """Bake ``scene`` (never stepped here) over the cluster of ``client``:
     the groups of trees that cannot touch (default :func:`scene_groups`)
     packed into tasks (:func:`pack`; ``n_tasks`` default four per worker),
@@ -392,7 +495,10 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     :func:`treesway.export.motion.bake` makes it. ``client`` None runs the
     tasks here, one after another (the same split). Returns the clip and what
     ran (groups, tasks, worker seconds). ``on_submitted``: called with the
-    futures once they are submitted."""
+    futures once they are submitted. ``tiles``: cut the forest into that
+    many spatial tiles instead (:func:`tile_split`, each with ``halo`` rings
+    of neighbours simulated beside its own trees), one task each: contact
+    across a tile's edge is then approximate."""
     from treesway.progress import bar as progress_bar
 
     m = scene.model
@@ -404,10 +510,15 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     n_workers = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
     if n_tasks is None:
         n_tasks = 4 * n_workers
-    tasks = group_tasks(scene, pl, groups, n_tasks)
+    if tiles is not None:
+        cut = tile_split(m, tiles, halo, collisions=bool(getattr(scene.sim.params, "collisions", False)))
+        tasks = tile_tasks(scene, pl, cut)
+    else:
+        cut = None
+        tasks = group_tasks(scene, pl, groups, n_tasks)
     busy = 0.0
     received = 0
-    split = _split_lines(scene, groups, len(tasks), n_workers) if progress else []
+    split = _split_lines(scene, groups, len(tasks), n_workers, cut) if progress else []
     bar = progress_bar(total=m.n_tree, desc="export: trees baked", unit="tree", enabled=progress,
                        start="\n".join(split) if split else None)
     try:
@@ -424,8 +535,12 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     finally:
         bar.close()
     motion = finish(m, pl, q, ang, start_time, settings_of(scene, pl))
-    return motion, {"groups": len(groups), "largest_group": max(len(g) for g in groups), "tasks": len(tasks),
-                    "worker_s": busy, "bytes_received": received}
+    ran = {"groups": len(groups), "largest_group": max(len(g) for g in groups), "tasks": len(tasks),
+           "worker_s": busy, "bytes_received": received}
+    if cut is not None:
+        ran["tiles"] = len(cut)
+        ran["halo_trees"] = sum(len(t.halo) for t in cut)
+    return motion, ran
 
 
 def default_tasks(client) -> int:
@@ -449,6 +564,24 @@ def group_tasks(scene, pl: BakePlan, groups: list[list[int]], n_tasks: int) -> l
     return tasks
 
 
+def tile_tasks(scene, pl: BakePlan, cut: list[Tile]) -> list[tuple[Part, GroupTask]]:
+    """One task per tile, the heaviest first: a sub-model of its own and halo
+    trees (and the scene's noise rows of them), returning its own trees'
+    motion; the part is where those sit in the full model."""
+    m = scene.model
+    wind, dyn, leaves = _scene_wind(scene), scene.sim.params, scene.leaves.params
+    sizes = np.diff(np.asarray(m.tree_branch_start, np.int64))
+    tasks = []
+    for tile in sorted(cut, key=lambda c: -int(sizes[c.own + c.halo].sum())):
+        trees = sorted(tile.own + tile.halo)
+        sub, part = take_trees(m, trees)
+        keep = np.searchsorted(np.asarray(trees), np.asarray(tile.own)).astype(np.int64)
+        task = GroupTask(model=sub, wind=wind, dynamics=dyn, leaves=leaves, seed=scene.seed,
+                         rows=noise_rows(scene, part), plan=pl, keep=keep)
+        tasks.append((part_of(m, tile.own), task))
+    return tasks
+
+
 def result_bytes(result: Any) -> int:
     """The size of a task's result as it travels from a worker to the client
     (pickled, protocol 5, its arrays' buffers included), bytes."""
@@ -457,7 +590,7 @@ def result_bytes(result: Any) -> int:
     return len(pickle.dumps(result, protocol=5))
 
 
-def _split_lines(scene, groups: list[list[int]], n_tasks: int, n_workers: int) -> list[str]:
+def _split_lines(scene, groups: list[list[int]], n_tasks: int, n_workers: int, cut=None) -> list[str]:
     """The lines that start a bake's progress: how the scene was split, and a
     note when that keeps workers idle (printed at once on a terminal, as the
     start of the progress lines off one); first, on stderr, the compile line
@@ -473,7 +606,12 @@ def _split_lines(scene, groups: list[list[int]], n_tasks: int, n_workers: int) -
     s = lambda n: "s" if n != 1 else ""  # noqa: E731
     out = [f"export: baking {m.n_tree} tree{s(m.n_tree)} on {n_workers} worker{s(n_workers)}: {len(groups)} "
            f"group{s(len(groups))} that cannot touch (largest {largest}), {n_tasks} task{s(n_tasks)} ..."]
-    if n_tasks < n_workers:
+    if cut is not None:
+        halo = sum(len(t.halo) for t in cut)
+        out[0] = (f"export: baking {m.n_tree} tree{s(m.n_tree)} on {n_workers} worker{s(n_workers)} in {len(cut)} "
+                  f"tile{s(len(cut))} ({halo} halo tree{s(halo)} simulated twice; contact across a tile's edge "
+                  "is approximate) ...")
+    elif n_tasks < n_workers:
         out.append(f"export: note: {n_tasks} task{s(n_tasks)} for {n_workers} workers: branch contact joins trees "
                    f"whose crowns can touch into one group, baked by one worker (the largest holds {largest} of "
                    f"the {m.n_tree} trees); without contact every tree bakes on its own, and more space between "
