@@ -337,7 +337,7 @@ INTEGER_FLAGS = {  # every flag of every command that takes an integer
     "render": [*_TREE_INTEGERS, "--threads", "--seed", "--samples", "--size", "--motion-lod"],
     "view": [*_TREE_INTEGERS, "--threads", "--seed", "--samples", "--size", "--motion-lod"],
     "export": [*_TREE_INTEGERS, "--threads", "--seed", "--flutter-targets", "--tube-sides", "--max-joints",
-               "--workers"],
+               "--workers", "--tiles", "--tile-halo"],
     "analyze": ["--planes-per-cluster", "--tree-seed", "--seeds"],
 }
 # int() takes '\u0663' (Arabic-Indic three) and '\uff11' (a fullwidth one); '\u00b2'.isdigit() is true

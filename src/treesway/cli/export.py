@@ -198,12 +198,12 @@ def run(args: argparse.Namespace) -> int:
 
         need_distributed("--scheduler" if args.scheduler is not None else "--workers")
     tiles = None
+    halo = validate.integer("--tile-halo", args.tile_halo, min=0, max=8, text=True)
     if args.tiles is not None:
         from treesway.export.api import check_tiles, is_sharded
 
         distributed = workers is not None or args.scheduler is not None
-        tiles, halo = check_tiles(validate.integer("--tiles", args.tiles, min=1, max=4096, text=True),
-                                  validate.integer("--tile-halo", args.tile_halo, min=0, max=8, text=True),
+        tiles, halo = check_tiles(validate.integer("--tiles", args.tiles, min=1, max=4096, text=True), halo,
                                   distributed, is_sharded(ext, distributed), "--tiles", "--tile-halo")
     elif args.tile_halo != "1":
         raise validate.ParameterError("--tile-halo: applies with --tiles")
@@ -243,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
                    memory_limit_gib=limit,
                    workers=workers, scheduler=args.scheduler, check=check, max_joints_name="--max-joints",
                    path_name="-o", workers_name="--workers", scheduler_name="--scheduler",
-                   tiles=tiles, tile_halo=halo if tiles is not None else 1, tiles_name="--tiles")
+                   tiles=tiles, tile_halo=halo, tiles_name="--tiles")
     except DistributedBakeError as e:
         print(f"treesway export: error: {validate.printable(e)}", file=sys.stderr)
         return 3
