@@ -332,8 +332,25 @@ def test_tiles_flag_checks(tmp_path, capsys):
     pytest.importorskip("distributed")
     assert main(["export", "--forest", "4", "--preset", "small", "--workers", "1", "--tiles", "2",
                  "-o", str(tmp_path / "f") + "/"]) == 2
-    assert "--tiles: applies to a bake into one file" in capsys.readouterr().err
+    assert "--tiles: not for a folder of .glb files" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_tiles_write_a_clusters_usd_tree_layers(cluster, tmp_path, capsys):
+    """export -o NAME.usda --workers 2 --tiles 2: each tile's task writes its
+    own trees' layers, the same layers as without tiles where no crown
+    crosses the cut."""
+    pytest.importorskip("pxr")
+    args = ["export", "--forest", "4", "--preset", "small", "--seconds", "0.5", "--warmup", "0.2", "--quiet",
+            "--workers", "2"]
+    (tmp_path / "t").mkdir()
+    (tmp_path / "g").mkdir()
+    assert main(args + ["--tiles", "2", "-o", str(tmp_path / "t" / "f.usda")]) == 0
+    assert "in 2 tiles" in capsys.readouterr().out
+    assert main(args + ["-o", str(tmp_path / "g" / "f.usda")]) == 0
+    for k in range(4):  # (the layers name the texture folder beside them: the same name in both)
+        a = (tmp_path / "t" / "f_usda_trees" / f"tree_{k}.usdc").read_bytes()
+        assert a == (tmp_path / "g" / "f_usda_trees" / f"tree_{k}.usdc").read_bytes(), k
 
 
 def test_tiles_on_the_cluster_write_the_file(cluster, tmp_path, capsys):

@@ -107,7 +107,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     d.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="bake on the existing Dask cluster whose scheduler is at ADDRESS (e.g. tcp://host:8786)")
     g.add_argument("--tiles", default=None, metavar="N",
-                   help="with --workers or --scheduler: cut the forest into N spatial tiles of about equal work, "
+                   help="with --workers or --scheduler (not -o NAME/): cut the forest into N spatial tiles of "
+                        "about equal work, "
                         "one task each, each also simulating the trees whose crowns can touch its own (a halo, "
                         "--tile-halo rings): a dense forest with contact spreads over the workers, and contact "
                         "across a tile's edge is approximate (default: the groups of trees that cannot touch, "
@@ -200,11 +201,11 @@ def run(args: argparse.Namespace) -> int:
     tiles = None
     halo = validate.integer("--tile-halo", args.tile_halo, min=0, max=8, text=True)
     if args.tiles is not None:
-        from treesway.export.api import check_tiles, is_sharded
+        from treesway.export.api import check_tiles
 
         distributed = workers is not None or args.scheduler is not None
         tiles, halo = check_tiles(validate.integer("--tiles", args.tiles, min=1, max=4096, text=True), halo,
-                                  distributed, is_sharded(ext, distributed), "--tiles", "--tile-halo")
+                                  distributed, ext == "/", "--tiles", "--tile-halo")
     elif args.tile_halo != "1":
         raise validate.ParameterError("--tile-halo: applies with --tiles")
     limit = None if args.memory_limit is None else validate.memory_limit_gib("--memory-limit", args.memory_limit,

@@ -119,18 +119,21 @@ def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0,
     return ExportPlan(path=p, ext=ext, options=gopt, bake=pl, n_leaf=n_leaf, series_bytes=float(series))
 
 
-def check_tiles(tiles, halo, distributed: bool, sharded: bool, name: str = "tiles",
+def check_tiles(tiles, halo, distributed: bool, folder: bool, name: str = "tiles",
                 halo_name: str = "tile_halo") -> tuple[int, int]:
     """``tiles`` (1-4096) and ``halo`` (0-8) checked, and that they apply:
-    to a distributed bake into one file. ParameterError otherwise."""
+    to a distributed bake, not into a folder of .glb files (``folder``:
+    whose individuals' copies share a file, so one task). ParameterError
+    otherwise."""
     n = validate.integer(name, tiles, min=1, max=4096)
     h = validate.integer(halo_name, halo, min=0, max=8)
     if not distributed:
         raise ParameterError(f"{name}: splits a distributed bake (with workers or a scheduler); a bake in this "
                              "process simulates the whole forest at once, exactly")
-    if sharded:
-        raise ParameterError(f"{name}: applies to a bake into one file (.glb, .usdz, .vat/, ...), not to a folder "
-                             "of .glb files or a cluster's .usda/.usdc tree layers")
+    if folder:
+        raise ParameterError(f"{name}: not for a folder of .glb files (NAME/: the copies of an individual share "
+                             "a file, so they bake in one task); a single file or a cluster's .usda/.usdc tree "
+                             "layers take it")
     return n, h
 
 
@@ -191,8 +194,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             (:func:`treesway.export.distributed.tile_split`): a dense forest
             with contact spreads over the workers, and contact across a
             tile's edge is approximate (docs/distributed.md). Not for
-            ``NAME/`` and a cluster's ``.usda``/``.usdc`` layers. Default
-            None: the groups of trees that cannot touch, exact.
+            ``NAME/``. Default None: the groups of trees that cannot touch,
+            exact.
         tile_halo: rings of neighbours a tile simulates, 0-8. Default 1.
         check: called with the :class:`ExportPlan` once it is planned, before
             the memory check and before anything is created or simulated (the
@@ -235,14 +238,14 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             check_workers(workers, name=workers_name)
         need_distributed(scheduler_name if scheduler is not None else workers_name)
     if tiles is not None:
-        check_tiles(tiles, tile_halo, workers is not None or scheduler is not None,
-                    is_sharded(ep.ext, workers is not None or scheduler is not None), tiles_name,
-                    "--tile-halo" if tiles_name == "--tiles" else "tile_halo")
+        check_tiles(tiles, tile_halo, workers is not None or scheduler is not None, ep.ext == GLB_FOLDER,
+                    tiles_name, "--tile-halo" if tiles_name == "--tiles" else "tile_halo")
     # create the folder, prove a file can be made there: before the bake
     check_output_path(str(ep.path) + "/" if ep.ext == GLB_FOLDER else ep.path, name=path_name)
     ran = None
     if is_sharded(ep.ext, workers is not None or scheduler is not None):
-        return _save_sharded(scene, ep, workers, scheduler, memory_limit_gib, progress, path_name, scheduler_name)
+        return _save_sharded(scene, ep, workers, scheduler, memory_limit_gib, progress, path_name, scheduler_name,
+                             tiles, tile_halo)
     if workers is None and scheduler is None:
         from .motion import bake
 
@@ -267,7 +270,7 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
 
 
 def _save_sharded(scene, ep: ExportPlan, workers, scheduler, memory_limit_gib: float, progress: bool,
-                  path_name: str, scheduler_name: str) -> ExportResult:
+                  path_name: str, scheduler_name: str, tiles: int | None = None, halo: int = 1) -> ExportResult:
     """``-o NAME/`` (on the cluster or here) and ``-o NAME.usda`` on a
     cluster: the tasks bake and write their own files
     (:func:`treesway.export.shards.write_folder`,
@@ -280,9 +283,13 @@ def _save_sharded(scene, ep: ExportPlan, workers, scheduler, memory_limit_gib: f
 
         client, cluster = open_client(workers, scheduler, scheduler_name=scheduler_name)
     try:
-        write = write_folder if ep.ext == GLB_FOLDER else write_usd_layers
-        res = write(scene, ep.bake, ep.path, ep.options, client, progress=progress, path_name=path_name,
-                    memory_limit_bytes=memory_limit_gib * 2**30)
+        if ep.ext == GLB_FOLDER:
+            res = write_folder(scene, ep.bake, ep.path, ep.options, client, progress=progress, path_name=path_name,
+                               memory_limit_bytes=memory_limit_gib * 2**30)
+        else:
+            res = write_usd_layers(scene, ep.bake, ep.path, ep.options, client, progress=progress,
+                                   path_name=path_name, memory_limit_bytes=memory_limit_gib * 2**30, tiles=tiles,
+                                   halo=halo)
         if client is not None:
             res.ran["workers"] = len(client.scheduler_info().get("workers", {}))
     finally:

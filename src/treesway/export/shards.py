@@ -47,6 +47,8 @@ from .distributed import (
     result_bytes,
     scene_groups,
     take_trees,
+    tile_split,
+    tile_tasks,
 )
 from .motion import BakedMotion, BakePlan, finish, settings_of
 from .options import GltfOptions
@@ -327,7 +329,8 @@ def write_usd_shards(task: UsdShardTask) -> dict[str, Any]:
     c0 = time.process_time()
     q, ang, start, bake_s = bake_group(task.bake)
     t0 = time.perf_counter()
-    motion = finish(task.bake.model, task.bake.plan, q, ang, start, task.settings)
+    own = task.bake.model if task.bake.keep is None else take_trees(task.bake.model, task.bake.keep)[0]  # a tile's
+    motion = finish(own, task.bake.plan, q, ang, start, task.settings)
     del q, ang
     files = []
     for local, k in enumerate(task.trees):
@@ -343,14 +346,17 @@ def write_usd_shards(task: UsdShardTask) -> dict[str, Any]:
 
 def write_usd_layers(scene, pl: BakePlan, path: str | os.PathLike, options: GltfOptions | None = None, client=None,
                      n_tasks: int | None = None, progress: bool = False, path_name: str = "-o",
-                     memory_limit_bytes: float | None = None) -> FolderResult:
+                     memory_limit_bytes: float | None = None, tiles: int | None = None,
+                     halo: int = 1) -> FolderResult:
     """``-o NAME.usda`` (or ``.usdc``) on a cluster: each task writes its
     trees' layers (``NAME_usda_trees/tree_<k>.usdc``, each as
     :func:`treesway.export.usd.write_usd` writes that one tree), the client
     the textures once (``NAME_usda_textures/``) and the stage ``NAME.usda``,
     whose ``/<name>/Tree_<k>`` prims hold each tree's layer as a payload.
     The two folders are installed as sets, then the stage; a failure leaves
-    all three as they were."""
+    all three as they were. ``tiles``, ``halo``: the tasks are spatial tiles
+    (:func:`treesway.export.distributed.tile_split`), each writing its own
+    trees' layers."""
     from treesway.fileio import FileSet, atomic_path
 
     from .usd import TEXTURE_NAMES, TEXTURES_MARKER, texture_files, texture_folder, write_payload_stage
@@ -359,7 +365,11 @@ def write_usd_layers(scene, pl: BakePlan, path: str | os.PathLike, options: Gltf
     m = scene.model
     opt = (options or GltfOptions()).for_model(m)
     groups = scene_groups(scene)
-    tasks = group_tasks(scene, pl, groups, default_tasks(client) if n_tasks is None else n_tasks)
+    if tiles is not None:
+        cut = tile_split(m, tiles, halo, collisions=bool(getattr(scene.sim.params, "collisions", False)))
+        tasks = tile_tasks(scene, pl, cut)
+    else:
+        tasks = group_tasks(scene, pl, groups, default_tasks(client) if n_tasks is None else n_tasks)
     if memory_limit_bytes is not None:
         _check_task_memory(m, pl, tasks, memory_limit_bytes)
     settings = settings_of(scene, pl)
@@ -405,6 +415,9 @@ def write_usd_layers(scene, pl: BakePlan, path: str | os.PathLike, options: Gltf
     ran = {"groups": len(groups), "largest_group": max(len(g) for g in groups), "tasks": len(jobs),
            "worker_s": got.busy, "worker_cpu_s": got.cpu, "write_s": got.write_s, "bytes_received": got.received,
            "files": m.n_tree}
+    if tiles is not None:
+        ran["tiles"] = len(cut)
+        ran["halo_trees"] = sum(len(t.halo) for t in cut)
     return FolderResult(path=p, size_bytes=size, index=index, ran=ran)
 
 
