@@ -289,3 +289,20 @@ def test_tilt_needs_the_rotations_and_refuses_bad_values(small):
                      ({"tilt_speed": 0.0}, "leaf tilt speed")):
         with pytest.raises(ParameterError, match=word):
             LeafParams(**kw).validated()
+
+
+def test_tilted_leaf_transforms_match_the_reference_over_many_blocks(paper):
+    """The vectorised leaf pass with a tilt, a wind that differs on every
+    branch and branches turned anyhow, over the paper tree's 64 blocks of
+    leaves (runs cut at block edges, groups of four past a run's end),
+    against the plain numpy reference of its own angles."""
+    rng = np.random.default_rng(11)
+    wind_at = rng.normal(0.0, 5.0, size=(paper.n_branch, 3))
+    rot, _ = np.linalg.qr(rng.normal(size=(paper.n_branch, 3, 3)))
+    pos = rng.normal(size=(paper.n_branch, 3))
+    for tilt in (0.0, 60.0):
+        motion = LeafMotion(paper, LeafParams(tilt_deg=tilt, tilt_speed=2.0), seed=2)
+        M = motion.matrices(4.4, rot, pos, wind_at)
+        ref = leaf_matrices_reference(paper, motion.angles(4.4, wind_at, rot=rot).copy(), rot, pos)
+        np.testing.assert_allclose(M, ref, atol=2e-6)
+    assert np.abs(motion.angles(4.4, wind_at, rot=rot)[:, 1]).max() > np.radians(20)  # turned past the flutter

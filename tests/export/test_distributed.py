@@ -322,11 +322,12 @@ def test_tiles_across_touching_crowns_differ_at_the_edge_and_a_whole_halo_is_exa
 
 
 def test_tiles_flag_checks(tmp_path, capsys):
-    for args, frag in ((["--tiles", "2"], "--tiles: splits a distributed bake"),
+    for args, frag in ((["--tiles", "2"], "--tiles: splits a distributed bake (with --workers or --scheduler)"),
                        (["--workers", "1", "--tiles", "0"], "--tiles: got 0, expected an integer >= 1"),
                        (["--workers", "1", "--tiles", "2", "--tile-halo", "9"],
                         "--tile-halo: got 9, expected an integer <= 8"),
-                       (["--tile-halo", "2"], "--tile-halo: applies with --tiles")):
+                       (["--tile-halo", "2"], "--tile-halo: applies with --tiles"),
+                       (["--tile-halo", "1"], "--tile-halo: applies with --tiles")):
         assert main(["export", "--preset", "small", *args, "-o", str(tmp_path / "x.glb")]) == 2
         assert frag in capsys.readouterr().err
     pytest.importorskip("distributed")
@@ -357,6 +358,43 @@ def test_tiles_on_the_cluster_write_the_file(cluster, tmp_path, capsys):
     """export --workers 2 --tiles 2 bakes on the cluster and says how it was cut."""
     args = ["export", "--forest", "4", "--preset", "small", "--seconds", "1", "--warmup", "0.5", "--quiet"]
     assert main(args + ["--workers", "2", "--tiles", "2", "-o", str(tmp_path / "t.glb")]) == 0
-    assert "in 2 tiles (0 halo trees simulated twice)" in capsys.readouterr().out
+    assert "in 2 tiles (0 halo simulations beside the tiles' own trees)" in capsys.readouterr().out
     assert main(args + ["-o", str(tmp_path / "one.glb")]) == 0
     assert (tmp_path / "t.glb").read_bytes() == (tmp_path / "one.glb").read_bytes()  # these crowns do not touch
+
+
+def test_tiles_memory_counts_the_halos():
+    """The tiles that may run at once are checked against the memory limit
+    with their halos: one limit just under their sum refuses, one at it passes."""
+    from treesway.export.distributed import check_tiles_memory, tile_split, tile_tasks
+    from treesway.validate import ParameterError
+
+    a = preset("small", seed=0)
+    m = forest([a] * 8, _touching(a, 8, 0.5))
+    pl = plan(SECONDS, FPS, warmup_s=WARMUP)
+    tasks = tile_tasks(Scene(m), pl, tile_split(m, 4, 1))
+    per = sorted((pl.n_recorded * (gt.model.n_branch * 64 + gt.model.n_leaf * 12) for _, gt in tasks), reverse=True)
+    assert sum(t.model.n_tree for _, t in tasks) > m.n_tree  # the halos are simulated beside the own trees
+    check_tiles_memory(pl, tasks, 2, per[0] + per[1])
+    with pytest.raises(ParameterError, match="tiles: the 2 largest tiles, halos included"):
+        check_tiles_memory(pl, tasks, 2, per[0] + per[1] - 1)
+
+
+def test_tile_tasks_keep_the_own_trees_when_halo_and_own_interleave():
+    """On a grid the halo trees of a tile sit between its own in index order:
+    the rows a task returns are its own trees', in the places the client
+    puts them."""
+    from treesway.export.distributed import tile_split, tile_tasks
+
+    a = preset("small", seed=0)
+    grid = np.array([[1.0 * (k % 4), 0.0, 1.0 * (k // 4)] for k in range(16)])
+    m = forest([a] * 16, grid, yaw=np.arange(16.0))
+    cut = tile_split(m, 4, 1)
+    assert any(min(t.halo) < max(t.own) for t in cut if t.halo)  # interleaved
+    for (part, task), tile in zip(tile_tasks(Scene(m), plan(SECONDS, FPS), sorted(
+            cut, key=lambda c: -len(c.own + c.halo))), sorted(cut, key=lambda c: -len(c.own + c.halo))):
+        sub = task.model
+        assert [sub.tree_key[k] for k in task.keep] == [m.tree_key[k] for k in part.trees]
+        assert part.trees.tolist() == tile.own
+        own_b = np.concatenate([np.arange(sub.tree_branch_start[k], sub.tree_branch_start[k + 1]) for k in task.keep])
+        np.testing.assert_array_equal(sub.branch_base[own_b], m.branch_base[part.branches])

@@ -792,3 +792,17 @@ def test_three_js_plays_the_meshopt_glb(tmp_path):
     # the trunk sways, larger poses) 0.77 %: twigs and leaves a pixel or two apart after gltfpack
     # repacks the animation (the cause inside gltfpack not found yet)
     assert (np.abs(ic - im).max(axis=2) > 40).mean() < 0.012
+
+
+def test_leaf_tilt_is_refused_where_no_leaf_flutter_is_baked(tmp_path, capsys):
+    """--leaf-tilt turns the blades in the baked leaf angles; an output that
+    bakes none would ignore it, so it is one line, and nothing is written."""
+    from treesway.cli import main
+
+    base = ["export", "--preset", "small", "--seconds", "0.2", "--warmup", "0", "--quiet", "--leaf-tilt", "30"]
+    for out, extra in ((tmp_path / "v.vat", []), (tmp_path / "g.glb", ["--flutter-targets", "0"]),
+                       (tmp_path / "t.npz", [])):
+        assert main(base + extra + ["-o", str(out)]) == 2
+        assert "--leaf-tilt: this output bakes no leaf flutter" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+    assert main(base + ["-o", str(tmp_path / "ok.glb")]) == 0  # flutter targets: the turn is in them

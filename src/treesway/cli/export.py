@@ -103,7 +103,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     d = g.add_mutually_exclusive_group()
     d.add_argument("--workers", default=None, metavar="N",
                    help="bake on a local Dask cluster of N worker processes: each simulates its share of the "
-                        "trees for the whole clip; the result is the same as without")
+                        "trees for the whole clip; the result is the same as without (unless --tiles)")
     d.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="bake on the existing Dask cluster whose scheduler is at ADDRESS (e.g. tcp://host:8786)")
     g.add_argument("--tiles", default=None, metavar="N",
@@ -113,7 +113,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "--tile-halo rings): a dense forest with contact spreads over the workers, and contact "
                         "across a tile's edge is approximate (default: the groups of trees that cannot touch, "
                         "exact)")
-    g.add_argument("--tile-halo", default="1", metavar="RINGS",
+    g.add_argument("--tile-halo", default=None, metavar="RINGS",
                    help="rings of neighbouring trees each tile simulates beside its own, 0-8 (default 1)")
     p.add_argument("--memory-limit", default=None, metavar="GIB",
                    help="the most memory the recorded motion may take, GiB: a longer run is refused before it "
@@ -129,6 +129,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or lines; print only the result")
     p.set_defaults(func=run)
     return p
+
+
+def _check_leaf_tilt(args, ep) -> None:
+    """``--leaf-tilt`` where the output bakes no leaf angles (a VAT, no
+    flutter targets, Godot's glb, no leaves, a table without
+    ``--leaf-angles``) would do nothing: refused in one line."""
+    if getattr(args, "leaf_tilt", None) is not None and not ep.bake.leaves:
+        from treesway.validate import ParameterError
+
+        raise ParameterError("--leaf-tilt: this output bakes no leaf flutter (a .vat/ or .csv, --flutter-targets 0, "
+                             "--target godot, --no-leaves, or a .npz without --leaf-angles), so the blades' turn "
+                             "would not reach it")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -199,14 +211,14 @@ def run(args: argparse.Namespace) -> int:
 
         need_distributed("--scheduler" if args.scheduler is not None else "--workers")
     tiles = None
-    halo = validate.integer("--tile-halo", args.tile_halo, min=0, max=8, text=True)
+    halo = 1 if args.tile_halo is None else validate.integer("--tile-halo", args.tile_halo, min=0, max=8, text=True)
     if args.tiles is not None:
         from treesway.export.api import check_tiles
 
         distributed = workers is not None or args.scheduler is not None
         tiles, halo = check_tiles(validate.integer("--tiles", args.tiles, min=1, max=4096, text=True), halo,
-                                  distributed, ext == "/", "--tiles", "--tile-halo")
-    elif args.tile_halo != "1":
+                                  distributed, ext == "/", "--tiles", "--tile-halo", "--workers or --scheduler")
+    elif args.tile_halo is not None:
         raise validate.ParameterError("--tile-halo: applies with --tiles")
     limit = None if args.memory_limit is None else validate.memory_limit_gib("--memory-limit", args.memory_limit,
                                                                              text=True)
@@ -222,6 +234,7 @@ def run(args: argparse.Namespace) -> int:
     scene = Scene(model, wind, dyn, seed=seed, leaves=options.leaf_params_from_args(args))
 
     def check(ep) -> None:  # the command line's own checks, named by its flags, before anything is made
+        _check_leaf_tilt(args, ep)
         if limit is None:
             budget.check_memory("--seconds/--fps", ep.series_bytes)
         elif ep.series_bytes > limit * 2**30:
@@ -268,7 +281,7 @@ def run(args: argparse.Namespace) -> int:
         where = f"on {n_workers} Dask worker{s(n_workers)}" if n_workers else "in this process"
         if "tiles" in ran:
             print(f"  baked {where}: {model.n_tree} trees in {ran['tiles']} tile{s(ran['tiles'])} "
-                  f"({ran['halo_trees']} halo tree{s(ran['halo_trees'])} simulated twice), "
+                  f"({ran['halo_trees']} halo simulation{s(ran['halo_trees'])} beside the tiles' own trees), "
                   f"{ran['worker_s']:.1f} s of worker time")
         else:
             print(f"  baked {where}: {model.n_tree} trees in "
@@ -371,6 +384,7 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
     probe = Scene(model, clips[-1].params, dyn, seed=seed)  # the cost estimate, in the last (a strong) wind
 
     def check(ep) -> None:
+        _check_leaf_tilt(args, ep)
         if limit is None:
             budget.check_memory("--seconds/--fps/--winds", ep.series_bytes)
         elif ep.series_bytes > limit * 2**30:

@@ -120,7 +120,7 @@ def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0,
 
 
 def check_tiles(tiles, halo, distributed: bool, folder: bool, name: str = "tiles",
-                halo_name: str = "tile_halo") -> tuple[int, int]:
+                halo_name: str = "tile_halo", cluster_name: str = "workers or scheduler") -> tuple[int, int]:
     """``tiles`` (1-4096) and ``halo`` (0-8) checked, and that they apply:
     to a distributed bake, not into a folder of .glb files (``folder``:
     whose individuals' copies share a file, so one task). ParameterError
@@ -128,8 +128,8 @@ def check_tiles(tiles, halo, distributed: bool, folder: bool, name: str = "tiles
     n = validate.integer(name, tiles, min=1, max=4096)
     h = validate.integer(halo_name, halo, min=0, max=8)
     if not distributed:
-        raise ParameterError(f"{name}: splits a distributed bake (with workers or a scheduler); a bake in this "
-                             "process simulates the whole forest at once, exactly")
+        raise ParameterError(f"{name}: splits a distributed bake (with {cluster_name}); a bake in this process "
+                             "simulates the whole forest at once, exactly")
     if folder:
         raise ParameterError(f"{name}: not for a folder of .glb files (NAME/: the copies of an individual share "
                              "a file, so they bake in one task); a single file or a cluster's .usda/.usdc tree "
@@ -238,8 +238,12 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             check_workers(workers, name=workers_name)
         need_distributed(scheduler_name if scheduler is not None else workers_name)
     if tiles is not None:
+        cli = tiles_name == "--tiles"
         check_tiles(tiles, tile_halo, workers is not None or scheduler is not None, ep.ext == GLB_FOLDER,
-                    tiles_name, "--tile-halo" if tiles_name == "--tiles" else "tile_halo")
+                    tiles_name, "--tile-halo" if cli else "tile_halo",
+                    "--workers or --scheduler" if cli else "workers or scheduler")
+    elif tile_halo != 1:
+        raise ParameterError("tile_halo: applies with tiles")
     # create the folder, prove a file can be made there: before the bake
     check_output_path(str(ep.path) + "/" if ep.ext == GLB_FOLDER else ep.path, name=path_name)
     ran = None
@@ -258,7 +262,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
         client, cluster = open_client(workers, scheduler, scheduler_name=scheduler_name)
         try:
             n_workers = len(client.scheduler_info().get("workers", {}))
-            motion, ran = distributed_bake(scene, ep.bake, client, progress=progress, tiles=tiles, halo=tile_halo)
+            motion, ran = distributed_bake(scene, ep.bake, client, progress=progress, tiles=tiles, halo=tile_halo,
+                                           memory_limit_bytes=memory_limit_gib * 2**30)
             ran["workers"] = n_workers
         finally:
             client.close()

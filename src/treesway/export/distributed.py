@@ -487,7 +487,8 @@ def open_client(workers: int | None = None, scheduler: str | None = None, thread
 
 def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] | None = None,
                      n_tasks: int | None = None, progress: bool = False,
-                     on_submitted=None, tiles: int | None = None, halo: int = TILE_HALO) -> tuple[BakedMotion, dict]:
+                     on_submitted=None, tiles: int | None = None, halo: int = TILE_HALO,
+                     memory_limit_bytes: float | None = None) -> tuple[BakedMotion, dict]:
     """Bake ``scene`` (never stepped here) over the cluster of ``client``:
     the groups of trees that cannot touch (default :func:`scene_groups`)
     packed into tasks (:func:`pack`; ``n_tasks`` default four per worker),
@@ -498,10 +499,15 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     futures once they are submitted. ``tiles``: cut the forest into that
     many spatial tiles instead (:func:`tile_split`, each with ``halo`` rings
     of neighbours simulated beside its own trees), one task each: contact
-    across a tile's edge is then approximate."""
+    across a tile's edge is then approximate; with ``memory_limit_bytes``,
+    refused when the tiles that may run at once (one a worker, the largest)
+    would record more series than that (the halo trees are recorded by
+    every tile they border)."""
     from treesway.progress import bar as progress_bar
 
     m = scene.model
+    if tiles is not None and groups is not None:
+        raise ParameterError("groups: not with tiles (the tiles are the split)")
     groups = scene_groups(scene) if groups is None else groups
     start_time = scene.time + pl.pre * pl.dt
     with_leaves = pl.leaves and m.n_leaf > 0
@@ -513,6 +519,8 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     if tiles is not None:
         cut = tile_split(m, tiles, halo, collisions=bool(getattr(scene.sim.params, "collisions", False)))
         tasks = tile_tasks(scene, pl, cut)
+        if memory_limit_bytes is not None:
+            check_tiles_memory(pl, tasks, n_workers, memory_limit_bytes)
     else:
         cut = None
         tasks = group_tasks(scene, pl, groups, n_tasks)
@@ -582,6 +590,19 @@ def tile_tasks(scene, pl: BakePlan, cut: list[Tile]) -> list[tuple[Part, GroupTa
     return tasks
 
 
+def check_tiles_memory(pl: BakePlan, tasks: list[tuple[Part, GroupTask]], n_workers: int, limit: float) -> None:
+    """ParameterError when the ``n_workers`` largest tiles' series (each
+    task's rotations, twice, and leaf angles, halo included) would pass
+    ``limit`` bytes together."""
+    per = sorted((pl.n_recorded * (gt.model.n_branch * 64 + (gt.model.n_leaf * 12 if pl.leaves else 0))
+                  for _, gt in tasks), reverse=True)
+    most = float(sum(per[:max(1, n_workers)]))
+    if most > limit:
+        raise ParameterError(f"tiles: the {min(len(per), max(1, n_workers))} largest tiles, halos included, would "
+                             f"record about {most / 2**30:.3g} GiB of series at once, over the memory limit "
+                             f"{limit / 2**30:g} GiB; fewer tiles or workers, a smaller halo, or a shorter run")
+
+
 def result_bytes(result: Any) -> int:
     """The size of a task's result as it travels from a worker to the client
     (pickled, protocol 5, its arrays' buffers included), bytes."""
@@ -609,8 +630,8 @@ def _split_lines(scene, groups: list[list[int]], n_tasks: int, n_workers: int, c
     if cut is not None:
         halo = sum(len(t.halo) for t in cut)
         out[0] = (f"export: baking {m.n_tree} tree{s(m.n_tree)} on {n_workers} worker{s(n_workers)} in {len(cut)} "
-                  f"tile{s(len(cut))} ({halo} halo tree{s(halo)} simulated twice; contact across a tile's edge "
-                  "is approximate) ...")
+                  f"tile{s(len(cut))} ({halo} halo simulation{s(halo)} beside the tiles' own trees; contact "
+                  "across a tile's edge is approximate) ...")
     elif n_tasks < n_workers:
         out.append(f"export: note: {n_tasks} task{s(n_tasks)} for {n_workers} workers: branch contact joins trees "
                    f"whose crowns can touch into one group, baked by one worker (the largest holds {largest} of "

@@ -111,7 +111,8 @@ class BranchTexture:
     ``branch_texel(sampler, branch, k, texels)`` (``common.glsl``).
 
     The branch transforms use 3 RGBA texels (the rows of the world-from-local
-    matrix), the leaf flutter's wind gain 1 R texel."""
+    matrix), the leaf flutter's 1 RGBA texel (the wind gain, then the
+    branch's wind in its own frame over the tilt speed)."""
 
     def __init__(self, ctx, n_branch: int, texels: int, components: int):
         import moderngl
