@@ -8,6 +8,7 @@ kernels with exactly what the Simulator uses.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,7 @@ from treesway.trees.modes import body_inertia, joint_axes
 from treesway.trees.species import SPECIES
 from treesway.wind import WindField
 
-from .params import DynamicsParams
+from .params import BEND_CLAMP, BEND_STIFFENING_C, DynamicsParams
 
 F64 = NDArray[np.float64]
 I32 = NDArray[np.int32]
@@ -117,12 +118,22 @@ def pack(model: TreeModel, params: DynamicsParams) -> Packed:
     cd, cl_cos = lift_over_cos(params.coefficients)
     kp = kernels.Params(rho=float(params.air_density), lift=bool(params.lift),
                         reconfig_speed=float(params.reconfig_speed), vogel=float(params.vogel_exponent),
-                        fixed_roots=bool(params.fix_roots), cd=cd, cl_cos=cl_cos)
+                        fixed_roots=bool(params.fix_roots), cd=cd, cl_cos=cl_cos, **bend_params(params))
     limit = ground_swing_limit(model, params.trunk_swing_limit_deg, params.ground_margin)
     branches = pack_branches(model, params.wood_drag_cd, params.air_density, limit)
     return Packed(branches=branches, planes=planes, params=kp, plane_order=order,
                   bodies=pack_bodies(model, params, order) if params.model == "full" else None,
                   body_inertia=np.ascontiguousarray(body_inertia(model)) if params.model == "full" else None)
+
+
+def bend_params(params: DynamicsParams) -> dict[str, float]:
+    """The kernels' stiffening scalars (:class:`treesway.dynamics.kernels.Params`):
+    ``bend_c`` (0: a linear spring: the ``paper`` model, or ``stiffening``
+    off), ``bend_isb = 1 / theta_b^2`` and the clamp's ``bend_s_max``."""
+    if params.model != "full" or not params.stiffening:
+        return {"bend_c": 0.0, "bend_isb": 0.0, "bend_s_max": math.inf}
+    tb = math.radians(params.bend_limit_deg)
+    return {"bend_c": BEND_STIFFENING_C, "bend_isb": 1.0 / (tb * tb), "bend_s_max": (BEND_CLAMP * tb) ** 2}
 
 
 def crown_reconfiguration(model: TreeModel, params: DynamicsParams) -> F64:

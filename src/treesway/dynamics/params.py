@@ -12,6 +12,18 @@ METHODS = ("aero", "spring")
 MODELS = ("paper", "full")
 
 
+BEND_STIFFENING_C = 0.1386
+"""``c`` of the ``full`` model's joint stiffening ``g(theta) = 1 + c theta^6 /
+(1 - (theta / theta_b)^2)`` (``theta = |u| / L`` in radians, so rad^-6): the
+least-squares fit of a tip-loaded cantilever's static bend to the elastica's
+chord angle for ``F L^2 / E I`` up to 10 at the default bend limit of 80
+degrees (docs/physics.md, "Large-deflection stiffening")."""
+
+BEND_CLAMP = 0.999
+"""A joint that a sub-step takes past this fraction of its bend limit stops
+there (its outward rate removed): the pole itself is never reached."""
+
+
 def default_model(method: str) -> str:
     """The model a method takes when none is given: ``full`` for the aero
     method, ``paper`` for the spring baseline (which has no other)."""
@@ -73,6 +85,17 @@ class DynamicsParams:
         spring_noise_beta: spectral exponent of the baseline's noise. Default 2.
         spring_noise_rate_hz: samples per second of the baseline's noise
             tables (sets its time scale). Default 8.
+        stiffening: the ``full`` model's large-deflection stiffening of each
+            joint (docs/physics.md, "Large-deflection stiffening"): the
+            restoring force ``k u`` becomes ``k g(theta) u``, ``theta = |u| / L``
+            the joint's bend (radians), ``g = 1 + c theta^6 / (1 - (theta /
+            theta_b)^2)``: 1 for small bends (under 0.3 % to 30 degrees), the
+            elastica's tip-loaded cantilever within 0.6 degrees for ``F L^2 / E I``
+            up to 10, and no joint past ``theta_b``. Default True; False: the
+            linear spring. The ``paper`` model has only the linear spring.
+        bend_limit_deg: ``theta_b``, the bend (``|u| / L``) no joint of the
+            ``full`` model reaches, degrees, 30-90. Default 80 (the elastica's
+            chord angle tends to 90 degrees under a tip load across the branch).
         collisions: branch-branch contact (:mod:`treesway.contacts`): after
             each frame step, branches that touch are pushed apart and stop
             approaching. Default True; False gives the motion without contact.
@@ -94,6 +117,8 @@ class DynamicsParams:
     spring_noise: float = 0.3
     spring_noise_beta: float = 2.0
     spring_noise_rate_hz: float = 8.0
+    stiffening: bool = True
+    bend_limit_deg: float = 80.0
     collisions: bool = True
     contact: ContactParams = field(default_factory=ContactParams)
 
@@ -115,10 +140,11 @@ class DynamicsParams:
         validate.number("substep omega*dt", self.substep_omega_dt, min=0.01, max=10.0)
         validate.number("trunk swing limit", self.trunk_swing_limit_deg, min=0.0, max=89.0, unit="degrees")
         validate.number("ground margin", self.ground_margin, min=0.0, max=1.0)
+        validate.number("bend limit", self.bend_limit_deg, min=30.0, max=90.0, unit="degrees")
         validate.number("spring noise", self.spring_noise, min=0.0, max=10.0)
         validate.number("spring noise beta", self.spring_noise_beta, min=0.0, max=6.0)
         validate.positive("spring noise rate", self.spring_noise_rate_hz, "Hz")
-        for switch in ("lift", "fix_roots", "collisions"):
+        for switch in ("lift", "fix_roots", "stiffening", "collisions"):
             if switch == "fix_roots" and self.fix_roots is None:
                 continue
             if not isinstance(getattr(self, switch), bool):
