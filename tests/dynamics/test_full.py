@@ -224,7 +224,8 @@ def test_light_branch_with_a_big_plane_in_a_storm_stays_finite(tmp_path, fix_roo
     per terminal (33 g branches), 20 m/s, went non-finite within a second at
     1/24 and 1/30 s frames. With the crowns' reconfiguration and weathervaning
     it stays finite at 1/24 and 1/60 s, and at 40 m/s with turbulence 8 m/s
-    (measured largest swing 50-57 degrees at 20 m/s, 71 at 40)."""
+    (measured largest swing 50-57 degrees at 20 m/s, 71 at 40 with the linear
+    spring; 46-48 and 54 with the stiffening)."""
     from tests.dynamics.test_dynamics import _y_tree_with_big_plane
 
     model = _y_tree_with_big_plane(tmp_path)

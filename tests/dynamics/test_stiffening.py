@@ -209,3 +209,22 @@ def test_bend_parameters_are_checked():
         DynamicsParams(bend_limit_deg=float("nan")).validated()
     with pytest.raises(ParameterError, match="stiffening"):
         DynamicsParams(stiffening=1).validated()  # type: ignore[arg-type]
+
+
+def test_the_runaway_twig_without_reconfiguration_is_held(tmp_path):
+    """examples/y-tree.json with a 1 m^2 plane per 33 g terminal and the
+    crown's reconfiguration off ran away at every frame step (non-finite
+    within 10 s at 20 m/s, its branches swinging past 90 degrees): stiffened,
+    its twigs stop at their bound and it stays finite."""
+    from tests.dynamics.test_dynamics import _y_tree_with_big_plane
+
+    model = _y_tree_with_big_plane(tmp_path)
+    for dt in (1 / 24, 1 / 60):
+        sim = Simulator(model, WindField(WindParams(speed=20.0)),
+                        DynamicsParams(fix_roots=False, collisions=False, vogel_exponent=0.0))
+        bend = 0.0
+        for _ in range(int(10 / dt)):
+            sim.step(dt)
+            bend = max(bend, float(np.max(np.linalg.norm(sim.state.u, axis=1) / model.branch_length)))
+        assert np.isfinite(sim.state.u).all() and np.isfinite(sim.state.tip).all()
+        assert np.degrees(bend) < 80.0
