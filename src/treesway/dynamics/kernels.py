@@ -848,38 +848,56 @@ BEND_ITERATIONS = 8
 
 
 @njit(**INLINE)
-def _bend_correct(st, wk, prm, bd, i, li, h, w0, w1):
+def _bend_linearise(kk, cc, il2, u0x, u0z, vx, vz, h, c, isb, s_max):
+    """The stiffening of a joint bent past ``BEND_LINEAR_S``, linearised about
+    its bend ``u0`` at the sub-step's start for the articulated solve: what
+    its force and damping take off ``b`` beyond the rest spring's (2), the
+    spring's part of it at ``w = 0``, ``A`` (2), the spring tangent's excess
+    over ``k`` in ``D~``, ``T`` (3: t00, t01, t11), and all it adds to ``D~``
+    (3). The force ``k g (u0 + h/2 v0) + k g_q (u0 . v0) h/2 u0``, ``g_q = 2
+    g' / L^2``, and ``T = h^2/4 k ((g - 1) 1 + g_q u0 u0^T)``; the structural
+    damping keeps its ratio on the stiffer joint: ``c sqrt(g)`` across the
+    bend, ``c sqrt(g + 2 s g')`` along it (the tangent's two stiffnesses),
+    its excess over ``c`` implicit too."""
+    s = min((u0x * u0x + u0z * u0z) * il2, s_max)
+    g, gp = bend_stiffening(s, c, isb)
+    sx = u0x + 0.5 * h * vx
+    sz = u0z + 0.5 * h * vz
+    gq = 2.0 * gp * il2
+    kq = kk * gq * (u0x * vx + u0z * vz) * 0.5 * h
+    ct = math.sqrt(g)
+    cr = (math.sqrt(g + 2.0 * s * gp) - ct) / s * il2
+    ct -= 1.0
+    e00 = cc * (ct + cr * u0x * u0x)
+    e01 = cc * cr * u0x * u0z
+    e11 = cc * (ct + cr * u0z * u0z)
+    a0 = kk * (g - 1.0) * sx + kq * u0x
+    a1 = kk * (g - 1.0) * sz + kq * u0z
+    kt = 0.25 * h * h * kk
+    tk00 = kt * (g - 1.0 + gq * u0x * u0x)
+    tk01 = kt * gq * u0x * u0z
+    tk11 = kt * (g - 1.0 + gq * u0z * u0z)
+    return (a0 + e00 * vx + e01 * vz, a1 + e01 * vx + e11 * vz, a0, a1, tk00, tk01, tk11,
+            tk00 + 0.5 * h * e00, tk01 + 0.5 * h * e01, tk11 + 0.5 * h * e11)
+
+
+BEND_ITERATIONS = 8
+"""Most Newton iterations of a stiffened joint's own step (:func:`_bend_correct`)."""
+
+
+@njit(**JIT)
+def _bend_correct(kk, il2, u0x, u0z, vx0, vz0, h, w0, w1, d00, d01, d10, d11, a0, a1, tk00, tk01, tk11,
+                  c, isb, s_max):
     """A stiffened joint's rate of change ``w`` over a sub-step with its spring
     force ``k g(s1) u_mid`` (``s1`` the bend at the sub-step's end, ``u_mid =
-    (u0 + u1) / 2``) in place of its linearisation about ``u0``, by Newton
-    iterations on the joint's own 2 x 2 equation from the linear solve, its
+    (u0 + u1) / 2``) in place of its linearisation about ``u0``
+    (:func:`_bend_linearise`: ``A + T w``; zero for a joint that started
+    within ``BEND_LINEAR_S``), by Newton iterations on the joint's own 2 x 2
+    equation from the linear solve ``w`` (``d`` = ``D~^-1``, row-major), its
     base's acceleration held: the spring's work over the sub-step is then at
     least the rise of its energy (``g`` grows with ``s``), so the stiffening
     adds no energy at any step (the linearisation alone pumped a ringing twig
-    into a limit cycle at 1/24 s). A joint that stays within
-    ``BEND_LINEAR_S`` is left as it is."""
-    il2 = bd.joint[i, 4] * bd.joint[i, 4]
-    kk = bd.joint[i, 0]
-    u0x = st.u[i, 0]
-    u0z = st.u[i, 1]
-    vx0 = st.v[i, 0]
-    vz0 = st.v[i, 1]
-    if (u0x * u0x + u0z * u0z) * il2 > BEND_LINEAR_S:
-        a0 = wk[li, 46]
-        a1 = wk[li, 47]
-        tk00 = wk[li, 48]
-        tk01 = wk[li, 49]
-        tk11 = wk[li, 50]
-    else:
-        a0 = a1 = tk00 = tk01 = tk11 = 0.0
-        ux = u0x + h * vx0 + 0.5 * h * h * w0
-        uz = u0z + h * vz0 + 0.5 * h * h * w1
-        if (ux * ux + uz * uz) * il2 <= BEND_LINEAR_S:
-            return w0, w1
-    d00 = wk[li, 24]
-    d01 = wk[li, 25]
-    d10 = wk[li, 26]
-    d11 = wk[li, 27]
+    into a limit cycle at 1/24 s)."""
     det = 1.0 / (d00 * d11 - d01 * d10)  # D~ from its inverse
     # D~ less the linearised stiffening's tangent: what the rest of the step weighs w with
     m00 = d11 * det - tk00
@@ -890,7 +908,7 @@ def _bend_correct(st, wk, prm, bd, i, li, h, w0, w1):
     c0 = m00 * w0 + m01 * w1 + tk00 * w0 + tk01 * w1 + a0
     c1 = m10 * w0 + m11 * w1 + tk01 * w0 + tk11 * w1 + a1
     hq = 0.25 * h * h
-    tol = 1e-12 / bd.joint[i, 4]
+    tol = 1e-12 / math.sqrt(il2)
     for _ in range(BEND_ITERATIONS):
         # the residual (D~ - T) w + k (g(s1) - 1) u_mid - (rhs + A) and its Jacobian
         mx = u0x + 0.5 * h * vx0 + hq * w0
@@ -901,10 +919,10 @@ def _bend_correct(st, wk, prm, bd, i, li, h, w0, w1):
         gm = 0.0
         gp = 0.0
         if s1 > BEND_LINEAR_S:
-            if s1 < prm.bend_s_max:
-                gm, gp = bend_stiffening(s1, prm.bend_c, prm.bend_isb)
+            if s1 < s_max:
+                gm, gp = bend_stiffening(s1, c, isb)
             else:  # beyond the clamp: the force there, held (the clamp stops the joint)
-                gm, _ = bend_stiffening(prm.bend_s_max, prm.bend_c, prm.bend_isb)
+                gm, _ = bend_stiffening(s_max, c, isb)
             gm -= 1.0
         r0 = m00 * w0 + m01 * w1 + kk * gm * mx - c0
         r1 = m10 * w0 + m11 * w1 + kk * gm * mz - c1
@@ -1041,9 +1059,10 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     h = plan.h[t]
     nb = e - s
     # the tree's work arrays, one row of 46 per branch (locality), each written before it is read
-    wk = np.empty((nb, 51))
+    wk = np.empty((nb, 46))
     # wk[:, 0:6] carried: load (N) and its moment about the present base (N m)
     # wk[:, 6:11] aux: own aerodynamic J, row-major 2x2, N s/m; own planes' drag / speed, N s/m
+    #   (wk[:, 10], once read tips -> trunk: with the stiffening, 1 for a joint bent past BEND_LINEAR_S)
     # wk[:, 11:16] the planes' drag damping of each strict subtree (isotropic kappa = drag /
     #   speed at each tip): sum kappa, sum kappa x, sum kappa |x|^2, x from the tree's root base
     # wk[:, 16:22] pa: articulated bias of the subtree, at the rest base
@@ -1052,8 +1071,6 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     # wk[:, 28:34] acc: spatial acceleration of the sub-step (rest axes), at the rest base
     # wk[:, 34:40] vel: world angular velocity and base velocity, present pose
     # wk[:, 40:46] the present joint axes (a x e_x) / L, (a x e_z) / L, 1/m
-    # wk[:, 46:51] the stiffening linearised about u0 (bends past BEND_LINEAR_S only): its
-    #   force beyond k u at w = 0, A (N), and its tangent part T of D~ (symmetric: t00, t01, t11)
     if wind.model == 1:
         if sample0:
             _sample_tips_atmos(wind, t0, st.tip, s, e, scr.wind0)
@@ -1097,14 +1114,6 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                                        + fac.U[i, 3, 1] * a3 + fac.U[i, 4, 1] * a4 + fac.U[i, 5, 1] * a5)
                     w0 = wk[li, 24] * t0_ + wk[li, 25] * t1_
                     w1 = wk[li, 26] * t0_ + wk[li, 27] * t1_
-                    if prm.bend_c > 0.0:
-                        w0, w1 = _bend_correct(st, wk, prm, bd, i, li, h, w0, w1)
-                    wk[li, 28] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
-                    wk[li, 29] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
-                    wk[li, 30] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
-                    wk[li, 31] = a3
-                    wk[li, 32] = a4
-                    wk[li, 33] = a5
                     # -- implicit midpoint: v1 = v0 + h w, u1 = u0 + h (v0 + v1) / 2
                     vx0 = st.v[i, 0]
                     vz0 = st.v[i, 1]
@@ -1112,6 +1121,49 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     vz = vz0 + h * w1
                     ux = st.u[i, 0] + 0.5 * h * (vx0 + vx)
                     uz = st.u[i, 1] + 0.5 * h * (vz0 + vz)
+                    if prm.bend_c > 0.0:
+                        # the stiffened joint's own step (:func:`_bend_correct`), for a joint
+                        # past BEND_LINEAR_S at either end of the sub-step (calls: rare)
+                        il2 = bd.joint[i, 4] * bd.joint[i, 4]
+                        e0 = wk[li, 10] > 0.5  # bent past BEND_LINEAR_S at the start (tips -> trunk)
+                        if e0 or (ux * ux + uz * uz) * il2 > BEND_LINEAR_S:
+                            u0x = st.u[i, 0]
+                            u0z = st.u[i, 1]
+                            kk = bd.joint[i, 0]
+                            a0_ = a1_ = k00 = k01 = k11 = 0.0
+                            if e0:  # its linearisation in D~ and b (as the tips -> trunk pass made it)
+                                _, _, a0_, a1_, k00, k01, k11, _, _, _ = _bend_linearise(
+                                    kk, bd.joint[i, 1], il2, u0x, u0z, vx0, vz0, h, prm.bend_c, prm.bend_isb,
+                                    prm.bend_s_max)
+                            w0, w1 = _bend_correct(kk, il2, u0x, u0z, vx0, vz0, h, w0, w1,
+                                                   wk[li, 24], wk[li, 25], wk[li, 26], wk[li, 27],
+                                                   a0_, a1_, k00, k01, k11, prm.bend_c, prm.bend_isb, prm.bend_s_max)
+                            vx = vx0 + h * w0
+                            vz = vz0 + h * w1
+                            ux = u0x + 0.5 * h * (vx0 + vx)
+                            uz = u0z + 0.5 * h * (vz0 + vz)
+                            r2 = (ux * ux + uz * uz) * il2
+                            if r2 > prm.bend_s_max:
+                                # the bend limit: a joint that the sub-step took past (just
+                                # under) its pole stops there, its outward rate removed (as the
+                                # ground rule stops a trunk); its acceleration is what the stop
+                                # left of it
+                                sc = math.sqrt(prm.bend_s_max / r2)
+                                ux *= sc
+                                uz *= sc
+                                ur = math.sqrt(ux * ux + uz * uz)
+                                vr = (vx * ux + vz * uz) / ur
+                                if vr > 0.0:
+                                    vx -= vr * ux / ur
+                                    vz -= vr * uz / ur
+                                w0 = (vx - vx0) / h
+                                w1 = (vz - vz0) / h
+                    wk[li, 28] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                    wk[li, 29] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                    wk[li, 30] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
+                    wk[li, 31] = a3
+                    wk[li, 32] = a4
+                    wk[li, 33] = a5
                     if p < 0:
                         # the ground rule, as in the paper model; the root's
                         # acceleration is then what its stop left of it, so that
@@ -1130,27 +1182,6 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                             wk[li, 28] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
                             wk[li, 29] = bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
                             wk[li, 30] = bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
-                    if prm.bend_c > 0.0:
-                        # the bend limit: a joint that a sub-step took past (just under) its
-                        # pole stops there, its outward rate removed (as the ground rule);
-                        # its acceleration is what the stop left of it (a root's base is
-                        # still: a0..a2 are 0)
-                        il = bd.joint[i, 4]
-                        r2 = (ux * ux + uz * uz) * il * il
-                        if r2 > prm.bend_s_max:
-                            sc = math.sqrt(prm.bend_s_max / r2)
-                            ux *= sc
-                            uz *= sc
-                            ur = math.sqrt(ux * ux + uz * uz)
-                            vr = (vx * ux + vz * uz) / ur
-                            if vr > 0.0:
-                                vx -= vr * ux / ur
-                                vz -= vr * uz / ur
-                            w0 = (vx - vx0) / h
-                            w1 = (vz - vz0) / h
-                            wk[li, 28] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
-                            wk[li, 29] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
-                            wk[li, 30] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
                     if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
                         bad = True
                     st.u[i, 0] = ux
@@ -1386,55 +1417,29 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 cc = bd.joint[i, 1]
                 vx = st.v[i, 0]
                 vz = st.v[i, 1]
-                sx = st.u[i, 0] + 0.5 * h * vx
-                sz = st.u[i, 1] + 0.5 * h * vz
-                # the restoring force at the midpoint u0 + h/2 v0 + h^2/4 w: k times it
-                # (the factors hold h^2/4 k of the rest spring); with the stiffening
-                # k g(u) u, linearised about u0 (a bend within its limit): k g (u0 + h/2
-                # v0) + k g_q (u0 . v0) h/2 u0 here, g_q = 2 g' / L^2, and the tangent's
-                # excess over k, h^2/4 k ((g - 1) 1 + g_q u0 u0^T), implicit on this
-                # joint (added to D~ below, as J is)
+                b0 = q0 - cc * vx - kk * (st.u[i, 0] + 0.5 * h * vx)
+                b1 = q1 - cc * vz - kk * (st.u[i, 1] + 0.5 * h * vz)
                 t00 = 0.0
                 t01 = 0.0
                 t11 = 0.0
-                b0 = q0 - cc * vx
-                b1 = q1 - cc * vz
-                il2 = bd.joint[i, 4] * bd.joint[i, 4]
-                u0x = st.u[i, 0]
-                u0z = st.u[i, 1]
-                s2_ = (u0x * u0x + u0z * u0z) * il2
-                if prm.bend_c > 0.0 and s2_ > BEND_LINEAR_S:
-                    s2_ = min(s2_, prm.bend_s_max)
-                    g_, gp_ = bend_stiffening(s2_, prm.bend_c, prm.bend_isb)
-                    kg = kk * g_
-                    gq = 2.0 * gp_ * il2
-                    kq = kk * gq * (u0x * vx + u0z * vz) * 0.5 * h
-                    # the structural damping keeps its ratio on the stiffer joint: c sqrt(g)
-                    # across the bend, c sqrt(g + 2 s g') along it (the tangent's two
-                    # stiffnesses), the excess over c implicit too
-                    ct = math.sqrt(g_)
-                    cr = (math.sqrt(g_ + 2.0 * s2_ * gp_) - ct) / s2_ * il2
-                    ct -= 1.0
-                    e00 = cc * (ct + cr * u0x * u0x)
-                    e01 = cc * cr * u0x * u0z
-                    e11 = cc * (ct + cr * u0z * u0z)
-                    b0 -= kg * sx + kq * u0x + e00 * vx + e01 * vz
-                    b1 -= kg * sz + kq * u0z + e01 * vx + e11 * vz
-                    kt = 0.25 * h * h * kk
-                    tk00 = kt * (g_ - 1.0 + gq * u0x * u0x)
-                    tk01 = kt * gq * u0x * u0z
-                    tk11 = kt * (g_ - 1.0 + gq * u0z * u0z)
-                    wk[li, 46] = (kg - kk) * sx + kq * u0x
-                    wk[li, 47] = (kg - kk) * sz + kq * u0z
-                    wk[li, 48] = tk00
-                    wk[li, 49] = tk01
-                    wk[li, 50] = tk11
-                    t00 = tk00 + 0.5 * h * e00
-                    t01 = tk01 + 0.5 * h * e01
-                    t11 = tk11 + 0.5 * h * e11
-                else:
-                    b0 -= kk * sx
-                    b1 -= kk * sz
+                bent = False
+                if prm.bend_c > 0.0:
+                    # the stiffening, on a joint bent past BEND_LINEAR_S (else the linear
+                    # spring, as above): :func:`_bend_linearise`, a call (rare: kept out of
+                    # this loop's registers)
+                    il2 = bd.joint[i, 4] * bd.joint[i, 4]
+                    u0x = st.u[i, 0]
+                    u0z = st.u[i, 1]
+                    bent = (u0x * u0x + u0z * u0z) * il2 > BEND_LINEAR_S
+                    # for the step trunk -> tips: wk[:, 10] (the planes' drag / speed, read
+                    # above) is free until the forces of the next sub-step
+                    wk[li, 10] = 1.0 if bent else 0.0
+                    if bent:
+                        db0, db1, _, _, _, _, _, t00, t01, t11 = \
+                            _bend_linearise(kk, cc, il2, u0x, u0z, vx, vz, h, prm.bend_c, prm.bend_isb,
+                                            prm.bend_s_max)
+                        b0 -= db0
+                        b1 -= db1
                 b0 -= bd.axes[i, 0, 0] * wk[li, 16] + bd.axes[i, 0, 1] * wk[li, 17] + bd.axes[i, 0, 2] * wk[li, 18]
                 b1 -= bd.axes[i, 1, 0] * wk[li, 16] + bd.axes[i, 1, 1] * wk[li, 17] + bd.axes[i, 1, 2] * wk[li, 18]
                 wk[li, 22] = b0
@@ -1456,10 +1461,15 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 c00 = tr * (w0x * w0x + w0y * w0y + w0z * w0z)
                 c01 = tr * (w0x * w1x + w0y * w1y + w0z * w1z)
                 c11 = tr * (w1x * w1x + w1y * w1y + w1z * w1z)
-                m00 = fac.D[i, 0] - hh * wk[li, 6] + hh * c00 + t00
-                m01 = fac.D[i, 1] - hh * wk[li, 7] + hh * c01 + t01
-                m10 = fac.D[i, 1] - hh * wk[li, 8] + hh * c01 + t01
-                m11 = fac.D[i, 2] - hh * wk[li, 9] + hh * c11 + t11
+                m00 = fac.D[i, 0] - hh * wk[li, 6] + hh * c00
+                m01 = fac.D[i, 1] - hh * wk[li, 7] + hh * c01
+                m10 = fac.D[i, 1] - hh * wk[li, 8] + hh * c01
+                m11 = fac.D[i, 2] - hh * wk[li, 9] + hh * c11
+                if bent:  # the stiffening's part of D~ (_bend_linearise)
+                    m00 += t00
+                    m01 += t01
+                    m10 += t01
+                    m11 += t11
                 inv = 1.0 / (m00 * m11 - m01 * m10)
                 wk[li, 24] = m11 * inv
                 wk[li, 25] = -m01 * inv
