@@ -843,10 +843,6 @@ def bend_stiffening(s: float, c: float, isb: float) -> tuple[float, float]:
     return g, gp
 
 
-BEND_ITERATIONS = 8
-"""Most Newton iterations of a stiffened joint's own step (:func:`_bend_correct`)."""
-
-
 @njit(**INLINE)
 def _bend_linearise(kk, cc, il2, u0x, u0z, vx, vz, h, c, isb, s_max):
     """The stiffening of a joint bent past ``BEND_LINEAR_S``, linearised about
