@@ -166,32 +166,55 @@ class LeafMotion:
                               self._leaf_branch, out)
         return out
 
+    def gains(self, wind_at: F64 | None, out: F64 | None = None, rot: F64 | None = None,
+              across: F64 | None = None) -> F64:
+        """(n_branch,) each branch's flutter gain ``min(|wind_at[branch]| /
+        reference_speed, max_gain)`` (1 without ``wind_at``) and, when the
+        leaves turn from the wind (``tilt > 0``), each branch's wind in its
+        own frame over the tilt speed into ``across`` (n_branch, 3; 0 without
+        ``wind_at``; ``rot`` the branches' rotations): with the time, all
+        that the angles take from the simulation (:meth:`source`). Into
+        ``out`` (float64) when given."""
+        p = self.params
+        if out is None:
+            out = np.empty(self.model.n_branch)
+        if wind_at is None:
+            out[:] = 1.0
+            if across is not None:
+                across[:] = 0.0
+        else:
+            branch_gain(wind_at, 1.0 / p.reference_speed, p.max_gain, out)
+            if self.tilt > 0.0 and across is not None:
+                if rot is None:
+                    raise ValueError("rot: the branches' rotations are needed with wind_at when the leaves turn "
+                                     "from the wind (tilt > 0)")
+                branch_across(wind_at, rot, 1.0 / p.tilt_speed, across)
+        return out
+
+    def source(self) -> LeafSource:
+        """What the leaves' angles are made of besides the time and the
+        branches' gains (a copy, small: 32 bytes a leaf, 64 when the leaves
+        turn from the wind): the clip of a bake keeps this and the gains per
+        frame instead of every leaf's angles."""
+        n = self.model.n_leaf
+        rows = 11 if self.tilt > 0.0 else 3  # the offsets' fractions, and the blades' rest normals for the turn
+        return LeafSource(tables=self._tables32.copy(), rate_hz=float(self.noise.rate_hz),
+                          sample=np.ascontiguousarray(self._sample[:, :n]),
+                          frac=np.ascontiguousarray(self._rest[0:rows, :n]),
+                          amplitude=np.array(self.amplitude, np.float64), spiral=float(self.params.spiral),
+                          leaf_branch=self._leaf_branch.copy(), tilt=float(self.tilt))
+
     def _turn_tables(self, t: float, wind_at: F64 | None, rot: F64 | None) -> float:
         """Each branch's gain for ``wind_at`` into ``_gain`` (and, with a tilt,
         its wind in its own frame over the tilt speed into ``_across``), the
         tables turned by the whole samples of time ``t`` into ``_shifted``;
         returns the fraction of a sample left (what every leaf adds to its
         own offset)."""
-        p = self.params
-        if wind_at is None:
-            self._gain[:] = 1.0
-            self._across[:] = 0.0
-        else:
-            branch_gain(wind_at, 1.0 / p.reference_speed, p.max_gain, self._gain)
-            if self.tilt > 0.0:
-                if rot is None:
-                    raise ValueError("rot: the branches' rotations are needed with wind_at when the leaves turn "
-                                     "from the wind (tilt > 0)")
-                branch_across(wind_at, rot, 1.0 / p.tilt_speed, self._across)
+        self.gains(wind_at, out=self._gain, rot=rot, across=self._across)
         n_len = self._tables32.shape[1]
-        # the phase t * rate reduced in float64 once: its whole samples turn
-        # the tables (once a frame), its fraction is added to each leaf's
-        phase = math.fmod(float(t) * self.noise.rate_hz, float(n_len))
-        if phase < 0.0:
-            phase += n_len
-        whole = math.floor(phase)
-        shift_tables(self._tables32, whole % n_len, self._shifted)
-        return phase - whole
+        whole, frac = table_phase(t, self.noise.rate_hz, n_len)
+        shift_tables(self._tables32, whole, self._shifted)
+        return frac
 
     def matrices(self, t: float, rot: F64, pos: F64, wind_at: F64 | None = None,
                  out: F32 | None = None) -> F32:
@@ -221,6 +244,113 @@ class LeafMotion:
             leaf_frame(n_worker, self._counter, n_chunk, self._shifted, frac, self._sample, self._rest,
                        self.amplitude, p.spiral, self._gain, self.tilt, self._across, self._run_start,
                        self._run_branch, self._block_run, rot, pos, flat, stream)
+        return out
+
+
+def table_phase(t: float, rate_hz: float, n_len: int) -> tuple[int, float]:
+    """The noise tables' phase at time ``t``: the whole samples they are
+    turned by (in ``[0, n_len)``) and the fraction of a sample left."""
+    # the phase t * rate reduced in float64 once: its whole samples turn
+    # the tables (once a frame), its fraction is added to each leaf's
+    phase = math.fmod(float(t) * rate_hz, float(n_len))
+    if phase < 0.0:
+        phase += n_len
+    whole = math.floor(phase)
+    return whole % n_len, phase - whole
+
+
+@dataclass(frozen=True)
+class LeafSource:
+    """Everything a leaf's flutter angles are made of but the time and its
+    branch's gain (:meth:`LeafMotion.source`): so a clip's angles can be
+    made again, leaf set by leaf set, from the times and the per-branch
+    gains of its frames (:meth:`angles`), bit for bit the numbers
+    :meth:`LeafMotion.angles` gave into float32 at those frames.
+
+    Attributes:
+        tables: (n_tables, length) float32 noise tables.
+        rate_hz: their samples per second.
+        sample: (3, n_leaf) uint32, each channel's table and whole offset
+            (``table (length + 2) + floor(offset)``).
+        frac: (3, n_leaf) float32, each channel's offset's fraction; (11,
+            n_leaf) when the leaves turn from the wind (rows 3-10 the rest
+            rotation's first rows, as :func:`_leaf_layout`'s ``rest``: the
+            turn reads each blade's rest normal from rows 4, 7 and 10).
+        amplitude: (3,) ``W_X, W_Y, W_R`` in radians.
+        spiral: ``a`` of Eq. 9.
+        leaf_branch: (n_leaf,) int64, each leaf's branch (a column of the gains).
+        tilt: ``T`` of the blades' turn from the wind, radians (0: none).
+    """
+
+    tables: F32
+    rate_hz: float
+    sample: NDArray[np.uint32]
+    frac: F32
+    amplitude: F64
+    spiral: float
+    leaf_branch: NDArray[np.int64]
+    tilt: float = 0.0
+
+    @property
+    def n_leaf(self) -> int:
+        return int(self.leaf_branch.shape[0])
+
+    def phases(self, times: F64) -> tuple[NDArray[np.int64], F64]:
+        """Per time, the whole samples the tables are turned by (F,) and the
+        fraction of a sample left (F,) (:func:`table_phase`)."""
+        n_len = self.tables.shape[1]
+        whole = np.empty(len(times), np.int64)
+        frac = np.empty(len(times))
+        for f, t in enumerate(np.asarray(times, np.float64).tolist()):
+            whole[f], frac[f] = table_phase(t, self.rate_hz, n_len)
+        return whole, frac
+
+    def take(self, leaves: NDArray, branch_of: NDArray | None = None) -> LeafSource:
+        """The source of the leaves ``leaves`` (indices) only; their branches
+        stay columns of the same gains, or become ``branch_of[branch]``
+        (the columns of a cut of the gains) when given."""
+        lv = np.asarray(leaves, np.int64)
+        lb = self.leaf_branch[lv]
+        if branch_of is not None:
+            lb = np.asarray(branch_of, np.int64)[lb]
+        return LeafSource(self.tables, self.rate_hz, np.ascontiguousarray(self.sample[:, lv]),
+                          np.ascontiguousarray(self.frac[:, lv]), self.amplitude, self.spiral,
+                          np.ascontiguousarray(lb, np.int64), self.tilt)
+
+    def angles(self, phases: tuple[NDArray[np.int64], F64], gains: F64, leaves: NDArray | None = None,
+               out: F32 | None = None, across: F64 | None = None) -> F32:
+        """(F, k, 3) float32 angles of ``leaves`` (indices; None: all) in the
+        frames of ``phases`` (:meth:`phases` of their times) with each
+        frame's branch gains ``gains`` (F, n_branch) float64 and, when the
+        leaves turn from the wind, the branches' winds across them
+        ``across`` (F, n_branch, 3) float64: per frame the kernel of
+        :meth:`LeafMotion.angles` on these leaves (on the calling thread,
+        without the GIL: a caller's threads can make several sets at once)."""
+        whole, phase = phases
+        if leaves is None:
+            sample, frac, lb = self.sample, self.frac, self.leaf_branch
+        else:
+            lv = np.asarray(leaves, np.int64)
+            sample = np.ascontiguousarray(self.sample[:, lv])
+            frac = np.ascontiguousarray(self.frac[:, lv])
+            lb = np.ascontiguousarray(self.leaf_branch[lv])
+        nf = whole.shape[0]
+        if gains.shape[0] != nf or gains.dtype != np.float64 or not gains.flags.c_contiguous:
+            raise ValueError(f"gains: got {gains.dtype} {gains.shape}, expected C-contiguous float64 ({nf}, n_branch)")
+        if self.tilt > 0.0:
+            if across is None or across.shape != (*gains.shape, 3) or across.dtype != np.float64 \
+                    or not across.flags.c_contiguous:
+                raise ValueError("across: the branches' winds across the blades are needed (C-contiguous float64 "
+                                 f"{(*gains.shape, 3)}) when the leaves turn from the wind")
+        else:
+            across = np.zeros((nf, 1, 3))  # not read without a tilt
+        if out is None:
+            out = np.empty((nf, lb.shape[0], 3), np.float32)
+        if lb.shape[0]:
+            n_tab, n_len = self.tables.shape
+            shifted = np.empty(n_tab * (n_len + 2), np.float32)
+            leaf_angles_clip(self.tables, whole, phase, shifted, sample, frac, self.amplitude, self.spiral, gains,
+                             self.tilt, across, lb, out)
         return out
 
 
@@ -675,6 +805,22 @@ def leaf_angles_frame(n_worker, counter, n_chunk, size, shifted, phase, sample, 
             _angle_chunk(chunk, size, shifted, phase, sample, rest, amplitude, spiral, gain, tilt, across,
                          leaf_branch, out)
             chunk = _next_item(counter)
+
+
+@njit(cache=True, nogil=True)
+def leaf_angles_clip(tables, whole, phase, shifted, sample, rest, amplitude, spiral, gain, tilt, across,
+                     leaf_branch, out):
+    """The angles of :func:`leaf_angles_frame` in many frames (``whole``,
+    ``phase``, ``gain`` and ``across`` one row a frame: the tables turned by
+    ``whole`` into the scratch ``shifted``) into ``out`` (F, n, 3), on the
+    calling thread: the leaves of each frame are one work item of
+    :func:`_angle_chunk`, the same arithmetic (``rest`` needs rows 0-2 only,
+    0-10 with a ``tilt``)."""
+    n = leaf_branch.shape[0]
+    for f in range(whole.shape[0]):
+        shift_tables(tables, whole[f], shifted)
+        _angle_chunk(0, n, shifted, phase[f], sample, rest, amplitude, spiral, gain[f], tilt, across[f],
+                     leaf_branch, out[f])
 
 
 def leaf_matrices_reference(model: TreeModel, angles: F64, rot: F64, pos: F64) -> F64:

@@ -20,7 +20,7 @@ import numpy as np
 from treesway import validate
 from treesway.validate import ParameterError
 
-from .motion import BakePlan, plan
+from .motion import BakePlan, plan, series_bytes
 from .options import GltfOptions
 from .skin import tree_ranges
 from .write import GLB_FOLDER, ExportResult, check_output_path, export
@@ -103,9 +103,12 @@ def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0,
         leaves = ext == ".npz" and leaf_angles and gopt.leaves
     pl = plan(seconds, fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s, leaves=leaves)
     n_leaf = model.n_leaf if leaves else 0
-    # recorded per frame: rotations (the record and its sign-continuous copy, 2 x n_branch x 4 doubles) and the
-    # leaf angles (n_leaf x 3 floats); the export then works tree by tree
-    series = (pl.n + 1 + pl.nf_fade) * (model.n_branch * 64 + n_leaf * 12)
+    # recorded per frame: rotations and what the leaves' angles are made of (branch gains, series_bytes); the
+    # export then works tree by tree, making a few trees' angles at a time (a .npz table: every leaf's)
+    table = ext == ".npz"
+    most = _most_leaves(model) if n_leaf else 0
+    tilt = bool(getattr(scene.leaves, "tilt", 0.0) > 0.0)
+    series = series_bytes(pl.n_recorded, model.n_branch, n_leaf, most, leaf_table=table, tilt=tilt)
     if is_sharded(ext, distributed):
         from .distributed import scene_groups
         from .shards import individuals, merge_individuals
@@ -115,8 +118,14 @@ def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0,
             groups = merge_individuals(groups, individuals(model), model.n_tree)
         nb = np.diff(np.asarray(model.tree_branch_start, np.int64))
         nl = np.diff(np.asarray(model.tree_leaf_start, np.int64)) if n_leaf else np.zeros(model.n_tree, np.int64)
-        series = (pl.n + 1 + pl.nf_fade) * max(int(nb[g].sum()) * 64 + int(nl[g].sum()) * 12 for g in groups)
+        series = max(series_bytes(pl.n_recorded, int(nb[g].sum()), int(nl[g].sum()), most, leaf_table=table,
+                                  tilt=tilt) for g in groups)
     return ExportPlan(path=p, ext=ext, options=gopt, bake=pl, n_leaf=n_leaf, series_bytes=float(series))
+
+
+def _most_leaves(model) -> int:
+    """The leaves of the model's largest tree."""
+    return int(np.diff(np.asarray(model.tree_leaf_start, np.int64)).max(initial=0))
 
 
 def check_tiles(tiles, halo, distributed: bool, folder: bool, name: str = "tiles",
@@ -379,7 +388,9 @@ def save_winds(model, path: str | os.PathLike, winds, directions=(0.0,), *, dyna
     pl = plan(seconds, fps, warmup_s=warmup_s, loop=True, loop_fade_s=loop_fade_s, leaves=leaves)
     n_leaf = model.n_leaf if leaves else 0
     # per clip as save's, and the clips together once more while the set is fitted and written
-    series = 2 * len(clips) * (pl.n + 1 + pl.nf_fade) * (model.n_branch * 64 + n_leaf * 12)
+    series = 2 * series_bytes(len(clips) * pl.n_recorded, model.n_branch, n_leaf,
+                              _most_leaves(model) if n_leaf else 0,
+                              tilt=bool(leaf_params is not None and leaf_params.tilt_deg > 0))
     ep = ExportPlan(path=p, ext=ext, options=gopt, bake=pl, n_leaf=n_leaf, series_bytes=float(series),
                     n_bakes=len(clips))
     if check is not None:

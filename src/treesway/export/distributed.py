@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from treesway.model import TreeModel
 from treesway.validate import ParameterError
 
-from .motion import BakedMotion, BakePlan, finish, record, settings_of
+from .motion import BakedMotion, BakePlan, LeafRecord, finish, record, settings_of
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -427,22 +427,26 @@ def _kept(model: TreeModel, keep) -> tuple[I64, I64]:
     return _ranges(model.tree_branch_start, t), _ranges(model.tree_leaf_start, t)
 
 
-def bake_group(task: GroupTask) -> tuple[NDArray, NDArray | None, float, float]:
-    """Runs on a worker: the group's recorded local rotations and leaf angles
-    (as :func:`treesway.export.motion.record`), the simulation time of frame
-    0, and the wall time it took, s."""
+def bake_group(task: GroupTask, source: bool = False) -> tuple[NDArray, LeafRecord | None, float, float]:
+    """Runs on a worker: the group's recorded local rotations and leaf record
+    (as :func:`treesway.export.motion.record`: the times and branch gains of
+    the frames; with the leaves' source only with ``source``, the client has
+    the full scene's), the simulation time of frame 0, and the wall time it
+    took, s."""
     from treesway.scene import Scene
 
     t0 = time.perf_counter()
     scene = Scene(task.model, task.wind, task.dynamics, task.leaves, seed=task.seed)
     _use_rows(scene, task.rows)
     start = scene.time + task.plan.pre * task.plan.dt
-    q, ang = record(scene, task.plan)
+    q, leaves = record(scene, task.plan)
     if task.keep is not None:  # a tile: its own trees' rows, not its halo's
         b, lv = _kept(task.model, task.keep)
         q = np.ascontiguousarray(q[:, b])
-        ang = None if ang is None else np.ascontiguousarray(ang[:, lv])
-    return q, ang, start, time.perf_counter() - t0
+        leaves = None if leaves is None else leaves.keep(b, lv)
+    if leaves is not None and not source:
+        leaves = LeafRecord(leaves.time, leaves.gain, None, leaves.across)
+    return q, leaves, start, time.perf_counter() - t0
 
 
 def _scene_wind(scene):
@@ -512,7 +516,9 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     start_time = scene.time + pl.pre * pl.dt
     with_leaves = pl.leaves and m.n_leaf > 0
     q = np.empty((pl.n_recorded, m.n_branch, 4))
-    ang = np.empty((pl.n_recorded, m.n_leaf, 3), np.float32) if with_leaves else None
+    times: NDArray | None = None
+    gain = np.empty((pl.n_recorded, m.n_branch)) if with_leaves else None
+    across = np.empty((pl.n_recorded, m.n_branch, 3)) if with_leaves and scene.leaves.tilt > 0.0 else None
     n_workers = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
     if n_tasks is None:
         n_tasks = 4 * n_workers
@@ -532,17 +538,26 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     try:
         for part, result in _run(client, tasks, on_submitted):
             received += result_bytes(result)
-            gq, gang, gstart, wall = result
+            gq, grec, gstart, wall = result
             if gstart != start_time:
                 raise DistributedBakeError(f"a worker's clip starts at {gstart!r} s, expected {start_time!r} s")
             q[:, part.branches] = gq
-            if ang is not None and gang is not None:
-                ang[:, part.leaves] = gang
+            if gain is not None and grec is not None:
+                if times is None:
+                    times = grec.time
+                elif not np.array_equal(times, grec.time):
+                    raise DistributedBakeError("the workers' frames are at different times")
+                gain[:, part.branches] = grec.gain
+                if across is not None and grec.across is not None:
+                    across[:, part.branches] = grec.across
             busy += wall
             bar.update(int(part.trees.size))
     finally:
         bar.close()
-    motion = finish(m, pl, q, ang, start_time, settings_of(scene, pl))
+    rec = None
+    if gain is not None and times is not None:  # the leaves' angles are made from the full scene's noise rows
+        rec = LeafRecord(times, gain, scene.leaves.source(), across)
+    motion = finish(m, pl, q, rec, start_time, settings_of(scene, pl))
     ran = {"groups": len(groups), "largest_group": max(len(g) for g in groups), "tasks": len(tasks),
            "worker_s": busy, "bytes_received": received}
     if cut is not None:

@@ -276,11 +276,8 @@ def track_view(b: Builder, tracks: F64) -> tuple[int, NDArray]:
 
 
 def flutter_for(motion: BakedMotion, leaves: NDArray, k: int, cluster: bool = False) -> FlutterTargets | None:
-    if k <= 0 or motion.leaf_angles is None or leaves.size == 0:
+    if k <= 0 or not motion.has_leaf_angles or leaves.size == 0:
         return None
     if cluster:
-        return cluster_targets(motion.model, leaves, motion.leaf_angles[:, leaves].astype(np.float64), k)
-    lo, hi = int(leaves[0]), int(leaves[-1]) + 1
-    contiguous = hi - lo == leaves.size and bool(np.all(np.diff(leaves) == 1))
-    angles = motion.leaf_angles[:, lo:hi] if contiguous else motion.leaf_angles[:, leaves]  # a view when it can
-    return flutter_targets(motion.model, leaves, angles, k)
+        return cluster_targets(motion.model, leaves, motion.leaf_angles_of(leaves).astype(np.float64), k)
+    return flutter_targets(motion.model, leaves, motion.leaf_angles_of(leaves), k)  # these leaves' angles only

@@ -3,9 +3,12 @@
 :func:`bake` steps a :class:`~treesway.scene.Scene` at a fixed frame rate and
 records, for every frame, each branch's animated *local* rotation (relative to
 its parent: ``rot[parent].T @ rot[i]``; the world rotation for a root) as a
-quaternion, and each leaf's flutter angles. Everything else (world rotations,
-bases, tips) is derived from the local rotations by forward kinematics, so a
-looped clip (``loop=True``, see :func:`bake`) stays a consistent tree.
+quaternion, and what the leaves' flutter angles are made of: the simulation
+time and each branch's flutter gain (:class:`LeafClip`; the angles are a
+function of these and per-leaf noise, made again leaf set by leaf set when
+they are read). Everything else (world rotations, bases, tips) is derived
+from the local rotations by forward kinematics, so a looped clip
+(``loop=True``, see :func:`bake`) stays a consistent tree.
 
 Table formats (``treesway export -o motion.npz`` / ``motion.csv``) are described
 in ``docs/export.md``.
@@ -23,6 +26,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from treesway import signals, validate
+from treesway.leaves import LeafSource
 from treesway.model import TreeModel
 from treesway.validate import ParameterError
 
@@ -32,6 +36,115 @@ F64 = NDArray[np.float64]
 F32 = NDArray[np.float32]
 
 NPZ_FORMAT_VERSION = 1
+
+
+@dataclass
+class LeafRecord:
+    """What a bake records of the leaves per frame (:func:`record`): the
+    simulation time (n_recorded,) and each branch's flutter gain
+    (n_recorded, n_branch) float64, when the leaves turn from the wind each
+    branch's wind in its frame over the tilt speed (``across``, (n_recorded,
+    n_branch, 3) float64; else None), with the leaves' :class:`LeafSource`."""
+
+    time: F64
+    gain: F64
+    source: LeafSource | None
+    across: F64 | None = None
+
+    def keep(self, branches: NDArray, leaves: NDArray) -> LeafRecord:
+        """The record of the branches ``branches`` and leaves ``leaves``
+        (indices, every leaf's branch among the branches: whole trees) only."""
+        b = np.asarray(branches, np.int64)
+        col = np.full(self.gain.shape[1], -1, np.int64)
+        col[b] = np.arange(b.size)
+        return LeafRecord(self.time, np.ascontiguousarray(self.gain[:, b]),
+                          None if self.source is None else self.source.take(leaves, col),
+                          None if self.across is None else np.ascontiguousarray(self.across[:, b]))
+
+
+class LeafClip:
+    """A clip's leaf flutter angles, made when they are read: from the times
+    and per-branch gains of the recorded frames (:class:`LeafRecord`, 8 bytes
+    a branch and frame instead of 12 a leaf and frame: for the 100-tree
+    forest 0.28 GB against 5.9 GB), the loop's cross-fade applied as
+    :func:`finish` applies it. :meth:`angles` gives any leaves' angles, the
+    same float32 numbers as a recording of every leaf's angles in every
+    frame (a test compares them bit for bit); it may be called from several
+    threads at once."""
+
+    def __init__(self, rec: LeafRecord, nf_fade: int = 0, loop: bool = False):
+        self.record, self.nf_fade, self.loop = rec, int(nf_fade), bool(loop)
+        self.gain = np.ascontiguousarray(rec.gain, np.float64)
+        self.across = None if rec.across is None else np.ascontiguousarray(rec.across, np.float64)
+        if rec.source is None:
+            raise ValueError("LeafClip: the record has no leaf source")
+        self.source = rec.source
+        self._phases = rec.source.phases(rec.time)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.gain.shape[0]) - self.nf_fade
+
+    @property
+    def n_leaf(self) -> int:
+        return self.source.n_leaf
+
+    def angles(self, leaves: NDArray | None = None) -> F32:
+        """(n_frames, k, 3) float32 flutter angles of ``leaves`` (indices;
+        None: every leaf, 12 bytes a leaf and frame)."""
+        ang = self.source.angles(self._phases, self.gain, leaves, across=self.across)  # every recorded frame
+        return _clip_angles(ang, self.n_frames - 1, self.nf_fade, self.loop)
+
+
+class JoinedLeafClip:
+    """Clips of the same leaves one after the other (:func:`treesway.export.winds.combined`)."""
+
+    def __init__(self, parts: list):
+        self.parts = parts
+
+    @property
+    def n_frames(self) -> int:
+        return sum(p.n_frames for p in self.parts)
+
+    @property
+    def n_leaf(self) -> int:
+        return int(self.parts[0].n_leaf)
+
+    def angles(self, leaves: NDArray | None = None) -> F32:
+        return np.concatenate([p.angles(leaves) for p in self.parts])
+
+
+class LeafSubset:
+    """The leaves ``rows`` of another clip's (a sub-model's leaves, :func:`treesway.export.shards.sub_motion`)."""
+
+    def __init__(self, clip, rows: NDArray):
+        self.clip, self.rows = clip, np.asarray(rows, np.int64)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.clip.n_frames)
+
+    @property
+    def n_leaf(self) -> int:
+        return int(self.rows.size)
+
+    def angles(self, leaves: NDArray | None = None) -> F32:
+        return self.clip.angles(self.rows if leaves is None else self.rows[np.asarray(leaves, np.int64)])
+
+
+def _clip_angles(ang: F32, n: int, nf_fade: int, loop: bool) -> F32:
+    """The clip frames ``0..n`` of angles recorded from frame ``-nf_fade``
+    (a view), the loop's cross-fade applied (in place; see :func:`finish`)."""
+    clip_a = ang[nf_fade:]
+    if loop:
+        # clip frame k in [n - nf, n] blends toward recorded frame k - n in [-nf, 0]
+        # (the right-hand side is evaluated before it is written)
+        ks = np.arange(n - nf_fade, n + 1)
+        w = (ks - (n - nf_fade)) / nf_fade
+        wa = w[:, None, None].astype(np.float32)
+        clip_a[ks] = (1 - wa) * clip_a[ks] + wa * ang[ks - n + nf_fade]
+        clip_a[-1] = clip_a[0]
+    return clip_a
 
 
 @dataclass
@@ -45,24 +158,62 @@ class BakedMotion:
             branch in its parent's frame (a root: in the world), ``(x, y, z, w)``,
             sign-continuous in time.
         leaf_angles: (n_frames, n_leaf, 3) float32 flutter angles
-            ``(theta_X, theta_Y, theta_R)`` in radians, or None when not baked.
-        start_time_s: simulation time of frame 0 (the warm-up), s.
+            ``(theta_X, theta_Y, theta_R)`` in radians, or None when not baked
+            (a property: a baked clip keeps a :class:`LeafClip` and makes the
+            table on the first read, then keeps it: 12 bytes a leaf and frame,
+            5.9 GB for a 100-tree forest over 10 s; :meth:`leaf_angles_of`
+            makes only some leaves' angles and keeps nothing).
+        start_time_s: simulation time of frame 0 (the warm-up).
         loop: whether the end was cross-faded into the start (then the last
             frame equals the first).
         loop_fade_s: length of that cross-fade, s (0 without ``loop``).
         settings: what produced the clip (tree, method, wind, seed), for metadata.
+        leaf_clip: what makes the leaf angles (:class:`LeafClip`), or None
+            when they are given as a table (the fourth argument) or not baked.
     """
 
     model: TreeModel
     fps: float
     local_quat: F64
-    leaf_angles: F32 | None
+    _leaf_angles: F32 | None
     start_time_s: float
     loop: bool = False
     loop_fade_s: float = 0.0
     settings: dict = field(default_factory=dict)
+    leaf_clip: LeafClip | JoinedLeafClip | LeafSubset | None = None
     _fk: tuple[F64, F64, F64] | None = field(default=None, repr=False)
     _fk_part: tuple[int, int, tuple[F64, F64, F64]] | None = field(default=None, repr=False)
+
+    @property
+    def leaf_angles(self) -> F32 | None:
+        """(n_frames, n_leaf, 3) float32 flutter angles, or None (see the class)."""
+        if self._leaf_angles is None and self.leaf_clip is not None:
+            self._leaf_angles = self.leaf_clip.angles()
+        return self._leaf_angles
+
+    @leaf_angles.setter
+    def leaf_angles(self, value: F32 | None) -> None:
+        self._leaf_angles = value
+        self.leaf_clip = None
+
+    @property
+    def has_leaf_angles(self) -> bool:
+        """Whether the clip holds the leaves' flutter (as a table or a :class:`LeafClip`)."""
+        return self._leaf_angles is not None or self.leaf_clip is not None
+
+    def leaf_angles_of(self, leaves: NDArray) -> F32:
+        """(n_frames, k, 3) float32 flutter angles of the leaves ``leaves``
+        (indices): a view of the table when it is held and the leaves are a
+        run, else made for these leaves only (a tree's at a time: what the
+        exporters read). ValueError when the clip has no leaf angles."""
+        lv = np.asarray(leaves, np.int64)
+        if self._leaf_angles is not None:
+            if lv.size and int(lv[-1]) - int(lv[0]) + 1 == lv.size and bool(np.all(np.diff(lv) == 1)):
+                return self._leaf_angles[:, int(lv[0]):int(lv[-1]) + 1]
+            return self._leaf_angles[:, lv]
+        if self.leaf_clip is None:
+            raise ValueError("leaf_angles_of: the clip was baked without leaf angles")
+        return self.leaf_clip.angles(lv)
 
     @property
     def n_frames(self) -> int:
@@ -218,11 +369,12 @@ def plan(seconds: float, fps: float, *, warmup_s: float = 5.0, loop: bool = Fals
     return BakePlan(n=n, fps=fps, dt=dt, pre=pre, nf_fade=nf_fade, loop=bool(loop), leaves=bool(leaves))
 
 
-def record(scene, pl: BakePlan, progress: bool = False, on_frame=None) -> tuple[F64, F32 | None]:
+def record(scene, pl: BakePlan, progress: bool = False, on_frame=None) -> tuple[F64, LeafRecord | None]:
     """Step ``scene`` through the plan and record every branch's local
-    rotation (n_recorded, n_branch, 4) and, with ``pl.leaves``, every leaf's
-    flutter angles (n_recorded, n_leaf, 3) float32, as they come (no sign
-    continuity, no loop). ``on_frame``: called after each frame stepped."""
+    rotation (n_recorded, n_branch, 4) and, with ``pl.leaves``, what the
+    leaves' flutter angles are made of (:class:`LeafRecord`: each frame's
+    time and branch gains), as they come (no sign continuity, no loop).
+    ``on_frame``: called after each frame stepped."""
     from treesway.progress import bar
     from treesway.scene import warm_up
 
@@ -230,7 +382,10 @@ def record(scene, pl: BakePlan, progress: bool = False, on_frame=None) -> tuple[
     with_leaves = pl.leaves and model.n_leaf > 0
     warm_up(scene.sim.method, model.n_tree, leaves=with_leaves)  # the kernels first: not counted as progress
     q = np.empty((pl.n_recorded, model.n_branch, 4))
-    ang = np.empty((pl.n_recorded, model.n_leaf, 3), np.float32) if with_leaves else None
+    times = np.empty(pl.n_recorded)
+    gain = np.empty((pl.n_recorded, model.n_branch)) if with_leaves else None
+    turn = with_leaves and scene.leaves.tilt > 0.0  # the blades turn from the wind across them
+    across = np.empty((pl.n_recorded, model.n_branch, 3)) if turn else None
     for j in bar(range(pl.pre + pl.n + 1), desc="export: baking", unit="frame", enabled=progress):
         if j > 0:
             scene.advance(pl.dt)
@@ -241,9 +396,37 @@ def record(scene, pl: BakePlan, progress: bool = False, on_frame=None) -> tuple[
             continue
         r = k + pl.nf_fade
         quat.local_quaternions(model.branch_parent, scene.state.rot, out=q[r])
-        if ang is not None:
-            scene.leaf_angles(out=ang[r])
-    return q, ang
+        if gain is not None:
+            st = scene.state
+            times[r] = st.time
+            scene.leaves.gains(st.wind_at, out=gain[r], rot=st.rot, across=across[r] if across is not None else None)
+    return q, (LeafRecord(times, gain, scene.leaves.source(), across) if gain is not None else None)
+
+
+TREES_AT_ONCE = 3
+"""Trees whose leaf angles an exporter makes at once, at most (the one it
+writes and the next two, :class:`treesway.export.skinned.FlutterAhead`)."""
+
+
+def series_bytes(n_recorded: int, n_branch: int, n_leaf: int = 0, tree_leaves: int = 0,
+                 leaf_table: bool = False, tilt: bool = False) -> int:
+    """The memory a bake's recorded series take, bytes: per recorded frame
+    the rotations (the record and a sign-continuous copy, 2 x 4 doubles a
+    branch) and, with ``n_leaf`` leaves, each branch's flutter gain and the
+    time (:class:`LeafRecord`; with ``tilt``, the leaves turning from the
+    wind, each branch's wind across them too, 3 doubles), with their source
+    once (32 bytes a leaf, 64 with ``tilt``);
+    then the angles as they are made: every leaf's with ``leaf_table`` (a
+    table of them all, ``.npz --leaf-angles``), else those of
+    :data:`TREES_AT_ONCE` trees of ``tree_leaves`` leaves (the exporters
+    make them tree by tree), 12 bytes a leaf and frame."""
+    per_frame = n_branch * 64
+    once = 0
+    if n_leaf > 0:
+        per_frame += n_branch * (32 if tilt else 8) + 8
+        per_frame += 12 * (n_leaf if leaf_table else min(n_leaf, TREES_AT_ONCE * tree_leaves))
+        once = (64 if tilt else 32) * n_leaf
+    return n_recorded * per_frame + once
 
 
 def settings_of(scene, pl: BakePlan) -> dict:
@@ -258,33 +441,29 @@ def settings_of(scene, pl: BakePlan) -> dict:
     }
 
 
-def finish(model: TreeModel, pl: BakePlan, q: F64, ang: F32 | None, start_time: float, settings: dict) -> BakedMotion:
+def finish(model: TreeModel, pl: BakePlan, q: F64, leaves: LeafRecord | None, start_time: float,
+           settings: dict) -> BakedMotion:
     """The clip of recorded frames (:func:`record`): quaternion signs made
     continuous in time and, for a loop, the end cross-faded into the start
-    (every step is per branch and per leaf)."""
+    (every step is per branch; the leaves' angles are cross-faded the same
+    way when they are made, :class:`LeafClip`)."""
     n, nf_fade = pl.n, pl.nf_fade
     q = quat.make_continuous(q, in_place=q.dtype == np.float64)  # the record is ours: no second copy
     clip_q = q[nf_fade:]
-    clip_a = ang[nf_fade:] if ang is not None else None  # views: a forest's angles are gigabytes
-    # (the blending below reads its sources before it writes: the right-hand sides are evaluated first)
     if pl.loop:
         # clip frame k in [n - nf, n] blends toward recorded frame k - n in [-nf, 0]
         ks = np.arange(n - nf_fade, n + 1)
         w = (ks - (n - nf_fade)) / nf_fade
         src = q[ks - n + nf_fade]
         clip_q[ks] = quat.slerp(clip_q[ks], src, w[:, None])
-        if clip_a is not None and ang is not None:
-            wa = w[:, None, None].astype(np.float32)
-            clip_a[ks] = (1 - wa) * clip_a[ks] + wa * ang[ks - n + nf_fade]
         clip_q = quat.make_continuous(clip_q)
         # the ends are the same rotation: store the same value (up to the sign
         # that keeps the track continuous; engines do not interpolate across the wrap)
         sign = np.where(np.sum(clip_q[-1] * clip_q[0], axis=-1) < 0, -1.0, 1.0)
         clip_q[-1] = sign[:, None] * clip_q[0]
-        if clip_a is not None:
-            clip_a[-1] = clip_a[0]
-    return BakedMotion(model, pl.fps, clip_q, clip_a, start_time, loop=pl.loop,
-                       loop_fade_s=nf_fade * pl.dt if pl.loop else 0.0, settings=settings)
+    clip = LeafClip(leaves, nf_fade, pl.loop) if leaves is not None else None
+    return BakedMotion(model, pl.fps, clip_q, None, start_time, loop=pl.loop,
+                       loop_fade_s=nf_fade * pl.dt if pl.loop else 0.0, settings=settings, leaf_clip=clip)
 
 
 def bake(scene, seconds: float, fps: float, *, warmup_s: float = 5.0, loop: bool = False,
@@ -312,8 +491,8 @@ def bake(scene, seconds: float, fps: float, *, warmup_s: float = 5.0, loop: bool
     """
     pl = plan(seconds, fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s, leaves=leaves)
     start_time = scene.time + pl.pre * pl.dt
-    q, ang = record(scene, pl, progress)
-    return finish(scene.model, pl, q, ang, start_time, settings_of(scene, pl))
+    q, leaves = record(scene, pl, progress)
+    return finish(scene.model, pl, q, leaves, start_time, settings_of(scene, pl))
 
 
 # ---------------------------------------------------------------------------
@@ -343,7 +522,7 @@ def npz_bytes(motion: BakedMotion) -> bytes:
         "tip_m": tip.astype(np.float32),
         "settings_json": np.array(_json(motion.settings)),
     }
-    if motion.leaf_angles is not None:
+    if motion.has_leaf_angles:
         arrays["leaf_branch"] = m.leaf_branch
         arrays["leaf_angles_rad"] = motion.leaf_angles
     buf = io.BytesIO()

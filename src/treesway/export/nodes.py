@@ -76,7 +76,7 @@ def nodes_rig(doc, b: Builder, anim, motion: BakedMotion, opt: GltfOptions, stat
             channel(anim, t_acc, b.array(ft.weights.astype(np.float32).reshape(-1), g.SCALAR), node_index, "weights")
         stats.n_leaf_nodes += 1
         stats.n_leaves += int(k)
-    stats.flutter_targets = opt.flutter_targets if motion.leaf_angles is not None else 0
+    stats.flutter_targets = opt.flutter_targets if motion.has_leaf_angles else 0
     if total > 0:
         stats.flutter_variance_captured = kept / total
         stats.flutter_rms_error_m = float(np.sqrt(max(total - kept, 0.0) / (nf * m.n_leaf * 4)))

@@ -50,7 +50,7 @@ from .distributed import (
     tile_split,
     tile_tasks,
 )
-from .motion import BakedMotion, BakePlan, finish, settings_of
+from .motion import BakedMotion, BakePlan, LeafSubset, finish, series_bytes, settings_of
 from .options import GltfOptions
 
 FOREST_MARKER = ".treesway-forest"
@@ -111,9 +111,11 @@ def sub_motion(motion: BakedMotion, trees: list[int] | np.ndarray) -> BakedMotio
     their own (the model's arrays and the clip's series sliced, values
     unchanged)."""
     sub, part = take_trees(motion.model, trees)
-    ang = motion.leaf_angles[:, part.leaves] if motion.leaf_angles is not None else None
+    ang = motion.leaf_angles_of(part.leaves) if motion.leaf_clip is None and motion.has_leaf_angles else None
+    clip = LeafSubset(motion.leaf_clip, part.leaves) if motion.leaf_clip is not None else None
     return BakedMotion(sub, motion.fps, motion.local_quat[:, part.branches], ang, motion.start_time_s,
-                       loop=motion.loop, loop_fade_s=motion.loop_fade_s, settings=dict(motion.settings))
+                       loop=motion.loop, loop_fade_s=motion.loop_fade_s, settings=dict(motion.settings),
+                       leaf_clip=clip)
 
 
 def merge_individuals(groups: list[list[int]], indiv: list[list[int]], n_tree: int) -> list[list[int]]:
@@ -160,10 +162,10 @@ def write_shards(task: ShardTask) -> dict[str, Any]:
     from .glb import glb_file_parts
 
     c0 = time.process_time()
-    q, ang, start, bake_s = bake_group(task.bake)
+    q, leaves, start, bake_s = bake_group(task.bake, source=True)
     t0 = time.perf_counter()
-    motion = finish(task.bake.model, task.bake.plan, q, ang, start, task.settings)
-    del q, ang
+    motion = finish(task.bake.model, task.bake.plan, q, leaves, start, task.settings)
+    del q, leaves
     files = []
     for number, trees in zip(task.numbers, task.individuals):
         sm = sub_motion(motion, trees)
@@ -327,11 +329,11 @@ def write_usd_shards(task: UsdShardTask) -> dict[str, Any]:
     from .usd import write_usd
 
     c0 = time.process_time()
-    q, ang, start, bake_s = bake_group(task.bake)
+    q, leaves, start, bake_s = bake_group(task.bake, source=True)
     t0 = time.perf_counter()
     own = task.bake.model if task.bake.keep is None else take_trees(task.bake.model, task.bake.keep)[0]  # a tile's
-    motion = finish(own, task.bake.plan, q, ang, start, task.settings)
-    del q, ang
+    motion = finish(own, task.bake.plan, q, leaves, start, task.settings)
+    del q, leaves
     files = []
     for local, k in enumerate(task.trees):
         sm = sub_motion(motion, [local])
@@ -463,9 +465,14 @@ def _check_written(folder: Path, entries: dict[int, dict], expected: list[tuple[
 
 def _check_task_memory(m, pl: BakePlan, tasks, limit: float) -> None:
     """ParameterError when the largest task would keep more than ``limit``
-    bytes of series (its rotations, twice, and leaf angles)."""
+    bytes of series (:func:`treesway.export.motion.series_bytes`)."""
     leaves = pl.leaves and m.n_leaf > 0
-    most = max(pl.n_recorded * (gt.model.n_branch * 64 + (gt.model.n_leaf * 12 if leaves else 0)) for _, gt in tasks)
+
+    def need(sub, tilt: bool) -> int:
+        n_leaf = sub.n_leaf if leaves else 0
+        tree = int(np.diff(np.asarray(sub.tree_leaf_start, np.int64)).max(initial=0)) if n_leaf else 0
+        return series_bytes(pl.n_recorded, sub.n_branch, n_leaf, tree, tilt=tilt)
+    most = max(need(gt.model, bool(gt.leaves is not None and gt.leaves.tilt_deg > 0)) for _, gt in tasks)
     if most > limit:
         raise ParameterError(f"seconds/fps: a task would keep about {most / 2**30:.3g} GiB of series in memory, over "
                              f"the memory limit {limit / 2**30:g} GiB; shorten the run, or bake on more workers")

@@ -534,7 +534,7 @@ def skin_rig(doc, b: Builder, anim, motion: BakedMotion, opt: GltfOptions, stats
     time_acc: dict[bytes, int] = {}
     tracks = [Tracks(b, sg.anim, times, t_acc, hold=multi, time_acc=time_acc) for sg in segs]
     ahead = None
-    if opt.flutter_targets > 0 and motion.leaf_angles is not None and len(ranges) > 1:
+    if opt.flutter_targets > 0 and motion.has_leaf_angles and len(ranges) > 1:
         from treesway.threads import max_threads
 
         jobs = [(k, np.flatnonzero(np.isin(m.leaf_branch, ranges[k]))) for k in range(len(ranges))

@@ -27,7 +27,7 @@ import numpy as np
 from treesway.validate import ParameterError
 from treesway.wind import NAMED_WINDS, WindParams, named_wind
 
-from .motion import BakedMotion
+from .motion import BakedMotion, JoinedLeafClip
 
 MAX_CLIPS = 256
 """The most clips (winds x directions) one wind set may hold."""
@@ -190,7 +190,10 @@ def combined(motions: Sequence[BakedMotion]) -> BakedMotion:
             raise ValueError("combined: the clips differ in length or frame rate")
     q = np.concatenate([mo.local_quat for mo in motions])
     leaves = None
-    if all(mo.leaf_angles is not None for mo in motions):
+    clip = None
+    if all(mo.leaf_clip is not None for mo in motions):  # made tree by tree when they are read
+        clip = JoinedLeafClip([mo.leaf_clip for mo in motions])
+    elif all(mo.has_leaf_angles for mo in motions):
         leaves = np.concatenate([mo.leaf_angles for mo in motions])  # type: ignore[misc]
     return BakedMotion(first.model, first.fps, q, leaves, first.start_time_s, loop=first.loop,
-                       loop_fade_s=first.loop_fade_s, settings=dict(first.settings))
+                       loop_fade_s=first.loop_fade_s, settings=dict(first.settings), leaf_clip=clip)
