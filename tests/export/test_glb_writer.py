@@ -89,20 +89,21 @@ def test_plain_equals_pygltflibs_asdict(motion):
     assert gltf.document_json(doc) == doc.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
 
 
-def test_flutter_on_threads_is_the_flutter_in_turn(motion, monkeypatch):
-    """The next trees' flutter targets computed on threads give the file that
+def test_trees_on_threads_are_the_trees_in_turn(motion, monkeypatch):
+    """The trees' work (joints, meshes, flutter targets, keyframes) computed
+    on threads, two at a time ahead of the one written, gives the file that
     computing each in turn gives, byte for byte."""
     from treesway.export import skinned
 
     ahead, _ = glb_bytes(motion, GltfOptions())
     made = []
-    real = skinned.FlutterAhead.__init__
+    real = skinned.TreesAhead.__init__
 
-    def in_turn(self, motion, jobs, k, depth):
-        made.append(len(jobs))
-        real(self, motion, jobs, k, 0)
+    def in_turn(self, work, n, depth):
+        made.append((n, depth))
+        real(self, work, n, 0)
 
-    monkeypatch.setattr(skinned.FlutterAhead, "__init__", in_turn)
+    monkeypatch.setattr(skinned.TreesAhead, "__init__", in_turn)
     data, _ = glb_bytes(motion, GltfOptions())
-    assert made == [2]  # the two individuals' leaves (the copy shares its lead's)
+    assert len(made) == 1 and made[0][0] == 3  # the three trees (one a copy)
     assert data == ahead

@@ -4,8 +4,6 @@ same .glb bytes, and the memory the plan counts."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -79,7 +77,7 @@ def test_glb_from_made_angles_is_the_glb_from_recorded_angles():
     recording of every leaf's angles (the bytes the exporter wrote before)."""
     mo = bake(_scene(), 2.0, FPS, warmup_s=1.0)
     ref = _recorded(_scene(), 2.0, 1.0, False, 1.0)
-    table = dataclasses.replace(mo, _leaf_angles=ref, leaf_clip=None, _fk=None, _fk_part=None)
+    table = BakedMotion(mo.model, mo.fps, mo.local_quat, ref, mo.start_time_s, settings=dict(mo.settings))
     assert table.has_leaf_angles and table.leaf_clip is None
     opt = GltfOptions(max_joints=16)
     made, st = glb_bytes(mo, opt)

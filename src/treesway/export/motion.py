@@ -19,7 +19,9 @@ from __future__ import annotations
 import csv
 import io
 import math
+import threading
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -182,7 +184,8 @@ class BakedMotion:
     settings: dict = field(default_factory=dict)
     leaf_clip: LeafClip | JoinedLeafClip | LeafSubset | None = None
     _fk: tuple[F64, F64, F64] | None = field(default=None, repr=False)
-    _fk_part: tuple[int, int, tuple[F64, F64, F64]] | None = field(default=None, repr=False)
+    _fk_part: dict[tuple[int, int], tuple[F64, F64, F64]] = field(default_factory=dict, repr=False)
+    _fk_lock: Any = field(default_factory=threading.Lock, repr=False, compare=False)
 
     @property
     def leaf_angles(self) -> F32 | None:
@@ -244,20 +247,30 @@ class BakedMotion:
         the forest layout: every parent inside the range): world rotation
         (F, k, 3, 3), base and tip (F, k, 3). A forest's exporter works tree
         by tree with this instead of holding :meth:`world` of every tree; the
-        last range asked for is kept."""
+        last :data:`FK_KEPT` ranges asked for are kept (threads may ask for
+        theirs at once)."""
         if self._fk is not None or (lo == 0 and hi == self.model.n_branch):
             rot, pos, tip = self.world()
             return rot[:, lo:hi], pos[:, lo:hi], tip[:, lo:hi]
-        if self._fk_part is not None and self._fk_part[:2] == (lo, hi):
-            return self._fk_part[2]
+        with self._fk_lock:
+            got = self._fk_part.get((lo, hi))
+        if got is not None:
+            return got
         m = self.model
         par = m.branch_parent[lo:hi].astype(np.int64) - lo
         if (par[m.branch_parent[lo:hi] >= 0] < 0).any():
             raise ValueError(f"world_of: branches {lo}:{hi} are not whole trees")
         local = quat.to_matrix(self.local_quat[:, lo:hi])
         out = _fk_levels(par, m.branch_depth[lo:hi], m.branch_attach[lo:hi], m.branch_length[lo:hi], local)
-        self._fk_part = (lo, hi, out)
+        with self._fk_lock:
+            self._fk_part[(lo, hi)] = out
+            while len(self._fk_part) > FK_KEPT:
+                del self._fk_part[next(iter(self._fk_part))]  # the oldest
         return out
+
+
+FK_KEPT = 4
+"""Tree ranges whose forward kinematics :meth:`BakedMotion.world_of` keeps."""
 
 
 def forward_kinematics(model: TreeModel, local: F64) -> tuple[F64, F64, F64]:
@@ -292,7 +305,7 @@ def _fk_levels(par: NDArray, depth: NDArray, attach: F64, length: F64, local: F6
     return rot, pos, tip
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # the exporters compute trees on threads
 def _fk_kernel(par, attach, length, local, rot, pos, tip):
     nf, n = local.shape[0], local.shape[1]
     for f in range(nf):

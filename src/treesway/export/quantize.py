@@ -189,7 +189,7 @@ def adaptive_keys(rot: F64, tol_rot: F64, pos: F64 | None = None, tol_pos: F64 |
     return [None if still[j] else np.flatnonzero(flags[j]) for j in range(nj)]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # the exporters compute trees on threads
 def _segment_ok(q, p, a, b, tr, tp):  # pragma: no cover - compiled
     """Whether the interpolation from frame a to b stays within tr / tp of every frame between."""
     d = q[a, 0] * q[b, 0] + q[a, 1] * q[b, 1] + q[a, 2] * q[b, 2] + q[a, 3] * q[b, 3]
@@ -226,7 +226,7 @@ def _segment_ok(q, p, a, b, tr, tp):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # the exporters compute trees on threads
 def _adaptive_kernel(q, p, tr, tp, flags, still):  # pragma: no cover - compiled
     nj, nf = flags.shape
     for j in range(nj):

@@ -13,7 +13,7 @@ F64 = NDArray[np.float64]
 _FAST = {"nsz", "arcp", "contract", "afn"}  # fast math, NaN and inf kept (as the dynamics' kernels)
 
 
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
+@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 def _local_quaternions(parent, rot, out):  # pragma: no cover - compiled
     """:func:`local_quaternions` in one pass (no (n, 3, 3) temporaries)."""
     for i in range(parent.shape[0]):
@@ -91,7 +91,7 @@ def local_quaternions(parent: NDArray[np.integer], rot: F64, out: F64 | None = N
     return out
 
 
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
+@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 def _to_matrix(q, m):  # pragma: no cover - compiled
     for k in range(q.shape[0]):
         inv = 1.0 / math.sqrt(q[k, 0] * q[k, 0] + q[k, 1] * q[k, 1] + q[k, 2] * q[k, 2] + q[k, 3] * q[k, 3])
@@ -133,7 +133,7 @@ def make_continuous(q: F64, axis: int = 0, in_place: bool = False) -> F64:
     return np.moveaxis(q, 0, axis)
 
 
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
+@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 def _slerp(a, b, t, out):  # pragma: no cover - compiled
     for k in range(a.shape[0]):
         d = a[k, 0] * b[k, 0] + a[k, 1] * b[k, 1] + a[k, 2] * b[k, 2] + a[k, 3] * b[k, 3]
@@ -181,7 +181,7 @@ def slerp(a: F64, b: F64, t: F64 | float) -> F64:
     return out
 
 
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
+@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 def _angle_between(a, b, out):  # pragma: no cover - compiled
     for k in range(a.shape[0]):
         d = abs(a[k, 0] * b[k, 0] + a[k, 1] * b[k, 1] + a[k, 2] * b[k, 2] + a[k, 3] * b[k, 3])

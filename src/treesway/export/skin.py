@@ -278,7 +278,7 @@ class Rebind:
         return self.rel_pos + np.einsum("nij,nj->ni", self.rel_rot, u)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # the exporters compute trees on threads
 def _relative_kernel(rot, pos, bb, aa, sr, sp):
     nf = rot.shape[0]
     for p in range(bb.shape[0]):
@@ -295,7 +295,7 @@ def _relative_kernel(rot, pos, bb, aa, sr, sp):
                 sp[p, r] += acc
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # the exporters compute trees on threads
 def _pair_kernel(rot, pos, tip, off, ii, aa, e2, emax):
     """For each pair p: over frames, |pos[a] + rot[a] off[p] - tip[i]|^2 summed, and its largest root."""
     nf = rot.shape[0]
@@ -333,7 +333,7 @@ def cover(par: I64, depth: I64, branches: I64, roots: I64, tb: I64, pi: I64, pa:
     return kept
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # the exporters compute trees on threads
 def _cover_kernel(par, depth, branches, tb, pi, pa, emax, tau, top, kept):
     n = par.shape[0]
     alive = np.zeros(n, np.bool_)

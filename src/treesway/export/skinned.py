@@ -183,49 +183,37 @@ def _ring_centres(sm: meshes.SubMesh, stored: F64, bark: geometry.BarkMesh, bran
     return centre, sm.joint[rings[:, 0]]
 
 
-class FlutterAhead:
-    """The flutter targets of the trees to come, computed on threads while
-    the current tree is written (their kernels and BLAS products release the
-    GIL): ``jobs``, (tree, its leaves) in the order they will be asked for,
-    at most ``depth`` at a time. Each result is :func:`flutter_for`'s, the
-    same whichever thread computed it."""
+@dataclass
+class MeshShape:
+    """What the skin's tips of a tree's copies are computed from: the
+    inverse bind matrices as stored (J, 4, 4) and each tube's top-ring centre
+    in the stored units with its joint."""
 
-    def __init__(self, motion: BakedMotion, jobs: list[tuple[int, NDArray]], k: int, depth: int):
-        from concurrent.futures import ThreadPoolExecutor
-
-        self.motion, self.jobs, self.k, self.depth = motion, jobs, k, depth
-        self.pool = ThreadPoolExecutor(max_workers=depth, thread_name_prefix="flutter") \
-            if depth > 0 and len(jobs) > 1 else None
-        self.futures: dict[int, tuple[NDArray, Any]] = {}
-        self.next = 0
-
-    def _fill(self) -> None:
-        while self.pool is not None and self.next < len(self.jobs) and len(self.futures) < self.depth:
-            tree, lv = self.jobs[self.next]
-            self.next += 1
-            self.futures[tree] = (lv, self.pool.submit(flutter_for, self.motion, lv, self.k))
-
-    def get(self, tree: int, lv: NDArray) -> FlutterTargets | None:
-        self._fill()
-        item = self.futures.pop(tree, None)
-        if item is None or not np.array_equal(item[0], lv):
-            return flutter_for(self.motion, lv, self.k)
-        out = item[1].result()
-        self._fill()
-        return out
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
+    ibm_stored: F64
+    ring_centre: F64
+    ring_joint: I64
 
 
-def _write_tree_mesh(b: Builder, doc, shared: SharedViews, motion: BakedMotion, bark: geometry.BarkMesh,
-                     colors: F64 | None, sk: Skeleton, placement: F64, name: str, opt: GltfOptions,
-                     bark_mat: int, leaf_mat: int, segments: list[tuple[int, int]] | None = None,
-                     ahead: FlutterAhead | None = None, tree: int = -1) -> TreeMesh:
-    """The two meshes and the inverse bind matrices of one tree (the first of
-    its copies). ``segments``: the frame ranges of the file's animations (a
-    flutter weight track each; default one over the whole motion)."""
+@dataclass
+class MeshData:
+    """One tree's meshes, computed before they are written (:func:`_tree_mesh_data`)."""
+
+    shape: MeshShape
+    ibm: F64
+    sm: meshes.SubMesh
+    lm: meshes.SubMesh | None
+    n_leaves: int
+    ft: FlutterTargets | None
+    targets: F64 | None
+    tq: NDArray[np.int8] | None
+    weights: F64 | None
+    quant_e2: float
+
+
+def _tree_mesh_data(motion: BakedMotion, bark: geometry.BarkMesh, colors: F64 | None, sk: Skeleton,
+                    placement: F64, opt: GltfOptions, leaf_mat: int) -> MeshData:
+    """The two meshes, flutter targets and inverse bind matrices of one tree
+    (the first of its copies), nothing written yet."""
     m = motion.model
     ibm = np.zeros((sk.n_joints, 4, 4))
     fr = m.branch_frame[sk.joints]
@@ -238,7 +226,7 @@ def _write_tree_mesh(b: Builder, doc, shared: SharedViews, motion: BakedMotion, 
     lv = np.flatnonzero(np.isin(m.leaf_branch, sk.branches)) if leaf_mat >= 0 else np.zeros(0, np.int64)
     ft = None
     if lv.size:
-        ft = ahead.get(tree, lv) if ahead is not None else flutter_for(motion, lv, opt.flutter_targets)
+        ft = flutter_for(motion, lv, opt.flutter_targets)
     lm = None
     targets = None
     if lv.size:
@@ -248,50 +236,59 @@ def _write_tree_mesh(b: Builder, doc, shared: SharedViews, motion: BakedMotion, 
             targets = meshes.to_bind(m, lv, ft.targets, bind).reshape(opt.flutter_targets, -1, 3) @ placement[:3, :3]
     weights = ft.weights if ft is not None else None
     quant_e2 = 0.0
+    tq = None
+    if opt.quantize and lm is not None and targets is not None and weights is not None:
+        both = np.concatenate([sm.position, lm.position])
+        tq, c = qz.byte_targets(targets, qz.target_range(float(np.ptp(both, axis=0).min())))
+        # the quantisation's share of the flutter error (exact: the
+        # residual of the rank-K fit is orthogonal to the weights in time)
+        e_base = lm.position.astype(np.float32).astype(np.float64) - lm.position
+        e_t = c[:, None, None] * qz.unsnorm(tq, 8) - targets  # (K, V, 3) in the original weights' units
+        gram = weights.T @ weights
+        wsum = weights.sum(axis=0)
+        quant_e2 = (motion.n_frames * float(np.sum(e_base ** 2))
+                    + float(np.einsum("kl,kvi,lvi->", gram, e_t, e_t))
+                    + 2.0 * float(np.einsum("k,vi,kvi->", wsum, e_base, e_t)))
+        weights = weights * c[None, :]
+    stored = sm.position.astype(np.float32).astype(np.float64)
+    ibm_stored = ibm.astype(np.float32).astype(np.float64)
+    centre, ring_joint = _ring_centres(sm, stored, bark, sk.branches)
+    return MeshData(shape=MeshShape(ibm_stored, centre, ring_joint), ibm=ibm, sm=sm, lm=lm, n_leaves=int(lv.size),
+                    ft=ft, targets=targets, tq=tq, weights=weights, quant_e2=quant_e2)
+
+
+def _write_tree_mesh(b: Builder, doc, shared: SharedViews, md: MeshData, sk: Skeleton, name: str,
+                     opt: GltfOptions, bark_mat: int, leaf_mat: int, segments: list[tuple[int, int]]) -> TreeMesh:
+    """Writes the two meshes and the inverse bind matrices of one tree (the
+    first of its copies). ``segments``: the frame ranges of the file's
+    animations (a flutter weight track each)."""
+    sm, lm = md.sm, md.lm
     if opt.quantize:
-        stored = sm.position.astype(np.float32).astype(np.float64)
         bark_prim = _quantized_primitive(b, shared, sm, bark_mat, sk.n_joints, leaves=False)
         if lm is not None:
-            tq = None
-            if targets is not None and weights is not None:
-                both = np.concatenate([sm.position, lm.position])
-                tq, c = qz.byte_targets(targets, qz.target_range(float(np.ptp(both, axis=0).min())))
-                # the quantisation's share of the flutter error (exact: the
-                # residual of the rank-K fit is orthogonal to the weights in time)
-                e_base = lm.position.astype(np.float32).astype(np.float64) - lm.position
-                e_t = c[:, None, None] * qz.unsnorm(tq, 8) - targets  # (K, V, 3) in the original weights' units
-                gram = weights.T @ weights
-                wsum = weights.sum(axis=0)
-                quant_e2 = (motion.n_frames * float(np.sum(e_base ** 2))
-                            + float(np.einsum("kl,kvi,lvi->", gram, e_t, e_t))
-                            + 2.0 * float(np.einsum("k,vi,kvi->", wsum, e_base, e_t)))
-                weights = weights * c[None, :]
-            leaf_prim = _quantized_primitive(b, shared, lm, leaf_mat, sk.n_joints, leaves=True, targets=tq)
+            leaf_prim = _quantized_primitive(b, shared, lm, leaf_mat, sk.n_joints, leaves=True, targets=md.tq)
     else:
-        stored = sm.position.astype(np.float32).astype(np.float64)
         bark_prim = _float_primitive(b, shared, sm, bark_mat, sk.n_joints, None)
         if lm is not None:
-            leaf_prim = _float_primitive(b, shared, lm, leaf_mat, sk.n_joints, targets)
-    ibm_stored = ibm.astype(np.float32).astype(np.float64)
+            leaf_prim = _float_primitive(b, shared, lm, leaf_mat, sk.n_joints, md.targets)
+    ibm_stored = md.shape.ibm_stored
     ibm_acc = b.array(np.ascontiguousarray(np.swapaxes(ibm_stored, 1, 2)).reshape(-1, 16).astype(np.float32),
                       g.MAT4)
     doc.meshes.append(g.Mesh(name=f"{name}_bark", primitives=[bark_prim]))
     bark_mesh = len(doc.meshes) - 1
-    centre, ring_joint = _ring_centres(sm, stored, bark, sk.branches)
     leaf_mesh = w_acc = w0 = None
     if lm is not None:
         mesh = g.Mesh(name=f"{name}_leaves", primitives=[leaf_prim])
-        if weights is not None:
-            w32 = weights.astype(np.float32)
-            w_acc = [b.array(np.ascontiguousarray(w32[lo:hi]).reshape(-1), g.SCALAR)
-                     for lo, hi in (segments or [(0, motion.n_frames)])]
+        if md.weights is not None:
+            w32 = md.weights.astype(np.float32)
+            w_acc = [b.array(np.ascontiguousarray(w32[lo:hi]).reshape(-1), g.SCALAR) for lo, hi in segments]
             w0 = [float(v) for v in w32[0]]
             mesh.weights = w0
         doc.meshes.append(mesh)
         leaf_mesh = len(doc.meshes) - 1
-    return TreeMesh(ibm=ibm_acc, ibm_stored=ibm_stored, bark=bark_mesh, leaves=leaf_mesh, n_leaves=int(lv.size),
-                    weights=w_acc, weights0=w0, ring_centre=centre, ring_joint=ring_joint, flutter=ft,
-                    flutter_quant_e2=quant_e2)
+    return TreeMesh(ibm=ibm_acc, ibm_stored=ibm_stored, bark=bark_mesh, leaves=leaf_mesh, n_leaves=md.n_leaves,
+                    weights=w_acc, weights0=w0, ring_centre=md.shape.ring_centre, ring_joint=md.shape.ring_joint,
+                    flutter=md.ft, flutter_quant_e2=md.quant_e2)
 
 
 def key_tolerances(sk: Skeleton, moving: NDArray[np.bool_], ring_joint: I64, tips: F64, joint_pos: F64,
@@ -332,7 +329,7 @@ def key_tolerances(sk: Skeleton, moving: NDArray[np.bool_], ring_joint: I64, tip
     return share / np.maximum(reach, 1e-3), share
 
 
-def fit_keys(sk: Skeleton, tm: TreeMesh, rot: F64, trans: F64, moving: I64, exact: F64, joint_pos: F64,
+def fit_keys(sk: Skeleton, tm: MeshShape | TreeMesh, rot: F64, trans: F64, moving: I64, exact: F64, joint_pos: F64,
              tol: float) -> tuple[list[I64 | None], float]:
     """Each joint's key frames (:func:`treesway.export.quantize.adaptive_keys`)
     such that no tip moves more than ``tol`` from ``exact`` (F, n, 3), the
@@ -410,11 +407,12 @@ class Tracks:
             self._time_acc[tag] = self.b.array(self.times[keys].astype(np.float32), g.SCALAR, minmax=True)
         return self._time_acc[tag]
 
-    def write(self, values: F64, nodes: list[int], path: str, keys: list[I64 | None], quantized: bool) -> F64:
-        """Channels of ``values`` (F, J, c) for the joints' ``nodes`` keyed at
-        ``keys`` (per joint its key frames; None: no channel, the node's own
-        value, frame 0, holds; with ``hold`` a constant channel of frame 0);
-        returns the tracks as an engine plays them (F, J, c)."""
+    def encode(self, values: F64, path: str, keys: list[I64 | None], quantized: bool) -> tuple[F64, list]:
+        """The tracks ``values`` (F, J, c) keyed at ``keys`` (per joint its
+        key frames; None: no channel, the node's own value, frame 0, holds;
+        with ``hold`` a constant channel of frame 0) as an engine plays them
+        (F, J, c), and the chunks :meth:`emit` writes; writes nothing (any
+        thread may call it)."""
         rotation = path == "rotation"
         if quantized and rotation:
             stored = qz.snorm(values)
@@ -436,24 +434,35 @@ class Tracks:
                 arr = np.ascontiguousarray(stored[[0, 0], j])
                 chunks.append((j, arr, offset, ends))
                 offset += arr.nbytes
-                self.kept += 2
                 continue
             out[:, j] = qz.sample(k, decoded[k, j], self.nf, rotation)
             arr = np.ascontiguousarray(stored[k, j])
             chunks.append((j, arr, offset, k))
             offset += arr.nbytes
-            self.kept += k.size
-        self.total += self.nf * values.shape[1]
+        return out, chunks
+
+    def emit(self, chunks: list, n_joints: int, nodes: list[int], path: str, quantized: bool) -> None:
+        """Writes the channels of :meth:`encode`'s ``chunks`` of ``n_joints``
+        tracks for the joints' ``nodes``."""
+        self.kept += sum(int(k.size) for _, _, _, k in chunks)
+        self.total += self.nf * n_joints
         if chunks:
+            rotation = path == "rotation"
             view = self.b.view(b"".join(a.tobytes() for _, a, _, _ in chunks))
             kind = g.VEC4 if rotation else g.VEC3
             for j, arr, off, k in chunks:
                 acc = self.b.accessor(view, arr, kind, offset=off, normalized=quantized and rotation)
                 channel(self.anim, self.time_accessor(k), acc, nodes[j], path)
+
+    def write(self, values: F64, nodes: list[int], path: str, keys: list[I64 | None], quantized: bool) -> F64:
+        """:meth:`encode` and :meth:`emit` in one: writes the channels and
+        returns the tracks as an engine plays them (F, J, c)."""
+        out, chunks = self.encode(values, path, keys, quantized)
+        self.emit(chunks, values.shape[1], nodes, path, quantized)
         return out
 
 
-def skin_tips(sk: Skeleton, rot: F64, trans: F64, tree: TreeMesh) -> F64:
+def skin_tips(sk: Skeleton, rot: F64, trans: F64, tree: MeshShape | TreeMesh) -> F64:
     """(F, n, 3) the tips the file shows: each tube's top-ring centre moved by
     the skin, with the joints' local rotations ``rot`` (F, J, 4) and
     translations ``trans`` (F, J, 3) as played."""
@@ -533,31 +542,172 @@ def skin_rig(doc, b: Builder, anim, motion: BakedMotion, opt: GltfOptions, stats
     times = np.arange(seg_nf) / motion.fps
     time_acc: dict[bytes, int] = {}
     tracks = [Tracks(b, sg.anim, times, t_acc, hold=multi, time_acc=time_acc) for sg in segs]
-    ahead = None
-    if opt.flutter_targets > 0 and motion.has_leaf_angles and len(ranges) > 1:
-        from treesway.threads import max_threads
+    from treesway.threads import max_threads
 
-        jobs = [(k, np.flatnonzero(np.isin(m.leaf_branch, ranges[k]))) for k in range(len(ranges))
-                if group_of.get(k, k) == k and mats.leaf[k] >= 0]
-        ahead = FlutterAhead(motion, [(k, lv) for k, lv in jobs if lv.size], opt.flutter_targets,
-                             depth=min(2, max_threads()))
+    work = TreeWorker(motion, opt, segs, tracks, bark, colors, mats, ranges, groups, group_of)
+    ahead = TreesAhead(work, len(ranges), depth=min(2, max_threads()))
     try:
-        return _skin_trees(doc, b, motion, opt, stats, t_acc, mats, progress, segs, bark, colors, ranges, groups,
-                           group_of, shared, tracks, ahead)
+        return _skin_trees(doc, b, motion, opt, stats, t_acc, mats, progress, segs, ranges, groups, group_of,
+                           shared, tracks, ahead)
     finally:
-        if ahead is not None:
-            ahead.close()
+        ahead.close()
 
 
-def _skin_trees(doc, b, motion, opt, stats, t_acc, mats, progress, segs, bark, colors, ranges, groups, group_of,
+@dataclass
+class SegmentWork:
+    """One animation's share of one tree (:class:`TreeWorker`): the
+    channels' chunks (:meth:`Tracks.encode`) and the error they cost."""
+
+    rotation: list
+    translation: list
+    e2: float
+    n: int
+    max_m: float
+
+
+@dataclass
+class TreeWork:
+    """What one tree's part of the file is made of (:class:`TreeWorker`)."""
+
+    sk: Skeleton
+    t0: F64
+    q0: F64
+    mesh: MeshData | None
+    moving: I64
+    segments: list[SegmentWork]
+    e2: float
+    n: int
+    max_m: float
+    wind: dict
+
+
+class TreeWorker:
+    """Computes one tree's part of the file (:meth:`__call__`), writing
+    nothing: the joints (for the first of its copies, theirs too), the
+    joints' tracks, the meshes and flutter targets (the first of its copies),
+    the keyframes and the error they cost, the wind data. Trees are
+    independent (a copy waits for the joints and mesh of its first tree),
+    so any thread may compute any tree; every number is the same whichever
+    thread computed it and in whatever order (each tree's own arithmetic,
+    BLAS on one thread)."""
+
+    def __init__(self, motion, opt, segs, tracks, bark, colors, mats, ranges, groups, group_of):
+        from concurrent.futures import Future
+
+        self.motion, self.opt, self.segs, self.tracks = motion, opt, segs, tracks
+        self.bark, self.colors, self.mats = bark, colors, mats
+        self.ranges, self.groups, self.group_of = ranges, groups, group_of
+        # what a first tree gives its copies: their skeletons and the mesh's shape
+        self.shared: dict[int, Future] = {lead: Future() for lead, grp in
+                                          {group_of[k]: groups[k] for k in groups}.items() if len(grp) > 1}
+
+    def __call__(self, k: int) -> TreeWork:
+        m = self.motion.model
+        opt = self.opt
+        grp = self.groups.get(k, [k])
+        lead = self.group_of.get(k, k)
+        md = None
+        if k == lead:
+            fut = self.shared.get(lead)
+            try:
+                sks = select_shared(self.motion, [self.ranges[i] for i in grp], opt.joints, rebind=True)
+                sk = sks[0]
+                md = _tree_mesh_data(self.motion, self.bark, self.colors, sk, m.tree_placement(k), opt,
+                                     int(self.mats.leaf[k]))
+                shape = md.shape
+            except BaseException as e:
+                if fut is not None:
+                    fut.set_exception(e)
+                raise
+            if fut is not None:
+                fut.set_result((sks, shape))
+        else:
+            sks, shape = self.shared[lead].result()
+            sk = sks[grp.index(k)]
+        t, q = sk.local_tracks(self.motion)  # (F, J, 3), (F, J, 4)
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        segs = self.segs
+        for sg in segs[1:]:  # each clip in the first clip's hemisphere at its first frame
+            sign = np.where(np.sum(q[sg.lo] * q[segs[0].lo], axis=-1) < 0, -1.0, 1.0)
+            q[sg.lo:sg.hi] *= sign[None, :, None]
+        tol = opt.keyframe_tolerance_m
+        moving = np.flatnonzero(sk.animated_translation(m))
+        lo, hi = tree_span(m, sk.branches)
+        sim = self.motion.world_of(lo, hi)
+        sim_tips_all = sim[2]
+        seg_nf = segs[0].hi - segs[0].lo
+        tree_e2, tree_n, tree_max = 0.0, 0, 0.0
+        every: list[I64 | None] = [np.arange(seg_nf, dtype=np.int64)] * sk.n_joints
+        out = []
+        for sg, tr in zip(segs, self.tracks):
+            qs, ts = q[sg.lo:sg.hi], t[sg.lo:sg.hi]
+            keys = every
+            if tol > 0:
+                keys, _ = fit_keys(sk, shape, qs, ts, moving, skin_tips(sk, qs, ts, shape),
+                                   sim[1][sg.lo:sg.hi, sk.joints - lo], tol)
+            rot_played, rot_chunks = tr.encode(qs, "rotation", keys, opt.quantize)
+            trans_played = ts.copy()
+            trans_chunks: list = []
+            if moving.size:
+                trans_played[:, moving], trans_chunks = tr.encode(ts[:, moving], "translation",
+                                                                  [keys[j] for j in moving], False)
+            # the error the file costs: its skinned tips against the simulated tips
+            err = np.linalg.norm(skin_tips(sk, rot_played, trans_played, shape) - sim_tips_all[sg.lo:sg.hi],
+                                 axis=-1)
+            e2, emax = float(np.sum(err ** 2)), float(err.max(initial=0.0))
+            out.append(SegmentWork(rot_chunks, trans_chunks, e2, int(err.size), emax))
+            tree_e2 += e2
+            tree_n += err.size
+            tree_max = max(tree_max, emax)
+        joint_of = np.full(m.n_branch, -1, np.int64)
+        joint_of[sk.branches] = sk.owner[sk.branches]
+        return TreeWork(sk=sk, t0=t[0], q0=q[0], mesh=md, moving=moving, segments=out, e2=tree_e2, n=tree_n,
+                        max_m=tree_max, wind=wind_data(m, sk.branches, joint_of))
+
+
+class TreesAhead:
+    """The trees' work (:class:`TreeWorker`) computed on ``depth`` threads,
+    in the order the trees are written, at most ``depth`` trees past the one
+    asked for (their kernels and array operations release the GIL; the one
+    written is written while the next are computed). ``depth`` 0: each tree
+    on the calling thread when it is asked for. The file is the same bytes
+    either way."""
+
+    def __init__(self, work: TreeWorker, n: int, depth: int):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.work, self.n, self.depth = work, n, depth
+        self.pool = ThreadPoolExecutor(max_workers=depth, thread_name_prefix="tree") \
+            if depth > 0 and n > 1 else None
+        self.futures: dict[int, Any] = {}
+        self.next = 0
+
+    def get(self, k: int) -> TreeWork:
+        if self.pool is None:
+            return self.work(k)
+        while self.next < self.n and self.next <= k + self.depth:
+            self.futures[self.next] = self.pool.submit(self.work, self.next)
+            self.next += 1
+        return self.futures.pop(k).result()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            for f in self.futures.values():
+                f.cancel()
+            for fut in self.work.shared.values():  # a copy waiting on a first tree that will not come
+                if not fut.done():
+                    fut.set_exception(RuntimeError("the export stopped"))
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _skin_trees(doc, b, motion, opt, stats, t_acc, mats, progress, segs, ranges, groups, group_of,
                 shared, tracks, ahead) -> dict[str, Any]:
-    """The loop of :func:`skin_rig` over the trees."""
+    """The loop of :func:`skin_rig` over the trees: each tree's work
+    (:class:`TreesAhead`) written in the trees' order."""
     from treesway.progress import bar
 
     m = motion.model
     nf = motion.n_frames
-    seg_nf = segs[0].hi - segs[0].lo
-    chosen: dict[int, Skeleton] = {}
     trees: dict[int, TreeMesh] = {}  # first tree of a group -> what its copies share
     file_e2 = budget_e2 = 0.0
     n_samples = 0
@@ -566,32 +716,26 @@ def _skin_trees(doc, b, motion, opt, stats, t_acc, mats, progress, segs, bark, c
     fl_k = 0
     for k in bar(range(len(ranges)), desc="export: writing trees", unit="tree",
                  enabled=progress and len(ranges) >= 2):
-        if k not in chosen:  # the joints of a tree and its copies, chosen when the first of them is written
-            grp = groups.get(k, [k])
-            chosen.update(zip(grp, select_shared(motion, [ranges[i] for i in grp], opt.joints, rebind=True)))
-        sk = chosen.pop(k)
+        w = ahead.get(k)
+        sk = w.sk
         name = tree_name(m, k)
         placement = m.tree_placement(k)
         tree_node = len(doc.nodes)
         doc.nodes.append(g.Node(name=name, children=[]))
         doc.scenes[0].nodes.append(tree_node)
-        t, q = sk.local_tracks(motion)  # (F, J, 3), (F, J, 4)
-        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-        for sg in segs[1:]:  # each clip in the first clip's hemisphere at its first frame
-            sign = np.where(np.sum(q[sg.lo] * q[segs[0].lo], axis=-1) < 0, -1.0, 1.0)
-            q[sg.lo:sg.hi] *= sign[None, :, None]
         first = len(doc.nodes)
         for jj, br in enumerate(sk.joints):
-            doc.nodes.append(g.Node(name=f"branch_{int(br)}", translation=[float(v) for v in t[0, jj]],
-                                    rotation=[float(v) for v in q[0, jj].astype(np.float32)], children=[]))
+            doc.nodes.append(g.Node(name=f"branch_{int(br)}", translation=[float(v) for v in w.t0[jj]],
+                                    rotation=[float(v) for v in w.q0[jj].astype(np.float32)], children=[]))
             p = sk.joint_parent[jj]
             (doc.nodes[first + p] if p >= 0 else doc.nodes[tree_node]).children.append(first + jj)
         lead = group_of.get(k, k)
         tm = trees.get(lead)
         if tm is None:
-            tm = trees[lead] = _write_tree_mesh(b, doc, shared, motion, bark, colors, sk, placement, name, opt,
-                                                int(mats.bark[k]), int(mats.leaf[k]),
-                                                segments=[(sg.lo, sg.hi) for sg in segs], ahead=ahead, tree=k)
+            if w.mesh is None:
+                raise RuntimeError(f"tree {k}: its copies' first tree {lead} was not written first")
+            tm = trees[lead] = _write_tree_mesh(b, doc, shared, w.mesh, sk, name, opt, int(mats.bark[k]),
+                                                int(mats.leaf[k]), [(sg.lo, sg.hi) for sg in segs])
             if tm.flutter is not None:
                 fl_total += tm.flutter.total
                 fl_kept += tm.flutter.kept
@@ -602,36 +746,18 @@ def _skin_trees(doc, b, motion, opt, stats, t_acc, mats, progress, segs, bark, c
         skin = len(doc.skins) - 1
         # animation: rotations for every joint, translations where the parent branch was merged
         nodes = list(range(first, first + sk.n_joints))
-        tol = opt.keyframe_tolerance_m
-        moving = np.flatnonzero(sk.animated_translation(m))
-        lo, hi = tree_span(m, sk.branches)
-        sim = motion.world_of(lo, hi)
-        sim_tips_all = sim[2]
-        tree_e2, tree_n, tree_max = 0.0, 0, 0.0
-        every: list[I64 | None] = [np.arange(seg_nf, dtype=np.int64)] * sk.n_joints
-        for sg, tr in zip(segs, tracks):
-            qs, ts = q[sg.lo:sg.hi], t[sg.lo:sg.hi]
+        moving = w.moving
+        for sg, tr, sw in zip(segs, tracks, w.segments):
             kept0, total0 = tr.kept, tr.total
-            keys = every
-            if tol > 0:
-                keys, _ = fit_keys(sk, tm, qs, ts, moving, skin_tips(sk, qs, ts, tm),
-                                   sim[1][sg.lo:sg.hi, sk.joints - lo], tol)
-            rot_played = tr.write(qs, nodes, "rotation", keys, opt.quantize)
-            trans_played = ts.copy()
+            tr.emit(sw.rotation, sk.n_joints, nodes, "rotation", opt.quantize)
             if moving.size:
-                trans_played[:, moving] = tr.write(ts[:, moving], [nodes[j] for j in moving], "translation",
-                                                   [keys[j] for j in moving], False)
+                tr.emit(sw.translation, int(moving.size), [nodes[j] for j in moving], "translation", False)
             sg.kept += tr.kept - kept0
             sg.total += tr.total - total0
-            # the error the file costs: its skinned tips against the simulated tips
-            err = np.linalg.norm(skin_tips(sk, rot_played, trans_played, tm) - sim_tips_all[sg.lo:sg.hi], axis=-1)
-            e2, emax = float(np.sum(err ** 2)), float(err.max(initial=0.0))
-            sg.e2 += e2
-            sg.n += err.size
-            sg.max_m = max(sg.max_m, emax)
-            tree_e2 += e2
-            tree_n += err.size
-            tree_max = max(tree_max, emax)
+            sg.e2 += sw.e2
+            sg.n += sw.n
+            sg.max_m = max(sg.max_m, sw.max_m)
+        tree_e2, tree_n, tree_max = w.e2, w.n, w.max_m
         doc.nodes.append(g.Node(name=f"{name}_bark", mesh=tm.bark, skin=skin))
         doc.scenes[0].nodes.append(len(doc.nodes) - 1)
         if tm.leaves is not None:
@@ -648,15 +774,13 @@ def _skin_trees(doc, b, motion, opt, stats, t_acc, mats, progress, segs, bark, c
         budget_e2 += sk.error.rms_m ** 2 * sk.branches.size * nf
         budget_max = max(budget_max, sk.error.max_m)
         stats.n_joints.append(sk.n_joints)
-        joint_of = np.full(m.n_branch, -1, np.int64)
-        joint_of[sk.branches] = sk.owner[sk.branches]
         rms = float(np.sqrt(tree_e2 / max(tree_n, 1)))
         extras: dict = {"treesway_joints": {
             "max_joints": opt.joints, "n_joints": sk.n_joints, "n_branches": int(sk.branches.size),
             "tip_error_rms_cm": round(100.0 * rms, 4), "tip_error_max_cm": round(100.0 * tree_max, 4),
             "joint_budget_tip_error_rms_cm": round(100.0 * sk.error.rms_m, 4),
             "joint_budget_tip_error_max_cm": round(100.0 * sk.error.max_m, 4)},
-            "treesway_wind": wind_data(m, sk.branches, joint_of)}
+            "treesway_wind": w.wind}
         if hasattr(m, "tree_key"):
             extras["treesway_tree"] = {"name": m.tree_name[k], "key": m.tree_key[k],
                                        "shares_mesh_with_tree": int(lead),
