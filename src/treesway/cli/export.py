@@ -118,7 +118,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--memory-limit", default=None, metavar="GIB",
                    help="the most memory the recorded motion may take, GiB: a longer run is refused before it "
                         "starts (default 4, see docs/guarantees.md; a forest of a hundred trees for 10 s needs "
-                        "about 8)")
+                        "about 2.6)")
     p.add_argument("--leaf-angles", action="store_true",
                    help="also store every leaf's flutter angles in a .npz table (large: 12 bytes per leaf "
                         "and frame; ignored for .glb and .csv)")

@@ -72,7 +72,9 @@ def tree_name(m, k: int) -> str:
 class TreeMesh:
     """What copies of one tree share: accessor and mesh indices, the inverse
     bind matrices as stored, and each tube's top-ring centre in the stored
-    units with its joint (for the error of the file)."""
+    units with its joint (for the error of the file); of the flutter targets
+    only their variance, total and kept (a forest's exporter keeps this for
+    every tree: the targets themselves are megabytes a tree)."""
 
     ibm: int
     ibm_stored: F64
@@ -83,7 +85,7 @@ class TreeMesh:
     weights0: list[float] | None
     ring_centre: F64
     ring_joint: I64
-    flutter: FlutterTargets | None = None
+    flutter: tuple[float, float] | None = None
     flutter_quant_e2: float = 0.0
 
 
@@ -288,7 +290,7 @@ def _write_tree_mesh(b: Builder, doc, shared: SharedViews, md: MeshData, sk: Ske
         leaf_mesh = len(doc.meshes) - 1
     return TreeMesh(ibm=ibm_acc, ibm_stored=ibm_stored, bark=bark_mesh, leaves=leaf_mesh, n_leaves=md.n_leaves,
                     weights=w_acc, weights0=w0, ring_centre=md.shape.ring_centre, ring_joint=md.shape.ring_joint,
-                    flutter=md.ft, flutter_quant_e2=md.quant_e2)
+                    flutter=(md.ft.total, md.ft.kept) if md.ft is not None else None, flutter_quant_e2=md.quant_e2)
 
 
 def key_tolerances(sk: Skeleton, moving: NDArray[np.bool_], ring_joint: I64, tips: F64, joint_pos: F64,
@@ -737,8 +739,8 @@ def _skin_trees(doc, b, motion, opt, stats, t_acc, mats, progress, segs, ranges,
             tm = trees[lead] = _write_tree_mesh(b, doc, shared, w.mesh, sk, name, opt, int(mats.bark[k]),
                                                 int(mats.leaf[k]), [(sg.lo, sg.hi) for sg in segs])
             if tm.flutter is not None:
-                fl_total += tm.flutter.total
-                fl_kept += tm.flutter.kept
+                fl_total += tm.flutter[0]
+                fl_kept += tm.flutter[1]
                 fl_quant += tm.flutter_quant_e2
                 fl_k = opt.flutter_targets
         doc.skins.append(g.Skin(name=f"{name}_skin", joints=list(range(first, first + sk.n_joints)),
