@@ -8,7 +8,10 @@ Builds a scene of ``--trees`` trees of one preset on a grid, drawn from
 in the .glb; ``--individuals 0``: every tree its own seed, like ``--forest
 N``), bakes ``--seconds`` at ``--fps`` and writes the .glb with the export
 defaults. Prints the machine, the bake and export times, the file size and
-its parts (meshes, animation). Timings are wall-clock on a shared machine.
+its parts (meshes, animation). Timings are wall-clock and CPU (this
+process, all its threads) with the load average at the start, and the
+process's peak resident memory: on a shared machine the CPU time is the
+better figure.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import sys
 import tempfile
 import time
@@ -52,12 +56,15 @@ def main() -> int:
     model = forest([kinds[s] for s in seeds], offsets, yaw=yaw, name=f"{args.preset}-{n}")
     print(f"{n} trees ({len(kinds)} individuals), {model.n_branch} branches, {model.n_leaf} leaves; "
           f"built in {time.perf_counter() - t0:.1f} s")
-    t0 = time.perf_counter()
+    t0, c0, load = time.perf_counter(), time.process_time(), os.getloadavg()[0]
     motion = bake(Scene(model), args.seconds, args.fps, warmup_s=2.0)
-    print(f"bake {args.seconds:g} s at {args.fps:g} fps ({motion.n_frames} frames): {time.perf_counter() - t0:.1f} s")
-    t0 = time.perf_counter()
+    print(f"bake {args.seconds:g} s at {args.fps:g} fps ({motion.n_frames} frames): {time.perf_counter() - t0:.1f} s "
+          f"wall, {time.process_time() - c0:.1f} s CPU (load {load:.2f})")
+    t0, c0, load = time.perf_counter(), time.process_time(), os.getloadavg()[0]
     data, st = glb_bytes(motion, GltfOptions(max_joints=args.max_joints))
     dt = time.perf_counter() - t0
+    print(f"export: {dt:.1f} s wall, {time.process_time() - c0:.1f} s CPU (load {load:.2f}); peak memory "
+          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6:.2f} GB")
     import pygltflib
 
     with tempfile.TemporaryDirectory() as d:

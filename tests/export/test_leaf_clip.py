@@ -127,3 +127,18 @@ def test_series_bytes_of_the_100_tree_forest_fit_the_default_limit():
     assert table / 2**30 > 7.5
     assert now / 2**30 < 3.0  # the default limit is 4
     assert series_bytes(n_rec, n_branch) == n_rec * n_branch * 64
+
+
+def test_a_clip_pickles_and_a_replaced_clip_has_its_own_kinematics():
+    import dataclasses
+    import pickle
+
+    mo = bake(_scene(), 0.5, FPS, warmup_s=0.0)
+    m = mo.model
+    lo, hi = int(m.tree_branch_start[1]), int(m.tree_branch_start[2])
+    rot = mo.world_of(lo, hi)[0]
+    back = pickle.loads(pickle.dumps(mo))
+    np.testing.assert_array_equal(back.world_of(lo, hi)[0], rot)
+    np.testing.assert_array_equal(back.leaf_angles_of(np.arange(4)), mo.leaf_angles_of(np.arange(4)))
+    still = dataclasses.replace(mo, local_quat=np.repeat(mo.local_quat[:1], mo.n_frames, axis=0))
+    assert not np.array_equal(still.world_of(lo, hi)[0], rot)  # not the first clip's, kept

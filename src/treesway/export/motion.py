@@ -184,8 +184,18 @@ class BakedMotion:
     settings: dict = field(default_factory=dict)
     leaf_clip: LeafClip | JoinedLeafClip | LeafSubset | None = None
     _fk: tuple[F64, F64, F64] | None = field(default=None, repr=False)
-    _fk_part: dict[tuple[int, int], tuple[F64, F64, F64]] = field(default_factory=dict, repr=False)
-    _fk_lock: Any = field(default_factory=threading.Lock, repr=False, compare=False)
+    _fk_part: dict[tuple[int, int], tuple[F64, F64, F64]] = field(default_factory=dict, repr=False, init=False,
+                                                                  compare=False)
+    _fk_lock: Any = field(default_factory=threading.Lock, repr=False, init=False, compare=False)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_fk_part"], state["_fk_lock"] = {}, None  # a lock does not pickle; the kinematics are made again
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._fk_lock = threading.Lock()
 
     @property
     def leaf_angles(self) -> F32 | None:
@@ -418,7 +428,7 @@ def record(scene, pl: BakePlan, progress: bool = False, on_frame=None) -> tuple[
 
 TREES_AT_ONCE = 3
 """Trees whose leaf angles an exporter makes at once, at most (the one it
-writes and the next two, :class:`treesway.export.skinned.FlutterAhead`)."""
+writes and the next two, :class:`treesway.export.skinned.TreesAhead`)."""
 
 
 def series_bytes(n_recorded: int, n_branch: int, n_leaf: int = 0, tree_leaves: int = 0,
