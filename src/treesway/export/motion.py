@@ -514,8 +514,8 @@ def bake(scene, seconds: float, fps: float, *, warmup_s: float = 5.0, loop: bool
     """
     pl = plan(seconds, fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s, leaves=leaves)
     start_time = scene.time + pl.pre * pl.dt
-    q, leaves = record(scene, pl, progress)
-    return finish(scene.model, pl, q, leaves, start_time, settings_of(scene, pl))
+    q, rec = record(scene, pl, progress)
+    return finish(scene.model, pl, q, rec, start_time, settings_of(scene, pl))
 
 
 # ---------------------------------------------------------------------------
@@ -545,9 +545,10 @@ def npz_bytes(motion: BakedMotion) -> bytes:
         "tip_m": tip.astype(np.float32),
         "settings_json": np.array(_json(motion.settings)),
     }
-    if motion.has_leaf_angles:
+    table = motion.leaf_angles  # made whole here (a table of every leaf is what the file holds)
+    if table is not None:
         arrays["leaf_branch"] = m.leaf_branch
-        arrays["leaf_angles_rad"] = motion.leaf_angles
+        arrays["leaf_angles_rad"] = table
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
     return buf.getvalue()
