@@ -12,6 +12,7 @@ from treesway.export.motion import BakedMotion, LeafClip, bake, plan, series_byt
 from treesway.export.options import GltfOptions
 from treesway.export.shards import sub_motion
 from treesway.export.winds import combined
+from treesway.leaves import LeafParams
 from treesway.model import forest
 from treesway.scene import Scene
 from treesway.trees.presets import make_tree
@@ -19,10 +20,10 @@ from treesway.trees.presets import make_tree
 FPS = 30.0
 
 
-def _scene() -> Scene:
+def _scene(tilt_deg: float = 0.0) -> Scene:
     trees = [make_tree("small", seed=s) for s in (1, 2, 1)]
     model = forest(trees, np.array([[0.0, 0, 0], [4.0, 0, 0], [0.0, 0, 4.0]]), yaw=np.array([0.0, 0.5, 1.0]))
-    return Scene(model, seed=5)
+    return Scene(model, leaves=LeafParams(tilt_deg=tilt_deg), seed=5)
 
 
 def _recorded(scene: Scene, seconds: float, warmup_s: float, loop: bool, loop_fade_s: float):
@@ -47,12 +48,18 @@ def _recorded(scene: Scene, seconds: float, warmup_s: float, loop: bool, loop_fa
     return clip
 
 
-@pytest.mark.parametrize("loop", [False, True])
-def test_made_angles_are_the_recorded_angles_bit_for_bit(loop):
+@pytest.mark.parametrize("loop, tilt", [(False, 0.0), (True, 0.0), (False, 40.0)])
+def test_made_angles_are_the_recorded_angles_bit_for_bit(loop, tilt):
+    """Without and with a loop, and with the blades turning from the wind
+    (which reads each branch's wind in its frame: recorded as well)."""
     args = dict(seconds=2.0, warmup_s=1.0, loop=loop, loop_fade_s=0.5)
-    mo = bake(_scene(), 2.0, FPS, warmup_s=1.0, loop=loop, loop_fade_s=0.5)
-    ref = _recorded(_scene(), **args)
+    mo = bake(_scene(tilt), 2.0, FPS, warmup_s=1.0, loop=loop, loop_fade_s=0.5)
+    ref = _recorded(_scene(tilt), **args)
     assert isinstance(mo.leaf_clip, LeafClip) and mo._leaf_angles is None  # nothing per leaf kept by the bake
+    assert (mo.leaf_clip.across is not None) == (tilt > 0)
+    if tilt:  # the turn is in the angles
+        plain = _recorded(_scene(), **args)
+        assert np.abs(ref[..., 1] - plain[..., 1]).max() > 1e-3
     m = mo.model
     assert m.n_tree == 3 and m.n_leaf > 0 and np.abs(ref).max() > 0.01  # the leaves really are turned
     # tree by tree (what the exporters read), and a scattered set
@@ -126,6 +133,8 @@ def test_series_bytes_of_the_100_tree_forest_fit_the_default_limit():
     assert table == n_rec * (n_branch * 72 + 8 + n_leaf * 12) + 32 * n_leaf
     assert table / 2**30 > 7.5
     assert now / 2**30 < 3.0  # the default limit is 4
+    turn = series_bytes(n_rec, n_branch, n_leaf, tree, tilt=True)  # the blades turning from the wind
+    assert turn - now == n_rec * n_branch * 24 + 32 * n_leaf
     assert series_bytes(n_rec, n_branch) == n_rec * n_branch * 64
 
 
