@@ -373,7 +373,10 @@ def test_tiles_memory_counts_the_halos():
     m = forest([a] * 8, _touching(a, 8, 0.5))
     pl = plan(SECONDS, FPS, warmup_s=WARMUP)
     tasks = tile_tasks(Scene(m), pl, tile_split(m, 4, 1))
-    per = sorted((pl.n_recorded * (gt.model.n_branch * 64 + gt.model.n_leaf * 12) for _, gt in tasks), reverse=True)
+    def need(sub) -> int:  # the rotations, the branches' gains, the angles of up to three of its trees
+        tree = int(np.diff(sub.tree_leaf_start).max())
+        return pl.n_recorded * (sub.n_branch * 72 + 8 + 12 * min(sub.n_leaf, 3 * tree)) + 32 * sub.n_leaf
+    per = sorted((need(gt.model) for _, gt in tasks), reverse=True)
     assert sum(t.model.n_tree for _, t in tasks) > m.n_tree  # the halos are simulated beside the own trees
     check_tiles_memory(pl, tasks, 2, per[0] + per[1])
     with pytest.raises(ParameterError, match="tiles: the 2 largest tiles, halos included"):

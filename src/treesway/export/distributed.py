@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from treesway.model import TreeModel
 from treesway.validate import ParameterError
 
-from .motion import BakedMotion, BakePlan, LeafRecord, finish, record, settings_of
+from .motion import BakedMotion, BakePlan, LeafRecord, finish, record, series_bytes, settings_of
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -607,10 +607,16 @@ def tile_tasks(scene, pl: BakePlan, cut: list[Tile]) -> list[tuple[Part, GroupTa
 
 def check_tiles_memory(pl: BakePlan, tasks: list[tuple[Part, GroupTask]], n_workers: int, limit: float) -> None:
     """ParameterError when the ``n_workers`` largest tiles' series (each
-    task's rotations, twice, and leaf angles, halo included) would pass
-    ``limit`` bytes together."""
-    per = sorted((pl.n_recorded * (gt.model.n_branch * 64 + (gt.model.n_leaf * 12 if pl.leaves else 0))
-                  for _, gt in tasks), reverse=True)
+    task's rotations, twice, and the leaves' record, halo included:
+    :func:`treesway.export.motion.series_bytes`) would pass ``limit`` bytes
+    together."""
+    def need(gt: GroupTask) -> int:
+        sub = gt.model
+        n_leaf = sub.n_leaf if pl.leaves else 0
+        tree = int(np.diff(np.asarray(sub.tree_leaf_start, np.int64)).max(initial=0)) if n_leaf else 0
+        tilt = bool(gt.leaves is not None and gt.leaves.tilt_deg > 0)
+        return series_bytes(pl.n_recorded, sub.n_branch, n_leaf, tree, tilt=tilt)
+    per = sorted((need(gt) for _, gt in tasks), reverse=True)
     most = float(sum(per[:max(1, n_workers)]))
     if most > limit:
         raise ParameterError(f"tiles: the {min(len(per), max(1, n_workers))} largest tiles, halos included, would "
