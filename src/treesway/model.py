@@ -159,6 +159,10 @@ class TreeModel:
             (wood and leaves of its subtree), divided by ``L^2``, kg.
         branch_damping: (n_branch,) float64, structural damping
             ``c = 2 zeta sqrt(k m)``, N s/m.
+        branch_stiffness_factor: (n_branch,) float64, what each branch's
+            ``branch_stiffness`` is of Eq. 4's (a link of a straight stem split
+            into several: :func:`hinge_factor`), or None: 1 for every branch
+            (the paper's law).
 
     Leaf-cluster planes (``n_plane`` rows; one or more per leaf-bearing branch):
 
@@ -241,6 +245,7 @@ class TreeModel:
     materials: Materials = field(default_factory=Materials)
     name: str = "tree"
     lump: Lump | None = None
+    branch_stiffness_factor: F64 | None = None
 
     # ---- sizes -------------------------------------------------------------
     @property
@@ -302,6 +307,13 @@ class TreeModel:
     def branch_tip(self) -> F64:
         """(n_branch, 3) rest tip positions, m."""
         return self.branch_base + self.branch_length[:, None] * self.branch_frame[:, :, 1]
+
+    @property
+    def stiffness_factor(self) -> F64:
+        """(n_branch,) ``branch_stiffness_factor``, ones where it is None."""
+        if self.branch_stiffness_factor is None:
+            return np.ones(self.n_branch)
+        return self.branch_stiffness_factor
 
     @property
     def branch_frequency_hz(self) -> F64:
@@ -430,6 +442,63 @@ def _check_finite_positive(name: str, values: F64, positive: bool = True) -> Non
             raise ParameterError(f"{name}: entry {i} is {values[i]!r}, expected a positive number")
 
 
+def hinge_factor(length: F64, reach: F64) -> F64:
+    """The hinge law of a straight stem split into links: each link's
+    stiffness over Eq. 4's, for links ``length`` (m) whose base lies
+    ``reach`` (m) below the top of the stem they belong to (``reach >=
+    length``; the top link has ``reach == length``).
+
+    A link of the chain is rigid and turns on a spring at its base, so its
+    joint must carry the flexibility of its whole stretch of stem. Under a
+    force ``F`` at the stem's top, an Euler-Bernoulli segment of bending
+    stiffness ``E I``, from ``a`` to ``a - L`` below the top, adds
+    ``F (a^2 L - a L^2 + L^3 / 3) / (E I)`` to the top's deflection; a joint
+    at its base with rotational stiffness ``kappa`` adds ``F a^2 / kappa``.
+    Equal for ``kappa = E I / (L (1 - lam + lam^2 / 3))``, ``lam = L / a``:
+    ``3 E I / L`` for the top link (Eq. 4's cantilever, which a stem of one
+    link keeps exactly) down to ``E I / L`` far below it (the hinge of a
+    bending beam). Over Eq. 4's ``3 E I / L``, the factor is
+    ``1 / (3 - 3 lam + lam^2)``, from 1/3 to 1. A chain of such links has the
+    stem's tip deflection under a tip load exactly where its sections are
+    uniform, and converges to the beam for any load as the links shorten
+    (docs/physics.md, section 1)."""
+    lam = np.clip(np.asarray(length, np.float64) / np.asarray(reach, np.float64), 0.0, 1.0)
+    return 1.0 / (3.0 - 3.0 * lam + lam * lam)
+
+
+def straight_continuation(model: TreeModel) -> NDArray[np.bool_]:
+    """(n_branch,) the links that continue a straight stem split into
+    several: a branch that is its parent's only child, starts at its
+    parent's tip and has its parent's direction and radius (within 1e-9).
+    A tree as grown in one link per stem has none; a split trunk's links
+    above the first are these."""
+    par = model.branch_parent
+    out = np.zeros(model.n_branch, np.bool_)
+    has = np.flatnonzero(par >= 0)
+    if has.size == 0:
+        return out
+    p = par[has]
+    only = model.branch_n_children[p] == 1
+    tip = np.zeros((has.size, 3))
+    tip[:, 1] = model.branch_length[p]
+    at_tip = np.linalg.norm(model.branch_attach[has] - tip, axis=1) <= 1e-9 * np.maximum(model.branch_length[p], 1.0)
+    same_axis = np.sum(model.branch_frame[has, :, 1] * model.branch_frame[p, :, 1], axis=1) >= 1.0 - 1e-9
+    same_r = np.abs(model.branch_radius[has] - model.branch_radius[p]) <= 1e-9 * model.branch_radius[p]
+    out[has] = only & at_tip & same_axis & same_r
+    return out
+
+
+def stem_links(model: TreeModel) -> NDArray[np.bool_]:
+    """(n_branch,) each root and the links of its straight stem above it
+    (:func:`straight_continuation`): what a tree has for a trunk."""
+    out = model.branch_parent < 0
+    cont = straight_continuation(model)
+    for d in range(1, model.n_level):  # a loop over depth levels
+        lv = model.level(d)
+        out[lv] = cont[lv] & out[model.branch_parent[lv]]
+    return out
+
+
 def build_model(
     parent: NDArray[np.integer],
     base: F64,
@@ -453,6 +522,7 @@ def build_model(
     tree_position: F64 | None = None,
     tree_yaw: F64 | None = None,
     lump: Lump | None = None,
+    stiffness_factor: F64 | None = None,
 ) -> TreeModel:
     """Build a :class:`TreeModel` from plain per-branch arrays.
 
@@ -470,7 +540,9 @@ def build_model(
     ``frames`` (n, 3, 3) optionally fixes each branch's roll; by default the
     roll follows the parent (parallel transport). ``lump`` (rows in input
     order): pruned wood each branch carries (:class:`Lump`), counted in the
-    effective masses.
+    effective masses. ``stiffness_factor`` (n,): each branch's stiffness
+    over Eq. 4's (the links of a split stem: :func:`hinge_factor`); None
+    (the default) keeps Eq. 4's everywhere, bit for bit.
 
     Raises :class:`ParameterError` naming the first bad entry.
     """
@@ -605,6 +677,17 @@ def build_model(
     branch_leaf_mass = (np.bincount(lb, weights=leaf_mass, minlength=n) if nl else np.zeros(n)).astype(np.float64)
     # Eq. 4 + 5: k = E b T^3 / (4 L^3), b = T = sqrt(pi) r  ->  E pi^2 r^4 / (4 L^3)
     stiffness = mat.modulus(2.0 * radius) * np.pi**2 * radius**4 / (4.0 * length**3)
+    factor = None
+    if stiffness_factor is not None:
+        factor = np.asarray(stiffness_factor, np.float64)
+        if factor.shape != (n,):
+            raise ParameterError(f"stiffness factor: expected shape {(n,)}, got {factor.shape}")
+        _check_finite_positive("stiffness factor", factor)
+        big = np.flatnonzero(factor > 1e6)
+        if big.size:
+            raise ParameterError(f"stiffness factor: entry {int(big[0])} is {factor[big[0]]!r}, expected at most 1e6")
+        factor = factor[order]
+        stiffness = stiffness * factor
 
     centre = base + 0.5 * length[:, None] * axis
     # Rotational inertia about each branch's base of everything it carries
@@ -670,6 +753,7 @@ def build_model(
         materials=mat,
         name=name,
         lump=lump,
+        branch_stiffness_factor=factor,
         **trees,
     )
 
@@ -725,7 +809,7 @@ def without_leaves(model: TreeModel, name: str | None = None) -> TreeModel:
         model.branch_radius, frames=model.branch_frame, materials=model.materials,
         name=name or bare(model.name), tree_name=tuple(bare(x) for x in model.tree_name),
         tree_key=tuple(bare(x) for x in model.tree_key), tree_position=model.tree_position,
-        tree_yaw=model.tree_yaw,
+        tree_yaw=model.tree_yaw, stiffness_factor=model.branch_stiffness_factor,
     )
 
 
@@ -798,6 +882,9 @@ def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: 
                                 np.zeros(m.n_branch))
             parts.append((lk.mass, lk.first @ q.T, q @ lk.second @ q.T, lk.wood_area))
         lump = Lump(*(np.concatenate(c) for c in zip(*parts)))
+    factor = None
+    if any(m.branch_stiffness_factor is not None for m in models):
+        factor = np.concatenate([m.stiffness_factor for m in models])
     for k in ("branch_parent", "branch_depth", "branch_n_children", "plane_branch", "leaf_branch", "branch_tree"):
         arrays[k] = arrays[k].astype(np.int32)
     depth = arrays["branch_depth"]
@@ -807,5 +894,5 @@ def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: 
         **arrays, level_start=level_start, level_order=level_order,
         tree_branch_start=np.array(starts["branch"], np.int32), tree_leaf_start=np.array(starts["leaf"], np.int32),
         tree_plane_start=np.array(starts["plane"], np.int32), tree_name=tuple(names), tree_key=tuple(keys),
-        materials=models[0].materials, name=name, lump=lump,
+        materials=models[0].materials, name=name, lump=lump, branch_stiffness_factor=factor,
     )

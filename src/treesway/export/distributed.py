@@ -325,6 +325,8 @@ def take_trees(model: TreeModel, trees: list[int] | NDArray) -> tuple[TreeModel,
         branch_attach=model.branch_attach[b], branch_length=model.branch_length[b],
         branch_radius=model.branch_radius[b], branch_mass=model.branch_mass[b],
         branch_leaf_mass=model.branch_leaf_mass[b], branch_stiffness=model.branch_stiffness[b],
+        branch_stiffness_factor=(None if model.branch_stiffness_factor is None
+                                 else model.branch_stiffness_factor[b]),
         branch_eff_mass=model.branch_eff_mass[b], branch_damping=model.branch_damping[b],
         plane_branch=new_b[model.plane_branch[pl]].astype(np.int32), plane_area=model.plane_area[pl],
         plane_normal=model.plane_normal[pl],

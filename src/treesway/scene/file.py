@@ -567,6 +567,7 @@ def _scaled(m: TreeModel, s: float) -> TreeModel:
                        leaf_offset=m.leaf_offset * s, leaf_rot=m.leaf_rot, leaf_length=m.leaf_length * s,
                        leaf_width=m.leaf_width * s, plane_branch=m.plane_branch, plane_area=m.plane_area * s * s,
                        plane_normal=m.plane_normal, materials=m.materials, name=m.name,
+                       stiffness_factor=m.branch_stiffness_factor,
                        tree_key=tuple(f"{k}*{s:.6g}" for k in m.tree_key))
 
 

@@ -45,6 +45,7 @@ from treesway.model import (
     _check_topology,
     build_model,
     frames_from_axes,
+    hinge_factor,
 )
 from treesway.validate import ParameterError
 
@@ -56,6 +57,10 @@ LEAF_SHAPES = ("broad", "ovate", "needle")
 
 MAX_HEIGHT_M = 1000.0
 """The tallest tree the generator grows, m (``TreeParams.height_m``)."""
+
+MAX_TRUNK_SEGMENTS = 8
+"""The most links ``TreeParams.trunk_segments`` splits a trunk into (the
+renderer's root flare, 12 % of the trunk's height, stays on the lowest)."""
 
 @dataclass(frozen=True)
 class TreeParams:
@@ -130,6 +135,18 @@ class TreeParams:
             times this), 0.2-2. Default 1 (as grown; the paper). Woodland
             crowns are narrower than open-grown ones: crown spread is about
             20-30 DBH (Hemery, Savill & Pryor 2005).
+        trunk_segments: links the trunk is split into along its length (a
+            count, 1-8): the decurrent trunk below the first fork, or the
+            excurrent stem's bole below the first whorl, as that many equal,
+            collinear links of its radius, each on the hinge law of a bending
+            stem (:func:`treesway.model.hinge_factor`; docs/physics.md,
+            section 1); what the trunk carries hangs from its top link, where
+            it hung. With ``stem_hinges`` an excurrent stem's internodes take
+            the same law. Default 1: the trunk one link on Eq. 4 (the paper).
+        stem_hinges: excurrent: the stem's links (bole and internodes, a
+            chain already) on the hinge law of a bending stem instead of each
+            on Eq. 4's cantilever, which makes a stem of many links too stiff
+            (a trunk split in ``trunk_segments`` always has it). Default False.
     """
 
     n_terminal: int = 546
@@ -167,6 +184,8 @@ class TreeParams:
     leaf_shape: str = "broad"
     branch_clearance_m: float = 0.005
     crown_squeeze: float = 1.0
+    trunk_segments: int = 1
+    stem_hinges: bool = False
 
     def validated(self) -> TreeParams:
         validate.choice("architecture", self.architecture, ARCHITECTURES)
@@ -220,6 +239,9 @@ class TreeParams:
         validate.number("crown_width_ratio", self.crown_width_ratio, min=0.01, max=3.0)
         validate.choice("leaf_shape", self.leaf_shape, LEAF_SHAPES)
         validate.number("branch_clearance_m", self.branch_clearance_m, min=0.0, max=1.0, unit="m")
+        validate.integer("trunk_segments", self.trunk_segments, min=1, max=MAX_TRUNK_SEGMENTS)
+        if not isinstance(self.stem_hinges, bool):
+            raise ParameterError(f"stem_hinges: got {self.stem_hinges!r}, expected true or false")
         self._check_size()
         return self
 
@@ -236,7 +258,7 @@ class TreeParams:
         else:
             n_branch = max(self.n_branch, 2 * self.n_terminal - 1)
             n_terminal = self.n_terminal
-        return int(n_branch), int(n_terminal * self.leaves_per_terminal)
+        return int(n_branch) + self.trunk_segments - 1, int(n_terminal * self.leaves_per_terminal)
 
     def estimated_seconds(self) -> float:
         """Rough computing time of :func:`generate_tree` for these parameters,
@@ -436,11 +458,46 @@ def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "
     # ---- 5. no two branches overlapping at rest ----------------------------
     base, axis, _unresolved = separate_branches(par, base, axis, length, diam / 2.0, p.branch_clearance_m, n_stem)
 
-    # ---- 6. leaves and cluster planes ------------------------------------
+    # ---- 6. the trunk as a chain of links (the pose as it was) --------------
+    stem = np.zeros(1, np.int64)  # the stem's links, base to top
+    if p.architecture == "excurrent" and p.stem_hinges:
+        stem = np.arange(n_stem)
+    factor = None
+    if p.trunk_segments > 1:
+        par, base, axis, length, diam, links = split_link(par, base, axis, length, diam, 0, p.trunk_segments)
+        stem = np.concatenate([links, stem[1:]])
+    if stem.size > 1:
+        factor = np.ones(par.size)
+        reach = np.cumsum(length[stem][::-1])[::-1]  # from each link's base to the stem's top
+        factor[stem] = hinge_factor(length[stem], reach)
+
+    # ---- 7. leaves and cluster planes ------------------------------------
     frames = frames_from_axes(par, axis)
     model_kwargs = _foliage(p, par, base, axis, length, diam / 2.0, terminals, rng, frames)
     return build_model(par, base, axis, length, diam / 2.0, frames=frames, materials=p.materials, name=name,
-                       tree_key=(tree_key(name, p, seed),), tree_position=np.zeros((1, 3)), **model_kwargs)
+                       tree_key=(tree_key(name, p, seed),), tree_position=np.zeros((1, 3)),
+                       stiffness_factor=factor, **model_kwargs)
+
+
+def split_link(par: np.ndarray, base: np.ndarray, axis: np.ndarray, length: np.ndarray, diam: np.ndarray,
+               i: int, n: int) -> tuple[np.ndarray, ...]:
+    """Branch ``i`` as ``n`` equal, collinear links of its diameter: ``i``
+    keeps the lowest, the others are appended (rows ``size .. size + n - 2``)
+    and the last takes over ``i``'s children, which start where they started
+    (every branch starts at its parent's tip). Returns the new parent, base,
+    axis, length, diameter arrays and the links' indices, base to top."""
+    n0 = par.size
+    links = np.concatenate([[i], np.arange(n0, n0 + n - 1)]).astype(np.int64)
+    step = length[i] / n
+    new_par = np.concatenate([par, links[:-1]])
+    new_par[np.flatnonzero(par == i)] = links[-1]
+    new_len = np.concatenate([length, np.full(n - 1, step)])
+    new_len[i] = step
+    k = np.arange(1, n)
+    new_base = np.concatenate([base, base[i] + (k * step)[:, None] * axis[i]])
+    new_axis = np.concatenate([axis, np.repeat(axis[i][None], n - 1, axis=0)])
+    new_diam = np.concatenate([diam, np.full(n - 1, diam[i])])
+    return new_par, new_base, new_axis, new_len, new_diam, links
 
 
 def tree_key(name: str, params: TreeParams, seed: int) -> str:

@@ -169,6 +169,8 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
     # materials for every tree), and the mass of the leaves it now bears
     red = dataclasses.replace(
         red, branch_mass=model.branch_mass[keep], branch_stiffness=model.branch_stiffness[keep],
+        branch_stiffness_factor=(None if model.branch_stiffness_factor is None
+                                 else model.branch_stiffness_factor[keep]),
         branch_eff_mass=model.branch_eff_mass[keep], branch_damping=model.branch_damping[keep],
         branch_leaf_mass=np.bincount(owner, weights=model.branch_leaf_mass,
                                      minlength=keep.size).astype(np.float64))

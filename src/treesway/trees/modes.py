@@ -441,4 +441,6 @@ def _one_tree(model: TreeModel, t: int) -> TreeModel:
         branch_mass=model.branch_mass[lo:hi], branch_stiffness=model.branch_stiffness[lo:hi],
         leaf_branch=(model.leaf_branch[lv] - lo).astype(model.leaf_branch.dtype), leaf_offset=model.leaf_offset[lv],
         leaf_length=model.leaf_length[lv], leaf_width=model.leaf_width[lv],
-        tree_branch_start=np.array([0, hi - lo], np.int32), lump=lump)
+        tree_branch_start=np.array([0, hi - lo], np.int32), lump=lump,
+        branch_stiffness_factor=(None if model.branch_stiffness_factor is None
+                                 else model.branch_stiffness_factor[lo:hi]))

@@ -12,7 +12,8 @@ version 1::
         "direction": [[x, y, z], ...],   # rest axis base -> tip (normalised on load)
         "length":    [...],              # m, > 0
         "radius":    [...],              # radius at the base, m, > 0
-        "frame":     [[[...]]]           # optional (n, 3, 3) rest frames, column 1 = axis
+        "frame":     [[[...]]],          # optional (n, 3, 3) rest frames, column 1 = axis
+        "stiffness_factor": [...]        # optional, > 0: stiffness over Eq. 4's (split stems)
       },
       "planes": {"branch": [...], "area": [...], "normal": [[...]]},        # optional
       "leaves": {"branch": [...], "offset": [[...]], "rotation": [[[...]]],
@@ -97,16 +98,16 @@ VERSION = 1
 _SECTIONS: dict[str, dict[str, tuple[int, ...] | None]] = {
     # field -> trailing shape (None: 1-D)
     "branches": {"parent": None, "base": (3,), "direction": (3,), "length": None, "radius": None,
-                 "frame": (3, 3)},
+                 "frame": (3, 3), "stiffness_factor": None},
     "planes": {"branch": None, "area": None, "normal": (3,)},
     "leaves": {"branch": None, "offset": (3,), "rotation": (3, 3), "length": None, "width": None},
 }
-_OPTIONAL = {("branches", "frame")}
+_OPTIONAL = {("branches", "frame"), ("branches", "stiffness_factor")}
 
 
 def to_dict(model: TreeModel) -> dict[str, Any]:
     """The model as plain arrays in the file layout."""
-    return {
+    out = {
         "format": FORMAT, "version": VERSION, "name": model.name,
         "units": "SI: metres, kilograms; Y up",
         "branches": {"parent": model.branch_parent, "base": model.branch_base,
@@ -117,6 +118,9 @@ def to_dict(model: TreeModel) -> dict[str, Any]:
                    "length": model.leaf_length, "width": model.leaf_width},
         "materials": asdict(model.materials),
     }
+    if model.branch_stiffness_factor is not None:  # the links of a split stem (model.hinge_factor)
+        out["branches"]["stiffness_factor"] = model.branch_stiffness_factor
+    return out
 
 
 def save_tree(model: TreeModel, path: str | os.PathLike) -> Path:
@@ -293,7 +297,7 @@ def from_dict(d: dict[str, Any], path: Path | str = "<dict>") -> TreeModel:
         raise ParameterError(f"tree file {path}: {n} branches, expected at most {validate.MAX_BRANCHES}")
     arrays: dict[str, dict[str, np.ndarray]] = {"branches": {"parent": parent}}
     for k, tr in _SECTIONS["branches"].items():
-        if k != "parent" and k in br and not (k == "frame" and br[k] is None):
+        if k != "parent" and k in br and not (k in ("frame", "stiffness_factor") and br[k] is None):
             arrays["branches"][k] = _array(path, "branches", k, br[k], n, tr)
     for sec in ("planes", "leaves"):
         sd = _section(path, d, sec)
@@ -346,7 +350,8 @@ def from_dict(d: dict[str, Any], path: Path | str = "<dict>") -> TreeModel:
         if "leaves" not in arrays and "planes" not in arrays and foliage:
             return _with_foliage(b, foliage, mat, name, path)
         return build_model(b["parent"], b["base"], b["direction"], b["length"], b["radius"],
-                           frames=b.get("frame"), materials=mat, name=name, **kw)
+                           frames=b.get("frame"), materials=mat, name=name,
+                           stiffness_factor=b.get("stiffness_factor"), **kw)
     except ParameterError as e:
         raise ParameterError(f"tree file {path}: {e}") from None
 
@@ -376,7 +381,7 @@ def _with_foliage(b: dict[str, np.ndarray], foliage: dict[str, Any], mat: Materi
         raise ParameterError(f"foliage.{e}") from None
     # foliage is placed in the frames build_model derives: build once leafless to get the order
     bare = build_model(b["parent"], b["base"], b["direction"], b["length"], b["radius"], frames=b.get("frame"),
-                       materials=mat, name=name)
+                       materials=mat, name=name, stiffness_factor=b.get("stiffness_factor"))
     n_leaf = bare.terminal.size * params.leaves_per_terminal
     if n_leaf > validate.MAX_LEAVES:
         raise ParameterError(f"foliage.leaves_per_terminal: {params.leaves_per_terminal} on each of "
@@ -385,7 +390,8 @@ def _with_foliage(b: dict[str, np.ndarray], foliage: dict[str, Any], mat: Materi
     kw = _foliage(params, bare.branch_parent, bare.branch_base, bare.branch_frame[:, :, 1], bare.branch_length,
                   bare.branch_radius, bare.terminal, np.random.default_rng(seed), frames=bare.branch_frame)
     return build_model(bare.branch_parent, bare.branch_base, bare.branch_frame[:, :, 1], bare.branch_length,
-                       bare.branch_radius, frames=bare.branch_frame, materials=mat, name=name, **kw)
+                       bare.branch_radius, frames=bare.branch_frame, materials=mat, name=name,
+                       stiffness_factor=bare.branch_stiffness_factor, **kw)
 
 
 def load_tree(path: str | os.PathLike) -> TreeModel:
