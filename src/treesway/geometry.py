@@ -18,6 +18,13 @@ Bark (:func:`bark_mesh`):
   when the two rings have different counts. Parent and child therefore share
   the ring position in every pose: the join never opens.
 - **root flare**: trunks widen toward the ground (:data:`ROOT_FLARE`).
+- **split stems**: the links of a straight stem split into several (a trunk
+  of ``TreeParams.trunk_segments``: :func:`treesway.model.straight_continuation`)
+  are drawn as the one tube it was (:func:`stem_runs`): one taper from the
+  lowest link's radius to the top link's continuing child, the root flare
+  over the whole stem's height, and the sides (and those of everything
+  above) counted as if the stem were one link, so a split tree looks the
+  same at rest.
 - **bark UVs** (:data:`BARK_REPEAT_AROUND`): ``u`` goes around, ``v`` along,
   in units of the local circumference / ``BARK_REPEAT_AROUND`` so the texture
   keeps its aspect on thick and thin branches; both are continuous across
@@ -101,6 +108,49 @@ def continuing_child(model) -> I64:
     return cont
 
 
+def stem_runs(model, cont: I64 | None = None) -> tuple[F64, F64, F64, I64]:
+    """How the tubes draw straight stems split into links
+    (:func:`treesway.model.straight_continuation`) as the one tube each was:
+    each branch's drawn base and top radii (m; a link's on its stem's one
+    taper, from the lowest link's radius to the top link's :func:`tip_radii`),
+    the length its root flare spans (m: the whole stem's for a root, kept on
+    the lowest link) and the depth its sides are counted at (links of a
+    stem above the first not counted). A tree of one-link stems: the model's
+    radii, :func:`tip_radii`, the branch lengths and depths."""
+    from treesway.model import straight_continuation
+
+    r0 = model.branch_radius
+    r1 = tip_radii(model, cont)
+    length = model.branch_length
+    depth = np.asarray(model.branch_depth, np.int64)
+    link = straight_continuation(model)
+    if not link.any():
+        return r0, r1, length, depth
+    par = model.branch_parent
+    n = model.n_branch
+    first = np.arange(n)
+    y = np.zeros(n)  # each link's base above its stem's lowest link's base, m
+    extra = np.zeros(n, np.int64)
+    for lv in _by_level(model)[1:]:  # a loop over depth levels
+        p = par[lv]
+        c = link[lv]
+        first[lv] = np.where(c, first[p], lv)
+        y[lv] = np.where(c, y[p] + length[p], 0.0)
+        extra[lv] = extra[p] + c
+    total = np.zeros(n)
+    np.maximum.at(total, first, y + length)
+    has_link_child = np.zeros(n, bool)
+    has_link_child[par[link]] = True
+    top = np.flatnonzero(~has_link_child)  # the top link of each stem (or a branch of one link)
+    r_end = r1.copy()
+    r_end[first[top]] = r1[top]
+    f = first
+    lo = r0[f] + (r_end[f] - r0[f]) * y / total[f]
+    hi = r0[f] + (r_end[f] - r0[f]) * (y + length) / total[f]
+    flare = np.where(par < 0, np.minimum(total, length / ROOT_FLARE[-1][0]), length)
+    return lo, hi, flare, depth - extra
+
+
 def tip_radii(model, cont: I64 | None = None) -> F64:
     """(n_branch,) radius of each tube's top ring, m: its continuing child's
     base radius, or :data:`TERMINAL_TAPER` x its own for a terminal branch."""
@@ -144,12 +194,13 @@ def _v_integral(r0: F64, r1: F64, length: F64, y: F64) -> F64:
     return np.where(flat, y / r0, tapered)
 
 
-def _bark_v(model, r1: F64) -> tuple[F64, F64]:
+def _bark_v(model, r1: F64, r0: F64 | None = None) -> tuple[F64, F64]:
     """Bark ``v`` at each branch's base and top ring: ``BARK_REPEAT_AROUND /
-    (2 pi) * integral dy / r(y)`` from the root, continuous along the tree."""
+    (2 pi) * integral dy / r(y)`` from the root, continuous along the tree
+    (tubes from ``r0``, default the model's radii, to ``r1``)."""
     par = model.branch_parent
     k = BARK_REPEAT_AROUND / (2.0 * np.pi)
-    r0 = model.branch_radius
+    r0 = model.branch_radius if r0 is None else r0
     length = model.branch_length
     has = np.flatnonzero(par >= 0)
     p = par[has]
@@ -221,15 +272,14 @@ def bark_mesh(model, trunk_sides: int = TRUNK_SIDES, *, keep: NDArray[np.bool_] 
     """
     n = model.n_branch
     par = model.branch_parent
-    radius = model.branch_radius
     length = model.branch_length
     kept = np.ones(n, bool) if keep is None else np.asarray(keep, bool)
     cont_all = continuing_child(model)
-    r1 = tip_radii(model, cont_all)
+    radius, r1, flare_len, drawn_depth = stem_runs(model, cont_all)
     cont = np.where((cont_all >= 0) & kept[np.maximum(cont_all, 0)], cont_all, -1)
-    sides = sides_for_depth(model.branch_depth, trunk_sides, min_sides)
+    sides = sides_for_depth(drawn_depth, trunk_sides, min_sides)
     phase = _ring_phase(model)
-    v0, v1 = _bark_v(model, r1)
+    v0, v1 = _bark_v(model, r1, radius)
     has = np.flatnonzero(par >= 0)
     step = np.zeros(n)
     step[has] = model.branch_attach[has, 1]
@@ -255,6 +305,7 @@ def bark_mesh(model, trunk_sides: int = TRUNK_SIDES, *, keep: NDArray[np.bool_] 
     f_gain = flare[fk, 1]
     ring_bone = np.where(joined, c, rb)
     ring_sides = np.where(joined, sides[np.maximum(c, 0)], sides[rb])
+    f_frac = f_frac * (flare_len[rb] / Lb)  # a split stem's flare spans the stem (1 for a trunk of one link)
     ring_y = np.where(last, np.where(joined, 0.0, Lb), f_frac * Lb)
     ring_r = np.where(last, rtb, np.where(is_root, (r0b + (rtb - r0b) * f_frac) * f_gain, r0b))
     ring_v = np.where(last, v1[rb], np.where(is_root, v0[rb] + (v1[rb] - v0[rb]) * f_frac, v0[rb]))

@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from treesway import validate
-from treesway.model import Lump, TreeModel, build_model
+from treesway.model import Lump, TreeModel, build_model, stem_links
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -84,11 +84,13 @@ class Reduced:
 
 def prune_mask(model: TreeModel, levels: int, trees: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
     """(n_branch,) the branches :func:`reduce` takes off: ``levels`` passes,
-    each taking the branches (not roots) that carry no branch left, in the
-    trees marked in ``trees`` (default all)."""
+    each taking the branches that carry no branch left, in the trees marked
+    in ``trees`` (default all); never a trunk (a root and the links of its
+    straight stem, :func:`treesway.model.stem_links`: a split trunk's links
+    are not twigs)."""
     par = model.branch_parent
     pruned = np.zeros(model.n_branch, np.bool_)
-    allowed = par >= 0
+    allowed = ~stem_links(model)
     if trees is not None:
         allowed &= np.asarray(trees, np.bool_)[model.branch_tree]
     for _ in range(levels):

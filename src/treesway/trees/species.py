@@ -123,6 +123,10 @@ FIELD_CALIBRATED = ("with the crown, sets the whole-tree frequency and the motio
                     "(treesway analyze --field, docs/species.md)")
 SPREAD = "open-grown broadleaves: crown diameter 20-30 x DBH, Hemery, Savill & Pryor 2005; Coombes et al. 2019"
 SHAPE = "ours: the shape (checked in the picture)"
+TRUNK_LINKS = ("the trunk bends as a beam: 8 links on the hinge law, the first whole-tree mode within about 4 % of "
+               "the converged chain's (measured: docs/physics.md, section 1); 8 is the most the generator takes")
+STEM_HINGES = ("the stem bends as a beam: each internode's joint carries its stretch's flexibility (the hinge law, "
+               "docs/physics.md, section 1), where Eq. 4 on each made the stem of 25 links too stiff")
 RECONFIG_ONSET = "crowns begin to streamline from about 2 m/s (Barois & de Langre 2013)"
 VOLLSINGER = ("hardwood crowns in a wind tunnel keep 20-37 % of their frontal area at 20 m/s, C_D falling "
               "toward 0.15-0.22 (Vollsinger et al. 2005)")
@@ -149,6 +153,7 @@ SPECIES: dict[str, Species] = {
             leaf_shape="needle",
             materials=dict(elastic_modulus_pa=4.5e9, twig_elastic_modulus_pa=3.0e9, wood_density_kg_m3=800.0,
                            leaf_mass_per_area_kg_m2=0.40),
+            trunk_segments=8, stem_hinges=True,
         ),
         sources=dict(
             architecture="spruce and fir grow one leading stem (excurrent) with annual whorls",
@@ -180,6 +185,9 @@ SPECIES: dict[str, Species] = {
                                "and branches with bark and sap weigh more: 800 (ours)",
             leaf_mass_per_area_kg_m2="needles carry more mass per area than broad leaves (Poorter et al. "
                                      "2009); 0.4 kg per m2 of projected spray (ours)",
+            trunk_segments="the bole below the crown in 8 links, 0.47 m each, as long as the internodes above; "
+                           + TRUNK_LINKS,
+            stem_hinges=STEM_HINGES,
         ),
         size=_CONIFER_SIZE, sway_band_hz=_CONIFER_SWAY, limb_band_hz=limb_band(_CONIFER_SWAY),
         relation=f"f = {MILNE_SLOPE:.0f} m/s x DBH/H^2 +- {CONIFER_SPREAD:.0%} (Moore & Maguire 2004 form, "
@@ -201,6 +209,7 @@ SPECIES: dict[str, Species] = {
             leaf_length_m=0.12, leaf_width_m=0.13, leaf_shape="broad", petiole_m=0.07,
             materials=dict(elastic_modulus_pa=2.8e9, twig_elastic_modulus_pa=2.6e9, wood_density_kg_m3=900.0,
                            leaf_mass_per_area_kg_m2=0.15),
+            trunk_segments=8,
         ),
         sources=dict(
             height_m="Wytham Woods sycamores 16-19 m with DBH 20-32 cm, ash 19-25 m with 21-37 cm "
@@ -218,6 +227,7 @@ SPECIES: dict[str, Species] = {
             twig_elastic_modulus_pa=CANNELL + ": branches in the middle of their band; " + FIELD_CALIBRATED,
             wood_density_kg_m3="green hardwoods 800-1200 kg/m3",
             leaf_mass_per_area_kg_m2="dry 50-100 g/m2, fresh 2-2.5x (Wright et al. 2004)",
+            trunk_segments=TRUNK_LINKS,
         ),
         size=(17.0, 0.41), sway_band_hz=BROADLEAF_SWAY_HZ, limb_band_hz=limb_band(BROADLEAF_SWAY_HZ),
         relation="temperate broadleaves 12-25 m: 0.17-0.26 Hz, size-independent (Jackson et al. 2019 field data)",
@@ -237,6 +247,7 @@ SPECIES: dict[str, Species] = {
             leaf_length_m=0.07, leaf_width_m=0.05, leaf_shape="ovate", petiole_m=0.03,
             materials=dict(elastic_modulus_pa=4.5e9, twig_elastic_modulus_pa=4.2e9, wood_density_kg_m3=850.0,
                            leaf_mass_per_area_kg_m2=0.17),
+            trunk_segments=8,
         ),
         sources=dict(
             height_m="Wytham Woods birches 16-20 m, DBH 16-28 cm (Jackson et al. 2019 data)",
@@ -256,6 +267,7 @@ SPECIES: dict[str, Species] = {
             twig_elastic_modulus_pa=CANNELL + ": shoots near the top of the branches' band; " + FIELD_CALIBRATED,
             wood_density_kg_m3="green hardwoods 800-1200 kg/m3",
             leaf_mass_per_area_kg_m2="dry 60-80 g/m2, fresh about 2.5x (Wright et al. 2004 range)",
+            trunk_segments=TRUNK_LINKS,
         ),
         size=(16.0, 0.32), sway_band_hz=BROADLEAF_SWAY_HZ, limb_band_hz=limb_band(BROADLEAF_SWAY_HZ),
         relation="temperate broadleaves 12-25 m: 0.17-0.26 Hz; the four birches 0.19-0.26 Hz "
@@ -271,6 +283,7 @@ SPECIES: dict[str, Species] = {
         params=dict(
             n_terminal=48, n_branch=95, leaves_per_terminal=20, height_m=4.0, tip_diameter_m=0.012,
             cluster_shelter=0.8, materials=dict(elastic_modulus_pa=1.0e9),
+            trunk_segments=8,
         ),
         sources=dict(
             height_m="a few years old; the sapling preset of earlier versions",
@@ -278,6 +291,7 @@ SPECIES: dict[str, Species] = {
             cluster_shelter="0.8: an open young crown, most leaves exposed (" + FIELD_CALIBRATED + ")",
             n_branch="2 n_terminal - 1: no continuation segments (" + CALIBRATED + ")",
             elastic_modulus_pa=CANNELL + "; young wood is at the low end; " + CALIBRATED,
+            trunk_segments=TRUNK_LINKS,
         ),
         size=(4.0, 0.056), sway_band_hz=_SAPLING_SWAY, limb_band_hz=limb_band(_SAPLING_SWAY),
         relation="4-year-old saplings sway at 0.6-0.8 Hz (maritime pine, Sellier & Fourcaud 2005); widened",
@@ -295,6 +309,7 @@ SPECIES: dict[str, Species] = {
             leaf_length_m=0.10, leaf_width_m=0.065, leaf_shape="ovate", petiole_m=0.05,
             materials=dict(elastic_modulus_pa=3.0e9, twig_elastic_modulus_pa=2.2e9, wood_density_kg_m3=1000.0,
                            leaf_mass_per_area_kg_m2=0.15),
+            trunk_segments=8,
         ),
         sources=dict(
             height_m="a grown open beech: a dome about as wide as tall; temperate broadleaves of 12-25 m in the "
@@ -313,6 +328,7 @@ SPECIES: dict[str, Species] = {
                                + " (American beech clear wood 11.9 GPa at 12 % moisture, " + WOOD_HB + ")",
             wood_density_kg_m3="green hardwoods 800-1200 kg/m3; beech among the dense ones",
             leaf_mass_per_area_kg_m2="dry 50-100 g/m2, fresh 2-2.5x (Wright et al. 2004)",
+            trunk_segments=TRUNK_LINKS,
         ),
         size=(18.0, 0.39), sway_band_hz=BROADLEAF_SWAY_HZ, limb_band_hz=limb_band(BROADLEAF_SWAY_HZ),
         relation="temperate broadleaves 12-25 m: 0.17-0.26 Hz (Jackson et al. 2019 field data)",
