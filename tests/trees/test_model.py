@@ -232,7 +232,8 @@ def test_generator_matches_the_loop_reference(name, seed):
     from treesway.trees.presets import PRESET_PARAMS
     from treesway.trees.reference import generate_tree_reference
 
-    p = replace(PRESET_PARAMS[name], planes_per_cluster=2 if seed == 5 else 1)
+    # (the trunk in one link: tests/trees/test_trunk_chain.py checks a split trunk against it)
+    p = replace(PRESET_PARAMS[name], planes_per_cluster=2 if seed == 5 else 1, trunk_segments=1)
     a = generate_tree(p, seed=seed, name=name)
     b = generate_tree_reference(p, seed=seed, name=name)
     for k in ("branch_parent", "leaf_branch", "plane_branch"):

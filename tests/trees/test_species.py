@@ -10,6 +10,7 @@ import pytest
 
 from treesway import PRESETS, ParameterError
 from treesway.cli import main
+from treesway.model import stem_links
 from treesway.trees import info, species
 from treesway.trees.info import frequencies, in_band
 from treesway.trees.presets import PRESET_PARAMS, make_tree
@@ -57,7 +58,9 @@ def test_species_tree_is_valid(trees, name):
     c = np.flatnonzero(par >= 0)
     np.testing.assert_allclose(m.branch_base[c], m.branch_tip[par[c]], atol=1e-9)
     assert m.terminal.size == p.n_terminal
-    assert m.n_branch == max(p.n_branch, m.n_branch) and (p.architecture == "excurrent" or m.n_branch == p.n_branch)
+    extra = p.trunk_segments - 1  # the split trunk's links above the first
+    assert m.n_branch - extra == max(p.n_branch, m.n_branch - extra)
+    assert p.architecture == "excurrent" or m.n_branch - extra == p.n_branch
     assert m.n_leaf == p.n_terminal * p.leaves_per_terminal
     assert set(np.unique(m.leaf_branch)) == set(m.terminal.tolist())
     assert m.branch_tip[:, 1].max() == pytest.approx(p.height_m, rel=1e-9)
@@ -94,7 +97,7 @@ def test_conifer_is_excurrent_with_regular_whorls(trees):
     crown narrows to the top; its leaves are needle shoots."""
     m = trees["conifer"]
     p = PRESET_PARAMS["conifer"]
-    stem = [0]
+    stem = [int(np.flatnonzero(stem_links(m))[-1])]  # from the top link of the bole (split into links)
     while m.branch_n_children[stem[-1]]:
         kids = np.flatnonzero(m.branch_parent == stem[-1])
         stem.append(int(kids[np.argmax(m.branch_frame[kids, 1, 1])]))

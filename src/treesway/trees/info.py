@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from treesway.contacts import rest_overlaps
+from treesway.model import stem_links
 from treesway.trees.modes import whole_tree_modes
 from treesway.trees.presets import make_tree
 from treesway.trees.species import SHAPE, SPECIES
@@ -30,7 +31,9 @@ def tree_info(model, fix_roots: bool = True, n_modes: int = 5) -> dict:
     the ``full`` model's; of the first tree of a forest; none, and
     ``modes_note`` saying why, for a tree too large for the dense eigen-solve)."""
     roots = model.roots
-    limbs = np.flatnonzero(np.isin(model.branch_parent, roots)) if fix_roots else roots
+    trunk = stem_links(model)  # a root and the links of a split trunk above it
+    limbs = np.flatnonzero(~trunk & trunk[np.maximum(model.branch_parent, 0)] & (model.branch_parent >= 0))
+    limbs = limbs if fix_roots else roots
     f = model.branch_frequency_hz
     term = model.terminal
     over = rest_overlaps(model)

@@ -48,8 +48,8 @@ tall (Wytham Woods, UK: ash, sycamore, birch, oak; DBH 13-66 cm) sway at
 0.17-0.26 Hz whatever their size (17 trees in the field data set of Jackson
 et al. 2019); the band is widened to 0.6 Hz, as the field report's: with
 living-wood stiffness, allometric masses and crowns 20-30 DBH across, the
-model's first mode sits at 0.45-0.55 Hz (it follows the cantilever law,
-which broadleaves in the field do not)."""
+model's first mode sits at 0.37-0.49 Hz with the trunks in 8 links (it
+follows the cantilever law, which broadleaves in the field do not)."""
 
 LIMB_FACTOR = (0.5, 2.0)
 """Main limbs (the first mode with the trunk held) ring at "nearly the
@@ -125,8 +125,6 @@ SPREAD = "open-grown broadleaves: crown diameter 20-30 x DBH, Hemery, Savill & P
 SHAPE = "ours: the shape (checked in the picture)"
 TRUNK_LINKS = ("the trunk bends as a beam: 8 links on the hinge law, the first whole-tree mode within about 4 % of "
                "the converged chain's (measured: docs/physics.md, section 1); 8 is the most the generator takes")
-STEM_HINGES = ("the stem bends as a beam: each internode's joint carries its stretch's flexibility (the hinge law, "
-               "docs/physics.md, section 1), where Eq. 4 on each made the stem of 25 links too stiff")
 RECONFIG_ONSET = "crowns begin to streamline from about 2 m/s (Barois & de Langre 2013)"
 VOLLSINGER = ("hardwood crowns in a wind tunnel keep 20-37 % of their frontal area at 20 m/s, C_D falling "
               "toward 0.15-0.22 (Vollsinger et al. 2005)")
@@ -153,7 +151,7 @@ SPECIES: dict[str, Species] = {
             leaf_shape="needle",
             materials=dict(elastic_modulus_pa=4.5e9, twig_elastic_modulus_pa=3.0e9, wood_density_kg_m3=800.0,
                            leaf_mass_per_area_kg_m2=0.40),
-            trunk_segments=8, stem_hinges=True,
+            trunk_segments=8,
         ),
         sources=dict(
             architecture="spruce and fir grow one leading stem (excurrent) with annual whorls",
@@ -186,8 +184,10 @@ SPECIES: dict[str, Species] = {
             leaf_mass_per_area_kg_m2="needles carry more mass per area than broad leaves (Poorter et al. "
                                      "2009); 0.4 kg per m2 of projected spray (ours)",
             trunk_segments="the bole below the crown in 8 links, 0.47 m each, as long as the internodes above; "
-                           + TRUNK_LINKS,
-            stem_hinges=STEM_HINGES,
+                           + TRUNK_LINKS + ". The internodes stay on Eq. 4 (stem_hinges false): on the hinge law "
+                           "the stem's first mode falls from 0.57 to 0.38 Hz and the top sways 0.73 m in a fresh "
+                           "breeze (band 0.5); with E 7.5 and the twigs' 4.5 GPa, the tops of their bands, 0.48 Hz "
+                           "and 0.48-0.51 m (docs/species.md)",
         ),
         size=_CONIFER_SIZE, sway_band_hz=_CONIFER_SWAY, limb_band_hz=limb_band(_CONIFER_SWAY),
         relation=f"f = {MILNE_SLOPE:.0f} m/s x DBH/H^2 +- {CONIFER_SPREAD:.0%} (Moore & Maguire 2004 form, "
@@ -282,7 +282,7 @@ SPECIES: dict[str, Species] = {
         description="a young forking tree, 4 m",
         params=dict(
             n_terminal=48, n_branch=95, leaves_per_terminal=20, height_m=4.0, tip_diameter_m=0.012,
-            cluster_shelter=0.8, materials=dict(elastic_modulus_pa=1.0e9),
+            cluster_shelter=0.8, materials=dict(elastic_modulus_pa=1.3e9),
             trunk_segments=8,
         ),
         sources=dict(
@@ -290,7 +290,8 @@ SPECIES: dict[str, Species] = {
             leaves_per_terminal="20 leaves a twig: a young tree in full leaf (" + FIELD_CALIBRATED + ")",
             cluster_shelter="0.8: an open young crown, most leaves exposed (" + FIELD_CALIBRATED + ")",
             n_branch="2 n_terminal - 1: no continuation segments (" + CALIBRATED + ")",
-            elastic_modulus_pa=CANNELL + "; young wood is at the low end; " + CALIBRATED,
+            elastic_modulus_pa=CANNELL + "; young wood is at the low end; " + CALIBRATED + " (1.0 GPa with the "
+                               "trunk one link; 1.3 with it in 8 links, whose first mode is lower)",
             trunk_segments=TRUNK_LINKS,
         ),
         size=(4.0, 0.056), sway_band_hz=_SAPLING_SWAY, limb_band_hz=limb_band(_SAPLING_SWAY),

@@ -107,7 +107,7 @@ _OPTIONAL = {("branches", "frame"), ("branches", "stiffness_factor")}
 
 def to_dict(model: TreeModel) -> dict[str, Any]:
     """The model as plain arrays in the file layout."""
-    out = {
+    out: dict[str, Any] = {
         "format": FORMAT, "version": VERSION, "name": model.name,
         "units": "SI: metres, kilograms; Y up",
         "branches": {"parent": model.branch_parent, "base": model.branch_base,
