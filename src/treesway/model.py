@@ -30,7 +30,7 @@ frames, masses, stiffness) and checks the invariants once.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -721,7 +721,7 @@ def build_model(
     eff_mass = inertia / length**2
     damping = 2.0 * mat.damping_ratio * np.sqrt(stiffness * eff_mass)
 
-    return TreeModel(
+    model = TreeModel(
         branch_parent=par,
         branch_depth=depth_sorted,
         level_start=level_start,
@@ -756,6 +756,40 @@ def build_model(
         branch_stiffness_factor=factor,
         **trees,
     )
+    if factor is None:
+        return model
+    return _stem_damping(model)
+
+
+def _stem_damping(model: TreeModel) -> TreeModel:
+    """The links of each straight stem split into several
+    (:func:`straight_continuation`) damped as the stem: ``c_i = 2 zeta k_i /
+    omega_s``, ``omega_s = sqrt(k_s / m_s)`` the stem's own frequency as one
+    link (Eq. 4 over its length at its lowest link's radius, and the inertia
+    about its base of everything it carries over its length squared), where
+    ``2 zeta sqrt(k_i m_i)`` would damp each link at its own, higher
+    frequency (a short link under the whole crown: the first mode's
+    structural damping fell from 0.023 to 0.012 on the broadleaf). For a
+    stem of one link the two are the same."""
+    link = straight_continuation(model)
+    if not link.any():
+        return model
+    par = model.branch_parent
+    n = model.n_branch
+    first = np.arange(n)
+    for d in range(1, model.n_level):  # a loop over depth levels
+        lv = model.level(d)
+        first[lv] = np.where(link[lv], first[par[lv]], lv)
+    run = np.zeros(n)
+    np.add.at(run, first, model.branch_length)
+    in_run = link | (np.bincount(first, minlength=n) > 1)
+    f = first[in_run]
+    r = model.branch_radius[f]
+    k_s = model.materials.modulus(2.0 * r) * np.pi**2 * r**4 / (4.0 * run[f] ** 3)
+    m_s = model.branch_eff_mass[f] * model.branch_length[f] ** 2 / run[f] ** 2
+    damping = model.branch_damping.copy()
+    damping[in_run] = 2.0 * model.materials.damping_ratio * model.branch_stiffness[in_run] * np.sqrt(m_s / k_s)
+    return replace(model, branch_damping=damping)
 
 
 def _carry_up(inertia: F64, par: I32, base: F64, mass: F64, first: F64, second: F64) -> None:

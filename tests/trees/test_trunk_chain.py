@@ -169,6 +169,11 @@ def test_a_split_trunk_is_the_same_tree_at_rest(name):
     a = one.branch_length[0] - np.arange(5) * one.branch_length[0] / 5
     np.testing.assert_allclose(split.stiffness_factor[:5], hinge_factor(split.branch_length[:5], a), rtol=1e-12)
     assert np.all(split.stiffness_factor[5:] == 1.0)
+    # damped as the stem: c_i = 2 zeta k_i / omega_s, omega_s the one-link trunk's own frequency
+    zeta = split.materials.damping_ratio
+    np.testing.assert_allclose(split.branch_damping[:5], 2 * zeta * split.branch_stiffness[:5] * np.sqrt(
+        one.branch_eff_mass[0] / one.branch_stiffness[0]), rtol=1e-9)
+    np.testing.assert_allclose(split.branch_damping[5:], one.branch_damping[1:], rtol=1e-12)
     # the wood is the same: the links share the trunk's mass
     assert split.branch_mass[:5].sum() == pytest.approx(one.branch_mass[0], rel=1e-12)
     # no two branches overlap at rest that did not before (the links' neighbours share joints)
@@ -205,6 +210,23 @@ def test_a_split_trunk_renders_as_the_one_tube():
                                rtol=1e-9)
 
 
+def test_a_split_trunk_keeps_the_first_modes_structural_damping():
+    """Each link damped at its own frequency (a short link under the whole
+    crown rings fast on its own) would halve the first mode's structural
+    damping; damped as the stem, it stays within 15 % of the one-link
+    trunk's."""
+    def modal(model):
+        f, phi, M, moving = mode_shapes(model, 1)
+        C = np.repeat(model.branch_damping[moving], 2)
+        p = phi[:, 0]
+        return float(p @ (C * p)) / (4 * np.pi * f[0] * float(p @ M @ p))
+
+    for name in ("sapling", "broadleaf"):
+        p = PRESET_PARAMS[name]
+        one = modal(generate_tree(replace(p, trunk_segments=1)))
+        assert modal(generate_tree(p)) == pytest.approx(one, rel=0.15)
+
+
 def test_motion_lod_never_takes_a_trunk_link():
     tree = make_tree("sapling")
     links = stem_links(tree)
@@ -232,3 +254,18 @@ def test_the_factor_travels_with_the_tree():
     with pytest.raises(ParameterError, match="stiffness factor"):
         build_model(np.array([-1]), np.zeros((1, 3)), np.array([[0.0, 1, 0]]), np.ones(1), np.full(1, 0.1),
                     stiffness_factor=np.array([0.0]))
+
+
+def test_the_field_pluck_turns_a_split_trunk_as_a_whole():
+    """The field report's pluck turns the trunk by PLUCK_RAD: its top moves
+    by that times its length whether the trunk is one link or eight (by its
+    lowest link's turn, eight links would be plucked 3.6 times harder)."""
+    from treesway.analysis.field import PLUCK_RAD, pluck_scale, trunk_top_move
+
+    for n in (1, 8):
+        tree = generate_tree(replace(PRESET_PARAMS["sapling"], trunk_segments=n))
+        f, phi, M, moving = mode_shapes(tree, 1)
+        shape = phi[:, 0].reshape(-1, 2)
+        move = trunk_top_move(tree, pluck_scale(tree, shape, moving) * shape, moving)
+        length = tree.branch_length[stem_links(tree)].sum()
+        assert np.linalg.norm(move) == pytest.approx(PLUCK_RAD * length, rel=1e-9)

@@ -34,12 +34,13 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from treesway import validate
 from treesway.dynamics import DynamicsParams, Simulator
-from treesway.model import TreeModel
+from treesway.model import TreeModel, stem_links
 from treesway.trees import make_tree
-from treesway.trees.modes import mode_shapes
+from treesway.trees.modes import joint_axes, mode_shapes
 from treesway.trees.species import BROADLEAF_SWAY_HZ, SPECIES, conifer_band
 from treesway.wind import WindField, WindParams, named_wind
 
@@ -48,7 +49,9 @@ from .reconfiguration import base_moment, moment_exponent
 
 PLUCK_RAD = 0.03
 """The trunk's turn at the start of a pluck, rad (about 1.7 degrees: the top
-of a 17 m tree moves by some tens of centimetres, as in field plucks)."""
+of a 17 m tree moves by some tens of centimetres, as in field plucks): its
+top's displacement over its height (a trunk in links as a whole, not its
+lowest link's turn)."""
 
 DAMPING_WIND_M_S = 8.0
 """The steady wind of the in-wind pluck, m/s."""
@@ -169,6 +172,39 @@ def log_decrement_damping(q: F64) -> float:
     return d / math.sqrt(4 * math.pi**2 + d * d)
 
 
+def trunk_top_move(model: TreeModel, u: F64, moving: NDArray[np.int64]) -> F64:
+    """(3,) the displacement of the first tree's trunk top (the tip of its
+    top link, :func:`treesway.model.stem_links`) for small joint
+    coordinates ``u`` ((len(moving), 2), the state's ``u`` rows of the
+    branches ``moving``), m, to first order."""
+    full = np.zeros((model.n_branch, 2))
+    full[moving] = u
+    links = np.flatnonzero(stem_links(model) & (model.branch_tree == 0))
+    w = joint_axes(model)
+    top = model.branch_tip[links[-1]]
+    move = np.zeros(3)
+    for j in links:  # the top's velocity per unit rate of each link's two coordinates
+        arm = top - model.branch_base[j]
+        move += np.cross(w[j, 0], arm) * full[j, 0] + np.cross(w[j, 1], arm) * full[j, 1]
+    return move
+
+
+def pluck_scale(model: TreeModel, shape: F64, moving: NDArray[np.int64]) -> float:
+    """The factor that turns the trunk by :data:`PLUCK_RAD` in the mode
+    ``shape`` ((len(moving), 2)): its top moves by ``PLUCK_RAD`` times its
+    length (a trunk of one link: its own turn, ``|u| / L``)."""
+    root = shape[0] if moving[0] == 0 else np.zeros(2)
+    links = np.flatnonzero(stem_links(model) & (model.branch_tree == 0))
+    if links.size > 1 and moving[0] == 0:  # a trunk in links: as a whole, not its lowest link's turn
+        length = float(model.branch_length[links].sum())
+        root = np.array([float(np.linalg.norm(trunk_top_move(model, shape, moving))), 0.0]) * float(
+            model.branch_length[0]) / length
+    scale = PLUCK_RAD * float(model.branch_length[0]) / max(float(np.linalg.norm(root)), 1e-12)
+    if not np.isfinite(scale) or np.linalg.norm(root) < 1e-12:
+        scale = PLUCK_RAD * float(model.branch_length[0]) / float(np.abs(shape).max())
+    return scale
+
+
 def pluck_damping(model: TreeModel, speed: float, params: FieldParams) -> tuple[float, F64, float]:
     """A pluck in the first mode's shape about the equilibrium in a steady
     wind of ``speed`` m/s (0: still air): (damping ratio, the first mode's
@@ -182,11 +218,7 @@ def pluck_damping(model: TreeModel, speed: float, params: FieldParams) -> tuple[
         for _ in range(int(round(params.settle_s / dt))):
             sim.step(dt)
     shape = phi[:, 0].reshape(-1, 2)
-    root = shape[0] if moving[0] == 0 else np.zeros(2)
-    scale = PLUCK_RAD * float(model.branch_length[0]) / max(float(np.linalg.norm(root)), 1e-12)
-    if not np.isfinite(scale) or np.linalg.norm(root) < 1e-12:
-        scale = PLUCK_RAD * float(model.branch_length[0]) / float(np.abs(shape).max())
-    st.u[moving] += scale * shape
+    st.u[moving] += pluck_scale(model, shape, moving) * shape
     mphi = M @ phi[:, 0]
     norm = float(phi[:, 0] @ mphi)
     n = int(round(max(8.0 / float(f[0]), 6.0) / dt))
