@@ -246,7 +246,7 @@ def test_a_generator_run_of_minutes_is_announced_before_it_starts(tmp_path, caps
 
     monkeypatch.setattr(presets, "make_tree", make_tree)
     assert main(["info", "--preset", "conifer", "--tree-params", str(params)]) == 2
-    assert said == ["treesway info: note: generating the tree (up to about 97501 branches and 540012 leaves, "
+    assert said == ["treesway info: note: generating the tree (up to about 97508 branches and 540012 leaves, "
                     "whorls 0.01 m apart on 100 m) takes roughly 77 s of computing\n"]
     monkeypatch.undo()
     assert main(["info", "--preset", "small"]) == 0

@@ -682,12 +682,7 @@ def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
                         r = math.sqrt(ux * ux + uz * uz)
                         lim = br.swing_limit[i]
                         if r > lim:
-                            ux *= lim / r
-                            uz *= lim / r
-                            vr = (vx * ux + vz * uz) / lim
-                            if vr > 0.0:
-                                vx -= vr * ux / lim
-                                vz -= vr * uz / lim
+                            ux, uz, vx, vz = _stop_at(ux, uz, vx, vz, r, lim)
                     if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
                         bad = True
                     st.u[i, 0] = ux
@@ -875,6 +870,20 @@ def _bend_linearise(kk, cc, il2, u0x, u0z, vx, vz, h, c, isb, s_max):
     tk11 = kt * (g - 1.0 + gq * u0z * u0z)
     return (a0 + e00 * vx + e01 * vz, a1 + e01 * vx + e11 * vz, a0, a1, tk00, tk01, tk11,
             tk00 + 0.5 * h * e00, tk01 + 0.5 * h * e01, tk11 + 0.5 * h * e11)
+
+
+@njit(**INLINE)
+def _stop_at(ux, uz, vx, vz, r, lim):
+    """A joint at ``|u| = r`` past its limit ``lim`` stopped there: ``u``
+    scaled to ``|u| = lim`` and the outward part of ``v`` removed (no bounce:
+    the full model's ground rule and bend limit)."""
+    ux *= lim / r
+    uz *= lim / r
+    vr = (vx * ux + vz * uz) / lim
+    if vr > 0.0:
+        vx -= vr * ux / lim
+        vz -= vr * uz / lim
+    return ux, uz, vx, vz
 
 
 BEND_ITERATIONS = 8
@@ -1144,14 +1153,8 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                                 # under) its pole stops there, its outward rate removed (as the
                                 # ground rule stops a trunk); its acceleration is what the stop
                                 # left of it
-                                sc = math.sqrt(prm.bend_s_max / r2)
-                                ux *= sc
-                                uz *= sc
-                                ur = math.sqrt(ux * ux + uz * uz)
-                                vr = (vx * ux + vz * uz) / ur
-                                if vr > 0.0:
-                                    vx -= vr * ux / ur
-                                    vz -= vr * uz / ur
+                                ux, uz, vx, vz = _stop_at(ux, uz, vx, vz, math.sqrt(r2 / il2),
+                                                          math.sqrt(prm.bend_s_max / il2))
                                 w0 = (vx - vx0) / h
                                 w1 = (vz - vz0) / h
                     wk[li, 28] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
@@ -1167,12 +1170,7 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                         r = math.sqrt(ux * ux + uz * uz)
                         lim = br.swing_limit[i]
                         if r > lim:
-                            ux *= lim / r
-                            uz *= lim / r
-                            vr = (vx * ux + vz * uz) / lim
-                            if vr > 0.0:
-                                vx -= vr * ux / lim
-                                vz -= vr * uz / lim
+                            ux, uz, vx, vz = _stop_at(ux, uz, vx, vz, r, lim)
                             w0 = (vx - vx0) / h
                             w1 = (vz - vz0) / h
                             wk[li, 28] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
