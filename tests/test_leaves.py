@@ -306,3 +306,22 @@ def test_tilted_leaf_transforms_match_the_reference_over_many_blocks(paper):
         ref = leaf_matrices_reference(paper, motion.angles(4.4, wind_at, rot=rot).copy(), rot, pos)
         np.testing.assert_allclose(M, ref, atol=2e-6)
     assert np.abs(motion.angles(4.4, wind_at, rot=rot)[:, 1]).max() > np.radians(20)  # turned past the flutter
+
+
+def test_the_leaf_rows_are_made_only_when_leaves_are_asked_for(paper):
+    """A run without leaves (simulate) holds none of the leaf kernels' rows
+    (about 80 bytes a leaf) or angle buffer; asking for leaves makes them,
+    and a refreshed layout gives the same transforms."""
+    from treesway.scene import Scene
+
+    scene = Scene(paper, seed=1)
+    for _ in range(3):
+        scene.advance(1 / 30)
+    assert scene.leaves._layout is None and scene.leaves._angles is None
+    first = scene.leaf_matrices().copy()
+    assert scene.leaves._layout is not None
+    scene.leaves.refresh_layout()
+    assert scene.leaves._layout is None
+    scene._leaf_key = None
+    np.testing.assert_array_equal(scene.leaf_matrices(), first)
+    assert scene.leaves.angles(scene.time).shape == (paper.n_leaf, 3) and scene.leaves._angles is not None

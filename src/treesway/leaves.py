@@ -120,21 +120,29 @@ class LeafMotion:
                                n_tables=LEAF_NOISE_TABLES, length=4096)
         p = self.params
         self.amplitude = np.radians([p.horizontal_deg, p.vertical_deg, p.petiole_deg])
-        self._angles = np.zeros((model.n_leaf, 3))
+        self._angles: F64 | None = None  # angles()' own buffer, made at its first use
+        self._layout: tuple | None = None  # the kernels' per-leaf rows, made at the first use (_rows)
         self._tables32 = np.ascontiguousarray(self.noise.tables, np.float32)
         self._shifted = np.empty(self._tables32.shape[0] * (self._tables32.shape[1] + 2), np.float32)
-        self.refresh_layout()
         self._gain = np.ones(model.n_branch)
         self._across = np.zeros((model.n_branch, 3))  # each branch's wind in its frame / tilt_speed
         self._leaf_branch = np.ascontiguousarray(model.leaf_branch, np.int64)
         self._counter = np.zeros(1, np.int64)
 
     def refresh_layout(self) -> None:
-        """Rebuild the kernels' per-leaf rows from ``self.noise``; call it after
-        changing the bank's ``index`` or ``offset`` (the distributed bake gives
-        a worker's leaves the full scene's rows)."""
-        self._sample, self._rest, self._run_start, self._run_branch, self._block_run = \
-            _leaf_layout(self.model, self.noise)
+        """Rebuild the kernels' per-leaf rows from ``self.noise`` (at their
+        next use); call it after changing the bank's ``index`` or ``offset``
+        (the distributed bake gives a worker's leaves the full scene's rows)."""
+        self._layout = None
+
+    def _rows(self) -> tuple:
+        """``(sample, rest, run_start, run_branch, block_run)`` of
+        :func:`_leaf_layout`, made at the first leaf transform or angle asked
+        for (about 80 bytes a leaf that a run without leaves, ``simulate``,
+        never holds)."""
+        if self._layout is None:
+            self._layout = _leaf_layout(self.model, self.noise)
+        return self._layout
 
     def angles(self, t: float, wind_at: F64 | None = None, out: NDArray | None = None,
                rot: F64 | None = None) -> NDArray:
@@ -151,6 +159,8 @@ class LeafMotion:
         is in its branch's frame."""
         m = self.model
         if out is None:
+            if self._angles is None:
+                self._angles = np.zeros((m.n_leaf, 3))
             out = self._angles
         if out.shape != (m.n_leaf, 3) or out.dtype not in (np.float32, np.float64) or not out.flags.c_contiguous:
             raise ValueError(f"out: got {out.dtype} {out.shape}, expected C-contiguous float32 or float64 "
@@ -161,8 +171,9 @@ class LeafMotion:
         n_chunk = -(-m.n_leaf // ANGLE_CHUNK)
         self._counter[0] = 0
         with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0) as n_worker:
-            leaf_angles_frame(n_worker, self._counter, n_chunk, ANGLE_CHUNK, self._shifted, phase, self._sample,
-                              self._rest, self.amplitude, self.params.spiral, self._gain, self.tilt, self._across,
+            sample, rest = self._rows()[:2]
+            leaf_angles_frame(n_worker, self._counter, n_chunk, ANGLE_CHUNK, self._shifted, phase, sample,
+                              rest, self.amplitude, self.params.spiral, self._gain, self.tilt, self._across,
                               self._leaf_branch, out)
         return out
 
@@ -198,9 +209,10 @@ class LeafMotion:
         frame instead of every leaf's angles."""
         n = self.model.n_leaf
         rows = 11 if self.tilt > 0.0 else 3  # the offsets' fractions, and the blades' rest normals for the turn
+        sample, rest = self._rows()[:2]
         return LeafSource(tables=self._tables32.copy(), rate_hz=float(self.noise.rate_hz),
-                          sample=np.ascontiguousarray(self._sample[:, :n]),
-                          frac=np.ascontiguousarray(self._rest[0:rows, :n]),
+                          sample=np.ascontiguousarray(sample[:, :n]),
+                          frac=np.ascontiguousarray(rest[0:rows, :n]),
                           amplitude=np.array(self.amplitude, np.float64), spiral=float(self.params.spiral),
                           leaf_branch=self._leaf_branch.copy(), tilt=float(self.tilt))
 
@@ -236,14 +248,15 @@ class LeafMotion:
         # streaming stores (past the caches) for outputs far larger than them;
         # they need 16-byte aligned rows
         stream = out.nbytes >= STREAM_BYTES and flat.ctypes.data % 16 == 0
-        n_chunk = -(-(len(self._block_run) - 1) // LEAF_CHUNK_BLOCKS)
+        sample, rest, run_start, run_branch, block_run = self._rows()
+        n_chunk = -(-(len(block_run) - 1) // LEAF_CHUNK_BLOCKS)
         self._counter[0] = 0
         # one thread per LEAVES_PER_THREAD leaves at most: for one tree's leaves,
         # waking the pool costs more than it gives
         with tree_threads(max(1, m.n_leaf // LEAVES_PER_THREAD), chunk=0) as n_worker:
-            leaf_frame(n_worker, self._counter, n_chunk, self._shifted, frac, self._sample, self._rest,
-                       self.amplitude, p.spiral, self._gain, self.tilt, self._across, self._run_start,
-                       self._run_branch, self._block_run, rot, pos, flat, stream)
+            leaf_frame(n_worker, self._counter, n_chunk, self._shifted, frac, sample, rest,
+                       self.amplitude, p.spiral, self._gain, self.tilt, self._across, run_start,
+                       run_branch, block_run, rot, pos, flat, stream)
         return out
 
 
