@@ -262,3 +262,28 @@ def test_a_scene_s_trees_are_announced_too(tmp_path, capsys, monkeypatch):
     assert main(["info", "--scene", str(scene)]) == 0
     err = capsys.readouterr().err
     assert "treesway info: note: generating 2 trees (up to about" in err and len(err.splitlines()) == 1, err
+
+
+def test_a_forest_that_does_not_fit_in_memory_is_refused_before_it_grows(tmp_path, capsys, monkeypatch):
+    """--forest and --scene: the trees' memory is estimated from their counts
+    before any tree is grown (10,000 paper trees would grow for minutes and
+    then be killed), one line naming the flag; a forest that fits goes on."""
+    from treesway.cli import budget
+
+    grown = []
+    monkeypatch.setattr("treesway.scene.file.build_forest", lambda *a, **k: grown.append(1) or (_ for _ in ()).throw(
+        AssertionError("grown")))
+    per_tree = budget.SCENE_BYTES_PER_BRANCH * 1160 + budget.SCENE_BYTES_PER_LEAF * 16380  # a paper tree
+    monkeypatch.setattr(validate, "available_memory_bytes", lambda: int(2.5 * per_tree))
+    assert main(["info", "--forest", "3"]) == 2
+    line = _one_line(capsys.readouterr().err, "info")
+    assert line.startswith("treesway info: error: --forest: 3 trees of about 3480 branches and 49140 leaves need "
+                           "about"), line
+    scene = tmp_path / "s.toml"
+    scene.write_text('[forest]\ncount = 3\nspecies = { paper = 1.0 }\narea = [40.0, 40.0]\n')
+    assert main(["info", "--scene", str(scene)]) == 2
+    assert "--scene: 3 trees" in _one_line(capsys.readouterr().err, "info")
+    assert grown == []
+    monkeypatch.setattr(validate, "available_memory_bytes", lambda: int(3.5 * per_tree))
+    with pytest.raises(AssertionError, match="grown"):  # it fits: the forest is grown
+        main(["info", "--forest", "3"])

@@ -56,6 +56,44 @@ def check_generator(command: str, params, stream=None) -> float:
     return est
 
 
+SCENE_BYTES_PER_BRANCH = 1500
+"""Memory a scene holds per branch, bytes (model, state, packed arrays, contacts; rough)."""
+SCENE_BYTES_PER_LEAF = 400
+"""Memory a scene holds per leaf, bytes (model rows, noise, layout; rough). With
+:data:`SCENE_BYTES_PER_BRANCH`: 8.3 MB a ``paper`` tree, where ``simulate
+--forest 200`` peaked at 1.86 GB and ``--forest 1000 --motion-lod 5`` at 10.1
+GB (9.3 and 10.1 MB a tree with the process's own 0.3 GB)."""
+
+
+def check_scene_memory(flag: str, spec) -> None:
+    """A ParameterError naming ``flag`` (``--forest`` or ``--scene``) when
+    the generated trees of a scene (:class:`~treesway.scene.file.SceneSpec`)
+    would need more memory than the machine has now, before any is grown
+    (growing 10,000 trees takes minutes, and a run out of memory is killed
+    without a word)."""
+    from treesway import validate
+    from treesway.scene.file import all_trees
+    from treesway.trees.presets import tree_params
+
+    counts: dict = {}
+    n_branch = n_leaf = n_tree = 0
+    for t in all_trees(spec):
+        if t.file is not None or t.preset is None:
+            continue
+        key = (t.preset, round(t.scale, 9), t.params)
+        if key not in counts:
+            counts[key] = tree_params(t.preset, dict(t.params), t.scale).estimated_counts()
+        n_branch += counts[key][0]
+        n_leaf += counts[key][1]
+        n_tree += 1
+    need = SCENE_BYTES_PER_BRANCH * n_branch + SCENE_BYTES_PER_LEAF * n_leaf
+    avail = validate.available_memory_bytes()
+    if avail is not None and need > avail:
+        raise validate.ParameterError(
+            f"{flag}: {n_tree} trees of about {n_branch} branches and {n_leaf} leaves need about "
+            f"{need / 2**30:.3g} GiB of memory, and {avail / 2**30:.3g} GiB is available; fewer or smaller trees")
+
+
 def human(seconds: float) -> str:
     """``seconds`` as a short duration: 40 s, 12 min, 3.5 h, 20 days."""
     if not math.isfinite(seconds):

@@ -325,6 +325,7 @@ def tree_from_args(args: argparse.Namespace):
                                      "tree_seed and params per [[tree]])")
         from treesway.cli import budget
 
+        budget.check_scene_memory("--scene" if getattr(args, "scene", None) is not None else "--forest", spec)
         budget.check_generator(getattr(args, "command", "") or "", scenefile.generated_params(spec))
         return scenefile.build_forest(spec, progress=not (getattr(args, "quiet", False)
                                                            or getattr(args, "no_progress", False)))
