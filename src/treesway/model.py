@@ -491,12 +491,15 @@ def straight_continuation(model: TreeModel) -> NDArray[np.bool_]:
 def stem_links(model: TreeModel) -> NDArray[np.bool_]:
     """(n_branch,) each root and the links of its straight stem above it
     (:func:`straight_continuation`): what a tree has for a trunk."""
-    out = model.branch_parent < 0
-    cont = straight_continuation(model)
-    for d in range(1, model.n_level):  # a loop over depth levels
-        lv = model.level(d)
-        out[lv] = cont[lv] & out[model.branch_parent[lv]]
-    return out
+    par = model.branch_parent
+    out = par < 0
+    cont = straight_continuation(model) & (par >= 0)
+    up = np.maximum(par, 0)
+    while True:  # one link further up the stems each round (a split trunk has a few)
+        more = out | (cont & out[up])
+        if (more == out).all():
+            return out
+        out = more
 
 
 def build_model(

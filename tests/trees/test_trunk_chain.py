@@ -269,3 +269,29 @@ def test_the_field_pluck_turns_a_split_trunk_as_a_whole():
         move = trunk_top_move(tree, pluck_scale(tree, shape, moving) * shape, moving)
         length = tree.branch_length[stem_links(tree)].sum()
         assert np.linalg.norm(move) == pytest.approx(PLUCK_RAD * length, rel=1e-9)
+
+
+@pytest.mark.parametrize("model", ["paper", "full"])
+def test_a_held_trunk_holds_every_link(model):
+    """--hold-trunk holds the whole split trunk, not just its lowest link:
+    in a strong breeze every stem link stays at rest while the crown moves,
+    in both models; the held tree's modes are the one-link trunk's."""
+    from treesway.dynamics import DynamicsParams
+    from treesway.scene import Scene
+    from treesway.trees.modes import whole_tree_modes
+    from treesway.wind import named_wind
+
+    m8 = make_tree("broadleaf")
+    held = stem_links(m8)
+    assert held.sum() == 8
+    scene = Scene(m8, named_wind("strong breeze"), DynamicsParams(model=model, fix_roots=True))
+    for _ in range(45):
+        scene.advance(1 / 30)
+    assert np.abs(scene.state.u[held]).max() == 0.0
+    np.testing.assert_allclose(scene.state.tip[held], m8.branch_tip[held], atol=1e-12)
+    assert np.linalg.norm(scene.state.tip - m8.branch_tip, axis=1).max() > 0.05  # the crown sways
+    if model == "full":
+        m1 = make_tree("broadleaf", overrides={"trunk_segments": 1})
+        f8 = [d["frequency_hz"] for d in whole_tree_modes(m8, 3, fix_roots=True)]
+        f1 = [d["frequency_hz"] for d in whole_tree_modes(m1, 3, fix_roots=True)]
+        np.testing.assert_allclose(f8, f1, rtol=1e-9)

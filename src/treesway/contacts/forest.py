@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway.model import TreeModel
+from treesway.model import TreeModel, stem_links
 
 from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
 from .kernels import (
@@ -143,7 +143,7 @@ class ForestContacts(_Counts):
         self._moves, self._branches, self._forest, self._prm, self._prm_between, self._scratch = plain(
             Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step),
             Branches(self._local_parent, self._depth, self._rel_rot, self._attach, self._length, self._radius,
-                     self._mass, self._base0, self._tip0),
+                     self._mass, self._base0, self._tip0, stem_links(model)),
             Trees(self._bs, self._tree_of, parent),
             Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction, ratio,
                    self._tips_only),

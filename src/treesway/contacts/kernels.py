@@ -68,6 +68,7 @@ class Branches(NamedTuple):
     eff_mass: np.ndarray  # (n,) effective mass, kg
     base0: np.ndarray  # (n, 3) base at rest, m
     tip0: np.ndarray  # (n, 3) tip at rest, m
+    held: np.ndarray  # (n,) bool, what a held trunk holds: each root and its split links (model.stem_links)
 
 
 class Params(NamedTuple):
@@ -655,7 +656,7 @@ def _chain_rows(i, x, sign, stop, m_stop, parent, fixed_roots, br, st, rows_b, r
     rot, pos, ex, ez, length, eff_mass = st.rot, st.pos, st.ex, st.ez, br.length, br.eff_mass
     b = i
     while b >= 0 and b != stop and eff_mass[b] <= m_stop:
-        if not (fixed_roots and parent[b] < 0):
+        if not (fixed_roots and br.held[b]):
             rx = x[0] - pos[b, 0]
             ry = x[1] - pos[b, 1]
             rz = x[2] - pos[b, 2]
@@ -1118,7 +1119,7 @@ def _tree_resolve(t, slots, lst, mv, br, trees, prm, st, sc, bm, velocities):  #
     mv_t = Moves(mv.ref_base[b0:b1], mv.ref_tip[b0:b1], mv.prev_base[b0:b1], mv.prev_tip[b0:b1], mv.grow[b0:b1],
                  mv.step[b0:b1])
     br_t = Branches(br.parent[b0:b1], br.depth[b0:b1], br.rel_rot[b0:b1], br.attach[b0:b1], br.length[b0:b1],
-                    br.radius[b0:b1], br.eff_mass[b0:b1], br.base0[b0:b1], br.tip0[b0:b1])
+                    br.radius[b0:b1], br.eff_mass[b0:b1], br.base0[b0:b1], br.tip0[b0:b1], br.held[b0:b1])
     st_t = Pose(st.u[b0:b1], st.v[b0:b1], st.rot[b0:b1], st.pos[b0:b1], st.tip[b0:b1], st.ex[b0:b1], st.ez[b0:b1])
     sc_t = Scratch(sc.du[b0:b1], sc.changed[b0:b1], sc.still[b0:b1])
     cand, found, found_pairs = lst.cand, lst.found, slots.found_pairs
@@ -1462,7 +1463,7 @@ def _pose_tree(q, touched_list, trees, br, st, bm, changed, posed, far_of):  # p
     b0 = trees.start[t]
     b1 = trees.start[t + 1]
     br_t = Branches(br.parent[b0:b1], br.depth[b0:b1], br.rel_rot[b0:b1], br.attach[b0:b1], br.length[b0:b1],
-                    br.radius[b0:b1], br.eff_mass[b0:b1], br.base0[b0:b1], br.tip0[b0:b1])
+                    br.radius[b0:b1], br.eff_mass[b0:b1], br.base0[b0:b1], br.tip0[b0:b1], br.held[b0:b1])
     st_t = Pose(st.u[b0:b1], st.v[b0:b1], st.rot[b0:b1], st.pos[b0:b1], st.tip[b0:b1], st.ex[b0:b1], st.ez[b0:b1])
     mv_t = Moves(bm.ref_base[b0:b1], bm.ref_tip[b0:b1], bm.prev_base[b0:b1], bm.prev_tip[b0:b1], bm.grow[b0:b1],
                  bm.step[b0:b1])

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from treesway.model import TreeModel
+from treesway.model import TreeModel, stem_links
 
 from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
 from .kernels import Branches, Moves, Pairs, Params, Scratch, _contact_pass, _tree_build
@@ -145,7 +145,7 @@ class Contacts(_Counts):
                   self._c_err, self._c_s, self._c_t),
             Moves(self._ref_base, self._ref_tip, self._prev_base, self._prev_tip, self._grow, self._step),
             Branches(self._parent, self._depth, m.branch_rel_rot, m.branch_attach, self._length, self._radius,
-                     self._mass, self._base0, self._tip0),
+                     self._mass, self._base0, self._tip0, stem_links(m)),
             Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
                    chain_mass_ratio(self.whole_chains), self.tips_only))
         self._scratch = tuple(Scratch(self._du, self._changed, self._still))

@@ -58,7 +58,8 @@ class AeroMethod:
                 self._factors = kernels.Factors(U=np.zeros((n, 6, 2)), D=np.zeros((n, 3)))
                 kernels.articulated_factors(m.branch_parent, self.packed.bodies, self.packed.body_inertia,
                                             np.ascontiguousarray(h[m.branch_tree]),
-                                            bool(self.params.fix_roots), self._factors.U, self._factors.D)
+                                            bool(self.params.fix_roots), self.packed.branches.held,
+                                            self._factors.U, self._factors.D)
             self._plan_dt = dt
             self._plan_steps = (int(n_sub.max()) if n_sub.size else 1, float(h.min()) if h.size else dt,
                                 int(np.dot(n_sub.astype(np.int64), self._tree_size)))

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from treesway.dynamics import kernels
-from treesway.model import TreeModel
+from treesway.model import TreeModel, stem_links
 
 from .params import DynamicsParams
 
@@ -53,11 +53,12 @@ def propagator(k: F64, m: F64, c: F64, h: F64 | float) -> F64:
 
 
 def tree_omega_max(model: TreeModel, fix_roots: bool) -> F64:
-    """(n_tree,) fastest ``sqrt(k / m)`` of each tree, rad/s (its held root
-    left out; 0 for a tree with nothing that moves)."""
+    """(n_tree,) fastest ``sqrt(k / m)`` of each tree, rad/s (its held trunk,
+    the root and its split links, left out; 0 for a tree with nothing that
+    moves)."""
     omega = np.sqrt(model.branch_stiffness / model.branch_eff_mass)
     if fix_roots:
-        omega = np.where(model.branch_parent >= 0, omega, 0.0)
+        omega = np.where(stem_links(model), 0.0, omega)
     out = np.zeros(model.n_tree)
     np.maximum.at(out, model.branch_tree, omega)
     return out

@@ -103,6 +103,7 @@ class Branches(NamedTuple):
     swing_limit: np.ndarray  # (n,) largest |u| of a free root, m (the ground rule); unused elsewhere
     plane_start: np.ndarray  # (n + 1,) int32, branch i's planes are plane_start[i]:plane_start[i + 1]
     tree_start: np.ndarray  # (n_tree + 1,) int32, tree t's branches are tree_start[t]:tree_start[t + 1]
+    held: np.ndarray  # (n,) bool, what a held trunk holds: each root and its split trunk's links (model.stem_links)
 
 
 class Planes(NamedTuple):
@@ -664,7 +665,7 @@ def aero_tree(br, pl, prm, wind, plan, t0, sample0, st, scr, fail, t):
             if k > 0:
                 # -- integrate sub-step k - 1 (the carried load, less half the
                 #    branch's own wood drag: it acts at mid-length)
-                if not (prm.fixed_roots and p < 0):
+                if not (prm.fixed_roots and br.held[i]):
                     li = i - s
                     bx = carried[li, 0]
                     by = carried[li, 1]
@@ -967,19 +968,20 @@ class Factors(NamedTuple):
 
 
 @njit(**JIT)
-def articulated_factors(parent, bd, inertia, h_branch, fixed_roots, U, D):
+def articulated_factors(parent, bd, inertia, h_branch, fixed_roots, held, U, D):
     """Tips -> trunk once per sub-step length: the articulated inertia ``I^A``
     of each branch with its subtree free on its springs (Featherstone's
     articulated-body algorithm, joint armature ``h/2 c + h^2/4 k`` from the
     implicit midpoint rule), and the factors ``U = I^A S``, ``D = S^T I^A S +
     armature`` that the sub-steps solve with. ``S`` (the joint's motion
     subspace at its base) is ``(w_e, 0)``; shifting an articulated inertia to
-    the parent's base is ``X^T I X``, ``X = [[1, 0], [-[r]x, 1]]``."""
+    the parent's base is ``X^T I X``, ``X = [[1, 0], [-[r]x, 1]]``. With
+    ``fixed_roots`` the branches of ``held`` do not move (a held trunk)."""
     n = parent.shape[0]
     IA = inertia.copy()  # (n, 6, 6) each body's spatial inertia about its base, (w, v) coordinates
     for i in range(n - 1, -1, -1):
         p = parent[i]
-        if p < 0 and fixed_roots:
+        if fixed_roots and held[i]:
             for c in range(6):
                 U[i, c, 0] = 0.0
                 U[i, c, 1] = 0.0
@@ -1094,7 +1096,7 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
             p = br.parent[i]
             li = i - s
             lp = p - s
-            held = prm.fixed_roots and p < 0
+            held = prm.fixed_roots and br.held[i]
             if k > 0:
                 if held:
                     for c in range(6):
@@ -1393,7 +1395,7 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                     wk[lp, 13] += wk[li, 13] + kd * x1
                     wk[lp, 14] += wk[li, 14] + kd * x2
                     wk[lp, 15] += wk[li, 15] + kd * (x0 * x0 + x1 * x1 + x2 * x2)
-                if prm.fixed_roots and p < 0:
+                if prm.fixed_roots and br.held[i]:
                     continue
                 # generalised force of the carried moment on the joint axes (a x e) / L, present pose
                 mx = wk[li, 3]
@@ -1566,7 +1568,7 @@ def _spring_tree(br, pl, prm, wind, t, noise_load, carried, st, t_):
             pre = _pre_root(br, st, i)
         else:
             pre = _pre_child(br, st, p, i)
-        if prm.fixed_roots and p < 0:
+        if prm.fixed_roots and br.held[i]:
             st.u[i, 0] = 0.0
             st.u[i, 1] = 0.0
         else:

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from treesway.dynamics import kernels
 from treesway.dynamics.coefficients import Coefficients
-from treesway.model import TreeModel
+from treesway.model import TreeModel, stem_links
 from treesway.trees.modes import body_inertia, joint_axes
 from treesway.trees.species import SPECIES
 from treesway.wind import WindField
@@ -107,7 +107,7 @@ def pack_branches(model: TreeModel, wood_drag_cd: float = 0.0, air_density: floa
         parent=model.branch_parent, rel_rot=model.branch_rel_rot, attach=model.branch_attach,
         length=model.branch_length, stiffness=model.branch_stiffness,
         wood_coef=wood_coefficient(model, wood_drag_cd, air_density), swing_limit=limit,
-        plane_start=plane_start, tree_start=model.tree_branch_start)
+        plane_start=plane_start, tree_start=model.tree_branch_start, held=stem_links(model))
 
 
 def pack(model: TreeModel, params: DynamicsParams) -> Packed:

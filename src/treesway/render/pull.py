@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from treesway.model import stem_links
 from treesway.trees.modes import point_mechanics
 
 F64 = NDArray[np.float64]
@@ -168,7 +169,7 @@ class Pull:
         k_i, m_i = float(model.branch_stiffness[i]), float(model.branch_eff_mass[i])
         compliance = s * s / k_i
         mass = s * s * m_i
-        if self.parent >= 0 and not (fixed_roots and model.branch_parent[self.parent] < 0):
+        if self.parent >= 0 and not (fixed_roots and stem_links(model)[self.parent]):
             k_p, m_p = float(model.branch_stiffness[self.parent]), float(model.branch_eff_mass[self.parent])
             compliance += (1.0 - s) ** 2 / k_p
             mass += (1.0 - s) ** 2 * m_p

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway.model import Lump, TreeModel
+from treesway.model import Lump, TreeModel, stem_links
 from treesway.validate import ParameterError
 
 F64 = NDArray[np.float64]
@@ -111,7 +111,9 @@ def joint_axes(model: TreeModel) -> F64:
 
 
 def _moving(model: TreeModel, fix_roots: bool) -> I64:
-    return np.flatnonzero(model.branch_parent >= 0) if fix_roots else np.arange(model.n_branch)
+    """The branches that move: all, or with ``fix_roots`` all but the held
+    trunks (each root and its split links, :func:`~treesway.model.stem_links`)."""
+    return np.flatnonzero(~stem_links(model)) if fix_roots else np.arange(model.n_branch)
 
 
 def mass_matrix(model: TreeModel, fix_roots: bool = False) -> tuple[F64, F64, I64]:
@@ -229,10 +231,11 @@ def point_mechanics(model: TreeModel, branch: int, point, fix_roots: bool = Fals
     i = int(branch) - lo
     x = np.asarray(point, np.float64)
     par = tree.branch_parent
+    held = stem_links(tree)
     chain = []
     b = i
     while b >= 0:
-        if not (fix_roots and par[b] < 0):
+        if not (fix_roots and held[b]):
             chain.append(b)
         b = int(par[b])
     chain.reverse()  # trunk -> branch
