@@ -136,7 +136,7 @@ class Params(NamedTuple):
     lift: bool  # apply lift
     reconfig_speed: float  # foliage reconfiguration onset, m/s
     vogel: float  # Vogel exponent b: q *= (V / reconfig_speed)^b above it
-    fixed_roots: bool  # hold each root still
+    fixed_roots: bool  # hold each trunk still (the branches of Branches.held)
     cd: np.ndarray  # (T,) C_D(s)
     cl_cos: np.ndarray  # (T,) C_L(s) / cos(alpha): the lift is q S cl_cos(s) (N - s W_hat)
     # the full model's large-deflection stiffening (:func:`bend_stiffening`); bend_c 0: a linear spring

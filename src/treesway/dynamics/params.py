@@ -63,8 +63,9 @@ class DynamicsParams:
             only for trees of no species (a species brings its own,
             ``Species.reconfiguration``), in its smooth law
             ``R = (1 + (V / V_r)^2)^(b / 2)`` (docs/physics.md, section 3).
-        fix_roots: hold the trunk (each root branch) still (True), as the
-            paper does, or let it sway (False). Default None: the model's own,
+        fix_roots: hold the trunk (each root branch and the straight links
+            of a trunk split above it, :func:`treesway.model.stem_links`)
+            still (True), as the paper does, or let it sway (False). Default None: the model's own,
             held in ``paper``, swaying in ``full``; :meth:`validated` fills it in.
         substep_omega_dt: largest ``omega_max * dt_sub`` of a tree's sub-step,
             ``omega_max`` its fastest branch's ``sqrt(k / m)``. The integrator is
