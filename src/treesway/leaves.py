@@ -340,13 +340,8 @@ class LeafSource:
         :meth:`LeafMotion.angles` on these leaves (on the calling thread,
         without the GIL: a caller's threads can make several sets at once)."""
         whole, phase = phases
-        if leaves is None:
-            sample, frac, lb = self.sample, self.frac, self.leaf_branch
-        else:
-            lv = np.asarray(leaves, np.int64)
-            sample = np.ascontiguousarray(self.sample[:, lv])
-            frac = np.ascontiguousarray(self.frac[:, lv])
-            lb = np.ascontiguousarray(self.leaf_branch[lv])
+        src = self if leaves is None else self.take(leaves)
+        sample, frac, lb = src.sample, src.frac, src.leaf_branch
         nf = whole.shape[0]
         if gains.shape[0] != nf or gains.dtype != np.float64 or not gains.flags.c_contiguous:
             raise ValueError(f"gains: got {gains.dtype} {gains.shape}, expected C-contiguous float64 ({nf}, n_branch)")

@@ -578,33 +578,41 @@ def group_tasks(scene, pl: BakePlan, groups: list[list[int]], n_tasks: int) -> l
     """The groups packed into at most ``n_tasks`` tasks (:func:`pack`), the
     heaviest first, each a sub-model of its trees with the scene's settings
     and its rows of the scene's noise."""
+    sizes = np.diff(np.asarray(scene.model.tree_branch_start, np.int64))
+    return [_task(scene, pl, trees)
+            for trees in sorted(pack(groups, sizes, n_tasks), key=lambda b: -int(sizes[b].sum()))]
+
+
+def _task(scene, pl: BakePlan, trees: list[int], own: list[int] | None = None) -> tuple[Part, GroupTask]:
+    """The task that simulates the trees ``trees`` (sorted) of ``scene``: a
+    sub-model of them with the scene's settings and its rows of the scene's
+    noise, returning the motion of them all, or of ``own`` only (a tile's,
+    not its halo's); the part is where the returned trees sit in the scene."""
     m = scene.model
-    wind, dyn, leaves = _scene_wind(scene), scene.sim.params, scene.leaves.params
-    sizes = np.diff(np.asarray(m.tree_branch_start, np.int64))
-    tasks = []
-    for trees in sorted(pack(groups, sizes, n_tasks), key=lambda b: -int(sizes[b].sum())):
-        sub, part = take_trees(m, trees)
-        tasks.append((part, GroupTask(model=sub, wind=wind, dynamics=dyn, leaves=leaves, seed=scene.seed,
-                                      rows=noise_rows(scene, part), plan=pl)))
-    return tasks
+    sub, part = take_trees(m, trees)
+    keep = None if own is None else np.searchsorted(np.asarray(trees), np.asarray(own)).astype(np.int64)
+    task = GroupTask(model=sub, wind=_scene_wind(scene), dynamics=scene.sim.params, leaves=scene.leaves.params,
+                     seed=scene.seed, rows=noise_rows(scene, part), plan=pl, keep=keep)
+    return (part if own is None else part_of(m, own)), task
 
 
 def tile_tasks(scene, pl: BakePlan, cut: list[Tile]) -> list[tuple[Part, GroupTask]]:
     """One task per tile, the heaviest first: a sub-model of its own and halo
     trees (and the scene's noise rows of them), returning its own trees'
     motion; the part is where those sit in the full model."""
-    m = scene.model
-    wind, dyn, leaves = _scene_wind(scene), scene.sim.params, scene.leaves.params
-    sizes = np.diff(np.asarray(m.tree_branch_start, np.int64))
-    tasks = []
-    for tile in sorted(cut, key=lambda c: -int(sizes[c.own + c.halo].sum())):
-        trees = sorted(tile.own + tile.halo)
-        sub, part = take_trees(m, trees)
-        keep = np.searchsorted(np.asarray(trees), np.asarray(tile.own)).astype(np.int64)
-        task = GroupTask(model=sub, wind=wind, dynamics=dyn, leaves=leaves, seed=scene.seed,
-                         rows=noise_rows(scene, part), plan=pl, keep=keep)
-        tasks.append((part_of(m, tile.own), task))
-    return tasks
+    sizes = np.diff(np.asarray(scene.model.tree_branch_start, np.int64))
+    return [_task(scene, pl, sorted(tile.own + tile.halo), tile.own)
+            for tile in sorted(cut, key=lambda c: -int(sizes[c.own + c.halo].sum()))]
+
+
+def task_series_bytes(pl: BakePlan, gt: GroupTask) -> int:
+    """The series a task records, bytes (:func:`treesway.export.motion.series_bytes`
+    of its sub-model: rotations, twice, and the leaves' record)."""
+    sub = gt.model
+    n_leaf = sub.n_leaf if pl.leaves else 0
+    tree = int(np.diff(np.asarray(sub.tree_leaf_start, np.int64)).max(initial=0)) if n_leaf else 0
+    return series_bytes(pl.n_recorded, sub.n_branch, n_leaf, tree,
+                        tilt=bool(gt.leaves is not None and gt.leaves.tilt_deg > 0))
 
 
 def check_tiles_memory(pl: BakePlan, tasks: list[tuple[Part, GroupTask]], n_workers: int, limit: float) -> None:
@@ -612,13 +620,7 @@ def check_tiles_memory(pl: BakePlan, tasks: list[tuple[Part, GroupTask]], n_work
     task's rotations, twice, and the leaves' record, halo included:
     :func:`treesway.export.motion.series_bytes`) would pass ``limit`` bytes
     together."""
-    def need(gt: GroupTask) -> int:
-        sub = gt.model
-        n_leaf = sub.n_leaf if pl.leaves else 0
-        tree = int(np.diff(np.asarray(sub.tree_leaf_start, np.int64)).max(initial=0)) if n_leaf else 0
-        tilt = bool(gt.leaves is not None and gt.leaves.tilt_deg > 0)
-        return series_bytes(pl.n_recorded, sub.n_branch, n_leaf, tree, tilt=tilt)
-    per = sorted((need(gt) for _, gt in tasks), reverse=True)
+    per = sorted((task_series_bytes(pl, gt) for _, gt in tasks), reverse=True)
     most = float(sum(per[:max(1, n_workers)]))
     if most > limit:
         raise ParameterError(f"tiles: the {min(len(per), max(1, n_workers))} largest tiles, halos included, would "

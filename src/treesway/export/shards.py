@@ -47,10 +47,11 @@ from .distributed import (
     result_bytes,
     scene_groups,
     take_trees,
+    task_series_bytes,
     tile_split,
     tile_tasks,
 )
-from .motion import BakedMotion, BakePlan, LeafSubset, finish, series_bytes, settings_of
+from .motion import BakedMotion, BakePlan, LeafSubset, finish, settings_of
 from .options import GltfOptions
 
 FOREST_MARKER = ".treesway-forest"
@@ -215,7 +216,7 @@ def write_folder(scene, pl: BakePlan, path: str | os.PathLike, options: GltfOpti
     groups = merge_individuals(scene_groups(scene), indiv, m.n_tree)
     tasks = group_tasks(scene, pl, groups, default_tasks(client) if n_tasks is None else n_tasks)
     if memory_limit_bytes is not None:
-        _check_task_memory(m, pl, tasks, memory_limit_bytes)
+        _check_task_memory(pl, tasks, memory_limit_bytes)
     settings = settings_of(scene, pl)
     start_time = scene.time + pl.pre * pl.dt
     fs: FileSet | None = FileSet(folder, FOREST_MARKER, FOREST_NAMES, kind=SCENE_FORMAT, name=path_name)
@@ -373,7 +374,7 @@ def write_usd_layers(scene, pl: BakePlan, path: str | os.PathLike, options: Gltf
     else:
         tasks = group_tasks(scene, pl, groups, default_tasks(client) if n_tasks is None else n_tasks)
     if memory_limit_bytes is not None:
-        _check_task_memory(m, pl, tasks, memory_limit_bytes)
+        _check_task_memory(pl, tasks, memory_limit_bytes)
     settings = settings_of(scene, pl)
     start_time = scene.time + pl.pre * pl.dt
     layers, textures = tree_layer_folder(p), texture_folder(p)
@@ -463,16 +464,10 @@ def _check_written(folder: Path, entries: dict[int, dict], expected: list[tuple[
                                    "on a file system every worker sees at the same path?)")
 
 
-def _check_task_memory(m, pl: BakePlan, tasks, limit: float) -> None:
+def _check_task_memory(pl: BakePlan, tasks, limit: float) -> None:
     """ParameterError when the largest task would keep more than ``limit``
     bytes of series (:func:`treesway.export.motion.series_bytes`)."""
-    leaves = pl.leaves and m.n_leaf > 0
-
-    def need(sub, tilt: bool) -> int:
-        n_leaf = sub.n_leaf if leaves else 0
-        tree = int(np.diff(np.asarray(sub.tree_leaf_start, np.int64)).max(initial=0)) if n_leaf else 0
-        return series_bytes(pl.n_recorded, sub.n_branch, n_leaf, tree, tilt=tilt)
-    most = max(need(gt.model, bool(gt.leaves is not None and gt.leaves.tilt_deg > 0)) for _, gt in tasks)
+    most = max(task_series_bytes(pl, gt) for _, gt in tasks)
     if most > limit:
         raise ParameterError(f"seconds/fps: a task would keep about {most / 2**30:.3g} GiB of series in memory, over "
                              f"the memory limit {limit / 2**30:g} GiB; shorten the run, or bake on more workers")
