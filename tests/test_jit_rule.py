@@ -140,7 +140,7 @@ def test_the_atmospheric_lookup_is_the_dynamics_kernels_copy():
     from treesway import wind
     from treesway.dynamics import kernels
 
-    for name in ("_trilinear3", "sample_atmos", "sample_atmos_many"):
+    for name in ("_trilinear3", "atmos_time", "sample_atmos_at", "sample_atmos", "sample_atmos_many"):
         assert inspect.getsource(getattr(wind, name).py_func) == inspect.getsource(getattr(kernels, name).py_func), name
 
 

@@ -295,13 +295,28 @@ def _trilinear3(box, u: float, v: float, w: float) -> tuple[float, float, float]
 
 
 @njit(**INLINE)
-def sample_atmos(box, offsets, gust, atm, t: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """The atmospheric wind at one point (docs/physics.md, "The atmospheric
-    wind"): the travelling directional wind ``W1(t - x.d / U_c)`` times the
-    height profile, plus the turbulence of a periodic 3-D box (components
-    along the wind, across it and up) frozen into the flow at ``U_c`` and
-    cross-faded between two random offsets every ``tau`` seconds. ``atm``
-    holds the scalars (see ``wind.ATM_*``)."""
+def atmos_time(offsets, atm, t: float) -> tuple[float, float, int, int]:
+    """What the atmospheric wind (:func:`sample_atmos`) owes to the time
+    alone, made once for every point sampled at ``t``: the cross-fade's two
+    weights (energy-preserving, smoothstep in phase) and the two offsets'
+    rows (segment k and k + 1 of ``tau`` seconds)."""
+    s = t * atm[6]
+    fk = math.floor(s)
+    f = s - fk
+    g = f * f * (3.0 - 2.0 * f)
+    wa = math.cos(0.5 * math.pi * g)
+    wb = math.sin(0.5 * math.pi * g)
+    mo = offsets.shape[0] - 1
+    k0 = int(fk) & mo
+    k1 = (k0 + 1) & mo
+    return wa, wb, k0, k1
+
+
+@njit(**INLINE)
+def sample_atmos_at(box, offsets, gust, atm, t: float, tw, x: float, y: float,
+                    z: float) -> tuple[float, float, float]:
+    """:func:`sample_atmos` at one point, the time's part ``tw`` made
+    (:func:`atmos_time` of the same ``t``)."""
     dx = atm[0]
     dz = atm[1]
     along = x * dx + z * dz
@@ -336,17 +351,8 @@ def sample_atmos(box, offsets, gust, atm, t: float, x: float, y: float, z: float
         e = zz / h - 1.0
         prof = atm[22] * math.exp(atm[8] * e)
         turb = math.exp(atm[20] * e)
-    # turbulence: the box moves with U_c; cross-fade between segment k's
-    # offset and k + 1's with energy-preserving weights (smoothstep in phase)
-    s = t * atm[6]
-    fk = math.floor(s)
-    f = s - fk
-    g = f * f * (3.0 - 2.0 * f)
-    wa = math.cos(0.5 * math.pi * g)
-    wb = math.sin(0.5 * math.pi * g)
-    mo = offsets.shape[0] - 1
-    k0 = int(fk) & mo
-    k1 = (k0 + 1) & mo
+    # turbulence: the box moves with U_c; cross-faded between the offsets of segments k and k + 1
+    wa, wb, k0, k1 = tw
     u = (along - atm[5] * t) * atm[2]
     v = cross * atm[3]
     w = y * atm[4]
@@ -354,15 +360,28 @@ def sample_atmos(box, offsets, gust, atm, t: float, x: float, y: float, z: float
     b0, b1, b2 = _trilinear3(box, u + offsets[k1, 0], v + offsets[k1, 1], w + offsets[k1, 2])
     tu = (wa * a0 + wb * b0) * turb
     tv = (wa * a1 + wb * b1) * turb
-    tw = (wa * a2 + wb * b2) * turb
+    tw_ = (wa * a2 + wb * b2) * turb
     m = prof * speed
-    return (m * ca + tu * dx - tv * dz, tw, m * sa + tu * dz + tv * dx)
+    return (m * ca + tu * dx - tv * dz, tw_, m * sa + tu * dz + tv * dx)
+
+
+@njit(**INLINE)
+def sample_atmos(box, offsets, gust, atm, t: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The atmospheric wind at one point (docs/physics.md, "The atmospheric
+    wind"): the travelling directional wind ``W1(t - x.d / U_c)`` times the
+    height profile, plus the turbulence of a periodic 3-D box (components
+    along the wind, across it and up) frozen into the flow at ``U_c`` and
+    cross-faded between two random offsets every ``tau`` seconds. ``atm``
+    holds the scalars (see ``wind.ATM_*``). Many points at one time:
+    :func:`atmos_time` once, then :func:`sample_atmos_at` (the same bits)."""
+    return sample_atmos_at(box, offsets, gust, atm, t, atmos_time(offsets, atm, t), x, y, z)
 
 
 @njit(**JIT)
 def sample_atmos_many(box, offsets, gust, atm, t: float, pts, out) -> None:
+    tw = atmos_time(offsets, atm, t)
     for i in range(pts.shape[0]):
-        wx, wy, wz = sample_atmos(box, offsets, gust, atm, t, pts[i, 0], pts[i, 1], pts[i, 2])
+        wx, wy, wz = sample_atmos_at(box, offsets, gust, atm, t, tw, pts[i, 0], pts[i, 1], pts[i, 2])
         out[i, 0] = wx
         out[i, 1] = wy
         out[i, 2] = wz
@@ -381,8 +400,10 @@ def _sample_tips(wind, t, mean, tip, s, e, out):
 @njit(**INLINE)
 def _sample_tips_atmos(wind, t, tip, s, e, out):
     """:func:`_sample_tips` of the atmospheric model."""
+    tw = atmos_time(wind.offsets, wind.atm, t)
     for i in range(s, e):
-        a, b, c = sample_atmos(wind.box, wind.offsets, wind.gust, wind.atm, t, tip[i, 0], tip[i, 1], tip[i, 2])
+        a, b, c = sample_atmos_at(wind.box, wind.offsets, wind.gust, wind.atm, t, tw, tip[i, 0], tip[i, 1],
+                                  tip[i, 2])
         out[i, 0] = a
         out[i, 1] = b
         out[i, 2] = c
