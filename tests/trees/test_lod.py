@@ -118,6 +118,30 @@ def test_a_reduced_scene_poses_the_full_tree_with_the_twigs_at_rest_on_their_bra
     np.testing.assert_allclose(twin.state.tip, scene.state.tip, atol=1e-3)
 
 
+def test_a_reduced_scene_poses_the_full_tree_when_read_and_gives_tips_without_posing_it(broadleaf):
+    """The full state is posed from the reduced one when it is read, not every
+    frame: a scene read every frame and one read only at the end hold the
+    same state, bit for bit. ``tips`` gives the full tree's tips (a pruned
+    twig's from the kept branch it rides on) to rounding, without posing."""
+    term = broadleaf.terminal
+    read = Scene(broadleaf, wind=named_wind("gale"), motion_lod=True, lod_levels=3)
+    unread = Scene(broadleaf, wind=named_wind("gale"), motion_lod=True, lod_levels=3)
+    rest = unread.tips(term).copy()
+    for _ in range(30):
+        read.advance(1 / 30)
+        unread.advance(1 / 30)
+        np.testing.assert_allclose(unread.tips(term), read.state.tip[term], rtol=0, atol=1e-12)
+    assert unread._stale and not read._stale
+    assert np.linalg.norm(unread.tips(term) - rest, axis=1).max() > 0.05  # the twigs moved: the check can fail
+    for name in ("tip", "pos", "rot", "ex", "ez", "u", "v", "wind_at", "load"):
+        np.testing.assert_array_equal(getattr(unread.state, name), getattr(read.state, name), err_msg=name)
+    assert not unread._stale and unread.state.time == read.state.time
+    # in full, tips are the state's own
+    whole = Scene(broadleaf, wind=named_wind("gale"))
+    whole.advance(1 / 30)
+    np.testing.assert_array_equal(whole.tips(term), whole.state.tip[term])
+
+
 def test_a_pull_on_a_pruned_twig_moves_the_branch_it_rides_on():
     m = make_tree("small")
     scene = Scene(m, wind=WindParams(speed=0.0, turbulence=0.0), motion_lod=True, lod_levels=1)

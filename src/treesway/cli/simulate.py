@@ -86,7 +86,7 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         if leaves:
             scene.leaf_matrices()
         if k >= n_warm:
-            tips = scene.state.tip[term]
+            tips = scene.tips(term)  # (with motion LOD: without posing every twig)
             finite = finite and bool(np.isfinite(tips).all())
             stats.add(tips)
     wall = time.perf_counter() - t_start

@@ -509,6 +509,22 @@ def expand_pose(br, st, red, index, owner):
         _expand_tree(br, st, red, index, owner, t)
 
 
+@njit(**PARALLEL)
+def ride_tips(own, kept, c, pos, rot, tip, out):
+    """Motion LOD: tips of full-model branches from the reduced pose
+    (:meth:`~treesway.dynamics.lod.Expander.tips`): row ``r`` is the tip of
+    reduced branch ``own[r]`` where ``kept[r]``, else that branch's base plus
+    its rotation times the rest offset ``c[r]`` (a pruned twig at rest on it)."""
+    for r in prange(own.shape[0]):
+        o = own[r]
+        if kept[r]:
+            for a in range(3):
+                out[r, a] = tip[o, a]
+        else:
+            for a in range(3):
+                out[r, a] = pos[o, a] + rot[o, a, 0] * c[r, 0] + rot[o, a, 1] * c[r, 1] + rot[o, a, 2] * c[r, 2]
+
+
 @njit(**JIT)
 def _expand_tree(br, st, red, index, owner, t):
     """:func:`expand_pose` for tree ``t``, on the calling thread. (Its loop

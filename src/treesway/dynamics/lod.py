@@ -91,6 +91,8 @@ class Expander:
         self.index[reduced.keep] = np.arange(reduced.keep.shape[0])
         self.owner = np.ascontiguousarray(reduced.owner, np.int64)
         self._branches = pack_branches(full)
+        self._ride_key: tuple | None = None  # the rows of the last tips() and their offsets
+        self._ride: tuple = ()
 
     def reduce_state(self, full: State) -> State:
         """The reduced skeleton's state from a full state (its kept branches'
@@ -133,6 +135,37 @@ class Expander:
         with tree_threads(self.reduced.full.n_tree):
             kernels.expand_pose(self._branches, out.arrays(), red.arrays(), self.index, self.owner)
         out.time, out.n_steps, out.branch_steps = red.time, red.n_steps, red.branch_steps
+
+    def tips(self, red: State, rows: NDArray) -> F64:
+        """(k, 3) the full model's tips of the branches ``rows`` with the
+        reduced state ``red`` and every pruned twig at rest on the kept branch
+        it rides on: a kept branch's tip is its reduced row's; a pruned twig's
+        is ``pos + rot c`` of that kept branch, ``c`` its tip's rest offset in
+        the kept branch's frame (made once for each ``rows`` asked for). What
+        :meth:`expand` poses, to rounding, without posing the other branches."""
+        rows = np.asarray(rows, np.int64)
+        key = (rows.shape[0], hash(rows.tobytes()))
+        if self._ride_key != key:
+            self._ride = self._ride_offsets(rows)
+            self._ride_key = key
+        own, kept, c = self._ride
+        out = np.empty((rows.shape[0], 3))
+        with tree_threads(self.reduced.full.n_tree, chunk=0):  # many equal rows: equal shares
+            kernels.ride_tips(own, kept, c, red.pos, red.rot, red.tip, out)
+        return out
+
+    def _ride_offsets(self, rows: I64) -> tuple[I64, NDArray[np.bool_], F64]:
+        """For :meth:`tips`: each row's kept branch (a reduced index), whether
+        it is kept itself, and a pruned tip's rest offset in its kept
+        branch's frame, m."""
+        full = self.reduced.full
+        rest = rest_state(full)  # posed at rest (u = 0): every frame, base and tip
+        kernels.kinematics(self._branches, rest.arrays())
+        own = np.ascontiguousarray(self.owner[rows])
+        kept = np.ascontiguousarray(self.index[rows] >= 0)
+        k = self.reduced.keep[own]  # the kept branches, full indices
+        c = np.einsum("nji,nj->ni", rest.rot[k], rest.tip[rows] - rest.pos[k])  # rot^T (tip - base)
+        return own, kept, np.ascontiguousarray(c)
 
     def push_forces(self, full: State, red: State) -> None:
         """The external forces a caller set on the full state (a pull) onto

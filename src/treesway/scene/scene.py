@@ -50,6 +50,7 @@ if TYPE_CHECKING:
     from treesway.scene.clip import Clip
 
 F32 = NDArray[np.float32]
+F64 = NDArray[np.float64]
 
 
 _WARMED: set[str] = set()
@@ -106,7 +107,7 @@ def _dispatchers(part: str) -> tuple[Any, ...]:
         "spring-tree": (kernels.spring_frame, noise.sample_noise_bank, *tree),
         "spring-forest": (kernels.spring_frame, noise.sample_noise_bank, *forest),
         "leaves": (leaves.leaf_frame, leaves.leaf_angles_frame, leaves.branch_gain, leaves.branch_across),
-        "lod": (kernels.expand_pose,),
+        "lod": (kernels.expand_pose, kernels.ride_tips),
     }[part]
 
 
@@ -159,6 +160,8 @@ def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True, model: s
         scene = Scene(tiny, dynamics=DynamicsParams(method=method, model=model), leaves=LeafParams(tilt_deg=30.0),
                       motion_lod=True if lod else None, lod_levels=1)
         scene.advance(1 / 30)
+        if lod:
+            scene.tips(np.arange(tiny.n_branch))  # the reduced trees' tips (ride_tips)
         if leaves:
             scene.leaf_matrices()
             scene.leaf_angles()  # float64, and float32 as the bake records them
@@ -264,6 +267,7 @@ class Scene:
         self.model = model
         self._wind = self._field(wp)
         self._full: State | None = None
+        self._stale = False  # motion LOD: the full state is posed from the simulator's when next read
         self._fade: Any = None  # a dynamics.lod.Fade while the twigs of a tree just reduced ease to rest
         self._install(dynamics, state, motion_lod, lod_levels)
         self.leaves = LeafMotion(model, leaves, seed=self.seed)
@@ -306,6 +310,7 @@ class Scene:
         if self._fade is not None and not self._fade.apply(self._full, self.sim.state.time):
             self._fade = None
         self._expander.expand(self.sim.state, self._full)
+        self._stale = False
 
     def set_motion_lod(self, trees: Any, levels: int = 2, blend_s: float | None = None) -> None:
         """Step the trees marked in ``trees`` (``True``: all; one bool per
@@ -457,8 +462,25 @@ class Scene:
     def state(self) -> State:
         """The current :class:`~treesway.dynamics.State` of :attr:`model` (read
         it, never write it; ``force_ext`` excepted, which a pull sets): the
-        simulator's, or with ``motion_lod`` the full model's posed from it."""
-        return self.sim.state if self._full is None else self._full
+        simulator's, or with ``motion_lod`` the full model's posed from it
+        (when it is read: a frame that nobody reads is not posed)."""
+        if self._full is None:
+            return self.sim.state
+        if self._stale:
+            self._expand()
+        return self._full
+
+    def tips(self, rows: NDArray) -> F64:
+        """(k, 3) where the tips of the branches ``rows`` (indices into
+        :attr:`model`) are now, m: ``state.tip[rows]``. With ``motion_lod`` a
+        pruned twig's tip comes from the kept branch it rides on (its rest
+        offset in that branch's frame, turned and moved with it: what
+        :attr:`state` would pose, to rounding, about 1e-15 m), without posing
+        the whole full state -- what ``simulate`` reads every frame. While a
+        just-reduced tree's twigs still fade to rest, the full state's."""
+        if self._full is None or self._fade is not None or self._expander is None:
+            return self.state.tip[rows]
+        return self._expander.tips(self.sim.state, rows)
 
     @property
     def time(self) -> float:
@@ -480,7 +502,7 @@ class Scene:
         assert self._full is not None
         self._expander.push_forces(self._full, self.sim.state)
         self.sim.step(dt)
-        self._expand()
+        self._stale = True
 
     def branch_matrices(self) -> F32:
         """(n_branch, 4, 4) float32 world-from-branch-local transforms (column
