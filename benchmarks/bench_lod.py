@@ -16,13 +16,23 @@ Prints, with the machine and library versions:
    real-time factor full against 1, 2 and 3 generations off, interleaved in
    one process (the ratio of the same run is the number to track).
 
-Run: ``.venv/bin/python benchmarks/bench_lod.py [--quick] [--forest N] [--mixed N]``
+4. with ``--thousand N`` (default 0: not run; it needs about 11 GB at N =
+   1000): the issue's 1,000-tree forest, ``examples/forest.toml`` grown to N
+   trees at the example's density (its two birches and N - 2 trees of its
+   60 % conifer / 40 % broadleaf mix, its moderate breeze), default physics
+   (``full``, contact on), every tree reduced by 5 and by 4 twig generations:
+   ``simulate``'s own run (``run_summary``: the terminal tips' statistics
+   every frame), 10 s after 2 s, best of ``--repeat``; the process's peak
+   memory and the time to grow the forest.
+
+Run: ``.venv/bin/python benchmarks/bench_lod.py [--quick] [--forest N] [--mixed N] [--thousand N]``
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -95,7 +105,37 @@ def speed_table(spec, label: str, levels: tuple[int, ...], seconds: float, repea
             best[lv] = max(best.get(lv, 0.0), r["realtime_factor"])
             branches[lv] = scene.sim.model.n_branch
     cells = [f"{lv}: {best[lv]:.2f}x ({branches[lv]} br, {best[lv] / best[0]:.2f} of full's)" for lv in levels]
-    print(f"  {label}: full {best[0]:.2f}x ({branches[0]} br) | " + " | ".join(cells) + f"; load {load()}")
+    print(f"  {label}: full {best[0]:.2f}x ({branches[0]} br) | " + " | ".join(cells) + f"; {load()}")
+
+
+def thousand_table(n: int, repeat: int) -> None:
+    """Section 4: ``examples/forest.toml`` grown to ``n`` trees at its density, reduced."""
+    import dataclasses
+    import resource
+
+    spec = scenefile.load_scene(Path(__file__).resolve().parent.parent / "examples" / "forest.toml")
+    f = spec.forest
+    assert f is not None
+    grow = ((n - len(spec.trees)) / f.count) ** 0.5  # the same trees per square metre
+    spec = dataclasses.replace(spec, name=f"mixed forest {n}", forest=dataclasses.replace(
+        f, count=n - len(spec.trees), area=(f.area[0] * grow, f.area[1] * grow)))
+    t0 = time.perf_counter()
+    model = scenefile.build_forest(spec)
+    built = time.perf_counter() - t0
+    print(f"[4] {model.n_tree} trees ({model.n_branch:,} branches, {model.n_leaf:,} leaves) on "
+          f"{spec.forest.area[0]:.0f} m square, grown in {built:.0f} s; {spec.wind['name']}, full model, contact on; "
+          "simulate's run, 10 s after 2 s")
+    for lv in (5, 4):
+        best = 0.0
+        for _ in range(repeat):
+            scene = Scene(model, spec.wind_params(), seed=spec.seed, motion_lod=True, lod_levels=lv)
+            r = run_summary(scene, 12.0, 1 / 30, warmup=2.0, progress=False)
+            best = max(best, r["realtime_factor"])
+            stepped = scene.sim.model.n_branch
+            del scene
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+        print(f"  {lv} generations off: {best:.2f}x real time ({stepped:,} of {model.n_branch:,} branches stepped); "
+              f"peak memory so far {peak:.1f} GB; {load()}")
 
 
 def main() -> None:
@@ -103,21 +143,31 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="shorter runs, one repeat")
     ap.add_argument("--forest", type=int, default=100, help="paper trees in the forest (default 100)")
     ap.add_argument("--mixed", type=int, default=300, help="trees of the mixed forest (default 300)")
+    ap.add_argument("--thousand", type=int, default=0, metavar="N",
+                    help="also section 4: examples/forest.toml grown to N trees (default 0: not run; 1000 takes "
+                         "about 11 GB)")
+    ap.add_argument("--only", type=int, default=0, metavar="K", help="run section K alone (default: all)")
     args = ap.parse_args()
     print(machine())
     levels = (1, 2, 3)
     t0 = time.perf_counter()
-    modes_table(levels)
-    motion_table(levels, 4.0 if args.quick else 10.0)
+    run = (lambda k: args.only in (0, k))  # noqa: E731
+    if run(1):
+        modes_table(levels)
+    if run(2):
+        motion_table(levels, 4.0 if args.quick else 10.0)
     seconds, repeat = (4.0, 1) if args.quick else (10.0, 2)
-    print(f"[3] real-time factor, {seconds:g} s after 1 s at 1/30 s, best of {repeat}")
-    speed_table(scenefile.forest_spec(args.forest, "paper"), f"--forest {args.forest} (paper)", levels, seconds,
-                repeat)
-    side = scenefile.default_forest_side(args.mixed, 6.0) * 1.6
-    mixed = scenefile.SceneSpec(name="mixed", wind={"name": "moderate breeze"}, forest=scenefile.ForestSpec(
-        count=args.mixed, species=(("conifer", 0.6), ("broadleaf", 0.4)), area=(side, side), seed=1))
-    speed_table(mixed, f"{args.mixed} mixed (60 % conifer, {side:.0f} m square, moderate breeze)", levels, seconds,
-                repeat)
+    if run(3):
+        print(f"[3] real-time factor, {seconds:g} s after 1 s at 1/30 s, best of {repeat}")
+        speed_table(scenefile.forest_spec(args.forest, "paper"), f"--forest {args.forest} (paper)", levels, seconds,
+                    repeat)
+        side = scenefile.default_forest_side(args.mixed, 6.0) * 1.6
+        mixed = scenefile.SceneSpec(name="mixed", wind={"name": "moderate breeze"}, forest=scenefile.ForestSpec(
+            count=args.mixed, species=(("conifer", 0.6), ("broadleaf", 0.4)), area=(side, side), seed=1))
+        speed_table(mixed, f"{args.mixed} mixed (60 % conifer, {side:.0f} m square, moderate breeze)", levels,
+                    seconds, repeat)
+    if args.thousand and run(4):
+        thousand_table(args.thousand, repeat)
     print(f"took {time.perf_counter() - t0:.0f} s")
 
 
