@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
 F64 = NDArray[np.float64]
@@ -34,7 +36,8 @@ class TipStats:
         self._sum: F64 | None = None
         self._sumsq: F64 | None = None
 
-    def add(self, tips: F64) -> None:
+    def add(self, tips: F64) -> bool:
+        """Add a frame's (n_tips, 3) tips; returns whether all are finite."""
         if self._origin is None:
             self._origin = np.array(tips, np.float64)
             self._sum = np.zeros_like(self._origin)
@@ -42,8 +45,11 @@ class TipStats:
         assert self._sum is not None and self._sumsq is not None
         # one pass, no temporaries (a forest's half a million tips: numpy's
         # (n, 3) @ (3, 3) and its temporaries took longer than the dynamics)
-        _accumulate(np.ascontiguousarray(tips, np.float64), self._origin, self.axes, self._sum, self._sumsq)
+        tips = np.ascontiguousarray(tips, np.float64)
+        kernel = _accumulate_parallel if tips.shape[0] >= PARALLEL_ROWS else _accumulate
+        bad = kernel(tips, self._origin, self.axes, self._sum, self._sumsq)
         self.n += 1
+        return bad == 0
 
     def result(self) -> dict[str, float]:
         """``rms_downwind_m``, ``rms_crosswind_m``, ``rms_vertical_m`` and
@@ -63,24 +69,55 @@ class TipStats:
         }
 
 
-@njit(cache=True, fastmath=True)
+# no "contract" nor "reassoc": each row's arithmetic is the same in a vector
+# loop and in its scalar remainder, so the sums do not depend on how the rows
+# fall to threads (the parallel pass) or to the vector unit
+_FLAGS = {"nsz", "arcp", "afn"}
+PARALLEL_ROWS = 20_000
+"""From this many tips on :class:`TipStats` accumulates on every thread
+(below, waking the pool costs more than it gives)."""
+
+
+@njit(cache=True, fastmath=_FLAGS, inline="always")
+def _accumulate_row(tips, origin, axes, total, total_sq, i):
+    """Row ``i`` of :func:`_accumulate`; 1 where a tip is not finite, else 0."""
+    dx = tips[i, 0] - origin[i, 0]
+    dy = tips[i, 1] - origin[i, 1]
+    dz = tips[i, 2] - origin[i, 2]
+    for a in range(3):
+        x = dx * axes[a, 0] + dy * axes[a, 1] + dz * axes[a, 2]
+        total[i, a] += x
+        total_sq[i, a] += x * x
+    if math.isfinite(tips[i, 0]) and math.isfinite(tips[i, 1]) and math.isfinite(tips[i, 2]):
+        return 0
+    return 1
+
+
+@njit(cache=True, fastmath=_FLAGS)
 def _accumulate(tips, origin, axes, total, total_sq):
     """``x = (tips - origin) @ axes.T`` per tip (downwind, crosswind,
-    vertical); ``total += x``, ``total_sq += x * x``."""
+    vertical); ``total += x``, ``total_sq += x * x``. Returns the number of
+    tips that are not finite."""
+    bad = 0
     for i in range(tips.shape[0]):
-        dx = tips[i, 0] - origin[i, 0]
-        dy = tips[i, 1] - origin[i, 1]
-        dz = tips[i, 2] - origin[i, 2]
-        for a in range(3):
-            x = dx * axes[a, 0] + dy * axes[a, 1] + dz * axes[a, 2]
-            total[i, a] += x
-            total_sq[i, a] += x * x
+        bad += _accumulate_row(tips, origin, axes, total, total_sq, i)
+    return bad
+
+
+@njit(cache=True, fastmath=_FLAGS, parallel=True)
+def _accumulate_parallel(tips, origin, axes, total, total_sq):
+    """:func:`_accumulate` with the rows shared among the threads (the same bits)."""
+    bad = 0
+    for i in prange(tips.shape[0]):
+        bad += _accumulate_row(tips, origin, axes, total, total_sq, i)
+    return bad
 
 
 def warm_up() -> None:
     """Compile (or load) the statistics kernel before anything is timed."""
     z = np.zeros((1, 3))
     _accumulate(z, z, np.eye(3), z.copy(), z.copy())
+    _accumulate_parallel(z, z, np.eye(3), z.copy(), z.copy())
 
 
 def axis_rms(tips: F64, direction: F64) -> dict[str, float]:

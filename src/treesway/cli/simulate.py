@@ -6,8 +6,6 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 from treesway import validate
 from treesway.cli import options
 from treesway.validate import ParameterError
@@ -87,8 +85,7 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
             scene.leaf_matrices()
         if k >= n_warm:
             tips = scene.tips(term)  # (with motion LOD: without posing every twig)
-            finite = finite and bool(np.isfinite(tips).all())
-            stats.add(tips)
+            finite = stats.add(tips) and finite
     wall = time.perf_counter() - t_start
     out: dict = stats.result()
     n_sub, h = scene.sim.substeps(dt)
