@@ -136,10 +136,17 @@ def test_a_reduced_scene_poses_the_full_tree_when_read_and_gives_tips_without_po
     for name in ("tip", "pos", "rot", "ex", "ez", "u", "v", "wind_at", "load"):
         np.testing.assert_array_equal(getattr(unread.state, name), getattr(read.state, name), err_msg=name)
     assert not unread._stale and unread.state.time == read.state.time
+    buf = np.full((term.size, 3), np.nan)
+    assert unread.tips(term, buf) is buf
+    np.testing.assert_array_equal(buf, unread.tips(term))
     # in full, tips are the state's own
     whole = Scene(broadleaf, wind=named_wind("gale"))
     whole.advance(1 / 30)
     np.testing.assert_array_equal(whole.tips(term), whole.state.tip[term])
+    np.testing.assert_array_equal(whole.tips(term, buf), whole.state.tip[term])
+    shape = rf"\({term.size}, 3\)"
+    with pytest.raises(ParameterError, match=rf"out: expected a C-contiguous float64 array of shape {shape}"):
+        whole.tips(term, np.zeros((term.size, 3), np.float32))
 
 
 def test_a_pull_on_a_pruned_twig_moves_the_branch_it_rides_on():

@@ -76,6 +76,7 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
     finite = True
     dyn_time = 0.0
     steps0 = scene.state.n_steps
+    buf = scene.tips(term)  # the tips' buffer, written again every frame (TipStats keeps none of it)
     t_start = time.perf_counter()
     for k in bar(range(n_frames), desc="simulate", unit="frame", enabled=progress):
         t0 = time.perf_counter()
@@ -84,7 +85,7 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         if leaves:
             scene.leaf_matrices()
         if k >= n_warm:
-            tips = scene.tips(term)  # (with motion LOD: without posing every twig)
+            tips = scene.tips(term, buf)  # (with motion LOD: without posing every twig)
             finite = stats.add(tips) and finite
     wall = time.perf_counter() - t_start
     out: dict = stats.result()

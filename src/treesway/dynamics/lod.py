@@ -136,20 +136,23 @@ class Expander:
             kernels.expand_pose(self._branches, out.arrays(), red.arrays(), self.index, self.owner)
         out.time, out.n_steps, out.branch_steps = red.time, red.n_steps, red.branch_steps
 
-    def tips(self, red: State, rows: NDArray) -> F64:
+    def tips(self, red: State, rows: NDArray, out: F64 | None = None) -> F64:
         """(k, 3) the full model's tips of the branches ``rows`` with the
         reduced state ``red`` and every pruned twig at rest on the kept branch
         it rides on: a kept branch's tip is its reduced row's; a pruned twig's
         is ``pos + rot c`` of that kept branch, ``c`` its tip's rest offset in
         the kept branch's frame (made once for each ``rows`` asked for). What
-        :meth:`expand` poses, to rounding, without posing the other branches."""
+        :meth:`expand` poses, to rounding, without posing the other branches.
+        ``out``: a (k, 3) float64 array to write them into (a forest's frame:
+        a fresh 30 MB array a frame costs its page faults)."""
         rows = np.asarray(rows, np.int64)
         key = (rows.shape[0], hash(rows.tobytes()))
         if self._ride_key != key:
             self._ride = self._ride_offsets(rows)
             self._ride_key = key
         own, kept, c = self._ride
-        out = np.empty((rows.shape[0], 3))
+        if out is None:
+            out = np.empty((rows.shape[0], 3))
         with tree_threads(self.reduced.full.n_tree, chunk=0):  # many equal rows: equal shares
             kernels.ride_tips(own, kept, c, red.pos, red.rot, red.tip, out)
         return out

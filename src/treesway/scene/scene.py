@@ -470,17 +470,26 @@ class Scene:
             self._expand()
         return self._full
 
-    def tips(self, rows: NDArray) -> F64:
+    def tips(self, rows: NDArray, out: F64 | None = None) -> F64:
         """(k, 3) where the tips of the branches ``rows`` (indices into
         :attr:`model`) are now, m: ``state.tip[rows]``. With ``motion_lod`` a
         pruned twig's tip comes from the kept branch it rides on (its rest
         offset in that branch's frame, turned and moved with it: what
         :attr:`state` would pose, to rounding, about 1e-15 m), without posing
         the whole full state -- what ``simulate`` reads every frame. While a
-        just-reduced tree's twigs still fade to rest, the full state's."""
+        just-reduced tree's twigs still fade to rest, the full state's.
+        ``out``: a C-contiguous (k, 3) float64 array to write them into
+        (returned), instead of a new one."""
+        if out is not None and not (isinstance(out, np.ndarray) and out.dtype == np.float64
+                                    and out.shape == (len(rows), 3) and out.flags.c_contiguous):
+            raise ParameterError(f"out: expected a C-contiguous float64 array of shape ({len(rows)}, 3), got "
+                                 f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
         if self._full is None or self._fade is not None or self._expander is None:
-            return self.state.tip[rows]
-        return self._expander.tips(self.sim.state, rows)
+            if out is None:
+                return self.state.tip[rows]
+            np.take(self.state.tip, rows, axis=0, out=out)
+            return out
+        return self._expander.tips(self.sim.state, rows, out)
 
     @property
     def time(self) -> float:
