@@ -463,7 +463,9 @@ class Scene:
         """The current :class:`~treesway.dynamics.State` of :attr:`model` (read
         it, never write it; ``force_ext`` excepted, which a pull sets): the
         simulator's, or with ``motion_lod`` the full model's posed from it
-        (when it is read: a frame that nobody reads is not posed)."""
+        when it is read (a frame that nobody reads is not posed: with motion
+        LOD, read ``scene.state`` again after each :meth:`advance` rather
+        than keep the object from before it)."""
         if self._full is None:
             return self.sim.state
         if self._stale:
