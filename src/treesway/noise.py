@@ -101,6 +101,10 @@ def fit_spectral_exponent(
     return float(-slope)
 
 
+ROWS_CHUNK = 65536
+"""Entities whose noise rows :meth:`NoiseBank.rows_of` draws at a time."""
+
+
 class NoiseBank:
     """Independent 1/f^beta noise for many entities (leaves, branches) at once.
 
@@ -119,9 +123,40 @@ class NoiseBank:
     def __init__(self, n_entities: int, n_channels: int, beta: float, rate_hz: float,
                  rng: np.random.Generator, n_tables: int = 64, length: int = 4096):
         self.tables = noise_1d(length, beta, rng, count=n_tables)
+        self._drawn_from = (type(rng.bit_generator), rng.bit_generator.state)  # where the rows' draws start
         self.index = rng.integers(0, n_tables, size=(n_entities, n_channels)).astype(np.int32)
         self.offset = rng.uniform(0.0, length, size=(n_entities, n_channels))
         self.rate_hz = float(rate_hz)
+
+    def rows_of(self, n_entities: int, rows: NDArray[np.int64],
+                chunk: int = ROWS_CHUNK) -> tuple[NDArray[np.int32], F64]:
+        """The ``index`` and ``offset`` rows ``rows`` (sorted, distinct) of the
+        bank a generator in the same state as this one's would give
+        ``n_entities`` entities: its draws replayed ``chunk`` entities at a
+        time and only those rows kept (memory of ``chunk`` rows plus the rows
+        asked for, time of all ``n_entities``). The tables do not depend on
+        the entity count, so a bank of some entities of a larger set (a
+        worker's trees of a forest) takes the larger set's rows from here."""
+        n_tab, length = self.tables.shape
+        n_ch = self.index.shape[1]
+        rows = np.asarray(rows, np.int64)
+        if rows.size and (rows[0] < 0 or rows[-1] >= n_entities or np.any(np.diff(rows) <= 0)):
+            raise validate.ParameterError(f"noise rows: expected sorted distinct rows in [0, {n_entities}), got "
+                                          f"{rows.size} rows from {rows[0]} to {rows[-1]}")
+        kind, state = self._drawn_from
+        bitgen = kind()
+        bitgen.state = state
+        rng = np.random.Generator(bitgen)
+        index = np.empty((rows.size, n_ch), np.int32)
+        offset = np.empty((rows.size, n_ch))
+        cuts = np.searchsorted(rows, np.arange(0, n_entities + chunk, chunk))
+        for out, draw in ((index, lambda k: rng.integers(0, n_tab, size=(k, n_ch)).astype(np.int32)),
+                          (offset, lambda k: rng.uniform(0.0, length, size=(k, n_ch)))):
+            for i, c0 in enumerate(range(0, n_entities, chunk)):
+                got = draw(min(chunk, n_entities - c0))
+                a, b = cuts[i], cuts[i + 1]
+                out[a:b] = got[rows[a:b] - c0]
+        return index, offset
 
     @property
     def period_s(self) -> float:

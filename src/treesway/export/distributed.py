@@ -114,11 +114,22 @@ def need_distributed(name: str = "--workers") -> None:
 # ---------------------------------------------------------------------------
 
 
-def crown_discs(model: TreeModel, margin: float = SWAY_MARGIN) -> tuple[F64, F64]:
+def crown_discs(model, margin: float = SWAY_MARGIN) -> tuple[F64, F64]:
     """Per tree, the horizontal (X, Z) disc that holds its crown at rest: the
     centre (n_tree, 2) at the trunk's base and the radius (n_tree,) to its
     farthest branch tip, base or leaf, widened by ``margin`` x the tree's
     height, m."""
+    centre, radius, span = crown_extent(model)
+    return centre, radius + margin * span
+
+
+def crown_extent(model) -> tuple[F64, F64, F64]:
+    """Per tree, what :func:`crown_discs` is made of: the disc's centre
+    (n_tree, 2), its radius before the sway margin (n_tree,) and the crown's
+    height span (n_tree,), m; a forest summary
+    (:class:`treesway.export.recipe.ForestSummary`) holds them."""
+    if not isinstance(model, TreeModel):
+        return model.crown_centre, model.crown_radius, model.crown_span
     n = model.n_tree
     starts = np.asarray(model.tree_branch_start, np.int64)
     tree = np.asarray(model.branch_tree, np.int64)
@@ -138,7 +149,7 @@ def crown_discs(model: TreeModel, margin: float = SWAY_MARGIN) -> tuple[F64, F64
     high = np.full(n, -np.inf)
     np.minimum.at(low, owner, pts[:, 1])
     np.maximum.at(high, owner, pts[:, 1])
-    return centre, radius + margin * (high - low)
+    return centre, radius, high - low
 
 
 def touching_pairs(model: TreeModel, margin: float = SWAY_MARGIN) -> I64:
@@ -406,19 +417,35 @@ def _use_rows(scene, rows: dict[str, tuple[NDArray, NDArray]]) -> None:
 
 @dataclass
 class GroupTask:
-    """One worker's share: a sub-model, the scene's settings, its noise rows, the plan."""
+    """One worker's share: a sub-model, the scene's settings, its noise rows,
+    the plan; or, for a scene made from a spec
+    (:class:`treesway.export.recipe.SpecScene`), no model and no rows but
+    the ``recipe`` the worker grows its trees and draws their rows from
+    (:func:`materialized`)."""
 
-    model: TreeModel
+    model: TreeModel | None
     wind: Any
     dynamics: Any
     leaves: Any
     seed: int
-    rows: dict
+    rows: dict | None
     plan: BakePlan
     n_threads: int | None = None
     keep: Any = None
     """The sub-model's trees whose motion the task returns (a tile's own,
     not its halo): None, all of them."""
+    recipe: Any = None
+    """A :class:`treesway.export.recipe.TreeRecipe`, or None (the model and rows are given)."""
+
+
+def materialized(task: GroupTask) -> GroupTask:
+    """Runs on a worker: ``task`` with its sub-model grown from its recipe
+    (:func:`treesway.export.recipe.sub_model`; itself when it has its model)."""
+    if task.model is not None or task.recipe is None:
+        return task
+    from .recipe import sub_model
+
+    return replace(task, model=sub_model(task.recipe))
 
 
 def _kept(model: TreeModel, keep) -> tuple[I64, I64]:
@@ -438,8 +465,15 @@ def bake_group(task: GroupTask, source: bool = False) -> tuple[NDArray, LeafReco
     from treesway.scene import Scene
 
     t0 = time.perf_counter()
+    task = materialized(task)
+    assert task.model is not None
     scene = Scene(task.model, task.wind, task.dynamics, task.leaves, seed=task.seed)
-    _use_rows(scene, task.rows)
+    if task.rows is None:  # a recipe's: the whole scene's rows, drawn here
+        from .recipe import recipe_rows
+
+        _use_rows(scene, recipe_rows(scene, task.recipe))
+    else:
+        _use_rows(scene, task.rows)
     start = scene.time + task.plan.pre * task.plan.dt
     q, leaves = record(scene, task.plan)
     if task.keep is not None:  # a tile: its own trees' rows, not its halo's
@@ -588,11 +622,18 @@ def _task(scene, pl: BakePlan, trees: list[int], own: list[int] | None = None) -
     sub-model of them with the scene's settings and its rows of the scene's
     noise, returning the motion of them all, or of ``own`` only (a tile's,
     not its halo's); the part is where the returned trees sit in the scene."""
+    from .recipe import is_spec_scene, recipe_of
+
     m = scene.model
-    sub, part = take_trees(m, trees)
     keep = None if own is None else np.searchsorted(np.asarray(trees), np.asarray(own)).astype(np.int64)
-    task = GroupTask(model=sub, wind=_scene_wind(scene), dynamics=scene.sim.params, leaves=scene.leaves.params,
-                     seed=scene.seed, rows=noise_rows(scene, part), plan=pl, keep=keep)
+    if is_spec_scene(scene):  # the trees' recipe: the worker grows them and draws their rows
+        part = part_of(m, trees)
+        task = GroupTask(model=None, wind=_scene_wind(scene), dynamics=scene.sim.params, leaves=scene.leaves.params,
+                         seed=scene.seed, rows=None, plan=pl, keep=keep, recipe=recipe_of(scene, part.trees))
+    else:
+        sub, part = take_trees(m, trees)
+        task = GroupTask(model=sub, wind=_scene_wind(scene), dynamics=scene.sim.params, leaves=scene.leaves.params,
+                         seed=scene.seed, rows=noise_rows(scene, part), plan=pl, keep=keep)
     return (part if own is None else part_of(m, own)), task
 
 
@@ -608,10 +649,16 @@ def tile_tasks(scene, pl: BakePlan, cut: list[Tile]) -> list[tuple[Part, GroupTa
 def task_series_bytes(pl: BakePlan, gt: GroupTask) -> int:
     """The series a task records, bytes (:func:`treesway.export.motion.series_bytes`
     of its sub-model: rotations, twice, and the leaves' record)."""
-    sub = gt.model
-    n_leaf = sub.n_leaf if pl.leaves else 0
-    tree = int(np.diff(np.asarray(sub.tree_leaf_start, np.int64)).max(initial=0)) if n_leaf else 0
-    return series_bytes(pl.n_recorded, sub.n_branch, n_leaf, tree,
+    if gt.model is None:
+        from .recipe import series_shape
+
+        n_branch, n_leaf, tree = series_shape(gt.recipe)
+    else:
+        sub = gt.model
+        n_branch, n_leaf = sub.n_branch, sub.n_leaf
+        tree = int(np.diff(np.asarray(sub.tree_leaf_start, np.int64)).max(initial=0))
+    n_leaf = n_leaf if pl.leaves else 0
+    return series_bytes(pl.n_recorded, n_branch, n_leaf, tree if n_leaf else 0,
                         tilt=bool(gt.leaves is not None and gt.leaves.tilt_deg > 0))
 
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,7 @@ from .distributed import (
     bake_group,
     default_tasks,
     group_tasks,
+    materialized,
     result_bytes,
     scene_groups,
     take_trees,
@@ -163,8 +164,10 @@ def write_shards(task: ShardTask) -> dict[str, Any]:
     from .glb import glb_file_parts
 
     c0 = time.process_time()
+    task = replace(task, bake=materialized(task.bake))  # a recipe's trees grown here
     q, leaves, start, bake_s = bake_group(task.bake, source=True)
     t0 = time.perf_counter()
+    assert task.bake.model is not None
     motion = finish(task.bake.model, task.bake.plan, q, leaves, start, task.settings)
     del q, leaves
     files = []
@@ -330,8 +333,10 @@ def write_usd_shards(task: UsdShardTask) -> dict[str, Any]:
     from .usd import write_usd
 
     c0 = time.process_time()
+    task = replace(task, bake=materialized(task.bake))  # a recipe's trees grown here
     q, leaves, start, bake_s = bake_group(task.bake, source=True)
     t0 = time.perf_counter()
+    assert task.bake.model is not None
     own = task.bake.model if task.bake.keep is None else take_trees(task.bake.model, task.bake.keep)[0]  # a tile's
     motion = finish(own, task.bake.plan, q, leaves, start, task.settings)
     del q, leaves

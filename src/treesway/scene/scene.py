@@ -83,10 +83,20 @@ def canopy_height(model: TreeModel) -> float:
     """The canopy height the atmospheric wind takes for ``model``: the mean over
     its trees of each tree's height (its highest branch tip above its base), m,
     at least 0.5 m."""
+    return canopy_of(tree_tops(model))
+
+
+def tree_tops(model: TreeModel) -> NDArray[np.float64]:
+    """(n_tree,) each tree's height: its highest branch tip above its base, m (at least 0)."""
     tips = model.branch_tip[:, 1] - model.tree_position[model.branch_tree, 1]
     top = np.full(model.n_tree, 0.0)
     np.maximum.at(top, model.branch_tree, tips)
-    return float(min(max(top.mean(), 0.5), 200.0))
+    return top
+
+
+def canopy_of(tops: NDArray[np.float64]) -> float:
+    """The canopy height of trees of heights ``tops`` (:func:`tree_tops`): their mean, 0.5-200 m."""
+    return float(min(max(np.asarray(tops, np.float64).mean(), 0.5), 200.0))
 
 
 def _dispatchers(part: str) -> tuple[Any, ...]:

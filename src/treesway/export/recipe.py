@@ -1,0 +1,431 @@
+"""A cluster bake of a scene spec whose client never holds the forest
+(``treesway export --scene FILE.toml`` or ``--forest N`` with ``-o NAME/``,
+or with ``--workers``/``--scheduler`` and ``-o NAME.usda``; see
+``docs/distributed.md``).
+
+A :class:`SpecScene` stands in for a :class:`~treesway.scene.Scene` where a
+bake's tasks write their own output (:func:`treesway.export.shards.write_folder`,
+:func:`~treesway.export.shards.write_usd_layers`): it grows the scene's trees
+one distinct tree at a time, keeps a few numbers of each (a
+:class:`ForestSummary`: counts, placement, crown disc, height, sub-step) and
+lets the tree go. Its tasks carry a *recipe* (:class:`TreeRecipe`: the
+trees' specs and where their rows sit in the whole forest) instead of
+arrays; a worker grows the task's trees itself (:func:`sub_model`: array for
+array the sub-model :func:`~treesway.export.distributed.take_trees` slices
+from the whole forest) and draws its rows of the whole scene's noise
+(:meth:`treesway.noise.NoiseBank.rows_of`), so its files are byte for byte
+those of the model path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from treesway.model import Materials, TreeModel, forest
+from treesway.validate import ParameterError
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+
+def _tree_key(t) -> tuple:
+    """The trees :func:`treesway.scene.file.build_forest` grows once."""
+    return (t.preset, str(t.file), t.tree_seed, round(t.scale, 9), t.params)
+
+
+def _placement(trees) -> tuple[F64, F64]:
+    """The trees' offsets (n, 3) m and yaw (n,) rad, as :func:`~treesway.scene.file.build_forest` makes them."""
+    return np.array([t.position for t in trees], np.float64), np.radians([t.yaw_deg for t in trees])
+
+
+def _is_one_tree(trees) -> bool:
+    """The scene is one tree as grown (``build_forest`` returns its model unplaced)."""
+    return len(trees) == 1 and trees[0].position == (0.0, 0.0, 0.0) and trees[0].yaw_deg == 0.0
+
+
+class NotSummarized(Exception):
+    """A scene whose trees a summary cannot stand for (a tree file of several
+    trees, a reduced skeleton): it is built whole."""
+
+
+@dataclass
+class ForestSummary:
+    """What the client of a spec bake keeps of each tree of the forest (a few
+    hundred bytes a tree): the names a :class:`~treesway.model.TreeModel`
+    has for them (``tree_*_start``, ``tree_position``, ``tree_yaw``,
+    ``tree_name``, ``tree_key``, ``name``, ``n_*``, :meth:`tree_placement`),
+    each tree's roots, the parts of its crown disc
+    (:func:`treesway.export.distributed.crown_extent`), its height (m,
+    :func:`treesway.scene.scene.tree_tops`), its longest sub-step (s) and its
+    stiffest branch; the first tree's materials and whether any tree has
+    stiffness factors (the forest then has them for every branch)."""
+
+    name: str
+    tree_branch_start: NDArray[np.int32]
+    tree_leaf_start: NDArray[np.int32]
+    tree_plane_start: NDArray[np.int32]
+    tree_position: F64
+    tree_yaw: F64
+    tree_name: tuple[str, ...]
+    tree_key: tuple[str, ...]
+    tree_roots: I64
+    crown_centre: F64
+    crown_radius: F64
+    crown_span: F64
+    tree_top: F64
+    tree_h_max: F64
+    stiffest: tuple[float, int, float, float]
+    """The stiffest branch: (frequency Hz, its index in the forest, length m, radius m)."""
+    materials: Materials
+    has_factor: bool
+    one_tree: bool
+    """The scene is one tree as grown (its model unplaced, its own name)."""
+
+    @property
+    def n_tree(self) -> int:
+        return len(self.tree_name)
+
+    @property
+    def n_branch(self) -> int:
+        return int(self.tree_branch_start[-1])
+
+    @property
+    def n_leaf(self) -> int:
+        return int(self.tree_leaf_start[-1])
+
+    @property
+    def n_plane(self) -> int:
+        return int(self.tree_plane_start[-1])
+
+    tree_placement = TreeModel.tree_placement
+
+    def tree_branches(self, t: int) -> slice:
+        return slice(int(self.tree_branch_start[t]), int(self.tree_branch_start[t + 1]))
+
+    def tree_leaves(self, t: int) -> slice:
+        return slice(int(self.tree_leaf_start[t]), int(self.tree_leaf_start[t + 1]))
+
+
+def summarize(spec, dynamics, progress: bool = False) -> tuple[ForestSummary, list]:
+    """The :class:`ForestSummary` of every tree of ``spec`` (a
+    :class:`~treesway.scene.file.SceneSpec`) under ``dynamics`` (validated
+    :class:`~treesway.dynamics.DynamicsParams`: the sub-step rule), and the
+    trees' specs: each distinct tree grown once, placed tree by tree as
+    :func:`~treesway.scene.file.build_forest` places it, and let go.
+    :class:`NotSummarized` for a tree file of several trees or a reduced one."""
+    from treesway.dynamics.integrator import tree_max_substep
+    from treesway.export.distributed import crown_extent
+    from treesway.progress import bar
+    from treesway.scene.file import all_trees, tree_model
+    from treesway.scene.scene import tree_tops
+
+    trees = all_trees(spec)
+    n = len(trees)
+    offsets, yaw = _placement(trees)
+    one = _is_one_tree(trees)
+    by_key: dict[tuple, list[int]] = {}
+    for k, t in enumerate(trees):
+        by_key.setdefault(_tree_key(t), []).append(k)
+    counts = np.zeros((n, 3), np.int64)
+    pos, roots = np.zeros((n, 3)), np.zeros(n, np.int64)
+    centre, radius, span = np.zeros((n, 2)), np.zeros(n), np.zeros(n)
+    top, h_max, tree_yaw = np.zeros(n), np.zeros(n), np.zeros(n)
+    names: list[str] = [""] * n
+    keys: list[str] = [""] * n
+    stiff = np.full(n, -np.inf)
+    stiff_at = [(0, 0.0, 0.0)] * n
+    materials = None
+    has_factor = False
+    name = spec.name
+    fix_roots = bool(dynamics.fix_roots)
+    b = bar(total=n, desc="summing up trees", unit="tree", enabled=progress and n >= 2)
+    try:
+        for idx in by_key.values():
+            m = tree_model(trees[idx[0]])
+            if m.n_tree != 1 or m.lump is not None:
+                raise NotSummarized(f"tree {idx[0]} is {m.n_tree} trees" if m.n_tree != 1 else "a reduced tree")
+            has_factor = has_factor or m.branch_stiffness_factor is not None
+            if idx[0] == 0:
+                materials = m.materials
+            for k in idx:
+                p = m if one else forest([m], offsets[k:k + 1], yaw=yaw[k:k + 1], name=spec.name)
+                if one:
+                    name = m.name
+                counts[k] = (p.n_branch, p.n_leaf, p.n_plane)
+                pos[k], tree_yaw[k] = p.tree_position[0], p.tree_yaw[0]
+                names[k], keys[k] = p.tree_name[0], p.tree_key[0]
+                roots[k] = int((p.branch_parent < 0).sum())
+                c, r, s = crown_extent(p)
+                centre[k], radius[k], span[k] = c[0], r[0], s[0]
+                top[k] = tree_tops(p)[0]
+                h_max[k] = tree_max_substep(p, dynamics)[0]
+                f = np.asarray(p.branch_frequency_hz, np.float64)
+                if fix_roots:
+                    f = np.where(p.branch_parent >= 0, f, 0.0)
+                if f.size:
+                    i = int(np.argmax(f))
+                    stiff[k], stiff_at[k] = f[i], (i, float(p.branch_length[i]), float(p.branch_radius[i]))
+                del p
+                b.update(1)
+            del m
+    finally:
+        b.close()
+    assert materials is not None
+
+    def starts(c: I64) -> NDArray[np.int32]:
+        return np.concatenate([[0], np.cumsum(c)]).astype(np.int32)
+
+    bs = starts(counts[:, 0])
+    t = int(np.argmax(stiff)) if n else 0
+    i, length, rad = stiff_at[t]
+    summary = ForestSummary(
+        name=name, tree_branch_start=bs, tree_leaf_start=starts(counts[:, 1]),
+        tree_plane_start=starts(counts[:, 2]), tree_position=pos, tree_yaw=tree_yaw, tree_name=tuple(names),
+        tree_key=tuple(keys), tree_roots=roots, crown_centre=centre, crown_radius=radius, crown_span=span,
+        tree_top=top, tree_h_max=h_max, stiffest=(float(stiff[t]), int(bs[t]) + i, length, rad),
+        materials=materials, has_factor=has_factor, one_tree=one)
+    return summary, trees
+
+
+class _Wind:
+    """What a bake reads of a scene's wind: its parameters (``params``, the
+    canopy height filled in and the seed offset by the scene's, as
+    :class:`~treesway.wind.WindField` holds them), without the field."""
+
+    def __init__(self, params):
+        self.params = params
+
+
+class _Sim:
+    """What an export's plan and cost estimate read of a scene's simulator:
+    the dynamics (``params``, ``method``), the forest (``model``, a
+    :class:`ForestSummary`), the longest sub-step ``dt_max`` (s) and
+    :meth:`branch_substeps`."""
+
+    def __init__(self, model: ForestSummary, params):
+        self.model = model
+        self.params = params
+        h = model.tree_h_max
+        self.dt_max = float(h.min()) if h.size else math.inf
+
+    @property
+    def method(self) -> str:
+        return self.params.method
+
+    def branch_substeps(self, dt: float) -> int:
+        """Each tree's sub-steps of a frame ``dt`` s times its branches, summed (as the simulator's)."""
+        if self.params.method != "aero":
+            return self.model.n_branch
+        from treesway.dynamics.integrator import tree_substeps
+
+        n_sub, _ = tree_substeps(self.model.tree_h_max, dt)
+        return int(np.dot(n_sub.astype(np.int64), np.diff(self.model.tree_branch_start.astype(np.int64))))
+
+    def stiffest_line(self) -> str:
+        """Which branch sets the shortest sub-step (the cost estimate's refusal says it)."""
+        if self.params.method != "aero":
+            return "spring method: one step per frame"
+        f, i, length, radius = self.model.stiffest
+        return (f"the shortest sub-step is {self.dt_max:.3g} s, set by branch {i} ({length:.3g} m long, "
+                f"{radius:.3g} m radius, {f:.3g} Hz)")
+
+
+class _Leaves:
+    """What a bake reads of a scene's leaves: ``params`` and ``tilt`` (rad)."""
+
+    def __init__(self, params):
+        self.params = params
+        self.tilt = math.radians(params.tilt_deg)
+
+
+class SpecScene:
+    """A scene made from a scene spec that is never built whole: what the
+    sharded exports (:func:`treesway.export.shards.write_folder`,
+    :func:`~treesway.export.shards.write_usd_layers`, ``save`` to ``NAME/``
+    or, on a cluster, to ``.usda``/``.usdc``) read of a
+    :class:`~treesway.scene.Scene` -- ``model`` (a :class:`ForestSummary`),
+    ``wind.params``, ``sim.params``, ``leaves.params``, ``seed``, ``time`` --
+    with tasks that carry the trees' recipe (:func:`recipe_task`). Its
+    client's memory is a few hundred bytes a tree and one tree while it is
+    summed up. :meth:`scene` builds the Scene itself (every other export).
+
+    Args:
+        spec: the :class:`~treesway.scene.file.SceneSpec` (a scene file's, or
+            :func:`~treesway.scene.file.forest_spec`'s).
+        wind: the wind (a :class:`~treesway.wind.WindParams`). Default the
+            spec's (:meth:`~treesway.scene.file.SceneSpec.wind_params`).
+        dynamics: a :class:`~treesway.dynamics.DynamicsParams`. Default the
+            spec's ``[dynamics]``.
+        leaves: a :class:`~treesway.leaves.LeafParams`. Default ``LeafParams()``.
+        seed: the scene's seed (>= 0). Default the spec's.
+        progress: a progress bar while the trees are summed up. Default False.
+
+    Raises:
+        NotSummarized: a tree file of several trees (build the Scene).
+    """
+
+    def __init__(self, spec, wind=None, dynamics=None, leaves=None, seed: int | None = None,
+                 progress: bool = False):
+        from treesway import seeds, validate
+        from treesway.leaves import LeafParams
+        from treesway.scene.scene import _dynamics, _leaves_arg, _wind_arg, canopy_of
+
+        self.spec = spec
+        self.seed = validate.integer("seed", spec.seed if seed is None else seed, min=0)
+        wp = _wind_arg(wind) or spec.wind_params()
+        _leaves_arg(leaves)
+        if dynamics is None:
+            dynamics = _dynamics(spec.dynamics.get("method", "aero"), spec.dynamics_fields())
+        params = dynamics.validated()
+        self.model, self.trees = summarize(spec, params, progress=progress)
+        if wp.canopy_height_m is None:
+            wp = replace(wp, canopy_height_m=canopy_of(self.model.tree_top))
+        self._wind_params = wp
+        self.wind = _Wind(replace(wp, seed=seeds.wind_seed(wp.seed, self.seed)).validated())
+        self.sim = _Sim(self.model, params)
+        self.leaves = _Leaves((leaves or LeafParams()).validated())
+        self.time = 0.0
+        self.camera = spec.camera
+
+    @classmethod
+    def from_file(cls, path, *, method: str | None = None, wind=None, seed: int | None = None, leaves=None,
+                  progress: bool = False) -> SpecScene:
+        """The scene file ``path`` (``.toml``) as :meth:`treesway.scene.Scene.from_file`
+        reads it (its arguments as there), never built whole."""
+        from pathlib import Path
+
+        from treesway.scene.file import load_scene
+        from treesway.scene.scene import _dynamics
+
+        p = Path(path).expanduser()
+        if p.suffix.lower() != ".toml":
+            raise ParameterError(f"path: got {str(path)!r}, expected a scene file (.toml)")
+        spec = load_scene(p, name="path")
+        dyn = _dynamics(method or spec.dynamics.get("method", "aero"), spec.dynamics_fields())
+        return cls(spec, wind, dyn, leaves, seed, progress=progress)
+
+    def scene(self, progress: bool = False):
+        """The :class:`~treesway.scene.Scene` itself (the whole forest built):
+        the same model, wind, dynamics, leaves and seed."""
+        from treesway.scene import Scene
+        from treesway.scene.file import build_forest
+
+        wp = self._wind_params
+        scene = Scene(build_forest(self.spec, progress=progress), wp, self.sim.params, self.leaves.params,
+                      seed=self.seed)
+        scene.camera = self.camera
+        return scene
+
+
+@dataclass(frozen=True)
+class TreeRecipe:
+    """How a worker grows a task's trees and finds their rows in the whole
+    forest: the trees' specs and indices (sorted), the forest's name,
+    materials and stiffness-factor rule (:class:`ForestSummary`), and each
+    tree's first branch and leaf in the forest and its counts, with the
+    forest's totals."""
+
+    trees: tuple
+    index: tuple[int, ...]
+    name: str
+    materials: Materials
+    has_factor: bool
+    one_tree: bool
+    branch_start: tuple[int, ...]
+    branch_count: tuple[int, ...]
+    leaf_start: tuple[int, ...]
+    leaf_count: tuple[int, ...]
+    n_branch: int
+    n_leaf: int
+
+    def branches(self) -> I64:
+        """The task's branch rows in the whole forest."""
+        return _rows(self.branch_start, self.branch_count)
+
+    def leaves(self) -> I64:
+        """The task's leaf rows in the whole forest."""
+        return _rows(self.leaf_start, self.leaf_count)
+
+
+def _rows(start, count) -> I64:
+    parts = [np.arange(s, s + c, dtype=np.int64) for s, c in zip(start, count)]
+    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+
+
+def recipe_of(scene: SpecScene, trees) -> TreeRecipe:
+    """The recipe of the trees ``trees`` (sorted) of ``scene``."""
+    m = scene.model
+    t = sorted(int(k) for k in trees)
+    bs = np.asarray(m.tree_branch_start, np.int64)
+    ls = np.asarray(m.tree_leaf_start, np.int64)
+    return TreeRecipe(trees=tuple(scene.trees[k] for k in t), index=tuple(t), name=m.name, materials=m.materials,
+                      has_factor=m.has_factor, one_tree=m.one_tree,
+                      branch_start=tuple(int(bs[k]) for k in t), branch_count=tuple(int(bs[k + 1] - bs[k]) for k in t),
+                      leaf_start=tuple(int(ls[k]) for k in t), leaf_count=tuple(int(ls[k + 1] - ls[k]) for k in t),
+                      n_branch=m.n_branch, n_leaf=m.n_leaf)
+
+
+def sub_model(r: TreeRecipe) -> TreeModel:
+    """Runs on a worker: the recipe's trees grown and placed as one model,
+    array for array :func:`~treesway.export.distributed.take_trees` of the
+    whole forest (its name and materials, stiffness factors where it has
+    them); ParameterError when a tree grows other than the client's."""
+    from treesway.export.distributed import take_trees
+    from treesway.scene.file import tree_model
+
+    cache: dict[tuple, TreeModel] = {}
+    models = []
+    for t in r.trees:
+        key = _tree_key(t)
+        if key not in cache:
+            cache[key] = tree_model(t)
+        models.append(cache[key])
+    if r.one_tree:
+        sub = take_trees(models[0], [0])[0]
+    else:
+        offsets, yaw = _placement(r.trees)
+        sub = forest(models, offsets, yaw=yaw, name=r.name)
+        factor = sub.branch_stiffness_factor
+        if r.has_factor and factor is None:
+            factor = np.ones(sub.n_branch)
+        sub = replace(sub, materials=r.materials, branch_stiffness_factor=factor)
+    got = np.diff(np.asarray(sub.tree_branch_start, np.int64)).tolist()
+    if got != list(r.branch_count) or np.diff(np.asarray(sub.tree_leaf_start, np.int64)).tolist() != list(r.leaf_count):
+        raise ParameterError(f"trees {r.index[0]}..{r.index[-1]}: grew {got} branches on the worker, expected "
+                             f"{list(r.branch_count)} (a different treesway version, or tree files that differ?)")
+    return sub
+
+
+def recipe_rows(scene, r: TreeRecipe) -> dict[str, tuple[NDArray, NDArray]]:
+    """Runs on a worker: the rows of the whole scene's noise banks that
+    belong to the recipe's trees, drawn from the worker's sub-scene's banks
+    (:meth:`~treesway.noise.NoiseBank.rows_of`; as
+    :func:`~treesway.export.distributed.noise_rows` slices them)."""
+    from treesway.export.distributed import DistributedBakeError, noise_banks
+
+    m = scene.model
+    out = {}
+    for path, bank in noise_banks(scene).items():
+        n = bank.index.shape[0]
+        if path.startswith("leaves.") and n == m.n_leaf:
+            out[path] = bank.rows_of(r.n_leaf, r.leaves())
+        elif n == m.n_branch:
+            out[path] = bank.rows_of(r.n_branch, r.branches())
+        else:
+            raise DistributedBakeError(f"noise bank {path!r} has {n} rows, neither the model's leaves nor its "
+                                       "branches: cannot split the scene")
+    return out
+
+
+def series_shape(r: TreeRecipe) -> tuple[int, int, int]:
+    """The task's branches, leaves and the leaves of its largest tree."""
+    return sum(r.branch_count), sum(r.leaf_count), max(r.leaf_count, default=0)
+
+
+def is_spec_scene(scene: Any) -> bool:
+    return isinstance(scene, SpecScene)
