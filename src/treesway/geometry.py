@@ -475,24 +475,37 @@ def leaf_base_tints(model) -> F64:
     return tints[model.branch_tree[model.leaf_branch]]
 
 
-def leaf_tints(model, seed: int = 0) -> tuple[F64, F64]:
+TINT_DRAWS = ((0.0, 1.0, "leaf"), (0.0, 0.18, "leaf"), (0.0, 0.08, "branch"))
+"""The normal draws of :func:`leaf_tints`, in order: (mean, deviation, one a leaf or one a branch)."""
+
+
+def tint_rng(seed: int = 0) -> np.random.Generator:
+    """The generator of :func:`leaf_tints`' draws."""
+    return np.random.default_rng(np.random.SeedSequence([seed, 0x5449_4E54]))
+
+
+def leaf_tints(model, seed: int = 0, draws: tuple[F64, F64, F64] | None = None) -> tuple[F64, F64]:
     """Per-leaf colour variation: linear-light albedo (n_leaf, 3) (mostly the
     species' green, some yellower and darker leaves, whole clusters a shade
     apart) and ambient occlusion (n_leaf,) 0..1 in the leaf's own tree's
-    crown (:func:`crown_occlusion`)."""
+    crown (:func:`crown_occlusion`). ``draws``: the model's rows of a larger
+    forest's :data:`TINT_DRAWS` (each leaf's two, each branch's one), so its
+    leaves get that forest's colours; default its own."""
     nl = model.n_leaf
     if nl == 0:
         return np.zeros((0, 3)), np.zeros(0)
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5449_4E54]))
     base = leaf_base_tints(model)
-    hue = rng.normal(0.0, 1.0, nl)
-    val = np.exp(rng.normal(0.0, 0.18, nl))
+    if draws is None:
+        rng = tint_rng(seed)
+        draws = tuple(rng.normal(mu, sd, nl if per == "leaf" else model.n_branch) for mu, sd, per in TINT_DRAWS)
+    hue = draws[0]
+    val = np.exp(draws[1])
     yellow = np.clip(hue * 0.35, -0.3, 0.8)
     tint = base * val[:, None]
     tint[:, 0] *= 1.0 + yellow
     tint[:, 1] *= 1.0 + 0.25 * yellow
     tint[:, 2] *= 1.0 - 0.3 * np.clip(yellow, 0, None)
-    branch_shift = rng.normal(0.0, 0.08, model.n_branch)
+    branch_shift = draws[2]
     tint *= (1.0 + branch_shift[model.leaf_branch])[:, None]
     world = model.branch_base[model.leaf_branch] + np.einsum(
         "nij,nj->ni", model.branch_frame[model.leaf_branch], model.leaf_offset)

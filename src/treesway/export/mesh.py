@@ -99,10 +99,11 @@ def skinned_bark(model, bark: geometry.BarkMesh, branches: I64, owner: I64, bind
                    tangent=tangent)
 
 
-def leaf_albedo(model, seed: int = 0) -> F64:
+def leaf_albedo(model, seed: int = 0, draws: tuple[F64, F64, F64] | None = None) -> F64:
     """(n_leaf, 3) linear albedo of every leaf: the renderer's per-leaf colour
-    with its crown occlusion folded in."""
-    tint, occl = geometry.leaf_tints(model, seed)
+    with its crown occlusion folded in (``draws``: as
+    :func:`treesway.geometry.leaf_tints`)."""
+    tint, occl = geometry.leaf_tints(model, seed, draws=draws)
     return np.clip(tint * (0.55 + 0.45 * occl)[:, None], 0.0, 1.0)
 
 
@@ -137,22 +138,45 @@ class Look:
         return f"leaf_{self.name}" if self.name else "leaf"
 
 
-def looks(model, albedo: F64 | None = None) -> tuple[list[Look], I64]:
-    """The distinct looks of ``model``'s trees (in the order of their first
-    tree) and the look of each tree (n_tree,)."""
-    from treesway.trees.species import SPECIES, species_look
+def look_keys(names) -> list[str]:
+    """The look of each tree named ``names``: its species, or ``""`` (the default look)."""
+    from treesway.trees.species import SPECIES
 
-    albedo = leaf_albedo(model) if albedo is None else albedo
+    return [n.removesuffix("-leafless") if n.removesuffix("-leafless") in SPECIES else "" for n in names]
+
+
+def leaf_scales(model, albedo: F64) -> dict[str, F64]:
+    """The brightest leaf albedo (3,) of each look of ``model`` that has
+    leaves (``albedo``: its leaves', :func:`leaf_albedo`), by look."""
     names = getattr(model, "tree_name", None) or (model.name,)
-    keys = [n.removesuffix("-leafless") if n.removesuffix("-leafless") in SPECIES else "" for n in names]
+    keys = look_keys(names)
     order: dict[str, int] = {}
     of_tree = np.array([order.setdefault(k, len(order)) for k in keys], np.int64)
     leaf_look = of_tree[model.branch_tree[model.leaf_branch]] if model.n_leaf else np.zeros(0, np.int64)
-    out = []
+    out = {}
     for key, i in order.items():
-        lk = species_look(key) if key else species_look("")
         mine = albedo[leaf_look == i]
-        scale = mine.max(axis=0) if len(mine) else np.asarray(lk.leaf_tint, np.float64)
+        if len(mine):
+            out[key] = mine.max(axis=0)
+    return out
+
+
+def looks(model, albedo: F64 | None = None, scales: dict[str, F64] | None = None) -> tuple[list[Look], I64]:
+    """The distinct looks of ``model``'s trees (in the order of their first
+    tree) and the look of each tree (n_tree,). ``scales``: each look's
+    brightest leaf albedo (:func:`leaf_scales`, for a model not held whole:
+    a :class:`treesway.export.recipe.ForestSummary`) instead of ``albedo``'s."""
+    from treesway.trees.species import species_look
+
+    if scales is None:
+        scales = leaf_scales(model, leaf_albedo(model) if albedo is None else albedo)
+    names = getattr(model, "tree_name", None) or (model.name,)
+    order: dict[str, int] = {}
+    of_tree = np.array([order.setdefault(k, len(order)) for k in look_keys(names)], np.int64)
+    out = []
+    for key in order:
+        lk = species_look(key) if key else species_look("")
+        scale = scales[key] if key in scales else np.asarray(lk.leaf_tint, np.float64)
         out.append(Look(name=key, bark=np.asarray(lk.bark if lk.bark is not None else geometry.BARK_ALBEDO, np.float64),
                         leaf_shape=lk.leaf_shape, leaf_tint=np.asarray(lk.leaf_tint, np.float64),
                         leaf_scale=np.maximum(scale, 1e-4)))

@@ -429,3 +429,44 @@ def series_shape(r: TreeRecipe) -> tuple[int, int, int]:
 
 def is_spec_scene(scene: Any) -> bool:
     return isinstance(scene, SpecScene)
+
+
+def _normal_rows(rng: np.random.Generator, mu: float, sd: float, n: int, rows: I64, chunk: int) -> F64:
+    """Rows ``rows`` (sorted) of ``rng.normal(mu, sd, n)``, drawn ``chunk`` at a time."""
+    out = np.empty(rows.size)
+    cuts = np.searchsorted(rows, np.arange(0, n + chunk, chunk))
+    for i, c0 in enumerate(range(0, n, chunk)):
+        got = rng.normal(mu, sd, min(chunk, n - c0))
+        a, b = cuts[i], cuts[i + 1]
+        out[a:b] = got[rows[a:b] - c0]
+    return out
+
+
+def leaf_scales_of(model: TreeModel, r: TreeRecipe) -> dict[str, list[float]]:
+    """Runs on a worker: the brightest leaf albedo of each look among the
+    recipe's trees (``model``: grown from it), their leaves coloured as in
+    the whole forest (its draws of :data:`treesway.geometry.TINT_DRAWS`
+    replayed); the client's largest over the tasks is the forest's
+    (:func:`treesway.export.mesh.leaf_scales`), which its textures take."""
+    from treesway.geometry import TINT_DRAWS, tint_rng
+    from treesway.noise import ROWS_CHUNK
+
+    from .mesh import leaf_albedo, leaf_scales
+
+    if model.n_leaf == 0:
+        return {}
+    rng = tint_rng(0)
+    rows = {"leaf": r.leaves(), "branch": r.branches()}
+    total = {"leaf": r.n_leaf, "branch": r.n_branch}
+    draws = tuple(_normal_rows(rng, mu, sd, total[per], rows[per], ROWS_CHUNK) for mu, sd, per in TINT_DRAWS)
+    albedo = leaf_albedo(model, draws=(draws[0], draws[1], draws[2]))
+    return {k: [float(x) for x in v] for k, v in leaf_scales(model, albedo).items()}
+
+
+def merge_scales(parts) -> dict[str, F64]:
+    """The largest of the tasks' :func:`leaf_scales_of`, by look (3,)."""
+    out: dict[str, F64] = {}
+    for part in parts:
+        for k, v in part.items():
+            out[k] = np.maximum(out[k], np.asarray(v, np.float64)) if k in out else np.asarray(v, np.float64)
+    return out

@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,7 @@ from .distributed import (
 )
 from .motion import BakedMotion, BakePlan, LeafSubset, finish, settings_of
 from .options import GltfOptions
+from .recipe import is_spec_scene
 
 FOREST_MARKER = ".treesway-forest"
 """The marker file of an output folder (:class:`treesway.fileio.FileSet`)."""
@@ -348,8 +349,13 @@ def write_usd_shards(task: UsdShardTask) -> dict[str, Any]:
         files.append({"tree": k, "file": fname, "bytes": (Path(task.folder) / fname).stat().st_size,
                       "n_joints": [int(j) for j in st.n_joints], "tip_error_rms_cm": float(st.tip_error_rms_cm),
                       "tip_error_max_cm": float(st.tip_error_max_cm), "n_branch": int(sm.model.n_branch)})
-    return {"start": start, "bake_s": bake_s, "write_s": time.perf_counter() - t0,
-            "cpu_s": time.process_time() - c0, "files": files}
+    out = {"start": start, "bake_s": bake_s, "write_s": time.perf_counter() - t0,
+           "cpu_s": time.process_time() - c0, "files": files}
+    if task.bake.recipe is not None and task.options.leaves:  # the forest's leaf colours, for its textures
+        from .recipe import leaf_scales_of
+
+        out["leaf_scales"] = leaf_scales_of(task.bake.model, task.bake.recipe)
+    return out
 
 
 def write_usd_layers(scene, pl: BakePlan, path: str | os.PathLike, options: GltfOptions | None = None, client=None,
@@ -395,7 +401,12 @@ def write_usd_layers(scene, pl: BakePlan, path: str | os.PathLike, options: Gltf
         got = _gather(_run(client, jobs, fn=write_usd_shards), start_time, "tree")
         entries = got.entries
         _check_written(fs.tmp, entries, [(k, f"tree_{k}.usdc") for k in range(m.n_tree)])
-        for fname, blob in texture_files(m, opt.leaves).items():
+        scales = None
+        if is_spec_scene(scene):  # the forest is not held here: its looks' leaf colours from the tasks
+            from .recipe import merge_scales
+
+            scales = merge_scales(got.scales)
+        for fname, blob in texture_files(m, opt.leaves, scales).items():
             tex_fs.write_bytes(fname, blob)
         for k in range(m.n_tree):
             fs.path(entries[k]["file"])
@@ -436,6 +447,8 @@ class _Gathered:
     alone, CPU) and the bytes received."""
 
     entries: dict[int, dict]
+    scales: list = field(default_factory=list)
+    """Each result's ``leaf_scales`` (a spec's USD tasks: the leaves' colours)."""
     busy: float = 0.0
     write_s: float = 0.0
     cpu: float = 0.0
@@ -452,6 +465,8 @@ def _gather(results, start_time: float, key: str, on_part=None) -> _Gathered:
             raise DistributedBakeError(f"a worker's clip starts at {result['start']!r} s, expected {start_time!r} s")
         for e in result["files"]:
             got.entries[e[key]] = e
+        if "leaf_scales" in result:
+            got.scales.append(result["leaf_scales"])
         got.busy += result["bake_s"] + result["write_s"]
         got.write_s += result["write_s"]
         got.cpu += result["cpu_s"]

@@ -295,8 +295,13 @@ def write_payload_stage(path: Path, name: str, fps: float, n: int, layers: list[
     stage.GetRootLayer().Save()
 
 
-def texture_files(model, leaves: bool) -> dict[str, bytes]:
-    """The PNG files a layer of ``model`` refers to, by name."""
+def texture_files(model, leaves: bool, scales: dict | None = None) -> dict[str, bytes]:
+    """The PNG files a layer of ``model`` refers to, by name (``scales``:
+    each look's brightest leaf albedo, :func:`treesway.export.mesh.leaf_scales`,
+    for a forest not held whole)."""
+    if scales is not None:
+        lks, look_of = meshes.looks(model, scales=scales)
+        return _textures(model, lks, look_of, leaves)[0]
     colors = meshes.leaf_albedo(model) if model.n_leaf else None
     lks, look_of = meshes.looks(model, colors)
     return _textures(model, lks, look_of, leaves)[0]
