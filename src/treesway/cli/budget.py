@@ -141,6 +141,8 @@ def check_memory(what: str, n_bytes: float) -> None:
 
 
 def _stiffest(sim) -> str:
+    if hasattr(sim, "stiffest_line"):  # a scene spec's stand-in (treesway.export.recipe): no branches held
+        return sim.stiffest_line()
     if sim.params.method != "aero":
         return "spring method: one step per frame"
     m = sim.model

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from typing import Any
 
 from treesway.cli import options
 
@@ -227,11 +228,19 @@ def run(args: argparse.Namespace) -> int:
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
-    model = options.tree_from_args(args)
+    leaves = options.leaf_params_from_args(args)
+    from treesway.export.api import is_sharded
+
+    scene: Any = None
+    if is_sharded(ext, workers is not None or args.scheduler is not None):
+        # the tasks write the output: a scene spec's forest is summed up tree by tree, never built here
+        scene = options.spec_scene_from_args(args, wind, dyn, seed, leaves)
+    model = scene.model if scene is not None else options.tree_from_args(args)
     gopt_model = gopt.for_model(model)
     if ext in (".glb", ".vat", ".usda", ".usdc", ".usdz", "/") and not (ext == ".glb" and gopt_model.rig == "nodes"):
         check_joint_budget(model, gopt_model.joints, name="--max-joints")  # before the scene is built
-    scene = Scene(model, wind, dyn, seed=seed, leaves=options.leaf_params_from_args(args))
+    if scene is None:
+        scene = Scene(model, wind, dyn, seed=seed, leaves=leaves)
 
     def check(ep) -> None:  # the command line's own checks, named by its flags, before anything is made
         _check_leaf_tilt(args, ep)

@@ -325,6 +325,33 @@ def camera_from_args(args: argparse.Namespace, model) -> str:
     return "overview" if model.n_tree > 1 else "front"
 
 
+def spec_scene_from_args(args: argparse.Namespace, wind, dynamics, seed: int, leaves):
+    """--scene / --forest as a :class:`~treesway.export.recipe.SpecScene`
+    (the forest summed up tree by tree, never built whole; the same checks
+    as :func:`tree_from_args`), or None: no spec, or trees a summary cannot
+    stand for (then :func:`tree_from_args` builds them)."""
+    spec = scene_from_args(args)
+    if spec is None:
+        return None
+    what = "--scene" if getattr(args, "scene", None) is not None else "--forest"
+    for flag, value in (("--tree-seed", getattr(args, "tree_seed", None)),
+                        ("--tree-params", getattr(args, "tree_params", None)),
+                        ("--planes-per-cluster", getattr(args, "planes_per_cluster", None))):
+        if value is not None:
+            raise ParameterError(f"{flag}: applies to a single --preset, not to {what} (a scene file sets "
+                                 "tree_seed and params per [[tree]])")
+    from treesway.cli import budget
+    from treesway.export.recipe import NotSummarized, SpecScene
+
+    budget.check_scene_memory(what, spec)
+    budget.check_generator(getattr(args, "command", "") or "", scenefile.generated_params(spec))
+    try:
+        return SpecScene(spec, wind, dynamics, leaves, seed,
+                         progress=not (getattr(args, "quiet", False) or getattr(args, "no_progress", False)))
+    except NotSummarized:
+        return None
+
+
 def tree_from_args(args: argparse.Namespace):
     """The TreeModel named by --preset (with --tree-seed, --tree-params) or
     --tree, or every tree of --scene / --forest as one model in the forest

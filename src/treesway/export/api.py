@@ -67,7 +67,9 @@ class ExportPlan:
 def check_joint_budget(model, max_joints: int, name: str = "max_joints") -> None:
     """A ParameterError when ``max_joints`` is below the roots of a tree of
     ``model`` (every root is a joint): before anything is simulated."""
-    most = max(int((model.branch_parent[br] < 0).sum()) for br in tree_ranges(model))
+    roots = getattr(model, "tree_roots", None)  # a forest summary (treesway.export.recipe) counts them
+    most = (int(max(roots)) if roots is not None else
+            max(int((model.branch_parent[br] < 0).sum()) for br in tree_ranges(model)))
     if max_joints < most:
         raise ParameterError(f"{name}: got {max_joints}, expected at least {most}, the number of roots of a tree "
                              f"of {model.name!r} (every root is a joint)")
@@ -168,7 +170,11 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
 
     Args:
         scene: a :class:`~treesway.scene.Scene`, stepped in place (not with
-            ``workers``/``scheduler``: the workers step copies).
+            ``workers``/``scheduler``: the workers step copies); or a
+            :class:`~treesway.export.recipe.SpecScene`, a scene spec the
+            client never builds whole where the tasks write the output
+            (``NAME/``, and ``.usda``/``.usdc`` on a cluster; any other
+            output builds the Scene first).
         path: the output; its extension picks the format: ``.glb`` (binary
             glTF 2.0: per tree a skinned bark and leaf mesh and a skeleton, or
             a node per branch with ``GltfOptions(rig="nodes")``; leaf flutter
@@ -259,6 +265,10 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
     if is_sharded(ep.ext, workers is not None or scheduler is not None):
         return _save_sharded(scene, ep, workers, scheduler, memory_limit_gib, progress, path_name, scheduler_name,
                              tiles, tile_halo)
+    from .recipe import is_spec_scene
+
+    if is_spec_scene(scene):  # an output the client writes: the forest built here after all
+        scene = scene.scene(progress=progress)  # type: ignore[attr-defined]
     if workers is None and scheduler is None:
         from .motion import bake
 

@@ -181,13 +181,13 @@ def summarize(spec, dynamics, progress: bool = False) -> tuple[ForestSummary, li
         return np.concatenate([[0], np.cumsum(c)]).astype(np.int32)
 
     bs = starts(counts[:, 0])
-    t = int(np.argmax(stiff)) if n else 0
-    i, length, rad = stiff_at[t]
+    j = int(np.argmax(stiff)) if n else 0
+    i, length, rad = stiff_at[j]
     summary = ForestSummary(
         name=name, tree_branch_start=bs, tree_leaf_start=starts(counts[:, 1]),
         tree_plane_start=starts(counts[:, 2]), tree_position=pos, tree_yaw=tree_yaw, tree_name=tuple(names),
         tree_key=tuple(keys), tree_roots=roots, crown_centre=centre, crown_radius=radius, crown_span=span,
-        tree_top=top, tree_h_max=h_max, stiffest=(float(stiff[t]), int(bs[t]) + i, length, rad),
+        tree_top=top, tree_h_max=h_max, stiffest=(float(stiff[j]), int(bs[j]) + i, length, rad),
         materials=materials, has_factor=has_factor, one_tree=one)
     return summary, trees
 
