@@ -25,7 +25,15 @@ a wider ``--spacing`` measure how the bake scales when it can split.
 bake and .glb files per individual, in this process (the tasks one after
 another) and on each cluster, with the tasks' wall and CPU time, the bytes
 the client received from the tasks, the client's own peak memory and the
-throughput in trees per second. On a machine shared with other work the
+throughput in trees per second. The forest is baked as the command line
+bakes a ``--forest N``: from its spec (:class:`treesway.export.recipe.SpecScene`:
+the client sums the trees up one at a time, the tasks carry the trees'
+recipe and the workers grow them; in the Scene's default wind, as the
+other runs), the summing up inside the wall time; the
+client's peak memory (tracemalloc) is counted from before the scene is
+made, and beside it the model path's (the forest built on the client, the
+Scene made from it and its arrays sliced into the tasks), also from before
+the forest is built. On a machine shared with other work the
 wall times follow the cores left over; the CPU time says whether a second
 worker adds work. ``--scheduler`` adds a run on an existing cluster (``dask
 scheduler`` / ``dask worker``), ``--out DIR`` puts the folders in ``DIR``
@@ -68,16 +76,19 @@ def main() -> int:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python "
           f"{sys.version.split()[0]}; load average {os.getloadavg()[0]:.1f} (shared machine: timings are noisy)")
     t0 = time.perf_counter()
-    model = build_forest(forest_spec(args.trees, args.preset, spacing=args.spacing, seed=0))
+    spec = forest_spec(args.trees, args.preset, spacing=args.spacing, seed=0)
+    model = build_forest(spec)
     groups = interaction_groups(model) if dyn.collisions else [[t] for t in range(model.n_tree)]
     print(f"{model.n_tree} {args.preset} trees, {model.n_branch} branches, {model.n_leaf} leaves "
           f"(built in {time.perf_counter() - t0:.1f} s); {args.seconds:g} s at {args.fps:g} fps after "
           f"{args.warmup:g} s of warm-up; contact {args.collisions}: {len(groups)} group(s) that cannot "
           f"touch, the largest of {max(len(g) for g in groups)} trees")
+    n_tree = model.n_tree
     pl = plan(args.seconds, args.fps, warmup_s=args.warmup)
     bake(Scene(build_forest(forest_spec(2, "small", seed=0))), 0.2, args.fps, warmup_s=0.0)  # kernels compiled
     if args.sharded:
-        return sharded(args, model, dyn, pl)
+        del model  # the sharded runs build what they need, the client's memory counted from nothing
+        return sharded(args, spec, n_tree, dyn, pl)
     single = []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
@@ -113,20 +124,41 @@ def main() -> int:
     return 0
 
 
-def sharded(args, model, dyn, pl) -> int:
-    """The tasks bake and write one .glb per individual (``-o NAME/``)."""
+def sharded(args, spec, n_tree: int, dyn, pl) -> int:
+    """The tasks bake and write one .glb per individual (``-o NAME/``), from the spec."""
+    import gc
     import tempfile
     import tracemalloc
     from pathlib import Path
 
+    from treesway.export.recipe import SpecScene
     from treesway.export.shards import write_folder
+    from treesway.wind import WindParams
 
-    small = build_forest(forest_spec(2, "small", seed=0))
-    print(f"\n-o NAME/ (bake and write one .glb per individual), {model.n_tree} trees; load average before: "
-          f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    small = SpecScene(forest_spec(2, "small", seed=0))
+
+    def spec_scene():  # the Scene's default wind, as the model path's
+        return SpecScene(spec, wind=WindParams(), dynamics=dyn)
+
+    def model_scene():
+        return Scene(build_forest(spec), dynamics=dyn)
+
+    def peak_of(make, out, client) -> int:
+        """The client's tracemalloc peak over making the scene and writing the folder, bytes."""
+        gc.collect()
+        tracemalloc.start()
+        try:
+            write_folder(make(), pl, out, client=client)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    print(f"\n-o NAME/ (bake and write one .glb per individual), {n_tree} trees, from the spec (as --forest "
+          f"{n_tree}); load average before: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     print("\n| run | wall, s (best of runs) | worker time, s (CPU) | tasks | bytes received by the client | "
-          "client's peak memory (tracemalloc) | trees/s | speed-up vs 1 worker |")
-    print("|---|---|---|---|---|---|---|---|")
+          "client's peak memory, spec path (tracemalloc, from before the scene) | the model path's | trees/s | "
+          "speed-up vs 1 worker |")
+    print("|---|---|---|---|---|---|---|---|---|")
     runs: list[tuple[str, int | str | None]] = [("one process", None), *((f"{n} worker{'s' if n > 1 else ''}", n)
                                                                         for n in args.workers)]
     if args.scheduler:
@@ -139,20 +171,20 @@ def sharded(args, model, dyn, pl) -> int:
             if how is not None:
                 client, cluster = open_client(how, None) if isinstance(how, int) else open_client(None, how)
             try:
-                write_folder(Scene(small), plan(0.2, args.fps, warmup_s=0.0), Path(d) / "warm/", client=client)
+                write_folder(small, plan(0.2, args.fps, warmup_s=0.0), Path(d) / "warm/", client=client)
                 start = time.perf_counter() - t0
                 walls, ran = [], {}
                 for i in range(args.repeat):
                     t0 = time.perf_counter()
-                    res = write_folder(Scene(model, dynamics=dyn), pl, Path(d) / f"{label[:1]}{i}/", client=client)
+                    res = write_folder(spec_scene(), pl, Path(d) / f"{label[:1]}{i}/", client=client)
                     walls.append(time.perf_counter() - t0)
                     if walls[-1] == min(walls):
                         ran = res.ran  # the best run's
-                sc = Scene(model, dynamics=dyn)  # the client's own memory over one more run (not timed)
-                tracemalloc.start()
-                write_folder(sc, pl, Path(d) / f"{label[:1]}m/", client=client)
-                peak = tracemalloc.get_traced_memory()[1]
-                tracemalloc.stop()
+                # the client's own memory over one more run of each path (not timed)
+                peak = peak_of(spec_scene, Path(d) / f"{label[:1]}m/", client)
+                model_peak = peak_of(model_scene, Path(d) / f"{label[:1]}n/", client)
+                same = all((Path(d) / f"{label[:1]}m" / f).read_bytes() == (Path(d) / f"{label[:1]}n" / f).read_bytes()
+                           for f in os.listdir(Path(d) / f"{label[:1]}m"))
             finally:
                 if client is not None:
                     client.close()
@@ -164,11 +196,13 @@ def sharded(args, model, dyn, pl) -> int:
             vs = f"{one_worker / best:.2f}" if one_worker and how not in (None,) else ""
             print(f"| {label} | {best:.1f} ({', '.join(f'{t:.1f}' for t in walls)}) | {ran['worker_s']:.1f} "
                   f"({ran['worker_cpu_s']:.1f}) | "
-                  f"{ran['tasks']} | {ran['bytes_received']} ({ran['bytes_received'] / model.n_tree:.0f} a tree) | "
-                  f"{peak / 1e6:.1f} MB ({peak / 1e3 / model.n_tree:.0f} kB a tree) | {model.n_tree / best:.2f} | "
-                  f"{vs} |")
+                  f"{ran['tasks']} | {ran['bytes_received']} ({ran['bytes_received'] / n_tree:.0f} a tree) | "
+                  f"{peak / 1e6:.1f} MB ({peak / 1e3 / n_tree:.0f} kB a tree) | {model_peak / 1e6:.1f} MB "
+                  f"({model_peak / 1e3 / n_tree:.0f} kB a tree) | {n_tree / best:.2f} | {vs} |")
             if how is not None:
                 print(f"  (cluster started and warmed in {start:.1f} s, not counted)")
+            if not same:
+                print("  the spec path's files differ from the model path's!")
     print(f"load average after: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     return 0
 

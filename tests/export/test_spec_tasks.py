@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from treesway.cli import main
-from treesway.dynamics import DynamicsParams
 from treesway.export.distributed import (
     crown_discs,
     interaction_groups,
@@ -112,7 +111,8 @@ def test_a_scene_of_one_tree_as_grown(tmp_path):
     ss, sc = both({"seed": 1, "tree": [{"preset": "small", "tree_seed": 2}]})
     assert ss.model.one_tree and ss.model.name == sc.model.name
     pl = plan(SECONDS, FPS, warmup_s=WARMUP)
-    assert write_folder(ss, pl, str(tmp_path / "s") + "/").index == write_folder(sc, pl, str(tmp_path / "m") + "/").index
+    got = write_folder(ss, pl, str(tmp_path / "s") + "/")
+    assert got.index == write_folder(sc, pl, str(tmp_path / "m") + "/").index
     assert files(tmp_path / "s") == files(tmp_path / "m")
 
 

@@ -435,17 +435,16 @@ class GroupTask:
     """The sub-model's trees whose motion the task returns (a tile's own,
     not its halo): None, all of them."""
     recipe: Any = None
-    """A :class:`treesway.export.recipe.TreeRecipe`, or None (the model and rows are given)."""
+    """A :class:`treesway.export.recipe.TreeRecipe` (``sub_model()``,
+    ``rows(scene)``, ``series_shape()``), or None (the model and rows are given)."""
 
 
 def materialized(task: GroupTask) -> GroupTask:
     """Runs on a worker: ``task`` with its sub-model grown from its recipe
-    (:func:`treesway.export.recipe.sub_model`; itself when it has its model)."""
+    (:meth:`treesway.export.recipe.TreeRecipe.sub_model`; itself when it has its model)."""
     if task.model is not None or task.recipe is None:
         return task
-    from .recipe import sub_model
-
-    return replace(task, model=sub_model(task.recipe))
+    return replace(task, model=task.recipe.sub_model())
 
 
 def _kept(model: TreeModel, keep) -> tuple[I64, I64]:
@@ -469,9 +468,7 @@ def bake_group(task: GroupTask, source: bool = False) -> tuple[NDArray, LeafReco
     assert task.model is not None
     scene = Scene(task.model, task.wind, task.dynamics, task.leaves, seed=task.seed)
     if task.rows is None:  # a recipe's: the whole scene's rows, drawn here
-        from .recipe import recipe_rows
-
-        _use_rows(scene, recipe_rows(scene, task.recipe))
+        _use_rows(scene, task.recipe.rows(scene))
     else:
         _use_rows(scene, task.rows)
     start = scene.time + task.plan.pre * task.plan.dt
@@ -622,14 +619,12 @@ def _task(scene, pl: BakePlan, trees: list[int], own: list[int] | None = None) -
     sub-model of them with the scene's settings and its rows of the scene's
     noise, returning the motion of them all, or of ``own`` only (a tile's,
     not its halo's); the part is where the returned trees sit in the scene."""
-    from .recipe import is_spec_scene, recipe_of
-
     m = scene.model
     keep = None if own is None else np.searchsorted(np.asarray(trees), np.asarray(own)).astype(np.int64)
-    if is_spec_scene(scene):  # the trees' recipe: the worker grows them and draws their rows
+    if hasattr(scene, "recipe_of"):  # a spec's (recipe.SpecScene): the worker grows the trees, draws their rows
         part = part_of(m, trees)
         task = GroupTask(model=None, wind=_scene_wind(scene), dynamics=scene.sim.params, leaves=scene.leaves.params,
-                         seed=scene.seed, rows=None, plan=pl, keep=keep, recipe=recipe_of(scene, part.trees))
+                         seed=scene.seed, rows=None, plan=pl, keep=keep, recipe=scene.recipe_of(part.trees))
     else:
         sub, part = take_trees(m, trees)
         task = GroupTask(model=sub, wind=_scene_wind(scene), dynamics=scene.sim.params, leaves=scene.leaves.params,
@@ -650,9 +645,7 @@ def task_series_bytes(pl: BakePlan, gt: GroupTask) -> int:
     """The series a task records, bytes (:func:`treesway.export.motion.series_bytes`
     of its sub-model: rotations, twice, and the leaves' record)."""
     if gt.model is None:
-        from .recipe import series_shape
-
-        n_branch, n_leaf, tree = series_shape(gt.recipe)
+        n_branch, n_leaf, tree = gt.recipe.series_shape()
     else:
         sub = gt.model
         n_branch, n_leaf = sub.n_branch, sub.n_leaf

@@ -292,6 +292,10 @@ class SpecScene:
         self.time = 0.0
         self.camera = spec.camera
 
+    def recipe_of(self, trees) -> TreeRecipe:
+        """The :class:`TreeRecipe` of the trees ``trees`` (sorted), which a task carries."""
+        return recipe_of(self, trees)
+
     @classmethod
     def from_file(cls, path, *, method: str | None = None, wind=None, seed: int | None = None, leaves=None,
                   progress: bool = False) -> SpecScene:
@@ -350,6 +354,18 @@ class TreeRecipe:
     def leaves(self) -> I64:
         """The task's leaf rows in the whole forest."""
         return _rows(self.leaf_start, self.leaf_count)
+
+    def sub_model(self) -> TreeModel:
+        """:func:`sub_model` of this recipe."""
+        return sub_model(self)
+
+    def rows(self, scene) -> dict[str, tuple[NDArray, NDArray]]:
+        """:func:`recipe_rows` of this recipe in ``scene``, the sub-scene of its trees."""
+        return recipe_rows(scene, self)
+
+    def series_shape(self) -> tuple[int, int, int]:
+        """The task's branches, leaves and the leaves of its largest tree."""
+        return sum(self.branch_count), sum(self.leaf_count), max(self.leaf_count, default=0)
 
 
 def _rows(start, count) -> I64:
@@ -420,11 +436,6 @@ def recipe_rows(scene, r: TreeRecipe) -> dict[str, tuple[NDArray, NDArray]]:
             raise DistributedBakeError(f"noise bank {path!r} has {n} rows, neither the model's leaves nor its "
                                        "branches: cannot split the scene")
     return out
-
-
-def series_shape(r: TreeRecipe) -> tuple[int, int, int]:
-    """The task's branches, leaves and the leaves of its largest tree."""
-    return sum(r.branch_count), sum(r.leaf_count), max(r.leaf_count, default=0)
 
 
 def is_spec_scene(scene: Any) -> bool:
