@@ -230,3 +230,32 @@ def test_the_clients_memory_is_under_1_mb_a_tree_whatever_the_clip(one_worker, t
     model_peak, _ = client_peak(lambda: sc, pl, str(tmp_path / "model") + "/", one_worker)
     assert model_peak > 1e6 * n, model_peak
     assert files(tmp_path / "model") == files(tmp_path / "spec0.3")
+
+
+def test_tree_files_on_the_spec_path(tmp_path):
+    """A scene's tree files (one scaled) are grown by the workers from the file as the client reads it."""
+    y = Path(__file__).resolve().parents[2] / "examples" / "y-tree.json"
+    ss, sc = both({"seed": 2, "dynamics": {"collisions": False},
+                   "tree": [{"file": str(y), "position": [0.0, 0.0, 0.0]},
+                            {"file": str(y), "position": [6.0, 0.0, 0.0], "yaw_deg": 40, "scale": 1.5},
+                            {"preset": "small", "tree_seed": 4, "position": [0.0, 0.0, 7.0]}]})
+    pl = plan(SECONDS, FPS, warmup_s=WARMUP)
+    got = write_folder(ss, pl, str(tmp_path / "s") + "/")
+    assert got.index == write_folder(sc, pl, str(tmp_path / "m") + "/").index
+    assert files(tmp_path / "s") == files(tmp_path / "m")
+
+
+def test_a_tree_file_of_two_trees_is_built_whole(tmp_path, capsys):
+    from treesway.export.recipe import NotSummarized
+    from treesway.model import forest
+    from treesway.trees.presets import make_tree
+    from treesway.trees.treefile import save_tree
+
+    a = make_tree("small", seed=1)
+    save_tree(forest([a, a], np.array([[0.0, 0, 0], [5.0, 0, 0]])), tmp_path / "pair.json")
+    (tmp_path / "pair.toml").write_text('[dynamics]\ncollisions = false\n[[tree]]\nfile = "pair.json"\n')
+    with pytest.raises(NotSummarized):
+        SpecScene(parse_scene({"tree": [{"file": str(tmp_path / "pair.json")}]}))
+    assert main(["export", "--scene", str(tmp_path / "pair.toml"), "--seconds", "0.3", "--warmup", "0", "--quiet",
+                 "-o", str(tmp_path / "out") + "/"]) == 0, capsys.readouterr().err
+    assert json.loads((tmp_path / "out" / "scene.json").read_text())["trees"][1]["index"] == 1
