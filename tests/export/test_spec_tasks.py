@@ -96,9 +96,9 @@ def test_the_summary_stands_for_the_forest():
     assert all(np.array_equal(s.tree_placement(k), m.tree_placement(k)) for k in range(m.n_tree))
 
 
-@pytest.mark.parametrize("collisions", [False, True])
-def test_the_spec_path_writes_the_model_paths_folder(tmp_path, collisions):
-    ss, sc = both(mixed(collisions=collisions))
+@pytest.mark.parametrize("collisions, method", [(False, None), (True, None), (False, "spring")])
+def test_the_spec_path_writes_the_model_paths_folder(tmp_path, collisions, method):
+    ss, sc = both(mixed(collisions=collisions, method=method))
     pl = plan(SECONDS, FPS, warmup_s=WARMUP)
     ref = write_folder(sc, pl, str(tmp_path / "model") + "/", n_tasks=2)
     got = write_folder(ss, pl, str(tmp_path / "spec") + "/", n_tasks=2)
