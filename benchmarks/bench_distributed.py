@@ -33,7 +33,8 @@ other runs), the summing up inside the wall time; the
 client's peak memory (tracemalloc) is counted from before the scene is
 made, and beside it the model path's (the forest built on the client, the
 Scene made from it and its arrays sliced into the tasks), also from before
-the forest is built. On a machine shared with other work the
+the forest is built, and the spec path's with the trees summed up on the
+workers (``SpecScene(spec, client=client)``, the client growing none). On a machine shared with other work the
 wall times follow the cores left over; the CPU time says whether a second
 worker adds work. ``--scheduler`` adds a run on an existing cluster (``dask
 scheduler`` / ``dask worker``), ``--out DIR`` puts the folders in ``DIR``
@@ -156,9 +157,9 @@ def sharded(args, spec, n_tree: int, dyn, pl) -> int:
     print(f"\n-o NAME/ (bake and write one .glb per individual), {n_tree} trees, from the spec (as --forest "
           f"{n_tree}); load average before: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     print("\n| run | wall, s (best of runs) | worker time, s (CPU) | tasks | bytes received by the client | "
-          "client's peak memory, spec path (tracemalloc, from before the scene) | the model path's | trees/s | "
-          "speed-up vs 1 worker |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "client's peak memory, spec path (tracemalloc, from before the scene) | the same, the trees summed up on "
+          "the workers | the model path's | trees/s | speed-up vs 1 worker |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     runs: list[tuple[str, int | str | None]] = [("one process", None), *((f"{n} worker{'s' if n > 1 else ''}", n)
                                                                         for n in args.workers)]
     if args.scheduler:
@@ -182,6 +183,9 @@ def sharded(args, spec, n_tree: int, dyn, pl) -> int:
                         ran = res.ran  # the best run's
                 # the client's own memory over one more run of each path (not timed)
                 peak = peak_of(spec_scene, Path(d) / f"{label[:1]}m/", client)
+                summed_there = None if client is None else peak_of(
+                    lambda c=client: SpecScene(spec, wind=WindParams(), dynamics=dyn, client=c),
+                    Path(d) / f"{label[:1]}w/", client)
                 model_peak = peak_of(model_scene, Path(d) / f"{label[:1]}n/", client)
                 same = all((Path(d) / f"{label[:1]}m" / f).read_bytes() == (Path(d) / f"{label[:1]}n" / f).read_bytes()
                            for f in os.listdir(Path(d) / f"{label[:1]}m"))
@@ -191,13 +195,16 @@ def sharded(args, spec, n_tree: int, dyn, pl) -> int:
                 if cluster is not None:
                     cluster.close()
             best = min(walls)
+            there = ("" if summed_there is None else
+                     f"{summed_there / 1e6:.2f} MB ({summed_there / 1e3 / n_tree:.0f} kB a tree)")
             if how == 1:
                 one_worker = best
             vs = f"{one_worker / best:.2f}" if one_worker and how not in (None,) else ""
             print(f"| {label} | {best:.1f} ({', '.join(f'{t:.1f}' for t in walls)}) | {ran['worker_s']:.1f} "
                   f"({ran['worker_cpu_s']:.1f}) | "
                   f"{ran['tasks']} | {ran['bytes_received']} ({ran['bytes_received'] / n_tree:.0f} a tree) | "
-                  f"{peak / 1e6:.1f} MB ({peak / 1e3 / n_tree:.0f} kB a tree) | {model_peak / 1e6:.1f} MB "
+                  f"{peak / 1e6:.1f} MB ({peak / 1e3 / n_tree:.0f} kB a tree) | "
+                  f"{there} | {model_peak / 1e6:.1f} MB "
                   f"({model_peak / 1e3 / n_tree:.0f} kB a tree) | {n_tree / best:.2f} | {vs} |")
             if how is not None:
                 print(f"  (cluster started and warmed in {start:.1f} s, not counted)")

@@ -230,6 +230,19 @@ def test_the_clients_memory_is_under_1_mb_a_tree_whatever_the_clip(one_worker, t
     model_peak, _ = client_peak(lambda: sc, pl, str(tmp_path / "model") + "/", one_worker)
     assert model_peak > 1e6 * n, model_peak
     assert files(tmp_path / "model") == files(tmp_path / "spec0.3")
+    # the trees summed up on the workers: the client grows none, its peak is the summary and the bake's messages
+    worker_peak, _ = client_peak(lambda: SpecScene(spec, client=one_worker), pl, str(tmp_path / "w") + "/",
+                                 one_worker)
+    assert worker_peak < 0.5 * peaks[0.3], (worker_peak, peaks)
+    assert files(tmp_path / "w") == files(tmp_path / "spec0.3")
+
+
+def test_the_workers_sum_up_the_trees_as_the_client_does(one_worker):
+    spec = parse_scene(mixed(collisions=True))
+    here, there = SpecScene(spec).model, SpecScene(spec, client=one_worker).model
+    for f in fields(here):
+        a, b = getattr(here, f.name), getattr(there, f.name)
+        assert (np.array_equal(a, b) and a.dtype == b.dtype) if isinstance(a, np.ndarray) else a == b, f.name
 
 
 def test_tree_files_on_the_spec_path(tmp_path):

@@ -111,83 +111,142 @@ class ForestSummary:
         return slice(int(self.tree_leaf_start[t]), int(self.tree_leaf_start[t + 1]))
 
 
-def summarize(spec, dynamics, progress: bool = False) -> tuple[ForestSummary, list]:
+def sum_up(groups: list[tuple[list[int], list]], one: bool, dynamics) -> dict[str, Any]:
+    """Each tree of ``groups`` summed up (runs here or on a worker): per
+    group the global indices of the copies of one distinct tree and their
+    specs; that tree grown once, each copy placed as
+    :func:`~treesway.scene.file.build_forest` places it (``one``: the scene
+    is that tree as grown) and let go. Returns the trees' rows of a
+    :class:`ForestSummary` (``index`` their indices), whether any has
+    stiffness factors, tree 0's materials and, with ``one``, its name.
+    :class:`NotSummarized` for a tree file of several trees or a reduced one."""
+    from treesway.dynamics.integrator import tree_max_substep
+    from treesway.export.distributed import crown_extent
+    from treesway.scene.file import tree_model
+    from treesway.scene.scene import tree_tops
+
+    n = sum(len(idx) for idx, _ in groups)
+    out: dict[str, Any] = {
+        "index": np.zeros(n, np.int64), "counts": np.zeros((n, 3), np.int64), "pos": np.zeros((n, 3)),
+        "yaw": np.zeros(n), "roots": np.zeros(n, np.int64), "centre": np.zeros((n, 2)), "radius": np.zeros(n),
+        "span": np.zeros(n), "top": np.zeros(n), "h_max": np.zeros(n), "stiff": np.full(n, -np.inf),
+        "stiff_at": [(0, 0.0, 0.0)] * n, "names": [""] * n, "keys": [""] * n, "has_factor": False,
+        "materials": None, "name": None}
+    fix_roots = bool(dynamics.fix_roots)
+    row = 0
+    for idx, specs in groups:
+        m = tree_model(specs[0])
+        if m.n_tree != 1 or m.lump is not None:
+            raise NotSummarized(f"tree {idx[0]} is {m.n_tree} trees" if m.n_tree != 1 else "a reduced tree")
+        out["has_factor"] = out["has_factor"] or m.branch_stiffness_factor is not None
+        if idx[0] == 0:
+            out["materials"] = m.materials
+        offsets, yaw = _placement(specs)
+        for c, k in enumerate(idx):
+            p = m if one else forest([m], offsets[c:c + 1], yaw=yaw[c:c + 1])
+            if one:
+                out["name"] = m.name
+            out["index"][row] = k
+            out["counts"][row] = (p.n_branch, p.n_leaf, p.n_plane)
+            out["pos"][row], out["yaw"][row] = p.tree_position[0], p.tree_yaw[0]
+            out["names"][row], out["keys"][row] = p.tree_name[0], p.tree_key[0]
+            out["roots"][row] = int((p.branch_parent < 0).sum())
+            ce, r, sp = crown_extent(p)
+            out["centre"][row], out["radius"][row], out["span"][row] = ce[0], r[0], sp[0]
+            out["top"][row] = tree_tops(p)[0]
+            out["h_max"][row] = tree_max_substep(p, dynamics)[0]
+            f = np.asarray(p.branch_frequency_hz, np.float64)
+            if fix_roots:
+                f = np.where(p.branch_parent >= 0, f, 0.0)
+            if f.size:
+                i = int(np.argmax(f))
+                out["stiff"][row] = f[i]
+                out["stiff_at"][row] = (i, float(p.branch_length[i]), float(p.branch_radius[i]))
+            del p
+            row += 1
+        del m
+    return out
+
+
+def summarize(spec, dynamics, progress: bool = False, client=None) -> tuple[ForestSummary, list]:
     """The :class:`ForestSummary` of every tree of ``spec`` (a
     :class:`~treesway.scene.file.SceneSpec`) under ``dynamics`` (validated
     :class:`~treesway.dynamics.DynamicsParams`: the sub-step rule), and the
     trees' specs: each distinct tree grown once, placed tree by tree as
-    :func:`~treesway.scene.file.build_forest` places it, and let go.
+    :func:`~treesway.scene.file.build_forest` places it, and let go
+    (:func:`sum_up`) -- here, or with ``client`` (a Dask client) on its
+    workers, four tasks a worker, so that no tree is grown here.
     :class:`NotSummarized` for a tree file of several trees or a reduced one."""
-    from treesway.dynamics.integrator import tree_max_substep
-    from treesway.export.distributed import crown_extent
     from treesway.progress import bar
-    from treesway.scene.file import all_trees, tree_model
-    from treesway.scene.scene import tree_tops
+    from treesway.scene.file import all_trees
 
     trees = all_trees(spec)
     n = len(trees)
-    offsets, yaw = _placement(trees)
     one = _is_one_tree(trees)
     by_key: dict[tuple, list[int]] = {}
     for k, t in enumerate(trees):
         by_key.setdefault(_tree_key(t), []).append(k)
-    counts = np.zeros((n, 3), np.int64)
-    pos, roots = np.zeros((n, 3)), np.zeros(n, np.int64)
-    centre, radius, span = np.zeros((n, 2)), np.zeros(n), np.zeros(n)
-    top, h_max, tree_yaw = np.zeros(n), np.zeros(n), np.zeros(n)
-    names: list[str] = [""] * n
-    keys: list[str] = [""] * n
-    stiff = np.full(n, -np.inf)
-    stiff_at = [(0, 0.0, 0.0)] * n
-    materials = None
-    has_factor = False
-    name = spec.name
-    fix_roots = bool(dynamics.fix_roots)
+    groups = [(idx, [trees[k] for k in idx]) for idx in by_key.values()]
+    if client is None:
+        chunks = [[g] for g in groups]
+    else:
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        n_chunks = max(1, min(len(groups), 4 * n_workers))
+        chunks = [groups[c::n_chunks] for c in range(n_chunks)]
     b = bar(total=n, desc="summing up trees", unit="tree", enabled=progress and n >= 2)
+    parts = []
     try:
-        for idx in by_key.values():
-            m = tree_model(trees[idx[0]])
-            if m.n_tree != 1 or m.lump is not None:
-                raise NotSummarized(f"tree {idx[0]} is {m.n_tree} trees" if m.n_tree != 1 else "a reduced tree")
-            has_factor = has_factor or m.branch_stiffness_factor is not None
-            if idx[0] == 0:
-                materials = m.materials
-            for k in idx:
-                p = m if one else forest([m], offsets[k:k + 1], yaw=yaw[k:k + 1], name=spec.name)
-                if one:
-                    name = m.name
-                counts[k] = (p.n_branch, p.n_leaf, p.n_plane)
-                pos[k], tree_yaw[k] = p.tree_position[0], p.tree_yaw[0]
-                names[k], keys[k] = p.tree_name[0], p.tree_key[0]
-                roots[k] = int((p.branch_parent < 0).sum())
-                c, r, s = crown_extent(p)
-                centre[k], radius[k], span[k] = c[0], r[0], s[0]
-                top[k] = tree_tops(p)[0]
-                h_max[k] = tree_max_substep(p, dynamics)[0]
-                f = np.asarray(p.branch_frequency_hz, np.float64)
-                if fix_roots:
-                    f = np.where(p.branch_parent >= 0, f, 0.0)
-                if f.size:
-                    i = int(np.argmax(f))
-                    stiff[k], stiff_at[k] = f[i], (i, float(p.branch_length[i]), float(p.branch_radius[i]))
-                del p
-                b.update(1)
-            del m
+        if client is None:
+            for chunk in chunks:
+                parts.append(sum_up(chunk, one, dynamics))
+                b.update(len(parts[-1]["index"]))
+        else:
+            from distributed import as_completed
+
+            futures = [client.submit(sum_up, chunk, one, dynamics, pure=False) for chunk in chunks]
+            try:
+                for fut in as_completed(futures, loop=client.loop):
+                    parts.append(fut.result())
+                    fut.release()
+                    b.update(len(parts[-1]["index"]))
+            finally:
+                for fut in futures:
+                    fut.release()
     finally:
         b.close()
+
+    counts = np.zeros((n, 3), np.int64)
+    arrays = {k: np.zeros((n,) + parts[0][k].shape[1:], parts[0][k].dtype)
+              for k in ("pos", "yaw", "roots", "centre", "radius", "span", "top", "h_max", "stiff")}
+    names: list[str] = [""] * n
+    keys: list[str] = [""] * n
+    stiff_at: list[tuple[int, float, float]] = [(0, 0.0, 0.0)] * n
+    materials, has_factor, name = None, False, spec.name
+    for part in parts:
+        idx = part["index"]
+        counts[idx] = part["counts"]
+        for field, a in arrays.items():
+            a[idx] = part[field]
+        for c, k in enumerate(idx.tolist()):
+            names[k], keys[k], stiff_at[k] = part["names"][c], part["keys"][c], part["stiff_at"][c]
+        has_factor = has_factor or part["has_factor"]
+        materials = part["materials"] if part["materials"] is not None else materials
+        name = part["name"] if part["name"] is not None else name
     assert materials is not None
 
     def starts(c: I64) -> NDArray[np.int32]:
         return np.concatenate([[0], np.cumsum(c)]).astype(np.int32)
 
     bs = starts(counts[:, 0])
+    stiff = arrays["stiff"]
     j = int(np.argmax(stiff)) if n else 0
     i, length, rad = stiff_at[j]
     summary = ForestSummary(
         name=name, tree_branch_start=bs, tree_leaf_start=starts(counts[:, 1]),
-        tree_plane_start=starts(counts[:, 2]), tree_position=pos, tree_yaw=tree_yaw, tree_name=tuple(names),
-        tree_key=tuple(keys), tree_roots=roots, crown_centre=centre, crown_radius=radius, crown_span=span,
-        tree_top=top, tree_h_max=h_max, stiffest=(float(stiff[j]), int(bs[j]) + i, length, rad),
+        tree_plane_start=starts(counts[:, 2]), tree_position=arrays["pos"], tree_yaw=arrays["yaw"],
+        tree_name=tuple(names), tree_key=tuple(keys), tree_roots=arrays["roots"], crown_centre=arrays["centre"],
+        crown_radius=arrays["radius"], crown_span=arrays["span"], tree_top=arrays["top"],
+        tree_h_max=arrays["h_max"], stiffest=(float(stiff[j]), int(bs[j]) + i, length, rad),
         materials=materials, has_factor=has_factor, one_tree=one)
     return summary, trees
 
@@ -264,13 +323,16 @@ class SpecScene:
         leaves: a :class:`~treesway.leaves.LeafParams`. Default ``LeafParams()``.
         seed: the scene's seed (>= 0). Default the spec's.
         progress: a progress bar while the trees are summed up. Default False.
+        client: a Dask client whose workers sum the trees up (:func:`summarize`),
+            so that the client grows none: its memory is then the summary
+            alone. Default None: summed up here, one distinct tree at a time.
 
     Raises:
         NotSummarized: a tree file of several trees (build the Scene).
     """
 
     def __init__(self, spec, wind=None, dynamics=None, leaves=None, seed: int | None = None,
-                 progress: bool = False):
+                 progress: bool = False, client=None):
         from treesway import seeds, validate
         from treesway.leaves import LeafParams
         from treesway.scene.scene import _dynamics, _leaves_arg, _wind_arg, canopy_of
@@ -282,7 +344,7 @@ class SpecScene:
         if dynamics is None:
             dynamics = _dynamics(spec.dynamics.get("method", "aero"), spec.dynamics_fields())
         params = dynamics.validated()
-        self.model, self.trees = summarize(spec, params, progress=progress)
+        self.model, self.trees = summarize(spec, params, progress=progress, client=client)
         if wp.canopy_height_m is None:
             wp = replace(wp, canopy_height_m=canopy_of(self.model.tree_top))
         self._wind_params = wp
@@ -298,7 +360,7 @@ class SpecScene:
 
     @classmethod
     def from_file(cls, path, *, method: str | None = None, wind=None, seed: int | None = None, leaves=None,
-                  progress: bool = False) -> SpecScene:
+                  progress: bool = False, client=None) -> SpecScene:
         """The scene file ``path`` (``.toml``) as :meth:`treesway.scene.Scene.from_file`
         reads it (its arguments as there), never built whole."""
         from pathlib import Path
@@ -311,7 +373,7 @@ class SpecScene:
             raise ParameterError(f"path: got {str(path)!r}, expected a scene file (.toml)")
         spec = load_scene(p, name="path")
         dyn = _dynamics(method or spec.dynamics.get("method", "aero"), spec.dynamics_fields())
-        return cls(spec, wind, dyn, leaves, seed, progress=progress)
+        return cls(spec, wind, dyn, leaves, seed, progress=progress, client=client)
 
     def scene(self, progress: bool = False):
         """The :class:`~treesway.scene.Scene` itself (the whole forest built):
