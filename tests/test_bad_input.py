@@ -517,3 +517,18 @@ def test_a_rotation_with_huge_entries_is_refused_without_an_overflow_warning():
     rots[1, 0, 2] = 0.5  # within [-1, 1] but not orthonormal: still refused
     with pytest.raises(ParameterError, match="entry 1"):
         _check_rotations("rest_rotation", rots, 3)
+
+
+@pytest.mark.parametrize("bad, says", [(np.nan, "entry 6 is not finite"), (2.0, "entry 6 is not a rotation matrix"),
+                                       (-1.0, "entry 6 is not a rotation matrix")])
+def test_rotations_checked_a_chunk_at_a_time_name_the_entry_of_the_whole_array(monkeypatch, bad, says):
+    """A forest's 23 M leaf rotations are checked a chunk at a time (bounded
+    temporaries); the entry a message names is still its index in the array."""
+    from treesway import model as model_mod
+
+    monkeypatch.setattr(model_mod, "ROTATION_CHUNK", 4)
+    rots = np.tile(np.eye(3), (10, 1, 1))
+    model_mod._check_rotations("leaf rotation", rots, 10)
+    rots[6, 0, 0] = bad
+    with pytest.raises(ParameterError, match=f"leaf rotation: {says}"):
+        model_mod._check_rotations("leaf rotation", rots, 10)

@@ -30,6 +30,7 @@ frames, masses, stiffness) and checks the invariants once.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sized
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -414,16 +415,29 @@ def _check_topology(parent: NDArray[np.integer]) -> NDArray[np.int64]:
         depth[ready] = depth[parent[ready]] + 1
 
 
+ROTATION_CHUNK = 1 << 18
+"""Rotations :func:`_check_rotations` checks at a time: its temporaries (about
+150 bytes a rotation) stay a few tens of MB for a forest's 23 M leaves."""
+
+
 def _check_rotations(name: str, rots: F64, n: int) -> None:
     """Each (3, 3) entry must be a proper rotation (orthonormal, det +1)."""
     if rots.shape != (n, 3, 3):
         raise ParameterError(f"{name}: expected shape {(n, 3, 3)}, got {rots.shape}")
-    _check_finite_positive(name, rots.reshape(n, 9), positive=False)
-    if n == 0:
-        return
+    for a in range(0, n, ROTATION_CHUNK):
+        _check_rotation_rows(name, rots[a:a + ROTATION_CHUNK], a)
+
+
+def _check_rotation_rows(name: str, rots: F64, first: int) -> None:
+    """:func:`_check_rotations` of the rows ``rots``, entry ``first`` the first of them."""
+    n = rots.shape[0]
+    finite = np.isfinite(rots.reshape(n, 9)).all(axis=1)
+    if not finite.all():  # (the message of _check_finite_positive, the entry counted from the first row)
+        raise ParameterError(f"{name}: entry {first + int(np.flatnonzero(~finite)[0])} is not finite (NaN or "
+                             "infinity)")
     big = np.flatnonzero(np.abs(rots.reshape(n, 9)).max(axis=1) > 1.0 + 1e-6)
     if big.size:  # checked first: products of huge entries would overflow below
-        raise ParameterError(f"{name}: entry {int(big[0])} is not a rotation matrix (expected orthonormal "
+        raise ParameterError(f"{name}: entry {first + int(big[0])} is not a rotation matrix (expected orthonormal "
                              "columns with determinant +1; a rotation's entries lie in [-1, 1])")
     c = [rots[:, :, k] for k in range(3)]  # columns; row-wise dot products are much faster than einsum here
     err = np.zeros(n)
@@ -433,7 +447,7 @@ def _check_rotations(name: str, rots: F64, n: int) -> None:
     det = np.sum(c[0] * np.cross(c[1], c[2]), axis=1)
     bad = np.flatnonzero((err > 1e-6) | (det < 0))
     if bad.size:
-        raise ParameterError(f"{name}: entry {int(bad[0])} is not a rotation matrix (expected orthonormal "
+        raise ParameterError(f"{name}: entry {first + int(bad[0])} is not a rotation matrix (expected orthonormal "
                              "columns with determinant +1)")
 
 
@@ -716,7 +730,10 @@ def build_model(
         # per branch, not per leaf: about an ancestor's base b_a, with
         # e = b_i - b_a and x the leaf offsets from b_i,
         # sum m |x + e|^2 = Q + 2 e . S + M |e|^2.
-        rel_leaf = np.einsum("nij,nj->ni", frames[lb], leaf_offset)  # world offset from the branch base
+        rel_leaf = np.empty((nl, 3))  # world offset from the branch base (a chunk at a time: no (nl, 3, 3) gather)
+        for a in range(0, nl, ROTATION_CHUNK):
+            rel_leaf[a:a + ROTATION_CHUNK] = np.einsum("nij,nj->ni", frames[lb[a:a + ROTATION_CHUNK]],
+                                                       leaf_offset[a:a + ROTATION_CHUNK])
         lm_sum: F64 = np.bincount(lb, weights=leaf_mass, minlength=n).astype(np.float64)
         lm_first: F64 = np.stack([np.bincount(lb, weights=leaf_mass * rel_leaf[:, k], minlength=n)
                                   for k in range(3)], 1).astype(np.float64)
@@ -862,20 +879,25 @@ def yaw_matrix(yaw: float) -> F64:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: str = "forest") -> TreeModel:
+def forest(models: Iterable[TreeModel], offsets: F64, yaw: F64 | None = None, name: str = "forest") -> TreeModel:
     """Several models as one, tree after tree (the forest layout): model ``k``
     turned by ``yaw[k]`` radians about +Y (default 0) and then shifted by
     ``offsets[k]`` (k, 3) m. Rigid placement leaves every derived quantity
     (stiffness, effective mass, local leaf and plane data) as it was, so the
-    arrays are concatenated, not rebuilt: fast for thousands of trees."""
-    if not models:
-        raise ParameterError("forest: no trees (expected at least one model)")
+    arrays are concatenated, not rebuilt: fast for thousands of trees.
+    ``models`` may be a list or any iterable of one model per row of
+    ``offsets`` (a generator that grows them: each model is dropped once its
+    arrays are taken, and the forest's arrays are joined one at a time, so
+    the peak is the forest and its largest array, not the forest twice)."""
     offsets = np.asarray(offsets, np.float64)
-    if offsets.shape != (len(models), 3):
-        raise ParameterError(f"forest offsets: expected shape ({len(models)}, 3), got {offsets.shape}")
-    yaws = np.zeros(len(models)) if yaw is None else np.asarray(yaw, np.float64)
-    if yaws.shape != (len(models),):
-        raise ParameterError(f"forest yaw: expected shape ({len(models)},), got {yaws.shape}")
+    n = len(models) if isinstance(models, Sized) else (offsets.shape[0] if offsets.ndim == 2 else -1)
+    if n == 0:
+        raise ParameterError("forest: no trees (expected at least one model)")
+    if offsets.shape != (n, 3):
+        raise ParameterError(f"forest offsets: expected shape ({n}, 3), got {offsets.shape}")
+    yaws = np.zeros(n) if yaw is None else np.asarray(yaw, np.float64)
+    if yaws.shape != (n,):
+        raise ParameterError(f"forest yaw: expected shape ({n},), got {yaws.shape}")
     _check_finite_positive("forest offsets", offsets, positive=False)
     _check_finite_positive("forest yaw", yaws, positive=False)
     cols: dict[str, list] = {k: [] for k in (
@@ -887,7 +909,16 @@ def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: 
     names: list[str] = []
     keys: list[str] = []
     b0 = t0 = 0
+    lumps: list[tuple[Lump | None, int]] = []  # each model's lump (reduced skeletons) and branch count
+    factors: list[tuple[F64 | None, int]] = []  # and its stiffness factor
+    materials = None
+    count = 0
     for m, off, a in zip(models, offsets, yaws):
+        count += 1
+        if materials is None:
+            materials = m.materials
+        lumps.append((m.lump, m.n_branch))
+        factors.append((m.branch_stiffness_factor, m.n_branch))
         q = yaw_matrix(a)
         root = m.branch_parent < 0
         rel = m.branch_rel_rot.copy()
@@ -915,19 +946,24 @@ def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: 
         keys.extend(m.tree_key)
         b0 += m.n_branch
         t0 += m.n_tree
-    arrays = {k: np.concatenate(v) for k, v in cols.items()}
+    if count != n:
+        raise ParameterError(f"forest: {count} models for {n} offsets (expected one model per row)")
+    del m  # the last model: only the pieces taken from it are kept
+    assert materials is not None
+    arrays = {}
+    for k in list(cols):  # one array at a time, each one's pieces let go as soon as it is joined
+        arrays[k] = np.concatenate(cols.pop(k))
     lump = None
-    if any(m.lump is not None for m in models):  # reduced skeletons (treesway.trees.lod): their lumps, turned
+    if any(lk is not None for lk, _ in lumps):  # reduced skeletons (treesway.trees.lod): their lumps, turned
         parts = []
-        for m, a in zip(models, yaws):
+        for (lk, nb), a in zip(lumps, yaws):
             q = yaw_matrix(a)
-            lk = m.lump or Lump(np.zeros(m.n_branch), np.zeros((m.n_branch, 3)), np.zeros((m.n_branch, 3, 3)),
-                                np.zeros(m.n_branch))
+            lk = lk or Lump(np.zeros(nb), np.zeros((nb, 3)), np.zeros((nb, 3, 3)), np.zeros(nb))
             parts.append((lk.mass, lk.first @ q.T, q @ lk.second @ q.T, lk.wood_area))
         lump = Lump(*(np.concatenate(c) for c in zip(*parts)))
     factor = None
-    if any(m.branch_stiffness_factor is not None for m in models):
-        factor = np.concatenate([m.stiffness_factor for m in models])
+    if any(fa is not None for fa, _ in factors):
+        factor = np.concatenate([fa if fa is not None else np.ones(nb) for fa, nb in factors])
     for k in ("branch_parent", "branch_depth", "branch_n_children", "plane_branch", "leaf_branch", "branch_tree"):
         arrays[k] = arrays[k].astype(np.int32)
     depth = arrays["branch_depth"]
@@ -937,5 +973,5 @@ def forest(models: list[TreeModel], offsets: F64, yaw: F64 | None = None, name: 
         **arrays, level_start=level_start, level_order=level_order,
         tree_branch_start=np.array(starts["branch"], np.int32), tree_leaf_start=np.array(starts["leaf"], np.int32),
         tree_plane_start=np.array(starts["plane"], np.int32), tree_name=tuple(names), tree_key=tuple(keys),
-        materials=models[0].materials, name=name, lump=lump, branch_stiffness_factor=factor,
+        materials=materials, name=name, lump=lump, branch_stiffness_factor=factor,
     )

@@ -378,3 +378,18 @@ def test_a_model_and_its_reduction_print_as_a_line_not_their_arrays(broadleaf):
                        (scene.lod, ("Reduced", "2 twig generations", f"of {broadleaf.n_branch} branches"))):
         text = repr(obj)
         assert len(text) < 200 and "\n" not in text and all(w in text for w in words), text
+
+
+def test_the_leaves_move_to_their_kept_branches_a_chunk_at_a_time_with_the_same_bits(broadleaf, monkeypatch):
+    """reduce() moves a forest's leaves onto the branches they ride on a
+    chunk at a time (bounded temporaries): the same arrays as all at once."""
+    from treesway.trees import lod as lod_mod
+
+    whole = reduce(broadleaf, 3)
+    monkeypatch.setattr(lod_mod, "LEAF_CHUNK", 1000)  # broadleaf: 32,000 leaves, 32 chunks
+    assert broadleaf.n_leaf > 5 * 1000
+    chunked = reduce(broadleaf, 3)
+    for name in ("leaf_offset", "leaf_rot", "leaf_branch", "branch_leaf_mass", "branch_eff_mass"):
+        np.testing.assert_array_equal(getattr(chunked.model, name), getattr(whole.model, name), err_msg=name)
+    moved = whole.model.leaf_branch != broadleaf.leaf_branch[: whole.model.n_leaf]
+    assert moved.any()  # leaves did move to other branches: the check can fail

@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 import os
 import tomllib
+from collections import Counter
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -589,18 +590,28 @@ def build_forest(spec: SceneSpec, progress: bool = False) -> TreeModel:
     from treesway.progress import bar
 
     trees = all_trees(spec)
-    cache: dict[tuple, TreeModel] = {}
-    models = []
-    for t in bar(trees, desc="growing trees", unit="tree", enabled=progress and len(trees) >= 2):
-        key = (t.preset, str(t.file), t.tree_seed, round(t.scale, 9), t.params)
-        if key not in cache:
-            cache[key] = tree_model(t)
-        models.append(cache[key])
-    if len(models) == 1 and trees[0].position == (0.0, 0.0, 0.0) and trees[0].yaw_deg == 0.0:
-        return models[0]
+    if len(trees) == 1 and trees[0].position == (0.0, 0.0, 0.0) and trees[0].yaw_deg == 0.0:
+        return tree_model(trees[0])
+
+    def key(t: TreeSpec) -> tuple:
+        return (t.preset, str(t.file), t.tree_seed, round(t.scale, 9), t.params)
+
+    left = Counter(key(t) for t in trees)  # the trees still to place of each individual
+
+    def grown():
+        # each individual grown once and let go after its last tree: with forest() taking the
+        # models one at a time, the growth's peak is the forest and its largest array
+        cache: dict[tuple, TreeModel] = {}
+        for t in bar(trees, desc="growing trees", unit="tree", enabled=progress and len(trees) >= 2):
+            k = key(t)
+            if k not in cache:
+                cache[k] = tree_model(t)
+            left[k] -= 1
+            yield cache[k] if left[k] else cache.pop(k)
+
     offsets = np.array([t.position for t in trees], np.float64)
     yaw = np.radians([t.yaw_deg for t in trees])
-    return forest(models, offsets, yaw=yaw, name=spec.name)
+    return forest(grown(), offsets, yaw=yaw, name=spec.name)
 
 
 def forest_spec(count: int, preset: str, spacing: float | None = None, seed: int = 0) -> SceneSpec:

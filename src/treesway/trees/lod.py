@@ -134,11 +134,7 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
     frame, base = model.branch_frame, model.branch_base
     # leaves and planes: same place and orientation in the world, on the branch they ride on
     lb = model.leaf_branch.astype(np.int64)
-    lo = ride[lb]
-    to_owner = np.einsum("nji,njk->nik", frame[lo], frame[lb])  # owner's frame from the leaf branch's
-    leaf_world = np.einsum("nij,nj->ni", frame[lb], model.leaf_offset) + base[lb]
-    leaf_offset = np.einsum("nji,nj->ni", frame[lo], leaf_world - base[lo])
-    leaf_rot = np.einsum("nij,njk->nik", to_owner, model.leaf_rot)
+    leaf_offset, leaf_rot = _leaves_on_owners(model, ride, lb)
     pb = model.plane_branch.astype(np.int64)
     po = ride[pb]
     plane_normal = np.einsum("nji,nj->ni", frame[po], np.einsum("nij,nj->ni", frame[pb], model.plane_normal))
@@ -182,6 +178,30 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
                                      minlength=keep.size).astype(np.float64))
     marked = np.ones(model.n_tree, np.bool_) if trees is None else trees.copy()
     return Reduced(model=red, full=model, keep=keep, owner=owner, levels=levels, trees=marked)
+
+
+LEAF_CHUNK = 1 << 18
+"""Leaves :func:`reduce` moves onto their new branches at a time: its
+temporaries (three 3 x 3 frames a leaf) stay a few tens of MB however many
+leaves a forest has (23 M in a thousand mixed trees: 5 GB at once)."""
+
+
+def _leaves_on_owners(model: TreeModel, ride: I64, lb: I64) -> tuple[F64, F64]:
+    """Each leaf's offset and rotation in the frame of the kept branch it
+    rides on (same place and orientation in the world), ``LEAF_CHUNK`` leaves
+    at a time (row by row the same arithmetic: the same bits as all at once)."""
+    frame, base = model.branch_frame, model.branch_base
+    n = lb.shape[0]
+    leaf_offset = np.empty((n, 3))
+    leaf_rot = np.empty((n, 3, 3))
+    for a in range(0, n, LEAF_CHUNK):
+        b = min(a + LEAF_CHUNK, n)
+        own_b, lo = lb[a:b], ride[lb[a:b]]
+        to_owner = np.einsum("nji,njk->nik", frame[lo], frame[own_b])  # owner's frame from the leaf branch's
+        leaf_world = np.einsum("nij,nj->ni", frame[own_b], model.leaf_offset[a:b]) + base[own_b]
+        leaf_offset[a:b] = np.einsum("nji,nj->ni", frame[lo], leaf_world - base[lo])
+        leaf_rot[a:b] = np.einsum("nij,njk->nik", to_owner, model.leaf_rot[a:b])
+    return leaf_offset, leaf_rot
 
 
 def _three_planes(branch: I64, area: F64, normal: F64, n: int) -> tuple[I64, F64, F64]:

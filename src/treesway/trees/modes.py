@@ -51,6 +51,11 @@ def _skew(v: F64) -> F64:
                      np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
 
 
+LEAF_CHUNK = 1 << 18
+"""Leaves :func:`body_moments` takes at a time: its temporaries (about 200
+bytes a leaf) stay tens of MB for a forest's 23 M leaves."""
+
+
 def body_moments(model: TreeModel) -> tuple[F64, F64, F64]:
     """Mass (n,) kg, first moment (n, 3) kg m and second moment (n, 3, 3)
     kg m^2 (``sum m d d^T``) of each branch's own body about its base, rest
@@ -72,10 +77,12 @@ def body_moments(model: TreeModel) -> tuple[F64, F64, F64]:
             area = np.bincount(lb, weights=model.leaf_area, minlength=model.n_branch)
             per_area = np.divide(model.branch_leaf_mass, area, out=np.zeros_like(area), where=area > 0)
             lm = per_area[lb] * model.leaf_area
-        d = np.einsum("nij,nj->ni", model.branch_frame[lb], model.leaf_offset)
         np.add.at(mass, lb, lm)
-        np.add.at(first, lb, lm[:, None] * d)
-        np.add.at(second, lb, lm[:, None, None] * (d[:, :, None] * d[:, None, :]))
+        for c0 in range(0, lb.shape[0], LEAF_CHUNK):  # a chunk at a time, in order: the same sums
+            b_, m_ = lb[c0:c0 + LEAF_CHUNK], lm[c0:c0 + LEAF_CHUNK]
+            d = np.einsum("nij,nj->ni", model.branch_frame[b_], model.leaf_offset[c0:c0 + LEAF_CHUNK])
+            np.add.at(first, b_, m_[:, None] * d)
+            np.add.at(second, b_, m_[:, None, None] * (d[:, :, None] * d[:, None, :]))
     if model.lump is not None:  # a reduced skeleton: the pruned twigs' wood it carries
         mass += model.lump.mass
         first += model.lump.first
