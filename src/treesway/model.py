@@ -731,9 +731,9 @@ def build_model(
         # e = b_i - b_a and x the leaf offsets from b_i,
         # sum m |x + e|^2 = Q + 2 e . S + M |e|^2.
         rel_leaf = np.empty((nl, 3))  # world offset from the branch base (a chunk at a time: no (nl, 3, 3) gather)
-        for a in range(0, nl, ROTATION_CHUNK):
-            rel_leaf[a:a + ROTATION_CHUNK] = np.einsum("nij,nj->ni", frames[lb[a:a + ROTATION_CHUNK]],
-                                                       leaf_offset[a:a + ROTATION_CHUNK])
+        for c0 in range(0, nl, ROTATION_CHUNK):
+            c1 = c0 + ROTATION_CHUNK
+            rel_leaf[c0:c1] = np.einsum("nij,nj->ni", frames[lb[c0:c1]], leaf_offset[c0:c1])
         lm_sum: F64 = np.bincount(lb, weights=leaf_mass, minlength=n).astype(np.float64)
         lm_first: F64 = np.stack([np.bincount(lb, weights=leaf_mass * rel_leaf[:, k], minlength=n)
                                   for k in range(3)], 1).astype(np.float64)
