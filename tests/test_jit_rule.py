@@ -156,8 +156,8 @@ def test_the_atmospheric_lookups_give_the_same_bits():
     for t in (0.0, 1.7, 123.4, 5000.0):
         a = np.empty_like(pts)
         b = np.empty_like(pts)
-        wind.sample_atmos_many(field.box, field.offsets, field.gust_table, field.atm, t, pts, a)
-        kernels.sample_atmos_many(field.box, field.offsets, field.gust_table, field.atm, t, pts, b)
+        wind.sample_atmos_many(field.box_lookup, field.offsets, field.gust_table, field.atm, t, pts, a)
+        kernels.sample_atmos_many(field.box_lookup, field.offsets, field.gust_table, field.atm, t, pts, b)
         assert np.array_equal(a, b)
         assert np.array_equal(field.sample(pts, t), a)
 

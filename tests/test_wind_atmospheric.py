@@ -305,3 +305,15 @@ def test_a_tree_sways_in_the_atmospheric_wind():
     # and it is not the paper's wind
     paper = Scene.from_preset("paper", wind=replace(wp, model="paper"))
     assert np.abs(paper.wind.sample(st.tip, st.time) - w).max() > 0.5
+
+
+def test_the_lookup_reads_the_box_interleaved_and_box_is_a_view_of_it():
+    """The kernels read ``box_lookup`` (n1, n2, n3, 3), a cell's components
+    side by side (a third of the cache lines a lookup touched); ``box`` is
+    the (3, n1, n2, n3) view of it, both read-only."""
+    f = WindField(WindParams(model="atmospheric", canopy_height_m=8.0, box_cells=(64, 16, 8), seed=3))
+    assert f.box_lookup.shape == (64, 16, 8, 3) and f.box_lookup.flags.c_contiguous
+    assert f.box.shape == (3, 64, 16, 8) and np.shares_memory(f.box, f.box_lookup)
+    np.testing.assert_array_equal(f.box[1, 5, 7, 2], f.box_lookup[5, 7, 2, 1])
+    assert not f.box.flags.writeable and not f.box_lookup.flags.writeable
+    assert f.box.std(axis=(1, 2, 3)).min() > 0  # a real box: the check can fail

@@ -117,18 +117,19 @@ def sample_wind_many(tex, mean, shift, texel: float, t: float,
 
 @njit(**INLINE)
 def _trilinear3(box, u: float, v: float, w: float) -> tuple[float, float, float]:
-    """Periodic trilinear lookup of the three components of ``box`` (3, nu, nv,
-    nw), every size a power of two (the indices wrap with a mask), at
-    ``(u, v, w)`` in cells."""
+    """Periodic trilinear lookup of the three components of ``box`` (nu, nv,
+    nw, 3: a cell's three components side by side, so that a lookup reads 4
+    cache lines, not 12), every size a power of two (the indices wrap with a
+    mask), at ``(u, v, w)`` in cells."""
     fu = math.floor(u)
     fv = math.floor(v)
     fw = math.floor(w)
     au = u - fu
     av = v - fv
     aw = w - fw
-    mu = box.shape[1] - 1
-    mv = box.shape[2] - 1
-    mw = box.shape[3] - 1
+    mu = box.shape[0] - 1
+    mv = box.shape[1] - 1
+    mw = box.shape[2] - 1
     i0 = int(fu) & mu
     j0 = int(fv) & mv
     k0 = int(fw) & mw
@@ -139,11 +140,10 @@ def _trilinear3(box, u: float, v: float, w: float) -> tuple[float, float, float]
     r1 = 0.0
     r2 = 0.0
     for c in range(3):
-        b = box[c]
-        x00 = b[i0, j0, k0] + (b[i0, j0, k1] - b[i0, j0, k0]) * aw
-        x01 = b[i0, j1, k0] + (b[i0, j1, k1] - b[i0, j1, k0]) * aw
-        x10 = b[i1, j0, k0] + (b[i1, j0, k1] - b[i1, j0, k0]) * aw
-        x11 = b[i1, j1, k0] + (b[i1, j1, k1] - b[i1, j1, k0]) * aw
+        x00 = box[i0, j0, k0, c] + (box[i0, j0, k1, c] - box[i0, j0, k0, c]) * aw
+        x01 = box[i0, j1, k0, c] + (box[i0, j1, k1, c] - box[i0, j1, k0, c]) * aw
+        x10 = box[i1, j0, k0, c] + (box[i1, j0, k1, c] - box[i1, j0, k0, c]) * aw
+        x11 = box[i1, j1, k0, c] + (box[i1, j1, k1, c] - box[i1, j1, k0, c]) * aw
         x0 = x00 + (x01 - x00) * av
         x1 = x10 + (x11 - x10) * av
         r = x0 + (x1 - x0) * au
@@ -872,7 +872,12 @@ class WindField:
     Attributes:
         box: (3, n1, n2, n3) float32 Mann box in m/s (along the wind, across
             it, up; sigma_u, sigma_v, sigma_w at and above the canopy top);
-            the paper model's is (3, 1, 1, 1) zeros.
+            the paper model's is (3, 1, 1, 1) zeros. A read-only view of
+            ``box_lookup``.
+        box_lookup: the same box as (n1, n2, n3, 3), C-contiguous: a cell's
+            three components side by side, the layout the lookups read (a
+            forest's points, spread over the box, miss the cache a third as
+            often: 97 -> 67 ns a point).
         offsets: (4096, 3) float64 random offsets into the box, cells, one per
             cross-fade segment.
         gust_table: (2, n) float64 the gust series (zeros when none).
@@ -886,8 +891,13 @@ class WindField:
     cores). A sample costs two trilinear lookups (48 reads) and one log or exp.
     """
 
-    __slots__ = ("params", "textures", "mean", "shift", "texel", "_gust", "_frozen", "model", "box", "offsets",
+    __slots__ = ("params", "textures", "mean", "shift", "texel", "_gust", "_frozen", "model", "box_lookup", "offsets",
                  "gust_table", "atm", "canopy_height", "speed_at_canopy", "convection_speed", "cell", "evolve_s")
+
+    @property
+    def box(self) -> NDArray[np.float32]:
+        """(3, n1, n2, n3) the Mann box, m/s: a read-only view of ``box_lookup``."""
+        return np.moveaxis(self.box_lookup, 3, 0)
 
     def __setattr__(self, name: str, value) -> None:
         if getattr(self, "_frozen", False):
@@ -915,7 +925,7 @@ class WindField:
         self._gust = noise_1d(4096, 2.0, rng, count=2) if (p.gust > 0 or p.gust_direction_deg > 0) else None
         self.model = 1 if p.model == "atmospheric" else 0
         self._build_atmospheric(rng)
-        for a in (self.textures, self.mean, self.shift, self.box, self.offsets, self.gust_table, self.atm) + (
+        for a in (self.textures, self.mean, self.shift, self.box_lookup, self.offsets, self.gust_table, self.atm) + (
                 () if self._gust is None else (self._gust,)):
             a.setflags(write=False)
         self._frozen = True
@@ -936,7 +946,7 @@ class WindField:
         self.evolve_s = float(p.evolve_s if p.evolve_s is not None else 0.5 * period)
         atm = np.zeros(ATM_SIZE)
         if self.model == 0:
-            self.box = np.zeros((3, 1, 1, 1), np.float32)
+            self.box_lookup: NDArray[np.float32] = np.zeros((1, 1, 1, 3), np.float32)
             self.offsets = np.zeros((1, 3))
             self.gust_table = np.zeros((2, 2))
             self.atm = atm
@@ -947,7 +957,10 @@ class WindField:
         # the box's own generators, after the paper fields' draws (which they do not change)
         unit = cached_mann_box(tuple(int(c) for c in p.box_cells), self.cell, float(length), float(p.shear_gamma),
                                int(p.seed))
-        self.box = unit * (np.asarray(SIGMA_RATIOS, np.float32)[:, None, None, None] * np.float32(sigma_u))
+        sigmas = np.asarray(SIGMA_RATIOS, np.float32) * np.float32(sigma_u)
+        lookup: NDArray[np.float32] = np.empty(unit.shape[1:] + (3,), np.float32)  # the same products, interleaved
+        np.multiply(np.moveaxis(unit, 0, 3), sigmas, out=lookup)
+        self.box_lookup = lookup
         orng = seeds.rng(p.seed, "wind-box-offsets")
         self.offsets = orng.uniform(0.0, 1.0, (N_OFFSETS, 3)) * np.asarray(p.box_cells, np.float64)
         self.gust_table = np.ascontiguousarray(self._gust) if self._gust is not None else np.zeros((2, 2))
@@ -1006,7 +1019,7 @@ class WindField:
         pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
         out = np.empty_like(pts)
         if self.model == 1:
-            sample_atmos_many(self.box, self.offsets, self.gust_table, self.atm, float(t), pts, out)
+            sample_atmos_many(self.box_lookup, self.offsets, self.gust_table, self.atm, float(t), pts, out)
             return out
         sample_wind_many(self.textures, np.array(self.mean_at(t)), self.shift, self.texel, float(t), pts, out)
         return out

@@ -213,7 +213,7 @@ def _sample_series(wf: WindField, pts: F64, n: int, dt: float) -> NDArray[np.flo
     buf = np.empty_like(pts)
     if wf.model == 1:
         for i in range(n):
-            sample_atmos_many(wf.box, wf.offsets, wf.gust_table, wf.atm, i * dt, pts, buf)
+            sample_atmos_many(wf.box_lookup, wf.offsets, wf.gust_table, wf.atm, i * dt, pts, buf)
             out[i] = buf
     else:
         for i in range(n):

@@ -122,7 +122,7 @@ class Wind(NamedTuple):
     mean0: np.ndarray  # (3,) directional wind W1 at the start of the frame, m/s
     mean1: np.ndarray  # (3,) W1 at the end of the frame, m/s
     model: int = 0  # 0: the paper's (the fields above), 1: atmospheric (the fields below)
-    box: np.ndarray = np.zeros((3, 1, 1, 1), np.float32)  # (3, n1, n2, n3) Mann box, m/s (along, across, up)
+    box: np.ndarray = np.zeros((1, 1, 1, 3), np.float32)  # (n1, n2, n3, 3) Mann box, m/s (along, across, up)
     offsets: np.ndarray = np.zeros((1, 3))  # (K, 3) cross-fade offsets into the box, cells
     gust: np.ndarray = np.zeros((2, 2))  # (2, n) gust series (speed, direction)
     atm: np.ndarray = np.zeros(24)  # the atmospheric lookup's scalars (treesway.wind.WindField.atm)
@@ -255,18 +255,19 @@ def sample_wind_many(tex, mean, shift, texel: float, t: float,
 
 @njit(**INLINE)
 def _trilinear3(box, u: float, v: float, w: float) -> tuple[float, float, float]:
-    """Periodic trilinear lookup of the three components of ``box`` (3, nu, nv,
-    nw), every size a power of two (the indices wrap with a mask), at
-    ``(u, v, w)`` in cells."""
+    """Periodic trilinear lookup of the three components of ``box`` (nu, nv,
+    nw, 3: a cell's three components side by side, so that a lookup reads 4
+    cache lines, not 12), every size a power of two (the indices wrap with a
+    mask), at ``(u, v, w)`` in cells."""
     fu = math.floor(u)
     fv = math.floor(v)
     fw = math.floor(w)
     au = u - fu
     av = v - fv
     aw = w - fw
-    mu = box.shape[1] - 1
-    mv = box.shape[2] - 1
-    mw = box.shape[3] - 1
+    mu = box.shape[0] - 1
+    mv = box.shape[1] - 1
+    mw = box.shape[2] - 1
     i0 = int(fu) & mu
     j0 = int(fv) & mv
     k0 = int(fw) & mw
@@ -277,11 +278,10 @@ def _trilinear3(box, u: float, v: float, w: float) -> tuple[float, float, float]
     r1 = 0.0
     r2 = 0.0
     for c in range(3):
-        b = box[c]
-        x00 = b[i0, j0, k0] + (b[i0, j0, k1] - b[i0, j0, k0]) * aw
-        x01 = b[i0, j1, k0] + (b[i0, j1, k1] - b[i0, j1, k0]) * aw
-        x10 = b[i1, j0, k0] + (b[i1, j0, k1] - b[i1, j0, k0]) * aw
-        x11 = b[i1, j1, k0] + (b[i1, j1, k1] - b[i1, j1, k0]) * aw
+        x00 = box[i0, j0, k0, c] + (box[i0, j0, k1, c] - box[i0, j0, k0, c]) * aw
+        x01 = box[i0, j1, k0, c] + (box[i0, j1, k1, c] - box[i0, j1, k0, c]) * aw
+        x10 = box[i1, j0, k0, c] + (box[i1, j0, k1, c] - box[i1, j0, k0, c]) * aw
+        x11 = box[i1, j1, k0, c] + (box[i1, j1, k1, c] - box[i1, j1, k0, c]) * aw
         x0 = x00 + (x01 - x00) * av
         x1 = x10 + (x11 - x10) * av
         r = x0 + (x1 - x0) * au

@@ -183,5 +183,5 @@ def wind_frame(field: WindField, t0: float, t1: float) -> kernels.Wind:
     compile the kernels once more for the other type (inside a timed run)."""
     return kernels.Wind(tex=field.textures, shift=field.shift, texel=float(field.texel),
                         mean0=np.array(field.mean_at(t0), np.float64),
-                        mean1=np.array(field.mean_at(t1), np.float64), model=int(field.model), box=field.box,
+                        mean1=np.array(field.mean_at(t1), np.float64), model=int(field.model), box=field.box_lookup,
                         offsets=field.offsets, gust=field.gust_table, atm=field.atm)

@@ -40,7 +40,8 @@ class SpringMethod:
         w, pk = self.wind, self.packed
         st = rest_state(self.model)
         calm = kernels.Wind(tex=np.zeros_like(w.textures), shift=w.shift, texel=float(w.texel),
-                            mean0=w.mean, mean1=w.mean, box=w.box, offsets=w.offsets, gust=w.gust_table, atm=w.atm)
+                            mean0=w.mean, mean1=w.mean, box=w.box_lookup, offsets=w.offsets, gust=w.gust_table,
+                            atm=w.atm)
         carried = np.zeros((self.model.n_branch, 3))
         kernels.spring_frame(pk.branches, pk.planes, pk.params, calm, 0.0, np.zeros_like(carried), carried,
                              st.arrays())
