@@ -138,6 +138,10 @@ def test_a_reduced_scene_poses_the_full_tree_when_read_and_gives_tips_without_po
     assert not unread._stale and unread.state.time == read.state.time
     buf = np.full((term.size, 3), np.nan)
     assert unread.tips(term, buf) is buf
+    rows = term[::-1].copy()  # other rows of the same length, then the same array changed in place
+    np.testing.assert_allclose(unread.tips(rows), unread.state.tip[rows], rtol=0, atol=1e-12)
+    rows[:10] = np.arange(10)
+    np.testing.assert_allclose(unread.tips(rows), unread.state.tip[rows], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(buf, unread.tips(term))
     # in full, tips are the state's own
     whole = Scene(broadleaf, wind=named_wind("gale"))

@@ -91,7 +91,7 @@ class Expander:
         self.index[reduced.keep] = np.arange(reduced.keep.shape[0])
         self.owner = np.ascontiguousarray(reduced.owner, np.int64)
         self._branches = pack_branches(full)
-        self._ride_key: tuple | None = None  # the rows of the last tips() and their offsets
+        self._ride_rows: NDArray | None = None  # the rows of the last tips() (a copy) and their offsets
         self._ride: tuple = ()
 
     def reduce_state(self, full: State) -> State:
@@ -145,11 +145,12 @@ class Expander:
         :meth:`expand` poses, to rounding, without posing the other branches.
         ``out``: a (k, 3) float64 array to write them into (a forest's frame:
         a fresh 30 MB array a frame costs its page faults)."""
-        rows = np.asarray(rows, np.int64)
-        key = (rows.shape[0], hash(rows.tobytes()))
-        if self._ride_key != key:
-            self._ride = self._ride_offsets(rows)
-            self._ride_key = key
+        rows = np.asarray(rows)
+        seen = self._ride_rows
+        if seen is None or seen.dtype != rows.dtype or seen.shape != rows.shape or not np.array_equal(seen, rows):
+            # (a compare, 0.4 ms for a forest's 1.2 M rows: hashing them took 2.7 ms a frame)
+            self._ride = self._ride_offsets(rows.astype(np.int64))
+            self._ride_rows = rows.copy()
         own, kept, c = self._ride
         if out is None:
             out = np.empty((rows.shape[0], 3))

@@ -487,7 +487,7 @@ class Scene:
         :attr:`model`) are now, m: ``state.tip[rows]``. With ``motion_lod`` a
         pruned twig's tip comes from the kept branch it rides on (its rest
         offset in that branch's frame, turned and moved with it: what
-        :attr:`state` would pose, to rounding, about 1e-15 m), without posing
+        :attr:`state` would pose, to rounding, about 1e-14 m), without posing
         the whole full state -- what ``simulate`` reads every frame. While a
         just-reduced tree's twigs still fade to rest, the full state's.
         ``out``: a C-contiguous (k, 3) float64 array to write them into
