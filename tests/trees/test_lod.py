@@ -148,6 +148,15 @@ def test_a_reduced_scene_poses_the_full_tree_when_read_and_gives_tips_without_po
     whole.advance(1 / 30)
     np.testing.assert_array_equal(whole.tips(term), whole.state.tip[term])
     np.testing.assert_array_equal(whole.tips(term, buf), whole.state.tip[term])
+    mask = np.zeros(broadleaf.n_branch, np.bool_)
+    mask[term] = True  # a mask: the same rows
+    np.testing.assert_allclose(unread.tips(mask), unread.tips(term), rtol=0, atol=0)
+    for bad, says in ((np.array([0.5, 1.0]), "rows: expected a 1-D array of branch indices"),
+                      (np.array([0, broadleaf.n_branch]), "rows: indices must lie in"),
+                      (np.ones(3, np.bool_), "rows: expected a 1-D array of branch indices")):
+        for sc in (unread, whole):
+            with pytest.raises(ParameterError, match=says):
+                sc.tips(bad)
     shape = rf"\({term.size}, 3\)"
     with pytest.raises(ParameterError, match=rf"out: expected a C-contiguous float64 array of shape {shape}"):
         whole.tips(term, np.zeros((term.size, 3), np.float32))

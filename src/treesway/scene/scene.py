@@ -490,8 +490,19 @@ class Scene:
         :attr:`state` would pose, to rounding, about 1e-14 m), without posing
         the whole full state -- what ``simulate`` reads every frame. While a
         just-reduced tree's twigs still fade to rest, the full state's.
-        ``out``: a C-contiguous (k, 3) float64 array to write them into
-        (returned), instead of a new one."""
+        ``rows``: branch indices (1-D integers, numpy's negative indices
+        included) or an (n_branch,) bool mask. ``out``: a C-contiguous (k, 3)
+        float64 array to write them into (returned), instead of a new one."""
+        rows = np.asarray(rows)
+        n = self.model.n_branch
+        if rows.dtype == np.bool_ and rows.shape == (n,):
+            rows = np.flatnonzero(rows)
+        elif rows.ndim != 1 or not np.issubdtype(rows.dtype, np.integer):
+            raise ParameterError(f"rows: expected a 1-D array of branch indices or an ({n},) bool mask, got "
+                                 f"{rows.dtype} of shape {rows.shape}")
+        elif rows.size and (int(rows.min()) < -n or int(rows.max()) >= n):
+            raise ParameterError(f"rows: indices must lie in -{n}..{n - 1} (the model's branches), got "
+                                 f"{int(rows.min())}..{int(rows.max())}")
         if out is not None and not (isinstance(out, np.ndarray) and out.dtype == np.float64
                                     and out.shape == (len(rows), 3) and out.flags.c_contiguous):
             raise ParameterError(f"out: expected a C-contiguous float64 array of shape ({len(rows)}, 3), got "
