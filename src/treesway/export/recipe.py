@@ -33,21 +33,6 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 
-def _tree_key(t) -> tuple:
-    """The trees :func:`treesway.scene.file.build_forest` grows once."""
-    return (t.preset, str(t.file), t.tree_seed, round(t.scale, 9), t.params)
-
-
-def _placement(trees) -> tuple[F64, F64]:
-    """The trees' offsets (n, 3) m and yaw (n,) rad, as :func:`~treesway.scene.file.build_forest` makes them."""
-    return np.array([t.position for t in trees], np.float64), np.radians([t.yaw_deg for t in trees])
-
-
-def _is_one_tree(trees) -> bool:
-    """The scene is one tree as grown (``build_forest`` returns its model unplaced)."""
-    return len(trees) == 1 and trees[0].position == (0.0, 0.0, 0.0) and trees[0].yaw_deg == 0.0
-
-
 class NotSummarized(Exception):
     """A scene whose trees a summary cannot stand for (a tree file of several
     trees, a reduced skeleton): it is built whole."""
@@ -122,7 +107,7 @@ def sum_up(groups: list[tuple[list[int], list]], one: bool, dynamics) -> dict[st
     :class:`NotSummarized` for a tree file of several trees or a reduced one."""
     from treesway.dynamics.integrator import tree_max_substep
     from treesway.export.distributed import crown_extent
-    from treesway.scene.file import tree_model
+    from treesway.scene.file import placements, tree_model
     from treesway.scene.scene import tree_tops
 
     n = sum(len(idx) for idx, _ in groups)
@@ -141,7 +126,7 @@ def sum_up(groups: list[tuple[list[int], list]], one: bool, dynamics) -> dict[st
         out["has_factor"] = out["has_factor"] or m.branch_stiffness_factor is not None
         if idx[0] == 0:
             out["materials"] = m.materials
-        offsets, yaw = _placement(specs)
+        offsets, yaw = placements(specs)
         for c, k in enumerate(idx):
             p = m if one else forest([m], offsets[c:c + 1], yaw=yaw[c:c + 1])
             if one:
@@ -178,14 +163,14 @@ def summarize(spec, dynamics, progress: bool = False, client=None) -> tuple[Fore
     workers, four tasks a worker, so that no tree is grown here.
     :class:`NotSummarized` for a tree file of several trees or a reduced one."""
     from treesway.progress import bar
-    from treesway.scene.file import all_trees
+    from treesway.scene.file import all_trees, individual_key, is_one_tree
 
     trees = all_trees(spec)
     n = len(trees)
-    one = _is_one_tree(trees)
+    one = is_one_tree(trees)
     by_key: dict[tuple, list[int]] = {}
     for k, t in enumerate(trees):
-        by_key.setdefault(_tree_key(t), []).append(k)
+        by_key.setdefault(individual_key(t), []).append(k)
     groups = [(idx, [trees[k] for k in idx]) for idx in by_key.values()]
     if client is None:
         chunks = [[g] for g in groups]
@@ -454,19 +439,19 @@ def sub_model(r: TreeRecipe) -> TreeModel:
     whole forest (its name and materials, stiffness factors where it has
     them); ParameterError when a tree grows other than the client's."""
     from treesway.export.distributed import take_trees
-    from treesway.scene.file import tree_model
+    from treesway.scene.file import individual_key, placements, tree_model
 
     cache: dict[tuple, TreeModel] = {}
     models = []
     for t in r.trees:
-        key = _tree_key(t)
+        key = individual_key(t)
         if key not in cache:
             cache[key] = tree_model(t)
         models.append(cache[key])
     if r.one_tree:
         sub = take_trees(models[0], [0])[0]
     else:
-        offsets, yaw = _placement(r.trees)
+        offsets, yaw = placements(r.trees)
         sub = forest(models, offsets, yaw=yaw, name=r.name)
         factor = sub.branch_stiffness_factor
         if r.has_factor and factor is None:

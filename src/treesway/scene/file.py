@@ -43,6 +43,7 @@ import math
 import os
 import tomllib
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -590,28 +591,40 @@ def build_forest(spec: SceneSpec, progress: bool = False) -> TreeModel:
     from treesway.progress import bar
 
     trees = all_trees(spec)
-    if len(trees) == 1 and trees[0].position == (0.0, 0.0, 0.0) and trees[0].yaw_deg == 0.0:
+    if is_one_tree(trees):
         return tree_model(trees[0])
-
-    def key(t: TreeSpec) -> tuple:
-        return (t.preset, str(t.file), t.tree_seed, round(t.scale, 9), t.params)
-
-    left = Counter(key(t) for t in trees)  # the trees still to place of each individual
+    left = Counter(individual_key(t) for t in trees)  # the trees still to place of each individual
 
     def grown():
         # each individual grown once and let go after its last tree: with forest() taking the
         # models one at a time, the growth's peak is the forest and its largest array
         cache: dict[tuple, TreeModel] = {}
         for t in bar(trees, desc="growing trees", unit="tree", enabled=progress and len(trees) >= 2):
-            k = key(t)
+            k = individual_key(t)
             if k not in cache:
                 cache[k] = tree_model(t)
             left[k] -= 1
             yield cache[k] if left[k] else cache.pop(k)
 
-    offsets = np.array([t.position for t in trees], np.float64)
-    yaw = np.radians([t.yaw_deg for t in trees])
+    offsets, yaw = placements(trees)
     return forest(grown(), offsets, yaw=yaw, name=spec.name)
+
+
+def individual_key(t: TreeSpec) -> tuple:
+    """Trees of one key are one individual, which :func:`build_forest` grows
+    once: the same preset or file, tree seed, size and overrides."""
+    return (t.preset, str(t.file), t.tree_seed, round(t.scale, 9), t.params)
+
+
+def placements(trees: Sequence[TreeSpec]) -> tuple[np.ndarray, np.ndarray]:
+    """The trees' offsets (n, 3) m and yaw (n,) rad, as :func:`build_forest` places them."""
+    return np.array([t.position for t in trees], np.float64), np.radians([t.yaw_deg for t in trees])
+
+
+def is_one_tree(trees: Sequence[TreeSpec]) -> bool:
+    """The scene is one tree at the origin, unturned: :func:`build_forest`
+    returns its model as grown (its own name, no forest layout)."""
+    return len(trees) == 1 and trees[0].position == (0.0, 0.0, 0.0) and trees[0].yaw_deg == 0.0
 
 
 def forest_spec(count: int, preset: str, spacing: float | None = None, seed: int = 0) -> SceneSpec:
