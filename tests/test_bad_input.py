@@ -526,7 +526,7 @@ def test_rotations_checked_a_chunk_at_a_time_name_the_entry_of_the_whole_array(m
     temporaries); the entry a message names is still its index in the array."""
     from treesway import model as model_mod
 
-    monkeypatch.setattr(model_mod, "ROTATION_CHUNK", 4)
+    monkeypatch.setattr(model_mod, "ROW_CHUNK", 4)
     rots = np.tile(np.eye(3), (10, 1, 1))
     model_mod._check_rotations("leaf rotation", rots, 10)
     rots[6, 0, 0] = bad

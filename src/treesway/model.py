@@ -415,17 +415,21 @@ def _check_topology(parent: NDArray[np.integer]) -> NDArray[np.int64]:
         depth[ready] = depth[parent[ready]] + 1
 
 
-ROTATION_CHUNK = 1 << 18
-"""Rotations :func:`_check_rotations` checks at a time: its temporaries (about
-150 bytes a rotation) stay a few tens of MB for a forest's 23 M leaves."""
+ROW_CHUNK = 1 << 18
+"""Rows (leaves, rotations) a per-row numpy pass over a forest's leaves takes
+at a time -- the rotation check here, the leaves' inertia of
+:func:`build_model`, :func:`treesway.trees.modes.body_moments`, the
+reduction's leaves (:func:`treesway.trees.lod.reduce`): their (n, 3, 3)
+temporaries, 72 bytes a row each, stay a few tens of MB for a forest's 23 M
+leaves instead of gigabytes; row by row the arithmetic is the same."""
 
 
 def _check_rotations(name: str, rots: F64, n: int) -> None:
     """Each (3, 3) entry must be a proper rotation (orthonormal, det +1)."""
     if rots.shape != (n, 3, 3):
         raise ParameterError(f"{name}: expected shape {(n, 3, 3)}, got {rots.shape}")
-    for a in range(0, n, ROTATION_CHUNK):
-        _check_rotation_rows(name, rots[a:a + ROTATION_CHUNK], a)
+    for a in range(0, n, ROW_CHUNK):
+        _check_rotation_rows(name, rots[a:a + ROW_CHUNK], a)
 
 
 def _check_rotation_rows(name: str, rots: F64, first: int) -> None:
@@ -731,8 +735,8 @@ def build_model(
         # e = b_i - b_a and x the leaf offsets from b_i,
         # sum m |x + e|^2 = Q + 2 e . S + M |e|^2.
         rel_leaf = np.empty((nl, 3))  # world offset from the branch base (a chunk at a time: no (nl, 3, 3) gather)
-        for c0 in range(0, nl, ROTATION_CHUNK):
-            c1 = c0 + ROTATION_CHUNK
+        for c0 in range(0, nl, ROW_CHUNK):
+            c1 = c0 + ROW_CHUNK
             rel_leaf[c0:c1] = np.einsum("nij,nj->ni", frames[lb[c0:c1]], leaf_offset[c0:c1])
         lm_sum: F64 = np.bincount(lb, weights=leaf_mass, minlength=n).astype(np.float64)
         lm_first: F64 = np.stack([np.bincount(lb, weights=leaf_mass * rel_leaf[:, k], minlength=n)

@@ -399,7 +399,7 @@ def test_the_leaves_move_to_their_kept_branches_a_chunk_at_a_time_with_the_same_
     from treesway.trees import lod as lod_mod
 
     whole = reduce(broadleaf, 3)
-    monkeypatch.setattr(lod_mod, "LEAF_CHUNK", 1000)  # broadleaf: 32,000 leaves, 32 chunks
+    monkeypatch.setattr(lod_mod, "ROW_CHUNK", 1000)  # broadleaf: 32,000 leaves, 32 chunks
     assert broadleaf.n_leaf > 5 * 1000
     chunked = reduce(broadleaf, 3)
     for name in ("leaf_offset", "leaf_rot", "leaf_branch", "branch_leaf_mass", "branch_eff_mass"):

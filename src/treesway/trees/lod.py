@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from treesway import validate
-from treesway.model import Lump, TreeModel, build_model, stem_links
+from treesway.model import ROW_CHUNK, Lump, TreeModel, build_model, stem_links
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -180,22 +180,17 @@ def reduce(model: TreeModel, levels: int = 2, trees: NDArray[np.bool_] | None = 
     return Reduced(model=red, full=model, keep=keep, owner=owner, levels=levels, trees=marked)
 
 
-LEAF_CHUNK = 1 << 18
-"""Leaves :func:`reduce` moves onto their new branches at a time: its
-temporaries (three 3 x 3 frames a leaf) stay a few tens of MB however many
-leaves a forest has (23 M in a thousand mixed trees: 5 GB at once)."""
-
-
 def _leaves_on_owners(model: TreeModel, ride: I64, lb: I64) -> tuple[F64, F64]:
     """Each leaf's offset and rotation in the frame of the kept branch it
-    rides on (same place and orientation in the world), ``LEAF_CHUNK`` leaves
-    at a time (row by row the same arithmetic: the same bits as all at once)."""
+    rides on (same place and orientation in the world),
+    :data:`~treesway.model.ROW_CHUNK` leaves at a time (three 3 x 3 frames a
+    leaf: 5 GB at once for a thousand mixed trees)."""
     frame, base = model.branch_frame, model.branch_base
     n = lb.shape[0]
     leaf_offset = np.empty((n, 3))
     leaf_rot = np.empty((n, 3, 3))
-    for a in range(0, n, LEAF_CHUNK):
-        b = min(a + LEAF_CHUNK, n)
+    for a in range(0, n, ROW_CHUNK):
+        b = min(a + ROW_CHUNK, n)
         own_b, lo = lb[a:b], ride[lb[a:b]]
         to_owner = np.einsum("nji,njk->nik", frame[lo], frame[own_b])  # owner's frame from the leaf branch's
         leaf_world = np.einsum("nij,nj->ni", frame[own_b], model.leaf_offset[a:b]) + base[own_b]

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway.model import Lump, TreeModel, stem_links
+from treesway.model import ROW_CHUNK, Lump, TreeModel, stem_links
 from treesway.validate import ParameterError
 
 F64 = NDArray[np.float64]
@@ -49,11 +49,6 @@ def _skew(v: F64) -> F64:
     return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
                      np.stack([v[..., 2], z, -v[..., 0]], -1),
                      np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
-
-
-LEAF_CHUNK = 1 << 18
-"""Leaves :func:`body_moments` takes at a time: its temporaries (about 200
-bytes a leaf) stay tens of MB for a forest's 23 M leaves."""
 
 
 def body_moments(model: TreeModel) -> tuple[F64, F64, F64]:
@@ -78,9 +73,9 @@ def body_moments(model: TreeModel) -> tuple[F64, F64, F64]:
             per_area = np.divide(model.branch_leaf_mass, area, out=np.zeros_like(area), where=area > 0)
             lm = per_area[lb] * model.leaf_area
         np.add.at(mass, lb, lm)
-        for c0 in range(0, lb.shape[0], LEAF_CHUNK):  # a chunk at a time, in order: the same sums
-            b_, m_ = lb[c0:c0 + LEAF_CHUNK], lm[c0:c0 + LEAF_CHUNK]
-            d = np.einsum("nij,nj->ni", model.branch_frame[b_], model.leaf_offset[c0:c0 + LEAF_CHUNK])
+        for c0 in range(0, lb.shape[0], ROW_CHUNK):  # a chunk at a time, in order: the same sums
+            b_, m_ = lb[c0:c0 + ROW_CHUNK], lm[c0:c0 + ROW_CHUNK]
+            d = np.einsum("nij,nj->ni", model.branch_frame[b_], model.leaf_offset[c0:c0 + ROW_CHUNK])
             np.add.at(first, b_, m_[:, None] * d)
             np.add.at(second, b_, m_[:, None, None] * (d[:, :, None] * d[:, None, :]))
     if model.lump is not None:  # a reduced skeleton: the pruned twigs' wood it carries
