@@ -145,13 +145,19 @@ def look_keys(names) -> list[str]:
     return [n.removesuffix("-leafless") if n.removesuffix("-leafless") in SPECIES else "" for n in names]
 
 
+def _look_order(model) -> tuple[dict[str, int], I64]:
+    """The looks of ``model``'s trees, numbered in the order of their first
+    tree, and each tree's number (n_tree,)."""
+    order: dict[str, int] = {}
+    names = getattr(model, "tree_name", None) or (model.name,)
+    of_tree = np.array([order.setdefault(k, len(order)) for k in look_keys(names)], np.int64)
+    return order, of_tree
+
+
 def leaf_scales(model, albedo: F64) -> dict[str, F64]:
     """The brightest leaf albedo (3,) of each look of ``model`` that has
     leaves (``albedo``: its leaves', :func:`leaf_albedo`), by look."""
-    names = getattr(model, "tree_name", None) or (model.name,)
-    keys = look_keys(names)
-    order: dict[str, int] = {}
-    of_tree = np.array([order.setdefault(k, len(order)) for k in keys], np.int64)
+    order, of_tree = _look_order(model)
     leaf_look = of_tree[model.branch_tree[model.leaf_branch]] if model.n_leaf else np.zeros(0, np.int64)
     out = {}
     for key, i in order.items():
@@ -170,9 +176,7 @@ def looks(model, albedo: F64 | None = None, scales: dict[str, F64] | None = None
 
     if scales is None:
         scales = leaf_scales(model, leaf_albedo(model) if albedo is None else albedo)
-    names = getattr(model, "tree_name", None) or (model.name,)
-    order: dict[str, int] = {}
-    of_tree = np.array([order.setdefault(k, len(order)) for k in look_keys(names)], np.int64)
+    order, of_tree = _look_order(model)
     out = []
     for key in order:
         lk = species_look(key) if key else species_look("")

@@ -299,11 +299,8 @@ def texture_files(model, leaves: bool, scales: dict | None = None) -> dict[str, 
     """The PNG files a layer of ``model`` refers to, by name (``scales``:
     each look's brightest leaf albedo, :func:`treesway.export.mesh.leaf_scales`,
     for a forest not held whole)."""
-    if scales is not None:
-        lks, look_of = meshes.looks(model, scales=scales)
-        return _textures(model, lks, look_of, leaves)[0]
-    colors = meshes.leaf_albedo(model) if model.n_leaf else None
-    lks, look_of = meshes.looks(model, colors)
+    colors = meshes.leaf_albedo(model) if scales is None and model.n_leaf else None
+    lks, look_of = meshes.looks(model, colors, scales=scales)
     return _textures(model, lks, look_of, leaves)[0]
 
 
