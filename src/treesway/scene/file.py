@@ -43,7 +43,7 @@ import math
 import os
 import tomllib
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -593,21 +593,25 @@ def build_forest(spec: SceneSpec, progress: bool = False) -> TreeModel:
     trees = all_trees(spec)
     if is_one_tree(trees):
         return tree_model(trees[0])
-    left = Counter(individual_key(t) for t in trees)  # the trees still to place of each individual
-
-    def grown():
-        # each individual grown once and let go after its last tree: with forest() taking the
-        # models one at a time, the growth's peak is the forest and its largest array
-        cache: dict[tuple, TreeModel] = {}
-        for t in bar(trees, desc="growing trees", unit="tree", enabled=progress and len(trees) >= 2):
-            k = individual_key(t)
-            if k not in cache:
-                cache[k] = tree_model(t)
-            left[k] -= 1
-            yield cache[k] if left[k] else cache.pop(k)
-
     offsets, yaw = placements(trees)
-    return forest(grown(), offsets, yaw=yaw, name=spec.name)
+    return forest(grown(trees, bar(trees, desc="growing trees", unit="tree", enabled=progress and len(trees) >= 2)),
+                  offsets, yaw=yaw, name=spec.name)
+
+
+def grown(trees: Sequence[TreeSpec], order: Iterable[TreeSpec] | None = None) -> Iterator[TreeModel]:
+    """The model of each of ``trees`` in turn (in ``order``: the same trees,
+    e.g. behind a progress bar), each individual (:func:`individual_key`)
+    grown once and let go after its last tree: with :func:`forest` taking
+    the models one at a time, growing a forest peaks at the forest and its
+    largest array."""
+    left = Counter(individual_key(t) for t in trees)  # the trees still to place of each individual
+    cache: dict[tuple, TreeModel] = {}
+    for t in trees if order is None else order:
+        k = individual_key(t)
+        if k not in cache:
+            cache[k] = tree_model(t)
+        left[k] -= 1
+        yield cache[k] if left[k] else cache.pop(k)
 
 
 def individual_key(t: TreeSpec) -> tuple:
