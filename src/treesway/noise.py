@@ -105,6 +105,19 @@ ROWS_CHUNK = 65536
 """Entities whose noise rows :meth:`NoiseBank.rows_of` draws at a time."""
 
 
+def replay_rows(draw, n: int, rows: NDArray[np.int64], out: NDArray, chunk: int = ROWS_CHUNK) -> NDArray:
+    """``out`` = the rows ``rows`` (sorted) of ``draw(n)``, made by calling
+    ``draw(k)`` on successive chunks of at most ``chunk`` (a generator's
+    draws taken in pieces: the same values as in one call) and keeping only
+    those rows: the memory of one chunk, the time of all ``n``."""
+    cuts = np.searchsorted(rows, np.arange(0, n + chunk, chunk))
+    for i, c0 in enumerate(range(0, n, chunk)):
+        got = draw(min(chunk, n - c0))
+        a, b = cuts[i], cuts[i + 1]
+        out[a:b] = got[rows[a:b] - c0]
+    return out
+
+
 class NoiseBank:
     """Independent 1/f^beta noise for many entities (leaves, branches) at once.
 
@@ -147,15 +160,10 @@ class NoiseBank:
         bitgen = kind()
         bitgen.state = state
         rng = np.random.Generator(bitgen)
-        index = np.empty((rows.size, n_ch), np.int32)
-        offset = np.empty((rows.size, n_ch))
-        cuts = np.searchsorted(rows, np.arange(0, n_entities + chunk, chunk))
-        for out, draw in ((index, lambda k: rng.integers(0, n_tab, size=(k, n_ch)).astype(np.int32)),
-                          (offset, lambda k: rng.uniform(0.0, length, size=(k, n_ch)))):
-            for i, c0 in enumerate(range(0, n_entities, chunk)):
-                got = draw(min(chunk, n_entities - c0))
-                a, b = cuts[i], cuts[i + 1]
-                out[a:b] = got[rows[a:b] - c0]
+        index = replay_rows(lambda k: rng.integers(0, n_tab, size=(k, n_ch)).astype(np.int32), n_entities, rows,
+                            np.empty((rows.size, n_ch), np.int32), chunk)
+        offset = replay_rows(lambda k: rng.uniform(0.0, length, size=(k, n_ch)), n_entities, rows,
+                             np.empty((rows.size, n_ch)), chunk)
         return index, offset
 
     @property

@@ -439,20 +439,13 @@ def sub_model(r: TreeRecipe) -> TreeModel:
     whole forest (its name and materials, stiffness factors where it has
     them); ParameterError when a tree grows other than the client's."""
     from treesway.export.distributed import take_trees
-    from treesway.scene.file import individual_key, placements, tree_model
+    from treesway.scene.file import grown, placements, tree_model
 
-    cache: dict[tuple, TreeModel] = {}
-    models = []
-    for t in r.trees:
-        key = individual_key(t)
-        if key not in cache:
-            cache[key] = tree_model(t)
-        models.append(cache[key])
     if r.one_tree:
-        sub = take_trees(models[0], [0])[0]
+        sub = take_trees(tree_model(r.trees[0]), [0])[0]
     else:
         offsets, yaw = placements(r.trees)
-        sub = forest(models, offsets, yaw=yaw, name=r.name)
+        sub = forest(grown(r.trees), offsets, yaw=yaw, name=r.name)
         factor = sub.branch_stiffness_factor
         if r.has_factor and factor is None:
             factor = np.ones(sub.n_branch)
@@ -489,17 +482,6 @@ def is_spec_scene(scene: Any) -> bool:
     return isinstance(scene, SpecScene)
 
 
-def _normal_rows(rng: np.random.Generator, mu: float, sd: float, n: int, rows: I64, chunk: int) -> F64:
-    """Rows ``rows`` (sorted) of ``rng.normal(mu, sd, n)``, drawn ``chunk`` at a time."""
-    out = np.empty(rows.size)
-    cuts = np.searchsorted(rows, np.arange(0, n + chunk, chunk))
-    for i, c0 in enumerate(range(0, n, chunk)):
-        got = rng.normal(mu, sd, min(chunk, n - c0))
-        a, b = cuts[i], cuts[i + 1]
-        out[a:b] = got[rows[a:b] - c0]
-    return out
-
-
 def leaf_scales_of(model: TreeModel, r: TreeRecipe) -> dict[str, list[float]]:
     """Runs on a worker: the brightest leaf albedo of each look among the
     recipe's trees (``model``: grown from it), their leaves coloured as in
@@ -507,7 +489,7 @@ def leaf_scales_of(model: TreeModel, r: TreeRecipe) -> dict[str, list[float]]:
     replayed); the client's largest over the tasks is the forest's
     (:func:`treesway.export.mesh.leaf_scales`), which its textures take."""
     from treesway.geometry import TINT_DRAWS, tint_rng
-    from treesway.noise import ROWS_CHUNK
+    from treesway.noise import replay_rows
 
     from .mesh import leaf_albedo, leaf_scales
 
@@ -516,7 +498,8 @@ def leaf_scales_of(model: TreeModel, r: TreeRecipe) -> dict[str, list[float]]:
     rng = tint_rng(0)
     rows = {"leaf": r.leaves(), "branch": r.branches()}
     total = {"leaf": r.n_leaf, "branch": r.n_branch}
-    draws = tuple(_normal_rows(rng, mu, sd, total[per], rows[per], ROWS_CHUNK) for mu, sd, per in TINT_DRAWS)
+    draws = tuple(replay_rows(lambda k, mu=mu, sd=sd: rng.normal(mu, sd, k), total[per], rows[per],
+                              np.empty(rows[per].size)) for mu, sd, per in TINT_DRAWS)
     albedo = leaf_albedo(model, draws=(draws[0], draws[1], draws[2]))
     return {k: [float(x) for x in v] for k, v in leaf_scales(model, albedo).items()}
 
