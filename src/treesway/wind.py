@@ -175,9 +175,9 @@ def atmos_time(offsets, atm, t: float) -> tuple[float, float, int, int]:
 
 
 @njit(**INLINE)
-def sample_atmos_at(box, offsets, gust, atm, t: float, tw, x: float, y: float,
+def sample_atmos_at(box, offsets, gust, atm, t: float, timed, x: float, y: float,
                     z: float) -> tuple[float, float, float]:
-    """:func:`sample_atmos` at one point, the time's part ``tw`` made
+    """:func:`sample_atmos` at one point, the time's part ``timed`` made
     (:func:`atmos_time` of the same ``t``)."""
     dx = atm[0]
     dz = atm[1]
@@ -214,7 +214,7 @@ def sample_atmos_at(box, offsets, gust, atm, t: float, tw, x: float, y: float,
         prof = atm[22] * math.exp(atm[8] * e)
         turb = math.exp(atm[20] * e)
     # turbulence: the box moves with U_c; cross-faded between the offsets of segments k and k + 1
-    wa, wb, k0, k1 = tw
+    wa, wb, k0, k1 = timed
     u = (along - atm[5] * t) * atm[2]
     v = cross * atm[3]
     w = y * atm[4]
@@ -222,9 +222,9 @@ def sample_atmos_at(box, offsets, gust, atm, t: float, tw, x: float, y: float,
     b0, b1, b2 = _trilinear3(box, u + offsets[k1, 0], v + offsets[k1, 1], w + offsets[k1, 2])
     tu = (wa * a0 + wb * b0) * turb
     tv = (wa * a1 + wb * b1) * turb
-    tw_ = (wa * a2 + wb * b2) * turb
+    tw = (wa * a2 + wb * b2) * turb
     m = prof * speed
-    return (m * ca + tu * dx - tv * dz, tw_, m * sa + tu * dz + tv * dx)
+    return (m * ca + tu * dx - tv * dz, tw, m * sa + tu * dz + tv * dx)
 
 
 @njit(**INLINE)
