@@ -162,14 +162,12 @@ class Expander:
         """For :meth:`tips`: each row's kept branch (a reduced index), whether
         it is kept itself, and a pruned tip's rest offset in its kept
         branch's frame, m."""
-        full = self.reduced.full
-        rest = rest_state(full)  # posed at rest (u = 0): every frame, base and tip
-        kernels.kinematics(self._branches, rest.arrays())
+        full = self.reduced.full  # its rest pose: each branch's frame, base and tip
         own = np.ascontiguousarray(self.owner[rows])
         kept = np.ascontiguousarray(self.index[rows] >= 0)
         k = self.reduced.keep[own]  # the kept branches, full indices
-        c = np.einsum("nji,nj->ni", rest.rot[k], rest.tip[rows] - rest.pos[k])  # rot^T (tip - base)
-        return own, kept, np.ascontiguousarray(c)
+        c = np.einsum("nji,nj->ni", full.branch_frame[k], full.branch_tip[rows] - full.branch_base[k])
+        return own, kept, np.ascontiguousarray(c)  # (rot^T (tip - base))
 
     def push_forces(self, full: State, red: State) -> None:
         """The external forces a caller set on the full state (a pull) onto
