@@ -330,6 +330,36 @@ def test_query_between_trees_that_outgrows_its_slots_lists_the_same_pairs():
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("spread, cell", [(0.05, 1.0), (0.6, 0.25)])
+def test_grid_between_trees_with_crowded_cells_lists_every_overlapping_box(spread, cell):
+    """The grid between trees writes its pairs into buffers of 4 pairs a
+    capsule and, when a cell's pairs might not fit, grows them and goes on
+    from that cell: capsules crowded into one cell (spread 5 cm) or a few
+    (60 cm, 25 cm cells), far more pairs than the first buffers hold, still
+    give exactly the boxes that overlap, two different trees, one queried."""
+    from treesway.contacts.kernels import _grid_pairs_between
+
+    rng = np.random.default_rng(5)
+    n_tree, each = 3, 40
+    n = n_tree * each
+    base = spread * rng.random((n, 3))
+    tip = base + 0.05 * rng.normal(size=(n, 3))
+    radius = 0.01 + 0.01 * rng.random(n)
+    grow = 0.02 * rng.random(n)
+    tree = np.repeat(np.arange(n_tree), each).astype(np.int64)
+    query = np.array([True, False, True])
+    reach = 0.1
+    w = (radius + 0.5 * reach + grow)[:, None]
+    lo, hi = np.minimum(base, tip) - w, np.maximum(base, tip) + w
+    i, j = np.triu_indices(n, 1)
+    meets = ~((lo[i] > hi[j]) | (lo[j] > hi[i])).any(axis=1)
+    keep = meets & (tree[i] != tree[j]) & (query[tree[i]] | query[tree[j]])
+    want = {(int(a), int(b)) for a, b in zip(i[keep], j[keep])}
+    assert len(want) > 4 * n  # more than the first buffers hold
+    got = _grid_pairs_between(base, tip, radius, tree, query, reach, cell, grow)
+    assert got.tolist() == [list(p) for p in sorted(want)]
+
+
 def test_query_grown_by_each_branch_gives_the_motion_of_the_query_grown_by_its_tree(monkeypatch):
     """A query grows the other trees' boxes by each branch's own move since
     its tree's query (it was each tree's largest move): fewer pairs between

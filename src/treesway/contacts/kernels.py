@@ -1181,6 +1181,55 @@ def _forest_resolve(todo, slots, lst, mv, br, trees, prm, st, sc, bm, velocities
 
 
 @njit(cache=True)
+def _between_cells(r0, n_out, s_key, s_own, e_tree, run_end, box, c0, query, out_i, out_j):  # pragma: no cover
+    """:func:`_grid_pairs_between`'s pair loop, from the cell that starts at
+    entry ``r0``, appending to ``out_*[n_out:]``. Returns (pairs now, the
+    entry to go on from: ``total`` when done, else the first cell whose
+    pairs might not fit, pairs that cell may add). (The buffers are grown by
+    the caller: an array assigned anew inside this loop cost numba reference
+    counting on every iteration, three quarters of the query's time.)"""
+    total = s_key.shape[0]
+    cap = out_i.shape[0]
+    while r0 < total:
+        key = s_key[r0]
+        r1 = r0 + 1
+        while r1 < total and s_key[r1] == key:
+            r1 += 1
+        if run_end[r0] < r1:  # two trees or more in the cell
+            k = r1 - r0
+            if n_out + k * (k - 1) // 2 > cap:
+                return n_out, r0, k * (k - 1) // 2
+            for p in range(r0, r1):
+                lx = box[p, 0]
+                ly = box[p, 1]
+                lz = box[p, 2]
+                hx = box[p, 3]
+                hy = box[p, 4]
+                hz = box[p, 5]
+                i = s_own[p]
+                qp = query[e_tree[p]]
+                q = run_end[p]
+                while q < r1:
+                    if not (qp or query[e_tree[q]]):
+                        q = run_end[q]
+                        continue
+                    if (lx > box[q, 3] or box[q, 0] > hx or ly > box[q, 4] or box[q, 1] > hy
+                            or lz > box[q, 5] or box[q, 2] > hz):
+                        q += 1
+                        continue
+                    j = s_own[q]
+                    q += 1
+                    if ((max(c0[i, 0], c0[j, 0]) << 42) | (max(c0[i, 1], c0[j, 1]) << 21)
+                            | max(c0[i, 2], c0[j, 2])) != key:
+                        continue
+                    out_i[n_out] = i
+                    out_j[n_out] = j
+                    n_out += 1
+        r0 = r1
+    return n_out, total, 0
+
+
+@njit(cache=True)
 def _grid_pairs_between(base, tip, radius, tree_of, query, reach, cell, grow):  # pragma: no cover - compiled
     """:func:`_grid_pairs` for the pairs of two different trees, one of them
     marked in ``query`` (``tree_of``: each capsule's tree, ascending with the
@@ -1206,48 +1255,16 @@ def _grid_pairs_between(base, tip, radius, tree_of, query, reach, cell, grow):  
             run_end[p] = p + 1
     out_i = np.empty(max(16, 4 * n), np.int64)
     out_j = np.empty(max(16, 4 * n), np.int64)
-    n_out = 0
-    r0 = 0
-    while r0 < total:
-        key = s_key[r0]
-        r1 = r0 + 1
-        while r1 < total and s_key[r1] == key:
-            r1 += 1
-        if run_end[r0] < r1:  # two trees or more in the cell
-            for p in range(r0, r1):
-                lx = box[p, 0]
-                ly = box[p, 1]
-                lz = box[p, 2]
-                hx = box[p, 3]
-                hy = box[p, 4]
-                hz = box[p, 5]
-                i = s_own[p]
-                qp = query[e_tree[p]]
-                q = run_end[p]
-                while q < r1:
-                    if not (qp or query[e_tree[q]]):
-                        q = run_end[q]
-                        continue
-                    if (lx > box[q, 3] or box[q, 0] > hx or ly > box[q, 4] or box[q, 1] > hy
-                            or lz > box[q, 5] or box[q, 2] > hz):
-                        q += 1
-                        continue
-                    j = s_own[q]
-                    q += 1
-                    if ((max(c0[i, 0], c0[j, 0]) << 42) | (max(c0[i, 1], c0[j, 1]) << 21)
-                            | max(c0[i, 2], c0[j, 2])) != key:
-                        continue
-                    if n_out == out_i.shape[0]:
-                        grown = np.empty(2 * n_out, np.int64)
-                        grown[:n_out] = out_i[:n_out]
-                        out_i = grown
-                        grown = np.empty(2 * n_out, np.int64)
-                        grown[:n_out] = out_j[:n_out]
-                        out_j = grown
-                    out_i[n_out] = i
-                    out_j[n_out] = j
-                    n_out += 1
-        r0 = r1
+    n_out, r0, need = _between_cells(0, 0, s_key, s_own, e_tree, run_end, box, c0, query, out_i, out_j)
+    while r0 < total:  # the buffers filled up at the cell from r0: larger ones, and on from there
+        room = max(2 * out_i.shape[0], n_out + need)
+        grown = np.empty(room, np.int64)
+        grown[:n_out] = out_i[:n_out]
+        out_i = grown
+        grown = np.empty(room, np.int64)
+        grown[:n_out] = out_j[:n_out]
+        out_j = grown
+        n_out, r0, need = _between_cells(r0, n_out, s_key, s_own, e_tree, run_end, box, c0, query, out_i, out_j)
     return _sorted_pairs(out_i, out_j, n_out, n)
 
 
