@@ -26,10 +26,12 @@ fraction of its length (about 6 degrees)."""
 
 BETWEEN_SKIN_FACTOR = 2.0
 """The Verlet skin of the list of pairs between trees, in units of
-``ContactParams.skin_m`` (0.5 m by default): that list is rebuilt when the two
-branches of the whole forest that moved most since its build have together
-moved more than this, and a larger skin keeps those rebuilds rare (its pairs
-are few: only branches near another tree's crown are in it)."""
+``ContactParams.skin_m`` (0.2 m by default, so 0.4 m): that list is rebuilt
+when the two branches of the whole forest that moved most since its build
+have together moved more than this, and a larger skin keeps those rebuilds
+rare. Only branches near another tree's crown are in it, but in a dense stand
+that is many: the 100-tree example forest in the ``full`` model holds about
+57,000 candidate pairs between trees (about 40,000 in its trees)."""
 
 
 BETWEEN_ROUNDS = 2
