@@ -451,6 +451,58 @@ def test_moves_told_from_the_tips_give_the_same_motion():
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def test_the_reference_of_a_list_turns_after_a_tree_turned_whole_about_its_base():
+    """A rotation about the root's base moves every branch but no distance
+    between two: the list's reference pose turns with it (so it needs no
+    rebuild), onto the turned pose (to a hundredth of the move) and rigidly
+    (its distances kept); not when the root's base itself moved
+    (a list not built yet) nor for a model of two roots."""
+    from treesway.contacts.kernels import _follow_lean
+
+    m = preset("sapling")
+    base0, tip0 = m.branch_base.copy(), m.branch_tip.copy()
+    o = base0[0]
+    a = np.deg2rad(4.0)
+    turn = np.array([[1.0, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    base, tip = o + (base0 - o) @ turn.T, o + (tip0 - o) @ turn.T
+    assert np.abs(tip - tip0).max() > 0.1  # further than the skin: a fixed reference would rebuild
+    parent = np.ascontiguousarray(m.branch_parent, np.int64)
+    rb, rt = base0.copy(), tip0.copy()
+    assert _follow_lean(parent, base, tip, rb, rt)
+    # (the turn that takes the mean tip onto its new place is this one but for a twist about the mean)
+    moved = np.abs(tip - tip0).max()
+    assert np.abs(rt - tip).max() < 0.01 * moved and np.abs(rb - base).max() < 0.01 * moved
+    d0 = segment_distances(np.array([[3, 40], [10, 90]]), base0, tip0)
+    np.testing.assert_allclose(segment_distances(np.array([[3, 40], [10, 90]]), rb, rt), d0, rtol=1e-12)
+    rb, rt = base0 + 1e6, tip0 + 1e6  # a list not built yet: its reference is far away
+    assert not _follow_lean(parent, base, tip, rb, rt)
+    np.testing.assert_array_equal(rt, tip0 + 1e6)
+    two = parent.copy()
+    two[5] = -1
+    rb, rt = base0.copy(), tip0.copy()
+    assert not _follow_lean(two, base, tip, rb, rt)
+    np.testing.assert_array_equal(rt, tip0)
+
+
+def test_a_list_that_turns_after_the_swaying_tree_gives_the_same_motion_with_fewer_rebuilds():
+    """The full model's trunk sways and carries the crown; the list's
+    reference turns after it, so the list is rebuilt less often, and as the
+    list stays exact the contacts and the motion are the same, bit for bit."""
+    m = preset("paper")
+    runs, rebuilds = [], []
+    for follow in (True, False):
+        sim = Simulator(m, WindField(named_wind("fresh-breeze")), DynamicsParams(model="full"))
+        sim.contacts.follow_lean = follow
+        sim.contacts._arguments()
+        for _ in range(60):
+            sim.step(1 / 30)
+        assert sim.contacts.total_contacts > 100
+        runs.append(sim.state.u.copy())
+        rebuilds.append(sim.contacts.rebuilds)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert rebuilds[0] < rebuilds[1]
+
+
 def test_a_storm_of_ten_minutes_stays_finite(two_small_trees):
     """Ten simulated minutes of a storm (Beaufort 10, 26 m/s) with branches of
     two trees knocking together: finite, no branch folded over."""

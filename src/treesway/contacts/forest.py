@@ -146,9 +146,9 @@ class ForestContacts(_Counts):
                      self._mass, self._base0, self._tip0, stem_links(model)),
             Trees(self._bs, self._tree_of, parent),
             Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction, ratio,
-                   self._tips_only),
+                   self._tips_only, True),
             Params(0.5 * self._b_skin, self._b_reach, p.gap_m, self.fix_roots, p.iterations, p.friction, ratio,
-                   self._tips_only),
+                   self._tips_only, False),
             Scratch(self._du, self._changed, self._still))
         self.n_contacts_between = 0
         self._started = False

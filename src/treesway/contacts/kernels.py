@@ -82,6 +82,7 @@ class Params(NamedTuple):
     friction: float  # Coulomb coefficient
     mass_ratio: float  # CHAIN_MASS_RATIO; 0: whole chains, to the fork (the full model's; _solve)
     tips_only: bool  # how far the branches moved, from their tips alone (_on_axis)
+    follow_lean: bool  # the list's reference pose turns after the whole tree (_follow_lean)
 
 
 class Pose(NamedTuple):
@@ -506,6 +507,92 @@ def _max_moved2_tips(tip, ref_tip, prev_tip, parent, grow, step, each):  # pragm
         elif r > f2:
             f2 = r
     return m1, m2, f1, f2
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _follow_lean(parent, pos, tip, ref_base, ref_tip):  # pragma: no cover - compiled
+    """Turn a list's reference pose (``ref_*``) rigidly after the tree: the
+    rotation about its root's base (which does not move) that turns the mean
+    of the reference tips onto the mean of the tips now, both about that
+    base. A rigid motion keeps every distance between
+    the reference's segments, so the list stays exact against the moved
+    reference, and how far a branch has moved since (``D_i``) no longer
+    counts the lean of the whole tree: a swaying trunk carries the crown a
+    few decimetres (the skin is 0.2 m) while the branches move little against
+    each other. Only for one tree whose root is its first branch (a tree of
+    several roots keeps its reference: the move of the other roots' bases
+    would not be bounded by :func:`_max_moved2_tips`). Returns whether the
+    reference moved."""
+    n = parent.shape[0]
+    if n < 2 or parent[0] >= 0:
+        return False
+    for i in range(1, n):
+        if parent[i] < 0:
+            return False
+    cx = pos[0, 0]
+    cy = pos[0, 1]
+    cz = pos[0, 2]
+    ox = ref_base[0, 0]
+    oy = ref_base[0, 1]
+    oz = ref_base[0, 2]
+    if abs(cx - ox) + abs(cy - oy) + abs(cz - oz) > 1e-9:
+        return False  # the root's base moved: a list not built yet (its reference is far away), or a free root
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    bx = 0.0
+    by = 0.0
+    bz = 0.0
+    for i in range(n):
+        ax += ref_tip[i, 0] - ox
+        ay += ref_tip[i, 1] - oy
+        az += ref_tip[i, 2] - oz
+        bx += tip[i, 0] - cx
+        by += tip[i, 1] - cy
+        bz += tip[i, 2] - cz
+    na = math.sqrt(ax * ax + ay * ay + az * az)
+    nb = math.sqrt(bx * bx + by * by + bz * bz)
+    if na < 1e-12 * n or nb < 1e-12 * n:
+        return False
+    ax /= na
+    ay /= na
+    az /= na
+    bx /= nb
+    by /= nb
+    bz /= nb
+    # Rodrigues from a to b: R v = c v + k x v + k (k . v) / (1 + c), k = a x b, c = a . b
+    kx = ay * bz - az * by
+    ky = az * bx - ax * bz
+    kz = ax * by - ay * bx
+    c = ax * bx + ay * by + az * bz
+    if c < 0.5:
+        return False  # a turn of over 60 degrees is no lean: keep the reference
+    if kx * kx + ky * ky + kz * kz < 1e-24:
+        return False
+    w = 1.0 / (1.0 + c)
+    for i in range(n):
+        for e in range(2):
+            if e == 0:
+                vx = ref_base[i, 0] - ox
+                vy = ref_base[i, 1] - oy
+                vz = ref_base[i, 2] - oz
+            else:
+                vx = ref_tip[i, 0] - ox
+                vy = ref_tip[i, 1] - oy
+                vz = ref_tip[i, 2] - oz
+            kv = (kx * vx + ky * vy + kz * vz) * w
+            rx = c * vx + (ky * vz - kz * vy) + kx * kv + cx
+            ry = c * vy + (kz * vx - kx * vz) + ky * kv + cy
+            rz = c * vz + (kx * vy - ky * vx) + kz * kv + cz
+            if e == 0:
+                ref_base[i, 0] = rx
+                ref_base[i, 1] = ry
+                ref_base[i, 2] = rz
+            else:
+                ref_tip[i, 0] = rx
+                ref_tip[i, 1] = ry
+                ref_tip[i, 2] = rz
+    return True
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -1038,6 +1125,8 @@ def _contact_pass(lst, mv, br, prm, st, sc, velocities, first):  # pragma: no co
     model's branches all start on their parent's axis, :func:`_on_axis`)."""
     lst, mv, br, prm, st, sc = Pairs(*lst), Moves(*mv), Branches(*br), Params(*prm), Pose(*st), Scratch(*sc)
     stats, changed = lst.stats, sc.changed
+    if first and prm.follow_lean:
+        _follow_lean(br.parent, st.pos, st.tip, mv.ref_base, mv.ref_tip)
     top1, top2, f1, f2 = _max_moved(prm.tips_only, st, mv, br.parent, sc.still[:0])  # (no branch's own)
     moved = top1 + top2  # no pair of branches came more than this closer since the build than its grow allows
     # a pair that passed through each other in this frame is now within step_i + step_j of touching

@@ -85,6 +85,7 @@ class Contacts(_Counts):
         self._mass = np.ascontiguousarray(model.branch_eff_mass, np.float64)
         self.rest_overlaps = rest_overlaps(model)
         self.tips_only = _on_axis(model)  # how far the branches moved, from their tips alone
+        self.follow_lean = True  # the list's reference turns after the whole tree (kernels._follow_lean)
         self._reach = self.params.gap_m + self.params.skin_m
         self._cell = _cell_size(self._base0, self._tip0, self._radius, self._reach)
         self._cand = np.zeros((0, 2), np.int64)
@@ -138,7 +139,7 @@ class Contacts(_Counts):
 
     def _arguments(self) -> None:
         """The pass's groups of arguments (:mod:`~treesway.contacts.kernels`),
-        built again when the list is rebuilt (or ``tips_only`` is changed)."""
+        built again when the list is rebuilt (or ``tips_only`` or ``follow_lean`` is changed)."""
         p, m = self.params, self.model
         self._list, self._moves, self._branches, self._prm = plain(
             Pairs(self._cand, self._cand_gap, self._lower, self._stats, self._found, self._c_pair, self._c_n,
@@ -147,7 +148,7 @@ class Contacts(_Counts):
             Branches(self._parent, self._depth, m.branch_rel_rot, m.branch_attach, self._length, self._radius,
                      self._mass, self._base0, self._tip0, stem_links(m)),
             Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
-                   chain_mass_ratio(self.whole_chains), self.tips_only))
+                   chain_mass_ratio(self.whole_chains), self.tips_only, self.follow_lean))
         self._scratch = tuple(Scratch(self._du, self._changed, self._still))
 
     def resolve(self, state, velocities: bool = True) -> int:
