@@ -426,6 +426,9 @@ def add_picture_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--shadows", default="on", metavar="on|off",
                    help="the sun's shadows from a shadow map: leaves and bark onto the ground and each other "
                         "(default on)")
+    g.add_argument("--wind-sheen", default="on", metavar="on|off",
+                   help="the gusts as paler foliage: leaves and leaf-cluster cards lighten toward their underside "
+                        "colour where the wind at their branch beats the stand's mean at that height (default on)")
     g.add_argument("--lod-distance", default=None, metavar="M",
                    help="trees farther than M metres from the camera are drawn coarse: fewer tube sides, their "
                         "leaves as leaf-cluster cards (default 40)")
@@ -453,19 +456,21 @@ def leaf_params_from_args(args):
 
 
 def picture_options(args) -> dict:
-    """``shadows``, ``lod_distance`` and ``leaf_params`` from --shadows,
-    --lod-distance, --no-lod and --leaf-tilt (checked)."""
+    """``shadows``, ``wind_sheen``, ``lod_distance`` and ``leaf_params`` from
+    --shadows, --wind-sheen, --lod-distance, --no-lod and --leaf-tilt (checked)."""
     from treesway import validate
     from treesway.render.lod import LOD_DISTANCE_M
 
     shadows = validate.choice("--shadows", str(args.shadows).strip().lower(), ("on", "off")) == "on"
+    sheen = validate.choice("--wind-sheen", str(args.wind_sheen).strip().lower(), ("on", "off")) == "on"
     if args.no_lod:
         if args.lod_distance is not None:
             raise validate.ParameterError("--no-lod: cannot be combined with --lod-distance")
-        return {"shadows": shadows, "lod_distance": None, "leaf_params": leaf_params_from_args(args)}
+        return {"shadows": shadows, "wind_sheen": sheen, "lod_distance": None,
+                "leaf_params": leaf_params_from_args(args)}
     dist = LOD_DISTANCE_M if args.lod_distance is None else validate.number(
         "--lod-distance", typed(args.lod_distance), min=0.0, min_inclusive=False, max=1e5, unit="m", text=True)
-    return {"shadows": shadows, "lod_distance": dist, "leaf_params": leaf_params_from_args(args)}
+    return {"shadows": shadows, "wind_sheen": sheen, "lod_distance": dist, "leaf_params": leaf_params_from_args(args)}
 
 
 SAMPLE_COUNTS = (0, 1, 2, 4, 8, 16)

@@ -74,6 +74,9 @@ class Renderer:
         cpu_leaves: upload the CPU's leaf transforms each frame instead of
             computing the flutter in a shader pass. Default False.
         shadows: cast the sun's shadows with a shadow map. Default True.
+        wind_sheen: lighten the foliage toward its paler underside where the
+            wind at its branch beats the stand's mean at that height (the
+            gusts as pale patches, :mod:`treesway.render.sheen`). Default True.
         lod_distance: distance from the camera to a tree's centre beyond which
             the tree is drawn coarse (fewer tube sides, its leaves as
             leaf-cluster cards), m, > 0; None draws every tree in full. Default 40.
@@ -87,7 +90,8 @@ class Renderer:
 
     def __init__(self, scene: Scene, size: tuple[int, int] = (640, 360), camera: str | Camera | None = None, *,
                  samples: int = 0, leaves: bool = True, arrow: bool = False, cpu_leaves: bool = False,
-                 shadows: bool = True, lod_distance: float | None = LOD_DISTANCE_M, ctx: Any = None):
+                 shadows: bool = True, lod_distance: float | None = LOD_DISTANCE_M, wind_sheen: bool = True,
+                 ctx: Any = None):
         from .context import create_headless_context
         from .gl import RenderTarget
         from .renderer import TreeRenderer
@@ -99,6 +103,8 @@ class Renderer:
             lod_distance = validate.positive("lod_distance", lod_distance, "m")
         if not isinstance(shadows, (bool, np.bool_)):
             raise validate.ParameterError(f"shadows: got {shadows!r}, expected True or False")
+        if not isinstance(wind_sheen, (bool, np.bool_)):
+            raise validate.ParameterError(f"wind_sheen: got {wind_sheen!r}, expected True or False")
         self.default_camera = self.camera(camera)  # checks the camera before any GL work
         self._own_ctx = ctx is None
         self._tree: Any = None
@@ -107,7 +113,7 @@ class Renderer:
         try:
             self._tree = TreeRenderer(self.ctx, scene.model, seed=scene.seed, show_leaves=leaves,
                                       show_arrow=arrow, cpu_leaves=cpu_leaves, shadows=bool(shadows),
-                                      lod_distance=lod_distance)
+                                      lod_distance=lod_distance, wind_sheen=bool(wind_sheen))
             self._target = RenderTarget(self.ctx, self.size, samples)
         except BaseException:
             self.close()

@@ -66,6 +66,9 @@ class RenderSettings:
         captions: one caption per view, drawn at its top. Default none (the
             comparisons name their views).
         shadows: cast the sun's shadows with a shadow map. Default True.
+        wind_sheen: the gusts as paler foliage where the wind at a branch
+            beats the stand's mean at its height (:mod:`treesway.render.sheen`).
+            Default True.
         lod_distance: distance from the camera beyond which trees are drawn
             coarse (fewer tube sides, leaf-cluster cards), m; None draws every
             tree in full. Default 40.
@@ -93,6 +96,7 @@ class RenderSettings:
     progress: bool = True
     captions: list[str] = field(default_factory=list)
     shadows: bool = True
+    wind_sheen: bool = True
     lod_distance: float | None = LOD_DISTANCE_M
     motion_lod: int = 0
     leaf_params: Any = None
@@ -223,7 +227,8 @@ def render_scenes(out: Path | str, scenes: list, settings: RenderSettings | None
         renderers = []
         for sc in scenes:
             r = TreeRenderer(ctx, sc.model, seed=sc.seed, show_leaves=st.leaves, show_arrow=st.arrow,
-                             cpu_leaves=st.cpu_leaves, shadows=st.shadows, lod_distance=st.lod_distance)
+                             cpu_leaves=st.cpu_leaves, shadows=st.shadows, lod_distance=st.lod_distance,
+                             wind_sheen=st.wind_sheen)
             renderers.append(r)
         target = RenderTarget(ctx, (w, h), st.samples)
         overlay = Overlay(ctx, font_px=max(14, h // 26)) if captions else None

@@ -14,7 +14,8 @@ A frame:
 1. **Upload** (:meth:`TreeRenderer.update`): every branch's transform into a
    float texture (:class:`~treesway.render.gl.BranchTexture`), which the
    skinned bark, the leaf flutter and the leaf cards read; one wind gain per
-   branch and the noise phase for the flutter.
+   branch and the noise phase for the flutter; the wind sheen per terminal
+   branch (:mod:`treesway.render.sheen`), which the leaves and cards read.
 2. **Level of detail** (:mod:`treesway.render.lod`): each tree's distance from
    the camera gives its fade, 0 (detailed) .. 1 (coarse); trees outside the
    view (and outside the sun's box) are skipped.
@@ -54,6 +55,7 @@ from .mesh import (
     tree_looks,
 )
 from .shadow import SHADOW_SIZE, ShadowMap, fit, size_for
+from .sheen import SheenReference
 
 __all__ = ["Look", "RenderTarget", "TreeRenderer"]
 
@@ -72,7 +74,7 @@ def _draw_range(vao, mode, start, stop) -> None:
 
 
 # texture units
-_BONES, _SHADOW, _GROUND_AO, _CLUSTER = 0, 1, 2, 3
+_BONES, _SHADOW, _GROUND_AO, _CLUSTER, _SHEEN = 0, 1, 2, 3, 4
 
 
 @dataclass(frozen=True)
@@ -125,11 +127,16 @@ class TreeRenderer:
             the tree is drawn coarse (:mod:`treesway.render.lod`), m; None
             draws every tree in full. Default 40.
         shadow_size: shadow map side, texels. Default 2048.
+        wind_sheen: lighten the foliage toward its paler underside where the
+            wind at its branch is faster than the stand's mean at that height
+            this frame (:mod:`treesway.render.sheen`), so the gusts show as
+            patches. Default True.
     """
 
     def __init__(self, ctx, model, look: Look | None = None, seed: int = 0, show_leaves: bool = True,
                  show_arrow: bool = True, cpu_leaves: bool = False, shadows: bool = True,
-                 lod_distance: float | None = lod.LOD_DISTANCE_M, shadow_size: int = SHADOW_SIZE):
+                 lod_distance: float | None = lod.LOD_DISTANCE_M, shadow_size: int = SHADOW_SIZE,
+                 wind_sheen: bool = True):
         import moderngl
 
         self.ctx = ctx
@@ -139,6 +146,7 @@ class TreeRenderer:
         self.show_arrow = show_arrow
         self.show_bark = True
         self.shadows = bool(shadows)
+        self.wind_sheen = bool(wind_sheen)
         self.lod_distance = None if lod_distance is None else float(lod_distance)
         far = None if self.lod_distance is None else lod.FAR_CARDS * self.lod_distance
         self.lod = lod.LodFade(model.n_tree, self.lod_distance, lod.LOD_HYSTERESIS, lod.LOD_FADE_FRAMES)
@@ -175,6 +183,14 @@ class TreeRenderer:
         self._computed = np.zeros(self.n_tree, bool)
         self._vbo_leaf: Any = None
         self._leaf_buf: Any = None
+        self.sheen = np.zeros(model.n_branch, np.float32)
+        """(n_branch,) float32 the wind sheen of each branch uploaded by the last :meth:`update`, 0 .. 1
+        (0 where the sheen is off and on the branches that carry no leaves)."""
+        self.sheen_reference: SheenReference | None = None
+        """The static part of the sheen (:class:`~treesway.render.sheen.SheenReference`); None where it is off
+        or the model has no leaves."""
+        self.sheen_tex = BranchTexture(ctx, model.n_branch, 1, 1)
+        self.sheen_tex.write(self.sheen)
         self.p_card = program(ctx, "card")
         self._card_vaos: list = []
         self.card_starts: list = []
@@ -183,6 +199,9 @@ class TreeRenderer:
             corners = np.array([[-1, 0], [1, 0], [-1, 1], [1, 1]], np.float32)
             self._vbo_corner = ctx.buffer(corners.tobytes())
             self._vbo_leaf_static = ctx.buffer(leaf_instance_data(model, seed).tobytes())
+            self._vbo_leaf_branch = ctx.buffer(np.ascontiguousarray(model.leaf_branch, np.int32).tobytes())
+            if self.wind_sheen:
+                self.sheen_reference = SheenReference(model)
             if not cpu_leaves:
                 self._init_gpu_leaves()
             if self.lod_distance is not None:
@@ -268,6 +287,9 @@ class TreeRenderer:
                     self._leaf_buf = np.empty((self.model.n_leaf, 4, 4), np.float32)
                 self._vbo_leaf.write(scene.leaf_matrices(out=self._leaf_buf).tobytes())
                 self._gpu_now = False
+            if self.sheen_reference is not None:
+                self.sheen_reference.sheen(st.wind_at, out=self.sheen)
+                self.sheen_tex.write(self.sheen)
         self.wind = scene.wind.sample(self.crown_center[None, :], scene.time)[0]
 
     def _leaves_drawn(self) -> bool:
@@ -294,7 +316,7 @@ class TreeRenderer:
             "u_light_view_proj": as_uniform(self.light_view_proj), "u_shadows": int(sampled),
             "u_shadow_texel_m": float(self.shadow_texel_m), "u_shadow_pass": int(shadow_pass),
             "u_shadow_step": (0.6 / self.shadow_map.size if self.shadow_map is not None else 0.0,) * 2,
-            "u_shadow_map": _SHADOW, "u_bones": _BONES, "u_fade": 0.0, "u_coarse": 0,
+            "u_shadow_map": _SHADOW, "u_bones": _BONES, "u_sheen": _SHEEN, "u_fade": 0.0, "u_coarse": 0,
         }
         for k, v in vals.items():
             if k in prog:
@@ -340,6 +362,7 @@ class TreeRenderer:
         ctx.disable(mgl.CULL_FACE | mgl.BLEND)
         ctx.enable(mgl.PROGRAM_POINT_SIZE)
         self.bones.use(_BONES)
+        self.sheen_tex.use(_SHEEN)
         if self.shadow_map is not None:
             self._no_shadow.use(_SHADOW)
             sm = self.shadow_map
@@ -479,7 +502,7 @@ class TreeRenderer:
     def _leaf_vao(self, t: int, path: str):
         """The instanced leaf draw of tree ``t``: its corner quad, its rows of the
         leaf transforms (the flutter pass's, 48 bytes a leaf, or the CPU's, 64)
-        and its static leaf data, bound at the tree's first leaf."""
+        and its static leaf data and branches, bound at the tree's first leaf."""
         key = (t, path)
         vao = self._leaf_vaos.get(key)
         if vao is None:
@@ -497,6 +520,8 @@ class TreeRenderer:
             vao.bind(p["in_size"].location, "f", self._vbo_leaf_static, "3f", offset=first * 28, stride=28,
                      divisor=1)
             vao.bind(p["in_tint"].location, "f", self._vbo_leaf_static, "4f", offset=first * 28 + 12, stride=28,
+                     divisor=1)
+            vao.bind(p["in_branch"].location, "i", self._vbo_leaf_branch, "1i", offset=first * 4, stride=4,
                      divisor=1)
             self._leaf_vaos[key] = vao
         return vao

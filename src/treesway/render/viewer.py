@@ -80,7 +80,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                leaves: bool = True, arrow: bool = True, screenshot_dir: Path = Path("."),
                cpu_leaves: bool = False, shadows: bool = True, lod_distance: float | None = 40.0,
                pull_log: Path | None = None, motion_lod: int = 2, lod_marks: Any = None,
-               leaf_params: Any = None) -> int:
+               leaf_params: Any = None, wind_sheen: bool = True) -> int:
     """Open the viewer window; returns an exit code when it closes. With
     ``pull_log``, every frame after the first pull is written there when the
     window closes, one JSON object a line: ``t`` (s), ``branch``, ``held``,
@@ -91,7 +91,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
     rested for :data:`MOTION_LOD_REST_S` after a move; 0: none), and the
     trees of ``lod_marks`` (a scene file's ``lod`` marks) always.
     ``leaf_params``: the leaves' :class:`~treesway.leaves.LeafParams`
-    (None: the defaults)."""
+    (None: the defaults). ``wind_sheen``: the gusts as paler foliage
+    (:mod:`treesway.render.sheen`)."""
     import moderngl_window as mglw
 
     from treesway.scene import Scene
@@ -126,7 +127,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self._lod_still = time.perf_counter()
             self.scene = self._new_scene(None)
             self.renderer = TreeRenderer(self.ctx, model, seed=seed, show_arrow=arrow, cpu_leaves=cpu_leaves,
-                                         shadows=shadows, lod_distance=lod_distance)
+                                         shadows=shadows, lod_distance=lod_distance, wind_sheen=wind_sheen)
             self.overlay = Overlay(self.ctx, font_px=16)
             self.paused = False
             self.step_once = False

@@ -40,6 +40,18 @@ float vnoise(vec2 p) {
     return mix(mix(a, b, u.x), mix(c, d, u.x), u.y);
 }
 
+// A broadleaf's underside against its top: paler, less yellow (leaf.glsl's back faces).
+const vec3 UNDERSIDE_TINT = vec3(1.08, 1.12, 0.85);
+// The wind sheen (treesway.render.sheen): the colour a gust turns foliage
+// toward, the underside's, greyed by SHEEN_GREY toward its own luminance and
+// lightened SHEEN_LIFT times (the turned-up undersides also face the sky).
+const float SHEEN_GREY = 0.35;
+const float SHEEN_LIFT = 2.0;
+vec3 sheen_albedo(vec3 albedo) {
+    vec3 u = albedo * UNDERSIDE_TINT;
+    return mix(u, vec3(dot(u, vec3(0.2126, 0.7152, 0.0722))), SHEEN_GREY) * SHEEN_LIFT;
+}
+
 vec3 to_srgb(vec3 c) {
     // filmic-ish tone curve then gamma 2.2
     c = c / (1.0 + 0.15 * c);
