@@ -11,7 +11,7 @@ a crown (a Gaussian of ``--blur`` px):
 - **the change** between consecutive frames with the sheen, unsigned (the
   measure docs/physics.md used for the frames before the sheen: where the
   picture moves) and signed (a pale patch that moves brightens ahead of it
-  and darkens behind).
+  and darkens behind); the same for the frames without the sheen.
 
 For each map and each pair of consecutive frames, the correlation of the
 later map with the earlier one shifted downwind on the screen by ``s``
@@ -129,7 +129,7 @@ def main() -> None:
     print(f"  downwind on the screen ({down[0]:+.2f}, {down[1]:+.2f}), {px_per_m:.2f} px/m at the stand's "
           f"centre: the wind travels {travel:.1f} px in {a.dt:g} s")
     ref = SheenReference(m)  # timed here alone, as the renderer's update runs it
-    frames, sheens, reach, t_on, t_off, t_cpu, lit = [], [], [], [], [], [], []
+    frames, frames_off, sheens, reach, t_on, t_off, t_cpu, lit = [], [], [], [], [], [], [], []
     save = Path(a.out) if a.save else None
     if save is not None:
         save.mkdir(parents=True, exist_ok=True)
@@ -155,6 +155,7 @@ def main() -> None:
         y_on = img_on.astype(np.float64) @ LUMA
         y_off = img_off.astype(np.float64) @ LUMA
         frames.append(y_on)
+        frames_off.append(y_off)
         sheens.append(y_on - y_off)
         reach.append(img_full.astype(np.float64) @ LUMA - y_off)
         if save is not None:
@@ -183,6 +184,9 @@ def main() -> None:
         "the sheen's share (on - off over full - off)": [share(x, r) for x, r in zip(sheens, reach)],
         "change, unsigned": [blur(np.abs(frames[k + 1] - frames[k])) for k in range(len(frames) - 1)],
         "change, signed": [blur(frames[k + 1] - frames[k]) for k in range(len(frames) - 1)],
+        "without the sheen: change, unsigned": [blur(np.abs(frames_off[k + 1] - frames_off[k]))
+                                                for k in range(len(frames) - 1)],
+        "without the sheen: change, signed": [blur(frames_off[k + 1] - frames_off[k]) for k in range(len(frames) - 1)],
     }
     for name, mp in maps.items():
         rows = []
