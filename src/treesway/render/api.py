@@ -76,7 +76,7 @@ class Renderer:
         shadows: cast the sun's shadows with a shadow map. Default True.
         wind_sheen: lighten the foliage toward its paler underside where the
             wind at its branch beats the stand's mean at that height (the
-            gusts as pale patches, :mod:`treesway.render.sheen`). Default True.
+            gusts as pale patches; ``treesway.render.sheen``). Default True.
         lod_distance: distance from the camera to a tree's centre beyond which
             the tree is drawn coarse (fewer tube sides, its leaves as
             leaf-cluster cards), m, > 0; None draws every tree in full. Default 40.

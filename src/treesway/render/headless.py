@@ -67,7 +67,7 @@ class RenderSettings:
             comparisons name their views).
         shadows: cast the sun's shadows with a shadow map. Default True.
         wind_sheen: the gusts as paler foliage where the wind at a branch
-            beats the stand's mean at its height (:mod:`treesway.render.sheen`).
+            beats the stand's mean at its height (``treesway.render.sheen``).
             Default True.
         lod_distance: distance from the camera beyond which trees are drawn
             coarse (fewer tube sides, leaf-cluster cards), m; None draws every
