@@ -7,7 +7,10 @@ every ``--dt`` s after ``--warmup`` s, from one camera (default
 a crown (a Gaussian of ``--blur`` px):
 
 - **the sheen**: the frame with it minus the frame without (what the sheen
-  adds, the same sway and flutter in both);
+  adds, the same sway and flutter in both), and its **share**: that over
+  what a full sheen on every leaf-bearing branch would add (a third frame),
+  over the foliage near each pixel, so a map shifted onto fewer leaves
+  still compares like with like;
 - **the change** between consecutive frames with the sheen, unsigned (the
   measure docs/physics.md used for the frames before the sheen: where the
   picture moves) and signed (a pale patch that moves brightens ahead of it
@@ -19,8 +22,7 @@ pixels (``s`` from ``-max`` to ``max``; the screen's downwind direction and
 pixels per metre at the stand's centre, from the camera): the best shift
 against the wind's travel, the wind speed x ``dt``, and the correlation
 there, at no shift and at the travel downwind and upwind (medians over the
-pairs). A pattern that the wind
-carries matches best shifted downwind by its travel; one that stays where
+pairs). A pattern that the wind carries matches best shifted downwind by its travel; one that stays where
 the leaves are, at no shift. Writes the frames, and the sheen of each, as
 PNGs into ``--out`` (``out/sheen_travel``) when given ``--save``.
 
