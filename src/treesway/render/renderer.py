@@ -174,7 +174,9 @@ class TreeRenderer:
                 min_sides=lod.FAR_MIN_SIDES, occlusion=occl))
 
         # ---- leaves: one instanced quad each, drawn tree by tree
-        self.p_leaf = program(ctx, "leaf", defines=(f"LEAF_PETIOLE {geometry.LEAF_PETIOLE!r}",))
+        # without the sheen the leaves and cards are compiled without its code: the frames before it, to the bit
+        sheen_def = ("WIND_SHEEN",) if self.wind_sheen else ()
+        self.p_leaf = program(ctx, "leaf", defines=(f"LEAF_PETIOLE {geometry.LEAF_PETIOLE!r}", *sheen_def))
         self.flutter: LeafFlutter | None = None
         self._max_texture = int(ctx.info.get("GL_MAX_TEXTURE_SIZE", 0))
         self._gpu_now = False
@@ -191,7 +193,7 @@ class TreeRenderer:
         or the model has no leaves."""
         self.sheen_tex = BranchTexture(ctx, model.n_branch, 1, 1)
         self.sheen_tex.write(self.sheen)
-        self.p_card = program(ctx, "card")
+        self.p_card = program(ctx, "card", defines=sheen_def)
         self._card_vaos: list = []
         self.card_starts: list = []
         """Per card level (nearer, farther), the (n_tree + 1,) start of each tree's cards."""
@@ -521,8 +523,9 @@ class TreeRenderer:
                      divisor=1)
             vao.bind(p["in_tint"].location, "f", self._vbo_leaf_static, "4f", offset=first * 28 + 12, stride=28,
                      divisor=1)
-            vao.bind(p["in_branch"].location, "i", self._vbo_leaf_branch, "1i", offset=first * 4, stride=4,
-                     divisor=1)
+            if "in_branch" in p:  # (the wind sheen's)
+                vao.bind(p["in_branch"].location, "i", self._vbo_leaf_branch, "1i", offset=first * 4, stride=4,
+                         divisor=1)
             self._leaf_vaos[key] = vao
         return vao
 

@@ -6,6 +6,7 @@
 // cluster images (treesway.render.lod: shade, normal, coverage), cut out by
 // alpha test. Lit once per card (a normal out of the crown's middle, the
 // shadow map at the card's centre), so the fragment work is a texture read.
+// With WIND_SHEEN defined, the card pales by its branch's wind sheen.
 #ifdef VERTEX_SHADER
 const float CARD_SHADOW_BIAS = 0.5;  // toward the sun, in card radii: clear of its own disc in the map
 uniform mat4 u_view_proj;
@@ -13,7 +14,9 @@ uniform sampler2D u_bones;     // BranchTexture: rows of world-from-branch
 uniform vec3 u_cam_right;      // the view's right and up in the world
 uniform vec3 u_cam_up;
 uniform float u_point_scale;   // pixels per metre at clip w = 1
+#ifdef WIND_SHEEN
 uniform sampler2D u_sheen;     // BranchTexture: 1 R32F texel per branch, the wind sheen 0..1
+#endif
 in float in_bone;              // the branch that carries the card
 in vec3 in_centre;             // card centre in the branch frame, m
 in float in_radius;            // card radius, m
@@ -55,8 +58,10 @@ void main() {
     v_light = sun * vis + hemisphere(n) * (0.3 + 0.7 * ao);
     v_albedo = in_tint.rgb;
     if (in_shape > 1.5) v_albedo = mix(v_albedo, vec3(0.16, 0.11, 0.06), 0.12);   // a conifer shoot's twigs
+#ifdef WIND_SHEEN
     float sheen = branch_texel(u_sheen, b, 0, 1).r;
     if (sheen > 0.0) v_albedo = mix(v_albedo, sheen_albedo(in_tint.rgb), sheen);   // a gust turns the leaves up
+#endif
     v_fog = fog_amount(centre);
     v_sun2 = 0.5 * vec2(dot(u_light_dir, u_cam_right), dot(u_light_dir, u_cam_up));
 }

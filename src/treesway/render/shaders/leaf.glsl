@@ -2,7 +2,9 @@
 // shader, lit from both sides with translucency. The per-leaf world matrix
 // (the simulation's leaf transform) arrives as three instance rows. Outlines
 // (in_size.z): 0 broad (lobed, serrate), 1 ovate (small, pointed, toothed),
-// 2 needle (a flat conifer shoot: a twig with rows of needles).
+// 2 needle (a flat conifer shoot: a twig with rows of needles). With
+// WIND_SHEEN defined, the blade pales toward its underside by its branch's
+// wind sheen (treesway.render.sheen); without, the code is not there.
 #ifdef VERTEX_SHADER
 uniform mat4 u_view_proj;
 in vec2 in_corner;          // (across -1..1, along 0..1)
@@ -11,15 +13,17 @@ in vec4 in_row1;
 in vec4 in_row2;
 in vec3 in_size;            // (length, width) m, outline code
 in vec4 in_tint;            // rgb albedo, a = ambient occlusion 0..1
+#ifdef WIND_SHEEN
 in int in_branch;           // the leaf's terminal branch
 uniform sampler2D u_sheen;  // BranchTexture: 1 R32F texel per branch, the wind sheen 0..1
+flat out float v_sheen;
+#endif
 out vec3 v_world;
 out vec3 v_normal;
 out vec2 v_uv;
 out vec4 v_tint;
 out vec3 v_shadow;
 flat out int v_shape;
-flat out float v_sheen;
 #ifndef LEAF_PETIOLE
 #define LEAF_PETIOLE 0.14
 #endif
@@ -32,7 +36,9 @@ void main() {
     v_uv = vec2(in_corner.x, (in_corner.y - PETIOLE) / (1.0 - PETIOLE));
     v_tint = in_tint;
     v_shape = int(in_size.z + 0.5);
+#ifdef WIND_SHEEN
     v_sheen = branch_texel(u_sheen, in_branch, 0, 1).r;
+#endif
     vec3 n = normalize(v_normal);
     v_shadow = shadow_coord(v_world, dot(n, u_light_dir) < 0.0 ? -n : n, 0.0);
     gl_Position = u_view_proj * vec4(v_world, 1.0);
@@ -46,7 +52,9 @@ in vec2 v_uv;
 in vec4 v_tint;
 in vec3 v_shadow;
 flat in int v_shape;
+#ifdef WIND_SHEEN
 flat in float v_sheen;
+#endif
 out vec4 f_color;
 void main() {
     if (lod_hidden()) discard;
@@ -74,7 +82,9 @@ void main() {
     if (!gl_FrontFacing) n = -n;
     vec3 albedo = v_tint.rgb;
     if (!gl_FrontFacing) albedo *= UNDERSIDE_TINT;                // paler underside
+#ifdef WIND_SHEEN
     if (v_sheen > 0.0) albedo = mix(albedo, sheen_albedo(v_tint.rgb), v_sheen);  // a gust turns it up
+#endif
     float vein = max(1.0 - a / 0.06, 0.0) * step(0.0, t)
                + 0.5 * smoothstep(0.9, 1.0, 1.0 - abs(fract(t * 5.0 - a * 1.4) - 0.5) * 2.0) * (1.0 - a);
     if (v_shape == 2) vein = 0.0;
