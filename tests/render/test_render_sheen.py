@@ -140,7 +140,8 @@ def test_renderer_uploads_the_sheen_of_the_state(ctx):
                                 dict(lod_distance=1.0)], ids=["leaves", "cpu-leaves", "cards"])
 def test_calm_and_uniform_wind_frames_are_bit_identical(ctx, kw):
     """No wind, and a wind the same at every branch: the sheen is 0 and the
-    frame is the one without it, to the bit (the shaders skip the mix)."""
+    frame is the one without it (whose shaders have none of its code), to
+    the bit (the sheen's shaders skip the mix)."""
     scene = Scene(_forest(3), WindParams(speed=0.0, turbulence=0.0))
     scene.advance(0.1)
     cam = _camera(scene.model)
