@@ -437,18 +437,22 @@ def test_moves_told_from_the_tips_give_the_same_motion():
     tells how far they moved from their tips alone (half the arrays read);
     the bound is looser only where a base is concerned, so the lists are
     rebuilt at other frames but the contacts, and the motion, are the same."""
-    m = preset("paper")
-    runs = []
-    for tips in (True, False):
-        sim = Simulator(m, WindField(named_wind("storm", model="paper")), DynamicsParams())
-        assert sim.contacts.tips_only  # generated: on the axis
-        sim.contacts.tips_only = tips
-        sim.contacts._arguments()
-        for _ in range(36):
-            sim.step(1 / 24)
-        assert sim.contacts.total_contacts > 100
-        runs.append(sim.state.u.copy())
+    assert Simulator(preset("paper"), WindField(CALM), DynamicsParams()).contacts.tips_only  # generated: on the axis
+    runs = [_paper_tree_with("tips_only", tips, named_wind("storm", model="paper"), DynamicsParams(), 36, 1 / 24)[0]
+            for tips in (True, False)]
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def _paper_tree_with(setting: str, value, wind, dyn, frames: int, dt: float):
+    """The paper tree's motion with one setting of its contact pass changed:
+    its ``u`` after ``frames`` frames of ``dt`` s and the lists it built."""
+    sim = Simulator(preset("paper"), WindField(wind), dyn)
+    setattr(sim.contacts, setting, value)
+    sim.contacts._arguments()
+    for _ in range(frames):
+        sim.step(dt)
+    assert sim.contacts.total_contacts > 100
+    return sim.state.u.copy(), sim.contacts.rebuilds
 
 
 def test_the_reference_of_a_list_turns_after_a_tree_turned_whole_about_its_base():
@@ -488,19 +492,11 @@ def test_a_list_that_turns_after_the_swaying_tree_gives_the_same_motion_with_few
     """The full model's trunk sways and carries the crown; the list's
     reference turns after it, so the list is rebuilt less often, and as the
     list stays exact the contacts and the motion are the same, bit for bit."""
-    m = preset("paper")
-    runs, rebuilds = [], []
-    for follow in (True, False):
-        sim = Simulator(m, WindField(named_wind("fresh-breeze")), DynamicsParams(model="full"))
-        sim.contacts.follow_lean = follow
-        sim.contacts._arguments()
-        for _ in range(60):
-            sim.step(1 / 30)
-        assert sim.contacts.total_contacts > 100
-        runs.append(sim.state.u.copy())
-        rebuilds.append(sim.contacts.rebuilds)
-    np.testing.assert_array_equal(runs[0], runs[1])
-    assert rebuilds[0] < rebuilds[1]
+    (u_on, n_on), (u_off, n_off) = (_paper_tree_with("follow_lean", follow, named_wind("fresh-breeze"),
+                                                     DynamicsParams(model="full"), 60, 1 / 30)
+                                    for follow in (True, False))
+    np.testing.assert_array_equal(u_on, u_off)
+    assert n_on < n_off
 
 
 def test_a_storm_of_ten_minutes_stays_finite(two_small_trees):
