@@ -91,6 +91,21 @@ def test_take_trees_slices_the_scene_bit_for_bit():
     assert np.all(np.diff(np.asarray(sub.tree_branch_start)) == np.diff(np.asarray(m.tree_branch_start))[[0, 2]])
 
 
+def test_take_trees_of_a_reduced_skeleton_slices_its_lumped_twigs():
+    """A reduced skeleton (motion LOD) carries its pruned twigs' wood per
+    branch (``model.lump``): the trees taken keep their own rows of it."""
+    from treesway.trees.lod import reduce
+
+    full = small_forest(3)
+    red = reduce(full, 1).model
+    assert red.lump is not None and red.n_branch < full.n_branch
+    sub, part = take_trees(red, [2, 0])
+    assert sub.lump is not None
+    for name in ("mass", "first", "second", "wood_area"):
+        np.testing.assert_array_equal(getattr(sub.lump, name), getattr(red.lump, name)[part.branches])
+    assert sub.lump.mass.shape == (sub.n_branch,)
+
+
 def test_one_task_of_every_tree_is_the_single_process_bake():
     """The plumbing (sub-model, the scene's noise rows, assembly, settings):
     the whole scene as one task gives the single-process clip bit for bit."""

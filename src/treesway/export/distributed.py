@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway.model import TreeModel
+from treesway.model import Lump, TreeModel
 from treesway.validate import ParameterError
 
 from .motion import BakedMotion, BakePlan, LeafRecord, finish, record, series_bytes, settings_of
@@ -349,6 +349,9 @@ def take_trees(model: TreeModel, trees: list[int] | NDArray) -> tuple[TreeModel,
         tree_position=model.tree_position[t], tree_yaw=model.tree_yaw[t],
         tree_name=tuple(model.tree_name[k] for k in t.tolist()),
         tree_key=tuple(model.tree_key[k] for k in t.tolist()),
+        lump=(None if model.lump is None else
+              Lump(*(np.asarray(a)[b] for a in (model.lump.mass, model.lump.first, model.lump.second,
+                                                  model.lump.wood_area)))),
     )
     return sub, Part(trees=t, branches=b, leaves=lv, planes=pl)
 
