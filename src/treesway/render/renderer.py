@@ -191,8 +191,11 @@ class TreeRenderer:
         self.sheen_reference: SheenReference | None = None
         """The static part of the sheen (:class:`~treesway.render.sheen.SheenReference`); None where it is off
         or the model has no leaves."""
-        self.sheen_tex = BranchTexture(ctx, model.n_branch, 1, 1)
-        self.sheen_tex.write(self.sheen)
+        self.sheen_tex: BranchTexture | None = None
+        """The sheen as the shaders read it (one R32F texel a branch); None where it is off."""
+        if self.wind_sheen:
+            self.sheen_tex = BranchTexture(ctx, model.n_branch, 1, 1)
+            self.sheen_tex.write(self.sheen)
         self.p_card = program(ctx, "card", defines=sheen_def)
         self._card_vaos: list = []
         self.card_starts: list = []
@@ -201,8 +204,8 @@ class TreeRenderer:
             corners = np.array([[-1, 0], [1, 0], [-1, 1], [1, 1]], np.float32)
             self._vbo_corner = ctx.buffer(corners.tobytes())
             self._vbo_leaf_static = ctx.buffer(leaf_instance_data(model, seed).tobytes())
-            self._vbo_leaf_branch = ctx.buffer(np.ascontiguousarray(model.leaf_branch, np.int32).tobytes())
-            if self.wind_sheen:
+            if self.wind_sheen:  # each leaf's branch, for its sheen (4 bytes a leaf; not made without it)
+                self._vbo_leaf_branch = ctx.buffer(np.ascontiguousarray(model.leaf_branch, np.int32).tobytes())
                 self.sheen_reference = SheenReference(model)
             if not cpu_leaves:
                 self._init_gpu_leaves()
@@ -289,7 +292,7 @@ class TreeRenderer:
                     self._leaf_buf = np.empty((self.model.n_leaf, 4, 4), np.float32)
                 self._vbo_leaf.write(scene.leaf_matrices(out=self._leaf_buf).tobytes())
                 self._gpu_now = False
-            if self.sheen_reference is not None:
+            if self.sheen_reference is not None and self.sheen_tex is not None:
                 self.sheen_reference.sheen(st.wind_at, out=self.sheen)
                 self.sheen_tex.write(self.sheen)
         self.wind = scene.wind.sample(self.crown_center[None, :], scene.time)[0]
@@ -364,7 +367,8 @@ class TreeRenderer:
         ctx.disable(mgl.CULL_FACE | mgl.BLEND)
         ctx.enable(mgl.PROGRAM_POINT_SIZE)
         self.bones.use(_BONES)
-        self.sheen_tex.use(_SHEEN)
+        if self.sheen_tex is not None:
+            self.sheen_tex.use(_SHEEN)
         if self.shadow_map is not None:
             self._no_shadow.use(_SHADOW)
             sm = self.shadow_map
