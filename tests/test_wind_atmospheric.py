@@ -317,3 +317,17 @@ def test_the_lookup_reads_the_box_interleaved_and_box_is_a_view_of_it():
     np.testing.assert_array_equal(f.box[1, 5, 7, 2], f.box_lookup[5, 7, 2, 1])
     assert not f.box.flags.writeable and not f.box_lookup.flags.writeable
     assert f.box.std(axis=(1, 2, 3)).min() > 0  # a real box: the check can fail
+
+
+@pytest.mark.parametrize("model", ["paper", "atmospheric"])
+def test_a_pickled_or_copied_field_samples_the_same_bits_and_stays_frozen(model):
+    import copy
+    import pickle
+
+    w = WindField(WindParams(model=model, canopy_height_m=H, box_cells=(256, 32, 16), gust=0.3, seed=3))
+    pts = np.random.default_rng(2).uniform(-100, 100, (40, 3))
+    for other in (pickle.loads(pickle.dumps(w)), copy.deepcopy(w)):
+        assert np.array_equal(other.sample(pts, 7.25), w.sample(pts, 7.25))
+        with pytest.raises(AttributeError, match="cannot be changed"):
+            other.model = 0
+        assert not other.textures.flags.writeable and not other.box_lookup.flags.writeable

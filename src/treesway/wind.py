@@ -925,10 +925,24 @@ class WindField:
         self._gust = noise_1d(4096, 2.0, rng, count=2) if (p.gust > 0 or p.gust_direction_deg > 0) else None
         self.model = 1 if p.model == "atmospheric" else 0
         self._build_atmospheric(rng)
+        self._freeze()
+
+    def _freeze(self) -> None:
+        """Make the arrays read-only and the field unchangeable."""
         for a in (self.textures, self.mean, self.shift, self.box_lookup, self.offsets, self.gust_table, self.atm) + (
                 () if self._gust is None else (self._gust,)):
             a.setflags(write=False)
-        self._frozen = True
+        object.__setattr__(self, "_frozen", True)
+
+    # a pickled or copied field (a Simulator sent to another process, copy.deepcopy)
+    # carries its arrays, so it samples the same bits without building its box again
+    def __getstate__(self) -> dict:
+        return {k: getattr(self, k) for k in self.__slots__ if k != "_frozen" and hasattr(self, k)}
+
+    def __setstate__(self, state: dict) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+        self._freeze()
 
     def _build_atmospheric(self, rng: np.random.Generator) -> None:
         p = self.params

@@ -272,3 +272,24 @@ def test_contacts_work_with_full(small):
     assert overlaps[False] > 5
     assert sim.contacts.total_contacts > 100 and between > 5
     assert overlaps[True] == 0
+
+
+def test_a_pickled_simulator_goes_on_as_the_original(small):
+    """A simulator sent to another process (pickled mid-run: its wind, state
+    and contact lists with it) steps on to the same bits as the one it was
+    copied from (two trees with touching crowns, contact on, a storm)."""
+    import pickle
+
+    f = forest([small, small], np.array([[0.0, 0, 0], [0.6, 0, 0]]), yaw=np.array([0.0, 2.0]))
+    from treesway.wind import named_wind
+
+    sim = Simulator(f, WindField(named_wind("storm", model="paper")), _full(collisions=True))
+    for _ in range(60):
+        sim.step(1 / 30)
+    other = pickle.loads(pickle.dumps(sim))
+    assert sim.contacts.total_contacts > 0
+    for _ in range(30):
+        sim.step(1 / 30)
+        other.step(1 / 30)
+    assert np.array_equal(other.state.u, sim.state.u) and np.array_equal(other.state.tip, sim.state.tip)
+    assert other.contacts.total_contacts == sim.contacts.total_contacts

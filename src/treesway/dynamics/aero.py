@@ -80,7 +80,8 @@ class AeroMethod:
         pk = self.packed
         # the wind at the tips at the start of the frame is the previous frame's
         # end sample, unless the state was not stepped here last
-        sample0 = self._wind_key != (id(st), st.time, st.n_steps)
+        # (the state itself, not its id: a pickled simulator keeps who is who, not the ids)
+        sample0 = self._wind_key is None or self._wind_key[0] is not st or self._wind_key[1:] != (st.time, st.n_steps)
         scr = kernels.Scratch(wind0=self._wind[0], wind1=self._wind[1])
         self._fail[:] = np.nan
         wf = wind_frame(self.wind, st.time, st.time + dt)
@@ -103,5 +104,5 @@ class AeroMethod:
             raise failure(self.model, self._fail)
         self._wind.reverse()
         n_max, h_min, branch_steps = self._plan_steps
-        self._wind_key = (id(st), st.time + dt, st.n_steps + n_max)
+        self._wind_key = (st, st.time + dt, st.n_steps + n_max)
         return n_max, h_min, branch_steps
