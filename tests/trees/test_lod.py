@@ -162,6 +162,66 @@ def test_a_reduced_scene_poses_the_full_tree_when_read_and_gives_tips_without_po
         whole.tips(term, np.zeros((term.size, 3), np.float32))
 
 
+def test_a_tip_reader_reads_what_tips_gives_with_its_rows_checked_once(broadleaf):
+    """``Scene.tip_reader(rows)`` gives ``tips(rows, out)`` every frame, in
+    full and reduced, across a change of motion LOD and its fade; its rows
+    are its own copy; bad rows are refused when it is made, a bad ``out``
+    when it reads."""
+    term = broadleaf.terminal
+    for lod in (True, None):
+        scene = Scene(broadleaf, wind=named_wind("gale"), motion_lod=lod, lod_levels=3)
+        rows = term.copy()
+        read = scene.tip_reader(rows)
+        rows[:] = 0  # the reader keeps the rows it was given
+        buf = np.full((term.size, 3), np.nan)
+        for k in range(12):
+            if k == 6:
+                scene.set_motion_lod(None if lod else True, levels=2, blend_s=0.1)  # a new expander, a fade
+            scene.advance(1 / 30)
+            assert read(buf) is buf
+            # (to rounding: the frame a fade ends, the first read poses the full state, the next one does not)
+            np.testing.assert_allclose(buf, scene.tips(term), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(read(), buf, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(buf, scene.state.tip[term], rtol=0, atol=1e-12)
+    with pytest.raises(ParameterError, match="rows: indices must lie in"):
+        scene.tip_reader(np.array([0, broadleaf.n_branch]))
+    with pytest.raises(ParameterError, match="out: expected a C-contiguous float64 array"):
+        read(np.zeros((term.size, 3), np.float32))
+
+
+def test_the_full_states_forces_are_read_once_it_is_handed_out(monkeypatch):
+    """With motion LOD, ``advance`` scans the full state's ``force_ext`` (a
+    pull) only once someone outside may hold that state (read from
+    ``scene.state``, or given to the scene); an unread forest's is not
+    scanned every frame. A pull set on a reference kept from before still
+    moves the tree."""
+    from treesway.dynamics.lod import Expander
+
+    seen = []
+    push = Expander.push_forces
+    monkeypatch.setattr(Expander, "push_forces",
+                        lambda self, full, red, full_seen=True: (seen.append(full_seen), push(self, full, red,
+                                                                                              full_seen))[1])
+    m = make_tree("small")
+    calm = WindParams(speed=0.0, turbulence=0.0)
+    scene = Scene(m, wind=calm, motion_lod=True, lod_levels=1)
+    scene.advance(1 / 30)
+    kept = scene.state  # handed out: from now on read
+    scene.advance(1 / 30)
+    twig = int(m.terminal[0])
+    owner = scene.lod.keep[scene.lod.owner[twig]]
+    before = scene.state.tip[owner].copy()
+    kept.force_ext[twig] = (20.0, 0.0, 0.0)  # on the reference kept from before
+    for _ in range(15):
+        scene.advance(1 / 30)
+    assert seen[0] is False and all(seen[1:])
+    assert scene.state.tip[owner, 0] - before[0] > 1e-3
+    seen.clear()
+    given = Scene(m, wind=calm, motion_lod=True, lod_levels=1, state=scene.state.copy())
+    given.advance(1 / 30)
+    assert seen == [True]
+
+
 def test_a_pull_on_a_pruned_twig_moves_the_branch_it_rides_on():
     m = make_tree("small")
     scene = Scene(m, wind=WindParams(speed=0.0, turbulence=0.0), motion_lod=True, lod_levels=1)

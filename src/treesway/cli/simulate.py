@@ -75,8 +75,9 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
     stats = TipStats(scene.wind.params.direction)
     finite = True
     dyn_time = 0.0
-    steps0 = scene.state.n_steps
-    buf = scene.tips(term)  # the tips' buffer, written again every frame (TipStats keeps none of it)
+    steps0 = scene.sim.state.n_steps  # (the simulator's: with motion LOD, scene.state would pose the full trees)
+    read_tips = scene.tip_reader(term)  # (the rows checked once, not every frame)
+    buf = read_tips()  # the tips' buffer, written again every frame (TipStats keeps none of it)
     t_start = time.perf_counter()
     for k in bar(range(n_frames), desc="simulate", unit="frame", enabled=progress):
         t0 = time.perf_counter()
@@ -85,13 +86,13 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         if leaves:
             scene.leaf_matrices()
         if k >= n_warm:
-            tips = scene.tips(term, buf)  # (with motion LOD: without posing every twig)
+            tips = read_tips(buf)  # (with motion LOD: without posing every twig)
             finite = stats.add(tips) and finite
     wall = time.perf_counter() - t_start
     out: dict = stats.result()
     n_sub, h = scene.sim.substeps(dt)
     out.update({
-        "steps_per_s": (scene.state.n_steps - steps0) / max(dyn_time, 1e-12),
+        "steps_per_s": (scene.sim.state.n_steps - steps0) / max(dyn_time, 1e-12),
         "substep_dt_s": h,
         "realtime_factor": n_frames * dt / max(wall, 1e-12),
         "seconds": n_frames * dt,

@@ -148,15 +148,27 @@ class Expander:
         rows = np.asarray(rows)
         seen = self._ride_rows
         if seen is None or seen.dtype != rows.dtype or seen.shape != rows.shape or not np.array_equal(seen, rows):
-            # (a compare, 0.4 ms for a forest's 1.2 M rows: hashing them took 2.7 ms a frame)
-            self._ride = self._ride_offsets(rows.astype(np.int64))
+            # (a compare, 0.4-2 ms for a forest's 1.2 M rows: hashing them took 2.7 ms a frame;
+            # Scene.tip_reader checks its rows once)
+            self._ride = self.ride_of(rows.astype(np.int64))
             self._ride_rows = rows.copy()
-        own, kept, c = self._ride
+        return self.ride_tips(red, self._ride, out)
+
+    def ride_tips(self, red: State, ride: tuple[I64, NDArray[np.bool_], F64], out: F64 | None = None) -> F64:
+        """:meth:`tips` of the rows ``ride`` was made for (:meth:`ride_of`)."""
+        own, kept, c = ride
         if out is None:
-            out = np.empty((rows.shape[0], 3))
+            out = np.empty((own.shape[0], 3))
         with tree_threads(self.reduced.full.n_tree, chunk=0):  # many equal rows: equal shares
             kernels.ride_tips(own, kept, c, red.pos, red.rot, red.tip, out)
         return out
+
+    def ride_of(self, rows: I64) -> tuple[I64, NDArray[np.bool_], F64]:
+        """What :meth:`ride_tips` needs for the full model's branches ``rows``
+        (int64 indices): each row's kept branch (a reduced index), whether it
+        is kept itself, and a pruned tip's rest offset in its kept branch's
+        frame, m."""
+        return self._ride_offsets(rows)
 
     def _ride_offsets(self, rows: I64) -> tuple[I64, NDArray[np.bool_], F64]:
         """For :meth:`tips`: each row's kept branch (a reduced index), whether
@@ -169,10 +181,12 @@ class Expander:
         c = np.einsum("nji,nj->ni", full.branch_frame[k], full.branch_tip[rows] - full.branch_base[k])
         return own, kept, np.ascontiguousarray(c)  # (rot^T (tip - base))
 
-    def push_forces(self, full: State, red: State) -> None:
+    def push_forces(self, full: State, red: State, full_seen: bool = True) -> None:
         """The external forces a caller set on the full state (a pull) onto
-        the reduced one: a pruned twig's on the kept branch it rides on."""
-        if not full.force_ext.any():
+        the reduced one: a pruned twig's on the kept branch it rides on.
+        ``full_seen`` False: the caller knows that nobody could have set any
+        on ``full`` (it is not read)."""
+        if not full_seen or not full.force_ext.any():
             if red.force_ext.any():
                 red.force_ext[:] = 0.0
             return

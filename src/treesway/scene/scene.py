@@ -30,6 +30,7 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -214,6 +215,14 @@ def _say_compiling(parts: list[str]) -> None:
         pass
 
 
+
+def _tips_out(out: Any, k: int) -> None:
+    """Refuse an ``out`` of :meth:`Scene.tips` that is not a C-contiguous (k, 3) float64 array."""
+    if out is not None and not (isinstance(out, np.ndarray) and out.dtype == np.float64
+                                and out.shape == (k, 3) and out.flags.c_contiguous):
+        raise ParameterError(f"out: expected a C-contiguous float64 array of shape ({k}, 3), got "
+                             f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
+
 class Scene:
     """A tree (or forest), its wind, its branch dynamics and its leaves.
 
@@ -277,6 +286,7 @@ class Scene:
         self.model = model
         self._wind = self._field(wp)
         self._full: State | None = None
+        self._full_out = False  # motion LOD: the full state may have been handed out (see advance)
         self._stale = False  # motion LOD: the full state is posed from the simulator's when next read
         self._fade: Any = None  # a dynamics.lod.Fade while the twigs of a tree just reduced ease to rest
         self._install(dynamics, state, motion_lod, lod_levels)
@@ -306,6 +316,10 @@ class Scene:
             return
         from treesway.dynamics.lod import Fade
 
+        # the full state's force_ext is read at each advance once anyone outside may hold it (a pull sets it):
+        # one given here, or one read from ``state``; a fresh one nobody has seen has none (a forest's scan
+        # of it, 59 MB at 1,000 trees, took 2-3 ms a frame)
+        self._full_out = state is not None
         red = None if state is None else self._expander.reduce_state(state)
         self.sim = Simulator(self._expander.reduced.model, self._wind, dynamics, seed=self.seed, state=red)
         self._full = state if state is not None else self._expander.full_state(self.sim.state)
@@ -476,6 +490,12 @@ class Scene:
         when it is read (a frame that nobody reads is not posed: with motion
         LOD, read ``scene.state`` again after each :meth:`advance` rather
         than keep the object from before it)."""
+        if self._full is not None:
+            self._full_out = True  # whoever has it may set its force_ext (a pull): advance reads it from now on
+        return self._posed()
+
+    def _posed(self) -> State:
+        """:attr:`state` for the scene's own use (it does not count as handed out)."""
         if self._full is None:
             return self.sim.state
         if self._stale:
@@ -493,26 +513,53 @@ class Scene:
         ``rows``: branch indices (1-D integers, numpy's negative indices
         included) or an (n_branch,) bool mask. ``out``: a C-contiguous (k, 3)
         float64 array to write them into (returned), instead of a new one."""
+        rows = self._rows_arg(rows)
+        _tips_out(out, len(rows))
+        if self._full is None or self._fade is not None or self._expander is None:
+            if out is None:
+                return self._posed().tip[rows]
+            np.take(self._posed().tip, rows, axis=0, out=out)
+            return out
+        return self._expander.tips(self.sim.state, rows, out)
+
+    def tip_reader(self, rows: NDArray) -> Callable[..., F64]:
+        """A function ``read(out=None)`` that gives :meth:`tips` ``(rows, out)``
+        now, with ``rows`` checked (and copied) once: for a loop that reads
+        the same tips every frame (``simulate``'s statistics: checking and
+        comparing a forest's 1.2 M rows took 2-3 ms a frame). Changing
+        ``rows`` afterwards does not change what it reads; it follows the
+        scene through a change of motion LOD."""
+        rows = np.array(self._rows_arg(rows), np.int64)  # a copy of its own
+        rows.setflags(write=False)
+        ride: list[Any] = [None, None]  # the expander the offsets below were made for, and the offsets
+
+        def read(out: F64 | None = None) -> F64:
+            _tips_out(out, len(rows))
+            ex = self._expander
+            if self._full is None or self._fade is not None or ex is None:
+                if out is None:
+                    return self._posed().tip[rows]
+                np.take(self._posed().tip, rows, axis=0, out=out)
+                return out
+            if ride[0] is not ex:  # the first read, or the motion LOD was chosen again
+                ride[:] = [ex, ex.ride_of(rows)]
+            return ex.ride_tips(self.sim.state, ride[1], out)
+
+        return read
+
+    def _rows_arg(self, rows: NDArray) -> NDArray:
+        """Branch indices (1-D integers) or an (n_branch,) bool mask as indices, checked."""
         rows = np.asarray(rows)
         n = self.model.n_branch
         if rows.dtype == np.bool_ and rows.shape == (n,):
-            rows = np.flatnonzero(rows)
-        elif rows.ndim != 1 or not np.issubdtype(rows.dtype, np.integer):
+            return np.flatnonzero(rows)
+        if rows.ndim != 1 or not np.issubdtype(rows.dtype, np.integer):
             raise ParameterError(f"rows: expected a 1-D array of branch indices or an ({n},) bool mask, got "
                                  f"{rows.dtype} of shape {rows.shape}")
-        elif rows.size and (int(rows.min()) < -n or int(rows.max()) >= n):
+        if rows.size and (int(rows.min()) < -n or int(rows.max()) >= n):
             raise ParameterError(f"rows: indices must lie in -{n}..{n - 1} (the model's branches), got "
                                  f"{int(rows.min())}..{int(rows.max())}")
-        if out is not None and not (isinstance(out, np.ndarray) and out.dtype == np.float64
-                                    and out.shape == (len(rows), 3) and out.flags.c_contiguous):
-            raise ParameterError(f"out: expected a C-contiguous float64 array of shape ({len(rows)}, 3), got "
-                                 f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
-        if self._full is None or self._fade is not None or self._expander is None:
-            if out is None:
-                return self.state.tip[rows]
-            np.take(self.state.tip, rows, axis=0, out=out)
-            return out
-        return self._expander.tips(self.sim.state, rows, out)
+        return rows
 
     @property
     def time(self) -> float:
@@ -532,7 +579,7 @@ class Scene:
             self.sim.step(dt)
             return
         assert self._full is not None
-        self._expander.push_forces(self._full, self.sim.state)
+        self._expander.push_forces(self._full, self.sim.state, full_seen=self._full_out)
         self.sim.step(dt)
         self._stale = True
 
