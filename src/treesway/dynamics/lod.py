@@ -168,12 +168,6 @@ class Expander:
         (int64 indices): each row's kept branch (a reduced index), whether it
         is kept itself, and a pruned tip's rest offset in its kept branch's
         frame, m."""
-        return self._ride_offsets(rows)
-
-    def _ride_offsets(self, rows: I64) -> tuple[I64, NDArray[np.bool_], F64]:
-        """For :meth:`tips`: each row's kept branch (a reduced index), whether
-        it is kept itself, and a pruned tip's rest offset in its kept
-        branch's frame, m."""
         full = self.reduced.full  # its rest pose: each branch's frame, base and tip
         own = np.ascontiguousarray(self.owner[rows])
         kept = np.ascontiguousarray(self.index[rows] >= 0)

@@ -215,13 +215,13 @@ def _say_compiling(parts: list[str]) -> None:
         pass
 
 
-
 def _tips_out(out: Any, k: int) -> None:
     """Refuse an ``out`` of :meth:`Scene.tips` that is not a C-contiguous (k, 3) float64 array."""
     if out is not None and not (isinstance(out, np.ndarray) and out.dtype == np.float64
                                 and out.shape == (k, 3) and out.flags.c_contiguous):
         raise ParameterError(f"out: expected a C-contiguous float64 array of shape ({k}, 3), got "
                              f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
+
 
 class Scene:
     """A tree (or forest), its wind, its branch dynamics and its leaves.
@@ -586,14 +586,14 @@ class Scene:
     def branch_matrices(self) -> F32:
         """(n_branch, 4, 4) float32 world-from-branch-local transforms (column
         vectors; a branch's base at its local origin, its axis along local +Y), m."""
-        return self.state.matrices()
+        return self._posed().matrices()
 
     def leaf_matrices(self, out: F32 | None = None) -> F32:
         """(n_leaf, 4, 4) float32 world transforms of the leaves at the current
         time, computed on first read after each frame (into ``out`` when given,
         else into a buffer the Scene reuses: copy it to keep it)."""
         warm_up(self.sim.method, self.model.n_tree, leaves=True, model=self.sim.params.model)
-        st = self.state
+        st = self._posed()
         key = (st.time, st.n_steps)
         if out is not None:
             if self._leaf_key == key and self._leaf_buf is not None:
@@ -612,7 +612,7 @@ class Scene:
         time, radians: a new float64 array, or into ``out`` (float32 or
         float64, C-contiguous) when given."""
         warm_up(self.sim.method, self.model.n_tree, leaves=True, model=self.sim.params.model)
-        st = self.state
+        st = self._posed()
         if out is None:
             return self.leaves.angles(st.time, st.wind_at, rot=st.rot).copy()
         return self.leaves.angles(st.time, st.wind_at, out=out, rot=st.rot)
