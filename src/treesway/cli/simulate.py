@@ -74,7 +74,8 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
     term = scene.model.terminal
     stats = TipStats(scene.wind.params.direction)
     finite = True
-    dyn_time = 0.0
+    dyn_time = leaf_time = stat_time = 0.0
+    contact0 = scene.sim.contact_s
     steps0 = scene.sim.state.n_steps  # (the simulator's: with motion LOD, scene.state would pose the full trees)
     read_tips = scene.tip_reader(term)  # (the rows checked once, not every frame)
     buf = read_tips()  # the tips' buffer, written again every frame (TipStats keeps none of it)
@@ -84,17 +85,28 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         scene.advance(dt)
         dyn_time += time.perf_counter() - t0
         if leaves:
+            t1 = time.perf_counter()
             scene.leaf_matrices()
+            leaf_time += time.perf_counter() - t1
         if k >= n_warm:
+            t2 = time.perf_counter()
             tips = read_tips(buf)  # (with motion LOD: without posing every twig)
             finite = stats.add(tips) and finite
+            stat_time += time.perf_counter() - t2
     wall = time.perf_counter() - t_start
+    contact = scene.sim.contact_s - contact0
+    per_frame = 1e3 / max(n_frames, 1)
     out: dict = stats.result()
     n_sub, h = scene.sim.substeps(dt)
     out.update({
         "steps_per_s": (scene.sim.state.n_steps - steps0) / max(dyn_time, 1e-12),
         "substep_dt_s": h,
         "realtime_factor": n_frames * dt / max(wall, 1e-12),
+        # where a frame's wall time went, ms: the simulator's kernels, its contact pass, the CPU
+        # leaf transforms (--leaves) and the tips read for the statistics (the rest: the loop itself)
+        "frame_ms": {"total": wall * per_frame, "dynamics": (dyn_time - contact) * per_frame,
+                     "contact": contact * per_frame, "leaves": leaf_time * per_frame,
+                     "statistics": stat_time * per_frame},
         "seconds": n_frames * dt,
         "warmup_s": n_warm * dt,
         "dt_s": dt,
@@ -154,4 +166,9 @@ def run(args: argparse.Namespace) -> int:
                   f"twig generations off): {lod['branches_stepped']} of {lod['branches']} branches stepped")
         print(f"speed: {out['steps_per_s']:.0f} dynamics steps/s (sub-step {out['substep_dt_s'] * 1e3:.2f} ms), "
               f"{out['realtime_factor']:.1f}x real time {what}, {out['threads']} thread(s)")
+        fm = out["frame_ms"]
+        nd = 1 if fm["total"] >= 10 else 2 if fm["total"] >= 1 else 3  # the parts to a share of the whole
+        leaf_part = f", leaves {fm['leaves']:.{nd}f}" if out["leaves"] else ""
+        print(f"a frame: {fm['total']:.{nd}f} ms (dynamics {fm['dynamics']:.{nd}f}, contact {fm['contact']:.{nd}f}"
+              f"{leaf_part}, tips and statistics {fm['statistics']:.{nd}f})")
     return 0

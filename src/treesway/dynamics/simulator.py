@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -53,6 +55,7 @@ class Simulator:
             self._method = SpringMethod(model, wind, self.params, self.packed, seed)
         self.dt_max = max_substep(model, self.params)
         self.last_substep_dt = 0.0
+        self.contact_s = 0.0  # wall time spent in the contact pass so far, s (simulate's frame split)
         # the full model's contacts move whole chains, to the fork (docs/physics.md, section 6)
         self.contacts = make_contacts(model, self.params.contact, fix_roots=bool(self.params.fix_roots),
                                       whole_chains=self.params.model == "full") if self.params.collisions else None
@@ -88,7 +91,9 @@ class Simulator:
         n_sub, h, branch_steps = self._method.step(st, dt)
         if self.contacts is not None:
             # the contact pass: a separate layer over the state the kernels left
+            t0 = time.perf_counter()
             self.contacts.resolve(st, velocities=self.params.method == "aero")
+            self.contact_s += time.perf_counter() - t0
         st.time += dt
         st.n_steps += n_sub
         st.branch_steps += branch_steps
