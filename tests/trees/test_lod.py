@@ -197,14 +197,15 @@ def test_the_full_states_forces_are_read_once_it_is_handed_out(monkeypatch):
     moves the tree."""
     from treesway.dynamics.lod import Expander
 
+    m = make_tree("small")
+    calm = WindParams(speed=0.0, turbulence=0.0)
+    scene = Scene(m, wind=calm, motion_lod=True, lod_levels=1)
+    scene.advance(1 / 30)  # (the kernels' warm-up steps scenes of its own: not counted)
     seen = []
     push = Expander.push_forces
     monkeypatch.setattr(Expander, "push_forces",
                         lambda self, full, red, full_seen=True: (seen.append(full_seen), push(self, full, red,
                                                                                               full_seen))[1])
-    m = make_tree("small")
-    calm = WindParams(speed=0.0, turbulence=0.0)
-    scene = Scene(m, wind=calm, motion_lod=True, lod_levels=1)
     scene.advance(1 / 30)
     kept = scene.state  # handed out: from now on read
     scene.advance(1 / 30)
@@ -220,6 +221,15 @@ def test_the_full_states_forces_are_read_once_it_is_handed_out(monkeypatch):
     given = Scene(m, wind=calm, motion_lod=True, lod_levels=1, state=scene.state.copy())
     given.advance(1 / 30)
     assert seen == [True]
+    # making a copy of the scene, or other motion LOD levels, hand the original's state out to nobody
+    # (the copy itself is given a state, so it reads its forces)
+    seen.clear()
+    unread = Scene(m, wind=calm, motion_lod=True, lod_levels=1)
+    unread.copy().advance(1 / 30)
+    unread.advance(1 / 30)
+    unread.set_motion_lod(True, levels=2)
+    unread.advance(1 / 30)
+    assert seen == [True, False, False]
 
 
 def test_a_pull_on_a_pruned_twig_moves_the_branch_it_rides_on():

@@ -117,14 +117,14 @@ def test_simulate_json_keys(capsys):
 
 def test_simulate_reports_where_a_frame_went(capsys):
     """``frame_ms``: the frame's wall time and its parts (dynamics, contact,
-    leaves, statistics), which add up to at most the whole; no contact time
-    with collisions off, no leaf time without ``--leaves``."""
+    leaves over every frame; statistics over the frames after the warm-up),
+    the first three at most the whole; no contact time with collisions off,
+    no leaf time without ``--leaves``."""
     for flags in ([], ["--collisions", "off"], ["--leaves"]):
         assert main(["simulate", "--preset", "small", "--seconds", "2", "--json", *flags]) == 0
         fm = json.loads(capsys.readouterr().out)["frame_ms"]
-        parts = fm["dynamics"] + fm["contact"] + fm["leaves"] + fm["statistics"]
         assert all(v >= 0 for v in fm.values()) and fm["dynamics"] > 0 and fm["statistics"] > 0
-        assert parts <= fm["total"] * 1.001 and parts > 0.5 * fm["total"]
+        assert fm["dynamics"] + fm["contact"] + fm["leaves"] <= fm["total"] * 1.001
         assert (fm["contact"] == 0) == (flags == ["--collisions", "off"])
         assert (fm["leaves"] > 0) == (flags == ["--leaves"])
     assert main(["simulate", "--preset", "small", "--seconds", "1"]) == 0

@@ -74,16 +74,17 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
     term = scene.model.terminal
     stats = TipStats(scene.wind.params.direction)
     finite = True
-    dyn_time = leaf_time = stat_time = 0.0
-    contact0 = scene.sim.contact_s
+    dyn_time = leaf_time = stat_time = contact = 0.0
     steps0 = scene.sim.state.n_steps  # (the simulator's: with motion LOD, scene.state would pose the full trees)
     read_tips = scene.tip_reader(term)  # (the rows checked once, not every frame)
     buf = read_tips()  # the tips' buffer, written again every frame (TipStats keeps none of it)
     t_start = time.perf_counter()
     for k in bar(range(n_frames), desc="simulate", unit="frame", enabled=progress):
         t0 = time.perf_counter()
+        c0 = scene.sim.contact_s  # (frame by frame: a scene may build its simulator again between frames)
         scene.advance(dt)
         dyn_time += time.perf_counter() - t0
+        contact += scene.sim.contact_s - c0
         if leaves:
             t1 = time.perf_counter()
             scene.leaf_matrices()
@@ -94,7 +95,6 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
             finite = stats.add(tips) and finite
             stat_time += time.perf_counter() - t2
     wall = time.perf_counter() - t_start
-    contact = scene.sim.contact_s - contact0
     per_frame = 1e3 / max(n_frames, 1)
     out: dict = stats.result()
     n_sub, h = scene.sim.substeps(dt)
@@ -103,10 +103,11 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
         "substep_dt_s": h,
         "realtime_factor": n_frames * dt / max(wall, 1e-12),
         # where a frame's wall time went, ms: the simulator's kernels, its contact pass, the CPU
-        # leaf transforms (--leaves) and the tips read for the statistics (the rest: the loop itself)
+        # leaf transforms (--leaves), each over every frame, and the tips read for the statistics,
+        # over the frames after the warm-up that read them (the rest: the loop itself)
         "frame_ms": {"total": wall * per_frame, "dynamics": (dyn_time - contact) * per_frame,
                      "contact": contact * per_frame, "leaves": leaf_time * per_frame,
-                     "statistics": stat_time * per_frame},
+                     "statistics": stat_time * 1e3 / max(n_frames - n_warm, 1)},
         "seconds": n_frames * dt,
         "warmup_s": n_warm * dt,
         "dt_s": dt,

@@ -359,7 +359,11 @@ class Scene:
                 return
         elif mask is not None and np.array_equal(mask, self.lod.trees) and self.lod.levels == levels:
             return
-        self._install(self.sim.params, self.state, mask, levels, blend_s)
+        # the full state goes on; whoever may have held it before still may (in full: the simulator's)
+        seen = self._full is None or self._full_out
+        self._install(self.sim.params, self._posed(), mask, levels, blend_s)
+        if self._full is not None:
+            self._full_out = seen
 
     @classmethod
     def from_preset(cls, preset: str = "paper", method: str = "aero", wind: WindParams | None = None,
@@ -536,6 +540,8 @@ class Scene:
         def read(out: F64 | None = None) -> F64:
             _tips_out(out, len(rows))
             ex = self._expander
+            if ex is None:
+                ride[:] = [None, None]  # (no expander kept alive after the scene went back to full)
             if self._full is None or self._fade is not None or ex is None:
                 if out is None:
                     return self._posed().tip[rows]
@@ -666,7 +672,7 @@ class Scene:
         if model is not None and model.n_branch != self.model.n_branch:
             raise ParameterError(f"copy: model {model.name!r} has {model.n_branch} branches, expected the "
                                  f"{self.model.n_branch} of {self.model.name!r}")
-        return self._rebuilt(wind, dynamics, leaves, self.state.copy(), model)
+        return self._rebuilt(wind, dynamics, leaves, self._posed().copy(), model)
 
     def _rebuilt(self, wind: WindParams | None, dynamics: DynamicsParams | None, leaves: LeafParams | None,
                  state: State, model: TreeModel | None = None) -> Scene:
