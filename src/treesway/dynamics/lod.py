@@ -145,6 +145,10 @@ class Expander:
         :meth:`expand` poses, to rounding, without posing the other branches.
         ``out``: a (k, 3) float64 array to write them into (a forest's frame:
         a fresh 30 MB array a frame costs its page faults)."""
+        return self.ride_tips(red, self.ride_for(rows), out)
+
+    def ride_for(self, rows: NDArray) -> tuple[I64, NDArray[np.bool_], F64]:
+        """:meth:`ride_of` ``rows``, kept for the next call with the same rows."""
         rows = np.asarray(rows)
         seen = self._ride_rows
         if seen is None or seen.dtype != rows.dtype or seen.shape != rows.shape or not np.array_equal(seen, rows):
@@ -152,7 +156,7 @@ class Expander:
             # Scene.tip_reader checks its rows once)
             self._ride = self.ride_of(rows.astype(np.int64))
             self._ride_rows = rows.copy()
-        return self.ride_tips(red, self._ride, out)
+        return self._ride
 
     def ride_tips(self, red: State, ride: tuple[I64, NDArray[np.bool_], F64], out: F64 | None = None) -> F64:
         """:meth:`tips` of the rows ``ride`` was made for (:meth:`ride_of`)."""

@@ -519,12 +519,7 @@ class Scene:
         float64 array to write them into (returned), instead of a new one."""
         rows = self._rows_arg(rows)
         _tips_out(out, len(rows))
-        if self._full is None or self._fade is not None or self._expander is None:
-            if out is None:
-                return self._posed().tip[rows]
-            np.take(self._posed().tip, rows, axis=0, out=out)
-            return out
-        return self._expander.tips(self.sim.state, rows, out)
+        return self._tips_now(rows, out, lambda ex: ex.ride_for(rows))
 
     def tip_reader(self, rows: NDArray) -> Callable[..., F64]:
         """A function ``read(out=None)`` that gives :meth:`tips` ``(rows, out)``
@@ -537,21 +532,30 @@ class Scene:
         rows.setflags(write=False)
         ride: list[Any] = [None, None]  # the expander the offsets below were made for, and the offsets
 
-        def read(out: F64 | None = None) -> F64:
-            _tips_out(out, len(rows))
-            ex = self._expander
-            if ex is None:
-                ride[:] = [None, None]  # (no expander kept alive after the scene went back to full)
-            if self._full is None or self._fade is not None or ex is None:
-                if out is None:
-                    return self._posed().tip[rows]
-                np.take(self._posed().tip, rows, axis=0, out=out)
-                return out
+        def offsets(ex) -> tuple:
             if ride[0] is not ex:  # the first read, or the motion LOD was chosen again
                 ride[:] = [ex, ex.ride_of(rows)]
-            return ex.ride_tips(self.sim.state, ride[1], out)
+            return ride[1]
+
+        def read(out: F64 | None = None) -> F64:
+            _tips_out(out, len(rows))
+            if self._expander is None:
+                ride[:] = [None, None]  # (no expander kept alive after the scene went back to full)
+            return self._tips_now(rows, out, offsets)
 
         return read
+
+    def _tips_now(self, rows: NDArray, out: F64 | None, offsets: Callable[[Any], tuple]) -> F64:
+        """:meth:`tips` of checked ``rows``: the state's, or with motion LOD
+        (no fade running) from the kept branches, with ``offsets(expander)``
+        giving the rows' :meth:`~treesway.dynamics.lod.Expander.ride_of`."""
+        ex = self._expander
+        if self._full is None or self._fade is not None or ex is None:
+            if out is None:
+                return self._posed().tip[rows]
+            np.take(self._posed().tip, rows, axis=0, out=out)
+            return out
+        return ex.ride_tips(self.sim.state, offsets(ex), out)
 
     def _rows_arg(self, rows: NDArray) -> NDArray:
         """Branch indices (1-D integers) or an (n_branch,) bool mask as indices, checked."""
