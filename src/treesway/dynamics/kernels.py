@@ -1008,6 +1008,7 @@ class Factors(NamedTuple):
 
     U: np.ndarray  # (n, 6, 2) articulated inertia times the joint's motion subspace, kg m (per unit rate)
     D: np.ndarray  # (n, 3) joint inertia S^T I^A S + h/2 c + h^2/4 k, symmetric 2x2: d00, d01, d11, kg
+    work: np.ndarray  # (n, 40) :func:`full_tree`'s work rows, each tree its own (kept: no allocation a frame)
 
 
 @njit(**JIT)
@@ -1107,20 +1108,20 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     e = br.tree_start[t + 1]
     n_sub = plan.n_sub[t]
     h = plan.h[t]
-    nb = e - s
-    # the tree's work arrays, one row of 46 per branch (locality), each written before it is read
-    wk = np.empty((nb, 46))
+    # the tree's work arrays, one row of 40 per branch (locality), each written before it is read
+    wk = fac.work[s:e]
     # wk[:, 0:6] carried: load (N) and its moment about the present base (N m)
     # wk[:, 6:11] aux: own aerodynamic J, row-major 2x2, N s/m; own planes' drag / speed, N s/m
     #   (wk[:, 10], once read tips -> trunk: with the stiffening, 1 for a joint bent past BEND_LINEAR_S)
     # wk[:, 11:16] the planes' drag damping of each strict subtree (isotropic kappa = drag /
     #   speed at each tip): sum kappa, sum kappa x, sum kappa |x|^2, x from the tree's root base
     # wk[:, 16:22] pa: articulated bias of the subtree, at the rest base
-    # wk[:, 22:24] bb: b - S^T p^A
-    # wk[:, 24:28] dinv: D~^-1, row-major
-    # wk[:, 28:34] acc: spatial acceleration of the sub-step (rest axes), at the rest base
-    # wk[:, 34:40] vel: world angular velocity and base velocity, present pose
-    # wk[:, 40:46] the present joint axes (a x e_x) / L, (a x e_z) / L, 1/m
+    # wk[:, 22:24] bb: b - S^T p^A (tips -> trunk, for the next step trunk -> tips)
+    # wk[:, 24:28] dinv: D~^-1, row-major (as bb)
+    # wk[:, 22:28] acc: spatial acceleration of the sub-step (rest axes), at the rest base, in the
+    #   step trunk -> tips once the branch's own bb and dinv are read (fewer columns: fewer cache lines)
+    # wk[:, 28:34] vel: world angular velocity and base velocity, present pose
+    # wk[:, 34:40] the present joint axes (a x e_x) / L, (a x e_z) / L, 1/m
     if wind.model == 1:
         if sample0:
             _sample_tips_atmos(wind, t0, st.tip, s, e, scr.wind0)
@@ -1143,19 +1144,19 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
             if k > 0:
                 if held:
                     for c in range(6):
-                        wk[li, 28 + c] = 0.0
+                        wk[li, 22 + c] = 0.0
                 else:
                     # -- the base's acceleration (the parent's, moved to this base)
                     if p >= 0:
-                        a0 = wk[lp, 28]
-                        a1 = wk[lp, 29]
-                        a2 = wk[lp, 30]
+                        a0 = wk[lp, 22]
+                        a1 = wk[lp, 23]
+                        a2 = wk[lp, 24]
                         rx = bd.rvec[i, 0]
                         ry = bd.rvec[i, 1]
                         rz = bd.rvec[i, 2]
-                        a3 = wk[lp, 31] + a1 * rz - a2 * ry
-                        a4 = wk[lp, 32] + a2 * rx - a0 * rz
-                        a5 = wk[lp, 33] + a0 * ry - a1 * rx
+                        a3 = wk[lp, 25] + a1 * rz - a2 * ry
+                        a4 = wk[lp, 26] + a2 * rx - a0 * rz
+                        a5 = wk[lp, 27] + a0 * ry - a1 * rx
                     else:
                         a0 = a1 = a2 = a3 = a4 = a5 = 0.0
                     t0_ = wk[li, 22] - (fac.U[i, 0, 0] * a0 + fac.U[i, 1, 0] * a1 + fac.U[i, 2, 0] * a2
@@ -1202,12 +1203,12 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                                                           math.sqrt(prm.bend_s_max / il2))
                                 w0 = (vx - vx0) / h
                                 w1 = (vz - vz0) / h
-                    wk[li, 28] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
-                    wk[li, 29] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
-                    wk[li, 30] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
-                    wk[li, 31] = a3
-                    wk[li, 32] = a4
-                    wk[li, 33] = a5
+                    wk[li, 22] = a0 + bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                    wk[li, 23] = a1 + bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                    wk[li, 24] = a2 + bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
+                    wk[li, 25] = a3
+                    wk[li, 26] = a4
+                    wk[li, 27] = a5
                     if p < 0:
                         # the ground rule, as in the paper model; the root's
                         # acceleration is then what its stop left of it, so that
@@ -1218,9 +1219,9 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                             ux, uz, vx, vz = _stop_at(ux, uz, vx, vz, r, lim)
                             w0 = (vx - vx0) / h
                             w1 = (vz - vz0) / h
-                            wk[li, 28] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
-                            wk[li, 29] = bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
-                            wk[li, 30] = bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
+                            wk[li, 22] = bd.axes[i, 0, 0] * w0 + bd.axes[i, 1, 0] * w1
+                            wk[li, 23] = bd.axes[i, 0, 1] * w0 + bd.axes[i, 1, 1] * w1
+                            wk[li, 24] = bd.axes[i, 0, 2] * w0 + bd.axes[i, 1, 2] * w1
                     if not (abs(ux) + abs(uz) < U_LIMIT and abs(vx) + abs(vz) < 1e30):
                         bad = True
                     st.u[i, 0] = ux
@@ -1244,15 +1245,15 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 az = st.rot[i, 2, 1]
                 # -- world velocity: the parent's angular velocity and base velocity moved here
                 if p >= 0:
-                    ox = wk[lp, 34]
-                    oy = wk[lp, 35]
-                    oz = wk[lp, 36]
+                    ox = wk[lp, 28]
+                    oy = wk[lp, 29]
+                    oz = wk[lp, 30]
                     dx_ = st.pos[i, 0] - st.pos[p, 0]
                     dy_ = st.pos[i, 1] - st.pos[p, 1]
                     dz_ = st.pos[i, 2] - st.pos[p, 2]
-                    bvx = wk[lp, 37] + oy * dz_ - oz * dy_
-                    bvy = wk[lp, 38] + oz * dx_ - ox * dz_
-                    bvz = wk[lp, 39] + ox * dy_ - oy * dx_
+                    bvx = wk[lp, 31] + oy * dz_ - oz * dy_
+                    bvy = wk[lp, 32] + oz * dx_ - ox * dz_
+                    bvz = wk[lp, 33] + ox * dy_ - oy * dx_
                 else:
                     ox = oy = oz = bvx = bvy = bvz = 0.0
                 # the ancestors' part of the tip's velocity
@@ -1275,18 +1276,18 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 w1x = (ay * e1z - az * e1y) * il
                 w1y = (az * e1x - ax * e1z) * il
                 w1z = (ax * e1y - ay * e1x) * il
-                wk[li, 40] = w0x
-                wk[li, 41] = w0y
-                wk[li, 42] = w0z
-                wk[li, 43] = w1x
-                wk[li, 44] = w1y
-                wk[li, 45] = w1z
-                wk[li, 34] = ox + w0x * vx + w1x * vz
-                wk[li, 35] = oy + w0y * vx + w1y * vz
-                wk[li, 36] = oz + w0z * vx + w1z * vz
-                wk[li, 37] = bvx
-                wk[li, 38] = bvy
-                wk[li, 39] = bvz
+                wk[li, 34] = w0x
+                wk[li, 35] = w0y
+                wk[li, 36] = w0z
+                wk[li, 37] = w1x
+                wk[li, 38] = w1y
+                wk[li, 39] = w1z
+                wk[li, 28] = ox + w0x * vx + w1x * vz
+                wk[li, 29] = oy + w0y * vx + w1y * vz
+                wk[li, 30] = oz + w0z * vx + w1z * vz
+                wk[li, 31] = bvx
+                wk[li, 32] = bvy
+                wk[li, 33] = bvz
                 # the paper's forces, in the air velocity relative to the world velocity
                 wx = scr.wind0[i, 0] + frac * (scr.wind1[i, 0] - scr.wind0[i, 0])
                 wy = scr.wind0[i, 1] + frac * (scr.wind1[i, 1] - scr.wind0[i, 1])
@@ -1444,12 +1445,12 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
                 mx = wk[li, 3]
                 my = wk[li, 4]
                 mz = wk[li, 5]
-                w0x = wk[li, 40]
-                w0y = wk[li, 41]
-                w0z = wk[li, 42]
-                w1x = wk[li, 43]
-                w1y = wk[li, 44]
-                w1z = wk[li, 45]
+                w0x = wk[li, 34]
+                w0y = wk[li, 35]
+                w0z = wk[li, 36]
+                w1x = wk[li, 37]
+                w1y = wk[li, 38]
+                w1z = wk[li, 39]
                 q0 = w0x * mx + w0y * my + w0z * mz
                 q1 = w1x * mx + w1y * my + w1z * mz
                 kk = bd.joint[i, 0]
