@@ -55,8 +55,7 @@ class AeroMethod:
             self._plan = kernels.Plan(n_sub=n_sub, h=h, coef=np.ascontiguousarray(coef))
             if self.packed.bodies is not None:
                 n = m.n_branch
-                self._factors = kernels.Factors(U=np.zeros((n, 6, 2)), D=np.zeros((n, 3)),
-                                                work=np.empty((n, 40)))
+                self._factors = kernels.Factors(U=np.zeros((n, 6, 2)), D=np.zeros((n, 3)))
                 kernels.articulated_factors(m.branch_parent, self.packed.bodies, self.packed.body_inertia,
                                             np.ascontiguousarray(h[m.branch_tree]),
                                             bool(self.params.fix_roots), self.packed.branches.held,

@@ -1008,7 +1008,6 @@ class Factors(NamedTuple):
 
     U: np.ndarray  # (n, 6, 2) articulated inertia times the joint's motion subspace, kg m (per unit rate)
     D: np.ndarray  # (n, 3) joint inertia S^T I^A S + h/2 c + h^2/4 k, symmetric 2x2: d00, d01, d11, kg
-    work: np.ndarray  # (n, 40) :func:`full_tree`'s work rows, each tree its own (kept: no allocation a frame)
 
 
 @njit(**JIT)
@@ -1109,7 +1108,7 @@ def full_tree(br, pl, prm, wind, plan, bd, fac, t0, sample0, st, scr, fail, t):
     n_sub = plan.n_sub[t]
     h = plan.h[t]
     # the tree's work arrays, one row of 40 per branch (locality), each written before it is read
-    wk = fac.work[s:e]
+    wk = np.empty((e - s, 40))
     # wk[:, 0:6] carried: load (N) and its moment about the present base (N m)
     # wk[:, 6:11] aux: own aerodynamic J, row-major 2x2, N s/m; own planes' drag / speed, N s/m
     #   (wk[:, 10], once read tips -> trunk: with the stiffening, 1 for a joint bent past BEND_LINEAR_S)
