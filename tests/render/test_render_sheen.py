@@ -207,6 +207,39 @@ def test_wind_sheen_switch(tmp_path, ctx):
     assert np.array_equal(still("on", *calm), still("off", *calm))
 
 
+@pytest.mark.parametrize("kw", [dict(lod_distance=None), dict(lod_distance=1.0)], ids=["leaves", "cards"])
+def test_a_hidden_sheen_gives_the_frame_without_it_and_shows_again(ctx, kw):
+    """``sheen_shown`` (the viewer's W key) off: the frame of a renderer made
+    without the sheen, to the bit; on again: the sheen's frame."""
+    from treesway.render.gl import RenderTarget
+    from treesway.render.renderer import TreeRenderer
+
+    scene = Scene(_forest(3), WindParams(speed=6.0, turbulence=2.0))
+    scene.advance(0.3)
+    cam = _camera(scene.model)
+    on, off, _ = _frames(ctx, scene, cam, shadows=False, **kw)
+    assert not np.array_equal(on, off)  # a gusty wind: the sheen shows
+    t = RenderTarget(ctx, (W, H))
+    r = TreeRenderer(ctx, scene.model, show_arrow=False, wind_sheen=True, shadows=False, **kw)
+    assert r.sheen_shown
+
+    def frame():
+        r.update(scene)
+        t.clear()
+        r.render(cam, t)
+        return t.read().astype(int)
+
+    r.sheen_shown = False
+    hidden = frame()
+    assert (r.sheen == 0).all()
+    r.sheen_shown = True
+    shown = frame()
+    t.release()
+    assert np.array_equal(hidden, off)
+    assert np.array_equal(shown, on)
+    assert not TreeRenderer(ctx, scene.model, show_arrow=False, wind_sheen=False, **kw).sheen_shown
+
+
 @pytest.mark.parametrize("command", ["render", "view"])
 def test_wind_sheen_bad_value_is_one_line(tmp_path, capsys, command):
     argv = [command, "--preset", "small", "--wind-sheen", "maybe"]

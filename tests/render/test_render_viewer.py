@@ -111,6 +111,44 @@ def test_viewer_keys_change_the_picture(tmp_path):
 
 
 @pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
+@pytest.mark.parametrize("flag", ["on", "off"])
+def test_w_hides_and_shows_the_wind_sheen(tmp_path, flag):
+    """Paused in a gusty wind, W hides the sheen (the foliage greener, nothing
+    else changes) and W again shows it: the first picture back. A view opened
+    with --wind-sheen off has none: W changes nothing and says so."""
+    argv = ["-m", "treesway.cli", "view", "--preset", "paper", "--size", "400x300", "--wind-speed", "9",
+            "--turbulence", "3", "--wind-sheen", flag]
+    with _viewer(tmp_path, argv) as (viewer, xdo, shot):
+        time.sleep(1.0)
+        xdo("key", "space")  # paused: only the sheen may change the picture
+        time.sleep(0.8)
+        s0 = shot(0)
+        xdo("key", "w")
+        time.sleep(0.8)
+        s1 = shot(1)
+        xdo("key", "w")
+        time.sleep(0.8)
+        s2 = shot(2)
+        xdo("key", "q")
+        assert viewer.wait(timeout=20) == 0
+        said = viewer.stdout.read()
+
+    from PIL import Image
+
+    a0, a1, a2 = (np.asarray(Image.open(p)).astype(int)[60:-40] for p in (s0, s1, s2))  # (not the readout,
+    # nor the message at the bottom)
+    assert np.array_equal(a0, a2), "W twice: the picture it started from"
+    if flag == "off":
+        assert np.array_equal(a0, a1), "no sheen to hide"
+        return
+    changed = (a0 != a1).any(2)
+    assert changed.mean() > 0.002, "W should hide the sheen"
+    lum = np.array([0.2126, 0.7152, 0.0722])
+    assert ((a0 - a1) @ lum)[changed].mean() > 0, "the sheen pales the foliage: hidden, it is darker"
+    assert "Traceback" not in said
+
+
+@pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
 def test_f12_into_an_unwritable_folder_says_so_and_keeps_running(tmp_path):
     """The screenshot folder lies under a regular file: no one, root included,
     can create it. F12 must say so in one line and the window must stay."""

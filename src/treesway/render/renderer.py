@@ -193,6 +193,10 @@ class TreeRenderer:
         or the model has no leaves."""
         self.sheen_tex: BranchTexture | None = None
         """The sheen as the shaders read it (one R32F texel a branch); None where it is off."""
+        self.sheen_shown = self.wind_sheen
+        """Whether :meth:`update` shows the sheen (a renderer made with ``wind_sheen`` can hide it and show
+        it again: hidden, every branch's sheen is 0 and the frame is the one without it; made without,
+        there is nothing to show)."""
         if self.wind_sheen:
             self.sheen_tex = BranchTexture(ctx, model.n_branch, 1, 1)
             self.sheen_tex.write(self.sheen)
@@ -293,7 +297,10 @@ class TreeRenderer:
                 self._vbo_leaf.write(scene.leaf_matrices(out=self._leaf_buf).tobytes())
                 self._gpu_now = False
             if self.sheen_reference is not None and self.sheen_tex is not None:
-                self.sheen_reference.sheen(st.wind_at, out=self.sheen)
+                if self.sheen_shown:
+                    self.sheen_reference.sheen(st.wind_at, out=self.sheen)
+                else:  # hidden (the viewer's W): every branch's 0, which the shaders skip
+                    self.sheen[:] = 0.0
                 self.sheen_tex.write(self.sheen)
         self.wind = scene.wind.sample(self.crown_center[None, :], scene.time)[0]
 

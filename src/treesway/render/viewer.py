@@ -43,7 +43,7 @@ MOTION_LOD_REST_S = 1.0
 camera has rested this long after a move, s (it rebuilds the simulator)."""
 
 HELP = ("Left/Right wind dir   Up/Down speed   T/G turbulence   B/V beta\n"
-        "M method   L leaves   Space pause   S step   R reset   C camera   F12 shot   Q quit\n"
+        "M method   L leaves   W wind sheen   Space pause   S step   R reset   C camera   F12 shot   Q quit\n"
         "P pull mode: drag a branch to pull it, let go to watch it ring down")
 
 
@@ -218,6 +218,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 lod = self.scene.lod
                 if lod is not None:
                     foliage += f", {int(lod.trees.sum())}/{self.scene.model.n_tree} trees reduced"
+                if self.leafy and not self.renderer.sheen_shown:
+                    foliage += ", no sheen"
                 self._readout = (f"{self.fps:5.1f} fps   t = {self.scene.time:6.1f} s{paused}\n"
                                  f"{self.dyn.method} ({self.scene.sim.params.model}), {foliage}   wind "
                                  f"{wp.speed:.1f} m/s toward "
@@ -262,6 +264,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             elif key == k.L and model.has_leaves:
                 self.leafy = not self.leafy
                 self._rebuild()
+            elif key == k.W:
+                self._toggle_sheen()
             elif key == k.SPACE:
                 self.paused = not self.paused
             elif key == k.S:
@@ -285,6 +289,17 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             elif key in (k.Q, k.ESCAPE):
                 self.wnd.close()
             self._fps_t = 0.0  # refresh the readout now
+
+        def _toggle_sheen(self) -> None:
+            """W: hide or show the wind sheen (a view opened with ``--wind-sheen off`` has none to show:
+            it says so)."""
+            r = self.renderer
+            if r.wind_sheen:
+                r.sheen_shown = not r.sheen_shown
+                self.message = f"wind sheen {'on' if r.sheen_shown else 'off'}"
+            else:
+                self.message = "no wind sheen: this view was opened with --wind-sheen off"
+            self._message_until = time.perf_counter() + 2.0
 
         def try_screenshot(self) -> None:
             """F12: a screenshot, or -- if it cannot be written -- say so on
