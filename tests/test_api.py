@@ -252,6 +252,47 @@ def test_renderer_follows_the_scene_and_owns_its_context(ctx):
     assert r.ctx is None
 
 
+def test_two_renderers_in_one_process_each_draw_their_own_picture(ctx, tmp_path):
+    """A notebook's renderers: a second Renderer made (and closed), a
+    `treesway render` run in the same process, and a TreeRenderer on a
+    context of the caller's, each leave the first one's picture as it was
+    (each context made since is current until another is; a renderer makes
+    its own current while it draws)."""
+    from treesway.cli import main
+    from treesway.render import Renderer
+    from treesway.render.camera import camera_for, fit_aspect
+    from treesway.render.gl import RenderTarget
+    from treesway.render.renderer import TreeRenderer
+
+    scene = Scene.from_preset("small", wind=WindParams(speed=6.0, turbulence=2.0), seed=1)
+    for _ in range(6):
+        scene.advance(1 / 30)
+    cam = fit_aspect(camera_for(scene.model, "side"), 160 / 90)
+
+    def by_hand():  # on the caller's own context
+        tr = TreeRenderer(ctx, scene.model, seed=scene.seed, show_arrow=False)
+        target = RenderTarget(ctx, (160, 90))
+        tr.update(scene)
+        target.clear()
+        tr.render(cam, target)
+        img = target.read()
+        target.release()
+        return img
+
+    hand = by_hand()
+    first = Renderer(scene, size=(160, 90))
+    a = first.frame(camera=cam)
+    np.testing.assert_array_equal(a, hand)
+    with Renderer(scene, size=(160, 90)) as second:
+        np.testing.assert_array_equal(second.frame(camera=cam), a)
+        np.testing.assert_array_equal(first.frame(camera=cam), a)  # while the second is open
+    np.testing.assert_array_equal(first.frame(camera=cam), a)  # and after it closed
+    assert main(["render", "--preset", "small", "--size", "64x48", "--quiet", "-o", str(tmp_path / "x.png")]) == 0
+    np.testing.assert_array_equal(first.frame(camera=cam), a)
+    np.testing.assert_array_equal(by_hand(), hand)
+    first.close()
+
+
 def test_renderer_checks_before_gl(ctx, monkeypatch):
     from treesway.render import Renderer
 

@@ -8,6 +8,7 @@ Nothing here knows about trees; :mod:`.renderer`, :mod:`.flutter` and
 
 from __future__ import annotations
 
+import functools
 from importlib import resources
 
 import numpy as np
@@ -37,6 +38,39 @@ def _with_includes(name: str, seen: set[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def make_current(ctx) -> None:
+    """Make ``ctx`` the current GL context of this thread. GL calls go to the
+    current context, and a context made later -- a second ``Renderer``, a
+    ``treesway render`` in the same process -- is current from its making on:
+    without this, a renderer's calls would go to that one (a wrong picture,
+    not an error). (moderngl's ``ctx.__enter__``; its ``__exit__`` leaves no
+    context current rather than the one before, so a drawing method does not
+    call it.)"""
+    ctx.__enter__()
+
+
+def on_context(method):
+    """Run ``method`` with its object's context (``self.ctx``) current (:func:`make_current`)."""
+
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        make_current(self.ctx)
+        return method(self, *args, **kwargs)
+
+    return run
+
+
+def on_context_init(init):
+    """:func:`on_context` for an ``__init__(self, ctx, ...)``: with its ``ctx`` argument current."""
+
+    @functools.wraps(init)
+    def run(self, ctx, *args, **kwargs):
+        make_current(ctx)
+        init(self, ctx, *args, **kwargs)
+
+    return run
+
+
 def program(ctx, name: str, defines: tuple[str, ...] = (), varyings: tuple[str, ...] = ()):
     """Compile ``shaders/<name>.glsl`` (both stages, with ``common.glsl``), cached
     per context. ``defines`` are ``#define``d before the source; with
@@ -63,6 +97,7 @@ class RenderTarget:
     """An offscreen colour + depth framebuffer of ``size`` (w, h) pixels, with
     ``samples`` MSAA samples (0 = off; clamped to what the context allows)."""
 
+    @on_context_init
     def __init__(self, ctx, size: tuple[int, int], samples: int = 0):
         self.ctx = ctx
         self.size = (int(size[0]), int(size[1]))
@@ -81,10 +116,12 @@ class RenderTarget:
     def use(self) -> None:
         self.fbo.use()
 
+    @on_context
     def clear(self) -> None:
         self.fbo.use()
         self.fbo.clear(0.6, 0.7, 0.85, 1.0, depth=1.0)
 
+    @on_context
     def read(self) -> U8:
         """(h, w, 3) uint8 RGB, top row first."""
         if self.samples:
@@ -93,6 +130,7 @@ class RenderTarget:
         w, h = self.size
         return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1].copy()
 
+    @on_context
     def release(self) -> None:
         if self.fbo is not self._resolve:
             self.fbo.release()

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .gl import program
+from .gl import on_context, on_context_init, program
 
 
 class Overlay:
     """Text drawn with Pillow into a texture and blended over a frame
     (captions, readouts). ``set_text`` re-renders only when the text changes."""
 
+    @on_context_init
     def __init__(self, ctx, font_px: int = 22):
         import moderngl
 
@@ -50,6 +51,7 @@ class Overlay:
         self._cache[text] = (tex, w, h)
         return self._cache[text]
 
+    @on_context
     def draw(self, text: str, target_size: tuple[int, int], x: int, y: int, anchor: str = "tl") -> None:
         """Draw ``text`` with its ``anchor`` corner (t/b + l/r/c) at pixel (x, y)
         from the top left of the current framebuffer of ``target_size``."""

@@ -44,7 +44,7 @@ from treesway import geometry
 from . import lod
 from .camera import Camera, as_uniform
 from .flutter import LeafFlutter, supported
-from .gl import BranchTexture, RenderTarget, program
+from .gl import BranchTexture, RenderTarget, on_context, on_context_init, program
 from .mesh import (
     LEAF_SHAPE_CODE,
     BarkBuffers,
@@ -133,6 +133,7 @@ class TreeRenderer:
             patches. Default True.
     """
 
+    @on_context_init
     def __init__(self, ctx, model, look: Look | None = None, seed: int = 0, show_leaves: bool = True,
                  show_arrow: bool = True, cpu_leaves: bool = False, shadows: bool = True,
                  lod_distance: float | None = lod.LOD_DISTANCE_M, shadow_size: int = SHADOW_SIZE,
@@ -275,6 +276,7 @@ class TreeRenderer:
         return "gpu" if self._gpu_now else "cpu"
 
     # ------------------------------------------------------------------
+    @on_context
     def update(self, scene) -> None:
         """Upload the scene's current branch transforms (and the flutter's
         inputs, or on the CPU path its leaf transforms) and sample the wind
@@ -337,6 +339,7 @@ class TreeRenderer:
                 else:
                     prog[k].value = v
 
+    @on_context
     def render(self, camera: Camera, target: RenderTarget, viewport: tuple[int, int, int, int] | None = None) -> None:
         """Draw a frame with ``camera`` into ``target`` (a :class:`RenderTarget`
         or anything with ``use()`` and ``size``) within ``viewport`` (x, y, w, h
