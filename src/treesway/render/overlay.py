@@ -52,9 +52,10 @@ class Overlay:
         return self._cache[text]
 
     @on_context
-    def draw(self, text: str, target_size: tuple[int, int], x: int, y: int, anchor: str = "tl") -> None:
+    def draw(self, text: str, target_size: tuple[int, int], x: int, y: int, anchor: str = "tl") -> tuple[int, int]:
         """Draw ``text`` with its ``anchor`` corner (t/b + l/r/c) at pixel (x, y)
-        from the top left of the current framebuffer of ``target_size``."""
+        from the top left of the current framebuffer of ``target_size``;
+        returns the size of its box (w, h), pixels."""
         mgl = self._mgl
         tex, w, h = self._texture(text)
         W, H = target_size
@@ -70,3 +71,4 @@ class Overlay:
         self.prog["u_tex"].value = 0
         self.vao.render(mgl.TRIANGLE_STRIP)
         self.ctx.disable(mgl.BLEND)
+        return w, h

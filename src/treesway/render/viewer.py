@@ -227,10 +227,12 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                                  f"beta {wp.beta:.2f}   (H: keys)")
             if self._readout:
                 self.overlay.draw(self._readout, (w, h), 10, 10, "tl")
+            bottom = h - 10
             if self.show_help:
-                self.overlay.draw(HELP, (w, h), 10, h - 10, "bl")
+                _, help_h = self.overlay.draw(HELP, (w, h), 10, bottom, "bl")
+                bottom -= help_h + 6  # a message goes above the help, not over it
             if self.message and time.perf_counter() < self._message_until:
-                self.overlay.draw(self.message, (w, h), w // 2, h - 10, "bc")
+                self.overlay.draw(self.message, (w, h), w // 2, bottom, "bc")
 
         def _wind(self, **kw):
             self.wind_params = replace(self.wind_params, **kw).validated()
