@@ -5,6 +5,8 @@
 # Everything lives in .venv in the repo root; system libraries are checked by scripts/setup-system.sh.
 
 PYTHON ?= python3
+# test processes side by side (pytest-xdist; each test file stays in one of them); 0: all in one process
+TEST_WORKERS ?= 2
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.treesway-installed
@@ -37,7 +39,7 @@ typecheck: setup
 	$(BIN)/mypy
 
 pytest: setup
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(TEST_WORKERS) --dist loadfile
 
 docs: setup
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site

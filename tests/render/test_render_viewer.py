@@ -31,6 +31,23 @@ def _green(path: Path) -> float:
     return float(((g > r + 8) & (g > b + 8))[top].mean())
 
 
+def _xvfb(size: str) -> tuple[subprocess.Popen, str]:
+    """An Xvfb server of ``size`` (``"800x600"``) on a display number it
+    picks itself (``-displayfd``: the first free one, so that two test
+    processes at once never ask for the same); returns it and its display."""
+    read, write = os.pipe()
+    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", f"{size}x24", "-nolisten", "tcp"],
+                            pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as f:
+        number = f.readline().strip()  # written once the server listens; empty if it exited
+    if not number.isdigit():
+        xvfb.kill()
+        xvfb.wait()
+        pytest.fail("Xvfb did not start")
+    return xvfb, f":{number}"
+
+
 def _wait_for(pred, timeout=30.0, step=0.2):
     end = time.time() + timeout
     while time.time() < end:
@@ -41,12 +58,10 @@ def _wait_for(pred, timeout=30.0, step=0.2):
 
 
 @contextmanager
-def _viewer(tmp_path, argv, display_offset=0):
+def _viewer(tmp_path, argv):
     """Xvfb, a viewer started by ``argv`` (the python arguments after the
     interpreter), its window focused; yields (process, xdotool, shot(n))."""
-    display = f":{90 + (os.getpid() + display_offset) % 100}"
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    xvfb, display = _xvfb("800x600")
     env = dict(os.environ, DISPLAY=display)
     shots = tmp_path / "shots"
     viewer = None
@@ -152,9 +167,7 @@ def test_w_hides_and_shows_the_wind_sheen(tmp_path, flag):
 def test_f12_into_an_unwritable_folder_says_so_and_keeps_running(tmp_path):
     """The screenshot folder lies under a regular file: no one, root included,
     can create it. F12 must say so in one line and the window must stay."""
-    display = f":{60 + os.getpid() % 30}"
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "640x480x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    xvfb, display = _xvfb("640x480")
     env = dict(os.environ, DISPLAY=display)
     (tmp_path / "a-file").write_text("not a folder")
     shots = tmp_path / "a-file" / "shots"
@@ -226,7 +239,7 @@ def test_viewer_shows_a_diverged_simulation_instead_of_drawing_it(tmp_path):
     """A SimulationError in the viewer: the window stays, shows the message
     and no tree (never a torn one); R starts again."""
     argv = ["-c", DIVERGING_VIEWER, "view", "--preset", "paper", "--size", "400x300"]
-    with _viewer(tmp_path, argv, display_offset=7) as (viewer, xdo, shot):
+    with _viewer(tmp_path, argv) as (viewer, xdo, shot):
         time.sleep(4.0)  # past the failure
         failed = shot(0)
         assert viewer.poll() is None, "the viewer must stay open"
@@ -260,9 +273,7 @@ def _limb_point_on_screen(size):
 def test_viewer_pull_moves_the_branch_toward_the_cursor_and_it_rings_down(tmp_path):
     import json
 
-    display = f":{200 + os.getpid() % 100}"  # apart from _viewer's displays
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    xvfb, display = _xvfb("800x600")
     env = dict(os.environ, DISPLAY=display)
     log = tmp_path / "pull.jsonl"
     viewer = None
