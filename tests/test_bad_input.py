@@ -295,8 +295,10 @@ def test_runs_that_would_not_be_what_was_asked_are_refused(tmp_path, capsys, arg
     assert list(tmp_path.iterdir()) == []
 
 
-def test_export_says_when_the_clip_length_is_rounded(tmp_path, capsys):
+def test_export_says_when_the_clip_length_is_rounded(tmp_path, capsys, monkeypatch):
     out = tmp_path / "x.npz"
+    # (the bake's progress lines start after 1 s of work, on a loaded machine too: the line checked is the note)
+    monkeypatch.setattr("treesway.progress.START_AFTER_S", 1e9)
     assert main(["export", "--preset", "small", "--seconds", "0.5", "--fps", "3", "--warmup", "0", "-o",
                  str(out)]) == 0
     err = capsys.readouterr().err.strip()
