@@ -189,3 +189,16 @@ def test_one_function_derives_every_seed():
                     leaf_branch=np.zeros(1, int), leaf_offset=np.zeros((1, 3)), leaf_rot=np.eye(3)[None],
                     leaf_length=np.full(1, 0.1), leaf_width=np.full(1, 0.05))
     assert LeafMotion(m, seed=1).noise.offset[0, 0] == LeafMotion(m, seed=1).noise.offset[0, 0]
+
+
+@pytest.mark.parametrize("same, other", [(0.0, 360.0), (0.0, -1e-9), (90.0, -270.0), (180.0, -180.0),
+                                         (270.0, -90.0), (45.0, 405.0)])
+def test_a_direction_a_turn_apart_is_the_same_wind(same, other):
+    """360 degrees is 0: a component of the direction within rounding of 0
+    (sin(2 pi) = -2.4e-16) does not turn a texture's scroll around (it did:
+    at 360 degrees the crosswind differed by 0.6 m/s from the wind at 0)."""
+    pts = np.array([[0.0, 2.0, 0.0], [3.0, 5.0, -4.0], [-7.0, 1.0, 2.0]])
+    for t in (0.0, 1.0, 7.3):
+        a = WindField(WindParams(direction_deg=same)).sample(pts, t)
+        b = WindField(WindParams(direction_deg=other)).sample(pts, t)
+        np.testing.assert_allclose(b, a, atol=1e-9)

@@ -917,8 +917,10 @@ class WindField:
         # turbulence in a calm still evolves instead of freezing into a fixed push
         speed = max(float(p.speed), 0.5)
         adv = speed * p.direction
-        sx = speed if adv[0] >= 0 else -speed
-        sz = speed if adv[2] >= 0 else -speed
+        # which way each texture scrolls: along the wind's components; one within rounding of 0 counts
+        # as 0 (+), so that 360, -180 or -270 degrees give the wind of 0, 180 or 90 (sin(2 pi) is -2e-16)
+        sx = -speed if adv[0] < -1e-9 * speed else speed
+        sz = -speed if adv[2] < -1e-9 * speed else speed
         self.shift: F64 = np.array([sx, sz, adv[2], adv[0]])
         self.texel = float(p.spatial_scale_m)
         # gusts: two periodic 1/f^2 series (speed, direction), 2 samples/s
