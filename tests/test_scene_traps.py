@@ -47,6 +47,37 @@ def test_the_wind_takes_a_name_or_another_scenes_field_and_refuses_anything_else
     assert scene.wind is other.wind  # a refused value changes nothing
 
 
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_scenes_wind_params_given_back_are_the_same_wind(seed):
+    """``scene.wind.params`` hold the seed given, the scene's kept apart
+    (``seed_offset``): given back, the wind is the same (it was the seed
+    offset twice, 0.19 m of tip apart within a second), and ``replace`` of
+    its speed keeps the turbulence."""
+    from dataclasses import replace
+
+    from treesway.wind import WindField
+
+    a, b = (Scene.from_preset("small", wind="fresh-breeze", seed=seed) for _ in range(2))
+    for _ in range(30):
+        a.advance(1 / 30)
+        b.advance(1 / 30)
+    c = a.copy()  # a simulator built anew in the same wind (as the assignment builds one)
+    b.wind = b.wind.params
+    assert b.wind.params == a.wind.params and b.wind.texture_seed == a.wind.texture_seed == a.wind.params.seed + seed
+    assert np.array_equal(b.wind.textures, a.wind.textures)
+    for _ in range(30):
+        for s in (a, b, c):
+            s.advance(1 / 30)
+    assert np.array_equal(b.state.tip, c.state.tip)
+    # (a new simulator samples the wind at the frame's start again instead of taking the last frame's end sample)
+    np.testing.assert_allclose(b.state.tip, a.state.tip, atol=1e-3)
+    assert a.copy().wind.texture_seed == a.copy(wind=a.wind.params).wind.texture_seed == a.wind.texture_seed
+    faster = replace(a.wind.params, speed=2 * a.wind.params.speed)
+    a.wind = faster
+    same = WindField(replace(faster, seed=faster.seed + seed))  # the textures of the seed, offset once
+    assert np.array_equal(a.wind.textures / faster.turbulence, same.textures / faster.turbulence)
+
 def test_bake_advances_the_scene_and_a_second_bake_continues():
     scene = Scene.from_preset("small")
     first = scene.bake(seconds=0.5, fps=20, warmup_s=0.25)

@@ -859,7 +859,14 @@ class WindField:
     read-only and its attributes cannot be reassigned. Another wind (a step
     gust, a new speed) is another WindField built from other WindParams.
 
+    ``WindField(params, seed_offset=0)``: ``seed_offset`` (>= 0) is added to
+    ``params.seed`` for the random draws (:attr:`texture_seed`); a
+    :class:`~treesway.scene.Scene` passes its seed, so ``scene.wind.params``
+    are the parameters it was given and can be given back.
+
     Attributes:
+        params: the validated WindParams (their ``seed`` without the offset).
+        seed_offset: the offset, default 0.
         textures: (3, n, n) float64, A, B, C scaled to m/s (component scale and
             turbulence amplitude included).
         mean: (3,) float64, ``W1`` in m/s without gusts (see :meth:`mean_at`).
@@ -891,8 +898,15 @@ class WindField:
     cores). A sample costs two trilinear lookups (48 reads) and one log or exp.
     """
 
-    __slots__ = ("params", "textures", "mean", "shift", "texel", "_gust", "_frozen", "model", "box_lookup", "offsets",
-                 "gust_table", "atm", "canopy_height", "speed_at_canopy", "convection_speed", "cell", "evolve_s")
+    __slots__ = ("params", "seed_offset", "textures", "mean", "shift", "texel", "_gust", "_frozen", "model",
+                 "box_lookup", "offsets", "gust_table", "atm", "canopy_height", "speed_at_canopy", "convection_speed",
+                 "cell", "evolve_s")
+
+    @property
+    def texture_seed(self) -> int:
+        """The seed the textures, the box and the gusts are drawn from:
+        ``params.seed`` offset by ``seed_offset`` (a scene's seed)."""
+        return seeds.wind_seed(self.params.seed, self.seed_offset)
 
     @property
     def box(self) -> NDArray[np.float32]:
@@ -905,10 +919,17 @@ class WindField:
                                  "build another WindField (e.g. with a step gust: WindParams.step_gust_mps)")
         object.__setattr__(self, name, value)
 
-    def __init__(self, params: WindParams | None = None):
+    def __init__(self, params: WindParams | None = None, seed_offset: int = 0):
+        if params is not None and not isinstance(params, WindParams):
+            raise TypeError(f"WindField: expected a WindParams or None, got {type(params).__name__}"
+                            + (" (a wind's name: treesway.wind.named_wind(name))" if isinstance(params, str) else ""))
         self.params = (params or WindParams()).validated()
+        # a scene's seed, added to params.seed for the draws (seeds.wind_seed) and kept apart, so that
+        # the params of a scene's wind given back to a scene are that wind again
+        self.seed_offset = validate.integer("seed_offset", seed_offset, min=0)
         p = self.params
-        rng = seeds.rng(p.seed, "wind")
+        seed = self.texture_seed
+        rng = seeds.rng(seed, "wind")
         tex = np.stack([noise_2d(p.texture_size, p.beta, rng) for _ in range(3)])
         tex *= p.turbulence * np.asarray(p.component_scale, np.float64)[:, None, None]
         self.textures: F64 = np.ascontiguousarray(tex)
@@ -972,12 +993,12 @@ class WindField:
         length = p.length_scale_m if p.length_scale_m is not None else mann_length_scale(h)
         # the box's own generators, after the paper fields' draws (which they do not change)
         unit = cached_mann_box(tuple(int(c) for c in p.box_cells), self.cell, float(length), float(p.shear_gamma),
-                               int(p.seed))
+                               int(self.texture_seed))
         sigmas = np.asarray(SIGMA_RATIOS, np.float32) * np.float32(sigma_u)
         lookup: NDArray[np.float32] = np.empty(unit.shape[1:] + (3,), np.float32)  # the same products, interleaved
         np.multiply(np.moveaxis(unit, 0, 3), sigmas, out=lookup)
         self.box_lookup = lookup
-        orng = seeds.rng(p.seed, "wind-box-offsets")
+        orng = seeds.rng(self.texture_seed, "wind-box-offsets")
         self.offsets = orng.uniform(0.0, 1.0, (N_OFFSETS, 3)) * np.asarray(p.box_cells, np.float64)
         self.gust_table = np.ascontiguousarray(self._gust) if self._gust is not None else np.zeros((2, 2))
         a = np.radians(p.direction_deg)

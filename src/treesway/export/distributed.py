@@ -486,11 +486,8 @@ def bake_group(task: GroupTask, source: bool = False) -> tuple[NDArray, LeafReco
 
 
 def _scene_wind(scene):
-    """The WindParams a Scene was built with (it stores them offset by its seed)."""
-    from treesway import seeds
-
-    wp = scene.wind.params
-    return replace(wp, seed=wp.seed - (seeds.wind_seed(0, scene.seed)))
+    """The WindParams a Scene was built with (its wind's seed offset by the scene's seed apart)."""
+    return scene.wind.params
 
 
 def open_client(workers: int | None = None, scheduler: str | None = None, threads_per_worker: int = 1,

@@ -238,11 +238,12 @@ def summarize(spec, dynamics, progress: bool = False, client=None) -> tuple[Fore
 
 class _Wind:
     """What a bake reads of a scene's wind: its parameters (``params``, the
-    canopy height filled in and the seed offset by the scene's, as
-    :class:`~treesway.wind.WindField` holds them), without the field."""
+    canopy height filled in, as :class:`~treesway.wind.WindField` holds them)
+    and the scene's seed (``seed_offset``), without the field."""
 
-    def __init__(self, params):
+    def __init__(self, params, seed_offset: int):
         self.params = params
+        self.seed_offset = seed_offset
 
 
 class _Sim:
@@ -318,7 +319,7 @@ class SpecScene:
 
     def __init__(self, spec, wind=None, dynamics=None, leaves=None, seed: int | None = None,
                  progress: bool = False, client=None):
-        from treesway import seeds, validate
+        from treesway import validate
         from treesway.leaves import LeafParams
         from treesway.scene.scene import _dynamics, _leaves_arg, _wind_arg, canopy_of
 
@@ -333,7 +334,7 @@ class SpecScene:
         if wp.canopy_height_m is None:
             wp = replace(wp, canopy_height_m=canopy_of(self.model.tree_top))
         self._wind_params = wp
-        self.wind = _Wind(replace(wp, seed=seeds.wind_seed(wp.seed, self.seed)).validated())
+        self.wind = _Wind(wp.validated(), self.seed)
         self.sim = _Sim(self.model, params)
         self.leaves = _Leaves((leaves or LeafParams()).validated())
         self.time = 0.0

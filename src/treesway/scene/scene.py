@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from treesway import seeds, validate
+from treesway import validate
 from treesway.dynamics import DynamicsParams, Simulator, State
 from treesway.dynamics.params import default_model
 from treesway.leaves import LeafMotion, LeafParams
@@ -454,10 +454,10 @@ class Scene:
 
     def _field(self, wp: WindParams) -> WindField:
         """The WindField of ``wp`` in this scene: its canopy height (default
-        this model's) and its seed offset by the scene's."""
+        this model's) and its seed offset by the scene's (``seed_offset``)."""
         if wp.canopy_height_m is None:
             wp = replace(wp, canopy_height_m=canopy_height(self.model))
-        return WindField(replace(wp, seed=seeds.wind_seed(wp.seed, self.seed)))
+        return WindField(wp, seed_offset=self.seed)
 
     @property
     def wind(self) -> WindField:
@@ -470,7 +470,11 @@ class Scene:
         rebuilt around the new wind and keeps the state (the branches sway on
         from where they are). The scene's seed still offsets the wind's, as
         when the scene was built; an independent scene in another wind is
-        :meth:`copy` ``(wind=...)``."""
+        :meth:`copy` ``(wind=...)``. ``scene.wind.params`` are the
+        parameters given (their seed without the scene's, which the field
+        keeps apart: ``seed_offset``), so they can be given back:
+        ``scene.wind = replace(scene.wind.params, speed=12)`` blows the same
+        turbulence at another speed."""
         return self._wind
 
     @wind.setter
@@ -681,7 +685,7 @@ class Scene:
     def _rebuilt(self, wind: WindParams | None, dynamics: DynamicsParams | None, leaves: LeafParams | None,
                  state: State, model: TreeModel | None = None) -> Scene:
         lod = None if self.lod is None else self.lod.trees
-        scene = Scene(model or self.model, wind or replace(self.wind.params, seed=self.wind.params.seed - self.seed),
+        scene = Scene(model or self.model, wind or self.wind.params,
                       dynamics or self.sim.params, leaves or self.leaves.params, seed=self.seed, state=state,
                       motion_lod=lod, lod_levels=self.lod.levels if self.lod is not None else 2)
         scene.camera = self.camera
