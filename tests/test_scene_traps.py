@@ -122,3 +122,15 @@ def test_the_notebooks_export_line_counts_joints_not_branch_nodes(tmp_path, monk
     joints = int(line.split(" joints for ")[0].rsplit(" ", 1)[1])
     assert 0 < joints <= 31 and "31 branches" in line, line
     assert (tmp_path / "paper.glb").read_bytes()[:4] == b"glTF"
+
+
+@pytest.mark.parametrize("name, key", [("paper", "model"), ("full", "model"), ("aero", "method"),
+                                       ("spring", "method")])
+def test_a_dynamics_name_in_place_of_the_params_says_which_parameter_takes_it(name, key):
+    from treesway import DynamicsParams
+
+    with pytest.raises(TypeError) as e:
+        Scene("small", dynamics=name)
+    hint = f"DynamicsParams({key}={name!r})"
+    assert hint in str(e.value) and "\n" not in str(e.value)
+    DynamicsParams(**{key: name}).validated()  # and the hint is itself valid

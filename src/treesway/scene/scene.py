@@ -280,7 +280,10 @@ class Scene:
         model = _model_arg(model)
         wp = _wind_arg(wind) or WindParams()
         if dynamics is not None and not isinstance(dynamics, DynamicsParams):
-            hint = f"; for the method, DynamicsParams(method={dynamics!r})" if isinstance(dynamics, str) else ""
+            hint = ""
+            if isinstance(dynamics, str):  # a model's name or a method's: say which parameter takes it
+                key = "model" if dynamics in ("paper", "full") else "method"
+                hint = f"; for the {key}, DynamicsParams({key}={dynamics!r})"
             raise TypeError(f"dynamics: expected a DynamicsParams or None, got {_type_of(dynamics)}{hint}")
         _leaves_arg(leaves)
         self.model = model
