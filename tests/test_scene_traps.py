@@ -134,3 +134,21 @@ def test_a_dynamics_name_in_place_of_the_params_says_which_parameter_takes_it(na
     hint = f"DynamicsParams({key}={name!r})"
     assert hint in str(e.value) and "\n" not in str(e.value)
     DynamicsParams(**{key: name}).validated()  # and the hint is itself valid
+
+
+def test_a_simulator_of_wrong_inputs_says_which_in_one_line():
+    from treesway import DynamicsParams, Simulator, WindField, preset
+
+    tree = preset("small")
+    for args, frag in (((tree, None), "wind: expected a WindField, got None"),
+                       ((tree, WindParams()), "got WindParams (WindField(params) builds"),
+                       (("small", WindField()), "model: expected a TreeModel, got str (a preset's name"),
+                       ((tree, WindField(), "paper"), "DynamicsParams(model='paper')"),
+                       ((tree, WindField(), DynamicsParams), "params: expected a DynamicsParams or None")):
+        with pytest.raises(TypeError) as e:
+            Simulator(*args)
+        assert str(e.value).startswith("Simulator: ") and frag in str(e.value) and "\n" not in str(e.value)
+    with pytest.raises(TypeError) as e:
+        WindField("storm")
+    assert "named_wind" in str(e.value)
+    Simulator(tree, WindField(), DynamicsParams(model="paper")).step(1 / 30)  # and the right ones run

@@ -42,6 +42,7 @@ class Simulator:
 
     def __init__(self, model: TreeModel, wind: WindField, params: DynamicsParams | None = None,
                  seed: int = 0, state: State | None = None):
+        _check_inputs(model, wind, params)
         self.model = model
         self.wind = wind
         self.params = (params or DynamicsParams()).validated()
@@ -99,3 +100,26 @@ class Simulator:
         st.branch_steps += branch_steps
         self.last_substep_dt = h
         return st
+
+
+def _check_inputs(model, wind, params) -> None:
+    """A Simulator's inputs of the wrong type: one line that names the
+    argument (else an attribute error from deep in the packing, or at the
+    first step)."""
+    def kind(x) -> str:
+        return "None" if x is None else type(x).__name__
+
+    if not isinstance(model, TreeModel):
+        hint = " (a preset's name: treesway.preset(name))" if isinstance(model, str) else ""
+        raise TypeError(f"Simulator: model: expected a TreeModel, got {kind(model)}{hint}")
+    if not isinstance(wind, WindField):
+        from treesway.wind import WindParams
+
+        hint = " (WindField(params) builds the field from them)" if isinstance(wind, WindParams) else ""
+        raise TypeError(f"Simulator: wind: expected a WindField, got {kind(wind)}{hint}")
+    if params is not None and not isinstance(params, DynamicsParams):
+        hint = ""
+        if isinstance(params, str):
+            key = "model" if params in ("paper", "full") else "method"
+            hint = f" (DynamicsParams({key}={params!r}))"
+        raise TypeError(f"Simulator: params: expected a DynamicsParams or None, got {kind(params)}{hint}")
