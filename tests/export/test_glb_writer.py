@@ -168,3 +168,37 @@ def test_leaf_colours_from_a_given_albedo_are_the_colours():
 
     model = forest([make_tree("small", seed=1), make_tree("small", seed=2)], np.array([[0.0, 0, 0], [4.0, 0, 0]]))
     np.testing.assert_array_equal(mesh.leaf_colors(model, albedo=mesh.leaf_albedo(model)), mesh.leaf_colors(model))
+
+
+@pytest.mark.parametrize("kw, frag", [
+    ({"rig": "bad"}, "rig: got 'bad', expected one of skin, nodes"),
+    ({"rig": "NODES"}, "rig: got 'NODES'"),
+    ({"tube_sides": 0}, "tube_sides: got 0, expected"),
+    ({"tube_sides": -4}, "tube_sides: got -4"),
+    ({"tube_sides": 2}, "tube_sides: got 2"),
+    ({"keyframe_tolerance_m": float("nan")}, "keyframe_tolerance_m: got nan"),
+    ({"keyframe_tolerance_m": float("inf")}, "keyframe_tolerance_m: got inf"),
+    ({"keyframe_tolerance_m": -1.0}, "keyframe_tolerance_m: got -1"),
+    ({"flutter_targets": 1000}, "flutter_targets: got 1000"),
+    ({"flutter_targets": -1}, "flutter_targets: got -1"),
+    ({"flutter_targets": 2.5}, "flutter_targets: got 2.5"),
+    ({"max_joints": 0}, "max_joints: got 0"),
+    ({"compress": "zip"}, "compress: got 'zip'"),
+    ({"leaves": "no"}, "leaves: got 'no', expected True or False"),
+])
+def test_gltf_options_out_of_bounds_are_one_line(kw, frag):
+    """The command line's bounds hold for the options built in Python (a rig
+    'bad' wrote a skinned rig, tube_sides 0 and a NaN tolerance failed in the
+    JSON writer, 1000 flutter targets were written for a 16-frame clip)."""
+    from treesway import ParameterError
+
+    with pytest.raises(ParameterError) as e:
+        GltfOptions(**kw)
+    assert frag in str(e.value) and "\n" not in str(e.value)
+
+
+def test_gltf_options_store_the_types_they_name():
+    opt = GltfOptions(flutter_targets=4.0, tube_sides=12.0, max_joints=64.0, keyframe_tolerance_m=0)
+    assert (type(opt.flutter_targets), type(opt.tube_sides), type(opt.max_joints)) == (int, int, int)
+    assert isinstance(opt.keyframe_tolerance_m, float) and opt == GltfOptions(flutter_targets=4, tube_sides=12,
+                                                                               max_joints=64, keyframe_tolerance_m=0.0)

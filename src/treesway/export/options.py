@@ -61,10 +61,26 @@ class GltfOptions:
     target: str | None = None
 
     def __post_init__(self) -> None:
+        from treesway import validate
+
         from .targets import ALL
 
         if self.target is not None and self.target not in ALL:
             raise ValueError(f"target: got {self.target!r}, expected None or one of {', '.join(ALL)}")
+        # the command line's bounds (treesway export --flutter-targets, --tube-sides, ...), each value
+        # stored as the type it names (a float 4.0 for flutter_targets is 4)
+        put = object.__setattr__  # (frozen)
+        for name in ("leaves", "quantize"):
+            if not isinstance(getattr(self, name), bool):
+                raise validate.ParameterError(f"{name}: got {getattr(self, name)!r}, expected True or False")
+        put(self, "flutter_targets", validate.integer("flutter_targets", self.flutter_targets, min=0, max=32))
+        put(self, "tube_sides", validate.integer("tube_sides", self.tube_sides, min=3, max=64))
+        validate.choice("rig", self.rig, RIGS)
+        if self.max_joints is not None:
+            put(self, "max_joints", validate.integer("max_joints", self.max_joints, min=1, max=65535))
+        put(self, "keyframe_tolerance_m", validate.number("keyframe_tolerance_m", self.keyframe_tolerance_m, min=0.0,
+                                                          max=1.0, unit="m"))
+        validate.choice("compress", self.compress, ("none", "meshopt"))
 
     def for_model(self, model) -> GltfOptions:
         """These options with the joint budget resolved for ``model`` (see
