@@ -249,6 +249,19 @@ def test_missing_folders_are_created_and_frames_folder_has_the_usual_mode(tmp_pa
     assert "1 frame," in capsys.readouterr().out  # singular
 
 
+
+@pytest.mark.parametrize("name", ["t.gif/", "t.png/", "t.mp4/"])
+def test_a_folder_named_like_a_file_is_refused_and_the_file_kept(tmp_path, capsys, name):
+    """``-o t.gif/`` asks for a folder: the slash was lost on the way and an
+    existing t.gif was replaced by the render."""
+    old = tmp_path / name.rstrip("/")
+    old.write_bytes(b"mine")
+    assert main(["render", "--preset", "small", "--seconds", "0.1", "--fps", "10", "--size", "32x32",
+                 "--quiet", "-o", str(tmp_path) + "/" + name]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway render: error: -o: got ") and "a folder name with the extension" in err, err
+    assert old.read_bytes() == b"mine" and sorted(p.name for p in tmp_path.iterdir()) == [old.name]
+
 def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path, capsys, ctx):
     out = tmp_path / "still.png"
     assert main(["render", "--preset", "small", "--size", "32x32", "--warmup", "0", "-o", str(out)]) == 0

@@ -38,6 +38,11 @@ def output_kind(path: Path | str) -> str:
     a path without an extension). Raises ParameterError for anything else."""
     p = Path(path)
     ext = p.suffix.lower()
+    s = str(path)
+    if s.endswith(("/", os.sep)) and ext in KINDS and ext:  # (a Path drops the slash: pass the string)
+        raise ParameterError(f"-o: got {s!r}, a folder name with the extension {ext!r}; expected a file name "
+                             f"({s.rstrip('/' + os.sep)!r}) for {ext} output, or a folder name without an "
+                             "extension for PNG frames")
     if p.is_dir() and ext in KINDS and ext:
         raise ParameterError(f"-o: {str(path)!r} is an existing folder, expected a file name for {ext} "
                              "output (or a folder name without an extension for PNG frames)")
