@@ -331,3 +331,35 @@ def test_a_pickled_or_copied_field_samples_the_same_bits_and_stays_frozen(model)
         with pytest.raises(AttributeError, match="cannot be changed"):
             other.model = 0
         assert not other.textures.flags.writeable and not other.box_lookup.flags.writeable
+
+
+def test_a_run_reports_the_turbulence_the_atmospheric_wind_blows_with(tmp_path, capsys):
+    """The atmospheric wind reads its intensity, not the paper model's
+    turbulence field: ``--json`` said 2.2 m/s (that field's default) for a
+    run at intensity 0.35. It reports the turbulence that reads as the
+    intensity used -- a run given that turbulence is the same run -- and no
+    beta; an export's settings say the wind model, its gusts and contact."""
+    import json
+
+    from treesway.cli import main
+
+    def run(*extra):
+        assert main(["simulate", "--preset", "small", "--wind-model", "atmospheric", "--seconds", "2", "--warmup",
+                     "0.5", "--json", *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    plain = run()
+    w = plain["wind"]
+    assert w["model"] == "atmospheric" and w["beta"] is None
+    assert w["turbulence_m_s"] == pytest.approx(3.7 * w["intensity"] * w["speed_m_s"])
+    given = run("--turbulence", repr(w["turbulence_m_s"]))
+    assert given["wind"]["intensity"] == pytest.approx(w["intensity"])
+    assert given["rms_total_m"] == pytest.approx(plain["rms_total_m"], rel=1e-9)
+    paper = run("--wind-model", "paper", "--turbulence", "2.2")  # (the last --wind-model counts)
+    assert (paper["wind"]["turbulence_m_s"], paper["wind"]["beta"], paper["wind"]["intensity"]) == (2.2, 3.0, None)
+    out = tmp_path / "g.npz"
+    assert main(["export", "--preset", "small", "--seconds", "0.5", "--fps", "10", "--wind", "gale", "--gust", "0.3",
+                 "--collisions", "off", "--quiet", "-o", str(out)]) == 0
+    s = json.loads(str(np.load(out)["settings_json"]))
+    assert (s["wind_model"], s["gust"], s["collisions"], s["beta"]) == ("atmospheric", 0.3, False, None)
+    assert s["turbulence_m_s"] == pytest.approx(3.7 * s["intensity"] * s["wind_speed_m_s"])

@@ -459,6 +459,21 @@ grows without bound as U -> 0; over rough ground and forest edges measured
 intensities reach about 0.3-0.4)."""
 
 
+
+def turbulence_used(params: WindParams) -> tuple[float, float | None, float | None]:
+    """The turbulence a wind blows with, as a run reports it: (``turbulence``
+    m/s, ``beta``, ``intensity``). The paper model: its own turbulence and
+    beta, no intensity. The atmospheric model: its intensity (given, else
+    :func:`named_wind_intensity` of the speed), as the turbulence that reads
+    as that intensity (``TURBULENCE_PER_SIGMA x intensity x speed``, what
+    ``--turbulence`` takes), and no beta (Mann's spectrum): not the
+    paper-model ``turbulence`` field, which it does not use."""
+    if params.model != "atmospheric":
+        return float(params.turbulence), float(params.beta), None
+    intensity = float(params.intensity if params.intensity is not None else named_wind_intensity(params.speed))
+    return TURBULENCE_PER_SIGMA * intensity * float(params.speed), None, intensity
+
+
 def named_wind_intensity(speed: float) -> float:
     """Turbulence intensity sigma_u / U of a named wind: the IEC 61400-1 normal
     turbulence model ``I = I_ref (0.75 + 5.6 / U)`` (U in m/s), capped at

@@ -18,7 +18,6 @@ from treesway.wind import (
     WIND_MODELS,
     WindParams,
     named_wind,
-    named_wind_intensity,
     wind_names,
     with_given,
 )
@@ -263,13 +262,14 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
 
 def wind_summary(wind: WindParams, args: argparse.Namespace | None = None) -> dict:
     """The wind of a run as ``--json`` reports it (``name``: the named wind, or null)."""
+    from treesway.wind import turbulence_used
+
+    turbulence, beta, intensity = turbulence_used(wind)  # (the atmospheric wind's: its intensity's, no beta)
     return {"name": _wind_name(args),
-            "speed_m_s": wind.speed, "direction_deg": wind.direction_deg, "turbulence_m_s": wind.turbulence,
-            "beta": wind.beta, "gust": wind.gust, "gust_direction_deg": wind.gust_direction_deg,
+            "speed_m_s": wind.speed, "direction_deg": wind.direction_deg, "turbulence_m_s": turbulence,
+            "beta": beta, "gust": wind.gust, "gust_direction_deg": wind.gust_direction_deg,
             "step_gust_m_s": wind.step_gust_mps, "step_gust_time_s": wind.step_gust_time_s,
-            "model": wind.model, "canopy_height_m": wind.canopy_height_m,
-            "intensity": None if wind.model != "atmospheric" else (
-                wind.intensity if wind.intensity is not None else named_wind_intensity(wind.speed))}
+            "model": wind.model, "canopy_height_m": wind.canopy_height_m, "intensity": intensity}
 
 
 def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:

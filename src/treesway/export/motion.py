@@ -534,14 +534,9 @@ def series_bytes(n_recorded: int, n_branch: int, n_leaf: int = 0, tree_leaves: i
 
 def settings_of(scene, pl: BakePlan) -> dict:
     """What produced a clip of ``scene`` (for metadata)."""
-    wind = scene.wind.params
-    return {
-        "tree": scene.model.name, "method": scene.sim.method, "model": scene.sim.params.model,
-        "fix_roots": bool(scene.sim.params.fix_roots),
-        "wind_speed_m_s": wind.speed, "wind_direction_deg": wind.direction_deg,
-        "turbulence_m_s": wind.turbulence, "beta": wind.beta, "seed": scene.seed,
-        "warmup_s": pl.pre * pl.dt,
-    }
+    from treesway.scene.clip import run_settings
+
+    return run_settings(scene, pl.pre * pl.dt)
 
 
 def finish(model: TreeModel, pl: BakePlan, q: F64, leaves: LeafRecord | None, start_time: float,

@@ -169,9 +169,23 @@ def record(scene, seconds: float, fps: float, warmup_s: float = 0.0, leaves: boo
         if leaf is not None:
             scene.leaf_matrices(out=leaf[k])
     wind = scene.wind.params
-    settings = {"tree": model.name, "method": scene.sim.method, "model": scene.sim.params.model,
-                "fix_roots": bool(scene.sim.params.fix_roots), "wind_speed_m_s": wind.speed,
-                "wind_direction_deg": wind.direction_deg, "turbulence_m_s": wind.turbulence, "beta": wind.beta,
-                "seed": scene.seed, "warmup_s": warmup_s}
     return Clip(model=model, fps=fps, times=times, branch_matrices=mats, tips=tips, leaf_matrices=leaf,
-                wind_direction=np.asarray(wind.direction, np.float64), settings=settings)
+                wind_direction=np.asarray(wind.direction, np.float64), settings=run_settings(scene, warmup_s))
+
+
+def run_settings(scene, warmup_s: float) -> dict:
+    """What produced a clip of ``scene`` (its metadata's ``settings``): the
+    tree, method and model, the trunk, the wind (its model, speed,
+    direction, the turbulence it blows with -- see
+    :func:`treesway.wind.turbulence_used` -- and its gusts), contact, the
+    seed and the warm-up, s."""
+    from treesway.wind import turbulence_used
+
+    wind = scene.wind.params
+    turbulence, beta, intensity = turbulence_used(wind)
+    prm = scene.sim.params
+    return {"tree": scene.model.name, "method": scene.sim.method, "model": prm.model,
+            "fix_roots": bool(prm.fix_roots), "wind_model": wind.model, "wind_speed_m_s": wind.speed,
+            "wind_direction_deg": wind.direction_deg, "turbulence_m_s": turbulence, "beta": beta,
+            "intensity": intensity, "gust": wind.gust, "gust_direction_deg": wind.gust_direction_deg,
+            "collisions": bool(prm.collisions), "seed": scene.seed, "warmup_s": warmup_s}
