@@ -202,3 +202,23 @@ def test_gltf_options_store_the_types_they_name():
     assert (type(opt.flutter_targets), type(opt.tube_sides), type(opt.max_joints)) == (int, int, int)
     assert isinstance(opt.keyframe_tolerance_m, float) and opt == GltfOptions(flutter_targets=4, tube_sides=12,
                                                                                max_joints=64, keyframe_tolerance_m=0.0)
+
+
+@pytest.mark.parametrize("seconds, fps, frag", [(1.0, 5000.0, "--fps: got 5000, expected at most 1000 frames/s"),
+                                                (0.5, 1.0, "--seconds: got 0.5 s, expected at least one frame"),
+                                                (2000.0, 1000.0, "2000001 frames, expected at most 1000000")])
+def test_a_bake_asked_in_python_has_the_command_lines_bounds(seconds, fps, frag):
+    """``bake``/``save`` in Python took 5000 frames/s (an export that looked
+    hung: the flutter's frames x frames products) and clips shorter than a
+    frame (an error about dt); they refuse as ``treesway export`` does, before
+    any work."""
+    from treesway import ParameterError
+    from treesway.export.motion import plan
+
+    with pytest.raises(ParameterError) as e:
+        plan(seconds, fps)
+    assert frag in str(e.value) and "\n" not in str(e.value)
+    scene = Scene.from_preset("small")
+    with pytest.raises(ParameterError):
+        bake(scene, seconds, fps, warmup_s=0)
+    assert scene.time == 0.0

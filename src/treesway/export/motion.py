@@ -459,7 +459,15 @@ def plan(seconds: float, fps: float, *, warmup_s: float = 5.0, loop: bool = Fals
     seconds = validate.positive("--seconds", seconds, "s")
     fps = validate.positive("--fps", fps, "frames/s")
     warmup_s = validate.non_negative("--warmup", warmup_s, "s")
+    # the command line's bounds (treesway export), for a clip asked for in Python too
+    if fps > 1000:
+        raise ParameterError(f"--fps: got {fps:g}, expected at most 1000 frames/s")
+    if seconds * fps < 1:
+        raise ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame interval at --fps {fps:g} "
+                             f"({1 / fps:.4g} s)")
     n = frame_count(seconds, fps)
+    if n + 1 > 1_000_000:
+        raise ParameterError(f"--seconds/--fps: {n + 1} frames, expected at most 1000000")
     dt = 1.0 / fps
     nf_fade = 0
     if loop:
