@@ -416,3 +416,17 @@ def test_tile_tasks_keep_the_own_trees_when_halo_and_own_interleave():
         assert part.trees.tolist() == tile.own
         own_b = np.concatenate([np.arange(sub.tree_branch_start[k], sub.tree_branch_start[k + 1]) for k in task.keep])
         np.testing.assert_array_equal(sub.branch_base[own_b], m.branch_base[part.branches])
+
+
+def test_the_note_on_idle_workers_gives_the_reason_that_holds():
+    """Three lone trees (contact off) make one task for two workers because a
+    task holds two trees or more: the note said branch contact joined them."""
+    from treesway.export.distributed import _split_lines
+
+    m = forest([preset("small", seed=s) for s in range(3)], [[0, 0, 0], [9, 0, 0], [0, 0, 9]])
+    scene = Scene(m)
+    lone = _split_lines(scene, [[0], [1], [2]], 1, 2)
+    assert len(lone) == 2 and "a task holds at least two trees" in lone[1] and "contact" not in lone[1], lone
+    joined = _split_lines(scene, [[0, 1], [2]], 1, 2)
+    assert len(joined) == 2 and "branch contact joins trees" in joined[1], joined
+    assert len(_split_lines(scene, [[0], [1], [2]], 2, 2)) == 1  # as many tasks as workers: no note

@@ -697,11 +697,15 @@ def _split_lines(scene, groups: list[list[int]], n_tasks: int, n_workers: int, c
         out[0] = (f"export: baking {m.n_tree} tree{s(m.n_tree)} on {n_workers} worker{s(n_workers)} in {len(cut)} "
                   f"tile{s(len(cut))} ({halo} halo simulation{s(halo)} beside the tiles' own trees; contact "
                   "across a tile's edge is approximate) ...")
-    elif n_tasks < n_workers:
+    elif n_tasks < n_workers and largest > 1:
         out.append(f"export: note: {n_tasks} task{s(n_tasks)} for {n_workers} workers: branch contact joins trees "
                    f"whose crowns can touch into one group, baked by one worker (the largest holds {largest} of "
                    f"the {m.n_tree} trees); without contact every tree bakes on its own, and more space between "
                    "the trees splits the groups")
+    elif n_tasks < n_workers:  # every group one tree: the tasks are few because each holds two trees or more
+        out.append(f"export: note: {n_tasks} task{s(n_tasks)} for {n_workers} workers: a task holds at least two "
+                   f"trees (a model of one tree steps on a path of its own and could round differently), so "
+                   f"{m.n_tree} trees make at most {max(1, m.n_tree // 2)} task{s(max(1, m.n_tree // 2))}")
     if is_terminal():
         print("\n".join(out), file=sys.stderr, flush=True)
     return out
