@@ -363,3 +363,31 @@ def test_a_run_reports_the_turbulence_the_atmospheric_wind_blows_with(tmp_path, 
     s = json.loads(str(np.load(out)["settings_json"]))
     assert (s["wind_model"], s["gust"], s["collisions"], s["beta"]) == ("atmospheric", 0.3, False, None)
     assert s["turbulence_m_s"] == pytest.approx(3.7 * s["intensity"] * s["wind_speed_m_s"])
+
+
+def test_a_scene_files_wind_keys_are_checked_against_the_wind_model_the_run_uses(tmp_path, capsys):
+    """``--wind-model`` over a scene file's wind: the file's keys are checked
+    against the model the run uses (a file's ``beta`` in its default
+    atmospheric wind was refused even with the ``--wind-model paper`` the
+    message recommends, and a paper file's ``beta`` under ``--wind-model
+    atmospheric`` was dropped without a word)."""
+    import json
+
+    from treesway.cli import main
+
+    atm = tmp_path / "atm.toml"
+    atm.write_text('[[tree]]\npreset = "small"\n\n[wind]\nbeta = 2.0\n')
+    paper = tmp_path / "paper.toml"
+    paper.write_text('[[tree]]\npreset = "small"\n\n[wind]\nmodel = "paper"\nbeta = 2.0\n')
+
+    def run(path, *extra):
+        rc = main(["simulate", "--scene", str(path), "--seconds", "1", "--warmup", "0.25", "--json", *extra])
+        cap = capsys.readouterr()
+        return rc, cap.out, cap.err.strip()
+
+    rc, _, err = run(atm)
+    assert rc == 2 and "[wind] beta: the atmospheric wind has no spectral exponent" in err
+    rc, out, _ = run(atm, "--wind-model", "paper")
+    assert rc == 0 and (json.loads(out)["wind"]["model"], json.loads(out)["wind"]["beta"]) == ("paper", 2.0)
+    rc, _, err = run(paper, "--wind-model", "atmospheric")
+    assert rc == 2 and "[wind] beta: the atmospheric wind has no spectral exponent" in err and "\n" not in err

@@ -195,10 +195,11 @@ def wind_from_args(args: argparse.Namespace) -> WindParams:
     """The wind: the paper's, or the scene file's, or --wind NAME, with the
     explicit flags on top (in that order of precedence, lowest first)."""
     spec = scene_from_args(args)
-    base = spec.wind_params() if spec is not None else WindParams()
+    given = wind_flags_from_args(args)
+    # (the file's wind keys checked against the model the run uses: --wind-model over the file's)
+    base = spec.wind_params(model=given.get("model")) if spec is not None else WindParams()
     if getattr(args, "wind", None) is not None:
         base = named_wind(args.wind, arg="--wind")
-    given = wind_flags_from_args(args)
     if "direction_deg" in given and getattr(args, "wind", None) is not None:
         # keeps the IEC component ratios
         base = replace(named_wind(args.wind, direction_deg=given["direction_deg"], arg="--wind"), model=base.model)

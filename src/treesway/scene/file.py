@@ -164,11 +164,15 @@ class SceneSpec:
                 "fix_roots": None if "sway_trunk" not in d else not d["sway_trunk"],
                 "collisions": d.get("collisions", True)}
 
-    def wind_params(self, base: WindParams | None = None) -> WindParams:
+    def wind_params(self, base: WindParams | None = None, model: str | None = None) -> WindParams:
         """The scene's wind: a named wind (if ``name``) or ``base``, with the
-        file's explicit keys on top."""
+        file's explicit keys on top. ``model``: the wind model to use instead
+        of the file's (a command line's ``--wind-model``): the file's keys
+        are checked against it."""
         w = dict(self.wind)
         w.setdefault("model", "atmospheric")  # a scene file's wind is the atmospheric one unless it says
+        if model is not None:
+            w["model"] = model
         name = w.pop("name", None)
         start = named_wind(name) if name is not None else (base or WindParams())
         try:
