@@ -293,3 +293,19 @@ def test_a_pickled_simulator_goes_on_as_the_original(small):
         other.step(1 / 30)
     assert np.array_equal(other.state.u, sim.state.u) and np.array_equal(other.state.tip, sim.state.tip)
     assert other.contacts.total_contacts == sim.contacts.total_contacts
+
+
+def test_the_full_models_crown_stays_above_the_ground_in_a_hurricane_and_more(paper):
+    """The ground rule stops the root's swing; in ``full`` the trunk's links
+    above it bend too (docs/physics.md, the ground rule): at 50 m/s with 20
+    m/s of turbulence, 1.5 times a hurricane, every tip stays above the
+    ground (0.81 m the lowest, measured; at 100 m/s the trunk folds, 2.3 m
+    below, documented)."""
+    sim = Simulator(paper, WindField(WindParams(speed=50.0, turbulence=20.0)),
+                    DynamicsParams(model="full", collisions=False))
+    lowest = np.inf
+    for _ in range(8 * 30):
+        sim.step(1 / 30)
+        lowest = min(lowest, float(sim.state.tip[:, 1].min()))
+    assert lowest > 0.0
+    assert lowest < float(paper.branch_tip[:, 1].min()) - 0.5  # and the wind did press the crown down
