@@ -339,6 +339,10 @@ def test_compare_puts_two_methods_side_by_side(ctx, tmp_path):
     left, right = last[:, :64], last[:, 64:]
     assert np.abs(left - right).mean() > 0.5  # the two methods sway differently
     assert v.save(tmp_path / "cmp.mp4").read_bytes() == v.data
+    for name in ("cmp.gif", "cmp.png", "cmp"):  # MP4 bytes under another name: refused, nothing written
+        with pytest.raises(ParameterError, match="expected a name ending in .mp4"):
+            v.save(tmp_path / name)
+        assert not (tmp_path / name).exists()
     with pytest.raises(ParameterError, match="expected one of"):
         treesway.compare(scene, "aero,magic")
     v = treesway.compare(scene, "paper,full", seconds=0.2, fps=10, size=(128, 64), camera="front", arrow=False)
@@ -394,3 +398,25 @@ def test_renderer_refuses_shadows_given_as_text():
 
     with pytest.raises(ParameterError, match="shadows: got 'off', expected True or False"):
         Renderer(Scene.from_preset("small"), shadows="off")
+
+
+def test_a_renderer_show_or_compare_of_no_scene_says_so_in_one_line(ctx):
+    """``Renderer(None)``, ``show(model)``, ``compare("small")`` raised
+    attribute errors from inside; ``show(s, s)`` stepped the scene twice a
+    frame; ``show(samples=-1)`` was taken."""
+    from treesway.render import Renderer
+    from treesway.trees.presets import make_tree
+
+    model = make_tree("small")
+    scene = Scene(model)
+    for call, frag in ((lambda: Renderer(None), "scene: expected a Scene, got None"),
+                       (lambda: Renderer(model), "got TreeModel (Scene(model) makes one)"),
+                       (lambda: treesway.show(None), "show: scene: expected a Scene, got None"),
+                       (lambda: treesway.show(scene, model), "show: scene 2: expected a Scene, got TreeModel"),
+                       (lambda: treesway.compare("small"), "Scene.from_preset('small') makes one"),
+                       (lambda: treesway.show(scene, scene), "the same scene twice"),
+                       (lambda: treesway.show(scene, samples=-1), "samples: got -1")):
+        with pytest.raises(ParameterError) as e:
+            call()
+        assert frag in str(e.value) and "\n" not in str(e.value)
+    assert scene.time == 0.0

@@ -69,9 +69,15 @@ class Video:
                 f"({self.duration_s:.2f} s), {len(self.data) / 1e3:.0f} kB MP4>")
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the MP4 to ``path`` (atomically: never half a file). Returns the path."""
+        """Write the MP4 to ``path`` (atomically: never half a file), a name
+        ending in ``.mp4`` (a ``.gif`` or ``.png`` name would hold MP4 bytes:
+        the command `treesway render` writes those). Returns the path."""
         from .fileio import atomic_write_bytes, prepare_output
 
+        suffix = Path(os.fspath(path)).suffix
+        if suffix.lower() != ".mp4":
+            raise ParameterError(f"path: got {os.fspath(path)!r}, expected a name ending in .mp4 (the video is "
+                                 "MP4; the command treesway render writes .gif and .png)")
         p = prepare_output(path, name="path")
         atomic_write_bytes(p, self.data, name="path")
         return p
@@ -117,12 +123,18 @@ def show(*scenes: Any, seconds: float = 4.0, fps: float = 24.0, size: tuple[int,
         ParameterError: a bad setting, before anything is rendered.
         GLUnavailable: no OpenGL 3.3 context could be made.
     """
-    from .render.api import check_size
+    from .render.api import check_scene, check_size
     from .render.camera import resolve_camera
     from .render.headless import RenderSettings, render_scenes
 
     if not scenes:
         raise ParameterError("show: expected at least one scene")
+    for i, sc in enumerate(scenes):
+        check_scene(sc, "show: scene" if len(scenes) == 1 else f"show: scene {i + 1}")
+    if len({id(sc) for sc in scenes}) < len(scenes):
+        raise ParameterError("show: the same scene twice (it would be stepped twice a frame); show a copy: "
+                             "show(scene, scene.copy())")
+    samples = validate.integer("samples", samples, min=0, max=64)
     seconds = validate.positive("seconds", seconds, "s")
     fps = validate.number("fps", fps, min=0.0, min_inclusive=False, max=240.0, unit="frames/s")
     warmup_s = validate.non_negative("warmup_s", warmup_s, "s")
@@ -173,8 +185,10 @@ def compare(scene: Any, what: str = "aero,spring", **kwargs: Any) -> Video:
         the :class:`Video`.
     """
     from .model import without_leaves
+    from .render.api import check_scene
     from .render.headless import COMPARES, compare_captions
 
+    check_scene(scene, "compare: scene")
     key = str(what).replace(" ", "")
     kind = COMPARES.get(key)
     if kind is None:

@@ -41,6 +41,23 @@ MAX_SIDE_PX = 8192
 """Largest width or height of a frame, pixels."""
 
 
+def check_scene(scene: object, name: str = "scene") -> None:
+    """ParameterError (one line) unless ``scene`` is a
+    :class:`~treesway.scene.Scene` (a model or a preset's name says how to make one)."""
+    from treesway.model import TreeModel
+    from treesway.scene import Scene
+
+    if isinstance(scene, Scene):
+        return
+    got = "None" if scene is None else type(scene).__name__
+    hint = ""
+    if isinstance(scene, TreeModel):
+        hint = " (Scene(model) makes one)"
+    elif isinstance(scene, str):
+        hint = f" (Scene.from_preset({scene!r}) makes one)"
+    raise ParameterError(f"{name}: expected a Scene, got {got}{hint}")
+
+
 def check_size(size: object, name: str = "size") -> tuple[int, int]:
     """``(width, height)`` as two ints of 16..8192 pixels; ParameterError otherwise."""
     parts = tuple(size) if isinstance(size, (tuple, list)) else ()
@@ -96,6 +113,7 @@ class Renderer:
         from .gl import RenderTarget
         from .renderer import TreeRenderer
 
+        check_scene(scene)
         self.scene = scene
         self.size = check_size(size)
         samples = validate.integer("samples", samples, min=0, max=64)
