@@ -210,11 +210,12 @@ def test_huge_leaves_per_terminal_is_refused_before_any_allocation(tmp_path, cap
 
 
 def test_a_run_of_days_is_refused_with_its_cost_and_the_stiff_branch(capsys, monkeypatch):
-    """28 hours of a 40-tree forest with CPU leaf transforms: days of work,
-    refused at once with the estimate and the branch that sets the sub-step."""
-    line = _one_line(capsys, ["simulate", "--forest", "40", "--leaves", "--seconds", "1e5"],
-                     "days of computing", limit_s=20, monkeypatch=monkeypatch)
-    assert "sub-steps of 46400 branches" in line and "leaf transforms" in line
+    """28 hours of a 100-tree forest with CPU leaf transforms: two days of
+    work, refused at once with the estimate and the branch that sets the
+    sub-step."""
+    line = _one_line(capsys, ["simulate", "--forest", "100", "--leaves", "--seconds", "1e5"],
+                     "h of computing, over the limit of 24.0 h", limit_s=30, monkeypatch=monkeypatch)
+    assert "sub-steps of 116000 branches" in line and "leaf transforms" in line
     assert "set by branch" in line and "m long" in line
 
 
@@ -273,7 +274,7 @@ def test_a_long_run_is_announced_before_it_starts(capsys, monkeypatch):
     monkeypatch.setattr(cli, "run_summary", started)
     assert main(["simulate", "--preset", "paper", "--leaves", "--warmup", "5e4", "--seconds", "6e4"]) == 130
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[0].startswith("treesway simulate: note: this run needs about ") and "h of computing" in err[0]
+    assert err[0].startswith("treesway simulate: note: this run needs about ") and "min of computing" in err[0]
     assert err[1] == "treesway simulate: interrupted"
 
 

@@ -5,9 +5,10 @@ sub-steps times branches, plus leaf transforms per frame -- and, before
 simulating anything, refuses a run estimated over :data:`REFUSE_S` and warns
 (one line on stderr) about one over :data:`WARN_S`. The rates are rough
 figures measured on one core of a 2-core x86-64 machine (``treesway simulate``
-on the ``paper`` and ``small`` presets: 0.6-1.0e7 branch sub-steps/s, about
-4e6 leaf transforms/s); a faster machine finishes sooner, the estimate is
-meant to tell minutes from days.
+on the ``paper`` and ``small`` presets: 0.6-1.0e7 branch sub-steps/s; the
+leaf transforms 5.5e7/s on one thread, 8e7/s on two, ``--leaves``' frame
+split); a faster machine finishes sooner, the estimate is meant to tell
+minutes from days.
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ from treesway.validate import ParameterError, physical_memory_bytes
 
 BRANCH_SUBSTEPS_PER_S = 1.0e7
 """Dynamics sub-steps of one branch per second of computing (measured, rough)."""
-LEAF_FRAMES_PER_S = 4.0e6
-"""Leaf transforms per second of computing (measured, rough)."""
+LEAF_FRAMES_PER_S = 4.0e7
+"""Leaf transforms per second of computing (measured, rough: 5.5e7 on one
+thread; it was 4e6, from before the leaves' kernels, and refused runs of
+hours as days)."""
 STEP_OVERHEAD_S = 3.0e-5
 """The fixed cost of one frame step (one ``advance`` call), s (measured, rough)."""
 WARN_S = 600.0
