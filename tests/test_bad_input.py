@@ -535,3 +535,18 @@ def test_rotations_checked_a_chunk_at_a_time_name_the_entry_of_the_whole_array(m
     rots[6, 0, 0] = bad
     with pytest.raises(ParameterError, match=f"leaf rotation: {says}"):
         model_mod._check_rotations("leaf rotation", rots, 10)
+
+
+@pytest.mark.parametrize("argv, prog", [(["simulate", "--bogus", "1"], "treesway simulate"),
+                                        (["analyze", "--model", "full", "-o", "x"], "treesway analyze"),
+                                        (["info", "--preset", "small", "extra"], "treesway info"),
+                                        (["--bogus"], "treesway")])
+def test_an_unknown_argument_is_the_commands_one_line(capsys, tmp_path, monkeypatch, argv, prog):
+    """The command's own line, as its other errors (the top-level parser said
+    ``treesway: error:`` for an option of ``treesway simulate``)."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and err.startswith(f"{prog}: error: unrecognized arguments: ") and "\n" not in err, err
+    assert err.endswith(f"(see {prog} --help)") and list(tmp_path.iterdir()) == []

@@ -52,12 +52,22 @@ def _command(argv: Sequence[str] | None) -> str:
     return first if first in COMMANDS else ""
 
 
+def _parser_of(parser: argparse.ArgumentParser, command: str | None) -> argparse.ArgumentParser:
+    """The parser of ``command`` (``parser`` itself when there is none)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            return action.choices[command]
+    return parser
+
+
 def _run(argv: Sequence[str] | None, ran: list[str]) -> int:
     """Parse and run one command; every error that is not a signal becomes
     its one line and exit status. ``ran`` receives the command's name."""
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # the command's own parser says so: treesway CMD: error: unrecognized arguments: ...
+            _parser_of(parser, getattr(args, "command", None)).error(f"unrecognized arguments: {' '.join(extra)}")
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
