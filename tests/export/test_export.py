@@ -408,6 +408,7 @@ def test_cli_export_reports_size(tmp_path, capsys):
     (["--fps", "nan", "-o", "{d}/x.csv"], "--fps: got nan"),
     (["-o", "{d}"], "-o: got"),
     (["--loop", "--loop-fade", "5", "--seconds", "1", "-o", "{d}/x.glb"], "--loop-fade"),
+    (["--loop-fade", "0.5", "--seconds", "1", "-o", "{d}/x.glb"], "--loop-fade: got 0.5 s without --loop"),
 ])
 def test_cli_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, args, fragment):
     args = [a.replace("{d}", str(tmp_path)) for a in args]

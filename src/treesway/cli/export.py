@@ -51,8 +51,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         f"(default {DEFAULT_WARMUP_S:g})")
     g.add_argument("--loop", action="store_true",
                    help="cross-fade the end of the clip into its start so it loops without a jump")
-    g.add_argument("--loop-fade", type=float, default=DEFAULT_LOOP_FADE_S, metavar="S",
-                   help=f"length of that cross-fade, s (default {DEFAULT_LOOP_FADE_S:g})")
+    g.add_argument("--loop-fade", type=float, default=None, metavar="S",
+                   help=f"length of that cross-fade, s (default {DEFAULT_LOOP_FADE_S:g}; only with --loop)")
     g = p.add_argument_group("wind set (one rig, an animation per wind; docs/export.md)")
     g.add_argument("--winds", default=None, metavar="NAME,NAME,...",
                    help="bake one looping clip per named wind (and per --wind-dirs direction) and write them as "
@@ -163,7 +163,11 @@ def run(args: argparse.Namespace) -> int:
     if fps > 1000:
         raise validate.ParameterError(f"--fps: got {args.fps!r}, expected at most 1000 frames/s")
     warmup = validate.duration("--warmup", args.warmup, positive=False)
-    fade = validate.duration("--loop-fade", args.loop_fade)
+    makes_a_wind_set = getattr(args, "winds", None) is not None or getattr(args, "wind_dirs", None) is not None
+    if args.loop_fade is not None and not args.loop and not makes_a_wind_set:  # (a wind set's clips loop)
+        raise validate.ParameterError(f"--loop-fade: got {args.loop_fade:g} s without --loop (the cross-fade is the "
+                                      "loop's; add --loop, or leave --loop-fade out)")
+    fade = validate.duration("--loop-fade", DEFAULT_LOOP_FADE_S if args.loop_fade is None else args.loop_fade)
     options.leaf_params_from_args(args)  # --leaf-tilt, checked before any work
     if seconds * fps < 1:
         raise validate.ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame interval at "
