@@ -320,6 +320,8 @@ def test_fog_grows_with_the_scene(ctx):
     (["--no-lod", "--lod-distance", "30"], "--no-lod: cannot be combined with --lod-distance"),
     (["--leaf-tilt", "95"], "--leaf-tilt: got 95, expected a number <= 90 (degrees)"),
     (["--leaf-tilt", "-1"], "--leaf-tilt: got -1, expected a number >= 0 (degrees)"),
+    (["--no-leaves", "--leaf-tilt", "30"], "--leaf-tilt: with --no-leaves no leaf is drawn to tilt (as export "
+                                          "refuses it where no leaf flutter is baked)"),
 ])
 def test_picture_options_bad_input_is_one_line(tmp_path, capsys, argv, needle):
     assert main(["render", "--preset", "small", "--quiet", *argv, "-o", str(tmp_path / "x.png")]) == 2

@@ -462,6 +462,9 @@ def picture_options(args) -> dict:
     from treesway import validate
     from treesway.render.lod import LOD_DISTANCE_M
 
+    if getattr(args, "leaf_tilt", None) is not None and getattr(args, "no_leaves", False):
+        raise validate.ParameterError("--leaf-tilt: with --no-leaves no leaf is drawn to tilt (as export refuses "
+                                      "it where no leaf flutter is baked)")
     shadows = validate.choice("--shadows", str(args.shadows).strip().lower(), ("on", "off")) == "on"
     sheen = validate.choice("--wind-sheen", str(args.wind_sheen).strip().lower(), ("on", "off")) == "on"
     if args.no_lod:
