@@ -152,3 +152,23 @@ def test_a_simulator_of_wrong_inputs_says_which_in_one_line():
         WindField("storm")
     assert "named_wind" in str(e.value)
     Simulator(tree, WindField(), DynamicsParams(model="paper")).step(1 / 30)  # and the right ones run
+
+
+def test_wind_and_dynamics_arguments_of_the_wrong_shape_are_one_line():
+    """A (2, 2) array of points (a reshape error), NaN points or a time of
+    '1' (NaN or a number out of a string), a component scale of one number
+    (``len()`` of a float) and coefficients None (an attribute error)."""
+    from treesway import DynamicsParams, ParameterError
+    from treesway.wind import WindField
+
+    w = WindField()
+    for call, frag in ((lambda: w.sample([[0.0, 2.0], [1.0, 1.0]], 1.0), "points: got shape (2, 2)"),
+                       (lambda: w.sample([[np.nan, 0.0, 0.0]], 1.0), "points: got a value that is not finite"),
+                       (lambda: w.sample([0.0, 1.0, 2.0], "1"), "t: got '1'"),
+                       (lambda: w.sample([0.0, 1.0, 2.0], float("inf")), "t: got inf"),
+                       (lambda: WindParams(component_scale=1.0).validated(), "component scale: got 1.0"),
+                       (lambda: DynamicsParams(coefficients=None).validated(), "coefficients: got None")):
+        with pytest.raises(ParameterError) as e:
+            call()
+        assert frag in str(e.value) and "\n" not in str(e.value)
+    assert w.sample([0.0, 1.0, 2.0], 1.0).shape == (1, 3) and w.sample(np.zeros((4, 3)), 0.5).shape == (4, 3)

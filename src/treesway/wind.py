@@ -347,7 +347,7 @@ class WindParams:
         validate.number("beta", self.beta, min=0.0, max=6.0)
         validate.integer("texture size", self.texture_size, min=8, max=4096)
         validate.positive("spatial scale", self.spatial_scale_m, "m")
-        if len(self.component_scale) != 3:
+        if not isinstance(self.component_scale, (tuple, list, np.ndarray)) or len(self.component_scale) != 3:
             raise validate.ParameterError(
                 f"component scale: got {self.component_scale!r}, expected three numbers (x, y, z)"
             )
@@ -1067,8 +1067,18 @@ class WindField:
         return w1 if step is None else w1 + step
 
     def sample(self, points: F64, t: float) -> F64:
-        """Wind velocity (m, 3) in m/s at world points (m, 3) at time ``t`` s."""
-        pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
+        """Wind velocity (m, 3) in m/s at world points (m, 3) at time ``t`` s
+        (ParameterError for points not of shape (3,) or (m, 3), or not finite,
+        and a time not a finite number)."""
+        arr = np.asarray(points, np.float64)
+        if arr.shape[-1:] != (3,) or arr.ndim > 2:
+            raise validate.ParameterError(f"points: got shape {arr.shape}, expected (3,) or (m, 3) positions, m")
+        if not np.isfinite(arr).all():
+            raise validate.ParameterError("points: got a value that is not finite, expected positions in m")
+        if isinstance(t, (str, bytes)):
+            raise validate.ParameterError(f"t: got {t!r}, expected a time in s")
+        t = validate.number("t", t, unit="s")
+        pts = np.ascontiguousarray(arr.reshape(-1, 3))
         out = np.empty_like(pts)
         if self.model == 1:
             sample_atmos_many(self.box_lookup, self.offsets, self.gust_table, self.atm, float(t), pts, out)

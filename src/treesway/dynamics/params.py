@@ -134,6 +134,10 @@ class DynamicsParams:
                                           "is a model of the aero method (method aero; the spring method "
                                           "takes model 'paper' or None)")
         validate.positive("air density", self.air_density, "kg/m^3")
+        if not isinstance(self.coefficients, Coefficients):
+            got = "None" if self.coefficients is None else type(self.coefficients).__name__
+            raise validate.ParameterError(f"coefficients: got {got}, expected Coefficients (such as "
+                                          "PlateCoefficients())")
         self.coefficients.validated()
         validate.non_negative("wood drag coefficient", self.wood_drag_cd)
         validate.positive("reconfiguration speed", self.reconfig_speed, "m/s")
