@@ -89,8 +89,8 @@ def add_wind_options(p: argparse.ArgumentParser, report: bool = False) -> None:
                    help="largest swing of the wind direction over time, degrees, 0-90 (default 0)")
     g.add_argument("--wind-model", default=None, metavar="M",
                    help="the wind model: paper (Eqs. 20-21, 2-D textures) or atmospheric (a 3-D Mann box, "
-                        "a height profile, gusts that travel); default atmospheric with --wind NAME or a "
-                        "scene file, else paper")
+                        "a height profile, gusts that travel); default atmospheric with --wind NAME, a "
+                        "scene file or --forest N, else paper")
     g.add_argument("--canopy-height", type=float, default=None, metavar="H",
                    help="canopy height of the atmospheric wind, m, 0.5-200 (default: the trees' mean height; "
                         "refused in the paper wind model, which has no height profile)")
