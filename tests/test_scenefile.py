@@ -213,3 +213,20 @@ def test_a_tree_file_given_as_a_scene_points_to_tree(capsys):
     assert main(["info", "--scene", str(y)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--tree" in err and "tree file" in err, err
+
+
+def test_a_scene_files_dynamics_error_names_the_files_keys_not_flags(tmp_path, capsys):
+    """``[dynamics] method = "spring"`` with ``model = "full"`` named
+    ``--model`` and ``--method``, flags never given; each value is named
+    where it came from (the file's key, or the flag)."""
+    from treesway.cli import main
+
+    f = tmp_path / "s.toml"
+    f.write_text('[[tree]]\npreset = "small"\n\n[dynamics]\nmethod = "spring"\nmodel = "full"\n')
+    for extra, start, got in (([], f"scene file {f}: [dynamics] model: full", "got [dynamics] method = 'spring'"),
+                              (["--model", "full"], "--model: full", "got [dynamics] method = 'spring'"),
+                              (["--method", "spring"], f"scene file {f}: [dynamics] model: full", "got --method spring")):
+        assert main(["simulate", "--scene", str(f), "--seconds", "1", *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"treesway simulate: error: {start} is a model of the aero method, {got} "), err
+        assert "\n" not in err

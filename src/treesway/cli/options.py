@@ -277,13 +277,19 @@ def dynamics_from_args(args: argparse.Namespace) -> DynamicsParams:
     """The dynamics parameters; also sets the kernels' threads (``--threads``)."""
     spec = scene_from_args(args)
     file = spec.dynamics if spec is not None else {}
-    method = args.method if getattr(args, "method", None) is not None else file.get("method", "aero")
-    method = validate.choice("--method", method, METHODS)
-    model = args.model if getattr(args, "model", None) is not None else file.get("model")
+    where = f"scene file {spec.path}: [dynamics] " if spec is not None and spec.path is not None else "[dynamics] "
+    flag_method = getattr(args, "method", None) is not None
+    method_name = "--method" if flag_method or "method" not in file else f"{where}method"
+    method = args.method if flag_method else file.get("method", "aero")
+    method = validate.choice(method_name, method, METHODS)
+    flag_model = getattr(args, "model", None) is not None
+    model_name = "--model" if flag_model or "model" not in file else f"{where}model"
+    model = args.model if flag_model else file.get("model")
     if model is not None:  # None: the method's own (full for aero, paper for spring)
-        model = validate.choice("--model", str(model).strip().lower(), MODELS)
-    if model == "full" and method != "aero":
-        raise validate.ParameterError(f"--model: full is a model of the aero method, got --method {method} "
+        model = validate.choice(model_name, str(model).strip().lower(), MODELS)
+    if model == "full" and method != "aero":  # (each named where it was given: a flag, or the file's key)
+        got = f"--method {method}" if method_name == "--method" else f"[dynamics] method = {method!r}"
+        raise validate.ParameterError(f"{model_name}: full is a model of the aero method, got {got} "
                                       "(the spring baseline has only the paper model)")
     fix_roots: bool | None = None  # None: the model's own (full sways the trunk, paper holds it)
     if getattr(args, "sway_trunk", False):
