@@ -223,9 +223,10 @@ def test_a_scene_files_dynamics_error_names_the_files_keys_not_flags(tmp_path, c
 
     f = tmp_path / "s.toml"
     f.write_text('[[tree]]\npreset = "small"\n\n[dynamics]\nmethod = "spring"\nmodel = "full"\n')
-    for extra, start, got in (([], f"scene file {f}: [dynamics] model: full", "got [dynamics] method = 'spring'"),
+    key = f"scene file {f}: [dynamics] model: full"
+    for extra, start, got in (([], key, "got [dynamics] method = 'spring'"),
                               (["--model", "full"], "--model: full", "got [dynamics] method = 'spring'"),
-                              (["--method", "spring"], f"scene file {f}: [dynamics] model: full", "got --method spring")):
+                              (["--method", "spring"], key, "got --method spring")):
         assert main(["simulate", "--scene", str(f), "--seconds", "1", *extra]) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith(f"treesway simulate: error: {start} is a model of the aero method, {got} "), err
