@@ -73,6 +73,9 @@ def test_a_scenes_wind_params_given_back_are_the_same_wind(seed):
     # (a new simulator samples the wind at the frame's start again instead of taking the last frame's end sample)
     np.testing.assert_allclose(b.state.tip, a.state.tip, atol=1e-3)
     assert a.copy().wind.texture_seed == a.copy(wind=a.wind.params).wind.texture_seed == a.wind.texture_seed
+    other = Scene.from_preset("small", wind="fresh-breeze", seed=seed + 4)
+    b.wind = other.wind  # another scene's field, as it blows there: a copy keeps it
+    assert b.copy().wind.texture_seed == other.wind.texture_seed != a.wind.texture_seed
     faster = replace(a.wind.params, speed=2 * a.wind.params.speed)
     a.wind = faster
     same = WindField(replace(faster, seed=faster.seed + seed))  # the textures of the seed, offset once

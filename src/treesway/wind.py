@@ -459,7 +459,6 @@ grows without bound as U -> 0; over rough ground and forest edges measured
 intensities reach about 0.3-0.4)."""
 
 
-
 def turbulence_used(params: WindParams) -> tuple[float, float | None, float | None]:
     """The turbulence a wind blows with, as a run reports it: (``turbulence``
     m/s, ``beta``, ``intensity``). The paper model: its own turbulence and

@@ -691,6 +691,8 @@ class Scene:
         scene = Scene(model or self.model, wind or self.wind.params,
                       dynamics or self.sim.params, leaves or self.leaves.params, seed=self.seed, state=state,
                       motion_lod=lod, lod_levels=self.lod.levels if self.lod is not None else 2)
+        if wind is None and self.wind.seed_offset != self.seed:  # another scene's wind, as it blows there
+            scene.wind = self.wind
         scene.camera = self.camera
         if self._fade is not None and scene._expander is not None:  # the same twigs pruned: the fade goes on
             scene._fade = self._fade
