@@ -231,3 +231,20 @@ def test_a_scene_files_dynamics_error_names_the_files_keys_not_flags(tmp_path, c
         err = capsys.readouterr().err.strip()
         assert err.startswith(f"treesway simulate: error: {start} is a model of the aero method, {got} "), err
         assert "\n" not in err
+
+
+def test_info_refuses_a_scene_files_wind_and_dynamics_as_simulate_does(tmp_path, capsys):
+    """``info --scene`` exited 0 on wind and dynamics settings that every
+    other command refuses (scene-format.md: every command exits 2); it says
+    so before growing a tree."""
+    from treesway.cli import main
+
+    for body, frag in (('[wind]\nbeta = 2.0\n', "[wind] beta: the atmospheric wind has no spectral exponent"),
+                       ('[dynamics]\nmethod = "spring"\nmodel = "full"\n', "[dynamics] model: full is a model")):
+        f = tmp_path / "s.toml"
+        f.write_text('[[tree]]\npreset = "small"\n\n' + body)
+        for command in (["info"], ["simulate", "--seconds", "1"]):
+            assert main([*command, "--scene", str(f)]) == 2
+            err = capsys.readouterr().err.strip()
+            assert err.startswith(f"treesway {command[0]}: error: scene file {f}: ") and frag in err, err
+            assert "\n" not in err

@@ -24,8 +24,11 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    model = options.tree_from_args(args)
     spec = options.scene_from_args(args)
+    if spec is not None:  # a scene file's wind and dynamics checked as every command checks them, before growing
+        options.wind_from_args(args)
+        options.dynamics_from_args(args)
+    model = options.tree_from_args(args)
     sway = bool(args.sway_trunk or (spec is not None and spec.dynamics.get("sway_trunk", False)))
     info = tree_info(model, fix_roots=not sway)
     if spec is not None or model.n_tree > 1:
