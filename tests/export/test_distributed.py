@@ -430,3 +430,26 @@ def test_the_note_on_idle_workers_gives_the_reason_that_holds():
     joined = _split_lines(scene, [[0, 1], [2]], 1, 2)
     assert len(joined) == 2 and "branch contact joins trees" in joined[1], joined
     assert len(_split_lines(scene, [[0], [1], [2]], 2, 2)) == 1  # as many tasks as workers: no note
+
+
+def test_the_tasks_wind_is_the_scenes_wind_whatever_scene_it_came_from():
+    """A task rebuilds the wind from WindParams and the scene's seed: for a
+    scene blowing another scene's field the seed moves by the difference of
+    the two scenes' seeds (the same textures), or the bake says it cannot."""
+    from treesway import ParameterError
+    from treesway.export.distributed import _scene_wind
+    from treesway.wind import WindField
+
+    m = forest([preset("small", seed=s) for s in range(2)], [[0, 0, 0], [9, 0, 0]])
+    own = Scene(m, "fresh-breeze", seed=2)
+    assert _scene_wind(own) == own.wind.params
+    for other_seed in (5, 2, 3):
+        scene = Scene(m, seed=2)
+        scene.wind = Scene(m, "fresh-breeze", seed=other_seed).wind
+        rebuilt = WindField(_scene_wind(scene), seed_offset=scene.seed)
+        assert rebuilt.texture_seed == scene.wind.texture_seed
+        assert np.array_equal(rebuilt.box_lookup, scene.wind.box_lookup)
+    scene = Scene(m, seed=7)
+    scene.wind = Scene(m, "fresh-breeze", seed=1).wind  # seed 0 + 1: no wind seed offset by 7 gives it
+    with pytest.raises(ParameterError, match="another scene's"):
+        _scene_wind(scene)

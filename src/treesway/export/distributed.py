@@ -486,8 +486,19 @@ def bake_group(task: GroupTask, source: bool = False) -> tuple[NDArray, LeafReco
 
 
 def _scene_wind(scene):
-    """The WindParams a Scene was built with (its wind's seed offset by the scene's seed apart)."""
-    return scene.wind.params
+    """The WindParams that, offset by the scene's seed, give the scene's wind
+    (its own params; for a scene blowing another scene's field, their seed
+    moved by the difference of the two scenes' seeds)."""
+    wp = scene.wind.params
+    offset = int(getattr(scene.wind, "seed_offset", scene.seed))
+    if offset != scene.seed:
+        seed = wp.seed + offset - scene.seed
+        if seed < 0:
+            raise ParameterError(f"the scene's wind is another scene's (seed {offset}), whose textures no wind seed "
+                                 f"offset by this scene's seed {scene.seed} gives; bake it in this process, or set "
+                                 "its wind from WindParams")
+        wp = replace(wp, seed=seed)
+    return wp
 
 
 def open_client(workers: int | None = None, scheduler: str | None = None, threads_per_worker: int = 1,
