@@ -152,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     from treesway.cli import budget
     from treesway.export.api import check_joint_budget, save
     from treesway.export.distributed import DistributedBakeError
-    from treesway.export.motion import frame_count
+    from treesway.export.motion import frame_count, plan
     from treesway.export.options import GltfOptions
     from treesway.export.write import check_output_path
     from treesway.scene import Scene
@@ -160,8 +160,6 @@ def run(args: argparse.Namespace) -> int:
     path, ext = check_output_path(args.output, name="-o", create=False)  # the name only; the folder after the options
     seconds = validate.duration("--seconds", args.seconds)
     fps = validate.positive("--fps", args.fps, "frames/s")
-    if fps > 1000:
-        raise validate.ParameterError(f"--fps: got {args.fps!r}, expected at most 1000 frames/s")
     warmup = validate.duration("--warmup", args.warmup, positive=False)
     makes_a_wind_set = getattr(args, "winds", None) is not None or getattr(args, "wind_dirs", None) is not None
     if args.loop_fade is not None and not args.loop and not makes_a_wind_set:  # (a wind set's clips loop)
@@ -169,12 +167,8 @@ def run(args: argparse.Namespace) -> int:
                                       "loop's; add --loop, or leave --loop-fade out)")
     fade = validate.duration("--loop-fade", DEFAULT_LOOP_FADE_S if args.loop_fade is None else args.loop_fade)
     options.leaf_params_from_args(args)  # --leaf-tilt, checked before any work
-    if seconds * fps < 1:
-        raise validate.ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame interval at "
-                                      f"--fps {fps:g} ({1 / fps:.4g} s)")
+    plan(seconds, fps, warmup_s=warmup)  # a clip's bounds, as every bake checks them (at most 1000 frames/s, ...)
     n_frames = frame_count(seconds, fps) + 1
-    if n_frames > 1_000_000:
-        raise validate.ParameterError(f"--seconds/--fps: {n_frames} frames, expected at most 1000000")
     length = (n_frames - 1) / fps
     if abs(length - seconds) > 0.01 * seconds and not args.quiet:
         print(f"treesway export: note: {seconds:g} s at {fps:g} frames/s is {seconds * fps:g} frame intervals; "
