@@ -12,6 +12,13 @@ METHODS = ("aero", "spring")
 MODELS = ("paper", "full")
 
 
+def params_for(name: str) -> str:
+    """The DynamicsParams a model's or a method's name stands for, as a hint
+    where the name was given in place of the params: ``"paper"`` ->
+    ``DynamicsParams(model='paper')``, ``"spring"`` -> ``DynamicsParams(method='spring')``."""
+    return f"DynamicsParams({'model' if name in MODELS else 'method'}={name!r})"
+
+
 BEND_STIFFENING_C = 0.1386
 """``c`` of the ``full`` model's joint stiffening ``g(theta) = 1 + c theta^6 /
 (1 - (theta / theta_b)^2)`` (``theta = |u| / L`` in radians, so rad^-6): the

@@ -16,7 +16,7 @@ from treesway.wind import WindField
 from .aero import AeroMethod
 from .integrator import max_substep
 from .pack import Packed, pack
-from .params import DynamicsParams
+from .params import DynamicsParams, params_for
 from .spring import SpringMethod
 from .state import State, rest_state
 
@@ -118,8 +118,5 @@ def _check_inputs(model, wind, params) -> None:
         hint = " (WindField(params) builds the field from them)" if isinstance(wind, WindParams) else ""
         raise TypeError(f"Simulator: wind: expected a WindField, got {kind(wind)}{hint}")
     if params is not None and not isinstance(params, DynamicsParams):
-        hint = ""
-        if isinstance(params, str):
-            key = "model" if params in ("paper", "full") else "method"
-            hint = f" (DynamicsParams({key}={params!r}))"
+        hint = f" ({params_for(params)})" if isinstance(params, str) else ""
         raise TypeError(f"Simulator: params: expected a DynamicsParams or None, got {kind(params)}{hint}")

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from treesway import validate
 from treesway.dynamics import DynamicsParams, Simulator, State
-from treesway.dynamics.params import default_model
+from treesway.dynamics.params import MODELS, default_model, params_for
 from treesway.leaves import LeafMotion, LeafParams
 from treesway.model import TreeModel
 from treesway.trees.presets import make_tree
@@ -282,8 +282,7 @@ class Scene:
         if dynamics is not None and not isinstance(dynamics, DynamicsParams):
             hint = ""
             if isinstance(dynamics, str):  # a model's name or a method's: say which parameter takes it
-                key = "model" if dynamics in ("paper", "full") else "method"
-                hint = f"; for the {key}, DynamicsParams({key}={dynamics!r})"
+                hint = f"; for the {'model' if dynamics in MODELS else 'method'}, {params_for(dynamics)}"
             raise TypeError(f"dynamics: expected a DynamicsParams or None, got {_type_of(dynamics)}{hint}")
         _leaves_arg(leaves)
         self.model = model
