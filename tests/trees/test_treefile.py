@@ -65,6 +65,37 @@ def test_malformed_files_are_rejected_with_a_reason(tmp_path, mutate, message):
         load_tree(_write(tmp_path, d))
 
 
+@pytest.mark.parametrize("suffix", [".json", ".npz"])
+@pytest.mark.parametrize("field, message", [
+    ("foilage", "unknown field 'foilage' \\(did you mean 'foliage'\\?\\)"),
+    ("leafs", "unknown field 'leafs' \\(did you mean 'leaves'\\?\\)"),
+    ("branches.radii", "unknown field 'branches.radii' \\(did you mean 'radius'\\?\\)"),
+])
+def test_a_misspelt_field_is_refused_not_dropped(small, tmp_path, suffix, field, message):
+    """A misspelt section would otherwise be dropped: ``foilage`` grew a
+    leafless tree without a word."""
+    sec, _, key = field.rpartition(".")
+    if suffix == ".json":
+        d = _base()
+        (d[sec] if sec else d)[key] = [1.0] * len(d["branches"]["parent"]) if sec else {"x": 1}
+        p = _write(tmp_path, d)
+    else:  # the .npz layout: 'section.key' arrays and top-level scalars
+        path = save_tree(small, tmp_path / "t.npz")
+        with np.load(path) as z:
+            flat = dict(z)
+        flat[field] = np.array([1.0] * small.n_branch) if sec else np.array("x")
+        p = tmp_path / "bad.npz"
+        np.savez(p, **flat)
+    with pytest.raises(ParameterError, match=message):
+        load_tree(p)
+
+
+def test_extras_hold_a_tools_own_data(tmp_path):
+    d = _base()
+    d["extras"] = {"made_by": "my tool", "n": [1, 2]}
+    assert load_tree(_write(tmp_path, d)).n_branch == 7
+
+
 def test_a_folder_is_not_a_tree_file(tmp_path):
     with pytest.raises(ParameterError, match="is a folder"):
         load_tree(tmp_path)

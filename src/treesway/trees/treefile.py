@@ -103,6 +103,32 @@ _SECTIONS: dict[str, dict[str, tuple[int, ...] | None]] = {
     "leaves": {"branch": None, "offset": (3,), "rotation": (3, 3), "length": None, "width": None},
 }
 _OPTIONAL = {("branches", "frame"), ("branches", "stiffness_factor")}
+# the fields a file may hold at its top level: ``extras`` is free for a tool's own data (as glTF's)
+_TOP = ("format", "version", "name", "units", "branches", "planes", "leaves", "foliage", "materials", "extras")
+
+
+def _check_fields(path: Path, d: dict[str, Any]) -> None:
+    """A field the format does not have (a misspelt ``foilage`` would grow a
+    leafless tree): ParameterError naming it, the closest known name and
+    the names allowed there."""
+    import difflib
+
+    def refuse(name: str, known: tuple[str, ...] | list[str]) -> None:
+        where = name.rsplit(".", 1)[-1]
+        close = difflib.get_close_matches(where, known, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ParameterError(f"tree file {path}: unknown field {name!r}{hint}, expected one of "
+                             f"{', '.join(known)}")
+
+    for k in d:
+        if k not in _TOP:
+            refuse(str(k), _TOP)
+    for sec, known in _SECTIONS.items():
+        v = d.get(sec)
+        if isinstance(v, dict):
+            for k in v:
+                if k not in known:
+                    refuse(f"{sec}.{k}", list(known))
 
 
 def to_dict(model: TreeModel) -> dict[str, Any]:
@@ -283,6 +309,7 @@ def from_dict(d: dict[str, Any], path: Path | str = "<dict>") -> TreeModel:
     if isinstance(version, (bool, np.bool_)) or version != VERSION:  # true == 1 in Python: not a version
         shown = str(version).lower() if isinstance(version, (bool, np.bool_)) else repr(version)
         raise ParameterError(f"tree file {path}: version: got {shown}, expected {VERSION} (the supported version)")
+    _check_fields(path, d)
     if "branches" not in d:
         raise ParameterError(f"tree file {path}: missing field 'branches'")
     br = _section(path, d, "branches")
