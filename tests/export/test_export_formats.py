@@ -806,3 +806,33 @@ def test_leaf_tilt_is_refused_where_no_leaf_flutter_is_baked(tmp_path, capsys):
         assert "--leaf-tilt: this output bakes no leaf flutter" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
     assert main(base + ["-o", str(tmp_path / "ok.glb")]) == 0  # flutter targets: the turn is in them
+
+
+def test_every_format_written_twice_is_the_same_bytes(tmp_path, capsys):
+    """The same command gives the same file, a build's cache and a diff can
+    rely on it: a .usdz's entries carried the time they were written (two
+    runs two seconds apart differed in the zip headers alone)."""
+    import time
+
+    pytest.importorskip("pxr")
+    names = ["t.glb", "t.usda", "t.usdc", "t.usdz", "t.npz", "t.csv", "t.vat"]
+    args = ["export", "--preset", "small", "--seconds", "0.3", "--fps", "10", "--warmup", "0", "--quiet"]
+
+    def files(folder):
+        out = {}
+        for p in sorted(folder.rglob("*")):
+            if p.is_file():
+                out[str(p.relative_to(folder))] = p.read_bytes()
+        return out
+
+    for k, run in enumerate(("one", "two")):
+        if k:
+            time.sleep(2.1)  # a zip's times have two-second steps
+        for name in names:
+            (tmp_path / run).mkdir(exist_ok=True)
+            assert main([*args, "-o", str(tmp_path / run / name)]) == 0
+    capsys.readouterr()
+    one, two = files(tmp_path / "one"), files(tmp_path / "two")
+    assert sorted(one) == sorted(two) and len(one) > len(names)
+    differ = [name for name in one if one[name] != two[name]]
+    assert not differ

@@ -67,6 +67,7 @@ class UsdStats:
     """Trees written as instances (the copies of an individual that has copies)."""
 
 
+PACKAGE_TIME = 946684800  # 2000-01-01 00:00 UTC: the time of every entry of a .usdz (zip keeps one a file)
 _OS_REASONS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EIO)
 
 
@@ -449,6 +450,8 @@ def _write_usd(motion, path: Path, options=None, final: Path | None = None, path
         if package:
             assert work is not None
             staged = work / "tree.usdz"
+            for f in work.rglob("*"):  # the package's entries carry the files' times: one fixed time, same bytes
+                os.utime(f, (PACKAGE_TIME, PACKAGE_TIME))
             if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer_path)), str(staged)):
                 raise Tf.ErrorException("cannot make the .usdz package")
             _check_package(staged, layer_path, [f"{tex}/{f}" for f in files])
