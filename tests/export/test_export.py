@@ -420,6 +420,60 @@ def test_cli_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, args, fr
     assert list(tmp_path.iterdir()) == []
 
 
+# each option against an output it does nothing for (measured: the bytes the same with and without it)
+@pytest.mark.parametrize("args, fragment", [
+    (["--tube-sides", "8", "-o", "{d}/x.npz"], "--tube-sides: does nothing for a .npz table"),
+    (["--no-leaves", "-o", "{d}/x.csv"], "--no-leaves: does nothing for a .csv table"),
+    (["--rig", "nodes", "-o", "{d}/x.usda"], "--rig: does nothing for USD"),
+    (["--rig", "skin", "-o", "{d}/x.vat/"], "--rig: does nothing for a NAME.vat/ folder"),
+    (["--max-joints", "8", "--rig", "nodes", "-o", "{d}/x.glb"], "--max-joints: does nothing for a .glb with --rig"),
+    (["--no-quantize", "-o", "{d}/x.usdc"], "--no-quantize: does nothing for USD"),
+    (["--keyframe-tolerance", "0.01", "-o", "{d}/x.usda"], "--keyframe-tolerance: does nothing for USD"),
+    (["--keyframe-tolerance", "0", "--rig", "nodes", "-o", "{d}/x.glb"], "--keyframe-tolerance: does nothing"),
+    (["--flutter-targets", "2", "-o", "{d}/x.vat/"], "--flutter-targets: does nothing for a NAME.vat/"),
+    (["--flutter-targets", "2", "--no-leaves", "-o", "{d}/x.glb"], "--flutter-targets: got '2' with --no-leaves"),
+    (["--leaf-angles", "-o", "{d}/x.glb"], "--leaf-angles: does nothing for a skinned .glb (it is for a .npz"),
+])
+def test_an_option_an_output_ignores_is_refused(tmp_path, capsys, args, fragment):
+    args = [a.replace("{d}", str(tmp_path)) for a in args]
+    rc = main(["export", "--preset", "small", "--seconds", "0.3", "--warmup", "0", "--quiet", *args])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.startswith("treesway export: error: ") and "\n" not in err, err
+    assert fragment in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_each_option_changes_the_outputs_it_is_allowed_for(tmp_path, capsys):
+    """The other side of the table the command line checks: each option given
+    for an output it is allowed for changes that output's bytes (so the
+    table refuses only options that would do nothing)."""
+    from treesway.cli.export import _APPLIES
+
+    values = {"--no-leaves": [], "--tube-sides": ["8"], "--rig": ["nodes"], "--max-joints": ["8"],
+              "--no-quantize": [], "--keyframe-tolerance": ["0.01"], "--flutter-targets": ["2"],
+              "--leaf-angles": []}
+    outputs = {"skin": ("x.glb", []), "nodes": ("x.glb", ["--rig", "nodes"]), ".vat": ("x.vat/", []),
+               "usd": ("x.usda", []), ".npz": ("x.npz", [])}
+    base = ["export", "--preset", "small", "--seconds", "0.5", "--fps", "10", "--warmup", "0", "--quiet"]
+
+    def written(name: str, extra: list[str]) -> bytes:
+        d = tmp_path / str(len(list(tmp_path.iterdir())))
+        d.mkdir()
+        assert main([*base, *extra, "-o", str(d / name)]) == 0
+        return b"".join(p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file() and not p.name.startswith("."))
+
+    checked = 0
+    for kind, (name, extra) in outputs.items():
+        plain = written(name, extra)
+        for flag, allowed in _APPLIES.items():
+            if kind not in allowed or (flag == "--rig"):
+                continue  # (--rig picks between the two .glb outputs)
+            assert written(name, [*extra, flag, *values[flag]]) != plain, (flag, kind)
+            checked += 1
+    capsys.readouterr()
+    assert checked >= 15
+
+
 def test_cli_creates_missing_folders(tmp_path, capsys):
     out = tmp_path / "new" / "deeper" / "x.npz"
     rc = main(["export", "--preset", "small", "--seconds", "0.2", "--warmup", "0", "--quiet", "-o", str(out)])

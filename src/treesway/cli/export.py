@@ -68,10 +68,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--flutter-targets", default=None, metavar="K",
                    help=f"morph targets per leaf cluster for the leaf flutter, 0 for rigid leaves "
                         f"(default {DEFAULT_FLUTTER_TARGETS}; 0 with --target godot)")
-    g.add_argument("--tube-sides", default=DEFAULT_TUBE_SIDES, metavar="N",
+    g.add_argument("--tube-sides", default=None, metavar="N",
                    help=f"vertices per ring of a trunk's tube; two fewer per depth level, at least 5 "
                         f"(default {DEFAULT_TUBE_SIDES}, as the renderer)")
-    g.add_argument("--rig", default="skin", metavar="R",
+    g.add_argument("--rig", default=None, metavar="R",
                    help="skin: per tree one skinned mesh per material and a skeleton; nodes: a node and a mesh "
                         "per branch (default skin; .glb only)")
     g.add_argument("--max-joints", default=None, metavar="N",
@@ -82,7 +82,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--no-quantize", action="store_true",
                    help="write the skinned .glb in float32 (no KHR_mesh_quantization, float rotations), for tools "
                         "that do not read quantised glTF; about twice the size")
-    g.add_argument("--keyframe-tolerance", default=DEFAULT_KEYFRAME_TOLERANCE_M, metavar="M",
+    g.add_argument("--keyframe-tolerance", default=None, metavar="M",
                    help=f"skinned .glb: leave out a joint's keyframes where linear interpolation moves no tip it "
                         f"carries more than M metres from the simulation (0 keeps every frame; default "
                         f"{DEFAULT_KEYFRAME_TOLERANCE_M:g})")
@@ -122,7 +122,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "about 2.6)")
     p.add_argument("--leaf-angles", action="store_true",
                    help="also store every leaf's flutter angles in a .npz table (large: 12 bytes per leaf "
-                        "and frame; ignored for .glb and .csv)")
+                        "and frame; .npz only)")
     p.add_argument("-o", "--output", required=True, metavar="FILE",
                    help="output: .glb (glTF 2.0), NAME/ (a folder: a .glb per individual and scene.json, written by "
                         "the bake's tasks), NAME.vat/ (a folder of vertex animation textures), .usda, "
@@ -142,6 +142,43 @@ def _check_leaf_tilt(args, ep) -> None:
         raise ParameterError("--leaf-tilt: this output bakes no leaf flutter (a .vat/ or .csv, --flutter-targets 0, "
                              "--target godot, --no-leaves, or a .npz without --leaf-angles), so the blades' turn "
                              "would not reach it")
+
+
+# the outputs each option changes ("skin", "nodes": a .glb of that rig; "usd": .usda, .usdc, .usdz; "/": a NAME/
+# folder of skinned .glb files); given for any other output it would do nothing, so it is refused
+_OUTPUT_NAMES = {"skin": "a skinned .glb", "nodes": "a .glb with --rig nodes", ".vat": "a NAME.vat/ folder",
+                 "usd": "USD", ".npz": "a .npz table", ".csv": "a .csv table", "/": "a NAME/ folder of .glb files"}
+_APPLIES = {
+    "--no-leaves": ("skin", "nodes", ".vat", "usd", "/"),
+    "--tube-sides": ("skin", "nodes", ".vat", "usd", "/"),
+    "--rig": ("skin", "nodes", "/"),  # (a folder takes skin only: refused by its own check)
+    "--max-joints": ("skin", ".vat", "usd", "/"),
+    "--no-quantize": ("skin", "/"),
+    "--keyframe-tolerance": ("skin", "/"),
+    "--flutter-targets": ("skin", "nodes", "usd", "/"),
+    "--leaf-angles": (".npz",),
+}
+
+
+def _check_options_apply(args, ext: str, rig: str) -> None:
+    """An option given for an output it does not change (``--tube-sides``
+    for a .npz table, ``--max-joints`` with ``--rig nodes``, ...): refused in
+    one line that says which outputs it is for, rather than ignored."""
+    from treesway.validate import ParameterError
+
+    kind = {".glb": rig, ".usda": "usd", ".usdc": "usd", ".usdz": "usd"}.get(ext, ext)
+    given = {"--no-leaves": args.no_leaves, "--tube-sides": args.tube_sides is not None,
+             "--rig": args.rig is not None, "--max-joints": args.max_joints is not None,
+             "--no-quantize": args.no_quantize, "--keyframe-tolerance": args.keyframe_tolerance is not None,
+             "--flutter-targets": args.flutter_targets is not None, "--leaf-angles": args.leaf_angles}
+    for flag, outputs in _APPLIES.items():
+        if given[flag] and kind not in outputs:
+            where = ", ".join(_OUTPUT_NAMES[k] for k in outputs)
+            raise ParameterError(f"{flag}: does nothing for {_OUTPUT_NAMES.get(kind, ext)} (it is for {where}); "
+                                 "leave it out")
+    if args.no_leaves and args.flutter_targets is not None:
+        raise ParameterError(f"--flutter-targets: got {args.flutter_targets!r} with --no-leaves (no leaves to "
+                             "flutter); leave one out")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -184,16 +221,19 @@ def run(args: argparse.Namespace) -> int:
                                       "godot (Godot 3 draws morph targets on a skinned mesh displaced)")
     gopt = GltfOptions(leaves=not args.no_leaves,
                        flutter_targets=flutter,
-                       tube_sides=validate.integer("--tube-sides", args.tube_sides, min=3, max=64, text=True),
-                       rig=validate.choice("--rig", args.rig, RIGS),
+                       tube_sides=DEFAULT_TUBE_SIDES if args.tube_sides is None else
+                       validate.integer("--tube-sides", args.tube_sides, min=3, max=64, text=True),
+                       rig="skin" if args.rig is None else validate.choice("--rig", args.rig, RIGS),
                        max_joints=None if args.max_joints is None else
                        validate.integer("--max-joints", args.max_joints, min=1, max=65535, text=True),
                        quantize=not args.no_quantize,
-                       keyframe_tolerance_m=validate.number("--keyframe-tolerance", args.keyframe_tolerance, min=0.0,
-                                                            max=1.0, unit="m", text=True),
+                       keyframe_tolerance_m=DEFAULT_KEYFRAME_TOLERANCE_M if args.keyframe_tolerance is None else
+                       validate.number("--keyframe-tolerance", args.keyframe_tolerance, min=0.0, max=1.0, unit="m",
+                                       text=True),
                        compress=validate.choice("--compress", args.compress, ("none", "meshopt")),
                        target=target)
     check_target(gopt.target, ext, gopt.compress, name="--target", compress_name="--compress")
+    _check_options_apply(args, ext, gopt.rig)
     if gopt.compress != "none":
         from treesway.export.compress import check_compress
 
