@@ -182,6 +182,8 @@ def test_compare_paper_and_full(tmp_path, ctx, capsys):
     (["--size", "abc"], "--size"),
     (["-o", "OUT/x.avi"], "unknown output type"),
     (["--compare", "aero,leafy"], "--compare"),
+    (["--compare", "paper,full", "--model", "full"], "--model: got 'full' with --compare paper,full"),
+    (["--compare", "aero,spring", "--method", "spring"], "--method: got 'spring' with --compare aero,spring"),
     (["--camera", "sideways"], "--camera"),
     (["--fps", "0"], "--fps"),
 ])

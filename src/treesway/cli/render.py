@@ -66,6 +66,21 @@ def _check_cost(model, wind, dyn, seed: int, frames: int, fps: float, views: int
                  model.n_leaf * views if leaves else 0, frames)
 
 
+def _check_compare_flags(args) -> None:
+    """``--compare aero,spring --method spring`` (or ``paper,full --model
+    full``): the comparison sets each view's method (model), so the flag
+    would be overridden without a word; refused in one line."""
+    from treesway import validate
+    from treesway.render.headless import COMPARES
+
+    kind = COMPARES.get(str(args.compare).replace(" ", "")) if args.compare is not None else None
+    for what in ("method", "model"):
+        value = getattr(args, what, None)
+        if kind == what and value is not None:
+            raise validate.ParameterError(f"--{what}: got {value!r} with --compare {args.compare} (the comparison "
+                                          f"gives each view its own {what}); leave --{what} out")
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from treesway import validate
     from treesway.render.context import GLUnavailable, is_software
@@ -80,6 +95,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     kind = output_kind(args.output)  # (before the Path: 'x.gif/' is a folder asked for, not x.gif)
     out = Path(args.output)
     n_frames = 1 if kind == "png" else video_frames(seconds, fps)
+    _check_compare_flags(args)
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
