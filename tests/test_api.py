@@ -179,6 +179,22 @@ def test_copy_is_independent():
         a.copy(model=one_branch())
 
 
+@pytest.mark.parametrize("model", ["full", "paper"])
+def test_a_copy_steps_as_the_scene_itself(model):
+    """A copy's first frame took a fresh wind sample at its tips of then, the
+    scene the end sample of its last frame (taken at that frame's start): the
+    two drifted 0.1 mm apart in 2 s of the paper tree. Now to the bit; with
+    contact on, in the atmospheric wind."""
+    a = Scene.from_preset("paper", wind=WindParams(speed=8.0, model="atmospheric"), model=model)
+    for _ in range(10):
+        a.advance(1 / 30)
+    b = a.copy()
+    for _ in range(20):
+        a.advance(1 / 30)
+        b.advance(1 / 30)
+    np.testing.assert_array_equal(b.state.tip, a.state.tip)
+
+
 def test_info_table():
     from treesway.trees.info import tree_info
 

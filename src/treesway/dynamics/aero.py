@@ -65,6 +65,20 @@ class AeroMethod:
                                 int(np.dot(n_sub.astype(np.int64), self._tree_size)))
         return self._plan
 
+    def adopt_wind(self, other: AeroMethod, other_state: State, state: State) -> None:
+        """Take ``other``'s wind at the tips at the start of its next frame
+        (the end sample of its last one), for ``state``, a copy of
+        ``other_state``: a copy of a scene then steps as the scene itself
+        (a fresh sample at the frame's start is taken at the tips of then,
+        not of the last frame's start, and moved a copy 0.1 mm in 2 s). Only
+        for the same wind and branches; nothing when ``other`` has none for
+        that state."""
+        key = other._wind_key
+        if key is None or key[0] is not other_state or key[1:] != (other_state.time, other_state.n_steps):
+            return
+        self._wind[0][:] = other._wind[0]
+        self._wind_key = (state, state.time, state.n_steps)
+
     def substeps(self, dt: float) -> tuple[int, float]:
         plan = self.plan(dt)
         i = int(np.argmax(plan.n_sub))

@@ -692,6 +692,13 @@ class Scene:
                       motion_lod=lod, lod_levels=self.lod.levels if self.lod is not None else 2)
         if wind is None and self.wind.seed_offset != self.seed:  # another scene's wind, as it blows there
             scene.wind = self.wind
+        if wind is None and self.lod is None and scene.lod is None and state is not self.state:
+            # a copy: the wind the scene holds at its tips for the next frame, so that both step alike
+            from treesway.dynamics.aero import AeroMethod
+
+            a, b = self.sim._method, scene.sim._method
+            if isinstance(a, AeroMethod) and isinstance(b, AeroMethod):
+                b.adopt_wind(a, self.state, state)
         scene.camera = self.camera
         if self._fade is not None and scene._expander is not None:  # the same twigs pruned: the fade goes on
             scene._fade = self._fade
