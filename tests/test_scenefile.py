@@ -2,6 +2,7 @@
 
 import json
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,6 +94,9 @@ def test_poisson_disc_says_when_trees_do_not_fit():
         poisson_disc(100, (10.0, 10.0), 3.0, np.random.default_rng(0))
 
 
+EXAMPLE_TREE = (Path(__file__).resolve().parents[1] / "examples" / "y-tree.json").as_posix()
+
+
 @pytest.mark.parametrize("text, match", [
     ("[wind]\nspeeed = 3\n[[tree]]\npreset = 'small'\n", r"wind\.speeed: unknown key, expected one of name, speed"),
     ("[wind]\nspeed = 'fast'\n[[tree]]\npreset = 'small'\n", r"wind\.speed: expected a number, got 'fast'"),
@@ -101,6 +105,8 @@ def test_poisson_disc_says_when_trees_do_not_fit():
     ("[[tree]]\npreset = 'oak-tree'\n", r"tree\[0\]\.preset: got 'oak-tree', expected one of paper"),
     ("[[tree]]\npreset = 'small'\nfile = 'x.json'\n", r"tree\[0\]: expected exactly one of preset"),
     ("[[tree]]\nfile = 'missing.json'\n", r"tree\[0\]\.file: tree file .*missing\.json.* does not exist"),
+    (f"[[tree]]\nfile = '{EXAMPLE_TREE}'\ntree_seed = 3\n",
+     r"tree\[0\]\.tree_seed: picks an individual of a preset; a tree file is one tree"),
     ("[[tree]]\npreset = 'small'\nposition = [0, 0]\n", r"tree\[0\]\.position: expected a list of 3 numbers"),
     ("[[tree]]\npreset = 'small'\nscale = 0\n", r"tree\[0\]\.scale: got 0, expected a number >= 0.1"),
     ("[[tree]]\npreset = 'small'\ntree_seed = 1.5\n", r"tree\[0\]\.tree_seed: expected an integer, got 1.5"),

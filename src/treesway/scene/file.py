@@ -354,6 +354,9 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
             if file is not None:
                 raise c.fail(f"{key}.params", "generator overrides apply to presets, not to tree files")
             params = tuple(sorted(_tree_params(c, f"{key}.params", t["params"]).items()))
+        if "tree_seed" in t and file is not None:
+            raise c.fail(f"{key}.tree_seed", "picks an individual of a preset; a tree file is one tree (leave it "
+                                             "out, or grow the preset)")
         trees.append(TreeSpec(
             preset=preset, file=file,
             tree_seed=c.integer(f"{key}.tree_seed", t.get("tree_seed", 0), min=0, max=2**63 - 1),
