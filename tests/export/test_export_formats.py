@@ -836,3 +836,33 @@ def test_every_format_written_twice_is_the_same_bytes(tmp_path, capsys):
     assert sorted(one) == sorted(two) and len(one) > len(names)
     differ = [name for name in one if one[name] != two[name]]
     assert not differ
+
+
+@pytest.mark.parametrize("args, fragment", [
+    # 700 m is 70,000 cm in Unreal's units: past the largest half float, the pivots were inf in the file
+    (["--scene", "{far}", "--target", "unreal", "--seconds", "1"], "reach 7"),
+    (["--preset", "small", "--seconds", "600", "--fps", "30"], "18001 texels tall, over the 16384"),
+])
+def test_a_vat_the_textures_cannot_hold_is_refused_before_the_bake(tmp_path, capsys, args, fragment):
+    far = tmp_path / "far.toml"
+    far.write_text('name = "far"\n[[tree]]\npreset = "small"\nposition = [700.0, 0, 0]\n')
+    out = tmp_path / "out"
+    args = [a.replace("{far}", str(far)) for a in args]
+    assert main(["export", *args, "--quiet", "-o", str(out / "t.vat/")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway export: error: -o: ") and "\n" not in err and fragment in err, err
+    assert not out.exists()
+
+
+def test_a_vat_pivot_past_a_half_float_is_refused_when_written(motion, tmp_path):
+    """The check made again on the baked pivots (the one before the bake
+    takes the rest pose and a tree's height for its sway)."""
+
+    from treesway.export.vat import MAX_HALF, check_vat
+    from treesway.validate import ParameterError
+
+    check_vat(motion.model, motion.n_frames, None, pivots=np.array([MAX_HALF]))
+    with pytest.raises(ParameterError, match="beyond the 65504"):
+        check_vat(motion.model, motion.n_frames, None, pivots=np.array([-MAX_HALF * 1.001]))
+    with pytest.raises(ParameterError, match="at most 8192 frames"):
+        check_vat(motion.model, 9000, None, pieces=4097)

@@ -104,6 +104,10 @@ def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0,
     else:
         leaves = ext == ".npz" and leaf_angles and gopt.leaves
     pl = plan(seconds, fps, warmup_s=warmup_s, loop=loop, loop_fade_s=loop_fade_s, leaves=leaves)
+    if ext == ".vat":
+        from .vat import check_vat
+
+        check_vat(model, pl.n + 1, gopt.target, path_name)
     n_leaf = model.n_leaf if leaves else 0
     # recorded per frame: rotations and what the leaves' angles are made of (branch gains, series_bytes); the
     # export then works tree by tree, making a few trees' angles at a time (a .npz table: every leaf's)

@@ -62,6 +62,40 @@ from .winddata import wind_data
 
 F64 = NDArray[np.float64]
 MAX_WIDTH = 4096
+MAX_HEIGHT = 16384
+"""Rows of a texture at most: the largest texture Unity, Unreal and WebGL 2 load (a longer clip is refused)."""
+MAX_HALF = 65504.0
+"""The largest half float: a pivot farther from the origin (in the target's units) cannot be stored."""
+
+
+def check_vat(model, n_frames: int, target_name: str | None, path_name: str = "path",
+              pieces: int | None = None, pivots=None) -> None:
+    """A VAT the textures cannot hold, refused in one line before anything is
+    made (and again with the baked pivots, ``pivots`` in the target's units,
+    and the pieces' count, before anything is written): more rows than
+    :data:`MAX_HEIGHT` (one row of pieces a frame, 4096 pieces a row) or a
+    pivot beyond :data:`MAX_HALF` (half floats: ``inf`` in the file)."""
+    from treesway.validate import ParameterError
+
+    from .targets import HOUDINI, vat_target
+
+    target = HOUDINI if target_name is None else vat_target(target_name)
+    rows = -(-max(int(pieces or 1), 1) // MAX_WIDTH)
+    if rows * n_frames > MAX_HEIGHT:
+        most = MAX_HEIGHT // rows
+        raise ParameterError(f"{path_name}: a VAT of {n_frames} frames would be {rows * n_frames} texels tall, over "
+                             f"the {MAX_HEIGHT} that engines load; at most {most} frames (shorten --seconds or lower "
+                             "--fps), or bake a .glb")
+    if pivots is None and model.n_branch:  # the rest pose, with a tree's height for its sway
+        ends = np.concatenate([model.branch_base, model.branch_tip])
+        reach = float(np.abs(target.point(ends)).max()) + target.scale * float(np.ptp(ends[:, 1]))
+    else:
+        reach = float(np.abs(pivots).max(initial=0.0))
+    if not reach <= MAX_HALF:
+        unit = "m" if target.scale == 1 else "cm" if target.scale == 100 else "units"
+        raise ParameterError(f"{path_name}: the trees reach {reach:.6g} {unit} from the origin in {target.name}'s "
+                             f"units, beyond the {MAX_HALF:g} that a VAT's half-float textures hold; move the scene "
+                             "toward the origin (a VAT keeps absolute pivots)")
 """Widest texture; more pieces wrap onto more rows per frame."""
 VAT_FORMAT = "SideFX Labs VAT 3.0, Rigid-Body Dynamics"
 
@@ -186,6 +220,7 @@ def write_vat(motion, folder: Path, options=None, path_name: str = "path") -> tu
 
     rot, pos, _ = motion.world()
     p = target.point(pos[:, pieces])  # (F, P, 3) pivots, in the target's space
+    check_vat(m, nf, opt.target, path_name, pieces=n_p, pivots=p)
     rel = np.einsum("fpij,pkj->fpik", rot[:, pieces], m.branch_frame[pieces])  # R(t) R_rest^T
     q = quat.make_continuous(target.quaternion(quat.from_matrix(rel)))
     three, idx = smallest_three(q)
