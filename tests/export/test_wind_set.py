@@ -277,6 +277,11 @@ def test_cli_writes_the_set(tmp_path, capsys):
     (["--winds", "calm", "--rig", "nodes"], "--rig: got 'nodes', expected skin with --winds"),
     (["--winds", "calm", "--workers", "1"], "--workers: not with --winds"),
     (["--winds", "calm", "--max-joints", "0"], "--max-joints: got 0"),
+    # the wind flags mean in each clip what they mean in one clip's wind (they were dropped without a word)
+    (["--winds", "light-breeze", "--beta", "1"], "--beta: the atmospheric wind has no spectral exponent"),
+    (["--winds", "light-breeze", "--turbulence", "20"], "--turbulence: got 20 m/s at 2.4 m/s"),
+    (["--winds", "calm", "--wind-model", "paper", "--canopy-height", "20"],
+     "--canopy-height: the paper wind model has no height profile"),
 ])
 def test_cli_bad_wind_set_is_one_line_and_leaves_nothing(tmp_path, capsys, args, fragment):
     rc = main(["export", *CLIP, *args, "-o", str(tmp_path / "x.glb")])
@@ -285,6 +290,19 @@ def test_cli_bad_wind_set_is_one_line_and_leaves_nothing(tmp_path, capsys, args,
     assert err.startswith("treesway export: error: ") and "\n" not in err, err
     assert fragment in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_wind_sets_turbulence_flag_is_each_clips_intensity():
+    """``--turbulence`` over a set of atmospheric winds sets each clip's
+    intensity at its own speed, as over one named wind; in the paper model
+    it is the turbulence itself."""
+    from treesway.wind import TURBULENCE_PER_SIGMA
+
+    clips = wind_set(["light-breeze", "gale"], [0.0], {"turbulence": 1.0})
+    for c in clips:
+        assert c.params.intensity == pytest.approx(1.0 / (TURBULENCE_PER_SIGMA * c.params.speed), rel=1e-12)
+    paper = wind_set(["gale"], [0.0], {"turbulence": 1.0, "beta": 2.0, "model": "paper"})[0].params
+    assert (paper.turbulence, paper.beta, paper.intensity) == (1.0, 2.0, None)
 
 
 @pytest.mark.parametrize("out", ["x.vat", "x.usdz", "x.npz"])

@@ -422,7 +422,9 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
         flag = "--workers" if workers is not None else "--scheduler"
         raise validate.ParameterError(f"{flag}: not with --winds (a wind set is baked in this process)")
     overrides = options.wind_flags_from_args(args)
-    clips = wind_set(names, dirs, overrides, winds_name="--winds", directions_name="--wind-dirs")  # checked whole
+    clips = wind_set(names, dirs, overrides, winds_name="--winds", directions_name="--wind-dirs",
+                     override_names={"beta": "--beta", "turbulence": "--turbulence",
+                                     "canopy_height_m": "--canopy-height"})  # checked whole
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from treesway.validate import ParameterError
-from treesway.wind import NAMED_WINDS, WindParams, named_wind
+from treesway.wind import NAMED_WINDS, WindParams, named_wind, with_given
 
 from .motion import BakedMotion, JoinedLeafClip
 
@@ -131,12 +131,22 @@ def parse_directions(value: str | float | Iterable[float | str], name: str = "wi
     return out
 
 
+_MEANT = ("beta", "turbulence", "canopy_height_m", "reference_height_m", "intensity")
+"""The fields whose meaning depends on the wind model (:func:`treesway.wind.with_given`)."""
+
+
 def wind_set(winds: Sequence[str], directions: Sequence[float] = (0.0,), overrides: dict | None = None, *,
-             winds_name: str = "winds", directions_name: str = "wind_dirs") -> list[WindClip]:
+             winds_name: str = "winds", directions_name: str = "wind_dirs",
+             override_names: dict[str, str] | None = None) -> list[WindClip]:
     """The clips of a wind set, wind-major (every direction of the first
     wind, then of the next): each the named wind toward the direction
     (:func:`treesway.wind.named_wind`), with ``overrides`` (WindParams fields
-    other than the speed and the direction, e.g. ``{"model": "paper"}``) on top."""
+    other than the speed and the direction, e.g. ``{"model": "paper"}``) on
+    top, made to mean something in each clip's wind model as one clip's are
+    (:func:`treesway.wind.with_given`: a ``turbulence`` is the atmospheric
+    wind's intensity at that wind's speed; a ``beta`` in it, a
+    ``canopy_height_m`` in the paper model are refused), errors naming a
+    field as ``override_names`` does (default: the field)."""
     names = parse_winds(winds, winds_name)
     dirs = parse_directions(directions, directions_name)
     if len(names) * len(dirs) > MAX_CLIPS:
@@ -150,6 +160,7 @@ def wind_set(winds: Sequence[str], directions: Sequence[float] = (0.0,), overrid
     for w in names:
         for d in dirs:
             wp = replace(named_wind(w, direction_deg=d, arg=winds_name), **extra).validated()
+            wp = with_given(wp, {f: (override_names or {}).get(f, f) for f in _MEANT if f in extra}).validated()
             out.append(WindClip(wind=w, direction_deg=d, speed_m_s=float(NAMED_WINDS[_key(w)]), params=wp))
     return out
 
