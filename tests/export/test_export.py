@@ -409,6 +409,8 @@ def test_cli_export_reports_size(tmp_path, capsys):
     (["-o", "{d}"], "-o: got"),
     (["--loop", "--loop-fade", "5", "--seconds", "1", "-o", "{d}/x.glb"], "--loop-fade"),
     (["--loop-fade", "0.5", "--seconds", "1", "-o", "{d}/x.glb"], "--loop-fade: got 0.5 s without --loop"),
+    (["-o", "{d}/.vat/"], "a name without its stem; expected NAME.vat/"),  # was a hidden folder of .glb files
+    (["-o", "{d}/.glb"], "a name without its stem; expected NAME.glb"),
 ])
 def test_cli_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, args, fragment):
     args = [a.replace("{d}", str(tmp_path)) for a in args]
@@ -472,6 +474,14 @@ def test_each_option_changes_the_outputs_it_is_allowed_for(tmp_path, capsys):
             checked += 1
     capsys.readouterr()
     assert checked >= 15
+
+
+def test_an_existing_folder_without_its_slash_gets_a_hint(tmp_path, capsys):
+    (tmp_path / "out").mkdir()
+    assert main(["export", "--preset", "small", "--quiet", "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "is a folder: end it with / for a .glb per individual in it" in err and "\n" not in err
+    assert list((tmp_path / "out").iterdir()) == []
 
 
 def test_cli_creates_missing_folders(tmp_path, capsys):

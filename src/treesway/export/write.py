@@ -50,6 +50,11 @@ def check_output_path(path: str | os.PathLike, name: str = "path", create: bool 
     ``False`` checks the name only."""
     from .shards import check_folder_output, is_folder_output
 
+    bare = Path(str(path).rstrip("/\\") or ".").name.lower()
+    if bare in FORMATS:  # '.vat/' was a hidden folder of .glb files, not a VAT
+        kind = f"NAME{bare}/" if bare in FOLDER_FORMATS else f"NAME{bare}"
+        raise ParameterError(f"{name}: got {str(path)!r}, a name without its stem; expected {kind} (e.g. "
+                             f"tree{bare}{'/' if bare in FOLDER_FORMATS else ''})")
     if is_folder_output(path):  # NAME/: a .glb per individual and scene.json
         p = check_folder_output(path, name)
         if create:
@@ -60,9 +65,10 @@ def check_output_path(path: str | os.PathLike, name: str = "path", create: bool 
     if ext not in FORMATS:
         files = ", ".join(e for e in FORMATS if e not in FOLDER_FORMATS)
         folders = ", ".join(e + "/" for e in FOLDER_FORMATS)
+        hint = f" ({str(path)!r} is a folder: end it with / for a .glb per individual in it)" if p.is_dir() else ""
         raise ParameterError(f"{name}: got {str(path)!r}, expected a file name ending in {files}, "
                              f"a folder name ending in {folders}, or NAME/ (a folder: a .glb per individual "
-                             "and scene.json)")
+                             f"and scene.json){hint}")
     if ext in FOLDER_FORMATS:
         if p.exists() and not p.is_dir():
             raise ParameterError(f"{name}: got {str(path)!r}, which is a file (expected a folder name ending in {ext})")
