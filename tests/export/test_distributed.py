@@ -453,3 +453,14 @@ def test_the_tasks_wind_is_the_scenes_wind_whatever_scene_it_came_from():
     scene.wind = Scene(m, "fresh-breeze", seed=1).wind  # seed 0 + 1: no wind seed offset by 7 gives it
     with pytest.raises(ParameterError, match="another scene's"):
         _scene_wind(scene)
+
+
+def test_the_summary_gives_the_reason_workers_were_idle():
+    """With contact off (every group one tree) the summary advised
+    ``--collisions off``: the reason is that a task holds two trees."""
+    from treesway.cli.export import _idle_note
+
+    assert _idle_note({"workers": 2, "tasks": 2, "largest_group": 3}) == ""
+    assert "branch contact keeps trees" in _idle_note({"workers": 4, "tasks": 1, "largest_group": 3})
+    note = _idle_note({"workers": 2, "tasks": 1, "largest_group": 1})
+    assert "a task holds at least two trees" in note and "--collisions" not in note

@@ -435,11 +435,17 @@ def test_cli_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, args, fr
     (["--flutter-targets", "2", "-o", "{d}/x.vat/"], "--flutter-targets: does nothing for a NAME.vat/"),
     (["--flutter-targets", "2", "--no-leaves", "-o", "{d}/x.glb"], "--flutter-targets: got '2' with --no-leaves"),
     (["--leaf-angles", "-o", "{d}/x.glb"], "--leaf-angles: does nothing for a skinned .glb (it is for a .npz"),
+    (["--leaf-angles", "--no-leaves", "-o", "{d}/x.npz"], "--leaf-angles: asks for every leaf's angles"),
+    (["--seconds", "1", "--fps", "10", "--flutter-targets", "12", "-o", "{d}/x.glb"],
+     "--flutter-targets: got '12', expected at most the clip's 11 frames"),
+    (["--rig", "nodes", "--target", "godot", "-o", "{d}/x.glb"], "--target: godot is for a skinned .glb"),
+    (["--target", "unity", "-o", "{d}/x.usda"], "got a .usda output"),
+    (["--leaf-tilt", "20", "--preset", "small-leafless", "-o", "{d}/x.glb"], "'small-leafless' has no leaves"),
 ])
 def test_an_option_an_output_ignores_is_refused(tmp_path, capsys, args, fragment):
     args = [a.replace("{d}", str(tmp_path)) for a in args]
-    rc = main(["export", "--preset", "small", "--seconds", "0.3", "--warmup", "0", "--quiet", *args])
-    err = capsys.readouterr().err.strip()
+    rc = main(["export", "--preset", "small", "--seconds", "0.3", "--warmup", "0", "--quiet", *args])  # (a later
+    err = capsys.readouterr().err.strip()  # --preset or --seconds takes over)
     assert rc == 2 and err.startswith("treesway export: error: ") and "\n" not in err, err
     assert fragment in err
     assert list(tmp_path.iterdir()) == []

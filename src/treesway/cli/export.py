@@ -52,7 +52,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--loop", action="store_true",
                    help="cross-fade the end of the clip into its start so it loops without a jump")
     g.add_argument("--loop-fade", type=float, default=None, metavar="S",
-                   help=f"length of that cross-fade, s (default {DEFAULT_LOOP_FADE_S:g}; only with --loop)")
+                   help=f"length of that cross-fade, s (default {DEFAULT_LOOP_FADE_S:g}; only with --loop or "
+                        "--winds, whose clips loop)")
     g = p.add_argument_group("wind set (one rig, an animation per wind; docs/export.md)")
     g.add_argument("--winds", default=None, metavar="NAME,NAME,...",
                    help="bake one looping clip per named wind (and per --wind-dirs direction) and write them as "
@@ -66,8 +67,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--no-leaves", action="store_true", help="leave the leaves out of the .glb")
     options.add_leaf_tilt_option(g)
     g.add_argument("--flutter-targets", default=None, metavar="K",
-                   help=f"morph targets per leaf cluster for the leaf flutter, 0 for rigid leaves "
-                        f"(default {DEFAULT_FLUTTER_TARGETS}; 0 with --target godot)")
+                   help=f"morph targets for the leaf flutter (per tree leaf mesh; per cluster with --rig nodes), "
+                        f"0 for rigid leaves, at most the clip's frames (default {DEFAULT_FLUTTER_TARGETS}; 0 with "
+                        "--target godot)")
     g.add_argument("--tube-sides", default=None, metavar="N",
                    help=f"vertices per ring of a trunk's tube; two fewer per depth level, at least 5 "
                         f"(default {DEFAULT_TUBE_SIDES}, as the renderer)")
@@ -132,12 +134,29 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _check_leaf_tilt(args, ep) -> None:
+def _idle_note(ran: dict) -> str:
+    """Why a distributed bake left workers idle, as its summary says it (the
+    bake's own note gives the same reasons): contact joined trees into
+    groups, or (every group one tree) a task holds two trees or more."""
+    n_workers = ran.get("workers")
+    if not n_workers or ran["tasks"] >= n_workers:
+        return ""
+    if ran.get("largest_group", 1) > 1:
+        return (" (fewer tasks than workers: branch contact keeps trees that can touch in one task; "
+                "--collisions off bakes each tree on its own)")
+    return " (fewer tasks than workers: a task holds at least two trees)"
+
+
+def _check_leaf_tilt(args, ep, model=None) -> None:
     """``--leaf-tilt`` where the output bakes no leaf angles (a VAT, no
     flutter targets, Godot's glb, no leaves, a table without
-    ``--leaf-angles``) would do nothing: refused in one line."""
+    ``--leaf-angles``) or the trees have no leaves would do nothing: refused
+    in one line."""
+    from treesway.validate import ParameterError
+
+    if model is not None:
+        options.check_leaf_tilt_has_leaves(args, model)
     if getattr(args, "leaf_tilt", None) is not None and not ep.bake.leaves:
-        from treesway.validate import ParameterError
 
         raise ParameterError("--leaf-tilt: this output bakes no leaf flutter (a .vat/ or .csv, --flutter-targets 0, "
                              "--target godot, --no-leaves, or a .npz without --leaf-angles), so the blades' turn "
@@ -167,6 +186,9 @@ def _check_options_apply(args, ext: str, rig: str) -> None:
     from treesway.validate import ParameterError
 
     kind = {".glb": rig, ".usda": "usd", ".usdc": "usd", ".usdz": "usd"}.get(ext, ext)
+    if args.no_leaves and args.leaf_angles:
+        raise ParameterError("--leaf-angles: asks for every leaf's angles, and --no-leaves leaves the leaves out; "
+                             "leave one out")
     given = {"--no-leaves": args.no_leaves, "--tube-sides": args.tube_sides is not None,
              "--rig": args.rig is not None, "--max-joints": args.max_joints is not None,
              "--no-quantize": args.no_quantize, "--keyframe-tolerance": args.keyframe_tolerance is not None,
@@ -216,6 +238,10 @@ def run(args: argparse.Namespace) -> int:
     target = None if args.target is None else validate.choice("--target", args.target, TARGETS)
     flutter = (DEFAULT_FLUTTER_TARGETS if args.flutter_targets is None else
                validate.integer("--flutter-targets", args.flutter_targets, min=0, max=32, text=True))
+    if args.flutter_targets is not None and flutter > n_frames and not makes_a_wind_set:  # (a set: its clips' frames)
+        raise validate.ParameterError(f"--flutter-targets: got {args.flutter_targets!r}, expected at most the clip's "
+                                      f"{n_frames} frames (a motion of {n_frames} frames has no more than {n_frames} "
+                                      "shapes; more would be empty targets an engine still draws)")
     if target == GODOT and args.flutter_targets is not None and flutter > 0:
         raise validate.ParameterError(f"--flutter-targets: got {args.flutter_targets!r}, expected 0 with --target "
                                       "godot (Godot 3 draws morph targets on a skinned mesh displaced)")
@@ -232,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
                                        text=True),
                        compress=validate.choice("--compress", args.compress, ("none", "meshopt")),
                        target=target)
-    check_target(gopt.target, ext, gopt.compress, name="--target", compress_name="--compress")
+    check_target(gopt.target, ext, gopt.compress, name="--target", compress_name="--compress", rig=gopt.rig)
     _check_options_apply(args, ext, gopt.rig)
     if gopt.compress != "none":
         from treesway.export.compress import check_compress
@@ -281,7 +307,7 @@ def run(args: argparse.Namespace) -> int:
         scene = Scene(model, wind, dyn, seed=seed, leaves=leaves)
 
     def check(ep) -> None:  # the command line's own checks, named by its flags, before anything is made
-        _check_leaf_tilt(args, ep)
+        _check_leaf_tilt(args, ep, scene.model)
         if limit is None:
             budget.check_memory("--seconds/--fps", ep.series_bytes)
         elif ep.series_bytes > limit * 2**30:
@@ -323,8 +349,7 @@ def run(args: argparse.Namespace) -> int:
             return "s" if n != 1 else ""
 
         n_workers = ran.get("workers")
-        idle = (" (fewer tasks than workers: branch contact keeps trees that can touch in one task; "
-                "--collisions off bakes each tree on its own)" if n_workers and ran["tasks"] < n_workers else "")
+        idle = _idle_note(ran)
         where = f"on {n_workers} Dask worker{s(n_workers)}" if n_workers else "in this process"
         if "tiles" in ran:
             print(f"  baked {where}: {model.n_tree} trees in {ran['tiles']} tile{s(ran['tiles'])} "
@@ -433,7 +458,7 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
     probe = Scene(model, clips[-1].params, dyn, seed=seed)  # the cost estimate, in the last (a strong) wind
 
     def check(ep) -> None:
-        _check_leaf_tilt(args, ep)
+        _check_leaf_tilt(args, ep, model)
         if limit is None:
             budget.check_memory("--seconds/--fps/--winds", ep.series_bytes)
         elif ep.series_bytes > limit * 2**30:
@@ -465,8 +490,8 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
     human = f"{size / 1e6:.2f} MB" if size >= 1e5 else f"{size / 1e3:.1f} kB"
     clip_s = (n_frames - 1) / fps
     print(f"wrote {validate.printable(path)} ({human}, {size} bytes): {validate.printable(model.name)}, "
-          f"{model.n_branch} branches, {len(clips)} looping animations ({len(names)} winds x {len(dirs)} "
-          f"direction{'s' if len(dirs) != 1 else ''}) of {n_frames} frames at {fps:g} fps ({clip_s:g} s) on one "
+          f"{model.n_branch} branches, {len(clips)} looping animation{'s' if len(clips) != 1 else ''} ({len(names)} "
+          f"wind{'s' if len(names) != 1 else ''} x {len(dirs)} direction{'s' if len(dirs) != 1 else ''}) of {n_frames} frames at {fps:g} fps ({clip_s:g} s) on one "
           f"skin, in {wall:.1f} s")
     st = res.stats
     joints = ", ".join(str(j) for j in st.n_joints) if len(st.n_joints) <= 4 else f"{max(st.n_joints)} at most"

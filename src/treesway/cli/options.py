@@ -462,6 +462,15 @@ def leaf_params_from_args(args):
     return LeafParams(tilt_deg=deg)
 
 
+def check_leaf_tilt_has_leaves(args, model) -> None:
+    """``--leaf-tilt`` for trees without leaves (a leafless preset or tree
+    file) would do nothing: refused in one line."""
+    from treesway import validate
+
+    if getattr(args, "leaf_tilt", None) is not None and model.n_leaf == 0:
+        raise validate.ParameterError(f"--leaf-tilt: {validate.printable(model.name)!r} has no leaves to tilt")
+
+
 def picture_options(args) -> dict:
     """``shadows``, ``wind_sheen``, ``lod_distance`` and ``leaf_params`` from
     --shadows, --wind-sheen, --lod-distance, --no-lod and --leaf-tilt (checked)."""

@@ -61,6 +61,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)
+    options.check_leaf_tilt_has_leaves(args, model)
     marks, levels = options.motion_lod_from_args(args, model.n_tree, picture=True)
     from treesway.render.camera import camera_for
 

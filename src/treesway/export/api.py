@@ -96,7 +96,7 @@ def plan_export(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0,
     check_compress(gopt.compress, ext, name=compress_name)
     from .targets import check_target
 
-    check_target(gopt.target, ext, gopt.compress, compress_name=compress_name)
+    check_target(gopt.target, ext, gopt.compress, compress_name=compress_name, rig=gopt.rig)
     if ext in SKINNED:
         if not (ext == ".glb" and gopt.rig == "nodes"):
             check_joint_budget(model, gopt.joints, name=max_joints_name)
@@ -422,7 +422,7 @@ def save_winds(model, path: str | os.PathLike, winds, directions=(0.0,), *, dyna
     from .targets import check_target
 
     check_compress(gopt.compress, ext)
-    check_target(gopt.target, ext, gopt.compress)
+    check_target(gopt.target, ext, gopt.compress, rig=gopt.rig)
     check_output_path(ep.path, name=path_name)  # create the folder, prove a file can be made there: before the bake
     motions = bake_winds(model, clips, seconds, fps, dynamics=dynamics, seed=seed, warmup_s=warmup_s,
                          loop_fade_s=loop_fade_s, leaves=leaves, progress=progress, on_clip=on_clip,

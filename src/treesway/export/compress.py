@@ -21,6 +21,8 @@ from pathlib import Path
 
 from treesway.validate import ParameterError
 
+from .targets import output_name
+
 COMPRESSIONS = ("none", "meshopt")
 GLTFPACK_ARGS = ("-cc", "-ce", "ext", "-vpf", "-vtf", "-ar", "16", "-at", "24", "-af", "0", "-ac",
                  "-kn", "-km", "-ke")
@@ -58,7 +60,7 @@ def check_compress(compress: str, ext: str, name: str = "compress") -> None:
     if compress == "none":
         return
     if ext != ".glb":
-        raise ParameterError(f"{name}: {compress} compresses .glb output only, got a {ext} output")
+        raise ParameterError(f"{name}: {compress} compresses .glb output only, got {output_name(ext)}")
     if gltfpack_command() is None:
         raise ParameterError(f"{name}: {compress} needs gltfpack, which is not installed ({INSTALL})")
 

@@ -87,8 +87,13 @@ def vat_target(name: str) -> Target:
     return TARGETS[name]
 
 
+def output_name(ext: str) -> str:
+    """An output kind as a message names it: ``a .usda output``, ``a NAME/ folder output``."""
+    return {"/": "a NAME/ folder output", ".vat": "a NAME.vat/ output"}.get(ext, f"a {ext} output")
+
+
 def check_target(target: str | None, ext: str, compress: str = "none", name: str = "target",
-                 compress_name: str = "compress") -> None:
+                 compress_name: str = "compress", rig: str = "skin") -> None:
     """A ParameterError, before anything is baked, for an unknown target or
     one that does not apply to an ``ext`` output: ``houdini``, ``unity`` and
     ``unreal`` are for a VAT set (an engine's glTF or USD importer converts a
@@ -100,10 +105,13 @@ def check_target(target: str | None, ext: str, compress: str = "none", name: str
         return
     choice(name, target, ALL)
     if target in TARGETS and ext != ".vat":
-        raise ParameterError(f"{name}: {target} is a VAT target (NAME.vat/ output), got a {ext} output (an engine's "
-                             f"glTF or USD importer converts a file's axes and units itself)")
+        raise ParameterError(f"{name}: {target} is a VAT target (NAME.vat/ output), got {output_name(ext)} (an "
+                             "engine's glTF or USD importer converts a file's axes and units itself)")
     if target == GODOT and ext != ".glb":
-        raise ParameterError(f"{name}: godot is for a skinned .glb (Godot 3's fallback), got a {ext} output")
+        raise ParameterError(f"{name}: godot is for a skinned .glb (Godot 3's fallback), got {output_name(ext)}")
+    if target == GODOT and rig != "skin":
+        raise ParameterError(f"{name}: godot is for a skinned .glb (Godot 3's fallback), got a .glb with the {rig} "
+                             "rig (--rig nodes has no skin to fall back from)")
     if target == GODOT and compress != "none":
         raise ParameterError(f"{name}: godot cannot be combined with {compress_name} {compress} (Godot 3 does not "
                              "read EXT_meshopt_compression)")

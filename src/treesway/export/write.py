@@ -107,7 +107,7 @@ def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, prog
     if gltf_options is not None:
         from .targets import check_target
 
-        check_target(gltf_options.target, ext, gltf_options.compress)
+        check_target(gltf_options.target, ext, gltf_options.compress, rig=gltf_options.rig)
     stats: Any = None
     if ext == GLB_FOLDER:
         raise ParameterError(f"{path_name}: got {str(path)!r}: a folder of one .glb per individual is written by "
