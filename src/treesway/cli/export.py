@@ -489,9 +489,12 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
     size = res.size_bytes
     human = f"{size / 1e6:.2f} MB" if size >= 1e5 else f"{size / 1e3:.1f} kB"
     clip_s = (n_frames - 1) / fps
+    def n_of(n: int, word: str) -> str:
+        return f"{n} {word}{'s' if n != 1 else ''}"
+
     print(f"wrote {validate.printable(path)} ({human}, {size} bytes): {validate.printable(model.name)}, "
-          f"{model.n_branch} branches, {len(clips)} looping animation{'s' if len(clips) != 1 else ''} ({len(names)} "
-          f"wind{'s' if len(names) != 1 else ''} x {len(dirs)} direction{'s' if len(dirs) != 1 else ''}) of {n_frames} frames at {fps:g} fps ({clip_s:g} s) on one "
+          f"{model.n_branch} branches, {n_of(len(clips), 'looping animation')} ({n_of(len(names), 'wind')} x "
+          f"{n_of(len(dirs), 'direction')}) of {n_frames} frames at {fps:g} fps ({clip_s:g} s) on one "
           f"skin, in {wall:.1f} s")
     st = res.stats
     joints = ", ".join(str(j) for j in st.n_joints) if len(st.n_joints) <= 4 else f"{max(st.n_joints)} at most"
