@@ -68,6 +68,11 @@ def _one_line(capsys, argv, needle, rc=2, limit_s=20.0, monkeypatch=None):
     (["export", "--seconds", "1e308", "-o", "{tmp}/x.glb"], "--seconds: got 1e+308"),
     (["export", "--loop", "--loop-fade", "1e308", "-o", "{tmp}/x.glb"], "--loop-fade: got 1e+308"),
     (["export", "--loop-fade", "1e308", "-o", "{tmp}/x.glb"], "--loop-fade: got 1e+308"),
+    # a seed past 64 bits was taken (and written to JSON past what its readers hold); a scene file refused it
+    (["simulate", "--seed", "18446744073709551616"], "--seed: got 18446744073709551616, expected an integer <= "
+                                                     "9223372036854775807"),
+    (["simulate", "--seed", "9" * 40], "expected an integer of at most 30 digits"),
+    (["info", "--tree-seed", "9" * 25], "--tree-seed: got 9999999999999999999999999, expected an integer <="),
     (["analyze", "--seconds", "1e7", "-o", "{tmp}/an"], "--seconds: got 10000000.0"),
     (["analyze", "--seconds", "3e4", "-o", "{tmp}/an"], "GiB of series in memory"),
     (["analyze", "--warmup", "1e308", "-o", "{tmp}/an"], "--warmup: got 1e+308"),

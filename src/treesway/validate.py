@@ -38,6 +38,9 @@ MAX_LEAVES = 5_000_000
 
 
 _INTEGER_TEXT = re.compile(r"[+-]?[0-9]{1,30}", re.ASCII)
+MAX_SEED = 2**63 - 1
+"""The largest seed (of a wind, a tree, a scene), as a scene file and every command take it: a signed 64-bit
+integer, which every JSON reader that keeps 64-bit integers holds."""
 """An integer as a command line may spell it."""
 
 
@@ -109,7 +112,9 @@ def integer(name: str, value: object, *, min: int | None = None, max: int | None
     if isinstance(value, str):
         t = value.strip()
         if not _INTEGER_TEXT.fullmatch(t):
-            raise ParameterError(f"{name}: got {_show(value)}, expected an integer (digits 0-9)")
+            long = re.fullmatch(r"[+-]?[0-9]+", t, re.ASCII) is not None
+            raise ParameterError(f"{name}: got {_show(value)}, expected an integer "
+                                 f"{'of at most 30 digits' if long else '(digits 0-9)'}")
         value = int(t)
     if isinstance(value, numbers.Integral):
         v = int(value)

@@ -357,7 +357,7 @@ class WindParams:
         validate.number("gust direction", self.gust_direction_deg, min=0.0, max=90.0, unit="degrees")
         validate.number("step gust", self.step_gust_mps, min=-100.0, max=100.0, unit="m/s")
         validate.non_negative("step gust time", self.step_gust_time_s, "s")
-        validate.integer("seed", self.seed, min=0)
+        validate.integer("seed", self.seed, min=0, max=validate.MAX_SEED)
         validate.choice("wind model", self.model, WIND_MODELS)
         if self.canopy_height_m is not None:
             validate.number("canopy height", self.canopy_height_m, min=0.5, max=200.0, unit="m")

@@ -319,7 +319,7 @@ def cmd_wind_report(args: argparse.Namespace) -> int:
         args.wind = options.DEFAULT_REPORT_WIND
     wind = options.wind_from_args(args)
     if args.seed is not None:
-        wind = replace(wind, seed=validate.integer("--seed", args.seed, min=0, text=True))
+        wind = replace(wind, seed=validate.integer("--seed", args.seed, min=0, max=validate.MAX_SEED, text=True))
     if wind.model == "atmospheric" and wind.canopy_height_m is None and (
             spec is not None or args.preset is not None or args.tree is not None):
         from treesway.scene.scene import canopy_height

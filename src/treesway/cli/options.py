@@ -316,7 +316,7 @@ def threads_from_args(args: argparse.Namespace) -> int:
 
 def seed_from_args(args: argparse.Namespace) -> int:
     if getattr(args, "seed", None) is not None:
-        return validate.integer("--seed", args.seed, min=0, text=True)
+        return validate.integer("--seed", args.seed, min=0, max=validate.MAX_SEED, text=True)
     spec = scene_from_args(args)
     return spec.seed if spec is not None else 0
 
@@ -399,7 +399,8 @@ def tree_from_args(args: argparse.Namespace):
     if name not in PRESETS:
         raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
     k = 1 if planes is None else validate.integer("--planes-per-cluster", planes, min=1, max=30, text=True)
-    seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0, text=True)
+    seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0, max=validate.MAX_SEED,
+                                                        text=True)
     overrides = load_tree_params(params_file, name="--tree-params") if params_file is not None else {}
     where = f"--tree-params {params_file}: " if params_file is not None else ""
     from treesway.cli import budget

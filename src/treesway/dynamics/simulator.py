@@ -46,7 +46,7 @@ class Simulator:
         self.model = model
         self.wind = wind
         self.params = (params or DynamicsParams()).validated()
-        seed = validate.integer("seed", seed, min=0)
+        seed = validate.integer("seed", seed, min=0, max=validate.MAX_SEED)
         self.state = state if state is not None else rest_state(model)
         self.packed: Packed = pack(model, self.params)
         self._method: AeroMethod | SpringMethod

@@ -324,7 +324,7 @@ class SpecScene:
         from treesway.scene.scene import _dynamics, _leaves_arg, _wind_arg, canopy_of
 
         self.spec = spec
-        self.seed = validate.integer("seed", spec.seed if seed is None else seed, min=0)
+        self.seed = validate.integer("seed", spec.seed if seed is None else seed, min=0, max=validate.MAX_SEED)
         wp = _wind_arg(wind) or spec.wind_params()
         _leaves_arg(leaves)
         if dynamics is None:

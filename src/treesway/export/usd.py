@@ -450,8 +450,8 @@ def _write_usd(motion, path: Path, options=None, final: Path | None = None, path
         if package:
             assert work is not None
             staged = work / "tree.usdz"
-            for f in work.rglob("*"):  # the package's entries carry the files' times: one fixed time, same bytes
-                os.utime(f, (PACKAGE_TIME, PACKAGE_TIME))
+            for entry in work.rglob("*"):  # the package's entries carry the files' times: one fixed time, same bytes
+                os.utime(entry, (PACKAGE_TIME, PACKAGE_TIME))
             if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer_path)), str(staged)):
                 raise Tf.ErrorException("cannot make the .usdz package")
             _check_package(staged, layer_path, [f"{tex}/{f}" for f in files])

@@ -283,7 +283,7 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
 
     c = _Checker(path)
     c.table("", raw, TOP_KEYS)
-    seed = c.integer("seed", raw.get("seed", 0), min=0, max=2**63 - 1)
+    seed = c.integer("seed", raw.get("seed", 0), min=0, max=validate.MAX_SEED)
     name = c.string("name", raw.get("name", path.stem if path is not None else "scene"))
 
     wind: dict[str, Any] = {}
@@ -359,7 +359,7 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
                                              "out, or grow the preset)")
         trees.append(TreeSpec(
             preset=preset, file=file,
-            tree_seed=c.integer(f"{key}.tree_seed", t.get("tree_seed", 0), min=0, max=2**63 - 1),
+            tree_seed=c.integer(f"{key}.tree_seed", t.get("tree_seed", 0), min=0, max=validate.MAX_SEED),
             position=c.vector(f"{key}.position", t.get("position", [0.0, 0.0, 0.0]), 3,  # type: ignore[arg-type]
                               min=-MAX_EXTENT_M, max=MAX_EXTENT_M),
             yaw_deg=c.number(f"{key}.yaw_deg", t.get("yaw_deg", 0.0), min=-3600.0, max=3600.0),
@@ -447,7 +447,7 @@ def _forest(c: _Checker, value: Any, presets: tuple[str, ...]) -> ForestSpec:
         count=count, species=species, area=(area[0], area[1]),
         centre=tuple(c.vector("forest.centre", f.get("centre", [0.0, 0.0]), 2,  # type: ignore[arg-type]
                               min=-MAX_EXTENT_M, max=MAX_EXTENT_M)),
-        min_spacing=spacing, seed=c.integer("forest.seed", f.get("seed", 0), min=0, max=2**63 - 1),
+        min_spacing=spacing, seed=c.integer("forest.seed", f.get("seed", 0), min=0, max=validate.MAX_SEED),
         scale_range=(lo_hi[0], lo_hi[1]), lod=c.boolean("forest.lod", f.get("lod", False)))
 
 

@@ -276,7 +276,7 @@ class Scene:
     def __init__(self, model: TreeModel | str, wind: WindParams | str | None = None,
                  dynamics: DynamicsParams | None = None, leaves: LeafParams | None = None,
                  seed: int = 0, state: State | None = None, motion_lod: bool | Any = None, lod_levels: int = 2):
-        self.seed = validate.integer("seed", seed, min=0)
+        self.seed = validate.integer("seed", seed, min=0, max=validate.MAX_SEED)
         model = _model_arg(model)
         wp = _wind_arg(wind) or WindParams()
         if dynamics is not None and not isinstance(dynamics, DynamicsParams):

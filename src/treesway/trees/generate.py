@@ -402,7 +402,7 @@ _LEAF_DRAWS = (UNIFORM, NORMAL, NORMAL, NORMAL, NORMAL, UNIFORM)
 def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "tree") -> TreeModel:
     """Grow a tree; the same ``params`` and ``seed`` give the same tree."""
     p = (params or TreeParams()).validated()
-    seed = validate.integer("seed", seed, min=0)
+    seed = validate.integer("seed", seed, min=0, max=validate.MAX_SEED)
     rng = np.random.default_rng(seed)
 
     # ---- 1. skeleton: topology, directions, lengths ------------------------

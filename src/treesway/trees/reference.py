@@ -48,7 +48,7 @@ def generate_tree_reference(params: TreeParams | None = None, seed: int = 0, nam
     :func:`treesway.trees.generate.generate_tree` for decurrent parameters (the tests
     check it; the benchmark times both)."""
     p = (params or TreeParams()).validated()
-    seed = validate.integer("seed", seed, min=0)
+    seed = validate.integer("seed", seed, min=0, max=validate.MAX_SEED)
     rng = np.random.default_rng(seed)
     jit = np.radians(p.angle_jitter_deg)
 
