@@ -95,7 +95,14 @@ def test_field_params_and_flags_are_checked(tmp_path, capsys):
     with pytest.raises(ParameterError, match="seeds"):
         FieldParams(seeds=0).validated()
     for argv, msg in ((["--species", "oak"], "--species: got 'oak'"), (["--seeds", "0"], "--seeds"),
-                      (["--seconds", "2"], "--seconds"), (["--wind", "gale"], "--wind: not with --field")):
+                      (["--seconds", "2"], "--seconds"), (["--wind", "gale"], "--wind: not with --field"),
+                      # options that cannot apply were dropped: a PASS report about other trees than asked
+                      (["--preset", "paper"], "--preset: not with --field"),
+                      (["--tree", "t.json"], "--tree: not with --field"),
+                      (["--wind-speed", "20"], "--wind-speed: not with --field"),
+                      (["--beta", "2"], "--beta: not with --field"),
+                      (["--no-full"], "--no-full: not with --field"),
+                      (["--dt", "0.2"], "--dt: got 0.2, expected a number <= 0.1")):
         assert main(["analyze", "--field", *argv, "-o", str(tmp_path / "f")]) == 2
         assert msg in capsys.readouterr().err
         assert not (tmp_path / "f").exists()

@@ -84,6 +84,30 @@ def test_the_report_refuses_a_short_run_in_one_line(tmp_path, capsys):
     assert not (tmp_path / "w").exists()
 
 
+@pytest.mark.parametrize("argv, msg", [
+    (["--seeds", "2"], "--seeds: not with the wind report"),
+    (["--no-calm"], "--no-calm: not with the wind report"),
+    (["--warmup", "3"], "--warmup: not with the wind report"),
+    (["--dt", "0.5"], "--dt: got 0.5, expected a number <= 0.2"),
+])
+def test_the_claims_options_are_refused_by_the_wind_report(tmp_path, capsys, argv, msg):
+    assert main(["analyze", "--wind-report", *argv, "-o", str(tmp_path / "w")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert msg in err and "\n" not in err
+    assert not (tmp_path / "w").exists()
+
+
+def test_a_short_sample_that_fails_says_it_is_short():
+    from treesway.analysis.windfield import SETTLED_SECONDS, WindReportParams, measure_wind
+    from treesway.wind import named_wind
+
+    m = measure_wind(named_wind("fresh breeze"), WindReportParams(seconds=120.0)).metrics
+    failed = {g["name"] for g in m["goals"] if not g["passed"]}
+    short = [n for n in m["notes"] if "is a short sample" in n]
+    assert bool(short) == bool(failed & {"spectra", "coherence"})
+    assert 120.0 < SETTLED_SECONDS
+
+
 def test_the_row_coherence_estimator_tells_shared_sway_from_unrelated_sway():
     import numpy as np
 

@@ -78,6 +78,10 @@ DEFAULT_SECONDS = 3600.0
 DT = 0.1
 """Sample step, s (Nyquist 5 Hz, above the 2 Hz the spectra goal reaches)."""
 MIN_SECONDS = 120.0
+SETTLED_SECONDS = 1200.0
+"""Below this many seconds sampled the spectra and the coherence are estimates too noisy for their tolerances
+(measured in fresh breeze: at 120, 300 and 600 s the spectra failed, at 1200 s every goal passed); a failure
+then gets a note that says so."""
 
 IEC_COHERENCE_A = 12.0
 IEC_COHERENCE_B = 0.12
@@ -582,6 +586,12 @@ def _notes(wf: WindField, m: dict[str, Any]) -> list[str]:
                    f"{p.texture_size * p.spatial_scale_m / max(p.speed, 0.5):.1f} s; no height profile, no Mann "
                    "tensor; the targets are the atmospheric model's")
         return out
+    seconds = float(m["settings"]["seconds"])
+    noisy = [n for n in ("spectra", "coherence") if not by[n]["passed"]]
+    if noisy and seconds < SETTLED_SECONDS:
+        out.append(f"{seconds:g} s is a short sample: the {' and the '.join(noisy)} are averages over it, too noisy "
+                   f"for their tolerances below about {SETTLED_SECONDS:g} s (default {DEFAULT_SECONDS:g} s, "
+                   "--seconds); the failure may be the sample's, not the field's")
     period = m["coherence"]["box_crosswind_period_m"]
     if not by["coherence"]["passed"] and period is not None and period <= max(COHERENCE_SEPARATIONS_M) * 1.01:
         out.append(f"the box repeats across the wind every {period:.3g} m ({wf.params.box_cells[1]} cells of "

@@ -41,10 +41,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, default=None, metavar="S",
                    help="simulated seconds measured per case and seed, after the warm-up (default 40); "
                         "the wind report: seconds of wind sampled, 120-86400 (default 3600)")
-    p.add_argument("--warmup", type=float, default=8.0, metavar="S",
-                   help="simulated seconds discarded first (default 8)")
-    p.add_argument("--seeds", default=3, metavar="N", help="number of seeds 0..N-1 (default 3)")
-    p.add_argument("--dt", type=float, default=1 / 24, metavar="DT", help="frame step, s (default 1/24)")
+    p.add_argument("--warmup", type=float, default=None, metavar="S",
+                   help="simulated seconds discarded first (default 8; the field report 5)")
+    p.add_argument("--seeds", default=None, metavar="N", help="number of seeds 0..N-1 (default 3)")
+    p.add_argument("--dt", type=float, default=None, metavar="DT",
+                   help="frame step, s (default 1/24; the field report 1/30, 0.001-0.1; the wind report: its "
+                        "sample step, 0.01-0.2, default 0.1)")
     p.add_argument("--no-calm", action="store_true",
                    help="skip the calm-wind comparison (turbulence a fifth of the configured one)")
     p.add_argument("--no-full", action="store_true",
@@ -148,6 +150,23 @@ def _output_folder(args: argparse.Namespace, first: str) -> tuple[Path, _made_he
     return out_dir, made
 
 
+_TREE_FLAGS = (("preset", "--preset"), ("tree", "--tree"), ("tree_seed", "--tree-seed"),
+               ("tree_params", "--tree-params"), ("planes_per_cluster", "--planes-per-cluster"))
+_WIND_FLAGS = (("wind", "--wind"), ("wind_speed", "--wind-speed"), ("wind_dir", "--wind-dir"),
+               ("turbulence", "--turbulence"), ("gust", "--gust"), ("gust_dir", "--gust-dir"),
+               ("wind_model", "--wind-model"), ("canopy_height", "--canopy-height"), ("beta", "--beta"))
+
+
+def _refuse_given(args, flags, why: str) -> None:
+    """The first of ``flags`` ((dest, flag) pairs) given on the command line:
+    a ParameterError ``FLAG: not with ...`` (an option that cannot apply is
+    refused, not ignored)."""
+    for dest, flag in flags:
+        v = getattr(args, dest, None)
+        if v is not None and v is not False:
+            raise ParameterError(f"{flag}: not with {why}")
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Run the analysis; 0 if every claim and collision goal passes, 1 if one fails, 3 on an
     internal error (a traceback is printed). Bad input, or an output folder
@@ -166,9 +185,10 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         raise ParameterError("--species: only with --field (the species the field report measures)")
     if args.wind == options.WIND_REPORT or args.wind_report:
         return cmd_wind_report(args)
-    seeds = validate.integer("--seeds", args.seeds, min=1, max=100, text=True)
+    seeds = validate.integer("--seeds", 3 if args.seeds is None else args.seeds, min=1, max=100, text=True)
     seconds = 40.0 if args.seconds is None else args.seconds
-    params = AnalysisParams(seconds=seconds, warmup=args.warmup, seeds=seeds, dt=args.dt,
+    params = AnalysisParams(seconds=seconds, warmup=8.0 if args.warmup is None else args.warmup, seeds=seeds,
+                            dt=1 / 24 if args.dt is None else args.dt,
                             calm=not args.no_calm, check_full=not args.no_full).validated()
     wind = options.wind_from_args(args)
     spec = options.scene_from_args(args)
@@ -262,20 +282,23 @@ def cmd_field_report(args: argparse.Namespace) -> int:
     from treesway.analysis.field_report import write_field_report
     from treesway.trees.species import SPECIES
 
-    for flag, given in (("--wind", args.wind is not None), ("--scene", getattr(args, "scene", None) is not None),
-                        ("--wind-report", args.wind_report)):
-        if given:
-            raise ParameterError(f"{flag}: not with --field (the field report runs its own named winds and "
-                                 "steady winds on the species presets)")
+    # the field report measures the species presets in its own winds: a tree, a wind or the claims' options
+    # given here would be dropped (a report about other trees than the ones named)
+    _refuse_given(args, (("scene", "--scene"), *_TREE_FLAGS, *_WIND_FLAGS, ("wind_report", "--wind-report"),
+                         ("no_calm", "--no-calm"), ("no_full", "--no-full")),
+                  "--field (the field report runs its own named winds and steady winds on the species presets: "
+                  "--species picks them)")
     names = tuple(SPECIES) if args.species is None else tuple(
         x.strip() for x in str(args.species).split(",") if x.strip())
-    seeds = validate.integer("--seeds", args.seeds, min=1, max=10, text=True)
+    seeds = validate.integer("--seeds", 3 if args.seeds is None else args.seeds, min=1, max=10, text=True)
     seconds = 30.0 if args.seconds is None else args.seconds
     try:
-        params = FieldParams(species=names, seeds=seeds, seconds=seconds, warmup=min(args.warmup, 5.0)).validated()
+        params = FieldParams(species=names, seeds=seeds, seconds=seconds,
+                             warmup=5.0 if args.warmup is None else args.warmup,
+                             dt=1.0 / 30.0 if args.dt is None else args.dt).validated()
     except ParameterError as e:
         key = str(e).split(":", 1)[0]
-        flags = {"species": "--species", "seconds": "--seconds", "warmup": "--warmup"}
+        flags = {"species": "--species", "seconds": "--seconds", "warmup": "--warmup", "dt": "--dt"}
         raise ParameterError(f"{flags[key]}{str(e)[len(key):]}" if key in flags else str(e)) from None
     out_dir, made = _output_folder(args, "field.json")
     from treesway.progress import bar as progress_bar
@@ -312,6 +335,10 @@ def cmd_wind_report(args: argparse.Namespace) -> int:
     from treesway.analysis.wind_report import write_wind_report
     from treesway.analysis.windfield import WindReportParams, measure_wind
 
+    _refuse_given(args, (("seeds", "--seeds"), ("warmup", "--warmup"), ("no_calm", "--no-calm"),
+                         ("no_full", "--no-full")),
+                  "the wind report (it samples one wind field: --seed picks it, --seconds its length, --dt its "
+                  "sample step)")
     if args.wind == options.WIND_REPORT:
         args.wind = None
     spec = options.scene_from_args(args)
@@ -325,7 +352,12 @@ def cmd_wind_report(args: argparse.Namespace) -> int:
         from treesway.scene.scene import canopy_height
 
         wind = replace(wind, canopy_height_m=canopy_height(options.tree_from_args(args)))
-    params = WindReportParams(seconds=3600.0 if args.seconds is None else args.seconds).validated()
+    try:
+        params = WindReportParams(seconds=3600.0 if args.seconds is None else args.seconds,
+                                  **({} if args.dt is None else {"dt": float(args.dt)})).validated()
+    except ParameterError as e:
+        msg = str(e)
+        raise ParameterError("--dt" + msg[len("sample step"):] if msg.startswith("sample step") else msg) from None
     out_dir, made = _output_folder(args, "wind.json")
     def work():
         result = measure_wind(wind, params)
