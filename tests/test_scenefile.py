@@ -97,6 +97,24 @@ def test_poisson_disc_says_when_trees_do_not_fit():
 EXAMPLE_TREE = (Path(__file__).resolve().parents[1] / "examples" / "y-tree.json").as_posix()
 
 
+def test_a_trees_params_take_a_materials_table_as_tree_params_does(tmp_path):
+    """A ``[tree.params.materials]`` table (refused as an unknown key before)
+    grows the tree that a ``--tree-params`` file's ``[materials]`` grows."""
+    from treesway.trees.presets import make_tree
+
+    p = write(tmp_path, "[[tree]]\npreset = 'small'\n[tree.params]\nheight_m = 4.0\n"
+                        "[tree.params.materials]\nelastic_modulus_pa = 3.0e9\n")
+    m = build_forest(load_scene(p), progress=False)
+    ref = make_tree("small", overrides={"height_m": 4.0, "materials": {"elastic_modulus_pa": 3.0e9}})
+    plain = make_tree("small", overrides={"height_m": 4.0})
+    np.testing.assert_array_equal(m.branch_stiffness, ref.branch_stiffness)
+    assert not np.array_equal(m.branch_stiffness, plain.branch_stiffness)
+    with pytest.raises(ParameterError, match=r"tree\[0\]\.params\.materials\.elastic_modulus: unknown key"):
+        load_scene(write(tmp_path, "[[tree]]\npreset = 'small'\n[tree.params.materials]\nelastic_modulus = 1.0\n"))
+    with pytest.raises(ParameterError, match=r"tree\[0\]\.params: .*elastic_modulus_pa"):
+        load_scene(write(tmp_path, "[[tree]]\npreset = 'small'\n[tree.params.materials]\nelastic_modulus_pa = -1\n"))
+
+
 @pytest.mark.parametrize("text, match", [
     ("[wind]\nspeeed = 3\n[[tree]]\npreset = 'small'\n", r"wind\.speeed: unknown key, expected one of name, speed"),
     ("[wind]\nspeed = 'fast'\n[[tree]]\npreset = 'small'\n", r"wind\.speed: expected a number, got 'fast'"),

@@ -75,7 +75,7 @@ def check_scene_memory(flag: str, spec) -> None:
     (growing 10,000 trees takes minutes, and a run out of memory is killed
     without a word)."""
     from treesway import validate
-    from treesway.scene.file import all_trees
+    from treesway.scene.file import all_trees, overrides_of
     from treesway.trees.presets import tree_params
 
     counts: dict = {}
@@ -85,7 +85,7 @@ def check_scene_memory(flag: str, spec) -> None:
             continue
         key = (t.preset, round(t.scale, 9), t.params)
         if key not in counts:
-            counts[key] = tree_params(t.preset, dict(t.params), t.scale).estimated_counts()
+            counts[key] = tree_params(t.preset, overrides_of(t.params), t.scale).estimated_counts()
         n_branch += counts[key][0]
         n_leaf += counts[key][1]
         n_tree += 1

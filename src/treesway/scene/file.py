@@ -392,15 +392,22 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
 
 
 def _tree_params(c: _Checker, key: str, value: Any) -> dict[str, Any]:
-    from treesway.trees.generate import TreeParams
+    """A ``[[tree]]``'s ``params``: TreeParams fields and a ``materials``
+    table of Materials fields, as ``--tree-params`` takes them (the
+    materials as sorted (key, value) pairs, so that a tree's spec stays
+    hashable; :func:`overrides_of` gives the mapping back)."""
+    from treesway.trees.generate import Materials, TreeParams
 
-    names = tuple(f.name for f in fields(TreeParams) if f.name != "materials")
+    names = tuple(f.name for f in fields(TreeParams))
     tab = c.table(key, value, names)
     out: dict[str, Any] = {}
     defaults = TreeParams()
     for k, v in tab.items():
         d = getattr(defaults, k)
-        if isinstance(d, bool):
+        if k == "materials":
+            mats = c.table(f"{key}.materials", v, tuple(f.name for f in fields(Materials)))
+            out[k] = tuple(sorted((mk, c.number(f"{key}.materials.{mk}", mv)) for mk, mv in mats.items()))
+        elif isinstance(d, bool):
             out[k] = c.boolean(f"{key}.{k}", v)
         elif isinstance(d, int):
             out[k] = c.integer(f"{key}.{k}", v)
@@ -409,11 +416,22 @@ def _tree_params(c: _Checker, key: str, value: Any) -> dict[str, Any]:
         else:
             out[k] = v
     try:
-        replace(defaults, **out).validated()
+        replace(defaults, **overrides_of(tuple(out.items()), defaults)).validated()
     except ParameterError as e:
         raise c.fail(key, str(e)) from None
     except TypeError as e:
         raise c.fail(key, f"bad value ({e})") from None
+    return out
+
+
+def overrides_of(params: tuple[tuple[str, Any], ...], base: Any = None) -> dict[str, Any]:
+    """A tree spec's ``params`` as the generator's overrides (a mapping,
+    ``materials`` a mapping too); with ``base`` (a TreeParams), the materials
+    as that base's Materials with them replaced."""
+    out = dict(params)
+    if "materials" in out:
+        mats = dict(out["materials"])
+        out["materials"] = replace(base.materials, **mats) if base is not None else mats
     return out
 
 
@@ -564,7 +582,7 @@ def tree_model(t: TreeSpec) -> TreeModel:
     assert t.preset is not None
     from treesway.trees.presets import make_tree
 
-    return make_tree(t.preset, seed=t.tree_seed, scale=t.scale, overrides=dict(t.params))
+    return make_tree(t.preset, seed=t.tree_seed, scale=t.scale, overrides=overrides_of(t.params))
 
 
 def _scaled(m: TreeModel, s: float) -> TreeModel:
@@ -589,7 +607,7 @@ def generated_params(spec: SceneSpec) -> list:
 
     seen = {(t.preset, t.tree_seed, round(t.scale, 9), t.params): t for t in all_trees(spec)
             if t.file is None and t.preset is not None}
-    return [tree_params(t.preset, dict(t.params), t.scale) for t in seen.values() if t.preset is not None]
+    return [tree_params(t.preset, overrides_of(t.params), t.scale) for t in seen.values() if t.preset is not None]
 
 
 def build_forest(spec: SceneSpec, progress: bool = False) -> TreeModel:
