@@ -161,6 +161,12 @@ def test_info_json_on_a_scene_counts_trees_and_species(tmp_path, capsys):
     assert main(["info", "--scene", str(p), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["n_trees"] == 13 and info["species"] == {"sapling": 4, "small": 9}
+    # the whole-tree modes are one tree's: the output says whose (they read as the stand's before)
+    assert info["modes_tree"]["index"] == 0 and info["modes_tree"]["of"] == 13 and info["modes_tree"]["name"]
+    assert main(["info", "--scene", str(p)]) == 0
+    text = capsys.readouterr().out
+    assert "whole-tree modes of the full model of tree 0 (" in text and "the first of the 13" in text
+    assert "(the lowest over the trees)" in text and "(the tallest tree; the thickest trunk)" in text
 
 
 def test_simulate_forest_json(capsys):

@@ -51,18 +51,24 @@ def run(args: argparse.Namespace) -> int:
         print(f"branches        {info['n_branches']} ({info['n_terminal']} terminal), depth {info['depth']}")
         print(f"leaves          {info['n_leaves']} on {info['n_planes']} cluster planes, "
               f"{info['leaf_area_m2']:.1f} m^2")
-        print(f"height          {info['height_m']:.2f} m, trunk diameter {info['trunk_diameter_m'] * 100:.1f} cm")
+        most = " (the tallest tree; the thickest trunk)" if info.get("n_trees", 1) > 1 else ""
+        print(f"height          {info['height_m']:.2f} m, trunk diameter {info['trunk_diameter_m'] * 100:.1f} cm{most}")
         print(f"mass            {info['mass_kg']:.1f} kg")
         limb, twig = info["limb_frequency_hz"], info["twig_frequency_hz"]
         # a tree with no main limbs (one branch, its root held) has no first frequency to print
         limb_text = (f"{limb:.2f} Hz {limb_what}" if np.isfinite(limb) else
                      "none of main limbs (the trunk is held and carries none; --sway-trunk gives the trunk's)")
         twig_text = f"{twig:.2f} Hz" if np.isfinite(twig) else "none"
-        print(f"first frequency {limb_text}, {twig_text} typical terminal branch with leaves")
+        lowest = " (the lowest over the trees)" if info.get("n_trees", 1) > 1 and np.isfinite(limb) else ""
+        print(f"first frequency {limb_text}{lowest}, {twig_text} typical terminal branch with leaves")
         if info.get("modes_note"):
             print(f"whole-tree mode {info['modes_note']}")
         if info["modes"]:
-            print("whole-tree modes of the full model (trunk swaying, as simulate, render and export step it):")
+            of = info.get("modes_tree")
+            whose = "" if of is None else (f" of tree 0 ({printable(of['name'])}), the first of the {of['of']} "
+                                            "(each tree has its own: a scene of that tree alone gives them)")
+            print(f"whole-tree modes of the full model{whose} (trunk swaying, as simulate, render and export step "
+                  "it):")
         for j, md in enumerate(info["modes"]):
             print(f"{'':16s}{j + 1}: {md['frequency_hz']:.3f} Hz, {md['moves']} "
                   f"(strain energy: trunk {md['shares']['trunk']:.0%}, limbs {md['shares']['limb']:.0%}, "

@@ -28,7 +28,8 @@ def tree_info(model, fix_roots: bool = True, n_modes: int = 5) -> dict:
     springs, everything they carry held rigid (the ``paper`` model's
     frequencies); ``modes`` the ``n_modes`` lowest modes of the whole
     linearised tree, trunk swaying (:func:`treesway.trees.modes.whole_tree_modes`,
-    the ``full`` model's; of the first tree of a forest; none, and
+    the ``full`` model's; of the first tree of a forest, which ``modes_tree``
+    names (None for one tree); none, and
     ``modes_note`` saying why, for a tree too large for the dense eigen-solve)."""
     roots = model.roots
     trunk = stem_links(model)  # a root and the links of a split trunk above it
@@ -59,6 +60,9 @@ def tree_info(model, fix_roots: bool = True, n_modes: int = 5) -> dict:
         "overlapping_pairs_between_trees_at_rest": int(np.count_nonzero(
             model.branch_tree[over[:, 0]] != model.branch_tree[over[:, 1]])),
         **_modes(model, n_modes),
+        # whose modes those are: a forest's first tree (a tree alone: null)
+        "modes_tree": (None if model.n_tree <= 1 else
+                       {"index": 0, "name": str(model.tree_name[0]), "of": int(model.n_tree)}),
     }
 
 
