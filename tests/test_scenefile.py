@@ -123,6 +123,9 @@ def test_a_trees_params_take_a_materials_table_as_tree_params_does(tmp_path):
     ("[[tree]]\npreset = 'oak-tree'\n", r"tree\[0\]\.preset: got 'oak-tree', expected one of paper"),
     ("[[tree]]\npreset = 'small'\nfile = 'x.json'\n", r"tree\[0\]: expected exactly one of preset"),
     ("[[tree]]\nfile = 'missing.json'\n", r"tree\[0\]\.file: tree file .*missing\.json.* does not exist"),
+    ("[[tree]]\nfile = '.'\n", r"tree\[0\]\.file: '.*' is a folder, expected a tree file"),
+    (f"[[tree]]\nfile = '{EXAMPLE_TREE[:-len('y-tree.json')]}forest.toml'\n",
+     r"tree\[0\]\.file: got '.*forest\.toml', expected a tree file ending in \.json or \.npz"),
     (f"[[tree]]\nfile = '{EXAMPLE_TREE}'\ntree_seed = 3\n",
      r"tree\[0\]\.tree_seed: picks an individual of a preset; a tree file is one tree"),
     ("[[tree]]\npreset = 'small'\nposition = [0, 0]\n", r"tree\[0\]\.position: expected a list of 3 numbers"),
@@ -149,6 +152,18 @@ def test_bad_scene_files_get_one_line(tmp_path, capsys, text, match):
     assert main(["info", "--scene", str(p)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("treesway info: error: scene file") and err.count("\n") == 1, err
+
+
+def test_a_broken_tree_file_names_the_scene_file_and_its_tree(tmp_path, capsys):
+    bad = json.loads(Path(EXAMPLE_TREE).read_text())
+    bad["branches"]["parent"] = [-1, 2, 1, 1, 1, 2, 2]  # a cycle
+    (tmp_path / "trees").mkdir()
+    (tmp_path / "trees" / "cycle.json").write_text(json.dumps(bad))
+    p = write(tmp_path, "[[tree]]\npreset = 'small'\n[[tree]]\nfile = 'trees/cycle.json'\nposition = [9, 0, 0]\n")
+    assert main(["info", "--scene", str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"treesway info: error: scene file {p}: tree[1].file: tree file ") and "cycle" in err, err
+    assert "\n" not in err
 
 
 def test_missing_scene_file(tmp_path, capsys):

@@ -463,7 +463,7 @@ def _check_finite_positive(name: str, values: F64, positive: bool = True) -> Non
         bad = np.flatnonzero(values <= 0)
         if bad.size:
             i = int(bad[0])
-            raise ParameterError(f"{name}: entry {i} is {values[i]!r}, expected a positive number")
+            raise ParameterError(f"{name}: entry {i} is {float(values[i]):g}, expected a positive number")
 
 
 def hinge_factor(length: F64, reach: F64) -> F64:

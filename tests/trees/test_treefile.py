@@ -57,6 +57,18 @@ def _base():
      "column 1 is not the branch direction"),
     (lambda d: (d.pop("foliage"), d.__setitem__("planes", {"branch": [3], "area": [0.1], "normal": [[0, 0, 0]]})),
      "plane normal: entry 0 is a zero vector"),
+    # the foliage was dropped without a word when planes were given too
+    (lambda d: d.__setitem__("planes", {"branch": [3], "area": [0.1], "normal": [[0, 0, 1]]}),
+     "foliage and planes: give one"),
+    # numpy reads true as 1: this was "branch 1 is its own parent (a cycle)"
+    (lambda d: d["branches"].__setitem__("parent", [-1, True, 0, 1, 1, 2, 2]),
+     "branches.parent: entry 1 is true, expected an integer"),
+    # a parent list one short blamed the base's shape alone
+    (lambda d: d["branches"]["parent"].pop(), r"branches.base: expected shape \(6, 3\) \(a row for each of the 6 "
+                                               r"entries of branches.parent\)"),
+    (lambda d: d.__setitem__("foliage", {"leaves_per_termnal": 3}), r"^tree file \S+: unknown foliage field"),
+    (lambda d: (d.pop("foliage"), d.__setitem__("planes", {"branch": [3], "area": [0.0], "normal": [[0, 0, 1]]})),
+     r"plane area: entry 0 is 0, expected a positive number"),  # (was np.float64(0.0))
 ])
 def test_malformed_files_are_rejected_with_a_reason(tmp_path, mutate, message):
     d = _base()

@@ -96,6 +96,8 @@ class TreeSpec:
         lod: step its reduced skeleton (motion level of detail,
             :mod:`treesway.trees.lod`) in ``simulate``, ``render`` and
             ``view``. Default False.
+        where: how an error in its ``file`` names it (``scene file s.toml:
+            tree[2].file: ``); not part of what the tree is (not compared).
     """
 
     preset: str | None = "paper"
@@ -106,6 +108,7 @@ class TreeSpec:
     scale: float = 1.0
     params: tuple[tuple[str, Any], ...] = ()
     lod: bool = False
+    where: str = field(default="", compare=False)
 
 
 @dataclass(frozen=True)
@@ -347,8 +350,13 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
             file = Path(c.string(f"{key}.file", t["file"])).expanduser()
             if not file.is_absolute() and path is not None:
                 file = path.parent / file
+            if file.is_dir():
+                raise c.fail(f"{key}.file", f"{str(file)!r} is a folder, expected a tree file (.json or .npz)")
             if not file.is_file():
                 raise c.fail(f"{key}.file", f"tree file {str(file)!r} does not exist")
+            if file.suffix.lower() not in (".json", ".npz"):
+                raise c.fail(f"{key}.file", f"got {str(file)!r}, expected a tree file ending in .json or .npz "
+                                            "(docs/tree-format.md; a scene file is not a tree)")
         params: tuple[tuple[str, Any], ...] = ()
         if "params" in t:
             if file is not None:
@@ -364,7 +372,8 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
                               min=-MAX_EXTENT_M, max=MAX_EXTENT_M),
             yaw_deg=c.number(f"{key}.yaw_deg", t.get("yaw_deg", 0.0), min=-3600.0, max=3600.0),
             scale=c.number(f"{key}.scale", t.get("scale", 1.0), min=1.0 / MAX_SCALE, max=MAX_SCALE),
-            params=params, lod=c.boolean(f"{key}.lod", t.get("lod", False))))
+            params=params, lod=c.boolean(f"{key}.lod", t.get("lod", False)),
+            where=f"{_where(path)}{key}.file: " if file is not None else ""))
 
     forest_spec = None
     if "forest" in raw:
@@ -575,7 +584,10 @@ def tree_model(t: TreeSpec) -> TreeModel:
     if t.file is not None:
         from treesway.trees.treefile import load_tree
 
-        m = load_tree(t.file)
+        try:
+            m = load_tree(t.file)
+        except ParameterError as e:  # which scene file and [[tree]] named it
+            raise ParameterError(f"{t.where}{e}") from None
         if t.scale != 1.0:
             m = _scaled(m, t.scale)
         return m

@@ -276,6 +276,11 @@ def _kind(v: Any) -> str:
 def _array(path: Path, sec: str, key: str, raw: Any, n: int | None, trailing: tuple[int, ...] | None,
            integer: bool = False) -> np.ndarray:
     where = f"tree file {path}: {sec}.{key}"
+    if isinstance(raw, list):
+        flag = next((k for k, x in enumerate(raw) if isinstance(x, bool)), None)
+        if flag is not None:  # (numpy reads true as 1: parent [-1, true] was "its own parent")
+            raise ParameterError(f"{where}: entry {flag} is {str(raw[flag]).lower()}, expected "
+                                 f"{'an integer (an index)' if integer else 'a number'}")
     try:
         arr = np.asarray(raw)
         if arr.size and arr.dtype.kind not in "iuf":  # text, booleans, mixed or too-large integers
@@ -287,7 +292,10 @@ def _array(path: Path, sec: str, key: str, raw: Any, n: int | None, trailing: tu
         arr = arr.reshape((0, *trailing))  # JSON writes an empty (0, 3) array as []
     want = ((n,) if n is not None else (arr.shape[0] if arr.ndim else -1,)) + (trailing or ())
     if arr.ndim != len(want) or (n is not None and arr.shape[0] != n) or arr.shape[1:] != (trailing or ()):
-        raise ParameterError(f"{where}: expected shape {tuple('n' if s == -1 else s for s in want)}, got {arr.shape}")
+        rows = f" (a row for each of the {n} entries of {sec}.{'parent' if sec == 'branches' else 'branch'})" \
+            if n is not None and arr.ndim >= 1 and arr.shape[0] != n else ""
+        raise ParameterError(f"{where}: expected shape {tuple('n' if s == -1 else s for s in want)}{rows}, "
+                             f"got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1))[0])
         raise ParameterError(f"{where}: entry {bad} is not finite (NaN or infinity)")
@@ -373,6 +381,10 @@ def from_dict(d: dict[str, Any], path: Path | str = "<dict>") -> TreeModel:
     name = d.get("name", path.stem)
     name = name if isinstance(name, str) else str(name)[:200]
     foliage = _section(path, d, "foliage")
+    if foliage and ("leaves" in arrays or "planes" in arrays):
+        given = " and ".join(k for k in ("planes", "leaves") if k in arrays)
+        raise ParameterError(f"tree file {path}: foliage and {given}: give one (foliage grows the leaves and "
+                             f"planes of every terminal branch; {given} lists them), not both")
     try:
         if "leaves" not in arrays and "planes" not in arrays and foliage:
             return _with_foliage(b, foliage, mat, name, path)
@@ -391,9 +403,8 @@ def _with_foliage(b: dict[str, np.ndarray], foliage: dict[str, Any], mat: Materi
                "seed"}
     unknown = set(foliage) - allowed
     if unknown:
-        raise ParameterError(f"tree file {path}: unknown foliage field(s) {sorted(unknown)}, "
-                             f"expected some of {sorted(allowed)}")
-    integers = {"leaves_per_terminal": 1000, "planes_per_cluster": 30, "seed": 2**63 - 1}
+        raise ParameterError(f"unknown foliage field(s) {sorted(unknown)}, expected some of {sorted(allowed)}")
+    integers = {"leaves_per_terminal": 1000, "planes_per_cluster": 30, "seed": validate.MAX_SEED}
     try:
         values: dict[str, Any] = {}
         for k, v in foliage.items():
