@@ -9,7 +9,7 @@ import pytest
 
 from treesway import ParameterError
 from treesway.cli import main
-from treesway.scene.file import MAX_TREES, build_forest, load_scene, parse_scene, poisson_disc, scatter
+from treesway.scene.file import MAX_TREES, all_trees, build_forest, load_scene, parse_scene, poisson_disc, scatter
 from treesway.wind import NAMED_WINDS, named_wind
 
 
@@ -95,6 +95,17 @@ def test_poisson_disc_says_when_trees_do_not_fit():
 
 
 EXAMPLE_TREE = (Path(__file__).resolve().parents[1] / "examples" / "y-tree.json").as_posix()
+
+
+def test_the_forest_keeps_its_spacing_from_the_trees_placed_by_hand(tmp_path):
+    p = write(tmp_path, "[[tree]]\npreset = 'small'\n[[tree]]\npreset = 'small'\nposition = [2.5, 0, 1]\n"
+                        "[forest]\ncount = 3\nspecies = { small = 1.0 }\nmin_spacing = 4.0\narea = [9.0, 9.0]\n")
+    trees = all_trees(load_scene(p))
+    xz = np.array([(t.position[0], t.position[2]) for t in trees])
+    d = np.sqrt(((xz[:, None] - xz[None]) ** 2).sum(-1))
+    np.fill_diagonal(d, np.inf)
+    assert d[2:].min() >= 4.0  # the scattered trees from each other and from both trees placed by hand
+    assert d[:2, :2].min() < 4.0  # (the hand-placed ones may stand closer: they are where they were put)
 
 
 def test_a_trees_params_take_a_materials_table_as_tree_params_does(tmp_path):

@@ -515,10 +515,15 @@ SAME_SPOT_M = 0.05
 
 
 def poisson_disc(count: int, area: tuple[float, float], spacing: float, rng: np.random.Generator,
-                 centre: tuple[float, float] = (0.0, 0.0), max_tries: int = 60) -> np.ndarray:
-    """``count`` points (x, z) in the rectangle, no two closer than ``spacing``,
-    by dart throwing on a background grid; ParameterError if they don't fit."""
+                 centre: tuple[float, float] = (0.0, 0.0), max_tries: int = 60,
+                 keep_clear: np.ndarray | None = None) -> np.ndarray:
+    """``count`` points (x, z) in the rectangle, no two closer than ``spacing``
+    and none closer than that to a point of ``keep_clear`` ((k, 2) x, z:
+    trees placed by hand), by dart throwing on a background grid;
+    ParameterError if they don't fit."""
     w, d = area
+    clear = np.zeros((0, 2)) if keep_clear is None else np.asarray(keep_clear, np.float64).reshape(-1, 2)
+    clear = clear - np.asarray(centre) + np.array([w / 2.0, d / 2.0])  # in the rectangle's own frame
     cell = spacing / math.sqrt(2.0)
     nx, nz = max(1, math.ceil(w / cell)), max(1, math.ceil(d / cell))
     if nx * nz > 50_000_000:
@@ -532,7 +537,12 @@ def poisson_disc(count: int, area: tuple[float, float], spacing: float, rng: np.
     while n < count and tries < max_tries * count:
         cand = rng.uniform((0.0, 0.0), (w, d), size=(batch, 2))
         tries += batch
-        for x, z in cand:
+        free = np.ones(batch, bool)
+        if clear.shape[0]:  # (a dart too close to a tree placed by hand misses, as one too close to a scattered one)
+            free = (((cand[:, None, :] - clear[None, :, :]) ** 2).sum(-1) >= spacing * spacing).all(axis=1)
+        for (x, z), open_ in zip(cand, free):
+            if not open_:
+                continue
             gi, gj = min(int(x / cell), nx - 1), min(int(z / cell), nz - 1)
             ok = True
             for a in range(max(gi - 2, 0), min(gi + 3, nx)):
@@ -555,10 +565,13 @@ def poisson_disc(count: int, area: tuple[float, float], spacing: float, rng: np.
     return pts - np.array([w / 2.0, d / 2.0]) + np.asarray(centre)
 
 
-def scatter(f: ForestSpec) -> list[TreeSpec]:
-    """The forest's trees as single-tree specs (deterministic in ``f.seed``)."""
+def scatter(f: ForestSpec, keep_clear: Sequence[TreeSpec] = ()) -> list[TreeSpec]:
+    """The forest's trees as single-tree specs (deterministic in ``f.seed``),
+    ``f.min_spacing`` from each other and from the trees ``keep_clear``
+    (the scene's own ``[[tree]]``s)."""
     rng = seeds.rng(f.seed, "forest")
-    xz = poisson_disc(f.count, f.area, f.min_spacing, rng, f.centre)
+    clear = np.array([(t.position[0], t.position[2]) for t in keep_clear], np.float64).reshape(-1, 2)
+    xz = poisson_disc(f.count, f.area, f.min_spacing, rng, f.centre, keep_clear=clear)
     names = [s for s, _ in f.species]
     w = np.array([x for _, x in f.species], np.float64)
     share = w / w.sum() * f.count
@@ -576,7 +589,7 @@ def scatter(f: ForestSpec) -> list[TreeSpec]:
 
 def all_trees(spec: SceneSpec) -> list[TreeSpec]:
     """Single trees first, then the forest's."""
-    return list(spec.trees) + (scatter(spec.forest) if spec.forest else [])
+    return list(spec.trees) + (scatter(spec.forest, spec.trees) if spec.forest else [])
 
 
 def tree_model(t: TreeSpec) -> TreeModel:
