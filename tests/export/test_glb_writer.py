@@ -204,8 +204,8 @@ def test_gltf_options_store_the_types_they_name():
                                                                                max_joints=64, keyframe_tolerance_m=0.0)
 
 
-@pytest.mark.parametrize("seconds, fps, frag", [(1.0, 5000.0, "--fps: got 5000, expected at most 1000 frames/s"),
-                                                (0.5, 1.0, "--seconds: got 0.5 s, expected at least one frame"),
+@pytest.mark.parametrize("seconds, fps, frag", [(1.0, 5000.0, "fps: got 5000, expected at most 1000 frames/s"),
+                                                (0.5, 1.0, "seconds: got 0.5 s, expected at least one frame"),
                                                 (2000.0, 1000.0, "2000001 frames, expected at most 1000000")])
 def test_a_bake_asked_in_python_has_the_command_lines_bounds(seconds, fps, frag):
     """``bake``/``save`` in Python took 5000 frames/s (an export that looked
@@ -217,6 +217,7 @@ def test_a_bake_asked_in_python_has_the_command_lines_bounds(seconds, fps, frag)
 
     with pytest.raises(ParameterError) as e:
         plan(seconds, fps)
+    assert "--" not in str(e.value)  # Python's names (it named the command line's flags)
     assert frag in str(e.value) and "\n" not in str(e.value)
     scene = Scene.from_preset("small")
     with pytest.raises(ParameterError):

@@ -211,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
     from treesway.cli import budget
     from treesway.export.api import check_joint_budget, save
     from treesway.export.distributed import DistributedBakeError
-    from treesway.export.motion import frame_count, plan
+    from treesway.export.motion import PLAN_FLAGS, frame_count, plan
     from treesway.export.options import GltfOptions
     from treesway.export.write import check_output_path
     from treesway.scene import Scene
@@ -226,7 +226,8 @@ def run(args: argparse.Namespace) -> int:
                                       "loop's; add --loop, or leave --loop-fade out)")
     fade = validate.duration("--loop-fade", DEFAULT_LOOP_FADE_S if args.loop_fade is None else args.loop_fade)
     options.leaf_params_from_args(args)  # --leaf-tilt, checked before any work
-    plan(seconds, fps, warmup_s=warmup)  # a clip's bounds, as every bake checks them (at most 1000 frames/s, ...)
+    # a clip's bounds, as every bake checks them (at most 1000 frames/s, ...), named by the flags
+    plan(seconds, fps, warmup_s=warmup, loop=bool(args.loop) or makes_a_wind_set, loop_fade_s=fade, names=PLAN_FLAGS)
     n_frames = frame_count(seconds, fps) + 1
     length = (n_frames - 1) / fps
     if abs(length - seconds) > 0.01 * seconds and not args.quiet:

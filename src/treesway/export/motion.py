@@ -453,28 +453,37 @@ class BakePlan:
         return self.n + 1 + self.nf_fade
 
 
+PLAN_NAMES = ("seconds", "fps", "warmup_s", "loop_fade_s")
+"""How :func:`plan`'s errors name its arguments (in Python: the arguments' names)."""
+PLAN_FLAGS = ("--seconds", "--fps", "--warmup", "--loop-fade")
+"""... and on the command line: the flags (``names=PLAN_FLAGS``)."""
+
+
 def plan(seconds: float, fps: float, *, warmup_s: float = 5.0, loop: bool = False, loop_fade_s: float = 1.0,
-         leaves: bool = True) -> BakePlan:
-    """The checked frame plan of :func:`bake` (its arguments as there)."""
-    seconds = validate.positive("--seconds", seconds, "s")
-    fps = validate.positive("--fps", fps, "frames/s")
-    warmup_s = validate.non_negative("--warmup", warmup_s, "s")
+         leaves: bool = True, names: tuple[str, str, str, str] = PLAN_NAMES) -> BakePlan:
+    """The checked frame plan of :func:`bake` (its arguments as there);
+    errors name the arguments as ``names`` does (seconds, fps, warm-up,
+    loop fade)."""
+    n_s, n_f, n_w, n_l = names
+    seconds = validate.positive(n_s, seconds, "s")
+    fps = validate.positive(n_f, fps, "frames/s")
+    warmup_s = validate.non_negative(n_w, warmup_s, "s")
     # the command line's bounds (treesway export), for a clip asked for in Python too
     if fps > 1000:
-        raise ParameterError(f"--fps: got {fps:g}, expected at most 1000 frames/s")
+        raise ParameterError(f"{n_f}: got {fps:g}, expected at most 1000 frames/s")
     if seconds * fps < 1:
-        raise ParameterError(f"--seconds: got {seconds:g} s, expected at least one frame interval at --fps {fps:g} "
+        raise ParameterError(f"{n_s}: got {seconds:g} s, expected at least one frame interval at {n_f} {fps:g} "
                              f"({1 / fps:.4g} s)")
     n = frame_count(seconds, fps)
     if n + 1 > 1_000_000:
-        raise ParameterError(f"--seconds/--fps: {n + 1} frames, expected at most 1000000")
+        raise ParameterError(f"{n_s}/{n_f}: {n + 1} frames, expected at most 1000000")
     dt = 1.0 / fps
     nf_fade = 0
     if loop:
-        loop_fade_s = validate.positive("--loop-fade", loop_fade_s, "s")
+        loop_fade_s = validate.positive(n_l, loop_fade_s, "s")
         nf_fade = max(1, int(round(loop_fade_s * fps)))
         if nf_fade > n:
-            raise ParameterError(f"--loop-fade: got {loop_fade_s:g} s, expected at most the clip length "
+            raise ParameterError(f"{n_l}: got {loop_fade_s:g} s, expected at most the clip length "
                                  f"{n * dt:g} s")
     pre = max(int(round(warmup_s * fps)), nf_fade)
     return BakePlan(n=n, fps=fps, dt=dt, pre=pre, nf_fade=nf_fade, loop=bool(loop), leaves=bool(leaves))
