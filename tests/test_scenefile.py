@@ -155,6 +155,7 @@ def test_a_trees_params_take_a_materials_table_as_tree_params_does(tmp_path):
     ("seed = 0\n", r"tree: the scene has no trees"),
     ("[[tree]]\npreset = 'small'\n[lights]\nsun = 1\n", r"lights: unknown key, expected one of seed"),
     ("[[tree\npreset = 'small'\n", r"not valid TOML"),
+    ("[forest]\ncount = 3\nspecies = 'conifr'\n", r"forest\.species: got 'conifr', expected a species \(one of"),
 ])
 def test_bad_scene_files_get_one_line(tmp_path, capsys, text, match):
     p = write(tmp_path, text)
@@ -175,6 +176,14 @@ def test_a_broken_tree_file_names_the_scene_file_and_its_tree(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"treesway info: error: scene file {p}: tree[1].file: tree file ") and "cycle" in err, err
     assert "\n" not in err
+
+
+def test_a_byte_order_mark_is_read_past(tmp_path):
+    """Windows Notepad saves UTF-8 with a byte-order mark: it was 'not valid
+    TOML' at line 1, column 1."""
+    p = tmp_path / "bom.toml"
+    p.write_bytes("\ufeff[[tree]]\npreset = 'small'\n".encode())
+    assert load_scene(p).trees[0].preset == "small"
 
 
 def test_missing_scene_file(tmp_path, capsys):

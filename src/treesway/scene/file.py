@@ -268,7 +268,9 @@ def load_scene(path: str | os.PathLike, name: str = "path") -> SceneSpec:
         raise ParameterError(f"{name}: {str(path)!r} is larger than 16 MB; a scene file is a short TOML text")
     try:
         with open(p, "rb") as f:
-            raw = tomllib.load(f)
+            data = f.read()
+        # a byte-order mark (Windows Notepad writes one) is no TOML: read past it, as the text it marks
+        raw = tomllib.loads(data.decode("utf-8-sig"))
     except tomllib.TOMLDecodeError as e:
         raise ParameterError(f"scene file {p}: not valid TOML ({e})") from None
     except RecursionError:  # tomllib parses nested arrays and tables recursively
@@ -452,7 +454,10 @@ def _forest(c: _Checker, value: Any, presets: tuple[str, ...]) -> ForestSpec:
     if count > MAX_TREES:
         raise c.fail("forest.count", f"got {count}, expected at most {MAX_TREES}")
     sp = f.get("species", {"paper": 1.0})
-    if isinstance(sp, str):
+    if isinstance(sp, str):  # one species: species = "conifer"
+        if sp not in presets:
+            raise c.fail("forest.species", f"got {sp!r}, expected a species (one of {', '.join(presets)}) or a "
+                                           "table of NAME = WEIGHT")
         sp = {sp: 1.0}
     sp = c.table("forest.species", sp, presets)
     if not sp:
