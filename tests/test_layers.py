@@ -49,7 +49,7 @@ FLOORS = [
     ("scene", ["scene"]),
     ("outputs", ["render", "export", "analysis"]),
     ("notebook", ["notebook"]),
-    ("cli", ["cli"]),
+    ("cli", ["cli", "__main__"]),  # (``python -m treesway``: the command line's entry)
 ]
 FLOOR_OF = {part: i for i, (_, parts) in enumerate(FLOORS) for part in parts}
 
@@ -180,9 +180,12 @@ def test_no_import_cycle():
 
 
 def test_only_the_command_line_parses_arguments():
-    bad = [a for a, bs in GRAPH.items() if not a.startswith(f"{PKG}.cli") and "argparse" in bs]
+    def on_roof(m: str) -> bool:
+        return m.startswith(f"{PKG}.cli") or m == f"{PKG}.__main__"
+
+    bad = [a for a, bs in GRAPH.items() if not on_roof(a) and "argparse" in bs]
     assert not bad, f"argparse outside cli/: {bad}"
-    bad = [f"{a} -> {b}" for a, b in _edges() if b.startswith(f"{PKG}.cli") and not a.startswith(f"{PKG}.cli")]
+    bad = [f"{a} -> {b}" for a, b in _edges() if b.startswith(f"{PKG}.cli") and not on_roof(a)]
     assert not bad, f"the command line imported from below it: {bad}"
 
 
@@ -200,8 +203,8 @@ def test_walls(wing, banned):
 
 
 def test_the_package_root_is_small():
-    root = sorted(p.stem for p in (SRC / PKG).glob("*.py"))
-    assert len(root) <= 15, f"{len(root)} modules at the package root: {root}"
+    root = sorted(p.stem for p in (SRC / PKG).glob("*.py") if p.stem not in ("__init__", "__main__"))
+    assert len(root) <= 14, f"{len(root)} modules at the package root: {root}"
 
 
 def test_the_check_sees_a_cycle_and_an_upward_import(tmp_path):

@@ -62,14 +62,16 @@ def test_a_scenes_wind_params_given_back_are_the_same_wind(seed):
     for _ in range(30):
         a.advance(1 / 30)
         b.advance(1 / 30)
-    c = a.copy()  # a simulator built anew in the same wind (as the assignment builds one)
+    c = a.copy(wind=a.wind.params)  # a simulator built anew in the same wind (as the assignment builds one)
+    d = a.copy()  # a plain copy takes over the wind held at the tips: it steps as the scene itself
     b.wind = b.wind.params
     assert b.wind.params == a.wind.params and b.wind.texture_seed == a.wind.texture_seed == a.wind.params.seed + seed
     assert np.array_equal(b.wind.textures, a.wind.textures)
     for _ in range(30):
-        for s in (a, b, c):
+        for s in (a, b, c, d):
             s.advance(1 / 30)
     assert np.array_equal(b.state.tip, c.state.tip)
+    assert np.array_equal(d.state.tip, a.state.tip)
     # (a new simulator samples the wind at the frame's start again instead of taking the last frame's end sample)
     np.testing.assert_allclose(b.state.tip, a.state.tip, atol=1e-3)
     assert a.copy().wind.texture_seed == a.copy(wind=a.wind.params).wind.texture_seed == a.wind.texture_seed

@@ -221,6 +221,9 @@ def run(args: argparse.Namespace) -> int:
     fps = validate.positive("--fps", args.fps, "frames/s")
     warmup = validate.duration("--warmup", args.warmup, positive=False)
     makes_a_wind_set = getattr(args, "winds", None) is not None or getattr(args, "wind_dirs", None) is not None
+    if args.winds is not None and ext != ".glb":  # (before the clip's checks: the output is the first thing wrong)
+        raise validate.ParameterError(f"-o: got {args.output!r}, expected a .glb file with --winds (one skinned rig "
+                                      "with an animation per wind)")
     if args.loop_fade is not None and not args.loop and not makes_a_wind_set:  # (a wind set's clips loop)
         raise validate.ParameterError(f"--loop-fade: got {args.loop_fade:g} s without --loop (the cross-fade is the "
                                       "loop's; add --loop, or leave --loop-fade out)")
