@@ -49,8 +49,9 @@ def _check_lines(err: str, what: str, total: int) -> None:
     lines = [x for x in err.splitlines() if x.startswith(f"{what}:")]
     assert lines, err
     assert lines[0] == f"{what}: {total} frames ...", lines[0]  # the start line
-    middle = [re.fullmatch(LINE.format(what=re.escape(what), total=total) + r", about \d+ s left", x)
+    middle = [re.fullmatch(LINE.format(what=re.escape(what), total=total) + r"(, about \d+ s left)?", x)
               for x in lines[1:-1]]
+    assert all(m.group(3) for m in middle[1:]), lines  # (the first may come before the pace is known)
     assert middle and all(middle), lines  # at least one progress line, each of this form
     done = [int(m.group(1)) for m in middle]
     assert done == sorted(done) and 0 < done[0] < total, done
@@ -188,4 +189,18 @@ def test_the_last_step_gets_one_line_the_done_line(capsys, monkeypatch):
     lines = capsys.readouterr().err.splitlines()
     assert [x.split(",")[0] for x in lines] == ["work: 3 tasks", "work: 1/3 tasks", "work: 2/3 tasks",
                                                 "work: 3/3 tasks"], lines
-    assert lines[-1].endswith(", done") and "left" in lines[1]
+    assert lines[-1].endswith(", done") and "left" not in lines[1] and "left" in lines[2]  # (a pace from step 2)
+
+
+def test_the_time_left_is_the_pace_since_the_first_step(monkeypatch):
+    """A first step that waited 8 s (numba compiling) made the first line say
+    'about 7449 s left' of a run that took 45 s."""
+    clock = [0.0]
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: clock[0])
+    b = progress.Lines(total=101, desc="work", unit="frame", enabled=False)
+    clock[0] = 8.0
+    b.update(1)  # the first step, after the compile
+    assert "left" not in b.line(clock[0])
+    clock[0] = 9.0
+    b.update(10)  # ten steps a second from here
+    assert b.line(clock[0]).endswith("about 9 s left"), b.line(clock[0])

@@ -13,6 +13,9 @@ instead, on stderr:
 
       render: 120/300 frames, 40 %, 12 s, about 18 s left
 
+  (the time left at the pace since the first step: a first step that waited
+  for numba to compile does not set it; no estimate before the second),
+
 - and a last line when the work is done, if a line was printed before.
 
 ``enabled=False`` prints nothing either way.
@@ -78,6 +81,10 @@ class Lines:
         self._lock = threading.Lock()
         self._timer: threading.Timer | None = None
         self._started = False
+        # the first step's time and count: the estimate of the time left counts from there, so that what came
+        # before it (numba compiling, a forest growing) is not taken for the pace of the steps
+        self._t1: float | None = None
+        self._n1 = 0
         if enabled and start is not None:
             self._say(start)
             self._started = True
@@ -109,6 +116,8 @@ class Lines:
 
     def update(self, n: int = 1) -> None:
         self.n += n
+        if self._t1 is None:
+            self._t1, self._n1 = time.perf_counter(), self.n
         if not self.enabled:
             return
         if self.total and self.n >= self.total:
@@ -146,8 +155,8 @@ class Lines:
             text = f"{head}{self.n}/{self.total} {self._units(self.total)}, {100 * frac:.0f} %, {el:.0f} s"
             if done:
                 return text + ", done"
-            if 0 < self.n < self.total:
-                text += f", about {el * (self.total - self.n) / self.n:.0f} s left"
+            if self._t1 is not None and self._n1 < self.n < self.total:  # the pace since the first step
+                text += f", about {(now - self._t1) * (self.total - self.n) / (self.n - self._n1):.0f} s left"
             return text
         return f"{head}{self.n} {self._units(self.n)}, {el:.0f} s" + (", done" if done else "")
 
