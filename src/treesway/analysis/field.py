@@ -367,6 +367,8 @@ def band_line(b: dict) -> str:
     """The report's PASS/FAIL line of a band."""
     v = b["value"]
     hi = "" if b["high"] >= 1.0 and b["quantity"] == "damping_still" else f"-{b['high']:g}"
-    return (f"{'PASS' if b['pass'] else 'FAIL'}  {b['species']:<18} {b['quantity']:<20} {v:8.3f}   "
+    # a twig turn is a 1-degree bin's upper edge (:func:`percentile_of_hist`): whole degrees, not 3 decimals
+    shown = f"{v:4.0f} deg" if b["quantity"].startswith("twig_turn") else f"{v:8.3f}"
+    return (f"{'PASS' if b['pass'] else 'FAIL'}  {b['species']:<18} {b['quantity']:<20} {shown}   "
             f"band {b['low']:g}{hi if hi else '+'}")
 
