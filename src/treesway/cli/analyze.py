@@ -58,8 +58,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "against the published bands of whole-tree motion (frequency, crown spread, damping, "
                         "moment exponents, leafy/leafless load, top sway, twig turns, trunk stress); write "
                         "DIR/field.json, DIR/field_*.png and DIR/field.html; PASS/FAIL per band, exit status 1 "
-                        "on a FAIL. --seeds sets the wind seeds (default 3), --seconds the seconds per run "
-                        "(default 30), --species the species (about 1.5 min a species and seed here)")
+                        "on a FAIL. --seeds sets the wind seeds, 1-10 (default 3), --seconds the seconds per run, "
+                        "5-600 (default 30), --warmup and --dt its warm-up (5 s) and frame step (1/30 s), --species "
+                        "the species (about 1.5 min a species and seed here)")
     p.add_argument("--seed", default=None, metavar="N",
                    help="the wind report: the seed of the wind field sampled, >= 0 (default 0); the claims and "
                         "the field report run seeds 0..N-1 (--seeds)")

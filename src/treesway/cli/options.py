@@ -81,8 +81,9 @@ def add_wind_options(p: argparse.ArgumentParser, report: bool = False) -> None:
     g.add_argument("--wind-dir", type=float, default=None, metavar="DEG",
                    help="direction the wind blows toward, degrees, 0 = +X, 90 = +Z (default 0)")
     g.add_argument("--turbulence", type=float, default=None, metavar="T",
-                   help=f"largest turbulence value per component, m/s, 0-100 (default {d.turbulence}; the "
-                        "atmospheric wind takes it as the intensity T / (3.7 speed))")
+                   help=f"largest turbulence value per component, m/s, 0-100 (default: the paper wind's "
+                        f"{d.turbulence}; the atmospheric wind, --wind NAME or --forest N, takes it as the intensity "
+                        "T / (3.7 speed), default its named wind's, IEC 61400-1, e.g. 0.35 at 3.8 m/s)")
     g.add_argument("--gust", type=float, default=None, metavar="G",
                    help="largest relative change of the wind speed over time, 0-1 (default 0: steady W1)")
     g.add_argument("--gust-dir", type=float, default=None, metavar="DEG",
@@ -448,8 +449,8 @@ def add_picture_options(p: argparse.ArgumentParser) -> None:
 def add_leaf_tilt_option(g) -> None:
     g.add_argument("--leaf-tilt", default=None, metavar="DEG",
                    help="the largest turn of a leaf blade away from the wind across it, degrees 0-90 "
-                        "(LeafParams.tilt_deg: half of it where that wind is 3 m/s; near trees only, the "
-                        "leaf-cluster cards of far ones do not turn) (default 0, the paper's leaves)")
+                        "(LeafParams.tilt_deg: half of it where that wind is 3 m/s; in render and view the near "
+                        "trees only, the leaf-cluster cards of far ones do not turn) (default 0, the paper's leaves)")
 
 
 def leaf_params_from_args(args):
