@@ -126,6 +126,27 @@ def test_viewer_keys_change_the_picture(tmp_path):
 
 
 @pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
+def test_f12_after_the_window_was_resized_shoots_the_new_size(tmp_path):
+    """F12 read the framebuffer at the size the window opened with: after a
+    resize it failed ('cannot reshape array of size 388800 into shape (560,
+    760, 3)', blamed on the folder)."""
+    from PIL import Image
+
+    argv = ["-m", "treesway.cli", "view", "--preset", "small", "--size", "320x240"]
+    with _viewer(tmp_path, argv) as (viewer, xdo, shot):
+        assert np.asarray(Image.open(shot(0))).shape == (240, 320, 3)
+        for wid in xdo("search", "--name", "treesway").stdout.split():
+            xdo("windowsize", wid, "480", "300")
+        time.sleep(1.5)
+        big = np.asarray(Image.open(shot(1)))
+        assert big.shape == (300, 480, 3), big.shape
+        assert big.std() > 5  # a picture, not an empty buffer
+        xdo("key", "q")
+        out = viewer.communicate(timeout=20)[0]
+        assert viewer.returncode == 0 and "screenshot not saved" not in out, out
+
+
+@pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
 @pytest.mark.parametrize("flag", ["on", "off"])
 def test_w_hides_and_shows_the_wind_sheen(tmp_path, flag):
     """Paused in a gusty wind, W hides the sheen (the foliage greener, nothing

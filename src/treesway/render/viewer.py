@@ -320,7 +320,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             from PIL import Image
 
             w, h = self.screen.size
-            data = self.wnd.fbo.read(components=3, alignment=1)
+            # the window's size now: the framebuffer object keeps the size it was opened with
+            data = self.wnd.fbo.read(viewport=(0, 0, w, h), components=3, alignment=1)
             img = np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1]
             buf = io.BytesIO()
             Image.fromarray(np.ascontiguousarray(img)).save(buf, format="PNG")
