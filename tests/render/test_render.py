@@ -318,3 +318,18 @@ def test_samples_the_driver_cannot_take_are_one_line_before_any_work(tmp_path, c
     assert not out.exists() and not list(tmp_path.iterdir())
     assert main(["view", "--preset", "small", "--samples", "3"]) == 2
     assert "--samples: got 3" in capsys.readouterr().err
+
+
+def test_overlay_text_wider_than_the_frame_wraps_at_spaces(ctx):
+    """The viewer's help in a 480-pixel window ended 'R rese': a line wider
+    than the frame now wraps at its spaces, the box within the frame."""
+    from treesway.render.overlay import Overlay
+    from treesway.render.viewer import HELP
+
+    ov = Overlay(ctx)
+    _, w0, h0 = ov._texture(HELP)
+    _, w, h = ov._fitted(HELP, 320)
+    assert w0 > 320 and w <= 312 and h > h0
+    assert ov._fitted(HELP, 4000)[1:] == (w0, h0)  # room enough: as written
+    _, w, h = ov._fitted("short", 320)
+    assert w < 200

@@ -121,8 +121,9 @@ def test_viewer_keys_change_the_picture(tmp_path):
     g_leafy, g_bare = _green(s1), _green(s2)
     assert g_leafy > 0.02 and g_bare < 0.5 * g_leafy, (g_leafy, g_bare)
     a3, a4 = (np.asarray(Image.open(p)).astype(int) for p in (s3, s4))
-    # paused: the scene is still (only the fps readout in the top-left corner may change)
-    assert np.array_equal(a3[60:], a4[60:]), "paused viewer should not move"
+    # paused: the scene is still (only the fps readout in the top-left corner and the "saved ..." message at the
+    # bottom, whole in the frame since long lines wrap, may change)
+    assert np.array_equal(a3[60:-80], a4[60:-80]), "paused viewer should not move"
 
 
 @pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
@@ -171,8 +172,8 @@ def test_w_hides_and_shows_the_wind_sheen(tmp_path, flag):
 
     from PIL import Image
 
-    a0, a1, a2 = (np.asarray(Image.open(p)).astype(int)[60:-40] for p in (s0, s1, s2))  # (not the readout,
-    # nor the message at the bottom)
+    a0, a1, a2 = (np.asarray(Image.open(p)).astype(int)[60:-80] for p in (s0, s1, s2))  # (not the readout,
+    # nor the message at the bottom: two lines where it wraps)
     assert np.array_equal(a0, a2), "W twice: the picture it started from"
     if flag == "off":
         assert np.array_equal(a0, a1), "no sheen to hide"
@@ -186,12 +187,14 @@ def test_w_hides_and_shows_the_wind_sheen(tmp_path, flag):
 
 @pytest.mark.skipif(bool(NEED), reason=f"needs {' and '.join(NEED)} (apt-get install xvfb xdotool)")
 def test_f12_into_an_unwritable_folder_says_so_and_keeps_running(tmp_path):
-    """The screenshot folder lies under a regular file: no one, root included,
-    can create it. F12 must say so in one line and the window must stay."""
+    """The screenshot folder, writable when the viewer opened (it is checked
+    then), is a regular file by the time F12 is pressed: no one, root
+    included, can write into it. F12 must say so in one line and the window
+    must stay."""
     xvfb, display = _xvfb("640x480")
     env = dict(os.environ, DISPLAY=display)
-    (tmp_path / "a-file").write_text("not a folder")
-    shots = tmp_path / "a-file" / "shots"
+    shots = tmp_path / "a-file"
+    shots.mkdir()
     viewer = None
     try:
         time.sleep(1.0)
@@ -205,6 +208,8 @@ def test_f12_into_an_unwritable_folder_says_so_and_keeps_running(tmp_path):
         assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", 60), \
             "viewer window did not appear"
         time.sleep(1.0)
+        shots.rmdir()
+        shots.write_text("not a folder")  # (the folder gone, a file in its place)
         for wid in xdo("search", "--name", "treesway").stdout.split():
             xdo("windowfocus", wid)
         xdo("key", "F12")
@@ -225,6 +230,26 @@ def test_f12_into_an_unwritable_folder_says_so_and_keeps_running(tmp_path):
             viewer.wait()
         xvfb.terminate()
         xvfb.wait()
+
+
+@pytest.mark.parametrize("where, fragment", [
+    ("{d}/a-file/shots", "--screenshot-dir: cannot create the folder"),
+    ("{d}/a-file", "--screenshot-dir: "),
+])
+def test_an_unwritable_screenshot_folder_is_refused_before_the_window(tmp_path, capsys, monkeypatch, where,
+                                                                      fragment):
+    """It opened the window and said so only at the first F12 (--pull-log was
+    checked before): now one line, exit 2, before any window (no display
+    needed to see it)."""
+    from treesway.cli import main
+
+    (tmp_path / "a-file").write_text("not a folder")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["view", "--preset", "small", "--screenshot-dir", where.format(d=tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("treesway view: error: " + fragment) and "\n" not in err, err
+    assert (tmp_path / "a-file").read_text() == "not a folder"
 
 
 def test_view_without_display_says_so(capsys, monkeypatch):

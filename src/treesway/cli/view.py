@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from treesway.cli import options
+from treesway.validate import ParameterError
 
 
 def add_parser(subparsers) -> None:
@@ -70,6 +71,12 @@ def cmd_view(args: argparse.Namespace) -> int:
     _check_realtime(model, wind, dyn, seed, leaves=not args.no_leaves)
     pull_log = None
     samples = options.samples_from_args(args, 0)  # a count the driver refuses: one line before any window
+    from treesway.fileio import prepare_output
+
+    shots = Path(args.screenshot_dir).expanduser()
+    if shots.exists() and not shots.is_dir():
+        raise ParameterError(f"--screenshot-dir: {str(args.screenshot_dir)!r} is a file, expected a folder")
+    prepare_output(shots / "treesway-0000.png", name="--screenshot-dir")  # made if missing, written to: proved
     if args.pull_log is not None:
         from treesway.fileio import prepare_output, recover_file
         from treesway.validate import printable

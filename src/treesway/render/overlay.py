@@ -25,9 +25,30 @@ class Overlay:
         self.font_px = font_px
         self._cache: dict[str, tuple] = {}
 
-    def _texture(self, text: str):
-        if text in self._cache:
-            return self._cache[text]
+    def _fitted(self, text: str, width: int):
+        """The texture of ``text``, its lines wrapped at spaces where the box
+        would be wider than ``width`` pixels (the viewer's help and readout in
+        a small window were cut off at its edge)."""
+        import textwrap
+
+        tex, w, h = self._texture(text)
+        room = width - 8
+        lines = text.split("\n")
+        chars = max(len(ln) for ln in lines)
+        for _ in range(4):
+            if w <= room or chars <= 12:
+                break
+            chars = max(12, int(chars * room / w))
+            wrapped = "\n".join(textwrap.fill(ln, chars) if ln.strip() else ln for ln in lines)
+            # a wrapped box is as wide as the room, so that a number that changes (the readout's fps)
+            # does not move its edge
+            tex, w, h = self._texture(wrapped, min_w=room)
+        return tex, w, h
+
+    def _texture(self, text: str, min_w: int = 0):
+        key = (text, min_w)
+        if key in self._cache:
+            return self._cache[key]
         from PIL import Image, ImageDraw, ImageFont
 
         font = ImageFont.load_default(size=self.font_px)
@@ -36,7 +57,7 @@ class Overlay:
         boxes = [probe.textbbox((0, 0), ln or " ", font=font) for ln in lines]
         line_h = int(self.font_px * 1.25)
         pad = max(4, self.font_px // 3)
-        w = int(max(b[2] for b in boxes)) + 2 * pad
+        w = max(int(max(b[2] for b in boxes)) + 2 * pad, min_w)
         h = line_h * len(lines) + 2 * pad
         img = Image.new("RGBA", (w, h), (12, 18, 28, 150))
         dr = ImageDraw.Draw(img)
@@ -48,8 +69,8 @@ class Overlay:
             for t, _w, _h in self._cache.values():
                 t.release()
             self._cache.clear()
-        self._cache[text] = (tex, w, h)
-        return self._cache[text]
+        self._cache[key] = (tex, w, h)
+        return self._cache[key]
 
     @on_context
     def draw(self, text: str, target_size: tuple[int, int], x: int, y: int, anchor: str = "tl") -> tuple[int, int]:
@@ -57,8 +78,8 @@ class Overlay:
         from the top left of the current framebuffer of ``target_size``;
         returns the size of its box (w, h), pixels."""
         mgl = self._mgl
-        tex, w, h = self._texture(text)
         W, H = target_size
+        tex, w, h = self._fitted(text, W)
         x0 = x - (w if anchor[1] == "r" else w // 2 if anchor[1] == "c" else 0)
         y0 = y - (h if anchor[0] == "b" else 0)
         self.ctx.viewport = (0, 0, W, H)

@@ -7,8 +7,8 @@ and it rings down. Left-drag off the tree still orbits.
 Keys:
     Left/Right   wind direction -/+ 15 degrees
     Up/Down      wind speed +/- 0.5 m/s
-    T / G        turbulence +/- 0.2 m/s
-    B / V        beta +/- 0.25
+    T / G        turbulence +/- 0.2 m/s (the atmospheric wind: its intensity +/- 0.05)
+    B / V        beta +/- 0.25 (the paper wind's; the atmospheric wind has none)
     M            method aero <-> spring
     L            foliage leafy <-> leafless
     Space        pause / run;  S  one frame step while paused
@@ -36,15 +36,16 @@ import numpy as np
 from treesway.dynamics import DynamicsParams
 from treesway.model import TreeModel, without_leaves
 from treesway.validate import ParameterError, SimulationError, printable
-from treesway.wind import WindParams
+from treesway.wind import WindParams, turbulence_used
 
 MOTION_LOD_REST_S = 1.0
 """The viewer chooses the trees that step reduced skeletons again once the
 camera has rested this long after a move, s (it rebuilds the simulator)."""
 
 HELP = ("Left/Right wind dir   Up/Down speed   T/G turbulence   B/V beta\n"
-        "M method   L leaves   W wind sheen   Space pause   S step   R reset   C camera   F12 shot   Q quit\n"
-        "P pull mode: drag a branch to pull it, let go to watch it ring down")
+        "M method   L leaves   W wind sheen   Space pause   S step\n"
+        "R reset   C camera   F12 shot   Q quit\n"
+        "P pull mode: drag a branch, let go: it rings down")  # (short lines: a small window wraps fewer)
 
 
 class _Screen:
@@ -220,11 +221,15 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                     foliage += f", {int(lod.trees.sum())}/{self.scene.model.n_tree} trees reduced"
                 if self.leafy and not self.renderer.sheen_shown:
                     foliage += ", no sheen"
+                if wp.model == "atmospheric":  # (its turbulence is its intensity; it has no beta)
+                    turb, _, intensity = turbulence_used(wp)
+                    gusts = f"atmospheric, intensity {intensity:.2f} ({turb:.1f} m/s)"
+                else:
+                    gusts = f"turbulence {wp.turbulence:.1f} m/s, beta {wp.beta:.2f}"
                 self._readout = (f"{self.fps:5.1f} fps   t = {self.scene.time:6.1f} s{paused}\n"
                                  f"{self.dyn.method} ({self.scene.sim.params.model}), {foliage}   wind "
                                  f"{wp.speed:.1f} m/s toward "
-                                 f"{wp.direction_deg:.0f} deg\nturbulence {wp.turbulence:.1f} m/s, "
-                                 f"beta {wp.beta:.2f}   (H: keys)")
+                                 f"{wp.direction_deg:.0f} deg\n{gusts}   (H: keys)")
             if self._readout:
                 self.overlay.draw(self._readout, (w, h), 10, 10, "tl")
             bottom = h - 10
@@ -251,10 +256,16 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self._wind(speed=min(wp.speed + 0.5, 40.0))
             elif key == k.DOWN:
                 self._wind(speed=max(wp.speed - 0.5, 0.0))
+            elif key in (k.T, k.G) and wp.model == "atmospheric":  # its turbulence is its intensity
+                step = 0.05 if key == k.T else -0.05
+                self._wind(intensity=min(max(turbulence_used(wp)[2] + step, 0.0), 2.0))
             elif key == k.T:
                 self._wind(turbulence=min(wp.turbulence + 0.2, 20.0))
             elif key == k.G:
                 self._wind(turbulence=max(wp.turbulence - 0.2, 0.0))
+            elif key in (k.B, k.V) and wp.model == "atmospheric":
+                self.message = "no beta: the atmospheric wind has Mann's spectrum (T/G change its intensity)"
+                self._message_until = time.perf_counter() + 3.0
             elif key == k.B:
                 self._wind(beta=min(wp.beta + 0.25, 6.0))
             elif key == k.V:
@@ -391,13 +402,21 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.camera = self.camera.zoom(0.9 ** y_offset)
 
     Viewer.samples = samples
+    import logging
+
+    Viewer.log_level = logging.WARNING  # (moderngl-window's INFO lines, versions and the fps at exit, are not ours)
     try:
         mglw.run_window_config(Viewer, args=["--window", "pyglet"])
     except ParameterError as e:  # a value refused while running: say which, not "no window"
         print(f"treesway view: error: {printable(e)}", file=sys.stderr)
         return 2
     except Exception as e:  # no usable display / GL in the window system
+        import os
+
         msg = " ".join(str(e).split()) or type(e).__name__
+        display = os.environ.get("DISPLAY")
+        if display and "None" in msg:  # pyglet names the display it could not reach 'None'
+            msg = msg.replace('"None"', repr(display)).replace("None", repr(display))
         print(f"treesway view: error: cannot open a window ({printable(msg)}); for headless video use "
               "`treesway render -o out/treesway.mp4`", file=sys.stderr)
         return 1
