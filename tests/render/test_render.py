@@ -333,3 +333,26 @@ def test_overlay_text_wider_than_the_frame_wraps_at_spaces(ctx):
     assert ov._fitted(HELP, 4000)[1:] == (w0, h0)  # room enough: as written
     _, w, h = ov._fitted("short", 320)
     assert w < 200
+
+
+@pytest.mark.parametrize("camera", ["close", "front", "0,10,4", "180,30,2", "0,10,0.5"])
+def test_the_wind_arrow_stays_a_small_mark_in_the_corner(ctx, camera):
+    """A camera in or near the crown saw the arrow as a band across the top
+    third of the frame (sized for a 10 m tree at 0.5 m): the arrow's ends
+    stay in the upper right and within a fifth of the frame's width."""
+    from treesway.render.camera import camera_for, fit_aspect
+    from treesway.render.renderer import TreeRenderer
+
+    scene = Scene.from_preset("paper")
+    r = TreeRenderer(ctx, scene.model)
+    r.update(scene)
+    cam = fit_aspect(camera_for(scene.model, camera), 16 / 9)
+    m = r.arrow_matrix(cam, 16 / 9)
+    vp = cam.view_proj(16 / 9)
+    ends = []
+    for x in (0.0, 1.0):  # the arrow mesh runs along its local x from 0 to 1
+        p = vp @ (m @ np.array([x, 0.0, 0.0, 1.0]))
+        ends.append(p[:2] / p[3])
+    (x0, y0), (x1, y1) = ends
+    assert min(x0, x1) > 0.2 and max(y0, y1) > 0.4, ends  # the upper right
+    assert abs(x1 - x0) < 0.4, ends  # at most a fifth of the width (NDC spans 2)

@@ -552,8 +552,11 @@ class TreeRenderer:
         w = np.asarray(self.wind, np.float64)
         speed = float(np.linalg.norm(w))
         d = w / speed if speed > 1e-6 else np.array([1.0, 0.0, 0.0])
-        # sized for the view: a tree's height, or what a camera this far back would frame as one
-        size = max(self.height, float(camera.distance_m) / 3.0)
+        # sized for the view: a tree's height, or what a camera this far back would frame as one; and at
+        # most 0.6 times the camera's distance (the front, side and top presets frame 0.53-0.57), so that a
+        # camera in or near the crown sees a small mark, not a band across the frame
+        dist = float(camera.distance_m)
+        size = min(max(self.height, dist / 3.0), 0.6 * dist)
         length = float(np.clip(0.06 * size * speed, 0.25, 0.5 * size))
         thick = 0.15 * size
         # centre of the arrow: upper right of the view, at the depth of the tree
