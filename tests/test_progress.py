@@ -204,3 +204,16 @@ def test_the_time_left_is_the_pace_since_the_first_step(monkeypatch):
     clock[0] = 9.0
     b.update(10)  # ten steps a second from here
     assert b.line(clock[0]).endswith("about 9 s left"), b.line(clock[0])
+
+
+def test_compile_wait_is_zero_once_cached_and_the_estimate_when_not(monkeypatch):
+    """What the viewer's M key says before it freezes for a compile."""
+    from treesway.scene import scene as scene_mod
+
+    warm_up("spring", 1, leaves=True)
+    assert scene_mod.compile_wait_s("spring", 1, True) == 0 or scene_mod._kernels_cached(
+        scene_mod._parts("spring", 1, True)) is None
+    monkeypatch.setattr(scene_mod, "_kernels_cached", lambda parts: False)
+    assert scene_mod.compile_wait_s("spring", 1, True) == scene_mod.COMPILE_S["spring-tree"] + \
+        scene_mod.COMPILE_S["leaves"]
+    assert scene_mod.compile_wait_s("aero", 3, False) == scene_mod.COMPILE_S["full-forest"]

@@ -23,7 +23,7 @@ class Overlay:
         self._vbo = ctx.buffer(quad.tobytes())
         self.vao = ctx.vertex_array(self.prog, [(self._vbo, "2f", "in_corner")])
         self.font_px = font_px
-        self._cache: dict[str, tuple] = {}
+        self._cache: dict[tuple[str, int], tuple] = {}
 
     def _fitted(self, text: str, width: int):
         """The texture of ``text``, its lines wrapped at spaces where the box

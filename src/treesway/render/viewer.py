@@ -97,6 +97,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
     import moderngl_window as mglw
 
     from treesway.scene import Scene
+    from treesway.scene.scene import compile_wait_s
 
     from .camera import PRESETS, SCENE_PRESETS, camera_for, fit_aspect
     from .lod import far_trees
@@ -145,6 +146,10 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.log: list[str] = []
             self._message_until = 0.0
             self.failed: str | None = None  # a SimulationError: shown instead of the torn tree
+            # M to a method whose kernels numba has still to compile: the switch waits a frame, so that the
+            # window says so before it freezes for the compile (half a minute)
+            self._pending_dyn: DynamicsParams | None = None
+            self._pending_frames = 0
 
         def _new_scene(self, state):
             """A scene from ``state`` (None: at rest), its far trees reduced
@@ -187,6 +192,12 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.scene = self._new_scene(self.scene.state)
 
         def on_render(self, t: float, frametime: float):
+            if self._pending_dyn is not None and self._pending_frames >= 2:  # the message is on the screen
+                self.dyn, self._pending_dyn = self._pending_dyn, None
+                self._rebuild()
+                self.scene.advance(1e-3)  # the compile, here, while the message shows
+                self.message = f"{self.dyn.method} method: kernels compiled"
+                self._message_until = time.perf_counter() + 2.0
             if self.failed is None and (not self.paused or self.step_once):
                 dt = min(max(frametime, 1e-3), 0.05) if not self.step_once else 1 / 30
                 try:
@@ -207,6 +218,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             w, h = self.screen.size
             self.renderer.render(fit_aspect(self.camera, w / max(h, 1)), self.screen, (0, 0, w, h))
             self._frames += 1
+            if self._pending_dyn is not None:
+                self._pending_frames += 1
             now = time.perf_counter()
             self._motion_lod_when_rested(now)
             if now - self._fps_t > 0.5:
@@ -270,10 +283,18 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self._wind(beta=min(wp.beta + 0.25, 6.0))
             elif key == k.V:
                 self._wind(beta=max(wp.beta - 0.25, 0.0))
-            elif key == k.M:
+            elif key == k.M and self._pending_dyn is None:
                 other = "spring" if self.dyn.method == "aero" else "aero"  # as that method runs alone
-                self.dyn = dynamics if other == dynamics.method else dynamics.variant(method=other)
-                self._rebuild()
+                new = dynamics if other == dynamics.method else dynamics.variant(method=other)
+                wait = compile_wait_s(new.method, model.n_tree, self.leafy, new.model)
+                if wait:
+                    self._pending_dyn, self._pending_frames = new, 0
+                    self.message = (f"{other} method: compiling its kernels, once, about {wait} s (the window "
+                                    "waits) ...")
+                    self._message_until = time.perf_counter() + 3600.0
+                else:
+                    self.dyn = new
+                    self._rebuild()
             elif key == k.L and model.has_leaves:
                 self.leafy = not self.leafy
                 self._rebuild()

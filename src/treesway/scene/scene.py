@@ -198,6 +198,17 @@ def note_compiling(method: str = "aero", n_tree: int = 1, leaves: bool = True) -
     return cold
 
 
+def compile_wait_s(method: str = "aero", n_tree: int = 1, leaves: bool = True, model: str | None = None) -> int:
+    """About how long the first step of a scene of ``method`` and ``model``
+    with ``n_tree`` trees waits for numba to compile its kernels, s (0: numba's
+    on-disk cache holds them, or they ran in this process already), for a
+    program that wants to say so first (the viewer's M key)."""
+    parts = _parts(method, n_tree, leaves, model)
+    if _kernels_cached(parts) is not False:
+        return 0
+    return int(sum(COMPILE_S.get(p, 20) for p in parts))
+
+
 def compile_line(parts: list[str]) -> str:
     """The line a first run prints while it compiles the kernel groups ``parts``."""
     n = sum(COMPILE_S.get(p, 20) for p in parts)
