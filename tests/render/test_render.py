@@ -185,6 +185,7 @@ def test_compare_paper_and_full(tmp_path, ctx, capsys):
     (["--compare", "paper,full", "--model", "full"], "--model: got 'full' with --compare paper,full"),
     (["--compare", "aero,spring", "--method", "spring"], "--method: got 'spring' with --compare aero,spring"),
     (["--camera", "sideways"], "--camera"),
+    (["--camera", "0,-20,15"], "--camera: got '0,-20,15': the eye would be"),  # (a plain green frame before)
     (["--fps", "0"], "--fps"),
 ])
 def test_bad_input_is_one_line(tmp_path, capsys, argv, needle):

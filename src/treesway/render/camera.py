@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from treesway.scene.cameras import MAX_DISTANCE_M, PRESETS, SCENE_PRESETS, check_camera  # noqa: F401 (re-exported)
+from treesway.validate import ParameterError
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
@@ -122,7 +123,13 @@ def camera_for(model, spec: str = "front") -> Camera:
     height = float(max(hi[1] - min(lo[1], 0.0), 1.0))
     target = (float((lo[0] + hi[0]) / 2), float(0.5 * height), float((lo[2] + hi[2]) / 2))
     if isinstance(checked, tuple):
-        return Camera(*checked, target)
+        cam = Camera(*checked, target)
+        ground = float(min(lo[1], 0.0))
+        if cam.eye[1] < ground:  # (a picture of the ground's underside: plain green, or the shadow from below)
+            raise ParameterError(f"--camera: got {spec!r}: the eye would be {ground - cam.eye[1]:.3g} m below the "
+                                 f"ground (elevation {checked[1]:g} degrees, {checked[2]:g} m from a target "
+                                 f"{target[1]:.3g} m up); raise the elevation or come closer")
+        return cam
     if checked in SCENE_PRESETS:
         return scene_camera(model, checked)
     az, el, dist = PRESETS[checked]
