@@ -357,3 +357,18 @@ def test_the_wind_arrow_stays_a_small_mark_in_the_corner(ctx, camera):
     (x0, y0), (x1, y1) = ends
     assert min(x0, x1) > 0.2 and max(y0, y1) > 0.4, ends  # the upper right
     assert abs(x1 - x0) < 0.4, ends  # at most a fifth of the width (NDC spans 2)
+
+
+def test_a_gif_keeps_the_wind_arrow_orange(tmp_path, ctx, capsys):
+    """One palette fitted to the first frame's area had no orange for the
+    arrow's few hundred pixels: it came out dark green. The arrow's shades
+    are kept in the palette."""
+    from PIL import Image
+
+    out = tmp_path / "v.gif"
+    assert main(["render", "--preset", "birch", "--size", "320x180", "--seconds", "0.2", "--fps", "10", "--quiet",
+                 "-o", str(out)]) == 0
+    a = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    r, g, b = a[..., 0], a[..., 1], a[..., 2]
+    orange = (r > g + 60) & (r > b + 80)
+    assert orange[:60, 160:].sum() >= 10, orange.sum()  # in the upper right, where the arrow is

@@ -212,10 +212,27 @@ class Mp4Writer(FrameWriter):
         discard(self.tmp)
 
 
+def _arrow_shades(n: int = 8) -> list[int]:
+    """The wind arrow's colour lit from dim to bright, sRGB bytes (flat):
+    kept in a GIF's palette, which is fitted to the first frame's area and
+    had no orange for a mark of a few hundred pixels (the arrow came out
+    green)."""
+    from .renderer import Look
+
+    lin = np.asarray(Look().arrow_color, np.float64)
+    out: list[int] = []
+    for k in np.linspace(0.35, 1.4, n):
+        c = np.clip(lin * k, 0.0, 1.0)
+        srgb = np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
+        out += [int(round(255 * v)) for v in srgb]
+    return out
+
+
 class GifWriter(FrameWriter):
     """Animated GIF through Pillow: frames kept (as palette images) until
     :meth:`close`, all quantised to one 255-colour palette taken from the
-    first frame, so colours do not flicker. GIF timing is in 1/100 s."""
+    first frame (247 colours) and the wind arrow's shades (8), so colours do
+    not flicker and the arrow keeps its colour. GIF timing is in 1/100 s."""
 
     def __init__(self, path: Path, fps: float, size: tuple[int, int]):
         super().__init__(path, fps, size)
@@ -227,7 +244,12 @@ class GifWriter(FrameWriter):
 
         img = Image.fromarray(np.ascontiguousarray(rgb), "RGB")
         if self._palette is None:
-            self._palette = img.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
+            shades = _arrow_shades()
+            fitted = img.quantize(colors=255 - len(shades) // 3, method=Image.Quantize.MEDIANCUT)
+            colours = (fitted.getpalette() or [])[:3 * (255 - len(shades) // 3)]
+            colours += [0] * (3 * (255 - len(shades) // 3) - len(colours))  # (a frame of fewer colours)
+            self._palette = Image.new("P", (1, 1))
+            self._palette.putpalette(colours + shades)
         self._frames.append(img.quantize(palette=self._palette, dither=Image.Dither.FLOYDSTEINBERG))
         self.frames += 1
 
