@@ -441,9 +441,6 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
                                           f"from the named winds of --winds and its directions from --wind-dirs)")
     names = parse_winds(args.winds, "--winds")
     dirs = parse_directions(args.wind_dirs if args.wind_dirs is not None else DEFAULT_WIND_DIRS, "--wind-dirs")
-    if ext != ".glb":
-        raise validate.ParameterError(f"-o: got {args.output!r}, expected a .glb file with --winds (one skinned rig "
-                                      "with an animation per wind)")
     if gopt.rig != "skin":
         raise validate.ParameterError(f"--rig: got {gopt.rig!r}, expected skin with --winds (one skeleton for every "
                                       "clip)")
@@ -452,8 +449,7 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
         raise validate.ParameterError(f"{flag}: not with --winds (a wind set is baked in this process)")
     overrides = options.wind_flags_from_args(args)
     clips = wind_set(names, dirs, overrides, winds_name="--winds", directions_name="--wind-dirs",
-                     override_names={"beta": "--beta", "turbulence": "--turbulence",
-                                     "canopy_height_m": "--canopy-height"})  # checked whole
+                     override_names=options.WIND_MODEL_FLAGS)  # checked whole
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
     model = options.tree_from_args(args)

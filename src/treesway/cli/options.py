@@ -192,6 +192,10 @@ def scene_from_args(args: argparse.Namespace) -> scenefile.SceneSpec | None:
     return spec
 
 
+WIND_MODEL_FLAGS = {"beta": "--beta", "turbulence": "--turbulence", "canopy_height_m": "--canopy-height"}
+"""The wind flags whose meaning depends on the wind model (:func:`treesway.wind.with_given`), by field."""
+
+
 def wind_from_args(args: argparse.Namespace) -> WindParams:
     """The wind: the paper's, or the scene file's, or --wind NAME, with the
     explicit flags on top (in that order of precedence, lowest first)."""
@@ -204,8 +208,8 @@ def wind_from_args(args: argparse.Namespace) -> WindParams:
     if "direction_deg" in given and getattr(args, "wind", None) is not None:
         # keeps the IEC component ratios
         base = replace(named_wind(args.wind, direction_deg=given["direction_deg"], arg="--wind"), model=base.model)
-    flags = {"beta": "--beta", "turbulence": "--turbulence", "canopy_height_m": "--canopy-height"}
-    return with_given(replace(base, **given).validated(), {f: n for f, n in flags.items() if f in given}).validated()
+    return with_given(replace(base, **given).validated(),
+                      {f: n for f, n in WIND_MODEL_FLAGS.items() if f in given}).validated()
 
 
 def wind_flags_from_args(args: argparse.Namespace) -> dict[str, Any]:

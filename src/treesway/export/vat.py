@@ -62,6 +62,8 @@ from .winddata import wind_data
 
 F64 = NDArray[np.float64]
 MAX_WIDTH = 4096
+"""Widest texture; more pieces wrap onto more rows per frame."""
+VAT_FORMAT = "SideFX Labs VAT 3.0, Rigid-Body Dynamics"
 MAX_HEIGHT = 16384
 """Rows of a texture at most: the largest texture Unity, Unreal and WebGL 2 load (a longer clip is refused)."""
 MAX_HALF = 65504.0
@@ -86,18 +88,17 @@ def check_vat(model, n_frames: int, target_name: str | None, path_name: str = "p
         raise ParameterError(f"{path_name}: a VAT of {n_frames} frames would be {rows * n_frames} texels tall, over "
                              f"the {MAX_HEIGHT} that engines load; at most {most} frames (shorten --seconds or lower "
                              "--fps), or bake a .glb")
-    if pivots is None and model.n_branch:  # the rest pose, with a tree's height for its sway
+    reach = 0.0
+    if pivots is not None:
+        reach = float(np.abs(pivots).max(initial=0.0))
+    elif model.n_branch:  # the rest pose, with a tree's height for its sway
         ends = np.concatenate([model.branch_base, model.branch_tip])
         reach = float(np.abs(target.point(ends)).max()) + target.scale * float(np.ptp(ends[:, 1]))
-    else:
-        reach = float(np.abs(pivots).max(initial=0.0))
     if not reach <= MAX_HALF:
         unit = "m" if target.scale == 1 else "cm" if target.scale == 100 else "units"
         raise ParameterError(f"{path_name}: the trees reach {reach:.6g} {unit} from the origin in {target.name}'s "
                              f"units, beyond the {MAX_HALF:g} that a VAT's half-float textures hold; move the scene "
                              "toward the origin (a VAT keeps absolute pivots)")
-"""Widest texture; more pieces wrap onto more rows per frame."""
-VAT_FORMAT = "SideFX Labs VAT 3.0, Rigid-Body Dynamics"
 
 
 @dataclass

@@ -131,10 +131,6 @@ def parse_directions(value: str | float | Iterable[float | str], name: str = "wi
     return out
 
 
-_MEANT = ("beta", "turbulence", "canopy_height_m", "reference_height_m", "intensity")
-"""The fields whose meaning depends on the wind model (:func:`treesway.wind.with_given`)."""
-
-
 def wind_set(winds: Sequence[str], directions: Sequence[float] = (0.0,), overrides: dict | None = None, *,
              winds_name: str = "winds", directions_name: str = "wind_dirs",
              override_names: dict[str, str] | None = None) -> list[WindClip]:
@@ -160,7 +156,7 @@ def wind_set(winds: Sequence[str], directions: Sequence[float] = (0.0,), overrid
     for w in names:
         for d in dirs:
             wp = replace(named_wind(w, direction_deg=d, arg=winds_name), **extra).validated()
-            wp = with_given(wp, {f: (override_names or {}).get(f, f) for f in _MEANT if f in extra}).validated()
+            wp = with_given(wp, {f: (override_names or {}).get(f, f) for f in extra}).validated()
             out.append(WindClip(wind=w, direction_deg=d, speed_m_s=float(NAMED_WINDS[_key(w)]), params=wp))
     return out
 

@@ -426,8 +426,10 @@ def _tree_params(c: _Checker, key: str, value: Any) -> dict[str, Any]:
             out[k] = c.number(f"{key}.{k}", v)
         else:
             out[k] = v
+    from treesway.trees.presets import apply_overrides
+
     try:
-        replace(defaults, **overrides_of(tuple(out.items()), defaults)).validated()
+        apply_overrides(defaults, overrides_of(tuple(out.items())))  # as make_tree will apply them
     except ParameterError as e:
         raise c.fail(key, str(e)) from None
     except TypeError as e:
@@ -435,14 +437,13 @@ def _tree_params(c: _Checker, key: str, value: Any) -> dict[str, Any]:
     return out
 
 
-def overrides_of(params: tuple[tuple[str, Any], ...], base: Any = None) -> dict[str, Any]:
-    """A tree spec's ``params`` as the generator's overrides (a mapping,
-    ``materials`` a mapping too); with ``base`` (a TreeParams), the materials
-    as that base's Materials with them replaced."""
+def overrides_of(params: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
+    """A tree spec's ``params`` as the generator's overrides
+    (:func:`treesway.trees.presets.apply_overrides`: a mapping, ``materials``
+    a mapping too)."""
     out = dict(params)
     if "materials" in out:
-        mats = dict(out["materials"])
-        out["materials"] = replace(base.materials, **mats) if base is not None else mats
+        out["materials"] = dict(out["materials"])
     return out
 
 
