@@ -78,7 +78,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         raise ParameterError(f"--screenshot-dir: {str(args.screenshot_dir)!r} is a file, expected a folder")
     prepare_output(shots / "treesway-0000.png", name="--screenshot-dir")  # made if missing, written to: proved
     if args.pull_log is not None:
-        from treesway.fileio import prepare_output, recover_file
+        from treesway.fileio import recover_file
         from treesway.validate import printable
 
         pull_log = prepare_output(args.pull_log, name="--pull-log")

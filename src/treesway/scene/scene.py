@@ -204,14 +204,17 @@ def compile_wait_s(method: str = "aero", n_tree: int = 1, leaves: bool = True, m
     on-disk cache holds them, or they ran in this process already), for a
     program that wants to say so first (the viewer's M key)."""
     parts = _parts(method, n_tree, leaves, model)
-    if _kernels_cached(parts) is not False:
-        return 0
+    return 0 if _kernels_cached(parts) is not False else _compile_s(parts)
+
+
+def _compile_s(parts: list[str]) -> int:
+    """Seconds the kernel groups ``parts`` take to compile (:data:`COMPILE_S`)."""
     return int(sum(COMPILE_S.get(p, 20) for p in parts))
 
 
 def compile_line(parts: list[str]) -> str:
     """The line a first run prints while it compiles the kernel groups ``parts``."""
-    n = sum(COMPILE_S.get(p, 20) for p in parts)
+    n = _compile_s(parts)
     return (f"compiling kernels, once, about {n} s on 2 cores (numba; later runs load them from its on-disk "
             "cache in about a second) ...")
 
