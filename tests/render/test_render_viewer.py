@@ -20,6 +20,10 @@ pytest.importorskip("moderngl_window")
 pytest.importorskip("pyglet")
 
 NEED = [t for t in ("Xvfb", "xdotool") if shutil.which(t) is None]
+WINDOW_WAIT_S = 180.0
+"""How long a test waits for the viewer's window: in a fresh clone numba's cache is cold, and the viewer compiles
+the contact kernels of its scene before the window opens (17 s measured alone, 1.3 s warm); under the suite's two
+processes a 60 s wait ran out in one of three fresh-clone runs."""
 
 
 def _green(path: Path) -> float:
@@ -73,7 +77,7 @@ def _viewer(tmp_path, argv):
         def xdo(*args):
             return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
 
-        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", 60), \
+        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", WINDOW_WAIT_S), \
             "viewer window did not appear"
         time.sleep(1.5)
         for wid in xdo("search", "--name", "treesway").stdout.split():
@@ -205,7 +209,7 @@ def test_f12_into_an_unwritable_folder_says_so_and_keeps_running(tmp_path):
         def xdo(*args):
             return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
 
-        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", 60), \
+        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", WINDOW_WAIT_S), \
             "viewer window did not appear"
         time.sleep(1.0)
         shots.rmdir()
@@ -333,7 +337,7 @@ def test_viewer_pull_moves_the_branch_toward_the_cursor_and_it_rings_down(tmp_pa
         def xdo(*args):
             return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
 
-        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", 60), \
+        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", WINDOW_WAIT_S), \
             "viewer window did not appear"
         time.sleep(1.5)
         wid = xdo("search", "--name", "treesway").stdout.split()[0]
