@@ -268,6 +268,43 @@ def test_view_refuses_a_tree_too_slow_to_step_live(tmp_path, capsys, monkeypatch
     _one_line(capsys, ["view", "--tree", str(path)], "too slow to view live", limit_s=10)
 
 
+@pytest.mark.parametrize("method", ["aero", "spring"])
+def test_the_viewers_check_counts_the_sub_steps_a_simulator_would_take(method):
+    """The viewer's real-time check counts a model's sub-steps from the
+    integrator's rule instead of building a scene (a 200-tree forest took
+    3.1 s to build one for it): the same count as the
+    simulator's, for a forest whose trees take different sub-steps."""
+    from treesway import DynamicsParams, Simulator, WindField, WindParams, preset
+    from treesway.cli import budget
+    from treesway.model import forest
+
+    m = forest([preset("small"), preset("paper"), preset("sapling")], np.array([[0.0, 0, 0], [6.0, 0, 0],
+                                                                                 [0.0, 0, 6.0]]))
+    dyn = DynamicsParams(method=method, collisions=False)
+    sim = Simulator(m, WindField(WindParams()), dyn)
+    for dt in (0.05, 1 / 30, 0.2):
+        assert budget.model_substeps(m, dyn, dt, 3) == pytest.approx(budget.substeps(sim, dt, 3), rel=1e-12)
+    if method == "aero":
+        assert len(set(sim._method.plan(0.2).n_sub.tolist())) > 1  # the trees differ: a weighted count
+
+
+def test_view_says_it_builds_a_large_forest_before_its_window_draws():
+    """A forest large enough that the window would stay blank for seconds
+    gets a line that says what is being built; a single tree gets none."""
+    from treesway import preset
+    from treesway.cli.view import SAY_BUILDING_BRANCHES, building_line
+    from treesway.model import forest
+
+    small = preset("small")
+    assert building_line(small, leaves=True) is None
+    n = SAY_BUILDING_BRANCHES // small.n_branch + 1
+    big = forest([small] * n, np.array([[3.0 * i, 0.0, 0.0] for i in range(n)]))
+    line = building_line(big, leaves=True)
+    assert line is not None and f"{n} trees" in line and f"{big.n_branch:,} branches" in line
+    assert (f"{big.n_leaf:,} leaves" in line) == (big.n_leaf > 0)
+    assert "leaves" not in building_line(big, leaves=False)
+
+
 def test_a_long_run_is_announced_before_it_starts(capsys, monkeypatch):
     """A huge --warmup: the estimated cost is printed, then the run starts
     (stopped here by the stand-in for the simulation)."""

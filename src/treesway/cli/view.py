@@ -34,21 +34,35 @@ VIEW_FRAME_S = 0.05
 """The longest frame step of the viewer, s (it advances by the real frame time, at most this)."""
 
 
-def _check_realtime(model, wind, dyn, seed: int, leaves: bool = True) -> None:
+def _check_realtime(model, dyn, leaves: bool = True) -> None:
     """Refuse a tree the viewer cannot step in real time: a frame of
     :data:`VIEW_FRAME_S` estimated at over a second of computing (the leaves'
     transforms counted unless ``leaves`` is False: ``--no-leaves``)."""
     from treesway.cli import budget
-    from treesway.scene import Scene
     from treesway.validate import ParameterError
 
-    sim = Scene(model, wind, dyn, seed=seed).sim
-    n_sub = budget.substeps(sim, VIEW_FRAME_S, 1)
+    n_sub = budget.model_substeps(model, dyn, VIEW_FRAME_S, 1)
     est = budget.estimate_s(model.n_branch, n_sub, model.n_leaf if leaves else 0, 1)
     if est > 1.0:
         raise ParameterError(f"this tree needs {n_sub:.3g} dynamics sub-steps for each {VIEW_FRAME_S:g} s frame, "
                              f"roughly {budget.human(est)} of computing per frame: too slow to view live; "
                              "`treesway render` makes a video of it")
+
+
+SAY_BUILDING_BRANCHES = 20_000
+"""A model of at least this many branches gets a line on stderr before the
+viewer builds its scene and meshes (the window stays blank meanwhile: about
+10 s for the 100-tree forest on a 2-core machine, over a minute for 500)."""
+
+
+def building_line(model, leaves: bool) -> str | None:
+    """What the viewer says before it builds a large model (None: a small one)."""
+    if model.n_branch < SAY_BUILDING_BRANCHES:
+        return None
+    trees = f"{model.n_tree:,} trees" if model.n_tree > 1 else "the tree"
+    leafy = f", {model.n_leaf:,} leaves" if leaves and model.n_leaf else ""
+    return (f"treesway view: building the scene and the meshes of {trees} ({model.n_branch:,} branches{leafy}); "
+            "the window draws when they are ready")
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -68,7 +82,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     camera = options.camera_from_args(args, model)
     camera_for(model, camera)
-    _check_realtime(model, wind, dyn, seed, leaves=not args.no_leaves)
+    _check_realtime(model, dyn, leaves=not args.no_leaves)
     pull_log = None
     samples = options.samples_from_args(args, 0)  # a count the driver refuses: one line before any window
     from treesway.fileio import prepare_output
@@ -91,6 +105,9 @@ def cmd_view(args: argparse.Namespace) -> int:
         return 1
     from treesway.render.viewer import run_viewer
 
+    line = building_line(model, leaves=not args.no_leaves)
+    if line:
+        print(line, file=sys.stderr, flush=True)
     return run_viewer(model, wind, dyn, seed, size=size, camera=camera,
                       samples=samples, leaves=not args.no_leaves, arrow=not args.no_arrow,
                       screenshot_dir=Path(args.screenshot_dir), cpu_leaves=args.cpu_leaves,
