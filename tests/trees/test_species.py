@@ -217,6 +217,27 @@ def test_fewer_tips_alone_keep_the_presets_share_of_continuation_segments():
     assert tree_params("broadleaf", {"n_terminal": 100, "n_branch": 400}).n_branch == 400  # both given: as given
 
 
+def test_more_tips_alone_keep_the_presets_share_of_continuation_segments_too():
+    """More tips than the preset's branches allow (``2 n_terminal - 1 >
+    n_branch``) overridden alone were refused for an ``n_branch`` the user
+    never set (the preset's, checked before it was scaled); they scale as
+    fewer tips do, and a bad count is refused for itself."""
+    from treesway.trees.presets import tree_params
+    from treesway.validate import ParameterError
+
+    for name, tips in (("paper", 600), ("small", 20), ("conifer", 2000)):
+        p0 = tree_params(name)
+        assert 2 * tips - 1 > p0.n_branch
+        p = tree_params(name, {"n_terminal": tips})
+        extra0 = p0.n_branch - (2 * p0.n_terminal - 1)
+        assert p.n_terminal == tips
+        assert p.n_branch - (2 * tips - 1) == max(0, round(extra0 * tips / p0.n_terminal))
+    with pytest.raises(ParameterError, match="n_terminal: got 0"):
+        tree_params("paper", {"n_terminal": 0})
+    with pytest.raises(ParameterError, match="n_terminal: got 'x', expected a number"):
+        tree_params("paper", {"n_terminal": "x"})
+
+
 # ---- command line ---------------------------------------------------------------
 
 

@@ -85,13 +85,15 @@ def tree_params(name: str, overrides: Mapping[str, Any] | None = None, scale: fl
     base = validate.choice("preset", name, PRESETS).removesuffix("-leafless")
     p = PRESET_PARAMS[base]
     if overrides:
-        p0 = p
-        p = apply_overrides(p, overrides, where=where)
-        if "n_terminal" in overrides and "n_branch" not in overrides and p.n_terminal != p0.n_terminal:
+        tips = overrides.get("n_terminal")
+        if ("n_branch" not in overrides and isinstance(tips, int) and not isinstance(tips, bool) and tips >= 1
+                and tips != p.n_terminal):
             # the preset's continuation segments in proportion, not its count of branches: 100 tips
-            # of a 1,000-tip crown would otherwise carry 1,800 segments in chains
-            extra = p0.n_branch - (2 * p0.n_terminal - 1)
-            p = replace(p, n_branch=2 * p.n_terminal - 1 + max(0, round(extra * p.n_terminal / p0.n_terminal)))
+            # of a 1,000-tip crown would otherwise carry 1,800 segments in chains (and more tips than
+            # the preset's branches allow would be refused for an n_branch the user never set)
+            extra = p.n_branch - (2 * p.n_terminal - 1)
+            overrides = {**overrides, "n_branch": 2 * tips - 1 + max(0, round(extra * tips / p.n_terminal))}
+        p = apply_overrides(p, overrides, where=where)
     s = validate.number("scale", scale, min=0.05, max=20.0, min_inclusive=False)
     if s != 1.0:
         p = scaled_params(p, s)
