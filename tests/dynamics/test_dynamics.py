@@ -490,3 +490,25 @@ def test_a_gusty_wind_runs_the_kernels_compiled_for_a_steady_one():
         Scene(preset("small"), WindParams(gust=0.4, gust_direction_deg=15.0), dyn).advance(1 / 30)
         Scene(preset("small"), WindParams(step_gust_mps=2.0, step_gust_time_s=0.0), dyn).advance(1 / 30)
         assert len(kernel.signatures) == n, model
+
+
+def test_a_state_of_another_tree_is_refused_when_the_simulator_is_made(small):
+    """A simulator given a state of another tree failed at its first step
+    with numpy's broadcast error; it is refused where it is given, naming
+    the array and the branch counts, as a state of the wrong dtype or a
+    thing that is not a state are."""
+    from treesway import preset, rest_state
+
+    wind = WindField(WindParams())
+    with pytest.raises(ParameterError, match=r"state: u has shape \(1160, 2\), expected \(31, 2\) for the 31 "
+                                             r"branches of 'small' \(a state of a tree of 1160 branches\?\)"):
+        Simulator(small, wind, state=rest_state(preset("paper")))
+    st = rest_state(small)
+    st.tip = st.tip.astype(np.float32)
+    with pytest.raises(ParameterError, match="state: tip is float32; expected a writable C-contiguous float64"):
+        Simulator(small, wind, state=st)
+    with pytest.raises(ParameterError, match="state: expected a State"):
+        Simulator(small, wind, state={"u": 0})
+    own = rest_state(small)
+    Simulator(small, wind, state=own).step(0.01)  # its own state: taken, and stepped in place
+    assert np.abs(own.u).max() > 0

@@ -18,7 +18,7 @@ from .integrator import max_substep
 from .pack import Packed, pack
 from .params import DynamicsParams, params_for
 from .spring import SpringMethod
-from .state import State, rest_state
+from .state import State, check_state, rest_state
 
 F64 = NDArray[np.float64]
 
@@ -47,7 +47,7 @@ class Simulator:
         self.wind = wind
         self.params = (params or DynamicsParams()).validated()
         seed = validate.integer("seed", seed, min=0, max=validate.MAX_SEED)
-        self.state = state if state is not None else rest_state(model)
+        self.state = check_state(state, model) if state is not None else rest_state(model)
         self.packed: Packed = pack(model, self.params)
         self._method: AeroMethod | SpringMethod
         if self.params.method == "aero":

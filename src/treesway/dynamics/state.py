@@ -72,6 +72,37 @@ class State:
         return m
 
 
+STATE_SHAPES = {"u": (2,), "v": (2,), "rot": (3, 3), "pos": (3,), "tip": (3,), "ex": (3,), "ez": (3,),
+                "wind_at": (3,), "load": (3,), "wood": (3,), "force_ext": (3,)}
+"""Each array of a :class:`State`: its shape after the branch count."""
+
+
+def check_state(state: object, model: TreeModel, name: str = "state") -> State:
+    """``state`` if it is a :class:`State` of ``model`` (every array of
+    ``(n_branch, ...)`` float64, C-contiguous, as the kernels take it),
+    else ParameterError naming the first array that is not (a state of
+    another tree failed at the first step with numpy's broadcast error)."""
+    from treesway.validate import ParameterError
+
+    if not isinstance(state, State):
+        raise ParameterError(f"{name}: expected a State (treesway.rest_state(model), or a simulator's .state), got "
+                             f"{type(state).__name__}")
+    n = model.n_branch
+    for field, tail in STATE_SHAPES.items():
+        a = getattr(state, field)
+        if not isinstance(a, np.ndarray) or a.shape != (n, *tail):
+            got = f"shape {a.shape}" if isinstance(a, np.ndarray) else type(a).__name__
+            hint = f" (a state of a tree of {a.shape[0]} branches?)" if isinstance(a, np.ndarray) and a.ndim and \
+                a.shape[1:] == tail else ""
+            raise ParameterError(f"{name}: {field} has {got}, expected {(n, *tail)} for the {n} branches of "
+                                 f"{model.name!r}{hint}")
+        if a.dtype != np.float64 or not a.flags.c_contiguous or not a.flags.writeable:
+            raise ParameterError(f"{name}: {field} is {a.dtype}{'' if a.flags.c_contiguous else ', not contiguous'}"
+                                 f"{'' if a.flags.writeable else ', read-only'}; expected a writable C-contiguous "
+                                 "float64 array")
+    return state
+
+
 def rest_state(model: TreeModel) -> State:
     """The state at rest (no displacement), kinematics filled in."""
     from .pack import pack_branches
