@@ -77,3 +77,46 @@ def test_notebook_has_a_plot_and_writes_a_glb(executed):
     assert base64.b64decode(pngs[0].data["image/png"])[:8] == b"\x89PNG\r\n\x1a\n"
     glb = work / "paper.glb"
     assert glb.is_file() and glb.read_bytes()[:4] == b"glTF"
+
+
+def test_numpy_booleans_are_taken_as_booleans_and_other_things_are_not():
+    """A sweep over a numpy array hands numpy booleans: the on/off settings
+    take them (kept as Python's: they go into JSON), as the numbers take
+    numpy numbers; a string is refused where ``bool("no")`` read it as
+    True."""
+    import numpy as np
+
+    import treesway
+    from treesway import DynamicsParams, ParameterError
+    from treesway.export.options import GltfOptions
+    from treesway.trees.presets import tree_params
+
+    d = DynamicsParams(fix_roots=np.True_, lift=np.False_, stiffening=np.True_, collisions=np.False_).validated()
+    assert (d.fix_roots, d.lift, d.stiffening, d.collisions) == (True, False, True, False)
+    assert all(type(x) is bool for x in (d.fix_roots, d.lift, d.stiffening, d.collisions))
+    json.dumps(d.fix_roots)
+    with pytest.raises(ParameterError, match="collisions: got 1, expected True or False"):
+        DynamicsParams(collisions=1).validated()
+    o = GltfOptions(leaves=np.False_)
+    assert o.leaves is False
+    p = tree_params("paper", {"flat_sprays": np.True_})
+    assert p.flat_sprays is True
+    with pytest.raises(ParameterError, match="flat_sprays: got 'yes', expected true or false"):
+        tree_params("paper", {"flat_sprays": "yes"})
+    small = treesway.preset("small")
+    assert treesway.info(small, fix_roots=np.False_)["trunk_fixed"] is False
+    with pytest.raises(ParameterError, match="fix_roots: got 'no', expected True or False"):
+        treesway.info(small, fix_roots="no")
+
+
+def test_the_info_table_shows_the_modes_as_frequencies_and_what_moves():
+    """In a notebook the info table showed the whole-tree modes as a Python
+    repr of dicts with escaped quotes; each mode is its frequency and what
+    moves."""
+    import treesway
+
+    t = treesway.info(treesway.preset("small"))
+    html = t._repr_html_()
+    assert "&#x27;" not in html and "{" not in html  # (it was [{&#x27;frequency_hz&#x27;: 0.6364...)
+    first = t["modes"][0]
+    assert f"{first['frequency_hz']:.4g} Hz {first['moves']}" in html

@@ -236,6 +236,11 @@ def _fmt(v: Any) -> str:
         return "n/a" if not math.isfinite(v) else f"{v:.4g}"
     if isinstance(v, dict):
         return ", ".join(f"{k}: {_fmt(x)}" for k, x in v.items())
+    if isinstance(v, list) and v and all(isinstance(m, dict) and "frequency_hz" in m for m in v):
+        # the whole-tree modes: each one's frequency and what moves
+        return "; ".join(f"{_fmt(m['frequency_hz'])} Hz {m.get('moves', '')}".rstrip() for m in v)
+    if v is None:
+        return "none"
     return str(v)
 
 
@@ -248,13 +253,22 @@ def info(tree: Any, fix_roots: bool | None = None) -> Table:
     ``leaf_area_m2``, ``trunk_diameter_m``, ``limb_frequency_hz`` (the lowest
     first natural frequency of the main limbs, or of the trunk when it
     sways), ``twig_frequency_hz`` (median over terminal branches),
-    ``trunk_fixed``; for a forest also ``n_trees`` and ``species`` (name ->
-    count).
+    ``trunk_fixed`` (whether ``limb_frequency_hz`` is the held trunk's
+    limbs'), ``overlapping_pairs_at_rest`` and
+    ``overlapping_pairs_between_trees_at_rest`` (branch pairs that overlap
+    at rest, left out of contact), ``modes`` (the 5 lowest modes of the
+    whole linearised tree, its trunk swaying whatever ``trunk_fixed`` says:
+    each a dict of ``frequency_hz``, ``moves`` -- trunk, limb or twig --,
+    ``shares`` of the kinetic energy and ``depth``) and ``modes_tree`` (for
+    a forest: the name of the tree those modes are of; None for one tree);
+    for a forest also ``n_trees`` and ``species`` (name -> count).
 
     Args:
         tree: a :class:`~treesway.scene.Scene` or a :class:`~treesway.model.TreeModel`.
-        fix_roots: whether the trunk is held (True) or sways (False). Default:
-            the scene's setting; True for a model.
+        fix_roots: whether ``limb_frequency_hz`` is of the held trunk's limbs
+            (True) or of the swaying trunk (False). Default: the scene's
+            setting; True for a model (as ``treesway info`` without
+            ``--sway-trunk``).
     """
     from treesway.trees.info import tree_info
 
@@ -262,10 +276,10 @@ def info(tree: Any, fix_roots: bool | None = None) -> Table:
 
     if isinstance(tree, TreeModel):
         model = tree
-        fixed = True if fix_roots is None else bool(fix_roots)
+        fixed = True if fix_roots is None else validate.boolean("fix_roots", fix_roots)
     elif isinstance(getattr(tree, "model", None), TreeModel):
         model = tree.model
-        fixed = bool(tree.sim.params.fix_roots) if fix_roots is None else bool(fix_roots)
+        fixed = bool(tree.sim.params.fix_roots) if fix_roots is None else validate.boolean("fix_roots", fix_roots)
     else:
         raise ParameterError(f"info: got {type(tree).__name__}, expected a Scene or a TreeModel")
     d = tree_info(model, fix_roots=fixed)

@@ -65,6 +65,18 @@ def _show(value: object) -> str:
     return r if len(r) <= 60 else f"{r[:57]}..."
 
 
+def boolean(name: str, value: object, spelling: str = "True or False") -> bool:
+    """Return ``value`` as a Python bool if it is one (a numpy bool too: a
+    sweep over a numpy array hands those), or raise ParameterError naming
+    ``name``; 0, 1, "yes" and None are not booleans. ``spelling``: how
+    the message writes the two (``true or false`` for a file's keys)."""
+    import numpy as np
+
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ParameterError(f"{name}: got {_show(value)}, expected {spelling}")
+
+
 class SimulationError(RuntimeError):
     """A simulation state went non-finite (or beyond any physical size) and
     cannot be stepped further; the message names the tree and the time."""

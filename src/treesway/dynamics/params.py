@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from treesway import validate
 from treesway.contacts import ContactParams
@@ -156,11 +157,15 @@ class DynamicsParams:
         validate.number("spring noise", self.spring_noise, min=0.0, max=10.0)
         validate.number("spring noise beta", self.spring_noise_beta, min=0.0, max=6.0)
         validate.positive("spring noise rate", self.spring_noise_rate_hz, "Hz")
+        switches: dict[str, Any] = {}
         for switch in ("lift", "fix_roots", "stiffening", "collisions"):
             if switch == "fix_roots" and self.fix_roots is None:
                 continue
-            if not isinstance(getattr(self, switch), bool):
-                raise validate.ParameterError(f"{switch}: got {getattr(self, switch)!r}, expected True or False")
+            value = getattr(self, switch)
+            if validate.boolean(switch, value) is not value:  # a numpy bool: kept as Python's
+                switches[switch] = bool(value)
+        if switches:
+            return replace(self, **switches).validated()
         if not isinstance(self.contact, ContactParams):
             raise validate.ParameterError(f"contact: got {self.contact!r}, expected a ContactParams")
         self.contact.validated()

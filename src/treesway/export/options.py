@@ -71,8 +71,7 @@ class GltfOptions:
         # stored as the type it names (a float 4.0 for flutter_targets is 4)
         put = object.__setattr__  # (frozen)
         for name in ("leaves", "quantize"):
-            if not isinstance(getattr(self, name), bool):
-                raise validate.ParameterError(f"{name}: got {getattr(self, name)!r}, expected True or False")
+            put(self, name, validate.boolean(name, getattr(self, name)))
         put(self, "flutter_targets", validate.integer("flutter_targets", self.flutter_targets, min=0, max=32))
         put(self, "tube_sides", validate.integer("tube_sides", self.tube_sides, min=3, max=64))
         validate.choice("rig", self.rig, RIGS)

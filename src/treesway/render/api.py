@@ -119,10 +119,8 @@ class Renderer:
         samples = validate.integer("samples", samples, min=0, max=64)
         if lod_distance is not None:
             lod_distance = validate.positive("lod_distance", lod_distance, "m")
-        if not isinstance(shadows, (bool, np.bool_)):
-            raise validate.ParameterError(f"shadows: got {shadows!r}, expected True or False")
-        if not isinstance(wind_sheen, (bool, np.bool_)):
-            raise validate.ParameterError(f"wind_sheen: got {wind_sheen!r}, expected True or False")
+        shadows = validate.boolean("shadows", shadows)
+        wind_sheen = validate.boolean("wind_sheen", wind_sheen)
         self.default_camera = self.camera(camera)  # checks the camera before any GL work
         self._own_ctx = ctx is None
         self._tree: Any = None

@@ -232,8 +232,8 @@ class TreeParams:
         validate.number("diameter_exponent", self.diameter_exponent, min=1.5, max=3.0)
         if self.roll_step_deg is not None:
             validate.number("roll_step_deg", self.roll_step_deg, min=0.0, max=360.0, unit="degrees")
-        if not isinstance(self.flat_sprays, bool):
-            raise ParameterError(f"flat_sprays: got {self.flat_sprays!r}, expected true or false")
+        for switch in ("flat_sprays", "stem_hinges"):  # a numpy bool kept as Python's (frozen: set in place)
+            object.__setattr__(self, switch, validate.boolean(switch, getattr(self, switch), "true or false"))
         validate.number("twig_droop", self.twig_droop, min=0.0, max=1.0)
         validate.number("limb_bend", self.limb_bend, min=-1.0, max=1.0)
         validate.number("whorl_spacing_m", self.whorl_spacing_m, min=0.01, max=self.height_m, unit="m")
@@ -244,8 +244,6 @@ class TreeParams:
         validate.choice("leaf_shape", self.leaf_shape, LEAF_SHAPES)
         validate.number("branch_clearance_m", self.branch_clearance_m, min=0.0, max=1.0, unit="m")
         validate.integer("trunk_segments", self.trunk_segments, min=1, max=MAX_TRUNK_SEGMENTS)
-        if not isinstance(self.stem_hinges, bool):
-            raise ParameterError(f"stem_hinges: got {self.stem_hinges!r}, expected true or false")
         self._check_size()
         return self
 

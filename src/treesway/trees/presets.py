@@ -136,8 +136,8 @@ def apply_overrides(p: TreeParams, overrides: Mapping[str, Any], where: str = ""
         if key not in names:
             raise ParameterError(f"{where}{key}: unknown key, expected one of {', '.join(names)}")
         default = getattr(p, key)
-        if isinstance(default, bool) and not isinstance(value, bool):
-            raise ParameterError(f"{where}{key}: got {value!r}, expected true or false")
+        if isinstance(default, bool):
+            value = validate.boolean(f"{where}{key}", value, "true or false")  # (a numpy bool taken)
         if isinstance(default, str) and not isinstance(value, str):
             raise ParameterError(f"{where}{key}: got {value!r}, expected a string")
         if isinstance(default, (int, float)) and not isinstance(default, bool) and (
