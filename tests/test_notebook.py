@@ -120,3 +120,27 @@ def test_the_info_table_shows_the_modes_as_frequencies_and_what_moves():
     assert "&#x27;" not in html and "{" not in html  # (it was [{&#x27;frequency_hz&#x27;: 0.6364...)
     first = t["modes"][0]
     assert f"{first['frequency_hz']:.4g} Hz {first['moves']}" in html
+
+
+def test_a_name_where_a_model_belongs_gets_a_line_that_says_so():
+    """A preset's name given to forest() or generate_tree() failed deep
+    inside with "'str' object has no attribute ..."; Scene.copy takes a
+    name as Scene does; a motion_lod list of the wrong length says its
+    length."""
+    import numpy as np
+
+    import treesway
+    from treesway import ParameterError, Scene
+
+    with pytest.raises(ParameterError, match=r"forest: tree 0: got str, expected a TreeModel "
+                                             r"\(treesway.preset\('sapling'\) grows one\)"):
+        treesway.forest(["sapling", "sapling"], np.zeros((2, 3)))
+    with pytest.raises(ParameterError, match=r"generate_tree: params: got str, expected a TreeParams"):
+        treesway.generate_tree("small")
+    s = Scene("small")
+    assert s.copy(model="small").model.n_branch == s.model.n_branch
+    two = treesway.forest([treesway.preset("small")] * 4, np.array([[3.0 * i, 0, 0] for i in range(4)]))
+    with pytest.raises(ParameterError, match="expected True or 4 bools .one per tree., got 2 bools"):
+        Scene(two, motion_lod=[True, False])
+    with pytest.raises(ParameterError, match="got 4 values of int64"):
+        Scene(two, motion_lod=[1, 0, 0, 1])

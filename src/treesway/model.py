@@ -919,6 +919,9 @@ def forest(models: Iterable[TreeModel], offsets: F64, yaw: F64 | None = None, na
     count = 0
     for m, off, a in zip(models, offsets, yaws):
         count += 1
+        if not isinstance(m, TreeModel):
+            hint = f" (treesway.preset({m!r}) grows one)" if isinstance(m, str) else ""
+            raise ParameterError(f"forest: tree {count - 1}: got {type(m).__name__}, expected a TreeModel{hint}")
         if materials is None:
             materials = m.materials
         lumps.append((m.lump, m.n_branch))

@@ -691,8 +691,11 @@ class Scene:
             dynamics: other dynamics. Default this scene's.
             leaves: another leaf flutter. Default this scene's.
             model: another model with the same branches, e.g.
-                ``without_leaves(scene.model)``. Default this scene's.
+                ``without_leaves(scene.model)`` (or a preset's name, as
+                :class:`Scene` takes). Default this scene's.
         """
+        if model is not None:
+            model = _model_arg(model)
         if model is not None and model.n_branch != self.model.n_branch:
             raise ParameterError(f"copy: model {model.name!r} has {model.n_branch} branches, expected the "
                                  f"{self.model.n_branch} of {self.model.name!r}")
@@ -745,8 +748,13 @@ def _lod_mask(model: TreeModel, trees: Any) -> NDArray[np.bool_] | None:
         return None
     mask = np.ones(model.n_tree, np.bool_) if trees is True else np.asarray(trees)
     if mask.shape != (model.n_tree,) or mask.dtype != np.bool_:
-        raise ParameterError(f"motion_lod: expected True or {model.n_tree} bools (one per tree), got "
-                             f"{_type_of(trees)}")
+        if mask.dtype == np.bool_ and mask.ndim == 1:
+            got = f"{mask.shape[0]} bool{'s' if mask.shape[0] != 1 else ''}"
+        elif mask.ndim == 1 and mask.shape[0]:
+            got = f"{mask.shape[0]} values of {mask.dtype}"
+        else:
+            got = _type_of(trees)
+        raise ParameterError(f"motion_lod: expected True or {model.n_tree} bools (one per tree), got {got}")
     return mask
 
 

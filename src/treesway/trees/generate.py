@@ -399,6 +399,9 @@ _LEAF_DRAWS = (UNIFORM, NORMAL, NORMAL, NORMAL, NORMAL, UNIFORM)
 
 def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "tree") -> TreeModel:
     """Grow a tree; the same ``params`` and ``seed`` give the same tree."""
+    if params is not None and not isinstance(params, TreeParams):
+        hint = f" (treesway.preset({params!r}) grows a preset)" if isinstance(params, str) else ""
+        raise ParameterError(f"generate_tree: params: got {type(params).__name__}, expected a TreeParams{hint}")
     p = (params or TreeParams()).validated()
     seed = validate.integer("seed", seed, min=0, max=validate.MAX_SEED)
     rng = np.random.default_rng(seed)
