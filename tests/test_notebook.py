@@ -144,3 +144,16 @@ def test_a_name_where_a_model_belongs_gets_a_line_that_says_so():
         Scene(two, motion_lod=[True, False])
     with pytest.raises(ParameterError, match="got 4 values of int64"):
         Scene(two, motion_lod=[1, 0, 0, 1])
+
+
+def test_the_librarys_camera_errors_name_its_argument_not_the_flag():
+    """treesway.show(scene, camera="bird") said "--camera: got 'bird'", a
+    flag of the command line; the library names its own argument."""
+    import treesway
+    from treesway import ParameterError
+
+    s = treesway.Scene("small")
+    with pytest.raises(ParameterError, match=r"^camera: got 'bird', expected one of front"):
+        treesway.show(s, camera="bird", seconds=0.1)
+    with pytest.raises(ParameterError, match=r"^camera: got '0,-20,15': the eye would be"):
+        treesway.show(s, camera="0,-20,15", seconds=0.1)

@@ -114,11 +114,12 @@ def tree_bounds(model) -> tuple[F64, F64]:
     return lo, hi
 
 
-def camera_for(model, spec: str = "front") -> Camera:
+def camera_for(model, spec: str = "front", name: str = "--camera") -> Camera:
     """The camera named by ``spec``: a preset name (front, three-quarter, side,
     top, close) or ``azimuth,elevation,distance`` (degrees, degrees, m), framed
-    on the tree. Raises ParameterError for anything else."""
-    checked = check_camera(spec)
+    on the tree. Raises ParameterError for anything else, naming ``name``
+    (the command line's flag; the library's argument is ``camera``)."""
+    checked = check_camera(spec, name)
     lo, hi = tree_bounds(model)
     height = float(max(hi[1] - min(lo[1], 0.0), 1.0))
     target = (float((lo[0] + hi[0]) / 2), float(0.5 * height), float((lo[2] + hi[2]) / 2))
@@ -126,7 +127,7 @@ def camera_for(model, spec: str = "front") -> Camera:
         cam = Camera(*checked, target)
         ground = float(min(lo[1], 0.0))
         if cam.eye[1] < ground:  # (a picture of the ground's underside: plain green, or the shadow from below)
-            raise ParameterError(f"--camera: got {spec!r}: the eye would be {ground - cam.eye[1]:.3g} m below the "
+            raise ParameterError(f"{name}: got {spec!r}: the eye would be {ground - cam.eye[1]:.3g} m below the "
                                  f"ground (elevation {checked[1]:g} degrees, {checked[2]:g} m from a target "
                                  f"{target[1]:.3g} m up); raise the elevation or come closer")
         return cam
@@ -146,15 +147,17 @@ def default_camera(scene) -> str:
     return "overview" if scene.model.n_tree > 1 else "front"
 
 
-def resolve_camera(scene, spec: str | Camera | None, aspect: float) -> Camera:
+def resolve_camera(scene, spec: str | Camera | None, aspect: float, name: str = "camera") -> Camera:
     """The camera for a view of width/height ``aspect`` on ``scene``: a
     :class:`Camera` as it is; a name or ``AZIMUTH,ELEVATION,DISTANCE`` (see
     :func:`camera_for`) framed on the scene's trees and moved back for a
-    narrow view (:func:`fit_aspect`); None for :func:`default_camera`."""
+    narrow view (:func:`fit_aspect`); None for :func:`default_camera`.
+    Errors name ``name`` (the library's argument; the command line's
+    ``--camera`` was checked before)."""
     if isinstance(spec, Camera):
         return spec
-    name = default_camera(scene) if spec is None else spec
-    return fit_aspect(camera_for(scene.model, name), aspect)
+    chosen = default_camera(scene) if spec is None else spec
+    return fit_aspect(camera_for(scene.model, chosen, name), aspect)
 
 
 OVERVIEW_ELEVATION_DEG = 28.0
