@@ -313,3 +313,33 @@ def test_docs_tables_are_the_ones_species_py_writes():
     for name in NAMES:
         png = DOCS.parent / "species" / f"{name}.png"
         assert png.is_file() and png.stat().st_size < 300_000, png
+
+
+def test_the_first_tree_grown_says_the_generator_compiles_when_its_cache_is_cold(monkeypatch, capsys):
+    """A notebook's first preset waited 12 s for numba without a word; when
+    the on-disk cache lacks the generator's kernels a line says so, once,
+    and nothing is said when they are cached or already compiled."""
+    import types
+
+    from treesway.contacts import capsules
+    from treesway.trees import generate
+
+    def dispatcher(indexed: bool):
+        cache_file = types.SimpleNamespace(_load_index=lambda: {"sig": 1} if indexed else {})
+        return types.SimpleNamespace(signatures=[], _cache=types.SimpleNamespace(_cache_file=cache_file))
+
+    make_tree("small")  # the kernels compiled in this process (a cold cache says so here, then not again)
+    capsys.readouterr()
+    monkeypatch.setattr(generate, "_SAID_COMPILING", [False])
+    generate._say_compiling()  # compiled in this process: nothing to say
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(generate, "_SAID_COMPILING", [False])
+    monkeypatch.setattr(capsules, "_grid_pairs", dispatcher(False))
+    generate._say_compiling()
+    generate._say_compiling()
+    err = capsys.readouterr().err
+    assert err.count("compiling the generator's kernels, once") == 1
+    monkeypatch.setattr(generate, "_SAID_COMPILING", [False])
+    monkeypatch.setattr(capsules, "_grid_pairs", dispatcher(True))
+    generate._say_compiling()
+    assert capsys.readouterr().err == ""

@@ -32,6 +32,7 @@ The defaults of :class:`TreeParams` are the paper's tree; the named presets
 from __future__ import annotations
 
 import heapq
+import sys
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -397,12 +398,44 @@ _LEAF_DRAWS = (UNIFORM, NORMAL, NORMAL, NORMAL, NORMAL, UNIFORM)
 # ---------------------------------------------------------------------------
 
 
+GENERATOR_COMPILE_S = 12
+"""About how long the first tree grown after installing waits for numba to
+compile the generator's kernels (its own and the capsule queries it keeps
+branches apart with), s: 12.4 s measured on a 2-core VM with an empty cache,
+0.9 s for the whole tree once they are cached."""
+
+_SAID_COMPILING = [False]
+
+
+def _say_compiling() -> None:
+    """Say on stderr, once per process, that the generator's kernels are
+    compiling, when numba's on-disk cache lacks them (a notebook's first
+    cell otherwise waits silently)."""
+    if _SAID_COMPILING[0]:
+        return
+    _SAID_COMPILING[0] = True
+    from treesway.contacts import capsules
+
+    try:
+        cold = any(not d.signatures and not d._cache._cache_file._load_index()  # numba's cache index
+                   for d in (capsules._grid_pairs, capsules._closest_many, _boxes_touching, _draw_table))
+    except Exception:  # another numba's internals: say nothing
+        return
+    if cold:
+        try:
+            print(f"growing a tree: compiling the generator's kernels, once, about {GENERATOR_COMPILE_S} s on 2 "
+                  "cores (numba; later runs load them from its on-disk cache) ...", file=sys.stderr, flush=True)
+        except (OSError, ValueError):  # stderr closed: the compile goes on
+            pass
+
+
 def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "tree") -> TreeModel:
     """Grow a tree; the same ``params`` and ``seed`` give the same tree."""
     if params is not None and not isinstance(params, TreeParams):
         hint = f" (treesway.preset({params!r}) grows a preset)" if isinstance(params, str) else ""
         raise ParameterError(f"generate_tree: params: got {type(params).__name__}, expected a TreeParams{hint}")
     p = (params or TreeParams()).validated()
+    _say_compiling()
     seed = validate.integer("seed", seed, min=0, max=validate.MAX_SEED)
     rng = np.random.default_rng(seed)
 
