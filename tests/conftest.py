@@ -19,6 +19,18 @@ def ctx():
     c.release()
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _generator_compiled():
+    """Grow one tree before any test of a process: in a fresh clone the first
+    tree grown says on stderr that the generator's kernels compile, once a
+    process, which a test that counts a command's stderr lines would
+    otherwise read as its own (the line itself is tested in
+    tests/trees/test_species.py)."""
+    from treesway import preset
+
+    preset("small")
+
+
 @pytest.fixture(scope="session")
 def small():
     from treesway import preset
