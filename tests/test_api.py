@@ -314,7 +314,7 @@ def test_renderer_checks_before_gl(ctx, monkeypatch):
 
     monkeypatch.setenv("TREESWAY_GL_BACKEND", "no-such-backend")  # GL would fail if it were tried
     scene = Scene.from_preset("small")
-    with pytest.raises(ParameterError, match="--camera"):
+    with pytest.raises(ParameterError, match="^camera: got .sideways."):
         Renderer(scene, camera="sideways")
     with pytest.raises(ParameterError, match="size width"):
         Renderer(scene, size=(8, 100))
@@ -374,7 +374,7 @@ def test_show_checks_before_rendering(monkeypatch):
         treesway.show()
     with pytest.raises(ParameterError, match="seconds"):
         treesway.show(scene, seconds=0)
-    with pytest.raises(ParameterError, match="--camera"):
+    with pytest.raises(ParameterError, match="^camera: got .nowhere."):
         treesway.show(scene, camera="nowhere")
     with pytest.raises(ParameterError, match="captions"):
         treesway.show(scene, captions=["a", "b"])

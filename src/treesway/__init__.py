@@ -45,6 +45,7 @@ from treesway.version import __version__
 if TYPE_CHECKING:
     from treesway.dynamics import DynamicsParams, Simulator, State, rest_state
     from treesway.dynamics.coefficients import PlateCoefficients, TableCoefficients
+    from treesway.leaves import LeafParams
     from treesway.model import Materials, TreeModel, build_model, forest, without_leaves
     from treesway.notebook import Table, Video, compare, info, show
     from treesway.scene import Scene
@@ -60,6 +61,7 @@ _LAZY = {
     "PlateCoefficients": "treesway.dynamics.coefficients", "TableCoefficients": "treesway.dynamics.coefficients",
     "Materials": "treesway.model", "TreeModel": "treesway.model", "build_model": "treesway.model",
     "forest": "treesway.model", "without_leaves": "treesway.model",
+    "LeafParams": "treesway.leaves",
     "Table": "treesway.notebook", "Video": "treesway.notebook", "compare": "treesway.notebook",
     "info": "treesway.notebook", "show": "treesway.notebook",
     "Scene": "treesway.scene",
@@ -85,8 +87,8 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
-    "PRESETS", "DynamicsParams", "Materials", "ParameterError", "PlateCoefficients", "Scene", "SimulationError",
-    "Simulator", "State", "Table", "TableCoefficients", "TreeModel", "TreeParams", "Video", "WindField",
-    "WindParams", "__version__", "build_model", "compare", "forest", "generate_tree", "info", "make_tree", "preset",
-    "rest_state", "show", "without_leaves",
+    "PRESETS", "DynamicsParams", "LeafParams", "Materials", "ParameterError", "PlateCoefficients", "Scene",
+    "SimulationError", "Simulator", "State", "Table", "TableCoefficients", "TreeModel", "TreeParams", "Video",
+    "WindField", "WindParams", "__version__", "build_model", "compare", "forest", "generate_tree", "info",
+    "make_tree", "preset", "rest_state", "show", "without_leaves",
 ]

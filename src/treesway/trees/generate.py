@@ -34,6 +34,7 @@ from __future__ import annotations
 import heapq
 import sys
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -416,9 +417,10 @@ def _say_compiling() -> None:
     _SAID_COMPILING[0] = True
     from treesway.contacts import capsules
 
+    kernels: tuple[Any, ...] = (capsules._grid_pairs, capsules._closest_many, _boxes_touching, _draw_table)
     try:
         cold = any(not d.signatures and not d._cache._cache_file._load_index()  # numba's cache index
-                   for d in (capsules._grid_pairs, capsules._closest_many, _boxes_touching, _draw_table))
+                   for d in kernels)
     except Exception:  # another numba's internals: say nothing
         return
     if cold:
