@@ -184,6 +184,28 @@ def test_scale_grows_the_tree_through_the_generator():
         make_tree("sapling", scale=0)
 
 
+def test_a_scaled_trees_twigs_carry_leaves_in_proportion_to_their_cross_section():
+    """The pipe model: the leaves of a tree at scale s are s^1.5 times as long
+    and wide (its twigs s^1.5 times as thick), its leaf area s^3 times, the
+    same count. They kept their size before: a conifer at scale 0.1 carried
+    its full-size crown's 416 m2 of needles on a 0.7 cm stem and folded to
+    the ground."""
+    from treesway.trees.info import tree_info
+
+    def leaf_area(m):
+        return float(np.sum(m.leaf_length * m.leaf_width))
+
+    one = make_tree("broadleaf")
+    for s in (0.1, 0.5, 2.0):
+        m = make_tree("broadleaf", scale=s)
+        assert m.n_leaf == one.n_leaf
+        assert leaf_area(m) == pytest.approx(s**3 * leaf_area(one), rel=1e-9)
+    small = make_tree("conifer", scale=0.1)
+    assert float(small.branch_mass.sum() + small.branch_leaf_mass.sum()) < 1.0  # kg: a 1.5 m seedling
+    f = [tree_info(make_tree("sapling", scale=s), fix_roots=False)["modes"][0]["frequency_hz"] for s in (0.5, 1, 2)]
+    assert f[0] > f[1] > f[2]
+
+
 def test_overrides_are_checked_by_key():
     assert make_tree("sapling", overrides={"height_m": 6.0}).branch_tip[:, 1].max() == pytest.approx(6.0)
     m = make_tree("sapling", overrides={"materials": {"elastic_modulus_pa": 4e9}})

@@ -106,11 +106,19 @@ def tree_params(name: str, overrides: Mapping[str, Any] | None = None, scale: fl
 def scaled_params(p: TreeParams, s: float) -> TreeParams:
     """A tree ``s`` times as tall: height and whorl spacing times ``s``, and
     twig (hence every) diameter times ``s ** 1.5``, so that DBH grows as
-    height^1.5 (elastic similarity, McMahon 1973); leaves keep their size. The
-    generator grows it, so stiffness and mass follow the new geometry
-    (frequencies fall about as ``s ** -0.5``)."""
+    height^1.5 (elastic similarity, McMahon 1973); each twig carries leaf
+    area in proportion to its cross-section (the pipe model, Shinozaki et
+    al. 1964), so its leaves are ``s ** 1.5`` times as long and wide, the
+    tree's leaf area ``s ** 3`` times (the same count of leaves: they kept
+    their size before, and a conifer at scale 0.1, 1.5 m tall, carried the
+    416 m2 of needles of its 15 m self, weighed 167 kg and folded to the
+    ground). The generator grows it, so stiffness and mass follow the new
+    geometry (the whole tree's first mode falls with size: the broadleaf's
+    0.98 / 0.65 / 0.49 / 0.36 Hz at scale 0.1 / 0.5 / 1 / 2; docs/species.md)."""
+    k = s**1.5
     return replace(p, height_m=p.height_m * s, whorl_spacing_m=p.whorl_spacing_m * s,
-                   tip_diameter_m=p.tip_diameter_m * s**1.5)
+                   tip_diameter_m=p.tip_diameter_m * k, leaf_length_m=p.leaf_length_m * k,
+                   leaf_width_m=p.leaf_width_m * k)
 
 
 def apply_overrides(p: TreeParams, overrides: Mapping[str, Any], where: str = "") -> TreeParams:
