@@ -372,3 +372,25 @@ def test_a_gif_keeps_the_wind_arrow_orange(tmp_path, ctx, capsys):
     r, g, b = a[..., 0], a[..., 1], a[..., 2]
     orange = (r > g + 60) & (r > b + 80)
     assert orange[:60, 160:].sum() >= 10, orange.sum()  # in the upper right, where the arrow is
+
+
+@pytest.mark.parametrize("speed", [0.3, 1.5, 3.8, 8.0, 30.0])
+def test_the_wind_arrow_reads_as_an_arrow_in_any_wind(ctx, speed):
+    """Under about 2.5 m/s the arrow was shorter than thick (a disc or a
+    mushroom): it is at least three times as long as thick, at least 0.15 of
+    its size long, and longer in a stronger wind up to half its size."""
+    from treesway.render.camera import camera_for, fit_aspect
+    from treesway.render.renderer import TreeRenderer
+
+    scene = Scene.from_preset("paper")
+    r = TreeRenderer(ctx, scene.model)
+    cam = fit_aspect(camera_for(scene.model, "front"), 16 / 9)
+    lengths = []
+    for v in (speed, speed * 1.5):
+        r.wind = np.array([v, 0.0, 0.0])
+        m = r.arrow_matrix(cam, 16 / 9)
+        length, thick = np.linalg.norm(m[:3, 0]), np.linalg.norm(m[:3, 1])
+        assert length >= 3.0 * thick - 1e-12
+        lengths.append(length)
+    assert lengths[1] >= lengths[0]
+    assert lengths[0] > 1.0  # m: a 10 m tree's arrow is not a speck

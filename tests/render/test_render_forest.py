@@ -379,3 +379,21 @@ def test_render_steps_the_far_trees_on_reduced_skeletons(tmp_path, capsys):
                  "--quiet", "--lod-distance", "1", "--motion-lod", "0", "-o", str(out)]) == 0
     assert "motion LOD" not in capsys.readouterr().out
     assert RenderSettings().motion_lod == 0 and isinstance(Camera().eye, np.ndarray)  # an API render: as it is
+
+
+def test_compare_halves_keep_the_detail_of_the_same_tree_rendered_alone(tmp_path, capsys):
+    """The halves of --compare are narrow, so their cameras step back for
+    the tree to fit, at the same size in the picture; the level of detail
+    went by the distance, and a single broadleaf in a 480x270 comparison
+    was stepped on its reduced skeleton and drawn as cards while the same
+    render without --compare was not. The distances grow with the camera's
+    step back."""
+    out = tmp_path / "c.png"
+    args = ["render", "--preset", "broadleaf", "--size", "480x270", "--seconds", "0.1", "--warmup", "0.1", "--quiet"]
+    assert main([*args, "-o", str(out)]) == 0
+    assert "motion LOD" not in capsys.readouterr().out
+    assert main([*args, "--compare", "aero,spring", "-o", str(out)]) == 0
+    assert "motion LOD" not in capsys.readouterr().out
+    # a tree that is far in the picture still is: 10 m of level-of-detail distance
+    assert main([*args, "--compare", "aero,spring", "--lod-distance", "10", "-o", str(out)]) == 0
+    assert "motion LOD: 1 tree of 1 on reduced skeletons" in capsys.readouterr().out

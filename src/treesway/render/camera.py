@@ -100,10 +100,16 @@ class Camera:
         return replace(self, target=(float(t[0]), float(t[1]), float(t[2])))
 
 
+def fit_factor(aspect: float) -> float:
+    """How far :func:`fit_aspect` moves a camera back for a view of
+    width/height ``aspect``: 1 for 1.3 and wider, more for a narrower view."""
+    return max(1.0, 1.3 / max(aspect, 1e-3))
+
+
 def fit_aspect(camera: Camera, aspect: float) -> Camera:
     """Move a camera back so a tree about as wide as tall fits a narrow view
     (width/height ``aspect`` below 1.3)."""
-    return replace(camera, distance_m=camera.distance_m * max(1.0, 1.3 / max(aspect, 1e-3)))
+    return replace(camera, distance_m=camera.distance_m * fit_factor(aspect))
 
 
 def tree_bounds(model) -> tuple[F64, F64]:

@@ -557,8 +557,11 @@ class TreeRenderer:
         # camera in or near the crown sees a small mark, not a band across the frame
         dist = float(camera.distance_m)
         size = min(max(self.height, dist / 3.0), 0.6 * dist)
-        length = float(np.clip(0.06 * size * speed, 0.25, 0.5 * size))
-        thick = 0.15 * size
+        # at least 0.15 of the size long and at most a third of its length thick, so that a light
+        # wind's arrow still reads as an arrow (0.25 m long and 0.15 of the size thick made a disc or a
+        # mushroom under 2.5 m/s); as long as that from 0 to 2.5 m/s, then growing with the speed
+        length = float(np.clip(0.06 * size * speed, 0.15 * size, 0.5 * size))
+        thick = min(0.15 * size, length / 3.0)
         # centre of the arrow: upper right of the view, at the depth of the tree
         inv = np.linalg.inv(camera.view_proj(aspect))
         depth_ndc = camera.view_proj(aspect) @ np.append(np.asarray(camera.target, np.float64), 1.0)
