@@ -397,3 +397,25 @@ def test_compare_halves_keep_the_detail_of_the_same_tree_rendered_alone(tmp_path
     # a tree that is far in the picture still is: 10 m of level-of-detail distance
     assert main([*args, "--compare", "aero,spring", "--lod-distance", "10", "-o", str(out)]) == 0
     assert "motion LOD: 1 tree of 1 on reduced skeletons" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("name", ["front", "three-quarter", "side", "top"])
+def test_a_trees_camera_presets_see_every_tree_of_a_scene(name):
+    """Three trees side by side 8 m apart: the tree cameras stood at their
+    preset distance in heights of the tallest and cut off the outer trees
+    (three-quarter: a base below the frame; top: crowns over its edges).
+    They step back until every tree's box is in view; a single tree's
+    cameras are as they were."""
+    from treesway import forest, preset
+    from treesway.render.camera import camera_for, tree_boxes
+    from treesway.scene.cameras import PRESETS
+
+    s = preset("small")
+    m = forest([s, s, s], np.array([[-8.0, 0, 0], [0.0, 0, 0], [8.0, 0, 0]]))
+    cam = camera_for(m, name)
+    pts = tree_boxes(m).reshape(-1, 3)
+    q = np.c_[pts, np.ones(len(pts))] @ cam.view_proj(16 / 9).T
+    assert np.all(q[:, 3] > 0) and np.all(np.abs(q[:, :2] / q[:, 3:4]) <= 1.0)
+    one = camera_for(s, name)
+    height = float(s.branch_tip[:, 1].max())
+    assert one.distance_m == pytest.approx(PRESETS[name][2] * height, rel=1e-6)

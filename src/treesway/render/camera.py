@@ -140,7 +140,13 @@ def camera_for(model, spec: str = "front", name: str = "--camera") -> Camera:
     if checked in SCENE_PRESETS:
         return scene_camera(model, checked)
     az, el, dist = PRESETS[checked]
-    return Camera(az, el, dist * height, target)
+    cam = Camera(az, el, dist * height, target)
+    if model.n_tree > 1 and checked != "close":
+        # a scene of several trees wider than tall: back until every tree's box is in view (a tree's
+        # preset distance, in heights of the tallest, cut off the outer trees of three side by side)
+        cam = replace(cam, distance_m=max(cam.distance_m, fit_distance(cam, tree_boxes(model).reshape(-1, 3))
+                                          .distance_m))
+    return cam
 
 
 def default_camera(scene) -> str:
