@@ -394,3 +394,29 @@ def test_the_wind_arrow_reads_as_an_arrow_in_any_wind(ctx, speed):
         lengths.append(length)
     assert lengths[1] >= lengths[0]
     assert lengths[0] > 1.0  # m: a 10 m tree's arrow is not a speck
+
+
+@pytest.mark.parametrize("fps", [30.0, 24.0, 12.5])
+def test_a_gif_plays_in_the_clips_time(tmp_path, fps):
+    """GIF delays are whole centiseconds: a delay of 3 cs for every frame
+    at 30 fps played a 2 s clip in 1.8 s. The delays alternate so that the
+    frames played add up to the clip's time, each within 1 cs of 1 / fps."""
+    from PIL import Image
+
+    from treesway.render.video import GifWriter
+
+    n = 60
+    path = tmp_path / "t.gif"
+    w = GifWriter(path, fps, (32, 16))
+    rng = np.random.default_rng(0)
+    for _ in range(n):
+        w.write(rng.integers(0, 255, (16, 32, 3), dtype=np.uint8))
+    w.close()
+    with Image.open(path) as im:
+        delays = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            delays.append(im.info["duration"])
+    assert len(delays) == n
+    assert sum(delays) == pytest.approx(1000.0 * n / fps, abs=10.0)
+    assert all(abs(d - 1000.0 / fps) < 10.0 for d in delays)

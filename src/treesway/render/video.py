@@ -228,6 +228,21 @@ def _arrow_shades(n: int = 8) -> list[int]:
     return out
 
 
+def gif_delays_ms(n: int, fps: float) -> list[int]:
+    """Each of ``n`` frames' delay in a GIF at ``fps``, ms: GIF counts in
+    1/100 s, so each frame takes the whole centiseconds that keep the clip's
+    time (at 30 fps 3, 3, 4, 3, 3, 4, ...: one delay of 3 cs for every
+    frame played 30 frames in 0.9 s); at least 2 cs (viewers play a shorter
+    delay as 10 cs), so above 50 fps a GIF plays slow."""
+    ends = [round((k + 1) * 100.0 / fps) for k in range(n)]
+    out, last = [], 0
+    for e in ends:
+        d = max(2, e - last)
+        out.append(10 * d)
+        last += d
+    return out
+
+
 class GifWriter(FrameWriter):
     """Animated GIF through Pillow: frames kept (as palette images) until
     :meth:`close`, all quantised to one 255-colour palette taken from the
@@ -255,7 +270,7 @@ class GifWriter(FrameWriter):
 
     def close(self) -> Path:
         try:
-            duration = max(2, int(round(100.0 / self.fps))) * 10  # ms, a multiple of 10
+            duration = gif_delays_ms(len(self._frames), self.fps)
             with atomic_path(self.path, ".gif") as tmp:
                 self._frames[0].save(tmp, format="GIF", save_all=True, append_images=self._frames[1:],
                                      duration=duration, loop=0, optimize=False, disposal=1)
