@@ -420,3 +420,18 @@ def test_a_gif_plays_in_the_clips_time(tmp_path, fps):
     assert len(delays) == n
     assert sum(delays) == pytest.approx(1000.0 * n / fps, abs=10.0)
     assert all(abs(d - 1000.0 / fps) < 10.0 for d in delays)
+
+
+def test_a_scene_files_camera_below_the_ground_is_blamed_on_the_file(tmp_path, capsys):
+    """A scene file's [camera] preset with the eye below the ground said
+    "--camera: got ..." though no --camera was given; it names the file's
+    key (render, and info, which grows the same trees), and --camera its
+    flag."""
+    scene = tmp_path / "w.toml"
+    scene.write_text('[camera]\npreset = "0,-80,40"\n[[tree]]\npreset = "small"\n')
+    for argv in (["render", "--scene", str(scene), "-o", str(tmp_path / "x.png")], ["info", "--scene", str(scene)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"error: scene file {scene}: camera.preset: got '0,-80,40': the eye would be" in err, err
+    assert main(["render", "--scene", str(scene), "--camera", "0,-80,40", "-o", str(tmp_path / "x.png")]) == 2
+    assert "error: --camera: got '0,-80,40'" in capsys.readouterr().err

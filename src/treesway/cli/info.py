@@ -29,6 +29,8 @@ def run(args: argparse.Namespace) -> int:
         options.wind_from_args(args)
         options.dynamics_from_args(args)
     model = options.tree_from_args(args)
+    if spec is not None and spec.camera is not None:  # as render and view would frame it (an eye below the ground)
+        options.check_camera_for(args, model, spec.camera)
     sway = bool(args.sway_trunk or (spec is not None and spec.dynamics.get("sway_trunk", False)))
     info = tree_info(model, fix_roots=not sway)
     if spec is not None or model.n_tree > 1:

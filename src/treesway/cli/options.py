@@ -337,6 +337,19 @@ def camera_from_args(args: argparse.Namespace, model) -> str:
     return "overview" if model.n_tree > 1 else "front"
 
 
+def check_camera_for(args: argparse.Namespace, model, camera: str) -> None:
+    """The camera of :func:`camera_from_args` framed on ``model`` (an eye
+    below the ground refused), its errors naming where it came from:
+    ``--camera``, or the scene file's ``camera.preset`` (a scene file's
+    camera was blamed on the flag)."""
+    from treesway.render.camera import camera_for
+
+    name = "--camera"
+    if getattr(args, "camera", None) is None and getattr(args, "scene", None) is not None:
+        name = f"scene file {args.scene}: camera.preset"
+    camera_for(model, camera, name)
+
+
 def spec_scene_from_args(args: argparse.Namespace, wind, dynamics, seed: int, leaves):
     """--scene / --forest as a :class:`~treesway.export.recipe.SpecScene`
     (the forest summed up tree by tree, never built whole; the same checks

@@ -102,10 +102,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     model = options.tree_from_args(args)
     options.check_leaf_tilt_has_leaves(args, model)
     marks, levels = options.motion_lod_from_args(args, model.n_tree, picture=True)
-    from treesway.render.camera import camera_for
-
     camera = options.camera_from_args(args, model)
-    camera_for(model, camera)  # validate before any work
+    options.check_camera_for(args, model, camera)  # before any work
     _check_cost(model, wind, dyn, seed, n_frames + int(round(warmup * fps)), fps,
                 views=1 if args.compare is None else 2, leaves=not args.no_leaves)
     # what a killed run left: a frames folder's set finished or removed, a file's temporary removed, and said

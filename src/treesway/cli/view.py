@@ -78,10 +78,8 @@ def cmd_view(args: argparse.Namespace) -> int:
     model = options.tree_from_args(args)
     options.check_leaf_tilt_has_leaves(args, model)
     marks, levels = options.motion_lod_from_args(args, model.n_tree, picture=True)
-    from treesway.render.camera import camera_for
-
     camera = options.camera_from_args(args, model)
-    camera_for(model, camera)
+    options.check_camera_for(args, model, camera)
     _check_realtime(model, dyn, leaves=not args.no_leaves)
     pull_log = None
     samples = options.samples_from_args(args, 0)  # a count the driver refuses: one line before any window
