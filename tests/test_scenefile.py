@@ -313,3 +313,18 @@ def test_info_refuses_a_scene_files_wind_and_dynamics_as_simulate_does(tmp_path,
             err = capsys.readouterr().err.strip()
             assert err.startswith(f"treesway {command[0]}: error: scene file {f}: ") and frag in err, err
             assert "\n" not in err
+
+
+def test_a_one_tree_scene_keeps_the_files_name(tmp_path):
+    """A scene file of one tree at the origin is that tree's model as grown;
+    its ``name`` was dropped (info, a render's summary and an export's
+    scene.json said the preset's); without a name the tree keeps its own."""
+    from treesway.scene.file import build_forest, load_scene
+
+    named = tmp_path / "a.toml"
+    named.write_text('name = "one birch"\n[[tree]]\npreset = "birch"\n')
+    plain = tmp_path / "b.toml"
+    plain.write_text('[[tree]]\npreset = "birch"\n')
+    m = build_forest(load_scene(named))
+    assert m.name == "one birch" and m.tree_name == ("birch",)
+    assert build_forest(load_scene(plain)).name == "birch"

@@ -39,6 +39,7 @@ error is one :class:`ParameterError` line naming the file and the key);
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tomllib
@@ -149,6 +150,7 @@ class SceneSpec:
     trees: tuple[TreeSpec, ...] = ()
     forest: ForestSpec | None = None
     camera: str | None = None
+    named: bool = False  # the file gave ``name`` (else the file's stem)
 
     def lod_marks(self) -> tuple[bool, ...]:
         """Each tree's ``lod`` mark, in the model's order (single trees, then the forest's)."""
@@ -380,7 +382,7 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
     forest_spec = None
     if "forest" in raw:
         forest_spec = _forest(c, raw["forest"], PRESETS)
-    spec = SceneSpec(path=path, name=name, seed=seed, wind=wind, dynamics=dyn, trees=tuple(trees),
+    spec = SceneSpec(path=path, name=name, named="name" in raw, seed=seed, wind=wind, dynamics=dyn, trees=tuple(trees),
                      forest=forest_spec)
     if "camera" in raw:
         cam = c.table("camera", raw["camera"], CAMERA_KEYS)
@@ -648,7 +650,10 @@ def build_forest(spec: SceneSpec, progress: bool = False) -> TreeModel:
 
     trees = all_trees(spec)
     if is_one_tree(trees):
-        return tree_model(trees[0])
+        model = tree_model(trees[0])
+        if spec.named:  # the file's own name for its one tree (it was the preset's)
+            model = dataclasses.replace(model, name=spec.name)
+        return model
     offsets, yaw = placements(trees)
     return forest(grown(trees, bar(trees, desc="growing trees", unit="tree", enabled=progress and len(trees) >= 2)),
                   offsets, yaw=yaw, name=spec.name)
@@ -683,7 +688,8 @@ def placements(trees: Sequence[TreeSpec]) -> tuple[np.ndarray, np.ndarray]:
 
 def is_one_tree(trees: Sequence[TreeSpec]) -> bool:
     """The scene is one tree at the origin, unturned: :func:`build_forest`
-    returns its model as grown (its own name, no forest layout)."""
+    returns its model as grown (no forest layout; the scene file's ``name``
+    if it has one, else the tree's own)."""
     return len(trees) == 1 and trees[0].position == (0.0, 0.0, 0.0) and trees[0].yaw_deg == 0.0
 
 
