@@ -328,3 +328,18 @@ def test_a_one_tree_scene_keeps_the_files_name(tmp_path):
     m = build_forest(load_scene(named))
     assert m.name == "one birch" and m.tree_name == ("birch",)
     assert build_forest(load_scene(plain)).name == "birch"
+
+
+def test_info_says_how_to_part_overlapping_trees_in_the_scenes_own_terms(tmp_path, capsys):
+    """Two hand-placed trees 0.8 m apart overlap at rest; info pointed to a
+    forest.min_spacing the scene does not have. It says what the scene can
+    change: its trees' places, or its [forest]'s spacing."""
+    from treesway.cli import main
+
+    hand = tmp_path / "two.toml"
+    hand.write_text('[[tree]]\npreset = "small"\n[[tree]]\npreset = "small"\nposition = [0.2, 0.0, 0.0]\n'
+                    'tree_seed = 3\n')
+    assert main(["info", "--scene", str(hand)]) == 0
+    out = capsys.readouterr().out
+    assert "between neighbouring trees whose crowns interlock (trees placed farther apart keep them apart)" in out
+    assert "min_spacing" not in out

@@ -79,8 +79,13 @@ def run(args: argparse.Namespace) -> int:
         n_between = info["overlapping_pairs_between_trees_at_rest"]
         between = ""
         if n_between:
+            spec = options.scene_from_args(args)
+            apart = "trees placed farther apart keep them apart"  # (hand-placed, or a --forest scatter)
+            if spec is not None and spec.forest is not None and getattr(args, "scene", None) is not None:
+                apart = ("a wider forest.min_spacing, or the [[tree]] entries placed farther apart, keep them apart"
+                         if spec.trees else "a wider forest.min_spacing keeps them apart")
             between = (f", {'all' if n_between == n_over else n_between} between neighbouring trees whose crowns "
-                       "interlock (a wider forest.min_spacing keeps them apart)")
+                       f"interlock ({apart})")
         print(f"at rest         {n_over} branch pair{'' if n_over == 1 else 's'} overlapping"
               + (f" (left out of branch-branch contact){between}" if n_over else ""))
     return 0
