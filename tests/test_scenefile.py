@@ -337,7 +337,7 @@ def test_info_says_how_to_part_overlapping_trees_in_the_scenes_own_terms(tmp_pat
     from treesway.cli import main
 
     hand = tmp_path / "two.toml"
-    hand.write_text('[[tree]]\npreset = "small"\n[[tree]]\npreset = "small"\nposition = [0.2, 0.0, 0.0]\n'
+    hand.write_text('[[tree]]\npreset = "sapling"\n[[tree]]\npreset = "sapling"\nposition = [0.3, 0.0, 0.0]\n'
                     'tree_seed = 3\n')
     assert main(["info", "--scene", str(hand)]) == 0
     out = capsys.readouterr().out
