@@ -343,3 +343,20 @@ def test_info_says_how_to_part_overlapping_trees_in_the_scenes_own_terms(tmp_pat
     out = capsys.readouterr().out
     assert "between neighbouring trees whose crowns interlock (trees placed farther apart keep them apart)" in out
     assert "min_spacing" not in out
+
+
+def test_a_tree_off_the_ground_gets_a_note_and_is_kept(tmp_path, capsys):
+    """position is [x, y, z] with Y up, where [forest] centre is (x, z): a
+    tree at [5, 10, 0] (meant as x, z) stood 10 m up in the air without a
+    word. A note says so (render and view draw the ground at y = 0); the
+    tree is kept there (an engine's terrain is its own)."""
+    from treesway.cli import main
+
+    fly = tmp_path / "fly.toml"
+    fly.write_text('[[tree]]\npreset = "small"\nposition = [5.0, 10.0, 0.0]\n'
+                   '[[tree]]\npreset = "small"\nposition = [0.0, 0.2, 4.0]\n')
+    assert main(["info", "--scene", str(fly), "--json"]) == 0
+    cap = capsys.readouterr()
+    assert cap.err.count("note:") == 1
+    assert "tree[0] stands 10 m above the ground (position y = 10: position is [x, y, z], Y up" in cap.err
+    assert json.loads(cap.out)["n_trees"] == 2

@@ -4,6 +4,7 @@ library parameters. Imports nothing heavy: every command module uses it."""
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -189,7 +190,32 @@ def scene_from_args(args: argparse.Namespace) -> scenefile.SceneSpec | None:
             raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
         spec = scenefile.forest_spec(count, name, seed=0)
     args._scene_spec = spec
+    if spec is not None and spec.path is not None:
+        _note_off_the_ground(args, spec)
     return spec
+
+
+GROUND_NOTE_M = 0.5
+"""A scene file's tree whose base stands more than this above or below the ground plane (y = 0) gets a note."""
+
+
+def _note_off_the_ground(args: argparse.Namespace, spec) -> None:
+    """A note on stderr for each scene-file tree that stands off the ground
+    plane (render and view draw the ground at y = 0; an engine's terrain is
+    its own: the export keeps the height): ``position`` is (x, y, z), Y up,
+    where [forest] ``centre`` is (x, z), and a tree at [5, 10, 0] meant as
+    (x, z) floats 10 m up."""
+    from treesway.validate import printable
+
+    far = [(k, t.position[1]) for k, t in enumerate(spec.trees) if abs(t.position[1]) > GROUND_NOTE_M]
+    who = f"treesway {args.command}" if getattr(args, "command", None) else "treesway"
+    for k, y in far[:3]:
+        where = "above" if y > 0 else "below"
+        print(f"{who}: note: scene file "
+              f"{printable(str(spec.path))}: tree[{k}] stands {abs(y):.3g} m {where} the ground (position y = "
+              f"{y:g}: position is [x, y, z], Y up; render and view draw the ground at y = 0)", file=sys.stderr)
+    if len(far) > 3:
+        print(f"{who}: note: and {len(far) - 3} more trees off the ground", file=sys.stderr)
 
 
 WIND_MODEL_FLAGS = {"beta": "--beta", "turbulence": "--turbulence", "canopy_height_m": "--canopy-height"}
