@@ -299,3 +299,27 @@ def test_the_json_memory_estimate_covers_the_measured_peak(small, tmp_path, comp
                          timeout=300, check=True).stdout.split()
     peak, estimate = int(out[0]), int(out[1])
     assert 0.5 * estimate < peak < estimate, (peak, estimate, path.stat().st_size)
+
+
+def test_a_branch_that_does_not_start_on_its_parent_is_refused():
+    """A branch whose base lay 0.45 m off its parent's axis was accepted and
+    drawn floating beside the fork (it rides along with its parent); it is
+    refused naming the branch and its parent. A base on the parent's bark
+    (the two radii off the axis) is a branch that starts on its parent."""
+    import copy
+    import json
+    from pathlib import Path
+
+    from treesway.trees.treefile import from_dict
+
+    d = json.loads((Path(__file__).resolve().parents[2] / "examples" / "y-tree.json").read_text())
+    from_dict(copy.deepcopy(d), "y.json")
+    off = copy.deepcopy(d)
+    off["branches"]["base"][3] = [0.8, 2.3, 0.0]
+    with pytest.raises(ParameterError, match=r"branches.base\[3\] lies 0.45\d m from the axis of its parent, "
+                                             r"branch 1; expected on it"):
+        from_dict(off, "y.json")
+    bark = copy.deepcopy(d)
+    r1, r3 = bark["branches"]["radius"][1], bark["branches"]["radius"][3]
+    bark["branches"]["base"][3] = [0.35 + 0.9 * (r1 + r3), 2.3, 0.0]  # on the parent's surface, beside its tip
+    from_dict(bark, "y.json")

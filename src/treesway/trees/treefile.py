@@ -387,12 +387,45 @@ def from_dict(d: dict[str, Any], path: Path | str = "<dict>") -> TreeModel:
                              f"planes of every terminal branch; {given} lists them), not both")
     try:
         if "leaves" not in arrays and "planes" not in arrays and foliage:
-            return _with_foliage(b, foliage, mat, name, path)
-        return build_model(b["parent"], b["base"], b["direction"], b["length"], b["radius"],
-                           frames=b.get("frame"), materials=mat, name=name,
-                           stiffness_factor=b.get("stiffness_factor"), **kw)
+            model = _with_foliage(b, foliage, mat, name, path)
+        else:
+            model = build_model(b["parent"], b["base"], b["direction"], b["length"], b["radius"],
+                                frames=b.get("frame"), materials=mat, name=name,
+                                stiffness_factor=b.get("stiffness_factor"), **kw)
     except ParameterError as e:
         raise ParameterError(f"tree file {path}: {e}") from None
+    _check_attached(path, model)
+    return model
+
+
+ATTACH_SLACK_M = 0.01
+"""How far beyond its parent's surface (plus its own radius) a branch's base
+may lie from its parent's axis, m (:func:`_check_attached`)."""
+
+
+def _check_attached(path: Path, m: TreeModel) -> None:
+    """Refuse a branch whose base is not on its parent: farther from the
+    parent's segment (base to tip) than the two radii and
+    :data:`ATTACH_SLACK_M` (a child may start on the parent's bark). Such a
+    branch rode along with its parent, drawn floating beside it."""
+    child = np.flatnonzero(m.branch_parent >= 0)
+    if not child.size:
+        return
+    par = m.branch_parent[child]
+    a, tip = m.branch_base[par], m.branch_tip[par]
+    d = tip - a
+    q = m.branch_base[child]
+    t = np.clip(np.einsum("ij,ij->i", q - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
+    dist = np.linalg.norm(q - (a + t[:, None] * d), axis=1)
+    room = m.branch_radius[par] + m.branch_radius[child] + ATTACH_SLACK_M
+    bad = np.flatnonzero(dist > room)
+    if bad.size:
+        k = int(bad[np.argmax(dist[bad] - room[bad])])
+        i, p = int(child[k]), int(par[k])
+        more = f" (and {bad.size - 1} other branch{'es' if bad.size > 2 else ''})" if bad.size > 1 else ""
+        raise ParameterError(f"tree file {path}: branches.base[{i}] lies {dist[k]:.3g} m from the axis of its "
+                             f"parent, branch {p}{more}; expected on it, within the two radii and "
+                             f"{ATTACH_SLACK_M:g} m ({room[k]:.3g} m): a branch starts on its parent")
 
 
 def _with_foliage(b: dict[str, np.ndarray], foliage: dict[str, Any], mat: Materials, name: str,
