@@ -432,3 +432,20 @@ def test_a_signal_in_the_middle_of_a_run_is_one_line_and_leaves_nothing(tmp_path
     progress = (f"treesway {argv[0]}: note", f"{argv[0]}: ", f"{argv[0]} ", "compiling kernels")
     assert len([ln for ln in err.strip().splitlines() if not ln.startswith(progress)]) == 1, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_output_under_a_file_says_the_file_is_in_the_way(tmp_path, capsys):
+    """-o out/a.mp4/x.mp4 with out/a.mp4 a file said "cannot create the
+    folder ... (File exists)"; it names the file in the way. And a scene
+    file given as --tree says where it goes."""
+    from treesway.cli import main
+
+    (tmp_path / "a.mp4").write_text("mine")
+    assert main(["render", "--preset", "small", "--seconds", "0.1", "-o", str(tmp_path / "a.mp4" / "x.mp4")]) == 2
+    err = capsys.readouterr().err
+    assert f"'{tmp_path / 'a.mp4'}' is a file, not a folder" in err, err
+    assert (tmp_path / "a.mp4").read_text() == "mine"
+    scene = tmp_path / "s.toml"
+    scene.write_text('[[tree]]\npreset = "small"\n')
+    assert main(["info", "--tree", str(scene)]) == 2
+    assert "(a scene file, TOML, goes with --scene" in capsys.readouterr().err

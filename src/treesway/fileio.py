@@ -104,6 +104,10 @@ def prepare_output(path: str | os.PathLike, name: str = "-o", folder_ok: bool = 
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        blocked = next((q for q in (parent, *parent.parents) if q.exists() and not q.is_dir()), None)
+        if blocked is not None:  # a file where a folder of the path would go
+            raise ParameterError(f"{name}: cannot create the folder {str(parent)!r}: {str(blocked)!r} is a file, "
+                                 "not a folder") from None
         raise ParameterError(f"{name}: cannot create the folder {str(parent)!r} ({e.strerror or e})") from None
     try:
         fd, probe = tempfile.mkstemp(prefix=".treesway-probe-", dir=parent)

@@ -213,7 +213,8 @@ def _read(path: Path) -> dict[str, Any]:
         return d
     if suffix == ".npz":
         return _read_npz(path)
-    raise ParameterError(f"tree file: unknown extension {path.suffix!r} in {path}, expected .json or .npz")
+    hint = " (a scene file, TOML, goes with --scene: docs/scene-format.md)" if suffix == ".toml" else ""
+    raise ParameterError(f"tree file: unknown extension {path.suffix!r} in {path}, expected .json or .npz{hint}")
 
 
 def _read_npz(path: Path) -> dict[str, Any]:
