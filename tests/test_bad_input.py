@@ -359,13 +359,13 @@ def test_library_refuses_text_for_numbers():
     from treesway import WindField, WindParams, preset
     from treesway.scene import Scene
 
-    with pytest.raises(ParameterError, match=r"^wind speed: got the text '3', expected a number \(m/s\)$"):
+    with pytest.raises(ParameterError, match=r"^speed: got the text '3', expected a number \(m/s\)$"):
         WindField(WindParams(speed="3"))  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match=r"^seed: got the text '3', expected an integer$"):
         Scene(preset("small"), seed="3")  # type: ignore[arg-type]
-    with pytest.raises(ParameterError, match="texture size: got the text '256'"):
+    with pytest.raises(ParameterError, match="texture_size: got the text '256'"):
         WindParams(texture_size="256").validated()  # type: ignore[arg-type]
-    with pytest.raises(ParameterError, match="wind speed: got array"):
+    with pytest.raises(ParameterError, match="speed: got array"):
         WindParams(speed=np.array([3.0, 4.0])).validated()  # type: ignore[arg-type]
 
 

@@ -689,7 +689,7 @@ def test_collisions_flag_on_every_simulating_command(capsys):
 
 
 def test_contact_params_are_checked():
-    with pytest.raises(ParameterError, match="contact gap"):
+    with pytest.raises(ParameterError, match="gap_m"):
         ContactParams(gap_m=-1.0).validated()
     with pytest.raises(ParameterError, match="collisions"):
         DynamicsParams(collisions="yes").validated()  # type: ignore[arg-type]

@@ -285,8 +285,8 @@ def test_tilt_needs_the_rotations_and_refuses_bad_values(small):
     with pytest.raises(ValueError, match="rot"):
         motion.angles(1.0, np.ones((small.n_branch, 3)))
     motion.angles(1.0)  # no wind: no turn, no rotations needed
-    for kw, word in (({"tilt_deg": 91.0}, "leaf tilt"), ({"tilt_deg": -1.0}, "leaf tilt"),
-                     ({"tilt_speed": 0.0}, "leaf tilt speed")):
+    for kw, word in (({"tilt_deg": 91.0}, "tilt_deg"), ({"tilt_deg": -1.0}, "tilt_deg"),
+                     ({"tilt_speed": 0.0}, "tilt_speed")):
         with pytest.raises(ParameterError, match=word):
             LeafParams(**kw).validated()
 

@@ -122,17 +122,17 @@ def test_the_command_line_turbulence_is_the_atmospheric_winds_intensity_and_the_
 
 
 @pytest.mark.parametrize("kw, words", [
-    (dict(model="breezy"), ("wind model", "'breezy'", "paper, atmospheric")),
-    (dict(canopy_height_m=0.1), ("canopy height", "m", "0.5")),
-    (dict(reference_height_m=-1.0), ("reference height", "m")),
-    (dict(intensity=3.0), ("turbulence intensity",)),
-    (dict(length_scale_m=0.0), ("length scale", "m")),
-    (dict(shear_gamma=11.0), ("shear gamma",)),
-    (dict(box_cells=(1000, 64, 32)), ("box cells", "1000", "power of two")),
-    (dict(box_cells=(64, 64)), ("box cells", "three")),
-    (dict(box_resolved_hz=0.0), ("box resolved frequency", "Hz")),
-    (dict(box_cell_m=1000.0), ("box cell", "m")),
-    (dict(evolve_s=0.1), ("evolve time", "s")),
+    (dict(model="breezy"), ("model", "'breezy'", "paper, atmospheric")),
+    (dict(canopy_height_m=0.1), ("canopy_height_m", "m", "0.5")),
+    (dict(reference_height_m=-1.0), ("reference_height_m", "m")),
+    (dict(intensity=3.0), ("intensity",)),
+    (dict(length_scale_m=0.0), ("length_scale_m", "m")),
+    (dict(shear_gamma=11.0), ("shear_gamma",)),
+    (dict(box_cells=(1000, 64, 32)), ("box_cells", "1000", "power of two")),
+    (dict(box_cells=(64, 64)), ("box_cells", "three")),
+    (dict(box_resolved_hz=0.0), ("box_resolved_hz", "Hz")),
+    (dict(box_cell_m=1000.0), ("box_cell_m", "m")),
+    (dict(evolve_s=0.1), ("evolve_s", "s")),
 ])
 def test_bad_input_is_one_line_naming_the_parameter(kw, words):
     with pytest.raises(ParameterError) as e:
@@ -147,7 +147,7 @@ def test_a_box_too_large_is_refused_before_any_work():
     import time
 
     t = time.perf_counter()
-    with pytest.raises(ParameterError, match=r"box cells: \(4096, 4096, 512\) would take about 320.0 GiB"):
+    with pytest.raises(ParameterError, match=r"box_cells: \(4096, 4096, 512\) would take about 320.0 GiB"):
         WindField(WindParams(model="atmospheric", box_cells=(4096, 4096, 512)))
     assert time.perf_counter() - t < 1.0
 

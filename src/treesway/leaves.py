@@ -98,12 +98,12 @@ class LeafParams:
         for nm in ("horizontal_deg", "vertical_deg", "petiole_deg"):
             validate.number(nm, getattr(self, nm), min=0.0, max=90.0, unit="degrees")
         validate.number("spiral", self.spiral, min=-10.0, max=10.0)
-        validate.number("leaf beta", self.beta, min=0.0, max=6.0)
-        validate.positive("leaf noise rate", self.rate_hz, "Hz")
-        validate.positive("reference speed", self.reference_speed, "m/s")
-        validate.non_negative("max gain", self.max_gain)
-        validate.number("leaf tilt", self.tilt_deg, min=0.0, max=90.0, unit="degrees")
-        validate.positive("leaf tilt speed", self.tilt_speed, "m/s")
+        validate.number("beta", self.beta, min=0.0, max=6.0)
+        validate.positive("rate_hz", self.rate_hz, "Hz")
+        validate.positive("reference_speed", self.reference_speed, "m/s")
+        validate.non_negative("max_gain", self.max_gain)
+        validate.number("tilt_deg", self.tilt_deg, min=0.0, max=90.0, unit="degrees")
+        validate.positive("tilt_speed", self.tilt_speed, "m/s")
         return self
 
 

@@ -341,50 +341,50 @@ class WindParams:
     evolve_s: float | None = None
 
     def validated(self) -> WindParams:
-        validate.number("wind speed", self.speed, min=0.0, max=100.0, unit="m/s")
-        validate.number("wind direction", self.direction_deg, unit="degrees")
+        validate.number("speed", self.speed, min=0.0, max=100.0, unit="m/s")
+        validate.number("direction_deg", self.direction_deg, unit="degrees")
         validate.number("turbulence", self.turbulence, min=0.0, max=100.0, unit="m/s")
         validate.number("beta", self.beta, min=0.0, max=6.0)
-        validate.integer("texture size", self.texture_size, min=8, max=4096)
-        validate.positive("spatial scale", self.spatial_scale_m, "m")
+        validate.integer("texture_size", self.texture_size, min=8, max=4096)
+        validate.positive("spatial_scale_m", self.spatial_scale_m, "m")
         if not isinstance(self.component_scale, (tuple, list, np.ndarray)) or len(self.component_scale) != 3:
             raise validate.ParameterError(
-                f"component scale: got {self.component_scale!r}, expected three numbers (x, y, z)"
+                f"component_scale: got {self.component_scale!r}, expected three numbers (x, y, z)"
             )
         for c in self.component_scale:
-            validate.non_negative("component scale", c)
+            validate.non_negative("component_scale", c)
         validate.number("gust", self.gust, min=0.0, max=1.0)
-        validate.number("gust direction", self.gust_direction_deg, min=0.0, max=90.0, unit="degrees")
-        validate.number("step gust", self.step_gust_mps, min=-100.0, max=100.0, unit="m/s")
-        validate.non_negative("step gust time", self.step_gust_time_s, "s")
+        validate.number("gust_direction_deg", self.gust_direction_deg, min=0.0, max=90.0, unit="degrees")
+        validate.number("step_gust_mps", self.step_gust_mps, min=-100.0, max=100.0, unit="m/s")
+        validate.non_negative("step_gust_time_s", self.step_gust_time_s, "s")
         validate.integer("seed", self.seed, min=0, max=validate.MAX_SEED)
-        validate.choice("wind model", self.model, WIND_MODELS)
+        validate.choice("model", self.model, WIND_MODELS)
         if self.canopy_height_m is not None:
-            validate.number("canopy height", self.canopy_height_m, min=0.5, max=200.0, unit="m")
+            validate.number("canopy_height_m", self.canopy_height_m, min=0.5, max=200.0, unit="m")
         if self.reference_height_m is not None:
-            validate.number("reference height", self.reference_height_m, min=0.5, max=1000.0, unit="m")
+            validate.number("reference_height_m", self.reference_height_m, min=0.5, max=1000.0, unit="m")
         if self.intensity is not None:
-            validate.number("turbulence intensity", self.intensity, min=0.0, max=2.0)
+            validate.number("intensity", self.intensity, min=0.0, max=2.0)
         if self.length_scale_m is not None:
-            validate.number("turbulence length scale", self.length_scale_m, min=0.1, max=1000.0, unit="m")
-        validate.number("shear gamma", self.shear_gamma, min=0.0, max=10.0)
+            validate.number("length_scale_m", self.length_scale_m, min=0.1, max=1000.0, unit="m")
+        validate.number("shear_gamma", self.shear_gamma, min=0.0, max=10.0)
         if not (isinstance(self.box_cells, (tuple, list)) and len(self.box_cells) == 3):
-            raise validate.ParameterError(f"box cells: got {self.box_cells!r}, expected three powers of two "
+            raise validate.ParameterError(f"box_cells: got {self.box_cells!r}, expected three powers of two "
                                           "(along the wind, across it, up)")
         for c in self.box_cells:
-            n = validate.integer("box cells", c, min=4, max=4096)
+            n = validate.integer("box_cells", c, min=4, max=4096)
             if n & (n - 1):
-                raise validate.ParameterError(f"box cells: got {n}, expected a power of two, 4-4096")
-        validate.number("box resolved frequency", self.box_resolved_hz, min=0.05, max=20.0, unit="Hz")
+                raise validate.ParameterError(f"box_cells: got {n}, expected a power of two, 4-4096")
+        validate.number("box_resolved_hz", self.box_resolved_hz, min=0.05, max=20.0, unit="Hz")
         if self.box_cell_m is not None:
-            validate.number("box cell", self.box_cell_m, min=0.05, max=100.0, unit="m")
+            validate.number("box_cell_m", self.box_cell_m, min=0.05, max=100.0, unit="m")
         if self.evolve_s is not None:
-            validate.number("evolve time", self.evolve_s, min=0.5, max=3600.0, unit="s")
+            validate.number("evolve_s", self.evolve_s, min=0.5, max=3600.0, unit="s")
         if self.model == "atmospheric":
             need = box_build_bytes(self.box_cells)
             if need > MAX_BOX_BYTES:
                 raise validate.ParameterError(
-                    f"box cells: {tuple(int(c) for c in self.box_cells)} would take about {need / 2**30:.1f} GiB "
+                    f"box_cells: {tuple(int(c) for c in self.box_cells)} would take about {need / 2**30:.1f} GiB "
                     f"to build (at most {MAX_BOX_BYTES / 2**30:.0f} GiB); use fewer cells")
         return self
 

@@ -203,9 +203,9 @@ def test_bad_dynamics_input(small):
             sim.step(bad)
     with pytest.raises(ParameterError, match="method"):
         Simulator(small, WindField(WindParams()), DynamicsParams(method="euler"))
-    with pytest.raises(ParameterError, match="wind speed"):
+    with pytest.raises(ParameterError, match="speed"):
         WindField(WindParams(speed=-3))
-    with pytest.raises(ParameterError, match="wind speed"):
+    with pytest.raises(ParameterError, match="speed"):
         WindField(WindParams(speed=1e6))
     with pytest.raises(ParameterError, match="elastic_modulus_pa"):
         Materials(elastic_modulus_pa=-1.0).validated()

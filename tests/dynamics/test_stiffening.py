@@ -203,9 +203,9 @@ def test_the_paper_model_has_only_the_linear_spring(small):
 
 
 def test_bend_parameters_are_checked():
-    with pytest.raises(ParameterError, match="bend limit"):
+    with pytest.raises(ParameterError, match="bend_limit_deg"):
         DynamicsParams(bend_limit_deg=95.0).validated()
-    with pytest.raises(ParameterError, match="bend limit"):
+    with pytest.raises(ParameterError, match="bend_limit_deg"):
         DynamicsParams(bend_limit_deg=float("nan")).validated()
     with pytest.raises(ParameterError, match="stiffening"):
         DynamicsParams(stiffening=1).validated()  # type: ignore[arg-type]

@@ -70,8 +70,8 @@ class ContactParams:
     iterations: int = 8
 
     def validated(self) -> ContactParams:
-        validate.number("contact gap", self.gap_m, min=0.0, max=0.1, unit="m")
-        validate.number("contact skin", self.skin_m, min=0.0, min_inclusive=False, max=10.0, unit="m")
-        validate.number("contact friction", self.friction, min=0.0, max=10.0)
-        validate.integer("contact iterations", self.iterations, min=1, max=100)
+        validate.number("gap_m", self.gap_m, min=0.0, max=0.1, unit="m")
+        validate.number("skin_m", self.skin_m, min=0.0, min_inclusive=False, max=10.0, unit="m")
+        validate.number("friction", self.friction, min=0.0, max=10.0)
+        validate.integer("iterations", self.iterations, min=1, max=100)
         return self

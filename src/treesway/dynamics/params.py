@@ -141,22 +141,22 @@ class DynamicsParams:
             raise validate.ParameterError(f"model: got 'full' with method {self.method!r}; the full model "
                                           "is a model of the aero method (method aero; the spring method "
                                           "takes model 'paper' or None)")
-        validate.positive("air density", self.air_density, "kg/m^3")
+        validate.positive("air_density", self.air_density, "kg/m^3")
         if not isinstance(self.coefficients, Coefficients):
             got = "None" if self.coefficients is None else type(self.coefficients).__name__
             raise validate.ParameterError(f"coefficients: got {got}, expected Coefficients (such as "
                                           "PlateCoefficients())")
         self.coefficients.validated()
-        validate.non_negative("wood drag coefficient", self.wood_drag_cd)
-        validate.positive("reconfiguration speed", self.reconfig_speed, "m/s")
-        validate.number("Vogel exponent", self.vogel_exponent, min=-2.0, max=0.0)
-        validate.number("substep omega*dt", self.substep_omega_dt, min=0.01, max=10.0)
-        validate.number("trunk swing limit", self.trunk_swing_limit_deg, min=0.0, max=89.0, unit="degrees")
-        validate.number("ground margin", self.ground_margin, min=0.0, max=1.0)
-        validate.number("bend limit", self.bend_limit_deg, min=30.0, max=90.0, unit="degrees")
-        validate.number("spring noise", self.spring_noise, min=0.0, max=10.0)
-        validate.number("spring noise beta", self.spring_noise_beta, min=0.0, max=6.0)
-        validate.positive("spring noise rate", self.spring_noise_rate_hz, "Hz")
+        validate.non_negative("wood_drag_cd", self.wood_drag_cd)
+        validate.positive("reconfig_speed", self.reconfig_speed, "m/s")
+        validate.number("vogel_exponent", self.vogel_exponent, min=-2.0, max=0.0)
+        validate.number("substep_omega_dt", self.substep_omega_dt, min=0.01, max=10.0)
+        validate.number("trunk_swing_limit_deg", self.trunk_swing_limit_deg, min=0.0, max=89.0, unit="degrees")
+        validate.number("ground_margin", self.ground_margin, min=0.0, max=1.0)
+        validate.number("bend_limit_deg", self.bend_limit_deg, min=30.0, max=90.0, unit="degrees")
+        validate.number("spring_noise", self.spring_noise, min=0.0, max=10.0)
+        validate.number("spring_noise_beta", self.spring_noise_beta, min=0.0, max=6.0)
+        validate.positive("spring_noise_rate_hz", self.spring_noise_rate_hz, "Hz")
         switches: dict[str, Any] = {}
         for switch in ("lift", "fix_roots", "stiffening", "collisions"):
             if switch == "fix_roots" and self.fix_roots is None:
