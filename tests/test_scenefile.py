@@ -328,6 +328,13 @@ def test_a_one_tree_scene_keeps_the_files_name(tmp_path):
     m = build_forest(load_scene(named))
     assert m.name == "one birch" and m.tree_name == ("birch",)
     assert build_forest(load_scene(plain)).name == "birch"
+    # the export of a folder sums the scene up tree by tree, never building it: the same name
+    from treesway.cli import main
+
+    small = tmp_path / "c.toml"
+    small.write_text('name = "one sapling"\n[[tree]]\npreset = "small"\n')
+    assert main(["export", "--scene", str(small), "--seconds", "0.2", "-o", str(tmp_path / "out") + "/"]) == 0
+    assert json.loads((tmp_path / "out" / "scene.json").read_text())["name"] == "one sapling"
 
 
 def test_info_says_how_to_part_overlapping_trees_in_the_scenes_own_terms(tmp_path, capsys):

@@ -416,6 +416,11 @@ def test_a_trees_camera_presets_see_every_tree_of_a_scene(name):
     pts = tree_boxes(m).reshape(-1, 3)
     q = np.c_[pts, np.ones(len(pts))] @ cam.view_proj(16 / 9).T
     assert np.all(q[:, 3] > 0) and np.all(np.abs(q[:, :2] / q[:, 3:4]) <= 1.0)
+    row = forest([s] * 100, np.array([[10.0 * k, 0, 0] for k in range(100)]))  # 990 m long
+    far = camera_for(row, name)
+    far_pts = tree_boxes(row).reshape(-1, 3)
+    depth = np.linalg.norm(far_pts - far.eye, axis=1)
+    assert depth.max() < far.far_m and depth.min() > far.near_m  # none past the clip planes
     one = camera_for(s, name)
     height = float(s.branch_tip[:, 1].max())
     assert one.distance_m == pytest.approx(PRESETS[name][2] * height, rel=1e-6)

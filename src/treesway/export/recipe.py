@@ -216,7 +216,8 @@ def summarize(spec, dynamics, progress: bool = False, client=None) -> tuple[Fore
             names[k], keys[k], stiff_at[k] = part["names"][c], part["keys"][c], part["stiff_at"][c]
         has_factor = has_factor or part["has_factor"]
         materials = part["materials"] if part["materials"] is not None else materials
-        name = part["name"] if part["name"] is not None else name
+        if part["name"] is not None and not spec.named:  # one tree: its own name, unless the file gave one
+            name = part["name"]
     assert materials is not None
 
     def starts(c: I64) -> NDArray[np.int32]:

@@ -144,8 +144,9 @@ def camera_for(model, spec: str = "front", name: str = "--camera") -> Camera:
     if model.n_tree > 1 and checked != "close":
         # a scene of several trees wider than tall: back until every tree's box is in view (a tree's
         # preset distance, in heights of the tallest, cut off the outer trees of three side by side)
-        cam = replace(cam, distance_m=max(cam.distance_m, fit_distance(cam, tree_boxes(model).reshape(-1, 3))
-                                          .distance_m))
+        dist = max(cam.distance_m, fit_distance(cam, tree_boxes(model).reshape(-1, 3)).distance_m)
+        # and its clip planes as the overview's, so that a long row 800 m back is not past the far plane
+        cam = replace(cam, distance_m=dist, near_m=max(0.1, 0.02 * dist), far_m=max(500.0, 6.0 * dist))
     return cam
 
 
