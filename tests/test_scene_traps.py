@@ -171,7 +171,7 @@ def test_wind_and_dynamics_arguments_of_the_wrong_shape_are_one_line():
                        (lambda: w.sample([[np.nan, 0.0, 0.0]], 1.0), "points: got a value that is not finite"),
                        (lambda: w.sample([0.0, 1.0, 2.0], "1"), "t: got '1'"),
                        (lambda: w.sample([0.0, 1.0, 2.0], float("inf")), "t: got inf"),
-                       (lambda: WindParams(component_scale=1.0).validated(), "component scale: got 1.0"),
+                       (lambda: WindParams(component_scale=1.0).validated(), "component_scale: got 1.0"),
                        (lambda: DynamicsParams(coefficients=None).validated(), "coefficients: got None")):
         with pytest.raises(ParameterError) as e:
             call()

@@ -504,9 +504,15 @@ def test_a_state_of_another_tree_is_refused_when_the_simulator_is_made(small):
                                              r"branches of 'small' \(a state of a tree of 1160 branches\?\)"):
         Simulator(small, wind, state=rest_state(preset("paper")))
     st = rest_state(small)
-    st.tip = st.tip.astype(np.float32)
-    with pytest.raises(ParameterError, match="state: tip is float32; expected a writable C-contiguous float64"):
+    st.u.flags.writeable = False
+    with pytest.raises(ParameterError, match="state: u is read-only; the simulator steps the state in place"):
         Simulator(small, wind, state=st)
+    # another dtype or layout (np.load's float32, a Fortran-order copy) is taken as its float64 copy, as before
+    st = rest_state(small)
+    st.tip, st.rot = st.tip.astype(np.float32), np.asfortranarray(st.rot)
+    sim = Simulator(small, wind, state=st)
+    assert sim.state.tip.dtype == np.float64 and sim.state.rot.flags.c_contiguous
+    sim.step(0.01)
     with pytest.raises(ParameterError, match="state: expected a State"):
         Simulator(small, wind, state={"u": 0})
     own = rest_state(small)

@@ -79,9 +79,11 @@ STATE_SHAPES = {"u": (2,), "v": (2,), "rot": (3, 3), "pos": (3,), "tip": (3,), "
 
 def check_state(state: object, model: TreeModel, name: str = "state") -> State:
     """``state`` if it is a :class:`State` of ``model`` (every array of
-    ``(n_branch, ...)`` float64, C-contiguous, as the kernels take it),
-    else ParameterError naming the first array that is not (a state of
-    another tree failed at the first step with numpy's broadcast error)."""
+    ``(n_branch, ...)``; one of another dtype or layout is replaced by its
+    float64 C-contiguous copy, as the kernels take it), else
+    ParameterError naming the first array that is not, or is read-only (a
+    state of another tree failed at the first step with numpy's broadcast
+    error)."""
     from treesway.validate import ParameterError
 
     if not isinstance(state, State):
@@ -96,10 +98,11 @@ def check_state(state: object, model: TreeModel, name: str = "state") -> State:
                 a.shape[1:] == tail else ""
             raise ParameterError(f"{name}: {field} has {got}, expected {(n, *tail)} for the {n} branches of "
                                  f"{model.name!r}{hint}")
-        if a.dtype != np.float64 or not a.flags.c_contiguous or not a.flags.writeable:
-            raise ParameterError(f"{name}: {field} is {a.dtype}{'' if a.flags.c_contiguous else ', not contiguous'}"
-                                 f"{'' if a.flags.writeable else ', read-only'}; expected a writable C-contiguous "
-                                 "float64 array")
+        if a.dtype != np.float64 or not a.flags.c_contiguous:  # (np.load's float32, a Fortran-order copy)
+            setattr(state, field, np.ascontiguousarray(a, np.float64))  # stepped as the kernels take it
+        elif not a.flags.writeable:
+            raise ParameterError(f"{name}: {field} is read-only; the simulator steps the state in place "
+                                 "(state.copy() gives a writable one)")
     return state
 
 

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from treesway import validate
 from treesway.dynamics import DynamicsParams, Simulator, State
 from treesway.dynamics.params import MODELS, default_model, params_for
+from treesway.dynamics.state import check_state
 from treesway.leaves import LeafMotion, LeafParams
 from treesway.model import TreeModel
 from treesway.trees.presets import make_tree
@@ -317,9 +318,8 @@ class Scene:
         reduced skeleton, from the full state ``state`` (None: at rest); the
         twigs it prunes that are bent in ``state`` ease to rest over
         ``blend_s`` s (:class:`~treesway.dynamics.lod.Fade`; 0: at once)."""
-        if state is not None and state.u.shape != (self.model.n_branch, 2):
-            raise ParameterError(f"state: has {state.u.shape[0]} branches, expected the {self.model.n_branch} of "
-                                 f"{self.model.name!r}")
+        if state is not None:  # (the full model's state, before a reduced simulator takes part of it)
+            check_state(state, self.model)
         self._leaf_key = None  # the leaves' pose is worked out again
         self.lod, self._expander = _motion_lod(self.model, trees, levels, dynamics)
         if self._expander is not None:
