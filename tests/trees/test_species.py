@@ -202,6 +202,11 @@ def test_a_scaled_trees_twigs_carry_leaves_in_proportion_to_their_cross_section(
         assert leaf_area(m) == pytest.approx(s**3 * leaf_area(one), rel=1e-9)
     small = make_tree("conifer", scale=0.1)
     assert float(small.branch_mass.sum() + small.branch_leaf_mass.sum()) < 1.0  # kg: a 1.5 m seedling
+    from treesway.trees.presets import tree_params
+
+    assert tree_params("broadleaf", scale=0.1).petiole_m == pytest.approx(0.1**1.5 * tree_params("broadleaf").petiole_m)
+    with pytest.raises(ParameterError, match=r"^scale: got 15: the leaves would be 15.1 m long .* expected at most"):
+        make_tree("conifer", scale=15)  # a 225 m conifer: its leaves past the largest leaf
     f = [tree_info(make_tree("sapling", scale=s), fix_roots=False)["modes"][0]["frequency_hz"] for s in (0.5, 1, 2)]
     assert f[0] > f[1] > f[2]
 
@@ -256,6 +261,9 @@ def test_more_tips_alone_keep_the_presets_share_of_continuation_segments_too():
         assert p.n_branch - (2 * tips - 1) == max(0, round(extra0 * tips / p0.n_terminal))
     with pytest.raises(ParameterError, match="n_terminal: got 0"):
         tree_params("paper", {"n_terminal": 0})
+    assert tree_params("paper", {"n_terminal": 100.0}).n_branch == tree_params("paper", {"n_terminal": 100}).n_branch
+    with pytest.raises(ParameterError, match="n_terminal: got 1000000: the tree would have 2126373 branches"):
+        tree_params("paper", {"n_terminal": 10**6})
     with pytest.raises(ParameterError, match="n_terminal: got 'x', expected a number"):
         tree_params("paper", {"n_terminal": "x"})
 

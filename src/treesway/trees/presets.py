@@ -86,13 +86,20 @@ def tree_params(name: str, overrides: Mapping[str, Any] | None = None, scale: fl
     p = PRESET_PARAMS[base]
     if overrides:
         tips = overrides.get("n_terminal")
-        if ("n_branch" not in overrides and isinstance(tips, int) and not isinstance(tips, bool) and tips >= 1
-                and tips != p.n_terminal):
+        if isinstance(tips, float) and tips.is_integer():  # (100.0: as the validation takes it)
+            tips = int(tips)
+        if ("n_branch" not in overrides and isinstance(tips, int) and not isinstance(tips, bool)
+                and 1 <= tips <= validate.MAX_BRANCHES and tips != p.n_terminal):
             # the preset's continuation segments in proportion, not its count of branches: 100 tips
             # of a 1,000-tip crown would otherwise carry 1,800 segments in chains (and more tips than
             # the preset's branches allow would be refused for an n_branch the user never set)
             extra = p.n_branch - (2 * p.n_terminal - 1)
-            overrides = {**overrides, "n_branch": 2 * tips - 1 + max(0, round(extra * tips / p.n_terminal))}
+            n_branch = 2 * tips - 1 + max(0, round(extra * tips / p.n_terminal))
+            if n_branch > validate.MAX_BRANCHES:
+                raise ParameterError(f"{where}n_terminal: got {tips}: the tree would have {n_branch} branches (its "
+                                     f"forks and the preset's share of continuation segments), expected at most "
+                                     f"{validate.MAX_BRANCHES}")
+            overrides = {**overrides, "n_branch": n_branch}
         p = apply_overrides(p, overrides, where=where)
     s = validate.number("scale", scale, min=0.05, max=20.0, min_inclusive=False)
     if s != 1.0:
@@ -108,17 +115,22 @@ def scaled_params(p: TreeParams, s: float) -> TreeParams:
     twig (hence every) diameter times ``s ** 1.5``, so that DBH grows as
     height^1.5 (elastic similarity, McMahon 1973); each twig carries leaf
     area in proportion to its cross-section (the pipe model, Shinozaki et
-    al. 1964), so its leaves are ``s ** 1.5`` times as long and wide, the
-    tree's leaf area ``s ** 3`` times (the same count of leaves: they kept
+    al. 1964), so its leaves (blade and petiole) are ``s ** 1.5`` times as
+    long and wide, the tree's leaf area ``s ** 3`` times (the same count of leaves: they kept
     their size before, and a conifer at scale 0.1, 1.5 m tall, carried the
     416 m2 of needles of its 15 m self, weighed 167 kg and folded to the
     ground). The generator grows it, so stiffness and mass follow the new
     geometry (the whole tree's first mode falls with size: the broadleaf's
     0.98 / 0.65 / 0.49 / 0.36 Hz at scale 0.1 / 0.5 / 1 / 2; docs/species.md)."""
     k = s**1.5
+    biggest = max(p.leaf_length_m, p.leaf_width_m, p.petiole_m) * k
+    if biggest > validate.MAX_LEAF_SIZE_M:
+        raise ParameterError(f"scale: got {s:g}: the leaves would be {biggest:.3g} m long (they grow as scale^1.5 "
+                             f"with their twigs; at most {validate.MAX_LEAF_SIZE_M:g} m), expected at most "
+                             f"{(validate.MAX_LEAF_SIZE_M / (biggest / k)) ** (2 / 3):.3g} for this tree")
     return replace(p, height_m=p.height_m * s, whorl_spacing_m=p.whorl_spacing_m * s,
                    tip_diameter_m=p.tip_diameter_m * k, leaf_length_m=p.leaf_length_m * k,
-                   leaf_width_m=p.leaf_width_m * k)
+                   leaf_width_m=p.leaf_width_m * k, petiole_m=p.petiole_m * k)
 
 
 def apply_overrides(p: TreeParams, overrides: Mapping[str, Any], where: str = "") -> TreeParams:
