@@ -424,3 +424,21 @@ def test_a_trees_camera_presets_see_every_tree_of_a_scene(name):
     one = camera_for(s, name)
     height = float(s.branch_tip[:, 1].max())
     assert one.distance_m == pytest.approx(PRESETS[name][2] * height, rel=1e-6)
+
+
+def test_the_renderer_api_scales_its_detail_distance_as_render_does(ctx):
+    """A portrait Renderer's named camera steps back for the tree to fit;
+    its level-of-detail distance grows by the same factor (as render and
+    --compare), a Camera given as it is keeps the distance given."""
+    from treesway.render.api import Renderer
+    from treesway.render.camera import Camera, fit_factor
+
+    scene = Scene.from_preset("small")
+    tall = Renderer(scene, size=(180, 320), lod_distance=40.0, ctx=ctx)
+    assert tall._tree.lod_distance == pytest.approx(40.0 * fit_factor(180 / 320))
+    fixed = Renderer(scene, size=(180, 320), camera=Camera(), lod_distance=40.0, ctx=ctx)
+    assert fixed._tree.lod_distance == pytest.approx(40.0)
+    wide = Renderer(scene, size=(320, 180), lod_distance=40.0, ctx=ctx)
+    assert wide._tree.lod_distance == pytest.approx(40.0)
+    for r in (tall, fixed, wide):
+        r.close()

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from treesway import validate
 from treesway.validate import ParameterError
 
-from .camera import Camera, resolve_camera
+from .camera import Camera, resolve_camera, view_lod_distance
 from .lod import LOD_DISTANCE_M
 
 if TYPE_CHECKING:
@@ -119,6 +119,7 @@ class Renderer:
         samples = validate.integer("samples", samples, min=0, max=64)
         if lod_distance is not None:
             lod_distance = validate.positive("lod_distance", lod_distance, "m")
+        lod_distance = view_lod_distance(lod_distance, camera, self.size[0] / self.size[1])  # (as render_scenes)
         shadows = validate.boolean("shadows", shadows)
         wind_sheen = validate.boolean("wind_sheen", wind_sheen)
         self.default_camera = self.camera(camera)  # checks the camera before any GL work

@@ -106,6 +106,17 @@ def fit_factor(aspect: float) -> float:
     return max(1.0, 1.3 / max(aspect, 1e-3))
 
 
+def view_lod_distance(distance: float | None, spec: object, aspect: float) -> float | None:
+    """The level-of-detail distance for a view of width/height ``aspect``
+    whose camera is ``spec``: a named camera (or None) steps back in a
+    narrow view (:func:`fit_aspect`) to show the tree at the same size in
+    the picture, and the distance steps back with it (the detail goes by
+    the picture, not the metres); a :class:`Camera` is taken as it is."""
+    if distance is None:
+        return None
+    return distance * (1.0 if isinstance(spec, Camera) else fit_factor(aspect))
+
+
 def fit_aspect(camera: Camera, aspect: float) -> Camera:
     """Move a camera back so a tree about as wide as tall fits a narrow view
     (width/height ``aspect`` below 1.3)."""

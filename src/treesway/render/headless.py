@@ -201,7 +201,7 @@ def render_scenes(out: Path | str, scenes: list, settings: RenderSettings | None
     from treesway.progress import bar as progress_bar
     from treesway.scene import warm_up
 
-    from .camera import fit_factor, resolve_camera
+    from .camera import resolve_camera, view_lod_distance
     from .context import create_headless_context, renderer_string
     from .gl import RenderTarget
     from .overlay import Overlay
@@ -220,8 +220,7 @@ def render_scenes(out: Path | str, scenes: list, settings: RenderSettings | None
     cameras = [resolve_camera(sc, st.camera, view_w / h) for sc in scenes]
     # a narrow view (the halves of --compare) moves the camera back so the tree fits, at the same size in
     # the picture: the level of detail goes by that size, so the distances grow with the camera's
-    moved = 1.0 if isinstance(st.camera, Camera) else fit_factor(view_w / h)  # (a Camera is taken as it is)
-    lod_distance = None if st.lod_distance is None else st.lod_distance * moved
+    lod_distance = view_lod_distance(st.lod_distance, st.camera, view_w / h)
     if lod_distance is not None and st.motion_lod > 0:
         for sc, cam in zip(scenes, cameras):
             reduce_far_trees(sc, cam.eye, lod_distance, st.motion_lod)
