@@ -144,6 +144,7 @@ def test_a_name_where_a_model_belongs_gets_a_line_that_says_so():
         Scene(two, motion_lod=[True, False])
     with pytest.raises(ParameterError, match="got 4 values of int64"):
         Scene(two, motion_lod=[1, 0, 0, 1])
+    assert Scene(two, motion_lod=np.True_).lod is not None and Scene(two, motion_lod=np.False_).lod is None
 
 
 def test_the_librarys_camera_errors_name_its_argument_not_the_flag():

@@ -744,6 +744,8 @@ def _motion_lod(model: TreeModel, trees: Any, levels: int, dynamics: DynamicsPar
 
 def _lod_mask(model: TreeModel, trees: Any) -> NDArray[np.bool_] | None:
     """``motion_lod`` as one bool per tree (None: none), or ParameterError."""
+    if isinstance(trees, np.bool_):  # (a numpy bool, as True and False)
+        trees = bool(trees)
     if trees is None or trees is False:
         return None
     mask = np.ones(model.n_tree, np.bool_) if trees is True else np.asarray(trees)
