@@ -175,3 +175,14 @@ class Lines:
             print(text, file=sys.stderr, flush=True)
         except (OSError, ValueError):  # stderr closed or gone: progress is not worth an error
             pass
+
+
+def kernels_cached(dispatchers: Iterable[Any]) -> bool | None:
+    """Whether numba's on-disk cache holds this version of every one of
+    ``dispatchers`` (numba ``njit`` functions), so that a first run loads
+    them instead of compiling: what the compile lines say (the scene's
+    kernels, the generator's). None: cannot tell (another numba's internals)."""
+    try:
+        return all(bool(d._cache._cache_file._load_index()) for d in dispatchers)  # numba's cache index
+    except Exception:
+        return None

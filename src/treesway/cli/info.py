@@ -79,7 +79,6 @@ def run(args: argparse.Namespace) -> int:
         n_between = info["overlapping_pairs_between_trees_at_rest"]
         between = ""
         if n_between:
-            spec = options.scene_from_args(args)
             apart = "trees placed farther apart keep them apart"  # (hand-placed, or a --forest scatter)
             if spec is not None and spec.forest is not None and getattr(args, "scene", None) is not None:
                 apart = ("a wider forest.min_spacing, or the [[tree]] entries placed farther apart, keep them apart"

@@ -39,7 +39,6 @@ def _check_realtime(model, dyn, leaves: bool = True) -> None:
     :data:`VIEW_FRAME_S` estimated at over a second of computing (the leaves'
     transforms counted unless ``leaves`` is False: ``--no-leaves``)."""
     from treesway.cli import budget
-    from treesway.validate import ParameterError
 
     n_sub = budget.model_substeps(model, dyn, VIEW_FRAME_S, 1)
     est = budget.estimate_s(model.n_branch, n_sub, model.n_leaf if leaves else 0, 1)

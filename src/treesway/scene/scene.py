@@ -125,12 +125,10 @@ def _dispatchers(part: str) -> tuple[Any, ...]:
 
 def _kernels_cached(parts: list[str]) -> bool | None:
     """Whether numba's on-disk cache holds this version of every kernel of
-    ``parts`` (None: cannot tell)."""
-    try:
-        return all(bool(d._cache._cache_file._load_index())  # numba's cache index
-                   for part in parts for d in _dispatchers(part))
-    except Exception:  # another numba's internals
-        return None
+    ``parts`` (None: cannot tell; :func:`treesway.progress.kernels_cached`)."""
+    from treesway.progress import kernels_cached
+
+    return kernels_cached(d for part in parts for d in _dispatchers(part))
 
 
 def warm_up(method: str = "aero", n_tree: int = 1, leaves: bool = True, model: str | None = None,

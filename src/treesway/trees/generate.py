@@ -416,14 +416,10 @@ def _say_compiling() -> None:
         return
     _SAID_COMPILING[0] = True
     from treesway.contacts import capsules
+    from treesway.progress import kernels_cached
 
     kernels: tuple[Any, ...] = (capsules._grid_pairs, capsules._closest_many, _boxes_touching, _draw_table)
-    try:
-        cold = any(not d.signatures and not d._cache._cache_file._load_index()  # numba's cache index
-                   for d in kernels)
-    except Exception:  # another numba's internals: say nothing
-        return
-    if cold:
+    if kernels_cached(d for d in kernels if not d.signatures) is False:  # (compiled here already: nothing to say)
         try:
             print(f"growing a tree: compiling the generator's kernels, once, about {GENERATOR_COMPILE_S} s on 2 "
                   "cores (numba; later runs load them from its on-disk cache) ...", file=sys.stderr, flush=True)
