@@ -372,7 +372,7 @@ def check_camera_for(args: argparse.Namespace, model, camera: str) -> None:
 
     name = "--camera"
     if getattr(args, "camera", None) is None and getattr(args, "scene", None) is not None:
-        name = f"scene file {args.scene}: camera.preset"
+        name = f"{scenefile._where(Path(args.scene))}camera.preset"  # (as the file's other keys are named)
     camera_for(model, camera, name)
 
 
