@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -61,24 +63,73 @@ def _wait_for(pred, timeout=30.0, step=0.2):
     return False
 
 
+DISPLAY_TRIES = 3
+"""How many times a test starts its viewer when it exits saying it cannot
+open a window: on a loaded machine the viewer's first connection to a fresh
+Xvfb was refused once ('Cannot connect to ":0"') while the same server
+answered xdotool; each retry is a warning in the test report."""
+
+
+def _start_viewer(cmd: list[str], env: dict[str, str], **popen_kw) -> subprocess.Popen:
+    """Start the viewer ``cmd`` and wait for its window; returns the running
+    process. Fails with the viewer's own output when it exits before a
+    window appears (after :data:`DISPLAY_TRIES` starts when it could not reach
+    the display), or when none appears in :data:`WINDOW_WAIT_S`: then the
+    viewer (``PYTHONFAULTHANDLER=1`` in :func:`_viewer_env`) is sent SIGABRT
+    so that its output ends with where each of its threads was."""
+    xdo = _xdo(env)
+    for attempt in range(1, DISPLAY_TRIES + 1):
+        _wait_for(lambda: xdo("getdisplaygeometry").returncode == 0, 20)
+        viewer = subprocess.Popen(cmd, env=env, text=True, **popen_kw)
+        end = time.time() + WINDOW_WAIT_S
+        while time.time() < end and viewer.poll() is None:
+            if xdo("search", "--name", "treesway").stdout.strip():
+                return viewer
+            time.sleep(0.2)
+        if viewer.poll() is None:  # still running, no window
+            viewer.send_signal(signal.SIGABRT)
+            try:
+                out, err = viewer.communicate(timeout=20)
+            except subprocess.TimeoutExpired:
+                viewer.kill()
+                out, err = viewer.communicate()
+            pytest.fail(f"no viewer window in {WINDOW_WAIT_S:g} s; the viewer said (SIGABRT's traceback last):\n"
+                        f"{out or ''}{err or ''}")
+        out, err = viewer.communicate(timeout=20)
+        said = f"{out or ''}{err or ''}"
+        if "cannot open a window" not in said or attempt == DISPLAY_TRIES:
+            pytest.fail(f"the viewer exited (status {viewer.returncode}, start {attempt}) before its window "
+                        f"appeared:\n{said}")
+        warnings.warn(f"viewer start {attempt} could not open a window, started again: {said.strip()}",
+                      stacklevel=2)
+        time.sleep(1.0)
+    raise AssertionError("unreachable")
+
+
+def _xdo(env: dict[str, str]):
+    """xdotool on the display of ``env``."""
+    def xdo(*args):
+        return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
+    return xdo
+
+
+def _viewer_env(display: str) -> dict[str, str]:
+    return dict(os.environ, DISPLAY=display, PYTHONFAULTHANDLER="1")
+
+
 @contextmanager
 def _viewer(tmp_path, argv):
     """Xvfb, a viewer started by ``argv`` (the python arguments after the
     interpreter), its window focused; yields (process, xdotool, shot(n))."""
     xvfb, display = _xvfb("800x600")
-    env = dict(os.environ, DISPLAY=display)
+    env = _viewer_env(display)
     shots = tmp_path / "shots"
     viewer = None
     try:
         time.sleep(1.0)
-        viewer = subprocess.Popen([sys.executable, *argv, "--screenshot-dir", str(shots)],
-                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-        def xdo(*args):
-            return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
-
-        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", WINDOW_WAIT_S), \
-            "viewer window did not appear"
+        xdo = _xdo(env)
+        viewer = _start_viewer([sys.executable, *argv, "--screenshot-dir", str(shots)], env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         time.sleep(1.5)
         for wid in xdo("search", "--name", "treesway").stdout.split():
             xdo("windowfocus", wid)
@@ -196,21 +247,16 @@ def test_f12_into_an_unwritable_folder_says_so_and_keeps_running(tmp_path):
     included, can write into it. F12 must say so in one line and the window
     must stay."""
     xvfb, display = _xvfb("640x480")
-    env = dict(os.environ, DISPLAY=display)
+    env = _viewer_env(display)
     shots = tmp_path / "a-file"
     shots.mkdir()
     viewer = None
     try:
         time.sleep(1.0)
-        viewer = subprocess.Popen(
+        xdo = _xdo(env)
+        viewer = _start_viewer(
             [sys.executable, "-m", "treesway.cli", "view", "--preset", "small", "--size", "320x240",
-             "--screenshot-dir", str(shots)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-        def xdo(*args):
-            return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
-
-        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", WINDOW_WAIT_S), \
-            "viewer window did not appear"
+             "--screenshot-dir", str(shots)], env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         time.sleep(1.0)
         shots.rmdir()
         shots.write_text("not a folder")  # (the folder gone, a file in its place)
@@ -324,21 +370,16 @@ def test_viewer_pull_moves_the_branch_toward_the_cursor_and_it_rings_down(tmp_pa
     import json
 
     xvfb, display = _xvfb("800x600")
-    env = dict(os.environ, DISPLAY=display)
+    env = _viewer_env(display)
     log = tmp_path / "pull.jsonl"
     viewer = None
     try:
         time.sleep(1.0)
-        viewer = subprocess.Popen(
+        xdo = _xdo(env)
+        viewer = _start_viewer(
             [sys.executable, "-m", "treesway.cli", "view", "--preset", "small", "--size", "400x300",
              "--wind-speed", "0", "--turbulence", "0", "--no-arrow", "--pull-log", str(log)],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-        def xdo(*args):
-            return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True)
-
-        assert _wait_for(lambda: xdo("search", "--name", "treesway").stdout.strip() != "", WINDOW_WAIT_S), \
-            "viewer window did not appear"
+            env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         time.sleep(1.5)
         wid = xdo("search", "--name", "treesway").stdout.split()[0]
         xdo("windowfocus", wid)
