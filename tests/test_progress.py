@@ -141,6 +141,28 @@ def test_a_first_run_says_it_compiles_off_a_terminal_once(capsys, monkeypatch):
     assert capsys.readouterr().err == ""
 
 
+def test_under_the_command_line_the_compile_line_is_a_note_of_the_command_and_quiet_silences_it(
+        capsys, monkeypatch, tmp_path):
+    warm_up("aero", 1, leaves=False)
+    for argv, said in ((["simulate", "--preset", "small", "--seconds", "0.1", "--json"], True),
+                       (["export", "--preset", "small", "--seconds", "0.1", "--quiet", "-o",
+                         str(tmp_path / "t.glb")], False)):
+        monkeypatch.setattr(scene_mod, "_WARMED", set())
+        monkeypatch.setattr(scene_mod, "_SAID", [False])
+        monkeypatch.setattr(scene_mod, "_kernels_cached", lambda parts: False)  # as with an empty cache
+        assert main(argv) == 0
+        err = capsys.readouterr().err
+        lines = [ln for ln in err.splitlines() if "compiling kernels" in ln]
+        if said:
+            assert len(lines) == 1 and lines[0].startswith(f"treesway {argv[0]}: note: compiling kernels, once"), err
+        else:
+            assert lines == [], err
+    monkeypatch.setattr(scene_mod, "_WARMED", set())
+    monkeypatch.setattr(scene_mod, "_SAID", [False])
+    warm_up("aero", 1, leaves=False)  # from Python after the command: the line as is
+    assert capsys.readouterr().err.startswith("compiling kernels, once")
+
+
 def test_a_warm_cache_says_nothing_and_the_check_sees_every_kernel_cached(capsys, monkeypatch):
     for method in ("aero", "spring"):
         for n in (1, 2):

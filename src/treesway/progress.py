@@ -177,6 +177,30 @@ class Lines:
             pass
 
 
+_NOTES: dict[str, Any] = {"who": None, "quiet": False}
+
+
+def command_notes(who: str | None = None, quiet: bool = False) -> None:
+    """Set by the command line around one command: the one-time notes of the
+    library (:func:`note`: the compile lines) then read ``treesway CMD:
+    note: ...`` like the command's own notes, and ``quiet`` (``--quiet``)
+    silences them. ``command_notes()`` puts the library's default back."""
+    _NOTES["who"], _NOTES["quiet"] = who, bool(quiet)
+
+
+def note(text: str) -> None:
+    """Print a one-time note of the library on stderr (a first run's compile
+    line): as is from Python, prefixed by the command under the command line
+    (:func:`command_notes`), nothing under ``--quiet``."""
+    if _NOTES["quiet"]:
+        return
+    who = _NOTES["who"]
+    try:
+        print(f"treesway {who}: note: {text}" if who else text, file=sys.stderr, flush=True)
+    except (OSError, ValueError):  # stderr closed: the work goes on
+        pass
+
+
 def kernels_cached(dispatchers: Iterable[Any]) -> bool | None:
     """Whether numba's on-disk cache holds this version of every one of
     ``dispatchers`` (numba ``njit`` functions), so that a first run loads

@@ -72,7 +72,13 @@ def _run(argv: Sequence[str] | None, ran: list[str]) -> int:
             parser.print_help()
             return 2
         ran.append(args.command)
-        return int(args.func(args) or 0)
+        from treesway.progress import command_notes
+
+        command_notes(args.command, quiet=getattr(args, "quiet", False))
+        try:
+            return int(args.func(args) or 0)
+        finally:
+            command_notes()
     except ParameterError as e:  # a name from a file or the command line in it: its control characters escaped
         print(f"treesway {ran[-1]}: error: {printable(e)}", file=sys.stderr)
         return 2

@@ -27,7 +27,6 @@ first run says so on stderr, once per process, terminal or not.
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -222,10 +221,9 @@ def _say_compiling(parts: list[str]) -> None:
     if _SAID[0]:
         return
     _SAID[0] = True
-    try:
-        print(compile_line(parts), file=sys.stderr, flush=True)
-    except (OSError, ValueError):  # stderr closed: the compile goes on
-        pass
+    from treesway.progress import note
+
+    note(compile_line(parts))
 
 
 def _tips_out(out: Any, k: int) -> None:

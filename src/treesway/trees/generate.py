@@ -32,7 +32,6 @@ The defaults of :class:`TreeParams` are the paper's tree; the named presets
 from __future__ import annotations
 
 import heapq
-import sys
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -416,15 +415,12 @@ def _say_compiling() -> None:
         return
     _SAID_COMPILING[0] = True
     from treesway.contacts import capsules
-    from treesway.progress import kernels_cached
+    from treesway.progress import kernels_cached, note
 
     kernels: tuple[Any, ...] = (capsules._grid_pairs, capsules._closest_many, _boxes_touching, _draw_table)
     if kernels_cached(d for d in kernels if not d.signatures) is False:  # (compiled here already: nothing to say)
-        try:
-            print(f"growing a tree: compiling the generator's kernels, once, about {GENERATOR_COMPILE_S} s on 2 "
-                  "cores (numba; later runs load them from its on-disk cache) ...", file=sys.stderr, flush=True)
-        except (OSError, ValueError):  # stderr closed: the compile goes on
-            pass
+        note(f"growing a tree: compiling the generator's kernels, once, about {GENERATOR_COMPILE_S} s on 2 cores "
+             "(numba; later runs load them from its on-disk cache) ...")
 
 
 def generate_tree(params: TreeParams | None = None, seed: int = 0, name: str = "tree") -> TreeModel:
