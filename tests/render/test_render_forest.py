@@ -128,6 +128,35 @@ def test_flutter_runs_only_for_trees_drawn_in_detail(ctx):
     assert r._computed[near] and not np.delete(r._computed, near).any()
 
 
+
+def test_a_moved_detail_switch_brings_far_trees_back_to_detail(ctx):
+    """The viewer moves its renderer's switch when its window gets narrower
+    (its camera steps back): every tree within the new distance fades back
+    to detail, and the far cards' switch moves with it."""
+    from treesway.render import lod
+    from treesway.render.camera import Camera
+    from treesway.render.gl import RenderTarget
+    from treesway.render.renderer import TreeRenderer
+
+    scene = Scene(_forest(3), WindParams(speed=5.0))
+    scene.advance(1 / 30)
+    near = int(np.argmax(scene.model.tree_position[:, 2]))
+    pos = scene.model.tree_position[near]
+    cam = Camera(0.0, 10.0, 6.0, (float(pos[0]), 1.5, float(pos[2])))
+    _, r = _draw(ctx, scene, cam, lod_distance=8.0, shadows=False)
+    assert np.delete(r.last_fade, near).min() == 1.0
+    r.set_lod_distance(500.0)
+    assert r.lod.distance == 500.0 and r.lod_far_cards.distance == pytest.approx(lod.FAR_CARDS * 500.0)
+    t = RenderTarget(ctx, (W, H))
+    for _ in range(lod.LOD_FADE_FRAMES):
+        r.update(scene)
+        r.render(cam, t)
+    t.release()
+    assert np.all(r.last_fade == 0.0)
+    with pytest.raises(ValueError, match="without level of detail"):
+        TreeRenderer(ctx, scene.model, show_arrow=False, shadows=False, lod_distance=None).set_lod_distance(40.0)
+
+
 # ---------------------------------------------------------------------------
 # the sun's shadow map
 

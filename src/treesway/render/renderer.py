@@ -340,6 +340,17 @@ class TreeRenderer:
                     prog[k].value = v
 
     @on_context
+    def set_lod_distance(self, distance: float) -> None:
+        """Move the level-of-detail switch of a renderer made with one to
+        ``distance`` (m; the far cards' switch moves with it): the viewer's
+        window resized, whose camera steps back in a narrower window
+        (:func:`~treesway.render.camera.fit_aspect`)."""
+        if self.lod_distance is None:
+            raise ValueError("set_lod_distance: this renderer was made without level of detail (lod_distance=None)")
+        self.lod_distance = float(distance)
+        self.lod.distance = self.lod_distance
+        self.lod_far_cards.distance = lod.FAR_CARDS * self.lod_distance
+
     def render(self, camera: Camera, target: RenderTarget, viewport: tuple[int, int, int, int] | None = None) -> None:
         """Draw a frame with ``camera`` into ``target`` (a :class:`RenderTarget`
         or anything with ``use()`` and ``size``) within ``viewport`` (x, y, w, h

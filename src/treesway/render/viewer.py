@@ -99,7 +99,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
     from treesway.scene import Scene
     from treesway.scene.scene import compile_wait_s
 
-    from .camera import PRESETS, SCENE_PRESETS, camera_for, fit_aspect
+    from .camera import PRESETS, SCENE_PRESETS, camera_for, fit_aspect, fit_factor
     from .lod import far_trees
     from .overlay import Overlay
     from .pull import Pull, advance_pulled, mouse_ray, pick
@@ -169,7 +169,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             marks = np.zeros(model.n_tree, np.bool_)
             if lod_distance is not None:
                 w, h = self.screen.size
-                marks |= far_trees(model, fit_aspect(self.camera, w / max(h, 1)).eye, lod_distance)
+                aspect = w / max(h, 1)
+                marks |= far_trees(model, fit_aspect(self.camera, aspect).eye, lod_distance * fit_factor(aspect))
             if lod_marks is not None:
                 marks |= True if lod_marks is True else np.asarray(lod_marks, np.bool_)
             return marks if marks.any() else None
@@ -213,9 +214,11 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self.overlay.draw(text, (w, h), 10, 10, "tl")
                 return
             self.renderer.show_leaves = self.leafy
+            w, h = self.screen.size
+            if lod_distance is not None:  # the camera steps back in a narrow window, the detail's switch with it
+                self.renderer.set_lod_distance(lod_distance * fit_factor(w / max(h, 1)))
             self.renderer.update(self.scene)
             self.screen.clear()
-            w, h = self.screen.size
             self.renderer.render(fit_aspect(self.camera, w / max(h, 1)), self.screen, (0, 0, w, h))
             self._frames += 1
             if self._pending_dyn is not None:
