@@ -319,6 +319,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             elif key == k.C:
                 self.cam_index = (self.cam_index + 1) % len(self.cam_names)
                 self.camera = camera_for(model, self.cam_names[self.cam_index])
+                self.message = f"camera: {self.cam_names[self.cam_index]}"  # (the --camera name of the view)
+                self._message_until = time.perf_counter() + 2.0
             elif key == k.H:
                 self.show_help = not self.show_help
             elif key == k.F12:
