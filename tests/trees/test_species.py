@@ -359,6 +359,9 @@ def test_the_first_tree_grown_says_the_generator_compiles_when_its_cache_is_cold
         return types.SimpleNamespace(signatures=[], _cache=types.SimpleNamespace(_cache_file=cache_file))
 
     make_tree("small")  # the kernels compiled in this process (a cold cache says so here, then not again)
+    # every kernel the line checks is one a plain tree runs (one that only some crowns call was never in the
+    # cache of a user who grew none of them: the line came on every run)
+    assert all(d.signatures for d in generate._announced_kernels())
     capsys.readouterr()
     monkeypatch.setattr(generate, "_SAID_COMPILING", [False])
     generate._say_compiling()  # compiled in this process: nothing to say

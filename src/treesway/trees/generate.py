@@ -407,6 +407,16 @@ branches apart with), s: 12.4 s measured on a 2-core VM with an empty cache,
 _SAID_COMPILING = [False]
 
 
+def _announced_kernels() -> tuple[Any, ...]:
+    """The kernels whose on-disk cache :func:`_say_compiling` checks: those
+    every tree calls (a kernel only some crowns call, ``_boxes_touching``,
+    would be missing from the cache of a user who grew none of them, and the
+    line would come on every run)."""
+    from treesway.contacts import capsules
+
+    return capsules._grid_pairs, capsules._closest_many, _draw_table
+
+
 def _say_compiling() -> None:
     """Say on stderr, once per process, that the generator's kernels are
     compiling, when numba's on-disk cache lacks them (a notebook's first
@@ -414,11 +424,10 @@ def _say_compiling() -> None:
     if _SAID_COMPILING[0]:
         return
     _SAID_COMPILING[0] = True
-    from treesway.contacts import capsules
     from treesway.progress import kernels_cached, note
 
-    kernels: tuple[Any, ...] = (capsules._grid_pairs, capsules._closest_many, _boxes_touching, _draw_table)
-    if kernels_cached(d for d in kernels if not d.signatures) is False:  # (compiled here already: nothing to say)
+    # (a kernel compiled in this process already: nothing to say of it)
+    if kernels_cached(d for d in _announced_kernels() if not d.signatures) is False:
         note(f"growing a tree: compiling the generator's kernels, once, about {GENERATOR_COMPILE_S} s on 2 cores "
              "(numba; later runs load them from its on-disk cache) ...")
 
