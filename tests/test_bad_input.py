@@ -592,3 +592,34 @@ def test_an_unknown_argument_is_the_commands_one_line(capsys, tmp_path, monkeypa
     err = capsys.readouterr().err.strip()
     assert e.value.code == 2 and err.startswith(f"{prog}: error: unrecognized arguments: ") and "\n" not in err, err
     assert err.endswith(f"(see {prog} --help)") and list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------
+# misspelt names
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["info", "--preset", "brich"], "--preset: got 'brich' (did you mean 'birch'?), expected one of paper,"),
+    (["simulate", "--wind", "fresh breez"], "--wind: got 'fresh breez' (did you mean 'fresh-breeze'?)"),
+    (["render", "--camera", "frnt", "-o", "{tmp}/x.mp4"], "--camera: got 'frnt' (did you mean 'front'?)"),
+    (["simulate", "--method", "areo"], "did you mean 'aero'?"),
+    (["info", "--preset", "zzz"], "--preset: got 'zzz', expected one of"),  # nothing close: no guess
+])
+def test_a_misspelt_name_gets_the_closest_known_one(tmp_path, capsys, argv, needle):
+    _one_line(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv], needle)
+
+
+def test_a_scene_file_and_the_library_suggest_the_closest_name_too(tmp_path):
+    import treesway
+    from treesway.scene.file import load_scene
+
+    with pytest.raises(ParameterError, match=r"preset: got 'brich' \(did you mean 'birch'\?\)"):
+        treesway.preset("brich")
+    f = tmp_path / "s.toml"
+    f.write_text('[[tree]]\npreset = "conifr"\n')
+    with pytest.raises(ParameterError, match=r"got 'conifr' \(did you mean 'conifer'\?\)"):
+        load_scene(f)
+    f.write_text('[[trees]]\npreset = "conifer"\n')
+    with pytest.raises(ParameterError, match=r"trees: unknown key \(did you mean 'tree'\?\)"):
+        load_scene(f)

@@ -127,7 +127,8 @@ def test_a_trees_params_take_a_materials_table_as_tree_params_does(tmp_path):
 
 
 @pytest.mark.parametrize("text, match", [
-    ("[wind]\nspeeed = 3\n[[tree]]\npreset = 'small'\n", r"wind\.speeed: unknown key, expected one of name, speed"),
+    ("[wind]\nspeeed = 3\n[[tree]]\npreset = 'small'\n",
+     r"wind\.speeed: unknown key \(did you mean 'speed'\?\), expected one of name, speed"),
     ("[wind]\nspeed = 'fast'\n[[tree]]\npreset = 'small'\n", r"wind\.speed: expected a number, got 'fast'"),
     ("[wind]\nspeed = 300.0\n[[tree]]\npreset = 'small'\n", r"wind\.speed: got 300.0, expected a number <= 100"),
     ("[wind]\nname = 'hurricane'\n[[tree]]\npreset = 'small'\n", r"wind\.name: got 'hurricane', expected one of calm"),

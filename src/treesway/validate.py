@@ -142,10 +142,28 @@ def integer(name: str, value: object, *, min: int | None = None, max: int | None
     return v
 
 
+def close_hint(value: object, allowed: Iterable[str]) -> str:
+    """`` (did you mean 'birch'?)`` for a misspelt ``value`` (``'brich'``):
+    the closest of ``allowed`` (difflib's ratio 0.6 or more, case and the
+    spelling of spaces aside), or ``""``."""
+    import difflib
+
+    if not isinstance(value, str):
+        return ""
+    names = list(allowed)
+
+    def key(s: str) -> str:
+        return " ".join(s.lower().replace("-", " ").replace("_", " ").split())
+
+    keys = {key(n): n for n in names}
+    close = difflib.get_close_matches(key(value), list(keys), n=1)
+    return f" (did you mean {keys[close[0]]!r}?)" if close else ""
+
+
 def choice(name: str, value: object, allowed: Iterable[str]) -> str:
     allowed = list(allowed)
     if not isinstance(value, str) or value not in allowed:
-        raise ParameterError(f"{name}: got {value!r}, expected one of {', '.join(allowed)}")
+        raise ParameterError(f"{name}: got {value!r}{close_hint(value, allowed)}, expected one of {', '.join(allowed)}")
     return str(value)
 
 

@@ -496,7 +496,8 @@ def named_wind(name: str, direction_deg: float = 0.0, seed: int = 0, model: str 
     validate.choice("wind model", model, WIND_MODELS)
     key = " ".join(str(name).strip().lower().replace("-", " ").replace("_", " ").split())
     if key not in NAMED_WINDS:
-        raise validate.ParameterError(f"{arg}: got {name!r}, expected one of "
+        hint = validate.close_hint(key, [n.replace(" ", "-") for n in NAMED_WINDS])
+        raise validate.ParameterError(f"{arg}: got {name!r}{hint}, expected one of "
                                       f"{', '.join(n.replace(' ', '-') for n in NAMED_WINDS)} "
                                       "(spaces or underscores for the hyphens work too)")
     speed = NAMED_WINDS[key]

@@ -347,7 +347,7 @@ def run(args: argparse.Namespace) -> int:
     what = f"{motion_frames} frames at {fps:g} fps ({clip_s:g} s{', looped' if args.loop else ''})"
     print(f"wrote {validate.printable(path)} ({human}, {size} bytes): {validate.printable(model.name)}, "
           f"{model.n_branch} branches, {what}, "
-          f"in {wall:.1f} s")
+          f"baked and written in {wall:.1f} s")
     if ran is not None:
         def s(n: int) -> str:
             return "s" if n != 1 else ""
@@ -495,7 +495,7 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
     print(f"wrote {validate.printable(path)} ({human}, {size} bytes): {validate.printable(model.name)}, "
           f"{model.n_branch} branches, {n_of(len(clips), 'looping animation')} ({n_of(len(names), 'wind')} x "
           f"{n_of(len(dirs), 'direction')}) of {n_frames} frames at {fps:g} fps ({clip_s:g} s) on one "
-          f"skin, in {wall:.1f} s")
+          f"skin, baked and written in {wall:.1f} s")
     st = res.stats
     joints = ", ".join(str(j) for j in st.n_joints) if len(st.n_joints) <= 4 else f"{max(st.n_joints)} at most"
     print(f"  joints: {joints} (budget {gopt_model.joints}) for {model.n_branch} branches, the same for every "

@@ -187,7 +187,8 @@ def scene_from_args(args: argparse.Namespace) -> scenefile.SceneSpec | None:
             raise ParameterError("--forest: scatters copies of a preset; cannot be combined with --tree")
         name = args.preset or args._default_preset
         if name not in PRESETS:
-            raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
+            raise ParameterError(f"--preset: got {name!r}{validate.close_hint(name, PRESETS)}, expected one of "
+                             f"{', '.join(PRESETS)}")
         spec = scenefile.forest_spec(count, name, seed=0)
     args._scene_spec = spec
     if spec is not None and spec.path is not None:
@@ -441,7 +442,8 @@ def tree_from_args(args: argparse.Namespace):
             raise ParameterError(f"--tree: {e}") from None
     name = args.preset or args._default_preset
     if name not in PRESETS:
-        raise ParameterError(f"--preset: got {name!r}, expected one of {', '.join(PRESETS)}")
+        raise ParameterError(f"--preset: got {name!r}{validate.close_hint(name, PRESETS)}, expected one of "
+                             f"{', '.join(PRESETS)}")
     k = 1 if planes is None else validate.integer("--planes-per-cluster", planes, min=1, max=30, text=True)
     seed = 0 if tree_seed is None else validate.integer("--tree-seed", tree_seed, min=0, max=validate.MAX_SEED,
                                                         text=True)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from treesway.validate import ParameterError
+from treesway.validate import ParameterError, close_hint
 
 MAX_DISTANCE_M = 1.0e4
 """Farthest camera of ``--camera AZIMUTH,ELEVATION,DISTANCE``, m."""
@@ -44,5 +44,6 @@ def check_camera(spec: str, name: str = "--camera") -> str | tuple[float, float,
                                      f"elevation in -89..89 degrees and a distance in m, > 0 and at most "
                                      f"{MAX_DISTANCE_M:g}")
             return az, el, d
-    raise ParameterError(f"{name}: got {spec!r}, expected one of {', '.join((*PRESETS, *SCENE_PRESETS))} or "
+    hint = close_hint(spec, (*PRESETS, *SCENE_PRESETS))
+    raise ParameterError(f"{name}: got {spec!r}{hint}, expected one of {', '.join((*PRESETS, *SCENE_PRESETS))} or "
                          "AZIMUTH,ELEVATION,DISTANCE (degrees, degrees, m), e.g. 30,10,18")

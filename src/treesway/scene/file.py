@@ -210,7 +210,8 @@ class _Checker:
         unknown = [k for k in value if k not in allowed]
         if unknown:
             raise self.fail(f"{key}.{unknown[0]}" if key else unknown[0],
-                            f"unknown key, expected one of {', '.join(allowed)}")
+                            f"unknown key{validate.close_hint(unknown[0], allowed)}, expected one of "
+                            f"{', '.join(allowed)}")
         return value
 
     def number(self, key: str, value: Any, **bounds: Any) -> float:
@@ -321,12 +322,14 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
     if "method" in d:
         m = c.string("dynamics.method", d["method"])
         if m not in METHODS:
-            raise c.fail("dynamics.method", f"got {m!r}, expected one of {', '.join(METHODS)}")
+            raise c.fail("dynamics.method", f"got {m!r}{validate.close_hint(m, METHODS)}, expected one of "
+                                               f"{', '.join(METHODS)}")
         dyn["method"] = m
     if "model" in d:
         m = c.string("dynamics.model", d["model"])
         if m not in MODELS:
-            raise c.fail("dynamics.model", f"got {m!r}, expected one of {', '.join(MODELS)}")
+            raise c.fail("dynamics.model", f"got {m!r}{validate.close_hint(m, MODELS)}, expected one of "
+                                              f"{', '.join(MODELS)}")
         dyn["model"] = m
     if "sway_trunk" in d:
         dyn["sway_trunk"] = c.boolean("dynamics.sway_trunk", d["sway_trunk"])
@@ -349,7 +352,8 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
         if "preset" in t:
             preset = c.string(f"{key}.preset", t["preset"])
             if preset not in PRESETS:
-                raise c.fail(f"{key}.preset", f"got {preset!r}, expected one of {', '.join(PRESETS)}")
+                raise c.fail(f"{key}.preset", f"got {preset!r}{validate.close_hint(preset, PRESETS)}, expected one "
+                                             f"of {', '.join(PRESETS)}")
         else:
             file = Path(c.string(f"{key}.file", t["file"])).expanduser()
             if not file.is_absolute() and path is not None:

@@ -111,12 +111,10 @@ def _check_fields(path: Path, d: dict[str, Any]) -> None:
     """A field the format does not have (a misspelt ``foilage`` would grow a
     leafless tree): ParameterError naming it, the closest known name and
     the names allowed there."""
-    import difflib
+    from treesway.validate import close_hint
 
     def refuse(name: str, known: tuple[str, ...] | list[str]) -> None:
-        where = name.rsplit(".", 1)[-1]
-        close = difflib.get_close_matches(where, known, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = close_hint(name.rsplit(".", 1)[-1], known)
         raise ParameterError(f"tree file {path}: unknown field {name!r}{hint}, expected one of "
                              f"{', '.join(known)}")
 
