@@ -53,3 +53,55 @@ def test_a_forest_sized_frame_accumulates_on_every_thread_with_the_same_bits():
         assert not s.add(bad)
         bad[rows // 2, 1] = np.inf
         assert not s.add(bad)
+
+
+def test_top_sway_of_a_known_motion_is_its_offset_and_its_rms():
+    """A top 0.3 m downwind of rest (wind toward +Z) swaying 0.2 m
+    sinusoidally across and 0.1 m along: lean 0.3 m, RMS sqrt(0.2^2/2 +
+    0.1^2/2); a second tree still at rest: lean 0, RMS 0."""
+    from treesway.measure import TopSway
+
+    rest = np.array([[1.0, 10.0, 2.0], [5.0, 8.0, 0.0]])
+    sway = TopSway(rest, np.array([0.0, 0.0, 1.0]))
+    for k in range(400):
+        ph = 2 * np.pi * k / 40
+        sway.add(rest + np.array([[0.2 * np.sin(ph), 0.0, 0.3 + 0.1 * np.cos(ph)], [0.0, 0.0, 0.0]]))
+    r = sway.result()
+    want = np.sqrt(0.2**2 / 2 + 0.1**2 / 2)
+    assert r["top_lean_downwind_m"] == pytest.approx(0.3 / 2, abs=1e-12)  # the mean over the two trees
+    assert r["top_rms_max_m"] == pytest.approx(want, rel=1e-9)
+    assert r["top_rms_m"] == pytest.approx(want / 2, rel=1e-9)
+
+
+def test_tree_tops_are_each_trees_highest_tip():
+    from treesway import forest, preset
+    from treesway.measure import tree_tops
+
+    a, b = preset("small"), preset("sapling")
+    m = forest([a, b], np.array([[0.0, 0, 0], [8.0, 0, 0]]))
+    term = m.terminal
+    top = tree_tops(m, term)
+    assert top.shape == (2,)
+    for t in range(2):
+        mine = term[m.branch_tree[term] == t]
+        assert term[top[t]] == mine[np.argmax(m.branch_tip[mine, 1])]
+
+
+def test_simulate_reports_the_tree_tops_lean_downwind_in_a_steady_wind():
+    """Steady wind (no turbulence) from either side: the top leans downwind
+    (a positive lean along the wind's own axis) and hardly sways about it."""
+    from treesway import DynamicsParams, Scene, WindParams, preset
+    from treesway.cli.simulate import run_summary
+
+    m = preset("small")
+    leans = []
+    for deg in (0.0, 180.0):
+        sc = Scene(m, WindParams(speed=6.0, turbulence=0.0, direction_deg=deg), DynamicsParams())
+        out = run_summary(sc, 6.0, 1 / 30, warmup=3.0, progress=False)
+        assert out["top_lean_downwind_m"] > 0.01, out
+        assert out["top_rms_m"] < 0.2 * out["top_lean_downwind_m"], out
+        assert out["top_rms_max_m"] == pytest.approx(out["top_rms_m"])  # one tree
+        leans.append(out["top_lean_downwind_m"])
+    calm = run_summary(Scene(m, WindParams(speed=0.0, turbulence=0.0), DynamicsParams()), 3.0, 1 / 30,
+                       warmup=1.0, progress=False)
+    assert abs(calm["top_lean_downwind_m"]) < 0.1 * min(leans), (calm, leans)

@@ -69,6 +69,50 @@ class TipStats:
         }
 
 
+def tree_tops(model, tips: np.ndarray) -> np.ndarray:
+    """(n_tree,) for each tree, the row of ``tips`` (branch indices, its
+    terminals) whose rest tip is the highest: the tree's top."""
+    tips = np.asarray(tips)
+    height = model.branch_tip[tips, 1]
+    tree = model.branch_tree[tips]
+    order = np.lexsort((-height, tree))  # by tree, the highest first
+    first = np.flatnonzero(np.r_[True, tree[order][1:] != tree[order][:-1]])
+    return order[first]
+
+
+class TopSway:
+    """Each tree's top (its highest tip): the mean lean from its rest
+    position downwind, and the RMS of its horizontal sway about its mean (the
+    field report's ``top_rms_m``), streamed as :class:`TipStats`."""
+
+    def __init__(self, rest: F64, direction: F64):
+        self.axes = wind_axes(direction)
+        self.rest = np.array(rest, np.float64).reshape(-1, 3)
+        self.n = 0
+        self._sum = np.zeros_like(self.rest)
+        self._sumsq = np.zeros_like(self.rest)
+
+    def add(self, tops: F64) -> None:
+        """Add a frame's (n_tree, 3) tops."""
+        d = (np.asarray(tops, np.float64) - self.rest) @ self.axes.T
+        self._sum += d
+        self._sumsq += d * d
+        self.n += 1
+
+    def result(self) -> dict[str, float]:
+        """``top_lean_downwind_m`` (the mean over the trees of their tops'
+        mean downwind displacement from rest), ``top_rms_m`` (the mean over
+        the trees of their tops' horizontal RMS about the mean) and
+        ``top_rms_max_m`` (the largest)."""
+        if self.n == 0:
+            raise ValueError("TopSway: no frames added")
+        mean = self._sum / self.n
+        var = np.maximum(self._sumsq / self.n - mean * mean, 0.0)
+        rms = np.sqrt(var[:, 0] + var[:, 1])
+        return {"top_lean_downwind_m": float(mean[:, 0].mean()), "top_rms_m": float(rms.mean()),
+                "top_rms_max_m": float(rms.max())}
+
+
 # no "contract" nor "reassoc": each row's arithmetic is the same in a vector
 # loop and in its scalar remainder, so the sums do not depend on how the rows
 # fall to threads (the parallel pass) or to the vector unit

@@ -16,8 +16,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser("info", help="counts, size, mass and natural frequencies of a tree")
     options.add_tree_options(p)
     p.add_argument("--sway-trunk", action="store_true",
-                   help="first frequency: the trunk's own spring instead of the main limbs' with the trunk held "
-                        "(the whole-tree modes are always the trunk-swaying tree's)")
+                   help="first frequency: the trunk's root link on its own spring (the paper model with "
+                        "--sway-trunk) instead of the main limbs' with the trunk held; the whole-tree modes, "
+                        "listed always, are the full model's (trunk swaying): its mode 1 is the tree's sway")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
 
@@ -45,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
         # the paper model's figure (each branch on its own spring); the whole-tree modes below are the
         # full model's, trunk swaying, as simulate, render and export step it by default
         limb_what = ("main limbs on their own springs (trunk held, the paper model)" if info["trunk_fixed"]
-                     else "trunk (swaying) on its own spring")
+                     else "trunk's root link on its own spring (the paper model with --sway-trunk; the whole "
+                          "tree's is mode 1 below)")
         print(f"{'forest' if info.get('n_trees', 1) > 1 else 'tree':16s}{printable(info['name'])}")
         if "n_trees" in info:
             kinds = ", ".join(f"{n} {printable(k)}" for k, n in info["species"].items())
@@ -62,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
                      "none of main limbs (the trunk is held and carries none; --sway-trunk gives the trunk's)")
         twig_text = f"{twig:.2f} Hz" if np.isfinite(twig) else "none"
         lowest = " (the lowest over the trees)" if info.get("n_trees", 1) > 1 and np.isfinite(limb) else ""
-        print(f"first frequency {limb_text}{lowest}, {twig_text} typical terminal branch with leaves")
+        with_leaves = " with leaves" if info["n_leaves"] else ""
+        print(f"first frequency {limb_text}{lowest}, {twig_text} typical terminal branch{with_leaves}")
         if info.get("modes_note"):
             print(f"whole-tree mode {info['modes_note']}")
         if info["modes"]:

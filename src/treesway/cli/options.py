@@ -266,7 +266,7 @@ def _wind_name(args: argparse.Namespace | None) -> str | None:
     name = getattr(args, "wind", None) if args is not None else None
     if name is None and args is not None and getattr(args, "_scene_spec", None) is not None:
         name = args._scene_spec.wind.get("name")
-    return " ".join(str(name).replace("-", " ").replace("_", " ").split()) if name else None
+    return " ".join(str(name).lower().replace("-", " ").replace("_", " ").split()) if name else None
 
 
 def _printable_name(args: argparse.Namespace | None) -> str | None:
@@ -279,8 +279,18 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
     name = _printable_name(args)
     what = f"{name}: " if name else ""
     named = NAMED_WINDS.get(_wind_name(args) or "")
-    if name and named is not None and wind.speed != named:  # --wind-speed over a named wind's own speed
-        what = f"{name}, its speed changed (named {named:g} m/s): "
+    if name and named is not None:
+        from treesway.wind import named_wind, turbulence_used
+
+        changed = []
+        if wind.speed != named:  # --wind-speed over a named wind's own speed
+            changed.append(f"its speed changed (named {named:g} m/s)")
+        own, used = turbulence_used(named_wind(_wind_name(args) or "", model=wind.model))[0], turbulence_used(wind)
+        if abs(used[0] - own) > 1e-9 * max(own, 1.0) and wind.speed == named:  # --turbulence over its own
+            of = f", intensity {used[2]:.3g}" if used[2] is not None else ""
+            changed.append(f"its turbulence changed (named {own:.3g} m/s, now {used[0]:.3g} m/s{of})")
+        if changed:
+            what = f"{name}, {' and '.join(changed)}: "
     gusts = ""
     if wind.gust > 0 or wind.gust_direction_deg > 0:
         gusts = f", gusts {wind.gust:g} of the speed and {wind.gust_direction_deg:g} deg"

@@ -61,7 +61,7 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
     (``scene.leaf_matrices()``), to measure the whole frame's work; the
     statistics need no leaves. Memory does not grow with the run's length."""
     from treesway.dynamics import get_threads
-    from treesway.measure import TipStats
+    from treesway.measure import TipStats, TopSway, tree_tops
     from treesway.measure import warm_up as warm_stats
     from treesway.progress import bar
     from treesway.scene import warm_up
@@ -73,6 +73,8 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
     n_frames, n_warm = frames_of_run(seconds, dt, warmup)
     term = scene.model.terminal
     stats = TipStats(scene.wind.params.direction)
+    top = tree_tops(scene.model, term)  # rows of the tips read: each tree's top
+    sway = TopSway(scene.model.branch_tip[term[top]], scene.wind.params.direction)
     finite = True
     dyn_time = leaf_time = stat_time = contact = 0.0
     steps0 = scene.sim.state.n_steps  # (the simulator's: with motion LOD, scene.state would pose the full trees)
@@ -93,10 +95,13 @@ def run_summary(scene, seconds: float, dt: float, warmup: float | None = None, p
             t2 = time.perf_counter()
             tips = read_tips(buf)  # (with motion LOD: without posing every twig)
             finite = stats.add(tips) and finite
+            if finite:
+                sway.add(tips[top])
             stat_time += time.perf_counter() - t2
     wall = time.perf_counter() - t_start
     per_frame = 1e3 / max(n_frames, 1)
     out: dict = stats.result()
+    out.update(sway.result() if sway.n else dict.fromkeys(("top_lean_downwind_m", "top_rms_m", "top_rms_max_m")))
     n_sub, h = scene.sim.substeps(dt)
     out.update({
         "steps_per_s": (scene.sim.state.n_steps - steps0) / max(dyn_time, 1e-12),
@@ -160,6 +165,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"  downwind   {out['rms_downwind_m'] * 100:8.3f} cm")
         print(f"  crosswind  {out['rms_crosswind_m'] * 100:8.3f} cm")
         print(f"  vertical   {out['rms_vertical_m'] * 100:8.3f} cm")
+        if out["top_rms_m"] is not None:
+            each = " (each tree's, the mean over the trees)" if out["n_trees"] > 1 else ""
+            most = f"; at most {out['top_rms_max_m'] * 100:.1f} cm" if out["n_trees"] > 1 else ""
+            print(f"tree top{each}: leans {out['top_lean_downwind_m'] * 100:.1f} cm downwind, sways "
+                  f"{out['top_rms_m'] * 100:.1f} cm RMS about that{most}")
         what = "with CPU leaf transforms" if out["leaves"] else "without leaf transforms (--leaves to add them)"
         lod = out["motion_lod"]
         if lod is not None:

@@ -306,13 +306,32 @@ def point_mechanics(model: TreeModel, branch: int, point, fix_roots: bool = Fals
                           mass=1.0 / max(float(ev_m[-1]), 1e-300), shape_mass=shape_mass, moving=True)
 
 
+LEADER_RATIO = 1.5
+"""A child continues its parent's stem when its base radius is at least this
+many times every sibling's: a conifer's leader among its whorls' laterals
+(radii 2.4x and more apart in the presets), not one of a broadleaf's forks
+(its first fork's limbs within 1.3x of each other). The presets' stems are
+the same for any ratio from 1.3 to 2."""
+
+
 def stem(model: TreeModel) -> NDArray[np.bool_]:
-    """(n,) the stems: each root and the single-child continuations above it,
-    up to the first fork."""
+    """(n,) the stems: each root and its continuations above it, a single
+    child or one that dominates its siblings (:data:`LEADER_RATIO`): a
+    broadleaf's trunk up to its first fork, a conifer's up its leader."""
     out = model.branch_parent < 0
+    r = model.branch_radius
+    widest = np.zeros(model.n_branch)  # each parent's children: the widest and the second widest base radius
+    second = np.zeros(model.n_branch)
     for i in range(model.n_branch):
         p = int(model.branch_parent[i])
-        if p >= 0 and out[p] and model.branch_n_children[p] == 1:
+        if p >= 0:
+            if r[i] > widest[p]:
+                widest[p], second[p] = r[i], widest[p]
+            elif r[i] > second[p]:
+                second[p] = r[i]
+    for i in range(model.n_branch):  # (parents come before their children)
+        p = int(model.branch_parent[i])
+        if p >= 0 and out[p] and r[i] == widest[p] and r[i] >= LEADER_RATIO * second[p]:
             out[i] = True
     return out
 
