@@ -350,7 +350,7 @@ def test_loop_first_and_last_frames_match_and_motion_is_continuous(tmp_path):
 
 def test_npz_table(motion, reference, tmp_path):
     path = tmp_path / "motion.npz"
-    export(motion, path)
+    export(motion, path, leaf_angles=True)
     with np.load(path) as z:
         m = motion.model
         nf = motion.n_frames

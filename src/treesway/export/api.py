@@ -292,7 +292,8 @@ def save(scene: Scene, path: str | os.PathLike, *, seconds: float = 10.0, fps: f
             client.close()
             if cluster is not None:
                 cluster.close()
-    res = export(motion, ep.path, ep.options, progress=progress, path_name=path_name)
+    res = export(motion, ep.path, ep.options, progress=progress, path_name=path_name,
+                 leaf_angles=bool(ep.bake.leaves))
     res.distributed = ran
     return res
 

@@ -615,8 +615,9 @@ def bake(scene, seconds: float, fps: float, *, warmup_s: float = 5.0, loop: bool
 # ---------------------------------------------------------------------------
 
 
-def npz_bytes(motion: BakedMotion) -> bytes:
-    """The .npz table (see ``docs/export.md``), compressed, as bytes."""
+def npz_bytes(motion: BakedMotion, leaf_angles: bool = False) -> bytes:
+    """The .npz table (see ``docs/export.md``), compressed, as bytes; with
+    ``leaf_angles``, every leaf's flutter angles too."""
     m = motion.model
     rot, pos, tip = motion.world()
     arrays = {
@@ -637,7 +638,7 @@ def npz_bytes(motion: BakedMotion) -> bytes:
         "tip_m": tip.astype(np.float32),
         "settings_json": np.array(_json(motion.settings)),
     }
-    table = motion.leaf_angles  # made whole here (a table of every leaf is what the file holds)
+    table = motion.leaf_angles if leaf_angles else None  # made whole here (the file holds every leaf's)
     if table is not None:
         arrays["leaf_branch"] = m.leaf_branch
         arrays["leaf_angles_rad"] = table

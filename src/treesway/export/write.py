@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from treesway import validate
 from treesway.fileio import atomic_path, atomic_write_bytes, atomic_write_parts, output_target, prepare_output
 from treesway.validate import ParameterError
 
@@ -97,13 +98,20 @@ def check_output_path(path: str | os.PathLike, name: str = "path", create: bool 
 
 
 def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, progress: bool = False,
-           path_name: str = "path") -> ExportResult:
+           path_name: str = "path", leaf_angles: bool = False) -> ExportResult:
     """Write ``motion`` to ``path``; the format follows the extension (.glb,
     .vat folder, .usda/.usdc/.usdz, .npz or .csv). ``gltf_options``: a
     :class:`~treesway.export.gltf.GltfOptions` (.glb, .vat, USD). ``path_name``:
-    how errors name the output (the command line passes ``-o``). Returns what
-    was written."""
+    how errors name the output (the command line passes ``-o``).
+    ``leaf_angles``: a .npz also holds every leaf's flutter angles
+    (``leaf_branch``, ``leaf_angles_rad``: 12 bytes a leaf and frame; the
+    clip baked with its leaves, ``bake(..., leaves=True)``), as
+    ``--leaf-angles``. Returns what was written."""
     p, ext = check_output_path(path, name=path_name)
+    leaf_angles = validate.boolean("leaf_angles", leaf_angles)
+    if leaf_angles and ext == ".npz" and motion.leaf_clip is None and motion.model.n_leaf:
+        raise ParameterError("leaf_angles: this clip was baked without its leaves (bake(..., leaves=True) "
+                             "records what their angles are made of)")
     if gltf_options is not None:
         from .targets import check_target
 
@@ -138,7 +146,7 @@ def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, prog
     elif ext == ".npz":
         from .motion import npz_bytes
 
-        data = npz_bytes(motion)
+        data = npz_bytes(motion, leaf_angles=leaf_angles)
     else:
         from .motion import csv_bytes
 
