@@ -82,7 +82,13 @@ def check_output_path(path: str | os.PathLike, name: str = "path", create: bool 
         raise ParameterError(f"{name}: got {str(path)!r}, which is a folder (expected a file name)")
     if ext in USD_FORMATS:
         try:
-            import pxr  # noqa: F401
+            from treesway.signals import deferred
+
+            # USD's modules loaded here, whole, with the signals held: a Ctrl-C inside their
+            # initialisation printed USD's own warning ("Error occurred postprocessing module
+            # pxr.Tf._tf!") beside the one interrupted line; held, it is served once they are in
+            with deferred():
+                from pxr import Gf, Kind, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, UsdUtils, Vt  # noqa: F401
         except ImportError:
             raise ParameterError(f"{name}: writing {ext} needs usd-core, which is not installed "
                                  f"(pip install 'treesway[usd]')") from None
