@@ -623,3 +623,13 @@ def test_a_scene_file_and_the_library_suggest_the_closest_name_too(tmp_path):
     f.write_text('[[trees]]\npreset = "conifer"\n')
     with pytest.raises(ParameterError, match=r"trees: unknown key \(did you mean 'tree'\?\)"):
         load_scene(f)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["export", "--preset", "small", "-o", ""], "-o: got an empty name, expected a file name ending in .glb"),
+    (["render", "--preset", "small", "-o", " "], "-o: got an empty name, expected a file name ending in .mp4"),
+])
+def test_an_empty_output_name_is_refused_as_empty(capsys, argv, needle):
+    """-o '' said "'' is a folder: end it with / ..." (export) and "'.' is a
+    folder that holds other files" (render)."""
+    _one_line(capsys, argv, needle)

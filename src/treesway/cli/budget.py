@@ -151,12 +151,15 @@ def memory_limit_bytes() -> int:
     return MEMORY_LIMIT_BYTES if phys is None else min(MEMORY_LIMIT_BYTES, phys)
 
 
-def check_memory(what: str, n_bytes: float) -> None:
-    """Refuse (ParameterError) a run whose stored series would exceed :func:`memory_limit_bytes`."""
+def check_memory(what: str, n_bytes: float, limit_flag: str | None = None) -> None:
+    """Refuse (ParameterError) a run whose stored series would exceed
+    :func:`memory_limit_bytes`; ``limit_flag``: the flag that sets another
+    limit, named in the message."""
     limit = memory_limit_bytes()
     if n_bytes > limit:
+        raise_it = f" ({limit_flag} GIB allows more)" if limit_flag else ""
         raise ParameterError(f"{what}: the run would keep about {n_bytes / 2**30:.3g} GiB of series in memory, "
-                             f"over the limit of {limit / 2**30:.3g} GiB; shorten the run")
+                             f"over the limit of {limit / 2**30:.3g} GiB{raise_it}; shorten the run")
 
 
 def _stiffest(sim) -> str:

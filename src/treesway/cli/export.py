@@ -313,7 +313,7 @@ def run(args: argparse.Namespace) -> int:
     def check(ep) -> None:  # the command line's own checks, named by its flags, before anything is made
         _check_leaf_tilt(args, ep, scene.model)
         if limit is None:
-            budget.check_memory("--seconds/--fps", ep.series_bytes)
+            budget.check_memory("--seconds/--fps", ep.series_bytes, limit_flag="--memory-limit")
         elif ep.series_bytes > limit * 2**30:
             raise validate.ParameterError(f"--seconds/--fps: the run would keep about {ep.series_bytes / 2**30:.3g} "
                                           f"GiB of series in memory, over --memory-limit {limit:g} GiB; shorten "
@@ -356,17 +356,18 @@ def run(args: argparse.Namespace) -> int:
         idle = _idle_note(ran)
         where = f"on {n_workers} Dask worker{s(n_workers)}" if n_workers else "in this process"
         if "tiles" in ran:
-            print(f"  baked {where}: {model.n_tree} trees in {ran['tiles']} tile{s(ran['tiles'])} "
+            print(f"  baked {where}: {model.n_tree} tree{s(model.n_tree)} in {ran['tiles']} tile{s(ran['tiles'])} "
                   f"({ran['halo_trees']} halo simulation{s(ran['halo_trees'])} beside the tiles' own trees), "
                   f"{ran['worker_s']:.1f} s of worker time")
         else:
-            print(f"  baked {where}: {model.n_tree} trees in "
+            print(f"  baked {where}: {model.n_tree} tree{s(model.n_tree)} in "
                   f"{ran['groups']} group{s(ran['groups'])} that cannot touch (largest {ran['largest_group']}), "
                   f"{ran['tasks']} task{s(ran['tasks'])}, {ran['worker_s']:.1f} s of worker time{idle}")
     if res.index is not None and ran is not None:
         idx = res.index
         if res.format == "/":
-            what = f"{len(idx['individuals'])} .glb files (one per individual) and scene.json"
+            n_ind = len(idx["individuals"])
+            what = f"{n_ind} .glb file{'s' if n_ind != 1 else ''} (one per individual) and scene.json"
         else:
             from treesway.export.shards import tree_layer_folder
             from treesway.export.usd import texture_folder
@@ -407,7 +408,7 @@ def run(args: argparse.Namespace) -> int:
     if st is not None and not args.quiet and hasattr(st, "n_leaf_nodes"):
         if st.n_leaves:
             where = (f"{st.n_leaf_nodes} cluster meshes" if st.rig == "nodes" else
-                     f"{st.n_trees} leaf mesh{'es' if st.n_trees > 1 else ''}")
+                     f"{st.n_leaf_meshes} leaf mesh{'es' if st.n_leaf_meshes != 1 else ''}")
             per = " per cluster" if st.rig == "nodes" else ""
             fl = (f"flutter as {st.flutter_targets} morph targets{per} "
                   f"({100 * st.flutter_variance_captured:.0f}% of the flutter's variance kept)"
@@ -460,7 +461,7 @@ def _run_wind_set(args: argparse.Namespace, path, ext: str, seconds: float, fps:
     def check(ep) -> None:
         _check_leaf_tilt(args, ep, model)
         if limit is None:
-            budget.check_memory("--seconds/--fps/--winds", ep.series_bytes)
+            budget.check_memory("--seconds/--fps/--winds", ep.series_bytes, limit_flag="--memory-limit")
         elif ep.series_bytes > limit * 2**30:
             raise validate.ParameterError(f"--winds: the {len(clips)} clips would keep about "
                                           f"{ep.series_bytes / 2**30:.3g} GiB of series in memory, over "

@@ -141,6 +141,7 @@ def _glb_doc(motion: BakedMotion, options: GltfOptions | None, progress: bool, a
             doc.animations.append(sg.anim)
     stats.n_nodes = len(doc.nodes)
     stats.n_meshes = len(doc.meshes)
+    stats.n_leaf_meshes = sum(1 for mesh in doc.meshes if (mesh.name or "").endswith("_leaves"))
     parts = b.glb()
     return (parts, stats) if anims is None else (parts, stats, segs)
 

@@ -110,6 +110,8 @@ class GltfStats:
     n_joints: list[int] = field(default_factory=list)
     n_branch_nodes: int = 0
     n_leaf_nodes: int = 0
+    n_leaf_meshes: int = 0
+    """Leaf meshes written (a skinned file: one per individual, copies share it)."""
     n_leaves: int = 0
     n_frames: int = 0
     flutter_targets: int = 0

@@ -51,6 +51,9 @@ def check_output_path(path: str | os.PathLike, name: str = "path", create: bool 
     ``False`` checks the name only."""
     from .shards import check_folder_output, is_folder_output
 
+    if not str(path).strip():
+        raise ParameterError(f"{name}: got an empty name, expected a file name ending in "
+                             f"{', '.join(e for e in FORMATS if e not in FOLDER_FORMATS)}, or a folder name")
     bare = Path(str(path).rstrip("/\\") or ".").name.lower()
     if bare in FORMATS:  # '.vat/' was a hidden folder of .glb files, not a VAT
         kind = f"NAME{bare}/" if bare in FOLDER_FORMATS else f"NAME{bare}"

@@ -36,6 +36,9 @@ FRAME_NAME = r"frame_\d{5,}\.png"
 def output_kind(path: Path | str) -> str:
     """``mp4``, ``gif``, ``png`` (one still) or ``frames`` (a folder of PNGs:
     a path without an extension). Raises ParameterError for anything else."""
+    if not str(path).strip():
+        raise ParameterError("-o: got an empty name, expected a file name ending in .mp4, .gif, .png (one still) "
+                             "or a folder name without an extension (PNG frames)")
     p = Path(path)
     ext = p.suffix.lower()
     s = str(path)
