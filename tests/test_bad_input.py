@@ -633,3 +633,12 @@ def test_an_empty_output_name_is_refused_as_empty(capsys, argv, needle):
     """-o '' said "'' is a folder: end it with / ..." (export) and "'.' is a
     folder that holds other files" (render)."""
     _one_line(capsys, argv, needle)
+
+
+def test_a_render_of_months_is_refused_for_its_drawing_too(tmp_path, capsys, monkeypatch):
+    """3,000,000 frames of 8192x8192 started without a word (the estimate
+    counted only the dynamics) and said 'about 17282254 s left'."""
+    line = _one_line(capsys, ["render", "--preset", "sapling", "--seconds", "100000", "--size", "8192x8192",
+                              "-o", str(tmp_path / "huge.mp4")], "pixels drawn", monkeypatch=monkeypatch)
+    assert "days of computing, over the limit of 24.0 h" in line
+    assert not (tmp_path / "huge.mp4").exists()

@@ -239,3 +239,22 @@ def test_compile_wait_is_zero_once_cached_and_the_estimate_when_not(monkeypatch)
     assert scene_mod.compile_wait_s("spring", 1, True) == scene_mod.COMPILE_S["spring-tree"] + \
         scene_mod.COMPILE_S["leaves"]
     assert scene_mod.compile_wait_s("aero", 3, False) == scene_mod.COMPILE_S["full-forest"]
+
+
+def test_a_long_time_left_reads_in_minutes_hours_or_days():
+    """A 3,000,000-frame render said 'about 17282254 s left'."""
+    assert progress.human(42.4) == "42 s"
+    assert progress.human(1500) == "25 min"
+    assert progress.human(3.5 * 3600) == "3.5 h"
+    assert progress.human(17282254) == "200 days"
+
+    clock = [0.0]
+    import unittest.mock as mock
+
+    with mock.patch.object(progress.time, "perf_counter", lambda: clock[0]):
+        b = progress.Lines(total=3_000_000, desc="render", unit="frame", enabled=False)
+        clock[0] = 1.0
+        b.update(1)
+        clock[0] = 7.0
+        b.update(1)  # 6 s a frame from here
+        assert b.line(clock[0]).endswith("about 208 days left"), b.line(clock[0])

@@ -23,6 +23,7 @@ instead, on stderr:
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -33,6 +34,19 @@ START_AFTER_S = 1.0
 """Off a terminal, the start line is printed once the work has run this long, s."""
 INTERVAL_S = 5.0
 """Off a terminal, at most one progress line this often, s."""
+
+
+def human(seconds: float) -> str:
+    """``seconds`` as a short duration: 40 s, 12 min, 3.5 h, 20 days."""
+    if not math.isfinite(seconds):
+        return "forever"
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 172800:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.3g} days"
 
 
 def is_terminal(stream: Any = None) -> bool:
@@ -156,7 +170,7 @@ class Lines:
             if done:
                 return text + ", done"
             if self._t1 is not None and self._n1 < self.n < self.total:  # the pace since the first step
-                text += f", about {(now - self._t1) * (self.total - self.n) / (self.n - self._n1):.0f} s left"
+                text += f", about {human((now - self._t1) * (self.total - self.n) / (self.n - self._n1))} left"
             return text
         return f"{head}{self.n} {self._units(self.n)}, {el:.0f} s" + (", done" if done else "")
 

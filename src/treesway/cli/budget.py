@@ -13,11 +13,11 @@ minutes from days.
 
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
 
+from treesway.progress import human
 from treesway.validate import ParameterError, physical_memory_bytes
 
 BRANCH_SUBSTEPS_PER_S = 1.0e7
@@ -28,6 +28,13 @@ thread; it was 4e6, from before the leaves' kernels, and refused runs of
 hours as days)."""
 STEP_OVERHEAD_S = 3.0e-5
 """The fixed cost of one frame step (one ``advance`` call), s (measured, rough)."""
+DRAW_S_PER_PIXEL = 2.5e-8
+"""Drawing and encoding one pixel of one frame, s (measured, a floor: a
+small tree in Mesa's software GL on a 2-core machine, 27 ns a pixel between
+320x240 and 1920x1080; forests and shadows cost more)."""
+DRAW_S_PER_FRAME = 5.0e-3
+"""The fixed cost of drawing one frame, s (measured, a floor: 8 ms for the
+small tree at 320x240, 16 ms for the sapling, on a 2-core machine)."""
 WARN_S = 600.0
 """A run estimated longer than this (s) is announced before it starts."""
 REFUSE_S = 86400.0
@@ -97,17 +104,6 @@ def check_scene_memory(flag: str, spec) -> None:
             f"{need / 2**30:.3g} GiB of memory, and {avail / 2**30:.3g} GiB is available; fewer or smaller trees")
 
 
-def human(seconds: float) -> str:
-    """``seconds`` as a short duration: 40 s, 12 min, 3.5 h, 20 days."""
-    if not math.isfinite(seconds):
-        return "forever"
-    if seconds < 90:
-        return f"{seconds:.0f} s"
-    if seconds < 5400:
-        return f"{seconds / 60:.0f} min"
-    if seconds < 172800:
-        return f"{seconds / 3600:.1f} h"
-    return f"{seconds / 86400:.3g} days"
 
 
 def estimate_s(n_branch: int, substeps: float, n_leaf: int = 0, frames: float = 0) -> float:
@@ -177,12 +173,16 @@ def _stiffest(sim) -> str:
 
 
 def check(command: str, sim, substeps_total: float, n_leaf: int = 0, frames: float = 0,
-          stream=None) -> float:
+          stream=None, drawn: float = 0, frame_pixels: float = 0.0) -> float:
     """Refuse (ParameterError) a run estimated over :data:`REFUSE_S`; print a
-    one-line note for one over :data:`WARN_S`. Returns the estimate, s."""
-    est = estimate_s(sim.model.n_branch, substeps_total, n_leaf, frames)
+    one-line note for one over :data:`WARN_S`. ``drawn``: the frames the run
+    draws, of ``frame_pixels`` pixels each (:data:`DRAW_S_PER_FRAME` and
+    :data:`DRAW_S_PER_PIXEL`). Returns the estimate, s."""
+    est = (estimate_s(sim.model.n_branch, substeps_total, n_leaf, frames)
+           + drawn * (DRAW_S_PER_FRAME + frame_pixels * DRAW_S_PER_PIXEL))
+    drawn_text = f", {drawn:.3g} frames of {frame_pixels:.3g} pixels drawn" if drawn else ""
     what = (f"about {substeps_total:.3g} dynamics sub-steps of {sim.model.n_branch} branches"
-            f" in {frames:.3g} frame steps{f', {n_leaf * frames:.3g} leaf transforms' if n_leaf else ''}")
+            f" in {frames:.3g} frame steps{f', {n_leaf * frames:.3g} leaf transforms' if n_leaf else ''}{drawn_text}")
     if est > REFUSE_S:
         raise ParameterError(f"this run needs {what}, roughly {human(est)} of computing, over the limit of "
                              f"{human(REFUSE_S)} ({_stiffest(sim)}); shorten the run or check the tree")

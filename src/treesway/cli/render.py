@@ -56,14 +56,16 @@ def video_frames(seconds: float, fps: float) -> int:
     return n
 
 
-def _check_cost(model, wind, dyn, seed: int, frames: int, fps: float, views: int, leaves: bool) -> None:
-    """Refuse or announce a long run before any GL work (see :mod:`treesway.cli.budget`)."""
+def _check_cost(model, wind, dyn, seed: int, frames: int, fps: float, views: int, leaves: bool,
+                drawn: int = 0, size: tuple[int, int] = (0, 0)) -> None:
+    """Refuse or announce a long run before any GL work (see :mod:`treesway.cli.budget`):
+    ``frames`` frame steps (the warm-up's too), ``drawn`` of them drawn at ``size``."""
     from treesway.cli import budget
     from treesway.scene import Scene
 
     sim = Scene(model, wind, dyn, seed=seed).sim
     budget.check("render", sim, views * budget.substeps(sim, 1.0 / fps, frames),
-                 model.n_leaf * views if leaves else 0, frames)
+                 model.n_leaf * views if leaves else 0, frames, drawn=drawn, frame_pixels=float(size[0]) * size[1])
 
 
 def _check_compare_flags(args) -> None:
@@ -105,7 +107,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     camera = options.camera_from_args(args, model)
     options.check_camera_for(args, model, camera)  # before any work
     _check_cost(model, wind, dyn, seed, n_frames + int(round(warmup * fps)), fps,
-                views=1 if args.compare is None else 2, leaves=not args.no_leaves)
+                views=1 if args.compare is None else 2, leaves=not args.no_leaves, drawn=n_frames, size=size)
     # what a killed run left: a frames folder's set finished or removed, a file's temporary removed, and said
     from treesway.fileio import recover_file, recover_sets
 
