@@ -88,7 +88,8 @@ def test_analyze_reports_collisions_beside_the_no_collision_case(analyzed):
     assert cost["share_of_aero_step"] == pytest.approx(cost["contact_pass_ms_per_frame"]
                                                        / cost["aero_step_ms_per_frame"])
     assert [g["line"][:11] for g in m["goals"]] == [f"{g['line'][:4]} goal {i + 1}" for i, g in enumerate(m["goals"])]
-    assert len(m["goals"]) == 5 and all(g["line"].startswith(("PASS", "FAIL")) for g in m["goals"])
+    assert len(m["goals"]) == 5 and all(g["line"].startswith(("PASS", "SLOW" if g.get("timing") else "FAIL"))
+                                        for g in m["goals"])
     everything = all(c["passed"] for c in m["claims"]) and all(g["passed"] for g in m["goals"] if not g.get("timing"))
     assert rc == (0 if everything else 1)
     page = (out / "report.html").read_text()
@@ -112,7 +113,8 @@ def test_collision_goals_pass_and_fail_on_their_numbers():
     bad = check_goals(case([0.0, 0.3], [1.0, 1.0], opposite=0.01), 2, [{"passed": False}] + claims[1:],
                       dict(cost, share_of_aero_step=0.3))
     assert [g["passed"] for g in bad] == [False] * 5
-    assert all(g["line"].startswith("FAIL") for g in bad)
+    # the contact pass's share, a timing on this machine, misses as SLOW (not in the exit status): not FAIL
+    assert [g["line"][:4] for g in bad] == ["FAIL", "FAIL", "FAIL", "SLOW", "FAIL"]
 
 
 def test_analysis_result_shows_as_a_table_in_a_notebook(analyzed):

@@ -110,6 +110,6 @@ def check_goals(collisions: dict[str, Any], overlapping_at_rest: int, claims: li
                     + "; ".join(f"seed {i}: {a * 100:.1f} % (without collisions {b * 100:.1f} %)"
                                 for i, (a, b) in enumerate(zip(sh_on, sh_off))),
         })
-    for g in out:
-        g["line"] = ("PASS " if g["passed"] else "FAIL ") + str(g["line"])
+    for g in out:  # a timing is no physics: SLOW, not FAIL, when it misses (the exit status leaves it out)
+        g["line"] = ("PASS " if g["passed"] else "SLOW " if g.get("timing") else "FAIL ") + str(g["line"])
     return out

@@ -368,7 +368,9 @@ def band_line(b: dict) -> str:
     v = b["value"]
     hi = "" if b["high"] >= 1.0 and b["quantity"] == "damping_still" else f"-{b['high']:g}"
     # a twig turn is a 1-degree bin's upper edge (:func:`percentile_of_hist`): whole degrees, not 3 decimals
-    shown = f"{v:4.0f} deg" if b["quantity"].startswith("twig_turn") else f"{v:8.3f}"
+    q = b["quantity"]
+    unit = next((u for end, u in (("_hz", " Hz"), ("_deg", " deg"), ("_m", " m")) if q.endswith(end)), "")
+    shown = f"{v:4.0f} deg" if q.startswith("twig_turn") else f"{v:8.3f}{unit}"
     return (f"{'PASS' if b['pass'] else 'FAIL'}  {b['species']:<18} {b['quantity']:<20} {shown}   "
             f"band {b['low']:g}{hi if hi else '+'}")
 

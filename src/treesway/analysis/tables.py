@@ -38,8 +38,10 @@ def case_table(cases: dict[str, Any]) -> str:
 
 def claims_list(claims: list[dict[str, Any]]) -> str:
     """The claims (or the collision goals), one line each, marked PASS or FAIL."""
-    items = "".join(f"<li style='color:{'#1d6b2f' if c['passed'] else '#a2261b'}'>{html.escape(c['line'])}</li>"
-                    for c in claims)
+    def color(c: dict[str, Any]) -> str:  # a timing that misses (SLOW) is amber, not the red of a FAIL
+        return "#1d6b2f" if c["passed"] else "#9a6700" if c.get("timing") else "#a2261b"
+
+    items = "".join(f"<li style='color:{color(c)}'>{html.escape(c['line'])}</li>" for c in claims)
     return f"<ul>{items}</ul>"
 
 

@@ -296,10 +296,11 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
         gusts = f", gusts {wind.gust:g} of the speed and {wind.gust_direction_deg:g} deg"
     if wind.step_gust_mps != 0:
         gusts += f", step gust {wind.step_gust_mps:+g} m/s from {wind.step_gust_time_s:g} s"
+    toward = wind.direction_deg % 360.0 + 0.0  # (720 reads 0; the JSON keeps the angle given)
     if wind.model == "atmospheric":
         h = "" if wind.canopy_height_m is None else f", canopy {wind.canopy_height_m:.3g} m"
-        return f"{what}{wind.speed:g} m/s toward {wind.direction_deg:g} deg, atmospheric{h}{gusts}"
-    return (f"{what}{wind.speed:g} m/s toward {wind.direction_deg:g} deg, turbulence {wind.turbulence:.3g}, "
+        return f"{what}{wind.speed:g} m/s toward {toward:g} deg, atmospheric{h}{gusts}"
+    return (f"{what}{wind.speed:g} m/s toward {toward:g} deg, turbulence {wind.turbulence:.3g}, "
             f"beta {wind.beta:.3g}{gusts}")
 
 

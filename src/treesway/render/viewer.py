@@ -245,7 +245,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self._readout = (f"{self.fps:5.1f} fps   t = {self.scene.time:6.1f} s{paused}\n"
                                  f"{self.dyn.method} ({self.scene.sim.params.model}), {foliage}   wind "
                                  f"{wp.speed:.1f} m/s toward "
-                                 f"{wp.direction_deg:.0f} deg\n{gusts}   (H: keys)")
+                                 f"{wp.direction_deg % 360.0:.0f} deg\n{gusts}   (H: keys)")
             if self._readout:
                 self.overlay.draw(self._readout, (w, h), 10, 10, "tl")
             bottom = h - 10

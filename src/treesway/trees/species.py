@@ -313,8 +313,8 @@ SPECIES: dict[str, Species] = {
             trunk_segments=8,
         ),
         sources=dict(
-            height_m="a grown open beech: a dome about as wide as tall; temperate broadleaves of 12-25 m in the "
-                     "field data of Jackson et al. 2019",
+            height_m="a grown open beech: a broad oval crown (10.7 m across on 18 m); temperate broadleaves of "
+                     "12-25 m in the field data of Jackson et al. 2019",
             diameter_exponent="2.1, near Leonardo's rule (Eloy 2011: 1.8-2.3): a trunk of 40 cm",
             crown_squeeze="a woodland dome, 11 m across on an 18 m tree, 28 x DBH (" + SPREAD + ")",
             leaves_per_terminal="65: a dense crown, leaf area 370 m2 on the 95 m2 it covers (beech: LAI 5-7 in "
