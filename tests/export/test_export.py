@@ -306,6 +306,8 @@ def test_meshopt_compression(motion, tmp_path, capsys, monkeypatch):
     assert "EXT_meshopt_compression" in doc.extensionsRequired
     assert "KHR_texture_transform" not in (doc.extensionsUsed or [])
     assert [n.name for n in doc.nodes if n.name] and {n.name for n in doc.nodes} == {n.name for n in ref.nodes}
+    # the meshes' names too (gltfpack drops them; engines name imported meshes after them)
+    assert sorted(m.name for m in doc.meshes) == sorted(m.name for m in ref.meshes) == ["small_bark", "small_leaves"]
     assert doc.scenes[0].extras["treesway"] == ref.scenes[0].extras["treesway"]
     assert [m.extras for m in doc.materials] == [m.extras for m in ref.materials]
     for mh in doc.meshes:

@@ -345,7 +345,8 @@ def run(args: argparse.Namespace) -> int:
     size = res.size_bytes
     human = f"{size / 1e6:.2f} MB" if size >= 1e5 else f"{size / 1e3:.1f} kB"
     what = f"{motion_frames} frames at {fps:g} fps ({clip_s:g} s{', looped' if args.loop else ''})"
-    print(f"wrote {validate.printable(path)} ({human}, {size} bytes): {validate.printable(model.name)}, "
+    packed = ", meshopt-compressed" if getattr(gopt, "compress", "none") == "meshopt" else ""
+    print(f"wrote {validate.printable(path)} ({human}, {size} bytes{packed}): {validate.printable(model.name)}, "
           f"{model.n_branch} branches, {what}, "
           f"baked and written in {wall:.1f} s")
     if ran is not None:

@@ -77,4 +77,40 @@ def meshopt(data: bytes, name: str = "compress") -> bytes:
         if proc.returncode != 0 or not dst.is_file():
             last = (proc.stderr or proc.stdout).strip().splitlines()
             raise RuntimeError(f"{name}: gltfpack failed (exit {proc.returncode}): {last[-1] if last else 'no output'}")
-        return dst.read_bytes()
+        return keep_mesh_names(data, dst.read_bytes())
+
+
+def _glb_json(data: bytes) -> tuple[dict, bytes]:
+    """A .glb's JSON and the chunks after it."""
+    import json
+    import struct
+
+    n = struct.unpack_from("<I", data, 12)[0]
+    return json.loads(data[20:20 + n]), data[20 + n:]
+
+
+def keep_mesh_names(before: bytes, after: bytes) -> bytes:
+    """``after`` (gltfpack's repack of ``before``) with the meshes' names of
+    ``before`` put back: gltfpack drops them (it keeps named nodes), and
+    engines name imported meshes after them (``small_bark``, ``small_leaves``).
+    A mesh takes the name its node's mesh had; ``after`` as it is when the
+    nodes do not match."""
+    import json
+    import struct
+
+    old, _ = _glb_json(before)
+    new, rest = _glb_json(after)
+    named = {nd.get("name"): old["meshes"][nd["mesh"]].get("name")
+             for nd in old.get("nodes", []) if "mesh" in nd and nd.get("name")}
+    changed = False
+    for nd in new.get("nodes", []):
+        mesh_name = named.get(nd.get("name"))
+        if "mesh" in nd and mesh_name and not new["meshes"][nd["mesh"]].get("name"):
+            new["meshes"][nd["mesh"]]["name"] = mesh_name
+            changed = True
+    if not changed:
+        return after
+    text = json.dumps(new, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 4)  # (a JSON chunk is padded to 4 bytes with spaces)
+    total = 12 + 8 + len(text) + len(rest)
+    return (struct.pack("<III", 0x46546C67, 2, total) + struct.pack("<I", len(text)) + b"JSON" + text + rest)
