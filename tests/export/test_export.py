@@ -713,3 +713,24 @@ def test_compiled_quaternion_helpers_match_numpy():
     m = quat.to_matrix(3.0 * a)  # normalised first
     np.testing.assert_allclose(np.einsum("...ji,...jk->...ik", m, m), np.broadcast_to(np.eye(3), m.shape), atol=1e-12)
     np.testing.assert_allclose(quat.from_matrix(m) * np.sign(a[..., 3:]), a, atol=1e-12)
+
+
+def test_npz_holds_the_leaf_angles_only_when_asked(motion, tmp_path):
+    """export(motion, "x.npz") wrote every leaf's angles whatever was asked
+    (12 bytes a leaf and frame); the docs say only with --leaf-angles."""
+    from treesway.export.motion import BakedMotion
+
+    export(motion, tmp_path / "plain.npz")
+    with np.load(tmp_path / "plain.npz") as z:
+        assert "leaf_angles_rad" not in z and "leaf_branch" not in z and "tip_m" in z
+    bare = bake(Scene.from_preset("small"), seconds=0.2, fps=10, warmup_s=0.0, leaves=False)
+    with pytest.raises(ParameterError, match="leaf_angles: this clip was baked without its leaves"):
+        export(bare, tmp_path / "bare.npz", leaf_angles=True)
+    assert not (tmp_path / "bare.npz").exists()
+    # a clip that holds its angles as a table (no leaf clip: set, or joined from wind clips) writes them
+    table = BakedMotion(motion.model, motion.fps, motion.local_quat, motion.leaf_angles, motion.start_time_s,
+                        settings=dict(motion.settings))
+    assert table.leaf_clip is None
+    export(table, tmp_path / "table.npz", leaf_angles=True)
+    with np.load(tmp_path / "table.npz") as z:
+        np.testing.assert_array_equal(z["leaf_angles_rad"], motion.leaf_angles)

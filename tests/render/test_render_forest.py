@@ -157,6 +157,28 @@ def test_a_moved_detail_switch_brings_far_trees_back_to_detail(ctx):
         TreeRenderer(ctx, scene.model, show_arrow=False, shadows=False, lod_distance=None).set_lod_distance(40.0)
 
 
+def test_update_and_render_make_their_own_context_current(ctx, monkeypatch):
+    """A renderer draws into its own context whatever another made current
+    (a second renderer, a render in the same process): update and render
+    each make it current first (set_lod_distance, added beside render, once
+    took render's decorator)."""
+    from treesway.render import gl
+    from treesway.render.camera import camera_for
+    from treesway.render.renderer import TreeRenderer
+
+    scene = Scene.from_preset("small")
+    r = TreeRenderer(ctx, scene.model, show_arrow=False, shadows=False)
+    t = gl.RenderTarget(ctx, (W, H))
+    made: list = []
+    real = gl.make_current
+    monkeypatch.setattr(gl, "make_current", lambda c: (made.append(c), real(c)))
+    r.update(scene)
+    assert made == [ctx]
+    r.render(camera_for(scene.model, "front"), t)
+    assert made == [ctx, ctx]
+    t.release()
+
+
 # ---------------------------------------------------------------------------
 # the sun's shadow map
 

@@ -153,7 +153,9 @@ def check_memory(what: str, n_bytes: float, limit_flag: str | None = None) -> No
     limit, named in the message."""
     limit = memory_limit_bytes()
     if n_bytes > limit:
-        raise_it = f" ({limit_flag} GIB allows more)" if limit_flag else ""
+        phys = physical_memory_bytes()
+        more = limit_flag and (phys is None or limit < phys)  # (the machine's memory: no flag allows more)
+        raise_it = f" ({limit_flag} GIB allows more)" if more else ""
         raise ParameterError(f"{what}: the run would keep about {n_bytes / 2**30:.3g} GiB of series in memory, "
                              f"over the limit of {limit / 2**30:.3g} GiB{raise_it}; shorten the run")
 

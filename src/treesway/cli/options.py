@@ -286,7 +286,9 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
         if wind.speed != named:  # --wind-speed over a named wind's own speed
             changed.append(f"its speed changed (named {named:g} m/s)")
         own, used = turbulence_used(named_wind(_wind_name(args) or "", model=wind.model))[0], turbulence_used(wind)
-        if abs(used[0] - own) > 1e-9 * max(own, 1.0) and wind.speed == named:  # --turbulence over its own
+        # --turbulence (or a scene file's turbulence) over its own: at its own speed, its own turbulence differs
+        if getattr(args, "turbulence", None) is not None or (wind.speed == named
+                                                             and abs(used[0] - own) > 1e-9 * max(own, 1.0)):
             of = f", intensity {used[2]:.3g}" if used[2] is not None else ""
             changed.append(f"its turbulence changed (named {own:.3g} m/s, now {used[0]:.3g} m/s{of})")
         if changed:
@@ -296,7 +298,8 @@ def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
         gusts = f", gusts {wind.gust:g} of the speed and {wind.gust_direction_deg:g} deg"
     if wind.step_gust_mps != 0:
         gusts += f", step gust {wind.step_gust_mps:+g} m/s from {wind.step_gust_time_s:g} s"
-    toward = wind.direction_deg % 360.0 + 0.0  # (720 reads 0; the JSON keeps the angle given)
+    # as printed (:g, 6 digits), in [0, 360): 720 and -1e-4 read 0 (the JSON keeps the angle given)
+    toward = float(f"{wind.direction_deg % 360.0:g}") % 360.0 + 0.0
     if wind.model == "atmospheric":
         h = "" if wind.canopy_height_m is None else f", canopy {wind.canopy_height_m:.3g} m"
         return f"{what}{wind.speed:g} m/s toward {toward:g} deg, atmospheric{h}{gusts}"

@@ -118,7 +118,7 @@ def export(motion: BakedMotion, path: str | os.PathLike, gltf_options=None, prog
     ``--leaf-angles``. Returns what was written."""
     p, ext = check_output_path(path, name=path_name)
     leaf_angles = validate.boolean("leaf_angles", leaf_angles)
-    if leaf_angles and ext == ".npz" and motion.leaf_clip is None and motion.model.n_leaf:
+    if leaf_angles and ext == ".npz" and not motion.has_leaf_angles and motion.model.n_leaf:
         raise ParameterError("leaf_angles: this clip was baked without its leaves (bake(..., leaves=True) "
                              "records what their angles are made of)")
     if gltf_options is not None:

@@ -339,7 +339,6 @@ class TreeRenderer:
                 else:
                     prog[k].value = v
 
-    @on_context
     def set_lod_distance(self, distance: float) -> None:
         """Move the level-of-detail switch of a renderer made with one to
         ``distance`` (m; the far cards' switch moves with it): the viewer's
@@ -351,6 +350,7 @@ class TreeRenderer:
         self.lod.distance = self.lod_distance
         self.lod_far_cards.distance = lod.FAR_CARDS * self.lod_distance
 
+    @on_context
     def render(self, camera: Camera, target: RenderTarget, viewport: tuple[int, int, int, int] | None = None) -> None:
         """Draw a frame with ``camera`` into ``target`` (a :class:`RenderTarget`
         or anything with ``use()`` and ``size``) within ``viewport`` (x, y, w, h

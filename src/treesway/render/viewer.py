@@ -125,7 +125,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             self.cam_names = [*PRESETS, *SCENE_PRESETS]
             self.cam_index = self.cam_names.index(camera) if camera in self.cam_names else 0
             self.camera = camera_for(model, camera)
-            self._lod_camera = self._lod_last = self.camera
+            self._lod_camera = self._lod_last = self._view_key()
             self._lod_still = time.perf_counter()
             self.scene = self._new_scene(None)
             self.renderer = TreeRenderer(self.ctx, model, seed=seed, show_arrow=arrow, cpu_leaves=cpu_leaves,
@@ -163,7 +163,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             """The trees to step reduced: a scene file's marked ones and those
             beyond ``lod_distance`` from the camera as the renderer fits it
             to the window (None: none)."""
-            self._lod_camera = self.camera
+            self._lod_camera = self._view_key()
             if motion_lod <= 0:
                 return None
             marks = np.zeros(model.n_tree, np.bool_)
@@ -175,6 +175,12 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 marks |= True if lod_marks is True else np.asarray(lod_marks, np.bool_)
             return marks if marks.any() else None
 
+        def _view_key(self):
+            """What the far trees are chosen by: the camera and how far the
+            window's shape steps it back (a resize moves both switches)."""
+            w, h = self.screen.size
+            return self.camera, round(fit_factor(w / max(h, 1)), 6)
+
         def _motion_lod(self) -> None:
             """Choose the reduced trees again, by the camera now."""
             self.scene.set_motion_lod(self._lod_marks(), max(1, motion_lod))
@@ -183,9 +189,10 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             """Choose the reduced trees again once the camera has rested
             :data:`MOTION_LOD_REST_S` after a move (it rebuilds the simulator:
             not while the user drags, nor while a branch is held)."""
-            if self.camera != self._lod_last:
-                self._lod_last, self._lod_still = self.camera, now
-            elif (self.camera != self._lod_camera and now - self._lod_still >= MOTION_LOD_REST_S
+            key = self._view_key()
+            if key != self._lod_last:
+                self._lod_last, self._lod_still = key, now
+            elif (key != self._lod_camera and now - self._lod_still >= MOTION_LOD_REST_S
                   and self.pull is None):
                 self._motion_lod()
 
@@ -245,7 +252,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                 self._readout = (f"{self.fps:5.1f} fps   t = {self.scene.time:6.1f} s{paused}\n"
                                  f"{self.dyn.method} ({self.scene.sim.params.model}), {foliage}   wind "
                                  f"{wp.speed:.1f} m/s toward "
-                                 f"{wp.direction_deg % 360.0:.0f} deg\n{gusts}   (H: keys)")
+                                 f"{round(wp.direction_deg % 360.0) % 360:.0f} deg\n{gusts}   (H: keys)")
             if self._readout:
                 self.overlay.draw(self._readout, (w, h), 10, 10, "tl")
             bottom = h - 10
