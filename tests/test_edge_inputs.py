@@ -29,7 +29,7 @@ def test_info_of_a_one_branch_tree_prints_no_nan(tmp_path, capsys):
     assert "nan" not in line.lower() and "none" in line, line
     assert main(["info", "--tree", str(p), "--sway-trunk"]) == 0
     line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("first frequency"))
-    assert "nan" not in line.lower() and "Hz trunk (swaying)" in line, line
+    assert "nan" not in line.lower() and "Hz trunk's root link on its own spring" in line, line
 
 
 def test_a_leafless_tree_saved_as_json_loads_again(tmp_path):
