@@ -38,20 +38,33 @@ def _green(path: Path) -> float:
 
 
 def _xvfb(size: str) -> tuple[subprocess.Popen, str]:
-    """An Xvfb server of ``size`` (``"800x600"``) on a display number it
-    picks itself (``-displayfd``: the first free one, so that two test
-    processes at once never ask for the same); returns it and its display."""
-    read, write = os.pipe()
-    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", f"{size}x24", "-nolisten", "tcp"],
-                            pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(write)
-    with os.fdopen(read) as f:
-        number = f.readline().strip()  # written once the server listens; empty if it exited
-    if not number.isdigit():
+    """An Xvfb server of ``size`` (``"800x600"``) that answers a client;
+    returns it and its display. First on a display number it picks itself
+    (``-displayfd``: the first free one, so that two test processes at once
+    never ask for the same); if that one does not answer (another X server
+    can hold its socket where Xvfb cannot see its lock file), on a free
+    number of its own, twice at most."""
+    import random
+
+    for attempt in range(3):
+        number = None if attempt == 0 else next(
+            n for n in random.sample(range(200, 900), 700) if not Path(f"/tmp/.X{n}-lock").exists())
+        read, write = os.pipe()
+        where = [] if number is None else [f":{number}"]
+        xvfb = subprocess.Popen(["Xvfb", *where, "-displayfd", str(write), "-screen", "0", f"{size}x24",
+                                 "-nolisten", "tcp"], pass_fds=(write,), stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        os.close(write)
+        with os.fdopen(read) as f:
+            said = f.readline().strip()  # written once the server listens; empty if it exited
+        display = f":{said}"
+        env = dict(os.environ, DISPLAY=display)
+        if said.isdigit() and _wait_for(lambda env=env: subprocess.run(["xdotool", "getdisplaygeometry"], env=env,
+                                                                       capture_output=True).returncode == 0, 10):
+            return xvfb, display
         xvfb.kill()
         xvfb.wait()
-        pytest.fail("Xvfb did not start")
-    return xvfb, f":{number}"
+    pytest.fail("Xvfb did not start, or no client could reach it, on three displays")
 
 
 def _wait_for(pred, timeout=30.0, step=0.2):
