@@ -426,6 +426,16 @@ def test_render_steps_the_far_trees_on_reduced_skeletons(tmp_path, capsys):
     assert main(["render", "--forest", "3", "--preset", "small", "--size", "96x64", "--warmup", "0.1",
                  "--quiet", "--lod-distance", "1", "-o", str(out)]) == 0
     assert "motion LOD: 3 trees of 3 on reduced skeletons" in capsys.readouterr().out
+    # a tree marked lod = false in a scene file stays full however far (docs: "keep it full")
+    far = tmp_path / "far.toml"
+    far.write_text('[[tree]]\npreset = "small"\n\n[[tree]]\npreset = "small"\nposition = [60.0, 0.0, 0.0]\n'
+                   'lod = false\n\n[[tree]]\npreset = "small"\nposition = [120.0, 0.0, 0.0]\n')
+    assert main(["render", "--scene", str(far), "--size", "96x64", "--warmup", "0.1", "--quiet", "--lod-distance",
+                 "1", "-o", str(out)]) == 0
+    assert "motion LOD: 2 trees of 3 on reduced skeletons" in capsys.readouterr().out
+    reduce_far_trees(kept := Scene(build_forest(forest_spec(2, "small"))), eye, distance=0.5 * trunks_apart + 5.0,
+                     levels=1, keep_full=[False, True])
+    assert kept.lod is None  # the far one kept full: nothing reduced
     assert main(["render", "--forest", "3", "--preset", "small", "--size", "96x64", "--warmup", "0.1",
                  "--quiet", "--lod-distance", "1", "--motion-lod", "0", "-o", str(out)]) == 0
     assert "motion LOD" not in capsys.readouterr().out

@@ -153,6 +153,14 @@ def motion_lod_from_args(args: argparse.Namespace, n_tree: int, picture: bool = 
     return (marks if any(marks) else None), levels
 
 
+def keep_full_from_args(args: argparse.Namespace) -> tuple[bool, ...] | None:
+    """The trees a scene file marks ``lod = false`` (render and view never
+    reduce them for their distance), or None."""
+    spec = scene_from_args(args)
+    keep = spec.full_marks() if spec is not None else ()
+    return keep if any(keep) else None
+
+
 def add_seed_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", default=None, metavar="N", help="random seed of wind and noise (default 0)")
 

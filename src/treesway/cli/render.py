@@ -131,7 +131,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     settings = RenderSettings(seconds=seconds, fps=fps, size=size, camera=camera, compare=args.compare,
                               samples=samples, warmup=warmup, leaves=not args.no_leaves, arrow=not args.no_arrow,
                               cpu_leaves=args.cpu_leaves, progress=not args.quiet, motion_lod=levels,
-                              **picture)
+                              keep_full=options.keep_full_from_args(args), **picture)
     try:
         stats = render_video(out, model, wind, dyn, seed, settings, ctx=ctx, motion_lod=marks)
     finally:

@@ -108,4 +108,5 @@ def cmd_view(args: argparse.Namespace) -> int:
     return run_viewer(model, wind, dyn, seed, size=size, camera=camera,
                       samples=samples, leaves=not args.no_leaves, arrow=not args.no_arrow,
                       screenshot_dir=Path(args.screenshot_dir), cpu_leaves=args.cpu_leaves,
-                      pull_log=pull_log, motion_lod=levels, lod_marks=marks, **picture)
+                      pull_log=pull_log, motion_lod=levels, lod_marks=marks,
+                      keep_full=options.keep_full_from_args(args), **picture)

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from treesway.dynamics import DynamicsParams
 from treesway.model import TreeModel, without_leaves
 from treesway.validate import ParameterError
@@ -100,6 +102,9 @@ class RenderSettings:
     lod_distance: float | None = LOD_DISTANCE_M
     motion_lod: int = 0
     leaf_params: Any = None
+    keep_full: Any = None
+    """Trees never reduced for their distance (one bool per tree, a scene
+    file's ``lod = false``), or None."""
 
 
 def parse_size(text: object) -> tuple[int, int]:
@@ -149,13 +154,16 @@ def build_scenes(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, s
     return [make(model if n == "leafy" else bare, wind, dynamics, seed=seed) for n in names], names
 
 
-def reduce_far_trees(scene, eye, distance: float, levels: int) -> None:
+def reduce_far_trees(scene, eye, distance: float, levels: int, keep_full: Any = None) -> None:
     """Step the trees of ``scene`` farther than ``distance`` m from ``eye``
     (and those it already reduces) on their reduced skeletons with
-    ``levels`` twig generations off (:meth:`~treesway.scene.Scene.set_motion_lod`)."""
+    ``levels`` twig generations off (:meth:`~treesway.scene.Scene.set_motion_lod`);
+    ``keep_full`` (one bool per tree): trees never reduced for their distance."""
     from .lod import far_trees
 
     marks = far_trees(scene.model, eye, distance)
+    if keep_full is not None:
+        marks &= ~np.asarray(keep_full, np.bool_)
     if scene.lod is not None:
         marks |= scene.lod.trees
     if marks.any():
@@ -223,7 +231,7 @@ def render_scenes(out: Path | str, scenes: list, settings: RenderSettings | None
     lod_distance = view_lod_distance(st.lod_distance, st.camera, view_w / h)
     if lod_distance is not None and st.motion_lod > 0:
         for sc, cam in zip(scenes, cameras):
-            reduce_far_trees(sc, cam.eye, lod_distance, st.motion_lod)
+            reduce_far_trees(sc, cam.eye, lod_distance, st.motion_lod, st.keep_full)
     own_ctx = ctx is None
     ctx = ctx or create_headless_context()
     try:

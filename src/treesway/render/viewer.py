@@ -81,7 +81,7 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
                leaves: bool = True, arrow: bool = True, screenshot_dir: Path = Path("."),
                cpu_leaves: bool = False, shadows: bool = True, lod_distance: float | None = 40.0,
                pull_log: Path | None = None, motion_lod: int = 2, lod_marks: Any = None,
-               leaf_params: Any = None, wind_sheen: bool = True) -> int:
+               leaf_params: Any = None, wind_sheen: bool = True, keep_full: Any = None) -> int:
     """Open the viewer window; returns an exit code when it closes. With
     ``pull_log``, every frame after the first pull is written there when the
     window closes, one JSON object a line: ``t`` (s), ``branch``, ``held``,
@@ -90,7 +90,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
     ``motion_lod``: twig generations the trees beyond ``lod_distance`` drop
     from their motion (reduced skeletons, chosen again when the camera has
     rested for :data:`MOTION_LOD_REST_S` after a move; 0: none), and the
-    trees of ``lod_marks`` (a scene file's ``lod`` marks) always.
+    trees of ``lod_marks`` (a scene file's ``lod`` marks) always; those of
+    ``keep_full`` (its ``lod = false``) never for their distance.
     ``leaf_params``: the leaves' :class:`~treesway.leaves.LeafParams`
     (None: the defaults). ``wind_sheen``: the gusts as paler foliage
     (:mod:`treesway.render.sheen`)."""
@@ -170,7 +171,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             if lod_distance is not None:
                 w, h = self.screen.size
                 aspect = w / max(h, 1)
-                marks |= far_trees(model, fit_aspect(self.camera, aspect).eye, lod_distance * fit_factor(aspect))
+                far = far_trees(model, fit_aspect(self.camera, aspect).eye, lod_distance * fit_factor(aspect))
+                marks |= far if keep_full is None else far & ~np.asarray(keep_full, np.bool_)
             if lod_marks is not None:
                 marks |= True if lod_marks is True else np.asarray(lod_marks, np.bool_)
             return marks if marks.any() else None

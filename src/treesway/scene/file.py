@@ -94,9 +94,11 @@ class TreeSpec:
             physics follows the size; tree files are scaled geometrically).
             Default 1.
         params: generator overrides (``TreeParams`` names), presets only.
-        lod: step its reduced skeleton (motion level of detail,
+        lod: True: step its reduced skeleton (motion level of detail,
             :mod:`treesway.trees.lod`) in ``simulate``, ``render`` and
-            ``view``. Default False.
+            ``view``; False: step it in full, also where ``render`` and
+            ``view`` reduce the trees far from the camera; None (the key
+            not given, the default): in full, reduced when far.
         where: how an error in its ``file`` names it (``scene file s.toml:
             tree[2].file: ``); not part of what the tree is (not compared).
     """
@@ -108,7 +110,7 @@ class TreeSpec:
     yaw_deg: float = 0.0
     scale: float = 1.0
     params: tuple[tuple[str, Any], ...] = ()
-    lod: bool = False
+    lod: bool | None = None
     where: str = field(default="", compare=False)
 
 
@@ -125,7 +127,7 @@ class ForestSpec:
         min_spacing: least distance between two trunks, m. Default 6.
         seed: seed of positions, species order, tree seeds, yaw and sizes.
         scale_range: (lo, hi) of the uniform random size factor. Default 0.85-1.15.
-        lod: its trees step their reduced skeletons (as ``TreeSpec.lod``). Default False.
+        lod: its trees' mark (as ``TreeSpec.lod``: True, False or None). Default None.
     """
 
     count: int
@@ -135,7 +137,7 @@ class ForestSpec:
     min_spacing: float = DEFAULT_MIN_SPACING_M
     seed: int = 0
     scale_range: tuple[float, float] = DEFAULT_SCALE_RANGE
-    lod: bool = False
+    lod: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -154,7 +156,12 @@ class SceneSpec:
 
     def lod_marks(self) -> tuple[bool, ...]:
         """Each tree's ``lod`` mark, in the model's order (single trees, then the forest's)."""
-        return tuple(t.lod for t in all_trees(self))
+        return tuple(bool(t.lod) for t in all_trees(self))
+
+    def full_marks(self) -> tuple[bool, ...]:
+        """Each tree marked ``lod = false``, in the model's order: stepped in
+        full even where ``render`` and ``view`` reduce the far trees."""
+        return tuple(t.lod is False for t in all_trees(self))
 
     @property
     def n_trees(self) -> int:
@@ -380,7 +387,7 @@ def parse_scene(raw: dict[str, Any], path: Path | None = None) -> SceneSpec:
                               min=-MAX_EXTENT_M, max=MAX_EXTENT_M),
             yaw_deg=c.number(f"{key}.yaw_deg", t.get("yaw_deg", 0.0), min=-3600.0, max=3600.0),
             scale=c.number(f"{key}.scale", t.get("scale", 1.0), min=1.0 / MAX_SCALE, max=MAX_SCALE),
-            params=params, lod=c.boolean(f"{key}.lod", t.get("lod", False)),
+            params=params, lod=None if "lod" not in t else c.boolean(f"{key}.lod", t["lod"]),
             where=f"{_where(path)}{key}.file: " if file is not None else ""))
 
     forest_spec = None
@@ -487,7 +494,7 @@ def _forest(c: _Checker, value: Any, presets: tuple[str, ...]) -> ForestSpec:
         centre=tuple(c.vector("forest.centre", f.get("centre", [0.0, 0.0]), 2,  # type: ignore[arg-type]
                               min=-MAX_EXTENT_M, max=MAX_EXTENT_M)),
         min_spacing=spacing, seed=c.integer("forest.seed", f.get("seed", 0), min=0, max=validate.MAX_SEED),
-        scale_range=(lo_hi[0], lo_hi[1]), lod=c.boolean("forest.lod", f.get("lod", False)))
+        scale_range=(lo_hi[0], lo_hi[1]), lod=None if "lod" not in f else c.boolean("forest.lod", f["lod"]))
 
 
 def default_forest_side(count: int, spacing: float) -> float:
