@@ -167,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  vertical   {out['rms_vertical_m'] * 100:8.3f} cm")
         if out["top_rms_m"] is not None:
             each = " (each tree's, the mean over the trees)" if out["n_trees"] > 1 else ""
-            most = f"; at most {out['top_rms_max_m'] * 100:.1f} cm" if out["n_trees"] > 1 else ""
+            most = f"; the most-swaying tree's {out['top_rms_max_m'] * 100:.1f} cm" if out["n_trees"] > 1 else ""
             print(f"tree top{each}: leans {out['top_lean_downwind_m'] * 100:.1f} cm downwind, sways "
                   f"{out['top_rms_m'] * 100:.1f} cm RMS about that{most}")
         what = "with CPU leaf transforms" if out["leaves"] else "without leaf transforms (--leaves to add them)"
