@@ -365,7 +365,7 @@ def threads_from_args(args: argparse.Namespace) -> int:
     try:
         return set_threads(None if n is None else validate.integer("--threads", n, min=1, text=True))
     except ParameterError:
-        raise ParameterError(f"--threads: got {validate.printable(str(n))}, expected an integer from 1 to "
+        raise ParameterError(f"--threads: got {n!r}, expected an integer from 1 to "
                              f"{max_threads()} (the threads numba may start on this machine)") from None
 
 
