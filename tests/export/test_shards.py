@@ -151,7 +151,10 @@ def test_the_command_writes_the_folder(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == [FOREST_MARKER, "individual_0.glb", "individual_1.glb",
                                                      "scene.json"]
     assert main(["export", "--forest", "2", "--preset", "small", "--seconds", "0.5", "--warmup", "0",
-                 "--collisions", "off", "--quiet", "-o", str(out) + "/"]) == 0  # its own folder: replaced
+                 "--collisions", "off", "-o", str(out) + "/"]) == 0  # its own folder: replaced
+    # without --quiet it says how it split the scene first, as the distributed bake of one file does
+    err = capsys.readouterr().err
+    assert "export: baking 2 trees on 1 worker: 2 groups that cannot touch (largest 1)" in err, err
 
 
 # ---------------------------------------------------------------------------

@@ -41,6 +41,7 @@ from .distributed import (
     DistributedBakeError,
     GroupTask,
     _run,
+    _split_lines,
     bake_group,
     default_tasks,
     group_tasks,
@@ -232,7 +233,8 @@ def write_folder(scene, pl: BakePlan, path: str | os.PathLike, options: GltfOpti
             mine = sorted({number_of[int(k)] for k in part.trees.tolist()})
             jobs.append((part, ShardTask(bake=gt, individuals=[[local[k] for k in indiv[g]] for g in mine],
                                          numbers=mine, folder=str(fs.tmp), options=opt, settings=settings)))
-        bar = progress_bar(total=m.n_tree, desc="export: trees baked and written", unit="tree", enabled=progress)
+        bar = progress_bar(total=m.n_tree, desc="export: trees baked and written", unit="tree", enabled=progress,
+                           start=_start(scene, groups, tasks, client, None, progress))
         try:
             got = _gather(_run(client, jobs, on_submitted, fn=write_shards), start_time, "individual",
                           lambda part: bar.update(int(part.trees.size)))
@@ -398,7 +400,15 @@ def write_usd_layers(scene, pl: BakePlan, path: str | os.PathLike, options: Gltf
         jobs = [(part, UsdShardTask(bake=gt, trees=part.trees.tolist(), folder=str(fs.tmp),
                                     textures_at=f"../{textures.name}", options=opt, settings=settings))
                 for part, gt in tasks]
-        got = _gather(_run(client, jobs, fn=write_usd_shards), start_time, "tree")
+        from treesway.progress import bar as progress_bar
+
+        bar = progress_bar(total=m.n_tree, desc="export: trees baked and written", unit="tree", enabled=progress,
+                           start=_start(scene, groups, tasks, client, cut if tiles is not None else None, progress))
+        try:
+            got = _gather(_run(client, jobs, fn=write_usd_shards), start_time, "tree",
+                          lambda part: bar.update(int(part.trees.size)))
+        finally:
+            bar.close()
         entries = got.entries
         _check_written(fs.tmp, entries, [(k, f"tree_{k}.usdc") for k in range(m.n_tree)])
         scales = None
@@ -453,6 +463,15 @@ class _Gathered:
     write_s: float = 0.0
     cpu: float = 0.0
     received: int = 0
+
+
+def _start(scene, groups, tasks, client, cut, progress: bool) -> str | None:
+    """How the bake split the scene (the distributed bake's first lines,
+    :func:`~treesway.export.distributed._split_lines`), for its progress."""
+    if not progress:
+        return None
+    n_workers = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
+    return "\n".join(_split_lines(scene, groups, len(tasks), n_workers, cut)) or None
 
 
 def _gather(results, start_time: float, key: str, on_part=None) -> _Gathered:
