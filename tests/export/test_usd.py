@@ -149,3 +149,17 @@ def motion_usdz(tmp_path_factory):
     p = tmp_path_factory.mktemp("usdz") / "small.usdz"
     export(mo, p, GltfOptions())
     return p
+
+
+def test_a_large_usda_gets_a_note_of_usdc(tmp_path, capsys, monkeypatch):
+    """A 1 s .usda of 8 trees was 526 MB of text without a word; the binary
+    .usdc of the same stage is about a quarter of that."""
+    pytest.importorskip("pxr")
+    import treesway.cli.export as cli_export
+    from treesway.cli import main
+
+    monkeypatch.setattr(cli_export, "USDA_NOTE_BYTES", 1000)
+    assert main(["export", "--preset", "small", "--seconds", "0.2", "-o", str(tmp_path / "t.usda")]) == 0
+    assert "note: a .usda is text" in capsys.readouterr().err
+    assert main(["export", "--preset", "small", "--seconds", "0.2", "-o", str(tmp_path / "t.usdc")]) == 0
+    assert "note: a .usda" not in capsys.readouterr().err

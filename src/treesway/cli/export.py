@@ -27,6 +27,11 @@ DEFAULT_WIND_DIRS = "0"
 RIGS = ("skin", "nodes")
 
 
+USDA_NOTE_BYTES = 50_000_000
+"""A ``.usda`` at least this large gets a note that ``.usdc`` is the binary form
+(``birch``, 1 s at 30 fps: 153 MB as ``.usda``, 42 MB as ``.usdc``, written in half the time)."""
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "export", help="bake the motion into glTF 2.0 (.glb), vertex animation textures (.vat/), USD "
@@ -406,6 +411,10 @@ def run(args: argparse.Namespace) -> int:
         where = ("inside the package" if ext == ".usdz" else
                  f"in {validate.printable(texture_folder(path))}{os.sep}")
         print(f"  {inst}materials: UsdPreviewSurface, textures {where}")
+        if ext == ".usda" and size >= USDA_NOTE_BYTES and not args.quiet:
+            print(f"treesway export: note: a .usda is text ({size / 1e6:.0f} MB here); -o "
+                  f"{validate.printable(path.with_suffix('.usdc').name)} writes the same stage in USD's binary "
+                  "form, about a quarter of the size", file=sys.stderr)
     if st is not None and not args.quiet and hasattr(st, "n_leaf_nodes"):
         if st.n_leaves:
             where = (f"{st.n_leaf_nodes} cluster meshes" if st.rig == "nodes" else
