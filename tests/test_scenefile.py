@@ -368,3 +368,22 @@ def test_a_tree_off_the_ground_gets_a_note_and_is_kept(tmp_path, capsys):
     assert cap.err.count("note:") == 1
     assert "tree[0] stands 10 m above the ground (position y = 10: position is [x, y, z], Y up" in cap.err
     assert json.loads(cap.out)["n_trees"] == 2
+
+
+def test_a_tree_far_from_the_stand_gets_a_note(tmp_path, capsys):
+    """A tree at [400, 0, 1600] (meant as 16 m?) beside a forest of 20 x 20 m
+    shrank the overview to a dot without a word; trees within the stand say
+    nothing."""
+    from treesway.cli import main
+
+    stray = tmp_path / "stray.toml"
+    stray.write_text('[[tree]]\npreset = "small"\nposition = [400.0, 0.0, 1600.0]\n\n'
+                     '[forest]\ncount = 3\nspecies = "small"\narea = [20.0, 20.0]\n')
+    assert main(["info", "--scene", str(stray)]) == 0
+    err = capsys.readouterr().err
+    assert "note: scene file" in err and "tree[0] stands 1637 m from the nearest other tree" in err, err
+    near = tmp_path / "near.toml"
+    near.write_text('[[tree]]\npreset = "small"\nposition = [14.0, 0.0, 0.0]\n\n'
+                    '[forest]\ncount = 3\nspecies = "small"\narea = [20.0, 20.0]\n')
+    assert main(["info", "--scene", str(near)]) == 0
+    assert "note" not in capsys.readouterr().err

@@ -201,6 +201,7 @@ def scene_from_args(args: argparse.Namespace) -> scenefile.SceneSpec | None:
     args._scene_spec = spec
     if spec is not None and spec.path is not None:
         _note_off_the_ground(args, spec)
+        _note_strays(args, spec)
     return spec
 
 
@@ -225,6 +226,38 @@ def _note_off_the_ground(args: argparse.Namespace, spec) -> None:
               f"{y:g}: position is [x, y, z], Y up; render and view draw the ground at y = 0)", file=sys.stderr)
     if len(far) > 3:
         print(f"{who}: note: and {len(far) - 3} more trees off the ground", file=sys.stderr)
+
+
+STRAY_NOTE_M = 300.0
+"""A scene file's tree standing farther than this from every other tree (and
+from the forest's area) gets a note: the overview frames every tree, so the
+rest of the stand draws small."""
+
+
+def _note_strays(args: argparse.Namespace, spec) -> None:
+    """A note on stderr for a hand-placed tree far from all the others
+    (:data:`STRAY_NOTE_M`; a position's unit is the metre: 1600 meant as
+    16 m, or a stray digit)."""
+    import numpy as np
+
+    from treesway.validate import printable
+
+    xz = np.array([[t.position[0], t.position[2]] for t in spec.trees], np.float64).reshape(-1, 2)
+    f = spec.forest
+    if xz.shape[0] + (f.count if f is not None else 0) < 2:
+        return
+    who = f"treesway {args.command}" if getattr(args, "command", None) else "treesway"
+    for k in range(xz.shape[0]):
+        others = np.delete(xz, k, axis=0)
+        near = float(np.min(np.linalg.norm(others - xz[k], axis=1))) if others.size else np.inf
+        if f is not None:  # the forest's rectangle
+            half = np.array(f.area) / 2.0
+            gap = np.maximum(np.abs(xz[k] - np.array(f.centre)) - half, 0.0)
+            near = min(near, float(np.linalg.norm(gap)))
+        if near > STRAY_NOTE_M:
+            print(f"{who}: note: scene file {printable(str(spec.path))}: tree[{k}] stands {near:.0f} m from the "
+                  f"nearest other tree (position [{xz[k, 0]:g}, y, {xz[k, 1]:g}] m): the overview frames every "
+                  "tree, so the rest of the stand draws small", file=sys.stderr)
 
 
 WIND_MODEL_FLAGS = {"beta": "--beta", "turbulence": "--turbulence", "canopy_height_m": "--canopy-height"}
