@@ -163,3 +163,41 @@ def test_a_large_usda_gets_a_note_of_usdc(tmp_path, capsys, monkeypatch):
     assert "note: a .usda is text" in capsys.readouterr().err
     assert main(["export", "--preset", "small", "--seconds", "0.2", "-o", str(tmp_path / "t.usdc")]) == 0
     assert "note: a .usda" not in capsys.readouterr().err
+
+
+def test_merged_branches_play_at_their_mean_pose_as_in_the_gltf(tmp_path):
+    """USD bound a merged branch at its rest pose relative to its joint (the
+    glTF at its mean pose over the clip): its tip error at a joint budget was
+    2.5-6x the glTF's. Now the same skeletons: the reported error is the
+    glTF's, and the bark's vertices, skinned by UsdSkel itself, are within it
+    of the simulation (each vertex rigid on its own branch)."""
+    pytest.importorskip("pxr")
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    from treesway import geometry
+
+    mo = bake(Scene.from_preset("small"), 0.5, FPS, warmup_s=1.0)
+    opt = GltfOptions(max_joints=8)
+    usd = export(mo, tmp_path / "t.usda", opt)
+    glb = export(mo, tmp_path / "t.glb", GltfOptions(max_joints=8, quantize=False))
+    assert usd.stats.tip_error_rms_cm == pytest.approx(glb.stats.joint_budget_error_rms_cm, rel=1e-6)
+    assert usd.stats.tip_error_max_cm == pytest.approx(glb.stats.joint_budget_error_max_cm, rel=1e-6)
+    m = mo.model
+    stage = Usd.Stage.Open(str(tmp_path / "t.usda"))
+    cache = UsdSkel.Cache()
+    root = UsdSkel.Root(stage.GetPrimAtPath(f"/{m.name}/Tree_0"))
+    cache.Populate(root, Usd.TraverseInstanceProxies())
+    bark = geometry.bark_mesh(m, opt.tube_sides)
+    rot, pos, _ = mo.world()
+    worst = 0.0
+    for f in (0, mo.n_frames - 1):
+        for b in cache.ComputeSkelBindings(root, Usd.TraverseInstanceProxies()):
+            xf = cache.GetSkelQuery(b.GetSkeleton()).ComputeSkinningTransforms(Usd.TimeCode(f))
+            for sq in b.GetSkinningTargets():
+                if sq.GetPrim().GetName() == "Bark":
+                    pts = UsdGeom.Mesh(sq.GetPrim()).GetPointsAttr().Get(Usd.TimeCode(f))
+                    assert sq.ComputeSkinnedPoints(xf, pts, Usd.TimeCode(f))
+                    truth = pos[f, bark.bone] + np.einsum("vij,vj->vi", rot[f, bark.bone], bark.local)
+                    worst = max(worst, float(np.linalg.norm(np.array(pts) - truth, axis=1).max()))
+    assert worst > 0.0  # (branches were merged: the budget costs something)
+    assert worst <= 1.25 * usd.stats.tip_error_max_cm / 100 + 1e-4, (worst, usd.stats.tip_error_max_cm)

@@ -10,7 +10,8 @@ Stage: Y up, metres, ``timeCodesPerSecond`` = the clip's fps, time code ``k``
   a ``tree_key``, :func:`treesway.export.skin.shared_groups`), in the tree's
   own frame: ``Skeleton`` (the kept joints of the joint budget, the same for
   every copy, :func:`treesway.export.skin.select_shared`, with bind and rest
-  transforms), ``Bark`` and ``Leaves`` bound to it (``UsdSkel.BindingAPI``,
+  transforms; a merged branch bound at its mean pose relative to its joint,
+  as the skinned glTF's), ``Bark`` and ``Leaves`` bound to it (``UsdSkel.BindingAPI``,
   one joint per vertex, weight 1; ``primvars:st``, ``primvars:displayColor``),
   the leaves with the flutter as blend shapes ``Flutter_<i>``, and ``Looks``:
   a ``UsdShade.Material`` per bark and leaf look (``UsdPreviewSurface`` fed
@@ -360,7 +361,9 @@ def _write_usd(motion, path: Path, options=None, final: Path | None = None, path
         tip_max = 0.0
         groups = shared_groups(m)
         for g, group in enumerate(groups):
-            sks = select_shared(motion, [ranges[k] for k in group], opt.joints)
+            # merged branches bound at their mean pose relative to their joint, as the skinned glTF's
+            # (Skeleton.rebind: the wind's steady bend taken out of their error)
+            sks = select_shared(motion, [ranges[k] for k in group], opt.joints, rebind=True)
             lead, sk0 = group[0], sks[0]
             proto = f"/{name}/Individuals/Individual_{g}"
             _model(UsdSkel.Root.Define(stage, proto).GetPrim(), Kind.Tokens.component, f"{name}_Individual_{g}")
@@ -378,7 +381,8 @@ def _write_usd(motion, path: Path, options=None, final: Path | None = None, path
             t0, q0 = _tree_tracks(sk0, motion, inv0)
             skel.CreateRestTransformsAttr(Vt.Matrix4dArray(
                 [_local_matrix(q0[0, j], t0[0, j]) for j in range(sk0.n_joints)]))
-            sm = _in_frame(meshes.skinned_bark(m, bark, sk0.branches, sk0.owner), inv0)
+            bind = (int(sk0.branches[0]), *sk0.bind_pose(m)) if sk0.rebind is not None else None
+            sm = _in_frame(meshes.skinned_bark(m, bark, sk0.branches, sk0.owner, bind), inv0)
             bark_mesh = _mesh(stage, f"{proto}/Bark", sm, skel, False, bark_albedo=lks[look_of[lead]].bark)
             _bind(bark_mesh.GetPrim(), mats[looks[look_of[lead]].bark])
             lv = np.flatnonzero(np.isin(m.leaf_branch, sk0.branches)) if opt.leaves else np.zeros(0, np.int64)
@@ -386,14 +390,15 @@ def _write_usd(motion, path: Path, options=None, final: Path | None = None, path
             names: list[str] = []
             if lv.size:
                 ft = flutter_for(motion, lv, opt.flutter_targets)
-                lm = _in_frame(meshes.skinned_leaves(m, lv, sk0.owner, ft.base if ft is not None else None, colors),
-                               inv0)
+                lm = _in_frame(meshes.skinned_leaves(m, lv, sk0.owner, ft.base if ft is not None else None, colors,
+                                                     bind), inv0)
                 leaves = _mesh(stage, f"{proto}/Leaves", lm, skel, True)
                 leaf_look = looks[look_of[lead]].leaf
                 if leaf_look is not None:
                     _bind(leaves.GetPrim(), mats[leaf_look])
                 if ft is not None:
-                    offsets = meshes.to_bind(m, lv, ft.targets).reshape(opt.flutter_targets, -1, 3) @ inv0[:3, :3].T
+                    offsets = (meshes.to_bind(m, lv, ft.targets, bind).reshape(opt.flutter_targets, -1, 3)
+                               @ inv0[:3, :3].T)
                     names = [f"Flutter_{i}" for i in range(opt.flutter_targets)]
                     targets = []
                     for i, nm in enumerate(names):
