@@ -96,7 +96,6 @@ def keep_mesh_names(before: bytes, after: bytes) -> bytes:
     A mesh takes the name its node's mesh had; ``after`` as it is when the
     nodes do not match."""
     import json
-    import struct
 
     old, _ = _glb_json(before)
     new, rest = _glb_json(after)
@@ -110,7 +109,6 @@ def keep_mesh_names(before: bytes, after: bytes) -> bytes:
             changed = True
     if not changed:
         return after
-    text = json.dumps(new, separators=(",", ":")).encode()
-    text += b" " * (-len(text) % 4)  # (a JSON chunk is padded to 4 bytes with spaces)
-    total = 12 + 8 + len(text) + len(rest)
-    return (struct.pack("<III", 0x46546C67, 2, total) + struct.pack("<I", len(text)) + b"JSON" + text + rest)
+    from .gltf import glb_head
+
+    return b"".join(glb_head(json.dumps(new, separators=(",", ":")).encode(), len(rest))) + rest

@@ -563,7 +563,7 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     times: NDArray | None = None
     gain = np.empty((pl.n_recorded, m.n_branch)) if with_leaves else None
     across = np.empty((pl.n_recorded, m.n_branch, 3)) if with_leaves and scene.leaves.tilt > 0.0 else None
-    n_workers = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
+    n_workers = worker_count(client)
     if n_tasks is None:
         n_tasks = 4 * n_workers
     if tiles is not None:
@@ -610,10 +610,14 @@ def distributed_bake(scene, pl: BakePlan, client=None, groups: list[list[int]] |
     return motion, ran
 
 
+def worker_count(client) -> int:
+    """The workers of ``client``'s cluster, at least one (no client: this process, one)."""
+    return max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
+
+
 def default_tasks(client) -> int:
-    """Four tasks per worker of ``client`` (one with no client)."""
-    n_workers = len(client.scheduler_info().get("workers", {})) if client is not None else 1
-    return 4 * max(1, n_workers)
+    """Four tasks per worker of ``client`` (four with no client)."""
+    return 4 * worker_count(client)
 
 
 def group_tasks(scene, pl: BakePlan, groups: list[list[int]], n_tasks: int) -> list[tuple[Part, GroupTask]]:

@@ -176,6 +176,15 @@ def collector_paused() -> Iterator[None]:
             gc.enable()
 
 
+def glb_head(text: bytes, rest: int) -> list[bytes]:
+    """A .glb's header and JSON chunk for the JSON ``text``, followed by
+    ``rest`` bytes of chunks (headers included): the text padded with spaces
+    so that the next chunk starts 4-byte aligned (the spec; as pygltflib pads)."""
+    text += b" " * (-(12 + len(text)) % 4)
+    total = 12 + 8 + len(text) + rest
+    return [g.MAGIC, struct.pack("<II", 2, total), struct.pack("<I", len(text)), b"JSON", text]
+
+
 def glb_parts(doc: g.GLTF2, chunks: list[bytes], size: int) -> list[bytes]:
     """A .glb file as a list of parts to write in order (the header, the JSON
     chunk, the BIN chunk from the buffer's own pieces ``chunks``, ``size``
@@ -187,10 +196,7 @@ def glb_parts(doc: g.GLTF2, chunks: list[bytes], size: int) -> list[bytes]:
         raise ValueError(f"glb_parts: the document needs {align}-byte aligned chunks, Builder writes 4")
     pad = -size % 4
     doc.buffers = [g.Buffer(byteLength=size + pad)] if size + pad else []
-    text = document_json(doc)
-    text += b" " * (-(12 + len(text)) % 4)  # the BIN chunk starts 4-byte aligned (the spec; as pygltflib pads)
-    total = 12 + 8 + len(text) + (8 + size + pad if size + pad else 0)
-    parts = [g.MAGIC, struct.pack("<II", 2, total), struct.pack("<I", len(text)), b"JSON", text]
+    parts = glb_head(document_json(doc), 8 + size + pad if size + pad else 0)
     if size + pad:
         parts += [struct.pack("<I", size + pad), g.BIN.encode("ascii"), *chunks, b"\0" * pad]
     return parts

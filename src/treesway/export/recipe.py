@@ -162,6 +162,7 @@ def summarize(spec, dynamics, progress: bool = False, client=None) -> tuple[Fore
     (:func:`sum_up`) -- here, or with ``client`` (a Dask client) on its
     workers, four tasks a worker, so that no tree is grown here.
     :class:`NotSummarized` for a tree file of several trees or a reduced one."""
+    from treesway.export.distributed import default_tasks
     from treesway.progress import bar
     from treesway.scene.file import all_trees, individual_key, is_one_tree
 
@@ -175,8 +176,7 @@ def summarize(spec, dynamics, progress: bool = False, client=None) -> tuple[Fore
     if client is None:
         chunks = [[g] for g in groups]
     else:
-        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-        n_chunks = max(1, min(len(groups), 4 * n_workers))
+        n_chunks = max(1, min(len(groups), default_tasks(client)))
         chunks = [groups[c::n_chunks] for c in range(n_chunks)]
     b = bar(total=n, desc="summing up trees", unit="tree", enabled=progress and n >= 2)
     parts = []

@@ -52,6 +52,7 @@ from .distributed import (
     task_series_bytes,
     tile_split,
     tile_tasks,
+    worker_count,
 )
 from .motion import BakedMotion, BakePlan, LeafSubset, finish, settings_of
 from .options import GltfOptions
@@ -470,8 +471,7 @@ def _start(scene, groups, tasks, client, cut, progress: bool) -> str | None:
     :func:`~treesway.export.distributed._split_lines`), for its progress."""
     if not progress:
         return None
-    n_workers = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
-    return "\n".join(_split_lines(scene, groups, len(tasks), n_workers, cut)) or None
+    return "\n".join(_split_lines(scene, groups, len(tasks), worker_count(client), cut)) or None
 
 
 def _gather(results, start_time: float, key: str, on_part=None) -> _Gathered:
