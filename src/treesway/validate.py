@@ -142,6 +142,12 @@ def integer(name: str, value: object, *, min: int | None = None, max: int | None
     return v
 
 
+def name_key(name: object) -> str:
+    """A name as names are compared: lower case, hyphens, underscores and
+    runs of white space as one space (``Fresh_Breeze`` -> ``fresh breeze``)."""
+    return " ".join(str(name).lower().replace("-", " ").replace("_", " ").split())
+
+
 def close_hint(value: object, allowed: Iterable[str]) -> str:
     """`` (did you mean 'birch'?)`` for a misspelt ``value`` (``'brich'``):
     the closest of ``allowed`` (difflib's ratio 0.6 or more, case and the
@@ -150,13 +156,8 @@ def close_hint(value: object, allowed: Iterable[str]) -> str:
 
     if not isinstance(value, str):
         return ""
-    names = list(allowed)
-
-    def key(s: str) -> str:
-        return " ".join(s.lower().replace("-", " ").replace("_", " ").split())
-
-    keys = {key(n): n for n in names}
-    close = difflib.get_close_matches(key(value), list(keys), n=1)
+    keys = {name_key(n): n for n in allowed}
+    close = difflib.get_close_matches(name_key(value), list(keys), n=1)
     return f" (did you mean {keys[close[0]]!r}?)" if close else ""
 
 

@@ -494,7 +494,7 @@ def named_wind(name: str, direction_deg: float = 0.0, seed: int = 0, model: str 
     (default ``"atmospheric"``; ``"paper"``: Eqs. 20-21). An unknown name is a
     ParameterError that names the argument as ``arg``."""
     validate.choice("wind model", model, WIND_MODELS)
-    key = " ".join(str(name).strip().lower().replace("-", " ").replace("_", " ").split())
+    key = validate.name_key(name)
     if key not in NAMED_WINDS:
         hint = validate.close_hint(key, [n.replace(" ", "-") for n in NAMED_WINDS])
         raise validate.ParameterError(f"{arg}: got {name!r}{hint}, expected one of "

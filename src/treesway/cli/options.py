@@ -205,6 +205,11 @@ def scene_from_args(args: argparse.Namespace) -> scenefile.SceneSpec | None:
     return spec
 
 
+def _who(args: argparse.Namespace) -> str:
+    """Who says a note: ``treesway CMD`` (``treesway`` without a command)."""
+    return f"treesway {args.command}" if getattr(args, "command", None) else "treesway"
+
+
 GROUND_NOTE_M = 0.5
 """A scene file's tree whose base stands more than this above or below the ground plane (y = 0) gets a note."""
 
@@ -218,7 +223,7 @@ def _note_off_the_ground(args: argparse.Namespace, spec) -> None:
     from treesway.validate import printable
 
     far = [(k, t.position[1]) for k, t in enumerate(spec.trees) if abs(t.position[1]) > GROUND_NOTE_M]
-    who = f"treesway {args.command}" if getattr(args, "command", None) else "treesway"
+    who = _who(args)
     for k, y in far[:3]:
         where = "above" if y > 0 else "below"
         print(f"{who}: note: scene file "
@@ -246,7 +251,7 @@ def _note_strays(args: argparse.Namespace, spec) -> None:
     f = spec.forest
     if xz.shape[0] + (f.count if f is not None else 0) < 2:
         return
-    who = f"treesway {args.command}" if getattr(args, "command", None) else "treesway"
+    who = _who(args)
     for k in range(xz.shape[0]):
         others = np.delete(xz, k, axis=0)
         near = float(np.min(np.linalg.norm(others - xz[k], axis=1))) if others.size else np.inf
@@ -307,26 +312,22 @@ def _wind_name(args: argparse.Namespace | None) -> str | None:
     name = getattr(args, "wind", None) if args is not None else None
     if name is None and args is not None and getattr(args, "_scene_spec", None) is not None:
         name = args._scene_spec.wind.get("name")
-    return " ".join(str(name).lower().replace("-", " ").replace("_", " ").split()) if name else None
-
-
-def _printable_name(args: argparse.Namespace | None) -> str | None:
-    name = _wind_name(args)
-    return None if name is None else validate.printable(name)
+    return validate.name_key(name) if name else None
 
 
 def wind_label(wind: WindParams, args: argparse.Namespace | None = None) -> str:
     """How the wind reads in a command's output."""
-    name = _printable_name(args)
+    key = _wind_name(args)
+    name = None if key is None else validate.printable(key)
     what = f"{name}: " if name else ""
-    named = NAMED_WINDS.get(_wind_name(args) or "")
-    if name and named is not None:
+    named = NAMED_WINDS.get(key or "")
+    if key and named is not None:
         from treesway.wind import named_wind, turbulence_used
 
         changed = []
         if wind.speed != named:  # --wind-speed over a named wind's own speed
             changed.append(f"its speed changed (named {named:g} m/s)")
-        own, used = turbulence_used(named_wind(_wind_name(args) or "", model=wind.model))[0], turbulence_used(wind)
+        own, used = turbulence_used(named_wind(key, model=wind.model))[0], turbulence_used(wind)
         # --turbulence (or a scene file's turbulence) over its own: at its own speed, its own turbulence differs
         if getattr(args, "turbulence", None) is not None or (wind.speed == named
                                                              and abs(used[0] - own) > 1e-9 * max(own, 1.0)):

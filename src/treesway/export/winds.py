@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from treesway.validate import ParameterError
+from treesway.validate import ParameterError, name_key
 from treesway.wind import NAMED_WINDS, WindParams, named_wind, with_given
 
 from .motion import BakedMotion, JoinedLeafClip
@@ -38,13 +38,9 @@ def hyphenated(name: str) -> str:
     return name.replace(" ", "-")
 
 
-def _key(name: str) -> str:
-    return " ".join(str(name).strip().lower().replace("-", " ").replace("_", " ").split())
-
-
 def clip_name(wind: str, direction_deg: float) -> str:
     """``fresh-breeze@0``: the wind hyphenated, ``@``, the direction in degrees (``%g``)."""
-    return f"{hyphenated(_key(wind))}@{float(direction_deg) + 0.0:g}"
+    return f"{hyphenated(name_key(wind))}@{float(direction_deg) + 0.0:g}"
 
 
 @dataclass(frozen=True)
@@ -85,7 +81,7 @@ def parse_winds(value: str | Iterable[str], name: str = "winds") -> list[str]:
         raise ParameterError(f"{name}: got {value!r}, {expected}")
     out: list[str] = []
     for item in items:
-        key = _key(item)
+        key = name_key(item)
         if key not in NAMED_WINDS:
             raise ParameterError(f"{name}: got {str(item).strip()!r} in {value!r}, {expected}")
         if hyphenated(key) in out:
@@ -157,7 +153,7 @@ def wind_set(winds: Sequence[str], directions: Sequence[float] = (0.0,), overrid
         for d in dirs:
             wp = replace(named_wind(w, direction_deg=d, arg=winds_name), **extra).validated()
             wp = with_given(wp, {f: (override_names or {}).get(f, f) for f in extra}).validated()
-            out.append(WindClip(wind=w, direction_deg=d, speed_m_s=float(NAMED_WINDS[_key(w)]), params=wp))
+            out.append(WindClip(wind=w, direction_deg=d, speed_m_s=float(NAMED_WINDS[name_key(w)]), params=wp))
     return out
 
 
