@@ -13,8 +13,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from treesway.dynamics import DynamicsParams
 from treesway.model import TreeModel, without_leaves
 from treesway.validate import ParameterError
@@ -161,9 +159,7 @@ def reduce_far_trees(scene, eye, distance: float, levels: int, keep_full: Any = 
     ``keep_full`` (one bool per tree): trees never reduced for their distance."""
     from .lod import far_trees
 
-    marks = far_trees(scene.model, eye, distance)
-    if keep_full is not None:
-        marks &= ~np.asarray(keep_full, np.bool_)
+    marks = far_trees(scene.model, eye, distance, keep_full)
     if scene.lod is not None:
         marks |= scene.lod.trees
     if marks.any():

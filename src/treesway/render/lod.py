@@ -123,12 +123,15 @@ def tree_bounds(model) -> TreeBounds:
     return TreeBounds(centre, radius, crown_c, crown_r, trunk, trunk_r, height, leafy, lo, hi)
 
 
-def far_trees(model, eye, distance: float) -> NDArray[np.bool_]:
+def far_trees(model, eye, distance: float, keep_full=None) -> NDArray[np.bool_]:
     """(n_tree,) the trees whose centre (:func:`tree_bounds`) is farther than
     ``distance`` m from ``eye``: those a render starts coarse, and steps on
-    their reduced skeletons (motion level of detail, ``--motion-lod``)."""
+    their reduced skeletons (motion level of detail, ``--motion-lod``), less
+    those of ``keep_full`` (one bool per tree: a scene file's ``lod = false``,
+    stepped in full wherever they stand)."""
     b = tree_bounds(model)
-    return np.linalg.norm(b.centre - np.asarray(eye, np.float64), axis=1) > distance
+    far = np.linalg.norm(b.centre - np.asarray(eye, np.float64), axis=1) > distance
+    return far if keep_full is None else far & ~np.asarray(keep_full, np.bool_)
 
 
 class LodFade:

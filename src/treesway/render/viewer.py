@@ -171,8 +171,8 @@ def run_viewer(model: TreeModel, wind: WindParams, dynamics: DynamicsParams, see
             if lod_distance is not None:
                 w, h = self.screen.size
                 aspect = w / max(h, 1)
-                far = far_trees(model, fit_aspect(self.camera, aspect).eye, lod_distance * fit_factor(aspect))
-                marks |= far if keep_full is None else far & ~np.asarray(keep_full, np.bool_)
+                marks |= far_trees(model, fit_aspect(self.camera, aspect).eye, lod_distance * fit_factor(aspect),
+                                   keep_full)
             if lod_marks is not None:
                 marks |= True if lod_marks is True else np.asarray(lod_marks, np.bool_)
             return marks if marks.any() else None
