@@ -185,10 +185,16 @@ class Lines:
 
     def _say(self, text: str) -> None:
         self._said = True
-        try:
-            print(text, file=sys.stderr, flush=True)
-        except (OSError, ValueError):  # stderr closed or gone: progress is not worth an error
-            pass
+        _stderr_line(text)
+
+
+def _stderr_line(text: str) -> None:
+    """``text`` as a line on stderr, flushed; nothing when stderr is closed or
+    gone (progress and notes are not worth an error: the work goes on)."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
 
 
 _NOTES: dict[str, Any] = {"who": None, "quiet": False}
@@ -209,10 +215,7 @@ def note(text: str) -> None:
     if _NOTES["quiet"]:
         return
     who = _NOTES["who"]
-    try:
-        print(f"treesway {who}: note: {text}" if who else text, file=sys.stderr, flush=True)
-    except (OSError, ValueError):  # stderr closed: the work goes on
-        pass
+    _stderr_line(f"treesway {who}: note: {text}" if who else text)
 
 
 def kernels_cached(dispatchers: Iterable[Any]) -> bool | None:
