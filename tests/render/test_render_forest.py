@@ -274,6 +274,41 @@ def test_card_mips_keep_their_coverage():
             assert abs((lv[..., 3] >= 128).mean() - base) < 0.08
 
 
+def test_card_mips_for_the_hashed_test_keep_the_covered_share():
+    """The renderer's chain (``share=False``): each level's alpha is the
+    covered share of its texels, so their mean (what a hashed alpha test
+    passes) is the full image's at every level."""
+    from treesway.render import lod
+
+    for img in lod.cluster_images(64):
+        levels = lod.coverage_mips(img, share=False)
+        assert [lv.shape[0] for lv in levels] == [64, 32, 16, 8, 4, 2, 1]
+        base = img[..., 3].mean() / 255.0
+        for lv in levels[1:]:
+            assert abs(lv[..., 3].mean() / 255.0 - base) < 0.01
+    scaled = lod.coverage_mips(lod.cluster_images(64)[0])[4][..., 3].mean() / 255.0
+    assert abs(scaled - lod.cluster_images(64)[0][..., 3].mean() / 255.0) > 0.02  # the other chain differs
+
+
+@pytest.mark.parametrize("preset", ["birch", "beech"])
+def test_far_coarse_trees_cover_what_their_leaves_cover(ctx, preset):
+    """At 90 m (2.25 x the switch distance) the cards are a few pixels
+    wide: with the plain alpha test at a half their images turned into
+    discs and the birch covered 0.70, the beech 0.77 of the pixels its
+    leaves cover; the hashed test keeps 0.84 and 0.95."""
+    from treesway.render.camera import Camera
+
+    scene = Scene.from_preset(preset, wind=WindParams(speed=0.5))
+    scene.advance(1 / 30)
+    cam = Camera(0.0, 6.0, 90.0, (0.0, 0.5 * float(scene.model.branch_tip[:, 1].max()), 0.0))
+    empty = _empty(ctx, scene, cam, shadows=False)
+    cover = {}
+    for label, dist in (("detailed", None), ("coarse", 1.0)):
+        img, _ = _draw(ctx, scene, cam, shadows=False, lod_distance=dist)
+        cover[label] = (np.abs(img - empty).sum(2) > 40).mean()
+    assert 0.8 < cover["coarse"] / cover["detailed"] < 1.2, cover
+
+
 def test_coarse_tree_covers_about_what_its_leaves_cover(ctx):
     """The paper tree at 45 m (the switch distance is 40 m): its cards cover
     about the pixels its leaves do (1.03 measured)."""

@@ -366,8 +366,8 @@ def cluster_images(size: int = 128, seed: int = 5, scale: float = 1.0) -> NDArra
     return out
 
 
-@functools.lru_cache(maxsize=2)
-def cluster_atlas(size: int = 128) -> list[NDArray[np.uint8]]:
+@functools.lru_cache(maxsize=4)
+def cluster_atlas(size: int = 128, share: bool = True) -> list[NDArray[np.uint8]]:
     """The cards' texture: a (2 size, 3 size) atlas of :func:`cluster_images`,
     a column per leaf outline code and a row per card level (the farther
     cards' below, ``scale`` the square root of the cells' ratio: leaves a
@@ -376,7 +376,7 @@ def cluster_atlas(size: int = 128) -> list[NDArray[np.uint8]]:
     rows = []
     for cell in CARD_CELLS:
         imgs = cluster_images(size, scale=np.sqrt(cell / CARD_CELL))
-        rows.append([np.concatenate(tiles, 1) for tiles in zip(*(coverage_mips(img) for img in imgs))])
+        rows.append([np.concatenate(tiles, 1) for tiles in zip(*(coverage_mips(img, share) for img in imgs))])
     return [np.concatenate(levels, 0) for levels in zip(*rows)]
 
 
@@ -447,11 +447,14 @@ def _blocks(x: F64) -> F64:
     return x.reshape(h, 2, w, 2, x.shape[-1]).sum(axis=(1, 3))
 
 
-def coverage_mips(img: NDArray[np.uint8]) -> list[NDArray[np.uint8]]:
+def coverage_mips(img: NDArray[np.uint8], share: bool = True) -> list[NDArray[np.uint8]]:
     """Mip levels of a cluster image (size a power of two) down to 1 x 1:
     colour averaged over covered texels, and alpha scaled per level so that
     the share of texels passing the alpha test (>= one half) stays that of
-    the full image: a card keeps its coverage however small it is drawn."""
+    the full image: a card keeps its coverage however small it is drawn.
+    ``share=False``: alpha is the covered share of each texel, unscaled (for
+    a hashed alpha test, which passes a texel with that probability: the
+    renderer's cards, ``card.glsl``)."""
     levels = [img]
     rgba = img.astype(np.float64) / 255.0
     target = float((rgba[..., 3] >= 0.5).mean())
@@ -460,6 +463,10 @@ def coverage_mips(img: NDArray[np.uint8]) -> list[NDArray[np.uint8]]:
         wsum = _blocks(a)
         col = _blocks(rgba[..., :3] * a) / np.maximum(wsum, 1e-9)
         alpha = wsum[..., 0] / 4.0
+        if not share:
+            rgba = np.concatenate([col, alpha[..., None]], -1)
+            levels.append(np.round(255.0 * rgba).astype(np.uint8))
+            continue
         lo, hi = 0.0, 64.0
         for _ in range(30):
             mid = 0.5 * (lo + hi)

@@ -223,7 +223,7 @@ class TreeRenderer:
                                                                             *lod.CARD_ATTRIBUTES)]))
                     self.card_starts.append(start)
                 # one atlas of the cluster images side by side, each level's coverage kept
-                levels = lod.cluster_atlas()
+                levels = lod.cluster_atlas(share=False)  # each texel's covered share: card.glsl's hashed test
                 self.cluster = ctx.texture(levels[0].shape[1::-1], 4, levels[0].tobytes())
                 self.cluster.build_mipmaps()
                 for k, lev in enumerate(levels[1:], 1):

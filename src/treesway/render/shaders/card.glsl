@@ -86,7 +86,17 @@ void main() {
     vec2 at = vec2(v_tile.x + v_tile.y * clamp(uv.x, 0.004, 0.996),
                    0.5 * (float(u_atlas_row) + clamp(1.0 - uv.y, 0.004, 0.996)));
     vec4 tx = texture(u_cluster, at);
-    if (tx.a < 0.5) discard;
+    // Hashed alpha test (Wyman & McGuire 2017): a texel's alpha is the share of it that leaves cover,
+    // and it passes against a threshold hashed per cell of about a pixel, fixed in the image (and
+    // turned with it): a card drawn small keeps its coverage in holes and a ragged edge instead of
+    // turning into a disc. Drawn near life size (a texel a pixel or larger), the plain test at a half.
+    vec2 tsz = vec2(textureSize(u_cluster, 0));
+    float texels = max(length(dFdx(at * tsz)), length(dFdy(at * tsz)));   // image texels per pixel
+    float lev = log2(max(texels, 1.0));
+    vec2 cell = floor(uv * tsz.y * 0.5 / exp2(floor(lev)));
+    float thr = mix(0.5, 0.03 + 0.94 * hash21(cell + 17.0 * v_turn + floor(lev) * 3.1),
+                    clamp(lev - 0.5, 0.0, 1.0));
+    if (tx.a < thr) discard;
     if (lod_hidden()) discard;
     if (u_shadow_pass == 1) { f_color = vec4(1.0); return; }
     // the texel's leaf faces the sun more or less: turn its normal back to card coordinates
