@@ -443,3 +443,23 @@ def test_viewer_pull_moves_the_branch_toward_the_cursor_and_it_rings_down(tmp_pa
     assert min(d for t, d in disp if t < 2.0) < 0.3 * early  # it came back through its rest position
     assert late < 0.6 * early, (early, late)
     assert all(r["force_N"] == [0.0, 0.0, 0.0] for r in free)
+
+
+def test_view_without_display_says_so_before_growing_the_trees(capsys, monkeypatch):
+    """A scene's trees took their time to grow (the example forest: seconds)
+    before the viewer said there was no display: it says so once the flags
+    are checked, and grows nothing."""
+    from treesway.cli import main
+    from treesway.scene import file as scenefile
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+
+    def grow(*a, **k):
+        raise AssertionError("grew the trees")
+
+    monkeypatch.setattr(scenefile, "build_forest", grow)
+    assert main(["view", "--forest", "3", "--preset", "small"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no display" in err, err
+    assert main(["view", "--forest", "0"]) == 2  # a bad flag is still said first

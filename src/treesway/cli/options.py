@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -461,10 +462,13 @@ def spec_scene_from_args(args: argparse.Namespace, wind, dynamics, seed: int, le
         return None
 
 
-def tree_from_args(args: argparse.Namespace):
+def tree_from_args(args: argparse.Namespace, before_growing: Callable[[], None] | None = None):
     """The TreeModel named by --preset (with --tree-seed, --tree-params) or
     --tree, or every tree of --scene / --forest as one model in the forest
-    layout."""
+    layout. ``before_growing``: called once the flags are checked, before
+    the trees are grown or read (a check of its own that should not wait
+    for them: the viewer's display)."""
+    ready = before_growing or (lambda: None)
     from treesway.trees.presets import load_tree_params, make_tree
 
     tree_seed = getattr(args, "tree_seed", None)
@@ -483,6 +487,7 @@ def tree_from_args(args: argparse.Namespace):
 
         budget.check_scene_memory("--scene" if getattr(args, "scene", None) is not None else "--forest", spec)
         budget.check_generator(getattr(args, "command", "") or "", scenefile.generated_params(spec))
+        ready()
         return scenefile.build_forest(spec, progress=not (getattr(args, "quiet", False)
                                                            or getattr(args, "no_progress", False)))
     if getattr(args, "tree", None) is not None:
@@ -493,6 +498,7 @@ def tree_from_args(args: argparse.Namespace):
             if value is not None:
                 raise ParameterError(f"{flag}: applies to a --preset, not to a tree file (--tree), whose "
                                      "branches and cluster planes are fixed")
+        ready()
         try:
             return load_tree(args.tree)
         except ParameterError as e:  # say which flag gave the file
@@ -510,6 +516,7 @@ def tree_from_args(args: argparse.Namespace):
     from treesway.trees.presets import tree_params
 
     budget.check_generator(getattr(args, "command", "") or "", tree_params(name, overrides, where=where))
+    ready()
     return make_tree(name, seed=seed, overrides=overrides, planes_per_cluster=k, where=where)
 
 

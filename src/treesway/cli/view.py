@@ -6,6 +6,7 @@ Parsing only at import time; GL and the window toolkit load when the command run
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -64,9 +65,25 @@ def building_line(model, leaves: bool) -> str | None:
             "the window draws when they are ready")
 
 
-def cmd_view(args: argparse.Namespace) -> int:
-    import os
+class NoDisplay(Exception):
+    """No display to open a window on (the command's exit status 1)."""
 
+
+def _check_display() -> None:
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
+        raise NoDisplay("no display (DISPLAY is not set); for headless video use "
+                        "`treesway render -o out/treesway.mp4`")
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    try:
+        return _view(args)
+    except NoDisplay as e:
+        print(f"treesway view: error: {e}", file=sys.stderr)
+        return 1
+
+
+def _view(args: argparse.Namespace) -> int:
     from treesway.render.headless import parse_size
 
     size = parse_size(args.size)
@@ -74,12 +91,6 @@ def cmd_view(args: argparse.Namespace) -> int:
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
     seed = options.seed_from_args(args)
-    model = options.tree_from_args(args)
-    options.check_leaf_tilt_has_leaves(args, model)
-    marks, levels = options.motion_lod_from_args(args, model.n_tree, picture=True)
-    camera = options.camera_from_args(args, model)
-    options.check_camera_for(args, model, camera)
-    _check_realtime(model, dyn, leaves=not args.no_leaves)
     pull_log = None
     samples = options.samples_from_args(args, 0)  # a count the driver refuses: one line before any window
     from treesway.fileio import prepare_output
@@ -96,10 +107,12 @@ def cmd_view(args: argparse.Namespace) -> int:
         note = recover_file(pull_log, name="--pull-log")  # a killed viewer's temporary
         if note:
             print(f"treesway view: note: {printable(note)}", file=sys.stderr)
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
-        print("treesway view: error: no display (DISPLAY is not set); for headless video use "
-              "`treesway render -o out/treesway.mp4`", file=sys.stderr)
-        return 1
+    model = options.tree_from_args(args, before_growing=_check_display)  # (no display: said before growing)
+    options.check_leaf_tilt_has_leaves(args, model)
+    marks, levels = options.motion_lod_from_args(args, model.n_tree, picture=True)
+    camera = options.camera_from_args(args, model)
+    options.check_camera_for(args, model, camera)
+    _check_realtime(model, dyn, leaves=not args.no_leaves)
     from treesway.render.viewer import run_viewer
 
     line = building_line(model, leaves=not args.no_leaves)
