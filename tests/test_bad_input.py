@@ -642,3 +642,20 @@ def test_a_render_of_months_is_refused_for_its_drawing_too(tmp_path, capsys, mon
                               "-o", str(tmp_path / "huge.mp4")], "pixels drawn", monkeypatch=monkeypatch)
     assert "days of computing, over the limit of 24.0 h" in line
     assert not (tmp_path / "huge.mp4").exists()
+
+
+@pytest.mark.parametrize("value, needle", [
+    ("-1e9", "--wind-dir: got -1000000000.0, expected a number >= -36000"),
+    ("-inf", "--wind-dir: got -inf, expected a finite number"),
+])
+def test_a_negative_number_in_exponent_notation_is_a_value(capsys, value, needle):
+    """argparse took ``-1e9`` for an option and said "--wind-dir: expected
+    one argument": the value reaches the check that names what was wrong."""
+    _one_line(capsys, ["simulate", "--preset", "small", "--wind-dir", value], needle)
+
+
+def test_a_negative_exponent_value_is_read():
+    from treesway.cli.main import build_parser
+
+    args = build_parser().parse_args(["simulate", "--wind-dir", "-1.5e1", "--seed", "3"])
+    assert args.wind_dir == "-1.5e1" or float(args.wind_dir) == -15.0

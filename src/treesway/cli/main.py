@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Sequence
 
@@ -27,6 +28,13 @@ COMMANDS = ("info", "simulate", "render", "view", "analyze", "export")
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, like every other bad input:
     ``treesway CMD: error: ...`` (the usage is one ``--help`` away), exit 2."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # a negative number in any notation is a value, not an option: argparse's own pattern knows
+        # -45 and -0.5 only, and read --wind-dir -1e9 as an option ("expected one argument")
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$",
+                                                   re.IGNORECASE)
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
