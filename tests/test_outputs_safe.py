@@ -449,3 +449,31 @@ def test_an_output_under_a_file_says_the_file_is_in_the_way(tmp_path, capsys):
     scene.write_text('[[tree]]\npreset = "small"\n')
     assert main(["info", "--tree", str(scene)]) == 2
     assert "(a scene file, TOML, goes with --scene" in capsys.readouterr().err
+
+
+def test_folders_made_for_an_output_that_was_not_written_are_removed(tmp_path):
+    """An interrupted or failed command left the folders it had made for its
+    output (``render -o rd/sub/x.mp4`` stopped by Ctrl-C left ``rd/sub/``);
+    the command line removes those that are still empty as it ends: not one
+    that holds a file, nor one that was there before."""
+    from treesway.fileio import prepare_output, remove_made_folders
+
+    before = tmp_path / "was-here"
+    before.mkdir()
+    prepare_output(tmp_path / "rd" / "sub" / "x.mp4")
+    prepare_output(tmp_path / "kept" / "y.glb")
+    (tmp_path / "kept" / "y.glb").write_bytes(b"x")
+    prepare_output(before / "z.glb")
+    prepare_output(tmp_path / "a" / ".." / "was-here" / "w.glb")
+    assert (tmp_path / "rd" / "sub").is_dir() and (tmp_path / "a").is_dir()
+    removed = remove_made_folders()
+    assert not (tmp_path / "rd").exists() and not (tmp_path / "a").exists()
+    assert (tmp_path / "kept" / "y.glb").exists() and before.is_dir()
+    assert len(removed) == 3
+
+
+def test_an_output_named_through_dotdot_leaves_no_stray_folder(tmp_path, monkeypatch):
+    """``export -o a/../b.glb`` wrote b.glb and left an empty ``a/``."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["export", "--preset", "small", "--seconds", "0.2", "--quiet", "-o", "a/../b.glb"]) == 0
+    assert (tmp_path / "b.glb").stat().st_size > 0 and not (tmp_path / "a").exists()

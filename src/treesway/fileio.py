@@ -92,6 +92,38 @@ def output_target(path: str | os.PathLike, name: str = "-o") -> Path:
     return real
 
 
+_MADE: list[Path] = []
+"""The folders :func:`prepare_output` created in this process, in the order
+made (only paths without ``..``: one that names a folder through ``..`` may
+be a folder that was there before)."""
+
+
+def _make_folders(parent: Path) -> None:
+    """``parent.mkdir(parents=True, exist_ok=True)``, recording in
+    :data:`_MADE` each folder it created."""
+    missing = []
+    q = parent
+    while str(q) not in ("", ".", q.anchor) and not q.exists():
+        missing.append(q)
+        q = q.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    _MADE.extend(m for m in reversed(missing) if ".." not in m.parts and m.is_dir())
+
+
+def remove_made_folders() -> list[Path]:
+    """Remove the folders :func:`prepare_output` created in this process
+    that are empty now (nothing was written into them: a command that failed
+    or was interrupted, or an output named through ``a/../``), deepest first;
+    the command line calls it as it ends. Returns those removed."""
+    removed = []
+    while _MADE:
+        q = _MADE.pop()
+        with contextlib.suppress(OSError):
+            q.rmdir()  # only an empty folder goes
+            removed.append(q)
+    return removed
+
+
 def prepare_output(path: str | os.PathLike, name: str = "-o", folder_ok: bool = False) -> Path:
     """Create the parent folder of ``path`` if needed and check that a file
     can be created in it. ``folder_ok``: ``path`` itself may be an existing
@@ -102,7 +134,7 @@ def prepare_output(path: str | os.PathLike, name: str = "-o", folder_ok: bool = 
     real = output_target(p, name)
     parent = real.parent if str(real.parent) else Path(".")
     try:
-        parent.mkdir(parents=True, exist_ok=True)
+        _make_folders(parent)
     except OSError as e:
         blocked = next((q for q in (parent, *parent.parents) if q.exists() and not q.is_dir()), None)
         if blocked is not None:  # a file where a folder of the path would go

@@ -464,3 +464,20 @@ def test_the_summary_gives_the_reason_workers_were_idle():
     assert "branch contact keeps trees" in _idle_note({"workers": 4, "tasks": 1, "largest_group": 3})
     note = _idle_note({"workers": 2, "tasks": 1, "largest_group": 1})
     assert "a task holds at least two trees" in note and "--collisions" not in note
+
+
+def _sigint_handler_name() -> str:
+    import signal
+
+    h = signal.getsignal(signal.SIGINT)
+    return "ignored" if h == signal.SIG_IGN else repr(h)
+
+
+def test_local_workers_ignore_a_terminals_ctrl_c(cluster):
+    """A Ctrl-C at a terminal reaches the workers too (one process group):
+    each printed a KeyboardInterrupt traceback beside the command's one
+    line. The workers of the cluster ``export --workers`` starts ignore
+    SIGINT (the command closes them)."""
+    seen = cluster.run(_sigint_handler_name)
+    assert len(seen) == 2 and set(seen.values()) == {"ignored"}, seen
+    assert _sigint_handler_name() != "ignored"  # this process still takes it

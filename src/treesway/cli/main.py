@@ -127,6 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     done -- while the interpreter shuts down -- is the same one line, never
     a death by the signal (:func:`treesway.signals.settle`). ``main(argv)``
     puts the caller's handlers back when it returns."""
+    from treesway.fileio import remove_made_folders
     from treesway.signals import exit_status, handle_signals, line, settle
 
     program = argv is None
@@ -134,12 +135,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     with handle_signals(keep=program):  # SIGTERM and SIGHUP clean up like Ctrl-C
         try:
             status = _run(argv, ran)
+            remove_made_folders()  # the output folders made for nothing (a refused or failed command's)
             if program:  # a signal from here on ends the process with its line
                 settle(status, ran[-1], said=False)
         except KeyboardInterrupt as e:  # while this runs, a second signal is only recorded
             sys.stderr.write(line(ran[-1], e))
             sys.stderr.flush()
             status = exit_status(e)
+            remove_made_folders()
             if program:
                 settle(status, ran[-1], said=True)
     return status

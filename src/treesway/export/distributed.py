@@ -528,8 +528,9 @@ def open_client(workers: int | None = None, scheduler: str | None = None, thread
     with warnings.catch_warnings():  # "port 8787 in use, using another": no dashboard is asked for
         warnings.filterwarnings("ignore", message=".*already in use", category=UserWarning)
         # only what is critical: a worker's heartbeat racing the shutdown is no error
+        # (the workers ignore a terminal's Ctrl-C, which reaches them too: treesway.export.dask_worker)
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.CRITICAL, env=env)
+                               silence_logs=logging.CRITICAL, env=env, preload=["treesway.export.dask_worker"])
     return Client(cluster, set_as_default=False), cluster
 
 
