@@ -693,3 +693,30 @@ def test_contact_params_are_checked():
         ContactParams(gap_m=-1.0).validated()
     with pytest.raises(ParameterError, match="collisions"):
         DynamicsParams(collisions="yes").validated()  # type: ignore[arg-type]
+
+
+def test_a_pull_far_beyond_a_twig_stops_with_an_error_and_no_joint_past_the_bend_limit():
+    """200 N on the broadleaf's top twig (what it could carry is under a
+    tenth of that): the contact pass pushed joints past the full model's
+    bend limit (81-103 degrees against 80), the tree thrashed, and its
+    candidate list grew over a few frames to 2 million pairs, a frame
+    taking 33 s: a run that seemed to hang. Now no joint passes the limit
+    and the pass stops with a SimulationError naming the tree."""
+    from treesway.contacts.params import CANDIDATE_LIMIT
+    from treesway.dynamics.params import BEND_CLAMP
+    from treesway.scene import Scene
+    from treesway.validate import SimulationError
+    from treesway.wind import WindParams
+
+    sc = Scene.from_preset("broadleaf", wind=WindParams(speed=0.0, turbulence=0.0))
+    top = int(np.argmax(sc.state.tip[:, 1]))
+    sc.state.force_ext[top] = [0.0, 0.0, 200.0]
+    L = sc.model.branch_length
+    limit = np.radians(sc.sim.params.bend_limit_deg) * BEND_CLAMP
+    most = 0.0
+    with pytest.raises(SimulationError, match=r"tree 'broadleaf' \(tree 0 of 1\) moved faster than the contact"):
+        for _ in range(900):
+            sc.advance(1 / 60)
+            most = max(most, float((np.linalg.norm(sc.state.u, axis=1) / L).max()))
+            assert sc.sim.contacts.n_candidates <= CANDIDATE_LIMIT * sc.model.n_branch
+    assert np.radians(75.0) < most <= limit * (1.0 + 1e-9), np.degrees(most)

@@ -28,8 +28,8 @@ from .kernels import (
     _query_merge,
     _query_prepare,
 )
-from .params import BETWEEN_SKIN_FACTOR, ContactParams
-from .tree import Contacts, _Counts, chain_mass_ratio, plain, pose_of
+from .params import BETWEEN_SKIN_FACTOR, CANDIDATE_LIMIT, ContactParams
+from .tree import Contacts, _Counts, chain_mass_ratio, plain, pose_of, too_many, u_max2
 
 
 class _BetweenList:
@@ -73,7 +73,7 @@ class ForestContacts(_Counts):
     :meth:`resolve` as :class:`Contacts` (the counts summed over the lists)."""
 
     def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True,
-                 whole_chains: bool = False):
+                 whole_chains: bool = False, bend_limit: float | None = None):
         self.model = model
         self.params = (params or ContactParams()).validated()
         self.fix_roots = bool(fix_roots)
@@ -146,9 +146,9 @@ class ForestContacts(_Counts):
                      self._mass, self._base0, self._tip0, stem_links(model)),
             Trees(self._bs, self._tree_of, parent),
             Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction, ratio,
-                   self._tips_only, True),
+                   self._tips_only, True, u_max2(bend_limit)),
             Params(0.5 * self._b_skin, self._b_reach, p.gap_m, self.fix_roots, p.iterations, p.friction, ratio,
-                   self._tips_only, False),
+                   self._tips_only, False, u_max2(bend_limit)),
             Scratch(self._du, self._changed, self._still))
         self.n_contacts_between = 0
         self._started = False
@@ -309,6 +309,14 @@ class ForestContacts(_Counts):
             else:  # the trees whose branches moved half the skin (at least one of the two that add up to it)
                 query = col >= half
             self._query(st, query, first)
+        sizes = np.diff(self._bs)
+        over = np.flatnonzero(self._count > CANDIDATE_LIMIT * np.maximum(sizes, 1))
+        if over.size:
+            t = int(over[0])
+            raise too_many(self.model, t, int(self._count[t]), int(sizes[t]), float(st.time))
+        between = sum(int(lst.cand.shape[0]) for lst in self._lists)
+        if between > CANDIDATE_LIMIT * max(self.model.n_branch, 1):
+            raise too_many(self.model, -1, between, self.model.n_branch, float(st.time))
         # the next frame's "pose after the last pass between trees"
         self._b_prev_base, self._b_snap_base = self._b_snap_base, self._b_prev_base
         self._b_prev_tip, self._b_snap_tip = self._b_snap_tip, self._b_prev_tip
@@ -321,10 +329,10 @@ class ForestContacts(_Counts):
 
 
 def make_contacts(model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True,
-                  whole_chains: bool = False) -> Contacts | ForestContacts:
+                  whole_chains: bool = False, bend_limit: float | None = None) -> Contacts | ForestContacts:
     """The contact pass for a model: :class:`Contacts` for one tree,
-    :class:`ForestContacts` for a forest (``whole_chains``: see
-    :class:`Contacts`; the Simulator sets it for the ``full`` model)."""
+    :class:`ForestContacts` for a forest (``whole_chains``, ``bend_limit``:
+    see :class:`Contacts`; the Simulator sets them for the ``full`` model)."""
     if model.n_tree > 1:
-        return ForestContacts(model, params, fix_roots, whole_chains)
-    return Contacts(model, params, fix_roots, whole_chains)
+        return ForestContacts(model, params, fix_roots, whole_chains, bend_limit)
+    return Contacts(model, params, fix_roots, whole_chains, bend_limit)

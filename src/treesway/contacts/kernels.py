@@ -83,6 +83,7 @@ class Params(NamedTuple):
     mass_ratio: float  # CHAIN_MASS_RATIO; 0: whole chains, to the fork (the full model's; _solve)
     tips_only: bool  # how far the branches moved, from their tips alone (_on_axis)
     follow_lean: bool  # the list's reference pose turns after the whole tree (_follow_lean)
+    u_max2: float  # (|u| / L)^2 no projection takes a joint past (the full model's bend limit), rad^2; 1e300: none
 
 
 class Pose(NamedTuple):
@@ -863,8 +864,21 @@ def _solve(lst, n_c, st, br, parent, prm, velocities, max_rows, sc):  # pragma: 
             # one frame is pushed out over the next few
             lim = MAX_TURN * length[b]
             f = 1.0 if dd <= lim * lim else lim / math.sqrt(dd)
-            u[b, 0] += f * du[b, 0]
-            u[b, 1] += f * du[b, 1]
+            u0 = u[b, 0] + f * du[b, 0]
+            u1 = u[b, 1] + f * du[b, 1]
+            r2 = (u0 * u0 + u1 * u1) / (length[b] * length[b])
+            if r2 > prm.u_max2:
+                # no further than the bend limit, which the dynamics keep too (their stiffening has
+                # its pole just beyond it): a joint pushed there stops, its outward rate removed
+                sh = math.sqrt(prm.u_max2 / r2)
+                u0 *= sh
+                u1 *= sh
+                out = (v[b, 0] * u0 + v[b, 1] * u1) / (u0 * u0 + u1 * u1)
+                if out > 0.0:
+                    v[b, 0] -= out * u0
+                    v[b, 1] -= out * u1
+            u[b, 0] = u0
+            u[b, 1] = u1
             changed[b] = True
         du[b, 0] = 0.0
         du[b, 1] = 0.0

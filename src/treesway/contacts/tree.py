@@ -3,19 +3,29 @@ candidate list over all its branches): :class:`Contacts`."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from treesway.model import TreeModel, stem_links
+from treesway.validate import SimulationError
 
 from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
 from .kernels import Branches, Moves, Pairs, Params, Scratch, _contact_pass, _tree_build
-from .params import CHAIN_MASS_RATIO, ContactParams
+from .params import CANDIDATE_LIMIT, CHAIN_MASS_RATIO, ContactParams
 
 
 def chain_mass_ratio(whole_chains: bool) -> float:
     """The pass's ``Params.mass_ratio``: 0 (no chain stops below the fork)
     with ``whole_chains``, else :data:`CHAIN_MASS_RATIO`."""
     return 0.0 if whole_chains else CHAIN_MASS_RATIO
+
+
+def u_max2(bend_limit: float | None) -> float:
+    """The kernels' ``Params.u_max2`` for a bend limit in rad (None: none)."""
+    if bend_limit is None or not math.isfinite(bend_limit):
+        return 1e300
+    return float(bend_limit) ** 2
 
 
 def plain(*groups: tuple) -> tuple[tuple, ...]:
@@ -27,6 +37,17 @@ def plain(*groups: tuple) -> tuple[tuple, ...]:
 def pose_of(state) -> tuple:
     """The :class:`~treesway.contacts.kernels.Pose` of a state, as a plain tuple (in its field order)."""
     return (state.u, state.v, state.rot, state.pos, state.tip, state.ex, state.ez)
+
+
+def too_many(model: TreeModel, t: int, count: int, n_branch: int, time_s: float) -> SimulationError:
+    """The error of a list that outgrew :data:`CANDIDATE_LIMIT` (``t`` -1: the lists between trees)."""
+    who = (f"tree {model.tree_name[t]!r} (tree {t} of {model.n_tree})" if t >= 0
+           else f"the trees of the forest ({model.n_tree} trees)")
+    return SimulationError(
+        f"{who} moved faster than the contact pass can follow in the frame from t = {time_s:.4f} s: "
+        f"{count:,} candidate pairs for {n_branch:,} branches (at most {CANDIDATE_LIMIT} a branch; a "
+        "swaying tree lists under one); a force or wind this strong needs collisions off (--collisions off, "
+        "DynamicsParams(collisions=False)), or a weaker one")
 
 
 class _Counts:
@@ -54,6 +75,11 @@ class Contacts(_Counts):
             stopping each chain at the first branch :data:`CHAIN_MASS_RATIO`
             times heavier than the lighter branch in contact (False: the
             ``paper`` model's pass, as recorded). Default False.
+        bend_limit: the largest bend ``|u| / L`` a contact may push a joint
+            to, rad (the ``full`` model's clamp below its bend limit, which
+            the Simulator passes: a joint pushed past it left the dynamics'
+            stiffening beyond its pole, and the tree tore); None: no limit.
+            Default None.
 
     Attributes:
         rest_overlaps: (p, 2) int64 pairs of branches that overlap at rest
@@ -71,11 +97,12 @@ class Contacts(_Counts):
     """
 
     def __init__(self, model: TreeModel, params: ContactParams | None = None, fix_roots: bool = True,
-                 whole_chains: bool = False):
+                 whole_chains: bool = False, bend_limit: float | None = None):
         self.model = model
         self.params = (params or ContactParams()).validated()
         self.fix_roots = bool(fix_roots)
         self.whole_chains = bool(whole_chains)
+        self._u_max2 = u_max2(bend_limit)
         self._parent = np.ascontiguousarray(model.branch_parent, np.int64)
         self._depth = np.ascontiguousarray(model.branch_depth, np.int64)
         self._radius = np.ascontiguousarray(model.branch_radius, np.float64)
@@ -148,7 +175,7 @@ class Contacts(_Counts):
             Branches(self._parent, self._depth, m.branch_rel_rot, m.branch_attach, self._length, self._radius,
                      self._mass, self._base0, self._tip0, stem_links(m)),
             Params(0.5 * p.skin_m, self._reach, p.gap_m, self.fix_roots, p.iterations, p.friction,
-                   chain_mass_ratio(self.whole_chains), self.tips_only, self.follow_lean))
+                   chain_mass_ratio(self.whole_chains), self.tips_only, self.follow_lean, self._u_max2))
         self._scratch = tuple(Scratch(self._du, self._changed, self._still))
 
     def resolve(self, state, velocities: bool = True) -> int:
@@ -176,6 +203,8 @@ class Contacts(_Counts):
             # a rebuild before the frame's first call covers this frame's steps (the
             # kernel wrote them in _step); after it, the projection's only
             self._rebuild(st.pos, st.tip, self._step if first else self._still)
+        if self.n_candidates > CANDIDATE_LIMIT * max(self.model.n_branch, 1):
+            raise too_many(self.model, 0, self.n_candidates, self.model.n_branch, float(st.time))
         self.n_contacts = int(self._stats[0])
         self.n_crossings = int(self._stats[1])
         self.total_contacts += self.n_contacts

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -15,7 +16,7 @@ from treesway.wind import WindField
 
 from .aero import AeroMethod
 from .integrator import max_substep
-from .pack import Packed, pack
+from .pack import Packed, bend_params, pack
 from .params import DynamicsParams, params_for
 from .spring import SpringMethod
 from .state import State, check_state, rest_state
@@ -58,8 +59,12 @@ class Simulator:
         self.last_substep_dt = 0.0
         self.contact_s = 0.0  # wall time spent in the contact pass so far, s (simulate's frame split)
         # the full model's contacts move whole chains, to the fork (docs/physics.md, section 6)
+        # and no contact pushes a joint past the bend limit the kernels keep (the stiffening's clamp)
+        s_max = bend_params(self.params)["bend_s_max"]
         self.contacts = make_contacts(model, self.params.contact, fix_roots=bool(self.params.fix_roots),
-                                      whole_chains=self.params.model == "full") if self.params.collisions else None
+                                      whole_chains=self.params.model == "full",
+                                      bend_limit=math.sqrt(s_max) if math.isfinite(s_max) else None,
+                                      ) if self.params.collisions else None
 
     @property
     def method(self) -> str:
