@@ -314,9 +314,9 @@ class ForestContacts(_Counts):
         if over.size:
             t = int(over[0])
             raise too_many(self.model, t, int(self._count[t]), int(sizes[t]), float(st.time))
-        between = sum(int(lst.cand.shape[0]) for lst in self._lists)
-        if between > CANDIDATE_LIMIT * max(self.model.n_branch, 1):
-            raise too_many(self.model, -1, between, self.model.n_branch, float(st.time))
+        n_between = sum(int(lst.cand.shape[0]) for lst in self._lists)
+        if n_between > CANDIDATE_LIMIT * max(self.model.n_branch, 1):
+            raise too_many(self.model, -1, n_between, self.model.n_branch, float(st.time))
         # the next frame's "pose after the last pass between trees"
         self._b_prev_base, self._b_snap_base = self._b_snap_base, self._b_prev_base
         self._b_prev_tip, self._b_snap_tip = self._b_snap_tip, self._b_prev_tip
