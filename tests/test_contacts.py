@@ -720,3 +720,26 @@ def test_a_pull_far_beyond_a_twig_stops_with_an_error_and_no_joint_past_the_bend
             most = max(most, float((np.linalg.norm(sc.state.u, axis=1) / L).max()))
             assert sc.sim.contacts.n_candidates <= CANDIDATE_LIMIT * sc.model.n_branch
     assert np.radians(75.0) < most <= limit * (1.0 + 1e-9), np.degrees(most)
+
+
+def test_a_forest_list_past_the_limit_names_its_tree(monkeypatch):
+    """The forest's pass checks each tree's own list (and the lists between
+    trees) against the limit, and names the tree whose list passed it."""
+    import treesway.contacts.forest as forest_pass
+    from treesway.model import forest
+    from treesway.scene import Scene
+    from treesway.trees.presets import make_tree
+    from treesway.validate import SimulationError
+    from treesway.wind import WindParams
+
+    trees = [make_tree("small", seed=k) for k in range(3)]
+    sc = Scene(forest(trees, np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0], [3.0, 0.0, 0.0]])), WindParams(speed=3.0))
+    sc.advance(1 / 30)
+    c = sc.sim.contacts
+    assert isinstance(c, forest_pass.ForestContacts) and c.n_candidates > 0
+    own = np.diff(c._bs)
+    ratio = c._count / own
+    monkeypatch.setattr(forest_pass, "CANDIDATE_LIMIT", 0.999 * float(ratio.max()))
+    t = int(np.argmax(ratio))
+    with pytest.raises(SimulationError, match=rf"\(tree {t} of 3\) moved faster than the contact pass"):
+        sc.advance(1 / 30)
