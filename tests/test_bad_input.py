@@ -659,3 +659,19 @@ def test_a_negative_exponent_value_is_read():
 
     args = build_parser().parse_args(["simulate", "--wind-dir", "-1.5e1", "--seed", "3"])
     assert args.wind_dir == "-1.5e1" or float(args.wind_dir) == -15.0
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", "--preset", "small", "--wind-sped", "3"],
+     "unrecognized arguments: --wind-sped 3 (did you mean '--wind-speed'?)"),
+    (["export", "--preset", "small", "--fsp=24", "-o", "x.glb"],
+     "unrecognized arguments: --fsp=24 (did you mean '--fps'?)"),
+    (["simulate", "--xyzzy"], "unrecognized arguments: --xyzzy (see treesway simulate --help)"),
+])
+def test_a_misspelt_flag_gets_the_closest_one(capsys, argv, needle):
+    """Presets, winds and scene keys had a did-you-mean; a flag did not
+    (``--wind-sped 3``: "unrecognized arguments" alone)."""
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and "\n" not in err and needle in err, err

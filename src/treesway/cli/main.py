@@ -68,6 +68,20 @@ def _parser_of(parser: argparse.ArgumentParser, command: str | None) -> argparse
     return parser
 
 
+def _flag_hint(parser: argparse.ArgumentParser, extra: Sequence[str]) -> str:
+    """`` (did you mean '--wind-speed'?)`` for the first misspelt flag of
+    ``extra`` that is close to one of ``parser``'s, else ``""``."""
+    from treesway.validate import close_hint
+
+    flags = [f for f in parser._option_string_actions if f.startswith("--")]
+    for word in extra:
+        if str(word).startswith("--"):
+            hint = close_hint(str(word).split("=", 1)[0], flags)
+            if hint:
+                return hint
+    return ""
+
+
 def _run(argv: Sequence[str] | None, ran: list[str]) -> int:
     """Parse and run one command; every error that is not a signal becomes
     its one line and exit status. ``ran`` receives the command's name."""
@@ -75,7 +89,8 @@ def _run(argv: Sequence[str] | None, ran: list[str]) -> int:
         parser = build_parser()
         args, extra = parser.parse_known_args(argv)
         if extra:  # the command's own parser says so: treesway CMD: error: unrecognized arguments: ...
-            _parser_of(parser, getattr(args, "command", None)).error(f"unrecognized arguments: {' '.join(extra)}")
+            own = _parser_of(parser, getattr(args, "command", None))
+            own.error(f"unrecognized arguments: {' '.join(extra)}{_flag_hint(own, extra)}")
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
