@@ -17,7 +17,14 @@ from treesway.export.distributed import DistributedBakeError
 from treesway.export.glb import glb_bytes
 from treesway.export.motion import bake, plan
 from treesway.export.options import GltfOptions
-from treesway.export.shards import FOREST_MARKER, individuals, merge_individuals, sub_motion, write_folder
+from treesway.export.shards import (
+    FOREST_MARKER,
+    individual_name,
+    individuals,
+    merge_individuals,
+    sub_motion,
+    write_folder,
+)
 from treesway.model import forest
 from treesway.scene import Scene
 from treesway.trees.presets import make_tree
@@ -59,9 +66,20 @@ def test_each_file_is_the_single_process_export_of_its_trees(model, here):
     assert sorted(got) == sorted([FOREST_MARKER, "scene.json", "individual_0.glb", "individual_1.glb",
                                   "individual_2.glb"])
     for g, trees in enumerate(indiv):
-        data, _ = glb_bytes(sub_motion(ref, trees), opt)
+        data, _ = glb_bytes(sub_motion(ref, trees, individual_name(model, trees, g)), opt)
         assert got[f"individual_{g}.glb"] == data, g
     idx = json.loads(got["scene.json"])
+    # a lone tree's file is named after it, so the files import into an engine as objects of their own names
+    # (every file's root was the forest's name); the node named in scene.json is in its file
+    import pygltflib
+
+    for t in idx["trees"]:
+        g = pygltflib.GLTF2.load_from_bytes(got[t["file"]])
+        assert t["node"] in [n.name for n in g.nodes], t
+    lone = idx["trees"][5]
+    assert lone["node"] == f"{model.tree_name[5]}_2" != model.name
+    assert {m.name for m in pygltflib.GLTF2.load_from_bytes(got["individual_2.glb"]).meshes} >= {
+        f"{lone['node']}_bark"}
     assert idx == res.index
     assert idx["format"] == "treesway-forest" and idx["clip"]["n_frames"] == 11 and idx["clip"]["fps"] == FPS
     assert idx["clip"]["start_time_s"] == ref.start_time_s

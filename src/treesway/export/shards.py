@@ -111,11 +111,21 @@ def individuals(model) -> list[list[int]]:
     return shared_groups(model)
 
 
-def sub_motion(motion: BakedMotion, trees: list[int] | np.ndarray) -> BakedMotion:
+def individual_name(model, trees: list[int], number: int) -> str:
+    """The root node's name in an individual's file: its tree's name and the
+    individual's number (``birch_0``), so that the files of a folder import
+    into an engine as objects of their own names; a file of several copies
+    keeps the model's (its trees' nodes are ``tree_<i>``)."""
+    return f"{model.tree_name[trees[0]]}_{number}" if len(trees) == 1 else model.name
+
+
+def sub_motion(motion: BakedMotion, trees: list[int] | np.ndarray, name: str | None = None) -> BakedMotion:
     """The clip of the trees ``trees`` of ``motion``'s forest as a clip of
     their own (the model's arrays and the clip's series sliced, values
-    unchanged)."""
+    unchanged); ``name``: its model's name (default the forest's)."""
     sub, part = take_trees(motion.model, trees)
+    if name is not None:
+        sub = replace(sub, name=name)
     ang = motion.leaf_angles_of(part.leaves) if motion.leaf_clip is None and motion.has_leaf_angles else None
     clip = LeafSubset(motion.leaf_clip, part.leaves) if motion.leaf_clip is not None else None
     return BakedMotion(sub, motion.fps, motion.local_quat[:, part.branches], ang, motion.start_time_s,
@@ -175,7 +185,7 @@ def write_shards(task: ShardTask) -> dict[str, Any]:
     del q, leaves
     files = []
     for number, trees in zip(task.numbers, task.individuals):
-        sm = sub_motion(motion, trees)
+        sm = sub_motion(motion, trees, individual_name(task.bake.model, list(trees), number))
         parts, st = glb_file_parts(sm, task.options)
         fname = f"individual_{number}.glb"
         atomic_write_parts(Path(task.folder) / fname, parts, name="-o")
@@ -273,7 +283,7 @@ def scene_index(m, pl: BakePlan, settings: dict, start_time: float, opt: GltfOpt
         g = number_of[k]
         trees.append({"index": k, "name": m.tree_name[k], "key": m.tree_key[k], "individual": g,
                       "file": entries[g]["file"],
-                      "node": f"tree_{indiv[g].index(k)}" if len(indiv[g]) > 1 else m.name,
+                      "node": f"tree_{indiv[g].index(k)}" if len(indiv[g]) > 1 else individual_name(m, indiv[g], g),
                       "position_m": [round(float(v), 6) for v in m.tree_position[k]],
                       "yaw_rad": round(float(m.tree_yaw[k]), 9),
                       "placement": np.round(m.tree_placement(k), 9).tolist()})
