@@ -16,6 +16,12 @@ from treesway.validate import ParameterError, printable
 DEFAULT_OUT = "out/treesway.mp4"
 
 
+SECONDS_DEFAULT = 10.0
+"""``--seconds``'s default (the object itself: a value given is a string)."""
+FPS_DEFAULT = 30.0
+"""``--fps``'s default (likewise)."""
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "render", help="render the swaying tree headless to MP4, GIF or PNG frames",
@@ -23,8 +29,9 @@ def add_parser(subparsers) -> None:
                     "and write MP4 (H.264), GIF, one PNG still, or a folder of PNG frames, by the "
                     "extension of -o.")
     options.add_picture_options(p)
-    p.add_argument("--seconds", default=10.0, metavar="S", help="video length, s of simulated time (default 10)")
-    p.add_argument("--fps", default=30.0, metavar="F", help="frames per second (default 30)")
+    p.add_argument("--seconds", default=SECONDS_DEFAULT, metavar="S",
+                   help="video length, s of simulated time (default 10; a .png still is the picture after --warmup)")
+    p.add_argument("--fps", default=FPS_DEFAULT, metavar="F", help="frames per second (default 30)")
     p.add_argument("--size", default="1280x720", metavar="WxH", help="frame size in pixels (default 1280x720)")
     p.add_argument("--warmup", default=3.0, metavar="S",
                    help="simulated seconds before the first frame (default 3)")
@@ -97,6 +104,13 @@ def cmd_render(args: argparse.Namespace) -> int:
     kind = output_kind(args.output)  # (before the Path: 'x.gif/' is a folder asked for, not x.gif)
     out = Path(args.output)
     n_frames = 1 if kind == "png" else video_frames(seconds, fps)
+    if kind == "png" and (args.seconds is not SECONDS_DEFAULT or args.fps is not FPS_DEFAULT):
+        from treesway.progress import note
+
+        given = [f for f, v, d in (("--seconds", args.seconds, SECONDS_DEFAULT), ("--fps", args.fps, FPS_DEFAULT))
+                 if v is not d]
+        note(f"a .png is one still, the picture after --warmup ({warmup:g} s): {' and '.join(given)} "
+             f"appl{'y' if len(given) > 1 else 'ies'} to videos and frame folders only")
     _check_compare_flags(args)
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
