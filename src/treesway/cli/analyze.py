@@ -60,7 +60,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "DIR/field.json, DIR/field_*.png and DIR/field.html; PASS/FAIL per band, exit status 1 "
                         "on a FAIL. --seeds sets the wind seeds, 1-10 (default 3), --seconds the seconds per run, "
                         "5-600 (default 30), --warmup and --dt its warm-up (5 s) and frame step (1/30 s), --species "
-                        "the species (about 1.5 min a species and seed here)")
+                        "the species (all five on 3 seeds: about 2 min on a quiet 2-core machine, 4-5 min on a busy "
+                        "one)")
     p.add_argument("--seed", default=None, metavar="N",
                    help="the wind report: the seed of the wind field sampled, >= 0 (default 0); the claims and "
                         "the field report run seeds 0..N-1 (--seeds)")
