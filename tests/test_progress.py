@@ -76,6 +76,15 @@ def test_export_off_a_terminal_prints_progress_lines_of_the_bake(tmp_path, capsy
     assert out.is_file()
 
 
+def test_the_bakes_progress_says_its_count_holds_the_warm_up(tmp_path, capsys, quick_lines, slow_frames, warm):
+    """``export: baking: 106 frames`` came before ``wrote ...: 31 frames``: the
+    75 others were the warm-up, unsaid."""
+    out = tmp_path / "clip.npz"
+    assert main(["export", "--preset", "small", "--seconds", "2", "--fps", "100", "--warmup", "1",
+                 "-o", str(out)]) == 0
+    _check_lines(capsys.readouterr().err, "export: baking (100 warm-up frames, then the clip's 201)", 301)
+
+
 def test_render_off_a_terminal_prints_progress_lines(tmp_path, capsys, ctx, quick_lines, slow_frames, warm):
     out = tmp_path / "frames"
     assert main(["render", "--preset", "small", "--seconds", "1.5", "--fps", "100", "--size", "32x32",
@@ -195,7 +204,7 @@ def test_a_distributed_bake_says_how_the_scene_was_split_and_when_contact_keeps_
     # the bake here (no cluster): the split line starts the progress at once, off a terminal too
     distributed.distributed_bake(scene.copy(), plan(0.2, 10.0, warmup_s=0.0), None, progress=True)
     err = capsys.readouterr().err.splitlines()
-    assert err[0] == "export: baking 3 trees on 1 worker: 1 group that cannot touch (largest 3), 1 task ...", err
+    assert err[0] == "export: baking 3 trees on 1 worker: 1 group (its 3 trees may touch), 1 task ...", err
     assert not [x for x in err if "note:" in x]  # one worker: nobody idle
     lines = distributed._split_lines(scene, groups, 1, 2)  # two workers, one task
     assert len(lines) == 2 and lines[1].startswith("export: note: 1 task for 2 workers: branch contact joins"), lines

@@ -215,7 +215,7 @@ def run(args: argparse.Namespace) -> int:
     from treesway import validate
     from treesway.cli import budget
     from treesway.export.api import check_joint_budget, save
-    from treesway.export.distributed import DistributedBakeError
+    from treesway.export.distributed import DistributedBakeError, groups_phrase
     from treesway.export.motion import PLAN_FLAGS, frame_count, plan
     from treesway.export.options import GltfOptions
     from treesway.export.write import check_output_path
@@ -367,7 +367,7 @@ def run(args: argparse.Namespace) -> int:
                   f"{ran['worker_s']:.1f} s of worker time")
         else:
             print(f"  baked {where}: {model.n_tree} tree{s(model.n_tree)} in "
-                  f"{ran['groups']} group{s(ran['groups'])} that cannot touch (largest {ran['largest_group']}), "
+                  f"{groups_phrase(ran['groups'], ran['largest_group'])}, "
                   f"{ran['tasks']} task{s(ran['tasks'])}, {ran['worker_s']:.1f} s of worker time{idle}")
     if res.index is not None and ran is not None:
         idx = res.index

@@ -501,6 +501,15 @@ def _scene_wind(scene):
     return wp
 
 
+def groups_phrase(n_groups: int, largest: int) -> str:
+    """``12 groups that cannot touch (largest 22)``; one group is ``1 group
+    (its 3 trees may touch)`` ("1 group that cannot touch" read as if
+    nothing could)."""
+    if n_groups == 1:
+        return f"1 group (its {largest} tree{'s' if largest != 1 else ''} may touch)"
+    return f"{n_groups} groups that cannot touch (largest {largest})"
+
+
 def open_client(workers: int | None = None, scheduler: str | None = None, threads_per_worker: int = 1,
                 scheduler_name: str = "scheduler"):
     """A Dask client and the cluster it started (None with ``scheduler``):
@@ -706,8 +715,8 @@ def _split_lines(scene, groups: list[list[int]], n_tasks: int, n_workers: int, c
     note_compiling(scene.sim.method, 2 if m.n_tree > 1 else 1, leaves=m.n_leaf > 0)  # a task of 2+ trees: a forest
     largest = max(len(g) for g in groups)
     s = lambda n: "s" if n != 1 else ""  # noqa: E731
-    out = [f"export: baking {m.n_tree} tree{s(m.n_tree)} on {n_workers} worker{s(n_workers)}: {len(groups)} "
-           f"group{s(len(groups))} that cannot touch (largest {largest}), {n_tasks} task{s(n_tasks)} ..."]
+    out = [f"export: baking {m.n_tree} tree{s(m.n_tree)} on {n_workers} worker{s(n_workers)}: "
+           f"{groups_phrase(len(groups), largest)}, {n_tasks} task{s(n_tasks)} ..."]
     if cut is not None:
         halo = sum(len(t.halo) for t in cut)
         out[0] = (f"export: baking {m.n_tree} tree{s(m.n_tree)} on {n_workers} worker{s(n_workers)} in {len(cut)} "

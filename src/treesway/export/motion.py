@@ -506,7 +506,9 @@ def record(scene, pl: BakePlan, progress: bool = False, on_frame=None) -> tuple[
     gain = np.empty((pl.n_recorded, model.n_branch)) if with_leaves else None
     turn = with_leaves and scene.leaves.tilt > 0.0  # the blades turn from the wind across them
     across = np.empty((pl.n_recorded, model.n_branch, 3)) if turn else None
-    for j in bar(range(pl.pre + pl.n + 1), desc="export: baking", unit="frame", enabled=progress):
+    # (the count holds the warm-up's frames: say so, the result line counts the clip's)
+    desc = f"export: baking ({pl.pre} warm-up frames, then the clip's {pl.n + 1})" if pl.pre else "export: baking"
+    for j in bar(range(pl.pre + pl.n + 1), desc=desc, unit="frame", enabled=progress):
         if j > 0:
             scene.advance(pl.dt)
             if on_frame is not None:
