@@ -105,11 +105,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     out = Path(args.output)
     n_frames = 1 if kind == "png" else video_frames(seconds, fps)
     if kind == "png" and (args.seconds is not SECONDS_DEFAULT or args.fps is not FPS_DEFAULT):
-        from treesway.progress import note
+        from treesway.progress import note as still_note
 
         given = [f for f, v, d in (("--seconds", args.seconds, SECONDS_DEFAULT), ("--fps", args.fps, FPS_DEFAULT))
                  if v is not d]
-        note(f"a .png is one still, the picture after --warmup ({warmup:g} s): {' and '.join(given)} "
+        still_note(f"a .png is one still, the picture after --warmup ({warmup:g} s): {' and '.join(given)} "
              f"appl{'y' if len(given) > 1 else 'ies'} to videos and frame folders only")
     _check_compare_flags(args)
     wind = options.wind_from_args(args)
