@@ -67,6 +67,8 @@ def _base():
     (lambda d: d["branches"]["parent"].pop(), r"branches.base: expected shape \(6, 3\) \(a row for each of the 6 "
                                                r"entries of branches.parent\)"),
     (lambda d: d.__setitem__("foliage", {"leaves_per_termnal": 3}), r"^tree file \S+: unknown foliage field"),
+    # (was "field 'format' is None")
+    (lambda d: d.pop("format"), r"missing field 'format', expected 'treesway-tree' \(a treesway tree file\)"),
     (lambda d: (d.pop("foliage"), d.__setitem__("planes", {"branch": [3], "area": [0.0], "normal": [[0, 0, 1]]})),
      r"plane area: entry 0 is 0, expected a positive number"),  # (was np.float64(0.0))
 ])

@@ -310,6 +310,8 @@ def from_dict(d: dict[str, Any], path: Path | str = "<dict>") -> TreeModel:
     path = Path(path)
     if not isinstance(d, dict):
         raise ParameterError(f"tree file {path}: expected a JSON object at the top level")
+    if "format" not in d:
+        raise ParameterError(f"tree file {path}: missing field 'format', expected {FORMAT!r} (a treesway tree file)")
     if d.get("format") != FORMAT:
         raise ParameterError(f"tree file {path}: field 'format' is {d.get('format')!r}, expected {FORMAT!r}")
     version = d.get("version")
