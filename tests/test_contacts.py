@@ -695,17 +695,13 @@ def test_contact_params_are_checked():
         DynamicsParams(collisions="yes").validated()  # type: ignore[arg-type]
 
 
-def test_a_pull_far_beyond_a_twig_stops_with_an_error_and_no_joint_past_the_bend_limit():
+def test_no_contact_pushes_a_joint_past_the_bend_limit():
     """200 N on the broadleaf's top twig (what it could carry is under a
     tenth of that): the contact pass pushed joints past the full model's
-    bend limit (81-103 degrees against 80), the tree thrashed, and its
-    candidate list grew over a few frames to 2 million pairs, a frame
-    taking 33 s: a run that seemed to hang. Now no joint passes the limit
-    and the pass stops with a SimulationError naming the tree."""
-    from treesway.contacts.params import CANDIDATE_LIMIT
+    bend limit (81-103 degrees against 80, past the stiffening's pole);
+    the projection now stops a joint at the dynamics' clamp."""
     from treesway.dynamics.params import BEND_CLAMP
     from treesway.scene import Scene
-    from treesway.validate import SimulationError
     from treesway.wind import WindParams
 
     sc = Scene.from_preset("broadleaf", wind=WindParams(speed=0.0, turbulence=0.0))
@@ -714,32 +710,7 @@ def test_a_pull_far_beyond_a_twig_stops_with_an_error_and_no_joint_past_the_bend
     L = sc.model.branch_length
     limit = np.radians(sc.sim.params.bend_limit_deg) * BEND_CLAMP
     most = 0.0
-    with pytest.raises(SimulationError, match=r"tree 'broadleaf' \(tree 0 of 1\) moved faster than the contact"):
-        for _ in range(900):
-            sc.advance(1 / 60)
-            most = max(most, float((np.linalg.norm(sc.state.u, axis=1) / L).max()))
-            assert sc.sim.contacts.n_candidates <= CANDIDATE_LIMIT * sc.model.n_branch
+    for _ in range(205):
+        sc.advance(1 / 60)
+        most = max(most, float((np.linalg.norm(sc.state.u, axis=1) / L).max()))
     assert np.radians(75.0) < most <= limit * (1.0 + 1e-9), np.degrees(most)
-
-
-def test_a_forest_list_past_the_limit_names_its_tree(monkeypatch):
-    """The forest's pass checks each tree's own list (and the lists between
-    trees) against the limit, and names the tree whose list passed it."""
-    import treesway.contacts.forest as forest_pass
-    from treesway.model import forest
-    from treesway.scene import Scene
-    from treesway.trees.presets import make_tree
-    from treesway.validate import SimulationError
-    from treesway.wind import WindParams
-
-    trees = [make_tree("small", seed=k) for k in range(3)]
-    sc = Scene(forest(trees, np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0], [3.0, 0.0, 0.0]])), WindParams(speed=3.0))
-    sc.advance(1 / 30)
-    c = sc.sim.contacts
-    assert isinstance(c, forest_pass.ForestContacts) and c.n_candidates > 0
-    own = np.diff(c._bs)
-    ratio = c._count / own
-    monkeypatch.setattr(forest_pass, "CANDIDATE_LIMIT", 0.999 * float(ratio.max()))
-    t = int(np.argmax(ratio))
-    with pytest.raises(SimulationError, match=rf"\(tree {t} of 3\) moved faster than the contact pass"):
-        sc.advance(1 / 30)

@@ -107,16 +107,26 @@ def _make_folders(parent: Path) -> None:
         missing.append(q)
         q = q.parent
     parent.mkdir(parents=True, exist_ok=True)
-    _MADE.extend(m for m in reversed(missing) if ".." not in m.parts and m.is_dir())
+    _MADE.extend(m.absolute() for m in reversed(missing) if ".." not in m.parts and m.is_dir())
 
 
-def remove_made_folders() -> list[Path]:
+def made_folders_mark() -> int:
+    """Where :data:`_MADE` stands now: :func:`remove_made_folders` from here
+    leaves the folders made before (a command's, not the library's calls
+    before it in the same process)."""
+    return len(_MADE)
+
+
+def remove_made_folders(since: int = 0) -> list[Path]:
     """Remove the folders :func:`prepare_output` created in this process
-    that are empty now (nothing was written into them: a command that failed
-    or was interrupted, or an output named through ``a/../``), deepest first;
-    the command line calls it as it ends. Returns those removed."""
+    since the mark ``since`` (:func:`made_folders_mark`) that are empty now
+    (nothing was written into them: a command that failed or was
+    interrupted, or an output named through ``a/../``), deepest first; the
+    command line calls it as it ends, from its start's mark. Absolute
+    paths: a change of the working folder meanwhile does not redirect it.
+    Returns those removed."""
     removed = []
-    while _MADE:
+    while len(_MADE) > since:
         q = _MADE.pop()
         with contextlib.suppress(OSError):
             q.rmdir()  # only an empty folder goes

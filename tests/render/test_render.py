@@ -274,18 +274,21 @@ def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path, capsys, ctx):
     assert (out.stat().st_mode & 0o777) == 0o666 & ~_umask()
 
 
-def test_a_still_says_when_seconds_and_fps_do_not_apply(tmp_path, capsys, ctx):
+def test_a_still_says_when_seconds_does_not_apply(tmp_path, capsys, ctx):
     """``render -o x.png --seconds 5`` wrote the same still as ``--seconds
-    0.2`` without a word: it says the still is the picture after --warmup."""
+    0.2`` without a word: it says the still is the picture after --warmup
+    (whose steps --fps sets: that one applies)."""
     out = tmp_path / "still.png"
     assert main(["render", "--preset", "small", "--size", "32x32", "--warmup", "0", "--seconds", "5",
                  "-o", str(out)]) == 0
     err = capsys.readouterr().err.strip()
-    assert err == ("treesway render: note: a .png is one still, the picture after --warmup (0 s): --seconds "
-                   "applies to videos and frame folders only"), err
-    assert main(["render", "--preset", "small", "--size", "32x32", "--warmup", "0", "--seconds", "5", "--fps",
-                 "10", "--quiet", "-o", str(out)]) == 0
-    assert capsys.readouterr().err == ""  # (--quiet: no notes)
+    assert err == ("treesway render: note: a .png is one still, the picture after --warmup (0 s, in steps of "
+                   "1/--fps): --seconds applies to videos and frame folders only"), err
+    assert main(["render", "--preset", "small", "--size", "32x32", "--warmup", "0", "--fps", "10", "-o",
+                 str(out)]) == 0
+    assert capsys.readouterr().err == ""  # (--fps alone: no note)
+    assert main(["render", "--preset", "nope", "--seconds", "5", "-o", str(out)]) == 2
+    assert "note" not in capsys.readouterr().err  # a refusal is its one line
 
 
 def _umask() -> int:

@@ -295,7 +295,7 @@ def test_far_coarse_trees_cover_what_their_leaves_cover(ctx, preset):
     """At 90 m (2.25 x the switch distance) the cards are a few pixels
     wide: with the plain alpha test at a half their images turned into
     discs and the birch covered 0.70, the beech 0.77 of the pixels its
-    leaves cover; the hashed test keeps 0.84 and 0.95."""
+    leaves cover; the hashed test keeps 0.87 and 0.93."""
     from treesway.render.camera import Camera
 
     scene = Scene.from_preset(preset, wind=WindParams(speed=0.5))

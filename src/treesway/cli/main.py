@@ -142,22 +142,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     done -- while the interpreter shuts down -- is the same one line, never
     a death by the signal (:func:`treesway.signals.settle`). ``main(argv)``
     puts the caller's handlers back when it returns."""
-    from treesway.fileio import remove_made_folders
+    from treesway.fileio import made_folders_mark, remove_made_folders
     from treesway.signals import exit_status, handle_signals, line, settle
 
     program = argv is None
     ran = [_command(argv)]
     with handle_signals(keep=program):  # SIGTERM and SIGHUP clean up like Ctrl-C
+        mark = made_folders_mark()
         try:
-            status = _run(argv, ran)
-            remove_made_folders()  # the output folders made for nothing (a refused or failed command's)
+            try:
+                status = _run(argv, ran)
+            finally:
+                remove_made_folders(mark)  # the output folders this command made for nothing (refused, failed)
             if program:  # a signal from here on ends the process with its line
                 settle(status, ran[-1], said=False)
         except KeyboardInterrupt as e:  # while this runs, a second signal is only recorded
             sys.stderr.write(line(ran[-1], e))
             sys.stderr.flush()
             status = exit_status(e)
-            remove_made_folders()
             if program:
                 settle(status, ran[-1], said=True)
     return status

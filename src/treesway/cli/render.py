@@ -18,8 +18,6 @@ DEFAULT_OUT = "out/treesway.mp4"
 
 SECONDS_DEFAULT = 10.0
 """``--seconds``'s default (the object itself: a value given is a string)."""
-FPS_DEFAULT = 30.0
-"""``--fps``'s default (likewise)."""
 
 
 def add_parser(subparsers) -> None:
@@ -31,7 +29,7 @@ def add_parser(subparsers) -> None:
     options.add_picture_options(p)
     p.add_argument("--seconds", default=SECONDS_DEFAULT, metavar="S",
                    help="video length, s of simulated time (default 10; a .png still is the picture after --warmup)")
-    p.add_argument("--fps", default=FPS_DEFAULT, metavar="F", help="frames per second (default 30)")
+    p.add_argument("--fps", default=30.0, metavar="F", help="frames per second (default 30)")
     p.add_argument("--size", default="1280x720", metavar="WxH", help="frame size in pixels (default 1280x720)")
     p.add_argument("--warmup", default=3.0, metavar="S",
                    help="simulated seconds before the first frame (default 3)")
@@ -104,13 +102,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     kind = output_kind(args.output)  # (before the Path: 'x.gif/' is a folder asked for, not x.gif)
     out = Path(args.output)
     n_frames = 1 if kind == "png" else video_frames(seconds, fps)
-    if kind == "png" and (args.seconds is not SECONDS_DEFAULT or args.fps is not FPS_DEFAULT):
-        from treesway.progress import note as still_note
 
-        given = [f for f, v, d in (("--seconds", args.seconds, SECONDS_DEFAULT), ("--fps", args.fps, FPS_DEFAULT))
-                 if v is not d]
-        still_note(f"a .png is one still, the picture after --warmup ({warmup:g} s): {' and '.join(given)} "
-             f"appl{'y' if len(given) > 1 else 'ies'} to videos and frame folders only")
     _check_compare_flags(args)
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)
@@ -120,6 +112,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     marks, levels = options.motion_lod_from_args(args, model.n_tree, picture=True)
     camera = options.camera_from_args(args, model)
     options.check_camera_for(args, model, camera)  # before any work
+    if kind == "png" and args.seconds is not SECONDS_DEFAULT:
+        from treesway.progress import note as still_note
+
+        still_note(f"a .png is one still, the picture after --warmup ({warmup:g} s, in steps of 1/--fps): "
+                   "--seconds applies to videos and frame folders only")
     _check_cost(model, wind, dyn, seed, n_frames + int(round(warmup * fps)), fps,
                 views=1 if args.compare is None else 2, leaves=not args.no_leaves, drawn=n_frames, size=size)
     # what a killed run left: a frames folder's set finished or removed, a file's temporary removed, and said

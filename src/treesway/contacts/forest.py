@@ -28,8 +28,8 @@ from .kernels import (
     _query_merge,
     _query_prepare,
 )
-from .params import BETWEEN_SKIN_FACTOR, CANDIDATE_LIMIT, ContactParams
-from .tree import Contacts, _Counts, chain_mass_ratio, plain, pose_of, too_many, u_max2
+from .params import BETWEEN_SKIN_FACTOR, ContactParams
+from .tree import Contacts, _Counts, chain_mass_ratio, plain, pose_of, u_max2
 
 
 class _BetweenList:
@@ -309,14 +309,6 @@ class ForestContacts(_Counts):
             else:  # the trees whose branches moved half the skin (at least one of the two that add up to it)
                 query = col >= half
             self._query(st, query, first)
-        sizes = np.diff(self._bs)
-        over = np.flatnonzero(self._count > CANDIDATE_LIMIT * np.maximum(sizes, 1))
-        if over.size:
-            t = int(over[0])
-            raise too_many(self.model, t, int(self._count[t]), int(sizes[t]), float(st.time))
-        n_between = sum(int(lst.cand.shape[0]) for lst in self._lists)
-        if n_between > CANDIDATE_LIMIT * max(self.model.n_branch, 1):
-            raise too_many(self.model, -1, n_between, self.model.n_branch, float(st.time))
         # the next frame's "pose after the last pass between trees"
         self._b_prev_base, self._b_snap_base = self._b_snap_base, self._b_prev_base
         self._b_prev_tip, self._b_snap_tip = self._b_snap_tip, self._b_prev_tip

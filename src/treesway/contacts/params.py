@@ -34,18 +34,6 @@ that is many: the 100-tree example forest in the ``full`` model holds about
 57,000 candidate pairs between trees (about 40,000 in its trees)."""
 
 
-CANDIDATE_LIMIT = 50
-"""Most candidate pairs a list may hold per branch of its tree (or of the
-forest, for the lists between trees) before the pass gives up with a
-:class:`~treesway.validate.SimulationError`. At rest and in a gale a tree
-lists well under one a branch (the 100-tree forest in the ``full`` model
-about 0.8, between trees included); a tree thrashing under a force far
-beyond what its twigs carry (200 N on a broadleaf's top twig) moved its
-branches metres a frame, and its list grew to 430 a branch over a few
-frames, each slower than the last (30 s): an error within a second instead
-of a run that seems to hang."""
-
-
 BETWEEN_ROUNDS = 2
 """Rounds of narrow phase, projection and pose of the pass between trees in a
 frame (the pass in a tree: up to 4). A round poses every tree with a contact

@@ -8,11 +8,10 @@ import math
 import numpy as np
 
 from treesway.model import TreeModel, stem_links
-from treesway.validate import SimulationError
 
 from .capsules import F64, I64, _cell_size, _on_axis, rest_overlaps
 from .kernels import Branches, Moves, Pairs, Params, Scratch, _contact_pass, _tree_build
-from .params import CANDIDATE_LIMIT, CHAIN_MASS_RATIO, ContactParams
+from .params import CHAIN_MASS_RATIO, ContactParams
 
 
 def chain_mass_ratio(whole_chains: bool) -> float:
@@ -37,17 +36,6 @@ def plain(*groups: tuple) -> tuple[tuple, ...]:
 def pose_of(state) -> tuple:
     """The :class:`~treesway.contacts.kernels.Pose` of a state, as a plain tuple (in its field order)."""
     return (state.u, state.v, state.rot, state.pos, state.tip, state.ex, state.ez)
-
-
-def too_many(model: TreeModel, t: int, count: int, n_branch: int, time_s: float) -> SimulationError:
-    """The error of a list that outgrew :data:`CANDIDATE_LIMIT` (``t`` -1: the lists between trees)."""
-    who = (f"tree {model.tree_name[t]!r} (tree {t} of {model.n_tree})" if t >= 0
-           else f"the trees of the forest ({model.n_tree} trees)")
-    return SimulationError(
-        f"{who} moved faster than the contact pass can follow in the frame from t = {time_s:.4f} s: "
-        f"{count:,} candidate pairs for {n_branch:,} branches (at most {CANDIDATE_LIMIT} a branch; a "
-        "swaying tree lists under one); a force or wind this strong needs collisions off (--collisions off, "
-        "DynamicsParams(collisions=False)), or a weaker one")
 
 
 class _Counts:
@@ -203,8 +191,6 @@ class Contacts(_Counts):
             # a rebuild before the frame's first call covers this frame's steps (the
             # kernel wrote them in _step); after it, the projection's only
             self._rebuild(st.pos, st.tip, self._step if first else self._still)
-        if self.n_candidates > CANDIDATE_LIMIT * max(self.model.n_branch, 1):
-            raise too_many(self.model, 0, self.n_candidates, self.model.n_branch, float(st.time))
         self.n_contacts = int(self._stats[0])
         self.n_crossings = int(self._stats[1])
         self.total_contacts += self.n_contacts

@@ -506,7 +506,7 @@ def groups_phrase(n_groups: int, largest: int) -> str:
     (its 3 trees may touch)`` ("1 group that cannot touch" read as if
     nothing could)."""
     if n_groups == 1:
-        return f"1 group (its {largest} tree{'s' if largest != 1 else ''} may touch)"
+        return f"1 group (its {largest} trees may touch)" if largest > 1 else "1 group of 1 tree"
     return f"{n_groups} groups that cannot touch (largest {largest})"
 
 

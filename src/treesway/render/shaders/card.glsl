@@ -32,6 +32,8 @@ flat out float v_fog;
 flat out vec3 v_tile;          // atlas tile: (first u, width, shape)
 flat out vec2 v_turn;          // (cos, sin) of the image's turn
 flat out vec2 v_sun2;          // the sun's direction in card coordinates, halved
+flat out vec2 v_seed;          // the card's own hash seed (its image's turn at rest: fixed)
+flat out float v_px;           // the card's width on screen, pixels
 void main() {
     int b = int(in_bone + 0.5);
     vec4 r0, r1, r2;
@@ -48,6 +50,8 @@ void main() {
     vec2 w = vec2(sqrt(1.0 - s * s), s);
     v_turn = vec2(in_turn.x * w.x - in_turn.y * w.y, in_turn.y * w.x + in_turn.x * w.y);
     v_tile = vec3(in_shape / 3.0, 1.0 / 3.0, in_shape);
+    v_seed = in_turn;
+    v_px = gl_PointSize;
     if (u_shadow_pass == 1) return;
     vec3 n = normalize(in_crown_normal + vec3(0.0, 0.6, 0.0));   // a crown is lit as a rounded whole
     float ndl = dot(n, u_light_dir);
@@ -76,6 +80,8 @@ flat in float v_fog;
 flat in vec3 v_tile;
 flat in vec2 v_turn;
 flat in vec2 v_sun2;
+flat in vec2 v_seed;
+flat in float v_px;
 out vec4 f_color;
 void main() {
     vec2 pc = vec2(gl_PointCoord.x * 2.0 - 1.0, 1.0 - gl_PointCoord.y * 2.0);   // card coords, y up
@@ -87,14 +93,14 @@ void main() {
                    0.5 * (float(u_atlas_row) + clamp(1.0 - uv.y, 0.004, 0.996)));
     vec4 tx = texture(u_cluster, at);
     // Hashed alpha test (Wyman & McGuire 2017): a texel's alpha is the share of it that leaves cover,
-    // and it passes against a threshold hashed per cell of about a pixel, fixed in the image (and
-    // turned with it): a card drawn small keeps its coverage in holes and a ragged edge instead of
-    // turning into a disc. Drawn near life size (a texel a pixel or larger), the plain test at a half.
-    vec2 tsz = vec2(textureSize(u_cluster, 0));
-    float texels = max(length(dFdx(at * tsz)), length(dFdy(at * tsz)));   // image texels per pixel
-    float lev = log2(max(texels, 1.0));
-    vec2 cell = floor(uv * tsz.y * 0.5 / exp2(floor(lev)));
-    float thr = mix(0.5, 0.03 + 0.94 * hash21(cell + 17.0 * v_turn + floor(lev) * 3.1),
+    // and it passes against a threshold hashed per cell of about a pixel, fixed in the card's image
+    // (its seed the card's own, constant): a card drawn small keeps its coverage in holes and a ragged
+    // edge instead of turning into a disc. Drawn near life size (a texel a pixel or larger), the plain
+    // test at a half. (Texels per pixel from the sprite's size, not derivatives: after a discard.)
+    float tile = float(textureSize(u_cluster, 0).y) * 0.5;   // an image's texels across (two rows)
+    float lev = log2(max(tile / max(v_px, 1.0), 1.0));
+    vec2 cell = floor(uv * tile / exp2(floor(lev)));
+    float thr = mix(0.5, 0.03 + 0.94 * hash21(cell + 17.0 * v_seed + floor(lev) * 3.1),
                     clamp(lev - 0.5, 0.0, 1.0));
     if (tx.a < thr) discard;
     if (lod_hidden()) discard;
