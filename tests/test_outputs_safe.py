@@ -456,8 +456,9 @@ def test_folders_made_for_an_output_that_was_not_written_are_removed(tmp_path):
     output (``render -o rd/sub/x.mp4`` stopped by Ctrl-C left ``rd/sub/``);
     the command line removes those that are still empty as it ends: not one
     that holds a file, nor one that was there before."""
-    from treesway.fileio import prepare_output, remove_made_folders
+    from treesway.fileio import made_folders_mark, prepare_output, remove_made_folders
 
+    mark = made_folders_mark()  # (what this process made before: other tests')
     before = tmp_path / "was-here"
     before.mkdir()
     prepare_output(tmp_path / "rd" / "sub" / "x.mp4")
@@ -466,10 +467,28 @@ def test_folders_made_for_an_output_that_was_not_written_are_removed(tmp_path):
     prepare_output(before / "z.glb")
     prepare_output(tmp_path / "a" / ".." / "was-here" / "w.glb")
     assert (tmp_path / "rd" / "sub").is_dir() and (tmp_path / "a").is_dir()
-    removed = remove_made_folders()
+    removed = remove_made_folders(mark)
     assert not (tmp_path / "rd").exists() and not (tmp_path / "a").exists()
     assert (tmp_path / "kept" / "y.glb").exists() and before.is_dir()
-    assert len(removed) == 3
+    assert len(removed) == 3 and all(p.is_absolute() for p in removed)
+
+
+def test_the_command_line_removes_only_its_own_folders_from_another_working_folder(tmp_path, monkeypatch):
+    """A folder made by a library call before, under another working folder:
+    a command afterwards removed the user's own empty folder of the same
+    relative name (the paths were relative, and every earlier one was
+    swept)."""
+    from treesway.fileio import prepare_output
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    monkeypatch.chdir(a)
+    prepare_output("out/x.glb")  # the library's own: made in a/
+    monkeypatch.chdir(b)
+    (b / "out").mkdir()  # the user's, empty
+    assert main(["info", "--preset", "small"]) == 0
+    assert (b / "out").is_dir() and (a / "out").is_dir()
 
 
 def test_an_output_named_through_dotdot_leaves_no_stray_folder(tmp_path, monkeypatch):
