@@ -1,5 +1,14 @@
+import signal
+
 import numpy as np
 import pytest
+
+# A suite started as a background job of a shell without job control inherits
+# SIGINT ignored (POSIX shells do that to background commands), and the
+# program keeps an ignored SIGINT ignored (as nohup asks): the tests that send
+# SIGINT to a command would then test the launcher. Python's own handler back.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 from treesway import build_model
 from treesway.model import Materials
