@@ -179,7 +179,8 @@ def test_analyze_crash_is_not_a_failed_claim(tmp_path, capsys, monkeypatch):
     assert main(["analyze", "--preset", "small", "--no-progress", "-o", str(out)]) == 3
     err = capsys.readouterr().err
     assert "RuntimeError: simulated crash" in err and "internal error" in err
-    assert list(out.iterdir()) == []  # the folder was created up front; nothing half-written in it
+    # the folder, created up front, is removed again: nothing half-written, no empty folder left
+    assert not out.exists()
 
 
 def test_import_treesway_does_not_load_matplotlib():
