@@ -104,8 +104,6 @@ def check_scene_memory(flag: str, spec) -> None:
             f"{need / 2**30:.3g} GiB of memory, and {avail / 2**30:.3g} GiB is available; fewer or smaller trees")
 
 
-
-
 def estimate_s(n_branch: int, substeps: float, n_leaf: int = 0, frames: float = 0) -> float:
     """Rough computing time, s, of ``substeps`` dynamics sub-steps of a tree
     of ``n_branch`` branches in ``frames`` frame steps, with ``n_leaf`` leaves

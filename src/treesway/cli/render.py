@@ -102,7 +102,6 @@ def cmd_render(args: argparse.Namespace) -> int:
     kind = output_kind(args.output)  # (before the Path: 'x.gif/' is a folder asked for, not x.gif)
     out = Path(args.output)
     n_frames = 1 if kind == "png" else video_frames(seconds, fps)
-
     _check_compare_flags(args)
     wind = options.wind_from_args(args)
     dyn = options.dynamics_from_args(args)

@@ -66,8 +66,8 @@ class Contacts(_Counts):
         bend_limit: the largest bend ``|u| / L`` a contact may push a joint
             to, rad (the ``full`` model's clamp below its bend limit, which
             the Simulator passes: a joint pushed past it left the dynamics'
-            stiffening beyond its pole, and the tree tore); None: no limit.
-            Default None.
+            stiffening beyond its pole, and the tree tore); None or inf: no
+            limit. Default None.
 
     Attributes:
         rest_overlaps: (p, 2) int64 pairs of branches that overlap at rest

@@ -60,10 +60,9 @@ class Simulator:
         self.contact_s = 0.0  # wall time spent in the contact pass so far, s (simulate's frame split)
         # the full model's contacts move whole chains, to the fork (docs/physics.md, section 6)
         # and no contact pushes a joint past the bend limit the kernels keep (the stiffening's clamp)
-        s_max = bend_params(self.params)["bend_s_max"]
         self.contacts = make_contacts(model, self.params.contact, fix_roots=bool(self.params.fix_roots),
                                       whole_chains=self.params.model == "full",
-                                      bend_limit=math.sqrt(s_max) if math.isfinite(s_max) else None,
+                                      bend_limit=math.sqrt(bend_params(self.params)["bend_s_max"]),
                                       ) if self.params.collisions else None
 
     @property
